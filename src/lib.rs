@@ -1,0 +1,7 @@
+//! quell: data-driven input shaping for flexible robot arms.
+//!
+//! The library holds every step of the method so that the TUI and the headless commands share
+//! one implementation: [`shaping`] designs and applies input shapers, [`analysis`] turns a window
+//! of IMU samples into vibration modes.
+
+pub mod shaping;

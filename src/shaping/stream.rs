@@ -1,0 +1,93 @@
+//! A streaming shaper for commands sampled at a fixed rate, as the worker sends them.
+
+use super::Shaper;
+
+/// One impulse as a delay of `whole + frac` samples.
+#[derive(Debug, Clone, Copy)]
+struct Tap {
+    whole: usize,
+    frac: f64,
+    a: f64,
+}
+
+/// Shapes a sampled command one sample at a time. Impulse delays that fall between samples are
+/// read by linear interpolation, so the output equals [`Shaper::apply`] on the linearly
+/// interpolated input ([`super::Sampled`]) at every sample time. [`StreamingShaper::push`]
+/// never allocates.
+#[derive(Debug, Clone)]
+pub struct StreamingShaper {
+    taps: Vec<Tap>,
+    /// Ring buffer of past inputs; its length is a power of two so indexing is a mask.
+    history: Vec<f64>,
+    mask: usize,
+    /// Index of the most recent input.
+    head: usize,
+    primed: bool,
+}
+
+impl StreamingShaper {
+    /// A filter for `shaper` at a sample period of `dt` seconds (`dt > 0`).
+    pub fn new(shaper: &Shaper, dt: f64) -> Self {
+        assert!(dt > 0.0 && dt.is_finite(), "sample period must be positive");
+        let taps: Vec<Tap> = shaper
+            .impulses()
+            .iter()
+            .map(|i| {
+                let delay = i.t / dt;
+                // A delay a hair below an integer is that integer (3.9999999999 → 4).
+                let nearest = delay.round();
+                let delay = if (delay - nearest).abs() < 1e-9 {
+                    nearest
+                } else {
+                    delay
+                };
+                Tap {
+                    whole: delay.floor() as usize,
+                    frac: delay - delay.floor(),
+                    a: i.a,
+                }
+            })
+            .collect();
+        let longest = taps.iter().map(|t| t.whole + 2).max().unwrap_or(2);
+        let size = longest.next_power_of_two();
+        Self {
+            taps,
+            history: vec![0.0; size],
+            mask: size - 1,
+            head: 0,
+            primed: false,
+        }
+    }
+
+    /// The number of samples by which the output lags: the shaper's duration, rounded up.
+    pub fn latency_samples(&self) -> usize {
+        self.taps
+            .iter()
+            .map(|t| t.whole + usize::from(t.frac > 0.0))
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// Forgets the past: the command is taken to have rested at `value` forever.
+    pub fn reset(&mut self, value: f64) {
+        self.history.fill(value);
+        self.primed = true;
+    }
+
+    /// Feeds the next input sample and returns the shaped output for the same instant. The
+    /// first sample (after construction) also fills the history, as [`Self::reset`] does.
+    pub fn push(&mut self, x: f64) -> f64 {
+        if !self.primed {
+            self.reset(x);
+        }
+        self.head = (self.head + 1) & self.mask;
+        self.history[self.head] = x;
+        let mut y = 0.0;
+        for tap in &self.taps {
+            let newer = self.history[self.head.wrapping_sub(tap.whole) & self.mask];
+            let older = self.history[self.head.wrapping_sub(tap.whole + 1) & self.mask];
+            y += tap.a * (newer + tap.frac * (older - newer));
+        }
+        y
+    }
+}
