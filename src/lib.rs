@@ -4,4 +4,5 @@
 //! one implementation: [`shaping`] designs and applies input shapers, [`analysis`] turns a window
 //! of IMU samples into vibration modes.
 
+pub mod analysis;
 pub mod shaping;
