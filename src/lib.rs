@@ -4,5 +4,7 @@
 //! one implementation: [`shaping`] designs and applies input shapers, [`analysis`] turns a window
 //! of IMU samples into vibration modes.
 
+pub mod accel;
 pub mod analysis;
+pub mod cli;
 pub mod shaping;

@@ -52,15 +52,11 @@ pub fn fit(x: &[f64], fs: f64, seeds: &[Seed]) -> Option<Vec<Fitted>> {
         return None;
     }
     // Seeds from the spectrum first; if that fails, a common light-damping guess.
-    let attempts = [
-        seeds.to_vec(),
-        seeds.iter().map(|s| Seed { zeta: 0.02, ..*s }).collect(),
-    ];
-    let (poles, _) = attempts
-        .iter()
+    let retry: Vec<Seed> = seeds.iter().map(|s| Seed { zeta: 0.02, ..*s }).collect();
+    let (poles, _) = [seeds, retry.as_slice()]
+        .into_iter()
         .filter_map(|attempt| levenberg_marquardt(&y, h, attempt))
-        .filter(|(poles, _)| plausible(poles, seeds))
-        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        .find(|(poles, _)| plausible(poles, seeds))?;
     let linear = linear_fit(x, 1.0 / fs, &poles)?;
     Some(
         poles

@@ -9,7 +9,6 @@ pub mod peaks;
 pub mod spectrum;
 pub mod synth;
 
-use std::f64::consts::PI;
 use std::fmt;
 use std::str::FromStr;
 
@@ -127,8 +126,8 @@ pub enum AnalysisError {
         needed_s: f64,
     },
     #[error(
-        "band reaches {high_hz} Hz but the sample rate of {sample_rate_hz} Hz only resolves up to \
-         {nyquist_hz} Hz"
+        "band reaches {high_hz} Hz but the sample rate of {sample_rate_hz:.1} Hz only resolves up \
+         to {nyquist_hz:.1} Hz"
     )]
     AboveNyquist {
         high_hz: f64,

@@ -100,3 +100,31 @@ impl FreeDecay {
             .collect()
     }
 }
+
+/// Damping pairs (mode 1, mode 2) of the accuracy table.
+pub const ACCURACY_ZETAS: [(f64, f64); 6] = [
+    (0.01, 0.01),
+    (0.02, 0.04),
+    (0.04, 0.02),
+    (0.08, 0.08),
+    (0.01, 0.08),
+    (0.08, 0.01),
+];
+/// Record lengths (s) and sample rates (Hz) of the accuracy table.
+pub const ACCURACY_DURATIONS: [f64; 4] = [2.0, 3.0, 4.0, 6.0];
+pub const ACCURACY_RATES: [f64; 4] = [100.0, 250.0, 500.0, 1000.0];
+
+/// The accuracy table: two-mode free decays at 1.9 and 3.8 Hz, every damping pair, length and
+/// rate above, MPU6050 noise and 16-bit quantization at ±2 g; `seed` picks the noise.
+pub fn accuracy_cases(seed: u64) -> Vec<FreeDecay> {
+    let mut cases = Vec::new();
+    for (i, &z) in ACCURACY_ZETAS.iter().enumerate() {
+        for (j, &secs) in ACCURACY_DURATIONS.iter().enumerate() {
+            for (k, &fs) in ACCURACY_RATES.iter().enumerate() {
+                let case_seed = seed * 1000 + (100 * i + 10 * j + k) as u64;
+                cases.push(FreeDecay::two_mode(z, fs, secs, case_seed));
+            }
+        }
+    }
+    cases
+}

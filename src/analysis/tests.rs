@@ -1,32 +1,5 @@
-use super::synth::{FreeDecay, G, MPU6050_NOISE_DENSITY, SynthMode};
+use super::synth::{FreeDecay, G, MPU6050_NOISE_DENSITY, SynthMode, accuracy_cases};
 use super::*;
-
-/// The accuracy table the issue asks for: two-mode free decays at 1.9 and 3.8 Hz, ζ 0.01–0.08,
-/// 2–6 s at 100–1000 Hz, MPU6050 noise and 16-bit quantization at ±2 g.
-pub(crate) fn accuracy_cases() -> Vec<FreeDecay> {
-    let zetas = [
-        (0.01, 0.01),
-        (0.02, 0.04),
-        (0.04, 0.02),
-        (0.08, 0.08),
-        (0.01, 0.08),
-        (0.08, 0.01),
-    ];
-    let mut cases = Vec::new();
-    for (i, &z) in zetas.iter().enumerate() {
-        for (j, &secs) in [2.0, 3.0, 4.0, 6.0].iter().enumerate() {
-            for (k, &fs) in [100.0, 250.0, 500.0, 1000.0].iter().enumerate() {
-                cases.push(FreeDecay::two_mode(
-                    z,
-                    fs,
-                    secs,
-                    (100 * i + 10 * j + k) as u64,
-                ));
-            }
-        }
-    }
-    cases
-}
 
 fn relative(estimate: f64, truth: f64) -> f64 {
     (estimate - truth).abs() / truth
@@ -36,7 +9,7 @@ fn relative(estimate: f64, truth: f64) -> f64 {
 fn two_mode_accuracy_meets_the_bar() {
     let mut analyzer = Analyzer::new(AnalysisConfig::default()).unwrap();
     let mut failures = Vec::new();
-    for case in accuracy_cases() {
+    for case in (0..2).flat_map(accuracy_cases) {
         let x = case.samples();
         let result = analyzer.analyze(&x, case.sample_rate_hz).unwrap();
         let label = format!(

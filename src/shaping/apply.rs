@@ -93,7 +93,8 @@ impl Reference for Sampled {
             return 0.0;
         };
         let x = (t - self.t0) / self.dt;
-        if !(x > 0.0) {
+        // Before the start (or a NaN time): the initial value.
+        if x.is_nan() || x <= 0.0 {
             return *first;
         }
         let i = x.floor() as usize;

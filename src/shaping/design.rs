@@ -70,7 +70,7 @@ pub fn k0_from_zeta(zeta: f64) -> f64 {
 
 /// The damping ratio whose half-period decay is `k0` (the inverse of [`k0_from_zeta`]).
 pub fn zeta_from_k0(k0: f64) -> f64 {
-    let l = -k0.ln();
+    let l = 0.0 - k0.ln(); // (not -ln, which gives -0 for k0 = 1)
     l / (PI * PI + l * l).sqrt()
 }
 
@@ -207,6 +207,16 @@ pub const EI_DEFAULT_TOLERANCE: f64 = 0.05;
 /// vibration frequency (as in the paper); it is converted to the natural frequency for the
 /// damping-ratio formulas, so ZV designed either way is the same shaper.
 pub fn design(kind: ShaperKind, freq_hz: f64, damping: Damping) -> Result<Shaper, ShaperError> {
+    design_with_tolerance(kind, freq_hz, damping, EI_DEFAULT_TOLERANCE)
+}
+
+/// [`design`] with EI's vibration tolerance given (the other kinds ignore it).
+pub fn design_with_tolerance(
+    kind: ShaperKind,
+    freq_hz: f64,
+    damping: Damping,
+    ei_tolerance: f64,
+) -> Result<Shaper, ShaperError> {
     let (natural_hz, zeta) = match damping {
         Damping::Zeta(z) => (freq_hz, z),
         Damping::K0(k0) => {
@@ -224,7 +234,7 @@ pub fn design(kind: ShaperKind, freq_hz: f64, damping: Damping) -> Result<Shaper
     match kind {
         ShaperKind::Zv => zv(natural_hz, zeta),
         ShaperKind::Zvd => zvd(natural_hz, zeta),
-        ShaperKind::Ei => ei(natural_hz, zeta, EI_DEFAULT_TOLERANCE),
+        ShaperKind::Ei => ei(natural_hz, zeta, ei_tolerance),
         ShaperKind::Mzv => mzv(natural_hz, zeta),
     }
 }

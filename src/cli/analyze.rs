@@ -1,0 +1,135 @@
+//! `quell analyze`: the vibration modes in a recorded accelerometer file.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use serde::Serialize;
+
+use super::table::Table;
+use super::{Failure, bad_input, emit, json, parse_band};
+use crate::accel::{AccelUnit, read_csv};
+use crate::analysis::{AnalysisConfig, Analyzer, Axis, AxisChoice, Mode};
+
+#[derive(Debug, Args)]
+pub struct AnalyzeArgs {
+    /// Accelerometer CSV: Klipper's `#time,accel_x,accel_y,accel_z` (mm/s²) or
+    /// `time,ax,ay,az` (m/s²).
+    file: PathBuf,
+    /// Axis to analyse: x, y, z, or auto (the one with the most energy in the band).
+    #[arg(long, default_value = "auto")]
+    axis: AxisChoice,
+    /// Band searched for modes, LO:HI in Hz.
+    #[arg(long, value_name = "LO:HI", default_value = "0.5:20", value_parser = parse_band)]
+    band: (f64, f64),
+    /// How many modes to report (the strongest).
+    #[arg(long, default_value_t = 2)]
+    modes: usize,
+    /// Acceleration unit in the file (m/s2, mm/s2 or g), overriding what the header implies.
+    #[arg(long)]
+    unit: Option<AccelUnit>,
+    /// Print one JSON document instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct WindowReport {
+    start_s: f64,
+    end_s: f64,
+    axis: Option<Axis>,
+    sample_rate_hz: f64,
+    samples: usize,
+    noise_floor: f64,
+    modes: Vec<Mode>,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    file: String,
+    windows: Vec<WindowReport>,
+}
+
+pub fn run(args: &AnalyzeArgs) -> Result<(), Failure> {
+    let record = read_csv(&args.file, args.unit).map_err(bad_input)?;
+    let name = args.file.display().to_string();
+    if record.resampled {
+        eprintln!(
+            "warning: {name}: irregular timestamps ({} gaps); resampled to {:.1} Hz by linear \
+             interpolation",
+            record.gaps, record.sample_rate_hz
+        );
+    }
+    let config = AnalysisConfig {
+        band: args.band,
+        max_modes: args.modes,
+        ..AnalysisConfig::default()
+    };
+    let mut analyzer = Analyzer::new(config).map_err(bad_input)?;
+    let analysis = analyzer
+        .analyze_axes(record.axis_slices(), record.sample_rate_hz, args.axis)
+        .with_context(|| format!("{name}: cannot analyse"))
+        .map_err(bad_input)?;
+    let report = Report {
+        file: name,
+        windows: vec![WindowReport {
+            start_s: record.start_s,
+            end_s: record.end_s(),
+            axis: analysis.axis,
+            sample_rate_hz: record.sample_rate_hz,
+            samples: record.len(),
+            noise_floor: analysis.noise_floor,
+            modes: analysis.modes,
+        }],
+    };
+    emit(&if args.json {
+        json(&report)?
+    } else {
+        render(&report, args)
+    })
+}
+
+fn render(r: &Report, args: &AnalyzeArgs) -> String {
+    let mut out = String::new();
+    for w in &r.windows {
+        let axis = w.axis.map_or("?".into(), |a| a.to_string());
+        out += &format!(
+            "{}: {:.2}–{:.2} s, {} samples at {:.1} Hz, axis {axis}{}\n",
+            r.file,
+            w.start_s,
+            w.end_s,
+            w.samples,
+            w.sample_rate_hz,
+            if args.axis == AxisChoice::Auto {
+                " (most energy)"
+            } else {
+                ""
+            }
+        );
+        if w.modes.is_empty() {
+            out += &format!(
+                "no modes above the noise floor ({:.2e} m/s²) in {}–{} Hz\n",
+                w.noise_floor, args.band.0, args.band.1
+            );
+            continue;
+        }
+        let mut t = Table::new([
+            "mode",
+            "freq (Hz)",
+            "damping ζ",
+            "amplitude (m/s²)",
+            "SNR (dB)",
+        ]);
+        for (i, m) in w.modes.iter().enumerate() {
+            t.row([
+                (i + 1).to_string(),
+                format!("{:.4}", m.freq_hz),
+                m.damping.map_or("–".into(), |z| format!("{z:.4}")),
+                format!("{:.4}", m.amplitude),
+                format!("{:.1}", m.snr_db),
+            ]);
+        }
+        out += &t.render();
+    }
+    out
+}

@@ -1,0 +1,123 @@
+//! The command line: argument parsing, dispatch, exit status and error reporting.
+//!
+//! Exit status: 0 success, 1 a runtime failure, 2 bad usage or bad input. Errors go to stderr
+//! as `error: …` with their cause chain.
+
+mod analyze;
+mod shaper;
+mod table;
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// quell: input shaping for flexible robot arms, tuned from measured vibration.
+#[derive(Debug, Parser)]
+#[command(name = "quell", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Design a shaper (or a chain, one per frequency): impulses, time penalty, robustness.
+    Shaper(shaper::ShaperArgs),
+    /// Find the vibration modes (frequency, damping, amplitude) in an accelerometer CSV.
+    Analyze(analyze::AnalyzeArgs),
+}
+
+/// A failed command, classified by whose fault it is.
+#[derive(Debug)]
+pub enum Failure {
+    /// Bad usage or bad input: exit 2.
+    Input(anyhow::Error),
+    /// Something failed while running: exit 1.
+    Runtime(anyhow::Error),
+}
+
+impl Failure {
+    fn code(&self) -> u8 {
+        match self {
+            Failure::Input(_) => 2,
+            Failure::Runtime(_) => 1,
+        }
+    }
+
+    fn error(&self) -> &anyhow::Error {
+        match self {
+            Failure::Input(e) | Failure::Runtime(e) => e,
+        }
+    }
+}
+
+/// Marks an error as the input's fault.
+pub(crate) fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
+    Failure::Input(e.into())
+}
+
+/// Writes a command's output; a closed pipe (`quell … | head`) is not an error.
+pub(crate) fn emit(text: &str) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(Failure::Runtime(
+            anyhow::Error::new(e).context("cannot write to stdout"),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Serialises a report as pretty JSON with a trailing newline.
+pub(crate) fn json(value: &impl serde::Serialize) -> Result<String, Failure> {
+    serde_json::to_string_pretty(value)
+        .map(|s| s + "\n")
+        .map_err(|e| Failure::Runtime(e.into()))
+}
+
+const USAGE: &str = "\
+quell tunes input shapers for flexible robot arms from measured vibration.
+
+The interactive workbench is not built yet; everything runs headless for now:
+
+  quell shaper --type zv --freq 1.9,3.8 --damping 0.02     design a shaper chain
+  quell shaper --type ei --freq 1.9 --bode 0.1:10:50         ... with its Bode magnitude
+  quell analyze recording.csv --modes 2                     find modes in an IMU CSV
+
+Add --json to any command for a machine-readable report; quell help <command> for options.
+";
+
+/// Parses the command line, runs it and turns the outcome into an exit status.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let outcome = match cli.command {
+        None => emit(USAGE),
+        Some(Command::Shaper(args)) => shaper::run(&args),
+        Some(Command::Analyze(args)) => analyze::run(&args),
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("error: {:#}", failure.error());
+            ExitCode::from(failure.code())
+        }
+    }
+}
+
+/// Parses `LO:HI` (a frequency band in Hz).
+pub(crate) fn parse_band(s: &str) -> Result<(f64, f64), String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let [lo, hi] = parts.as_slice() else {
+        return Err(format!("expected LO:HI in Hz, got '{s}'"));
+    };
+    let number = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("'{v}' is not a number"))
+    };
+    let (lo, hi) = (number(lo)?, number(hi)?);
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
+        return Err(format!("band {lo}:{hi} must satisfy 0 < LO < HI"));
+    }
+    Ok((lo, hi))
+}

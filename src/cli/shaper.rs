@@ -1,0 +1,238 @@
+//! `quell shaper`: design a shaper or chain and report it.
+
+use anyhow::anyhow;
+use clap::Args;
+use serde::Serialize;
+
+use super::table::Table;
+use super::{Failure, bad_input, emit, json};
+use crate::shaping::design::{EI_DEFAULT_TOLERANCE, design_with_tolerance};
+use crate::shaping::{Damping, Impulse, Shaper, ShaperKind, k0_from_zeta, zeta_from_k0};
+
+#[derive(Debug, Args)]
+pub struct ShaperArgs {
+    /// Shaper type: zv (the paper's), zvd, ei or mzv.
+    #[arg(long = "type", default_value = "zv")]
+    kind: ShaperKind,
+    /// Mode frequencies in Hz, comma separated; several make a chain. Natural frequencies with
+    /// --damping, observed vibration frequencies (T = 1/f) with --k0.
+    #[arg(long, value_delimiter = ',', required = true, num_args = 1.., allow_negative_numbers = true)]
+    freq: Vec<f64>,
+    /// Damping ratio ζ per frequency, or one for all (default 0).
+    #[arg(long, value_delimiter = ',', conflicts_with = "k0", num_args = 1.., allow_negative_numbers = true)]
+    damping: Vec<f64>,
+    /// The paper's damping factor k0 per frequency, or one for all (k0 = 1: undamped).
+    #[arg(long, value_delimiter = ',', num_args = 1.., allow_negative_numbers = true)]
+    k0: Vec<f64>,
+    /// Vibration tolerance: EI's design tolerance and the insensitivity band's threshold.
+    #[arg(long, default_value_t = EI_DEFAULT_TOLERANCE)]
+    tolerance: f64,
+    /// Also print |H(f)| at N frequencies from FMIN to FMAX Hz (FMIN:FMAX:N).
+    #[arg(long, value_name = "FMIN:FMAX:N", value_parser = parse_bode)]
+    bode: Option<(f64, f64, usize)>,
+    /// Print one JSON document instead of tables.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_bode(s: &str) -> Result<(f64, f64, usize), String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let [lo, hi, n] = parts.as_slice() else {
+        return Err(format!("expected FMIN:FMAX:N, got '{s}'"));
+    };
+    let lo: f64 = lo
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{lo}' is not a number"))?;
+    let hi: f64 = hi
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{hi}' is not a number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{n}' is not a count"))?;
+    if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi > lo && (2..=100_000).contains(&n)) {
+        return Err(format!(
+            "need 0 ≤ FMIN < FMAX and 2 ≤ N ≤ 100000, got '{s}'"
+        ));
+    }
+    Ok((lo, hi, n))
+}
+
+/// One mode the chain is designed for, as natural frequency and damping ratio.
+#[derive(Debug, Serialize)]
+struct ModeReport {
+    freq_hz: f64,
+    damping: f64,
+    k0: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct BandReport {
+    freq_hz: f64,
+    lo_hz: Option<f64>,
+    hi_hz: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct BodePoint {
+    f_hz: f64,
+    mag: f64,
+    phase_deg: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    #[serde(rename = "type")]
+    kind: ShaperKind,
+    modes: Vec<ModeReport>,
+    impulses: Vec<Impulse>,
+    duration_s: f64,
+    tolerance: f64,
+    insensitivity_band: Vec<BandReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bode: Option<Vec<BodePoint>>,
+}
+
+/// One value per frequency, or one for all.
+fn per_mode(values: &[f64], count: usize, what: &str) -> Result<Vec<Option<f64>>, Failure> {
+    match values.len() {
+        0 => Ok(vec![None; count]),
+        1 => Ok(vec![Some(values[0]); count]),
+        n if n == count => Ok(values.iter().copied().map(Some).collect()),
+        n => Err(bad_input(anyhow!(
+            "--{what} has {n} values for {count} frequencies (give one, or one per frequency)"
+        ))),
+    }
+}
+
+pub fn run(args: &ShaperArgs) -> Result<(), Failure> {
+    if !(args.tolerance > 0.0 && args.tolerance < 1.0) {
+        return Err(bad_input(anyhow!(
+            "--tolerance must be in (0, 1), got {}",
+            args.tolerance
+        )));
+    }
+    let count = args.freq.len();
+    let zetas = per_mode(&args.damping, count, "damping")?;
+    let k0s = per_mode(&args.k0, count, "k0")?;
+    let mut shapers = Vec::with_capacity(count);
+    let mut modes = Vec::with_capacity(count);
+    for (i, &f) in args.freq.iter().enumerate() {
+        let damping = match (zetas[i], k0s[i]) {
+            (_, Some(k0)) => Damping::K0(k0),
+            (zeta, None) => Damping::Zeta(zeta.unwrap_or(0.0)),
+        };
+        let shaper = design_with_tolerance(args.kind, f, damping, args.tolerance)
+            .map_err(|e| bad_input(anyhow!("mode {} ({f} Hz): {e}", i + 1)))?;
+        let (freq_hz, zeta) = match damping {
+            Damping::Zeta(z) => (f, z),
+            Damping::K0(k0) => {
+                let z = zeta_from_k0(k0);
+                (f / (1.0 - z * z).sqrt(), z)
+            }
+        };
+        modes.push(ModeReport {
+            freq_hz,
+            damping: zeta,
+            k0: k0_from_zeta(zeta),
+        });
+        shapers.push(shaper);
+    }
+    let chain = Shaper::chain(&shapers);
+    let insensitivity_band = modes
+        .iter()
+        .map(|m| {
+            let band = chain.insensitivity_band(m.freq_hz, m.damping, args.tolerance);
+            BandReport {
+                freq_hz: m.freq_hz,
+                lo_hz: band.map(|b| b.0),
+                hi_hz: band.map(|b| b.1),
+            }
+        })
+        .collect();
+    let bode = args.bode.map(|(lo, hi, n)| {
+        (0..n)
+            .map(|k| {
+                let f = lo + (hi - lo) * k as f64 / (n - 1) as f64;
+                let h = chain.response(f);
+                BodePoint {
+                    f_hz: f,
+                    mag: h.norm(),
+                    phase_deg: h.arg().to_degrees(),
+                }
+            })
+            .collect()
+    });
+    let report = Report {
+        kind: args.kind,
+        modes,
+        impulses: chain.impulses().to_vec(),
+        duration_s: chain.duration(),
+        tolerance: args.tolerance,
+        insensitivity_band,
+        bode,
+    };
+    emit(&if args.json {
+        json(&report)?
+    } else {
+        render(&report)
+    })
+}
+
+fn render(r: &Report) -> String {
+    let modes: Vec<String> = r
+        .modes
+        .iter()
+        .map(|m| format!("{:.4} Hz (ζ {:.4}, k0 {:.4})", m.freq_hz, m.damping, m.k0))
+        .collect();
+    let mut out = format!(
+        "{} {} for {}\n\n",
+        r.kind.name().to_uppercase(),
+        if r.modes.len() > 1 { "chain" } else { "shaper" },
+        modes.join(", ")
+    );
+    let mut impulses = Table::new(["#", "t (s)", "a"]);
+    for (i, imp) in r.impulses.iter().enumerate() {
+        impulses.row([
+            (i + 1).to_string(),
+            format!("{:.6}", imp.t),
+            format!("{:.6}", imp.a),
+        ]);
+    }
+    out += &impulses.render();
+    out += &format!("\ntime penalty: {:.4} s\n", r.duration_s);
+    out += &format!(
+        "insensitivity band (residual vibration ≤ {:.0} %):\n",
+        r.tolerance * 100.0
+    );
+    for b in &r.insensitivity_band {
+        out += &match (b.lo_hz, b.hi_hz) {
+            (Some(lo), Some(hi)) => format!(
+                "  {:.4} Hz: {lo:.4}–{hi:.4} Hz ({:+.1} % / {:+.1} %)\n",
+                b.freq_hz,
+                100.0 * (lo / b.freq_hz - 1.0),
+                100.0 * (hi / b.freq_hz - 1.0)
+            ),
+            _ => format!(
+                "  {:.4} Hz: none (the chain does not reach it)\n",
+                b.freq_hz
+            ),
+        };
+    }
+    if let Some(bode) = &r.bode {
+        out += "\n";
+        let mut t = Table::new(["f (Hz)", "|H|", "dB", "phase (°)"]);
+        for p in bode {
+            t.row([
+                format!("{:.4}", p.f_hz),
+                format!("{:.6}", p.mag),
+                format!("{:.1}", 20.0 * p.mag.max(1e-12).log10()),
+                format!("{:.1}", p.phase_deg),
+            ]);
+        }
+        out += &t.render();
+    }
+    out
+}

@@ -1,0 +1,300 @@
+//! The headless commands, run as a user runs them: the real binary, real files.
+
+use std::io::Write;
+use std::path::Path;
+
+use assert_cmd::Command;
+use quell::analysis::synth::{FreeDecay, G};
+use serde_json::Value;
+
+fn quell() -> Command {
+    Command::cargo_bin("quell").unwrap()
+}
+
+fn json_of(args: &[&str]) -> Value {
+    let out = quell().args(args).arg("--json").assert().success();
+    serde_json::from_slice(&out.get_output().stdout).unwrap()
+}
+
+/// Runs and expects exit 2 with one `error:` line on stderr containing `needle`.
+fn fails_with(args: &[&str], needle: &str) {
+    let out = quell().args(args).assert().code(2);
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(stderr.starts_with("error: "), "stderr: {stderr}");
+    assert!(stderr.contains(needle), "expected '{needle}' in: {stderr}");
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let path = dir.join(name);
+    std::fs::File::create(&path)
+        .unwrap()
+        .write_all(text.as_bytes())
+        .unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+#[test]
+fn no_arguments_points_at_the_subcommands() {
+    let out = quell().assert().success();
+    let text = String::from_utf8_lossy(&out.get_output().stdout).to_string();
+    assert!(
+        text.contains("quell shaper") && text.contains("quell analyze"),
+        "{text}"
+    );
+}
+
+#[test]
+fn shaper_reports_impulses_duration_band_and_bode() {
+    let v = json_of(&[
+        "shaper", "--type", "zv", "--freq", "2", "--k0", "1", "--bode", "0:4:5",
+    ]);
+    assert_eq!(v["type"], "zv");
+    let impulses = v["impulses"].as_array().unwrap();
+    assert_eq!(impulses.len(), 2);
+    assert_eq!(impulses[1]["t_s"].as_f64(), Some(0.25));
+    assert_eq!(impulses[0]["a"].as_f64(), Some(0.5));
+    assert_eq!(v["duration_s"].as_f64(), Some(0.25));
+    let band = &v["insensitivity_band"][0];
+    assert!(band["lo_hz"].as_f64().unwrap() < 2.0 && band["hi_hz"].as_f64().unwrap() > 2.0);
+    let bode = v["bode"].as_array().unwrap();
+    assert_eq!(bode.len(), 5);
+    assert_eq!(bode[0]["mag"].as_f64(), Some(1.0));
+    assert!(bode[2]["mag"].as_f64().unwrap() < 1e-12); // f = 2 Hz is nulled
+}
+
+#[test]
+fn shaper_chain_and_both_damping_forms() {
+    let v = json_of(&[
+        "shaper",
+        "--type",
+        "zvd",
+        "--freq",
+        "1.9,3.8",
+        "--damping",
+        "0.02",
+    ]);
+    // 3 × 3 impulses, two pairs of which coincide because 3.8 Hz is exactly twice 1.9 Hz.
+    assert_eq!(v["impulses"].as_array().unwrap().len(), 7);
+    let single = |f: &str| {
+        json_of(&["shaper", "--type", "zvd", "--freq", f, "--damping", "0.02"])["duration_s"]
+            .as_f64()
+            .unwrap()
+    };
+    let total = v["duration_s"].as_f64().unwrap();
+    assert!((total - single("1.9") - single("3.8")).abs() < 1e-12);
+    // ZV from (f_d, k0) equals ZV from (f_n, ζ).
+    let zeta: f64 = 0.05;
+    let k0 = (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp();
+    let fd = 3.0 * (1.0 - zeta * zeta).sqrt();
+    let a = json_of(&["shaper", "--freq", "3", "--damping", "0.05"]);
+    let b = json_of(&["shaper", "--freq", &fd.to_string(), "--k0", &k0.to_string()]);
+    for (p, q) in a["impulses"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(b["impulses"].as_array().unwrap())
+    {
+        assert!((p["t_s"].as_f64().unwrap() - q["t_s"].as_f64().unwrap()).abs() < 1e-12);
+        assert!((p["a"].as_f64().unwrap() - q["a"].as_f64().unwrap()).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn shaper_table_is_readable() {
+    let out = quell()
+        .args(["shaper", "--type", "mzv", "--freq", "1.9"])
+        .assert()
+        .success();
+    let text = String::from_utf8_lossy(&out.get_output().stdout).to_string();
+    assert!(text.contains("MZV shaper for 1.9000 Hz"), "{text}");
+    assert!(text.contains("time penalty: 0.3947 s"), "{text}");
+    assert!(text.contains("insensitivity band"), "{text}");
+}
+
+#[test]
+fn shaper_bad_input_exits_2() {
+    fails_with(
+        &["shaper", "--type", "xyz", "--freq", "1"],
+        "unknown shaper type 'xyz'",
+    );
+    fails_with(
+        &["shaper", "--freq", "-1"],
+        "frequency must be a positive number",
+    );
+    fails_with(
+        &["shaper", "--freq", "0"],
+        "frequency must be a positive number",
+    );
+    fails_with(
+        &["shaper", "--freq", "2", "--damping", "1"],
+        "damping ratio must be in [0, 1)",
+    );
+    fails_with(
+        &["shaper", "--freq", "2", "--damping", "-0.1"],
+        "damping ratio must be in [0, 1)",
+    );
+    fails_with(
+        &["shaper", "--freq", "1,2", "--damping", "0.1,0.1,0.1"],
+        "3 values for 2",
+    );
+    fails_with(
+        &["shaper", "--freq", "2", "--k0", "1.5"],
+        "k0 must be in (0, 1]",
+    );
+    fails_with(
+        &["shaper", "--freq", "2", "--bode", "5:1:10"],
+        "FMIN < FMAX",
+    );
+    fails_with(&["shaper", "--freq", "abc"], "invalid value 'abc'");
+    fails_with(&["shaper"], "--freq");
+}
+
+fn klipper_csv(case: &FreeDecay) -> String {
+    let ring = case.samples();
+    let quiet = FreeDecay {
+        modes: vec![],
+        offset: G,
+        ..case.clone()
+    }
+    .samples();
+    let mut text = String::from("#time,accel_x,accel_y,accel_z\n");
+    for (i, (r, q)) in ring.iter().zip(&quiet).enumerate() {
+        let t = i as f64 / case.sample_rate_hz;
+        text += &format!(
+            "{t:.6},{:.3},{:.3},{:.3}\n",
+            1e3 * q * 0.01,
+            1e3 * r,
+            1e3 * q
+        );
+    }
+    text
+}
+
+#[test]
+fn analyze_finds_both_modes_in_a_klipper_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = FreeDecay::two_mode((0.02, 0.04), 400.0, 4.0, 42);
+    let path = write(dir.path(), "decay.csv", &klipper_csv(&case));
+    let v = json_of(&["analyze", &path, "--modes", "2"]);
+    let window = &v["windows"][0];
+    assert_eq!(window["axis"], "y");
+    assert_eq!(window["start_s"].as_f64(), Some(0.0));
+    assert!((window["end_s"].as_f64().unwrap() - 3.9975).abs() < 1e-9);
+    let modes = window["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 2);
+    for (m, truth) in modes.iter().zip(&case.modes) {
+        let f = m["freq_hz"].as_f64().unwrap();
+        let z = m["damping"].as_f64().unwrap();
+        assert!((f / truth.freq_hz - 1.0).abs() < 0.005, "{m}");
+        assert!((z / truth.zeta - 1.0).abs() < 0.25, "{m}");
+        // mm/s² in the file, m/s² in the report.
+        assert!(
+            (m["amplitude"].as_f64().unwrap() / truth.amplitude - 1.0).abs() < 0.1,
+            "{m}"
+        );
+        assert!(m["snr_db"].as_f64().unwrap() > 20.0);
+    }
+}
+
+#[test]
+fn analyze_reads_plain_csv_and_the_bundled_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = FreeDecay::two_mode((0.03, 0.03), 200.0, 3.0, 1);
+    let mut text = String::from("time,ax,ay,az\n");
+    for (i, v) in case.samples().iter().enumerate() {
+        text += &format!("{},{v},0,{G}\n", i as f64 / 200.0);
+    }
+    let path = write(dir.path(), "plain.csv", &text);
+    let v = json_of(&["analyze", &path, "--axis", "x"]);
+    assert_eq!(v["windows"][0]["modes"].as_array().unwrap().len(), 2);
+
+    let bundled = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/two-mode-decay.csv");
+    let v = json_of(&["analyze", bundled]);
+    let modes = v["windows"][0]["modes"].as_array().unwrap();
+    assert!((modes[0]["freq_hz"].as_f64().unwrap() - 1.9).abs() < 0.0095);
+    assert!((modes[1]["freq_hz"].as_f64().unwrap() - 3.8).abs() < 0.019);
+}
+
+#[test]
+fn analyze_table_names_the_axis_and_modes() {
+    let bundled = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/two-mode-decay.csv");
+    let out = quell().args(["analyze", bundled]).assert().success();
+    let text = String::from_utf8_lossy(&out.get_output().stdout).to_string();
+    assert!(text.contains("axis y (most energy)"), "{text}");
+    assert!(
+        text.contains("freq (Hz)") && text.contains("damping ζ"),
+        "{text}"
+    );
+    assert_eq!(text.lines().count(), 4, "{text}");
+}
+
+#[test]
+fn analyze_bad_input_exits_2_naming_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let empty = write(d, "empty.csv", "");
+    fails_with(&["analyze", &empty], "empty.csv: no samples");
+    let header_only = write(d, "header.csv", "#time,accel_x,accel_y,accel_z\n");
+    fails_with(&["analyze", &header_only], "header.csv: no samples");
+    let bad = write(d, "bad.csv", "time,ax,ay,az\n0,1,2,3\n0.01,1,2,oops\n");
+    fails_with(
+        &["analyze", &bad],
+        "bad.csv:3: 'oops' is not a finite number",
+    );
+    let short = write(
+        d,
+        "short.csv",
+        &klipper_csv(&FreeDecay::two_mode((0.02, 0.02), 100.0, 1.0, 3)),
+    );
+    fails_with(
+        &["analyze", &short],
+        "too short to resolve the band's low edge of 0.5 Hz",
+    );
+    let slow = write(
+        d,
+        "slow.csv",
+        &klipper_csv(&FreeDecay::two_mode((0.02, 0.02), 30.0, 4.0, 3)),
+    );
+    fails_with(&["analyze", &slow], "only resolves up to 15.0 Hz");
+    fails_with(
+        &["analyze", "/no/such/file.csv"],
+        "cannot read /no/such/file.csv",
+    );
+    let good = write(
+        d,
+        "good.csv",
+        &klipper_csv(&FreeDecay::two_mode((0.02, 0.02), 100.0, 4.0, 3)),
+    );
+    fails_with(&["analyze", &good, "--band", "3:1"], "0 < LO < HI");
+    fails_with(&["analyze", &good, "--axis", "w"], "unknown axis 'w'");
+}
+
+#[test]
+fn garbage_files_never_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    for i in 0..30 {
+        let bytes: Vec<u8> = (0..200 + 37 * i)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                // Mostly CSV-ish characters, so some lines get far into the parser.
+                {
+                    let alphabet = b"0123456789.,-e\n#timeaxyz";
+                    alphabet[(state % alphabet.len() as u64) as usize]
+                }
+            })
+            .collect();
+        let path = dir.path().join(format!("g{i}.csv"));
+        std::fs::write(&path, bytes).unwrap();
+        let code = quell()
+            .arg("analyze")
+            .arg(&path)
+            .assert()
+            .get_output()
+            .status
+            .code();
+        assert!(matches!(code, Some(0) | Some(2)), "file {i}: exit {code:?}");
+    }
+}
