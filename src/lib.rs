@@ -7,4 +7,7 @@
 pub mod accel;
 pub mod analysis;
 pub mod cli;
+pub mod moves;
+pub mod profile;
+pub mod rig;
 pub mod shaping;

@@ -298,3 +298,113 @@ fn garbage_files_never_panic() {
         assert!(matches!(code, Some(0) | Some(2)), "file {i}: exit {code:?}");
     }
 }
+
+#[test]
+fn sim_modes_is_the_oracle() {
+    let v = json_of(&["sim", "modes", "--at", "45,60"]);
+    assert_eq!(v["pose_deg"], serde_json::json!([45.0, 60.0]));
+    let modes = v["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 2);
+    let f: Vec<f64> = modes
+        .iter()
+        .map(|m| m["freq_hz"].as_f64().unwrap())
+        .collect();
+    assert!(
+        (f[0] / 1.9 - 1.0).abs() < 0.05 && (f[1] / 3.8 - 1.0).abs() < 0.05,
+        "{f:?}"
+    );
+    for m in modes {
+        assert!((0.01..0.05).contains(&m["damping"].as_f64().unwrap()));
+    }
+    fails_with(&["sim", "modes", "--at", "45,200"], "outside its limits");
+    fails_with(&["sim", "modes", "--at", "45,x"], "'x' is not an angle");
+}
+
+#[test]
+fn move_raw_then_shaped_by_the_oracle() {
+    let raw = json_of(&["move", "--to", "45,45"]);
+    assert_eq!(raw["shaper"], Value::Null);
+    assert_eq!(raw["from_deg"], serde_json::json!([0.0, 0.0]));
+    let raw_mm = raw["residual"]["tip_p2p_mm"].as_f64().unwrap();
+    assert!(raw_mm > 100.0, "{raw}");
+    assert!(raw["command_end_s"].as_f64().unwrap() > 0.2);
+    assert!(raw["residual"]["window_s"].as_f64().unwrap() > 3.9);
+    assert!(raw["residual"]["imu_p2p_mps2"].as_f64().unwrap() > 1.0);
+    assert_eq!(raw["residual"]["modes"].as_array().unwrap().len(), 2);
+    assert!(raw["sim_speed_x"].as_f64().unwrap() > 1.0);
+
+    let oracle = json_of(&["sim", "modes", "--at", "45,45"]);
+    let list = |key: &str| {
+        oracle["modes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m[key].as_f64().unwrap().to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let shaped = json_of(&[
+        "move",
+        "--to",
+        "45,45",
+        "--freq",
+        &list("freq_hz"),
+        "--damping",
+        &list("damping"),
+    ]);
+    assert_eq!(shaped["shaper"]["type"], "zv");
+    assert_eq!(shaped["shaper"]["impulses"].as_array().unwrap().len(), 4);
+    let shaped_mm = shaped["residual"]["tip_p2p_mm"].as_f64().unwrap();
+    assert!(shaped_mm < 0.4 * raw_mm, "{shaped_mm} vs {raw_mm}");
+}
+
+#[test]
+fn move_refuses_bad_requests_with_exit_2() {
+    fails_with(
+        &["move", "--to", "120,0"],
+        "joint 1 (shoulder): 120.00° is outside its limits",
+    );
+    fails_with(
+        &["move", "--to", "45"],
+        "goal has 1 joint angles, the rig has 2 joints",
+    );
+    fails_with(
+        &["move", "--to", "45,45", "--shaper", "zv"],
+        "needs the mode frequencies",
+    );
+    fails_with(
+        &["move", "--to", "45,45", "--shaper", "magic", "--freq", "2"],
+        "unknown shaper type",
+    );
+    fails_with(
+        &["move", "--to", "45,45", "--shaper", "none", "--freq", "2"],
+        "--shaper is none",
+    );
+    fails_with(
+        &["move", "--to", "45,45", "--freq", "2", "--damping", "2"],
+        "damping ratio",
+    );
+    fails_with(&["move", "--to", "45,45", "--window", "0"], "--window");
+    fails_with(
+        &["move", "--to", "45,45", "--profile", "nonesuch"],
+        "unknown profile 'nonesuch'",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let bad = write(
+        dir.path(),
+        "bad.toml",
+        "name = \"x\"\nrig = \"sim\"\ncontrol = 5\n",
+    );
+    fails_with(&["move", "--to", "45,45", "--profile", &bad], "bad.toml:3");
+}
+
+#[test]
+fn move_table_is_readable() {
+    let out = quell().args(["move", "--to", "15,15"]).assert().success();
+    let text = String::from_utf8_lossy(&out.get_output().stdout).to_string();
+    assert!(
+        text.starts_with("simulated flexible arm: (0.0°, 0.0°) → (15.0°, 15.0°), raw step"),
+        "{text}"
+    );
+    assert!(text.contains("mm peak-to-peak"), "{text}");
+}

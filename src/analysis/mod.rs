@@ -97,7 +97,9 @@ impl Default for AnalysisConfig {
         Self {
             band: (0.5, 20.0),
             max_modes: 2,
-            min_snr_db: 12.0,
+            // Noise alone tops 12 dB in about one window in a hundred and never reached 14
+            // in 1200 trials; 15 dB keeps false modes out of surveys.
+            min_snr_db: 15.0,
             min_prominence_db: 6.0,
             min_separation_hz: 0.25,
             pad_factor: 4,

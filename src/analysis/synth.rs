@@ -3,7 +3,7 @@
 
 use std::f64::consts::TAU;
 
-use rand::rngs::StdRng;
+use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 
@@ -72,7 +72,7 @@ impl FreeDecay {
     }
 
     pub fn samples(&self) -> Vec<f64> {
-        let mut rng = StdRng::seed_from_u64(self.seed);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(self.seed);
         let sigma = self.noise_density * (self.sample_rate_hz / 2.0).sqrt();
         let n = (self.duration_s * self.sample_rate_hz).round() as usize;
         (0..n)

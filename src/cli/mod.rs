@@ -4,7 +4,9 @@
 //! as `error: …` with their cause chain.
 
 mod analyze;
+mod moves;
 mod shaper;
+mod sim;
 mod table;
 
 use std::io::Write;
@@ -16,6 +18,9 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "quell", version, about, long_about = None)]
 pub struct Cli {
+    /// Rig profile: a name (profiles/NAME.toml; `sim` is built in) or a path to a .toml.
+    #[arg(long, global = true, value_name = "NAME|PATH")]
+    profile: Option<String>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -26,6 +31,10 @@ enum Command {
     Shaper(shaper::ShaperArgs),
     /// Find the vibration modes (frequency, damping, amplitude) in an accelerometer CSV.
     Analyze(analyze::AnalyzeArgs),
+    /// Make one raw or shaped step on the rig and measure its residual vibration.
+    Move(moves::MoveArgs),
+    /// The simulated arm itself: its true modes at a pose.
+    Sim(sim::SimArgs),
 }
 
 /// A failed command, classified by whose fault it is.
@@ -83,6 +92,9 @@ The interactive workbench is not built yet; everything runs headless for now:
   quell shaper --type zv --freq 1.9,3.8 --damping 0.02     design a shaper chain
   quell shaper --type ei --freq 1.9 --bode 0.1:10:50         ... with its Bode magnitude
   quell analyze recording.csv --modes 2                     find modes in an IMU CSV
+  quell move --to 45,45                                      a raw step on the simulated arm
+  quell move --to 45,45 --freq 1.78,4.43 --damping 0.02      ... through a ZV chain
+  quell sim modes --at 45,60                                 the simulated arm's true modes
 
 Add --json to any command for a machine-readable report; quell help <command> for options.
 ";
@@ -94,6 +106,8 @@ pub fn main() -> ExitCode {
         None => emit(USAGE),
         Some(Command::Shaper(args)) => shaper::run(&args),
         Some(Command::Analyze(args)) => analyze::run(&args),
+        Some(Command::Move(args)) => moves::run(&args, cli.profile.as_deref()),
+        Some(Command::Sim(args)) => sim::run(&args, cli.profile.as_deref()),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
@@ -120,4 +134,39 @@ pub(crate) fn parse_band(s: &str) -> Result<(f64, f64), String> {
         return Err(format!("band {lo}:{hi} must satisfy 0 < LO < HI"));
     }
     Ok((lo, hi))
+}
+
+/// Joint angles in degrees, written `J1,J2[,…]`.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Pose(pub Vec<f64>);
+
+impl std::str::FromStr for Pose {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        s.split(',')
+            .map(|v| {
+                v.trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| format!("'{v}' is not an angle in degrees (expected J1,J2)"))
+            })
+            .collect::<Result<Vec<f64>, String>>()
+            .map(Pose)
+    }
+}
+
+impl Pose {
+    pub fn radians(&self) -> Vec<f64> {
+        self.0.iter().map(|d| d.to_radians()).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+    }
 }

@@ -14,16 +14,8 @@ pub struct ShaperArgs {
     /// Shaper type: zv (the paper's), zvd, ei or mzv.
     #[arg(long = "type", default_value = "zv")]
     kind: ShaperKind,
-    /// Mode frequencies in Hz, comma separated; several make a chain. Natural frequencies with
-    /// --damping, observed vibration frequencies (T = 1/f) with --k0.
-    #[arg(long, value_delimiter = ',', required = true, num_args = 1.., allow_negative_numbers = true)]
-    freq: Vec<f64>,
-    /// Damping ratio ζ per frequency, or one for all (default 0).
-    #[arg(long, value_delimiter = ',', conflicts_with = "k0", num_args = 1.., allow_negative_numbers = true)]
-    damping: Vec<f64>,
-    /// The paper's damping factor k0 per frequency, or one for all (k0 = 1: undamped).
-    #[arg(long, value_delimiter = ',', num_args = 1.., allow_negative_numbers = true)]
-    k0: Vec<f64>,
+    #[command(flatten)]
+    modes: ModeArgs,
     /// Vibration tolerance: EI's design tolerance and the insensitivity band's threshold.
     #[arg(long, default_value_t = EI_DEFAULT_TOLERANCE)]
     tolerance: f64,
@@ -33,6 +25,21 @@ pub struct ShaperArgs {
     /// Print one JSON document instead of tables.
     #[arg(long)]
     json: bool,
+}
+
+/// The modes a chain is designed for: shared by `quell shaper` and `quell move`.
+#[derive(Debug, Args)]
+pub struct ModeArgs {
+    /// Mode frequencies in Hz, comma separated; several make a chain. Natural frequencies with
+    /// --damping, observed vibration frequencies (T = 1/f) with --k0.
+    #[arg(long, value_delimiter = ',', num_args = 1.., allow_negative_numbers = true)]
+    pub freq: Vec<f64>,
+    /// Damping ratio ζ per frequency, or one for all (default 0).
+    #[arg(long, value_delimiter = ',', conflicts_with = "k0", num_args = 1.., allow_negative_numbers = true)]
+    pub damping: Vec<f64>,
+    /// The paper's damping factor k0 per frequency, or one for all (k0 = 1: undamped).
+    #[arg(long, value_delimiter = ',', num_args = 1.., allow_negative_numbers = true)]
+    pub k0: Vec<f64>,
 }
 
 fn parse_bode(s: &str) -> Result<(f64, f64, usize), String> {
@@ -62,7 +69,7 @@ fn parse_bode(s: &str) -> Result<(f64, f64, usize), String> {
 
 /// One mode the chain is designed for, as natural frequency and damping ratio.
 #[derive(Debug, Serialize)]
-struct ModeReport {
+pub struct ModeReport {
     freq_hz: f64,
     damping: f64,
     k0: f64,
@@ -107,11 +114,16 @@ fn per_mode(values: &[f64], count: usize, what: &str) -> Result<Vec<Option<f64>>
     }
 }
 
-pub fn run(args: &ShaperArgs) -> Result<(), Failure> {
-    if !(args.tolerance > 0.0 && args.tolerance < 1.0) {
+/// Designs one shaper of `kind` per mode and chains them; also returns each mode as natural
+/// frequency and damping ratio.
+pub fn design_chain(
+    kind: ShaperKind,
+    args: &ModeArgs,
+    tolerance: f64,
+) -> Result<(Shaper, Vec<ModeReport>), Failure> {
+    if !(tolerance > 0.0 && tolerance < 1.0) {
         return Err(bad_input(anyhow!(
-            "--tolerance must be in (0, 1), got {}",
-            args.tolerance
+            "--tolerance must be in (0, 1), got {tolerance}"
         )));
     }
     let count = args.freq.len();
@@ -124,7 +136,7 @@ pub fn run(args: &ShaperArgs) -> Result<(), Failure> {
             (_, Some(k0)) => Damping::K0(k0),
             (zeta, None) => Damping::Zeta(zeta.unwrap_or(0.0)),
         };
-        let shaper = design_with_tolerance(args.kind, f, damping, args.tolerance)
+        let shaper = design_with_tolerance(kind, f, damping, tolerance)
             .map_err(|e| bad_input(anyhow!("mode {} ({f} Hz): {e}", i + 1)))?;
         let (freq_hz, zeta) = match damping {
             Damping::Zeta(z) => (f, z),
@@ -140,7 +152,16 @@ pub fn run(args: &ShaperArgs) -> Result<(), Failure> {
         });
         shapers.push(shaper);
     }
-    let chain = Shaper::chain(&shapers);
+    Ok((Shaper::chain(&shapers), modes))
+}
+
+pub fn run(args: &ShaperArgs) -> Result<(), Failure> {
+    if args.modes.freq.is_empty() {
+        return Err(bad_input(anyhow!(
+            "the following required argument was not provided: --freq <FREQ>..."
+        )));
+    }
+    let (chain, modes) = design_chain(args.kind, &args.modes, args.tolerance)?;
     let insensitivity_band = modes
         .iter()
         .map(|m| {

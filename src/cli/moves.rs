@@ -1,0 +1,192 @@
+//! `quell move`: one raw or shaped step on the profile's rig, and its residual vibration.
+
+use std::time::Instant;
+
+use anyhow::anyhow;
+use clap::Args;
+use serde::Serialize;
+
+use super::shaper::{ModeArgs, design_chain};
+use super::table::Table;
+use super::{Failure, Pose, bad_input, emit, json};
+use crate::analysis::AnalysisConfig;
+use crate::moves::{MoveSpec, Residual, execute, measure};
+use crate::profile::Profile;
+use crate::rig::sim::SimRig;
+use crate::rig::{Pace, Rig};
+use crate::shaping::design::EI_DEFAULT_TOLERANCE;
+use crate::shaping::{Impulse, ShaperKind};
+
+#[derive(Debug, Args)]
+pub struct MoveArgs {
+    /// Target joint angles in degrees, J1,J2.
+    #[arg(long, allow_negative_numbers = true)]
+    to: Pose,
+    /// Start joint angles in degrees (default: the profile's home).
+    #[arg(long, allow_negative_numbers = true)]
+    from: Option<Pose>,
+    /// none (a raw step), zv, zvd, ei or mzv; default zv when --freq is given, else none.
+    #[arg(long)]
+    shaper: Option<String>,
+    #[command(flatten)]
+    modes: ModeArgs,
+    /// Length of the residual window, s (default: the profile's).
+    #[arg(long)]
+    window: Option<f64>,
+    /// Print one JSON document instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct ShaperReport {
+    #[serde(rename = "type")]
+    kind: ShaperKind,
+    impulses: Vec<Impulse>,
+    duration_s: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    rig: String,
+    from_deg: Vec<f64>,
+    to_deg: Vec<f64>,
+    shaper: Option<ShaperReport>,
+    /// From the step to the end of the command (shaper delay and servo travel), s.
+    command_end_s: f64,
+    residual: Residual,
+    /// Rig time simulated per second of wall time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sim_speed_x: Option<f64>,
+}
+
+fn shaper_kind(args: &MoveArgs) -> Result<Option<ShaperKind>, Failure> {
+    let named = args.shaper.as_deref().map(str::trim);
+    let kind = match named {
+        Some("none") => None,
+        Some(name) => Some(
+            name.parse::<ShaperKind>()
+                .map_err(|e| bad_input(anyhow!(e)))?,
+        ),
+        None if args.modes.freq.is_empty() => None,
+        None => Some(ShaperKind::Zv),
+    };
+    match (kind, args.modes.freq.is_empty()) {
+        (Some(k), true) => Err(bad_input(anyhow!(
+            "--shaper {k} needs the mode frequencies (--freq F1[,F2…])"
+        ))),
+        (None, false) => Err(bad_input(anyhow!("--freq given, but --shaper is none"))),
+        _ => Ok(kind),
+    }
+}
+
+pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
+    let profile = Profile::resolve(profile).map_err(bad_input)?;
+    let kind = shaper_kind(args)?;
+    let chain = kind
+        .map(|k| design_chain(k, &args.modes, EI_DEFAULT_TOLERANCE).map(|(c, _)| c))
+        .transpose()?;
+    let window_s = args.window.unwrap_or(profile.analysis.window_s);
+    if !(window_s.is_finite() && window_s > 0.0) {
+        return Err(bad_input(anyhow!(
+            "--window must be a positive number of seconds"
+        )));
+    }
+    let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).ok_or_else(|| {
+        bad_input(anyhow!(
+            "profile '{}' has no rig quell can drive yet",
+            profile.name
+        ))
+    })?;
+    let from_deg = args.from.as_ref().map_or_else(
+        || profile.joints.iter().map(|j| j.home_deg).collect(),
+        |p| p.0.clone(),
+    );
+    let spec = MoveSpec {
+        from: from_deg.iter().map(|d| d.to_radians()).collect(),
+        to: args.to.radians(),
+        shaper: chain.clone(),
+        window_s,
+        control_rate_hz: profile.control.rate_hz,
+    };
+    let wall = Instant::now();
+    let rig_start = rig.now();
+    let record = execute(&mut rig, &spec).map_err(|e| {
+        if e.is_bad_input() {
+            bad_input(e)
+        } else {
+            Failure::Runtime(e.into())
+        }
+    })?;
+    let speed = (rig.now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
+    let analysis = AnalysisConfig {
+        band: (profile.analysis.band_hz[0], profile.analysis.band_hz[1]),
+        max_modes: profile.analysis.modes,
+        ..AnalysisConfig::default()
+    };
+    let report = Report {
+        rig: rig.describe(),
+        from_deg,
+        to_deg: args.to.0.clone(),
+        shaper: kind.zip(chain).map(|(kind, c)| ShaperReport {
+            kind,
+            impulses: c.impulses().to_vec(),
+            duration_s: c.duration(),
+        }),
+        command_end_s: record.command_end_s - record.start_s,
+        residual: measure(&record, rig.sample_rate_hz(), &analysis),
+        sim_speed_x: Some(speed),
+    };
+    emit(&if args.json {
+        json(&report)?
+    } else {
+        render(&report)
+    })
+}
+
+fn render(r: &Report) -> String {
+    let shaper = r.shaper.as_ref().map_or("raw step".to_string(), |s| {
+        format!(
+            "{} chain, {} impulses, {:.3} s delay",
+            s.kind,
+            s.impulses.len(),
+            s.duration_s
+        )
+    });
+    let mut out = format!(
+        "{}: ({:.1}°, {:.1}°) → ({:.1}°, {:.1}°), {shaper}\n",
+        r.rig, r.from_deg[0], r.from_deg[1], r.to_deg[0], r.to_deg[1]
+    );
+    out += &format!("command ended {:.3} s after the step\n", r.command_end_s);
+    let res = &r.residual;
+    out += &format!(
+        "residual over {:.1} s: tip {} peak-to-peak, IMU {:.3} m/s² peak-to-peak\n",
+        res.window_s,
+        res.tip_p2p_mm
+            .map_or("(no truth channel)".into(), |mm| format!("{mm:.2} mm")),
+        res.imu_p2p_mps2
+    );
+    if !res.modes.is_empty() {
+        let mut t = Table::new([
+            "mode",
+            "freq (Hz)",
+            "damping ζ",
+            "amplitude (m/s²)",
+            "SNR (dB)",
+        ]);
+        for (i, m) in res.modes.iter().enumerate() {
+            t.row([
+                (i + 1).to_string(),
+                format!("{:.4}", m.freq_hz),
+                m.damping.map_or("–".into(), |z| format!("{z:.4}")),
+                format!("{:.4}", m.amplitude),
+                format!("{:.1}", m.snr_db),
+            ]);
+        }
+        out += &t.render();
+    }
+    if let Some(x) = r.sim_speed_x {
+        out += &format!("simulated at {x:.0}× real time\n");
+    }
+    out
+}

@@ -1,0 +1,183 @@
+//! One move, the paper's way: settle at the start pose, step to the target through a shaper
+//! chain (or raw), wait for the command to end, and record the residual window.
+//!
+//! The command ends when the shaped goal has reached the target (the shaper's delay) *and* the
+//! servos have arrived there: a full-speed step still travels for a while after its goal jumps,
+//! and that travel is motion, not residual vibration. The residual window starts then.
+
+use thiserror::Error;
+
+use crate::analysis::{AnalysisConfig, Analyzer, AxisChoice, Mode};
+use crate::rig::{Rig, RigError, Sample, check_goal};
+use crate::shaping::{Shaper, StreamingShaper};
+
+/// Samples recorded at the start pose before the step.
+const LEAD_IN_S: f64 = 0.2;
+/// The servos have arrived when every measured joint is this close to its goal (rad): a bit
+/// over two encoder counts.
+const ARRIVAL_TOLERANCE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
+/// Longest wait for the servos to arrive, s.
+const ARRIVAL_TIMEOUT_S: f64 = 20.0;
+
+/// What to do.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MoveSpec {
+    /// Start and target joint angles, rad.
+    pub from: Vec<f64>,
+    pub to: Vec<f64>,
+    /// The chain the step goes through; `None` for a raw step.
+    pub shaper: Option<Shaper>,
+    /// Length of the residual window, s.
+    pub window_s: f64,
+    /// Rate at which goals are streamed, Hz.
+    pub control_rate_hz: f64,
+}
+
+/// What happened.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MoveRecord {
+    /// Rig time of the step, s.
+    pub start_s: f64,
+    /// Rig time the command ended (shaper delay and servo travel included), s.
+    pub command_end_s: f64,
+    /// Every sample from the lead-in to the end of the residual window.
+    pub samples: Vec<Sample>,
+}
+
+impl MoveRecord {
+    /// The samples of the residual window.
+    pub fn residual(&self) -> &[Sample] {
+        let first = self.samples.partition_point(|s| s.t < self.command_end_s);
+        &self.samples[first..]
+    }
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum MoveError {
+    #[error("start pose: {0}")]
+    BadStart(RigError),
+    #[error("target: {0}")]
+    BadTarget(RigError),
+    #[error(transparent)]
+    Rig(#[from] RigError),
+    #[error("the servos did not reach the target within {0} s")]
+    NoArrival(f64),
+}
+
+impl MoveError {
+    /// Whether the request itself was wrong (as opposed to the rig failing).
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, MoveError::BadStart(_) | MoveError::BadTarget(_))
+    }
+}
+
+/// Runs one move on `rig`.
+pub fn execute(rig: &mut dyn Rig, spec: &MoveSpec) -> Result<MoveRecord, MoveError> {
+    check_goal(rig.joints(), &spec.from).map_err(MoveError::BadStart)?;
+    check_goal(rig.joints(), &spec.to).map_err(MoveError::BadTarget)?;
+    let mut samples = Vec::new();
+    rig.settle_at(&spec.from)?;
+    rig.command(&spec.from)?;
+    let start_s = rig.now() + LEAD_IN_S;
+    rig.advance(start_s, &mut samples)?;
+
+    let dt = 1.0 / spec.control_rate_hz;
+    let shaper = spec.shaper.clone().unwrap_or_else(Shaper::identity);
+    let mut filters: Vec<StreamingShaper> = spec
+        .from
+        .iter()
+        .map(|&x| {
+            let mut f = StreamingShaper::new(&shaper, dt);
+            f.reset(x);
+            f
+        })
+        .collect();
+    // Stream the shaped step until every impulse has arrived, then hold the target exactly.
+    let ticks = filters[0].latency_samples() + 1;
+    let mut goal = vec![0.0; spec.to.len()];
+    for k in 0..ticks {
+        for (g, (f, &target)) in goal.iter_mut().zip(filters.iter_mut().zip(&spec.to)) {
+            *g = f.push(target);
+        }
+        rig.command(&goal)?;
+        rig.advance(start_s + (k + 1) as f64 * dt, &mut samples)?;
+    }
+    rig.command(&spec.to)?;
+    let mut t = start_s + ticks as f64 * dt;
+    let arrived = |s: &Sample| {
+        s.joints
+            .iter()
+            .zip(&spec.to)
+            .all(|(j, g)| (j - g).abs() <= ARRIVAL_TOLERANCE_RAD)
+    };
+    while !samples.last().is_some_and(arrived) {
+        if t - start_s > ARRIVAL_TIMEOUT_S {
+            return Err(MoveError::NoArrival(ARRIVAL_TIMEOUT_S));
+        }
+        t += dt;
+        rig.advance(t, &mut samples)?;
+    }
+    let command_end_s = samples.last().map_or(t, |s| s.t);
+    rig.advance(command_end_s + spec.window_s, &mut samples)?;
+    Ok(MoveRecord {
+        start_s,
+        command_end_s,
+        samples,
+    })
+}
+
+/// Residual amplitude as DESIGN.md defines it, and the modes in the window.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Residual {
+    pub window_s: f64,
+    /// Peak-to-peak of the tip position (the larger in-plane component), mm; `None` without a
+    /// truth channel.
+    pub tip_p2p_mm: Option<f64>,
+    /// Peak-to-peak of the IMU (the largest axis), m/s².
+    pub imu_p2p_mps2: f64,
+    pub modes: Vec<Mode>,
+}
+
+/// Peak-to-peak of one coordinate over samples.
+fn p2p(values: impl Iterator<Item = f64>) -> f64 {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    if hi >= lo { hi - lo } else { 0.0 }
+}
+
+/// Measures the residual window of a move; `analysis` finds its modes (none when the window is
+/// too short for the analysis band).
+pub fn measure(record: &MoveRecord, sample_rate_hz: f64, analysis: &AnalysisConfig) -> Residual {
+    let window = record.residual();
+    let tip_p2p_mm = window.iter().all(|s| s.tip.is_some()).then(|| {
+        (0..2)
+            .map(|c| p2p(window.iter().filter_map(|s| s.tip.map(|p| p[c]))))
+            .fold(0.0, f64::max)
+            * 1e3
+    });
+    let axes: [Vec<f64>; 3] = [0, 1, 2].map(|c| window.iter().map(|s| s.accel[c]).collect());
+    let imu_p2p_mps2 = axes
+        .iter()
+        .map(|a| p2p(a.iter().copied()))
+        .fold(0.0, f64::max);
+    let modes = Analyzer::new(*analysis)
+        .and_then(|mut a| {
+            a.analyze_axes(
+                [&axes[0], &axes[1], &axes[2]],
+                sample_rate_hz,
+                AxisChoice::Auto,
+            )
+        })
+        .map(|w| w.modes)
+        .unwrap_or_default();
+    Residual {
+        window_s: window
+            .last()
+            .zip(window.first())
+            .map_or(0.0, |(l, f)| l.t - f.t),
+        tip_p2p_mm: if window.is_empty() { None } else { tip_p2p_mm },
+        imu_p2p_mps2,
+        modes,
+    }
+}

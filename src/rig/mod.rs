@@ -1,0 +1,118 @@
+//! The Rig: where samples come from and where joint goals go. The simulator, the hardware and
+//! the replay implement one interface, so everything above them (moves, surveys, the TUI) works
+//! on any of them.
+
+pub mod sim;
+
+use thiserror::Error;
+
+/// One time-stamped sample. Every rig uses one time base: seconds since the session started.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    pub t: f64,
+    /// IMU specific force (gravity included) in the sensor frame, m/s².
+    pub accel: [f64; 3],
+    /// Joint angles as the servos measure them, rad.
+    pub joints: Vec<f64>,
+    /// Joint goals in force at this instant, rad.
+    pub commanded: Vec<f64>,
+    /// True tip position in the arm's plane, m, where the rig knows it (the simulator, a laser
+    /// tracker).
+    pub tip: Option<[f64; 2]>,
+}
+
+/// A joint as the rig reports it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointInfo {
+    pub name: String,
+    pub min_rad: f64,
+    pub max_rad: f64,
+    pub home_rad: f64,
+}
+
+impl JointInfo {
+    pub fn contains(&self, angle: f64) -> bool {
+        (self.min_rad..=self.max_rad).contains(&angle)
+    }
+}
+
+/// What went wrong talking to a rig.
+#[derive(Debug, Error, PartialEq)]
+pub enum RigError {
+    #[error("goal has {got} joint angles, the rig has {expected} joints")]
+    JointCount { expected: usize, got: usize },
+    #[error(
+        "joint {joint} ({name}): {value_deg:.2}° is outside its limits {min_deg:.1}°..{max_deg:.1}°"
+    )]
+    OutOfLimits {
+        joint: usize,
+        name: String,
+        value_deg: f64,
+        min_deg: f64,
+        max_deg: f64,
+    },
+    #[error("joint {joint}: goal {value} is not a finite angle")]
+    NotFinite { joint: usize, value: f64 },
+    #[error("{0}")]
+    Fault(String),
+}
+
+/// How the rig's clock relates to the wall clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Pace {
+    /// As fast as the computer can (headless commands, tests); results are identical.
+    #[default]
+    AsFastAsPossible,
+    /// Rig time follows the wall clock (the TUI).
+    RealTime,
+}
+
+/// The one interface to a simulator, the hardware or a replay.
+pub trait Rig {
+    /// A short description ("simulated arm", a port name, a file).
+    fn describe(&self) -> String;
+    fn joints(&self) -> &[JointInfo];
+    /// IMU sample rate, Hz.
+    fn sample_rate_hz(&self) -> f64;
+    /// Rig time now, s.
+    fn now(&self) -> f64;
+    /// Whether samples carry the true tip position.
+    fn has_truth(&self) -> bool;
+    /// Sets the joint goals (rad); they hold until the next call. Refuses a goal outside the
+    /// limits (nothing is sent).
+    fn command(&mut self, goal: &[f64]) -> Result<(), RigError>;
+    /// Lets rig time run to `until_s`, appending every sample taken on the way.
+    fn advance(&mut self, until_s: f64, out: &mut Vec<Sample>) -> Result<(), RigError>;
+    /// Brings the arm to rest at `pose` (rad): the simulator starts there at rest, hardware
+    /// moves there gently and waits for the ringing to die.
+    fn settle_at(&mut self, pose: &[f64]) -> Result<(), RigError>;
+}
+
+/// Checks a goal against the joints: count, finiteness and limits.
+pub fn check_goal(joints: &[JointInfo], goal: &[f64]) -> Result<(), RigError> {
+    if goal.len() != joints.len() {
+        return Err(RigError::JointCount {
+            expected: joints.len(),
+            got: goal.len(),
+        });
+    }
+    for (i, (j, &g)) in joints.iter().zip(goal).enumerate() {
+        if !g.is_finite() {
+            return Err(RigError::NotFinite {
+                joint: i + 1,
+                value: g,
+            });
+        }
+        // A hair of slack: goals converted from degrees land exactly on a limit.
+        if !(j.min_rad - 1e-9..=j.max_rad + 1e-9).contains(&g) {
+            return Err(RigError::OutOfLimits {
+                joint: i + 1,
+                name: j.name.clone(),
+                value_deg: g.to_degrees(),
+                min_deg: j.min_rad.to_degrees(),
+                max_deg: j.max_rad.to_degrees(),
+            });
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,221 @@
+//! The arm's physics: a two-link planar arm in a vertical plane with a flexible joint at each
+//! servo, its equations of motion (Lagrange), static sag, and linearised modes.
+//!
+//! Coordinates: θ₁ the absolute angle of link 1 from the horizontal, θ₂ the angle of link 2
+//! relative to link 1. The servos hold angles q₁, q₂ (same conventions); a torsional spring kᵢ
+//! and damper cᵢ act across each joint between the servo and its link:
+//!
+//! ```text
+//! T = ½ θ̇ᵀ M(θ₂) θ̇,   M = [[a₁ + a₂ + 2b cos θ₂, a₂ + b cos θ₂], [a₂ + b cos θ₂, a₂]]
+//!     a₁ = m₁L₁²/3 + (m₂ + m_t)L₁²,  a₂ = m₂L₂²/3 + m_tL₂²,  b = L₁L₂(m₂/2 + m_t)
+//! V = g (A sin θ₁ + B sin(θ₁ + θ₂)) + ½ Σ kᵢ(θᵢ − qᵢ)²,
+//!     A = L₁(m₁/2 + m₂ + m_t),  B = L₂(m₂/2 + m_t)
+//! M θ̈ + [−b sin θ₂ (2θ̇₁θ̇₂ + θ̇₂²), b sin θ₂ θ̇₁²] + ∇V = −C(θ̇ − q̇)
+//! ```
+//! (uniform rods for the links, a point mass m_t at the tip).
+
+use nalgebra::{Matrix2, Matrix4, Vector2};
+
+use crate::profile;
+
+/// Physical parameters of the arm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arm {
+    pub lengths: [f64; 2],
+    pub masses: [f64; 2],
+    pub tip_mass: f64,
+    pub stiffness: [f64; 2],
+    pub damping: [f64; 2],
+    pub gravity: f64,
+    // Derived inertia and gravity constants (see the module docs).
+    a1: f64,
+    a2: f64,
+    b: f64,
+    big_a: f64,
+    big_b: f64,
+}
+
+/// One linearised mode.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LinearMode {
+    /// Undamped natural frequency |λ|/2π, Hz.
+    pub freq_hz: f64,
+    /// Damping ratio −Re λ/|λ|.
+    pub damping: f64,
+}
+
+/// Positions and velocities of the links (rad, rad/s).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LinkState {
+    pub theta: [f64; 2],
+    pub omega: [f64; 2],
+}
+
+impl Arm {
+    pub fn new(sim: &profile::Sim) -> Self {
+        let [l1, l2] = sim.link_lengths_m;
+        let [m1, m2] = sim.link_masses_kg;
+        let mt = sim.tip_mass_kg;
+        Self {
+            lengths: sim.link_lengths_m,
+            masses: sim.link_masses_kg,
+            tip_mass: mt,
+            stiffness: sim.stiffness_nm_per_rad,
+            damping: sim.damping_nms_per_rad,
+            gravity: sim.gravity_mps2,
+            a1: m1 * l1 * l1 / 3.0 + (m2 + mt) * l1 * l1,
+            a2: m2 * l2 * l2 / 3.0 + mt * l2 * l2,
+            b: l1 * l2 * (m2 / 2.0 + mt),
+            big_a: l1 * (m1 / 2.0 + m2 + mt),
+            big_b: l2 * (m2 / 2.0 + mt),
+        }
+    }
+
+    pub fn mass_matrix(&self, theta2: f64) -> Matrix2<f64> {
+        let c = self.b * theta2.cos();
+        Matrix2::new(
+            self.a1 + self.a2 + 2.0 * c,
+            self.a2 + c,
+            self.a2 + c,
+            self.a2,
+        )
+    }
+
+    /// ∂V_gravity/∂θ.
+    pub fn gravity_torque(&self, theta: [f64; 2]) -> [f64; 2] {
+        let c12 = (theta[0] + theta[1]).cos();
+        [
+            self.gravity * (self.big_a * theta[0].cos() + self.big_b * c12),
+            self.gravity * self.big_b * c12,
+        ]
+    }
+
+    /// Link accelerations θ̈ with the servos at `q` moving at `q_dot`.
+    pub fn acceleration(&self, s: &LinkState, q: [f64; 2], q_dot: [f64; 2]) -> [f64; 2] {
+        let [t1, t2] = s.theta;
+        let [w1, w2] = s.omega;
+        let h = self.b * t2.sin();
+        let g = self.gravity_torque(s.theta);
+        let rhs = Vector2::new(
+            h * (2.0 * w1 * w2 + w2 * w2)
+                - g[0]
+                - self.stiffness[0] * (t1 - q[0])
+                - self.damping[0] * (w1 - q_dot[0]),
+            -h * w1 * w1
+                - g[1]
+                - self.stiffness[1] * (t2 - q[1])
+                - self.damping[1] * (w2 - q_dot[1]),
+        );
+        // The mass matrix is symmetric positive definite: solve the 2 × 2 system directly.
+        let m = self.mass_matrix(t2);
+        let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+        [
+            (m[(1, 1)] * rhs[0] - m[(0, 1)] * rhs[1]) / det,
+            (m[(0, 0)] * rhs[1] - m[(1, 0)] * rhs[0]) / det,
+        ]
+    }
+
+    /// Kinetic + gravitational + spring energy with the servos at `q`.
+    pub fn energy(&self, s: &LinkState, q: [f64; 2]) -> f64 {
+        let w = Vector2::new(s.omega[0], s.omega[1]);
+        let kinetic = 0.5 * (w.transpose() * self.mass_matrix(s.theta[1]) * w)[(0, 0)];
+        let [t1, t2] = s.theta;
+        let gravity = self.gravity * (self.big_a * t1.sin() + self.big_b * (t1 + t2).sin());
+        let spring = 0.5
+            * (self.stiffness[0] * (t1 - q[0]).powi(2) + self.stiffness[1] * (t2 - q[1]).powi(2));
+        kinetic + gravity + spring
+    }
+
+    /// Tip position in the arm's plane (m), origin at the shoulder, y up.
+    pub fn tip(&self, theta: [f64; 2]) -> [f64; 2] {
+        let [l1, l2] = self.lengths;
+        let a = theta[0] + theta[1];
+        [
+            l1 * theta[0].cos() + l2 * a.cos(),
+            l1 * theta[0].sin() + l2 * a.sin(),
+        ]
+    }
+
+    /// Tip acceleration in the plane (m/s²).
+    pub fn tip_acceleration(&self, s: &LinkState, alpha: [f64; 2]) -> [f64; 2] {
+        let [l1, l2] = self.lengths;
+        let (t1, a) = (s.theta[0], s.theta[0] + s.theta[1]);
+        let (w1, wa) = (s.omega[0], s.omega[0] + s.omega[1]);
+        let (d1, da) = (alpha[0], alpha[0] + alpha[1]);
+        let (s1, c1) = t1.sin_cos();
+        let (sa, ca) = a.sin_cos();
+        [
+            l1 * (-d1 * s1 - w1 * w1 * c1) + l2 * (-da * sa - wa * wa * ca),
+            l1 * (d1 * c1 - w1 * w1 * s1) + l2 * (da * ca - wa * wa * sa),
+        ]
+    }
+
+    /// The static equilibrium the links sag to with the servos holding `q` (Newton on
+    /// k(θ − q) + ∇V_g(θ) = 0, from the unsagged pose).
+    pub fn equilibrium(&self, q: [f64; 2]) -> [f64; 2] {
+        let mut theta = q;
+        for _ in 0..50 {
+            let g = self.gravity_torque(theta);
+            let residual = Vector2::new(
+                self.stiffness[0] * (theta[0] - q[0]) + g[0],
+                self.stiffness[1] * (theta[1] - q[1]) + g[1],
+            );
+            let step = self
+                .stiffness_matrix(theta)
+                .lu()
+                .solve(&residual)
+                .unwrap_or_else(Vector2::zeros);
+            theta = [theta[0] - step[0], theta[1] - step[1]];
+            if step.norm() < 1e-14 {
+                break;
+            }
+        }
+        theta
+    }
+
+    /// Effective stiffness about a pose: the springs plus the gravity Hessian.
+    fn stiffness_matrix(&self, theta: [f64; 2]) -> Matrix2<f64> {
+        let s1 = theta[0].sin();
+        let s12 = (theta[0] + theta[1]).sin();
+        let g = self.gravity;
+        let cross = -g * self.big_b * s12;
+        Matrix2::new(
+            self.stiffness[0] - g * (self.big_a * s1 + self.big_b * s12),
+            cross,
+            cross,
+            self.stiffness[1] + cross,
+        )
+    }
+
+    /// The true modes about the sagged equilibrium at servo angles `q`: eigenvalues of the
+    /// linearised state matrix [[0, I], [−M⁻¹K, −M⁻¹C]], ascending in frequency.
+    pub fn modes(&self, q: [f64; 2]) -> Vec<LinearMode> {
+        let theta = self.equilibrium(q);
+        let m_inv = self
+            .mass_matrix(theta[1])
+            .try_inverse()
+            .expect("the mass matrix is positive definite");
+        let k = m_inv * self.stiffness_matrix(theta);
+        let c = m_inv * Matrix2::new(self.damping[0], 0.0, 0.0, self.damping[1]);
+        let mut a = Matrix4::zeros();
+        a[(0, 2)] = 1.0;
+        a[(1, 3)] = 1.0;
+        for i in 0..2 {
+            for j in 0..2 {
+                a[(2 + i, j)] = -k[(i, j)];
+                a[(2 + i, 2 + j)] = -c[(i, j)];
+            }
+        }
+        let mut modes: Vec<LinearMode> = a
+            .complex_eigenvalues()
+            .iter()
+            .filter(|l| l.im > 0.0)
+            .map(|l| LinearMode {
+                freq_hz: l.norm() / std::f64::consts::TAU,
+                damping: -l.re / l.norm(),
+            })
+            .collect();
+        modes.sort_by(|x, y| x.freq_hz.total_cmp(&y.freq_hz));
+        modes
+    }
+}

@@ -1,0 +1,67 @@
+//! The whole chain on the simulated arm: oracle-tuned ZV shaping through the move executor.
+
+use quell::analysis::AnalysisConfig;
+use quell::moves::{MoveSpec, execute, measure};
+use quell::profile::Profile;
+use quell::rig::sim::SimRig;
+use quell::rig::{Pace, Rig};
+use quell::shaping::Shaper;
+use quell::shaping::design::zv;
+
+/// Raw and oracle-ZV-shaped tip residuals (mm) of a move between poses in degrees.
+fn raw_and_shaped(from: [f64; 2], to: [f64; 2]) -> (f64, f64) {
+    let profile = Profile::resolve(Some("sim")).unwrap();
+    let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+    let to_rad = to.map(f64::to_radians);
+    let chain = Shaper::chain(
+        &rig.arm()
+            .modes(to_rad)
+            .iter()
+            .map(|m| zv(m.freq_hz, m.damping).unwrap())
+            .collect::<Vec<_>>(),
+    );
+    let mut residual = |shaper: Option<Shaper>| {
+        let spec = MoveSpec {
+            from: from.map(f64::to_radians).to_vec(),
+            to: to_rad.to_vec(),
+            shaper,
+            window_s: 4.0,
+            control_rate_hz: profile.control.rate_hz,
+        };
+        let record = execute(&mut rig, &spec).unwrap();
+        let rate = rig.sample_rate_hz();
+        measure(&record, rate, &AnalysisConfig::default())
+            .tip_p2p_mm
+            .unwrap()
+    };
+    (residual(None), residual(Some(chain)))
+}
+
+const POSES: [(&str, [f64; 2]); 3] = [
+    ("A", [45.0, 45.0]),
+    ("B", [15.0, 15.0]),
+    ("C", [75.0, 60.0]),
+];
+
+#[test]
+fn small_moves_are_the_linear_regime_where_zv_is_exact() {
+    for (name, to) in POSES {
+        let (raw, shaped) = raw_and_shaped([to[0] - 2.0, to[1] - 2.0], to);
+        assert!(raw > 1.0, "{name}: a 2° step still rings ({raw:.2} mm)");
+        assert!(shaped < 0.03 * raw, "{name}: {shaped:.3} of {raw:.2} mm");
+    }
+}
+
+#[test]
+fn the_papers_moves_keep_their_nonlinearity() {
+    for (name, to) in POSES {
+        let (raw, shaped) = raw_and_shaped([0.0, 0.0], to);
+        let reduction = 1.0 - shaped / raw;
+        assert!(raw > 100.0, "{name}: raw residual {raw:.0} mm");
+        assert!(
+            (0.60..0.99).contains(&reduction),
+            "{name}: {:.1} % ({raw:.0} → {shaped:.1} mm)",
+            100.0 * reduction
+        );
+    }
+}
