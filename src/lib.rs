@@ -7,7 +7,12 @@
 pub mod accel;
 pub mod analysis;
 pub mod cli;
+pub mod experiment;
+pub mod map;
 pub mod moves;
 pub mod profile;
 pub mod rig;
+pub mod schedule;
 pub mod shaping;
+pub mod survey;
+pub mod tomlfile;

@@ -47,7 +47,14 @@ pub struct MoveRecord {
 impl MoveRecord {
     /// The samples of the residual window.
     pub fn residual(&self) -> &[Sample] {
-        let first = self.samples.partition_point(|s| s.t < self.command_end_s);
+        self.residual_after(0.0)
+    }
+
+    /// The residual window's samples from `skip_s` after the command ended.
+    pub fn residual_after(&self, skip_s: f64) -> &[Sample] {
+        let first = self
+            .samples
+            .partition_point(|s| s.t < self.command_end_s + skip_s);
         &self.samples[first..]
     }
 }
@@ -146,10 +153,15 @@ fn p2p(values: impl Iterator<Item = f64>) -> f64 {
     if hi >= lo { hi - lo } else { 0.0 }
 }
 
-/// Measures the residual window of a move; `analysis` finds its modes (none when the window is
-/// too short for the analysis band).
-pub fn measure(record: &MoveRecord, sample_rate_hz: f64, analysis: &AnalysisConfig) -> Residual {
-    let window = record.residual();
+/// Measures the residual window of a move, from `skip_s` after the command ended; `analysis`
+/// finds its modes (none when the window is too short for the analysis band).
+pub fn measure(
+    record: &MoveRecord,
+    skip_s: f64,
+    sample_rate_hz: f64,
+    analysis: &AnalysisConfig,
+) -> Residual {
+    let window = record.residual_after(skip_s);
     let tip_p2p_mm = window.iter().all(|s| s.tip.is_some()).then(|| {
         (0..2)
             .map(|c| p2p(window.iter().filter_map(|s| s.tip.map(|p| p[c]))))

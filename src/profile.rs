@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use thiserror::Error;
 
+use crate::tomlfile::{self, TomlError};
+
 /// The simulated arm's profile, compiled in so that `quell` works from any directory.
 pub const BUILTIN_SIM: &str = include_str!("../profiles/sim.toml");
 
@@ -28,7 +30,71 @@ pub struct Profile {
     pub imu: Imu,
     #[serde(default)]
     pub analysis: Analysis,
+    #[serde(default)]
+    pub survey: Survey,
+    #[serde(default)]
+    pub shaping: Shaping,
     pub sim: Option<Sim>,
+}
+
+/// The survey's grid.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Survey {
+    /// One list of angles per joint, degrees (the paper's 4 × 4 over 0–90°).
+    pub grid_deg: Vec<Vec<f64>>,
+    /// Each node is reached by a step of this size on every joint, degrees (≥ 15).
+    pub approach_deg: f64,
+    /// A second, small step into each node whose residual the map takes (the big step's is too
+    /// large to be linear), degrees; 0 to use the big step's.
+    #[serde(default = "default_probe")]
+    pub probe_deg: f64,
+}
+
+fn default_probe() -> f64 {
+    3.0
+}
+
+impl Default for Survey {
+    fn default() -> Self {
+        let axis = vec![0.0, 30.0, 60.0, 90.0];
+        Self {
+            grid_deg: vec![axis.clone(), axis],
+            approach_deg: 20.0,
+            probe_deg: default_probe(),
+        }
+    }
+}
+
+/// How shaped moves are designed from the map.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Shaping {
+    #[serde(rename = "type")]
+    pub kind: crate::shaping::ShaperKind,
+    pub damping: DampingPolicy,
+    /// How far outside the map's grid a move may go before it is refused, degrees.
+    pub map_margin_deg: f64,
+}
+
+impl Default for Shaping {
+    fn default() -> Self {
+        Self {
+            kind: crate::shaping::ShaperKind::Zv,
+            damping: DampingPolicy::Measured,
+            map_margin_deg: 10.0,
+        }
+    }
+}
+
+/// Which damping a scheduled shaper uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DampingPolicy {
+    /// The damping ratio measured at the nodes, interpolated.
+    Measured,
+    /// None: k0 = 1, as the paper assumed for a lightly damped arm.
+    Undamped,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -114,14 +180,8 @@ pub enum ProfileError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{origin}:{line}: {key}{message}")]
-    Invalid {
-        origin: String,
-        line: usize,
-        /// "key 'a.b': " or empty when the error is not about one key.
-        key: String,
-        message: String,
-    },
+    #[error(transparent)]
+    Invalid(#[from] TomlError),
     #[error("unknown profile '{0}': no file profiles/{0}.toml (give a name or a path to a .toml)")]
     Unknown(String),
 }
@@ -154,29 +214,9 @@ impl Profile {
 
     /// Parses and validates profile text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Profile, ProfileError> {
-        let profile: Profile = toml::from_str(text).map_err(|e| {
-            let offset = e.span().map_or(0, |s| s.start);
-            let (line, key) = locate(text, offset);
-            ProfileError::Invalid {
-                origin: origin.to_string(),
-                line,
-                key: key.map_or(String::new(), |k| format!("key '{k}': ")),
-                message: e.message().trim().to_string(),
-            }
-        })?;
+        let profile: Profile = tomlfile::parse(text, origin)?;
         profile.validate().map_err(|(table, key, message)| {
-            let line = find_key(text, &table, &key).unwrap_or(1);
-            let path = if table.is_empty() {
-                key
-            } else {
-                format!("{table}.{key}")
-            };
-            ProfileError::Invalid {
-                origin: origin.to_string(),
-                line,
-                key: format!("key '{path}': "),
-                message,
-            }
+            tomlfile::at_key(text, origin, &table, &key, message)
         })?;
         Ok(profile)
     }
@@ -273,6 +313,59 @@ impl Profile {
             return fail("analysis", "modes", "must be at least 1".into());
         }
         positive("analysis", "window_s", self.analysis.window_s)?;
+        if self.survey.grid_deg.len() != self.joints.len() {
+            return fail(
+                "survey",
+                "grid_deg",
+                format!(
+                    "{} axes for {} joints",
+                    self.survey.grid_deg.len(),
+                    self.joints.len()
+                ),
+            );
+        }
+        for (j, (axis, joint)) in self.survey.grid_deg.iter().zip(&self.joints).enumerate() {
+            if axis.is_empty()
+                || axis.iter().any(|v| !v.is_finite())
+                || axis.windows(2).any(|w| w[1] <= w[0])
+            {
+                return fail(
+                    "survey",
+                    "grid_deg",
+                    format!("axis {} must be strictly increasing", j + 1),
+                );
+            }
+            if let Some(v) = axis
+                .iter()
+                .find(|v| !(joint.min_deg..=joint.max_deg).contains(*v))
+            {
+                return fail(
+                    "survey",
+                    "grid_deg",
+                    format!(
+                        "{v}° is outside joint '{}' ({}°..{}°)",
+                        joint.name, joint.min_deg, joint.max_deg
+                    ),
+                );
+            }
+        }
+        if !(self.survey.approach_deg.is_finite() && self.survey.approach_deg >= 15.0) {
+            return fail(
+                "survey",
+                "approach_deg",
+                "must be at least 15° (a step that excites the modes)".into(),
+            );
+        }
+        if !(self.survey.probe_deg.is_finite() && self.survey.probe_deg >= 0.0) {
+            return fail("survey", "probe_deg", "must be zero or positive".into());
+        }
+        if !(self.shaping.map_margin_deg.is_finite() && self.shaping.map_margin_deg >= 0.0) {
+            return fail(
+                "shaping",
+                "map_margin_deg",
+                "must be zero or positive".into(),
+            );
+        }
         match (self.rig, &self.sim) {
             (RigKind::Sim, None) => fail("", "sim", "rig = \"sim\" needs a [sim] table".into()),
             (RigKind::Sim, Some(sim)) => {
@@ -319,86 +412,22 @@ impl Profile {
         }
     }
 
-    /// Joint limits and home in radians.
-    pub fn limits_rad(&self) -> Vec<(f64, f64)> {
-        self.joints
-            .iter()
-            .map(|j| (j.min_deg.to_radians(), j.max_deg.to_radians()))
-            .collect()
+    /// The analysis settings for residual windows on this rig.
+    pub fn analysis_config(&self) -> crate::analysis::AnalysisConfig {
+        crate::analysis::AnalysisConfig {
+            band: (self.analysis.band_hz[0], self.analysis.band_hz[1]),
+            max_modes: self.analysis.modes,
+            ..crate::analysis::AnalysisConfig::default()
+        }
     }
 
+    /// Home pose in radians.
     pub fn home_rad(&self) -> Vec<f64> {
         self.joints
             .iter()
             .map(|j| j.home_deg.to_radians())
             .collect()
     }
-}
-
-/// The table a `[name]` or `[[name]]` header line opens (a trailing comment ignored).
-fn header_name(line: &str) -> String {
-    let code = line.split('#').next().unwrap_or("");
-    code.trim()
-        .trim_matches(|c| c == '[' || c == ']')
-        .trim()
-        .to_string()
-}
-
-/// Line (1-based) of a byte offset, and the dotted key assigned on that line, if any.
-fn locate(text: &str, offset: usize) -> (usize, Option<String>) {
-    let offset = offset.min(text.len());
-    let line = text[..offset].matches('\n').count() + 1;
-    let mut table = String::new();
-    for l in text[..offset].lines() {
-        let t = l.trim();
-        if t.starts_with('[') {
-            table = header_name(t);
-        }
-    }
-    let current = text.lines().nth(line - 1).unwrap_or("");
-    let key = current
-        .split_once('=')
-        .map(|(k, _)| k.trim().to_string())
-        .filter(|k| !k.is_empty() && !k.starts_with('['))
-        .map(|k| {
-            if table.is_empty() {
-                k
-            } else {
-                format!("{table}.{k}")
-            }
-        });
-    (line, key.or_else(|| (!table.is_empty()).then_some(table)))
-}
-
-/// Line of `key = …` inside `table` (`joints.1` is the second `[[joints]]`); the table's own
-/// header line when the key is not written there; `None` when neither is found.
-fn find_key(text: &str, table: &str, key: &str) -> Option<usize> {
-    let (name, index) = match table.rsplit_once('.') {
-        Some((name, i)) if i.parse::<usize>().is_ok() => (name, i.parse().ok()),
-        _ => (table, None),
-    };
-    let mut current = String::new();
-    let mut seen: Option<usize> = None;
-    let mut header_line = None;
-    for (n, l) in text.lines().enumerate() {
-        let t = l.trim();
-        if t.starts_with('[') {
-            current = header_name(t);
-            if current == name && t.starts_with("[[") {
-                seen = Some(seen.map_or(0, |s| s + 1));
-            }
-            let here = current == name && index.is_none_or(|i| seen == Some(i));
-            if here {
-                header_line = Some(n + 1);
-            }
-            continue;
-        }
-        let in_table = current == name && index.is_none_or(|i| seen == Some(i));
-        if in_table && t.split_once('=').is_some_and(|(k, _)| k.trim() == key) {
-            return Some(n + 1);
-        }
-    }
-    header_line
 }
 
 #[cfg(test)]

@@ -30,7 +30,7 @@ fn raw_and_shaped(from: [f64; 2], to: [f64; 2]) -> (f64, f64) {
         };
         let record = execute(&mut rig, &spec).unwrap();
         let rate = rig.sample_rate_hz();
-        measure(&record, rate, &AnalysisConfig::default())
+        measure(&record, 0.0, rate, &AnalysisConfig::default())
             .tip_p2p_mm
             .unwrap()
     };

@@ -90,6 +90,10 @@ pub struct AnalysisConfig {
     pub min_separation_hz: f64,
     /// Zero padding: FFT length is the next power of two ≥ this × the window length.
     pub pad_factor: usize,
+    /// Fitted modes more damped than this are not the lightly damped structural modes a shaper
+    /// targets (a large, nonlinear residual also shows slow, heavily damped intermodulation
+    /// products): they are dropped, and the next candidate takes their place.
+    pub max_damping: f64,
 }
 
 impl Default for AnalysisConfig {
@@ -103,6 +107,7 @@ impl Default for AnalysisConfig {
             min_prominence_db: 6.0,
             min_separation_hz: 0.25,
             pad_factor: 4,
+            max_damping: 0.15,
         }
     }
 }
@@ -208,8 +213,8 @@ impl Analyzer {
             .engine
             .amplitude(&detrended, fs, self.config.pad_factor, true);
         let floor = peaks::noise_floor(&spectrum, self.config.band);
-        let found = self.detect(x, fs, &spectrum, floor);
-        let modes = modes_from_peaks(x, fs, &found);
+        let candidates = self.detect(x, fs, &spectrum, floor);
+        let modes = self.select(x, fs, candidates);
         Ok(WindowAnalysis {
             axis: None,
             sample_rate_hz: fs,
@@ -253,7 +258,7 @@ impl Analyzer {
         let record_s = x.len() as f64 / fs;
         let criteria = PeakCriteria {
             band: self.config.band,
-            max_peaks: self.config.max_modes,
+            max_peaks: self.config.max_modes + EXTRA_CANDIDATES,
             min_snr_db: self.config.min_snr_db,
             min_prominence_db: self.config.min_prominence_db,
             min_separation_hz: self.config.min_separation_hz,
@@ -300,9 +305,56 @@ impl Analyzer {
                 kept.push(c);
             }
         }
-        kept.truncate(self.config.max_modes);
+        kept.truncate(self.config.max_modes + EXTRA_CANDIDATES);
         kept.sort_by(|p, q| p.peak.freq_hz.total_cmp(&q.peak.freq_hz));
         kept
+    }
+
+    /// The modes among the candidates. They are fitted together; while the fit gives a
+    /// candidate more damping than `max_damping` (not a structural mode: the start of a large,
+    /// nonlinear residual also holds heavily damped transients and intermodulation products),
+    /// that candidate is dropped and the rest refitted, and while the fit fails, the weakest
+    /// is dropped. Of what remains, the `max_modes` that move the tip most are kept, in order of
+    /// frequency.
+    fn select(&self, x: &[f64], fs: f64, mut candidates: Vec<Scored>) -> Vec<Mode> {
+        let n = self.config.max_modes;
+        let mut modes = modes_from_peaks(x, fs, &candidates);
+        loop {
+            let fit_failed = modes.iter().any(|m| m.damping.is_none());
+            let overdamped = modes
+                .iter()
+                .enumerate()
+                .filter(|(_, m)| m.damping.is_some_and(|z| z > self.config.max_damping))
+                .max_by(|a, b| {
+                    a.1.damping
+                        .unwrap_or(0.0)
+                        .total_cmp(&b.1.damping.unwrap_or(0.0))
+                })
+                .map(|(i, _)| i);
+            let drop = match (overdamped, fit_failed) {
+                (Some(i), _) => i,
+                (None, true) if candidates.len() > n => candidates
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| a.1.snr_db.total_cmp(&b.1.snr_db))
+                    .map_or(0, |(i, _)| i),
+                _ => break,
+            };
+            candidates.remove(drop);
+            modes = modes_from_peaks(x, fs, &candidates);
+        }
+        // Strongest by the displacement each mode causes (acceleration / ω²): what a shaper
+        // must cancel, and what ranks a large residual's harmonics below the modes themselves.
+        let displacement = |m: &Mode| m.amplitude / m.freq_hz.powi(2);
+        modes.sort_by(|p, q| displacement(q).total_cmp(&displacement(p)));
+        let harmonics: Vec<bool> = (0..modes.len())
+            .map(|i| modes[..i].iter().any(|f| is_harmonic(&modes[i], f)))
+            .collect();
+        let mut flags = harmonics.into_iter();
+        modes.retain(|_| !flags.next().unwrap_or(false));
+        modes.truncate(n);
+        modes.sort_by(|p, q| p.freq_hz.total_cmp(&q.freq_hz));
+        modes
     }
 
     fn check(&self, x: &[f64], fs: f64) -> Result<(), AnalysisError> {
@@ -341,6 +393,27 @@ impl Analyzer {
         spectrum.amplitude[bins].iter().map(|a| a * a).sum()
     }
 }
+
+/// Whether `m` is the 2nd or 3rd harmonic of a stronger mode rather than a mode: a large
+/// residual is not linear, and its strongest mode's harmonics ring at k·f, decaying k times as
+/// fast. A true mode that happens to sit at k·f (as the paper's 3.8 Hz mode does at 2 × 1.9)
+/// has its own decay rate, and stays.
+fn is_harmonic(m: &Mode, fundamental: &Mode) -> bool {
+    let (Some(z), Some(z1)) = (m.damping, fundamental.damping) else {
+        return false;
+    };
+    (2..=3).any(|k| {
+        let k = k as f64;
+        let on_frequency = (m.freq_hz / (k * fundamental.freq_hz) - 1.0).abs() < 0.01;
+        let decay = z * m.freq_hz;
+        let expected = k * z1 * fundamental.freq_hz;
+        on_frequency && (decay / expected - 1.0).abs() < 0.35
+    })
+}
+
+/// Peaks beyond the modes asked for that are fitted too, so that a spurious one does not crowd
+/// out a real mode.
+const EXTRA_CANDIDATES: usize = 2;
 
 /// A detected peak with its signal-to-noise ratio and the length of record it was seen in.
 #[derive(Debug, Clone, Copy)]

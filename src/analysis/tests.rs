@@ -90,7 +90,7 @@ fn strongest_modes_come_first_in_selection_and_sorted_by_frequency() {
         .iter()
         .map(|m| (m.freq_hz * 10.0).round() / 10.0)
         .collect();
-    assert_eq!(freqs, vec![1.9, 7.5]); // 1.9 (2 m/s²) and 7.5 (4 m/s²); 3.8 (1 m/s²) is weakest
+    assert_eq!(freqs, vec![1.9, 7.5]); // By tip displacement (a/ω²): 1.9 Hz at 2 m/s², then 7.5 Hz at 8 m/s²; 3.8 Hz at 1 m/s² moves least
     let all = Analyzer::new(AnalysisConfig {
         max_modes: 5,
         ..config

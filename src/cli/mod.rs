@@ -4,9 +4,11 @@
 //! as `error: …` with their cause chain.
 
 mod analyze;
+mod experiment;
 mod moves;
 mod shaper;
 mod sim;
+mod survey;
 mod table;
 
 use std::io::Write;
@@ -33,6 +35,10 @@ enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// Make one raw or shaped step on the rig and measure its residual vibration.
     Move(moves::MoveArgs),
+    /// Survey a grid of poses: a raw step into each, the modes there, the frequency map.
+    Survey(survey::SurveyArgs),
+    /// The paper's experiment: raw and shaped moves to poses A, B, C, beside its Table I.
+    Experiment(experiment::ExperimentArgs),
     /// The simulated arm itself: its true modes at a pose.
     Sim(sim::SimArgs),
 }
@@ -107,6 +113,8 @@ pub fn main() -> ExitCode {
         Some(Command::Shaper(args)) => shaper::run(&args),
         Some(Command::Analyze(args)) => analyze::run(&args),
         Some(Command::Move(args)) => moves::run(&args, cli.profile.as_deref()),
+        Some(Command::Survey(args)) => survey::run_cli(&args, cli.profile.as_deref()),
+        Some(Command::Experiment(args)) => experiment::run(&args, cli.profile.as_deref()),
         Some(Command::Sim(args)) => sim::run(&args, cli.profile.as_deref()),
     };
     match outcome {
@@ -115,6 +123,33 @@ pub fn main() -> ExitCode {
             eprintln!("error: {:#}", failure.error());
             ExitCode::from(failure.code())
         }
+    }
+}
+
+/// The rig a profile describes, running as fast as it can (headless commands).
+pub(crate) fn open_rig(
+    profile: &crate::profile::Profile,
+) -> Result<Box<dyn crate::rig::Rig>, Failure> {
+    match profile.rig {
+        crate::profile::RigKind::Sim => {
+            crate::rig::sim::SimRig::new(profile, crate::rig::Pace::AsFastAsPossible)
+                .map(|r| Box::new(r) as Box<dyn crate::rig::Rig>)
+                .ok_or_else(|| {
+                    bad_input(anyhow::anyhow!(
+                        "profile '{}' has no [sim] table",
+                        profile.name
+                    ))
+                })
+        }
+    }
+}
+
+/// A failed move: the request's fault (exit 2) or the rig's (exit 1).
+pub(crate) fn move_failure(e: crate::moves::MoveError) -> Failure {
+    if e.is_bad_input() {
+        bad_input(e)
+    } else {
+        Failure::Runtime(e.into())
     }
 }
 

@@ -8,12 +8,11 @@ use serde::Serialize;
 
 use super::shaper::{ModeArgs, design_chain};
 use super::table::Table;
-use super::{Failure, Pose, bad_input, emit, json};
-use crate::analysis::AnalysisConfig;
+use super::{Failure, Pose, bad_input, emit, json, move_failure, open_rig};
+use crate::map::FrequencyMap;
 use crate::moves::{MoveSpec, Residual, execute, measure};
 use crate::profile::Profile;
-use crate::rig::sim::SimRig;
-use crate::rig::{Pace, Rig};
+use crate::schedule::{ChainMode, Policy, chain_at};
 use crate::shaping::design::EI_DEFAULT_TOLERANCE;
 use crate::shaping::{Impulse, ShaperKind};
 
@@ -30,6 +29,13 @@ pub struct MoveArgs {
     shaper: Option<String>,
     #[command(flatten)]
     modes: ModeArgs,
+    /// Design the chain from this frequency map at the target (the paper's method); the type
+    /// is --shaper or the profile's.
+    #[arg(long, value_name = "MAP.toml", conflicts_with = "freq")]
+    map: Option<std::path::PathBuf>,
+    /// Let the map extrapolate however far the target is outside its grid.
+    #[arg(long)]
+    allow_outside_map: bool,
     /// Length of the residual window, s (default: the profile's).
     #[arg(long)]
     window: Option<f64>,
@@ -39,11 +45,14 @@ pub struct MoveArgs {
 }
 
 #[derive(Debug, Serialize)]
-struct ShaperReport {
+pub(crate) struct ShaperReport {
     #[serde(rename = "type")]
-    kind: ShaperKind,
-    impulses: Vec<Impulse>,
-    duration_s: f64,
+    pub kind: ShaperKind,
+    pub impulses: Vec<Impulse>,
+    pub duration_s: f64,
+    /// The modes the chain was designed for, when it came from a map.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modes: Option<Vec<ChainMode>>,
 }
 
 #[derive(Debug, Serialize)]
@@ -60,48 +69,71 @@ struct Report {
     sim_speed_x: Option<f64>,
 }
 
-fn shaper_kind(args: &MoveArgs) -> Result<Option<ShaperKind>, Failure> {
-    let named = args.shaper.as_deref().map(str::trim);
-    let kind = match named {
+/// The shaper type asked for: `None` for a raw step.
+fn shaper_kind(args: &MoveArgs, profile: &Profile) -> Result<Option<ShaperKind>, Failure> {
+    let has_modes = !args.modes.freq.is_empty() || args.map.is_some();
+    let kind = match args.shaper.as_deref().map(str::trim) {
         Some("none") => None,
         Some(name) => Some(
             name.parse::<ShaperKind>()
                 .map_err(|e| bad_input(anyhow!(e)))?,
         ),
-        None if args.modes.freq.is_empty() => None,
+        None if !has_modes => None,
+        None if args.map.is_some() => Some(profile.shaping.kind),
         None => Some(ShaperKind::Zv),
     };
-    match (kind, args.modes.freq.is_empty()) {
-        (Some(k), true) => Err(bad_input(anyhow!(
-            "--shaper {k} needs the mode frequencies (--freq F1[,F2…])"
+    match (kind, has_modes) {
+        (Some(k), false) => Err(bad_input(anyhow!(
+            "--shaper {k} needs the modes: --freq F1[,F2…] or --map MAP.toml"
         ))),
-        (None, false) => Err(bad_input(anyhow!("--freq given, but --shaper is none"))),
+        (None, true) => Err(bad_input(anyhow!(
+            "modes given (--freq or --map), but --shaper is none"
+        ))),
         _ => Ok(kind),
     }
 }
 
+/// Loads a map and checks it fits the profile's joints.
+pub(crate) fn load_map(path: &std::path::Path, profile: &Profile) -> Result<FrequencyMap, Failure> {
+    let map = FrequencyMap::load(path).map_err(bad_input)?;
+    let names: Vec<String> = profile.joints.iter().map(|j| j.name.clone()).collect();
+    map.check_joints(&names)
+        .map_err(|e| bad_input(anyhow!("{}: {e}", path.display())))?;
+    Ok(map)
+}
+
 pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile).map_err(bad_input)?;
-    let kind = shaper_kind(args)?;
-    let chain = kind
-        .map(|k| design_chain(k, &args.modes, EI_DEFAULT_TOLERANCE).map(|(c, _)| c))
-        .transpose()?;
+    let kind = shaper_kind(args, &profile)?;
     let window_s = args.window.unwrap_or(profile.analysis.window_s);
     if !(window_s.is_finite() && window_s > 0.0) {
         return Err(bad_input(anyhow!(
             "--window must be a positive number of seconds"
         )));
     }
-    let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).ok_or_else(|| {
-        bad_input(anyhow!(
-            "profile '{}' has no rig quell can drive yet",
-            profile.name
-        ))
-    })?;
+    let mut rig = open_rig(&profile)?;
     let from_deg = args.from.as_ref().map_or_else(
         || profile.joints.iter().map(|j| j.home_deg).collect(),
         |p| p.0.clone(),
     );
+    let (chain, chain_modes) = match (kind, &args.map) {
+        (None, _) => (None, None),
+        (Some(kind), Some(path)) => {
+            let map = load_map(path, &profile)?;
+            let mut policy = Policy::from_profile(&profile.shaping);
+            policy.kind = kind;
+            if args.allow_outside_map {
+                policy.margin_deg = None;
+            }
+            let scheduled = chain_at(&map, &args.to.0, &policy)
+                .map_err(|e| bad_input(anyhow!("{}: {e}", path.display())))?;
+            (Some(scheduled.shaper), Some(scheduled.modes))
+        }
+        (Some(kind), None) => (
+            Some(design_chain(kind, &args.modes, EI_DEFAULT_TOLERANCE)?.0),
+            None,
+        ),
+    };
     let spec = MoveSpec {
         from: from_deg.iter().map(|d| d.to_radians()).collect(),
         to: args.to.radians(),
@@ -111,19 +143,9 @@ pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
     };
     let wall = Instant::now();
     let rig_start = rig.now();
-    let record = execute(&mut rig, &spec).map_err(|e| {
-        if e.is_bad_input() {
-            bad_input(e)
-        } else {
-            Failure::Runtime(e.into())
-        }
-    })?;
+    let record = execute(rig.as_mut(), &spec).map_err(move_failure)?;
     let speed = (rig.now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
-    let analysis = AnalysisConfig {
-        band: (profile.analysis.band_hz[0], profile.analysis.band_hz[1]),
-        max_modes: profile.analysis.modes,
-        ..AnalysisConfig::default()
-    };
+    let analysis = profile.analysis_config();
     let report = Report {
         rig: rig.describe(),
         from_deg,
@@ -132,9 +154,10 @@ pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
             kind,
             impulses: c.impulses().to_vec(),
             duration_s: c.duration(),
+            modes: chain_modes,
         }),
         command_end_s: record.command_end_s - record.start_s,
-        residual: measure(&record, rig.sample_rate_hz(), &analysis),
+        residual: measure(&record, 0.0, rig.sample_rate_hz(), &analysis),
         sim_speed_x: Some(speed),
     };
     emit(&if args.json {

@@ -1,0 +1,153 @@
+//! `quell experiment`: the paper's Table I on the rig, with ours beside it.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use serde::Serialize;
+
+use super::moves::load_map;
+use super::survey::survey;
+use super::table::Table;
+use super::{Failure, bad_input, emit, json, open_rig};
+use crate::experiment::{PAPER, Robustness, Row, Setup, robustness, table};
+use crate::profile::Profile;
+use crate::schedule::Policy;
+use crate::shaping::ShaperKind;
+
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// The frequency map to shape with; without one, the profile's survey runs first.
+    #[arg(long, value_name = "MAP.toml")]
+    map: Option<PathBuf>,
+    /// Where to write the map the survey made (when there was no --map).
+    #[arg(long, value_name = "MAP.toml", conflicts_with = "map")]
+    save_map: Option<PathBuf>,
+    /// Shaper type (default: the profile's, zv as in the paper).
+    #[arg(long)]
+    shaper: Option<ShaperKind>,
+    /// Also sweep a deliberate frequency error (−20 % … +20 %) for ZV, ZVD and EI.
+    #[arg(long)]
+    robustness: bool,
+    /// Print one JSON document instead of tables.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    shaper: ShaperKind,
+    rows: Vec<Row>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    robustness: Option<Vec<Robustness>>,
+}
+
+const ERRORS_PCT: [f64; 9] = [-20.0, -15.0, -10.0, -5.0, 0.0, 5.0, 10.0, 15.0, 20.0];
+
+pub fn run(args: &ExperimentArgs, profile: Option<&str>) -> Result<(), Failure> {
+    let profile = Profile::resolve(profile).map_err(bad_input)?;
+    let map = match &args.map {
+        Some(path) => load_map(path, &profile)?,
+        None => {
+            let map = survey(&profile, None)?.map;
+            if let Some(path) = &args.save_map {
+                map.save(path)
+                    .with_context(|| format!("cannot write the map to {}", path.display()))
+                    .map_err(Failure::Runtime)?;
+            }
+            map
+        }
+    };
+    let mut policy = Policy::from_profile(&profile.shaping);
+    if let Some(kind) = args.shaper {
+        policy.kind = kind;
+    }
+    // The paper's poses are inside the default grid; a map that does not reach them may
+    // extrapolate as far as the profile allows.
+    let mut rig = open_rig(&profile)?;
+    let setup = Setup {
+        window_s: profile.analysis.window_s,
+        control_rate_hz: profile.control.rate_hz,
+        sample_rate_hz: rig.sample_rate_hz(),
+    };
+    let failure = |e: crate::experiment::ExperimentError| match e {
+        crate::experiment::ExperimentError::Schedule(_) => bad_input(e),
+        other => Failure::Runtime(other.into()),
+    };
+    let rows = table(rig.as_mut(), &map, &policy, &setup).map_err(failure)?;
+    let sweep = if args.robustness {
+        let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
+        Some(
+            robustness(rig.as_mut(), &map, &policy, &setup, &kinds, &ERRORS_PCT)
+                .map_err(failure)?,
+        )
+    } else {
+        None
+    };
+    let report = Report {
+        shaper: policy.kind,
+        rows,
+        robustness: sweep,
+    };
+    emit(&if args.json {
+        json(&report)?
+    } else {
+        render(&report)
+    })
+}
+
+fn render(r: &Report) -> String {
+    let mut t = Table::new([
+        "pose",
+        "to (°)",
+        "paper raw",
+        "paper IS",
+        "paper",
+        "quell raw",
+        "quell IS",
+        "quell",
+        "penalty",
+    ]);
+    for (row, paper) in r.rows.iter().zip(PAPER) {
+        t.row([
+            row.name.clone(),
+            format!("{:.0}, {:.0}", row.to_deg[0], row.to_deg[1]),
+            format!("{:.0} mm", paper.raw_mm),
+            format!("{:.1} mm", paper.shaped_mm),
+            format!("{:.1} %", paper.reduction_pct),
+            format!("{:.0} mm", row.raw_mm),
+            format!("{:.1} mm", row.shaped_mm),
+            format!("{:.1} %", row.reduction_pct),
+            format!("{:.3} s", row.time_penalty_s),
+        ]);
+    }
+    let mut out = format!(
+        "Table I: residual tip vibration (peak-to-peak) from (0°, 0°), raw and shaped ({} chain from the map)\n{}",
+        r.shaper,
+        t.render()
+    );
+    if let Some(sweep) = &r.robustness {
+        out += "\nrobustness: mean reduction over A, B, C with the map's frequencies off by\n";
+        let kinds: Vec<ShaperKind> = {
+            let mut k: Vec<ShaperKind> = sweep.iter().map(|s| s.shaper).collect();
+            k.dedup();
+            k
+        };
+        let mut header = vec!["error".to_string()];
+        header.extend(kinds.iter().map(|k| k.name().to_uppercase()));
+        let mut t = Table::new(header);
+        for e in ERRORS_PCT {
+            let mut row = vec![format!("{e:+.0} %")];
+            for k in &kinds {
+                let cell = sweep
+                    .iter()
+                    .find(|s| s.shaper == *k && s.error_pct == e)
+                    .map_or("–".into(), |s| format!("{:.1} %", s.mean_reduction_pct));
+                row.push(cell);
+            }
+            t.row(row);
+        }
+        out += &t.render();
+    }
+    out
+}

@@ -1,0 +1,208 @@
+//! `quell survey`: a raw step into every node of a grid, the modes at each, and the map.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, anyhow};
+use clap::Args;
+use serde::Serialize;
+
+use super::table::Table;
+use super::{Failure, bad_input, emit, json, move_failure, open_rig};
+use crate::analysis::Mode;
+use crate::map::grid_points;
+use crate::profile::Profile;
+use crate::survey::{NodeDone, Survey, SurveyPlan, run};
+
+#[derive(Debug, Args)]
+pub struct SurveyArgs {
+    /// The grid, one comma-separated list of angles per joint, separated by ';' (degrees).
+    /// Default: the profile's (the paper's 4 × 4 over 0–90°).
+    #[arg(long, value_name = "J1S;J2S", value_parser = parse_grid, allow_hyphen_values = true)]
+    grid: Option<Grid>,
+    /// Write the frequency map here (TOML).
+    #[arg(long, value_name = "MAP.toml")]
+    out: Option<PathBuf>,
+    /// Print one JSON document instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Grid(pub Vec<Vec<f64>>);
+
+fn parse_grid(s: &str) -> Result<Grid, String> {
+    s.split(';')
+        .map(|axis| {
+            axis.split(',')
+                .map(|v| {
+                    v.trim()
+                        .parse::<f64>()
+                        .ok()
+                        .filter(|x| x.is_finite())
+                        .ok_or_else(|| format!("'{v}' is not an angle in degrees"))
+                })
+                .collect::<Result<Vec<f64>, String>>()
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Grid)
+}
+
+#[derive(Debug, Serialize)]
+struct NodeReport {
+    pose_deg: Vec<f64>,
+    modes: Vec<Option<Mode>>,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    nodes: Vec<NodeReport>,
+    sim_time_s: f64,
+    wall_time_s: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    map: Option<String>,
+}
+
+/// The survey plan for a profile, with the grid overridden where given.
+pub(crate) fn plan(profile: &Profile, grid: Option<&Grid>) -> Result<SurveyPlan, Failure> {
+    let grid_deg = grid.map_or_else(|| profile.survey.grid_deg.clone(), |g| g.0.clone());
+    if grid_deg.len() != profile.joints.len() {
+        return Err(bad_input(anyhow!(
+            "--grid has {} axes, the rig has {} joints",
+            grid_deg.len(),
+            profile.joints.len()
+        )));
+    }
+    for (axis, joint) in grid_deg.iter().zip(&profile.joints) {
+        if axis.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(bad_input(anyhow!(
+                "--grid: the angles for '{}' must increase",
+                joint.name
+            )));
+        }
+        if let Some(v) = axis
+            .iter()
+            .find(|v| !(joint.min_deg..=joint.max_deg).contains(*v))
+        {
+            return Err(bad_input(anyhow!(
+                "--grid: {v}° is outside joint '{}' ({}°..{}°)",
+                joint.name,
+                joint.min_deg,
+                joint.max_deg
+            )));
+        }
+    }
+    Ok(SurveyPlan {
+        grid_deg,
+        approach_deg: profile.survey.approach_deg,
+        probe_deg: profile.survey.probe_deg,
+        window_s: profile.analysis.window_s,
+        control_rate_hz: profile.control.rate_hz,
+        analysis: profile.analysis_config(),
+        profile_name: profile.name.clone(),
+    })
+}
+
+/// One progress line on stderr per node.
+pub(crate) fn progress_line(n: &NodeDone) {
+    let modes: Vec<String> = n
+        .found
+        .iter()
+        .map(|m| match m.damping {
+            Some(z) => format!("{:.3} Hz (ζ {z:.3})", m.freq_hz),
+            None => format!("{:.3} Hz", m.freq_hz),
+        })
+        .collect();
+    eprintln!(
+        "survey: node {}/{} at ({}): {}",
+        n.done + 1,
+        n.total,
+        n.pose_deg
+            .iter()
+            .map(|d| format!("{d:.0}°"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        if modes.is_empty() {
+            "no modes found".into()
+        } else {
+            modes.join(", ")
+        }
+    );
+}
+
+/// Runs the survey of `profile` over `grid` with progress on stderr.
+pub(crate) fn survey(profile: &Profile, grid: Option<&Grid>) -> Result<Survey, Failure> {
+    let plan = plan(profile, grid)?;
+    let mut rig = open_rig(profile)?;
+    run(rig.as_mut(), &plan, progress_line).map_err(move_failure)
+}
+
+pub fn run_cli(args: &SurveyArgs, profile: Option<&str>) -> Result<(), Failure> {
+    let profile = Profile::resolve(profile).map_err(bad_input)?;
+    let result = survey(&profile, args.grid.as_ref())?;
+    if let Some(path) = &args.out {
+        result
+            .map
+            .save(path)
+            .with_context(|| format!("cannot write the map to {}", path.display()))
+            .map_err(Failure::Runtime)?;
+        eprintln!("survey: map written to {}", path.display());
+    }
+    let report = Report {
+        nodes: grid_points(&result.map.meta.axes_deg)
+            .into_iter()
+            .zip(result.map.nodes())
+            .map(|(pose_deg, modes)| NodeReport {
+                pose_deg,
+                modes: modes.clone(),
+            })
+            .collect(),
+        sim_time_s: result.rig_time_s,
+        wall_time_s: result.wall_time_s,
+        map: args.out.as_ref().map(|p| p.display().to_string()),
+    };
+    emit(&if args.json {
+        json(&report)?
+    } else {
+        render(&report)
+    })
+}
+
+fn render(r: &Report) -> String {
+    let modes = r.nodes.first().map_or(0, |n| n.modes.len());
+    let mut header = vec!["pose (°)".to_string()];
+    for k in 1..=modes {
+        header.push(format!("mode {k} (Hz)"));
+        header.push(format!("ζ{k}"));
+    }
+    let mut t = Table::new(header);
+    for n in &r.nodes {
+        let mut row = vec![
+            n.pose_deg
+                .iter()
+                .map(|d| format!("{d:.0}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        ];
+        for m in &n.modes {
+            match m {
+                Some(m) => {
+                    row.push(format!("{:.3}", m.freq_hz));
+                    row.push(m.damping.map_or("–".into(), |z| format!("{z:.3}")));
+                }
+                None => {
+                    row.push("missing".into());
+                    row.push("".into());
+                }
+            }
+        }
+        t.row(row);
+    }
+    format!(
+        "{}\n{} nodes in {:.1} s of rig time ({:.2} s wall, {:.0}× real time)\n",
+        t.render().trim_end(),
+        r.nodes.len(),
+        r.sim_time_s,
+        r.wall_time_s,
+        r.sim_time_s / r.wall_time_s.max(1e-9)
+    )
+}

@@ -1,0 +1,182 @@
+//! The paper's experiment (Table I): from (0°, 0°) to poses A, B and C, one raw and one shaped
+//! move each, residual amplitude on the truth channel; and the robustness sweep that tells a
+//! user which shaper to choose.
+
+use serde::Serialize;
+
+use crate::map::FrequencyMap;
+use crate::moves::{MoveError, MoveSpec, execute, measure};
+use crate::rig::Rig;
+use crate::schedule::{Policy, ScheduleError, chain_at, chain_of};
+use crate::shaping::{Shaper, ShaperKind};
+
+/// One of the paper's poses and its Table I row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperPose {
+    pub name: &'static str,
+    pub to_deg: [f64; 2],
+    pub raw_mm: f64,
+    pub shaped_mm: f64,
+    pub reduction_pct: f64,
+}
+
+/// The paper's Table I.
+pub const PAPER: [PaperPose; 3] = [
+    PaperPose {
+        name: "A",
+        to_deg: [45.0, 45.0],
+        raw_mm: 304.0,
+        shaped_mm: 29.8,
+        reduction_pct: 90.2,
+    },
+    PaperPose {
+        name: "B",
+        to_deg: [15.0, 15.0],
+        raw_mm: 387.0,
+        shaped_mm: 11.1,
+        reduction_pct: 97.1,
+    },
+    PaperPose {
+        name: "C",
+        to_deg: [75.0, 60.0],
+        raw_mm: 218.0,
+        shaped_mm: 36.4,
+        reduction_pct: 83.3,
+    },
+];
+
+/// Where every move of the experiment starts.
+pub const START_DEG: [f64; 2] = [0.0, 0.0];
+
+/// How the experiment's moves are made.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setup {
+    pub window_s: f64,
+    pub control_rate_hz: f64,
+    pub sample_rate_hz: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    pub name: String,
+    pub to_deg: Vec<f64>,
+    pub raw_mm: f64,
+    pub shaped_mm: f64,
+    pub reduction_pct: f64,
+    pub time_penalty_s: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    #[error(transparent)]
+    Move(#[from] MoveError),
+    #[error(transparent)]
+    Schedule(#[from] ScheduleError),
+    #[error("the rig has no truth channel: the residual amplitude needs the tip position")]
+    NoTruth,
+}
+
+/// Tip residual (mm, peak-to-peak) of one move from [`START_DEG`] to `to_deg`.
+pub fn residual_mm(
+    rig: &mut dyn Rig,
+    to_deg: &[f64],
+    shaper: Option<Shaper>,
+    setup: &Setup,
+) -> Result<f64, ExperimentError> {
+    let spec = MoveSpec {
+        from: START_DEG.iter().map(|d| d.to_radians()).collect(),
+        to: to_deg.iter().map(|d| d.to_radians()).collect(),
+        shaper,
+        window_s: setup.window_s,
+        control_rate_hz: setup.control_rate_hz,
+    };
+    let record = execute(rig, &spec)?;
+    // The tip only: no modes needed here.
+    let analysis = crate::analysis::AnalysisConfig {
+        max_modes: 0,
+        ..Default::default()
+    };
+    measure(&record, 0.0, setup.sample_rate_hz, &analysis)
+        .tip_p2p_mm
+        .ok_or(ExperimentError::NoTruth)
+}
+
+fn reduction(raw: f64, shaped: f64) -> f64 {
+    100.0 * (1.0 - shaped / raw)
+}
+
+/// Table I: a raw and a map-shaped move to each of the paper's poses.
+pub fn table(
+    rig: &mut dyn Rig,
+    map: &FrequencyMap,
+    policy: &Policy,
+    setup: &Setup,
+) -> Result<Vec<Row>, ExperimentError> {
+    PAPER
+        .iter()
+        .map(|p| {
+            let chain = chain_at(map, &p.to_deg, policy)?.shaper;
+            let raw_mm = residual_mm(rig, &p.to_deg, None, setup)?;
+            let time_penalty_s = chain.duration();
+            let shaped_mm = residual_mm(rig, &p.to_deg, Some(chain), setup)?;
+            Ok(Row {
+                name: p.name.to_string(),
+                to_deg: p.to_deg.to_vec(),
+                raw_mm,
+                shaped_mm,
+                reduction_pct: reduction(raw_mm, shaped_mm),
+                time_penalty_s,
+            })
+        })
+        .collect()
+}
+
+/// One line of the robustness sweep: every shaper's reduction with the map's frequencies off by
+/// `error_pct`, per pose (A, B, C) and on average.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Robustness {
+    pub error_pct: f64,
+    pub shaper: ShaperKind,
+    pub reduction_pct: Vec<f64>,
+    pub mean_reduction_pct: f64,
+}
+
+/// Sweeps a deliberate frequency error over the map's modes for each shaper kind.
+pub fn robustness(
+    rig: &mut dyn Rig,
+    map: &FrequencyMap,
+    policy: &Policy,
+    setup: &Setup,
+    kinds: &[ShaperKind],
+    errors_pct: &[f64],
+) -> Result<Vec<Robustness>, ExperimentError> {
+    let raw: Vec<f64> = PAPER
+        .iter()
+        .map(|p| residual_mm(rig, &p.to_deg, None, setup))
+        .collect::<Result<_, _>>()?;
+    let mut out = Vec::new();
+    for &kind in kinds {
+        for &e in errors_pct {
+            let mut reductions = Vec::new();
+            for (p, raw_mm) in PAPER.iter().zip(&raw) {
+                let modes = chain_at(map, &p.to_deg, policy)?.modes;
+                let pairs: Vec<(f64, f64)> = modes
+                    .iter()
+                    .map(|m| (m.freq_hz * (1.0 + e / 100.0), m.zeta))
+                    .collect();
+                let chain = chain_of(kind, &pairs, policy.ei_tolerance)?;
+                reductions.push(reduction(
+                    *raw_mm,
+                    residual_mm(rig, &p.to_deg, Some(chain), setup)?,
+                ));
+            }
+            out.push(Robustness {
+                error_pct: e,
+                shaper: kind,
+                mean_reduction_pct: reductions.iter().sum::<f64>() / reductions.len() as f64,
+                reduction_pct: reductions,
+            });
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,466 @@
+//! The frequency map: vibration modes measured over a grid of joint poses (any number of
+//! joints), with the metadata that makes it trustworthy, read and written as TOML, and
+//! interpolated at the end pose of every shaped move.
+
+mod interp;
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::analysis::Mode;
+use crate::tomlfile::{self, TomlError};
+
+pub use interp::{Estimate, Field};
+
+/// Where a map came from and how it was measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Meta {
+    /// The profile of the rig it was measured on.
+    pub profile: String,
+    /// When, RFC 3339.
+    pub created: String,
+    /// How: "survey", "survey (replayed)", …
+    pub source: String,
+    pub joints: Vec<String>,
+    /// Modes per node.
+    pub modes: usize,
+    pub sample_rate_hz: f64,
+    /// Residual window analysed at each node, s.
+    pub window_s: f64,
+    /// The grid: one strictly increasing list of angles per joint, degrees.
+    pub axes_deg: Vec<Vec<f64>>,
+}
+
+/// A correction found by refinement at one pose: the chain that worked best there, relative to
+/// what the map gave (see `quell refine`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Correction {
+    pub pose_deg: Vec<f64>,
+    /// Per mode: effective shaper frequency / the map's frequency at this pose.
+    pub freq_factor: Vec<f64>,
+    /// Per mode: the damping factor k0 that worked best.
+    pub k0: Vec<f64>,
+    /// Shaped moves the search took.
+    pub trials: usize,
+    /// IMU residual score (displacement-equivalent RMS, mm) before and after.
+    pub score_before_mm: f64,
+    pub score_after_mm: f64,
+}
+
+/// The map in memory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrequencyMap {
+    pub meta: Meta,
+    /// Per node (row-major over the axes, the last joint fastest), per mode; `None` = missing.
+    nodes: Vec<Vec<Option<Mode>>>,
+    pub corrections: Vec<Correction>,
+    fields: Vec<(Field, Field)>,
+}
+
+/// Why a map could not be used.
+#[derive(Debug, Error, PartialEq)]
+pub enum MapError {
+    #[error("cannot read map {path}: {message}")]
+    Io { path: String, message: String },
+    #[error(transparent)]
+    Invalid(#[from] TomlError),
+    #[error("{0}")]
+    Mismatch(String),
+    #[error(
+        "joint {joint} at {value_deg:.1}° is {beyond_deg:.1}° outside the map ({lo:.1}°..{hi:.1}°), \
+         beyond the {margin_deg:.1}° it may extrapolate; survey there or allow extrapolation"
+    )]
+    Outside {
+        joint: usize,
+        value_deg: f64,
+        beyond_deg: f64,
+        lo: f64,
+        hi: f64,
+        margin_deg: f64,
+    },
+}
+
+/// The map file as written: `[map]` then one `[[nodes]]` per grid point.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MapFile {
+    map: Meta,
+    #[serde(default)]
+    nodes: Vec<NodeFile>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    corrections: Vec<Correction>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NodeFile {
+    pose_deg: Vec<f64>,
+    modes: Vec<ModeFile>,
+}
+
+/// One mode at a node; `missing = true` where the survey did not find it.
+#[derive(Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModeFile {
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    missing: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freq_hz: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    damping: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    amplitude: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    snr_db: Option<f64>,
+}
+
+/// Every grid point, row-major (the last axis fastest).
+pub fn grid_points(axes: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let mut points = vec![Vec::new()];
+    for axis in axes {
+        points = points
+            .into_iter()
+            .flat_map(|p| {
+                axis.iter().map(move |&v| {
+                    let mut q = p.clone();
+                    q.push(v);
+                    q
+                })
+            })
+            .collect();
+    }
+    points
+}
+
+impl FrequencyMap {
+    /// A map from measured nodes (in [`grid_points`] order). Checks the same rules as loading.
+    pub fn new(meta: Meta, nodes: Vec<Vec<Option<Mode>>>) -> Result<Self, String> {
+        check_meta(&meta).map_err(|(_, m)| m)?;
+        let expected = grid_points(&meta.axes_deg).len();
+        if nodes.len() != expected {
+            return Err(format!("{} nodes for a grid of {expected}", nodes.len()));
+        }
+        if let Some(i) = nodes.iter().position(|n| n.len() != meta.modes) {
+            return Err(format!(
+                "node {i} has {} modes, the map {}",
+                nodes[i].len(),
+                meta.modes
+            ));
+        }
+        let fields = interp::fields(&meta.axes_deg, &nodes, meta.modes);
+        Ok(Self {
+            meta,
+            nodes,
+            corrections: Vec::new(),
+            fields,
+        })
+    }
+
+    /// The node at grid index `i` (row-major), per mode.
+    pub fn node(&self, i: usize) -> &[Option<Mode>] {
+        &self.nodes[i]
+    }
+
+    pub fn nodes(&self) -> &[Vec<Option<Mode>>] {
+        &self.nodes
+    }
+
+    pub fn joint_count(&self) -> usize {
+        self.meta.axes_deg.len()
+    }
+
+    /// Checks that the map fits a rig with these joint names.
+    pub fn check_joints(&self, joints: &[String]) -> Result<(), MapError> {
+        if joints.len() != self.joint_count() {
+            return Err(MapError::Mismatch(format!(
+                "the map has {} joints ({}), the profile {} ({})",
+                self.joint_count(),
+                self.meta.joints.join(", "),
+                joints.len(),
+                joints.join(", ")
+            )));
+        }
+        Ok(())
+    }
+
+    pub fn load(path: &Path) -> Result<Self, MapError> {
+        let text = std::fs::read_to_string(path).map_err(|e| MapError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates map text (`origin` names it in errors).
+    pub fn parse(text: &str, origin: &str) -> Result<Self, MapError> {
+        let file: MapFile = tomlfile::parse(text, origin)?;
+        let invalid = |table: &str, key: &str, message: String| {
+            MapError::Invalid(tomlfile::at_key(text, origin, table, key, message))
+        };
+        check_meta(&file.map).map_err(|(key, m)| invalid("map", key, m))?;
+        let points = grid_points(&file.map.axes_deg);
+        if file.nodes.len() != points.len() {
+            return Err(invalid(
+                "map",
+                "axes_deg",
+                format!(
+                    "the grid has {} points but the file has {} [[nodes]]",
+                    points.len(),
+                    file.nodes.len()
+                ),
+            ));
+        }
+        let mut nodes = Vec::with_capacity(points.len());
+        for (i, (node, point)) in file.nodes.iter().zip(&points).enumerate() {
+            let table = format!("nodes.{i}");
+            if node.pose_deg != *point {
+                return Err(invalid(
+                    &table,
+                    "pose_deg",
+                    format!(
+                        "node {i} is at {:?}, the grid point there is {point:?}",
+                        node.pose_deg
+                    ),
+                ));
+            }
+            if node.modes.len() != file.map.modes {
+                return Err(invalid(
+                    &table,
+                    "modes",
+                    format!(
+                        "{} modes listed, the map has {}",
+                        node.modes.len(),
+                        file.map.modes
+                    ),
+                ));
+            }
+            let modes = node
+                .modes
+                .iter()
+                .enumerate()
+                .map(|(k, m)| {
+                    mode_from_file(m)
+                        .map_err(|e| invalid(&table, "modes", format!("mode {}: {e}", k + 1)))
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            nodes.push(modes);
+        }
+        for (i, c) in file.corrections.iter().enumerate() {
+            check_correction(c, &file.map)
+                .map_err(|(key, m)| invalid(&format!("corrections.{i}"), key, m))?;
+        }
+        let mut map = Self::new(file.map, nodes).map_err(|m| invalid("map", "axes_deg", m))?;
+        map.corrections = file.corrections;
+        Ok(map)
+    }
+
+    /// The map as TOML text.
+    pub fn to_toml(&self) -> String {
+        let points = grid_points(&self.meta.axes_deg);
+        let file = MapFile {
+            map: self.meta.clone(),
+            nodes: points
+                .into_iter()
+                .zip(&self.nodes)
+                .map(|(pose_deg, modes)| NodeFile {
+                    pose_deg,
+                    modes: modes.iter().map(mode_to_file).collect(),
+                })
+                .collect(),
+            corrections: self.corrections.clone(),
+        };
+        let body = toml::to_string(&file).expect("a map always serialises");
+        format!(
+            "# quell frequency map: modes measured over a grid of joint poses (`quell survey`).\n\
+             # Each node lists its modes (mode 1 the lowest); `missing = true` where none was found.\n\n{body}"
+        )
+    }
+
+    pub fn save(&self, path: &Path) -> std::io::Result<()> {
+        std::fs::write(path, self.to_toml())
+    }
+
+    /// Per mode, the interpolated frequency and damping at `pose_deg` (multilinear inside the
+    /// grid, linear outside it). With `margin_deg`, a pose farther than that outside the grid
+    /// is refused.
+    pub fn at(
+        &self,
+        pose_deg: &[f64],
+        margin_deg: Option<f64>,
+    ) -> Result<Vec<Option<Estimate>>, MapError> {
+        if pose_deg.len() != self.joint_count() {
+            return Err(MapError::Mismatch(format!(
+                "pose has {} joints, the map {}",
+                pose_deg.len(),
+                self.joint_count()
+            )));
+        }
+        if let Some(margin) = margin_deg {
+            for (j, (&v, axis)) in pose_deg.iter().zip(&self.meta.axes_deg).enumerate() {
+                let (lo, hi) = (axis[0], axis[axis.len() - 1]);
+                let beyond = (lo - v).max(v - hi);
+                if beyond > margin {
+                    return Err(MapError::Outside {
+                        joint: j + 1,
+                        value_deg: v,
+                        beyond_deg: beyond,
+                        lo,
+                        hi,
+                        margin_deg: margin,
+                    });
+                }
+            }
+        }
+        let outside = pose_deg
+            .iter()
+            .zip(&self.meta.axes_deg)
+            .any(|(&v, a)| v < a[0] || v > a[a.len() - 1]);
+        Ok(self
+            .fields
+            .iter()
+            .map(|(freq, damping)| {
+                let f = freq.at(&self.meta.axes_deg, pose_deg)?;
+                Some(Estimate {
+                    freq_hz: f,
+                    damping: damping
+                        .at(&self.meta.axes_deg, pose_deg)
+                        .map(|z| z.clamp(0.0, 0.99)),
+                    extrapolated: outside,
+                })
+            })
+            .collect())
+    }
+
+    /// The refinement correction at `pose_deg`: per mode (frequency factor, k0) blended from the
+    /// corrections within one grid spacing, with the blend weight (0 = none applies).
+    pub fn correction_at(&self, pose_deg: &[f64]) -> Option<(Vec<f64>, Vec<f64>, f64)> {
+        interp::correction_at(
+            &self.corrections,
+            &self.meta.axes_deg,
+            pose_deg,
+            self.meta.modes,
+        )
+    }
+
+    /// Adds or replaces the correction at a pose.
+    pub fn set_correction(&mut self, correction: Correction) {
+        self.corrections
+            .retain(|c| c.pose_deg != correction.pose_deg);
+        self.corrections.push(correction);
+    }
+}
+
+fn check_meta(meta: &Meta) -> Result<(), (&'static str, String)> {
+    if meta.axes_deg.is_empty() {
+        return Err(("axes_deg", "a map needs at least one joint axis".into()));
+    }
+    if meta.joints.len() != meta.axes_deg.len() {
+        return Err((
+            "joints",
+            format!(
+                "{} joint names for {} axes",
+                meta.joints.len(),
+                meta.axes_deg.len()
+            ),
+        ));
+    }
+    for (j, axis) in meta.axes_deg.iter().enumerate() {
+        if axis.is_empty() || axis.iter().any(|v| !v.is_finite()) {
+            return Err((
+                "axes_deg",
+                format!("axis {} must list finite angles", j + 1),
+            ));
+        }
+        if axis.windows(2).any(|w| w[1] <= w[0]) {
+            return Err((
+                "axes_deg",
+                format!("axis {} is not strictly increasing: {axis:?}", j + 1),
+            ));
+        }
+    }
+    if meta.modes == 0 {
+        return Err(("modes", "must be at least 1".into()));
+    }
+    if !(meta.sample_rate_hz.is_finite() && meta.sample_rate_hz > 0.0) {
+        return Err(("sample_rate_hz", "must be positive".into()));
+    }
+    if !(meta.window_s.is_finite() && meta.window_s > 0.0) {
+        return Err(("window_s", "must be positive".into()));
+    }
+    Ok(())
+}
+
+fn check_correction(c: &Correction, meta: &Meta) -> Result<(), (&'static str, String)> {
+    if c.pose_deg.len() != meta.axes_deg.len() || c.pose_deg.iter().any(|v| !v.is_finite()) {
+        return Err((
+            "pose_deg",
+            format!("needs {} finite angles", meta.axes_deg.len()),
+        ));
+    }
+    if c.freq_factor.len() != meta.modes
+        || c.freq_factor.iter().any(|f| !(f.is_finite() && *f > 0.0))
+    {
+        return Err((
+            "freq_factor",
+            format!("needs {} positive factors", meta.modes),
+        ));
+    }
+    if c.k0.len() != meta.modes
+        || c.k0
+            .iter()
+            .any(|k| !(k.is_finite() && *k > 0.0 && *k <= 1.0))
+    {
+        return Err(("k0", format!("needs {} values in (0, 1]", meta.modes)));
+    }
+    Ok(())
+}
+
+fn mode_from_file(m: &ModeFile) -> Result<Option<Mode>, String> {
+    if m.missing {
+        return if m.freq_hz.is_some() {
+            Err("is marked missing but has a frequency".into())
+        } else {
+            Ok(None)
+        };
+    }
+    let freq_hz = m
+        .freq_hz
+        .ok_or("has no freq_hz (write `missing = true` if none was found)")?;
+    if !(freq_hz.is_finite() && freq_hz > 0.0) {
+        return Err(format!("frequency must be positive, got {freq_hz}"));
+    }
+    if let Some(z) = m.damping
+        && !(z.is_finite() && (0.0..1.0).contains(&z))
+    {
+        return Err(format!("damping must be in [0, 1), got {z}"));
+    }
+    Ok(Some(Mode {
+        freq_hz,
+        damping: m.damping,
+        amplitude: m.amplitude.unwrap_or(0.0),
+        snr_db: m.snr_db.unwrap_or(0.0),
+    }))
+}
+
+fn mode_to_file(m: &Option<Mode>) -> ModeFile {
+    match m {
+        None => ModeFile {
+            missing: true,
+            ..ModeFile::default()
+        },
+        Some(m) => ModeFile {
+            missing: false,
+            freq_hz: Some(m.freq_hz),
+            damping: m.damping,
+            amplitude: Some(m.amplitude),
+            snr_db: Some(m.snr_db),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,129 @@
+//! Pose-scheduled shaping (the paper's step 6): the chain for a move is built from the map at
+//! the move's end pose, one shaper per mode, with any refinement correction found near there.
+
+use thiserror::Error;
+
+use crate::map::{FrequencyMap, MapError};
+use crate::profile;
+use crate::shaping::design::design_with_tolerance;
+use crate::shaping::{Damping, Shaper, ShaperError, ShaperKind, k0_from_zeta, zeta_from_k0};
+
+/// One mode of a scheduled chain.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ChainMode {
+    /// Natural frequency the shaper is designed for, Hz.
+    pub freq_hz: f64,
+    pub zeta: f64,
+    pub k0: f64,
+    /// Whether a refinement correction changed it.
+    pub corrected: bool,
+}
+
+/// A chain and the modes it was designed for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scheduled {
+    pub shaper: Shaper,
+    pub modes: Vec<ChainMode>,
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum ScheduleError {
+    #[error(transparent)]
+    Map(#[from] MapError),
+    #[error("the map has no measurement of any mode")]
+    Empty,
+    #[error("mode {mode}: {source}")]
+    Shaper { mode: usize, source: ShaperError },
+}
+
+/// How a chain is designed from the map.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Policy {
+    pub kind: ShaperKind,
+    pub damping: profile::DampingPolicy,
+    /// How far outside the grid (degrees) the map may extrapolate; `None`: no limit.
+    pub margin_deg: Option<f64>,
+    pub ei_tolerance: f64,
+    /// Apply refinement corrections stored in the map.
+    pub corrections: bool,
+}
+
+impl Policy {
+    pub fn from_profile(p: &profile::Shaping) -> Self {
+        Self {
+            kind: p.kind,
+            damping: p.damping,
+            margin_deg: Some(p.map_margin_deg),
+            ei_tolerance: crate::shaping::design::EI_DEFAULT_TOLERANCE,
+            corrections: true,
+        }
+    }
+}
+
+/// One shaper per (natural frequency, ζ), chained.
+pub fn chain_of(
+    kind: ShaperKind,
+    modes: &[(f64, f64)],
+    ei_tolerance: f64,
+) -> Result<Shaper, ScheduleError> {
+    let shapers = modes
+        .iter()
+        .enumerate()
+        .map(|(i, &(f, z))| {
+            design_with_tolerance(kind, f, Damping::Zeta(z), ei_tolerance).map_err(|source| {
+                ScheduleError::Shaper {
+                    mode: i + 1,
+                    source,
+                }
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Shaper::chain(&shapers))
+}
+
+/// The chain for a move ending at `pose_deg`.
+pub fn chain_at(
+    map: &FrequencyMap,
+    pose_deg: &[f64],
+    policy: &Policy,
+) -> Result<Scheduled, ScheduleError> {
+    let estimates = map.at(pose_deg, policy.margin_deg)?;
+    let correction = policy
+        .corrections
+        .then(|| map.correction_at(pose_deg))
+        .flatten();
+    let mut modes = Vec::new();
+    for (k, estimate) in estimates.iter().enumerate() {
+        let Some(e) = estimate else { continue };
+        let zeta = match policy.damping {
+            profile::DampingPolicy::Measured => e.damping.unwrap_or(0.0),
+            profile::DampingPolicy::Undamped => 0.0,
+        };
+        let mode = match &correction {
+            Some((factor, k0, w)) => {
+                let k0 = (1.0 - w) * k0_from_zeta(zeta) + w * k0[k];
+                ChainMode {
+                    freq_hz: e.freq_hz * (1.0 + w * (factor[k] - 1.0)),
+                    zeta: zeta_from_k0(k0),
+                    k0,
+                    corrected: true,
+                }
+            }
+            None => ChainMode {
+                freq_hz: e.freq_hz,
+                zeta,
+                k0: k0_from_zeta(zeta),
+                corrected: false,
+            },
+        };
+        modes.push(mode);
+    }
+    if modes.is_empty() {
+        return Err(ScheduleError::Empty);
+    }
+    let pairs: Vec<(f64, f64)> = modes.iter().map(|m| (m.freq_hz, m.zeta)).collect();
+    Ok(Scheduled {
+        shaper: chain_of(policy.kind, &pairs, policy.ei_tolerance)?,
+        modes,
+    })
+}

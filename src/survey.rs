@@ -1,0 +1,274 @@
+//! The survey (the paper's steps 1–5): a raw step into every pose of a grid, the residual at
+//! each analysed, and the modes associated across the grid into a frequency map.
+
+use std::time::Instant;
+
+use crate::analysis::{AnalysisConfig, Mode};
+use crate::map::{FrequencyMap, Meta, grid_points};
+use crate::moves::{MoveError, MoveRecord, MoveSpec, execute, measure};
+use crate::rig::Rig;
+
+/// What to survey.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurveyPlan {
+    /// One list of angles per joint, degrees.
+    pub grid_deg: Vec<Vec<f64>>,
+    /// Size of the step into each node, on every joint, degrees.
+    pub approach_deg: f64,
+    /// Size of a second, small step into each node whose residual is analysed for the map, on
+    /// every joint, degrees; 0 to analyse the big step's. After a step of 15° or more a flexible
+    /// arm swings too far to be linear (the simulated elbow mode hardens by up to 8 %), and the
+    /// shaped moves the map serves leave small, linear residuals.
+    pub probe_deg: f64,
+    /// The residual window analysed at each node, s.
+    pub window_s: f64,
+    pub control_rate_hz: f64,
+    pub analysis: AnalysisConfig,
+    /// Written into the map's metadata.
+    pub profile_name: String,
+}
+
+/// Progress, one event per node, in visiting order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeDone {
+    /// Position in the visiting order (0-based) and the number of nodes.
+    pub done: usize,
+    pub total: usize,
+    /// Row-major grid index of the node.
+    pub index: usize,
+    pub pose_deg: Vec<f64>,
+    pub from_deg: Vec<f64>,
+    /// The modes found there, before association across the grid.
+    pub found: Vec<Mode>,
+}
+
+/// The survey's outcome.
+#[derive(Debug, Clone)]
+pub struct Survey {
+    pub map: FrequencyMap,
+    /// Every node's move, in row-major grid order.
+    pub records: Vec<MoveRecord>,
+    /// Rig time the survey took, and wall time.
+    pub rig_time_s: f64,
+    pub wall_time_s: f64,
+}
+
+/// The start of the step into `node`: `step` degrees away on every joint, from below on
+/// joints 1, 3, … and from above on joints 2, 4, … (the other side where the limits leave no
+/// room). Steps of alternating sign excite the higher modes, the joints moving against each
+/// other, which a step of one sign on every joint barely moves; the base mode rings either way.
+/// `None` when a joint has no room on either side.
+pub fn approach(node: &[f64], limits_deg: &[(f64, f64)], step: f64) -> Option<Vec<f64>> {
+    node.iter()
+        .zip(limits_deg)
+        .enumerate()
+        .map(|(j, (&n, &(lo, hi)))| {
+            let below = (n - step >= lo).then_some(n - step);
+            let above = (n + step <= hi).then_some(n + step);
+            if j % 2 == 0 {
+                below.or(above)
+            } else {
+                above.or(below)
+            }
+        })
+        .collect()
+}
+
+/// Visiting order: row-major with every other row reversed (boustrophedon), so that a real
+/// arm travels little between nodes.
+pub fn visiting_order(axes: &[Vec<f64>]) -> Vec<usize> {
+    let last = axes.last().map_or(1, Vec::len);
+    let rows = grid_points(axes).len() / last;
+    (0..rows)
+        .flat_map(|r| {
+            let row: Vec<usize> = (0..last).map(|c| r * last + c).collect();
+            if r % 2 == 1 {
+                row.into_iter().rev().collect::<Vec<_>>()
+            } else {
+                row
+            }
+        })
+        .collect()
+}
+
+/// Runs the survey on `rig`, calling `progress` after every node.
+pub fn run(
+    rig: &mut dyn Rig,
+    plan: &SurveyPlan,
+    mut progress: impl FnMut(&NodeDone),
+) -> Result<Survey, MoveError> {
+    let wall = Instant::now();
+    let rig_start = rig.now();
+    let limits: Vec<(f64, f64)> = rig
+        .joints()
+        .iter()
+        .map(|j| (j.min_rad.to_degrees(), j.max_rad.to_degrees()))
+        .collect();
+    let points = grid_points(&plan.grid_deg);
+    let order = visiting_order(&plan.grid_deg);
+    let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
+    let mut records: Vec<Option<MoveRecord>> = vec![None; points.len()];
+    for (done, &index) in order.iter().enumerate() {
+        let node = &points[index];
+        let from = approach(node, &limits, plan.approach_deg).ok_or_else(|| {
+            MoveError::BadStart(crate::rig::RigError::Fault(format!(
+                "no room for a {}° step into {node:?} within the joint limits",
+                plan.approach_deg
+            )))
+        })?;
+        let step = |from: &[f64]| MoveSpec {
+            from: from.iter().map(|d| d.to_radians()).collect(),
+            to: node.iter().map(|d| d.to_radians()).collect(),
+            shaper: None,
+            window_s: plan.window_s,
+            control_rate_hz: plan.control_rate_hz,
+        };
+        let record = execute(rig, &step(&from))?;
+        let mut modes = measure(&record, 0.0, rig.sample_rate_hz(), &plan.analysis).modes;
+        if plan.probe_deg > 0.0
+            && let Some(probe_from) = approach(node, &limits, plan.probe_deg)
+        {
+            let probe = execute(rig, &step(&probe_from))?;
+            let probed = measure(&probe, 0.0, rig.sample_rate_hz(), &plan.analysis).modes;
+            // The small step's modes, unless it found fewer than the big one.
+            if probed.len() >= modes.len() {
+                modes = probed;
+            }
+        }
+        found[index] = modes;
+        records[index] = Some(record);
+        progress(&NodeDone {
+            done,
+            total: points.len(),
+            index,
+            pose_deg: node.clone(),
+            from_deg: from,
+            found: found[index].clone(),
+        });
+    }
+    let nodes = associate(&plan.grid_deg, &found, plan.analysis.max_modes);
+    let meta = Meta {
+        profile: plan.profile_name.clone(),
+        created: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
+        source: format!("survey on the {}", rig.describe()),
+        joints: rig.joints().iter().map(|j| j.name.clone()).collect(),
+        modes: plan.analysis.max_modes,
+        sample_rate_hz: rig.sample_rate_hz(),
+        window_s: plan.window_s,
+        axes_deg: plan.grid_deg.clone(),
+    };
+    let map = FrequencyMap::new(meta, nodes)
+        .map_err(|m| MoveError::Rig(crate::rig::RigError::Fault(m)))?;
+    Ok(Survey {
+        map,
+        records: records.into_iter().flatten().collect(),
+        rig_time_s: rig.now() - rig_start,
+        wall_time_s: wall.elapsed().as_secs_f64(),
+    })
+}
+
+/// Assigns the peaks found at each node to modes 1..=`modes` consistently across the grid.
+/// Where a node found every mode, they are in order of frequency (mode 1 the lowest, the base
+/// mode). Where it found fewer, each peak goes to the mode whose frequency at the nearest
+/// complete node is closest (in ratio), and the others are missing: a gap is never filled with
+/// a neighbour's peak here (interpolation fills gaps, and knows it does).
+pub fn associate(axes: &[Vec<f64>], found: &[Vec<Mode>], modes: usize) -> Vec<Vec<Option<Mode>>> {
+    let points = grid_points(axes);
+    let complete: Vec<usize> = (0..found.len())
+        .filter(|&i| found[i].len() >= modes)
+        .collect();
+    found
+        .iter()
+        .enumerate()
+        .map(|(i, peaks)| {
+            let mut slots: Vec<Option<Mode>> = vec![None; modes];
+            if peaks.len() >= modes {
+                // The analysis returns peaks in order of frequency.
+                for (slot, peak) in slots.iter_mut().zip(peaks) {
+                    *slot = Some(*peak);
+                }
+                return slots;
+            }
+            let Some(&reference) = complete.iter().min_by(|&&a, &&b| {
+                distance(&points[a], &points[i]).total_cmp(&distance(&points[b], &points[i]))
+            }) else {
+                // No complete node anywhere: take the peaks in order.
+                for (slot, peak) in slots.iter_mut().zip(peaks) {
+                    *slot = Some(*peak);
+                }
+                return slots;
+            };
+            for peak in peaks {
+                let best = (0..modes).filter(|&k| slots[k].is_none()).min_by(|&a, &b| {
+                    let gap = |k: usize| (peak.freq_hz / found[reference][k].freq_hz).ln().abs();
+                    gap(a).total_cmp(&gap(b))
+                });
+                if let Some(k) = best {
+                    slots[k] = Some(*peak);
+                }
+            }
+            slots
+        })
+        .collect()
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mode(f: f64) -> Mode {
+        Mode {
+            freq_hz: f,
+            damping: Some(0.02),
+            amplitude: 1.0,
+            snr_db: 30.0,
+        }
+    }
+
+    #[test]
+    fn approach_steps_into_every_node_within_limits() {
+        let limits = [(-10.0, 100.0), (-10.0, 100.0)];
+        assert_eq!(
+            approach(&[0.0, 90.0], &limits, 20.0),
+            Some(vec![20.0, 70.0])
+        );
+        assert_eq!(
+            approach(&[45.0, 5.0], &limits, 20.0),
+            Some(vec![25.0, 25.0])
+        );
+        assert_eq!(
+            approach(&[45.0, 45.0], &limits, 20.0),
+            Some(vec![25.0, 65.0])
+        );
+        assert_eq!(approach(&[0.0], &[(0.0, 10.0)], 20.0), None);
+    }
+
+    #[test]
+    fn the_order_snakes_through_the_grid() {
+        let axes = vec![vec![0.0, 1.0, 2.0], vec![0.0, 1.0]];
+        assert_eq!(visiting_order(&axes), vec![0, 1, 3, 2, 4, 5]);
+    }
+
+    #[test]
+    fn a_lone_peak_joins_the_mode_it_resembles() {
+        let axes = vec![vec![0.0, 30.0], vec![0.0]];
+        let found = vec![vec![mode(1.9), mode(3.8)], vec![mode(3.6)]];
+        let nodes = associate(&axes, &found, 2);
+        assert_eq!(nodes[1][0], None, "mode 1 missing, not borrowed");
+        assert_eq!(nodes[1][1].unwrap().freq_hz, 3.6);
+        let found = vec![vec![mode(1.9), mode(3.8)], vec![mode(2.0)], vec![]];
+        let axes = vec![vec![0.0, 30.0, 60.0], vec![0.0]];
+        let nodes = associate(&axes, &found, 2);
+        assert_eq!(nodes[1][0].unwrap().freq_hz, 2.0);
+        assert_eq!(nodes[1][1], None);
+        assert_eq!(nodes[2], vec![None, None]);
+    }
+}
