@@ -347,11 +347,6 @@ impl Analyzer {
         // must cancel, and what ranks a large residual's harmonics below the modes themselves.
         let displacement = |m: &Mode| m.amplitude / m.freq_hz.powi(2);
         modes.sort_by(|p, q| displacement(q).total_cmp(&displacement(p)));
-        let harmonics: Vec<bool> = (0..modes.len())
-            .map(|i| modes[..i].iter().any(|f| is_harmonic(&modes[i], f)))
-            .collect();
-        let mut flags = harmonics.into_iter();
-        modes.retain(|_| !flags.next().unwrap_or(false));
         modes.truncate(n);
         modes.sort_by(|p, q| p.freq_hz.total_cmp(&q.freq_hz));
         modes
@@ -392,23 +387,6 @@ impl Analyzer {
         let bins = spectrum.bins_in(self.config.band.0, self.config.band.1);
         spectrum.amplitude[bins].iter().map(|a| a * a).sum()
     }
-}
-
-/// Whether `m` is the 2nd or 3rd harmonic of a stronger mode rather than a mode: a large
-/// residual is not linear, and its strongest mode's harmonics ring at k·f, decaying k times as
-/// fast. A true mode that happens to sit at k·f (as the paper's 3.8 Hz mode does at 2 × 1.9)
-/// has its own decay rate, and stays.
-fn is_harmonic(m: &Mode, fundamental: &Mode) -> bool {
-    let (Some(z), Some(z1)) = (m.damping, fundamental.damping) else {
-        return false;
-    };
-    (2..=3).any(|k| {
-        let k = k as f64;
-        let on_frequency = (m.freq_hz / (k * fundamental.freq_hz) - 1.0).abs() < 0.01;
-        let decay = z * m.freq_hz;
-        let expected = k * z1 * fundamental.freq_hz;
-        on_frequency && (decay / expected - 1.0).abs() < 0.35
-    })
 }
 
 /// Peaks beyond the modes asked for that are fitted too, so that a spurious one does not crowd
