@@ -370,7 +370,7 @@ fn move_refuses_bad_requests_with_exit_2() {
     );
     fails_with(
         &["move", "--to", "45,45", "--shaper", "zv"],
-        "needs the mode frequencies",
+        "needs the modes: --freq F1[,F2…] or --map",
     );
     fails_with(
         &["move", "--to", "45,45", "--shaper", "magic", "--freq", "2"],
