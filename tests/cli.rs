@@ -408,3 +408,122 @@ fn move_table_is_readable() {
     );
     assert!(text.contains("mm peak-to-peak"), "{text}");
 }
+
+#[test]
+fn survey_writes_a_map_that_moves_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("map.toml");
+    let map = map.to_str().unwrap();
+    let out = quell()
+        .args([
+            "survey",
+            "--grid",
+            "0,45,90;0,45,90",
+            "--out",
+            map,
+            "--json",
+        ])
+        .assert()
+        .success();
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(stderr.contains("survey: node 9/9"), "{stderr}");
+    let v: Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let nodes = v["nodes"].as_array().unwrap();
+    assert_eq!(nodes.len(), 9);
+    assert_eq!(nodes[1]["pose_deg"], serde_json::json!([0.0, 45.0]));
+    for n in nodes {
+        let modes = n["modes"].as_array().unwrap();
+        assert_eq!(modes.len(), 2);
+        for m in modes {
+            assert!(m["freq_hz"].as_f64().unwrap() > 0.5, "{n}");
+            assert!(m.get("snr_db").is_some() && m.get("amplitude").is_some());
+        }
+    }
+    // 9 nodes, each a 20° step and a 3° probe with 0.2 s lead-in and a 4 s window. (Speed is
+    // measured in release builds, not asserted here.)
+    assert!(v["sim_time_s"].as_f64().unwrap() > 9.0 * 2.0 * 4.2);
+    assert!(v["wall_time_s"].as_f64().unwrap() > 0.0);
+
+    let shaped = json_of(&["move", "--to", "45,45", "--map", map]);
+    assert_eq!(shaped["shaper"]["type"], "zv");
+    assert_eq!(shaped["shaper"]["modes"].as_array().unwrap().len(), 2);
+    let raw = json_of(&["move", "--to", "45,45"]);
+    let ratio = shaped["residual"]["tip_p2p_mm"].as_f64().unwrap()
+        / raw["residual"]["tip_p2p_mm"].as_f64().unwrap();
+    assert!(
+        ratio < 0.2,
+        "map-shaped move left {:.0} % of the raw residual",
+        100.0 * ratio
+    );
+    let ei = json_of(&["move", "--to", "45,45", "--map", map, "--shaper", "ei"]);
+    assert_eq!(ei["shaper"]["impulses"].as_array().unwrap().len(), 9);
+
+    fails_with(
+        &[
+            "move",
+            "--to",
+            "95,95",
+            "--map",
+            map,
+            "--profile",
+            &narrow_margin(dir.path()),
+        ],
+        "outside the map",
+    );
+    fails_with(
+        &["move", "--to", "45,45", "--map", "/no/map.toml"],
+        "cannot read map /no/map.toml",
+    );
+    let bad = write(dir.path(), "bad.toml", "[map]\nprofile = 1\n");
+    fails_with(
+        &["move", "--to", "45,45", "--map", &bad],
+        "bad.toml:2: key 'map.profile'",
+    );
+}
+
+/// The sim profile with a map margin of 0°.
+fn narrow_margin(dir: &Path) -> String {
+    let text = quell::profile::BUILTIN_SIM.replace("map_margin_deg = 10.0", "map_margin_deg = 0.0");
+    write(dir, "narrow.toml", &text)
+}
+
+#[test]
+fn survey_and_experiment_refuse_bad_input() {
+    fails_with(&["survey", "--grid", "0,30;0,x"], "'x' is not an angle");
+    fails_with(
+        &["survey", "--grid", "0,30,60"],
+        "--grid has 1 axes, the rig has 2 joints",
+    );
+    fails_with(
+        &["survey", "--grid", "0,130;0,30"],
+        "outside joint 'shoulder'",
+    );
+    fails_with(&["survey", "--grid", "30,0;0,30"], "must increase");
+    fails_with(&["experiment", "--map", "/no/map.toml"], "cannot read map");
+}
+
+#[test]
+fn experiment_prints_table_one_beside_the_papers() {
+    let v = json_of(&["experiment"]);
+    assert_eq!(v["shaper"], "zv");
+    let rows = v["rows"].as_array().unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["A", "B", "C"]);
+    assert_eq!(rows[2]["to_deg"], serde_json::json!([75.0, 60.0]));
+    for r in rows {
+        let (raw, shaped) = (
+            r["raw_mm"].as_f64().unwrap(),
+            r["shaped_mm"].as_f64().unwrap(),
+        );
+        let pct = r["reduction_pct"].as_f64().unwrap();
+        assert!((pct - 100.0 * (1.0 - shaped / raw)).abs() < 1e-9);
+        assert!(pct > 60.0, "{r}");
+        assert!(r["time_penalty_s"].as_f64().unwrap() > 0.3);
+    }
+    let out = quell().args(["experiment"]).assert().success();
+    let text = String::from_utf8_lossy(&out.get_output().stdout).to_string();
+    assert!(
+        text.contains("paper raw") && text.contains("90.2 %") && text.contains("83.3 %"),
+        "{text}"
+    );
+}

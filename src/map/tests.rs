@@ -1,1 +1,226 @@
+use super::*;
 
+fn meta(axes: Vec<Vec<f64>>, modes: usize) -> Meta {
+    Meta {
+        profile: "sim".into(),
+        created: "2026-12-13T10:00:00Z".into(),
+        source: "test".into(),
+        joints: (0..axes.len()).map(|j| format!("j{j}")).collect(),
+        modes,
+        sample_rate_hz: 200.0,
+        window_s: 4.0,
+        axes_deg: axes,
+    }
+}
+
+fn mode(f: f64, z: f64) -> Option<Mode> {
+    Some(Mode {
+        freq_hz: f,
+        damping: Some(z),
+        amplitude: 1.5,
+        snr_db: 40.0,
+    })
+}
+
+/// A map whose mode 1 is f = 2 + 0.01·a + 0.02·b − 0.0001·a·b (bilinear) and mode 2 = 2 × that.
+fn bilinear_map(missing: &[usize]) -> FrequencyMap {
+    let axes = vec![vec![0.0, 30.0, 60.0, 90.0], vec![0.0, 45.0, 90.0]];
+    let nodes = grid_points(&axes)
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let f = 2.0 + 0.01 * p[0] + 0.02 * p[1] - 0.0001 * p[0] * p[1];
+            if missing.contains(&i) {
+                vec![None, mode(2.0 * f, 0.03)]
+            } else {
+                vec![mode(f, 0.02), mode(2.0 * f, 0.03)]
+            }
+        })
+        .collect();
+    FrequencyMap::new(meta(axes, 2), nodes).unwrap()
+}
+
+fn truth(a: f64, b: f64) -> f64 {
+    2.0 + 0.01 * a + 0.02 * b - 0.0001 * a * b
+}
+
+#[test]
+fn multilinear_is_exact_for_bilinear_fields_and_returns_the_nodes() {
+    let map = bilinear_map(&[]);
+    for (i, p) in grid_points(&map.meta.axes_deg).iter().enumerate() {
+        let e = map.at(p, Some(0.0)).unwrap();
+        assert_eq!(e[0].unwrap().freq_hz, map.node(i)[0].unwrap().freq_hz);
+        assert_eq!(e[0].unwrap().damping, Some(0.02));
+        assert!(!e[0].unwrap().extrapolated);
+    }
+    for &(a, b) in &[(12.0, 80.0), (44.4, 3.3), (89.0, 46.0)] {
+        let e = map.at(&[a, b], None).unwrap();
+        assert!((e[0].unwrap().freq_hz - truth(a, b)).abs() < 1e-12);
+        assert!((e[1].unwrap().freq_hz - 2.0 * truth(a, b)).abs() < 1e-12);
+    }
+    // Linear extrapolation beyond the edges, within the margin.
+    let e = map.at(&[95.0, -5.0], Some(10.0)).unwrap()[0].unwrap();
+    assert!(e.extrapolated);
+    assert!((e.freq_hz - truth(95.0, -5.0)).abs() < 1e-12);
+}
+
+#[test]
+fn beyond_the_margin_is_refused_unless_allowed() {
+    let map = bilinear_map(&[]);
+    let e = map.at(&[45.0, 105.0], Some(10.0)).unwrap_err();
+    assert!(matches!(e, MapError::Outside { joint: 2, .. }), "{e}");
+    assert!(e.to_string().contains("15.0° outside the map"), "{e}");
+    assert!(map.at(&[45.0, 105.0], None).is_ok());
+    assert!(matches!(map.at(&[45.0], None), Err(MapError::Mismatch(_))));
+}
+
+#[test]
+fn missing_nodes_are_filled_from_their_neighbours() {
+    // A corner, an edge and an inner node missing: a bilinear field is filled exactly.
+    let map = bilinear_map(&[0, 4, 11]);
+    assert_eq!(map.node(4)[0], None, "stored as missing");
+    for &(a, b) in &[
+        (0.0, 0.0),
+        (30.0, 45.0),
+        (90.0, 90.0),
+        (15.0, 20.0),
+        (75.0, 70.0),
+    ] {
+        let e = map.at(&[a, b], None).unwrap()[0].unwrap();
+        assert!(
+            (e.freq_hz - truth(a, b)).abs() < 1e-9,
+            "({a}, {b}): {}",
+            e.freq_hz
+        );
+    }
+    // A mode never measured anywhere is absent, not invented.
+    let axes = vec![vec![0.0, 90.0]];
+    let nodes = vec![vec![mode(2.0, 0.02), None], vec![mode(3.0, 0.02), None]];
+    let map = FrequencyMap::new(meta(axes, 2), nodes).unwrap();
+    let e = map.at(&[45.0], None).unwrap();
+    assert!((e[0].unwrap().freq_hz - 2.5).abs() < 1e-12);
+    assert_eq!(e[1], None);
+}
+
+#[test]
+fn any_number_of_joints() {
+    let axes = vec![vec![0.0, 10.0], vec![0.0, 10.0, 20.0], vec![5.0]];
+    let nodes = grid_points(&axes)
+        .iter()
+        .map(|p| vec![mode(1.0 + 0.1 * p[0] + 0.05 * p[1], 0.02)])
+        .collect();
+    let map = FrequencyMap::new(meta(axes, 1), nodes).unwrap();
+    let e = map.at(&[5.0, 15.0, 5.0], Some(0.0)).unwrap()[0].unwrap();
+    assert!((e.freq_hz - 2.25).abs() < 1e-12);
+    let back = FrequencyMap::parse(&map.to_toml(), "m.toml").unwrap();
+    assert_eq!(back, map);
+}
+
+#[test]
+fn a_map_survives_a_round_trip_exactly() {
+    let mut map = bilinear_map(&[3, 7]);
+    map.set_correction(Correction {
+        pose_deg: vec![45.0, 45.0],
+        freq_factor: vec![1.013, 0.987],
+        k0: vec![0.93, 0.88],
+        trials: 21,
+        score_before_mm: 12.5,
+        score_after_mm: 3.25,
+    });
+    let text = map.to_toml();
+    assert!(text.contains("missing = true"), "{text}");
+    assert_eq!(FrequencyMap::parse(&text, "m.toml").unwrap(), map);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("map.toml");
+    map.save(&path).unwrap();
+    assert_eq!(FrequencyMap::load(&path).unwrap(), map);
+}
+
+#[test]
+fn corrections_apply_near_their_pose_and_fade() {
+    let mut map = bilinear_map(&[]);
+    map.set_correction(Correction {
+        pose_deg: vec![45.0, 45.0],
+        freq_factor: vec![1.1, 0.9],
+        k0: vec![0.8, 0.7],
+        trials: 10,
+        score_before_mm: 1.0,
+        score_after_mm: 0.5,
+    });
+    let (factor, k0, w) = map.correction_at(&[45.0, 45.0]).unwrap();
+    assert_eq!((factor, k0, w), (vec![1.1, 0.9], vec![0.8, 0.7], 1.0));
+    let (_, _, w) = map.correction_at(&[45.0, 60.0]).unwrap();
+    assert!(w > 0.0 && w < 1.0);
+    assert_eq!(map.correction_at(&[0.0, 0.0]), None);
+}
+
+fn error_of(text: &str) -> String {
+    FrequencyMap::parse(text, "bad.toml")
+        .unwrap_err()
+        .to_string()
+}
+
+fn line_of(text: &str, needle: &str) -> usize {
+    text.lines().position(|l| l.contains(needle)).unwrap() + 1
+}
+
+#[test]
+fn malformed_maps_name_file_line_and_key() {
+    let good = bilinear_map(&[]).to_toml();
+    let text = good.replacen(
+        "axes_deg = [[0.0, 30.0, 60.0, 90.0]",
+        "axes_deg = [[0.0, 60.0, 30.0, 90.0]",
+        1,
+    );
+    let e = error_of(&text);
+    assert!(
+        e.starts_with(&format!(
+            "bad.toml:{}: key 'map.axes_deg': ",
+            line_of(&text, "axes_deg")
+        )),
+        "{e}"
+    );
+    assert!(e.contains("not strictly increasing"), "{e}");
+
+    let first = good.find("freq_hz = ").unwrap();
+    let end = first + good[first..].find('\n').unwrap();
+    let text = format!("{}freq_hz = -1.0{}", &good[..first], &good[end..]);
+    let e = error_of(&text);
+    assert!(
+        e.starts_with("bad.toml:") && e.contains("key 'nodes.0.modes'"),
+        "{e}"
+    );
+    assert!(e.contains("frequency must be positive"), "{e}");
+
+    let text = good.replacen("joints = [\"j0\", \"j1\"]", "joints = [\"j0\"]", 1);
+    let e = error_of(&text);
+    assert!(
+        e.contains("key 'map.joints'") && e.contains("1 joint names for 2 axes"),
+        "{e}"
+    );
+
+    let text = good.replacen("pose_deg = [0.0, 45.0]", "pose_deg = [0.0, 40.0]", 1);
+    let e = error_of(&text);
+    assert!(
+        e.starts_with(&format!(
+            "bad.toml:{}: key 'nodes.1.pose_deg'",
+            line_of(&text, "[0.0, 40.0]")
+        )),
+        "{e}"
+    );
+
+    let e = error_of("[map]\nprofile = 3\n");
+    assert!(e.starts_with("bad.toml:2: key 'map.profile': "), "{e}");
+    let cut = &good[..good.rfind("[[nodes]]").unwrap()];
+    assert!(error_of(cut).contains("the grid has 12 points but the file has 11 [[nodes]]"));
+
+    let map = bilinear_map(&[]);
+    let e = map
+        .check_joints(&["a".into(), "b".into(), "c".into()])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("the map has 2 joints (j0, j1), the profile 3"),
+        "{e}"
+    );
+}

@@ -1,0 +1,156 @@
+//! The paper's method end to end on the simulated arm: survey → map → scheduled shaping.
+
+use quell::experiment::{PAPER, Setup, residual_mm, robustness, table};
+use quell::map::FrequencyMap;
+use quell::profile::Profile;
+use quell::rig::sim::SimRig;
+use quell::rig::{Pace, Rig};
+use quell::schedule::{Policy, chain_of};
+use quell::shaping::ShaperKind;
+use quell::survey::{SurveyPlan, run};
+use std::sync::OnceLock;
+
+fn profile() -> Profile {
+    Profile::resolve(Some("sim")).unwrap()
+}
+
+fn rig() -> SimRig {
+    SimRig::new(&profile(), Pace::AsFastAsPossible).unwrap()
+}
+
+/// The default survey, run once for all the tests here.
+fn surveyed() -> &'static FrequencyMap {
+    static MAP: OnceLock<FrequencyMap> = OnceLock::new();
+    MAP.get_or_init(|| {
+        let p = profile();
+        let plan = SurveyPlan {
+            grid_deg: p.survey.grid_deg.clone(),
+            approach_deg: p.survey.approach_deg,
+            probe_deg: p.survey.probe_deg,
+            window_s: p.analysis.window_s,
+            control_rate_hz: p.control.rate_hz,
+            analysis: p.analysis_config(),
+            profile_name: p.name.clone(),
+        };
+        let mut nodes = 0;
+        let survey = run(&mut rig(), &plan, |_| nodes += 1).unwrap();
+        assert_eq!(nodes, 16);
+        survey.map
+    })
+}
+
+fn setup() -> Setup {
+    let p = profile();
+    Setup {
+        window_s: p.analysis.window_s,
+        control_rate_hz: p.control.rate_hz,
+        sample_rate_hz: p.imu.rate_hz,
+    }
+}
+
+#[test]
+fn every_node_has_both_modes_and_they_are_ordered() {
+    let map = surveyed();
+    for node in map.nodes() {
+        let f: Vec<f64> = node.iter().map(|m| m.unwrap().freq_hz).collect();
+        assert!(f[0] < f[1], "{f:?}");
+    }
+}
+
+#[test]
+fn the_map_matches_the_true_modes_at_random_poses() {
+    let map = surveyed();
+    let rig = rig();
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % 1_000_000) as f64 / 1_000_000.0 * 90.0
+    };
+    let mut worst = [0.0f64; 2];
+    for _ in 0..50 {
+        let pose = [uniform(), uniform()];
+        let estimate = map.at(&pose, Some(0.0)).unwrap();
+        let oracle = rig.arm().modes(pose.map(f64::to_radians));
+        for k in 0..2 {
+            let err = (estimate[k].unwrap().freq_hz / oracle[k].freq_hz - 1.0).abs();
+            worst[k] = worst[k].max(err);
+        }
+    }
+    assert!(worst[0] < 0.03, "mode 1: worst {:.2} %", 100.0 * worst[0]);
+    // The elbow mode's field is curved beyond what a 4 × 4 multilinear grid follows to 3 %:
+    // with the oracle's own values at the nodes the worst error is 4.4 %.
+    assert!(worst[1] < 0.05, "mode 2: worst {:.2} %", 100.0 * worst[1]);
+}
+
+#[test]
+fn the_survey_costs_almost_nothing_against_the_oracle() {
+    let map = surveyed();
+    let policy = Policy::from_profile(&profile().shaping);
+    let mut rig = rig();
+    let rows = table(&mut rig, map, &policy, &setup()).unwrap();
+    for (row, paper) in rows.iter().zip(PAPER) {
+        let oracle = rig.arm().modes(paper.to_deg.map(f64::to_radians));
+        let pairs: Vec<(f64, f64)> = oracle.iter().map(|m| (m.freq_hz, m.damping)).collect();
+        let chain = chain_of(ShaperKind::Zv, &pairs, 0.05).unwrap();
+        let shaped = residual_mm(&mut rig, &paper.to_deg, Some(chain), &setup()).unwrap();
+        let oracle_pct = 100.0 * (1.0 - shaped / row.raw_mm);
+        assert!(
+            row.reduction_pct > oracle_pct - 3.0,
+            "{}: map {:.1} % vs oracle {oracle_pct:.1} %",
+            row.name,
+            row.reduction_pct
+        );
+    }
+}
+
+#[test]
+fn robust_shapers_lose_fewer_points_to_a_wrong_frequency() {
+    let map = surveyed();
+    let policy = Policy::from_profile(&profile().shaping);
+    let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
+    let sweep = robustness(
+        &mut rig(),
+        map,
+        &policy,
+        &setup(),
+        &kinds,
+        &[-15.0, 0.0, 15.0],
+    )
+    .unwrap();
+    let at = |k: ShaperKind, e: f64| {
+        sweep
+            .iter()
+            .find(|s| s.shaper == k && s.error_pct == e)
+            .unwrap()
+            .mean_reduction_pct
+    };
+    let loss = |k: ShaperKind| (at(k, 0.0) - at(k, -15.0)).max(at(k, 0.0) - at(k, 15.0));
+    assert!(
+        loss(ShaperKind::Zvd) < loss(ShaperKind::Zv),
+        "ZVD {} vs ZV {}",
+        loss(ShaperKind::Zvd),
+        loss(ShaperKind::Zv)
+    );
+    assert!(
+        loss(ShaperKind::Ei) < loss(ShaperKind::Zv),
+        "EI {} vs ZV {}",
+        loss(ShaperKind::Ei),
+        loss(ShaperKind::Zv)
+    );
+}
+
+#[test]
+fn moves_outside_the_map_are_refused() {
+    let map = surveyed();
+    let policy = Policy::from_profile(&profile().shaping);
+    assert!(
+        quell::schedule::chain_at(map, &[95.0, 99.0], &policy).is_ok(),
+        "within the margin"
+    );
+    let mut narrow = policy;
+    narrow.margin_deg = Some(2.0);
+    assert!(quell::schedule::chain_at(map, &[95.0, 99.0], &narrow).is_err());
+    let _ = rig().now();
+}
