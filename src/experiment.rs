@@ -64,6 +64,13 @@ pub struct Row {
     pub shaped_mm: f64,
     pub reduction_pct: f64,
     pub time_penalty_s: f64,
+    /// With refinement: the refined chain's residual, its reduction, and the trials it took.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refined_mm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refined_reduction_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trials: Option<usize>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -126,6 +133,9 @@ pub fn table(
                 shaped_mm,
                 reduction_pct: reduction(raw_mm, shaped_mm),
                 time_penalty_s,
+                refined_mm: None,
+                refined_reduction_pct: None,
+                trials: None,
             })
         })
         .collect()
@@ -179,4 +189,37 @@ pub fn robustness(
         }
     }
     Ok(out)
+}
+
+/// Refines the chain of each of the paper's moves (`quell experiment --refine`), stores the
+/// corrections in `map`, and measures the move again with the map's corrected chain.
+pub fn refine_rows(
+    rig: &mut dyn Rig,
+    map: &mut FrequencyMap,
+    policy: &Policy,
+    setup: &Setup,
+    band: (f64, f64),
+    max_trials: usize,
+    rows: &mut [Row],
+) -> Result<(), ExperimentError> {
+    let refine_setup = crate::refine::RefineSetup {
+        window_s: setup.window_s,
+        control_rate_hz: setup.control_rate_hz,
+        sample_rate_hz: setup.sample_rate_hz,
+        band,
+        max_trials,
+    };
+    for row in rows.iter_mut() {
+        let refined =
+            crate::refine::refine(rig, map, policy, &START_DEG, &row.to_deg, &refine_setup)?;
+        row.trials = Some(refined.correction.trials);
+        map.set_correction(refined.correction);
+    }
+    for row in rows.iter_mut() {
+        let chain = chain_at(map, &row.to_deg, policy)?.shaper;
+        let refined_mm = residual_mm(rig, &row.to_deg, Some(chain), setup)?;
+        row.refined_mm = Some(refined_mm);
+        row.refined_reduction_pct = Some(reduction(row.raw_mm, refined_mm));
+    }
+    Ok(())
 }

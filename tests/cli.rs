@@ -527,3 +527,38 @@ fn experiment_prints_table_one_beside_the_papers() {
         "{text}"
     );
 }
+
+#[test]
+fn refine_stores_a_correction_in_the_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("map.toml");
+    let map = map.to_str().unwrap();
+    quell()
+        .args(["survey", "--grid", "0,45,90;0,45,90", "--out", map])
+        .assert()
+        .success();
+    let out = dir.path().join("refined.toml");
+    let out = out.to_str().unwrap();
+    let v = json_of(&[
+        "refine", "--to", "45,45", "--map", map, "--out", out, "--trials", "6",
+    ]);
+    assert_eq!(v["trials"].as_u64(), Some(6));
+    assert!(v["score_after_mm"].as_f64().unwrap() <= v["score_before_mm"].as_f64().unwrap());
+    assert_eq!(v["freq_factor"].as_array().unwrap().len(), 2);
+    let text = std::fs::read_to_string(out).unwrap();
+    assert!(
+        text.contains("[[corrections]]") && text.contains("pose_deg = [45.0, 45.0]"),
+        "{text}"
+    );
+    assert!(
+        !std::fs::read_to_string(map)
+            .unwrap()
+            .contains("[[corrections]]")
+    );
+    let shaped = json_of(&["move", "--to", "45,45", "--map", out]);
+    assert!(shaped["shaper"]["modes"][0]["corrected"].as_bool().unwrap());
+    fails_with(
+        &["refine", "--to", "45,45", "--map", map, "--trials", "1"],
+        "--trials must be at least 3",
+    );
+}

@@ -154,3 +154,37 @@ fn moves_outside_the_map_are_refused() {
     assert!(quell::schedule::chain_at(map, &[95.0, 99.0], &narrow).is_err());
     let _ = rig().now();
 }
+
+#[test]
+fn refinement_beats_the_paper_at_every_pose_within_30_trials() {
+    let mut map = surveyed().clone();
+    let p = profile();
+    let policy = Policy::from_profile(&p.shaping);
+    let mut rig = rig();
+    let mut rows = table(&mut rig, &map, &policy, &setup()).unwrap();
+    let band = (p.analysis.band_hz[0], p.analysis.band_hz[1]);
+    quell::experiment::refine_rows(&mut rig, &mut map, &policy, &setup(), band, 30, &mut rows)
+        .unwrap();
+    let mut sum = 0.0;
+    for (row, paper) in rows.iter().zip(PAPER) {
+        let refined = row.refined_reduction_pct.unwrap();
+        assert!(row.trials.unwrap() <= 30);
+        assert!(
+            refined >= paper.reduction_pct,
+            "{}: {refined:.1} % < the paper's {} %",
+            row.name,
+            paper.reduction_pct
+        );
+        assert!(
+            refined > row.reduction_pct,
+            "{}: refinement made it worse",
+            row.name
+        );
+        sum += refined;
+    }
+    assert!(sum / 3.0 >= 95.0, "mean {:.1} %", sum / 3.0);
+    assert_eq!(map.corrections.len(), 3);
+    // The corrections live in the map file and come back from it.
+    let back = FrequencyMap::parse(&map.to_toml(), "m.toml").unwrap();
+    assert_eq!(back.corrections, map.corrections);
+}

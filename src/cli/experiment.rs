@@ -10,7 +10,7 @@ use super::moves::load_map;
 use super::survey::survey;
 use super::table::Table;
 use super::{Failure, bad_input, emit, json, open_rig};
-use crate::experiment::{PAPER, Robustness, Row, Setup, robustness, table};
+use crate::experiment::{PAPER, Robustness, Row, Setup, refine_rows, robustness, table};
 use crate::profile::Profile;
 use crate::schedule::Policy;
 use crate::shaping::ShaperKind;
@@ -20,9 +20,15 @@ pub struct ExperimentArgs {
     /// The frequency map to shape with; without one, the profile's survey runs first.
     #[arg(long, value_name = "MAP.toml")]
     map: Option<PathBuf>,
-    /// Where to write the map the survey made (when there was no --map).
-    #[arg(long, value_name = "MAP.toml", conflicts_with = "map")]
+    /// Write the map used (surveyed, and with --refine its corrections) here.
+    #[arg(long, value_name = "MAP.toml")]
     save_map: Option<PathBuf>,
+    /// Refine each move's chain from IMU data (at most --trials shaped moves per pose).
+    #[arg(long)]
+    refine: bool,
+    /// Shaped moves per pose that refinement may make.
+    #[arg(long, default_value_t = 30)]
+    trials: usize,
     /// Shaper type (default: the profile's, zv as in the paper).
     #[arg(long)]
     shaper: Option<ShaperKind>,
@@ -46,17 +52,9 @@ const ERRORS_PCT: [f64; 9] = [-20.0, -15.0, -10.0, -5.0, 0.0, 5.0, 10.0, 15.0, 2
 
 pub fn run(args: &ExperimentArgs, profile: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile).map_err(bad_input)?;
-    let map = match &args.map {
+    let mut map = match &args.map {
         Some(path) => load_map(path, &profile)?,
-        None => {
-            let map = survey(&profile, None)?.map;
-            if let Some(path) = &args.save_map {
-                map.save(path)
-                    .with_context(|| format!("cannot write the map to {}", path.display()))
-                    .map_err(Failure::Runtime)?;
-            }
-            map
-        }
+        None => survey(&profile, None)?.map,
     };
     let mut policy = Policy::from_profile(&profile.shaping);
     if let Some(kind) = args.shaper {
@@ -74,7 +72,25 @@ pub fn run(args: &ExperimentArgs, profile: Option<&str>) -> Result<(), Failure> 
         crate::experiment::ExperimentError::Schedule(_) => bad_input(e),
         other => Failure::Runtime(other.into()),
     };
-    let rows = table(rig.as_mut(), &map, &policy, &setup).map_err(failure)?;
+    let mut rows = table(rig.as_mut(), &map, &policy, &setup).map_err(failure)?;
+    if args.refine {
+        let band = (profile.analysis.band_hz[0], profile.analysis.band_hz[1]);
+        refine_rows(
+            rig.as_mut(),
+            &mut map,
+            &policy,
+            &setup,
+            band,
+            args.trials,
+            &mut rows,
+        )
+        .map_err(failure)?;
+    }
+    if let Some(path) = &args.save_map {
+        map.save(path)
+            .with_context(|| format!("cannot write the map to {}", path.display()))
+            .map_err(Failure::Runtime)?;
+    }
     let sweep = if args.robustness {
         let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
         Some(
@@ -97,7 +113,8 @@ pub fn run(args: &ExperimentArgs, profile: Option<&str>) -> Result<(), Failure> 
 }
 
 fn render(r: &Report) -> String {
-    let mut t = Table::new([
+    let refined = r.rows.iter().any(|row| row.refined_mm.is_some());
+    let mut header = vec![
         "pose",
         "to (°)",
         "paper raw",
@@ -107,9 +124,13 @@ fn render(r: &Report) -> String {
         "quell IS",
         "quell",
         "penalty",
-    ]);
+    ];
+    if refined {
+        header.extend(["refined", "refined %", "trials"]);
+    }
+    let mut t = Table::new(header);
     for (row, paper) in r.rows.iter().zip(PAPER) {
-        t.row([
+        let mut cells = vec![
             row.name.clone(),
             format!("{:.0}, {:.0}", row.to_deg[0], row.to_deg[1]),
             format!("{:.0} mm", paper.raw_mm),
@@ -119,7 +140,13 @@ fn render(r: &Report) -> String {
             format!("{:.1} mm", row.shaped_mm),
             format!("{:.1} %", row.reduction_pct),
             format!("{:.3} s", row.time_penalty_s),
-        ]);
+        ];
+        if let (Some(mm), Some(pct), Some(n)) =
+            (row.refined_mm, row.refined_reduction_pct, row.trials)
+        {
+            cells.extend([format!("{mm:.1} mm"), format!("{pct:.1} %"), n.to_string()]);
+        }
+        t.row(cells);
     }
     let mut out = format!(
         "Table I: residual tip vibration (peak-to-peak) from (0°, 0°), raw and shaped ({} chain from the map)\n{}",

@@ -6,6 +6,7 @@
 mod analyze;
 mod experiment;
 mod moves;
+mod refine;
 mod shaper;
 mod sim;
 mod survey;
@@ -39,6 +40,8 @@ enum Command {
     Survey(survey::SurveyArgs),
     /// The paper's experiment: raw and shaped moves to poses A, B, C, beside its Table I.
     Experiment(experiment::ExperimentArgs),
+    /// Tune one move's chain from IMU data (beyond the paper) and store it in the map.
+    Refine(refine::RefineArgs),
     /// The simulated arm itself: its true modes at a pose.
     Sim(sim::SimArgs),
 }
@@ -100,6 +103,10 @@ The interactive workbench is not built yet; everything runs headless for now:
   quell analyze recording.csv --modes 2                     find modes in an IMU CSV
   quell move --to 45,45                                      a raw step on the simulated arm
   quell move --to 45,45 --freq 1.78,4.43 --damping 0.02      ... through a ZV chain
+  quell survey --out map.toml                                the paper's 16-pose survey
+  quell move --to 45,45 --map map.toml                        shaped from the map at the target
+  quell experiment                                           the paper's Table I, and ours
+  quell refine --to 75,60 --map map.toml                      tune one move from IMU data
   quell sim modes --at 45,60                                 the simulated arm's true modes
 
 Add --json to any command for a machine-readable report; quell help <command> for options.
@@ -115,6 +122,7 @@ pub fn main() -> ExitCode {
         Some(Command::Move(args)) => moves::run(&args, cli.profile.as_deref()),
         Some(Command::Survey(args)) => survey::run_cli(&args, cli.profile.as_deref()),
         Some(Command::Experiment(args)) => experiment::run(&args, cli.profile.as_deref()),
+        Some(Command::Refine(args)) => refine::run(&args, cli.profile.as_deref()),
         Some(Command::Sim(args)) => sim::run(&args, cli.profile.as_deref()),
     };
     match outcome {

@@ -1,0 +1,143 @@
+//! `quell refine`: tune one move's chain from IMU data and store it in the map.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, anyhow};
+use clap::Args;
+use serde::Serialize;
+
+use super::moves::load_map;
+use super::{Failure, Pose, bad_input, emit, json, open_rig};
+use crate::experiment::ExperimentError;
+use crate::profile::Profile;
+use crate::refine::{RefineSetup, refine};
+use crate::schedule::{ChainMode, Policy};
+use crate::shaping::ShaperKind;
+
+#[derive(Debug, Args)]
+pub struct RefineArgs {
+    /// Target joint angles in degrees, J1,J2.
+    #[arg(long, allow_negative_numbers = true)]
+    to: Pose,
+    /// Start joint angles in degrees (default: the profile's home).
+    #[arg(long, allow_negative_numbers = true)]
+    from: Option<Pose>,
+    /// The frequency map the search starts from; the correction is stored in it.
+    #[arg(long, value_name = "MAP.toml")]
+    map: PathBuf,
+    /// Where to write the corrected map (default: back into --map).
+    #[arg(long, value_name = "MAP.toml")]
+    out: Option<PathBuf>,
+    /// Shaped moves the search may make.
+    #[arg(long, default_value_t = 30)]
+    trials: usize,
+    /// Shaper type (default: the profile's).
+    #[arg(long)]
+    shaper: Option<ShaperKind>,
+    /// Print one JSON document instead of a summary.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    from_deg: Vec<f64>,
+    to_deg: Vec<f64>,
+    trials: usize,
+    score_before_mm: f64,
+    score_after_mm: f64,
+    freq_factor: Vec<f64>,
+    k0: Vec<f64>,
+    modes: Vec<ChainMode>,
+    /// Tip residual before and after, where the rig has a truth channel (not used to search).
+    tip_before_mm: Option<f64>,
+    tip_after_mm: Option<f64>,
+    map: String,
+}
+
+pub fn run(args: &RefineArgs, profile: Option<&str>) -> Result<(), Failure> {
+    let profile = Profile::resolve(profile).map_err(bad_input)?;
+    if args.trials < 3 {
+        return Err(bad_input(anyhow!("--trials must be at least 3")));
+    }
+    let mut map = load_map(&args.map, &profile)?;
+    let mut policy = Policy::from_profile(&profile.shaping);
+    if let Some(kind) = args.shaper {
+        policy.kind = kind;
+    }
+    let from_deg = args.from.as_ref().map_or_else(
+        || profile.joints.iter().map(|j| j.home_deg).collect(),
+        |p| p.0.clone(),
+    );
+    let mut rig = open_rig(&profile)?;
+    let setup = RefineSetup {
+        window_s: profile.analysis.window_s,
+        control_rate_hz: profile.control.rate_hz,
+        sample_rate_hz: rig.sample_rate_hz(),
+        band: (profile.analysis.band_hz[0], profile.analysis.band_hz[1]),
+        max_trials: args.trials,
+    };
+    let refined = refine(rig.as_mut(), &map, &policy, &from_deg, &args.to.0, &setup).map_err(
+        |e| match e {
+            ExperimentError::Move(m) => super::move_failure(m),
+            other => bad_input(other),
+        },
+    )?;
+    let out = args.out.clone().unwrap_or_else(|| args.map.clone());
+    let c = refined.correction.clone();
+    map.set_correction(refined.correction);
+    map.save(&out)
+        .with_context(|| format!("cannot write the map to {}", out.display()))
+        .map_err(Failure::Runtime)?;
+    let report = Report {
+        from_deg,
+        to_deg: args.to.0.clone(),
+        trials: c.trials,
+        score_before_mm: c.score_before_mm,
+        score_after_mm: c.score_after_mm,
+        freq_factor: c.freq_factor,
+        k0: c.k0,
+        modes: refined.modes,
+        tip_before_mm: refined.tip_before_mm,
+        tip_after_mm: refined.tip_after_mm,
+        map: out.display().to_string(),
+    };
+    emit(&if args.json {
+        json(&report)?
+    } else {
+        render(&report)
+    })
+}
+
+fn render(r: &Report) -> String {
+    let mut out = format!(
+        "refined ({}) → ({}) in {} shaped moves: IMU score {:.2} → {:.2} mm",
+        r.from_deg
+            .iter()
+            .map(|d| format!("{d:.0}°"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        r.to_deg
+            .iter()
+            .map(|d| format!("{d:.0}°"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        r.trials,
+        r.score_before_mm,
+        r.score_after_mm
+    );
+    if let (Some(a), Some(b)) = (r.tip_before_mm, r.tip_after_mm) {
+        out += &format!(" (tip {a:.1} → {b:.1} mm)");
+    }
+    out += "\n";
+    for (k, m) in r.modes.iter().enumerate() {
+        out += &format!(
+            "  mode {}: {:.4} Hz (×{:.4} of the map), k0 {:.3}\n",
+            k + 1,
+            m.freq_hz,
+            r.freq_factor[k],
+            m.k0
+        );
+    }
+    out + &format!("correction stored in {}\n", r.map)
+}
