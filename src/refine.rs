@@ -6,7 +6,6 @@
 
 use realfft::RealFftPlanner;
 
-use crate::analysis::detrend;
 use crate::map::{Correction, FrequencyMap};
 use crate::moves::{MoveSpec, execute};
 use crate::rig::{Rig, Sample};
@@ -36,19 +35,30 @@ pub struct Refined {
     pub tip_after_mm: Option<f64>,
 }
 
-/// Displacement-equivalent RMS (mm) of the residual from the IMU: the acceleration spectrum of
-/// each axis divided by ω² and summed over the band (Parseval), so that each mode counts by how
-/// far it moves the tip, as the residual amplitude does.
+/// Displacement-equivalent RMS (mm) of the residual from the IMU: the Hann-windowed power
+/// spectrum of each axis divided by ω⁴ and summed over the band (Parseval), so that each mode
+/// counts by how far it moves the tip, as the residual amplitude does. (The window keeps the
+/// leakage of the record's ends local: weighted by 1/ω⁴, leakage to low frequencies would rule
+/// the score.)
 pub fn imu_score_mm(window: &[Sample], sample_rate_hz: f64, band: (f64, f64)) -> f64 {
     let n = window.len();
     if n < 16 {
         return f64::INFINITY;
     }
+    let hann: Vec<f64> = (0..n)
+        .map(|i| 0.5 - 0.5 * (std::f64::consts::TAU * i as f64 / (n - 1) as f64).cos())
+        .collect();
+    let hann_power: f64 = hann.iter().map(|w| w * w).sum();
     let mut planner = RealFftPlanner::<f64>::new();
     let fft = planner.plan_fft_forward(n);
     let mut power = 0.0;
     for axis in 0..3 {
-        let mut x = detrend(&window.iter().map(|s| s.accel[axis]).collect::<Vec<_>>());
+        let mean = window.iter().map(|s| s.accel[axis]).sum::<f64>() / n as f64;
+        let mut x: Vec<f64> = window
+            .iter()
+            .zip(&hann)
+            .map(|(s, w)| (s.accel[axis] - mean) * w)
+            .collect();
         let mut spectrum = fft.make_output_vec();
         if fft.process(&mut x, &mut spectrum).is_err() {
             return f64::INFINITY;
@@ -57,7 +67,7 @@ pub fn imu_score_mm(window: &[Sample], sample_rate_hz: f64, band: (f64, f64)) ->
             let f = k as f64 * sample_rate_hz / n as f64;
             if (band.0..=band.1).contains(&f) {
                 let omega2 = (std::f64::consts::TAU * f).powi(2);
-                power += 2.0 * c.norm_sqr() / (n as f64 * n as f64) / (omega2 * omega2);
+                power += 2.0 * c.norm_sqr() / (n as f64 * hann_power) / (omega2 * omega2);
             }
         }
     }
@@ -284,7 +294,8 @@ mod tests {
             imu_score_mm(&window(4.0), fs, (0.5, 20.0)),
         );
         let expected = 1e3 / (std::f64::consts::TAU * 2.0).powi(2) / 2f64.sqrt();
-        assert!((low / expected - 1.0).abs() < 0.02, "{low} vs {expected}");
+        // Within the Hann main lobe the 1/ω⁴ weight varies, so a few per cent, not exact.
+        assert!((low / expected - 1.0).abs() < 0.05, "{low} vs {expected}");
         assert!((low / high - 4.0).abs() < 0.1);
     }
 }
