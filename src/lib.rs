@@ -16,4 +16,7 @@ pub mod rig;
 pub mod schedule;
 pub mod shaping;
 pub mod survey;
+pub mod theme;
 pub mod tomlfile;
+pub mod tui;
+pub mod worker;

@@ -69,6 +69,8 @@ pub enum MoveError {
     Rig(#[from] RigError),
     #[error("the servos did not reach the target within {0} s")]
     NoArrival(f64),
+    #[error("stopped")]
+    Stopped,
 }
 
 impl MoveError {
@@ -80,13 +82,37 @@ impl MoveError {
 
 /// Runs one move on `rig`.
 pub fn execute(rig: &mut dyn Rig, spec: &MoveSpec) -> Result<MoveRecord, MoveError> {
+    execute_observed(rig, spec, &mut |_| true)
+}
+
+/// Runs one move, showing `observer` the new samples after every step of rig time; the move
+/// stops (holding where the arm is) as soon as the observer returns false.
+pub fn execute_observed(
+    rig: &mut dyn Rig,
+    spec: &MoveSpec,
+    observer: &mut dyn FnMut(&[Sample]) -> bool,
+) -> Result<MoveRecord, MoveError> {
     check_goal(rig.joints(), &spec.from).map_err(MoveError::BadStart)?;
     check_goal(rig.joints(), &spec.to).map_err(MoveError::BadTarget)?;
     let mut samples = Vec::new();
+    let mut step =
+        |rig: &mut dyn Rig, until: f64, samples: &mut Vec<Sample>| -> Result<(), MoveError> {
+            let seen = samples.len();
+            rig.advance(until, samples)?;
+            if observer(&samples[seen..]) {
+                Ok(())
+            } else {
+                let hold: Vec<f64> = samples.last().map_or_else(Vec::new, |s| s.joints.clone());
+                if !hold.is_empty() {
+                    rig.command(&hold)?;
+                }
+                Err(MoveError::Stopped)
+            }
+        };
     rig.settle_at(&spec.from)?;
     rig.command(&spec.from)?;
     let start_s = rig.now() + LEAD_IN_S;
-    rig.advance(start_s, &mut samples)?;
+    step(rig, start_s, &mut samples)?;
 
     let dt = 1.0 / spec.control_rate_hz;
     let shaper = spec.shaper.clone().unwrap_or_else(Shaper::identity);
@@ -107,7 +133,7 @@ pub fn execute(rig: &mut dyn Rig, spec: &MoveSpec) -> Result<MoveRecord, MoveErr
             *g = f.push(target);
         }
         rig.command(&goal)?;
-        rig.advance(start_s + (k + 1) as f64 * dt, &mut samples)?;
+        step(rig, start_s + (k + 1) as f64 * dt, &mut samples)?;
     }
     rig.command(&spec.to)?;
     let mut t = start_s + ticks as f64 * dt;
@@ -122,10 +148,16 @@ pub fn execute(rig: &mut dyn Rig, spec: &MoveSpec) -> Result<MoveRecord, MoveErr
             return Err(MoveError::NoArrival(ARRIVAL_TIMEOUT_S));
         }
         t += dt;
-        rig.advance(t, &mut samples)?;
+        step(rig, t, &mut samples)?;
     }
     let command_end_s = samples.last().map_or(t, |s| s.t);
-    rig.advance(command_end_s + spec.window_s, &mut samples)?;
+    // The residual window, a tenth of a second at a time so that a stop is heard.
+    let end = command_end_s + spec.window_s;
+    let mut t = command_end_s;
+    while t < end {
+        t = (t + 0.1).min(end);
+        step(rig, t, &mut samples)?;
+    }
     Ok(MoveRecord {
         start_s,
         command_end_s,

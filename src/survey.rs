@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use crate::analysis::{AnalysisConfig, Mode};
 use crate::map::{FrequencyMap, Meta, grid_points};
-use crate::moves::{MoveError, MoveRecord, MoveSpec, execute, measure};
+use crate::moves::{MoveError, MoveRecord, MoveSpec, execute_observed, measure};
 use crate::rig::Rig;
 
 /// What to survey.
@@ -95,7 +95,17 @@ pub fn visiting_order(axes: &[Vec<f64>]) -> Vec<usize> {
 pub fn run(
     rig: &mut dyn Rig,
     plan: &SurveyPlan,
+    progress: impl FnMut(&NodeDone),
+) -> Result<Survey, MoveError> {
+    run_observed(rig, plan, progress, &mut |_| true)
+}
+
+/// [`run`], showing `observer` every new sample (see [`crate::moves::execute_observed`]).
+pub fn run_observed(
+    rig: &mut dyn Rig,
+    plan: &SurveyPlan,
     mut progress: impl FnMut(&NodeDone),
+    observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
 ) -> Result<Survey, MoveError> {
     let wall = Instant::now();
     let rig_start = rig.now();
@@ -123,12 +133,12 @@ pub fn run(
             window_s: plan.window_s,
             control_rate_hz: plan.control_rate_hz,
         };
-        let record = execute(rig, &step(&from))?;
+        let record = execute_observed(rig, &step(&from), observer)?;
         let mut modes = measure(&record, 0.0, rig.sample_rate_hz(), &plan.analysis).modes;
         if plan.probe_deg > 0.0
             && let Some(probe_from) = approach(node, &limits, plan.probe_deg)
         {
-            let probe = execute(rig, &step(&probe_from))?;
+            let probe = execute_observed(rig, &step(&probe_from), observer)?;
             let probed = measure(&probe, 0.0, rig.sample_rate_hz(), &plan.analysis).modes;
             // The small step's modes, unless it found fewer than the big one.
             if probed.len() >= modes.len() {

@@ -11,6 +11,7 @@ mod shaper;
 mod sim;
 mod survey;
 mod table;
+mod tui;
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -24,12 +25,17 @@ pub struct Cli {
     /// Rig profile: a name (profiles/NAME.toml; `sim` is built in) or a path to a .toml.
     #[arg(long, global = true, value_name = "NAME|PATH")]
     profile: Option<String>,
+    /// Workbench theme: dark (default), light, high-contrast, mono, or a path to a .toml.
+    #[arg(long, global = true, value_name = "NAME|PATH")]
+    theme: Option<String>,
     #[command(subcommand)]
     command: Option<Command>,
 }
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The interactive workbench (what `quell` alone opens).
+    Tui(tui::TuiArgs),
     /// Design a shaper (or a chain, one per frequency): impulses, time penalty, robustness.
     Shaper(shaper::ShaperArgs),
     /// Find the vibration modes (frequency, damping, amplitude) in an accelerometer CSV.
@@ -93,10 +99,10 @@ pub(crate) fn json(value: &impl serde::Serialize) -> Result<String, Failure> {
         .map_err(|e| Failure::Runtime(e.into()))
 }
 
-const USAGE: &str = "\
+pub(crate) const USAGE: &str = "\
 quell tunes input shapers for flexible robot arms from measured vibration.
 
-The interactive workbench is not built yet; everything runs headless for now:
+`quell` alone opens the workbench in a terminal; everything it does also runs headless:
 
   quell shaper --type zv --freq 1.9,3.8 --damping 0.02     design a shaper chain
   quell shaper --type ei --freq 1.9 --bode 0.1:10:50         ... with its Bode magnitude
@@ -116,7 +122,12 @@ Add --json to any command for a machine-readable report; quell help <command> fo
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
-        None => emit(USAGE),
+        None => tui::run(
+            &tui::TuiArgs::default(),
+            cli.profile.as_deref(),
+            cli.theme.as_deref(),
+        ),
+        Some(Command::Tui(args)) => tui::run(&args, cli.profile.as_deref(), cli.theme.as_deref()),
         Some(Command::Shaper(args)) => shaper::run(&args),
         Some(Command::Analyze(args)) => analyze::run(&args),
         Some(Command::Move(args)) => moves::run(&args, cli.profile.as_deref()),

@@ -1,0 +1,49 @@
+//! `quell` / `quell tui`: the workbench on the profile's rig, in real time.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use anyhow::anyhow;
+use clap::Args;
+
+use super::moves::load_map;
+use super::{Failure, USAGE, bad_input};
+use crate::profile::{Profile, RigKind};
+use crate::rig::sim::SimRig;
+use crate::rig::{Pace, Rig};
+use crate::theme::{Palette, Theme};
+use crate::tui::app::App;
+use crate::worker::Worker;
+
+#[derive(Debug, Args, Default)]
+pub struct TuiArgs {
+    /// Start with this frequency map (otherwise survey with S).
+    #[arg(long, value_name = "MAP.toml")]
+    map: Option<PathBuf>,
+}
+
+pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result<(), Failure> {
+    if !std::io::stdout().is_terminal() {
+        eprint!("{USAGE}");
+        return Err(bad_input(anyhow!(
+            "the workbench needs a terminal; use a subcommand above"
+        )));
+    }
+    let profile = Profile::resolve(profile).map_err(bad_input)?;
+    let theme = Theme::resolve(theme, Palette::detect()).map_err(|e| bad_input(anyhow!(e)))?;
+    let map = args
+        .map
+        .as_ref()
+        .map(|p| load_map(p, &profile))
+        .transpose()?;
+    let rig: Box<dyn Rig + Send> =
+        match profile.rig {
+            RigKind::Sim => Box::new(SimRig::new(&profile, Pace::RealTime).ok_or_else(|| {
+                bad_input(anyhow!("profile '{}' has no [sim] table", profile.name))
+            })?),
+        };
+    let name = rig.describe();
+    let worker = Worker::spawn(rig, profile.clone()).map_err(|e| Failure::Runtime(e.into()))?;
+    let app = App::new(profile, theme, name, map);
+    crate::tui::run(app, worker).map_err(|e| Failure::Runtime(anyhow!("terminal: {e}")))
+}

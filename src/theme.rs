@@ -1,0 +1,262 @@
+//! TUI themes: TOML files under `themes/` (dark is the default and is compiled in), colours as
+//! `#rrggbb`, an ANSI name or a 256-colour index, shown in truecolour only where the terminal
+//! says it has it, and monochrome under `NO_COLOR`.
+
+use std::path::Path;
+
+use ratatui::style::Color;
+use serde::Deserialize;
+
+use crate::tomlfile::{self, TomlError};
+
+pub const BUILTIN_DARK: &str = include_str!("../themes/dark.toml");
+pub const BUILTIN_MONO: &str = include_str!("../themes/mono.toml");
+const BUILTIN: [(&str, &str); 4] = [
+    ("dark", BUILTIN_DARK),
+    ("light", include_str!("../themes/light.toml")),
+    (
+        "high-contrast",
+        include_str!("../themes/high-contrast.toml"),
+    ),
+    ("mono", BUILTIN_MONO),
+];
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ThemeFile {
+    name: String,
+    colors: Colors<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Colors<C> {
+    text: C,
+    dim: C,
+    border: C,
+    focus: C,
+    accent: C,
+    ok: C,
+    warn: C,
+    error: C,
+    /// The IMU's x, y, z traces (and joints 1, 2).
+    trace: Vec<C>,
+    /// The heatmap's scale, low to high.
+    heat: Vec<C>,
+}
+
+/// A loaded theme.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Theme {
+    pub name: String,
+    pub text: Color,
+    pub dim: Color,
+    pub border: Color,
+    pub focus: Color,
+    pub accent: Color,
+    pub ok: Color,
+    pub warn: Color,
+    pub error: Color,
+    pub trace: Vec<Color>,
+    pub heat: Vec<Color>,
+    /// No colour at all: emphasis by bold and reverse video only.
+    pub mono: bool,
+}
+
+/// How many colours the terminal shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Palette {
+    TrueColor,
+    Indexed256,
+}
+
+impl Palette {
+    /// From the environment: truecolour only when `COLORTERM` says so.
+    pub fn detect() -> Self {
+        match std::env::var("COLORTERM").as_deref() {
+            Ok("truecolor") | Ok("24bit") => Palette::TrueColor,
+            _ => Palette::Indexed256,
+        }
+    }
+}
+
+fn parse_color(s: &str, palette: Palette) -> Result<Color, String> {
+    let t = s.trim();
+    if let Some(hex) = t.strip_prefix('#') {
+        if hex.len() != 6 {
+            return Err(format!("'{s}' is not a colour (#rrggbb, a name or 0–255)"));
+        }
+        let v = u32::from_str_radix(hex, 16).map_err(|_| format!("'{s}' is not a hex colour"))?;
+        let (r, g, b) = ((v >> 16) as u8, (v >> 8) as u8, v as u8);
+        return Ok(match palette {
+            Palette::TrueColor => Color::Rgb(r, g, b),
+            Palette::Indexed256 => Color::Indexed(nearest_256(r, g, b)),
+        });
+    }
+    if let Ok(i) = t.parse::<u8>() {
+        return Ok(Color::Indexed(i));
+    }
+    t.parse::<Color>()
+        .map_err(|_| format!("'{s}' is not a colour (#rrggbb, a name or 0–255)"))
+}
+
+/// The nearest colour of the xterm 256-colour cube or grey ramp.
+fn nearest_256(r: u8, g: u8, b: u8) -> u8 {
+    let level = |v: u8| -> (u8, i32) {
+        let steps: [i32; 6] = [0, 95, 135, 175, 215, 255];
+        let i = steps
+            .iter()
+            .enumerate()
+            .min_by_key(|(_, s)| (**s - v as i32).abs())
+            .unwrap()
+            .0;
+        (i as u8, steps[i])
+    };
+    let ((ri, rv), (gi, gv), (bi, bv)) = (level(r), level(g), level(b));
+    let cube = 16 + 36 * ri + 6 * gi + bi;
+    let cube_err = (rv - r as i32).pow(2) + (gv - g as i32).pow(2) + (bv - b as i32).pow(2);
+    let grey_level = ((r as i32 + g as i32 + b as i32) / 3 - 8).clamp(0, 230) / 10;
+    let gv = 8 + 10 * grey_level;
+    let grey_err = (gv - r as i32).pow(2) + (gv - g as i32).pow(2) + (gv - b as i32).pow(2);
+    if grey_err < cube_err {
+        232 + grey_level as u8
+    } else {
+        cube
+    }
+}
+
+impl Theme {
+    /// Parses theme text (`origin` names it in errors).
+    pub fn parse(text: &str, origin: &str, palette: Palette) -> Result<Theme, TomlError> {
+        let file: ThemeFile = tomlfile::parse(text, origin)?;
+        let c = &file.colors;
+        let one = |key: &str, v: &String| {
+            parse_color(v, palette).map_err(|m| tomlfile::at_key(text, origin, "colors", key, m))
+        };
+        let many = |key: &str, v: &[String]| {
+            if v.is_empty() {
+                return Err(tomlfile::at_key(
+                    text,
+                    origin,
+                    "colors",
+                    key,
+                    "needs at least one colour".into(),
+                ));
+            }
+            v.iter().map(|s| one(key, s)).collect::<Result<Vec<_>, _>>()
+        };
+        Ok(Theme {
+            mono: file.name == "mono",
+            name: file.name.clone(),
+            text: one("text", &c.text)?,
+            dim: one("dim", &c.dim)?,
+            border: one("border", &c.border)?,
+            focus: one("focus", &c.focus)?,
+            accent: one("accent", &c.accent)?,
+            ok: one("ok", &c.ok)?,
+            warn: one("warn", &c.warn)?,
+            error: one("error", &c.error)?,
+            trace: many("trace", &c.trace)?,
+            heat: many("heat", &c.heat)?,
+        })
+    }
+
+    /// `--theme NAME|PATH`: a path, `themes/NAME.toml`, or a built-in name; `NO_COLOR` (when no
+    /// theme is asked for) gives the monochrome one.
+    pub fn resolve(spec: Option<&str>, palette: Palette) -> Result<Theme, String> {
+        let spec = match spec {
+            Some(s) => s.to_string(),
+            None if std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()) => "mono".into(),
+            None => "dark".into(),
+        };
+        let load = |path: &Path| -> Result<Theme, String> {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("cannot read theme {}: {e}", path.display()))?;
+            Theme::parse(&text, &path.display().to_string(), palette).map_err(|e| e.to_string())
+        };
+        if spec.contains('/') || spec.ends_with(".toml") {
+            return load(Path::new(&spec));
+        }
+        let local = Path::new("themes").join(format!("{spec}.toml"));
+        if local.is_file() {
+            return load(&local);
+        }
+        BUILTIN
+            .iter()
+            .find(|(name, _)| *name == spec)
+            .map(|(name, text)| {
+                Theme::parse(text, &format!("<built-in theme {name}>"), palette)
+                    .map_err(|e| e.to_string())
+            })
+            .unwrap_or_else(|| {
+                Err(format!(
+                    "unknown theme '{spec}' (dark, light, high-contrast, mono, or a path)"
+                ))
+            })
+    }
+
+    /// The heat colour for `t` in [0, 1].
+    pub fn heat_at(&self, t: f64) -> Color {
+        let i = (t.clamp(0.0, 1.0) * (self.heat.len() - 1) as f64).round() as usize;
+        self.heat[i.min(self.heat.len() - 1)]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_shipped_theme_loads() {
+        for (name, text) in BUILTIN {
+            let t = Theme::parse(text, name, Palette::TrueColor).unwrap();
+            assert_eq!(t.name, name);
+            assert!(t.trace.len() >= 3 && t.heat.len() >= 2);
+        }
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/themes");
+        assert_eq!(std::fs::read_dir(dir).unwrap().count(), BUILTIN.len());
+    }
+
+    #[test]
+    fn colours_follow_the_terminal() {
+        assert_eq!(
+            parse_color("#ff0000", Palette::TrueColor),
+            Ok(Color::Rgb(255, 0, 0))
+        );
+        assert_eq!(
+            parse_color("#ff0000", Palette::Indexed256),
+            Ok(Color::Indexed(196))
+        );
+        assert_eq!(
+            parse_color("#808080", Palette::Indexed256),
+            Ok(Color::Indexed(244))
+        );
+        assert_eq!(
+            parse_color("42", Palette::TrueColor),
+            Ok(Color::Indexed(42))
+        );
+        assert_eq!(
+            parse_color("lightblue", Palette::TrueColor),
+            Ok(Color::LightBlue)
+        );
+    }
+
+    #[test]
+    fn a_bad_theme_names_file_line_and_key() {
+        let text = BUILTIN_DARK.replacen("accent = ", "accent = \"#12345\" # was ", 1);
+        let e = Theme::parse(&text, "t.toml", Palette::TrueColor)
+            .unwrap_err()
+            .to_string();
+        let line = text.lines().position(|l| l.contains("#12345")).unwrap() + 1;
+        assert!(
+            e.starts_with(&format!("t.toml:{line}: key 'colors.accent': ")),
+            "{e}"
+        );
+        let text = BUILTIN_DARK.replacen("[colors]", "[colors]\nsparkle = \"red\"", 1);
+        let e = Theme::parse(&text, "t.toml", Palette::TrueColor)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown field `sparkle`"), "{e}");
+        assert!(Theme::resolve(Some("nope"), Palette::TrueColor).is_err());
+    }
+}

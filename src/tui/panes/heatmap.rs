@@ -1,0 +1,150 @@
+//! The map pane: a heatmap of one mode's frequency over the joint grid, with the values where
+//! they fit, missing nodes, the arm's pose and the poses A, B, C.
+
+use ratatui::Frame;
+use ratatui::layout::Rect;
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::Paragraph;
+
+use super::block;
+use crate::experiment::PAPER;
+use crate::tui::app::{App, Pane};
+
+/// Width of one cell, characters.
+const CELL: usize = 7;
+
+pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
+    let axes = app.axes();
+    let title = match (&app.map, app.survey) {
+        (_, Some((done, total))) => format!("Map: survey {done}/{total}…"),
+        (Some(_), None) => format!("Map: mode {} frequency (Hz), f toggles", app.map_mode + 1),
+        (None, None) => "Map: no map yet (S surveys)".into(),
+    };
+    let b = block(app, Pane::Map, title);
+    let inner = b.inner(area);
+    frame.render_widget(b, area);
+    if axes.len() < 2 {
+        frame.render_widget(Paragraph::new("the heatmap shows two joints"), inner);
+        return;
+    }
+    let (a1, a2) = (&axes[0], &axes[1]);
+    let values: Vec<Vec<Option<f64>>> = a2
+        .iter()
+        .enumerate()
+        .map(|(j, _)| {
+            a1.iter()
+                .enumerate()
+                .map(|(i, _)| {
+                    app.map
+                        .as_ref()
+                        .and_then(|m| {
+                            m.node(i * a2.len() + j)
+                                .get(app.map_mode)
+                                .copied()
+                                .flatten()
+                        })
+                        .map(|m| m.freq_hz)
+                })
+                .collect()
+        })
+        .collect();
+    let known: Vec<f64> = values.iter().flatten().flatten().copied().collect();
+    let (lo, hi) = known
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+            (l.min(v), h.max(v))
+        });
+    let marks = |i: usize, j: usize| -> String {
+        let mut s = String::new();
+        let near = |p: &[f64]| {
+            let ci = a1
+                .iter()
+                .enumerate()
+                .min_by(|x, y| (x.1 - p[0]).abs().total_cmp(&(y.1 - p[0]).abs()))
+                .map(|x| x.0);
+            let cj = a2
+                .iter()
+                .enumerate()
+                .min_by(|x, y| (x.1 - p[1]).abs().total_cmp(&(y.1 - p[1]).abs()))
+                .map(|x| x.0);
+            ci == Some(i) && cj == Some(j)
+        };
+        for p in PAPER {
+            if near(&p.to_deg) {
+                s.push_str(p.name);
+            }
+        }
+        if app.pose_deg.len() >= 2 && near(&app.pose_deg) {
+            s.push('*');
+        }
+        s
+    };
+    let mut lines = Vec::new();
+    // Joint 2 upwards, joint 1 across.
+    for (j, row) in values.iter().enumerate().rev() {
+        let mut spans = vec![Span::styled(
+            format!("{:>5.0}° ", a2[j]),
+            Style::default().fg(app.theme.dim),
+        )];
+        for (i, v) in row.iter().enumerate() {
+            let selected = app.map_cursor.first() == Some(&i) && app.map_cursor.get(1) == Some(&j);
+            let text = match v {
+                Some(f) => format!("{f:.2}{}", marks(i, j)),
+                None if app.map.is_some() => format!("--{}", marks(i, j)),
+                None => format!("·{}", marks(i, j)),
+            };
+            let mut style = match v {
+                Some(f) if !app.theme.mono => {
+                    let t = if hi > lo { (f - lo) / (hi - lo) } else { 0.5 };
+                    let bg = app.theme.heat_at(t);
+                    Style::default()
+                        .bg(bg)
+                        .fg(if t > 0.5 { Color::Black } else { Color::White })
+                }
+                _ => Style::default().fg(app.theme.text),
+            };
+            if selected {
+                style = style.add_modifier(Modifier::REVERSED | Modifier::BOLD);
+            }
+            spans.push(Span::styled(format!("{text:^CELL$}"), style));
+        }
+        lines.push(Line::from(spans));
+    }
+    let mut axis = vec![Span::raw("       ")];
+    axis.extend(a1.iter().map(|v| {
+        Span::styled(
+            format!("{:^CELL$}", format!("{v:.0}°")),
+            Style::default().fg(app.theme.dim),
+        )
+    }));
+    lines.push(Line::from(axis));
+    if known.is_empty() {
+        lines.push(Line::from(Span::styled(
+            "  A B C: the paper's poses, *: the arm",
+            Style::default().fg(app.theme.dim),
+        )));
+    } else {
+        let scale: Vec<Span> = (0..8)
+            .map(|k| {
+                let t = k as f64 / 7.0;
+                if app.theme.mono {
+                    Span::raw("")
+                } else {
+                    Span::styled("  ", Style::default().bg(app.theme.heat_at(t)))
+                }
+            })
+            .collect();
+        let mut legend = vec![Span::styled(
+            format!("  {lo:.2} "),
+            Style::default().fg(app.theme.dim),
+        )];
+        legend.extend(scale);
+        legend.push(Span::styled(
+            format!(" {hi:.2} Hz   A B C poses, * arm"),
+            Style::default().fg(app.theme.dim),
+        ));
+        lines.push(Line::from(legend));
+    }
+    frame.render_widget(Paragraph::new(lines), inner);
+}

@@ -1,0 +1,43 @@
+//! The help overlay: every key, from the same list the key handling documents.
+
+use ratatui::Frame;
+use ratatui::layout::Rect;
+use ratatui::style::{Modifier, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, Borders, Clear, Paragraph};
+
+use crate::tui::app::{App, KEYS};
+
+pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
+    let width = 80.min(area.width);
+    let height = (KEYS.len() as u16 + 2).min(area.height);
+    let r = Rect {
+        x: area.x + (area.width - width) / 2,
+        y: area.y + (area.height - height) / 2,
+        width,
+        height,
+    };
+    let lines: Vec<Line> = KEYS
+        .iter()
+        .map(|(k, what)| {
+            Line::from(vec![
+                Span::styled(
+                    format!(" {k:<16}"),
+                    Style::default()
+                        .fg(app.theme.focus)
+                        .add_modifier(Modifier::BOLD),
+                ),
+                Span::styled(*what, Style::default().fg(app.theme.text)),
+            ])
+        })
+        .collect();
+    frame.render_widget(Clear, r);
+    frame.render_widget(
+        Paragraph::new(lines).block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(" Help: keys (Esc closes) "),
+        ),
+        r,
+    );
+}

@@ -1,0 +1,34 @@
+//! One file per pane; each draws from the app state and nothing else.
+
+pub mod heatmap;
+pub mod help;
+pub mod jog;
+pub mod spectrum;
+pub mod status;
+pub mod traces;
+
+use ratatui::style::{Modifier, Style};
+use ratatui::widgets::{Block, Borders};
+
+use super::app::{App, Pane};
+
+/// A pane's frame: its title, highlighted when focused.
+pub fn block<'a>(app: &App, pane: Pane, title: String) -> Block<'a> {
+    let focused = app.focus == pane;
+    let mut style = Style::default().fg(if focused {
+        app.theme.focus
+    } else {
+        app.theme.border
+    });
+    if focused && app.theme.mono {
+        style = style.add_modifier(Modifier::BOLD);
+    }
+    Block::default()
+        .borders(Borders::ALL)
+        .border_style(style)
+        .title(if focused {
+            format!("[{title}]")
+        } else {
+            format!(" {title} ")
+        })
+}

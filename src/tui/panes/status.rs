@@ -1,0 +1,45 @@
+//! The status bar: rig, state, recording, last message.
+
+use ratatui::Frame;
+use ratatui::layout::Rect;
+use ratatui::style::{Modifier, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::Paragraph;
+
+use crate::tui::app::App;
+
+pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
+    let state = match (&app.busy, app.stopped) {
+        (Some(what), _) => Span::styled(
+            format!(" {what} "),
+            Style::default()
+                .fg(app.theme.warn)
+                .add_modifier(Modifier::BOLD),
+        ),
+        (None, true) => Span::styled(
+            " stopped ",
+            Style::default()
+                .fg(app.theme.error)
+                .add_modifier(Modifier::BOLD),
+        ),
+        (None, false) => Span::styled(" idle ", Style::default().fg(app.theme.ok)),
+    };
+    let line = Line::from(vec![
+        Span::styled(
+            format!(" {} ", app.rig_name),
+            Style::default().add_modifier(Modifier::REVERSED),
+        ),
+        state,
+        Span::styled(
+            format!("t {:.1} s ", app.now),
+            Style::default().fg(app.theme.dim),
+        ),
+        Span::styled(
+            if app.recording { "● rec " } else { "" },
+            Style::default().fg(app.theme.error),
+        ),
+        Span::styled(app.message.clone(), Style::default().fg(app.theme.text)),
+        Span::styled("   ? help  q quit", Style::default().fg(app.theme.dim)),
+    ]);
+    frame.render_widget(Paragraph::new(line), area);
+}

@@ -1,0 +1,301 @@
+//! The worker thread: it owns the rig, runs jobs (a move, a measurement, a survey) and streams
+//! samples and results to the UI over bounded channels. It never waits on the UI (a full
+//! channel drops live samples, never results); the UI never waits on the rig.
+
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError, bounded};
+
+use crate::analysis::{Analyzer, AxisChoice, WindowAnalysis};
+use crate::map::FrequencyMap;
+use crate::moves::{MoveError, MoveSpec, Residual, execute_observed, measure};
+use crate::profile::Profile;
+use crate::rig::{Rig, Sample};
+use crate::shaping::Shaper;
+use crate::survey::{NodeDone, SurveyPlan, run_observed};
+
+/// What the UI asks for.
+#[derive(Debug, Clone)]
+pub enum Command {
+    /// One move from where the arm is to `to` (rad), raw or through `shaper`.
+    Move {
+        to: Vec<f64>,
+        shaper: Option<Shaper>,
+    },
+    /// The paper's measurement at `to`: home, raw move, home, shaped move; the reduction.
+    Measure {
+        to: Vec<f64>,
+        shaper: Shaper,
+    },
+    /// A survey, or (with one node in the plan's grid) a re-measurement of one node.
+    Survey(SurveyPlan),
+    /// Halt whatever runs and hold the arm where it is.
+    Stop,
+    Quit,
+}
+
+/// A finished move, as the UI shows it.
+#[derive(Debug, Clone)]
+pub struct MoveOutcome {
+    pub to_deg: Vec<f64>,
+    pub shaped: bool,
+    /// The shaper's delay, s (0 raw).
+    pub time_penalty_s: f64,
+    pub residual: Residual,
+    /// The residual window's analysis (spectrum and modes), for the spectrum pane.
+    pub analysis: Option<WindowAnalysis>,
+    /// The residual window's IMU axes, so that a peak the user picks can be refined.
+    pub window: [Vec<f64>; 3],
+}
+
+/// What the worker reports.
+#[derive(Debug, Clone)]
+pub enum Event {
+    Samples(Vec<Sample>),
+    /// A job started (what it is).
+    Busy(String),
+    MoveDone(Box<MoveOutcome>),
+    MeasureDone {
+        raw: Box<MoveOutcome>,
+        shaped: Box<MoveOutcome>,
+    },
+    SurveyNode(NodeDone),
+    SurveyDone(Box<FrequencyMap>),
+    /// Nothing runs.
+    Idle,
+    Stopped,
+    Error(String),
+}
+
+/// The UI's end of the worker.
+pub struct Worker {
+    pub commands: Sender<Command>,
+    pub events: Receiver<Event>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    /// Starts the worker thread on `rig`.
+    pub fn spawn(rig: Box<dyn Rig + Send>, profile: Profile) -> std::io::Result<Self> {
+        let (commands, command_rx) = bounded(16);
+        let (event_tx, events) = bounded(256);
+        let handle = std::thread::Builder::new()
+            .name("quell-worker".into())
+            .spawn(move || {
+                Job {
+                    rig,
+                    profile,
+                    commands: command_rx,
+                    events: event_tx,
+                }
+                .run()
+            })?;
+        Ok(Self {
+            commands,
+            events,
+            handle: Some(handle),
+        })
+    }
+
+    /// Stops the arm and the thread, and waits for it.
+    pub fn shutdown(&mut self) {
+        let _ = self.commands.send(Command::Stop);
+        let _ = self.commands.send(Command::Quit);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+/// Rig time advanced per idle tick, s.
+const IDLE_TICK_S: f64 = 0.02;
+
+struct Job {
+    rig: Box<dyn Rig + Send>,
+    profile: Profile,
+    commands: Receiver<Command>,
+    events: Sender<Event>,
+}
+
+impl Job {
+    fn run(mut self) {
+        let mut samples = Vec::new();
+        loop {
+            match self.commands.recv_timeout(Duration::from_millis(1)) {
+                Ok(Command::Quit) => return,
+                Ok(Command::Stop) => self.stop(),
+                Ok(command) => {
+                    if !self.job(command) {
+                        return;
+                    }
+                }
+                Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
+                    // Idle: rig time keeps flowing (the live traces), paced by the rig.
+                    let until = self.rig.now() + IDLE_TICK_S;
+                    if let Err(e) = self.rig.advance(until, &mut samples) {
+                        let _ = self.events.send(Event::Error(e.to_string()));
+                        std::thread::sleep(Duration::from_millis(100));
+                    }
+                    self.live(&mut samples);
+                }
+                Err(crossbeam_channel::RecvTimeoutError::Disconnected) => return,
+            }
+        }
+    }
+
+    /// Sends live samples; drops them when the UI is behind.
+    fn live(&self, samples: &mut Vec<Sample>) {
+        if samples.is_empty() {
+            return;
+        }
+        match self
+            .events
+            .try_send(Event::Samples(std::mem::take(samples)))
+        {
+            Ok(()) | Err(TrySendError::Full(_)) => {}
+            Err(TrySendError::Disconnected(_)) => {}
+        }
+    }
+
+    fn stop(&mut self) {
+        let hold: Vec<f64> = self.pose();
+        let _ = self.rig.command(&hold);
+        let _ = self.events.send(Event::Stopped);
+    }
+
+    /// Where the servos are (their goals, which the rig holds).
+    fn pose(&mut self) -> Vec<f64> {
+        let mut s = Vec::new();
+        let _ = self.rig.advance(self.rig.now(), &mut s);
+        s.last().map_or_else(
+            || self.rig.joints().iter().map(|j| j.home_rad).collect(),
+            |s| s.commanded.clone(),
+        )
+    }
+
+    /// Runs one job; false when the UI asked to quit meanwhile.
+    fn job(&mut self, command: Command) -> bool {
+        let mut quit = false;
+        let events = self.events.clone();
+        let commands = self.commands.clone();
+        // Live samples during a job, and an ear for Stop / Quit.
+        let mut observer = |new: &[Sample]| -> bool {
+            if !new.is_empty() {
+                let _ = events.try_send(Event::Samples(new.to_vec()));
+            }
+            match commands.try_recv() {
+                Ok(Command::Stop) => false,
+                Ok(Command::Quit) => {
+                    quit = true;
+                    false
+                }
+                Ok(_) => {
+                    let _ = events.try_send(Event::Error("busy: stop (space) first".into()));
+                    true
+                }
+                Err(TryRecvError::Empty) => true,
+                Err(TryRecvError::Disconnected) => {
+                    quit = true;
+                    false
+                }
+            }
+        };
+        let result = match command {
+            Command::Move { to, shaper } => {
+                let _ = self.events.send(Event::Busy(if shaper.is_some() {
+                    "shaped move".into()
+                } else {
+                    "raw move".into()
+                }));
+                let from = self.pose();
+                self.one_move(from, to, shaper, &mut observer)
+                    .map(|o| Event::MoveDone(Box::new(o)))
+            }
+            Command::Measure { to, shaper } => {
+                let _ = self
+                    .events
+                    .send(Event::Busy("measuring: raw, then shaped".into()));
+                let home: Vec<f64> = self.rig.joints().iter().map(|j| j.home_rad).collect();
+                self.one_move(home.clone(), to.clone(), None, &mut observer)
+                    .and_then(|raw| {
+                        let shaped = self.one_move(home, to, Some(shaper), &mut observer)?;
+                        Ok(Event::MeasureDone {
+                            raw: Box::new(raw),
+                            shaped: Box::new(shaped),
+                        })
+                    })
+            }
+            Command::Survey(plan) => {
+                let _ = self.events.send(Event::Busy("survey".into()));
+                let progress_events = self.events.clone();
+                run_observed(
+                    self.rig.as_mut(),
+                    &plan,
+                    |n| {
+                        let _ = progress_events.send(Event::SurveyNode(n.clone()));
+                    },
+                    &mut observer,
+                )
+                .map(|s| Event::SurveyDone(Box::new(s.map)))
+            }
+            Command::Stop => Ok(Event::Stopped),
+            Command::Quit => return false,
+        };
+        match result {
+            Ok(event) => {
+                let _ = self.events.send(event);
+                let _ = self.events.send(Event::Idle);
+            }
+            Err(MoveError::Stopped) => {
+                let _ = self.events.send(Event::Stopped);
+            }
+            Err(e) => {
+                let _ = self.events.send(Event::Error(e.to_string()));
+                let _ = self.events.send(Event::Idle);
+            }
+        }
+        !quit
+    }
+
+    fn one_move(
+        &mut self,
+        from: Vec<f64>,
+        to: Vec<f64>,
+        shaper: Option<Shaper>,
+        observer: &mut dyn FnMut(&[Sample]) -> bool,
+    ) -> Result<MoveOutcome, MoveError> {
+        let spec = MoveSpec {
+            from,
+            to: to.clone(),
+            shaper: shaper.clone(),
+            window_s: self.profile.analysis.window_s,
+            control_rate_hz: self.profile.control.rate_hz,
+        };
+        let record = execute_observed(self.rig.as_mut(), &spec, observer)?;
+        let analysis_config = self.profile.analysis_config();
+        let fs = self.rig.sample_rate_hz();
+        let residual = measure(&record, 0.0, fs, &analysis_config);
+        let window: [Vec<f64>; 3] =
+            [0, 1, 2].map(|c| record.residual().iter().map(|s| s.accel[c]).collect());
+        let analysis = Analyzer::new(analysis_config)
+            .and_then(|mut a| {
+                a.analyze_axes([&window[0], &window[1], &window[2]], fs, AxisChoice::Auto)
+            })
+            .ok();
+        Ok(MoveOutcome {
+            to_deg: to.iter().map(|r| r.to_degrees()).collect(),
+            shaped: shaper.is_some(),
+            time_penalty_s: shaper.map_or(0.0, |s| s.duration()),
+            residual,
+            analysis,
+            window,
+        })
+    }
+}
