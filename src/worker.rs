@@ -279,23 +279,43 @@ impl Job {
             control_rate_hz: self.profile.control.rate_hz,
         };
         let record = execute_observed(self.rig.as_mut(), &spec, observer)?;
-        let analysis_config = self.profile.analysis_config();
-        let fs = self.rig.sample_rate_hz();
-        let residual = measure(&record, 0.0, fs, &analysis_config);
-        let window: [Vec<f64>; 3] =
-            [0, 1, 2].map(|c| record.residual().iter().map(|s| s.accel[c]).collect());
-        let analysis = Analyzer::new(analysis_config)
-            .and_then(|mut a| {
-                a.analyze_axes([&window[0], &window[1], &window[2]], fs, AxisChoice::Auto)
-            })
-            .ok();
-        Ok(MoveOutcome {
-            to_deg: to.iter().map(|r| r.to_degrees()).collect(),
-            shaped: shaper.is_some(),
-            time_penalty_s: shaper.map_or(0.0, |s| s.duration()),
-            residual,
-            analysis,
-            window,
+        Ok(outcome(
+            &record,
+            &to,
+            shaper.as_ref(),
+            &self.profile,
+            self.rig.sample_rate_hz(),
+        ))
+    }
+}
+
+/// What the UI shows of a finished move: its residual, the window's spectrum and modes.
+pub fn outcome(
+    record: &crate::moves::MoveRecord,
+    to: &[f64],
+    shaper: Option<&Shaper>,
+    profile: &Profile,
+    sample_rate_hz: f64,
+) -> MoveOutcome {
+    let analysis_config = profile.analysis_config();
+    let residual = measure(record, 0.0, sample_rate_hz, &analysis_config);
+    let window: [Vec<f64>; 3] =
+        [0, 1, 2].map(|c| record.residual().iter().map(|s| s.accel[c]).collect());
+    let analysis = Analyzer::new(analysis_config)
+        .and_then(|mut a| {
+            a.analyze_axes(
+                [&window[0], &window[1], &window[2]],
+                sample_rate_hz,
+                AxisChoice::Auto,
+            )
         })
+        .ok();
+    MoveOutcome {
+        to_deg: to.iter().map(|r| r.to_degrees()).collect(),
+        shaped: shaper.is_some(),
+        time_penalty_s: shaper.map_or(0.0, |s| s.duration()),
+        residual,
+        analysis,
+        window,
     }
 }

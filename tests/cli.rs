@@ -37,8 +37,14 @@ fn write(dir: &Path, name: &str, text: &str) -> String {
 fn without_a_terminal_the_workbench_points_at_the_subcommands() {
     let out = quell().assert().code(2);
     let text = String::from_utf8_lossy(&out.get_output().stderr).to_string();
-    assert!(text.contains("quell shaper") && text.contains("quell analyze"), "{text}");
-    assert!(text.contains("error: the workbench needs a terminal"), "{text}");
+    assert!(
+        text.contains("quell shaper") && text.contains("quell analyze"),
+        "{text}"
+    );
+    assert!(
+        text.contains("error: the workbench needs a terminal"),
+        "{text}"
+    );
 }
 
 #[test]

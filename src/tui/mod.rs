@@ -192,3 +192,6 @@ pub fn run(mut app: App, mut worker: Worker) -> std::io::Result<()> {
     ratatui::restore();
     result
 }
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,212 @@
+//! Rendered frames, snapshot-tested from deterministic state: a seeded simulator run.
+
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+use super::app::{App, Pane};
+use super::render;
+use crate::map::FrequencyMap;
+use crate::moves::{MoveSpec, execute};
+use crate::profile::Profile;
+use crate::rig::sim::SimRig;
+use crate::rig::{Pace, Rig};
+use crate::schedule::chain_at;
+use crate::survey::{SurveyPlan, run};
+use crate::theme::{Palette, Theme};
+use crate::worker::{Event, outcome};
+
+fn profile() -> Profile {
+    Profile::resolve(Some("sim")).unwrap()
+}
+
+fn app() -> App {
+    let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
+    App::new(profile(), theme, "simulated flexible arm".into(), None)
+}
+
+fn screen(app: &App, width: u16, height: u16) -> String {
+    let mut terminal = Terminal::new(TestBackend::new(width, height)).unwrap();
+    terminal.draw(|f| render(app, f)).unwrap();
+    format!("{}", terminal.backend())
+}
+
+fn key(app: &mut App, code: KeyCode) {
+    app.key(KeyEvent::new(code, KeyModifiers::NONE));
+}
+
+/// A 3 × 3 survey of the simulated arm (seeded: the same map every run).
+fn map() -> FrequencyMap {
+    let p = profile();
+    let plan = SurveyPlan {
+        grid_deg: vec![vec![0.0, 45.0, 90.0], vec![0.0, 45.0, 90.0]],
+        approach_deg: p.survey.approach_deg,
+        probe_deg: p.survey.probe_deg,
+        window_s: p.analysis.window_s,
+        control_rate_hz: p.control.rate_hz,
+        analysis: p.analysis_config(),
+        profile_name: p.name.clone(),
+    };
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    run(&mut rig, &plan, |_| {}).unwrap().map
+}
+
+/// Raw, then shaped (from the map) moves to pose A, fed to the app as the worker would.
+fn after_moves(app: &mut App) {
+    let p = profile();
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    let to: Vec<f64> = app.target_deg.iter().map(|d| d.to_radians()).collect();
+    let chain = app
+        .map
+        .as_ref()
+        .map(|m| chain_at(m, &app.target_deg, &app.policy()).unwrap().shaper);
+    for shaper in [None, chain] {
+        let spec = MoveSpec {
+            from: vec![0.0, 0.0],
+            to: to.clone(),
+            shaper: shaper.clone(),
+            window_s: 4.0,
+            control_rate_hz: p.control.rate_hz,
+        };
+        let record = execute(&mut rig, &spec).unwrap();
+        app.event(Event::Samples(record.samples.clone()));
+        let o = outcome(&record, &to, shaper.as_ref(), &p, rig.sample_rate_hz());
+        app.event(Event::MoveDone(Box::new(o)));
+        if shaper.is_none() && app.map.is_none() {
+            break;
+        }
+    }
+}
+
+#[test]
+fn a_fresh_workbench() {
+    let app = app();
+    insta::assert_snapshot!("fresh_160x48", screen(&app, 160, 48));
+    insta::assert_snapshot!("fresh_80x24", screen(&app, 80, 24));
+}
+
+#[test]
+fn too_small_a_terminal_says_so() {
+    let text = screen(&app(), 60, 20);
+    assert!(
+        text.contains("needs a terminal of at least 80×24; this one is 60×20"),
+        "{text}"
+    );
+}
+
+#[test]
+fn the_help_overlay_lists_every_key() {
+    let mut app = app();
+    key(&mut app, KeyCode::Char('?'));
+    let text = screen(&app, 160, 48);
+    for (k, _) in super::app::KEYS {
+        assert!(
+            text.contains(k.split_whitespace().next().unwrap()),
+            "{k} missing"
+        );
+    }
+    insta::assert_snapshot!("help_160x48", text);
+    key(&mut app, KeyCode::Esc);
+    assert!(!app.help);
+}
+
+#[test]
+fn a_survey_in_progress() {
+    let mut app = app();
+    let p = profile();
+    let plan = SurveyPlan {
+        grid_deg: p.survey.grid_deg.clone(),
+        approach_deg: p.survey.approach_deg,
+        probe_deg: p.survey.probe_deg,
+        window_s: p.analysis.window_s,
+        control_rate_hz: p.control.rate_hz,
+        analysis: p.analysis_config(),
+        profile_name: p.name.clone(),
+    };
+    app.event(Event::Busy("survey".into()));
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    let mut events = Vec::new();
+    let mut short = plan.clone();
+    short.grid_deg = vec![vec![0.0, 30.0], vec![0.0]];
+    run(&mut rig, &short, |n| events.push(n.clone())).unwrap();
+    for mut n in events {
+        n.total = 16;
+        app.event(Event::SurveyNode(n));
+    }
+    app.focus = Pane::Map;
+    insta::assert_snapshot!("survey_160x48", screen(&app, 160, 48));
+}
+
+#[test]
+fn a_finished_map_and_a_jog_result() {
+    let mut app = app();
+    app.event(Event::SurveyDone(Box::new(map())));
+    after_moves(&mut app);
+    let text = screen(&app, 160, 48);
+    assert!(text.contains("reduction at this target"), "{text}");
+    insta::assert_snapshot!("jog_result_160x48", text);
+    app.focus = Pane::Map;
+    insta::assert_snapshot!("map_80x24", screen(&app, 80, 24));
+    app.focus = Pane::Spectrum;
+    insta::assert_snapshot!("spectrum_80x24", screen(&app, 80, 24));
+    app.focus = Pane::Imu;
+    insta::assert_snapshot!("imu_80x24", screen(&app, 80, 24));
+    app.focus = Pane::Jog;
+    insta::assert_snapshot!("jog_80x24", screen(&app, 80, 24));
+}
+
+#[test]
+fn keys_do_what_the_help_says() {
+    let mut app = app();
+    key(&mut app, KeyCode::Char('c'));
+    assert_eq!(app.target_deg, vec![75.0, 60.0]);
+    assert_eq!(app.focus, Pane::Jog);
+    key(&mut app, KeyCode::Up);
+    assert_eq!(app.target_deg, vec![76.0, 60.0]);
+    app.key(KeyEvent::new(KeyCode::Down, KeyModifiers::SHIFT));
+    assert_eq!(app.target_deg, vec![66.0, 60.0]);
+    key(&mut app, KeyCode::Char('s'));
+    assert!(!app.shaped);
+    key(&mut app, KeyCode::Enter);
+    assert!(matches!(
+        app.outbox.pop(),
+        Some(crate::worker::Command::Move { shaper: None, .. })
+    ));
+    key(&mut app, KeyCode::Char('s'));
+    key(&mut app, KeyCode::Enter);
+    assert!(app.outbox.is_empty(), "no map, no shaped move");
+    assert!(app.message.contains("no map yet"), "{}", app.message);
+    key(&mut app, KeyCode::Char('t'));
+    assert_eq!(app.kind, crate::shaping::ShaperKind::Zvd);
+    key(&mut app, KeyCode::Tab);
+    assert_eq!(app.focus, Pane::Imu);
+    key(&mut app, KeyCode::Char('S'));
+    assert!(matches!(
+        app.outbox.pop(),
+        Some(crate::worker::Command::Survey(_))
+    ));
+    key(&mut app, KeyCode::Char(' '));
+    assert!(matches!(
+        app.outbox.pop(),
+        Some(crate::worker::Command::Stop)
+    ));
+    key(&mut app, KeyCode::Char('q'));
+    assert!(app.quit);
+}
+
+#[test]
+fn traces_take_samples_without_allocating() {
+    let mut trace = super::app::Trace::new(100);
+    for i in 0..1000 {
+        let before = trace.since(f64::NEG_INFINITY).as_ptr();
+        trace.push(i as f64, 0.0);
+        if i > 200 {
+            assert_eq!(
+                before,
+                trace.since(f64::NEG_INFINITY).as_ptr(),
+                "moved at {i}"
+            );
+        }
+    }
+    assert!(trace.since(f64::NEG_INFINITY).len() <= 200);
+}
