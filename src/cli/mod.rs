@@ -28,6 +28,8 @@ pub struct Cli {
     /// Workbench theme: dark (default), light, high-contrast, mono, or a path to a .toml.
     #[arg(long, global = true, value_name = "NAME|PATH")]
     theme: Option<String>,
+    #[command(flatten)]
+    workbench: tui::TuiArgs,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -122,11 +124,7 @@ Add --json to any command for a machine-readable report; quell help <command> fo
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
-        None => tui::run(
-            &tui::TuiArgs::default(),
-            cli.profile.as_deref(),
-            cli.theme.as_deref(),
-        ),
+        None => tui::run(&cli.workbench, cli.profile.as_deref(), cli.theme.as_deref()),
         Some(Command::Tui(args)) => tui::run(&args, cli.profile.as_deref(), cli.theme.as_deref()),
         Some(Command::Shaper(args)) => shaper::run(&args),
         Some(Command::Analyze(args)) => analyze::run(&args),

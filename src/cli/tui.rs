@@ -15,9 +15,9 @@ use crate::theme::{Palette, Theme};
 use crate::tui::app::App;
 use crate::worker::Worker;
 
-#[derive(Debug, Args, Default)]
+#[derive(Debug, Args)]
 pub struct TuiArgs {
-    /// Start with this frequency map (otherwise survey with S).
+    /// Open the workbench with this frequency map (otherwise survey with S).
     #[arg(long, value_name = "MAP.toml")]
     map: Option<PathBuf>,
 }

@@ -151,11 +151,15 @@ pub fn run(mut app: App, mut worker: Worker) -> std::io::Result<()> {
     let input = terminal_events(stop_input.clone());
     let frames = tick(Duration::from_millis(33));
     let mut last_draw = Instant::now() - Duration::from_secs(1);
+    let mut last_key = Instant::now();
     let result = (|| -> std::io::Result<()> {
         loop {
             select! {
                 recv(input) -> ev => match ev {
-                    Ok(TermEvent::Key(k)) if k.kind == KeyEventKind::Press => app.key(k),
+                    Ok(TermEvent::Key(k)) if k.kind == KeyEventKind::Press => {
+                        app.key(k);
+                        last_key = Instant::now();
+                    }
                     Ok(TermEvent::Resize(..)) => app.dirty = true,
                     Ok(_) => {}
                     Err(_) => app.quit = true,
@@ -180,7 +184,12 @@ pub fn run(mut app: App, mut worker: Worker) -> std::io::Result<()> {
             if app.quit {
                 return Ok(());
             }
-            if app.dirty && last_draw.elapsed() >= Duration::from_millis(33) {
+            // 30 frames a second while a job runs or the user types; the live traces alone
+            // scroll one column a frame at 10 (a 10 s window is about a tenth of a second a
+            // column), which keeps an idle workbench cheap on CPU and on the SSH link.
+            let active = app.busy.is_some() || last_key.elapsed() < Duration::from_secs(2);
+            let interval = Duration::from_millis(if active { 33 } else { 100 });
+            if app.dirty && last_draw.elapsed() >= interval {
                 terminal.draw(|f| render(&app, f))?;
                 app.dirty = false;
                 last_draw = Instant::now();

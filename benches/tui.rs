@@ -1,0 +1,68 @@
+//! Speed targets: a full 160 × 48 frame with live traces and a spectrum rendered in < 1 ms; the
+//! state update per IMU sample allocation-free (see the Trace test) and cheap.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use quell::moves::{MoveSpec, execute};
+use quell::profile::Profile;
+use quell::rig::sim::SimRig;
+use quell::rig::{Pace, Rig};
+use quell::theme::{Palette, Theme};
+use quell::tui::app::App;
+use quell::tui::render;
+use quell::worker::{Event, outcome};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use std::hint::black_box;
+
+fn workbench() -> (App, Vec<quell::rig::Sample>) {
+    let profile = Profile::resolve(Some("sim")).unwrap();
+    let theme = Theme::resolve(Some("dark"), Palette::TrueColor).unwrap();
+    let mut app = App::new(
+        profile.clone(),
+        theme,
+        "simulated flexible arm".into(),
+        None,
+    );
+    let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+    let to = vec![0.8, 0.8];
+    let spec = MoveSpec {
+        from: vec![0.0, 0.0],
+        to: to.clone(),
+        shaper: None,
+        window_s: 8.0,
+        control_rate_hz: 200.0,
+    };
+    let record = execute(&mut rig, &spec).unwrap();
+    app.event(Event::Samples(record.samples.clone()));
+    app.event(Event::MoveDone(Box::new(outcome(
+        &record,
+        &to,
+        None,
+        &profile,
+        rig.sample_rate_hz(),
+    ))));
+    (app, record.samples)
+}
+
+fn frame(c: &mut Criterion) {
+    let (app, samples) = workbench();
+    let mut terminal = Terminal::new(TestBackend::new(160, 48)).unwrap();
+    c.bench_function("render a 160x48 frame (10 s of traces, a spectrum)", |b| {
+        b.iter(|| {
+            terminal.draw(|f| render(black_box(&app), f)).unwrap();
+        })
+    });
+    let (mut app, _) = workbench();
+    c.bench_function("state update per IMU sample", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            let mut s = samples[i % samples.len()].clone();
+            s.t += i as f64;
+            app.sample(black_box(&s));
+            i += 1;
+        })
+    });
+}
+
+criterion_group!(benches, frame);
+criterion_main!(benches);

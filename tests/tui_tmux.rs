@@ -1,0 +1,104 @@
+//! The workbench as a user runs it: the real binary in tmux, keys sent, the screen read.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn tmux(args: &[&str]) -> String {
+    let out = Command::new("tmux").args(args).output().expect("tmux runs");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn screen(session: &str) -> String {
+    tmux(&["capture-pane", "-p", "-t", session])
+}
+
+/// Waits until the screen shows `needle` (or panics with what it shows).
+fn wait_for(session: &str, needle: &str, timeout_s: u64) -> String {
+    let start = Instant::now();
+    loop {
+        let text = screen(session);
+        if text.contains(needle) {
+            return text;
+        }
+        if start.elapsed() > Duration::from_secs(timeout_s) {
+            panic!("'{needle}' did not appear within {timeout_s} s; the screen:\n{text}");
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[test]
+fn a_shaped_move_to_pose_a_then_help_then_quit() {
+    if Command::new("tmux").arg("-V").output().is_err() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "tmux is missing on CI: .ci/run installs it"
+        );
+        eprintln!("skipped: tmux is not installed");
+        return;
+    }
+    let quell = env!("CARGO_BIN_EXE_quell");
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("map.toml");
+    let survey = Command::new(quell)
+        .args(["survey", "--grid", "0,45,90;0,45,90", "--out"])
+        .arg(&map)
+        .output()
+        .unwrap();
+    assert!(survey.status.success());
+    let exit_file = dir.path().join("exit");
+    let session = format!("quell-e2e-{}", std::process::id());
+    let script = format!(
+        "{quell} --map {} ; echo $? > {}; sleep 30",
+        map.display(),
+        exit_file.display()
+    );
+    tmux(&[
+        "new-session",
+        "-d",
+        "-s",
+        &session,
+        "-x",
+        "160",
+        "-y",
+        "48",
+        &script,
+    ]);
+    let result = std::panic::catch_unwind(|| {
+        let first = wait_for(&session, "Jog", 15);
+        assert!(
+            first.contains("IMU") && first.contains("Spectrum") && first.contains("Map"),
+            "{first}"
+        );
+        tmux(&["send-keys", "-t", &session, "a"]);
+        wait_for(&session, "pose A", 5);
+        tmux(&["send-keys", "-t", &session, "Enter"]);
+        let done = wait_for(&session, "shaped move to (45°, 45°): residual", 30);
+        assert!(done.contains("mode 1"), "{done}");
+        tmux(&["send-keys", "-t", &session, "?"]);
+        wait_for(&session, "Help: keys", 5);
+        tmux(&["send-keys", "-t", &session, "Escape"]);
+        tmux(&["send-keys", "-t", &session, "q"]);
+        let start = Instant::now();
+        while !Path::new(&exit_file).exists() {
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "quell did not exit"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        assert_eq!(std::fs::read_to_string(&exit_file).unwrap().trim(), "0");
+        // The terminal is restored: the workbench's frame is gone from the main screen.
+        let after = screen(&session);
+        assert!(
+            !after.contains("Help: keys") && !after.contains("┌[Jog]"),
+            "{after}"
+        );
+    });
+    tmux(&["kill-session", "-t", &session]);
+    if let Err(e) = result {
+        std::panic::resume_unwind(e);
+    }
+}
