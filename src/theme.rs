@@ -68,14 +68,21 @@ pub struct Theme {
 pub enum Palette {
     TrueColor,
     Indexed256,
+    /// The 16 ANSI colours (a terminal whose `TERM` does not say 256).
+    Ansi16,
 }
 
 impl Palette {
-    /// From the environment: truecolour only when `COLORTERM` says so.
+    /// From the environment: truecolour only when `COLORTERM` says so, 256 colours when `TERM`
+    /// does, else the 16 ANSI colours.
     pub fn detect() -> Self {
+        let term = std::env::var("TERM").unwrap_or_default();
         match std::env::var("COLORTERM").as_deref() {
             Ok("truecolor") | Ok("24bit") => Palette::TrueColor,
-            _ => Palette::Indexed256,
+            _ if term.contains("256") || term.starts_with("tmux") || term.starts_with("screen") => {
+                Palette::Indexed256
+            }
+            _ => Palette::Ansi16,
         }
     }
 }
@@ -91,6 +98,7 @@ fn parse_color(s: &str, palette: Palette) -> Result<Color, String> {
         return Ok(match palette {
             Palette::TrueColor => Color::Rgb(r, g, b),
             Palette::Indexed256 => Color::Indexed(nearest_256(r, g, b)),
+            Palette::Ansi16 => nearest_16(r, g, b),
         });
     }
     if let Ok(i) = t.parse::<u8>() {
@@ -98,6 +106,32 @@ fn parse_color(s: &str, palette: Palette) -> Result<Color, String> {
     }
     t.parse::<Color>()
         .map_err(|_| format!("'{s}' is not a colour (#rrggbb, a name or 0–255)"))
+}
+
+/// The nearest of the 16 ANSI colours (xterm's values).
+fn nearest_16(r: u8, g: u8, b: u8) -> Color {
+    const ANSI: [(Color, [i32; 3]); 16] = [
+        (Color::Black, [0, 0, 0]),
+        (Color::Red, [205, 0, 0]),
+        (Color::Green, [0, 205, 0]),
+        (Color::Yellow, [205, 205, 0]),
+        (Color::Blue, [0, 0, 238]),
+        (Color::Magenta, [205, 0, 205]),
+        (Color::Cyan, [0, 205, 205]),
+        (Color::Gray, [229, 229, 229]),
+        (Color::DarkGray, [127, 127, 127]),
+        (Color::LightRed, [255, 0, 0]),
+        (Color::LightGreen, [0, 255, 0]),
+        (Color::LightYellow, [255, 255, 0]),
+        (Color::LightBlue, [92, 92, 255]),
+        (Color::LightMagenta, [255, 0, 255]),
+        (Color::LightCyan, [0, 255, 255]),
+        (Color::White, [255, 255, 255]),
+    ];
+    let c = [r as i32, g as i32, b as i32];
+    ANSI.iter()
+        .min_by_key(|(_, v)| (0..3).map(|i| (v[i] - c[i]).pow(2)).sum::<i32>())
+        .map_or(Color::Reset, |(color, _)| *color)
 }
 
 /// The nearest colour of the xterm 256-colour cube or grey ramp.

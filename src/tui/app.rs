@@ -139,6 +139,8 @@ pub struct App {
     pub map_cursor: Vec<usize>,
     pub map_mode: usize,
     pub survey: Option<(usize, usize)>,
+    /// The map node being re-measured (row-major index), if that is what the survey is.
+    pub remeasuring: Option<usize>,
     pub target_deg: Vec<f64>,
     pub jog_joint: usize,
     pub shaped: bool,
@@ -198,6 +200,7 @@ impl App {
             map_cursor: vec![0; axes],
             map_mode: 0,
             survey: None,
+            remeasuring: None,
             target_deg: PAPER[0].to_deg.to_vec(),
             jog_joint: 0,
             shaped: true,
@@ -275,16 +278,30 @@ impl App {
                         .join(" ")
                 );
             }
-            Event::SurveyDone(map) => {
+            Event::SurveyDone(new) => {
                 self.survey = None;
-                self.map_cursor = vec![0; map.meta.axes_deg.len()];
-                self.map = Some(*map);
-                self.message = "survey done: the map is ready".into();
+                match (self.remeasuring.take(), &mut self.map) {
+                    (Some(index), Some(map)) => {
+                        let mut nodes = map.nodes().to_vec();
+                        nodes[index] = new.node(0).to_vec();
+                        if let Ok(mut updated) = FrequencyMap::new(map.meta.clone(), nodes) {
+                            updated.corrections = map.corrections.clone();
+                            *map = updated;
+                        }
+                        self.message = "node re-measured".into();
+                    }
+                    _ => {
+                        self.map_cursor = vec![0; new.meta.axes_deg.len()];
+                        self.map = Some(*new);
+                        self.message = "survey done: the map is ready".into();
+                    }
+                }
             }
             Event::Idle => self.busy = None,
             Event::Stopped => {
                 self.busy = None;
                 self.survey = None;
+                self.remeasuring = None;
                 self.stopped = true;
                 self.message = "stopped: the arm holds where it is".into();
             }
@@ -373,6 +390,15 @@ impl App {
         }
     }
 
+    /// Row-major index of the map node under the cursor.
+    pub fn selected_node(&self) -> usize {
+        let axes = self.axes();
+        self.map_cursor
+            .iter()
+            .zip(&axes)
+            .fold(0, |index, (&i, a)| index * a.len() + i)
+    }
+
     /// The grid of the map shown (or of the profile's survey when there is no map yet).
     pub fn axes(&self) -> Vec<Vec<f64>> {
         self.map.as_ref().map_or_else(
@@ -442,6 +468,7 @@ impl App {
                 Err(e) => self.message = format!("cannot measure: {e}"),
             },
             KeyCode::Char('S') => {
+                self.remeasuring = None;
                 let plan = self.survey_plan(None);
                 self.outbox.push(Command::Survey(plan));
             }
@@ -485,6 +512,7 @@ impl App {
                                 (view.cursor + step).min(view.points.len().saturating_sub(1))
                         }
                         KeyCode::Char(c @ ('1' | '2')) => self.pick((c as u8 - b'1') as usize),
+                        KeyCode::Enter => self.pick(self.map_mode),
                         _ => {}
                     }
                 }
@@ -513,6 +541,9 @@ impl App {
                             .map(|(&i, a)| vec![a[i]])
                             .collect();
                         let plan = self.survey_plan(Some(grid));
+                        // With a map, the node's new modes replace its old ones; without one,
+                        // the one-node survey becomes the map.
+                        self.remeasuring = self.map.as_ref().map(|_| self.selected_node());
                         self.outbox.push(Command::Survey(plan));
                         self.message = "measuring the selected node".into();
                     }
@@ -545,6 +576,7 @@ impl App {
             self.message = format!("no peak near {f:.2} Hz");
             return;
         };
+        let index = self.selected_node();
         let Some(map) = &mut self.map else {
             self.message = format!(
                 "picked {:.3} Hz, but there is no map to put it in",
@@ -552,11 +584,6 @@ impl App {
             );
             return;
         };
-        let axes = map.meta.axes_deg.clone();
-        let mut index = 0;
-        for (d, &i) in self.map_cursor.iter().enumerate() {
-            index = index * axes[d].len() + i;
-        }
         if mode >= map.meta.modes {
             return;
         }

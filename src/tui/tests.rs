@@ -210,3 +210,34 @@ fn traces_take_samples_without_allocating() {
     }
     assert!(trace.since(f64::NEG_INFINITY).len() <= 200);
 }
+
+#[test]
+fn remeasuring_a_node_updates_only_that_node_and_picks_refine() {
+    let mut app = app();
+    let survey_map = map();
+    app.event(Event::SurveyDone(Box::new(survey_map.clone())));
+    app.focus = Pane::Map;
+    key(&mut app, KeyCode::Right);
+    key(&mut app, KeyCode::Up);
+    assert_eq!(app.selected_node(), 4);
+    key(&mut app, KeyCode::Enter);
+    let Some(crate::worker::Command::Survey(plan)) = app.outbox.pop() else {
+        panic!("no survey sent")
+    };
+    assert_eq!(plan.grid_deg, vec![vec![45.0], vec![45.0]]);
+    let mut rig = SimRig::new(&profile(), Pace::AsFastAsPossible).unwrap();
+    let one = run(&mut rig, &plan, |_| {}).unwrap().map;
+    app.event(Event::SurveyDone(Box::new(one.clone())));
+    let now = app.map.as_ref().unwrap();
+    assert_eq!(now.nodes().len(), 9);
+    assert_eq!(now.node(4), one.node(0));
+    assert_eq!(now.node(0), survey_map.node(0));
+
+    // A pick: the cursor's frequency, refined, into mode 1 of the selected node.
+    after_moves(&mut app);
+    app.focus = Pane::Spectrum;
+    key(&mut app, KeyCode::Enter);
+    assert!(app.message.contains("set to"), "{}", app.message);
+    let picked = app.map.as_ref().unwrap().node(4)[0].unwrap();
+    assert!((picked.freq_hz - 1.78).abs() < 0.05, "{picked:?}");
+}
