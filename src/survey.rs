@@ -28,6 +28,24 @@ pub struct SurveyPlan {
     pub profile_name: String,
 }
 
+impl SurveyPlan {
+    /// The profile's survey (its grid, or `grid_deg` where given).
+    pub fn from_profile(
+        profile: &crate::profile::Profile,
+        grid_deg: Option<Vec<Vec<f64>>>,
+    ) -> Self {
+        Self {
+            grid_deg: grid_deg.unwrap_or_else(|| profile.survey.grid_deg.clone()),
+            approach_deg: profile.survey.approach_deg,
+            probe_deg: profile.survey.probe_deg,
+            window_s: profile.analysis.window_s,
+            control_rate_hz: profile.control.rate_hz,
+            analysis: profile.analysis_config(),
+            profile_name: profile.name.clone(),
+        }
+    }
+}
+
 /// Progress, one event per node, in visiting order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NodeDone {
@@ -40,6 +58,35 @@ pub struct NodeDone {
     pub from_deg: Vec<f64>,
     /// The modes found there, before association across the grid.
     pub found: Vec<Mode>,
+}
+
+impl NodeDone {
+    /// One line: the node and the modes found there.
+    pub fn summary(&self) -> String {
+        let modes: Vec<String> = self
+            .found
+            .iter()
+            .map(|m| match m.damping {
+                Some(z) => format!("{:.3} Hz (ζ {z:.3})", m.freq_hz),
+                None => format!("{:.3} Hz", m.freq_hz),
+            })
+            .collect();
+        format!(
+            "node {}/{} at ({}): {}",
+            self.done + 1,
+            self.total,
+            self.pose_deg
+                .iter()
+                .map(|d| format!("{d:.0}°"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            if modes.is_empty() {
+                "no modes found".into()
+            } else {
+                modes.join(", ")
+            }
+        )
+    }
 }
 
 /// The survey's outcome.

@@ -23,15 +23,7 @@ fn surveyed() -> &'static FrequencyMap {
     static MAP: OnceLock<FrequencyMap> = OnceLock::new();
     MAP.get_or_init(|| {
         let p = profile();
-        let plan = SurveyPlan {
-            grid_deg: p.survey.grid_deg.clone(),
-            approach_deg: p.survey.approach_deg,
-            probe_deg: p.survey.probe_deg,
-            window_s: p.analysis.window_s,
-            control_rate_hz: p.control.rate_hz,
-            analysis: p.analysis_config(),
-            profile_name: p.name.clone(),
-        };
+        let plan = SurveyPlan::from_profile(&p, None);
         let mut nodes = 0;
         let survey = run(&mut rig(), &plan, |_| nodes += 1).unwrap();
         assert_eq!(nodes, 16);

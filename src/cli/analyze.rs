@@ -6,7 +6,6 @@ use anyhow::Context;
 use clap::Args;
 use serde::Serialize;
 
-use super::table::Table;
 use super::{Failure, bad_input, emit, json, parse_band};
 use crate::accel::{AccelUnit, read_csv};
 use crate::analysis::{AnalysisConfig, Analyzer, Axis, AxisChoice, Mode};
@@ -113,23 +112,7 @@ fn render(r: &Report, args: &AnalyzeArgs) -> String {
             );
             continue;
         }
-        let mut t = Table::new([
-            "mode",
-            "freq (Hz)",
-            "damping ζ",
-            "amplitude (m/s²)",
-            "SNR (dB)",
-        ]);
-        for (i, m) in w.modes.iter().enumerate() {
-            t.row([
-                (i + 1).to_string(),
-                format!("{:.4}", m.freq_hz),
-                m.damping.map_or("–".into(), |z| format!("{z:.4}")),
-                format!("{:.4}", m.amplitude),
-                format!("{:.1}", m.snr_db),
-            ]);
-        }
-        out += &t.render();
+        out += &super::table::modes(&w.modes);
     }
     out
 }

@@ -195,17 +195,21 @@ pub(crate) struct Pose(pub Vec<f64>);
 impl std::str::FromStr for Pose {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        s.split(',')
-            .map(|v| {
-                v.trim()
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|x| x.is_finite())
-                    .ok_or_else(|| format!("'{v}' is not an angle in degrees (expected J1,J2)"))
-            })
-            .collect::<Result<Vec<f64>, String>>()
-            .map(Pose)
+        parse_angles(s).map(Pose)
     }
+}
+
+/// A comma-separated list of angles in degrees.
+pub(crate) fn parse_angles(s: &str) -> Result<Vec<f64>, String> {
+    s.split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| format!("'{v}' is not an angle in degrees"))
+        })
+        .collect()
 }
 
 impl Pose {

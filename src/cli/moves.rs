@@ -7,7 +7,6 @@ use clap::Args;
 use serde::Serialize;
 
 use super::shaper::{ModeArgs, design_chain};
-use super::table::Table;
 use super::{Failure, Pose, bad_input, emit, json, move_failure, open_rig};
 use crate::map::FrequencyMap;
 use crate::moves::{MoveSpec, Residual, execute, measure};
@@ -190,23 +189,7 @@ fn render(r: &Report) -> String {
         res.imu_p2p_mps2
     );
     if !res.modes.is_empty() {
-        let mut t = Table::new([
-            "mode",
-            "freq (Hz)",
-            "damping ζ",
-            "amplitude (m/s²)",
-            "SNR (dB)",
-        ]);
-        for (i, m) in res.modes.iter().enumerate() {
-            t.row([
-                (i + 1).to_string(),
-                format!("{:.4}", m.freq_hz),
-                m.damping.map_or("–".into(), |z| format!("{z:.4}")),
-                format!("{:.4}", m.amplitude),
-                format!("{:.1}", m.snr_db),
-            ]);
-        }
-        out += &t.render();
+        out += &super::table::modes(&res.modes);
     }
     if let Some(x) = r.sim_speed_x {
         out += &format!("simulated at {x:.0}× real time\n");

@@ -7,7 +7,7 @@ use clap::Args;
 use serde::Serialize;
 
 use super::table::Table;
-use super::{Failure, bad_input, emit, json, move_failure, open_rig};
+use super::{Failure, bad_input, emit, json, move_failure, open_rig, parse_angles};
 use crate::analysis::Mode;
 use crate::map::grid_points;
 use crate::profile::Profile;
@@ -32,17 +32,7 @@ pub(crate) struct Grid(pub Vec<Vec<f64>>);
 
 fn parse_grid(s: &str) -> Result<Grid, String> {
     s.split(';')
-        .map(|axis| {
-            axis.split(',')
-                .map(|v| {
-                    v.trim()
-                        .parse::<f64>()
-                        .ok()
-                        .filter(|x| x.is_finite())
-                        .ok_or_else(|| format!("'{v}' is not an angle in degrees"))
-                })
-                .collect::<Result<Vec<f64>, String>>()
-        })
+        .map(parse_angles)
         .collect::<Result<Vec<_>, _>>()
         .map(Grid)
 }
@@ -91,42 +81,12 @@ pub(crate) fn plan(profile: &Profile, grid: Option<&Grid>) -> Result<SurveyPlan,
             )));
         }
     }
-    Ok(SurveyPlan {
-        grid_deg,
-        approach_deg: profile.survey.approach_deg,
-        probe_deg: profile.survey.probe_deg,
-        window_s: profile.analysis.window_s,
-        control_rate_hz: profile.control.rate_hz,
-        analysis: profile.analysis_config(),
-        profile_name: profile.name.clone(),
-    })
+    Ok(SurveyPlan::from_profile(profile, Some(grid_deg)))
 }
 
 /// One progress line on stderr per node.
 pub(crate) fn progress_line(n: &NodeDone) {
-    let modes: Vec<String> = n
-        .found
-        .iter()
-        .map(|m| match m.damping {
-            Some(z) => format!("{:.3} Hz (ζ {z:.3})", m.freq_hz),
-            None => format!("{:.3} Hz", m.freq_hz),
-        })
-        .collect();
-    eprintln!(
-        "survey: node {}/{} at ({}): {}",
-        n.done + 1,
-        n.total,
-        n.pose_deg
-            .iter()
-            .map(|d| format!("{d:.0}°"))
-            .collect::<Vec<_>>()
-            .join(", "),
-        if modes.is_empty() {
-            "no modes found".into()
-        } else {
-            modes.join(", ")
-        }
-    );
+    eprintln!("survey: {}", n.summary());
 }
 
 /// Runs the survey of `profile` over `grid` with progress on stderr.

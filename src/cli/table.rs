@@ -42,3 +42,24 @@ impl Table {
         out
     }
 }
+
+/// The modes of a window, one row each.
+pub fn modes(modes: &[crate::analysis::Mode]) -> String {
+    let mut t = Table::new([
+        "mode",
+        "freq (Hz)",
+        "damping ζ",
+        "amplitude (m/s²)",
+        "SNR (dB)",
+    ]);
+    for (i, m) in modes.iter().enumerate() {
+        t.row([
+            (i + 1).to_string(),
+            format!("{:.4}", m.freq_hz),
+            m.damping.map_or("–".into(), |z| format!("{z:.4}")),
+            format!("{:.4}", m.amplitude),
+            format!("{:.1}", m.snr_db),
+        ]);
+    }
+    t.render()
+}

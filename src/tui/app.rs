@@ -262,21 +262,7 @@ impl App {
             }
             Event::SurveyNode(n) => {
                 self.survey = Some((n.done + 1, n.total));
-                self.message = format!(
-                    "survey {}/{}: ({}) {}",
-                    n.done + 1,
-                    n.total,
-                    n.pose_deg
-                        .iter()
-                        .map(|d| format!("{d:.0}°"))
-                        .collect::<Vec<_>>()
-                        .join(", "),
-                    n.found
-                        .iter()
-                        .map(|m| format!("{:.2} Hz", m.freq_hz))
-                        .collect::<Vec<_>>()
-                        .join(" ")
-                );
+                self.message = format!("survey {}", n.summary());
             }
             Event::SurveyDone(new) => {
                 self.survey = None;
@@ -379,15 +365,7 @@ impl App {
     }
 
     fn survey_plan(&self, grid: Option<Vec<Vec<f64>>>) -> SurveyPlan {
-        SurveyPlan {
-            grid_deg: grid.unwrap_or_else(|| self.profile.survey.grid_deg.clone()),
-            approach_deg: self.profile.survey.approach_deg,
-            probe_deg: self.profile.survey.probe_deg,
-            window_s: self.profile.analysis.window_s,
-            control_rate_hz: self.profile.control.rate_hz,
-            analysis: self.profile.analysis_config(),
-            profile_name: self.profile.name.clone(),
-        }
+        SurveyPlan::from_profile(&self.profile, grid)
     }
 
     /// Row-major index of the map node under the cursor.

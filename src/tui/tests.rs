@@ -38,15 +38,8 @@ fn key(app: &mut App, code: KeyCode) {
 /// A 3 × 3 survey of the simulated arm (seeded: the same map every run).
 fn map() -> FrequencyMap {
     let p = profile();
-    let plan = SurveyPlan {
-        grid_deg: vec![vec![0.0, 45.0, 90.0], vec![0.0, 45.0, 90.0]],
-        approach_deg: p.survey.approach_deg,
-        probe_deg: p.survey.probe_deg,
-        window_s: p.analysis.window_s,
-        control_rate_hz: p.control.rate_hz,
-        analysis: p.analysis_config(),
-        profile_name: p.name.clone(),
-    };
+    let plan =
+        SurveyPlan::from_profile(&p, Some(vec![vec![0.0, 45.0, 90.0], vec![0.0, 45.0, 90.0]]));
     let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
     run(&mut rig, &plan, |_| {}).unwrap().map
 }
@@ -114,15 +107,7 @@ fn the_help_overlay_lists_every_key() {
 fn a_survey_in_progress() {
     let mut app = app();
     let p = profile();
-    let plan = SurveyPlan {
-        grid_deg: p.survey.grid_deg.clone(),
-        approach_deg: p.survey.approach_deg,
-        probe_deg: p.survey.probe_deg,
-        window_s: p.analysis.window_s,
-        control_rate_hz: p.control.rate_hz,
-        analysis: p.analysis_config(),
-        profile_name: p.name.clone(),
-    };
+    let plan = SurveyPlan::from_profile(&p, None);
     app.event(Event::Busy("survey".into()));
     let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
     let mut events = Vec::new();
