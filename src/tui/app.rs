@@ -71,6 +71,9 @@ impl Trace {
     }
 }
 
+/// How often the rolling spectrum is recomputed, s of rig time.
+const ROLLING_EVERY_S: f64 = 0.25;
+
 /// The keys, with what they do: the help overlay is made from this list.
 pub const KEYS: &[(&str, &str)] = &[
     ("q", "quit (stops the arm first)"),
@@ -98,8 +101,16 @@ pub const KEYS: &[(&str, &str)] = &[
     ("Jog: Enter", "send the move"),
     ("Spectrum: ←/→", "move the cursor (Shift: faster)"),
     (
+        "Spectrum: Enter",
+        "pick the peak under the cursor as the map's shown mode",
+    ),
+    (
         "Spectrum: 1  2",
-        "pick the peak under the cursor as mode 1 / 2 of the selected node",
+        "pick it as mode 1 / mode 2 of the selected map node",
+    ),
+    (
+        "Spectrum: w",
+        "last residual window / rolling window of live samples",
     ),
     ("Map: arrows", "select a node"),
     ("Map: Enter  n", "(re)measure the selected node"),
@@ -135,6 +146,9 @@ pub struct App {
     pub now: f64,
     pub pose_deg: Vec<f64>,
     pub spectrum: Option<SpectrumView>,
+    /// Spectrum of the last few seconds of live samples instead of the last residual window.
+    pub rolling: bool,
+    rolling_at: f64,
     pub map: Option<FrequencyMap>,
     pub map_cursor: Vec<usize>,
     pub map_mode: usize,
@@ -196,6 +210,8 @@ impl App {
             now: 0.0,
             pose_deg: home.clone(),
             spectrum: None,
+            rolling: false,
+            rolling_at: f64::NEG_INFINITY,
             map,
             map_cursor: vec![0; axes],
             map_mode: 0,
@@ -249,7 +265,12 @@ impl App {
     pub fn event(&mut self, event: Event) {
         self.dirty = true;
         match event {
-            Event::Samples(samples) => samples.iter().for_each(|s| self.sample(s)),
+            Event::Samples(samples) => {
+                samples.iter().for_each(|s| self.sample(s));
+                if self.rolling && self.now - self.rolling_at >= ROLLING_EVERY_S {
+                    self.rolling_spectrum();
+                }
+            }
             Event::Busy(what) => {
                 self.busy = Some(what.clone());
                 self.stopped = false;
@@ -295,33 +316,59 @@ impl App {
         }
     }
 
+    /// The spectrum of the live samples of the last analysis window.
+    fn rolling_spectrum(&mut self) {
+        self.rolling_at = self.now;
+        let since = self.now - self.profile.analysis.window_s;
+        let window: [Vec<f64>; 3] =
+            [0, 1, 2].map(|c| self.accel[c].since(since).iter().map(|p| p.1).collect());
+        let fs = self.profile.imu.rate_hz;
+        let analysis = Analyzer::new(self.profile.analysis_config()).and_then(|mut a| {
+            a.analyze_axes(
+                [&window[0], &window[1], &window[2]],
+                fs,
+                crate::analysis::AxisChoice::Auto,
+            )
+        });
+        if let Ok(a) = analysis {
+            self.show_spectrum(&a, window);
+        }
+    }
+
+    fn show_spectrum(&mut self, a: &crate::analysis::WindowAnalysis, window: [Vec<f64>; 3]) {
+        let axis = a.axis.map_or(0, |x| x.index());
+        let points = a
+            .spectrum
+            .amplitude
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| (a.spectrum.freq(k), v))
+            .filter(|(f, _)| *f <= self.profile.analysis.band_hz[1])
+            .collect::<Vec<_>>();
+        let cursor = match &self.spectrum {
+            Some(old) if self.rolling => old.cursor.min(points.len().saturating_sub(1)),
+            _ => a
+                .modes
+                .first()
+                .map_or(0, |m| points.partition_point(|p| p.0 < m.freq_hz)),
+        };
+        self.spectrum = Some(SpectrumView {
+            points,
+            modes: a.modes.clone(),
+            cursor,
+            sample_rate_hz: a.sample_rate_hz,
+            window,
+            axis,
+        });
+    }
+
     fn move_done(&mut self, outcome: MoveOutcome) {
         if let Some(mm) = outcome.residual.tip_p2p_mm {
             self.results
                 .insert(key_of(&outcome.to_deg, outcome.shaped), mm);
         }
-        if let Some(a) = &outcome.analysis {
-            let axis = a.axis.map_or(0, |x| x.index());
-            let points = a
-                .spectrum
-                .amplitude
-                .iter()
-                .enumerate()
-                .map(|(k, &v)| (a.spectrum.freq(k), v))
-                .filter(|(f, _)| *f <= self.profile.analysis.band_hz[1])
-                .collect::<Vec<_>>();
-            let cursor = a
-                .modes
-                .first()
-                .map_or(0, |m| points.partition_point(|p| p.0 < m.freq_hz));
-            self.spectrum = Some(SpectrumView {
-                points,
-                modes: a.modes.clone(),
-                cursor,
-                sample_rate_hz: a.sample_rate_hz,
-                window: outcome.window.clone(),
-                axis,
-            });
+        if let (Some(a), false) = (&outcome.analysis, self.rolling) {
+            self.show_spectrum(&a.clone(), outcome.window.clone());
         }
         self.message = match outcome.residual.tip_p2p_mm {
             Some(mm) => format!(
@@ -480,6 +527,15 @@ impl App {
                 KeyCode::Enter => self.send_move(),
                 _ => {}
             },
+            Pane::Spectrum if key.code == KeyCode::Char('w') => {
+                self.rolling = !self.rolling;
+                self.rolling_at = f64::NEG_INFINITY;
+                self.message = if self.rolling {
+                    "spectrum: rolling window of the live samples".into()
+                } else {
+                    "spectrum: the last residual window (from the next move)".into()
+                };
+            }
             Pane::Spectrum => {
                 if let Some(view) = &mut self.spectrum {
                     let step = if shift { 20 } else { 1 };

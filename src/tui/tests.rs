@@ -226,3 +226,21 @@ fn remeasuring_a_node_updates_only_that_node_and_picks_refine() {
     let picked = app.map.as_ref().unwrap().node(4)[0].unwrap();
     assert!((picked.freq_hz - 1.78).abs() < 0.05, "{picked:?}");
 }
+
+#[test]
+fn the_rolling_spectrum_follows_the_live_samples() {
+    let mut app = app();
+    app.focus = Pane::Spectrum;
+    key(&mut app, KeyCode::Char('w'));
+    assert!(app.rolling);
+    let p = profile();
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    rig.command(&[0.6, 0.6]).unwrap();
+    let mut samples = Vec::new();
+    rig.advance(5.0, &mut samples).unwrap();
+    app.event(Event::Samples(samples));
+    let view = app.spectrum.as_ref().expect("a rolling spectrum");
+    assert!(!view.modes.is_empty());
+    let text = screen(&app, 160, 48);
+    assert!(text.contains("Spectrum (rolling)"), "{text}");
+}

@@ -11,6 +11,14 @@ use super::block;
 use crate::tui::app::{App, Pane};
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
+    if app.spectrum.is_none() && app.rolling {
+        let p =
+            Paragraph::new("Rolling window: waiting for samples (w: back to the last residual).")
+                .style(Style::default().fg(app.theme.dim))
+                .block(block(app, Pane::Spectrum, "Spectrum (rolling)".into()));
+        frame.render_widget(p, area);
+        return;
+    }
     let Some(view) = &app.spectrum else {
         let p = Paragraph::new("No residual window yet: make a move (Enter in the jog pane).")
             .style(Style::default().fg(app.theme.dim))
@@ -58,7 +66,8 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             None => format!("  {:.2} Hz", m.freq_hz),
         })
         .collect();
-    let title = format!("Spectrum: cursor {cf:.2} Hz, {ca:.3} m/s²  peaks:{peaks_text}");
+    let source = if app.rolling { "rolling" } else { "residual" };
+    let title = format!("Spectrum ({source}): cursor {cf:.2} Hz, {ca:.3} m/s²  peaks:{peaks_text}");
     let label = |s: String| Span::styled(s, Style::default().fg(app.theme.dim));
     let chart = Chart::new(datasets)
         .block(block(app, Pane::Spectrum, title))
