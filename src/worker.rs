@@ -83,9 +83,11 @@ impl Worker {
         let handle = std::thread::Builder::new()
             .name("quell-worker".into())
             .spawn(move || {
+                let pose = rig.joints().iter().map(|j| j.home_rad).collect();
                 Job {
                     rig,
                     profile,
+                    pose,
                     commands: command_rx,
                     events: event_tx,
                 }
@@ -120,6 +122,8 @@ const IDLE_TICK_S: f64 = 0.02;
 struct Job {
     rig: Box<dyn Rig + Send>,
     profile: Profile,
+    /// The goal the servos hold, rad: where a jog starts and what a stop keeps.
+    pose: Vec<f64>,
     commands: Receiver<Command>,
     events: Sender<Event>,
 }
@@ -165,19 +169,18 @@ impl Job {
     }
 
     fn stop(&mut self) {
-        let hold: Vec<f64> = self.pose();
-        let _ = self.rig.command(&hold);
+        let _ = self.rig.command(&self.pose);
         let _ = self.events.send(Event::Stopped);
     }
 
-    /// Where the servos are (their goals, which the rig holds).
-    fn pose(&mut self) -> Vec<f64> {
+    /// The goal the rig holds now, from the next sample.
+    fn held(&mut self) -> Option<Vec<f64>> {
         let mut s = Vec::new();
-        let _ = self.rig.advance(self.rig.now(), &mut s);
-        s.last().map_or_else(
-            || self.rig.joints().iter().map(|j| j.home_rad).collect(),
-            |s| s.commanded.clone(),
-        )
+        let now = self.rig.now();
+        self.rig
+            .advance(now + 1.0 / self.rig.sample_rate_hz(), &mut s)
+            .ok()?;
+        s.last().map(|s| s.commanded.clone())
     }
 
     /// Runs one job; false when the UI asked to quit meanwhile.
@@ -214,7 +217,7 @@ impl Job {
                 } else {
                     "raw move".into()
                 }));
-                let from = self.pose();
+                let from = self.pose.clone();
                 self.one_move(from, to, shaper, &mut observer)
                     .map(|o| Event::MoveDone(Box::new(o)))
             }
@@ -278,7 +281,17 @@ impl Job {
             window_s: self.profile.analysis.window_s,
             control_rate_hz: self.profile.control.rate_hz,
         };
-        let record = execute_observed(self.rig.as_mut(), &spec, observer)?;
+        let record = match execute_observed(self.rig.as_mut(), &spec, observer) {
+            Ok(r) => r,
+            Err(e) => {
+                // A stopped move holds where the servos were (execute commanded that).
+                if let Some(hold) = self.held() {
+                    self.pose = hold;
+                }
+                return Err(e);
+            }
+        };
+        self.pose = to.clone();
         Ok(outcome(
             &record,
             &to,
@@ -317,5 +330,54 @@ pub fn outcome(
         residual,
         analysis,
         window,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::Pace;
+    use crate::rig::sim::SimRig;
+
+    fn wait_for(worker: &Worker, want: impl Fn(&Event) -> bool) -> Event {
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            let e = worker
+                .events
+                .recv_timeout(left)
+                .expect("the worker answers");
+            if want(&e) {
+                return e;
+            }
+        }
+    }
+
+    #[test]
+    fn a_move_then_a_stop_holds_the_target_not_home() {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        let to = vec![0.5, 0.3];
+        worker
+            .commands
+            .send(Command::Move {
+                to: to.clone(),
+                shaper: None,
+            })
+            .unwrap();
+        let Event::MoveDone(done) = wait_for(&worker, |e| matches!(e, Event::MoveDone(_))) else {
+            unreachable!()
+        };
+        assert!(done.residual.tip_p2p_mm.unwrap() > 10.0);
+        worker.commands.send(Command::Stop).unwrap();
+        wait_for(&worker, |e| matches!(e, Event::Stopped));
+        let Event::Samples(s) =
+            wait_for(&worker, |e| matches!(e, Event::Samples(v) if !v.is_empty()))
+        else {
+            unreachable!()
+        };
+        assert_eq!(s.last().unwrap().commanded, to);
+        worker.shutdown();
     }
 }
