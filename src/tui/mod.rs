@@ -152,6 +152,7 @@ pub fn run(mut app: App, mut worker: Worker) -> std::io::Result<()> {
     let frames = tick(Duration::from_millis(33));
     let mut last_draw = Instant::now() - Duration::from_secs(1);
     let mut last_key = Instant::now();
+    let mut events = worker.events.clone();
     let result = (|| -> std::io::Result<()> {
         loop {
             select! {
@@ -164,11 +165,13 @@ pub fn run(mut app: App, mut worker: Worker) -> std::io::Result<()> {
                     Ok(_) => {}
                     Err(_) => app.quit = true,
                 },
-                recv(worker.events) -> ev => match ev {
+                recv(events) -> ev => match ev {
                     Ok(e) => app.event(e),
                     Err(_) => {
-                        app.message = "error: the worker stopped".into();
+                        // The worker is gone: say so once, and stop listening to it.
+                        app.message = "error: the worker stopped; quit and check the rig".into();
                         app.dirty = true;
+                        events = crossbeam_channel::never();
                     }
                 },
                 recv(frames) -> _ => {},
