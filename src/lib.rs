@@ -11,6 +11,7 @@ pub mod experiment;
 pub mod map;
 pub mod moves;
 pub mod profile;
+pub mod recording;
 pub mod refine;
 pub mod rig;
 pub mod schedule;

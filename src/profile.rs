@@ -23,6 +23,9 @@ pub enum RigKind {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Profile {
+    /// The TOML text it was read from (copied into recordings).
+    #[serde(skip)]
+    pub source: String,
     pub name: String,
     pub rig: RigKind,
     pub control: Control,
@@ -214,7 +217,8 @@ impl Profile {
 
     /// Parses and validates profile text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Profile, ProfileError> {
-        let profile: Profile = tomlfile::parse(text, origin)?;
+        let mut profile: Profile = tomlfile::parse(text, origin)?;
+        profile.source = text.to_string();
         profile.validate().map_err(|(table, key, message)| {
             tomlfile::at_key(text, origin, &table, &key, message)
         })?;

@@ -58,6 +58,8 @@ pub struct NodeDone {
     pub from_deg: Vec<f64>,
     /// The modes found there, before association across the grid.
     pub found: Vec<Mode>,
+    /// Rig time of the residual window they were found in, s.
+    pub window_s: [f64; 2],
 }
 
 impl NodeDone {
@@ -182,6 +184,7 @@ pub fn run_observed(
         };
         let record = execute_observed(rig, &step(&from), observer)?;
         let mut modes = measure(&record, 0.0, rig.sample_rate_hz(), &plan.analysis).modes;
+        let mut window_s = [record.command_end_s, record.command_end_s + plan.window_s];
         if plan.probe_deg > 0.0
             && let Some(probe_from) = approach(node, &limits, plan.probe_deg)
         {
@@ -190,6 +193,7 @@ pub fn run_observed(
             // The small step's modes, unless it found fewer than the big one.
             if probed.len() >= modes.len() {
                 modes = probed;
+                window_s = [probe.command_end_s, probe.command_end_s + plan.window_s];
             }
         }
         found[index] = modes;
@@ -201,6 +205,7 @@ pub fn run_observed(
             pose_deg: node.clone(),
             from_deg: from,
             found: found[index].clone(),
+            window_s,
         });
     }
     let nodes = associate(&plan.grid_deg, &found, plan.analysis.max_modes);

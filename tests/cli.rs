@@ -566,3 +566,52 @@ fn refine_stores_a_correction_in_the_map() {
         "--trials must be at least 3",
     );
 }
+
+#[test]
+fn a_recorded_move_replays_to_the_same_analysis() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("move.mcap");
+    let rec = rec.to_str().unwrap();
+    let live = json_of(&["move", "--to", "45,45", "--record", rec]);
+    let replay = json_of(&["analyze", rec]);
+    let window = &replay["windows"][0];
+    assert_eq!(window["pose_deg"], serde_json::json!([45.0, 45.0]));
+    // Bit for bit: the same samples, the same code.
+    assert_eq!(window["modes"], live["residual"]["modes"], "{window}");
+
+    let csv = dir.path().join("csv");
+    quell()
+        .args(["export", rec, "--csv", csv.to_str().unwrap()])
+        .assert()
+        .success();
+    let imu = std::fs::read_to_string(csv.join("imu.csv")).unwrap();
+    assert!(imu.starts_with("#time,accel_x,accel_y,accel_z\n"));
+    let events = std::fs::read_to_string(csv.join("events.jsonl")).unwrap();
+    assert!(
+        events.contains("\"kind\":\"profile\"") && events.contains("\"kind\":\"move_end\""),
+        "{events}"
+    );
+    let back = json_of(&["analyze", csv.join("imu.csv").to_str().unwrap()]);
+    assert_eq!(back["windows"][0]["modes"].as_array().unwrap().len(), 2);
+
+    // A recording cut short still reads, with a warning; garbage is an error.
+    let bytes = std::fs::read(rec).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = quell()
+        .args([
+            "export",
+            cut.to_str().unwrap(),
+            "--csv",
+            csv.to_str().unwrap(),
+        ])
+        .assert()
+        .success();
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(
+        stderr.contains("warning:") && stderr.contains("damaged"),
+        "{stderr}"
+    );
+    let junk = write(dir.path(), "junk.mcap", "\u{89}MCAP0\r\n garbage");
+    quell().args(["analyze", &junk]).assert().code(2);
+}

@@ -9,11 +9,13 @@ use serde::Serialize;
 use super::{Failure, bad_input, emit, json, parse_band};
 use crate::accel::{AccelUnit, read_csv};
 use crate::analysis::{AnalysisConfig, Analyzer, Axis, AxisChoice, Mode};
+use crate::recording::Recording;
 
 #[derive(Debug, Args)]
 pub struct AnalyzeArgs {
-    /// Accelerometer CSV: Klipper's `#time,accel_x,accel_y,accel_z` (mm/s²) or
-    /// `time,ax,ay,az` (m/s²).
+    /// A quell recording (.mcap: one window per recorded move or survey node), or an
+    /// accelerometer CSV: Klipper's `#time,accel_x,accel_y,accel_z` (mm/s²) or `time,ax,ay,az`
+    /// (m/s²), one window for the file.
     file: PathBuf,
     /// Axis to analyse: x, y, z, or auto (the one with the most energy in the band).
     #[arg(long, default_value = "auto")]
@@ -34,6 +36,9 @@ pub struct AnalyzeArgs {
 
 #[derive(Debug, Serialize)]
 struct WindowReport {
+    /// The pose of the recorded move or survey node (recordings only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pose_deg: Option<Vec<f64>>,
     start_s: f64,
     end_s: f64,
     axis: Option<Axis>,
@@ -49,7 +54,69 @@ struct Report {
     windows: Vec<WindowReport>,
 }
 
+/// Whether a file is an MCAP recording (by its magic, else by its name).
+fn is_recording(path: &std::path::Path) -> bool {
+    let mut magic = [0u8; 8];
+    match std::fs::File::open(path).and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
+    {
+        Ok(()) => &magic == b"\x89MCAP0\r\n",
+        Err(_) => path.extension().is_some_and(|e| e == "mcap"),
+    }
+}
+
+/// One window per recorded move or survey node.
+fn run_recording(args: &AnalyzeArgs, config: AnalysisConfig) -> Result<(), Failure> {
+    let name = args.file.display().to_string();
+    let recording = Recording::read(&args.file).map_err(bad_input)?;
+    if let Some(w) = &recording.warning {
+        eprintln!("warning: {w}");
+    }
+    let fs = recording
+        .sample_rate_hz()
+        .ok_or_else(|| bad_input(anyhow::anyhow!("{name}: no IMU samples")))?;
+    let mut analyzer = Analyzer::new(config).map_err(bad_input)?;
+    let mut windows = Vec::new();
+    for (pose, start, end) in recording.windows() {
+        let samples: Vec<&crate::rig::Sample> = recording
+            .samples
+            .iter()
+            .filter(|s| s.t >= start && s.t <= end + 1e-9)
+            .collect();
+        let axes: [Vec<f64>; 3] = [0, 1, 2].map(|c| samples.iter().map(|s| s.accel[c]).collect());
+        match analyzer.analyze_axes([&axes[0], &axes[1], &axes[2]], fs, args.axis) {
+            Ok(a) => windows.push(WindowReport {
+                pose_deg: Some(pose),
+                start_s: start,
+                end_s: samples.last().map_or(start, |s| s.t),
+                axis: a.axis,
+                sample_rate_hz: fs,
+                samples: samples.len(),
+                noise_floor: a.noise_floor,
+                modes: a.modes,
+            }),
+            Err(e) => eprintln!("warning: {name}: window {start:.2}–{end:.2} s skipped: {e}"),
+        }
+    }
+    let report = Report {
+        file: name,
+        windows,
+    };
+    emit(&if args.json {
+        json(&report)?
+    } else {
+        render(&report, args)
+    })
+}
+
 pub fn run(args: &AnalyzeArgs) -> Result<(), Failure> {
+    let config = AnalysisConfig {
+        band: args.band,
+        max_modes: args.modes,
+        ..AnalysisConfig::default()
+    };
+    if is_recording(&args.file) {
+        return run_recording(args, config);
+    }
     let record = read_csv(&args.file, args.unit).map_err(bad_input)?;
     let name = args.file.display().to_string();
     if record.resampled {
@@ -59,11 +126,6 @@ pub fn run(args: &AnalyzeArgs) -> Result<(), Failure> {
             record.gaps, record.sample_rate_hz
         );
     }
-    let config = AnalysisConfig {
-        band: args.band,
-        max_modes: args.modes,
-        ..AnalysisConfig::default()
-    };
     let mut analyzer = Analyzer::new(config).map_err(bad_input)?;
     let analysis = analyzer
         .analyze_axes(record.axis_slices(), record.sample_rate_hz, args.axis)
@@ -72,6 +134,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<(), Failure> {
     let report = Report {
         file: name,
         windows: vec![WindowReport {
+            pose_deg: None,
             start_s: record.start_s,
             end_s: record.end_s(),
             axis: analysis.axis,

@@ -54,7 +54,7 @@ pub fn run(args: &ExperimentArgs, profile: Option<&str>) -> Result<(), Failure> 
     let profile = Profile::resolve(profile).map_err(bad_input)?;
     let mut map = match &args.map {
         Some(path) => load_map(path, &profile)?,
-        None => survey(&profile, None)?.map,
+        None => survey(&profile, None, None)?.map,
     };
     let mut policy = Policy::from_profile(&profile.shaping);
     if let Some(kind) = args.shaper {

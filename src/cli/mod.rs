@@ -5,6 +5,7 @@
 
 mod analyze;
 mod experiment;
+mod export;
 mod moves;
 mod refine;
 mod shaper;
@@ -42,6 +43,8 @@ enum Command {
     Shaper(shaper::ShaperArgs),
     /// Find the vibration modes (frequency, damping, amplitude) in an accelerometer CSV.
     Analyze(analyze::AnalyzeArgs),
+    /// Write a recording's streams as CSV (the IMU in Klipper's layout).
+    Export(export::ExportArgs),
     /// Make one raw or shaped step on the rig and measure its residual vibration.
     Move(moves::MoveArgs),
     /// Survey a grid of poses: a raw step into each, the modes there, the frequency map.
@@ -128,6 +131,7 @@ pub fn main() -> ExitCode {
         Some(Command::Tui(args)) => tui::run(&args, cli.profile.as_deref(), cli.theme.as_deref()),
         Some(Command::Shaper(args)) => shaper::run(&args),
         Some(Command::Analyze(args)) => analyze::run(&args),
+        Some(Command::Export(args)) => export::run(&args),
         Some(Command::Move(args)) => moves::run(&args, cli.profile.as_deref()),
         Some(Command::Survey(args)) => survey::run_cli(&args, cli.profile.as_deref()),
         Some(Command::Experiment(args)) => experiment::run(&args, cli.profile.as_deref()),
@@ -158,6 +162,39 @@ pub(crate) fn open_rig(
                     ))
                 })
         }
+    }
+}
+
+/// Starts a recording where `--record` asks for one (`-` or an empty value: the default name
+/// under `recordings/`).
+pub(crate) fn recorder(
+    path: Option<&std::path::Path>,
+    profile: &crate::profile::Profile,
+    sample_rate_hz: f64,
+) -> Result<Option<std::cell::RefCell<crate::recording::Recorder>>, Failure> {
+    let Some(path) = path else { return Ok(None) };
+    let path = if path.as_os_str().is_empty() || path == std::path::Path::new("-") {
+        crate::recording::default_path()
+    } else {
+        path.to_owned()
+    };
+    let r =
+        crate::recording::Recorder::create(&path, &profile.name, &profile.source, sample_rate_hz)
+            .map_err(|e| Failure::Runtime(e.into()))?;
+    eprintln!("recording to {}", path.display());
+    Ok(Some(std::cell::RefCell::new(r)))
+}
+
+/// Closes a recording, reporting a failure to finish it.
+pub(crate) fn finish_recording(
+    r: Option<std::cell::RefCell<crate::recording::Recorder>>,
+) -> Result<(), Failure> {
+    match r {
+        Some(r) => r
+            .into_inner()
+            .finish()
+            .map_err(|e| Failure::Runtime(e.into())),
+        None => Ok(()),
     }
 }
 

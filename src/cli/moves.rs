@@ -7,10 +7,13 @@ use clap::Args;
 use serde::Serialize;
 
 use super::shaper::{ModeArgs, design_chain};
-use super::{Failure, Pose, bad_input, emit, json, move_failure, open_rig};
+use super::{
+    Failure, Pose, bad_input, emit, finish_recording, json, move_failure, open_rig, recorder,
+};
 use crate::map::FrequencyMap;
-use crate::moves::{MoveSpec, Residual, execute, measure};
+use crate::moves::{MoveSpec, Residual, execute_observed, measure};
 use crate::profile::Profile;
+use crate::recording::RecordEvent;
 use crate::schedule::{ChainMode, Policy, chain_at};
 use crate::shaping::design::EI_DEFAULT_TOLERANCE;
 use crate::shaping::{Impulse, ShaperKind};
@@ -38,6 +41,9 @@ pub struct MoveArgs {
     /// Length of the residual window, s (default: the profile's).
     #[arg(long)]
     window: Option<f64>,
+    /// Record the session (MCAP) to this file.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<std::path::PathBuf>,
     /// Print one JSON document instead of a table.
     #[arg(long)]
     json: bool,
@@ -142,7 +148,45 @@ pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
     };
     let wall = Instant::now();
     let rig_start = rig.now();
-    let record = execute(rig.as_mut(), &spec).map_err(move_failure)?;
+    let recording = recorder(args.record.as_deref(), &profile, rig.sample_rate_hz())?;
+    if let Some(r) = &recording {
+        let event = RecordEvent::MoveStart {
+            t: rig.now(),
+            from_deg: from_deg.clone(),
+            to_deg: args.to.0.clone(),
+            shaper: chain.as_ref().map(|c| c.impulses().to_vec()),
+        };
+        r.borrow_mut()
+            .event(&event, rig.now())
+            .map_err(|e| Failure::Runtime(e.into()))?;
+    }
+    let mut write_error = None;
+    let mut observer = |samples: &[crate::rig::Sample]| {
+        if let Some(r) = &recording
+            && let Err(e) = r.borrow_mut().samples(samples)
+        {
+            write_error = Some(e);
+            return false;
+        }
+        true
+    };
+    let record = execute_observed(rig.as_mut(), &spec, &mut observer);
+    if let Some(e) = write_error {
+        return Err(Failure::Runtime(e.into()));
+    }
+    let record = record.map_err(move_failure)?;
+    if let Some(r) = &recording {
+        let event = RecordEvent::MoveEnd {
+            t: record.command_end_s,
+            to_deg: args.to.0.clone(),
+            command_end_s: record.command_end_s,
+            window_s,
+        };
+        r.borrow_mut()
+            .event(&event, record.command_end_s)
+            .map_err(|e| Failure::Runtime(e.into()))?;
+    }
+    finish_recording(recording)?;
     let speed = (rig.now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
     let analysis = profile.analysis_config();
     let report = Report {

@@ -7,11 +7,15 @@ use clap::Args;
 use serde::Serialize;
 
 use super::table::Table;
-use super::{Failure, bad_input, emit, json, move_failure, open_rig, parse_angles};
+use super::{
+    Failure, bad_input, emit, finish_recording, json, move_failure, open_rig, parse_angles,
+    recorder,
+};
 use crate::analysis::Mode;
 use crate::map::grid_points;
 use crate::profile::Profile;
-use crate::survey::{NodeDone, Survey, SurveyPlan, run};
+use crate::recording::RecordEvent;
+use crate::survey::{NodeDone, Survey, SurveyPlan, run_observed};
 
 #[derive(Debug, Args)]
 pub struct SurveyArgs {
@@ -22,6 +26,9 @@ pub struct SurveyArgs {
     /// Write the frequency map here (TOML).
     #[arg(long, value_name = "MAP.toml")]
     out: Option<PathBuf>,
+    /// Record the session (MCAP) to this file.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
     /// Print one JSON document instead of a table.
     #[arg(long)]
     json: bool,
@@ -89,16 +96,49 @@ pub(crate) fn progress_line(n: &NodeDone) {
     eprintln!("survey: {}", n.summary());
 }
 
-/// Runs the survey of `profile` over `grid` with progress on stderr.
-pub(crate) fn survey(profile: &Profile, grid: Option<&Grid>) -> Result<Survey, Failure> {
+/// Runs the survey of `profile` over `grid` with progress on stderr, recorded to `record`.
+pub(crate) fn survey(
+    profile: &Profile,
+    grid: Option<&Grid>,
+    record: Option<&std::path::Path>,
+) -> Result<Survey, Failure> {
     let plan = plan(profile, grid)?;
     let mut rig = open_rig(profile)?;
-    run(rig.as_mut(), &plan, progress_line).map_err(move_failure)
+    let recording = recorder(record, profile, rig.sample_rate_hz())?;
+    let mut write_error = None;
+    let progress = |n: &NodeDone| {
+        progress_line(n);
+        if let Some(r) = &recording {
+            let event = RecordEvent::SurveyNode {
+                t: n.window_s[1],
+                pose_deg: n.pose_deg.clone(),
+                modes: n.found.clone(),
+                window_s: n.window_s,
+            };
+            let _ = r.borrow_mut().event(&event, n.window_s[1]);
+        }
+    };
+    let mut observer = |samples: &[crate::rig::Sample]| {
+        if let Some(r) = &recording
+            && let Err(e) = r.borrow_mut().samples(samples)
+        {
+            write_error = Some(e);
+            return false;
+        }
+        true
+    };
+    let result = run_observed(rig.as_mut(), &plan, progress, &mut observer);
+    if let Some(e) = write_error {
+        return Err(Failure::Runtime(e.into()));
+    }
+    let survey = result.map_err(move_failure)?;
+    finish_recording(recording)?;
+    Ok(survey)
 }
 
 pub fn run_cli(args: &SurveyArgs, profile: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile).map_err(bad_input)?;
-    let result = survey(&profile, args.grid.as_ref())?;
+    let result = survey(&profile, args.grid.as_ref(), args.record.as_deref())?;
     if let Some(path) = &args.out {
         result
             .map

@@ -1,0 +1,81 @@
+//! `quell export`: a recording's streams as CSV files.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use super::{Failure, bad_input};
+use crate::recording::Recording;
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The recording (.mcap).
+    file: PathBuf,
+    /// Directory for the CSV files: imu.csv (Klipper's `#time,accel_x,accel_y,accel_z`, mm/s²),
+    /// joints.csv, command.csv, tip.csv, events.jsonl.
+    #[arg(long, value_name = "DIR")]
+    csv: PathBuf,
+}
+
+pub fn run(args: &ExportArgs) -> Result<(), Failure> {
+    let recording = Recording::read(&args.file).map_err(bad_input)?;
+    if let Some(w) = &recording.warning {
+        eprintln!("warning: {w}");
+    }
+    std::fs::create_dir_all(&args.csv)
+        .with_context(|| format!("cannot create {}", args.csv.display()))
+        .map_err(Failure::Runtime)?;
+    let joints = recording.samples.first().map_or(0, |s| s.joints.len());
+    let names: String = (1..=joints).map(|j| format!(",joint{j}_deg")).collect();
+    let mut imu = String::from("#time,accel_x,accel_y,accel_z\n");
+    let mut measured = format!("time{names}\n");
+    let mut commanded = format!("time{names}\n");
+    let mut tip = String::from("time,x_mm,y_mm\n");
+    for s in &recording.samples {
+        let _ = writeln!(
+            imu,
+            "{:.6},{:.3},{:.3},{:.3}",
+            s.t,
+            1e3 * s.accel[0],
+            1e3 * s.accel[1],
+            1e3 * s.accel[2]
+        );
+        let deg = |v: &[f64]| {
+            v.iter()
+                .map(|r| format!(",{:.4}", r.to_degrees()))
+                .collect::<String>()
+        };
+        let _ = writeln!(measured, "{:.6}{}", s.t, deg(&s.joints));
+        let _ = writeln!(commanded, "{:.6}{}", s.t, deg(&s.commanded));
+        if let Some(p) = s.tip {
+            let _ = writeln!(tip, "{:.6},{:.4},{:.4}", s.t, 1e3 * p[0], 1e3 * p[1]);
+        }
+    }
+    let events: String = recording
+        .events
+        .iter()
+        .filter_map(|e| serde_json::to_string(e).ok())
+        .map(|l| l + "\n")
+        .collect();
+    for (name, text) in [
+        ("imu.csv", imu),
+        ("joints.csv", measured),
+        ("command.csv", commanded),
+        ("tip.csv", tip),
+        ("events.jsonl", events),
+    ] {
+        let path = args.csv.join(name);
+        std::fs::write(&path, text)
+            .with_context(|| format!("cannot write {}", path.display()))
+            .map_err(Failure::Runtime)?;
+    }
+    eprintln!(
+        "exported {} samples and {} events to {}",
+        recording.samples.len(),
+        recording.events.len(),
+        args.csv.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,610 @@
+//! Recordings: every sample and event of a session in an MCAP file (JSON messages with JSON
+//! schemas, one topic per stream), which Foxglove and the `mcap` tools open.
+//!
+//! Crash safety: the writer flushes to the file at least every 250 ms, and writes no chunks, so
+//! a recording cut off by a crash or `kill -9` reads up to its last whole message; the reader
+//! reads any damaged file up to the damage and says how much it read.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::analysis::Mode;
+use crate::rig::Sample;
+use crate::shaping::Impulse;
+
+/// Longest time data waits before it reaches the disk.
+pub const FLUSH_EVERY: Duration = Duration::from_millis(250);
+
+/// Something that happened, on the `/events` topic.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum RecordEvent {
+    /// The profile the session ran with (TOML text), first in every recording.
+    Profile {
+        name: String,
+        toml: String,
+        /// The rig's IMU rate, Hz: what the analysis of a window used live.
+        sample_rate_hz: f64,
+    },
+    MoveStart {
+        t: f64,
+        from_deg: Vec<f64>,
+        to_deg: Vec<f64>,
+        /// The chain's impulses, or `None` for a raw step.
+        shaper: Option<Vec<Impulse>>,
+    },
+    /// The command ended at `command_end_s`; the residual window follows for `window_s`.
+    MoveEnd {
+        t: f64,
+        to_deg: Vec<f64>,
+        command_end_s: f64,
+        window_s: f64,
+    },
+    /// A survey node and the residual window its modes came from.
+    SurveyNode {
+        t: f64,
+        pose_deg: Vec<f64>,
+        modes: Vec<Mode>,
+        window_s: [f64; 2],
+    },
+}
+
+#[derive(Debug, Error)]
+pub enum RecordingError {
+    #[error("cannot write the recording {}: {message}", path.display())]
+    Write { path: PathBuf, message: String },
+    #[error("cannot read the recording {}: {message}", path.display())]
+    Read { path: PathBuf, message: String },
+}
+
+#[derive(Serialize)]
+struct ImuMessage {
+    t: f64,
+    accel: [f64; 3],
+}
+
+#[derive(Serialize, Deserialize)]
+struct AnglesMessage {
+    t: f64,
+    deg: Vec<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct TipMessage {
+    t: f64,
+    mm: [f64; 2],
+}
+
+#[derive(Deserialize)]
+struct ImuIn {
+    t: f64,
+    accel: [f64; 3],
+}
+
+const TOPICS: [(&str, &str); 5] = [
+    (
+        "/imu",
+        r#"{"type":"object","properties":{"t":{"type":"number"},"accel":{"type":"array","items":{"type":"number"}}}}"#,
+    ),
+    (
+        "/joints",
+        r#"{"type":"object","properties":{"t":{"type":"number"},"deg":{"type":"array","items":{"type":"number"}}}}"#,
+    ),
+    (
+        "/command",
+        r#"{"type":"object","properties":{"t":{"type":"number"},"deg":{"type":"array","items":{"type":"number"}}}}"#,
+    ),
+    (
+        "/tip",
+        r#"{"type":"object","properties":{"t":{"type":"number"},"mm":{"type":"array","items":{"type":"number"}}}}"#,
+    ),
+    (
+        "/events",
+        r#"{"type":"object","properties":{"kind":{"type":"string"}}}"#,
+    ),
+];
+
+/// Writes a recording as the session goes.
+pub struct Recorder {
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: [u16; 5],
+    sequence: u32,
+    last_flush: Instant,
+    path: PathBuf,
+}
+
+impl std::fmt::Debug for Recorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Recorder {
+    /// Starts a recording at `path` with a copy of the profile.
+    pub fn create(
+        path: &Path,
+        profile_name: &str,
+        profile_toml: &str,
+        sample_rate_hz: f64,
+    ) -> Result<Self, RecordingError> {
+        let fail = |e: &dyn std::fmt::Display| RecordingError::Write {
+            path: path.to_owned(),
+            message: e.to_string(),
+        };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| fail(&e))?;
+        }
+        let file = File::create(path).map_err(|e| fail(&e))?;
+        // No chunks: every message is a record of its own, so a cut-off file reads up to its
+        // last whole message, and no reader has to trust a chunk's declared sizes (the mcap
+        // crate's chunk reader allocates whatever a damaged size says). The cost is size:
+        // uncompressed JSON, about 150 bytes a sample.
+        let mut writer = mcap::WriteOptions::new()
+            .use_chunks(false)
+            .profile("quell")
+            .create(BufWriter::new(file))
+            .map_err(|e| fail(&e))?;
+        let mut channels = [0u16; 5];
+        for (slot, (topic, schema)) in channels.iter_mut().zip(TOPICS) {
+            let schema_id = writer
+                .add_schema(
+                    topic.trim_start_matches('/'),
+                    "jsonschema",
+                    schema.as_bytes(),
+                )
+                .map_err(|e| fail(&e))?;
+            *slot = writer
+                .add_channel(schema_id, topic, "json", &BTreeMap::new())
+                .map_err(|e| fail(&e))?;
+        }
+        let mut recorder = Self {
+            writer,
+            channels,
+            sequence: 0,
+            last_flush: Instant::now(),
+            path: path.to_owned(),
+        };
+        recorder.event(
+            &RecordEvent::Profile {
+                name: profile_name.into(),
+                toml: profile_toml.into(),
+                sample_rate_hz,
+            },
+            0.0,
+        )?;
+        recorder.flush()?;
+        Ok(recorder)
+    }
+
+    fn fail(&self, e: impl std::fmt::Display) -> RecordingError {
+        RecordingError::Write {
+            path: self.path.clone(),
+            message: e.to_string(),
+        }
+    }
+
+    fn put(&mut self, topic: usize, t: f64, value: &impl Serialize) -> Result<(), RecordingError> {
+        let data = serde_json::to_vec(value).map_err(|e| self.fail(e))?;
+        self.sequence = self.sequence.wrapping_add(1);
+        let ns = (t.max(0.0) * 1e9) as u64;
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels[topic],
+            sequence: self.sequence,
+            log_time: ns,
+            publish_time: ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, &data)
+            .map_err(|e| self.fail(e))
+    }
+
+    /// Records samples (and reaches the disk if the last flush is 250 ms old).
+    pub fn samples(&mut self, samples: &[Sample]) -> Result<(), RecordingError> {
+        for s in samples {
+            self.put(
+                0,
+                s.t,
+                &ImuMessage {
+                    t: s.t,
+                    accel: s.accel,
+                },
+            )?;
+            let deg = |v: &[f64]| v.iter().map(|r| r.to_degrees()).collect::<Vec<_>>();
+            self.put(
+                1,
+                s.t,
+                &AnglesMessage {
+                    t: s.t,
+                    deg: deg(&s.joints),
+                },
+            )?;
+            self.put(
+                2,
+                s.t,
+                &AnglesMessage {
+                    t: s.t,
+                    deg: deg(&s.commanded),
+                },
+            )?;
+            if let Some(p) = s.tip {
+                self.put(
+                    3,
+                    s.t,
+                    &TipMessage {
+                        t: s.t,
+                        mm: [p[0] * 1e3, p[1] * 1e3],
+                    },
+                )?;
+            }
+        }
+        self.flush_if_due()
+    }
+
+    /// Records an event at rig time `t`.
+    pub fn event(&mut self, event: &RecordEvent, t: f64) -> Result<(), RecordingError> {
+        self.put(4, t, event)?;
+        self.flush_if_due()
+    }
+
+    fn flush_if_due(&mut self) -> Result<(), RecordingError> {
+        if self.last_flush.elapsed() >= FLUSH_EVERY {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Closes the current chunk and pushes it to the file.
+    pub fn flush(&mut self) -> Result<(), RecordingError> {
+        self.last_flush = Instant::now();
+        self.writer.flush().map_err(|e| self.fail(e))
+    }
+
+    /// Writes the summary and closes the file.
+    pub fn finish(mut self) -> Result<(), RecordingError> {
+        self.writer.finish().map_err(|e| self.fail(e))?;
+        Ok(())
+    }
+}
+
+/// A recording read back.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Recording {
+    pub samples: Vec<Sample>,
+    pub events: Vec<RecordEvent>,
+    /// What could not be read, and how much was, when the file is damaged.
+    pub warning: Option<String>,
+}
+
+impl Recording {
+    pub fn read(path: &Path) -> Result<Recording, RecordingError> {
+        let bytes = std::fs::read(path).map_err(|e| RecordingError::Read {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        Self::parse(&bytes, path)
+    }
+
+    /// Reads as much of an MCAP recording as is intact.
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
+        // The mcap reader trusts the sizes a file declares; a damaged size could make it try to
+        // allocate exabytes. Only the well-framed prefix goes to it.
+        if !bytes.starts_with(b"\x89MCAP0\r\n") {
+            return Err(RecordingError::Read {
+                path: path.to_owned(),
+                message: "not an MCAP recording (no MCAP magic at its start)".into(),
+            });
+        }
+        let (intact, damage) = well_framed(bytes);
+        let bytes = &bytes[..intact];
+        let options = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
+        let stream = mcap::MessageStream::new_with_options(bytes, options).map_err(|e| {
+            RecordingError::Read {
+                path: path.to_owned(),
+                message: format!("not a quell recording (MCAP): {e}"),
+            }
+        })?;
+        let mut out = Recording::default();
+        for (read, message) in stream.enumerate() {
+            let message = match message {
+                Ok(m) => m,
+                Err(e) => {
+                    out.warning = Some(format!(
+                        "{}: damaged after {read} messages ({:.2} s of samples read): {e}",
+                        path.display(),
+                        out.samples.last().map_or(0.0, |s| s.t)
+                    ));
+                    break;
+                }
+            };
+            let data: Cow<[u8]> = message.data;
+            match message.channel.topic.as_str() {
+                "/imu" => {
+                    if let Ok(m) = serde_json::from_slice::<ImuIn>(&data) {
+                        out.samples.push(Sample {
+                            t: m.t,
+                            accel: m.accel,
+                            joints: vec![],
+                            commanded: vec![],
+                            tip: None,
+                        });
+                    }
+                }
+                "/joints" | "/command" => {
+                    if let (Ok(m), Some(last)) = (
+                        serde_json::from_slice::<AnglesMessage>(&data),
+                        out.samples.last_mut(),
+                    ) && m.t == last.t
+                    {
+                        let rad = m.deg.iter().map(|d| d.to_radians()).collect();
+                        if message.channel.topic == "/joints" {
+                            last.joints = rad
+                        } else {
+                            last.commanded = rad
+                        }
+                    }
+                }
+                "/tip" => {
+                    if let (Ok(m), Some(last)) = (
+                        serde_json::from_slice::<TipMessage>(&data),
+                        out.samples.last_mut(),
+                    ) && m.t == last.t
+                    {
+                        last.tip = Some([m.mm[0] * 1e-3, m.mm[1] * 1e-3]);
+                    }
+                }
+                "/events" => {
+                    if let Ok(e) = serde_json::from_slice::<RecordEvent>(&data) {
+                        out.events.push(e);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if out.warning.is_none()
+            && let Some(at) = damage
+        {
+            out.warning = Some(format!(
+                "{}: damaged at byte {at}; read {:.2} s of samples before it",
+                path.display(),
+                out.samples.last().map_or(0.0, |s| s.t)
+            ));
+        }
+        Ok(out)
+    }
+
+    /// Sample rate: as the rig reported it, or else from the median interval.
+    pub fn sample_rate_hz(&self) -> Option<f64> {
+        let recorded = self.events.iter().find_map(|e| match e {
+            RecordEvent::Profile { sample_rate_hz, .. } => Some(*sample_rate_hz),
+            _ => None,
+        });
+        if recorded.is_some() {
+            return recorded;
+        }
+        let mut dt: Vec<f64> = self
+            .samples
+            .windows(2)
+            .map(|w| w[1].t - w[0].t)
+            .filter(|d| *d > 0.0)
+            .collect();
+        if dt.is_empty() {
+            return None;
+        }
+        let mid = dt.len() / 2;
+        Some(1.0 / *dt.select_nth_unstable_by(mid, f64::total_cmp).1)
+    }
+
+    /// The residual windows of the recorded moves and survey nodes: (pose, start, end).
+    /// (A survey's steps are recorded as its nodes, not as moves.)
+    pub fn windows(&self) -> Vec<(Vec<f64>, f64, f64)> {
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                RecordEvent::MoveEnd {
+                    to_deg,
+                    command_end_s,
+                    window_s,
+                    ..
+                } => Some((to_deg.clone(), *command_end_s, command_end_s + window_s)),
+                RecordEvent::SurveyNode {
+                    pose_deg, window_s, ..
+                } => Some((pose_deg.clone(), window_s[0], window_s[1])),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
+/// Longest chunk a quell recording holds once decompressed (its writer closes chunks of under
+/// a megabyte every 250 ms).
+const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// The length of the prefix of `bytes` made of whole, plausible MCAP records (opcode, u64
+/// length, content; for chunks a sane uncompressed size), and where the damage starts if the
+/// file does not end cleanly there.
+fn well_framed(bytes: &[u8]) -> (usize, Option<usize>) {
+    const MAGIC: usize = 8;
+    const CHUNK: u8 = 0x06;
+    const FOOTER: u8 = 0x02;
+    if bytes.len() < MAGIC {
+        return (bytes.len(), None);
+    }
+    let mut at = MAGIC;
+    while at < bytes.len() {
+        let Some(len) = bytes
+            .get(at + 1..at + 9)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+        else {
+            return (at, Some(at));
+        };
+        let end = (at as u64 + 9).checked_add(len);
+        let Some(end) = end.filter(|e| *e <= bytes.len() as u64).map(|e| e as usize) else {
+            return (at, Some(at));
+        };
+        let opcode = bytes[at];
+        if opcode == CHUNK && len > MAX_CHUNK_BYTES {
+            return (at, Some(at));
+        }
+        if opcode == CHUNK {
+            // start time, end time, uncompressed size
+            let u64_at = |i: usize| {
+                bytes
+                    .get(i..i + 8)
+                    .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+            };
+            let size = u64_at(at + 25);
+            // then the CRC (4), the compression's name (u32 length + text), the records' length
+            let name_len = bytes
+                .get(at + 37..at + 41)
+                .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize);
+            let records_at = name_len.and_then(|n| (at + 41).checked_add(n));
+            let records_len = records_at.and_then(u64_at);
+            let room = records_at.map_or(0, |r| end.saturating_sub(r + 8)) as u64;
+            if size.is_none_or(|s| s > MAX_CHUNK_BYTES) || records_len.is_none_or(|l| l > room) {
+                return (at, Some(at));
+            }
+        }
+        at = end;
+        if opcode == FOOTER {
+            return (bytes.len(), None);
+        }
+    }
+    (at, None)
+}
+
+/// A recording's default name: `recordings/quell-YYYYMMDD-HHMMSS.mcap` (UTC).
+pub fn default_path() -> PathBuf {
+    let stamp = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
+    let compact: String = stamp
+        .chars()
+        .filter(|c| c.is_ascii_digit() || *c == 'T')
+        .collect();
+    Path::new("recordings").join(format!("quell-{}.mcap", compact.replace('T', "-")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::moves::{MoveSpec, execute};
+    use crate::profile::Profile;
+    use crate::rig::Pace;
+    use crate::rig::sim::SimRig;
+
+    fn record_a_move(path: &Path) -> Vec<Sample> {
+        let p = Profile::resolve(Some("sim")).unwrap();
+        let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+        let spec = MoveSpec {
+            from: vec![0.0, 0.0],
+            to: vec![0.5, 0.5],
+            shaper: None,
+            window_s: 2.0,
+            control_rate_hz: 200.0,
+        };
+        let record = execute(&mut rig, &spec).unwrap();
+        let mut r = Recorder::create(path, "sim", crate::profile::BUILTIN_SIM, 200.0).unwrap();
+        r.event(
+            &RecordEvent::MoveStart {
+                t: record.start_s,
+                from_deg: vec![0.0, 0.0],
+                to_deg: vec![28.6, 28.6],
+                shaper: None,
+            },
+            record.start_s,
+        )
+        .unwrap();
+        for chunk in record.samples.chunks(50) {
+            r.samples(chunk).unwrap();
+            r.flush().unwrap();
+        }
+        r.event(
+            &RecordEvent::MoveEnd {
+                t: record.command_end_s,
+                to_deg: vec![28.6, 28.6],
+                command_end_s: record.command_end_s,
+                window_s: 2.0,
+            },
+            record.command_end_s,
+        )
+        .unwrap();
+        r.finish().unwrap();
+        record.samples
+    }
+
+    #[test]
+    fn a_recording_reads_back_what_was_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let samples = record_a_move(&path);
+        let back = Recording::read(&path).unwrap();
+        assert_eq!(back.warning, None);
+        assert_eq!(back.samples.len(), samples.len());
+        for (a, b) in back.samples.iter().zip(&samples) {
+            assert_eq!(a.t, b.t);
+            assert_eq!(a.accel, b.accel, "IMU bit for bit");
+            assert!(
+                a.joints
+                    .iter()
+                    .zip(&b.joints)
+                    .all(|(x, y)| (x - y).abs() < 1e-12)
+            );
+            assert!((a.tip.unwrap()[1] - b.tip.unwrap()[1]).abs() < 1e-12);
+        }
+        assert!(matches!(back.events[0], RecordEvent::Profile { .. }));
+        assert_eq!(back.windows().len(), 1);
+        assert!((back.sample_rate_hz().unwrap() - 200.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn truncated_or_corrupted_recordings_read_up_to_the_damage() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let samples = record_a_move(&path);
+        let bytes = std::fs::read(&path).unwrap();
+        let mut state = 0x1234_5678_9abc_def0u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for _ in 0..20 {
+            let cut = (next() % bytes.len() as u64) as usize;
+            if let Ok(r) = Recording::parse(&bytes[..cut], &path) {
+                assert!(r.samples.len() <= samples.len());
+                assert!(
+                    r.samples
+                        .iter()
+                        .zip(&samples)
+                        .all(|(a, b)| a.accel == b.accel),
+                    "a prefix"
+                );
+            }
+        }
+        // Three quarters of the file: most of the samples, and a warning.
+        let r = Recording::parse(&bytes[..bytes.len() * 3 / 4], &path).unwrap();
+        assert!(
+            r.samples.len() > samples.len() / 2,
+            "{} of {}",
+            r.samples.len(),
+            samples.len()
+        );
+        for _ in 0..50 {
+            let mut damaged = bytes.clone();
+            for _ in 0..1 + next() % 8 {
+                let i = (next() % damaged.len() as u64) as usize;
+                damaged[i] ^= (next() % 255 + 1) as u8;
+            }
+            let _ = Recording::parse(&damaged, &path);
+        }
+        assert!(Recording::parse(b"not an mcap", &path).is_err());
+    }
+}
