@@ -5,12 +5,16 @@
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use std::cell::RefCell;
+use std::rc::Rc;
+
 use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError, bounded};
 
 use crate::analysis::{Analyzer, AxisChoice, WindowAnalysis};
 use crate::map::FrequencyMap;
 use crate::moves::{MoveError, MoveSpec, Residual, execute_observed, measure};
 use crate::profile::Profile;
+use crate::recording::{RecordEvent, Recorder};
 use crate::rig::{Rig, Sample};
 use crate::shaping::Shaper;
 use crate::survey::{NodeDone, SurveyPlan, run_observed};
@@ -32,6 +36,8 @@ pub enum Command {
     Survey(SurveyPlan),
     /// Halt whatever runs and hold the arm where it is.
     Stop,
+    /// Start recording to this file, or (`None`) stop.
+    Record(Option<std::path::PathBuf>),
     Quit,
 }
 
@@ -65,6 +71,8 @@ pub enum Event {
     /// Nothing runs.
     Idle,
     Stopped,
+    /// Recording started (to this file) or stopped (`None`).
+    Recording(Option<String>),
     Error(String),
 }
 
@@ -88,6 +96,7 @@ impl Worker {
                     rig,
                     profile,
                     pose,
+                    recorder: Rc::new(RefCell::new(None)),
                     commands: command_rx,
                     events: event_tx,
                 }
@@ -126,6 +135,8 @@ struct Job {
     pose: Vec<f64>,
     commands: Receiver<Command>,
     events: Sender<Event>,
+    /// The recording in progress, shared with a job's sample observer.
+    recorder: Rc<RefCell<Option<Recorder>>>,
 }
 
 impl Job {
@@ -133,11 +144,12 @@ impl Job {
         let mut samples = Vec::new();
         loop {
             match self.commands.recv_timeout(Duration::from_millis(1)) {
-                Ok(Command::Quit) => return,
+                Ok(Command::Quit) => return self.record(None),
                 Ok(Command::Stop) => self.stop(),
+                Ok(Command::Record(to)) => self.record(to),
                 Ok(command) => {
                     if !self.job(command) {
-                        return;
+                        return self.record(None);
                     }
                 }
                 Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
@@ -149,16 +161,43 @@ impl Job {
                     }
                     self.live(&mut samples);
                 }
-                Err(crossbeam_channel::RecvTimeoutError::Disconnected) => return,
+                Err(crossbeam_channel::RecvTimeoutError::Disconnected) => return self.record(None),
             }
         }
     }
 
-    /// Sends live samples; drops them when the UI is behind.
+    /// Ends the recording in progress, and starts one at `to` if given.
+    fn record(&mut self, to: Option<std::path::PathBuf>) {
+        let current = self.recorder.borrow_mut().take();
+        if let Some(r) = current {
+            let event = match r.finish() {
+                Ok(()) => Event::Recording(None),
+                Err(e) => Event::Error(e.to_string()),
+            };
+            let _ = self.events.send(event);
+        }
+        if let Some(path) = to {
+            let rate = self.rig.sample_rate_hz();
+            match Recorder::create(&path, &self.profile.name, &self.profile.source, rate) {
+                Ok(r) => {
+                    *self.recorder.borrow_mut() = Some(r);
+                    let _ = self
+                        .events
+                        .send(Event::Recording(Some(path.display().to_string())));
+                }
+                Err(e) => {
+                    let _ = self.events.send(Event::Error(e.to_string()));
+                }
+            }
+        }
+    }
+
+    /// Sends live samples (and records them); drops them when the UI is behind.
     fn live(&self, samples: &mut Vec<Sample>) {
         if samples.is_empty() {
             return;
         }
+        record_samples(&self.recorder, samples, &self.events);
         match self
             .events
             .try_send(Event::Samples(std::mem::take(samples)))
@@ -188,9 +227,11 @@ impl Job {
         let mut quit = false;
         let events = self.events.clone();
         let commands = self.commands.clone();
-        // Live samples during a job, and an ear for Stop / Quit.
+        let recorder = self.recorder.clone();
+        // Live samples during a job (recorded too), and an ear for Stop / Quit.
         let mut observer = |new: &[Sample]| -> bool {
             if !new.is_empty() {
+                record_samples(&recorder, new, &events);
                 let _ = events.try_send(Event::Samples(new.to_vec()));
             }
             match commands.try_recv() {
@@ -242,6 +283,17 @@ impl Job {
                     self.rig.as_mut(),
                     &plan,
                     |n| {
+                        record_event(
+                            &self.recorder,
+                            &RecordEvent::SurveyNode {
+                                t: n.window_s[1],
+                                pose_deg: n.pose_deg.clone(),
+                                modes: n.found.clone(),
+                                window_s: n.window_s,
+                            },
+                            n.window_s[1],
+                            &progress_events,
+                        );
                         let _ = progress_events.send(Event::SurveyNode(n.clone()));
                     },
                     &mut observer,
@@ -249,6 +301,10 @@ impl Job {
                 .map(|s| Event::SurveyDone(Box::new(s.map)))
             }
             Command::Stop => Ok(Event::Stopped),
+            Command::Record(to) => {
+                self.record(to);
+                return true;
+            }
             Command::Quit => return false,
         };
         match result {
@@ -281,6 +337,13 @@ impl Job {
             window_s: self.profile.analysis.window_s,
             control_rate_hz: self.profile.control.rate_hz,
         };
+        let start = RecordEvent::MoveStart {
+            t: self.rig.now(),
+            from_deg: spec.from.iter().map(|r| r.to_degrees()).collect(),
+            to_deg: to.iter().map(|r| r.to_degrees()).collect(),
+            shaper: shaper.as_ref().map(|s| s.impulses().to_vec()),
+        };
+        record_event(&self.recorder, &start, self.rig.now(), &self.events);
         let record = match execute_observed(self.rig.as_mut(), &spec, observer) {
             Ok(r) => r,
             Err(e) => {
@@ -292,6 +355,13 @@ impl Job {
             }
         };
         self.pose = to.clone();
+        let end = RecordEvent::MoveEnd {
+            t: record.command_end_s,
+            to_deg: to.iter().map(|r| r.to_degrees()).collect(),
+            command_end_s: record.command_end_s,
+            window_s: self.profile.analysis.window_s,
+        };
+        record_event(&self.recorder, &end, record.command_end_s, &self.events);
         Ok(outcome(
             &record,
             &to,
@@ -299,6 +369,38 @@ impl Job {
             &self.profile,
             self.rig.sample_rate_hz(),
         ))
+    }
+}
+
+/// Records samples if a recording runs; a write failure ends the recording, with an error.
+fn record_samples(
+    recorder: &RefCell<Option<Recorder>>,
+    samples: &[Sample],
+    events: &Sender<Event>,
+) {
+    let mut slot = recorder.borrow_mut();
+    if let Some(r) = slot.as_mut()
+        && let Err(e) = r.samples(samples)
+    {
+        *slot = None;
+        let _ = events.send(Event::Error(format!("{e}; recording stopped")));
+        let _ = events.send(Event::Recording(None));
+    }
+}
+
+fn record_event(
+    recorder: &RefCell<Option<Recorder>>,
+    event: &RecordEvent,
+    t: f64,
+    events: &Sender<Event>,
+) {
+    let mut slot = recorder.borrow_mut();
+    if let Some(r) = slot.as_mut()
+        && let Err(e) = r.event(event, t)
+    {
+        *slot = None;
+        let _ = events.send(Event::Error(format!("{e}; recording stopped")));
+        let _ = events.send(Event::Recording(None));
     }
 }
 
@@ -379,5 +481,34 @@ mod tests {
         };
         assert_eq!(s.last().unwrap().commanded, to);
         worker.shutdown();
+    }
+
+    #[test]
+    fn a_recorded_session_holds_its_moves() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("session.mcap");
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        worker
+            .commands
+            .send(Command::Record(Some(path.clone())))
+            .unwrap();
+        wait_for(&worker, |e| matches!(e, Event::Recording(Some(_))));
+        worker
+            .commands
+            .send(Command::Move {
+                to: vec![0.4, 0.4],
+                shaper: None,
+            })
+            .unwrap();
+        wait_for(&worker, |e| matches!(e, Event::MoveDone(_)));
+        worker.commands.send(Command::Record(None)).unwrap();
+        wait_for(&worker, |e| matches!(e, Event::Recording(None)));
+        worker.shutdown();
+        let recording = crate::recording::Recording::read(&path).unwrap();
+        assert_eq!(recording.warning, None);
+        assert_eq!(recording.windows().len(), 1);
+        assert!(recording.samples.len() > 800);
     }
 }

@@ -312,6 +312,13 @@ impl App {
                 self.stopped = true;
                 self.message = "stopped: the arm holds where it is".into();
             }
+            Event::Recording(path) => {
+                self.recording = path.is_some();
+                self.message = match path {
+                    Some(p) => format!("recording to {p}"),
+                    None => "recording stopped".into(),
+                };
+            }
             Event::Error(e) => self.message = format!("error: {e}"),
         }
     }
@@ -498,7 +505,8 @@ impl App {
                 self.outbox.push(Command::Survey(plan));
             }
             KeyCode::Char('r') => {
-                self.message = "recording is not available yet in this build".into();
+                let to = (!self.recording).then(crate::recording::default_path);
+                self.outbox.push(Command::Record(to));
             }
             _ => self.pane_key(key, shift),
         }

@@ -175,6 +175,18 @@ fn keys_do_what_the_help_says() {
         app.outbox.pop(),
         Some(crate::worker::Command::Stop)
     ));
+    key(&mut app, KeyCode::Char('r'));
+    assert!(matches!(
+        app.outbox.pop(),
+        Some(crate::worker::Command::Record(Some(_)))
+    ));
+    app.event(Event::Recording(Some("recordings/x.mcap".into())));
+    assert!(app.recording && screen(&app, 160, 48).contains("● rec"));
+    key(&mut app, KeyCode::Char('r'));
+    assert!(matches!(
+        app.outbox.pop(),
+        Some(crate::worker::Command::Record(None))
+    ));
     key(&mut app, KeyCode::Char('q'));
     assert!(app.quit);
 }
