@@ -185,6 +185,23 @@ pub(crate) fn recorder(
     Ok(Some(std::cell::RefCell::new(r)))
 }
 
+/// A move's sample observer that records into `recording` (when there is one); on a write
+/// failure it keeps the error and stops the move.
+pub(crate) fn record_into<'a>(
+    recording: &'a Option<std::cell::RefCell<crate::recording::Recorder>>,
+    error: &'a mut Option<crate::recording::RecordingError>,
+) -> impl FnMut(&[crate::rig::Sample]) -> bool + 'a {
+    move |samples| {
+        if let Some(r) = recording
+            && let Err(e) = r.borrow_mut().samples(samples)
+        {
+            *error = Some(e);
+            return false;
+        }
+        true
+    }
+}
+
 /// Closes a recording, reporting a failure to finish it.
 pub(crate) fn finish_recording(
     r: Option<std::cell::RefCell<crate::recording::Recorder>>,

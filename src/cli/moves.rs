@@ -8,7 +8,8 @@ use serde::Serialize;
 
 use super::shaper::{ModeArgs, design_chain};
 use super::{
-    Failure, Pose, bad_input, emit, finish_recording, json, move_failure, open_rig, recorder,
+    Failure, Pose, bad_input, emit, finish_recording, json, move_failure, open_rig, record_into,
+    recorder,
 };
 use crate::map::FrequencyMap;
 use crate::moves::{MoveSpec, Residual, execute_observed, measure};
@@ -161,16 +162,10 @@ pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
             .map_err(|e| Failure::Runtime(e.into()))?;
     }
     let mut write_error = None;
-    let mut observer = |samples: &[crate::rig::Sample]| {
-        if let Some(r) = &recording
-            && let Err(e) = r.borrow_mut().samples(samples)
-        {
-            write_error = Some(e);
-            return false;
-        }
-        true
+    let record = {
+        let mut observer = record_into(&recording, &mut write_error);
+        execute_observed(rig.as_mut(), &spec, &mut observer)
     };
-    let record = execute_observed(rig.as_mut(), &spec, &mut observer);
     if let Some(e) = write_error {
         return Err(Failure::Runtime(e.into()));
     }

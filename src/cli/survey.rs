@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::table::Table;
 use super::{
     Failure, bad_input, emit, finish_recording, json, move_failure, open_rig, parse_angles,
-    recorder,
+    record_into, recorder,
 };
 use crate::analysis::Mode;
 use crate::map::grid_points;
@@ -118,16 +118,10 @@ pub(crate) fn survey(
             let _ = r.borrow_mut().event(&event, n.window_s[1]);
         }
     };
-    let mut observer = |samples: &[crate::rig::Sample]| {
-        if let Some(r) = &recording
-            && let Err(e) = r.borrow_mut().samples(samples)
-        {
-            write_error = Some(e);
-            return false;
-        }
-        true
+    let result = {
+        let mut observer = record_into(&recording, &mut write_error);
+        run_observed(rig.as_mut(), &plan, progress, &mut observer)
     };
-    let result = run_observed(rig.as_mut(), &plan, progress, &mut observer);
     if let Some(e) = write_error {
         return Err(Failure::Runtime(e.into()));
     }
