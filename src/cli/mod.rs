@@ -41,7 +41,7 @@ enum Command {
     Tui(tui::TuiArgs),
     /// Design a shaper (or a chain, one per frequency): impulses, time penalty, robustness.
     Shaper(shaper::ShaperArgs),
-    /// Find the vibration modes (frequency, damping, amplitude) in an accelerometer CSV.
+    /// Find the vibration modes (frequency, damping, amplitude) in a recording or an IMU CSV.
     Analyze(analyze::AnalyzeArgs),
     /// Write a recording's streams as CSV (the IMU in Klipper's layout).
     Export(export::ExportArgs),
