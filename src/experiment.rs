@@ -5,7 +5,7 @@
 use serde::Serialize;
 
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, execute, measure};
+use crate::moves::{MoveError, MoveSpec, execute, tip_p2p_mm};
 use crate::rig::Rig;
 use crate::schedule::{Policy, ScheduleError, chain_at, chain_of};
 use crate::shaping::{Shaper, ShaperKind};
@@ -98,14 +98,7 @@ pub fn residual_mm(
         control_rate_hz: setup.control_rate_hz,
     };
     let record = execute(rig, &spec)?;
-    // The tip only: no modes needed here.
-    let analysis = crate::analysis::AnalysisConfig {
-        max_modes: 0,
-        ..Default::default()
-    };
-    measure(&record, 0.0, setup.sample_rate_hz, &analysis)
-        .tip_p2p_mm
-        .ok_or(ExperimentError::NoTruth)
+    tip_p2p_mm(record.residual()).ok_or(ExperimentError::NoTruth)
 }
 
 fn reduction(raw: f64, shaped: f64) -> f64 {

@@ -7,7 +7,7 @@
 
 use thiserror::Error;
 
-use crate::analysis::{AnalysisConfig, Analyzer, AxisChoice, Mode};
+use crate::analysis::{AnalysisConfig, Analyzer, AxisChoice, Mode, WindowAnalysis};
 use crate::rig::{Rig, RigError, Sample, check_goal};
 use crate::shaping::{Shaper, StreamingShaper};
 
@@ -185,6 +185,16 @@ fn p2p(values: impl Iterator<Item = f64>) -> f64 {
     if hi >= lo { hi - lo } else { 0.0 }
 }
 
+/// Peak-to-peak of the true tip position over samples (the larger in-plane component), mm;
+/// `None` without a truth channel (or without samples).
+pub fn tip_p2p_mm(window: &[Sample]) -> Option<f64> {
+    if window.is_empty() || window.iter().any(|s| s.tip.is_none()) {
+        return None;
+    }
+    let component = |c: usize| p2p(window.iter().filter_map(|s| s.tip.map(|p| p[c])));
+    Some(1e3 * component(0).max(component(1)))
+}
+
 /// Measures the residual window of a move, from `skip_s` after the command ended; `analysis`
 /// finds its modes (none when the window is too short for the analysis band).
 pub fn measure(
@@ -193,19 +203,22 @@ pub fn measure(
     sample_rate_hz: f64,
     analysis: &AnalysisConfig,
 ) -> Residual {
-    let window = record.residual_after(skip_s);
-    let tip_p2p_mm = window.iter().all(|s| s.tip.is_some()).then(|| {
-        (0..2)
-            .map(|c| p2p(window.iter().filter_map(|s| s.tip.map(|p| p[c]))))
-            .fold(0.0, f64::max)
-            * 1e3
-    });
+    measure_window(record.residual_after(skip_s), sample_rate_hz, analysis).0
+}
+
+/// [`measure`] on a window of samples, also returning the window's analysis (its spectrum)
+/// where the analysis could run.
+pub fn measure_window(
+    window: &[Sample],
+    sample_rate_hz: f64,
+    analysis: &AnalysisConfig,
+) -> (Residual, Option<WindowAnalysis>) {
     let axes: [Vec<f64>; 3] = [0, 1, 2].map(|c| window.iter().map(|s| s.accel[c]).collect());
     let imu_p2p_mps2 = axes
         .iter()
         .map(|a| p2p(a.iter().copied()))
         .fold(0.0, f64::max);
-    let modes = Analyzer::new(*analysis)
+    let analysed = Analyzer::new(*analysis)
         .and_then(|mut a| {
             a.analyze_axes(
                 [&axes[0], &axes[1], &axes[2]],
@@ -213,15 +226,18 @@ pub fn measure(
                 AxisChoice::Auto,
             )
         })
-        .map(|w| w.modes)
-        .unwrap_or_default();
-    Residual {
+        .ok();
+    let residual = Residual {
         window_s: window
             .last()
             .zip(window.first())
             .map_or(0.0, |(l, f)| l.t - f.t),
-        tip_p2p_mm: if window.is_empty() { None } else { tip_p2p_mm },
+        tip_p2p_mm: tip_p2p_mm(window),
         imu_p2p_mps2,
-        modes,
-    }
+        modes: analysed
+            .as_ref()
+            .map(|w| w.modes.clone())
+            .unwrap_or_default(),
+    };
+    (residual, analysed)
 }

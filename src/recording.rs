@@ -19,6 +19,18 @@ use crate::analysis::Mode;
 use crate::rig::Sample;
 use crate::shaping::Impulse;
 
+/// The first eight bytes of every MCAP file.
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// Whether `path` is an MCAP recording (by its first bytes; by its name when unreadable).
+pub fn is_recording(path: &Path) -> bool {
+    let mut start = [0u8; 8];
+    match File::open(path).and_then(|mut f| std::io::Read::read_exact(&mut f, &mut start)) {
+        Ok(()) => &start == MAGIC,
+        Err(_) => path.extension().is_some_and(|e| e == "mcap"),
+    }
+}
+
 /// Longest time data waits before it reaches the disk.
 pub const FLUSH_EVERY: Duration = Duration::from_millis(250);
 
@@ -297,7 +309,7 @@ impl Recording {
     pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
         // The mcap reader trusts the sizes a file declares; a damaged size could make it try to
         // allocate exabytes. Only the well-framed prefix goes to it.
-        if !bytes.starts_with(b"\x89MCAP0\r\n") {
+        if !bytes.starts_with(MAGIC) {
             return Err(RecordingError::Read {
                 path: path.to_owned(),
                 message: "not an MCAP recording (no MCAP magic at its start)".into(),

@@ -7,7 +7,7 @@
 use realfft::RealFftPlanner;
 
 use crate::map::{Correction, FrequencyMap};
-use crate::moves::{MoveSpec, execute};
+use crate::moves::{MoveSpec, execute, tip_p2p_mm};
 use crate::rig::{Rig, Sample};
 use crate::schedule::{ChainMode, Policy, chain_at, chain_of};
 use crate::shaping::zeta_from_k0;
@@ -146,19 +146,6 @@ pub fn refine(
         tip_before_mm: tips.first().copied().flatten(),
         tip_after_mm: tips.get(best.1).copied().flatten(),
     })
-}
-
-fn tip_p2p_mm(window: &[Sample]) -> Option<f64> {
-    let tips: Vec<[f64; 2]> = window.iter().map(|s| s.tip).collect::<Option<_>>()?;
-    let p2p = |c: usize| {
-        let (lo, hi) = tips
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
-                (l.min(p[c]), h.max(p[c]))
-            });
-        hi - lo
-    };
-    Some(1e3 * p2p(0).max(p2p(1)))
 }
 
 /// Nelder–Mead minimisation of `f` from `start` within `budget` evaluations. Returns the best

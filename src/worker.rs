@@ -10,9 +10,9 @@ use std::rc::Rc;
 
 use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError, bounded};
 
-use crate::analysis::{Analyzer, AxisChoice, WindowAnalysis};
+use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, Residual, execute_observed, measure};
+use crate::moves::{MoveError, MoveSpec, Residual, execute_observed, measure_window};
 use crate::profile::Profile;
 use crate::recording::{RecordEvent, Recorder};
 use crate::rig::{Rig, Sample};
@@ -412,19 +412,13 @@ pub fn outcome(
     profile: &Profile,
     sample_rate_hz: f64,
 ) -> MoveOutcome {
-    let analysis_config = profile.analysis_config();
-    let residual = measure(record, 0.0, sample_rate_hz, &analysis_config);
+    let (residual, analysis) = measure_window(
+        record.residual(),
+        sample_rate_hz,
+        &profile.analysis_config(),
+    );
     let window: [Vec<f64>; 3] =
         [0, 1, 2].map(|c| record.residual().iter().map(|s| s.accel[c]).collect());
-    let analysis = Analyzer::new(analysis_config)
-        .and_then(|mut a| {
-            a.analyze_axes(
-                [&window[0], &window[1], &window[2]],
-                sample_rate_hz,
-                AxisChoice::Auto,
-            )
-        })
-        .ok();
     MoveOutcome {
         to_deg: to.iter().map(|r| r.to_degrees()).collect(),
         shaped: shaper.is_some(),

@@ -54,16 +54,6 @@ struct Report {
     windows: Vec<WindowReport>,
 }
 
-/// Whether a file is an MCAP recording (by its magic, else by its name).
-fn is_recording(path: &std::path::Path) -> bool {
-    let mut magic = [0u8; 8];
-    match std::fs::File::open(path).and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
-    {
-        Ok(()) => &magic == b"\x89MCAP0\r\n",
-        Err(_) => path.extension().is_some_and(|e| e == "mcap"),
-    }
-}
-
 /// One window per recorded move or survey node.
 fn run_recording(args: &AnalyzeArgs, config: AnalysisConfig) -> Result<(), Failure> {
     let name = args.file.display().to_string();
@@ -114,7 +104,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<(), Failure> {
         max_modes: args.modes,
         ..AnalysisConfig::default()
     };
-    if is_recording(&args.file) {
+    if crate::recording::is_recording(&args.file) {
         return run_recording(args, config);
     }
     let record = read_csv(&args.file, args.unit).map_err(bad_input)?;
