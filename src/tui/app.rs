@@ -375,7 +375,7 @@ impl App {
                 .insert(key_of(&outcome.to_deg, outcome.shaped), mm);
         }
         if let (Some(a), false) = (&outcome.analysis, self.rolling) {
-            self.show_spectrum(&a.clone(), outcome.window.clone());
+            self.show_spectrum(a, outcome.window.clone());
         }
         self.message = match outcome.residual.tip_p2p_mm {
             Some(mm) => format!(
