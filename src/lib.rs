@@ -9,6 +9,7 @@ pub mod analysis;
 pub mod cli;
 pub mod emulate;
 pub mod experiment;
+pub mod input;
 pub mod map;
 pub mod moves;
 pub mod profile;

@@ -32,13 +32,56 @@ pub struct EmulateArgs {
     /// virtual port, a symlink at PATH (the profile's [imu] port).
     #[arg(long, value_name = "PATH", requires = "sim")]
     imu_link: Option<PathBuf>,
+    /// Start servo ID standing at raw position RAW instead of its home (e.g. outside its joint
+    /// limits, as an arm left bent by hand). Repeatable.
+    #[arg(long, value_name = "ID:RAW", conflicts_with = "sim")]
+    present: Vec<StartPosition>,
+    /// Echo every byte quell sends back to it before any reply, as an RS-485 adapter with local
+    /// echo, a loopback or a miswired half-duplex link does.
+    #[arg(long)]
+    echo: bool,
+}
+
+/// `--present ID:RAW`.
+#[derive(Debug, Clone, Copy)]
+struct StartPosition {
+    id: u8,
+    raw: i32,
+}
+
+impl std::str::FromStr for StartPosition {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (id, raw) = s
+            .split_once(':')
+            .ok_or_else(|| format!("expected ID:RAW, got '{s}'"))?;
+        let id = id
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{id}' is not a servo ID (0-252)"))?;
+        let raw = raw
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{raw}' is not a raw position (counts)"))?;
+        Ok(Self { id, raw })
+    }
 }
 
 pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
     // The servos of the paper's robot unless told otherwise.
     let profile = Profile::resolve(Some(profile.unwrap_or("bench"))).map_err(bad_input)?;
-    let servos =
+    let mut servos =
         servos_of(&profile).map_err(|e| bad_input(anyhow!("profile '{}': {e}", profile.name)))?;
+    for p in &args.present {
+        let servo = servos.iter_mut().find(|s| s.id == p.id).ok_or_else(|| {
+            bad_input(anyhow!(
+                "--present: no servo with ID {} in profile '{}'",
+                p.id,
+                profile.name
+            ))
+        })?;
+        servo.stand_at(p.raw);
+    }
     for f in &args.fault {
         if !servos.iter().any(|s| s.id == f.id) {
             return Err(bad_input(anyhow!(
@@ -75,7 +118,7 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
             )
         })
         .collect();
-    let mut emulator = Emulator::new(servos, args.fault.clone(), log);
+    let mut emulator = Emulator::new(servos, args.fault.clone(), log).with_echo(args.echo);
     if args.sim {
         emulator = emulator.with_sim(coupling(args, &profile)?);
     }

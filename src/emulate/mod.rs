@@ -55,6 +55,8 @@ pub struct Emulator {
     sim: Option<SimCoupling>,
     start: Instant,
     last_step: f64,
+    /// Send every received byte straight back (a bus with local echo).
+    echo: bool,
 }
 
 impl std::fmt::Debug for Emulator {
@@ -79,12 +81,19 @@ impl Emulator {
             sim: None,
             start: Instant::now(),
             last_step: 0.0,
+            echo: false,
         }
     }
 
     /// Couples the servos to the simulated arm: its dynamics replace their own ramp.
     pub fn with_sim(mut self, sim: SimCoupling) -> Self {
         self.sim = Some(sim);
+        self
+    }
+
+    /// Echoes every received byte back before any reply, as a bus with local echo does.
+    pub fn with_echo(mut self, echo: bool) -> Self {
+        self.echo = echo;
         self
     }
 
@@ -301,6 +310,9 @@ impl Emulator {
             let n = pty.read(&mut buf, POLL_MS)?;
             self.step();
             if n > 0 {
+                if self.echo {
+                    pty.write(&buf[..n])?;
+                }
                 parser.push(&buf[..n]);
                 while let Some(parsed) = parser.next_packet() {
                     let out = self.handle(parsed);

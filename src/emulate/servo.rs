@@ -192,6 +192,13 @@ impl VirtualServo {
         self.sync_present();
     }
 
+    /// Puts the servo, at rest, at raw position `raw` (where it was left with torque off): its
+    /// goal reads the same, as after power-up.
+    pub fn stand_at(&mut self, raw: i32) {
+        self.put(ct::GOAL_POSITION, &raw.to_le_bytes());
+        self.set_position(f64::from(raw));
+    }
+
     /// Lets `dt` seconds pass at emulator time `now`; true when the watchdog tripped now.
     pub fn step(&mut self, now: f64, dt: f64) -> bool {
         let mut tripped = false;

@@ -1,0 +1,83 @@
+//! Reading a text file from outside (a profile, map, theme or CSV) with a size bound, so that
+//! `/dev/zero`, a 1 GB file of NULs or the wrong file picked by a tab completion gives a clear
+//! error at once instead of exhausting memory or printing a gigabyte of error line.
+
+use std::io::Read;
+use std::path::Path;
+
+/// Profiles, themes: hand-written TOML of a few KB.
+pub const CONFIG_MAX_BYTES: u64 = 1 << 20;
+/// Maps: thousands of nodes at most.
+pub const MAP_MAX_BYTES: u64 = 16 << 20;
+
+/// Reads `path` as UTF-8 text of at most `limit` bytes. Works on pipes and devices too
+/// (`/dev/stdin`): it never reads more than `limit + 1` bytes. A NUL byte means a binary file.
+pub fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
+    let file = std::fs::File::open(path)?;
+    let mut bytes = Vec::new();
+    file.take(limit + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(invalid(format!(
+            "larger than {} (is it the right file?)",
+            human_bytes(limit)
+        )));
+    }
+    if let Some(at) = bytes.iter().position(|&b| b == 0) {
+        return Err(invalid(format!(
+            "a binary file, not text (a NUL byte at offset {at})"
+        )));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        invalid(format!(
+            "not UTF-8 text (an invalid byte at offset {})",
+            e.utf8_error().valid_up_to()
+        ))
+    })
+}
+
+fn invalid(message: String) -> std::io::Error {
+    std::io::Error::new(std::io::ErrorKind::InvalidData, message)
+}
+
+/// `1048576` → `1 MiB`.
+pub fn human_bytes(n: u64) -> String {
+    match n {
+        n if n >= 1 << 30 && n % (1 << 30) == 0 => format!("{} GiB", n >> 30),
+        n if n >= 1 << 20 && n % (1 << 20) == 0 => format!("{} MiB", n >> 20),
+        n if n >= 1 << 10 && n % (1 << 10) == 0 => format!("{} KiB", n >> 10),
+        n => format!("{n} bytes"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_endless_device_is_refused_after_the_limit() {
+        let e = read_text(Path::new("/dev/zero"), 1024).unwrap_err();
+        assert!(e.to_string().contains("larger than 1 KiB"), "{e}");
+    }
+
+    #[test]
+    fn nul_and_non_utf8_bytes_are_named_with_their_offset() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f");
+        std::fs::write(&path, b"ab\0c").unwrap();
+        assert!(
+            read_text(&path, 100)
+                .unwrap_err()
+                .to_string()
+                .contains("offset 2")
+        );
+        std::fs::write(&path, b"abc\xff").unwrap();
+        assert!(
+            read_text(&path, 100)
+                .unwrap_err()
+                .to_string()
+                .contains("offset 3")
+        );
+        std::fs::write(&path, "ok ✓").unwrap();
+        assert_eq!(read_text(&path, 100).unwrap(), "ok ✓");
+    }
+}
