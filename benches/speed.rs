@@ -39,11 +39,12 @@ fn streaming(c: &mut Criterion) {
     let chain = Shaper::chain(&[
         design(ShaperKind::Zv, 1.9, Damping::Zeta(0.02)).unwrap(),
         design(ShaperKind::Zv, 3.8, Damping::Zeta(0.04)).unwrap(),
-    ]);
+    ])
+    .unwrap();
     let input: Vec<f64> = (0..1_000_000).map(|n| ((n / 5000) % 2) as f64).collect();
     c.bench_function("streaming ZV·ZV chain over 1M samples at 1 kHz", |b| {
         b.iter(|| {
-            let mut filter = StreamingShaper::new(&chain, 1e-3);
+            let mut filter = StreamingShaper::new(&chain, 1e-3).unwrap();
             let mut sum = 0.0;
             for &x in black_box(&input) {
                 sum += filter.push(x);

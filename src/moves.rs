@@ -19,6 +19,13 @@ const LEAD_IN_S: f64 = 0.2;
 const ARRIVAL_TOLERANCE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
 /// Longest wait for the servos to arrive, s.
 const ARRIVAL_TIMEOUT_S: f64 = 20.0;
+/// Longest residual window, s: two minutes hold six periods of the slowest mode a shaper is
+/// designed for, and [`crate::analysis::MAX_WINDOW_SAMPLES`] samples at 8 kHz.
+pub const MAX_WINDOW_S: f64 = 120.0;
+/// Goal streaming rates, Hz: servo buses take goals at a few kHz at most, and below 1 Hz a
+/// step is not streamed at all.
+pub const MIN_CONTROL_RATE_HZ: f64 = 1.0;
+pub const MAX_CONTROL_RATE_HZ: f64 = 10_000.0;
 
 /// What to do.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,6 +50,43 @@ pub struct MoveRecord {
     pub command_end_s: f64,
     /// Every sample from the lead-in to the end of the residual window.
     pub samples: Vec<Sample>,
+}
+
+impl MoveSpec {
+    /// Checks the move's quantities against their bounds (the window, the control rate, the
+    /// chain's delay at that rate); [`execute`] does so before the rig moves.
+    pub fn check(&self) -> Result<(), MoveError> {
+        check_window(self.window_s)?;
+        check_control_rate(self.control_rate_hz)?;
+        if let Some(shaper) = &self.shaper {
+            StreamingShaper::new(shaper, 1.0 / self.control_rate_hz)
+                .map_err(|e| MoveError::BadSpec(format!("shaper: {e}")))?;
+        }
+        Ok(())
+    }
+}
+
+/// Checks a residual window length, s.
+pub fn check_window(window_s: f64) -> Result<(), MoveError> {
+    if window_s > 0.0 && window_s <= MAX_WINDOW_S {
+        Ok(())
+    } else {
+        Err(MoveError::BadSpec(format!(
+            "the residual window must be more than 0 and at most {MAX_WINDOW_S} s, got {window_s} s"
+        )))
+    }
+}
+
+/// Checks a goal streaming rate, Hz.
+pub fn check_control_rate(rate_hz: f64) -> Result<(), MoveError> {
+    if (MIN_CONTROL_RATE_HZ..=MAX_CONTROL_RATE_HZ).contains(&rate_hz) {
+        Ok(())
+    } else {
+        Err(MoveError::BadSpec(format!(
+            "the control rate must be within {MIN_CONTROL_RATE_HZ}–{MAX_CONTROL_RATE_HZ} Hz, got \
+             {rate_hz} Hz"
+        )))
+    }
 }
 
 impl MoveRecord {
@@ -74,6 +118,9 @@ pub enum MoveError {
     Stopped,
     #[error("this rig has no IMU ([imu] kind = \"none\"): surveys and refinement measure with it")]
     NoImu,
+    /// A quantity of the move or survey outside its bounds.
+    #[error("{0}")]
+    BadSpec(String),
 }
 
 impl MoveError {
@@ -81,7 +128,10 @@ impl MoveError {
     pub fn is_bad_input(&self) -> bool {
         matches!(
             self,
-            MoveError::BadStart(_) | MoveError::BadTarget(_) | MoveError::NoImu
+            MoveError::BadStart(_)
+                | MoveError::BadTarget(_)
+                | MoveError::NoImu
+                | MoveError::BadSpec(_)
         )
     }
 }
@@ -100,6 +150,7 @@ pub fn execute_observed(
 ) -> Result<MoveRecord, MoveError> {
     check_goal(rig.joints(), &spec.from).map_err(MoveError::BadStart)?;
     check_goal(rig.joints(), &spec.to).map_err(MoveError::BadTarget)?;
+    spec.check()?;
     let mut samples = Vec::new();
     let mut step =
         |rig: &mut dyn Rig, until: f64, samples: &mut Vec<Sample>| -> Result<(), MoveError> {
@@ -138,11 +189,13 @@ pub fn execute_observed(
         .from
         .iter()
         .map(|&x| {
-            let mut f = StreamingShaper::new(&shaper, dt);
+            // Checked above (`spec.check`): the delay fits at this rate.
+            let mut f = StreamingShaper::new(&shaper, dt)
+                .map_err(|e| MoveError::BadSpec(format!("shaper: {e}")))?;
             f.reset(x);
-            f
+            Ok(f)
         })
-        .collect();
+        .collect::<Result<_, MoveError>>()?;
     // Stream the shaped step until every impulse has arrived, then hold the target exactly.
     let ticks = filters[0].latency_samples() + 1;
     let mut goal = vec![0.0; spec.to.len()];

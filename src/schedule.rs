@@ -34,6 +34,8 @@ pub enum ScheduleError {
     Empty,
     #[error("mode {mode}: {source}")]
     Shaper { mode: usize, source: ShaperError },
+    #[error("the chain: {0}")]
+    Chain(ShaperError),
 }
 
 /// How a chain is designed from the map.
@@ -60,12 +62,17 @@ impl Policy {
     }
 }
 
-/// One shaper per (natural frequency, ζ), chained.
+/// One shaper per (natural frequency, ζ), chained. Every mode is checked against the shaper
+/// design's physical bounds: a map that interpolates or extrapolates to 10⁻³⁰⁰ Hz, or to a
+/// negative frequency, is an error here, never a raw step.
 pub fn chain_of(
     kind: ShaperKind,
     modes: &[(f64, f64)],
     ei_tolerance: f64,
 ) -> Result<Shaper, ScheduleError> {
+    if modes.len() > crate::shaping::MAX_CHAIN_MODES {
+        return Err(ScheduleError::Chain(ShaperError::TooManyModes(modes.len())));
+    }
     let shapers = modes
         .iter()
         .enumerate()
@@ -78,7 +85,7 @@ pub fn chain_of(
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
-    Ok(Shaper::chain(&shapers))
+    Shaper::chain(&shapers).map_err(ScheduleError::Chain)
 }
 
 /// The chain for a move ending at `pose_deg`.

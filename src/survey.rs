@@ -9,6 +9,45 @@ use crate::moves::{MoveError, MoveRecord, MoveSpec, execute_observed, measure, m
 use crate::recording::RecordEvent;
 use crate::rig::Rig;
 
+/// Most nodes on one axis of a survey grid: 64 angles is under 1.5° apart over 90°.
+pub const MAX_NODES_PER_AXIS: usize = 64;
+/// Most nodes in a survey grid (and in a map): 1024 steps are hours on a real arm.
+pub const MAX_NODES: usize = 1024;
+
+/// Checks a survey grid against `joints` and the size bounds, without building it: one axis
+/// per joint, each a strictly increasing list of finite angles, within the node bounds.
+pub fn check_grid(grid_deg: &[Vec<f64>], joints: usize) -> Result<(), String> {
+    if grid_deg.len() != joints {
+        return Err(format!(
+            "the grid has {} axes, the rig {joints} joints",
+            grid_deg.len()
+        ));
+    }
+    let mut total: usize = 1;
+    for (j, axis) in grid_deg.iter().enumerate() {
+        if axis.is_empty() || axis.len() > MAX_NODES_PER_AXIS {
+            return Err(format!(
+                "axis {} has {} angles; 1 to {MAX_NODES_PER_AXIS} are allowed",
+                j + 1,
+                axis.len()
+            ));
+        }
+        if axis.iter().any(|v| !v.is_finite()) || axis.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(format!(
+                "axis {} must list finite, strictly increasing angles",
+                j + 1
+            ));
+        }
+        total = total.saturating_mul(axis.len());
+    }
+    if total > MAX_NODES {
+        return Err(format!(
+            "the grid has {total} nodes, more than the {MAX_NODES} a survey may visit"
+        ));
+    }
+    Ok(())
+}
+
 /// What to survey.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SurveyPlan {
@@ -30,6 +69,22 @@ pub struct SurveyPlan {
 }
 
 impl SurveyPlan {
+    /// Checks the plan against a rig of `joints` joints: the grid (see [`check_grid`]), the
+    /// window and the control rate. [`run`] does so before the rig moves.
+    pub fn check(&self, joints: usize) -> Result<(), MoveError> {
+        check_grid(&self.grid_deg, joints).map_err(|e| MoveError::BadSpec(format!("survey grid: {e}")))?;
+        crate::moves::check_window(self.window_s)?;
+        crate::moves::check_control_rate(self.control_rate_hz)?;
+        for (what, step) in [("approach", self.approach_deg), ("probe", self.probe_deg)] {
+            if !(0.0..=360.0).contains(&step) {
+                return Err(MoveError::BadSpec(format!(
+                    "the {what} step must be within 0–360°, got {step}°"
+                )));
+            }
+        }
+        Ok(())
+    }
+
     /// The profile's survey (its grid, or `grid_deg` where given).
     pub fn from_profile(
         profile: &crate::profile::Profile,
@@ -160,6 +215,7 @@ pub fn run_observed(
     if !rig.has_imu() {
         return Err(MoveError::NoImu);
     }
+    plan.check(rig.joints().len())?;
     let survey = visit_nodes(rig, plan, progress, observer);
     // Whether it finished or not: a replay knows where the survey's steps end.
     rig.note(&RecordEvent::SurveyEnd {
@@ -306,19 +362,20 @@ pub fn from_recording(
         .into_iter()
         .rev()
         .find(|(grid, _, nodes)| {
-            grid.as_ref()
-                .map_or(nodes.len(), |g| g.iter().map(Vec::len).product())
-                > 1
+            grid.as_ref().map_or(nodes.len(), |g| {
+                g.iter().map(Vec::len).fold(1, usize::saturating_mul)
+            }) > 1
         })
         .ok_or("the recording holds no survey")?;
-    let axes = grid.unwrap_or_else(|| axes_of(nodes.iter().map(|n| n.0)));
-    if axes.len() != joints.len() {
+    if nodes.len() > MAX_NODES {
         return Err(format!(
-            "the survey's grid has {} axes, the profile {} joints",
-            axes.len(),
-            joints.len()
+            "the survey has {} nodes, more than the {MAX_NODES} a survey may visit",
+            nodes.len()
         ));
     }
+    let axes = grid.unwrap_or_else(|| axes_of(nodes.iter().map(|n| n.0)));
+    // Checked before the grid is built: a recorded grid of 40 axes is 2⁴⁰ points.
+    check_grid(&axes, joints.len()).map_err(|e| format!("the survey's grid: {e}"))?;
     let points = grid_points(&axes);
     let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
     for &(pose, window) in &nodes {

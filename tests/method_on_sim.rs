@@ -19,7 +19,8 @@ fn raw_and_shaped(from: [f64; 2], to: [f64; 2]) -> (f64, f64) {
             .iter()
             .map(|m| zv(m.freq_hz, m.damping).unwrap())
             .collect::<Vec<_>>(),
-    );
+    )
+    .unwrap();
     let mut residual = |shaper: Option<Shaper>| {
         let spec = MoveSpec {
             from: from.map(f64::to_radians).to_vec(),

@@ -130,17 +130,12 @@ pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile).map_err(bad_input)?;
     let kind = shaper_kind(args, &profile)?;
     let window_s = args.window.unwrap_or(profile.analysis.window_s);
-    if !(window_s.is_finite() && window_s > 0.0) {
-        return Err(bad_input(anyhow!(
-            "--window must be a positive number of seconds"
-        )));
-    }
+    crate::moves::check_window(window_s).map_err(|e| bad_input(anyhow!("--window: {e}")))?;
     let from_deg: Vec<f64> = args.from.as_ref().map_or_else(
         || profile.joints.iter().map(|j| j.home_deg).collect(),
         |p| p.0.clone(),
     );
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
-    let mut rig = open_recorded_rig(&profile, args.record.as_deref())?;
     let (chain, chain_modes) = match (kind, &args.map) {
         (None, _) => (None, None),
         (Some(kind), Some(path)) => {
@@ -166,6 +161,9 @@ pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
         window_s,
         control_rate_hz: profile.control.rate_hz,
     };
+    // A refused chain or rate fails here, before the rig is opened (torque on), not on it.
+    spec.check().map_err(move_failure)?;
+    let mut rig = open_recorded_rig(&profile, args.record.as_deref())?;
     let wall = Instant::now();
     let rig_start = rig.now();
     let record = execute_observed(&mut rig, &spec, &mut |_| true);

@@ -7,7 +7,9 @@ use serde::Serialize;
 use super::table::Table;
 use super::{Failure, bad_input, emit, json};
 use crate::shaping::design::{EI_DEFAULT_TOLERANCE, design_with_tolerance};
-use crate::shaping::{Damping, Impulse, Shaper, ShaperKind, k0_from_zeta, zeta_from_k0};
+use crate::shaping::{
+    Damping, Impulse, MAX_CHAIN_MODES, Shaper, ShaperKind, k0_from_zeta, zeta_from_k0,
+};
 
 #[derive(Debug, Args)]
 pub struct ShaperArgs {
@@ -42,6 +44,10 @@ pub struct ModeArgs {
     pub k0: Vec<f64>,
 }
 
+/// Highest frequency and most points of `--bode`.
+const BODE_MAX_HZ: f64 = 10_000.0;
+const BODE_MAX_POINTS: usize = 100_000;
+
 fn parse_bode(s: &str) -> Result<(f64, f64, usize), String> {
     let parts: Vec<&str> = s.split(':').collect();
     let [lo, hi, n] = parts.as_slice() else {
@@ -59,9 +65,15 @@ fn parse_bode(s: &str) -> Result<(f64, f64, usize), String> {
         .trim()
         .parse()
         .map_err(|_| format!("'{n}' is not a count"))?;
-    if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi > lo && (2..=100_000).contains(&n)) {
+    // Beyond 10 kHz a Bode plot of a shaper for modes of at most 500 Hz shows nothing new,
+    // and a range near f64::MAX overflows its own steps.
+    if !((0.0..BODE_MAX_HZ).contains(&lo)
+        && hi > lo
+        && hi <= BODE_MAX_HZ
+        && (2..=BODE_MAX_POINTS).contains(&n))
+    {
         return Err(format!(
-            "need 0 ≤ FMIN < FMAX and 2 ≤ N ≤ 100000, got '{s}'"
+            "need 0 ≤ FMIN < FMAX ≤ {BODE_MAX_HZ} Hz and 2 ≤ N ≤ {BODE_MAX_POINTS}, got '{s}'"
         ));
     }
     Ok((lo, hi, n))
@@ -127,6 +139,11 @@ pub fn design_chain(
         )));
     }
     let count = args.freq.len();
+    if count > MAX_CHAIN_MODES {
+        return Err(bad_input(anyhow!(
+            "--freq has {count} frequencies: a chain has at most {MAX_CHAIN_MODES} modes"
+        )));
+    }
     let zetas = per_mode(&args.damping, count, "damping")?;
     let k0s = per_mode(&args.k0, count, "k0")?;
     let mut shapers = Vec::with_capacity(count);
@@ -152,7 +169,8 @@ pub fn design_chain(
         });
         shapers.push(shaper);
     }
-    Ok((Shaper::chain(&shapers), modes))
+    let chain = Shaper::chain(&shapers).map_err(|e| bad_input(anyhow!("--freq: {e}")))?;
+    Ok((chain, modes))
 }
 
 pub fn run(args: &ShaperArgs) -> Result<(), Failure> {

@@ -91,7 +91,10 @@ pub(crate) fn plan(profile: &Profile, grid: Option<&Grid>) -> Result<SurveyPlan,
             )));
         }
     }
-    Ok(SurveyPlan::from_profile(profile, Some(grid_deg)))
+    let plan = SurveyPlan::from_profile(profile, Some(grid_deg));
+    // The size bounds, before the rig is opened.
+    plan.check(profile.joints.len()).map_err(move_failure)?;
+    Ok(plan)
 }
 
 /// One progress line on stderr per node.

@@ -9,7 +9,9 @@ use std::f64::consts::{PI, SQRT_2};
 use std::fmt;
 use std::str::FromStr;
 
-use super::{Impulse, Shaper, ShaperError};
+use super::{
+    Impulse, MAX_DURATION_S, MAX_FREQ_HZ, MAX_ZETA, MIN_FREQ_HZ, MIN_K0, Shaper, ShaperError,
+};
 
 /// The shaper families quell designs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -74,19 +76,30 @@ pub fn zeta_from_k0(k0: f64) -> f64 {
     l / (PI * PI + l * l).sqrt()
 }
 
-fn check_freq(freq_hz: f64) -> Result<(), ShaperError> {
-    if freq_hz.is_finite() && freq_hz > 0.0 {
+/// Checks a mode frequency against the physical band ([`MIN_FREQ_HZ`]–[`MAX_FREQ_HZ`]).
+pub fn check_freq(freq_hz: f64) -> Result<(), ShaperError> {
+    if (MIN_FREQ_HZ..=MAX_FREQ_HZ).contains(&freq_hz) {
         Ok(())
     } else {
-        Err(ShaperError::NonPositiveFrequency(freq_hz))
+        Err(ShaperError::FrequencyOutOfRange(freq_hz))
     }
 }
 
-fn check_zeta(zeta: f64) -> Result<(), ShaperError> {
-    if zeta.is_finite() && (0.0..1.0).contains(&zeta) {
+/// Checks a damping ratio against 0–[`MAX_ZETA`].
+pub fn check_zeta(zeta: f64) -> Result<(), ShaperError> {
+    if (0.0..=MAX_ZETA).contains(&zeta) {
         Ok(())
     } else {
         Err(ShaperError::DampingOutOfRange(zeta))
+    }
+}
+
+/// Checks a damping factor against [`MIN_K0`]–1.
+pub fn check_k0(k0: f64) -> Result<(), ShaperError> {
+    if (MIN_K0..=1.0).contains(&k0) {
+        Ok(())
+    } else {
+        Err(ShaperError::K0OutOfRange(k0))
     }
 }
 
@@ -114,9 +127,7 @@ fn geometric(weights: &[f64], step: f64, decay_per_step: f64) -> Shaper {
 /// The paper's ZV shaper: `1/(1+k0)` at 0 and `k0/(1+k0)` at T/2, with T = 1/`freq_hz`.
 pub fn zv_k0(freq_hz: f64, k0: f64) -> Result<Shaper, ShaperError> {
     check_freq(freq_hz)?;
-    if !(k0.is_finite() && k0 > 0.0 && k0 <= 1.0) {
-        return Err(ShaperError::K0OutOfRange(k0));
-    }
+    check_k0(k0)?;
     Ok(geometric(&[1.0, 1.0], 0.5 / freq_hz, k0))
 }
 
@@ -224,17 +235,20 @@ pub fn design_with_tolerance(
                 return zv_k0(freq_hz, k0);
             }
             check_freq(freq_hz)?;
-            if !(k0.is_finite() && k0 > 0.0 && k0 <= 1.0) {
-                return Err(ShaperError::K0OutOfRange(k0));
-            }
+            check_k0(k0)?;
             let z = zeta_from_k0(k0);
             (freq_hz / (1.0 - z * z).sqrt(), z)
         }
     };
-    match kind {
+    let shaper = match kind {
         ShaperKind::Zv => zv(natural_hz, zeta),
         ShaperKind::Zvd => zvd(natural_hz, zeta),
         ShaperKind::Ei => ei(natural_hz, zeta, ei_tolerance),
         ShaperKind::Mzv => mzv(natural_hz, zeta),
+    }?;
+    // Within the bounds above a shaper lasts at most 28 s; kept as a guard on the formulas.
+    if shaper.duration() > MAX_DURATION_S {
+        return Err(ShaperError::TooLong(shaper.duration()));
     }
+    Ok(shaper)
 }

@@ -11,12 +11,32 @@ mod stream;
 
 pub use apply::{Reference, Sampled, Step, Trapezoid};
 pub use design::{Damping, ShaperKind, design, k0_from_zeta, zeta_from_k0};
-pub use stream::StreamingShaper;
+pub use stream::{MAX_DELAY_SAMPLES, StreamingShaper};
 
 use thiserror::Error;
 
 /// Two impulses closer than this (seconds) are one impulse.
 pub const MERGE_TOLERANCE_S: f64 = 1e-9;
+
+/// The physical bounds of what a shaper is designed for, checked where shapers are built so
+/// that every caller (command line, workbench, map, refinement) gets them.
+///
+/// Slowest mode, Hz: a 20 s period is drift, not a structural mode, and its ZVD lasts 20 s.
+pub const MIN_FREQ_HZ: f64 = 0.05;
+/// Fastest mode, Hz: servo goals stream at 1 kHz at most, and a shaper cannot act above its
+/// Nyquist frequency.
+pub const MAX_FREQ_HZ: f64 = 500.0;
+/// Most damping (ratio ζ): a mode damped more barely rings (its overshoot is under 5 %), and as
+/// ζ → 1 the damped period, so the shaper, grows without bound (10⁸ periods at ζ = 1 − 10⁻¹⁶).
+pub const MAX_ZETA: f64 = 0.7;
+/// Least damping factor k0 (the paper's form of [`MAX_ZETA`]: k0 = 0.05 is ζ = 0.69).
+pub const MIN_K0: f64 = 0.05;
+/// Most modes in a chain: each shaper multiplies the impulses (2ᴺ for N ZV shapers).
+pub const MAX_CHAIN_MODES: usize = 8;
+/// Most impulses in a shaper: a chain of [`MAX_CHAIN_MODES`] three-impulse shapers, rounded up.
+pub const MAX_IMPULSES: usize = 8192;
+/// Longest shaper, s: the delay it adds to every move.
+pub const MAX_DURATION_S: f64 = 30.0;
 /// How far from 1 the amplitudes of a valid shaper may sum.
 const UNIT_SUM_TOLERANCE: f64 = 1e-9;
 
@@ -31,12 +51,35 @@ pub struct Impulse {
 /// Why a shaper could not be built.
 #[derive(Debug, Error, PartialEq)]
 pub enum ShaperError {
-    #[error("frequency must be a positive number of Hz, got {0}")]
-    NonPositiveFrequency(f64),
-    #[error("damping ratio must be in [0, 1), got {0}")]
+    #[error(
+        "frequency must be within {MIN_FREQ_HZ}–{MAX_FREQ_HZ} Hz (slower is drift, not a \
+         structural mode; faster is beyond a servo's control rate), got {0} Hz"
+    )]
+    FrequencyOutOfRange(f64),
+    #[error(
+        "damping ratio must be within 0–{MAX_ZETA} (a mode damped more barely rings, and its \
+         shaper grows without bound as ζ → 1), got {0}"
+    )]
     DampingOutOfRange(f64),
-    #[error("damping factor k0 must be in (0, 1], got {0}")]
+    #[error("damping factor k0 must be within {MIN_K0}–1 (ζ 0.69–0), got {0}")]
     K0OutOfRange(f64),
+    #[error("a chain of {0} shapers is too long: at most {MAX_CHAIN_MODES} modes")]
+    TooManyModes(usize),
+    #[error("{0} impulses are too many: at most {MAX_IMPULSES}")]
+    TooManyImpulses(usize),
+    #[error("the shaper lasts {0:.3} s, longer than the {MAX_DURATION_S} s a move may be delayed")]
+    TooLong(f64),
+    #[error("sample period must be a positive number of seconds, got {0}")]
+    BadSamplePeriod(f64),
+    #[error(
+        "the shaper's {duration_s:.3} s delay is {samples:.3e} samples at a {dt_s:.3e} s sample \
+         period, more than the {MAX_DELAY_SAMPLES} a streaming shaper holds (lower the control rate)"
+    )]
+    TooManySamples {
+        duration_s: f64,
+        dt_s: f64,
+        samples: f64,
+    },
     #[error("vibration tolerance must be in (0, 1), got {0}")]
     ToleranceOutOfRange(f64),
     #[error("a shaper needs at least one impulse")]
@@ -59,12 +102,18 @@ impl Shaper {
         if impulses.is_empty() {
             return Err(ShaperError::Empty);
         }
+        if impulses.len() > MAX_IMPULSES {
+            return Err(ShaperError::TooManyImpulses(impulses.len()));
+        }
         let mut previous = f64::NEG_INFINITY;
         for (index, imp) in impulses.iter().enumerate() {
             if !imp.t.is_finite() || imp.t < 0.0 || imp.t <= previous {
                 return Err(ShaperError::BadTime { index, t: imp.t });
             }
             previous = imp.t;
+        }
+        if previous > MAX_DURATION_S {
+            return Err(ShaperError::TooLong(previous));
         }
         let sum: f64 = impulses.iter().map(|i| i.a).sum();
         if !sum.is_finite() || (sum - 1.0).abs() > UNIT_SUM_TOLERANCE {
@@ -118,11 +167,29 @@ impl Shaper {
         Shaper { impulses: merged }
     }
 
-    /// Chains shapers (one per mode) into one sequence; the empty chain is the identity.
-    pub fn chain<'a>(shapers: impl IntoIterator<Item = &'a Shaper>) -> Shaper {
-        shapers
+    /// Chains shapers (one per mode) into one sequence; the empty chain is the identity. The
+    /// chain's length and duration are checked before anything is convolved.
+    pub fn chain<'a>(
+        shapers: impl IntoIterator<Item = &'a Shaper>,
+    ) -> Result<Shaper, ShaperError> {
+        let shapers: Vec<&Shaper> = shapers.into_iter().collect();
+        if shapers.len() > MAX_CHAIN_MODES {
+            return Err(ShaperError::TooManyModes(shapers.len()));
+        }
+        let duration: f64 = shapers.iter().map(|s| s.duration()).sum();
+        if duration > MAX_DURATION_S {
+            return Err(ShaperError::TooLong(duration));
+        }
+        let impulses = shapers
+            .iter()
+            .try_fold(1usize, |n, s| n.checked_mul(s.impulses.len()))
+            .unwrap_or(usize::MAX);
+        if impulses > MAX_IMPULSES {
+            return Err(ShaperError::TooManyImpulses(impulses));
+        }
+        Ok(shapers
             .into_iter()
-            .fold(Shaper::identity(), |acc, s| acc.convolve(s))
+            .fold(Shaper::identity(), |acc, s| acc.convolve(s)))
     }
 }
 

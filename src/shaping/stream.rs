@@ -1,6 +1,10 @@
 //! A streaming shaper for commands sampled at a fixed rate, as the worker sends them.
 
-use super::Shaper;
+use super::{Shaper, ShaperError};
+
+/// Longest delay a streaming shaper holds, in samples: its history is a power of two above
+/// this (8 MiB a joint at most). 30 s of shaper at 10 kHz is 300 000 samples.
+pub const MAX_DELAY_SAMPLES: usize = 1 << 19;
 
 /// One impulse as a delay of `whole + frac` samples.
 #[derive(Debug, Clone, Copy)]
@@ -26,9 +30,20 @@ pub struct StreamingShaper {
 }
 
 impl StreamingShaper {
-    /// A filter for `shaper` at a sample period of `dt` seconds (`dt > 0`).
-    pub fn new(shaper: &Shaper, dt: f64) -> Self {
-        assert!(dt > 0.0 && dt.is_finite(), "sample period must be positive");
+    /// A filter for `shaper` at a sample period of `dt` seconds. The delay in samples is
+    /// checked before the history is allocated, so that no index can wrap.
+    pub fn new(shaper: &Shaper, dt: f64) -> Result<Self, ShaperError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ShaperError::BadSamplePeriod(dt));
+        }
+        let samples = shaper.duration() / dt;
+        if samples.is_nan() || samples > MAX_DELAY_SAMPLES as f64 {
+            return Err(ShaperError::TooManySamples {
+                duration_s: shaper.duration(),
+                dt_s: dt,
+                samples,
+            });
+        }
         let taps: Vec<Tap> = shaper
             .impulses()
             .iter()
@@ -50,13 +65,13 @@ impl StreamingShaper {
             .collect();
         let longest = taps.iter().map(|t| t.whole + 2).max().unwrap_or(2);
         let size = longest.next_power_of_two();
-        Self {
+        Ok(Self {
             taps,
             history: vec![0.0; size],
             mask: size - 1,
             head: 0,
             primed: false,
-        }
+        })
     }
 
     /// The number of samples by which the output lags: the shaper's duration, rounded up.

@@ -86,7 +86,7 @@ fn chain_nulls_both_modes_and_durations_add() {
     let (f1, f2, z1, z2) = (1.9, 3.8, 0.02, 0.04);
     let a = zv(f1, z1).unwrap();
     let b = zv(f2, z2).unwrap();
-    let chain = Shaper::chain([&a, &b]);
+    let chain = Shaper::chain([&a, &b]).unwrap();
     assert!(chain.residual_vibration(f1, z1) < 1e-9);
     assert!(chain.residual_vibration(f2, z2) < 1e-9);
     assert!((chain.duration() - (a.duration() + b.duration())).abs() < 1e-12);
@@ -131,14 +131,14 @@ fn no_band_when_the_shaper_misses() {
 
 #[test]
 fn bad_parameters_are_errors() {
-    assert_eq!(zv(0.0, 0.0), Err(ShaperError::NonPositiveFrequency(0.0)));
+    assert_eq!(zv(0.0, 0.0), Err(ShaperError::FrequencyOutOfRange(0.0)));
     assert!(matches!(
         zv(-1.0, 0.0),
-        Err(ShaperError::NonPositiveFrequency(_))
+        Err(ShaperError::FrequencyOutOfRange(_))
     ));
     assert!(matches!(
         zv(f64::NAN, 0.0),
-        Err(ShaperError::NonPositiveFrequency(_))
+        Err(ShaperError::FrequencyOutOfRange(_))
     ));
     assert_eq!(zvd(1.0, 1.0), Err(ShaperError::DampingOutOfRange(1.0)));
     assert_eq!(
@@ -162,6 +162,84 @@ fn bad_parameters_are_errors() {
         Shaper::new(vec![Impulse { t: 0.0, a: 0.5 }]),
         Err(ShaperError::NotUnitSum(_))
     ));
+}
+
+#[test]
+fn quantities_outside_their_physical_bounds_are_refused() {
+    // The attack report's values: each an abort (allocation) or a hang before.
+    for f in [1e-6, 1e-300, 0.049, 500.1, f64::INFINITY] {
+        assert_eq!(zv(f, 0.0), Err(ShaperError::FrequencyOutOfRange(f)));
+    }
+    assert!(zv(MIN_FREQ_HZ, 0.0).is_ok() && zv(MAX_FREQ_HZ, 0.0).is_ok());
+    let almost_one = 0.999_999_999_999_999_9;
+    assert_eq!(
+        zv(1.0, almost_one),
+        Err(ShaperError::DampingOutOfRange(almost_one))
+    );
+    assert!(zvd(1.0, MAX_ZETA).is_ok());
+    assert_eq!(zv_k0(1.0, 0.01), Err(ShaperError::K0OutOfRange(0.01)));
+    assert!(design(ShaperKind::Ei, 1.0, Damping::K0(MIN_K0)).is_ok());
+    // The slowest, most damped shaper of every kind stays within the delay bound.
+    for kind in KINDS {
+        let s = design(kind, MIN_FREQ_HZ, Damping::Zeta(MAX_ZETA)).unwrap();
+        assert!(s.duration() <= MAX_DURATION_S, "{kind}: {}", s.duration());
+    }
+}
+
+#[test]
+fn chains_are_bounded_before_they_are_convolved() {
+    let one = zv(40.0, 0.0).unwrap();
+    let eight = vec![&one; MAX_CHAIN_MODES];
+    assert!(Shaper::chain(eight).is_ok());
+    // 25 modes would be 2²⁵ impulses: refused by count, not by running out of memory.
+    assert_eq!(
+        Shaper::chain(vec![&one; 25]),
+        Err(ShaperError::TooManyModes(25))
+    );
+    let slow = zvd(0.05, 0.0).unwrap(); // 20 s
+    assert!(matches!(
+        Shaper::chain([&slow, &slow]),
+        Err(ShaperError::TooLong(d)) if (d - 40.0).abs() < 1e-9
+    ));
+    let late = vec![Impulse { t: 0.0, a: 0.5 }, Impulse { t: 1e6, a: 0.5 }];
+    assert!(matches!(Shaper::new(late), Err(ShaperError::TooLong(_))));
+    let many: Vec<Impulse> = (0..MAX_IMPULSES + 1)
+        .map(|k| Impulse {
+            t: k as f64 * 1e-3,
+            a: 1.0 / (MAX_IMPULSES + 1) as f64,
+        })
+        .collect();
+    assert!(matches!(
+        Shaper::new(many),
+        Err(ShaperError::TooManyImpulses(_))
+    ));
+}
+
+#[test]
+fn a_streaming_shaper_refuses_a_delay_it_cannot_hold() {
+    let s = zvd(0.05, 0.0).unwrap(); // 20 s
+    // control.rate_hz = 1e9 would have allocated 2·10¹⁰ samples.
+    assert!(matches!(
+        StreamingShaper::new(&s, 1e-9),
+        Err(ShaperError::TooManySamples { .. })
+    ));
+    for dt in [0.0, -1e-3, f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            StreamingShaper::new(&s, dt),
+            Err(ShaperError::BadSamplePeriod(_))
+        ));
+    }
+    // The longest shaper at 10 kHz fits.
+    let longest = Shaper::new(vec![
+        Impulse { t: 0.0, a: 0.5 },
+        Impulse {
+            t: MAX_DURATION_S,
+            a: 0.5,
+        },
+    ])
+    .unwrap();
+    let f = StreamingShaper::new(&longest, 1e-4).unwrap();
+    assert_eq!(f.latency_samples(), 300_000);
 }
 
 #[test]
@@ -204,7 +282,7 @@ fn sampled_reference_interpolates_and_holds() {
 
 #[test]
 fn streaming_matches_exact_application() {
-    let chain = Shaper::chain([&zv(1.9, 0.02).unwrap(), &ei(3.7, 0.04, 0.05).unwrap()]);
+    let chain = Shaper::chain([&zv(1.9, 0.02).unwrap(), &ei(3.7, 0.04, 0.05).unwrap()]).unwrap();
     let dt = 1.0 / 333.0; // delays fall between samples
     let values: Vec<f64> = (0..2000)
         .map(|n| (n as f64 * 0.01).sin() + (n / 300) as f64)
@@ -214,7 +292,7 @@ fn streaming_matches_exact_application() {
         dt,
         values: values.clone(),
     };
-    let mut stream = StreamingShaper::new(&chain, dt);
+    let mut stream = StreamingShaper::new(&chain, dt).unwrap();
     for (n, &x) in values.iter().enumerate() {
         let y = stream.push(x);
         let exact = chain.apply(&reference, n as f64 * dt);
@@ -229,7 +307,7 @@ fn streaming_matches_exact_application() {
 #[test]
 fn streaming_integer_delays_are_exact() {
     let s = zv_k0(2.5, 1.0).unwrap(); // T/2 = 0.2 s = 200 samples at 1 kHz
-    let mut f = StreamingShaper::new(&s, 1e-3);
+    let mut f = StreamingShaper::new(&s, 1e-3).unwrap();
     f.reset(0.0);
     let out: Vec<f64> = (0..400).map(|_| f.push(1.0)).collect();
     assert_eq!(out[0], 0.5);
@@ -264,7 +342,7 @@ proptest! {
         f1 in 0.5f64..10.0, f2 in 0.5f64..10.0, z in 0.0f64..0.2,
         k1 in 0usize..4, k2 in 0usize..4, from in -2.0f64..2.0, to in -2.0f64..2.0,
     ) {
-        let chain = Shaper::chain([&build(KINDS[k1], f1, z), &build(KINDS[k2], f2, z)]);
+        let chain = Shaper::chain([&build(KINDS[k1], f1, z), &build(KINDS[k2], f2, z)]).unwrap();
         prop_assert!(chain.is_positive());
         let step = Step { t0: 0.0, from, to };
         let (lo, hi) = (from.min(to), from.max(to));
@@ -282,7 +360,7 @@ proptest! {
     #[test]
     fn chains_null_every_mode(f1 in 0.5f64..5.0, ratio in 1.3f64..4.0, z in 0.0f64..0.1) {
         let f2 = f1 * ratio;
-        let chain = Shaper::chain([&zv(f1, z).unwrap(), &zv(f2, z).unwrap()]);
+        let chain = Shaper::chain([&zv(f1, z).unwrap(), &zv(f2, z).unwrap()]).unwrap();
         prop_assert!(chain.residual_vibration(f1, z) < 1e-9);
         prop_assert!(chain.residual_vibration(f2, z) < 1e-9);
     }
@@ -295,7 +373,7 @@ proptest! {
         let dt = 1.0 / rate;
         let values: Vec<f64> = (0..500).map(|n| ((n * 7919) % 101) as f64 / 10.0).collect();
         let reference = Sampled { t0: 0.0, dt, values: values.clone() };
-        let mut stream = StreamingShaper::new(&s, dt);
+        let mut stream = StreamingShaper::new(&s, dt).unwrap();
         for (n, &x) in values.iter().enumerate() {
             let y = stream.push(x);
             prop_assert!((y - s.apply(&reference, n as f64 * dt)).abs() < 1e-9);
