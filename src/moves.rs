@@ -252,6 +252,9 @@ pub struct Residual {
     /// Peak-to-peak of the IMU (the largest axis), m/s².
     pub imu_p2p_mps2: f64,
     pub modes: Vec<Mode>,
+    /// Why the window could not be analysed (a stuck sensor, a window too short), if so.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub analysis_error: Option<String>,
 }
 
 /// Peak-to-peak of one coordinate over samples.
@@ -303,7 +306,7 @@ pub fn measure_window(
                 AxisChoice::Auto,
             )
         })
-        .ok();
+        ;
     let residual = Residual {
         window_s: window
             .last()
@@ -315,6 +318,7 @@ pub fn measure_window(
             .as_ref()
             .map(|w| w.modes.clone())
             .unwrap_or_default(),
+        analysis_error: analysed.as_ref().err().map(ToString::to_string),
     };
-    (residual, analysed)
+    (residual, analysed.ok())
 }

@@ -9,10 +9,7 @@ use crate::moves::{MoveError, MoveRecord, MoveSpec, execute_observed, measure, m
 use crate::recording::RecordEvent;
 use crate::rig::Rig;
 
-/// Most nodes on one axis of a survey grid: 64 angles is under 1.5° apart over 90°.
-pub const MAX_NODES_PER_AXIS: usize = 64;
-/// Most nodes in a survey grid (and in a map): 1024 steps are hours on a real arm.
-pub const MAX_NODES: usize = 1024;
+pub use crate::map::{MAX_NODES, MAX_NODES_PER_AXIS};
 
 /// Checks a survey grid against `joints` and the size bounds, without building it: one axis
 /// per joint, each a strictly increasing list of finite angles, within the node bounds.
@@ -75,6 +72,9 @@ impl SurveyPlan {
         check_grid(&self.grid_deg, joints).map_err(|e| MoveError::BadSpec(format!("survey grid: {e}")))?;
         crate::moves::check_window(self.window_s)?;
         crate::moves::check_control_rate(self.control_rate_hz)?;
+        // The analysis settings too: a survey must not fail once it has visited every node.
+        crate::analysis::Analyzer::new(self.analysis)
+            .map_err(|e| MoveError::BadSpec(format!("analysis: {e}")))?;
         for (what, step) in [("approach", self.approach_deg), ("probe", self.probe_deg)] {
             if !(0.0..=360.0).contains(&step) {
                 return Err(MoveError::BadSpec(format!(
@@ -439,6 +439,18 @@ fn axes_of<'a>(poses: impl Iterator<Item = &'a [f64]>) -> Vec<Vec<f64>> {
 /// complete node is closest (in ratio), and the others are missing: a gap is never filled with
 /// a neighbour's peak here (interpolation fills gaps, and knows it does).
 pub fn associate(axes: &[Vec<f64>], found: &[Vec<Mode>], modes: usize) -> Vec<Vec<Option<Mode>>> {
+    // A peak no shaper could be designed for (outside the physical band) is not a mode.
+    let found: Vec<Vec<Mode>> = found
+        .iter()
+        .map(|peaks| {
+            peaks
+                .iter()
+                .copied()
+                .filter(|m| crate::map::check_mode(m).is_ok())
+                .collect()
+        })
+        .collect();
+    let found = &found[..];
     let points = grid_points(axes);
     let complete: Vec<usize> = (0..found.len())
         .filter(|&i| found[i].len() >= modes)

@@ -112,15 +112,38 @@ impl Default for AnalysisConfig {
     }
 }
 
+/// Most samples in one window: 17 minutes at 1 kHz; its zero-padded FFT takes about 100 MB.
+pub const MAX_WINDOW_SAMPLES: usize = 1 << 20;
+/// Most modes asked of one window: the longest chain a shaper is built from.
+pub const MAX_MODES: usize = crate::shaping::MAX_CHAIN_MODES;
+/// Most zero padding (FFT length over window length).
+const MAX_PAD_FACTOR: usize = 16;
+/// The band's low edge may be no lower than the slowest mode a shaper is designed for.
+const MIN_BAND_HZ: f64 = crate::shaping::MIN_FREQ_HZ;
+
 /// Why a window could not be analysed.
 #[derive(Debug, Error, PartialEq)]
 pub enum AnalysisError {
-    #[error("band {0}–{1} Hz is not a positive, increasing frequency range")]
+    #[error(
+        "band {0}–{1} Hz is not an increasing frequency range from at least {MIN_BAND_HZ} Hz"
+    )]
     BadBand(f64, f64),
     #[error("sample rate must be positive, got {0} Hz")]
     BadSampleRate(f64),
     #[error("window has {0} samples; at least 16 are needed")]
     TooFewSamples(usize),
+    #[error("window has {0} samples; at most {MAX_WINDOW_SAMPLES} are analysed")]
+    TooManySamples(usize),
+    #[error("{0} modes asked for; 1 to {MAX_MODES} (the longest chain) are allowed")]
+    BadModeCount(usize),
+    #[error("zero padding factor {0}: 1 to {MAX_PAD_FACTOR} are allowed")]
+    BadPadFactor(usize),
+    #[error("the IMU signal is constant on every axis (within one quantisation step): stuck sensor?")]
+    Stuck,
+    #[error("axis {0} is constant (within one quantisation step): stuck sensor?")]
+    ConstantAxis(Axis),
+    #[error("the signal is constant (within one quantisation step): stuck sensor?")]
+    Constant,
     #[error("sample {0} is not a finite number")]
     NonFinite(usize),
     #[error(
@@ -165,8 +188,14 @@ pub struct Analyzer {
 impl Analyzer {
     pub fn new(config: AnalysisConfig) -> Result<Self, AnalysisError> {
         let (lo, hi) = config.band;
-        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
+        if !(lo.is_finite() && hi.is_finite() && lo >= MIN_BAND_HZ && hi > lo) {
             return Err(AnalysisError::BadBand(lo, hi));
+        }
+        if !(1..=MAX_MODES).contains(&config.max_modes) {
+            return Err(AnalysisError::BadModeCount(config.max_modes));
+        }
+        if !(1..=MAX_PAD_FACTOR).contains(&config.pad_factor) {
+            return Err(AnalysisError::BadPadFactor(config.pad_factor));
         }
         Ok(Self {
             config,
@@ -188,19 +217,27 @@ impl Analyzer {
         let axis = match choice {
             AxisChoice::Fixed(axis) => axis,
             AxisChoice::Auto => {
-                let mut best = (Axis::X, f64::NEG_INFINITY);
+                let mut best = None;
                 for axis in Axis::ALL {
                     let x = axes[axis.index()];
                     self.check(x, fs)?;
+                    if is_constant(x) {
+                        continue;
+                    }
                     let energy = self.band_energy(x, fs);
-                    if energy > best.1 {
-                        best = (axis, energy);
+                    if best.is_none_or(|(_, e)| energy > e) {
+                        best = Some((axis, energy));
                     }
                 }
-                best.0
+                best.ok_or(AnalysisError::Stuck)?.0
             }
         };
-        let mut result = self.analyze(axes[axis.index()], fs)?;
+        let mut result = self
+            .analyze(axes[axis.index()], fs)
+            .map_err(|e| match e {
+                AnalysisError::Constant => AnalysisError::ConstantAxis(axis),
+                e => e,
+            })?;
         result.axis = Some(axis);
         Ok(result)
     }
@@ -208,11 +245,14 @@ impl Analyzer {
     /// Analyses one signal sampled at `fs`: automatic peaks, refined and fitted.
     pub fn analyze(&mut self, x: &[f64], fs: f64) -> Result<WindowAnalysis, AnalysisError> {
         self.check(x, fs)?;
+        if is_constant(x) {
+            return Err(AnalysisError::Constant);
+        }
         let detrended = detrend(x);
         let spectrum = self
             .engine
             .amplitude(&detrended, fs, self.config.pad_factor, true);
-        let floor = peaks::noise_floor(&spectrum, self.config.band);
+        let floor = peaks::noise_floor(&spectrum, self.config.band).max(resolution_floor(x));
         let candidates = self.detect(x, fs, &spectrum, floor);
         let modes = self.select(x, fs, candidates);
         Ok(WindowAnalysis {
@@ -282,7 +322,8 @@ impl Analyzer {
             let half_spectrum =
                 self.engine
                     .amplitude(&detrend(half), fs, 2 * self.config.pad_factor, true);
-            let half_floor = peaks::noise_floor(&half_spectrum, self.config.band);
+            let half_floor =
+                peaks::noise_floor(&half_spectrum, self.config.band).max(resolution_floor(half));
             let half_criteria = PeakCriteria {
                 record_s: record_s / 2.0,
                 ..criteria
@@ -359,6 +400,9 @@ impl Analyzer {
         if x.len() < 16 {
             return Err(AnalysisError::TooFewSamples(x.len()));
         }
+        if x.len() > MAX_WINDOW_SAMPLES {
+            return Err(AnalysisError::TooManySamples(x.len()));
+        }
         if let Some(i) = x.iter().position(|v| !v.is_finite()) {
             return Err(AnalysisError::NonFinite(i));
         }
@@ -387,6 +431,41 @@ impl Analyzer {
         let bins = spectrum.bins_in(self.config.band.0, self.config.band.1);
         spectrum.amplitude[bins].iter().map(|a| a * a).sum()
     }
+}
+
+/// The smallest step between the signal's values: a sensor's quantisation step (one count of
+/// an MPU6050), or 0 when every sample is the same.
+fn quantisation_step(x: &[f64]) -> f64 {
+    let mut sorted = x.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let step = sorted
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    if step.is_finite() { step } else { 0.0 }
+}
+
+/// Whether the signal is constant within one quantisation step (at most two adjacent levels):
+/// a stuck sensor, which holds no vibration to analyse.
+fn is_constant(x: &[f64]) -> bool {
+    let (lo, hi) = x
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+    hi - lo <= quantisation_step(x)
+}
+
+/// The least noise floor the signal can have: the median Hann-windowed amplitude of white
+/// quantisation noise (σ = q/√12 gives 2.04 σ/√n), and no less than 10⁻⁹ of the signal's size
+/// (the round-off of detrending). Without it, a nearly constant signal's floor is round-off,
+/// and its round-off "peaks" stand 60–80 dB above it.
+fn resolution_floor(x: &[f64]) -> f64 {
+    let n = x.len().max(1) as f64;
+    let quantisation = 2.04 * quantisation_step(x) / 12f64.sqrt() / n.sqrt();
+    let size = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    quantisation.max(1e-9 * size)
 }
 
 /// Peaks beyond the modes asked for that are fitted too, so that a spurious one does not crowd

@@ -203,14 +203,70 @@ fn bad_windows_are_errors_not_panics() {
         })
         .is_err()
     );
-    // Silence is analysable: no modes.
-    assert!(
-        analyzer
-            .analyze(&[1.0; 400], 100.0)
-            .unwrap()
-            .modes
-            .is_empty()
+    assert_eq!(
+        analyzer.analyze(&vec![0.0; MAX_WINDOW_SAMPLES + 1], 100.0),
+        Err(AnalysisError::TooManySamples(MAX_WINDOW_SAMPLES + 1))
     );
+    for (modes, pad) in [(0, 4), (MAX_MODES + 1, 4), (2, 0), (2, 1 << 20)] {
+        assert!(
+            Analyzer::new(AnalysisConfig {
+                max_modes: modes,
+                pad_factor: pad,
+                ..Default::default()
+            })
+            .is_err(),
+            "{modes} modes, pad {pad}"
+        );
+    }
+    assert!(
+        Analyzer::new(AnalysisConfig {
+            band: (1e-6, 20.0),
+            ..Default::default()
+        })
+        .is_err()
+    );
+}
+
+#[test]
+fn a_stuck_accelerometer_has_no_modes_and_says_so() {
+    let mut analyzer = Analyzer::new(AnalysisConfig::default()).unwrap();
+    // Gravity on one axis, nothing on the others: every sample the same.
+    let g = vec![G; 4000];
+    let zero = vec![0.0; 4000];
+    assert_eq!(
+        analyzer.analyze(&g, 1000.0),
+        Err(AnalysisError::Constant)
+    );
+    assert_eq!(
+        analyzer.analyze_axes([&zero, &zero, &g], 1000.0, AxisChoice::Auto),
+        Err(AnalysisError::Stuck)
+    );
+    assert_eq!(
+        analyzer.analyze_axes([&zero, &zero, &g], 1000.0, AxisChoice::Fixed(Axis::Y)),
+        Err(AnalysisError::ConstantAxis(Axis::Y))
+    );
+    // Toggling by one count of a ±2 g MPU6050 is still stuck.
+    let lsb = 4.0 * G / 65536.0;
+    let toggling: Vec<f64> = (0..4000)
+        .map(|i| G + lsb * f64::from(u8::from(i % 7 == 0)))
+        .collect();
+    assert_eq!(
+        analyzer.analyze(&toggling, 1000.0),
+        Err(AnalysisError::Constant)
+    );
+    // A slow drift is detrended away; what is left is round-off, which is no mode (it stood
+    // 60–80 dB over a floor of round-off before).
+    let drift: Vec<f64> = (0..4000).map(|i| G + 1e-6 * i as f64).collect();
+    let result = analyzer.analyze(&drift, 1000.0).unwrap();
+    assert!(result.modes.is_empty(), "{:?}", result.modes);
+    // One live axis among stuck ones is the one analysed.
+    let live = FreeDecay::two_mode((0.02, 0.04), 1000.0, 4.0, 3).samples();
+    let n = live.len();
+    let result = analyzer
+        .analyze_axes([&g[..n], &live, &zero[..n]], 1000.0, AxisChoice::Auto)
+        .unwrap();
+    assert_eq!(result.axis, Some(Axis::Y));
+    assert_eq!(result.modes.len(), 2);
 }
 
 #[test]

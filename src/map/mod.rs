@@ -10,9 +10,20 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::analysis::Mode;
+use crate::shaping::design::{check_freq, check_k0, check_zeta};
+use crate::shaping::{MAX_CHAIN_MODES, MAX_ZETA, MIN_K0};
 use crate::tomlfile::{self, TomlError};
 
 pub use interp::{Estimate, Field, Interpolation};
+
+/// Most joint axes in a map: arms with more joints than this are not surveyed joint by joint.
+pub const MAX_AXES: usize = 16;
+/// Most nodes on one axis of a grid (a map's or a survey's): under 1.5° apart over 90°.
+pub const MAX_NODES_PER_AXIS: usize = 64;
+/// Most nodes in a grid: 1024 steps are hours of surveying on a real arm.
+pub const MAX_NODES: usize = 1024;
+/// Highest IMU rate a map may record, Hz.
+const MAX_SAMPLE_RATE_HZ: f64 = 100_000.0;
 
 /// Where a map came from and how it was measured.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -168,9 +179,16 @@ impl FrequencyMap {
     /// A map from measured nodes (in [`grid_points`] order). Checks the same rules as loading.
     pub fn new(meta: Meta, nodes: Vec<Vec<Option<Mode>>>) -> Result<Self, String> {
         check_meta(&meta).map_err(|(_, m)| m)?;
-        let expected = grid_points(&meta.axes_deg).len();
+        let expected = node_count(&meta.axes_deg);
         if nodes.len() != expected {
             return Err(format!("{} nodes for a grid of {expected}", nodes.len()));
+        }
+        for (i, node) in nodes.iter().enumerate() {
+            for (k, m) in node.iter().enumerate() {
+                if let Some(m) = m {
+                    check_mode(m).map_err(|e| format!("node {i}, mode {}: {e}", k + 1))?;
+                }
+            }
         }
         if let Some(i) = nodes.iter().position(|n| n.len() != meta.modes) {
             return Err(format!(
@@ -216,7 +234,7 @@ impl FrequencyMap {
     }
 
     pub fn load(path: &Path) -> Result<Self, MapError> {
-        let text = std::fs::read_to_string(path).map_err(|e| MapError::Io {
+        let text = crate::input::read_text(path, crate::input::MAP_MAX_BYTES).map_err(|e| MapError::Io {
             path: path.display().to_string(),
             message: e.to_string(),
         })?;
@@ -229,19 +247,20 @@ impl FrequencyMap {
         let invalid = |table: &str, key: &str, message: String| {
             MapError::Invalid(tomlfile::at_key(text, origin, table, key, message))
         };
+        // The grid's size is checked (by `check_meta`) before the grid is built.
         check_meta(&file.map).map_err(|(key, m)| invalid("map", key, m))?;
-        let points = grid_points(&file.map.axes_deg);
-        if file.nodes.len() != points.len() {
+        let count = node_count(&file.map.axes_deg);
+        if file.nodes.len() != count {
             return Err(invalid(
                 "map",
                 "axes_deg",
                 format!(
-                    "the grid has {} points but the file has {} [[nodes]]",
-                    points.len(),
+                    "the grid has {count} points but the file has {} [[nodes]]",
                     file.nodes.len()
                 ),
             ));
         }
+        let points = grid_points(&file.map.axes_deg);
         let mut nodes = Vec::with_capacity(points.len());
         for (i, (node, point)) in file.nodes.iter().zip(&points).enumerate() {
             let table = format!("nodes.{i}");
@@ -357,7 +376,7 @@ impl FrequencyMap {
                     freq_hz: f,
                     damping: damping
                         .at(&self.meta.axes_deg, pose_deg, how)
-                        .map(|z| z.clamp(0.0, 0.99)),
+                        .map(|z| z.clamp(0.0, MAX_ZETA)),
                     extrapolated: outside,
                 })
             })
@@ -383,9 +402,44 @@ impl FrequencyMap {
     }
 }
 
+/// Points in the grid of `axes`, saturating (the product of 40 axes overflows).
+fn node_count(axes: &[Vec<f64>]) -> usize {
+    axes.iter().map(Vec::len).fold(1, usize::saturating_mul)
+}
+
 fn check_meta(meta: &Meta) -> Result<(), (&'static str, String)> {
     if meta.axes_deg.is_empty() {
         return Err(("axes_deg", "a map needs at least one joint axis".into()));
+    }
+    if meta.axes_deg.len() > MAX_AXES {
+        return Err((
+            "axes_deg",
+            format!(
+                "{} axes; a map has at most {MAX_AXES} (one per joint)",
+                meta.axes_deg.len()
+            ),
+        ));
+    }
+    if let Some(j) = meta
+        .axes_deg
+        .iter()
+        .position(|a| a.len() > MAX_NODES_PER_AXIS)
+    {
+        return Err((
+            "axes_deg",
+            format!(
+                "axis {} has {} angles; at most {MAX_NODES_PER_AXIS} are allowed",
+                j + 1,
+                meta.axes_deg[j].len()
+            ),
+        ));
+    }
+    let count = node_count(&meta.axes_deg);
+    if count > MAX_NODES {
+        return Err((
+            "axes_deg",
+            format!("the grid has {count} points; at most {MAX_NODES} are allowed"),
+        ));
     }
     if meta.joints.len() != meta.axes_deg.len() {
         return Err((
@@ -411,15 +465,25 @@ fn check_meta(meta: &Meta) -> Result<(), (&'static str, String)> {
             ));
         }
     }
-    if meta.modes == 0 {
-        return Err(("modes", "must be at least 1".into()));
+    if !(1..=MAX_CHAIN_MODES).contains(&meta.modes) {
+        return Err((
+            "modes",
+            format!(
+                "must be 1 to {MAX_CHAIN_MODES} (the longest chain), got {}",
+                meta.modes
+            ),
+        ));
     }
-    if !(meta.sample_rate_hz.is_finite() && meta.sample_rate_hz > 0.0) {
-        return Err(("sample_rate_hz", "must be positive".into()));
+    if !(meta.sample_rate_hz > 0.0 && meta.sample_rate_hz <= MAX_SAMPLE_RATE_HZ) {
+        return Err((
+            "sample_rate_hz",
+            format!(
+                "must be more than 0 and at most {MAX_SAMPLE_RATE_HZ} Hz, got {}",
+                meta.sample_rate_hz
+            ),
+        ));
     }
-    if !(meta.window_s.is_finite() && meta.window_s > 0.0) {
-        return Err(("window_s", "must be positive".into()));
-    }
+    crate::moves::check_window(meta.window_s).map_err(|e| ("window_s", e.to_string()))?;
     Ok(())
 }
 
@@ -430,20 +494,20 @@ fn check_correction(c: &Correction, meta: &Meta) -> Result<(), (&'static str, St
             format!("needs {} finite angles", meta.axes_deg.len()),
         ));
     }
+    // Refinement moves a frequency by a few per cent; a factor of 2 is a different mode.
     if c.freq_factor.len() != meta.modes
-        || c.freq_factor.iter().any(|f| !(f.is_finite() && *f > 0.0))
+        || c.freq_factor.iter().any(|f| !(0.5..=2.0).contains(f))
     {
         return Err((
             "freq_factor",
-            format!("needs {} positive factors", meta.modes),
+            format!("needs {} factors within 0.5–2", meta.modes),
         ));
     }
-    if c.k0.len() != meta.modes
-        || c.k0
-            .iter()
-            .any(|k| !(k.is_finite() && *k > 0.0 && *k <= 1.0))
-    {
-        return Err(("k0", format!("needs {} values in (0, 1]", meta.modes)));
+    if c.k0.len() != meta.modes || c.k0.iter().any(|&k| check_k0(k).is_err()) {
+        return Err((
+            "k0",
+            format!("needs {} values within {MIN_K0}–1", meta.modes),
+        ));
     }
     Ok(())
 }
@@ -459,20 +523,29 @@ fn mode_from_file(m: &ModeFile) -> Result<Option<Mode>, String> {
     let freq_hz = m
         .freq_hz
         .ok_or("has no freq_hz (write `missing = true` if none was found)")?;
-    if !(freq_hz.is_finite() && freq_hz > 0.0) {
-        return Err(format!("frequency must be positive, got {freq_hz}"));
-    }
-    if let Some(z) = m.damping
-        && !(z.is_finite() && (0.0..1.0).contains(&z))
-    {
-        return Err(format!("damping must be in [0, 1), got {z}"));
-    }
-    Ok(Some(Mode {
+    let mode = Mode {
         freq_hz,
         damping: m.damping,
         amplitude: m.amplitude.unwrap_or(0.0),
         snr_db: m.snr_db.unwrap_or(0.0),
-    }))
+    };
+    check_mode(&mode)?;
+    Ok(Some(mode))
+}
+
+/// A node's mode within the shaper design's bounds: a mode no chain could be designed for
+/// (10⁻⁶ Hz, ζ = 1) is refused when the map is read, not when a move is about to use it.
+pub fn check_mode(m: &Mode) -> Result<(), String> {
+    check_freq(m.freq_hz).map_err(|e| e.to_string())?;
+    if let Some(z) = m.damping {
+        check_zeta(z).map_err(|e| e.to_string())?;
+    }
+    for (what, v) in [("amplitude", m.amplitude), ("snr_db", m.snr_db)] {
+        if !v.is_finite() {
+            return Err(format!("{what} must be a finite number, got {v}"));
+        }
+    }
+    Ok(())
 }
 
 fn mode_to_file(m: &Option<Mode>) -> ModeFile {

@@ -245,7 +245,7 @@ fn malformed_maps_name_file_line_and_key() {
         e.starts_with("bad.toml:") && e.contains("key 'nodes.0.modes'"),
         "{e}"
     );
-    assert!(e.contains("frequency must be positive"), "{e}");
+    assert!(e.contains("frequency must be within 0.05–500 Hz"), "{e}");
 
     let text = good.replacen("joints = [\"j0\", \"j1\"]", "joints = [\"j0\"]", 1);
     let e = error_of(&text);
