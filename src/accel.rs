@@ -113,14 +113,27 @@ pub enum CsvError {
 
 /// Timestamps may jitter this much (fraction of a period) before the record is resampled.
 const JITTER_TOLERANCE: f64 = 0.01;
+/// Longest line, bytes: a sample line is a few dozen; more is not an accelerometer CSV.
+pub const MAX_LINE_BYTES: usize = 4096;
+/// Most samples read from a file, and most after resampling: one analysis window.
+pub const MAX_SAMPLES: usize = crate::analysis::MAX_WINDOW_SAMPLES;
 
 /// Reads an accelerometer CSV. `unit` overrides the unit implied by the header.
 pub fn read_csv(path: &Path, unit: Option<AccelUnit>) -> Result<AccelRecord, CsvError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CsvError::Io {
+    let file = std::fs::File::open(path).map_err(|source| CsvError::Io {
         path: path.to_owned(),
         source,
     })?;
-    parse_csv(&text, path, unit)
+    read_csv_from(std::io::BufReader::new(file), path, unit)
+}
+
+/// Parses CSV text; `path` is only used in error messages.
+pub fn parse_csv(
+    text: &str,
+    path: &Path,
+    unit: Option<AccelUnit>,
+) -> Result<AccelRecord, CsvError> {
+    read_csv_from(text.as_bytes(), path, unit)
 }
 
 /// Which column holds what.
@@ -171,23 +184,68 @@ fn header_columns(names: &[&str], path: &Path, line: usize) -> Result<Columns, C
     })
 }
 
-/// Parses CSV text; `path` is only used in error messages.
-pub fn parse_csv(
-    text: &str,
+/// Reads the next line (without its end) into `buf`, at most [`MAX_LINE_BYTES`] of it; `false`
+/// at the end of the input. A line that is too long, binary or not UTF-8 is an error message.
+fn next_line(reader: &mut impl std::io::BufRead, buf: &mut Vec<u8>) -> Result<bool, String> {
+    use std::io::{BufRead, Read};
+    buf.clear();
+    let read = reader
+        .take(MAX_LINE_BYTES as u64 + 1)
+        .read_until(b'\n', buf)
+        .map_err(|e| format!("cannot read: {e}"))?;
+    if read == 0 {
+        return Ok(false);
+    }
+    if let Some(at) = buf.iter().position(|&b| b == 0) {
+        return Err(format!(
+            "a NUL byte at column {}: a binary file, not CSV",
+            at + 1
+        ));
+    }
+    if buf.last() == Some(&b'\n') {
+        buf.pop();
+    } else if buf.len() > MAX_LINE_BYTES {
+        return Err(format!(
+            "line longer than {MAX_LINE_BYTES} bytes (is it an accelerometer CSV?)"
+        ));
+    }
+    if let Err(e) = std::str::from_utf8(buf) {
+        return Err(format!(
+            "not UTF-8 text (an invalid byte at column {})",
+            e.valid_up_to() + 1
+        ));
+    }
+    Ok(true)
+}
+
+/// Reads CSV from `reader` line by line, never holding more than one line of text, and at
+/// most [`MAX_SAMPLES`] samples; `path` is only used in error messages.
+pub fn read_csv_from(
+    mut reader: impl std::io::BufRead,
     path: &Path,
     unit: Option<AccelUnit>,
 ) -> Result<AccelRecord, CsvError> {
     let mut columns: Option<Columns> = None;
     let mut times = Vec::new();
+    let mut lines = Vec::new();
     let mut values: [Vec<f64>; 3] = Default::default();
     let line_error = |line: usize, message: String| CsvError::Line {
         path: path.to_owned(),
         line,
         message,
     };
-    for (index, raw) in text.lines().enumerate() {
-        let line = index + 1;
-        let content = raw.trim();
+    let mut buf = Vec::new();
+    let mut line = 0;
+    while next_line(&mut reader, &mut buf).map_err(|m| line_error(line + 1, m))? {
+        line += 1;
+        let text = std::str::from_utf8(&buf).expect("checked by next_line");
+        // A byte order mark, as spreadsheet programs write, is not part of the header.
+        let text = if line == 1 {
+            text.trim_start_matches('\u{feff}')
+        } else {
+            text
+        };
+        let content = text.trim();
         if content.is_empty() {
             continue;
         }
@@ -221,6 +279,12 @@ pub fn parse_csv(
                 format!("expected {} fields, found {}", cols.count, fields.len()),
             ));
         }
+        if times.len() == MAX_SAMPLES {
+            return Err(line_error(
+                line,
+                format!("more than {MAX_SAMPLES} samples: the most one analysis window takes"),
+            ));
+        }
         let number = |i: usize| -> Result<f64, CsvError> {
             fields[i]
                 .parse::<f64>()
@@ -238,6 +302,7 @@ pub fn parse_csv(
             ));
         }
         times.push(t);
+        lines.push(line);
         for (axis, &column) in values.iter_mut().zip(&cols.axes) {
             axis.push(number(column)?);
         }
@@ -256,15 +321,23 @@ pub fn parse_csv(
     for axis in values.iter_mut() {
         axis.iter_mut().for_each(|v| *v *= unit.to_si());
     }
-    uniform(times, values, unit).map_err(|message| CsvError::File {
-        path: path.to_owned(),
-        message,
+    uniform(times, values, unit).map_err(|(sample, message)| match sample {
+        Some(i) => line_error(lines[i], message),
+        None => CsvError::File {
+            path: path.to_owned(),
+            message,
+        },
     })
 }
 
 /// Puts samples on a uniform time grid: as they are when the timestamps are regular, by linear
-/// interpolation at the median period when they jitter or have gaps.
-fn uniform(times: Vec<f64>, values: [Vec<f64>; 3], unit: AccelUnit) -> Result<AccelRecord, String> {
+/// interpolation at the median period when they jitter or have gaps. The resampled length is
+/// checked before anything is allocated; an error names the sample after the longest gap.
+fn uniform(
+    times: Vec<f64>,
+    values: [Vec<f64>; 3],
+    unit: AccelUnit,
+) -> Result<AccelRecord, (Option<usize>, String)> {
     let mut periods: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
     let mid = periods.len() / 2;
     let period = *periods.select_nth_unstable_by(mid, f64::total_cmp).1;
@@ -276,8 +349,11 @@ fn uniform(times: Vec<f64>, values: [Vec<f64>; 3], unit: AccelUnit) -> Result<Ac
         .windows(2)
         .all(|w| ((w[1] - w[0]) - period).abs() <= JITTER_TOLERANCE * period);
     let start_s = times[0];
+    let span = times[times.len() - 1] - start_s;
+    if !(span.is_finite() && span > 0.0 && period > 0.0) {
+        return Err((None, format!("the timestamps span {span} s: not a usable time base")));
+    }
     if regular {
-        let span = times[times.len() - 1] - start_s;
         return Ok(AccelRecord {
             start_s,
             // The mean period over the whole record is the most precise rate.
@@ -288,13 +364,26 @@ fn uniform(times: Vec<f64>, values: [Vec<f64>; 3], unit: AccelUnit) -> Result<Ac
             resampled: false,
         });
     }
-    let span = times[times.len() - 1] - start_s;
-    let count = (span / period).floor() as usize + 1;
-    if count > 50 * times.len() {
-        return Err(format!(
-            "timestamps are too irregular to resample (median period {period} s over {span} s)"
+    let count = (span / period).floor() + 1.0;
+    let limit = MAX_SAMPLES.min(50 * times.len()) as f64;
+    if count > limit {
+        let (after, gap) = times
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .expect("two samples or more");
+        return Err((
+            Some(after + 1),
+            format!(
+                "time {} s is {gap} s after the sample before: resampled at the median period of \
+                 {period} s the record would hold {count:.0} samples, more than {limit:.0} \
+                 (a far-away or garbled timestamp?)",
+                times[after + 1]
+            ),
         ));
     }
+    let count = count as usize;
     let mut axes: [Vec<f64>; 3] = Default::default();
     let mut j = 0;
     for n in 0..count {
@@ -401,5 +490,87 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert_eq!(e, "rec.csv:2: 'nan' is not a finite number");
+    }
+
+    #[test]
+    fn a_byte_order_mark_and_crlf_line_ends_are_fine() {
+        let r = parse("\u{feff}#time,accel_x,accel_y,accel_z\r\n0,1,2,3\r\n0.5,4,5,6\r\n").unwrap();
+        assert_eq!(r.unit, AccelUnit::MillimetersPerSecond2);
+        assert_eq!(r.len(), 2);
+    }
+
+    #[test]
+    fn a_far_away_timestamp_is_named_before_anything_is_resampled() {
+        // 16 MB of this resampled to 4.9·10⁷ samples before.
+        let mut text = String::from("time,ax,ay,az\n");
+        for n in 0..1000 {
+            text += &format!("{},0,0,1\n", n as f64 * 0.001 + if n % 3 == 0 { 1e-4 } else { 0.0 });
+        }
+        text += "49000,0,0,1\n";
+        let e = parse(&text).unwrap_err().to_string();
+        assert!(e.starts_with("rec.csv:1002: time 49000 s is "), "{e}");
+        assert!(e.contains("far-away"), "{e}");
+    }
+
+    #[test]
+    fn endless_binary_and_long_lines_are_refused_at_their_line() {
+        let e = read_csv(Path::new("/dev/zero"), None).unwrap_err().to_string();
+        assert!(e.starts_with("/dev/zero:1: "), "{e}");
+        let long = format!("time,ax,ay,az\n0,1,2,{}\n", "3".repeat(MAX_LINE_BYTES));
+        let e = parse(&long).unwrap_err().to_string();
+        assert!(e.starts_with("rec.csv:2: line longer than 4096 bytes"), "{e}");
+        let e = read_csv_from(&b"time,ax,ay,az\n0,1,\xff,3\n"[..], Path::new("b.csv"), None)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "b.csv:2: not UTF-8 text (an invalid byte at column 5)");
+        let e = read_csv_from(&b"time,ax,ay,az\n0,1\x002,3\n"[..], Path::new("b.csv"), None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("b.csv:2: a NUL byte at column 4"), "{e}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+
+        /// Arbitrary bytes: never a panic, and every error names the file (and a line within
+        /// the input where it has one).
+        #[test]
+        fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600)) {
+            check_located(&bytes);
+        }
+
+        /// Mutations of a valid file: each line replaced, cut or duplicated, numbers made huge.
+        #[test]
+        fn mutated_csv_never_panics(
+            edits in proptest::collection::vec((0usize..40, 0usize..8), 1..6),
+        ) {
+            let mut lines: Vec<String> = std::iter::once("#time,accel_x,accel_y,accel_z".to_string())
+                .chain((0..30).map(|n| format!("{},{},0,-9806", n as f64 * 0.005, n % 7)))
+                .collect();
+            for (at, how) in edits {
+                let at = at % lines.len();
+                let replacement = match how {
+                    0 => String::new(),
+                    1 => "1e308,1,2,3".into(),
+                    2 => lines[at].replace(',', ""),
+                    3 => format!("{},x", lines[at]),
+                    4 => "\u{feff}time,ax".into(),
+                    5 => "-1e-300,nan,inf,3".into(),
+                    6 => lines[at].repeat(3),
+                    _ => "# comment".into(),
+                };
+                lines[at] = replacement;
+            }
+            check_located(lines.join("\n").as_bytes());
+        }
+    }
+
+    fn check_located(bytes: &[u8]) {
+        let total_lines = bytes.split(|&b| b == b'\n').count();
+        match read_csv_from(bytes, Path::new("p.csv"), None) {
+            Ok(r) => assert!(r.len() >= 2 && r.len() <= MAX_SAMPLES && r.sample_rate_hz > 0.0),
+            Err(CsvError::Line { line, .. }) => assert!((1..=total_lines).contains(&line)),
+            Err(e) => assert!(e.to_string().starts_with("p.csv: "), "{e}"),
+        }
     }
 }

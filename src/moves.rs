@@ -72,7 +72,8 @@ pub fn check_window(window_s: f64) -> Result<(), MoveError> {
         Ok(())
     } else {
         Err(MoveError::BadSpec(format!(
-            "the residual window must be more than 0 and at most {MAX_WINDOW_S} s, got {window_s} s"
+            "the residual window must be more than 0 and at most {MAX_WINDOW_S} s, got {} s",
+            crate::shaping::show(window_s)
         )))
     }
 }
@@ -84,7 +85,8 @@ pub fn check_control_rate(rate_hz: f64) -> Result<(), MoveError> {
     } else {
         Err(MoveError::BadSpec(format!(
             "the control rate must be within {MIN_CONTROL_RATE_HZ}–{MAX_CONTROL_RATE_HZ} Hz, got \
-             {rate_hz} Hz"
+             {} Hz",
+            crate::shaping::show(rate_hz)
         )))
     }
 }

@@ -1,5 +1,7 @@
 //! `quell analyze`: the vibration modes in a recorded accelerometer file.
 
+use std::fs::File;
+use std::io::{BufReader, Cursor, Read};
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -7,9 +9,9 @@ use clap::Args;
 use serde::Serialize;
 
 use super::{Failure, bad_input, emit, json, parse_band};
-use crate::accel::{AccelUnit, read_csv};
+use crate::accel::{AccelUnit, read_csv_from};
 use crate::analysis::{AnalysisConfig, Analyzer, Axis, AxisChoice, Mode};
-use crate::recording::Recording;
+use crate::recording::{MAGIC, Recording};
 
 #[derive(Debug, Args)]
 pub struct AnalyzeArgs {
@@ -55,9 +57,12 @@ struct Report {
 }
 
 /// One window per recorded move or survey node.
-fn run_recording(args: &AnalyzeArgs, config: AnalysisConfig) -> Result<(), Failure> {
+fn run_recording(
+    args: &AnalyzeArgs,
+    config: AnalysisConfig,
+    recording: Recording,
+) -> Result<(), Failure> {
     let name = args.file.display().to_string();
-    let recording = Recording::read(&args.file).map_err(bad_input)?;
     if let Some(w) = &recording.warning {
         eprintln!("warning: {w}");
     }
@@ -100,11 +105,25 @@ pub fn run(args: &AnalyzeArgs) -> Result<(), Failure> {
         max_modes: args.modes,
         ..AnalysisConfig::default()
     };
-    if crate::recording::is_recording(&args.file) {
-        return run_recording(args, config);
-    }
-    let record = read_csv(&args.file, args.unit).map_err(bad_input)?;
+    // The file is opened once and its head kept: a pipe (`/dev/stdin`) cannot be read twice,
+    // and sniffing by reopening lost the head of the CSV.
     let name = args.file.display().to_string();
+    let cannot_read = |e: std::io::Error| bad_input(anyhow::Error::new(e).context(format!("cannot read {name}")));
+    let mut file = File::open(&args.file).map_err(cannot_read)?;
+    let mut head = Vec::with_capacity(MAGIC.len());
+    (&mut file)
+        .take(MAGIC.len() as u64)
+        .read_to_end(&mut head)
+        .map_err(cannot_read)?;
+    let named_mcap = args.file.extension().is_some_and(|e| e == "mcap");
+    if head == MAGIC || (head.len() < MAGIC.len() && named_mcap) {
+        let mut bytes = head;
+        file.read_to_end(&mut bytes).map_err(cannot_read)?;
+        let recording = Recording::parse(&bytes, &args.file).map_err(bad_input)?;
+        return run_recording(args, config, recording);
+    }
+    let reader = BufReader::new(Cursor::new(head).chain(file));
+    let record = read_csv_from(reader, &args.file, args.unit).map_err(bad_input)?;
     if record.resampled {
         eprintln!(
             "warning: {name}: irregular timestamps ({} gaps); resampled to {:.1} Hz by linear \

@@ -154,7 +154,7 @@ pub fn design_chain(
             (zeta, None) => Damping::Zeta(zeta.unwrap_or(0.0)),
         };
         let shaper = design_with_tolerance(kind, f, damping, tolerance)
-            .map_err(|e| bad_input(anyhow!("mode {} ({f} Hz): {e}", i + 1)))?;
+            .map_err(|e| bad_input(anyhow!("--freq: mode {}: {e}", i + 1)))?;
         let (freq_hz, zeta) = match damping {
             Damping::Zeta(z) => (f, z),
             Damping::K0(k0) => {

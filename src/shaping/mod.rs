@@ -40,6 +40,16 @@ pub const MAX_DURATION_S: f64 = 30.0;
 /// How far from 1 the amplitudes of a valid shaper may sum.
 const UNIT_SUM_TOLERANCE: f64 = 1e-9;
 
+/// A number for an error message: as written for everyday sizes, in exponent form for the
+/// extreme ones (10⁻³⁰⁰ is `1e-300`, not three hundred zeros).
+pub fn show(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e9).contains(&v.abs()) {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// One impulse of a shaper: amplitude `a` at delay `t` seconds.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Impulse {
@@ -53,23 +63,23 @@ pub struct Impulse {
 pub enum ShaperError {
     #[error(
         "frequency must be within {MIN_FREQ_HZ}–{MAX_FREQ_HZ} Hz (slower is drift, not a \
-         structural mode; faster is beyond a servo's control rate), got {0} Hz"
+         structural mode; faster is beyond a servo's control rate), got {} Hz", show(*.0)
     )]
     FrequencyOutOfRange(f64),
     #[error(
         "damping ratio must be within 0–{MAX_ZETA} (a mode damped more barely rings, and its \
-         shaper grows without bound as ζ → 1), got {0}"
+         shaper grows without bound as ζ → 1), got {}", show(*.0)
     )]
     DampingOutOfRange(f64),
-    #[error("damping factor k0 must be within {MIN_K0}–1 (ζ 0.69–0), got {0}")]
+    #[error("damping factor k0 must be within {MIN_K0}–1 (ζ 0.69–0), got {}", show(*.0))]
     K0OutOfRange(f64),
     #[error("a chain of {0} shapers is too long: at most {MAX_CHAIN_MODES} modes")]
     TooManyModes(usize),
     #[error("{0} impulses are too many: at most {MAX_IMPULSES}")]
     TooManyImpulses(usize),
-    #[error("the shaper lasts {0:.3} s, longer than the {MAX_DURATION_S} s a move may be delayed")]
+    #[error("the shaper lasts {} s, longer than the {MAX_DURATION_S} s a move may be delayed", show(*.0))]
     TooLong(f64),
-    #[error("sample period must be a positive number of seconds, got {0}")]
+    #[error("sample period must be a positive number of seconds, got {}", show(*.0))]
     BadSamplePeriod(f64),
     #[error(
         "the shaper's {duration_s:.3} s delay is {samples:.3e} samples at a {dt_s:.3e} s sample \
