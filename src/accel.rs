@@ -351,7 +351,10 @@ fn uniform(
     let start_s = times[0];
     let span = times[times.len() - 1] - start_s;
     if !(span.is_finite() && span > 0.0 && period > 0.0) {
-        return Err((None, format!("the timestamps span {span} s: not a usable time base")));
+        return Err((
+            None,
+            format!("the timestamps span {span} s: not a usable time base"),
+        ));
     }
     if regular {
         return Ok(AccelRecord {
@@ -504,7 +507,10 @@ mod tests {
         // 16 MB of this resampled to 4.9·10⁷ samples before.
         let mut text = String::from("time,ax,ay,az\n");
         for n in 0..1000 {
-            text += &format!("{},0,0,1\n", n as f64 * 0.001 + if n % 3 == 0 { 1e-4 } else { 0.0 });
+            text += &format!(
+                "{},0,0,1\n",
+                n as f64 * 0.001 + if n % 3 == 0 { 1e-4 } else { 0.0 }
+            );
         }
         text += "49000,0,0,1\n";
         let e = parse(&text).unwrap_err().to_string();
@@ -514,18 +520,31 @@ mod tests {
 
     #[test]
     fn endless_binary_and_long_lines_are_refused_at_their_line() {
-        let e = read_csv(Path::new("/dev/zero"), None).unwrap_err().to_string();
+        let e = read_csv(Path::new("/dev/zero"), None)
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("/dev/zero:1: "), "{e}");
         let long = format!("time,ax,ay,az\n0,1,2,{}\n", "3".repeat(MAX_LINE_BYTES));
         let e = parse(&long).unwrap_err().to_string();
-        assert!(e.starts_with("rec.csv:2: line longer than 4096 bytes"), "{e}");
-        let e = read_csv_from(&b"time,ax,ay,az\n0,1,\xff,3\n"[..], Path::new("b.csv"), None)
-            .unwrap_err()
-            .to_string();
+        assert!(
+            e.starts_with("rec.csv:2: line longer than 4096 bytes"),
+            "{e}"
+        );
+        let e = read_csv_from(
+            &b"time,ax,ay,az\n0,1,\xff,3\n"[..],
+            Path::new("b.csv"),
+            None,
+        )
+        .unwrap_err()
+        .to_string();
         assert_eq!(e, "b.csv:2: not UTF-8 text (an invalid byte at column 5)");
-        let e = read_csv_from(&b"time,ax,ay,az\n0,1\x002,3\n"[..], Path::new("b.csv"), None)
-            .unwrap_err()
-            .to_string();
+        let e = read_csv_from(
+            &b"time,ax,ay,az\n0,1\x002,3\n"[..],
+            Path::new("b.csv"),
+            None,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.starts_with("b.csv:2: a NUL byte at column 4"), "{e}");
     }
 

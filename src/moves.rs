@@ -300,15 +300,13 @@ pub fn measure_window(
         .iter()
         .map(|a| p2p(a.iter().copied()))
         .fold(0.0, f64::max);
-    let analysed = Analyzer::new(*analysis)
-        .and_then(|mut a| {
-            a.analyze_axes(
-                [&axes[0], &axes[1], &axes[2]],
-                sample_rate_hz,
-                AxisChoice::Auto,
-            )
-        })
-        ;
+    let analysed = Analyzer::new(*analysis).and_then(|mut a| {
+        a.analyze_axes(
+            [&axes[0], &axes[1], &axes[2]],
+            sample_rate_hz,
+            AxisChoice::Auto,
+        )
+    });
     let residual = Residual {
         window_s: window
             .last()

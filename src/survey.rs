@@ -69,7 +69,8 @@ impl SurveyPlan {
     /// Checks the plan against a rig of `joints` joints: the grid (see [`check_grid`]), the
     /// window and the control rate. [`run`] does so before the rig moves.
     pub fn check(&self, joints: usize) -> Result<(), MoveError> {
-        check_grid(&self.grid_deg, joints).map_err(|e| MoveError::BadSpec(format!("survey grid: {e}")))?;
+        check_grid(&self.grid_deg, joints)
+            .map_err(|e| MoveError::BadSpec(format!("survey grid: {e}")))?;
         crate::moves::check_window(self.window_s)?;
         crate::moves::check_control_rate(self.control_rate_hz)?;
         // The analysis settings too: a survey must not fail once it has visited every node.

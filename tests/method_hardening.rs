@@ -65,7 +65,9 @@ fn move_refused(args: &[&str], needles: &[&str]) {
 
 #[test]
 fn shaper_quantities_outside_their_physical_bounds() {
-    let frequencies: Vec<String> = (0..25).map(|k| (1.0 + 0.5 * k as f64).to_string()).collect();
+    let frequencies: Vec<String> = (0..25)
+        .map(|k| (1.0 + 0.5 * k as f64).to_string())
+        .collect();
     let many = frequencies.join(",");
     for (args, needles) in [
         (
@@ -82,7 +84,10 @@ fn shaper_quantities_outside_their_physical_bounds() {
             vec!["--freq", "2", "--k0", "0.001"],
             vec!["k0 must be within 0.05–1"],
         ),
-        (vec!["--freq", &many], vec!["25 frequencies", "at most 8 modes"]),
+        (
+            vec!["--freq", &many],
+            vec!["25 frequencies", "at most 8 modes"],
+        ),
         (
             vec!["--type", "zvd", "--freq", "0.05,0.06"],
             vec!["longer than the 30 s"],
@@ -91,7 +96,10 @@ fn shaper_quantities_outside_their_physical_bounds() {
             vec!["--freq", "2", "--bode", "0:1e308:5"],
             vec!["--bode", "FMAX ≤ 10000 Hz"],
         ),
-        (vec!["--freq", "2", "--bode", "0:10:1000000"], vec!["N ≤ 100000"]),
+        (
+            vec!["--freq", "2", "--bode", "0:10:1000000"],
+            vec!["N ≤ 100000"],
+        ),
         (vec!["--freq", "2", "--bode", "nan:10:5"], vec!["--bode"]),
     ] {
         let mut all = vec!["shaper"];
@@ -99,9 +107,16 @@ fn shaper_quantities_outside_their_physical_bounds() {
         refused(&all, &needles);
     }
     // The bounds themselves are accepted, and a Bode plot up to 10 kHz has no null.
-    let out = quell(&["shaper", "--freq", "0.05,500", "--bode", "0:10000:5", "--json"])
-        .output()
-        .unwrap();
+    let out = quell(&[
+        "shaper",
+        "--freq",
+        "0.05,500",
+        "--bode",
+        "0:10000:5",
+        "--json",
+    ])
+    .output()
+    .unwrap();
     assert!(out.status.success(), "{out:?}");
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(
@@ -115,10 +130,19 @@ fn shaper_quantities_outside_their_physical_bounds() {
 
 #[test]
 fn a_refused_move_fails_before_the_rig_is_opened() {
-    let frequencies: Vec<String> = (0..25).map(|k| (1.0 + 0.5 * k as f64).to_string()).collect();
+    let frequencies: Vec<String> = (0..25)
+        .map(|k| (1.0 + 0.5 * k as f64).to_string())
+        .collect();
     move_refused(&["--to", "30,30", "--freq", "1e-6"], &["0.05–500 Hz"]);
     move_refused(
-        &["--to", "30,30", "--freq", "2", "--damping", "0.9999999999999999"],
+        &[
+            "--to",
+            "30,30",
+            "--freq",
+            "2",
+            "--damping",
+            "0.9999999999999999",
+        ],
         &["damping ratio"],
     );
     move_refused(
@@ -137,10 +161,9 @@ fn a_refused_move_fails_before_the_rig_is_opened() {
 fn a_control_rate_of_a_gigahertz_is_refused_not_allocated() {
     // `control.rate_hz = 1e9` with a shaper: the streaming shaper allocated delay/dt samples.
     let dir = tempfile::tempdir().unwrap();
-    let sim = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/sim.toml"),
-    )
-    .unwrap();
+    let sim =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/sim.toml"))
+            .unwrap();
     let fast = sim.replacen("rate_hz = 200 ", "rate_hz = 1e9 ", 1);
     assert_ne!(fast, sim, "profiles/sim.toml has no 'rate_hz = 200 '");
     let profile = dir.path().join("fast.toml");
@@ -173,7 +196,12 @@ fn a_control_rate_of_a_gigahertz_is_refused_not_allocated() {
 #[test]
 fn bad_maps_name_file_line_and_key_and_move_nothing() {
     for (name, line, key, needle) in [
-        ("axes_40.toml", 11, "map.axes_deg", "40 axes; a map has at most 16"),
+        (
+            "axes_40.toml",
+            11,
+            "map.axes_deg",
+            "40 axes; a map has at most 16",
+        ),
         (
             "grid_1600.toml",
             11,
@@ -214,7 +242,11 @@ fn a_map_extrapolated_below_zero_hertz_is_an_error_not_a_step() {
     let path = fixture("maps", "extrapolates_below_zero.toml");
     move_refused(
         &["--to", "90,45", "--map", &path, "--allow-outside-map"],
-        &[&path, "mode 1: frequency must be within 0.05–500 Hz", "got -7 Hz"],
+        &[
+            &path,
+            "mode 1: frequency must be within 0.05–500 Hz",
+            "got -7 Hz",
+        ],
     );
 }
 
@@ -230,7 +262,11 @@ fn endless_devices_are_refused_at_once() {
 #[test]
 fn bad_csvs_name_file_and_line() {
     for (name, line, needle) in [
-        ("far_timestamp.csv", 1002, "time 49000 s is 48999.001 s after"),
+        (
+            "far_timestamp.csv",
+            1002,
+            "time 49000 s is 48999.001 s after",
+        ),
         ("long_line.csv", 3, "line longer than 4096 bytes"),
         ("binary.csv", 2, "a NUL byte"),
         ("bad_number.csv", 4, "'two' is not a finite number"),
@@ -238,6 +274,19 @@ fn bad_csvs_name_file_and_line() {
         let path = fixture("csv", name);
         refused(&["analyze", &path], &[&format!("{path}:{line}: "), needle]);
     }
+}
+
+#[test]
+fn analysis_settings_beyond_their_bounds() {
+    let path = fixture("csv", "bom.csv");
+    refused(
+        &["analyze", &path, "--modes", "1000000"],
+        &["--modes", "1000000 modes asked for; 1 to 8"],
+    );
+    refused(
+        &["analyze", &path, "--band", "1e-6:20"],
+        &["--band", "from at least 0.05 Hz"],
+    );
 }
 
 #[test]
@@ -279,7 +328,9 @@ fn a_byte_order_mark_and_a_pipe_lose_nothing() {
 
 #[test]
 fn a_survey_grid_beyond_its_bounds_is_refused_before_the_rig_is_opened() {
-    let axis: Vec<String> = (0..1000).map(|k| format!("{:.1}", k as f64 * 0.1)).collect();
+    let axis: Vec<String> = (0..1000)
+        .map(|k| format!("{:.1}", k as f64 * 0.1))
+        .collect();
     let axis = axis.join(",");
     let big = format!("{axis};{axis}");
     let dense: Vec<String> = (0..65).map(|k| k.to_string()).collect();
@@ -311,10 +362,9 @@ fn a_recorded_survey_of_40_axes_is_refused_before_its_grid_is_built() {
     use quell::recording::{RecordEvent, Recorder};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("forty.mcap");
-    let sim = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/sim.toml"),
-    )
-    .unwrap();
+    let sim =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/sim.toml"))
+            .unwrap();
     let mut recorder = Recorder::create(&path, "sim", &sim, 200.0).unwrap();
     let samples: Vec<quell::rig::Sample> = (0..400)
         .map(|n| quell::rig::Sample {

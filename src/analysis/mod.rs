@@ -124,9 +124,7 @@ const MIN_BAND_HZ: f64 = crate::shaping::MIN_FREQ_HZ;
 /// Why a window could not be analysed.
 #[derive(Debug, Error, PartialEq)]
 pub enum AnalysisError {
-    #[error(
-        "band {0}–{1} Hz is not an increasing frequency range from at least {MIN_BAND_HZ} Hz"
-    )]
+    #[error("band {0}–{1} Hz is not an increasing frequency range from at least {MIN_BAND_HZ} Hz")]
     BadBand(f64, f64),
     #[error("sample rate must be positive, got {0} Hz")]
     BadSampleRate(f64),
@@ -138,7 +136,9 @@ pub enum AnalysisError {
     BadModeCount(usize),
     #[error("zero padding factor {0}: 1 to {MAX_PAD_FACTOR} are allowed")]
     BadPadFactor(usize),
-    #[error("the IMU signal is constant on every axis (within one quantisation step): stuck sensor?")]
+    #[error(
+        "the IMU signal is constant on every axis (within one quantisation step): stuck sensor?"
+    )]
     Stuck,
     #[error("axis {0} is constant (within one quantisation step): stuck sensor?")]
     ConstantAxis(Axis),
@@ -232,12 +232,10 @@ impl Analyzer {
                 best.ok_or(AnalysisError::Stuck)?.0
             }
         };
-        let mut result = self
-            .analyze(axes[axis.index()], fs)
-            .map_err(|e| match e {
-                AnalysisError::Constant => AnalysisError::ConstantAxis(axis),
-                e => e,
-            })?;
+        let mut result = self.analyze(axes[axis.index()], fs).map_err(|e| match e {
+            AnalysisError::Constant => AnalysisError::ConstantAxis(axis),
+            e => e,
+        })?;
         result.axis = Some(axis);
         Ok(result)
     }

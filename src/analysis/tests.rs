@@ -233,10 +233,7 @@ fn a_stuck_accelerometer_has_no_modes_and_says_so() {
     // Gravity on one axis, nothing on the others: every sample the same.
     let g = vec![G; 4000];
     let zero = vec![0.0; 4000];
-    assert_eq!(
-        analyzer.analyze(&g, 1000.0),
-        Err(AnalysisError::Constant)
-    );
+    assert_eq!(analyzer.analyze(&g, 1000.0), Err(AnalysisError::Constant));
     assert_eq!(
         analyzer.analyze_axes([&zero, &zero, &g], 1000.0, AxisChoice::Auto),
         Err(AnalysisError::Stuck)

@@ -105,10 +105,13 @@ pub fn run(args: &AnalyzeArgs) -> Result<(), Failure> {
         max_modes: args.modes,
         ..AnalysisConfig::default()
     };
+    // The settings' bounds (--modes, --band) before any file is read.
+    Analyzer::new(config).map_err(|e| bad_input(anyhow::anyhow!("--modes/--band: {e}")))?;
     // The file is opened once and its head kept: a pipe (`/dev/stdin`) cannot be read twice,
     // and sniffing by reopening lost the head of the CSV.
     let name = args.file.display().to_string();
-    let cannot_read = |e: std::io::Error| bad_input(anyhow::Error::new(e).context(format!("cannot read {name}")));
+    let cannot_read =
+        |e: std::io::Error| bad_input(anyhow::Error::new(e).context(format!("cannot read {name}")));
     let mut file = File::open(&args.file).map_err(cannot_read)?;
     let mut head = Vec::with_capacity(MAGIC.len());
     (&mut file)

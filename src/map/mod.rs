@@ -234,9 +234,11 @@ impl FrequencyMap {
     }
 
     pub fn load(path: &Path) -> Result<Self, MapError> {
-        let text = crate::input::read_text(path, crate::input::MAP_MAX_BYTES).map_err(|e| MapError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
+        let text = crate::input::read_text(path, crate::input::MAP_MAX_BYTES).map_err(|e| {
+            MapError::Io {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            }
         })?;
         Self::parse(&text, &path.display().to_string())
     }
@@ -495,9 +497,7 @@ fn check_correction(c: &Correction, meta: &Meta) -> Result<(), (&'static str, St
         ));
     }
     // Refinement moves a frequency by a few per cent; a factor of 2 is a different mode.
-    if c.freq_factor.len() != meta.modes
-        || c.freq_factor.iter().any(|f| !(0.5..=2.0).contains(f))
-    {
+    if c.freq_factor.len() != meta.modes || c.freq_factor.iter().any(|f| !(0.5..=2.0).contains(f)) {
         return Err((
             "freq_factor",
             format!("needs {} factors within 0.5–2", meta.modes),

@@ -279,3 +279,126 @@ fn malformed_maps_name_file_line_and_key() {
         "{e}"
     );
 }
+
+#[test]
+fn the_grid_size_is_checked_before_the_grid_is_built() {
+    // 40 axes of two angles in under 1 KB: 2⁴⁰ points if the grid were built first.
+    let axes = vec![vec![0.0, 1.0]; 40];
+    let mut text = bilinear_map(&[]).to_toml();
+    let start = text.find("axes_deg = ").unwrap();
+    let end = start + text[start..].find('\n').unwrap();
+    text.replace_range(start..end, &format!("axes_deg = {axes:?}"));
+    let joints: Vec<String> = (0..40).map(|j| format!("\"j{j}\"")).collect();
+    let text = text.replacen(
+        "joints = [\"j0\", \"j1\"]",
+        &format!("joints = [{}]", joints.join(", ")),
+        1,
+    );
+    let e = error_of(&text);
+    assert!(
+        e.contains("key 'map.axes_deg'") && e.contains("40 axes"),
+        "{e}"
+    );
+    // The same bound when a map is built in memory (a survey's).
+    let mut m = meta(axes, 1);
+    assert!(
+        FrequencyMap::new(m.clone(), vec![])
+            .unwrap_err()
+            .contains("40 axes")
+    );
+    m.axes_deg = vec![(0..40).map(f64::from).collect(); 2];
+    m.joints.truncate(2);
+    assert!(
+        FrequencyMap::new(m, vec![])
+            .unwrap_err()
+            .contains("1600 points")
+    );
+}
+
+#[test]
+fn node_values_must_be_designable() {
+    let mut nodes = bilinear_map(&[]).nodes().to_vec();
+    nodes[3][1] = mode(1e-300, 0.02);
+    let e = FrequencyMap::new(
+        meta(vec![vec![0.0, 30.0, 60.0, 90.0], vec![0.0, 45.0, 90.0]], 2),
+        nodes,
+    )
+    .unwrap_err();
+    assert!(
+        e.starts_with("node 3, mode 2: frequency must be within"),
+        "{e}"
+    );
+    let good = bilinear_map(&[]).to_toml();
+    let first = good.find("damping = ").unwrap();
+    let end = first + good[first..].find('\n').unwrap();
+    let text = format!(
+        "{}damping = 0.9999999999999999{}",
+        &good[..first],
+        &good[end..]
+    );
+    let e = error_of(&text);
+    assert!(
+        e.contains("key 'nodes.0.modes'") && e.contains("0.9999999999999999"),
+        "{e}"
+    );
+}
+
+/// A map file's error names this file and a line within it.
+fn assert_located(text: &str) {
+    let lines = text.lines().count().max(1);
+    match FrequencyMap::parse(text, "fuzz.toml") {
+        Ok(map) => {
+            // Whatever loads is usable: every node designable, the grid within bounds.
+            assert!(map.nodes().len() <= MAX_NODES);
+            for node in map.nodes() {
+                for m in node.iter().flatten() {
+                    assert!(check_mode(m).is_ok());
+                }
+            }
+        }
+        Err(MapError::Invalid(e)) => {
+            assert_eq!(e.origin, "fuzz.toml");
+            assert!(
+                (1..=lines + 1).contains(&e.line),
+                "line {} of {lines}: {e}",
+                e.line
+            );
+        }
+        Err(e) => panic!("an unlocated error: {e}"),
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn arbitrary_text_never_panics_and_errors_are_located(text in "(?s).{0,400}") {
+        assert_located(&text);
+    }
+
+    /// A good map with its numbers, lines and keys mutated: 40 axes, 1e-300 Hz, NaN, cuts.
+    #[test]
+    fn mutated_maps_never_panic_and_errors_are_located(
+        edits in proptest::collection::vec((0usize..200, 0usize..9), 1..5),
+    ) {
+        let mut lines: Vec<String> =
+            bilinear_map(&[2]).to_toml().lines().map(String::from).collect();
+        for (at, how) in edits {
+            let at = at % lines.len();
+            let line = &lines[at];
+            let key = line.split('=').next().unwrap_or("").trim().to_string();
+            lines[at] = match how {
+                0 => String::new(),
+                1 => format!("{key} = 1e-300"),
+                2 => format!("{key} = nan"),
+                3 => format!("{key} = 1e308"),
+                4 => format!("{key} = -0.0"),
+                5 => format!("axes_deg = {:?}", vec![vec![0.0, 1.0]; 40]),
+                6 => "[[nodes]]".into(),
+                7 => line.replace(", ", ",").replace(']', ", 1e9]"),
+                _ => format!("{line}{line}"),
+            };
+        }
+        assert_located(&lines.join("\n"));
+    }
+}

@@ -179,9 +179,7 @@ impl Shaper {
 
     /// Chains shapers (one per mode) into one sequence; the empty chain is the identity. The
     /// chain's length and duration are checked before anything is convolved.
-    pub fn chain<'a>(
-        shapers: impl IntoIterator<Item = &'a Shaper>,
-    ) -> Result<Shaper, ShaperError> {
+    pub fn chain<'a>(shapers: impl IntoIterator<Item = &'a Shaper>) -> Result<Shaper, ShaperError> {
         let shapers: Vec<&Shaper> = shapers.into_iter().collect();
         if shapers.len() > MAX_CHAIN_MODES {
             return Err(ShaperError::TooManyModes(shapers.len()));
