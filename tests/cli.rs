@@ -123,19 +123,19 @@ fn shaper_bad_input_exits_2() {
     );
     fails_with(
         &["shaper", "--freq", "-1"],
-        "frequency must be a positive number",
+        "frequency must be within 0.05–500 Hz",
     );
     fails_with(
         &["shaper", "--freq", "0"],
-        "frequency must be a positive number",
+        "frequency must be within 0.05–500 Hz",
     );
     fails_with(
         &["shaper", "--freq", "2", "--damping", "1"],
-        "damping ratio must be in [0, 1)",
+        "damping ratio must be within 0–0.7",
     );
     fails_with(
         &["shaper", "--freq", "2", "--damping", "-0.1"],
-        "damping ratio must be in [0, 1)",
+        "damping ratio must be within 0–0.7",
     );
     fails_with(
         &["shaper", "--freq", "1,2", "--damping", "0.1,0.1,0.1"],
@@ -143,7 +143,7 @@ fn shaper_bad_input_exits_2() {
     );
     fails_with(
         &["shaper", "--freq", "2", "--k0", "1.5"],
-        "k0 must be in (0, 1]",
+        "k0 must be within 0.05–1",
     );
     fails_with(
         &["shaper", "--freq", "2", "--bode", "5:1:10"],
