@@ -376,7 +376,8 @@ fn a_recorded_survey_of_40_axes_is_refused_before_its_grid_is_built() {
         })
         .collect();
     recorder.samples(&samples).unwrap();
-    let grid = vec![vec![0.0, 1.0]; 40];
+    // 4⁴⁰ points: the product overflowed (exit 101) when the recording's windows were listed.
+    let grid = vec![vec![0.0, 1.0, 2.0, 3.0]; 40];
     recorder
         .event(
             &RecordEvent::SurveyStart {
@@ -404,7 +405,8 @@ fn a_recorded_survey_of_40_axes_is_refused_before_its_grid_is_built() {
         &[path, "the grid has 40 axes, the rig 2 joints"],
     );
     // Analysing it is fine: its one window is a window like any other.
-    let out = quell(&["analyze", path]).output().unwrap();
-    assert_ne!(out.status.code(), Some(101), "{out:?}");
-    assert_ne!(out.status.code(), Some(134), "{out:?}");
+    let out = quell(&["analyze", path, "--json"]).output().unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["windows"].as_array().unwrap().len(), 1, "{v}");
 }

@@ -275,3 +275,28 @@ fn render(r: &Report) -> String {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+
+        /// `--bode` from outside: never a panic, and what it accepts gives finite frequencies.
+        #[test]
+        fn bode_ranges_are_bounded(
+            text in "[-+0-9.eE:naifNIF ]{0,30}",
+            lo in proptest::num::f64::ANY, hi in proptest::num::f64::ANY, n in 0usize..1_000_000,
+        ) {
+            for s in [text, format!("{lo}:{hi}:{n}")] {
+                if let Ok((lo, hi, n)) = parse_bode(&s) {
+                    proptest::prop_assert!((0.0..hi).contains(&lo) && hi <= BODE_MAX_HZ);
+                    proptest::prop_assert!((2..=BODE_MAX_POINTS).contains(&n));
+                    let last = lo + (hi - lo) * (n - 1) as f64 / (n - 1) as f64;
+                    proptest::prop_assert!(last.is_finite());
+                }
+            }
+        }
+    }
+}
