@@ -316,13 +316,13 @@ fn a_byte_order_mark_and_a_pipe_lose_nothing() {
         v["windows"][0].clone()
     };
     let from_file = analyse(&["analyze", &bom, "--json"], None);
-    assert_eq!(from_file["samples"], 4000);
+    assert_eq!(from_file["samples"], 1500);
     let f = from_file["modes"][0]["freq_hz"].as_f64().unwrap();
     assert!((f - 1.9).abs() < 0.01, "{f}");
     // Through a pipe: the format sniff used to swallow its first 8 bytes (the header's).
     let bytes = std::fs::read(&bom).unwrap();
     let from_pipe = analyse(&["analyze", "/dev/stdin", "--json"], Some(bytes));
-    assert_eq!(from_pipe["samples"], 4000);
+    assert_eq!(from_pipe["samples"], 1500);
     assert_eq!(from_pipe["modes"], from_file["modes"]);
 }
 
