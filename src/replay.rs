@@ -3,9 +3,11 @@
 //! and map). Every residual window is analysed again from the recorded samples, bit for bit
 //! what the live analysis saw. Nothing is sent to any arm.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
+use crossbeam_channel::{Receiver, RecvTimeoutError, SendTimeoutError, Sender, bounded};
 
 use crate::analysis::Mode;
 use crate::map::grid_points;
@@ -189,6 +191,8 @@ struct Player {
     /// Modes found at each node of the survey under way.
     found: Vec<Vec<Mode>>,
     events: Sender<Event>,
+    /// Raised by the workbench's shutdown: stop at the next step, whatever is queued.
+    stop: Arc<AtomicBool>,
 }
 
 impl Worker {
@@ -199,6 +203,7 @@ impl Worker {
         let sample_rate_hz = recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz);
         let markers = markers(&recording);
         let t = recording.samples.first().map_or(0.0, |s| s.t);
+        let stop = Arc::new(AtomicBool::new(false));
         let player = Player {
             recording,
             profile,
@@ -211,11 +216,12 @@ impl Worker {
             paused: false,
             found: Vec::new(),
             events: event_tx,
+            stop: stop.clone(),
         };
         let handle = std::thread::Builder::new()
             .name("quell-replay".into())
             .spawn(move || player.run(command_rx))?;
-        Ok(Worker::from_thread(commands, events, handle))
+        Ok(Worker::from_thread(commands, events, stop, handle))
     }
 }
 
@@ -248,6 +254,9 @@ impl Player {
         let mut last_status = None;
         let mut last_tick = Instant::now();
         loop {
+            if self.stopping() {
+                return;
+            }
             match commands.recv_timeout(TICK.saturating_sub(last_tick.elapsed())) {
                 Ok(Command::Quit) | Err(RecvTimeoutError::Disconnected) => return,
                 Ok(Command::Playback(p)) => self.playback(p),
@@ -299,9 +308,17 @@ impl Player {
         }
     }
 
-    /// Sends the samples and markers up to rig time `until`; false when the workbench is gone.
+    fn stopping(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    /// Sends the samples and markers up to rig time `until`; false when the workbench is gone
+    /// or shutting down.
     fn play_to(&mut self, until: f64) -> bool {
         loop {
+            if self.stopping() {
+                return false;
+            }
             let marker_at = self.markers.get(self.next_marker).map(|(at, _)| *at);
             let stop = marker_at.filter(|at| *at <= until).unwrap_or(until);
             let samples = &self.recording.samples;
@@ -310,8 +327,9 @@ impl Player {
             if end > self.next_sample {
                 let batch = samples[self.next_sample..end].to_vec();
                 self.next_sample = end;
-                // Blocking: a replay drops nothing; the workbench drains every frame.
-                if self.events.send(Event::Samples(batch)).is_err() {
+                // Blocking: a replay drops nothing; the workbench drains every frame (and a
+                // shutdown both drains and raises the flag that ends the wait).
+                if !self.deliver(Event::Samples(batch)) {
                     return false;
                 }
             }
@@ -402,7 +420,21 @@ impl Player {
     }
 
     fn send(&self, event: Event) {
-        let _ = self.events.send(event);
+        let _ = self.deliver(event);
+    }
+
+    /// Sends one event, waiting while the workbench is behind; false when it is gone or
+    /// shutting down (the event is then dropped: nobody will read it).
+    fn deliver(&self, event: Event) -> bool {
+        let mut event = event;
+        loop {
+            match self.events.send_timeout(event, TICK) {
+                Ok(()) => return true,
+                Err(SendTimeoutError::Disconnected(_)) => return false,
+                Err(SendTimeoutError::Timeout(_)) if self.stopping() => return false,
+                Err(SendTimeoutError::Timeout(e)) => event = e,
+            }
+        }
     }
 }
 
@@ -481,7 +513,7 @@ mod tests {
                 Err(_) => break,
             }
         }
-        worker.shutdown();
+        worker.shutdown().unwrap();
         assert!(refused, "a move in a replay is refused");
         assert_eq!(seen, samples, "every sample, none dropped");
         assert_eq!(moves.len(), 2);
@@ -527,7 +559,7 @@ mod tests {
             }
         };
         assert!(status.paused && !status.finished, "{status:?}");
-        worker.shutdown();
+        worker.shutdown().unwrap();
     }
 
     #[test]

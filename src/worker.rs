@@ -2,10 +2,14 @@
 //! samples and results to the UI over bounded channels. It never waits on the UI (a full
 //! channel drops live samples, never results); the UI never waits on the rig.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError, bounded};
+use crossbeam_channel::{
+    Receiver, SendTimeoutError, Sender, TryRecvError, TrySendError, bounded,
+};
 
 use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
@@ -68,6 +72,8 @@ pub enum Event {
     },
     SurveyNode(NodeDone),
     SurveyDone(Box<FrequencyMap>),
+    /// The rig failed (communication lost, a servo fault): the session ends in error.
+    Fault(String),
     /// Nothing runs.
     Idle,
     Stopped,
@@ -82,7 +88,23 @@ pub enum Event {
 pub struct Worker {
     pub commands: Sender<Command>,
     pub events: Receiver<Event>,
+    /// Raised by [`Worker::shutdown`]: the thread stops at its next step even when the command
+    /// channel is full or it is inside a job.
+    stop: Arc<AtomicBool>,
     handle: Option<JoinHandle<()>>,
+}
+
+/// How long [`Worker::shutdown`] waits for the thread. A hardware move checks for a stop every
+/// control tick; only a rig stuck in I/O takes longer, and then the servos' watchdog holds.
+pub const SHUTDOWN_LIMIT: Duration = Duration::from_secs(10);
+
+/// Why a shutdown did not end cleanly.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ShutdownError {
+    #[error("the worker did not stop within {0:?} (the rig may be stuck in I/O)")]
+    Stuck(Duration),
+    #[error("the worker thread panicked")]
+    Panicked,
 }
 
 impl Worker {
@@ -90,52 +112,93 @@ impl Worker {
     pub fn spawn(rig: Box<dyn Rig + Send>, profile: Profile) -> std::io::Result<Self> {
         let (commands, command_rx) = bounded(16);
         let (event_tx, events) = bounded(256);
+        let stop = Arc::new(AtomicBool::new(false));
+        let stop_flag = stop.clone();
         let handle = std::thread::Builder::new()
             .name("quell-worker".into())
             .spawn(move || {
-                let pose = rig.joints().iter().map(|j| j.home_rad).collect();
                 Job {
                     rig: Recorded::new(rig, None),
                     profile,
-                    pose,
+                    pose: None,
                     commands: command_rx,
                     events: event_tx,
+                    stop: stop_flag,
                 }
                 .run()
             })?;
         Ok(Self {
             commands,
             events,
+            stop,
             handle: Some(handle),
         })
     }
 
-    /// A worker made of a thread already running on these channels (the replay player).
+    /// A worker made of a thread already running on these channels (the replay player), which
+    /// watches `stop`.
     pub(crate) fn from_thread(
         commands: Sender<Command>,
         events: Receiver<Event>,
+        stop: Arc<AtomicBool>,
         handle: JoinHandle<()>,
     ) -> Self {
         Self {
             commands,
             events,
+            stop,
             handle: Some(handle),
         }
     }
 
-    /// Stops the arm and the thread, and waits for it.
-    pub fn shutdown(&mut self) {
-        let _ = self.commands.send(Command::Stop);
-        let _ = self.commands.send(Command::Quit);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
+    /// Stops the arm and the thread, and waits for it (at most [`SHUTDOWN_LIMIT`]). Nothing
+    /// here blocks on a channel: the stop goes by flag as well as by command, and the events the
+    /// thread still sends meanwhile (the recording closing, a last error) are drained, so a
+    /// thread blocked on a full event channel gets free; they are returned, in order.
+    pub fn shutdown(&mut self) -> Result<Vec<Event>, ShutdownError> {
+        self.shutdown_within(SHUTDOWN_LIMIT)
+    }
+
+    fn shutdown_within(&mut self, limit: Duration) -> Result<Vec<Event>, ShutdownError> {
+        self.stop.store(true, Ordering::SeqCst);
+        let _ = self.commands.try_send(Command::Stop);
+        let _ = self.commands.try_send(Command::Quit);
+        let mut drained = Vec::new();
+        let Some(handle) = self.handle.take() else {
+            return Ok(drained);
+        };
+        let deadline = Instant::now() + limit;
+        while !handle.is_finished() {
+            if Instant::now() >= deadline {
+                // Dropping the handle detaches the thread; the process exit ends it.
+                return Err(ShutdownError::Stuck(limit));
+            }
+            if let Ok(e) = self.events.recv_timeout(Duration::from_millis(10)) {
+                drained.push(e);
+            }
         }
+        drained.extend(self.events.try_iter());
+        handle.join().map_err(|_| ShutdownError::Panicked)?;
+        Ok(drained)
     }
 }
 
 impl Drop for Worker {
     fn drop(&mut self) {
-        self.shutdown();
+        let _ = self.shutdown();
+    }
+}
+
+/// Sends an event the UI must see: blocking while the UI is behind, but never past a shutdown
+/// (which drains the channel; this only guards against a UI that stopped draining).
+pub(crate) fn send_event(events: &Sender<Event>, stop: &AtomicBool, event: Event) {
+    let mut event = event;
+    loop {
+        match events.send_timeout(event, Duration::from_millis(50)) {
+            Ok(()) | Err(SendTimeoutError::Disconnected(_)) => return,
+            Err(SendTimeoutError::Timeout(e)) if !stop.load(Ordering::SeqCst) => event = e,
+            Err(SendTimeoutError::Timeout(_)) => return,
+        }
     }
 }
 
@@ -146,16 +209,22 @@ struct Job {
     /// The rig, recording the session while a recording runs.
     rig: Recorded<Box<dyn Rig + Send>>,
     profile: Profile,
-    /// The goal the servos hold, rad: where a jog starts and what a stop keeps.
-    pose: Vec<f64>,
+    /// The goal the servos hold, rad: what a stop keeps. `None` until a move when the arm stood
+    /// outside its limits at start-up (nothing is then held or commanded unasked).
+    pose: Option<Vec<f64>>,
     commands: Receiver<Command>,
     events: Sender<Event>,
+    stop: Arc<AtomicBool>,
 }
 
 impl Job {
     fn run(mut self) {
         let mut samples = Vec::new();
+        self.pose = self.start_pose(&mut samples);
         loop {
+            if self.stop.load(Ordering::SeqCst) {
+                return self.record(None);
+            }
             match self.commands.recv_timeout(Duration::from_millis(1)) {
                 Ok(Command::Quit) => return self.record(None),
                 Ok(Command::Stop) => self.stop(),
@@ -169,7 +238,7 @@ impl Job {
                     // Idle: rig time keeps flowing (the live traces), paced by the rig.
                     let until = self.rig.now() + IDLE_TICK_S;
                     if let Err(e) = self.rig.advance(until, &mut samples) {
-                        let _ = self.events.send(Event::Error(e.to_string()));
+                        self.send(Event::Fault(e.to_string()));
                         std::thread::sleep(Duration::from_millis(100));
                     }
                     self.live(&mut samples);
@@ -179,12 +248,43 @@ impl Job {
         }
     }
 
+    /// Where the arm stands at start-up, which is what a stop holds; `None` (and a fault shown)
+    /// when a joint stands outside its limits: holding there would command an illegal goal,
+    /// and driving it back in is the user's call, not the workbench's.
+    fn start_pose(&mut self, samples: &mut Vec<Sample>) -> Option<Vec<f64>> {
+        let until = self.rig.now() + 1.0 / self.rig.sample_rate_hz();
+        if let Err(e) = self.rig.advance(until, samples) {
+            self.send(Event::Fault(e.to_string()));
+            return None;
+        }
+        let measured = samples.last()?.joints.clone();
+        for (i, (q, j)) in measured.iter().zip(self.rig.joints()).enumerate() {
+            if !j.contains(*q) {
+                self.send(Event::Error(format!(
+                    "joint {} ({}) stands at {:.1}°, outside its limits {:.1}°..{:.1}°: \
+                     nothing is held or moved until you send a move",
+                    i + 1,
+                    j.name,
+                    q.to_degrees(),
+                    j.min_rad.to_degrees(),
+                    j.max_rad.to_degrees()
+                )));
+                return None;
+            }
+        }
+        Some(measured)
+    }
+
+    fn send(&self, event: Event) {
+        send_event(&self.events, &self.stop, event);
+    }
+
     /// Ends the recording in progress, and starts one at `to` if given.
     fn record(&mut self, to: Option<std::path::PathBuf>) {
         if let Some(done) = self.rig.finish() {
-            let _ = self.events.send(match done {
+            self.send(match done {
                 Ok(()) => Event::Recording(None),
-                Err(e) => Event::Error(e.to_string()),
+                Err(e) => Event::Error(format!("recording: {e}")),
             });
         }
         if let Some(path) = to {
@@ -197,7 +297,7 @@ impl Job {
                         .send(Event::Recording(Some(path.display().to_string())));
                 }
                 Err(e) => {
-                    let _ = self.events.send(Event::Error(e.to_string()));
+                    self.send(Event::Error(e.to_string()));
                 }
             }
         }
@@ -206,10 +306,8 @@ impl Job {
     /// Reports a write failure that ended the recording.
     fn check_recording(&mut self) {
         if let Some(e) = self.rig.take_error() {
-            let _ = self
-                .events
-                .send(Event::Error(format!("{e}; recording stopped")));
-            let _ = self.events.send(Event::Recording(None));
+            self.send(Event::Error(format!("{e}; recording stopped")));
+            self.send(Event::Recording(None));
         }
     }
 
@@ -228,9 +326,22 @@ impl Job {
         }
     }
 
+    /// Halts and holds the last goal (nothing, when there is none yet: see `pose`).
     fn stop(&mut self) {
-        let _ = self.rig.command(&self.pose);
-        let _ = self.events.send(Event::Stopped);
+        if let Some(pose) = &self.pose {
+            let _ = self.rig.command(pose);
+        }
+        self.send(Event::Stopped);
+    }
+
+    /// Where the arm stands now, from the next sample.
+    fn measured(&mut self) -> Option<Vec<f64>> {
+        let mut s = Vec::new();
+        let now = self.rig.now();
+        self.rig
+            .advance(now + 1.0 / self.rig.sample_rate_hz(), &mut s)
+            .ok()?;
+        s.last().map(|s| s.joints.clone())
     }
 
     /// The goal the rig holds now, from the next sample.
@@ -248,10 +359,15 @@ impl Job {
         let mut quit = false;
         let events = self.events.clone();
         let commands = self.commands.clone();
-        // Live samples during a job, and an ear for Stop / Quit.
+        let stop = self.stop.clone();
+        // Live samples during a job, and an ear for Stop / Quit (and the shutdown flag).
         let mut observer = |new: &[Sample]| -> bool {
             if !new.is_empty() {
                 let _ = events.try_send(Event::Samples(new.to_vec()));
+            }
+            if stop.load(Ordering::SeqCst) {
+                quit = true;
+                return false;
             }
             match commands.try_recv() {
                 Ok(Command::Stop) => false,
@@ -272,19 +388,21 @@ impl Job {
         };
         let result = match command {
             Command::Move { to, shaper } => {
-                let _ = self.events.send(Event::Busy(if shaper.is_some() {
+                self.send(Event::Busy(if shaper.is_some() {
                     "shaped move".into()
                 } else {
                     "raw move".into()
                 }));
-                let from = self.pose.clone();
+                // From the goal held, or (none held yet) from where the arm stands.
+                let from = match self.pose.clone() {
+                    Some(pose) => pose,
+                    None => self.measured().unwrap_or_default(),
+                };
                 self.one_move(from, to, shaper, &mut observer)
                     .map(|o| Event::MoveDone(Box::new(o)))
             }
             Command::Measure { to, shaper } => {
-                let _ = self
-                    .events
-                    .send(Event::Busy("measuring: raw, then shaped".into()));
+                self.send(Event::Busy("measuring: raw, then shaped".into()));
                 let home: Vec<f64> = self.rig.joints().iter().map(|j| j.home_rad).collect();
                 self.one_move(home.clone(), to.clone(), None, &mut observer)
                     .and_then(|raw| {
@@ -296,14 +414,12 @@ impl Job {
                     })
             }
             Command::Survey(plan) => {
-                let _ = self.events.send(Event::Busy("survey".into()));
-                let progress_events = self.events.clone();
+                self.send(Event::Busy("survey".into()));
+                let (progress, stop) = (self.events.clone(), self.stop.clone());
                 run_observed(
                     &mut self.rig,
                     &plan,
-                    |n| {
-                        let _ = progress_events.send(Event::SurveyNode(n.clone()));
-                    },
+                    |n| send_event(&progress, &stop, Event::SurveyNode(n.clone())),
                     &mut observer,
                 )
                 .map(|s| Event::SurveyDone(Box::new(s.map)))
@@ -319,15 +435,18 @@ impl Job {
         self.check_recording();
         match result {
             Ok(event) => {
-                let _ = self.events.send(event);
-                let _ = self.events.send(Event::Idle);
+                self.send(event);
+                self.send(Event::Idle);
             }
-            Err(MoveError::Stopped) => {
-                let _ = self.events.send(Event::Stopped);
+            Err(MoveError::Stopped) => self.send(Event::Stopped),
+            // The rig failed under the move (not the request): the session ends in error.
+            Err(e @ (MoveError::Rig(_) | MoveError::NoArrival(_))) => {
+                self.send(Event::Fault(e.to_string()));
+                self.send(Event::Idle);
             }
             Err(e) => {
-                let _ = self.events.send(Event::Error(e.to_string()));
-                let _ = self.events.send(Event::Idle);
+                self.send(Event::Error(e.to_string()));
+                self.send(Event::Idle);
             }
         }
         !quit
@@ -352,12 +471,12 @@ impl Job {
             Err(e) => {
                 // A stopped move holds where the servos were (execute commanded that).
                 if let Some(hold) = self.held() {
-                    self.pose = hold;
+                    self.pose = Some(hold);
                 }
                 return Err(e);
             }
         };
-        self.pose = to.clone();
+        self.pose = Some(to.clone());
         Ok(outcome(
             &record,
             &to,
@@ -438,7 +557,7 @@ mod tests {
             unreachable!()
         };
         assert_eq!(s.last().unwrap().commanded, to);
-        worker.shutdown();
+        worker.shutdown().unwrap();
     }
 
     #[test]
@@ -463,7 +582,7 @@ mod tests {
         wait_for(&worker, |e| matches!(e, Event::MoveDone(_)));
         worker.commands.send(Command::Record(None)).unwrap();
         wait_for(&worker, |e| matches!(e, Event::Recording(None)));
-        worker.shutdown();
+        worker.shutdown().unwrap();
         let recording = crate::recording::Recording::read(&path).unwrap();
         assert_eq!(recording.warning, None);
         assert_eq!(recording.windows().len(), 1);

@@ -75,5 +75,5 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
             (app, worker)
         }
     };
-    crate::tui::run(app, worker).map_err(|e| Failure::Runtime(anyhow!("terminal: {e}")))
+    crate::tui::run(app, worker).map_err(Failure::Runtime)
 }

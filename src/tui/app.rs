@@ -80,6 +80,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ("?  Esc", "this help / close it"),
     ("Tab  Shift-Tab", "next / previous pane"),
     ("z", "maximise the focused pane (or back)"),
+    ("Ctrl-Z", "stop the arm and suspend (fg resumes)"),
     ("space", "stop: halt the move or survey, hold the arm"),
     (
         "a  b  c",
@@ -142,6 +143,10 @@ pub struct App {
     pub maximized: bool,
     pub help: bool,
     pub quit: bool,
+    /// Ctrl-Z: the event loop gives the terminal back and suspends.
+    pub suspend: bool,
+    /// The first rig failure of the session: shown, and the session ends in error.
+    pub fault: Option<String>,
     pub accel: [Trace; 3],
     pub joints: Vec<Trace>,
     pub show_joints: bool,
@@ -169,6 +174,8 @@ pub struct App {
     pub message: String,
     pub stopped: bool,
     pub recording: bool,
+    /// The file being recorded to, while a recording runs.
+    pub recording_to: Option<String>,
     /// Where the replay is, when the workbench plays a recording back (`quell --replay`).
     pub replay: Option<crate::replay::ReplayStatus>,
     /// Commands for the worker, taken by the event loop.
@@ -204,6 +211,8 @@ impl App {
             maximized: false,
             help: false,
             quit: false,
+            suspend: false,
+            fault: None,
             accel: [
                 Trace::new(capacity),
                 Trace::new(capacity),
@@ -231,6 +240,7 @@ impl App {
             message: "ready: a/b/c pick a target, Enter moves, S surveys, ? help".into(),
             stopped: false,
             recording: false,
+            recording_to: None,
             replay: None,
             outbox: Vec::new(),
             dirty: true,
@@ -320,6 +330,7 @@ impl App {
             }
             Event::Recording(path) => {
                 self.recording = path.is_some();
+                self.recording_to = path.clone();
                 self.message = match path {
                     Some(p) => format!("recording to {p}"),
                     None => "recording stopped".into(),
@@ -332,6 +343,10 @@ impl App {
                 self.replay = Some(status);
             }
             Event::Error(e) => self.message = format!("error: {e}"),
+            Event::Fault(e) => {
+                self.message = format!("error: the rig failed: {e} (q quits)");
+                self.fault.get_or_insert(e);
+            }
         }
     }
 
@@ -478,6 +493,20 @@ impl App {
     pub fn key(&mut self, key: KeyEvent) {
         self.dirty = true;
         let shift = key.modifiers.contains(KeyModifiers::SHIFT);
+        let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
+        // Raw mode turns the terminal's Ctrl-C and Ctrl-Z into keys: they act everywhere.
+        match key.code {
+            KeyCode::Char('z') if ctrl => {
+                self.suspend = true;
+                return;
+            }
+            KeyCode::Char('c') if ctrl => {
+                self.outbox.push(Command::Stop);
+                self.quit = true;
+                return;
+            }
+            _ => {}
+        }
         if self.help {
             if matches!(
                 key.code,
@@ -492,10 +521,6 @@ impl App {
         }
         match key.code {
             KeyCode::Char('q') => {
-                self.outbox.push(Command::Stop);
-                self.quit = true;
-            }
-            KeyCode::Char('c') if key.modifiers.contains(KeyModifiers::CONTROL) => {
                 self.outbox.push(Command::Stop);
                 self.quit = true;
             }

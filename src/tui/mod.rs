@@ -4,9 +4,10 @@
 
 pub mod app;
 pub mod panes;
+pub mod terminal;
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, select, tick, unbounded};
@@ -19,7 +20,7 @@ use ratatui::widgets::Paragraph;
 
 use app::{App, Pane};
 
-use crate::worker::Worker;
+use crate::worker::{Command, Event, Worker};
 
 /// Below this the panes do not fit.
 pub const MIN_SIZE: (u16, u16) = (80, 24);
@@ -134,25 +135,104 @@ fn terminal_events(stop: Arc<AtomicBool>) -> Receiver<TermEvent> {
     rx
 }
 
-/// Runs the workbench until the user quits or a signal (SIGTERM, SIGHUP from a dropped SSH
-/// session, SIGINT) arrives; the arm is stopped and the terminal restored either way (a panic
-/// too: `ratatui::init` installs a restoring hook).
-pub fn run(mut app: App, mut worker: Worker) -> std::io::Result<()> {
-    let signalled = Arc::new(AtomicBool::new(false));
-    for sig in [
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGHUP,
-        signal_hook::consts::SIGINT,
-    ] {
-        signal_hook::flag::register(sig, signalled.clone())?;
+/// The signals that end the workbench (SIGHUP: a dropped SSH session). SIGINT only comes
+/// from outside: in raw mode Ctrl-C is a key.
+const ENDING_SIGNALS: [i32; 4] = [
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGHUP,
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGQUIT,
+];
+
+/// How long a suspend waits for the worker to confirm the stop.
+const SUSPEND_STOP_WAIT: Duration = Duration::from_secs(1);
+
+/// Signal flags the event loop polls (the handlers only store).
+struct Signals {
+    /// The number of the ending signal that arrived last, or 0.
+    ending: Arc<AtomicUsize>,
+    suspend: Arc<AtomicBool>,
+    resumed: Arc<AtomicBool>,
+    ids: Vec<signal_hook::SigId>,
+}
+
+impl Signals {
+    fn register() -> std::io::Result<Self> {
+        let ending = Arc::new(AtomicUsize::new(0));
+        let suspend = Arc::new(AtomicBool::new(false));
+        let resumed = Arc::new(AtomicBool::new(false));
+        let mut ids = Vec::new();
+        for sig in ENDING_SIGNALS {
+            ids.push(signal_hook::flag::register_usize(
+                sig,
+                ending.clone(),
+                sig as usize,
+            )?);
+        }
+        ids.push(signal_hook::flag::register(
+            signal_hook::consts::SIGTSTP,
+            suspend.clone(),
+        )?);
+        ids.push(signal_hook::flag::register(
+            signal_hook::consts::SIGCONT,
+            resumed.clone(),
+        )?);
+        Ok(Self {
+            ending,
+            suspend,
+            resumed,
+            ids,
+        })
     }
-    let mut terminal = ratatui::try_init()?;
+
+    fn ending(&self) -> Option<i32> {
+        match self.ending.load(Ordering::SeqCst) {
+            0 => None,
+            sig => Some(sig as i32),
+        }
+    }
+}
+
+impl Drop for Signals {
+    fn drop(&mut self) {
+        for id in self.ids.drain(..) {
+            signal_hook::low_level::unregister(id);
+        }
+    }
+}
+
+/// How the session ended, when not by the user's quit.
+fn ending_error(signal: Option<i32>, app: &App) -> Option<anyhow::Error> {
+    let closed = match &app.recording_to {
+        Some(path) => format!("; the recording {path} was closed"),
+        None => String::new(),
+    };
+    if let Some(sig) = signal {
+        let name = signal_hook::low_level::signal_name(sig).unwrap_or("a signal");
+        return Some(anyhow::anyhow!(
+            "interrupted by {name}: the arm was stopped{closed}"
+        ));
+    }
+    app.fault
+        .as_ref()
+        .map(|f| anyhow::anyhow!("the rig failed: {f}{closed}"))
+}
+
+/// Runs the workbench until the user quits or a signal (SIGTERM, SIGHUP from a dropped SSH
+/// session, SIGINT, SIGQUIT) arrives; the arm is stopped, any recording closed and the
+/// terminal restored either way (a panic and an abort restore the terminal too, see
+/// [`terminal`]). Ctrl-Z and SIGTSTP stop the arm, give the terminal back and suspend; `fg`
+/// brings the workbench back. A session ended by a signal or a rig fault is an error (exit 1).
+pub fn run(mut app: App, mut worker: Worker) -> anyhow::Result<()> {
+    let signals = Signals::register()?;
+    let mut terminal = terminal::enter()?;
     let stop_input = Arc::new(AtomicBool::new(false));
     let input = terminal_events(stop_input.clone());
     let frames = tick(Duration::from_millis(33));
     let mut last_draw = Instant::now() - Duration::from_secs(1);
     let mut last_key = Instant::now();
     let mut events = worker.events.clone();
+    let mut worker_gone = false;
     let result = (|| -> std::io::Result<()> {
         loop {
             select! {
@@ -168,9 +248,10 @@ pub fn run(mut app: App, mut worker: Worker) -> std::io::Result<()> {
                 recv(events) -> ev => match ev {
                     Ok(e) => app.event(e),
                     Err(_) => {
-                        // The worker is gone: say so once, and stop listening to it.
-                        app.message = "error: the worker stopped; quit and check the rig".into();
-                        app.dirty = true;
+                        // The worker is gone (it panicked): nothing can stop the arm from here
+                        // any more, so end the session.
+                        worker_gone = true;
+                        app.quit = true;
                         events = crossbeam_channel::never();
                     }
                 },
@@ -181,11 +262,26 @@ pub fn run(mut app: App, mut worker: Worker) -> std::io::Result<()> {
                     app.message = "busy: the worker is not taking commands".into();
                 }
             }
-            if signalled.load(Ordering::Relaxed) {
+            if signals.ending().is_some() {
                 app.quit = true;
             }
             if app.quit {
                 return Ok(());
+            }
+            if std::mem::take(&mut app.suspend) | signals.suspend.swap(false, Ordering::SeqCst) {
+                stop_for_suspend(&mut app, &worker);
+                terminal::suspend(&mut terminal)?;
+                signals.resumed.store(false, Ordering::SeqCst);
+                app.message = "resumed (the arm was stopped before the suspend)".into();
+                app.dirty = true;
+                last_draw = Instant::now() - Duration::from_secs(1);
+            }
+            if signals.resumed.swap(false, Ordering::SeqCst) {
+                // Continued after a stop we did not ask for (SIGSTOP): the shell may have reset
+                // the terminal.
+                terminal::resume(&mut terminal)?;
+                app.dirty = true;
+                last_draw = Instant::now() - Duration::from_secs(1);
             }
             // 30 frames a second while a job runs or the user types; the live traces alone
             // scroll one column a frame at 10 (a 10 s window is about a tenth of a second a
@@ -199,10 +295,53 @@ pub fn run(mut app: App, mut worker: Worker) -> std::io::Result<()> {
             }
         }
     })();
-    worker.shutdown();
-    stop_input.store(true, Ordering::Relaxed);
-    ratatui::restore();
-    result
+    // Say what is happening while the arm stops (a hardware move takes a tick or two).
+    if result.is_ok() && !worker_gone {
+        app.message = "stopping the arm…".into();
+        let _ = terminal.draw(|f| render(&app, f));
+    }
+    let shutdown = worker.shutdown();
+    stop_input.store(true, Ordering::SeqCst);
+    terminal::leave();
+    drop(terminal);
+    result?;
+    let drained = shutdown.map_err(anyhow::Error::new)?;
+    // What the worker said while closing (the recording's end, a last fault) still counts.
+    let mut closing_errors = Vec::new();
+    for event in drained {
+        if let Event::Error(e) = &event {
+            closing_errors.push(e.clone());
+        }
+        app.event(event);
+    }
+    if worker_gone {
+        anyhow::bail!("the worker thread stopped unexpectedly; check the rig");
+    }
+    if let Some(e) = ending_error(signals.ending(), &app) {
+        return Err(e);
+    }
+    match closing_errors.pop() {
+        Some(e) => Err(anyhow::anyhow!("while closing: {e}")),
+        None => Ok(()),
+    }
+}
+
+/// Before a suspend: stop the arm, and wait (briefly) for the worker to confirm it.
+fn stop_for_suspend(app: &mut App, worker: &Worker) {
+    if worker.commands.try_send(Command::Stop).is_err() {
+        return;
+    }
+    let deadline = Instant::now() + SUSPEND_STOP_WAIT;
+    while let Ok(e) = worker
+        .events
+        .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+    {
+        let stopped = matches!(e, Event::Stopped);
+        app.event(e);
+        if stopped {
+            return;
+        }
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,110 @@
+//! The terminal's modes on every way in and out: raw mode and the alternate screen on entry;
+//! the user's modes back on a quit, a signal, a panic, an abort (an allocation failure, a stack
+//! overflow) and a suspend (Ctrl-Z, SIGTSTP), and raw mode again on resume (SIGCONT).
+//!
+//! An abort does not unwind: no drop or panic hook runs. The SIGABRT handler restores the
+//! terminal itself, with async-signal-safe calls only (write(2), tcsetattr(3) with the modes
+//! saved at start), then dies of the signal as it would have.
+
+use std::io::{self, IsTerminal};
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicI32, Ordering};
+
+use ratatui::DefaultTerminal;
+use ratatui::crossterm::cursor::{Hide, Show};
+use ratatui::crossterm::execute;
+use ratatui::crossterm::terminal::{
+    EnterAlternateScreen, LeaveAlternateScreen, disable_raw_mode, enable_raw_mode,
+};
+
+/// Leave the alternate screen, show the cursor (what `leave` does, as bytes for the handler).
+const LEAVE_SEQUENCE: &[u8] = b"\x1b[?1049l\x1b[?25h";
+
+/// The terminal's modes before raw mode, for the abort handler.
+static SAVED_MODES: OnceLock<libc::termios> = OnceLock::new();
+/// The descriptor those modes belong to (crossterm's: stdin when it is a terminal).
+static TTY_FD: AtomicI32 = AtomicI32::new(-1);
+static HOOKS: OnceLock<()> = OnceLock::new();
+
+/// Raw mode, the alternate screen and a hidden cursor; the restoring hooks installed once.
+pub fn enter() -> io::Result<DefaultTerminal> {
+    save_modes();
+    HOOKS.get_or_init(install_hooks);
+    enable_raw_mode()?;
+    execute!(io::stdout(), EnterAlternateScreen, Hide)?;
+    ratatui::Terminal::new(ratatui::backend::CrosstermBackend::new(io::stdout()))
+}
+
+/// The user's terminal back: cooked mode, the main screen, the cursor. Safe to call twice.
+pub fn leave() {
+    let _ = disable_raw_mode();
+    let _ = execute!(io::stdout(), LeaveAlternateScreen, Show);
+}
+
+/// Back into the workbench after a stop (SIGCONT): the shell may have reset the modes and
+/// drawn on the screen, so raw mode, the alternate screen and a full redraw.
+pub fn resume(terminal: &mut DefaultTerminal) -> io::Result<()> {
+    // crossterm keeps "raw already" state: leave first so that enable really applies it.
+    let _ = disable_raw_mode();
+    enable_raw_mode()?;
+    execute!(io::stdout(), EnterAlternateScreen, Hide)?;
+    terminal.clear()
+}
+
+/// Ctrl-Z: the user's terminal back, then stop as SIGTSTP would; returns once continued.
+pub fn suspend(terminal: &mut DefaultTerminal) -> io::Result<()> {
+    leave();
+    // SIGTSTP's default action, now that its handler (the flag) has run: SIGSTOP.
+    signal_hook::low_level::emulate_default_handler(signal_hook::consts::SIGTSTP)?;
+    resume(terminal)
+}
+
+fn save_modes() {
+    let fd = if io::stdin().is_terminal() {
+        libc::STDIN_FILENO
+    } else {
+        libc::STDOUT_FILENO
+    };
+    // SAFETY: tcgetattr writes a termios on success; it is only read then.
+    let mut modes: libc::termios = unsafe { std::mem::zeroed() };
+    if unsafe { libc::tcgetattr(fd, &mut modes) } == 0 {
+        TTY_FD.store(fd, Ordering::SeqCst);
+        let _ = SAVED_MODES.set(modes);
+    }
+}
+
+/// The terminal restored from inside a signal handler: async-signal-safe calls only.
+fn restore_from_handler() {
+    // SAFETY: write(2) and tcsetattr(3) are async-signal-safe; the buffer and the termios are
+    // statics that live for the whole program.
+    unsafe {
+        libc::write(
+            libc::STDOUT_FILENO,
+            LEAVE_SEQUENCE.as_ptr().cast(),
+            LEAVE_SEQUENCE.len(),
+        );
+        let fd = TTY_FD.load(Ordering::SeqCst);
+        if let Some(modes) = SAVED_MODES.get()
+            && fd >= 0
+        {
+            libc::tcsetattr(fd, libc::TCSANOW, modes);
+        }
+    }
+}
+
+fn install_hooks() {
+    // A panic anywhere (the UI or the worker thread): the terminal first, then the message.
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        leave();
+        previous(info);
+    }));
+    // SAFETY: the action only calls async-signal-safe functions (see restore_from_handler;
+    // emulate_default_handler is documented async-signal-safe).
+    let _ = unsafe {
+        signal_hook::low_level::register(signal_hook::consts::SIGABRT, || {
+            restore_from_handler();
+            let _ = signal_hook::low_level::emulate_default_handler(signal_hook::consts::SIGABRT);
+        })
+    };
+}
