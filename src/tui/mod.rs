@@ -201,9 +201,9 @@ impl Drop for Signals {
     }
 }
 
-/// How the session ended, when not by the user's quit.
-fn ending_error(signal: Option<i32>, app: &App) -> Option<anyhow::Error> {
-    let closed = match &app.recording_to {
+/// How the session ended, when not by the user's quit (`closed`: the recording it closed).
+fn ending_error(signal: Option<i32>, app: &App, closed: Option<&str>) -> Option<anyhow::Error> {
+    let closed = match closed {
         Some(path) => format!("; the recording {path} was closed"),
         None => String::new(),
     };
@@ -300,6 +300,7 @@ pub fn run(mut app: App, mut worker: Worker) -> anyhow::Result<()> {
         app.message = "stopping the arm…".into();
         let _ = terminal.draw(|f| render(&app, f));
     }
+    let recording = app.recording_to.clone();
     let shutdown = worker.shutdown();
     stop_input.store(true, Ordering::SeqCst);
     terminal::leave();
@@ -308,16 +309,19 @@ pub fn run(mut app: App, mut worker: Worker) -> anyhow::Result<()> {
     let drained = shutdown.map_err(anyhow::Error::new)?;
     // What the worker said while closing (the recording's end, a last fault) still counts.
     let mut closing_errors = Vec::new();
+    let mut closed = None;
     for event in drained {
-        if let Event::Error(e) = &event {
-            closing_errors.push(e.clone());
+        match &event {
+            Event::Error(e) | Event::Fault(e) => closing_errors.push(e.clone()),
+            Event::Recording(None) => closed = recording.clone(),
+            _ => {}
         }
         app.event(event);
     }
     if worker_gone {
         anyhow::bail!("the worker thread stopped unexpectedly; check the rig");
     }
-    if let Some(e) = ending_error(signals.ending(), &app) {
+    if let Some(e) = ending_error(signals.ending(), &app, closed.as_deref()) {
         return Err(e);
     }
     match closing_errors.pop() {
