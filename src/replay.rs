@@ -531,6 +531,24 @@ mod tests {
     }
 
     #[test]
+    fn a_shutdown_ends_a_fast_replay_blocked_on_a_full_event_channel() {
+        // The bundled survey at 16×: hundreds of small batches, more than the channel holds.
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/survey-3x3.mcap");
+        let recording = Recording::read(std::path::Path::new(file)).unwrap();
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let worker = Worker::spawn_replay(recording, profile).unwrap();
+        for _ in 0..4 {
+            worker
+                .commands
+                .send(Command::Playback(Playback::Faster))
+                .unwrap();
+        }
+        crate::worker::tests::until_full(&worker);
+        let drained = crate::worker::tests::shut_down_or_hang(worker).expect("a clean shutdown");
+        assert!(drained.len() >= 256, "{}", drained.len());
+    }
+
+    #[test]
     fn step_goes_to_the_next_result_and_pauses() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("s.mcap");

@@ -513,7 +513,7 @@ pub fn outcome(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::rig::Pace;
     use crate::rig::sim::SimRig;
@@ -530,6 +530,63 @@ mod tests {
                 return e;
             }
         }
+    }
+
+    /// Shuts `worker` down on another thread; panics if that does not return in a minute (a
+    /// hang bound, not a speed check: the shutdown itself is bounded by SHUTDOWN_LIMIT).
+    pub(crate) fn shut_down_or_hang(mut worker: Worker) -> Result<Vec<Event>, ShutdownError> {
+        let (done, result) = bounded(1);
+        std::thread::spawn(move || {
+            let _ = done.send(worker.shutdown());
+        });
+        result
+            .recv_timeout(Duration::from_secs(60))
+            .expect("the shutdown returned")
+    }
+
+    /// Waits (bounded) until the UI's event channel is full: a UI that stopped draining.
+    pub(crate) fn until_full(worker: &Worker) {
+        let deadline = std::time::Instant::now() + Duration::from_secs(60);
+        while !worker.events.is_full() {
+            assert!(std::time::Instant::now() < deadline, "the channel never filled");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn a_shutdown_ends_a_worker_blocked_on_a_full_event_channel() {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+        let worker = Worker::spawn(Box::new(rig), profile.clone()).unwrap();
+        // Idle samples fill the channel the UI does not read; the survey's reports block on it.
+        let grid = vec![vec![0.0, 30.0, 60.0], vec![0.0, 30.0, 60.0]];
+        let plan = SurveyPlan::from_profile(&profile, Some(grid));
+        let _ = worker.commands.try_send(Command::Survey(plan));
+        until_full(&worker);
+        let drained = shut_down_or_hang(worker).expect("a clean shutdown");
+        assert!(drained.len() >= 256, "what was queued is handed back");
+    }
+
+    #[test]
+    fn a_start_pose_is_where_the_arm_stands() {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+        let standing = vec![0.4, 0.2];
+        rig.settle_at(&standing).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        // A stop right away holds where the arm stands, not home.
+        worker.commands.send(Command::Stop).unwrap();
+        wait_for(&worker, |e| matches!(e, Event::Stopped));
+        let Event::Samples(s) =
+            wait_for(&worker, |e| matches!(e, Event::Samples(v) if !v.is_empty()))
+        else {
+            unreachable!()
+        };
+        let last = s.last().unwrap();
+        for (c, q) in last.commanded.iter().zip(&standing) {
+            assert!((c - q).abs() < 1e-3, "{:?} vs {standing:?}", last.commanded);
+        }
+        worker.shutdown().unwrap();
     }
 
     #[test]
