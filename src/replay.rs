@@ -85,15 +85,20 @@ enum Marker {
     },
     /// A survey stopped on the way, as the user saw it live.
     Stopped,
+    /// Something in the recording that cannot be replayed as it was.
+    Warning(String),
 }
+
+/// The largest survey grid a replay rebuilds (a 100 × 100 grid; real ones have tens of nodes).
+const MAX_SURVEY_NODES: usize = 10_000;
 
 /// The markers of a recording, in time order.
 fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
     let mut out = Vec::new();
     let mut shaper = None;
     let mut from_deg = Vec::new();
-    // The survey under way: its grid and the nodes still to come.
-    let mut survey: Option<(Vec<Vec<f64>>, usize)> = None;
+    // The survey under way: its grid, its nodes, and how many are still to come.
+    let mut survey: Option<(Vec<Vec<f64>>, Vec<Vec<f64>>, usize)> = None;
     for e in &recording.events {
         match e {
             RecordEvent::Profile { .. } => {}
@@ -128,9 +133,27 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
             }
             RecordEvent::MoveEnd { .. } => {}
             RecordEvent::SurveyStart { t, grid_deg } => {
-                let total = grid_points(grid_deg).len();
-                survey = Some((grid_deg.clone(), total));
-                out.push((*t, Marker::Busy("survey".into())));
+                // A grid from a file: its size is checked before its nodes are listed.
+                let size = grid_deg
+                    .iter()
+                    .try_fold(1usize, |n, axis| n.checked_mul(axis.len()));
+                survey = match size {
+                    Some(n) if n <= MAX_SURVEY_NODES => {
+                        out.push((*t, Marker::Busy("survey".into())));
+                        let points = grid_points(grid_deg);
+                        Some((grid_deg.clone(), points, n))
+                    }
+                    _ => {
+                        out.push((
+                            *t,
+                            Marker::Warning(format!(
+                                "replay: a survey over more than {MAX_SURVEY_NODES} nodes is \
+                                 not rebuilt"
+                            )),
+                        ));
+                        None
+                    }
+                };
             }
             RecordEvent::SurveyEnd { t, completed } => {
                 // A survey stopped on the way: the moves after it are the user's again.
@@ -141,14 +164,13 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
             RecordEvent::SurveyNode {
                 pose_deg, window_s, ..
             } => {
-                let Some((axes, left)) = survey.as_mut() else {
+                let Some((axes, points, left)) = survey.as_mut() else {
                     continue;
                 };
-                let points = grid_points(axes);
                 let Some(index) = points.iter().position(|p| p == pose_deg) else {
                     continue;
                 };
-                *left -= 1;
+                *left = left.saturating_sub(1);
                 out.push((
                     window_s[1],
                     Marker::Node {
@@ -350,6 +372,7 @@ impl Player {
         match marker {
             Marker::Busy(what) => self.send(Event::Busy(what)),
             Marker::Stopped => self.send(Event::Stopped),
+            Marker::Warning(w) => self.send(Event::Error(w)),
             Marker::MoveDone {
                 to_deg,
                 shaper,
@@ -611,5 +634,148 @@ mod tests {
         let markers = markers(&recording);
         assert!(markers.iter().any(|(_, m)| matches!(m, Marker::Stopped)));
         assert!(matches!(markers.last(), Some((_, Marker::MoveDone { .. }))));
+    }
+}
+
+/// Any recording the reader can hand over (the file is outside input): the player and the
+/// workbench fed by it never panic, whatever its events say.
+#[cfg(test)]
+mod proptests {
+    use super::*;
+    use crate::rig::Sample;
+    use crate::shaping::Impulse;
+    use proptest::prelude::*;
+
+    /// Angles from a small set, so that nodes and grids meet often; and some bad ones.
+    fn angle() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            4 => prop::sample::select(vec![0.0, 30.0, 45.0, 60.0, 90.0]),
+            1 => prop::sample::select(vec![f64::NAN, -1e300, 1e300, f64::INFINITY]),
+        ]
+    }
+
+    fn pose() -> impl Strategy<Value = Vec<f64>> {
+        prop::collection::vec(angle(), 0..4)
+    }
+
+    fn time() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            8 => 0.0..20.0f64,
+            1 => prop::sample::select(vec![f64::NAN, -5.0, 1e12, f64::INFINITY]),
+        ]
+    }
+
+    fn event() -> impl Strategy<Value = RecordEvent> {
+        let impulses = prop::collection::vec(
+            (time(), -2.0..2.0f64).prop_map(|(t, a)| Impulse { t, a }),
+            0..4,
+        );
+        prop_oneof![
+            (time(), pose(), pose(), prop::option::of(impulses)).prop_map(
+                |(t, from_deg, to_deg, shaper)| RecordEvent::MoveStart {
+                    t,
+                    from_deg,
+                    to_deg,
+                    shaper,
+                }
+            ),
+            (time(), pose(), time(), time()).prop_map(|(t, to_deg, command_end_s, window_s)| {
+                RecordEvent::MoveEnd {
+                    t,
+                    to_deg,
+                    command_end_s,
+                    window_s,
+                }
+            }),
+            (time(), prop::collection::vec(pose(), 0..4))
+                .prop_map(|(t, grid_deg)| RecordEvent::SurveyStart { t, grid_deg }),
+            (time(), any::<bool>()).prop_map(|(t, completed)| RecordEvent::SurveyEnd { t, completed }),
+            (time(), pose(), time(), time()).prop_map(|(t, pose_deg, a, b)| {
+                RecordEvent::SurveyNode {
+                    t,
+                    pose_deg,
+                    modes: Vec::new(),
+                    window_s: [a, b],
+                }
+            }),
+        ]
+    }
+
+    fn recording() -> impl Strategy<Value = Recording> {
+        let samples = prop::collection::vec(
+            (
+                0.001..0.05f64,
+                prop::array::uniform3(-20.0..20.0f64),
+                pose(),
+                prop::array::uniform2(-1.0..1.0f64),
+            ),
+            0..600,
+        );
+        let events = prop::collection::vec(event(), 0..16);
+        (samples, events, any::<bool>()).prop_map(|(steps, events, truth)| {
+            let mut t = 0.0;
+            let samples = steps
+                .into_iter()
+                .map(|(dt, accel, joints, tip)| {
+                    t += dt;
+                    Sample {
+                        t,
+                        accel,
+                        commanded: joints.clone(),
+                        joints,
+                        tip: truth.then_some(tip),
+                    }
+                })
+                .collect();
+            Recording {
+                samples,
+                events,
+                warning: None,
+            }
+        })
+    }
+
+    /// Plays `recording` to its end on this thread; every event the workbench would get.
+    fn play(recording: Recording) -> Vec<Event> {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let (events, received) = crossbeam_channel::unbounded();
+        let mut player = Player {
+            sample_rate_hz: recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz),
+            markers: markers(&recording),
+            recording,
+            profile,
+            next_marker: 0,
+            next_sample: 0,
+            t: 0.0,
+            speed: 0,
+            paused: false,
+            found: Vec::new(),
+            events,
+            stop: Arc::new(AtomicBool::new(false)),
+        };
+        player.playback(Playback::Step);
+        player.play_to(f64::INFINITY);
+        drop(player);
+        received.try_iter().collect()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+        #[test]
+        fn any_recording_replays_into_the_workbench_without_a_panic(recording in recording()) {
+            let profile = Profile::resolve(Some("sim")).unwrap();
+            let theme = crate::theme::Theme::resolve(Some("dark"), crate::theme::Palette::Indexed256)
+                .unwrap();
+            let mut app = crate::tui::app::App::new(profile, theme, "replay".into(), None);
+            for event in play(recording) {
+                app.event(event);
+            }
+            for (w, h) in [(160, 48), (80, 24)] {
+                let backend = ratatui::backend::TestBackend::new(w, h);
+                let mut terminal = ratatui::Terminal::new(backend).unwrap();
+                terminal.draw(|f| crate::tui::render(&app, f)).unwrap();
+            }
+        }
     }
 }

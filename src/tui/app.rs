@@ -186,7 +186,24 @@ pub struct App {
 
 fn key_of(deg: &[f64], shaped: bool) -> (i64, i64, bool) {
     let r = |v: f64| (v * 10.0).round() as i64;
-    (r(deg[0]), r(deg.get(1).copied().unwrap_or(0.0)), shaped)
+    let at = |i: usize| deg.get(i).copied().unwrap_or(0.0);
+    (r(at(0)), r(at(1)), shaped)
+}
+
+/// A jog target for `profile` from a pose given in degrees (the paper's have two joints): one
+/// value per joint, home where the pose has none, inside the limits.
+fn target_for(profile: &Profile, deg: &[f64]) -> Vec<f64> {
+    profile
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| {
+            deg.get(i)
+                .copied()
+                .unwrap_or(j.home_deg)
+                .clamp(j.min_deg, j.max_deg)
+        })
+        .collect()
 }
 
 impl App {
@@ -231,7 +248,7 @@ impl App {
             map_mode: 0,
             survey: None,
             remeasuring: None,
-            target_deg: PAPER[0].to_deg.to_vec(),
+            target_deg: target_for(&profile, &PAPER[0].to_deg),
             jog_joint: 0,
             shaped: true,
             last_move: None,
@@ -306,12 +323,24 @@ impl App {
                 match (self.remeasuring.take(), &mut self.map) {
                     (Some(index), Some(map)) => {
                         let mut nodes = map.nodes().to_vec();
-                        nodes[index] = new.node(0).to_vec();
-                        if let Ok(mut updated) = FrequencyMap::new(map.meta.clone(), nodes) {
-                            updated.corrections = map.corrections.clone();
-                            *map = updated;
-                        }
-                        self.message = "node re-measured".into();
+                        let replaced = match (nodes.get_mut(index), new.nodes().first()) {
+                            (Some(slot), Some(found)) => {
+                                *slot = found.clone();
+                                true
+                            }
+                            _ => false,
+                        };
+                        let updated = FrequencyMap::new(map.meta.clone(), nodes)
+                            .ok()
+                            .filter(|_| replaced);
+                        self.message = match updated {
+                            Some(mut updated) => {
+                                updated.corrections = map.corrections.clone();
+                                *map = updated;
+                                "node re-measured".into()
+                            }
+                            None => "the re-measured node does not fit the map; kept it".into(),
+                        };
                     }
                     _ => {
                         self.map_cursor = vec![0; new.meta.axes_deg.len()];
@@ -531,7 +560,7 @@ impl App {
             KeyCode::Char(' ') => self.outbox.push(Command::Stop),
             KeyCode::Char(c @ ('a' | 'b' | 'c')) => {
                 let pose = PAPER[(c as u8 - b'a') as usize];
-                self.target_deg = pose.to_deg.to_vec();
+                self.target_deg = target_for(&self.profile, &pose.to_deg);
                 self.focus = Pane::Jog;
                 self.message = format!(
                     "jog target: pose {} ({:.0}°, {:.0}°)",
@@ -587,14 +616,17 @@ impl App {
             Pane::Jog => match key.code {
                 KeyCode::Left => self.jog_joint = self.jog_joint.saturating_sub(1),
                 KeyCode::Right => {
-                    self.jog_joint = (self.jog_joint + 1).min(self.target_deg.len() - 1)
+                    self.jog_joint = (self.jog_joint + 1).min(self.target_deg.len().saturating_sub(1))
                 }
                 KeyCode::Up | KeyCode::Down => {
                     let step = if shift { 10.0 } else { 1.0 }
                         * if key.code == KeyCode::Up { 1.0 } else { -1.0 };
-                    let j = &self.profile.joints[self.jog_joint];
-                    let v = &mut self.target_deg[self.jog_joint];
-                    *v = (*v + step).clamp(j.min_deg, j.max_deg);
+                    if let (Some(j), Some(v)) = (
+                        self.profile.joints.get(self.jog_joint),
+                        self.target_deg.get_mut(self.jog_joint),
+                    ) {
+                        *v = (*v + step).clamp(j.min_deg, j.max_deg);
+                    }
                 }
                 KeyCode::Enter => self.send_move(),
                 _ => {}
@@ -625,27 +657,44 @@ impl App {
             }
             Pane::Map => {
                 let axes = self.axes();
+                // The cursor has one index per axis of the grid shown (a map read from a file
+                // or replayed may have another number than the profile's survey).
+                self.map_cursor.resize(axes.len(), 0);
+                let last = |a: usize| axes.get(a).map_or(0, |v| v.len().saturating_sub(1));
                 match key.code {
-                    KeyCode::Left => self.map_cursor[0] = self.map_cursor[0].saturating_sub(1),
-                    KeyCode::Right => {
-                        self.map_cursor[0] = (self.map_cursor[0] + 1).min(axes[0].len() - 1)
+                    KeyCode::Left if !axes.is_empty() => {
+                        self.map_cursor[0] = self.map_cursor[0].saturating_sub(1)
+                    }
+                    KeyCode::Right if !axes.is_empty() => {
+                        self.map_cursor[0] = (self.map_cursor[0] + 1).min(last(0))
                     }
                     KeyCode::Down if axes.len() > 1 => {
                         self.map_cursor[1] = self.map_cursor[1].saturating_sub(1)
                     }
                     KeyCode::Up if axes.len() > 1 => {
-                        self.map_cursor[1] = (self.map_cursor[1] + 1).min(axes[1].len() - 1)
+                        self.map_cursor[1] = (self.map_cursor[1] + 1).min(last(1))
                     }
                     KeyCode::Char('f') => {
                         self.map_mode = (self.map_mode + 1) % self.profile.analysis.modes
                     }
+                    KeyCode::Enter | KeyCode::Char('n') if self.busy.is_some() => {
+                        self.message = "busy: stop (space) first".into();
+                    }
+                    KeyCode::Enter | KeyCode::Char('n') if self.replay.is_some() => {
+                        self.message = "replay: moves are not sent anywhere".into();
+                    }
                     KeyCode::Enter | KeyCode::Char('n') => {
-                        let grid = self
+                        let grid: Option<Vec<Vec<f64>>> = self
                             .map_cursor
                             .iter()
                             .zip(&axes)
-                            .map(|(&i, a)| vec![a[i]])
+                            .map(|(&i, a)| a.get(i).map(|v| vec![*v]))
                             .collect();
+                        let Some(grid) = grid.filter(|g| g.len() == self.profile.joints.len())
+                        else {
+                            self.message = "this map's grid does not fit the profile's joints".into();
+                            return;
+                        };
                         let plan = self.survey_plan(Some(grid));
                         // With a map, the node's new modes replace its old ones; without one,
                         // the one-node survey becomes the map.
@@ -694,7 +743,10 @@ impl App {
             return;
         }
         let mut nodes = map.nodes().to_vec();
-        nodes[index][mode] = Some(found);
+        let Some(slot) = nodes.get_mut(index).and_then(|n| n.get_mut(mode)) else {
+            return;
+        };
+        *slot = Some(found);
         if let Ok(mut updated) = FrequencyMap::new(map.meta.clone(), nodes) {
             updated.corrections = map.corrections.clone();
             *map = updated;

@@ -33,12 +33,12 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let peaks: Vec<(f64, f64)> = view
         .modes
         .iter()
-        .map(|m| {
+        .filter_map(|m| {
             let i = view
                 .points
                 .partition_point(|p| p.0 < m.freq_hz)
-                .min(view.points.len() - 1);
-            (m.freq_hz, view.points[i].1)
+                .min(view.points.len().saturating_sub(1));
+            view.points.get(i).map(|p| (m.freq_hz, p.1))
         })
         .collect();
     let datasets = vec![
