@@ -190,6 +190,14 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
             }
         }
     }
+    // A time past the last sample (a window cut off, a bad number) is the end of the
+    // recording: the playback reaches every marker, so it always finishes.
+    let end = recording.samples.last().map_or(0.0, |s| s.t);
+    for (at, _) in &mut out {
+        if at.is_nan() || *at > end {
+            *at = end;
+        }
+    }
     out.sort_by(|a, b| a.0.total_cmp(&b.0));
     out
 }
@@ -689,7 +697,8 @@ mod proptests {
             }),
             (time(), prop::collection::vec(pose(), 0..4))
                 .prop_map(|(t, grid_deg)| RecordEvent::SurveyStart { t, grid_deg }),
-            (time(), any::<bool>()).prop_map(|(t, completed)| RecordEvent::SurveyEnd { t, completed }),
+            (time(), any::<bool>())
+                .prop_map(|(t, completed)| RecordEvent::SurveyEnd { t, completed }),
             (time(), pose(), time(), time()).prop_map(|(t, pose_deg, a, b)| {
                 RecordEvent::SurveyNode {
                     t,
@@ -755,8 +764,155 @@ mod proptests {
         };
         player.playback(Playback::Step);
         player.play_to(f64::INFINITY);
+        assert!(player.finished(), "a replay always reaches its end");
         drop(player);
         received.try_iter().collect()
+    }
+
+    const ODD_FIXTURE: &str = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/tui/odd-events.mcap"
+    );
+
+    /// Writes the committed fixture `tests/fixtures/tui/odd-events.mcap`: a real recording
+    /// (the sim profile, 12 s of a ringing arm) whose events are what a damaged or foreign
+    /// file may say. Run by hand: `cargo test --lib -- --ignored write_the_odd_events_fixture`.
+    #[test]
+    #[ignore]
+    fn write_the_odd_events_fixture() {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let path = std::path::Path::new(ODD_FIXTURE);
+        let mut r =
+            crate::recording::Recorder::create(path, "sim", &profile.source, 200.0).unwrap();
+        let samples: Vec<Sample> = (0..2400)
+            .map(|i| {
+                let t = f64::from(i) / 200.0;
+                let ring = (-0.3 * t).exp() * (2.0 * std::f64::consts::PI * 1.9 * t).sin();
+                Sample {
+                    t,
+                    accel: [ring, 0.1 * ring, 9.81],
+                    joints: vec![0.5, 0.5],
+                    commanded: vec![0.5, 0.5],
+                    tip: Some([0.01 * ring, 0.0]),
+                }
+            })
+            .collect();
+        r.samples(&samples).unwrap();
+        let axis: Vec<f64> = (0..1000).map(f64::from).collect();
+        let events = [
+            // A move to no pose at all, its window inside the samples.
+            RecordEvent::MoveStart {
+                t: 0.5,
+                from_deg: vec![],
+                to_deg: vec![],
+                shaper: None,
+            },
+            RecordEvent::MoveEnd {
+                t: 1.0,
+                to_deg: vec![],
+                command_end_s: 1.0,
+                window_s: 2.0,
+            },
+            // A shaped move whose impulses are no shaper, ending far past the recording.
+            RecordEvent::MoveStart {
+                t: 3.0,
+                from_deg: vec![0.0; 5],
+                to_deg: vec![1e300, -1e300],
+                shaper: Some(vec![Impulse { t: -1.0, a: 7.0 }]),
+            },
+            RecordEvent::MoveEnd {
+                t: 3.5,
+                to_deg: vec![1e300],
+                command_end_s: 3.5,
+                window_s: 1e12,
+            },
+            // A survey over 10¹² nodes, with a node of it, and its end.
+            RecordEvent::SurveyStart {
+                t: 4.0,
+                grid_deg: vec![axis; 4],
+            },
+            RecordEvent::SurveyNode {
+                t: 5.0,
+                pose_deg: vec![1.0, 2.0, 3.0, 4.0],
+                modes: vec![],
+                window_s: [6.0, 4.0],
+            },
+            RecordEvent::SurveyEnd {
+                t: 6.0,
+                completed: true,
+            },
+            // A node outside any survey, and a survey with an empty axis.
+            RecordEvent::SurveyNode {
+                t: 7.0,
+                pose_deg: vec![],
+                modes: vec![],
+                window_s: [7.0, 8.0],
+            },
+            RecordEvent::SurveyStart {
+                t: 8.0,
+                grid_deg: vec![vec![], vec![45.0]],
+            },
+            RecordEvent::SurveyNode {
+                t: 9.0,
+                pose_deg: vec![45.0],
+                modes: vec![],
+                window_s: [8.0, 10.0],
+            },
+            RecordEvent::SurveyEnd {
+                t: 10.0,
+                completed: false,
+            },
+        ];
+        for e in &events {
+            r.event(e, e.t()).unwrap();
+        }
+        r.finish().unwrap();
+    }
+
+    #[test]
+    fn the_odd_events_fixture_replays_into_the_workbench() {
+        let recording = Recording::read(std::path::Path::new(ODD_FIXTURE)).unwrap();
+        assert_eq!(recording.warning, None);
+        assert!(recording.events.len() > 10, "{}", recording.events.len());
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let theme =
+            crate::theme::Theme::resolve(Some("dark"), crate::theme::Palette::Indexed256).unwrap();
+        let mut app = crate::tui::app::App::new(profile, theme, "replay".into(), None);
+        let events = play(recording);
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(e, Event::Error(w) if w.contains("not rebuilt"))),
+            "the huge survey is said to be skipped"
+        );
+        assert!(events.iter().any(|e| matches!(e, Event::MoveDone(_))));
+        for e in events {
+            app.event(e);
+        }
+        let backend = ratatui::backend::TestBackend::new(160, 48);
+        let mut terminal = ratatui::Terminal::new(backend).unwrap();
+        terminal.draw(|f| crate::tui::render(&app, f)).unwrap();
+    }
+
+    #[test]
+    fn a_huge_survey_grid_is_refused_not_listed() {
+        // 1000⁴ nodes would be an allocation abort if listed.
+        let axis: Vec<f64> = (0..1000).map(f64::from).collect();
+        let recording = Recording {
+            samples: Vec::new(),
+            events: vec![RecordEvent::SurveyStart {
+                t: 0.0,
+                grid_deg: vec![axis; 4],
+            }],
+            warning: None,
+        };
+        let events = play(recording);
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(e, Event::Error(w) if w.contains("not rebuilt"))),
+            "{events:?}"
+        );
     }
 
     proptest! {

@@ -7,9 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{
-    Receiver, SendTimeoutError, Sender, TryRecvError, TrySendError, bounded,
-};
+use crossbeam_channel::{Receiver, SendTimeoutError, Sender, TryRecvError, TrySendError, bounded};
 
 use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
@@ -548,7 +546,10 @@ pub(crate) mod tests {
     pub(crate) fn until_full(worker: &Worker) {
         let deadline = std::time::Instant::now() + Duration::from_secs(60);
         while !worker.events.is_full() {
-            assert!(std::time::Instant::now() < deadline, "the channel never filled");
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the channel never filled"
+            );
             std::thread::sleep(Duration::from_millis(5));
         }
     }

@@ -122,7 +122,10 @@ impl Session {
             if let Some(pid) = text.lines().next().and_then(|l| l.trim().parse().ok()) {
                 return pid;
             }
-            assert!(start.elapsed() < Duration::from_secs(10), "no quell process");
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "no quell process"
+            );
             std::thread::sleep(Duration::from_millis(50));
         }
     }
@@ -252,7 +255,9 @@ fn a_signal_ends_a_recorded_survey(tag: &str, sig: i32, name: &str) {
     assert_eq!(s.exit_status(15), "1", "{}", s.stderr());
     let err = s.stderr();
     assert!(
-        err.contains(&format!("error: interrupted by {name}: the arm was stopped")),
+        err.contains(&format!(
+            "error: interrupted by {name}: the arm was stopped"
+        )),
         "{err}"
     );
     assert!(err.contains("was closed"), "{err}");
@@ -298,7 +303,11 @@ fn sigquit_is_handled_like_sigterm() {
     let pid = s.quell_pid();
     s.signal(pid, libc::SIGQUIT);
     assert_eq!(s.exit_status(15), "1");
-    assert!(s.stderr().contains("interrupted by SIGQUIT"), "{}", s.stderr());
+    assert!(
+        s.stderr().contains("interrupted by SIGQUIT"),
+        "{}",
+        s.stderr()
+    );
     s.assert_restored();
 }
 
@@ -476,10 +485,7 @@ fn stand_and_stop(raw: [i64; 2], expect: &str) -> StandingRun {
         if text.contains("Jog") {
             break Some(text);
         }
-        assert!(
-            start.elapsed() < Duration::from_secs(15),
-            "neither: {text}"
-        );
+        assert!(start.elapsed() < Duration::from_secs(15), "neither: {text}");
         std::thread::sleep(Duration::from_millis(100));
     };
     let came_up = outcome.is_some();
@@ -494,7 +500,11 @@ fn stand_and_stop(raw: [i64; 2], expect: &str) -> StandingRun {
             first
         }
         None => {
-            assert_eq!(s.exit_status(1), "1", "a refused start is a runtime failure");
+            assert_eq!(
+                s.exit_status(1),
+                "1",
+                "a refused start is a runtime failure"
+            );
             s.stderr()
         }
     };
@@ -514,7 +524,10 @@ fn servos_standing_away_from_home_are_held_there_on_stop_and_quit() {
     // 2400 counts: about 31° on both joints, inside the bench's 0..90° but not home (0°).
     let run = stand_and_stop([2400, 2400], "Jog");
     assert!(run.came_up, "{}", run.shown);
-    assert!(!run.goals.is_empty(), "the rig held the arm (it streams its goals)");
+    assert!(
+        !run.goals.is_empty(),
+        "the rig held the arm (it streams its goals)"
+    );
     assert!(
         run.goals.iter().all(|g| *g == (2400, 2400)),
         "only the standing pose may be commanded (a stop and a quit hold it), got {:?}",
@@ -539,13 +552,64 @@ fn servos_standing_outside_their_limits_are_named_and_not_driven() {
         // The workbench side: the worker held nothing and sent nothing for the stop or the
         // quit. What the rig streams by itself before any command (its start-up hold) is the
         // hardware layer's, which refuses to open on such servos (the branch below).
-        eprintln!("note: the rig opened on servos outside their limits; goals {:?}", {
-            let mut g = run.goals.clone();
-            g.dedup();
-            g
-        });
+        eprintln!(
+            "note: the rig opened on servos outside their limits; goals {:?}",
+            {
+                let mut g = run.goals.clone();
+                g.dedup();
+                g
+            }
+        );
     } else {
         assert!(run.goals.is_empty(), "a refused start sends no goal");
     }
     run.session.assert_restored();
+}
+
+#[test]
+fn a_rig_fault_is_shown_and_the_session_ends_with_exit_1_naming_the_servo() {
+    if !have_tmux() {
+        return;
+    }
+    // Servo 2 stops answering 3 s into the emulator's life, with the workbench idle on it.
+    let emu = Emulator::start(&["--fault", "silent:2@3"]);
+    let s = Session::quell(
+        "fault",
+        &format!("--profile {BENCH} --port {}", emu.link().display()),
+    );
+    s.wait_for("Jog", 15);
+    let shown = s.wait_for("the rig failed", 15);
+    assert!(shown.contains("servo 2"), "{shown}");
+    s.keys(&["q"]);
+    assert_eq!(s.exit_status(15), "1");
+    let err = s.stderr();
+    assert!(
+        err.contains("error: the rig failed: servo 2 (elbow)"),
+        "{err}"
+    );
+    s.assert_restored();
+}
+
+#[test]
+fn a_recording_with_odd_events_replays_without_a_crash() {
+    if !have_tmux() {
+        return;
+    }
+    // A move to no pose, impulses that make no shaper, a window past the end, a survey over
+    // 10¹² nodes, a node outside any survey, an empty grid axis.
+    let fixture = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/tui/odd-events.mcap"
+    );
+    let s = Session::quell("odd", &format!("--replay {fixture}"));
+    s.wait_for("moves are not sent anywhere", 15);
+    for _ in 0..6 {
+        s.keys(&[">"]);
+    }
+    s.wait_for("■ replay", 20);
+    s.keys(&["Tab", "Enter", "Tab", "Enter", "Tab", "Enter"]);
+    s.keys(&["q"]);
+    assert_eq!(s.exit_status(15), "0", "{}", s.stderr());
+    assert!(!s.stderr().contains("panicked"), "{}", s.stderr());
+    s.assert_restored();
 }

@@ -616,7 +616,8 @@ impl App {
             Pane::Jog => match key.code {
                 KeyCode::Left => self.jog_joint = self.jog_joint.saturating_sub(1),
                 KeyCode::Right => {
-                    self.jog_joint = (self.jog_joint + 1).min(self.target_deg.len().saturating_sub(1))
+                    self.jog_joint =
+                        (self.jog_joint + 1).min(self.target_deg.len().saturating_sub(1))
                 }
                 KeyCode::Up | KeyCode::Down => {
                     let step = if shift { 10.0 } else { 1.0 }
@@ -692,7 +693,8 @@ impl App {
                             .collect();
                         let Some(grid) = grid.filter(|g| g.len() == self.profile.joints.len())
                         else {
-                            self.message = "this map's grid does not fit the profile's joints".into();
+                            self.message =
+                                "this map's grid does not fit the profile's joints".into();
                             return;
                         };
                         let plan = self.survey_plan(Some(grid));

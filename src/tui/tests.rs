@@ -256,3 +256,101 @@ fn the_rolling_spectrum_follows_the_live_samples() {
     let text = screen(&app, 160, 48);
     assert!(text.contains("Spectrum (rolling)"), "{text}");
 }
+
+/// Keys are outside input: any sequence of them leaves the workbench whole, and never makes it
+/// command a motion the keys did not ask for, or one outside the joint limits.
+mod key_proptests {
+    use super::*;
+    use crate::worker::Command;
+    use proptest::prelude::*;
+
+    fn any_key() -> impl Strategy<Value = KeyEvent> {
+        let code = prop_oneof![
+            any::<char>().prop_map(KeyCode::Char),
+            prop::sample::select(
+                "qQ?zZsStTmMrRhHabcjwnfp.<>+-=12 \u{1a}\u{3}"
+                    .chars()
+                    .collect::<Vec<_>>()
+            )
+            .prop_map(KeyCode::Char),
+            prop::sample::select(vec![
+                KeyCode::Enter,
+                KeyCode::Tab,
+                KeyCode::BackTab,
+                KeyCode::Esc,
+                KeyCode::Left,
+                KeyCode::Right,
+                KeyCode::Up,
+                KeyCode::Down,
+                KeyCode::Backspace,
+                KeyCode::F(5),
+            ]),
+        ];
+        let modifiers = prop::sample::select(vec![
+            KeyModifiers::NONE,
+            KeyModifiers::SHIFT,
+            KeyModifiers::CONTROL,
+            KeyModifiers::ALT,
+        ]);
+        (code, modifiers).prop_map(|(c, m)| KeyEvent::new(c, m))
+    }
+
+    /// Keys that may ask for a motion (Enter in the jog or map pane, h, m, S, n).
+    fn asks_for_motion(k: &KeyEvent) -> bool {
+        matches!(
+            k.code,
+            KeyCode::Enter | KeyCode::Char('h' | 'm' | 'S' | 'n')
+        )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+        #[test]
+        fn any_keys_leave_the_workbench_whole_and_move_nothing_unasked(
+            keys in prop::collection::vec(any_key(), 0..80),
+            with_map in any::<bool>(),
+            size in (1u16..200, 1u16..60),
+        ) {
+            let mut app = app();
+            if with_map {
+                app.map = Some(map_once().clone());
+            }
+            let profile = profile();
+            let mut asked = 0;
+            let mut motions = 0;
+            for k in &keys {
+                asked += usize::from(asks_for_motion(k));
+                app.key(*k);
+                for command in app.outbox.drain(..) {
+                    let to = match command {
+                        Command::Move { to, .. } | Command::Measure { to, .. } => Some(to),
+                        Command::Survey(_) => None,
+                        _ => continue,
+                    };
+                    motions += 1;
+                    if let Some(to) = to {
+                        prop_assert_eq!(to.len(), profile.joints.len());
+                        for (q, j) in to.iter().zip(&profile.joints) {
+                            let deg = q.to_degrees();
+                            prop_assert!(
+                                deg >= j.min_deg - 1e-9 && deg <= j.max_deg + 1e-9,
+                                "{} outside {}..{}", deg, j.min_deg, j.max_deg
+                            );
+                        }
+                    }
+                }
+                app.quit = false;
+                app.suspend = false;
+            }
+            prop_assert!(motions <= asked, "{} motions for {} keys asking", motions, asked);
+            screen(&app, size.0, size.1);
+        }
+    }
+
+    /// The 3 × 3 map, surveyed once for all cases.
+    fn map_once() -> &'static FrequencyMap {
+        static MAP: std::sync::OnceLock<FrequencyMap> = std::sync::OnceLock::new();
+        MAP.get_or_init(map)
+    }
+}
