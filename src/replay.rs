@@ -97,8 +97,9 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
     let mut out = Vec::new();
     let mut shaper = None;
     let mut from_deg = Vec::new();
-    // The survey under way: its grid, its nodes, and how many are still to come.
-    let mut survey: Option<(Vec<Vec<f64>>, Vec<Vec<f64>>, usize)> = None;
+    // The survey under way: its grid (axes), its nodes, and how many are still to come.
+    type Grid = Vec<Vec<f64>>;
+    let mut survey: Option<(Grid, Grid, usize)> = None;
     for e in &recording.events {
         match e {
             RecordEvent::Profile { .. } => {}
