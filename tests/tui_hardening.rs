@@ -293,22 +293,33 @@ fn sighup_during_a_recorded_survey_exits_1_with_the_recording_closed() {
     }
 }
 
-#[test]
-fn sigquit_is_handled_like_sigterm() {
-    if !have_tmux() {
-        return;
-    }
-    let s = Session::quell("quit", "");
+/// A signal from outside on an idle workbench: exit 1 naming it, the terminal restored.
+fn an_outside_signal_ends_it(tag: &str, sig: i32, name: &str) {
+    let s = Session::quell(tag, "");
     s.wait_for("Jog", 15);
     let pid = s.quell_pid();
-    s.signal(pid, libc::SIGQUIT);
+    s.signal(pid, sig);
     assert_eq!(s.exit_status(15), "1");
     assert!(
-        s.stderr().contains("interrupted by SIGQUIT"),
+        s.stderr().contains(&format!("interrupted by {name}")),
         "{}",
         s.stderr()
     );
     s.assert_restored();
+}
+
+#[test]
+fn sigquit_is_handled_like_sigterm() {
+    if have_tmux() {
+        an_outside_signal_ends_it("quit", libc::SIGQUIT, "SIGQUIT");
+    }
+}
+
+#[test]
+fn sigint_from_outside_is_handled_like_sigterm() {
+    if have_tmux() {
+        an_outside_signal_ends_it("int", libc::SIGINT, "SIGINT");
+    }
 }
 
 #[test]

@@ -305,7 +305,7 @@ pub fn run(mut app: App, mut worker: Worker) -> anyhow::Result<()> {
     stop_input.store(true, Ordering::SeqCst);
     terminal::leave();
     drop(terminal);
-    result?;
+    result.map_err(|e| anyhow::Error::new(e).context("terminal"))?;
     let drained = shutdown.map_err(anyhow::Error::new)?;
     // What the worker said while closing (the recording's end, a last fault) still counts.
     let mut closing_errors = Vec::new();

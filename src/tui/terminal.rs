@@ -30,9 +30,16 @@ static HOOKS: OnceLock<()> = OnceLock::new();
 pub fn enter() -> io::Result<DefaultTerminal> {
     save_modes();
     HOOKS.get_or_init(install_hooks);
-    enable_raw_mode()?;
-    execute!(io::stdout(), EnterAlternateScreen, Hide)?;
-    ratatui::Terminal::new(ratatui::backend::CrosstermBackend::new(io::stdout()))
+    let entered = enable_raw_mode()
+        .and_then(|()| execute!(io::stdout(), EnterAlternateScreen, Hide))
+        .and_then(|()| {
+            ratatui::Terminal::new(ratatui::backend::CrosstermBackend::new(io::stdout()))
+        });
+    if entered.is_err() {
+        // Half way in is no way to leave the user's terminal.
+        leave();
+    }
+    entered
 }
 
 /// The user's terminal back: cooked mode, the main screen, the cursor. Safe to call twice.
