@@ -257,6 +257,29 @@ fn the_rolling_spectrum_follows_the_live_samples() {
     assert!(text.contains("Spectrum (rolling)"), "{text}");
 }
 
+#[test]
+fn ctrl_z_suspends_from_anywhere_and_z_still_maximises() {
+    let mut a = app();
+    a.key(KeyEvent::new(KeyCode::Char('z'), KeyModifiers::CONTROL));
+    assert!(a.suspend && !a.maximized && a.outbox.is_empty());
+    a.suspend = false;
+    key(&mut a, KeyCode::Char('?'));
+    a.key(KeyEvent::new(KeyCode::Char('z'), KeyModifiers::CONTROL));
+    assert!(a.suspend, "the help overlay does not swallow Ctrl-Z");
+    key(&mut a, KeyCode::Esc);
+    key(&mut a, KeyCode::Char('z'));
+    assert!(a.maximized);
+}
+
+#[test]
+fn a_rig_fault_is_kept_and_shown() {
+    let mut a = app();
+    a.event(Event::Fault("servo 2 (elbow): no response".into()));
+    a.event(Event::Fault("later".into()));
+    assert_eq!(a.fault.as_deref(), Some("servo 2 (elbow): no response"));
+    assert!(a.message.contains("the rig failed"), "{}", a.message);
+}
+
 /// Keys are outside input: any sequence of them leaves the workbench whole, and never makes it
 /// command a motion the keys did not ask for, or one outside the joint limits.
 mod key_proptests {
