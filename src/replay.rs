@@ -3,9 +3,11 @@
 //! and map). Every residual window is analysed again from the recorded samples, bit for bit
 //! what the live analysis saw. Nothing is sent to any arm.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
+use crossbeam_channel::{Receiver, RecvTimeoutError, SendTimeoutError, Sender, bounded};
 
 use crate::analysis::Mode;
 use crate::map::grid_points;
@@ -83,15 +85,21 @@ enum Marker {
     },
     /// A survey stopped on the way, as the user saw it live.
     Stopped,
+    /// Something in the recording that cannot be replayed as it was.
+    Warning(String),
 }
+
+/// The largest survey grid a replay rebuilds (a 100 × 100 grid; real ones have tens of nodes).
+const MAX_SURVEY_NODES: usize = 10_000;
 
 /// The markers of a recording, in time order.
 fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
     let mut out = Vec::new();
     let mut shaper = None;
     let mut from_deg = Vec::new();
-    // The survey under way: its grid and the nodes still to come.
-    let mut survey: Option<(Vec<Vec<f64>>, usize)> = None;
+    // The survey under way: its grid (axes), its nodes, and how many are still to come.
+    type Grid = Vec<Vec<f64>>;
+    let mut survey: Option<(Grid, Grid, usize)> = None;
     for e in &recording.events {
         match e {
             RecordEvent::Profile { .. } => {}
@@ -126,9 +134,27 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
             }
             RecordEvent::MoveEnd { .. } => {}
             RecordEvent::SurveyStart { t, grid_deg } => {
-                let total = grid_points(grid_deg).len();
-                survey = Some((grid_deg.clone(), total));
-                out.push((*t, Marker::Busy("survey".into())));
+                // A grid from a file: its size is checked before its nodes are listed.
+                let size = grid_deg
+                    .iter()
+                    .try_fold(1usize, |n, axis| n.checked_mul(axis.len()));
+                survey = match size {
+                    Some(n) if n <= MAX_SURVEY_NODES => {
+                        out.push((*t, Marker::Busy("survey".into())));
+                        let points = grid_points(grid_deg);
+                        Some((grid_deg.clone(), points, n))
+                    }
+                    _ => {
+                        out.push((
+                            *t,
+                            Marker::Warning(format!(
+                                "replay: a survey over more than {MAX_SURVEY_NODES} nodes is \
+                                 not rebuilt"
+                            )),
+                        ));
+                        None
+                    }
+                };
             }
             RecordEvent::SurveyEnd { t, completed } => {
                 // A survey stopped on the way: the moves after it are the user's again.
@@ -139,14 +165,13 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
             RecordEvent::SurveyNode {
                 pose_deg, window_s, ..
             } => {
-                let Some((axes, left)) = survey.as_mut() else {
+                let Some((axes, points, left)) = survey.as_mut() else {
                     continue;
                 };
-                let points = grid_points(axes);
                 let Some(index) = points.iter().position(|p| p == pose_deg) else {
                     continue;
                 };
-                *left -= 1;
+                *left = left.saturating_sub(1);
                 out.push((
                     window_s[1],
                     Marker::Node {
@@ -164,6 +189,14 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
                     out.push((window_s[1], Marker::SurveyDone { axes }));
                 }
             }
+        }
+    }
+    // A time past the last sample (a window cut off, a bad number) is the end of the
+    // recording: the playback reaches every marker, so it always finishes.
+    let end = recording.samples.last().map_or(0.0, |s| s.t);
+    for (at, _) in &mut out {
+        if at.is_nan() || *at > end {
+            *at = end;
         }
     }
     out.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -189,6 +222,8 @@ struct Player {
     /// Modes found at each node of the survey under way.
     found: Vec<Vec<Mode>>,
     events: Sender<Event>,
+    /// Raised by the workbench's shutdown: stop at the next step, whatever is queued.
+    stop: Arc<AtomicBool>,
 }
 
 impl Worker {
@@ -199,6 +234,7 @@ impl Worker {
         let sample_rate_hz = recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz);
         let markers = markers(&recording);
         let t = recording.samples.first().map_or(0.0, |s| s.t);
+        let stop = Arc::new(AtomicBool::new(false));
         let player = Player {
             recording,
             profile,
@@ -211,11 +247,12 @@ impl Worker {
             paused: false,
             found: Vec::new(),
             events: event_tx,
+            stop: stop.clone(),
         };
         let handle = std::thread::Builder::new()
             .name("quell-replay".into())
             .spawn(move || player.run(command_rx))?;
-        Ok(Worker::from_thread(commands, events, handle))
+        Ok(Worker::from_thread(commands, events, stop, handle))
     }
 }
 
@@ -248,6 +285,9 @@ impl Player {
         let mut last_status = None;
         let mut last_tick = Instant::now();
         loop {
+            if self.stopping() {
+                return;
+            }
             match commands.recv_timeout(TICK.saturating_sub(last_tick.elapsed())) {
                 Ok(Command::Quit) | Err(RecvTimeoutError::Disconnected) => return,
                 Ok(Command::Playback(p)) => self.playback(p),
@@ -299,9 +339,17 @@ impl Player {
         }
     }
 
-    /// Sends the samples and markers up to rig time `until`; false when the workbench is gone.
+    fn stopping(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    /// Sends the samples and markers up to rig time `until`; false when the workbench is gone
+    /// or shutting down.
     fn play_to(&mut self, until: f64) -> bool {
         loop {
+            if self.stopping() {
+                return false;
+            }
             let marker_at = self.markers.get(self.next_marker).map(|(at, _)| *at);
             let stop = marker_at.filter(|at| *at <= until).unwrap_or(until);
             let samples = &self.recording.samples;
@@ -310,8 +358,9 @@ impl Player {
             if end > self.next_sample {
                 let batch = samples[self.next_sample..end].to_vec();
                 self.next_sample = end;
-                // Blocking: a replay drops nothing; the workbench drains every frame.
-                if self.events.send(Event::Samples(batch)).is_err() {
+                // Blocking: a replay drops nothing; the workbench drains every frame (and a
+                // shutdown both drains and raises the flag that ends the wait).
+                if !self.deliver(Event::Samples(batch)) {
                     return false;
                 }
             }
@@ -332,6 +381,7 @@ impl Player {
         match marker {
             Marker::Busy(what) => self.send(Event::Busy(what)),
             Marker::Stopped => self.send(Event::Stopped),
+            Marker::Warning(w) => self.send(Event::Error(w)),
             Marker::MoveDone {
                 to_deg,
                 shaper,
@@ -402,7 +452,21 @@ impl Player {
     }
 
     fn send(&self, event: Event) {
-        let _ = self.events.send(event);
+        let _ = self.deliver(event);
+    }
+
+    /// Sends one event, waiting while the workbench is behind; false when it is gone or
+    /// shutting down (the event is then dropped: nobody will read it).
+    fn deliver(&self, event: Event) -> bool {
+        let mut event = event;
+        loop {
+            match self.events.send_timeout(event, TICK) {
+                Ok(()) => return true,
+                Err(SendTimeoutError::Disconnected(_)) => return false,
+                Err(SendTimeoutError::Timeout(_)) if self.stopping() => return false,
+                Err(SendTimeoutError::Timeout(e)) => event = e,
+            }
+        }
     }
 }
 
@@ -481,7 +545,7 @@ mod tests {
                 Err(_) => break,
             }
         }
-        worker.shutdown();
+        worker.shutdown().unwrap();
         assert!(refused, "a move in a replay is refused");
         assert_eq!(seen, samples, "every sample, none dropped");
         assert_eq!(moves.len(), 2);
@@ -496,6 +560,24 @@ mod tests {
         }
         assert_eq!(nodes, 4);
         assert_eq!(map.expect("the survey's map").nodes().len(), 4);
+    }
+
+    #[test]
+    fn a_shutdown_ends_a_fast_replay_blocked_on_a_full_event_channel() {
+        // The bundled survey at 16×: hundreds of small batches, more than the channel holds.
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/survey-3x3.mcap");
+        let recording = Recording::read(std::path::Path::new(file)).unwrap();
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let worker = Worker::spawn_replay(recording, profile).unwrap();
+        for _ in 0..4 {
+            worker
+                .commands
+                .send(Command::Playback(Playback::Faster))
+                .unwrap();
+        }
+        crate::worker::tests::until_full(&worker);
+        let drained = crate::worker::tests::shut_down_or_hang(worker).expect("a clean shutdown");
+        assert!(drained.len() >= 256, "{}", drained.len());
     }
 
     #[test]
@@ -527,7 +609,7 @@ mod tests {
             }
         };
         assert!(status.paused && !status.finished, "{status:?}");
-        worker.shutdown();
+        worker.shutdown().unwrap();
     }
 
     #[test]
@@ -561,5 +643,296 @@ mod tests {
         let markers = markers(&recording);
         assert!(markers.iter().any(|(_, m)| matches!(m, Marker::Stopped)));
         assert!(matches!(markers.last(), Some((_, Marker::MoveDone { .. }))));
+    }
+}
+
+/// Any recording the reader can hand over (the file is outside input): the player and the
+/// workbench fed by it never panic, whatever its events say.
+#[cfg(test)]
+mod proptests {
+    use super::*;
+    use crate::rig::Sample;
+    use crate::shaping::Impulse;
+    use proptest::prelude::*;
+
+    /// Angles from a small set, so that nodes and grids meet often; and some bad ones.
+    fn angle() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            4 => prop::sample::select(vec![0.0, 30.0, 45.0, 60.0, 90.0]),
+            1 => prop::sample::select(vec![f64::NAN, -1e300, 1e300, f64::INFINITY]),
+        ]
+    }
+
+    fn pose() -> impl Strategy<Value = Vec<f64>> {
+        prop::collection::vec(angle(), 0..4)
+    }
+
+    fn time() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            8 => 0.0..20.0f64,
+            1 => prop::sample::select(vec![f64::NAN, -5.0, 1e12, f64::INFINITY]),
+        ]
+    }
+
+    fn event() -> impl Strategy<Value = RecordEvent> {
+        let impulses = prop::collection::vec(
+            (time(), -2.0..2.0f64).prop_map(|(t, a)| Impulse { t, a }),
+            0..4,
+        );
+        prop_oneof![
+            (time(), pose(), pose(), prop::option::of(impulses)).prop_map(
+                |(t, from_deg, to_deg, shaper)| RecordEvent::MoveStart {
+                    t,
+                    from_deg,
+                    to_deg,
+                    shaper,
+                }
+            ),
+            (time(), pose(), time(), time()).prop_map(|(t, to_deg, command_end_s, window_s)| {
+                RecordEvent::MoveEnd {
+                    t,
+                    to_deg,
+                    command_end_s,
+                    window_s,
+                }
+            }),
+            (time(), prop::collection::vec(pose(), 0..4))
+                .prop_map(|(t, grid_deg)| RecordEvent::SurveyStart { t, grid_deg }),
+            (time(), any::<bool>())
+                .prop_map(|(t, completed)| RecordEvent::SurveyEnd { t, completed }),
+            (time(), pose(), time(), time()).prop_map(|(t, pose_deg, a, b)| {
+                RecordEvent::SurveyNode {
+                    t,
+                    pose_deg,
+                    modes: Vec::new(),
+                    window_s: [a, b],
+                }
+            }),
+        ]
+    }
+
+    fn recording() -> impl Strategy<Value = Recording> {
+        let samples = prop::collection::vec(
+            (
+                0.001..0.05f64,
+                prop::array::uniform3(-20.0..20.0f64),
+                pose(),
+                prop::array::uniform2(-1.0..1.0f64),
+            ),
+            0..600,
+        );
+        let events = prop::collection::vec(event(), 0..16);
+        (samples, events, any::<bool>()).prop_map(|(steps, events, truth)| {
+            let mut t = 0.0;
+            let samples = steps
+                .into_iter()
+                .map(|(dt, accel, joints, tip)| {
+                    t += dt;
+                    Sample {
+                        t,
+                        accel,
+                        commanded: joints.clone(),
+                        joints,
+                        tip: truth.then_some(tip),
+                    }
+                })
+                .collect();
+            Recording {
+                samples,
+                events,
+                warning: None,
+            }
+        })
+    }
+
+    /// Plays `recording` to its end on this thread; every event the workbench would get.
+    fn play(recording: Recording) -> Vec<Event> {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let (events, received) = crossbeam_channel::unbounded();
+        let mut player = Player {
+            sample_rate_hz: recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz),
+            markers: markers(&recording),
+            recording,
+            profile,
+            next_marker: 0,
+            next_sample: 0,
+            t: 0.0,
+            speed: 0,
+            paused: false,
+            found: Vec::new(),
+            events,
+            stop: Arc::new(AtomicBool::new(false)),
+        };
+        player.playback(Playback::Step);
+        player.play_to(f64::INFINITY);
+        assert!(player.finished(), "a replay always reaches its end");
+        drop(player);
+        received.try_iter().collect()
+    }
+
+    const ODD_FIXTURE: &str = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/tui/odd-events.mcap"
+    );
+
+    /// Writes the committed fixture `tests/fixtures/tui/odd-events.mcap`: a real recording
+    /// (the sim profile, 12 s of a ringing arm) whose events are what a damaged or foreign
+    /// file may say. Run by hand: `cargo test --lib -- --ignored write_the_odd_events_fixture`.
+    #[test]
+    #[ignore]
+    fn write_the_odd_events_fixture() {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let path = std::path::Path::new(ODD_FIXTURE);
+        let mut r =
+            crate::recording::Recorder::create(path, "sim", &profile.source, 200.0).unwrap();
+        let samples: Vec<Sample> = (0..2400)
+            .map(|i| {
+                let t = f64::from(i) / 200.0;
+                let ring = (-0.3 * t).exp() * (2.0 * std::f64::consts::PI * 1.9 * t).sin();
+                Sample {
+                    t,
+                    accel: [ring, 0.1 * ring, 9.81],
+                    joints: vec![0.5, 0.5],
+                    commanded: vec![0.5, 0.5],
+                    tip: Some([0.01 * ring, 0.0]),
+                }
+            })
+            .collect();
+        r.samples(&samples).unwrap();
+        let axis: Vec<f64> = (0..1000).map(f64::from).collect();
+        let events = [
+            // A move to no pose at all, its window inside the samples.
+            RecordEvent::MoveStart {
+                t: 0.5,
+                from_deg: vec![],
+                to_deg: vec![],
+                shaper: None,
+            },
+            RecordEvent::MoveEnd {
+                t: 1.0,
+                to_deg: vec![],
+                command_end_s: 1.0,
+                window_s: 2.0,
+            },
+            // A shaped move whose impulses are no shaper, ending far past the recording.
+            RecordEvent::MoveStart {
+                t: 3.0,
+                from_deg: vec![0.0; 5],
+                to_deg: vec![1e300, -1e300],
+                shaper: Some(vec![Impulse { t: -1.0, a: 7.0 }]),
+            },
+            RecordEvent::MoveEnd {
+                t: 3.5,
+                to_deg: vec![1e300],
+                command_end_s: 3.5,
+                window_s: 1e12,
+            },
+            // A survey over 10¹² nodes, with a node of it, and its end.
+            RecordEvent::SurveyStart {
+                t: 4.0,
+                grid_deg: vec![axis; 4],
+            },
+            RecordEvent::SurveyNode {
+                t: 5.0,
+                pose_deg: vec![1.0, 2.0, 3.0, 4.0],
+                modes: vec![],
+                window_s: [6.0, 4.0],
+            },
+            RecordEvent::SurveyEnd {
+                t: 6.0,
+                completed: true,
+            },
+            // A node outside any survey, and a survey with an empty axis.
+            RecordEvent::SurveyNode {
+                t: 7.0,
+                pose_deg: vec![],
+                modes: vec![],
+                window_s: [7.0, 8.0],
+            },
+            RecordEvent::SurveyStart {
+                t: 8.0,
+                grid_deg: vec![vec![], vec![45.0]],
+            },
+            RecordEvent::SurveyNode {
+                t: 9.0,
+                pose_deg: vec![45.0],
+                modes: vec![],
+                window_s: [8.0, 10.0],
+            },
+            RecordEvent::SurveyEnd {
+                t: 10.0,
+                completed: false,
+            },
+        ];
+        for e in &events {
+            r.event(e, e.t()).unwrap();
+        }
+        r.finish().unwrap();
+    }
+
+    #[test]
+    fn the_odd_events_fixture_replays_into_the_workbench() {
+        let recording = Recording::read(std::path::Path::new(ODD_FIXTURE)).unwrap();
+        assert_eq!(recording.warning, None);
+        assert!(recording.events.len() > 10, "{}", recording.events.len());
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let theme =
+            crate::theme::Theme::resolve(Some("dark"), crate::theme::Palette::Indexed256).unwrap();
+        let mut app = crate::tui::app::App::new(profile, theme, "replay".into(), None);
+        let events = play(recording);
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(e, Event::Error(w) if w.contains("not rebuilt"))),
+            "the huge survey is said to be skipped"
+        );
+        assert!(events.iter().any(|e| matches!(e, Event::MoveDone(_))));
+        for e in events {
+            app.event(e);
+        }
+        let backend = ratatui::backend::TestBackend::new(160, 48);
+        let mut terminal = ratatui::Terminal::new(backend).unwrap();
+        terminal.draw(|f| crate::tui::render(&app, f)).unwrap();
+    }
+
+    #[test]
+    fn a_huge_survey_grid_is_refused_not_listed() {
+        // 1000⁴ nodes would be an allocation abort if listed.
+        let axis: Vec<f64> = (0..1000).map(f64::from).collect();
+        let recording = Recording {
+            samples: Vec::new(),
+            events: vec![RecordEvent::SurveyStart {
+                t: 0.0,
+                grid_deg: vec![axis; 4],
+            }],
+            warning: None,
+        };
+        let events = play(recording);
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(e, Event::Error(w) if w.contains("not rebuilt"))),
+            "{events:?}"
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+        #[test]
+        fn any_recording_replays_into_the_workbench_without_a_panic(recording in recording()) {
+            let profile = Profile::resolve(Some("sim")).unwrap();
+            let theme = crate::theme::Theme::resolve(Some("dark"), crate::theme::Palette::Indexed256)
+                .unwrap();
+            let mut app = crate::tui::app::App::new(profile, theme, "replay".into(), None);
+            for event in play(recording) {
+                app.event(event);
+            }
+            for (w, h) in [(160, 48), (80, 24)] {
+                let backend = ratatui::backend::TestBackend::new(w, h);
+                let mut terminal = ratatui::Terminal::new(backend).unwrap();
+                terminal.draw(|f| crate::tui::render(&app, f)).unwrap();
+            }
+        }
     }
 }

@@ -80,6 +80,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ("?  Esc", "this help / close it"),
     ("Tab  Shift-Tab", "next / previous pane"),
     ("z", "maximise the focused pane (or back)"),
+    ("Ctrl-Z", "stop the arm and suspend (fg resumes)"),
     ("space", "stop: halt the move or survey, hold the arm"),
     (
         "a  b  c",
@@ -142,6 +143,10 @@ pub struct App {
     pub maximized: bool,
     pub help: bool,
     pub quit: bool,
+    /// Ctrl-Z: the event loop gives the terminal back and suspends.
+    pub suspend: bool,
+    /// The first rig failure of the session: shown, and the session ends in error.
+    pub fault: Option<String>,
     pub accel: [Trace; 3],
     pub joints: Vec<Trace>,
     pub show_joints: bool,
@@ -169,6 +174,8 @@ pub struct App {
     pub message: String,
     pub stopped: bool,
     pub recording: bool,
+    /// The file being recorded to, while a recording runs.
+    pub recording_to: Option<String>,
     /// Where the replay is, when the workbench plays a recording back (`quell --replay`).
     pub replay: Option<crate::replay::ReplayStatus>,
     /// Commands for the worker, taken by the event loop.
@@ -179,7 +186,24 @@ pub struct App {
 
 fn key_of(deg: &[f64], shaped: bool) -> (i64, i64, bool) {
     let r = |v: f64| (v * 10.0).round() as i64;
-    (r(deg[0]), r(deg.get(1).copied().unwrap_or(0.0)), shaped)
+    let at = |i: usize| deg.get(i).copied().unwrap_or(0.0);
+    (r(at(0)), r(at(1)), shaped)
+}
+
+/// A jog target for `profile` from a pose given in degrees (the paper's have two joints): one
+/// value per joint, home where the pose has none, inside the limits.
+fn target_for(profile: &Profile, deg: &[f64]) -> Vec<f64> {
+    profile
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| {
+            deg.get(i)
+                .copied()
+                .unwrap_or(j.home_deg)
+                .clamp(j.min_deg, j.max_deg)
+        })
+        .collect()
 }
 
 impl App {
@@ -204,6 +228,8 @@ impl App {
             maximized: false,
             help: false,
             quit: false,
+            suspend: false,
+            fault: None,
             accel: [
                 Trace::new(capacity),
                 Trace::new(capacity),
@@ -222,7 +248,7 @@ impl App {
             map_mode: 0,
             survey: None,
             remeasuring: None,
-            target_deg: PAPER[0].to_deg.to_vec(),
+            target_deg: target_for(&profile, &PAPER[0].to_deg),
             jog_joint: 0,
             shaped: true,
             last_move: None,
@@ -231,6 +257,7 @@ impl App {
             message: "ready: a/b/c pick a target, Enter moves, S surveys, ? help".into(),
             stopped: false,
             recording: false,
+            recording_to: None,
             replay: None,
             outbox: Vec::new(),
             dirty: true,
@@ -296,12 +323,24 @@ impl App {
                 match (self.remeasuring.take(), &mut self.map) {
                     (Some(index), Some(map)) => {
                         let mut nodes = map.nodes().to_vec();
-                        nodes[index] = new.node(0).to_vec();
-                        if let Ok(mut updated) = FrequencyMap::new(map.meta.clone(), nodes) {
-                            updated.corrections = map.corrections.clone();
-                            *map = updated;
-                        }
-                        self.message = "node re-measured".into();
+                        let replaced = match (nodes.get_mut(index), new.nodes().first()) {
+                            (Some(slot), Some(found)) => {
+                                *slot = found.clone();
+                                true
+                            }
+                            _ => false,
+                        };
+                        let updated = FrequencyMap::new(map.meta.clone(), nodes)
+                            .ok()
+                            .filter(|_| replaced);
+                        self.message = match updated {
+                            Some(mut updated) => {
+                                updated.corrections = map.corrections.clone();
+                                *map = updated;
+                                "node re-measured".into()
+                            }
+                            None => "the re-measured node does not fit the map; kept it".into(),
+                        };
                     }
                     _ => {
                         self.map_cursor = vec![0; new.meta.axes_deg.len()];
@@ -320,6 +359,7 @@ impl App {
             }
             Event::Recording(path) => {
                 self.recording = path.is_some();
+                self.recording_to = path.clone();
                 self.message = match path {
                     Some(p) => format!("recording to {p}"),
                     None => "recording stopped".into(),
@@ -332,6 +372,10 @@ impl App {
                 self.replay = Some(status);
             }
             Event::Error(e) => self.message = format!("error: {e}"),
+            Event::Fault(e) => {
+                self.message = format!("error: the rig failed: {e} (q quits)");
+                self.fault.get_or_insert(e);
+            }
         }
     }
 
@@ -478,6 +522,20 @@ impl App {
     pub fn key(&mut self, key: KeyEvent) {
         self.dirty = true;
         let shift = key.modifiers.contains(KeyModifiers::SHIFT);
+        let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
+        // Raw mode turns the terminal's Ctrl-C and Ctrl-Z into keys: they act everywhere.
+        match key.code {
+            KeyCode::Char('z') if ctrl => {
+                self.suspend = true;
+                return;
+            }
+            KeyCode::Char('c') if ctrl => {
+                self.outbox.push(Command::Stop);
+                self.quit = true;
+                return;
+            }
+            _ => {}
+        }
         if self.help {
             if matches!(
                 key.code,
@@ -495,10 +553,6 @@ impl App {
                 self.outbox.push(Command::Stop);
                 self.quit = true;
             }
-            KeyCode::Char('c') if key.modifiers.contains(KeyModifiers::CONTROL) => {
-                self.outbox.push(Command::Stop);
-                self.quit = true;
-            }
             KeyCode::Char('?') => self.help = true,
             KeyCode::Tab => self.cycle(1),
             KeyCode::BackTab => self.cycle(-1),
@@ -506,7 +560,7 @@ impl App {
             KeyCode::Char(' ') => self.outbox.push(Command::Stop),
             KeyCode::Char(c @ ('a' | 'b' | 'c')) => {
                 let pose = PAPER[(c as u8 - b'a') as usize];
-                self.target_deg = pose.to_deg.to_vec();
+                self.target_deg = target_for(&self.profile, &pose.to_deg);
                 self.focus = Pane::Jog;
                 self.message = format!(
                     "jog target: pose {} ({:.0}°, {:.0}°)",
@@ -562,14 +616,18 @@ impl App {
             Pane::Jog => match key.code {
                 KeyCode::Left => self.jog_joint = self.jog_joint.saturating_sub(1),
                 KeyCode::Right => {
-                    self.jog_joint = (self.jog_joint + 1).min(self.target_deg.len() - 1)
+                    self.jog_joint =
+                        (self.jog_joint + 1).min(self.target_deg.len().saturating_sub(1))
                 }
                 KeyCode::Up | KeyCode::Down => {
                     let step = if shift { 10.0 } else { 1.0 }
                         * if key.code == KeyCode::Up { 1.0 } else { -1.0 };
-                    let j = &self.profile.joints[self.jog_joint];
-                    let v = &mut self.target_deg[self.jog_joint];
-                    *v = (*v + step).clamp(j.min_deg, j.max_deg);
+                    if let (Some(j), Some(v)) = (
+                        self.profile.joints.get(self.jog_joint),
+                        self.target_deg.get_mut(self.jog_joint),
+                    ) {
+                        *v = (*v + step).clamp(j.min_deg, j.max_deg);
+                    }
                 }
                 KeyCode::Enter => self.send_move(),
                 _ => {}
@@ -600,27 +658,45 @@ impl App {
             }
             Pane::Map => {
                 let axes = self.axes();
+                // The cursor has one index per axis of the grid shown (a map read from a file
+                // or replayed may have another number than the profile's survey).
+                self.map_cursor.resize(axes.len(), 0);
+                let last = |a: usize| axes.get(a).map_or(0, |v| v.len().saturating_sub(1));
                 match key.code {
-                    KeyCode::Left => self.map_cursor[0] = self.map_cursor[0].saturating_sub(1),
-                    KeyCode::Right => {
-                        self.map_cursor[0] = (self.map_cursor[0] + 1).min(axes[0].len() - 1)
+                    KeyCode::Left if !axes.is_empty() => {
+                        self.map_cursor[0] = self.map_cursor[0].saturating_sub(1)
+                    }
+                    KeyCode::Right if !axes.is_empty() => {
+                        self.map_cursor[0] = (self.map_cursor[0] + 1).min(last(0))
                     }
                     KeyCode::Down if axes.len() > 1 => {
                         self.map_cursor[1] = self.map_cursor[1].saturating_sub(1)
                     }
                     KeyCode::Up if axes.len() > 1 => {
-                        self.map_cursor[1] = (self.map_cursor[1] + 1).min(axes[1].len() - 1)
+                        self.map_cursor[1] = (self.map_cursor[1] + 1).min(last(1))
                     }
                     KeyCode::Char('f') => {
                         self.map_mode = (self.map_mode + 1) % self.profile.analysis.modes
                     }
+                    KeyCode::Enter | KeyCode::Char('n') if self.busy.is_some() => {
+                        self.message = "busy: stop (space) first".into();
+                    }
+                    KeyCode::Enter | KeyCode::Char('n') if self.replay.is_some() => {
+                        self.message = "replay: moves are not sent anywhere".into();
+                    }
                     KeyCode::Enter | KeyCode::Char('n') => {
-                        let grid = self
+                        let grid: Option<Vec<Vec<f64>>> = self
                             .map_cursor
                             .iter()
                             .zip(&axes)
-                            .map(|(&i, a)| vec![a[i]])
+                            .map(|(&i, a)| a.get(i).map(|v| vec![*v]))
                             .collect();
+                        let Some(grid) = grid.filter(|g| g.len() == self.profile.joints.len())
+                        else {
+                            self.message =
+                                "this map's grid does not fit the profile's joints".into();
+                            return;
+                        };
                         let plan = self.survey_plan(Some(grid));
                         // With a map, the node's new modes replace its old ones; without one,
                         // the one-node survey becomes the map.
@@ -669,7 +745,10 @@ impl App {
             return;
         }
         let mut nodes = map.nodes().to_vec();
-        nodes[index][mode] = Some(found);
+        let Some(slot) = nodes.get_mut(index).and_then(|n| n.get_mut(mode)) else {
+            return;
+        };
+        *slot = Some(found);
         if let Ok(mut updated) = FrequencyMap::new(map.meta.clone(), nodes) {
             updated.corrections = map.corrections.clone();
             *map = updated;
