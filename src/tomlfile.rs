@@ -1,12 +1,17 @@
 //! TOML files that quell reads (profiles, maps, themes): parsing with errors that name the
-//! file, the line and the key, for syntax, type and semantic errors alike.
+//! file, the line and the key, for syntax, type and semantic errors alike. Whatever of the
+//! file an error quotes is shortened and has its control characters escaped, so a huge value or
+//! an escape sequence in a file never reaches the terminal raw.
 
 use serde::de::DeserializeOwned;
 use thiserror::Error;
 
+/// Longest value, key or file name quoted in an error, in characters.
+pub const QUOTE_MAX_CHARS: usize = 80;
+
 /// A TOML file that is malformed or says something invalid.
 #[derive(Debug, Error, PartialEq)]
-#[error("{origin}:{line}: {}{message}", key.as_ref().map_or(String::new(), |k| format!("key '{k}': ")))]
+#[error("{origin}:{line}: {}{message}", self.key_prefix())]
 pub struct TomlError {
     pub origin: String,
     pub line: usize,
@@ -15,16 +20,47 @@ pub struct TomlError {
     pub message: String,
 }
 
+impl TomlError {
+    /// `key 'a.b': `, unless the message names the key itself (a missing key).
+    fn key_prefix(&self) -> String {
+        match &self.key {
+            Some(k) if !self.message.contains("missing key") => format!("key '{k}': "),
+            _ => String::new(),
+        }
+    }
+}
+
 /// Parses `text` (named `origin` in errors) into `T`.
 pub fn parse<T: DeserializeOwned>(text: &str, origin: &str) -> Result<T, TomlError> {
     toml::from_str(text).map_err(|e| {
         let offset = e.span().map_or(0, |s| s.start);
-        let (line, key) = locate(text, offset);
+        let (line, table, key) = locate(text, offset);
+        let message = e.message().trim();
+        // serde names a missing field at the header of the table that lacks it.
+        if let Some(field) = message
+            .strip_prefix("missing field `")
+            .and_then(|m| m.strip_suffix('`'))
+        {
+            let field = quote(field);
+            let (key, message) = match table {
+                None => (field.clone(), format!("missing key '{field}'")),
+                Some(t) => (
+                    format!("{t}.{field}"),
+                    format!("{} is missing key '{field}'", header_of(&t)),
+                ),
+            };
+            return TomlError {
+                origin: quote(origin),
+                line,
+                key: Some(key),
+                message,
+            };
+        }
         TomlError {
-            origin: origin.to_string(),
+            origin: quote(origin),
             line,
-            key,
-            message: e.message().trim().to_string(),
+            key: key.or(table),
+            message: tidy(message),
         }
     })
 }
@@ -33,7 +69,7 @@ pub fn parse<T: DeserializeOwned>(text: &str, origin: &str) -> Result<T, TomlErr
 /// `[[name]]` entry), located on the line that sets it.
 pub fn at_key(text: &str, origin: &str, table: &str, key: &str, message: String) -> TomlError {
     TomlError {
-        origin: origin.to_string(),
+        origin: quote(origin),
         line: find_key(text, table, key).unwrap_or(1),
         key: Some(if table.is_empty() {
             key.to_string()
@@ -41,6 +77,74 @@ pub fn at_key(text: &str, origin: &str, table: &str, key: &str, message: String)
             format!("{table}.{key}")
         }),
         message,
+    }
+}
+
+/// Text from a file, fit to quote in an error: control characters escaped (`\u{1b}`), at most
+/// [`QUOTE_MAX_CHARS`] characters, cut with `…`.
+pub fn quote(s: &str) -> String {
+    let mut out = String::new();
+    for (n, c) in s.chars().enumerate() {
+        if n == QUOTE_MAX_CHARS {
+            out.push('…');
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// A message of the TOML parser, which quotes values between `"` or backticks: each quoted run
+/// passed through [`quote`], the rest with control characters escaped.
+fn tidy(message: &str) -> String {
+    let mut out = String::new();
+    let mut rest = message;
+    while let Some(open) = rest.find(['"', '`']) {
+        let q = rest[open..].chars().next().unwrap_or('"');
+        out.push_str(&quote_all(&rest[..=open]));
+        let after = &rest[open + 1..];
+        match after.find(q) {
+            Some(close) => {
+                out.push_str(&quote(&after[..close]));
+                out.push(q);
+                rest = &after[close + 1..];
+            }
+            None => {
+                out.push_str(&quote(after));
+                return out;
+            }
+        }
+    }
+    out.push_str(&quote_all(rest));
+    out
+}
+
+/// Control characters escaped, no length limit (the parser's own words).
+fn quote_all(s: &str) -> String {
+    s.chars()
+        .flat_map(|c| {
+            let escaped: Vec<char> = if c.is_control() {
+                c.escape_default().collect()
+            } else {
+                vec![c]
+            };
+            escaped
+        })
+        .collect()
+}
+
+/// A table as its header reads: `control` → `[control]`, `joints.1` → `[[joints]] entry 2`.
+fn header_of(table: &str) -> String {
+    match table
+        .rsplit_once('.')
+        .map(|(name, i)| (name, i.parse::<usize>()))
+    {
+        Some((name, Ok(i))) => format!("[[{name}]] entry {}", i + 1),
+        _ => format!("[{table}]"),
     }
 }
 
@@ -53,30 +157,44 @@ fn header_name(line: &str) -> String {
         .to_string()
 }
 
-/// Line (1-based) of a byte offset, and the dotted key assigned on that line, if any.
-fn locate(text: &str, offset: usize) -> (usize, Option<String>) {
+/// Line (1-based) of a byte offset; the table it is in (the one a header on that very line
+/// opens, `name.N` for the N-th `[[name]]`), if any; and the dotted key assigned on that line,
+/// if any.
+fn locate(text: &str, offset: usize) -> (usize, Option<String>, Option<String>) {
     let offset = offset.min(text.len());
-    let line = text[..offset].matches('\n').count() + 1;
-    let mut table = String::new();
-    for l in text[..offset].lines() {
-        let t = l.trim();
+    let line = text.as_bytes()[..offset]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1;
+    let mut table: Option<String> = None;
+    let mut entries = std::collections::HashMap::<String, usize>::new();
+    for l in text.lines().take(line) {
+        let t = l.trim_start();
         if t.starts_with('[') {
-            table = header_name(t);
+            let name = header_name(t);
+            table = Some(if t.starts_with("[[") {
+                let n = entries.entry(name.clone()).or_insert(0);
+                *n += 1;
+                format!("{name}.{}", *n - 1)
+            } else {
+                name
+            });
         }
     }
     let current = text.lines().nth(line - 1).unwrap_or("");
     let key = current
         .split_once('=')
-        .map(|(k, _)| k.trim().to_string())
+        .map(|(k, _)| k.trim())
         .filter(|k| !k.is_empty() && !k.starts_with('['))
         .map(|k| {
-            if table.is_empty() {
-                k
-            } else {
-                format!("{table}.{k}")
+            let k = quote(k);
+            match &table {
+                Some(t) => format!("{t}.{k}"),
+                None => k,
             }
         });
-    (line, key.or_else(|| (!table.is_empty()).then_some(table)))
+    (line, table.map(|t| quote(&t)), key)
 }
 
 /// Line of `key = …` inside `table` (`joints.1` is the second `[[joints]]`); the table's own
@@ -109,3 +227,6 @@ fn find_key(text: &str, table: &str, key: &str) -> Option<usize> {
     }
     header_line
 }
+
+#[cfg(test)]
+mod tests;
