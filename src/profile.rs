@@ -7,7 +7,10 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use thiserror::Error;
 
-use crate::tomlfile::{self, TomlError};
+use crate::input::{CONFIG_MAX_BYTES, read_text};
+use crate::tomlfile::{self, TomlError, exactly};
+
+mod validate;
 
 /// The simulated arm's profile, compiled in so that `quell` works from any directory.
 pub const BUILTIN_SIM: &str = include_str!("../profiles/sim.toml");
@@ -225,7 +228,7 @@ pub struct Imu {
     #[serde(default = "default_i2c_address")]
     pub i2c_address: u16,
     /// Constant bias per axis, m/s².
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exactly")]
     pub bias_mps2: [f64; 3],
     /// Seed of the simulated noise.
     #[serde(default)]
@@ -289,6 +292,7 @@ fn default_i2c_address() -> u16 {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Analysis {
+    #[serde(deserialize_with = "exactly")]
     pub band_hz: [f64; 2],
     pub modes: usize,
     /// Length of the residual window after a move, s.
@@ -310,15 +314,21 @@ impl Default for Analysis {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sim {
+    #[serde(deserialize_with = "exactly")]
     pub link_lengths_m: [f64; 2],
+    #[serde(deserialize_with = "exactly")]
     pub link_masses_kg: [f64; 2],
     pub tip_mass_kg: f64,
+    #[serde(deserialize_with = "exactly")]
     pub stiffness_nm_per_rad: [f64; 2],
+    #[serde(deserialize_with = "exactly")]
     pub damping_nms_per_rad: [f64; 2],
     pub gravity_mps2: f64,
     /// Servo speed limit, °/s (a goal step is taken at this speed).
+    #[serde(deserialize_with = "exactly")]
     pub servo_speed_dps: [f64; 2],
     /// Servo position-loop gain, 1/s.
+    #[serde(deserialize_with = "exactly")]
     pub servo_gain_per_s: [f64; 2],
     /// Lowest physics rate, Hz (the integrator runs at a multiple of the IMU rate above it).
     pub min_step_hz: f64,
@@ -327,14 +337,14 @@ pub struct Sim {
 /// A profile that could not be loaded.
 #[derive(Debug, Error)]
 pub enum ProfileError {
-    #[error("cannot read profile {}", path.display())]
+    #[error("cannot read profile {}", tomlfile::quote(&path.display().to_string()))]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
     #[error(transparent)]
     Invalid(#[from] TomlError),
-    #[error("unknown profile '{0}': no file profiles/{0}.toml (give a name or a path to a .toml)")]
+    #[error("unknown profile '{}': no file profiles/{}.toml (give a name or a path to a .toml)", tomlfile::quote(.0), tomlfile::quote(.0))]
     Unknown(String),
 }
 
@@ -357,7 +367,7 @@ impl Profile {
     }
 
     pub fn load(path: &Path) -> Result<Profile, ProfileError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ProfileError::Io {
+        let text = read_text(path, CONFIG_MAX_BYTES).map_err(|source| ProfileError::Io {
             path: path.to_owned(),
             source,
         })?;
@@ -366,295 +376,16 @@ impl Profile {
 
     /// Parses and validates profile text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Profile, ProfileError> {
+        // A recording's copy did not come through `read_text`.
+        if text.len() as u64 > CONFIG_MAX_BYTES {
+            return Err(tomlfile::too_large(origin, CONFIG_MAX_BYTES).into());
+        }
         let mut profile: Profile = tomlfile::parse(text, origin)?;
         profile.source = text.to_string();
         profile.validate().map_err(|(table, key, message)| {
             tomlfile::at_key(text, origin, &table, &key, message)
         })?;
         Ok(profile)
-    }
-
-    /// Semantic checks; an error is (table, key, message), the table as written in the file
-    /// with `[[joints]]` entries as `joints.N` (0-based).
-    fn validate(&self) -> Result<(), (String, String, String)> {
-        let fail = |table: &str, key: &str, message: String| {
-            Err((table.to_string(), key.to_string(), message))
-        };
-        let positive = |table: &str, key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                fail(table, key, format!("must be a positive number, got {v}"))
-            }
-        };
-        positive("control", "rate_hz", self.control.rate_hz)?;
-        if self.joints.is_empty() {
-            return fail(
-                "",
-                "joints",
-                "a profile needs at least one [[joints]] entry".into(),
-            );
-        }
-        for (i, j) in self.joints.iter().enumerate() {
-            let table = format!("joints.{i}");
-            if !(j.min_deg.is_finite() && j.max_deg.is_finite() && j.min_deg < j.max_deg) {
-                return fail(
-                    &table,
-                    "max_deg",
-                    format!(
-                        "joint '{}': need min_deg < max_deg, got {} and {}",
-                        j.name, j.min_deg, j.max_deg
-                    ),
-                );
-            }
-            if !(j.min_deg..=j.max_deg).contains(&j.home_deg) {
-                return fail(
-                    &table,
-                    "home_deg",
-                    format!(
-                        "joint '{}': home {}° is outside its limits {}°..{}°",
-                        j.name, j.home_deg, j.min_deg, j.max_deg
-                    ),
-                );
-            }
-        }
-        positive("imu", "rate_hz", self.imu.rate_hz)?;
-        if self.imu.rate_hz > 1000.0 {
-            return fail(
-                "imu",
-                "rate_hz",
-                format!(
-                    "the MPU6050 samples at most at 1000 Hz, got {}",
-                    self.imu.rate_hz
-                ),
-            );
-        }
-        if ![2.0, 4.0, 8.0, 16.0].contains(&self.imu.range_g) {
-            return fail(
-                "imu",
-                "range_g",
-                format!("must be 2, 4, 8 or 16, got {}", self.imu.range_g),
-            );
-        }
-        positive("imu", "dlpf_hz", self.imu.dlpf_hz)?;
-        if !(self.imu.noise_ug_per_rthz.is_finite() && self.imu.noise_ug_per_rthz >= 0.0) {
-            return fail(
-                "imu",
-                "noise_ug_per_rthz",
-                "must be zero or positive".into(),
-            );
-        }
-        let [lo, hi] = self.analysis.band_hz;
-        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
-            return fail(
-                "analysis",
-                "band_hz",
-                format!("need 0 < low < high, got [{lo}, {hi}]"),
-            );
-        }
-        if hi > self.imu.rate_hz / 2.0 {
-            return fail(
-                "analysis",
-                "band_hz",
-                format!(
-                    "band reaches {hi} Hz, above the IMU's Nyquist frequency {} Hz",
-                    self.imu.rate_hz / 2.0
-                ),
-            );
-        }
-        if self.analysis.modes == 0 {
-            return fail("analysis", "modes", "must be at least 1".into());
-        }
-        positive("analysis", "window_s", self.analysis.window_s)?;
-        if self.survey.grid_deg.len() != self.joints.len() {
-            return fail(
-                "survey",
-                "grid_deg",
-                format!(
-                    "{} axes for {} joints",
-                    self.survey.grid_deg.len(),
-                    self.joints.len()
-                ),
-            );
-        }
-        for (j, (axis, joint)) in self.survey.grid_deg.iter().zip(&self.joints).enumerate() {
-            if axis.is_empty()
-                || axis.iter().any(|v| !v.is_finite())
-                || axis.windows(2).any(|w| w[1] <= w[0])
-            {
-                return fail(
-                    "survey",
-                    "grid_deg",
-                    format!("axis {} must be strictly increasing", j + 1),
-                );
-            }
-            if let Some(v) = axis
-                .iter()
-                .find(|v| !(joint.min_deg..=joint.max_deg).contains(*v))
-            {
-                return fail(
-                    "survey",
-                    "grid_deg",
-                    format!(
-                        "{v}° is outside joint '{}' ({}°..{}°)",
-                        joint.name, joint.min_deg, joint.max_deg
-                    ),
-                );
-            }
-        }
-        if !(self.survey.approach_deg.is_finite() && self.survey.approach_deg >= 15.0) {
-            return fail(
-                "survey",
-                "approach_deg",
-                "must be at least 15° (a step that excites the modes)".into(),
-            );
-        }
-        if !(self.survey.probe_deg.is_finite() && self.survey.probe_deg >= 0.0) {
-            return fail("survey", "probe_deg", "must be zero or positive".into());
-        }
-        if !(self.shaping.map_margin_deg.is_finite() && self.shaping.map_margin_deg >= 0.0) {
-            return fail(
-                "shaping",
-                "map_margin_deg",
-                "must be zero or positive".into(),
-            );
-        }
-        self.validate_hardware()?;
-        match (self.rig.kind, &self.sim) {
-            (RigKind::Dynamixel, _) => Ok(()),
-            (RigKind::Sim, None) => {
-                fail("rig", "kind", "kind = \"sim\" needs a [sim] table".into())
-            }
-            (RigKind::Sim, Some(sim)) => {
-                if self.joints.len() != 2 {
-                    return fail(
-                        "",
-                        "joints",
-                        format!(
-                            "the simulated arm has 2 joints, the profile lists {}",
-                            self.joints.len()
-                        ),
-                    );
-                }
-                for (key, values) in [
-                    ("link_lengths_m", sim.link_lengths_m),
-                    ("link_masses_kg", sim.link_masses_kg),
-                    ("stiffness_nm_per_rad", sim.stiffness_nm_per_rad),
-                    ("servo_speed_dps", sim.servo_speed_dps),
-                    ("servo_gain_per_s", sim.servo_gain_per_s),
-                ] {
-                    for v in values {
-                        positive("sim", key, v)?;
-                    }
-                }
-                if sim
-                    .damping_nms_per_rad
-                    .iter()
-                    .any(|c| !(c.is_finite() && *c >= 0.0))
-                {
-                    return fail(
-                        "sim",
-                        "damping_nms_per_rad",
-                        "must be zero or positive".into(),
-                    );
-                }
-                if !(sim.tip_mass_kg.is_finite() && sim.tip_mass_kg >= 0.0) {
-                    return fail("sim", "tip_mass_kg", "must be zero or positive".into());
-                }
-                if !(sim.gravity_mps2.is_finite() && sim.gravity_mps2 >= 0.0) {
-                    return fail("sim", "gravity_mps2", "must be zero or positive".into());
-                }
-                positive("sim", "min_step_hz", sim.min_step_hz)
-            }
-        }
-    }
-
-    /// The checks of a hardware profile: a port, one servo ID per joint, units, IMU source.
-    fn validate_hardware(&self) -> Result<(), (String, String, String)> {
-        let fail = |table: &str, key: &str, message: String| {
-            Err((table.to_string(), key.to_string(), message))
-        };
-        for (i, j) in self.joints.iter().enumerate() {
-            if j.direction != 1 && j.direction != -1 {
-                return fail(
-                    &format!("joints.{i}"),
-                    "direction",
-                    format!("must be 1 or -1, got {}", j.direction),
-                );
-            }
-            if !(0..4096).contains(&j.zero_raw) {
-                return fail(
-                    &format!("joints.{i}"),
-                    "zero_raw",
-                    format!("must be a position count 0..4095, got {}", j.zero_raw),
-                );
-            }
-        }
-        match (self.rig.kind, self.imu.kind) {
-            (RigKind::Sim, ImuKind::Sim) => {}
-            (RigKind::Sim, other) => {
-                return fail(
-                    "imu",
-                    "kind",
-                    format!("the simulated arm has the simulated IMU, not {other:?}"),
-                );
-            }
-            (RigKind::Dynamixel, ImuKind::Sim) => {
-                return fail(
-                    "imu",
-                    "kind",
-                    "a hardware rig needs \"serial\", \"i2c\" or \"none\"".into(),
-                );
-            }
-            (RigKind::Dynamixel, _) => {}
-        }
-        if self.imu.kind == ImuKind::Serial && self.imu.port.is_none() {
-            return fail("imu", "port", "kind = \"serial\" needs a port".into());
-        }
-        if self.imu.kind == ImuKind::I2c
-            && let Err(e) = crate::rig::imu::mpu6050::Settings::from_profile(&self.imu)
-        {
-            let key = if e.starts_with("dlpf_hz") {
-                "dlpf_hz"
-            } else {
-                "rate_hz"
-            };
-            return fail("imu", key, format!("the MPU6050 cannot do this: {e}"));
-        }
-        if self.rig.kind != RigKind::Dynamixel {
-            return Ok(());
-        }
-        if self.rig.port.as_deref().is_none_or(str::is_empty) {
-            return fail("rig", "port", "kind = \"dynamixel\" needs a port".into());
-        }
-        if !(20..=127 * 20).contains(&self.rig.watchdog_ms) {
-            return fail(
-                "rig",
-                "watchdog_ms",
-                format!("must be 20..2540 ms, got {}", self.rig.watchdog_ms),
-            );
-        }
-        if self.rig.return_delay_us > 508 {
-            return fail(
-                "rig",
-                "return_delay_us",
-                format!("must be 0..508 µs, got {}", self.rig.return_delay_us),
-            );
-        }
-        let mut seen = std::collections::BTreeMap::new();
-        for (i, j) in self.joints.iter().enumerate() {
-            let table = format!("joints.{i}");
-            let Some(id) = j.id else {
-                return fail(&table, "id", format!("joint '{}' needs a servo id", j.name));
-            };
-            if id > 252 {
-                return fail(&table, "id", format!("servo ids are 0..252, got {id}"));
-            }
-            if let Some(other) = seen.insert(id, j.name.clone()) {
-                return fail(&table, "id", format!("id {id} is already joint '{other}'"));
-            }
-        }
-        Ok(())
     }
 
     /// The analysis settings for residual windows on this rig.

@@ -3,6 +3,7 @@
 //! file an error quotes is shortened and has its control characters escaped, so a huge value or
 //! an escape sequence in a file never reaches the terminal raw.
 
+use serde::Deserialize;
 use serde::de::DeserializeOwned;
 use thiserror::Error;
 
@@ -77,6 +78,19 @@ pub fn at_key(text: &str, origin: &str, table: &str, key: &str, message: String)
             format!("{table}.{key}")
         }),
         message,
+    }
+}
+
+/// Text longer than `limit` bytes that did not come from a file (a recording's copy).
+pub fn too_large(origin: &str, limit: u64) -> TomlError {
+    TomlError {
+        origin: quote(origin),
+        line: 1,
+        key: None,
+        message: format!(
+            "larger than {} (is it the right file?)",
+            crate::input::human_bytes(limit)
+        ),
     }
 }
 
@@ -226,6 +240,21 @@ fn find_key(text: &str, table: &str, key: &str) -> Option<usize> {
         }
     }
     header_line
+}
+
+
+/// `#[serde(deserialize_with = "tomlfile::exactly")]` for a fixed-size array: refuses a list of
+/// any other length (serde's own arrays silently drop values past the N-th).
+pub fn exactly<'de, D, T, const N: usize>(d: D) -> Result<[T; N], D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    let values = Vec::<T>::deserialize(d)?;
+    let n = values.len();
+    values.try_into().map_err(|_| {
+        serde::de::Error::invalid_length(n, &format!("exactly {N} values").as_str())
+    })
 }
 
 #[cfg(test)]

@@ -44,6 +44,16 @@ pub struct LinearMode {
     pub damping: f64,
 }
 
+/// Upper bounds, over every pose, on how fast the arm moves by itself: what the integrator's
+/// step must resolve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FastestRates {
+    /// The stiffest mode's frequency, Hz.
+    pub mode_hz: f64,
+    /// The quickest damper's decay rate, 1/s.
+    pub damper_per_s: f64,
+}
+
 /// Positions and velocities of the links (rad, rad/s).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LinkState {
@@ -171,6 +181,34 @@ impl Arm {
             }
         }
         theta
+    }
+
+    /// The smallest eigenvalue the mass matrix can have at any pose, bounded below: for a 2 × 2
+    /// SPD matrix λ_min = det / λ_max ≥ det / trace, and over cos θ₂ ∈ [−1, 1] the determinant
+    /// a₁a₂ − b² cos² θ₂ is at least a₁a₂ − b² (> 0 for any positive m₂), the trace at most
+    /// a₁ + 2a₂ + 2b.
+    fn least_inertia(&self) -> f64 {
+        (self.a1 * self.a2 - self.b * self.b) / (self.a1 + 2.0 * self.a2 + 2.0 * self.b)
+    }
+
+    /// Bounds on the fastest free motion: ω² ≤ ‖K‖ / λ_min(M), with ‖K‖ at most the stiffer
+    /// spring plus the gravity Hessian's norm (≤ g(A + 2B)); the damper's rate ≤ c / λ_min(M).
+    pub fn fastest_rates(&self) -> FastestRates {
+        let m = self.least_inertia();
+        let k = self.stiffness[0].max(self.stiffness[1])
+            + self.gravity * (self.big_a + 2.0 * self.big_b);
+        FastestRates {
+            mode_hz: (k / m).sqrt() / std::f64::consts::TAU,
+            damper_per_s: self.damping[0].max(self.damping[1]) / m,
+        }
+    }
+
+    /// The static sag each spring allows at worst (the links horizontal), linearised, rad.
+    pub fn worst_sag_rad(&self) -> [f64; 2] {
+        [
+            self.gravity * (self.big_a + self.big_b) / self.stiffness[0],
+            self.gravity * self.big_b / self.stiffness[1],
+        ]
     }
 
     /// Effective stiffness about a pose: the springs plus the gravity Hessian.

@@ -17,6 +17,12 @@ use crate::profile::Profile;
 /// Servo encoder resolution: 4096 counts per revolution.
 const ENCODER_RAD: f64 = std::f64::consts::TAU / 4096.0;
 
+/// A link wound this far from its servo has left the small-deflection model (the profile's
+/// bounds keep the sag under 30°): the integration has blown up.
+const DEFLECTION_MAX_RAD: f64 = std::f64::consts::PI;
+/// Nor does a desk-sized arm's link spin faster than this, rad/s (about 160 turns a second).
+const LINK_SPEED_MAX: f64 = 1e3;
+
 /// Servo angles and link state: everything that evolves.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct State {
@@ -43,6 +49,9 @@ pub struct SimRig {
     /// Wall-clock instant that corresponds to rig time 0 (real-time pacing, from the first
     /// advance on).
     epoch: Option<Instant>,
+    /// Why the integration stopped, once the state has blown up (until the arm is put
+    /// somewhere new).
+    diverged: Option<String>,
 }
 
 impl SimRig {
@@ -68,6 +77,7 @@ impl SimRig {
             imu_rate_hz,
             pace,
             epoch: None,
+            diverged: None,
         };
         let home = profile.home_rad();
         rig.rest_at([home[0], home[1]]);
@@ -87,6 +97,7 @@ impl SimRig {
         self.state = state;
         self.goal = state.q;
         self.imu.reset();
+        self.diverged = None;
     }
 
     /// Physics step, s.
@@ -103,6 +114,34 @@ impl SimRig {
                 omega: [0.0; 2],
             },
         });
+    }
+
+    /// Why the state is no longer physical (not finite, or wound or spinning beyond any arm),
+    /// if it is not.
+    fn blown_up(&self) -> Option<String> {
+        let s = &self.state;
+        let values = s.q.iter().chain(&s.link.theta).chain(&s.link.omega);
+        if values.clone().any(|v| !v.is_finite()) {
+            return Some("its state is no longer a number".into());
+        }
+        for i in 0..2 {
+            let deflection = s.link.theta[i] - s.q[i];
+            if deflection.abs() > DEFLECTION_MAX_RAD {
+                return Some(format!(
+                    "link {} is wound {:.0}° from its servo",
+                    i + 1,
+                    deflection.to_degrees()
+                ));
+            }
+            if s.link.omega[i].abs() > LINK_SPEED_MAX {
+                return Some(format!(
+                    "link {} spins at {:.0} rad/s",
+                    i + 1,
+                    s.link.omega[i]
+                ));
+            }
+        }
+        None
     }
 
     /// Servo velocity: the position loop, saturated at the speed limit.
@@ -219,9 +258,27 @@ impl Rig for SimRig {
         if self.pace == Pace::RealTime && self.epoch.is_none() {
             self.epoch = Some(Instant::now() - Duration::from_secs_f64(self.now()));
         }
+        if let Some(why) = &self.diverged {
+            return Err(RigError::Fault(why.clone()));
+        }
+        if !until_s.is_finite() {
+            return Err(RigError::Fault(format!(
+                "simulated arm: cannot advance to t = {until_s} s"
+            )));
+        }
         let target = (until_s / self.h + 1e-9).floor() as u64;
         while self.steps < target {
             self.step();
+            if let Some(why) = self.blown_up() {
+                let why = format!(
+                    "simulated arm: the integration blew up at t = {:.3} s ({why}): the \
+                     profile's [sim] physics are beyond what a {:.0} Hz step resolves",
+                    self.now(),
+                    1.0 / self.h
+                );
+                self.diverged = Some(why.clone());
+                return Err(RigError::Fault(why));
+            }
             if self.steps.is_multiple_of(self.substeps) {
                 let s = self.sample();
                 out.push(s);
