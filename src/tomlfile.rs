@@ -242,7 +242,6 @@ fn find_key(text: &str, table: &str, key: &str) -> Option<usize> {
     header_line
 }
 
-
 /// `#[serde(deserialize_with = "tomlfile::exactly")]` for a fixed-size array: refuses a list of
 /// any other length (serde's own arrays silently drop values past the N-th).
 pub fn exactly<'de, D, T, const N: usize>(d: D) -> Result<[T; N], D::Error>
@@ -252,9 +251,9 @@ where
 {
     let values = Vec::<T>::deserialize(d)?;
     let n = values.len();
-    values.try_into().map_err(|_| {
-        serde::de::Error::invalid_length(n, &format!("exactly {N} values").as_str())
-    })
+    values
+        .try_into()
+        .map_err(|_| serde::de::Error::invalid_length(n, &format!("exactly {N} values").as_str()))
 }
 
 #[cfg(test)]

@@ -221,12 +221,42 @@ fn refused(from: &str, to: &str, key: &str, message: &str) {
 fn every_quantity_has_a_physical_bound_with_its_unit() {
     let cases = [
         // What sizes an allocation or a loop.
-        ("rate_hz = 200            # goal positions streamed to the servos", "rate_hz = 1e9", "control.rate_hz", "1e9 Hz is outside 1..=2000 Hz"),
-        ("rate_hz = 200            # goal positions streamed to the servos", "rate_hz = 1e-6", "control.rate_hz", "1e-6 Hz is outside 1..=2000 Hz"),
-        ("window_s = 4.0", "window_s = 1e9", "analysis.window_s", "1e9 s is outside 0.25..=120 s"),
-        ("modes = 2", "modes = 1000000000", "analysis.modes", "1000000000 modes is outside 1..=8 modes"),
-        ("min_step_hz = 1000.0", "min_step_hz = 1e12", "sim.min_step_hz", "1e12 Hz is outside 100..=100000 Hz"),
-        ("rate_hz = 200\n", "rate_hz = 1e-6\n", "imu.rate_hz", "1e-6 Hz is outside 10..=1000 Hz"),
+        (
+            "rate_hz = 200            # goal positions streamed to the servos",
+            "rate_hz = 1e9",
+            "control.rate_hz",
+            "1e9 Hz is outside 1..=2000 Hz",
+        ),
+        (
+            "rate_hz = 200            # goal positions streamed to the servos",
+            "rate_hz = 1e-6",
+            "control.rate_hz",
+            "1e-6 Hz is outside 1..=2000 Hz",
+        ),
+        (
+            "window_s = 4.0",
+            "window_s = 1e9",
+            "analysis.window_s",
+            "1e9 s is outside 0.25..=120 s",
+        ),
+        (
+            "modes = 2",
+            "modes = 1000000000",
+            "analysis.modes",
+            "1000000000 modes is outside 1..=8 modes",
+        ),
+        (
+            "min_step_hz = 1000.0",
+            "min_step_hz = 1e12",
+            "sim.min_step_hz",
+            "1e12 Hz is outside 100..=100000 Hz",
+        ),
+        (
+            "rate_hz = 200\n",
+            "rate_hz = 1e-6\n",
+            "imu.rate_hz",
+            "1e-6 Hz is outside 10..=1000 Hz",
+        ),
         (
             "grid_deg = [[0.0, 30.0, 60.0, 90.0], [0.0, 30.0, 60.0, 90.0]]",
             "grid_deg = [[0.0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32], [0.0]]",
@@ -234,30 +264,135 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
             "33 angles on axis 1 is outside 1..=32 angles on axis 1",
         ),
         // The arm's physics.
-        ("stiffness_nm_per_rad = [10.165, 0.9912]", "stiffness_nm_per_rad = [1e300, 0.9912]", "sim.stiffness_nm_per_rad", "1e300 N·m/rad is outside"),
-        ("link_lengths_m = [0.40, 0.20]", "link_lengths_m = [0.40, 1e300]", "sim.link_lengths_m", "1e300 m is outside 0.001..=10 m"),
-        ("link_masses_kg = [0.25, 0.12]", "link_masses_kg = [1e300, 0.12]", "sim.link_masses_kg", "1e300 kg is outside 0.001..=100 kg"),
-        ("tip_mass_kg = 0.03", "tip_mass_kg = 1e300", "sim.tip_mass_kg", "kg is outside 0..=100 kg"),
-        ("damping_nms_per_rad = [0.0323, 0.00209]", "damping_nms_per_rad = [0.0323, -0.1]", "sim.damping_nms_per_rad", "outside 0..=1000 N·m·s/rad"),
-        ("gravity_mps2 = 9.80665", "gravity_mps2 = 98.0665", "sim.gravity_mps2", "98.0665 m/s² is outside 0..=20 m/s²"),
-        ("servo_speed_dps = [200.0, 200.0]", "servo_speed_dps = [200.0, 0.0]", "sim.servo_speed_dps", "0 °/s is outside 1..=3600 °/s"),
-        ("servo_gain_per_s = [60.0, 60.0]", "servo_gain_per_s = [6e4, 60.0]", "sim.servo_gain_per_s", "outside 1..=1000 1/s"),
+        (
+            "stiffness_nm_per_rad = [10.165, 0.9912]",
+            "stiffness_nm_per_rad = [1e300, 0.9912]",
+            "sim.stiffness_nm_per_rad",
+            "1e300 N·m/rad is outside",
+        ),
+        (
+            "link_lengths_m = [0.40, 0.20]",
+            "link_lengths_m = [0.40, 1e300]",
+            "sim.link_lengths_m",
+            "1e300 m is outside 0.001..=10 m",
+        ),
+        (
+            "link_masses_kg = [0.25, 0.12]",
+            "link_masses_kg = [1e300, 0.12]",
+            "sim.link_masses_kg",
+            "1e300 kg is outside 0.001..=100 kg",
+        ),
+        (
+            "tip_mass_kg = 0.03",
+            "tip_mass_kg = 1e300",
+            "sim.tip_mass_kg",
+            "kg is outside 0..=100 kg",
+        ),
+        (
+            "damping_nms_per_rad = [0.0323, 0.00209]",
+            "damping_nms_per_rad = [0.0323, -0.1]",
+            "sim.damping_nms_per_rad",
+            "outside 0..=1000 N·m·s/rad",
+        ),
+        (
+            "gravity_mps2 = 9.80665",
+            "gravity_mps2 = 98.0665",
+            "sim.gravity_mps2",
+            "98.0665 m/s² is outside 0..=20 m/s²",
+        ),
+        (
+            "servo_speed_dps = [200.0, 200.0]",
+            "servo_speed_dps = [200.0, 0.0]",
+            "sim.servo_speed_dps",
+            "0 °/s is outside 1..=3600 °/s",
+        ),
+        (
+            "servo_gain_per_s = [60.0, 60.0]",
+            "servo_gain_per_s = [6e4, 60.0]",
+            "sim.servo_gain_per_s",
+            "outside 1..=1000 1/s",
+        ),
         // Springs too weak to hold the arm up, too stiff for the integrator's step.
-        ("stiffness_nm_per_rad = [10.165, 0.9912]", "stiffness_nm_per_rad = [1.0, 0.9912]", "sim.stiffness_nm_per_rad", "joint 1's spring of 1 N·m/rad lets the arm sag"),
+        (
+            "stiffness_nm_per_rad = [10.165, 0.9912]",
+            "stiffness_nm_per_rad = [1.0, 0.9912]",
+            "sim.stiffness_nm_per_rad",
+            "joint 1's spring of 1 N·m/rad lets the arm sag",
+        ),
         // Arrays of the wrong length.
-        ("band_hz = [0.5, 20.0]", "band_hz = [0.5, 20.0, 40.0]", "analysis.band_hz", "invalid length 3, expected exactly 2 values"),
-        ("link_lengths_m = [0.40, 0.20]", "link_lengths_m = [0.40]", "sim.link_lengths_m", "invalid length 1, expected exactly 2 values"),
-        ("bias_mps2 = [0.06, -0.04, 0.09]", "bias_mps2 = [0.06, -0.04, 0.09, 1]", "imu.bias_mps2", "expected exactly 3 values"),
+        (
+            "band_hz = [0.5, 20.0]",
+            "band_hz = [0.5, 20.0, 40.0]",
+            "analysis.band_hz",
+            "invalid length 3, expected exactly 2 values",
+        ),
+        (
+            "link_lengths_m = [0.40, 0.20]",
+            "link_lengths_m = [0.40]",
+            "sim.link_lengths_m",
+            "invalid length 1, expected exactly 2 values",
+        ),
+        (
+            "bias_mps2 = [0.06, -0.04, 0.09]",
+            "bias_mps2 = [0.06, -0.04, 0.09, 1]",
+            "imu.bias_mps2",
+            "expected exactly 3 values",
+        ),
         // The rest of the sensor, the joints, the survey and the shaping.
-        ("dlpf_hz = 44", "dlpf_hz = 1e6", "imu.dlpf_hz", "1e6 Hz is outside 5..=260 Hz"),
-        ("noise_ug_per_rthz = 400", "noise_ug_per_rthz = 1e9", "imu.noise_ug_per_rthz", "µg/√Hz"),
-        ("bias_mps2 = [0.06, -0.04, 0.09]", "bias_mps2 = [0.06, -40, 0.09]", "imu.bias_mps2", "-40 m/s² is outside"),
-        ("min_deg = -10.0", "min_deg = -1e9", "joints.0.min_deg", "-1e9 ° is outside -360..=360 °"),
-        ("approach_deg = 20.0 ", "approach_deg = 1e9 ", "survey.approach_deg", "outside 15..=180 °"),
-        ("probe_deg = 3.0 ", "probe_deg = 90.0 ", "survey.probe_deg", "90 ° is outside 0..=15 °"),
-        ("map_margin_deg = 10.0", "map_margin_deg = 1e9", "shaping.map_margin_deg", "outside 0..=90 °"),
-        ("name = \"sim\"", "name = \"\\u001b[2J\"", "name", "'\\u{1b}[2J' must be 1..=64 printable characters"),
-        ("name = \"elbow\"", "name = \"shoulder\"", "joints.1.name", "a second joint named 'shoulder'"),
+        (
+            "dlpf_hz = 44",
+            "dlpf_hz = 1e6",
+            "imu.dlpf_hz",
+            "1e6 Hz is outside 5..=260 Hz",
+        ),
+        (
+            "noise_ug_per_rthz = 400",
+            "noise_ug_per_rthz = 1e9",
+            "imu.noise_ug_per_rthz",
+            "µg/√Hz",
+        ),
+        (
+            "bias_mps2 = [0.06, -0.04, 0.09]",
+            "bias_mps2 = [0.06, -40, 0.09]",
+            "imu.bias_mps2",
+            "-40 m/s² is outside",
+        ),
+        (
+            "min_deg = -10.0",
+            "min_deg = -1e9",
+            "joints.0.min_deg",
+            "-1e9 ° is outside -360..=360 °",
+        ),
+        (
+            "approach_deg = 20.0 ",
+            "approach_deg = 1e9 ",
+            "survey.approach_deg",
+            "outside 15..=180 °",
+        ),
+        (
+            "probe_deg = 3.0 ",
+            "probe_deg = 90.0 ",
+            "survey.probe_deg",
+            "90 ° is outside 0..=15 °",
+        ),
+        (
+            "map_margin_deg = 10.0",
+            "map_margin_deg = 1e9",
+            "shaping.map_margin_deg",
+            "outside 0..=90 °",
+        ),
+        (
+            "name = \"sim\"",
+            "name = \"\\u001b[2J\"",
+            "name",
+            "'\\u{1b}[2J' must be 1..=64 printable characters",
+        ),
+        (
+            "name = \"elbow\"",
+            "name = \"shoulder\" # again",
+            "joints.1.name",
+            "a second joint named 'shoulder'",
+        ),
     ];
     for (from, to, key, message) in cases {
         refused(from, to, key, message);
@@ -283,7 +418,10 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
 
 #[test]
 fn a_missing_key_names_its_table_not_the_previous_one() {
-    let text = with("rate_hz = 200            # goal positions streamed to the servos\n", "");
+    let text = with(
+        "rate_hz = 200            # goal positions streamed to the servos\n",
+        "",
+    );
     let e = error(&text);
     assert_eq!(
         e,
@@ -318,11 +456,17 @@ fn a_hardware_profile_keeps_the_bus_registers_and_the_watchdog_in_range() {
             .contains("key 'rig.watchdog_ms': 5000 ms is outside 20..=2540 ms")
     );
     assert!(
-        bench("direction = 1\n", "direction = 1\nprofile_velocity = 40000\n")
-            .contains("key 'joints.0.profile_velocity': 40000 is outside 0..=32767")
+        bench(
+            "direction = 1\n",
+            "direction = 1\nprofile_velocity = 40000\n"
+        )
+        .contains("key 'joints.0.profile_velocity': 40000 is outside 0..=32767")
     );
     let e = bench("kind = \"none\"", "kind = \"i2c\"\ni2c_address = 0x42");
-    assert!(e.contains("key 'imu.i2c_address'") && e.contains("0x42"), "{e}");
+    assert!(
+        e.contains("key 'imu.i2c_address'") && e.contains("0x42"),
+        "{e}"
+    );
     // A 100 ms watchdog is 20 ticks at 200 Hz: fine.
     Profile::parse(BENCH, "b.toml").unwrap();
 }
@@ -333,12 +477,18 @@ fn a_recordings_profile_is_held_to_the_same_bounds() {
     let text = with("modes = 2", "modes = 1000000000");
     let e = Profile::parse(&text, origin).unwrap_err().to_string();
     assert!(
-        e.starts_with(&format!("{origin}:{}: key 'analysis.modes'", line_of(&text, "modes ="))),
+        e.starts_with(&format!(
+            "{origin}:{}: key 'analysis.modes'",
+            line_of(&text, "modes =")
+        )),
         "{e}"
     );
     let huge = format!("{BUILTIN_SIM}\n#{}", "x".repeat(2 << 20));
     let e = Profile::parse(&huge, origin).unwrap_err().to_string();
-    assert_eq!(e, format!("{origin}:1: larger than 1 MiB (is it the right file?)"));
+    assert_eq!(
+        e,
+        format!("{origin}:1: larger than 1 MiB (is it the right file?)")
+    );
 }
 
 #[test]
@@ -351,8 +501,14 @@ fn a_device_or_binary_file_is_refused_at_once() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("nul.toml");
     std::fs::write(&path, b"name = \"x\0\"\n").unwrap();
-    let e = format!("{:#}", anyhow::Error::from(Profile::load(&path).unwrap_err()));
-    assert!(e.ends_with("a binary file, not text (a NUL byte at offset 9)"), "{e}");
+    let e = format!(
+        "{:#}",
+        anyhow::Error::from(Profile::load(&path).unwrap_err())
+    );
+    assert!(
+        e.ends_with("a binary file, not text (a NUL byte at offset 9)"),
+        "{e}"
+    );
 }
 
 mod fuzz {
@@ -367,7 +523,12 @@ mod fuzz {
             .unwrap()
             .map(|e| e.unwrap().path())
             .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-            .map(|p| (p.display().to_string(), std::fs::read_to_string(&p).unwrap()))
+            .map(|p| {
+                (
+                    p.display().to_string(),
+                    std::fs::read_to_string(&p).unwrap(),
+                )
+            })
             .collect();
         files.sort();
         files
@@ -378,9 +539,26 @@ mod fuzz {
         prop_oneof![
             any::<f64>().prop_map(|v| format!("{v:?}")),
             prop::sample::select(vec![
-                "0", "-1", "1e300", "-1e300", "1e-300", "nan", "inf", "-inf", "1000000000",
-                "9223372036854775807", "2", "1e9", "\"\"", "[]", "[1, 2, 3]", "[[1], []]",
-                "{}", "true", "\"\\u001b[2J\"", "'''x'''",
+                "0",
+                "-1",
+                "1e300",
+                "-1e300",
+                "1e-300",
+                "nan",
+                "inf",
+                "-inf",
+                "1000000000",
+                "9223372036854775807",
+                "2",
+                "1e9",
+                "\"\"",
+                "[]",
+                "[1, 2, 3]",
+                "[[1], []]",
+                "{}",
+                "true",
+                "\"\\u001b[2J\"",
+                "'''x'''",
             ])
             .prop_map(str::to_string),
             (0.0..5000.0f64).prop_map(|v| format!("{v}")),
@@ -395,7 +573,10 @@ mod fuzz {
             return Err(TestCaseError::fail(format!("not a file error: {shown}")));
         };
         prop_assert!(t.line >= 1 && t.line <= text.lines().count() + 1, "{shown}");
-        prop_assert!(shown.starts_with(&format!("{origin}:{}: ", t.line)), "{shown}");
+        prop_assert!(
+            shown.starts_with(&format!("{origin}:{}: ", t.line)),
+            "{shown}"
+        );
         prop_assert!(!shown.chars().any(char::is_control), "{shown:?}");
         prop_assert!(shown.chars().count() < 600, "{shown}");
         Ok(())
@@ -467,7 +648,7 @@ mod fuzz {
             tip in -3.0..1.5f64,
             damping in prop::array::uniform2(-4.0..1.0f64),
             gain in prop::array::uniform2(0.0..2.5f64),
-            speed in prop::array::uniform2(1.0..3.5f64),
+            slower in prop_oneof![Just(0.0), 0.0..1.5f64],
             stiffer in prop::array::uniform2(prop_oneof![Just(0.0), 0.0..3.0f64]),
             faster in prop_oneof![Just(0.0), 0.0..1.0f64],
         ) {
@@ -479,13 +660,27 @@ mod fuzz {
             sim.tip_mass_kg = 10f64.powf(tip);
             sim.damping_nms_per_rad = exp(damping);
             sim.servo_gain_per_s = exp(gain);
-            sim.servo_speed_dps = exp(speed);
             // The stiffness that sags exactly 30°, times 10^stiffer.
             let sag = crate::rig::sim::arm::Arm::new(sim).worst_sag_rad();
             for i in 0..2 {
                 sim.stiffness_nm_per_rad[i] *=
                     sag[i] / std::f64::consts::FRAC_PI_6 * 10f64.powf(stiffer[i]) * (1.0 + 1e-12);
             }
+            // The servo speed that winds a link 45° in a step or by spinning, over 10^slower.
+            let arm = crate::rig::sim::arm::Arm::new(sim);
+            let mut per_unit: f64 = 0.0;
+            for q1 in [-10.0, 0.0, 100.0f64] {
+                for q2 in [-10.0, 0.0, 100.0f64] {
+                    let wind = arm.step_wind_rad([q1.to_radians(), q2.to_radians()], [1.0, 1.0]);
+                    per_unit = per_unit.max(wind.map_or(f64::INFINITY, |w| w[0].max(w[1])));
+                }
+            }
+            let limit = std::f64::consts::FRAC_PI_4;
+            let fastest_step = (limit / per_unit)
+                .min((limit / arm.centrifugal_wind_rad(1.0)).sqrt())
+                .to_degrees()
+                * (1.0 - 1e-9);
+            sim.servo_speed_dps = [fastest_step * 10f64.powf(-slower); 2];
             let fastest = crate::rig::sim::arm::Arm::new(sim).fastest_rates();
             let needed = (20.0 * fastest.mode_hz)
                 .max(2.0 * fastest.damper_per_s)

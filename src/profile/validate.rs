@@ -136,6 +136,10 @@ const MIN_STEP_HZ: (f64, f64) = (100.0, 100_000.0);
 const STEPS_PER_PERIOD: f64 = 20.0;
 /// The springs must hold the arm up: the static sag under gravity stays below this.
 const SAG_MAX_RAD: f64 = std::f64::consts::FRAC_PI_6;
+/// Nor may a full-speed step wind a link further from its servo than this: the sag, the kick
+/// of the start and that of the stop together stay under half a turn, where the simulator
+/// stops (the lumped spring is a model of small deflections).
+const STEP_WIND_MAX_RAD: f64 = std::f64::consts::FRAC_PI_4;
 
 impl Profile {
     pub(super) fn validate(&self) -> Result<(), Invalid> {
@@ -177,7 +181,7 @@ impl Profile {
                         ),
                     );
                 }
-                validate_sim(sim, self.imu.rate_hz)
+                validate_sim(sim, self.imu.rate_hz, &self.joints)
             }
         }
     }
@@ -430,9 +434,7 @@ impl Profile {
             return fail(
                 "survey",
                 "grid_deg",
-                format!(
-                    "{nodes} nodes, more than {GRID_NODES_MAX} (each is a move and a window)"
-                ),
+                format!("{nodes} nodes, more than {GRID_NODES_MAX} (each is a move and a window)"),
             );
         }
         within(
@@ -580,7 +582,7 @@ impl Profile {
 
 /// The simulated arm: each parameter in its physical range, then the arm as a whole: its
 /// springs hold it up, and the integrator resolves its fastest motion.
-fn validate_sim(sim: &Sim, imu_rate_hz: f64) -> Result<(), Invalid> {
+fn validate_sim(sim: &Sim, imu_rate_hz: f64, joints: &[super::Joint]) -> Result<(), Invalid> {
     let arrays: [(&str, [f64; 2], (f64, f64), &str); 6] = [
         ("link_lengths_m", sim.link_lengths_m, LENGTH_M, "m"),
         ("link_masses_kg", sim.link_masses_kg, MASS_KG, "kg"),
@@ -596,7 +598,12 @@ fn validate_sim(sim: &Sim, imu_rate_hz: f64) -> Result<(), Invalid> {
             DAMPING_NMS_PER_RAD,
             "N·m·s/rad",
         ),
-        ("servo_speed_dps", sim.servo_speed_dps, SERVO_SPEED_DPS, "°/s"),
+        (
+            "servo_speed_dps",
+            sim.servo_speed_dps,
+            SERVO_SPEED_DPS,
+            "°/s",
+        ),
         (
             "servo_gain_per_s",
             sim.servo_gain_per_s,
@@ -610,7 +617,14 @@ fn validate_sim(sim: &Sim, imu_rate_hz: f64) -> Result<(), Invalid> {
             within("sim", key, v, range, unit, why)?;
         }
     }
-    within("sim", "tip_mass_kg", sim.tip_mass_kg, TIP_MASS_KG, "kg", why)?;
+    within(
+        "sim",
+        "tip_mass_kg",
+        sim.tip_mass_kg,
+        TIP_MASS_KG,
+        "kg",
+        why,
+    )?;
     within(
         "sim",
         "gravity_mps2",
@@ -645,13 +659,58 @@ fn validate_sim(sim: &Sim, imu_rate_hz: f64) -> Result<(), Invalid> {
             );
         }
     }
+    // A servo stepping at full speed kicks the springs: check the swing it starts at the
+    // corners of the workspace and at home, and what spinning joint 1 does to the elbow.
+    let speed = sim.servo_speed_dps.map(f64::to_radians);
+    let poses = |j: &super::Joint| [j.min_deg, j.home_deg, j.max_deg].map(f64::to_radians);
+    let wound = |what: String, wind: f64| {
+        fail(
+            "sim",
+            "servo_speed_dps",
+            format!(
+                "{what} winds a link about {}° from its servo, more than {}°: slow the \
+                 servos, or stiffen the springs",
+                num(wind.to_degrees().round()),
+                STEP_WIND_MAX_RAD.to_degrees().round()
+            ),
+        )
+    };
+    for q1 in poses(&joints[0]) {
+        for q2 in poses(&joints[1]) {
+            let at = format!("({}°, {}°)", num(q1.to_degrees()), num(q2.to_degrees()));
+            let Some(wind) = arm.step_wind_rad([q1, q2], speed) else {
+                return fail(
+                    "sim",
+                    "stiffness_nm_per_rad",
+                    format!(
+                        "the springs cannot hold the arm up at {at}: stiffen them, or lighten \
+                         or shorten the links"
+                    ),
+                );
+            };
+            let wind = wind[0].max(wind[1]);
+            if wind > STEP_WIND_MAX_RAD {
+                return wound(format!("a full-speed step at {at}"), wind);
+            }
+        }
+    }
+    let flung = arm.centrifugal_wind_rad(speed[0]);
+    if flung > STEP_WIND_MAX_RAD {
+        return wound(
+            format!("joint 1 turning at {} °/s", num(sim.servo_speed_dps[0])),
+            flung,
+        );
+    }
     // The integrator's step is at most 1/min_step_hz (a whole number of steps per IMU sample).
     let step_hz = (sim.min_step_hz / imu_rate_hz).ceil().max(1.0) * imu_rate_hz;
     let fastest = arm.fastest_rates();
     let needed = [
         (STEPS_PER_PERIOD * fastest.mode_hz, "its stiffest mode"),
         (2.0 * fastest.damper_per_s, "its dampers"),
-        (2.0 * sim.servo_gain_per_s[0].max(sim.servo_gain_per_s[1]), "the servo loops"),
+        (
+            2.0 * sim.servo_gain_per_s[0].max(sim.servo_gain_per_s[1]),
+            "the servo loops",
+        ),
     ];
     for (hz, what) in needed {
         if step_hz < hz {

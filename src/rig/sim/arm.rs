@@ -211,6 +211,40 @@ impl Arm {
         ]
     }
 
+    /// How far a step at servo speeds `speed` (rad/s) winds each link from its servo about the
+    /// sagged pose at servo angles `q`, rad, in the linearised undamped arm. The servos' sudden
+    /// velocity is an impulse to the deflection δ = θ − q (M δ̈ + K δ = 0, δ̇(0) = −v); with
+    /// mass-normalised modes φᵢ each swings |φᵢ| |φᵢᵀMv| / ωᵢ, summed here as a bound. `None`
+    /// when the springs cannot hold the arm at `q` (the stiffness about it is not positive).
+    pub fn step_wind_rad(&self, q: [f64; 2], speed: [f64; 2]) -> Option<[f64; 2]> {
+        let theta = self.equilibrium(q);
+        let m = self.mass_matrix(theta[1]);
+        let l = m.cholesky()?.l();
+        let l_inv = l.try_inverse()?;
+        let a = l_inv * self.stiffness_matrix(theta) * l_inv.transpose();
+        let eigen = a.symmetric_eigen();
+        let phi = l_inv.transpose() * eigen.eigenvectors;
+        let kick = m * Vector2::new(speed[0], speed[1]);
+        let mut wind = [0.0; 2];
+        for i in 0..2 {
+            let omega2 = eigen.eigenvalues[i];
+            if !(omega2.is_finite() && omega2 > 0.0) {
+                return None;
+            }
+            let swing = (phi.column(i).dot(&kick)).abs() / omega2.sqrt();
+            for (k, w) in wind.iter_mut().enumerate() {
+                *w += phi[(k, i)].abs() * swing;
+            }
+        }
+        Some(wind)
+    }
+
+    /// How far link 2 is flung from its servo when joint 1 turns at `speed` (rad/s): the
+    /// centrifugal torque b ω² sin θ₂ against the elbow's spring, at its worst, rad.
+    pub fn centrifugal_wind_rad(&self, speed: f64) -> f64 {
+        self.b * speed * speed / self.stiffness[1]
+    }
+
     /// Effective stiffness about a pose: the springs plus the gravity Hessian.
     fn stiffness_matrix(&self, theta: [f64; 2]) -> Matrix2<f64> {
         let s1 = theta[0].sin();
