@@ -7,7 +7,13 @@ use std::path::Path;
 use ratatui::style::Color;
 use serde::Deserialize;
 
-use crate::tomlfile::{self, TomlError};
+use crate::input::{CONFIG_MAX_BYTES, read_text};
+use crate::tomlfile::{self, TomlError, quote};
+
+/// Traces: one colour per IMU axis and joint, cycled beyond; heat: a scale, low to high.
+const TRACE_COLOURS_MAX: usize = 16;
+const HEAT_COLOURS_MAX: usize = 64;
+const NAME_CHARS_MAX: usize = 64;
 
 pub const BUILTIN_DARK: &str = include_str!("../themes/dark.toml");
 pub const BUILTIN_MONO: &str = include_str!("../themes/mono.toml");
@@ -89,11 +95,12 @@ impl Palette {
 
 fn parse_color(s: &str, palette: Palette) -> Result<Color, String> {
     let t = s.trim();
+    let not_a_colour = || format!("'{}' is not a colour (#rrggbb, a name or 0–255)", quote(s));
     if let Some(hex) = t.strip_prefix('#') {
-        if hex.len() != 6 {
-            return Err(format!("'{s}' is not a colour (#rrggbb, a name or 0–255)"));
+        if hex.len() != 6 || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(not_a_colour());
         }
-        let v = u32::from_str_radix(hex, 16).map_err(|_| format!("'{s}' is not a hex colour"))?;
+        let v = u32::from_str_radix(hex, 16).map_err(|_| not_a_colour())?;
         let (r, g, b) = ((v >> 16) as u8, (v >> 8) as u8, v as u8);
         return Ok(match palette {
             Palette::TrueColor => Color::Rgb(r, g, b),
@@ -104,8 +111,7 @@ fn parse_color(s: &str, palette: Palette) -> Result<Color, String> {
     if let Ok(i) = t.parse::<u8>() {
         return Ok(Color::Indexed(i));
     }
-    t.parse::<Color>()
-        .map_err(|_| format!("'{s}' is not a colour (#rrggbb, a name or 0–255)"))
+    t.parse::<Color>().map_err(|_| not_a_colour())
 }
 
 /// The nearest of the 16 ANSI colours (xterm's values).
@@ -162,19 +168,35 @@ fn nearest_256(r: u8, g: u8, b: u8) -> u8 {
 impl Theme {
     /// Parses theme text (`origin` names it in errors).
     pub fn parse(text: &str, origin: &str, palette: Palette) -> Result<Theme, TomlError> {
+        if text.len() as u64 > CONFIG_MAX_BYTES {
+            return Err(tomlfile::too_large(origin, CONFIG_MAX_BYTES));
+        }
         let file: ThemeFile = tomlfile::parse(text, origin)?;
+        let n = file.name.chars().count();
+        if n == 0 || n > NAME_CHARS_MAX || file.name.chars().any(char::is_control) {
+            return Err(tomlfile::at_key(
+                text,
+                origin,
+                "",
+                "name",
+                format!(
+                    "'{}' must be 1..={NAME_CHARS_MAX} printable characters, got {n}",
+                    quote(&file.name)
+                ),
+            ));
+        }
         let c = &file.colors;
         let one = |key: &str, v: &String| {
             parse_color(v, palette).map_err(|m| tomlfile::at_key(text, origin, "colors", key, m))
         };
-        let many = |key: &str, v: &[String]| {
-            if v.is_empty() {
+        let many = |key: &str, v: &[String], max: usize| {
+            if v.is_empty() || v.len() > max {
                 return Err(tomlfile::at_key(
                     text,
                     origin,
                     "colors",
                     key,
-                    "needs at least one colour".into(),
+                    format!("needs 1..={max} colours, got {}", v.len()),
                 ));
             }
             v.iter().map(|s| one(key, s)).collect::<Result<Vec<_>, _>>()
@@ -190,8 +212,8 @@ impl Theme {
             ok: one("ok", &c.ok)?,
             warn: one("warn", &c.warn)?,
             error: one("error", &c.error)?,
-            trace: many("trace", &c.trace)?,
-            heat: many("heat", &c.heat)?,
+            trace: many("trace", &c.trace, TRACE_COLOURS_MAX)?,
+            heat: many("heat", &c.heat, HEAT_COLOURS_MAX)?,
         })
     }
 
@@ -204,8 +226,12 @@ impl Theme {
             None => "dark".into(),
         };
         let load = |path: &Path| -> Result<Theme, String> {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| format!("cannot read theme {}: {e}", path.display()))?;
+            let text = read_text(path, CONFIG_MAX_BYTES).map_err(|e| {
+                format!(
+                    "cannot read theme {}: {e}",
+                    quote(&path.display().to_string())
+                )
+            })?;
             Theme::parse(&text, &path.display().to_string(), palette).map_err(|e| e.to_string())
         };
         if spec.contains('/') || spec.ends_with(".toml") {
@@ -224,7 +250,8 @@ impl Theme {
             })
             .unwrap_or_else(|| {
                 Err(format!(
-                    "unknown theme '{spec}' (dark, light, high-contrast, mono, or a path)"
+                    "unknown theme '{}' (dark, light, high-contrast, mono, or a path)",
+                    quote(&spec)
                 ))
             })
     }
@@ -292,5 +319,121 @@ mod tests {
             .to_string();
         assert!(e.contains("unknown field `sparkle`"), "{e}");
         assert!(Theme::resolve(Some("nope"), Palette::TrueColor).is_err());
+    }
+
+    fn error(text: &str) -> String {
+        Theme::parse(text, "t.toml", Palette::TrueColor)
+            .unwrap_err()
+            .to_string()
+    }
+
+    fn line_of(text: &str, needle: &str) -> usize {
+        text.lines().position(|l| l.contains(needle)).unwrap() + 1
+    }
+
+    #[test]
+    fn counts_names_and_quoted_values_are_bounded() {
+        let heat = format!("heat = [{}]", vec!["\"#000000\""; 65].join(", "));
+        let text = BUILTIN_DARK.replacen("heat = [", &format!("{heat}\nold_heat = ["), 1);
+        let text = text.replacen("old_heat = [", "# ", 1);
+        let e = error(&text);
+        assert_eq!(
+            e,
+            format!(
+                "t.toml:{}: key 'colors.heat': needs 1..=64 colours, got 65",
+                line_of(&text, "heat = [")
+            )
+        );
+        // An escape sequence, and a long value, never reach the terminal raw.
+        let text = BUILTIN_DARK.replacen("accent = ", "accent = \"\\u001b[31mred\" # ", 1);
+        let e = error(&text);
+        assert!(
+            e.contains("key 'colors.accent': '\\u{1b}[31mred' is not a colour"),
+            "{e}"
+        );
+        let long = "x".repeat(5000);
+        let text = BUILTIN_DARK.replacen("accent = ", &format!("accent = \"{long}\" # "), 1);
+        assert!(error(&text).len() < 200);
+        let text = BUILTIN_DARK.replacen("name = \"dark\"", "name = \"\"", 1);
+        assert!(error(&text).starts_with("t.toml:1: key 'name': '' must be 1..=64"));
+        // A missing colour names [colors], not the table before it.
+        let text = BUILTIN_DARK.replacen("error = \"#ff5f5f\"\n", "", 1);
+        assert_eq!(
+            error(&text),
+            format!(
+                "t.toml:{}: [colors] is missing key 'error'",
+                line_of(&text, "[colors]")
+            )
+        );
+        // Multi-byte characters after '#' are not a hex colour (nor a panic).
+        assert!(parse_color("#ééé", Palette::TrueColor).is_err());
+        assert!(parse_color("#+12345", Palette::TrueColor).is_err());
+        let e = Theme::resolve(Some("/dev/zero"), Palette::TrueColor).unwrap_err();
+        assert_eq!(
+            e,
+            "cannot read theme /dev/zero: larger than 1 MiB (is it the right file?)"
+        );
+    }
+
+    mod fuzz {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn well_formed(e: &TomlError, origin: &str, text: &str) -> Result<(), TestCaseError> {
+            let shown = e.to_string();
+            prop_assert!(e.line >= 1 && e.line <= text.lines().count() + 1, "{shown}");
+            prop_assert!(
+                shown.starts_with(&format!("{origin}:{}: ", e.line)),
+                "{shown}"
+            );
+            prop_assert!(!shown.chars().any(char::is_control), "{shown:?}");
+            prop_assert!(shown.chars().count() < 600, "{shown}");
+            Ok(())
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+            #[test]
+            fn any_text_is_refused_cleanly(text in "(?s).{0,300}") {
+                if let Err(e) = Theme::parse(&text, "any.toml", Palette::Ansi16) {
+                    well_formed(&e, "any.toml", &text)?;
+                }
+            }
+
+            /// One line of a shipped theme set to anything: it loads, or says where and why.
+            #[test]
+            fn a_mutated_shipped_theme_loads_or_says_where(
+                file in any::<prop::sample::Index>(),
+                line in any::<prop::sample::Index>(),
+                new in prop_oneof![
+                    "[#0-9a-zA-Z\"\\[\\], .=_-]{0,24}",
+                    prop::sample::select(vec![
+                        "\"#ffffff\"", "\"#fffffff\"", "\"#ééé\"", "\"256\"", "\"-1\"",
+                        "[]", "[\"red\"]", "\"\\u001b[2J\"", "42", "\"lightblue\"",
+                    ]).prop_map(str::to_string),
+                ],
+                palette in prop::sample::select(vec![
+                    Palette::TrueColor, Palette::Indexed256, Palette::Ansi16,
+                ]),
+            ) {
+                let (origin, text) = BUILTIN[file.index(BUILTIN.len())];
+                let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+                let n = line.index(lines.len());
+                lines[n] = match lines[n].split_once('=') {
+                    Some((key, _)) => format!("{key}= {new}"),
+                    None => format!("{} {new}", lines[n]),
+                };
+                let edited = lines.join("\n") + "\n";
+                match Theme::parse(&edited, origin, palette) {
+                    Err(e) => well_formed(&e, origin, &edited)?,
+                    Ok(t) => {
+                        prop_assert!(!t.trace.is_empty() && t.trace.len() <= TRACE_COLOURS_MAX);
+                        prop_assert!(!t.heat.is_empty() && t.heat.len() <= HEAT_COLOURS_MAX);
+                        let _ = t.heat_at(0.5);
+                    }
+                }
+            }
+        }
     }
 }

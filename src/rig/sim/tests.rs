@@ -284,3 +284,96 @@ fn goals_outside_the_limits_are_refused() {
     ));
     assert!(rig.settle_at(&deg(0.0, 101.0)).is_err());
 }
+
+/// Physics no profile may have (the bounds refuse it): the integration blows up, and the rig
+/// says so instead of sampling NaN, for this advance and every later one, until the arm is put
+/// somewhere new.
+#[test]
+fn a_blown_up_integration_fails_the_move_instead_of_reporting_nonsense() {
+    let mut rig = rig_with(|p| {
+        let sim = p.sim.as_mut().unwrap();
+        sim.stiffness_nm_per_rad = [1e300, 1e300];
+    });
+    let spec = crate::moves::MoveSpec {
+        from: deg(0.0, 0.0).to_vec(),
+        to: deg(30.0, 30.0).to_vec(),
+        shaper: None,
+        window_s: 2.0,
+        control_rate_hz: 200.0,
+    };
+    let e = crate::moves::execute(&mut rig, &spec).unwrap_err();
+    assert!(!e.is_bad_input(), "{e}");
+    let shown = e.to_string();
+    assert!(
+        shown.starts_with("simulated arm: the integration blew up at t = ")
+            && shown.contains("beyond what a 1000 Hz step resolves"),
+        "{shown}"
+    );
+    let mut out = Vec::new();
+    let again = rig.advance(rig.now() + 1.0, &mut out).unwrap_err();
+    assert_eq!(again.to_string(), shown);
+    assert!(out.iter().all(|s| s.accel.iter().all(|a| a.is_finite())));
+
+    // A link wound half a turn from its servo has left the model too.
+    let mut rig = rig_with(|_| {});
+    let q = deg(45.0, 45.0);
+    rig.set_state(State {
+        q,
+        link: LinkState {
+            theta: [q[0], q[1] + 3.5],
+            omega: [0.0; 2],
+        },
+    });
+    let e = rig.advance(0.1, &mut out).unwrap_err().to_string();
+    assert!(e.contains("link 2 is wound 2"), "{e}");
+    rig.settle_at(&q).unwrap();
+    rig.advance(rig.now() + 0.1, &mut out).unwrap();
+}
+
+#[test]
+fn an_endless_advance_is_refused() {
+    let mut rig = rig_with(|_| {});
+    let mut out = Vec::new();
+    for t in [f64::INFINITY, f64::NAN] {
+        assert!(rig.advance(t, &mut out).is_err());
+    }
+    assert!(out.is_empty());
+}
+
+#[test]
+fn the_shipped_arm_stays_well_inside_its_bounds() {
+    let p = profile();
+    let arm = Arm::new(p.sim.as_ref().unwrap());
+    // Against the modes it actually has (1.9 and 3.8 Hz at 45°, 60°).
+    let fastest = arm.fastest_rates();
+    assert!(
+        fastest.mode_hz > 3.8 && fastest.mode_hz < 50.0,
+        "{fastest:?}"
+    );
+    let sag = arm.worst_sag_rad().map(f64::to_degrees);
+    assert!(
+        sag[0] > 5.0 && sag[0] < 10.0 && sag[1] > 8.0 && sag[1] < 12.0,
+        "{sag:?}"
+    );
+    let speed = [200f64.to_radians(); 2];
+    let wind = arm.step_wind_rad(deg(45.0, 60.0), speed).unwrap();
+    assert!(wind.iter().all(|w| w.to_degrees() < 45.0), "{wind:?}");
+    // A raw full-speed step winds the links less than the bound says.
+    let mut rig = rig_with(|_| {});
+    rig.settle_at(&deg(0.0, 0.0)).unwrap();
+    rig.command(&deg(90.0, 90.0)).unwrap();
+    let mut out = Vec::new();
+    let mut worst: f64 = 0.0;
+    for k in 1..=300 {
+        rig.advance(k as f64 * 0.01, &mut out).unwrap();
+        let s = rig.state();
+        for i in 0..2 {
+            worst = worst.max((s.link.theta[i] - s.q[i]).abs());
+        }
+    }
+    assert!(
+        worst.to_degrees() < 45.0,
+        "wound {:.1}°",
+        worst.to_degrees()
+    );
+}
