@@ -61,6 +61,11 @@ fn run_recording(args: &AnalyzeArgs, config: AnalysisConfig) -> Result<(), Failu
     if let Some(w) = &recording.warning {
         eprintln!("warning: {w}");
     }
+    // The recorded profile is outside input like any: held to the same bounds as in --replay.
+    if let Some((profile, toml)) = recording.profile() {
+        let origin = format!("{name} (profile '{profile}')");
+        crate::profile::Profile::parse(toml, &origin).map_err(bad_input)?;
+    }
     if recording.sample_rate_hz().is_none() {
         return Err(bad_input(anyhow::anyhow!("{name}: no IMU samples")));
     }
