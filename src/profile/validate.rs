@@ -583,7 +583,7 @@ impl Profile {
 /// The simulated arm: each parameter in its physical range, then the arm as a whole: its
 /// springs hold it up, and the integrator resolves its fastest motion.
 fn validate_sim(sim: &Sim, imu_rate_hz: f64, joints: &[super::Joint]) -> Result<(), Invalid> {
-    let arrays: [(&str, [f64; 2], (f64, f64), &str); 6] = [
+    let arrays = [
         ("link_lengths_m", sim.link_lengths_m, LENGTH_M, "m"),
         ("link_masses_kg", sim.link_masses_kg, MASS_KG, "kg"),
         (
