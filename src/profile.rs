@@ -337,7 +337,7 @@ pub struct Sim {
 /// A profile that could not be loaded.
 #[derive(Debug, Error)]
 pub enum ProfileError {
-    #[error("cannot read profile {}", tomlfile::quote(&path.display().to_string()))]
+    #[error("cannot read profile {}", tomlfile::quote_path(&path.display().to_string()))]
     Io {
         path: PathBuf,
         source: std::io::Error,

@@ -7,8 +7,10 @@ use serde::Deserialize;
 use serde::de::DeserializeOwned;
 use thiserror::Error;
 
-/// Longest value, key or file name quoted in an error, in characters.
+/// Longest value or key quoted in an error, in characters.
 pub const QUOTE_MAX_CHARS: usize = 80;
+/// Longest file name (PATH_MAX); a recording's name for its profile is outside input too.
+const ORIGIN_MAX_CHARS: usize = 4096;
 
 /// A TOML file that is malformed or says something invalid.
 #[derive(Debug, Error, PartialEq)]
@@ -25,7 +27,12 @@ impl TomlError {
     /// `key 'a.b': `, unless the message names the key itself (a missing key).
     fn key_prefix(&self) -> String {
         match &self.key {
-            Some(k) if !self.message.contains("missing key") => format!("key '{k}': "),
+            Some(k)
+                if !self.message.contains(" is missing key '")
+                    && !self.message.starts_with("missing key '") =>
+            {
+                format!("key '{k}': ")
+            }
             _ => String::new(),
         }
     }
@@ -51,14 +58,14 @@ pub fn parse<T: DeserializeOwned>(text: &str, origin: &str) -> Result<T, TomlErr
                 ),
             };
             return TomlError {
-                origin: quote(origin),
+                origin: quote_path(origin),
                 line,
                 key: Some(key),
                 message,
             };
         }
         TomlError {
-            origin: quote(origin),
+            origin: quote_path(origin),
             line,
             key: key.or(table),
             message: tidy(message),
@@ -70,7 +77,7 @@ pub fn parse<T: DeserializeOwned>(text: &str, origin: &str) -> Result<T, TomlErr
 /// `[[name]]` entry), located on the line that sets it.
 pub fn at_key(text: &str, origin: &str, table: &str, key: &str, message: String) -> TomlError {
     TomlError {
-        origin: quote(origin),
+        origin: quote_path(origin),
         line: find_key(text, table, key).unwrap_or(1),
         key: Some(if table.is_empty() {
             key.to_string()
@@ -84,7 +91,7 @@ pub fn at_key(text: &str, origin: &str, table: &str, key: &str, message: String)
 /// Text longer than `limit` bytes that did not come from a file (a recording's copy).
 pub fn too_large(origin: &str, limit: u64) -> TomlError {
     TomlError {
-        origin: quote(origin),
+        origin: quote_path(origin),
         line: 1,
         key: None,
         message: format!(
@@ -97,9 +104,19 @@ pub fn too_large(origin: &str, limit: u64) -> TomlError {
 /// Text from a file, fit to quote in an error: control characters escaped (`\u{1b}`), at most
 /// [`QUOTE_MAX_CHARS`] characters, cut with `…`.
 pub fn quote(s: &str) -> String {
+    clip(s, QUOTE_MAX_CHARS)
+}
+
+/// A file name (or a recording's name for its profile), fit to start an error: control
+/// characters escaped, at most PATH_MAX characters.
+pub fn quote_path(s: &str) -> String {
+    clip(s, ORIGIN_MAX_CHARS)
+}
+
+fn clip(s: &str, max: usize) -> String {
     let mut out = String::new();
     for (n, c) in s.chars().enumerate() {
-        if n == QUOTE_MAX_CHARS {
+        if n == max {
             out.push('…');
             break;
         }

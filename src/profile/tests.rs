@@ -304,7 +304,7 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
             "servo_speed_dps = [200.0, 200.0]",
             "servo_speed_dps = [200.0, 0.0]",
             "sim.servo_speed_dps",
-            "0 °/s is outside 1..=3600 °/s",
+            "0°/s is outside 1..=3600°/s",
         ),
         (
             "servo_gain_per_s = [60.0, 60.0]",
@@ -361,25 +361,25 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
             "min_deg = -10.0",
             "min_deg = -1e9",
             "joints.0.min_deg",
-            "-1e9 ° is outside -360..=360 °",
+            "-1e9° is outside -360..=360°",
         ),
         (
             "approach_deg = 20.0 ",
             "approach_deg = 1e9 ",
             "survey.approach_deg",
-            "outside 15..=180 °",
+            "outside 15..=180°",
         ),
         (
             "probe_deg = 3.0 ",
             "probe_deg = 90.0 ",
             "survey.probe_deg",
-            "90 ° is outside 0..=15 °",
+            "90° is outside 0..=15°",
         ),
         (
             "map_margin_deg = 10.0",
             "map_margin_deg = 1e9",
             "shaping.map_margin_deg",
-            "outside 0..=90 °",
+            "outside 0..=90°",
         ),
         (
             "name = \"sim\"",

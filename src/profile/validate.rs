@@ -36,11 +36,17 @@ fn within(
     if v.is_finite() && (lo..=hi).contains(&v) {
         return Ok(());
     }
+    // Degrees are written 90°, other units 90 Hz.
+    let unit = if unit.starts_with('°') {
+        unit.to_string()
+    } else {
+        format!(" {unit}")
+    };
     fail(
         table,
         key,
         format!(
-            "{} {unit} is outside {}..={} {unit} ({why})",
+            "{}{unit} is outside {}..={}{unit} ({why})",
             num(v),
             num(lo),
             num(hi)
@@ -697,7 +703,7 @@ fn validate_sim(sim: &Sim, imu_rate_hz: f64, joints: &[super::Joint]) -> Result<
     let flung = arm.centrifugal_wind_rad(speed[0]);
     if flung > STEP_WIND_MAX_RAD {
         return wound(
-            format!("joint 1 turning at {} °/s", num(sim.servo_speed_dps[0])),
+            format!("joint 1 turning at {}°/s", num(sim.servo_speed_dps[0])),
             flung,
         );
     }

@@ -109,3 +109,10 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_long_file_name_is_kept_whole() {
+    let origin = format!("/{}/p.toml", "d".repeat(200));
+    let e = at_key("", &origin, "", "k", "m".into());
+    assert_eq!(e.origin, origin);
+}
