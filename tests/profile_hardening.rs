@@ -120,7 +120,7 @@ const BAD_PROFILES: [(&str, &str, &str); 14] = [
     (
         "grid-huge",
         "key 'survey.grid_deg'",
-        "33 angles on axis 1 is outside 1..=32",
+        "axis 1 has 33 angles, not 1..=32",
     ),
 ];
 

@@ -261,7 +261,7 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
             "grid_deg = [[0.0, 30.0, 60.0, 90.0], [0.0, 30.0, 60.0, 90.0]]",
             "grid_deg = [[0.0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32], [0.0]]",
             "survey.grid_deg",
-            "33 angles on axis 1 is outside 1..=32 angles on axis 1",
+            "axis 1 has 33 angles, not 1..=32",
         ),
         // The arm's physics.
         (
@@ -406,7 +406,7 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
     assert!(
         e.starts_with(&format!(
             "bad.toml:{}: key 'sim.min_step_hz': 1000 Hz is too slow for this arm: its stiffest \
-             mode need(s) at least",
+             mode (up to 1174 Hz) needs at least 23479 Hz",
             line_of(&text, "min_step_hz")
         )),
         "{e}"

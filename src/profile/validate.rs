@@ -403,14 +403,19 @@ impl Profile {
         }
         let mut nodes: u64 = 1;
         for (j, (axis, joint)) in grid.iter().zip(&self.joints).enumerate() {
-            within_int(
-                "survey",
-                "grid_deg",
-                axis.len() as u64,
-                GRID_AXIS_POINTS,
-                &format!(" angles on axis {}", j + 1),
-                "each is a surveyed pose",
-            )?;
+            if !(GRID_AXIS_POINTS.0..=GRID_AXIS_POINTS.1).contains(&(axis.len() as u64)) {
+                return fail(
+                    "survey",
+                    "grid_deg",
+                    format!(
+                        "axis {} has {} angles, not {}..={} (each is a surveyed pose)",
+                        j + 1,
+                        axis.len(),
+                        GRID_AXIS_POINTS.0,
+                        GRID_AXIS_POINTS.1
+                    ),
+                );
+            }
             nodes = nodes.saturating_mul(axis.len() as u64);
             if axis.iter().any(|v| !v.is_finite()) || axis.windows(2).any(|w| w[1] <= w[0]) {
                 return fail(
@@ -655,7 +660,7 @@ fn validate_sim(sim: &Sim, imu_rate_hz: f64, joints: &[super::Joint]) -> Result<
                 "sim",
                 "stiffness_nm_per_rad",
                 format!(
-                    "joint {}'s spring of {} N·m/rad lets the arm sag {}° under gravity, more \
+                    "joint {}'s spring of {} N·m/rad lets the arm sag about {}° under gravity, more \
                      than {}°: stiffen it, or lighten or shorten the links",
                     i + 1,
                     num(sim.stiffness_nm_per_rad[i]),
@@ -710,12 +715,25 @@ fn validate_sim(sim: &Sim, imu_rate_hz: f64, joints: &[super::Joint]) -> Result<
     // The integrator's step is at most 1/min_step_hz (a whole number of steps per IMU sample).
     let step_hz = (sim.min_step_hz / imu_rate_hz).ceil().max(1.0) * imu_rate_hz;
     let fastest = arm.fastest_rates();
+    let gain = sim.servo_gain_per_s[0].max(sim.servo_gain_per_s[1]);
     let needed = [
-        (STEPS_PER_PERIOD * fastest.mode_hz, "its stiffest mode"),
-        (2.0 * fastest.damper_per_s, "its dampers"),
         (
-            2.0 * sim.servo_gain_per_s[0].max(sim.servo_gain_per_s[1]),
-            "the servo loops",
+            STEPS_PER_PERIOD * fastest.mode_hz,
+            format!(
+                "its stiffest mode (up to {} Hz) needs",
+                num(fastest.mode_hz.ceil())
+            ),
+        ),
+        (
+            2.0 * fastest.damper_per_s,
+            format!(
+                "its dampers (decaying at up to {}/s) need",
+                num(fastest.damper_per_s.ceil())
+            ),
+        ),
+        (
+            2.0 * gain,
+            format!("its servo loops (gain {}/s) need", num(gain)),
         ),
     ];
     for (hz, what) in needed {
@@ -724,8 +742,8 @@ fn validate_sim(sim: &Sim, imu_rate_hz: f64, joints: &[super::Joint]) -> Result<
                 "sim",
                 "min_step_hz",
                 format!(
-                    "{} Hz is too slow for this arm: {what} need(s) at least {} Hz of RK4 \
-                     steps (at most {} Hz allowed: soften the springs or dampers, or add mass)",
+                    "{} Hz is too slow for this arm: {what} at least {} Hz of RK4 steps; at \
+                     most {} Hz is allowed, so soften the springs or dampers, or add mass",
                     num(sim.min_step_hz),
                     num(hz.ceil()),
                     num(MIN_STEP_HZ.1)
