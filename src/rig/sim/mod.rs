@@ -20,8 +20,6 @@ const ENCODER_RAD: f64 = std::f64::consts::TAU / 4096.0;
 /// A link wound this far from its servo has left the small-deflection model (the profile's
 /// bounds keep the sag under 30°): the integration has blown up.
 const DEFLECTION_MAX_RAD: f64 = std::f64::consts::PI;
-/// Nor does a desk-sized arm's link spin faster than this, rad/s (about 160 turns a second).
-const LINK_SPEED_MAX: f64 = 1e3;
 
 /// Servo angles and link state: everything that evolves.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -116,8 +114,8 @@ impl SimRig {
         });
     }
 
-    /// Why the state is no longer physical (not finite, or wound or spinning beyond any arm),
-    /// if it is not.
+    /// Why the state is no longer physical (not finite, or a link wound half a turn from its
+    /// servo: an unstable integration grows there within a few steps), if it is not.
     fn blown_up(&self) -> Option<String> {
         let s = &self.state;
         let values = s.q.iter().chain(&s.link.theta).chain(&s.link.omega);
@@ -131,13 +129,6 @@ impl SimRig {
                     "link {} is wound {:.0}° from its servo",
                     i + 1,
                     deflection.to_degrees()
-                ));
-            }
-            if s.link.omega[i].abs() > LINK_SPEED_MAX {
-                return Some(format!(
-                    "link {} spins at {:.0} rad/s",
-                    i + 1,
-                    s.link.omega[i]
                 ));
             }
         }
