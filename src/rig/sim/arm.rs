@@ -44,6 +44,16 @@ pub struct LinearMode {
     pub damping: f64,
 }
 
+/// Upper bounds, over every pose, on how fast the arm moves by itself: what the integrator's
+/// step must resolve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FastestRates {
+    /// The stiffest mode's frequency, Hz.
+    pub mode_hz: f64,
+    /// The quickest damper's decay rate, 1/s.
+    pub damper_per_s: f64,
+}
+
 /// Positions and velocities of the links (rad, rad/s).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LinkState {
@@ -171,6 +181,68 @@ impl Arm {
             }
         }
         theta
+    }
+
+    /// The smallest eigenvalue the mass matrix can have at any pose, bounded below: for a 2 × 2
+    /// SPD matrix λ_min = det / λ_max ≥ det / trace, and over cos θ₂ ∈ [−1, 1] the determinant
+    /// a₁a₂ − b² cos² θ₂ is at least a₁a₂ − b² (> 0 for any positive m₂), the trace at most
+    /// a₁ + 2a₂ + 2b.
+    fn least_inertia(&self) -> f64 {
+        (self.a1 * self.a2 - self.b * self.b) / (self.a1 + 2.0 * self.a2 + 2.0 * self.b)
+    }
+
+    /// Bounds on the fastest free motion: ω² ≤ ‖K‖ / λ_min(M), with ‖K‖ at most the stiffer
+    /// spring plus the gravity Hessian's norm (≤ g(A + 2B)); the damper's rate ≤ c / λ_min(M).
+    pub fn fastest_rates(&self) -> FastestRates {
+        let m = self.least_inertia();
+        let k = self.stiffness[0].max(self.stiffness[1])
+            + self.gravity * (self.big_a + 2.0 * self.big_b);
+        FastestRates {
+            mode_hz: (k / m).sqrt() / std::f64::consts::TAU,
+            damper_per_s: self.damping[0].max(self.damping[1]) / m,
+        }
+    }
+
+    /// The static sag each spring allows at worst (the links horizontal), linearised, rad.
+    pub fn worst_sag_rad(&self) -> [f64; 2] {
+        [
+            self.gravity * (self.big_a + self.big_b) / self.stiffness[0],
+            self.gravity * self.big_b / self.stiffness[1],
+        ]
+    }
+
+    /// How far a step at servo speeds `speed` (rad/s) winds each link from its servo about the
+    /// sagged pose at servo angles `q`, rad, in the linearised undamped arm. The servos' sudden
+    /// velocity is an impulse to the deflection δ = θ − q (M δ̈ + K δ = 0, δ̇(0) = −v); with
+    /// mass-normalised modes φᵢ each swings |φᵢ| |φᵢᵀMv| / ωᵢ, summed here as a bound. `None`
+    /// when the springs cannot hold the arm at `q` (the stiffness about it is not positive).
+    pub fn step_wind_rad(&self, q: [f64; 2], speed: [f64; 2]) -> Option<[f64; 2]> {
+        let theta = self.equilibrium(q);
+        let m = self.mass_matrix(theta[1]);
+        let l = m.cholesky()?.l();
+        let l_inv = l.try_inverse()?;
+        let a = l_inv * self.stiffness_matrix(theta) * l_inv.transpose();
+        let eigen = a.symmetric_eigen();
+        let phi = l_inv.transpose() * eigen.eigenvectors;
+        let kick = m * Vector2::new(speed[0], speed[1]);
+        let mut wind = [0.0; 2];
+        for i in 0..2 {
+            let omega2 = eigen.eigenvalues[i];
+            if !(omega2.is_finite() && omega2 > 0.0) {
+                return None;
+            }
+            let swing = (phi.column(i).dot(&kick)).abs() / omega2.sqrt();
+            for (k, w) in wind.iter_mut().enumerate() {
+                *w += phi[(k, i)].abs() * swing;
+            }
+        }
+        Some(wind)
+    }
+
+    /// How far link 2 is flung from its servo when joint 1 turns at `speed` (rad/s): the
+    /// centrifugal torque b ω² sin θ₂ against the elbow's spring, at its worst, rad.
+    pub fn centrifugal_wind_rad(&self, speed: f64) -> f64 {
+        self.b * speed * speed / self.stiffness[1]
     }
 
     /// Effective stiffness about a pose: the springs plus the gravity Hessian.
