@@ -112,26 +112,38 @@ pub fn table(
     policy: &Policy,
     setup: &Setup,
 ) -> Result<Vec<Row>, ExperimentError> {
-    PAPER
-        .iter()
-        .map(|p| {
-            let chain = chain_at(map, &p.to_deg, policy)?.shaper;
-            let raw_mm = residual_mm(rig, &p.to_deg, None, setup)?;
-            let time_penalty_s = chain.duration();
-            let shaped_mm = residual_mm(rig, &p.to_deg, Some(chain), setup)?;
-            Ok(Row {
-                name: p.name.to_string(),
-                to_deg: p.to_deg.to_vec(),
-                raw_mm,
-                shaped_mm,
-                reduction_pct: reduction(raw_mm, shaped_mm),
-                time_penalty_s,
-                refined_mm: None,
-                refined_reduction_pct: None,
-                trials: None,
-            })
-        })
-        .collect()
+    let mut rows = Vec::new();
+    table_into(rig, map, policy, setup, &mut rows)?;
+    Ok(rows)
+}
+
+/// [`table`], each row pushed to `rows` as soon as it is measured: a failure keeps the rows
+/// before it.
+pub fn table_into(
+    rig: &mut dyn Rig,
+    map: &FrequencyMap,
+    policy: &Policy,
+    setup: &Setup,
+    rows: &mut Vec<Row>,
+) -> Result<(), ExperimentError> {
+    for p in &PAPER {
+        let chain = chain_at(map, &p.to_deg, policy)?.shaper;
+        let raw_mm = residual_mm(rig, &p.to_deg, None, setup)?;
+        let time_penalty_s = chain.duration();
+        let shaped_mm = residual_mm(rig, &p.to_deg, Some(chain), setup)?;
+        rows.push(Row {
+            name: p.name.to_string(),
+            to_deg: p.to_deg.to_vec(),
+            raw_mm,
+            shaped_mm,
+            reduction_pct: reduction(raw_mm, shaped_mm),
+            time_penalty_s,
+            refined_mm: None,
+            refined_reduction_pct: None,
+            trials: None,
+        });
+    }
+    Ok(())
 }
 
 /// One line of the robustness sweep: every shaper's reduction with the map's frequencies off by
@@ -153,11 +165,26 @@ pub fn robustness(
     kinds: &[ShaperKind],
     errors_pct: &[f64],
 ) -> Result<Vec<Robustness>, ExperimentError> {
+    let mut out = Vec::new();
+    robustness_into(rig, map, policy, setup, kinds, errors_pct, &mut out)?;
+    Ok(out)
+}
+
+/// [`robustness`], each line pushed to `out` as soon as it is measured: a failure keeps the
+/// lines before it.
+pub fn robustness_into(
+    rig: &mut dyn Rig,
+    map: &FrequencyMap,
+    policy: &Policy,
+    setup: &Setup,
+    kinds: &[ShaperKind],
+    errors_pct: &[f64],
+    out: &mut Vec<Robustness>,
+) -> Result<(), ExperimentError> {
     let raw: Vec<f64> = PAPER
         .iter()
         .map(|p| residual_mm(rig, &p.to_deg, None, setup))
         .collect::<Result<_, _>>()?;
-    let mut out = Vec::new();
     for &kind in kinds {
         for &e in errors_pct {
             let mut reductions = Vec::new();
@@ -181,11 +208,12 @@ pub fn robustness(
             });
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Refines the chain of each of the paper's moves (`quell experiment --refine`), stores the
-/// corrections in `map`, and measures the move again with the map's corrected chain.
+/// corrections in `map`, and measures the move again with the map's corrected chain. A failure
+/// keeps what was finished: the corrections stored, the rows measured again.
 pub fn refine_rows(
     rig: &mut dyn Rig,
     map: &mut FrequencyMap,

@@ -176,9 +176,9 @@ impl Recorder {
         profile_toml: &str,
         sample_rate_hz: f64,
     ) -> Result<Self, RecordingError> {
-        let fail = |e: &dyn std::fmt::Display| RecordingError::Write {
+        let fail = |e: &dyn std::error::Error| RecordingError::Write {
             path: path.to_owned(),
-            message: e.to_string(),
+            message: with_causes(e),
         };
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| fail(&e))?;
@@ -227,10 +227,10 @@ impl Recorder {
         Ok(recorder)
     }
 
-    fn fail(&self, e: impl std::fmt::Display) -> RecordingError {
+    fn fail(&self, e: impl std::error::Error) -> RecordingError {
         RecordingError::Write {
             path: self.path.clone(),
-            message: e.to_string(),
+            message: with_causes(&e),
         }
     }
 
@@ -323,6 +323,18 @@ impl Recorder {
         self.writer.finish().map_err(|e| self.fail(e))?;
         Ok(())
     }
+}
+
+/// An error with its causes ("I/O error …: No space left on device (os error 28)"): the
+/// mcap crate's own message hides the OS cause.
+fn with_causes(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text = format!("{text}: {c}");
+        cause = c.source();
+    }
+    text
 }
 
 /// A recording read back.

@@ -2,15 +2,19 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
 use serde::Serialize;
 
 use super::moves::load_map;
-use super::survey::{plan, progress_line};
+use super::output::{Files, write_map};
+use super::session::Session;
+use super::survey::{plan, survey};
 use super::table::Table;
-use super::{Failure, bad_input, emit, finish_recording, json, move_failure, open_recorded_rig};
-use crate::experiment::{PAPER, Robustness, Row, Setup, refine_rows, robustness, table};
+use super::terminal::shown;
+use super::{Failure, bad_input, emit, json, move_failure, recording_path};
+use crate::experiment::{
+    ExperimentError, PAPER, Robustness, Row, Setup, refine_rows, robustness_into, table_into,
+};
 use crate::profile::Profile;
 use crate::rig::Rig;
 use crate::schedule::Policy;
@@ -54,72 +58,126 @@ struct Report {
 
 const ERRORS_PCT: [f64; 9] = [-20.0, -15.0, -10.0, -5.0, 0.0, 5.0, 10.0, 15.0, 20.0];
 
-pub fn run(args: &ExperimentArgs, profile: Option<&str>) -> Result<(), Failure> {
-    let profile = Profile::resolve(profile).map_err(bad_input)?;
+pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+    let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
+    let record = recording_path(args.record.as_deref());
+    Files::new()
+        .profile(profile_spec)
+        .input("--map", args.map.as_deref())
+        .output("--save-map", args.save_map.as_deref())
+        .recording("--record", record.as_deref())
+        .check()?;
+    let given = args
+        .map
+        .as_ref()
+        .map(|p| load_map(p, &profile))
+        .transpose()?;
+    let plan = given.is_none().then(|| plan(&profile, None)).transpose()?;
     // One rig (and one recording) for the survey and every move.
-    let mut rig = open_recorded_rig(&profile, args.record.as_deref())?;
-    let mut map = match &args.map {
-        Some(path) => load_map(path, &profile)?,
-        None => {
-            let plan = plan(&profile, None)?;
-            let surveyed = crate::survey::run(&mut rig, &plan, progress_line);
-            surveyed.map_err(move_failure)?.map
-        }
-    };
+    let mut rig = Session::open(&profile, record.as_deref())?;
+    let mut map = None;
+    let mut complete_map = true;
+    let mut rows = Vec::new();
+    let mut sweep = Vec::new();
     let mut policy = Policy::from_profile(&profile.shaping);
     if let Some(kind) = args.shaper {
         policy.kind = kind;
     }
-    // The paper's poses are inside the default grid; a map that does not reach them may
-    // extrapolate as far as the profile allows.
-    let setup = Setup {
-        window_s: profile.analysis.window_s,
-        control_rate_hz: profile.control.rate_hz,
-        sample_rate_hz: rig.sample_rate_hz(),
+    let work = (|| -> Result<(), Failure> {
+        let used = match (given, &plan) {
+            (Some(m), _) => m,
+            (None, Some(plan)) => {
+                let s = survey(&profile, plan, &mut rig);
+                complete_map = s.cut_short.is_none();
+                match (s.cut_short, s.map) {
+                    (None, Some(m)) => m,
+                    (cut_short, partial) => {
+                        map = partial;
+                        return Err(cut_short.unwrap_or_else(|| {
+                            Failure::Runtime(anyhow::anyhow!("the survey made no map"))
+                        }));
+                    }
+                }
+            }
+            (None, None) => unreachable!("a plan is made when no map is given"),
+        };
+        let map = map.insert(used);
+        let setup = Setup {
+            window_s: profile.analysis.window_s,
+            control_rate_hz: profile.control.rate_hz,
+            sample_rate_hz: rig.sample_rate_hz(),
+        };
+        let failure = |e: ExperimentError| match e {
+            ExperimentError::Schedule(_) => bad_input(e),
+            ExperimentError::Move(m) => move_failure(m),
+            other => Failure::Runtime(other.into()),
+        };
+        table_into(&mut rig, map, &policy, &setup, &mut rows).map_err(failure)?;
+        // The sweep reads the map as given: after this run's refinement its corrections would
+        // hide the very frequency error the sweep puts in.
+        if args.robustness {
+            let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
+            robustness_into(
+                &mut rig,
+                map,
+                &policy,
+                &setup,
+                &kinds,
+                &ERRORS_PCT,
+                &mut sweep,
+            )
+            .map_err(failure)?;
+        }
+        if args.refine {
+            let band = (profile.analysis.band_hz[0], profile.analysis.band_hz[1]);
+            refine_rows(&mut rig, map, &policy, &setup, band, args.trials, &mut rows)
+                .map_err(failure)?;
+        }
+        Ok(())
+    })();
+    let ending = rig.end();
+    let mut kept = Vec::new();
+    // The map used is kept; one cut short only where it replaces no file.
+    let saved = match (&args.save_map, &map) {
+        (Some(path), Some(map)) if complete_map || !path.exists() => {
+            let w = write_map("--save-map", path, map);
+            if w.is_ok() {
+                kept.push(format!(
+                    "the map is in {}",
+                    shown(&path.display().to_string())
+                ));
+            }
+            w
+        }
+        _ => Ok(()),
     };
-    let failure = |e: crate::experiment::ExperimentError| match e {
-        crate::experiment::ExperimentError::Schedule(_) => bad_input(e),
-        crate::experiment::ExperimentError::Move(m) => move_failure(m),
-        other => Failure::Runtime(other.into()),
-    };
-    let mut rows = table(&mut rig, &map, &policy, &setup).map_err(failure)?;
-    // The sweep reads the map as given: after this run's refinement its corrections would
-    // hide the very frequency error the sweep puts in.
-    let sweep = if args.robustness {
-        let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
-        Some(robustness(&mut rig, &map, &policy, &setup, &kinds, &ERRORS_PCT).map_err(failure)?)
+    let emitted = if rows.is_empty() {
+        Ok(())
     } else {
-        None
+        if work.is_err() {
+            kept.push(format!(
+                "{} of the {} rows are above",
+                rows.len(),
+                PAPER.len()
+            ));
+        }
+        let report = Report {
+            shaper: policy.kind,
+            rows,
+            robustness: args.robustness.then_some(sweep),
+        };
+        emit(&if args.json {
+            json(&report)?
+        } else {
+            render(&report)
+        })
     };
-    if args.refine {
-        let band = (profile.analysis.band_hz[0], profile.analysis.band_hz[1]);
-        refine_rows(
-            &mut rig,
-            &mut map,
-            &policy,
-            &setup,
-            band,
-            args.trials,
-            &mut rows,
-        )
-        .map_err(failure)?;
-    }
-    finish_recording(&mut rig)?;
-    if let Some(path) = &args.save_map {
-        map.save(path)
-            .with_context(|| format!("cannot write the map to {}", path.display()))
-            .map_err(Failure::Runtime)?;
-    }
-    let report = Report {
-        shaper: policy.kind,
-        rows,
-        robustness: sweep,
-    };
-    emit(&if args.json {
-        json(&report)?
+    let kept = if kept.is_empty() {
+        "nothing was finished".to_string()
     } else {
-        render(&report)
-    })
+        kept.join("; ")
+    };
+    ending.conclude(work.and(saved).and(emitted), &kept)
 }
 
 fn render(r: &Report) -> String {

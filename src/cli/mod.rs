@@ -8,11 +8,14 @@ mod emulate;
 mod experiment;
 mod export;
 mod moves;
+mod output;
 mod refine;
+mod session;
 mod shaper;
 mod sim;
 mod survey;
 mod table;
+mod terminal;
 mod tui;
 
 use std::io::Write;
@@ -89,6 +92,12 @@ impl Failure {
             Failure::Input(e) | Failure::Runtime(e) => e,
         }
     }
+
+    fn into_error(self) -> anyhow::Error {
+        match self {
+            Failure::Input(e) | Failure::Runtime(e) => e,
+        }
+    }
 }
 
 /// Marks an error as the input's fault.
@@ -161,7 +170,9 @@ pub fn main() -> ExitCode {
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
-            eprintln!("error: {:#}", failure.error());
+            // Names and file contents quoted in errors come from outside: escaped and capped.
+            let text = format!("{:#}", failure.error());
+            eprintln!("error: {}", terminal::message(&text));
             ExitCode::from(failure.code())
         }
     }
@@ -198,21 +209,27 @@ pub(crate) fn open_rig_paced(
     }
 }
 
-/// The rig a profile describes, recording to `record` where `--record` asks for it (`-` or an
-/// empty value: the default name under `recordings/`).
+/// The file `--record` names (`-` or an empty value: the default name under `recordings/`).
+pub(crate) fn recording_path(record: Option<&std::path::Path>) -> Option<std::path::PathBuf> {
+    record.map(|path| {
+        if path.as_os_str().is_empty() || path == std::path::Path::new("-") {
+            crate::recording::default_path()
+        } else {
+            path.to_owned()
+        }
+    })
+}
+
+/// The rig a profile describes, recording to `record` where `--record` asks for it (see
+/// [`recording_path`]).
 pub(crate) fn open_recorded_rig(
     profile: &crate::profile::Profile,
     record: Option<&std::path::Path>,
 ) -> Result<crate::rig::recorded::Recorded<Box<dyn crate::rig::Rig + Send>>, Failure> {
     let rig = open_rig(profile)?;
-    let recorder = match record {
+    let recorder = match recording_path(record) {
         None => None,
         Some(path) => {
-            let path = if path.as_os_str().is_empty() || path == std::path::Path::new("-") {
-                crate::recording::default_path()
-            } else {
-                path.to_owned()
-            };
             let r = crate::recording::Recorder::create(
                 &path,
                 &profile.name,
@@ -220,7 +237,10 @@ pub(crate) fn open_recorded_rig(
                 rig.sample_rate_hz(),
             )
             .map_err(|e| Failure::Runtime(e.into()))?;
-            eprintln!("recording to {}", path.display());
+            eprintln!(
+                "recording to {}",
+                terminal::shown(&path.display().to_string())
+            );
             Some(r)
         }
     };

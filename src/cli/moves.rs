@@ -6,10 +6,11 @@ use anyhow::anyhow;
 use clap::Args;
 use serde::Serialize;
 
+use super::output::Files;
+use super::session::Session;
 use super::shaper::{ModeArgs, design_chain};
-use super::{
-    Failure, Pose, bad_input, emit, finish_recording, json, move_failure, open_recorded_rig,
-};
+use super::terminal::shown;
+use super::{Failure, Pose, bad_input, emit, json, move_failure, recording_path};
 use crate::map::FrequencyMap;
 use crate::moves::{MoveError, MoveSpec, Residual, execute_observed, measure};
 use crate::profile::Profile;
@@ -21,10 +22,10 @@ use crate::shaping::{Impulse, ShaperKind};
 #[derive(Debug, Args)]
 pub struct MoveArgs {
     /// Target joint angles in degrees, J1,J2.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     to: Pose,
     /// Start joint angles in degrees (default: the profile's home).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     from: Option<Pose>,
     /// none (a raw step), zv, zvd, ei or mzv; default zv when --freq is given, else none.
     #[arg(long)]
@@ -39,7 +40,7 @@ pub struct MoveArgs {
     #[arg(long)]
     allow_outside_map: bool,
     /// Length of the residual window, s (default: the profile's).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     window: Option<f64>,
     /// Record the session (MCAP) to this file.
     #[arg(long, value_name = "FILE.mcap")]
@@ -107,7 +108,7 @@ pub(crate) fn load_map(path: &std::path::Path, profile: &Profile) -> Result<Freq
     let map = FrequencyMap::load(path).map_err(bad_input)?;
     let names: Vec<String> = profile.joints.iter().map(|j| j.name.clone()).collect();
     map.check_joints(&names)
-        .map_err(|e| bad_input(anyhow!("{}: {e}", path.display())))?;
+        .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&path.display().to_string()))))?;
     Ok(map)
 }
 
@@ -126,21 +127,28 @@ fn refuse_outside_limits(
         .map_err(move_failure)
 }
 
-pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
-    let profile = Profile::resolve(profile).map_err(bad_input)?;
+pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+    let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let kind = shaper_kind(args, &profile)?;
     let window_s = args.window.unwrap_or(profile.analysis.window_s);
     if !(window_s.is_finite() && window_s > 0.0) {
         return Err(bad_input(anyhow!(
-            "--window must be a positive number of seconds"
+            "--window must be a positive number of seconds, got {window_s}"
         )));
     }
     let from_deg: Vec<f64> = args.from.as_ref().map_or_else(
         || profile.joints.iter().map(|j| j.home_deg).collect(),
         |p| p.0.clone(),
     );
+    // Everything that can be refused is refused before the rig is opened (on hardware,
+    // opening it switches the torque on) or the recording is created.
+    let record = recording_path(args.record.as_deref());
+    Files::new()
+        .profile(profile_spec)
+        .input("--map", args.map.as_deref())
+        .recording("--record", record.as_deref())
+        .check()?;
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
-    let mut rig = open_recorded_rig(&profile, args.record.as_deref())?;
     let (chain, chain_modes) = match (kind, &args.map) {
         (None, _) => (None, None),
         (Some(kind), Some(path)) => {
@@ -151,7 +159,7 @@ pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
                 policy.margin_deg = None;
             }
             let scheduled = chain_at(&map, &args.to.0, &policy)
-                .map_err(|e| bad_input(anyhow!("{}: {e}", path.display())))?;
+                .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&path.display().to_string()))))?;
             (Some(scheduled.shaper), Some(scheduled.modes))
         }
         (Some(kind), None) => (
@@ -166,14 +174,13 @@ pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
         window_s,
         control_rate_hz: profile.control.rate_hz,
     };
+    let mut rig = Session::open(&profile, record.as_deref())?;
     let wall = Instant::now();
     let rig_start = rig.now();
-    let record = execute_observed(&mut rig, &spec, &mut |_| true);
-    finish_recording(&mut rig)?;
-    let record = record.map_err(move_failure)?;
+    let moved = execute_observed(&mut rig, &spec, &mut |_| true);
     let speed = (rig.now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
     let analysis = profile.analysis_config();
-    let report = Report {
+    let report = moved.map(|record| Report {
         rig: rig.describe(),
         from_deg,
         to_deg: args.to.0.clone(),
@@ -190,12 +197,23 @@ pub fn run(args: &MoveArgs, profile: Option<&str>) -> Result<(), Failure> {
         control: rig.control_stats(),
         // Hardware runs in real time: its speed says nothing.
         sim_speed_x: rig.control_stats().is_none().then_some(speed),
+    });
+    let ending = rig.end();
+    // The move finished: its report is kept whatever happened to the recording.
+    let work = match report {
+        Ok(report) => emit(&if args.json {
+            json(&report)?
+        } else {
+            render(&report)
+        }),
+        Err(e) => Err(move_failure(e)),
     };
-    emit(&if args.json {
-        json(&report)?
+    let kept = if work.is_ok() {
+        "the move's report is above"
     } else {
-        render(&report)
-    })
+        "the move was not finished"
+    };
+    ending.conclude(work, kept)
 }
 
 fn render(r: &Report) -> String {

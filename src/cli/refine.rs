@@ -2,25 +2,29 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use clap::Args;
 use serde::Serialize;
 
 use super::moves::load_map;
-use super::{Failure, Pose, bad_input, emit, json, open_rig};
+use super::output::{Files, write_map};
+use super::session::Session;
+use super::terminal::shown;
+use super::{Failure, Pose, bad_input, emit, json};
 use crate::experiment::ExperimentError;
 use crate::profile::Profile;
 use crate::refine::{RefineSetup, refine};
+use crate::rig::Rig;
 use crate::schedule::{ChainMode, Policy};
 use crate::shaping::ShaperKind;
 
 #[derive(Debug, Args)]
 pub struct RefineArgs {
     /// Target joint angles in degrees, J1,J2.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     to: Pose,
     /// Start joint angles in degrees (default: the profile's home).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     from: Option<Pose>,
     /// The frequency map the search starts from; the correction is stored in it.
     #[arg(long, value_name = "MAP.toml")]
@@ -52,14 +56,22 @@ struct Report {
     /// Tip residual before and after, where the rig has a truth channel (not used to search).
     tip_before_mm: Option<f64>,
     tip_after_mm: Option<f64>,
-    map: String,
+    /// Where the corrected map was written (none when writing it failed).
+    map: Option<String>,
 }
 
-pub fn run(args: &RefineArgs, profile: Option<&str>) -> Result<(), Failure> {
-    let profile = Profile::resolve(profile).map_err(bad_input)?;
+pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+    let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     if args.trials < 3 {
         return Err(bad_input(anyhow!("--trials must be at least 3")));
     }
+    // The corrected map goes back into --map unless --out says where: that one input may be
+    // the output (it is read whole first, and replaced only by a complete map).
+    let out = args.out.clone().unwrap_or_else(|| args.map.clone());
+    Files::new()
+        .profile(profile_spec)
+        .output("--out", Some(&out))
+        .check()?;
     let mut map = load_map(&args.map, &profile)?;
     let mut policy = Policy::from_profile(&profile.shaping);
     if let Some(kind) = args.shaper {
@@ -69,7 +81,7 @@ pub fn run(args: &RefineArgs, profile: Option<&str>) -> Result<(), Failure> {
         || profile.joints.iter().map(|j| j.home_deg).collect(),
         |p| p.0.clone(),
     );
-    let mut rig = open_rig(&profile)?;
+    let mut rig = Session::open(&profile, None)?;
     let setup = RefineSetup {
         window_s: profile.analysis.window_s,
         control_rate_hz: profile.control.rate_hz,
@@ -77,18 +89,25 @@ pub fn run(args: &RefineArgs, profile: Option<&str>) -> Result<(), Failure> {
         band: (profile.analysis.band_hz[0], profile.analysis.band_hz[1]),
         max_trials: args.trials,
     };
-    let refined = refine(rig.as_mut(), &map, &policy, &from_deg, &args.to.0, &setup).map_err(
-        |e| match e {
-            ExperimentError::Move(m) => super::move_failure(m),
-            other => bad_input(other),
-        },
-    )?;
-    let out = args.out.clone().unwrap_or_else(|| args.map.clone());
+    let refined = refine(&mut rig, &map, &policy, &from_deg, &args.to.0, &setup);
+    let ending = rig.end();
+    let refined = match refined {
+        Ok(r) => r,
+        Err(e) => {
+            let e = match e {
+                ExperimentError::Move(m) => super::move_failure(m),
+                other => bad_input(other),
+            };
+            let kept = format!(
+                "the refinement was not finished; {} was left as it was",
+                shown(&out.display().to_string())
+            );
+            return ending.conclude(Err(e), &kept);
+        }
+    };
     let c = refined.correction.clone();
     map.set_correction(refined.correction);
-    map.save(&out)
-        .with_context(|| format!("cannot write the map to {}", out.display()))
-        .map_err(Failure::Runtime)?;
+    let written = write_map("--out", &out, &map);
     let report = Report {
         from_deg,
         to_deg: args.to.0.clone(),
@@ -100,13 +119,14 @@ pub fn run(args: &RefineArgs, profile: Option<&str>) -> Result<(), Failure> {
         modes: refined.modes,
         tip_before_mm: refined.tip_before_mm,
         tip_after_mm: refined.tip_after_mm,
-        map: out.display().to_string(),
+        map: written.is_ok().then(|| out.display().to_string()),
     };
-    emit(&if args.json {
+    let emitted = emit(&if args.json {
         json(&report)?
     } else {
         render(&report)
-    })
+    });
+    ending.conclude(written.and(emitted), "the refinement's report is above")
 }
 
 fn render(r: &Report) -> String {
@@ -139,5 +159,8 @@ fn render(r: &Report) -> String {
             m.k0
         );
     }
-    out + &format!("correction stored in {}\n", r.map)
+    match &r.map {
+        Some(path) => out + &format!("correction stored in {}\n", shown(path)),
+        None => out + "correction not stored: the map could not be written\n",
+    }
 }

@@ -2,19 +2,21 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use clap::Args;
 use serde::Serialize;
 
+use super::output::{Files, write_map};
+use super::session::Session;
 use super::table::Table;
-use super::{
-    Failure, bad_input, emit, finish_recording, json, move_failure, open_recorded_rig, parse_angles,
-};
+use super::terminal::shown;
+use super::{Failure, bad_input, emit, json, move_failure, parse_angles, recording_path};
 use crate::analysis::Mode;
 use crate::map::{FrequencyMap, grid_points};
 use crate::profile::Profile;
 use crate::recording::Recording;
-use crate::survey::{NodeDone, Survey, SurveyPlan, run};
+use crate::rig::Rig;
+use crate::survey::{NodeDone, SurveyPlan, map_of, run};
 
 #[derive(Debug, Args)]
 pub struct SurveyArgs {
@@ -58,6 +60,8 @@ struct Report {
     nodes: Vec<NodeReport>,
     sim_time_s: f64,
     wall_time_s: f64,
+    /// False when the survey was cut short: the nodes not reached are missing.
+    complete: bool,
     #[serde(skip_serializing_if = "Option::is_none")]
     map: Option<String>,
 }
@@ -96,21 +100,66 @@ pub(crate) fn plan(profile: &Profile, grid: Option<&Grid>) -> Result<SurveyPlan,
 
 /// One progress line on stderr per node.
 pub(crate) fn progress_line(n: &NodeDone) {
-    eprintln!("survey: {}", n.summary());
+    eprintln!("survey: {}", shown(&n.summary()));
 }
 
-/// Runs the survey of `profile` over `grid` with progress on stderr, recorded to `record`.
-pub(crate) fn survey(
-    profile: &Profile,
-    grid: Option<&Grid>,
-    record: Option<&std::path::Path>,
-) -> Result<Survey, Failure> {
-    let plan = plan(profile, grid)?;
-    let mut rig = open_recorded_rig(profile, record)?;
-    let result = run(&mut rig, &plan, progress_line);
-    finish_recording(&mut rig)?;
-    let survey = result.map_err(move_failure)?;
-    Ok(survey)
+/// A survey run live: the map when every node was visited, else the map of the nodes that
+/// were (the others missing), with the failure that cut it short.
+pub(crate) struct Surveyed {
+    pub map: Option<FrequencyMap>,
+    nodes_done: usize,
+    rig_time_s: f64,
+    wall_time_s: f64,
+    pub cut_short: Option<Failure>,
+}
+
+/// Runs the survey of `plan` with progress on stderr, keeping every node it finishes.
+pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) -> Surveyed {
+    let wall = std::time::Instant::now();
+    let rig_start = rig.now();
+    let points = grid_points(&plan.grid_deg);
+    let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
+    let mut nodes_done = 0;
+    let result = run(rig, plan, |n| {
+        progress_line(n);
+        found[n.index] = n.found.clone();
+        nodes_done += 1;
+    });
+    let (rig_time_s, wall_time_s) = (rig.now() - rig_start, wall.elapsed().as_secs_f64());
+    match result {
+        Ok(s) => Surveyed {
+            map: Some(s.map),
+            nodes_done,
+            rig_time_s: s.rig_time_s,
+            wall_time_s: s.wall_time_s,
+            cut_short: None,
+        },
+        Err(e) => {
+            let source = format!(
+                "survey on the {}, cut short after {nodes_done} of {} nodes",
+                rig.describe(),
+                points.len()
+            );
+            let map = (nodes_done > 0)
+                .then(|| {
+                    map_of(
+                        profile,
+                        &plan.grid_deg,
+                        &found,
+                        rig.sample_rate_hz(),
+                        source,
+                    )
+                })
+                .and_then(Result::ok);
+            Surveyed {
+                map,
+                nodes_done,
+                rig_time_s,
+                wall_time_s,
+                cut_short: Some(move_failure(e)),
+            }
+        }
+    }
 }
 
 /// The map of a recorded survey, analysed again: the recorded profile's unless `profile` names
@@ -120,58 +169,128 @@ fn replayed(
     profile: Option<&str>,
 ) -> Result<(FrequencyMap, f64, f64), Failure> {
     let wall = std::time::Instant::now();
+    let name = shown(&file.display().to_string());
     let recording = Recording::read(file).map_err(bad_input)?;
     if let Some(w) = &recording.warning {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", super::terminal::message(w));
     }
     let profile = super::recorded_profile(file, &recording, profile)?;
     let source = format!("survey replayed from {}", file.display());
     let r = crate::survey::from_recording(&recording, &profile, source)
-        .map_err(|e| bad_input(anyhow!("{}: {e}", file.display())))?;
+        .map_err(|e| bad_input(anyhow!("{name}: {e}")))?;
     let total = grid_points(&r.map.meta.axes_deg).len();
     if r.nodes_recorded < total {
         eprintln!(
-            "warning: {}: {} of the survey's {total} nodes recorded; the others are missing",
-            file.display(),
+            "warning: {name}: {} of the survey's {total} nodes recorded; the others are missing",
             r.nodes_recorded
         );
     }
     Ok((r.map, r.rig_time_s, wall.elapsed().as_secs_f64()))
 }
 
-pub fn run_cli(args: &SurveyArgs, profile: Option<&str>) -> Result<(), Failure> {
-    let (map, rig_time_s, wall_time_s) = match &args.from_recording {
-        Some(file) => replayed(file, profile)?,
+pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+    let record = recording_path(args.record.as_deref());
+    let files = Files::new()
+        .profile(profile_spec)
+        .input("--from-recording", args.from_recording.as_deref())
+        .output("--out", args.out.as_deref())
+        .recording("--record", record.as_deref());
+    let (surveyed, ending) = match &args.from_recording {
+        Some(file) => {
+            files.check()?;
+            let (map, rig_time_s, wall_time_s) = replayed(file, profile_spec)?;
+            let surveyed = Surveyed {
+                nodes_done: map.nodes().len(),
+                map: Some(map),
+                rig_time_s,
+                wall_time_s,
+                cut_short: None,
+            };
+            (surveyed, None)
+        }
         None => {
-            let profile = Profile::resolve(profile).map_err(bad_input)?;
-            let s = survey(&profile, args.grid.as_ref(), args.record.as_deref())?;
-            (s.map, s.rig_time_s, s.wall_time_s)
+            let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
+            let plan = plan(&profile, args.grid.as_ref())?;
+            files.check()?;
+            let mut rig = Session::open(&profile, record.as_deref())?;
+            let surveyed = survey(&profile, &plan, &mut rig);
+            (surveyed, Some(rig.end()))
         }
     };
-    if let Some(path) = &args.out {
-        map.save(path)
-            .with_context(|| format!("cannot write the map to {}", path.display()))
-            .map_err(Failure::Runtime)?;
-        eprintln!("survey: map written to {}", path.display());
-    }
-    let report = Report {
-        nodes: grid_points(&map.meta.axes_deg)
-            .into_iter()
-            .zip(map.nodes())
-            .map(|(pose_deg, modes)| NodeReport {
-                pose_deg,
-                modes: modes.clone(),
-            })
-            .collect(),
-        sim_time_s: rig_time_s,
-        wall_time_s,
-        map: args.out.as_ref().map(|p| p.display().to_string()),
+    let complete = surveyed.cut_short.is_none();
+    // A survey cut short writes the nodes it finished, but never in place of an existing map:
+    // a map is replaced only by a complete one.
+    let out = args
+        .out
+        .as_ref()
+        .filter(|p| complete || !p.exists())
+        .filter(|_| surveyed.map.is_some());
+    let mut kept = Vec::new();
+    let written = match (out, &surveyed.map) {
+        (Some(path), Some(map)) => {
+            let w = write_map("--out", path, map);
+            if w.is_ok() {
+                let name = shown(&path.display().to_string());
+                eprintln!("survey: map written to {name}");
+                kept.push(if complete {
+                    format!("the map is in {name}")
+                } else {
+                    format!("the map of the finished nodes is in {name}")
+                });
+            }
+            w
+        }
+        _ => Ok(()),
     };
-    emit(&if args.json {
-        json(&report)?
+    if let (Some(path), false, Some(_)) = (&args.out, out.is_some(), &surveyed.map) {
+        kept.push(format!(
+            "{} was left as it was",
+            shown(&path.display().to_string())
+        ));
+    }
+    let emitted = match &surveyed.map {
+        Some(map) => {
+            let report = Report {
+                nodes: grid_points(&map.meta.axes_deg)
+                    .into_iter()
+                    .zip(map.nodes())
+                    .map(|(pose_deg, modes)| NodeReport {
+                        pose_deg,
+                        modes: modes.clone(),
+                    })
+                    .collect(),
+                sim_time_s: surveyed.rig_time_s,
+                wall_time_s: surveyed.wall_time_s,
+                complete,
+                map: out.map(|p| p.display().to_string()),
+            };
+            kept.push(format!(
+                "the finished nodes ({} of {}) are in the report above",
+                surveyed.nodes_done,
+                map.nodes().len()
+            ));
+            emit(&if args.json {
+                json(&report)?
+            } else {
+                render(&report)
+            })
+        }
+        None => Ok(()),
+    };
+    // The first failure is the one to tell: the survey's, then the map's, then stdout's.
+    let work = match surveyed.cut_short {
+        Some(e) => Err(e),
+        None => written.and(emitted),
+    };
+    let kept = if kept.is_empty() {
+        "no node was finished".to_string()
     } else {
-        render(&report)
-    })
+        kept.join("; ")
+    };
+    match ending {
+        Some(ending) => ending.conclude(work, &kept),
+        None => work,
+    }
 }
 
 fn render(r: &Report) -> String {
@@ -204,8 +323,13 @@ fn render(r: &Report) -> String {
         }
         t.row(row);
     }
+    let cut_short = if r.complete {
+        ""
+    } else {
+        "survey cut short: the nodes marked missing were not reached\n"
+    };
     format!(
-        "{}\n{} nodes in {:.1} s of rig time ({:.2} s wall, {:.0}× real time)\n",
+        "{}\n{cut_short}{} nodes in {:.1} s of rig time ({:.2} s wall, {:.0}× real time)\n",
         t.render().trim_end(),
         r.nodes.len(),
         r.sim_time_s,

@@ -1,0 +1,249 @@
+//! A headless command's rig session: the rig, its recording, and the two reasons to stop early
+//! without losing what is finished.
+//!
+//! - SIGINT, SIGTERM or SIGHUP (the user asked): the arm holds where it is at once and no
+//!   further goal or move is accepted; a second signal ends the process at once (exit 1).
+//! - The recording fails (a full disk): the move in progress runs to its end (stopping a shaped
+//!   move half way would make the very vibration it avoids), then no new move starts: the
+//!   results would have no recording, and the user asked for one.
+//!
+//! Either way the command then writes what it finished (the map of the nodes surveyed, the
+//! rows measured, the report) and exits 1 saying why it stopped.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use anyhow::anyhow;
+
+use super::terminal::shown;
+use super::{Failure, finish_recording, open_recorded_rig};
+use crate::recording::RecordEvent;
+use crate::rig::recorded::Recorded;
+use crate::rig::{ControlStats, JointInfo, Rig, RigError, Sample};
+
+/// The signals a headless command stops on.
+const SIGNALS: [i32; 3] = [
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGHUP,
+];
+
+/// The signals, caught while a session lives (the default action comes back after).
+struct Signals {
+    received: Arc<AtomicUsize>,
+    ids: Vec<signal_hook::SigId>,
+}
+
+impl Signals {
+    fn catch() -> Self {
+        let received = Arc::new(AtomicUsize::new(0));
+        let once = Arc::new(AtomicBool::new(false));
+        let mut ids = Vec::new();
+        for sig in SIGNALS {
+            // The first signal only sets the flags; the second (flag already set) exits.
+            let registered = [
+                signal_hook::flag::register_conditional_shutdown(sig, 1, once.clone()),
+                signal_hook::flag::register(sig, once.clone()),
+                signal_hook::flag::register_usize(sig, received.clone(), sig as usize),
+            ];
+            ids.extend(registered.into_iter().flatten());
+        }
+        Self { received, ids }
+    }
+
+    fn received(&self) -> Option<&'static str> {
+        match self.received.load(Ordering::Relaxed) {
+            0 => None,
+            sig => Some(signal_hook::low_level::signal_name(sig as i32).unwrap_or("a signal")),
+        }
+    }
+}
+
+impl Drop for Signals {
+    fn drop(&mut self) {
+        for id in self.ids.drain(..) {
+            signal_hook::low_level::unregister(id);
+        }
+    }
+}
+
+/// Why a session stopped early.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Stop {
+    /// By this signal (its name).
+    Signal(&'static str),
+    /// Its recording failed.
+    Recording,
+}
+
+/// The rig of a headless command, recorded where asked, stopping as the module says.
+pub(crate) struct Session {
+    rig: Recorded<Box<dyn Rig + Send>>,
+    recording: Option<PathBuf>,
+    signals: Signals,
+    stop: Option<Stop>,
+    /// The joints last measured: where the arm holds on a signal.
+    last_joints: Option<Vec<f64>>,
+}
+
+/// How a session ended: why it stopped early, and its recording's failure.
+#[derive(Debug)]
+pub(crate) struct Ending {
+    pub stop: Option<Stop>,
+    recording: Option<(PathBuf, Failure)>,
+}
+
+impl Session {
+    /// Opens the profile's rig, recording to `record` (a path already resolved by
+    /// [`super::recording_path`] and checked).
+    pub fn open(profile: &crate::profile::Profile, record: Option<&Path>) -> Result<Self, Failure> {
+        let signals = Signals::catch();
+        let rig = open_recorded_rig(profile, record)?;
+        Ok(Self {
+            rig,
+            recording: record.map(Path::to_owned),
+            signals,
+            stop: None,
+            last_joints: None,
+        })
+    }
+
+    /// Why the session stopped early, as soon as it knows.
+    fn stopped(&mut self) -> Option<&Stop> {
+        if self.stop.is_none() {
+            if let Some(name) = self.signals.received() {
+                self.stop = Some(Stop::Signal(name));
+                self.hold();
+            } else if self.recording.is_some() && !self.rig.is_recording() {
+                self.stop = Some(Stop::Recording);
+            }
+        }
+        self.stop.as_ref()
+    }
+
+    /// Holds the arm where it was last measured.
+    fn hold(&mut self) {
+        if let Some(q) = self.last_joints.clone() {
+            let _ = self.rig.command(&q);
+        }
+    }
+
+    fn refused(stop: &Stop) -> RigError {
+        RigError::Fault(match stop {
+            Stop::Signal(name) => format!("interrupted by {name}"),
+            Stop::Recording => "the recording failed: no new move started".into(),
+        })
+    }
+
+    /// Closes the recording and says how the session ended.
+    pub fn end(mut self) -> Ending {
+        self.stopped();
+        let path = self.recording.clone().unwrap_or_default();
+        let failed = finish_recording(&mut self.rig).err().map(|e| (path, e));
+        Ending {
+            stop: self.stop.clone(),
+            recording: failed,
+        }
+    }
+}
+
+impl Ending {
+    /// The command's outcome, once it has written what it finished: `work` is how its own
+    /// part went; a stop explains a failed `work` better than the refusal it caused.
+    pub fn conclude(self, work: Result<(), Failure>, kept: &str) -> Result<(), Failure> {
+        match (work, &self.stop) {
+            (Err(e), None) => {
+                if let Some(f) = self.failure(kept) {
+                    let text = format!("{:#}", f.error());
+                    eprintln!("warning: {}", super::terminal::message(&text));
+                }
+                Err(e)
+            }
+            (_, _) => self.failure(kept).map_or(Ok(()), Err),
+        }
+    }
+
+    /// The failure to exit with, if any: the signal, else the recording's failure; `kept` says
+    /// what was kept of the results ("the report above").
+    pub fn failure(self, kept: &str) -> Option<Failure> {
+        // "recording FILE: … No space left on device (os error 28)", the file named once.
+        let recording = self.recording.map(|(path, e)| {
+            let name = shown(&path.display().to_string());
+            let text = format!("{:#}", e.into_error());
+            if text.contains(&name) {
+                text
+            } else {
+                format!("recording {name}: {text}")
+            }
+        });
+        match (self.stop, recording) {
+            (Some(Stop::Signal(name)), recording) => {
+                if let Some(r) = recording {
+                    eprintln!("warning: {}", super::terminal::message(&r));
+                }
+                Some(Failure::Runtime(anyhow!(
+                    "interrupted by {name}: the arm was stopped; {kept}"
+                )))
+            }
+            (Some(Stop::Recording), Some(r)) => Some(Failure::Runtime(anyhow!(
+                "{r}; the arm stopped after the move in progress; {kept}"
+            ))),
+            (_, Some(r)) => Some(Failure::Runtime(anyhow!("{r}; {kept}"))),
+            (Some(Stop::Recording), None) => Some(Failure::Runtime(anyhow!(
+                "the recording stopped; the arm stopped after the move in progress; {kept}"
+            ))),
+            (None, None) => None,
+        }
+    }
+}
+
+impl Rig for Session {
+    fn describe(&self) -> String {
+        self.rig.describe()
+    }
+    fn joints(&self) -> &[JointInfo] {
+        self.rig.joints()
+    }
+    fn sample_rate_hz(&self) -> f64 {
+        self.rig.sample_rate_hz()
+    }
+    fn now(&self) -> f64 {
+        self.rig.now()
+    }
+    fn has_truth(&self) -> bool {
+        self.rig.has_truth()
+    }
+    fn command(&mut self, goal: &[f64]) -> Result<(), RigError> {
+        match self.stopped() {
+            Some(s @ Stop::Signal(_)) => Err(Self::refused(s)),
+            _ => self.rig.command(goal),
+        }
+    }
+    fn advance(&mut self, until_s: f64, out: &mut Vec<Sample>) -> Result<(), RigError> {
+        if let Some(s @ Stop::Signal(_)) = self.stopped() {
+            return Err(Self::refused(s));
+        }
+        let result = self.rig.advance(until_s, out);
+        if let Some(s) = out.last() {
+            self.last_joints = Some(s.joints.clone());
+        }
+        result
+    }
+    fn settle_at(&mut self, pose: &[f64]) -> Result<(), RigError> {
+        // Every move starts here: the place to start no new one.
+        match self.stopped() {
+            Some(s) => Err(Self::refused(s)),
+            None => self.rig.settle_at(pose),
+        }
+    }
+    fn note(&mut self, event: &RecordEvent) {
+        self.rig.note(event);
+    }
+    fn has_imu(&self) -> bool {
+        self.rig.has_imu()
+    }
+    fn control_stats(&self) -> Option<ControlStats> {
+        self.rig.control_stats()
+    }
+}

@@ -1,0 +1,99 @@
+//! Text from outside (file names, file contents quoted in errors) made safe for a terminal:
+//! control characters escaped, so a name with an escape sequence cannot restyle, move or clear
+//! the user's terminal or fake a line, and length capped, so a gigantic input never becomes a
+//! gigantic error line.
+
+/// Characters of an error message shown at most; the rest is counted.
+pub(crate) const MAX_ERROR_CHARS: usize = 2000;
+/// Characters of a name (a path) shown at most.
+pub(crate) const MAX_NAME_CHARS: usize = 300;
+
+/// Whether `c` must not reach a terminal raw: C0 and C1 controls, DEL, and the bidirectional
+/// overrides and isolates (they reorder what follows them on the line).
+fn is_unsafe(c: char) -> bool {
+    c.is_control() || matches!(c, '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
+}
+
+/// `text` with every unsafe character escaped (`\x1b`, `\r`, `\0`, `\u{202e}`), newlines and
+/// tabs too unless `lines`, and cut after `max` characters with a note of what was left off.
+fn escaped(text: &str, max: usize, lines: bool) -> String {
+    let mut out = String::with_capacity(text.len().min(max + 32));
+    let mut shown = 0usize;
+    for (at, c) in text.char_indices() {
+        if shown >= max {
+            out.push_str(&format!("… ({} bytes more)", text.len() - at));
+            return out;
+        }
+        shown += 1;
+        match c {
+            '\n' | '\t' if lines => out.push(c),
+            '\n' => out.push_str("\\n"),
+            '\t' => out.push_str("\\t"),
+            '\r' => out.push_str("\\r"),
+            '\0' => out.push_str("\\0"),
+            c if is_unsafe(c) && (c as u32) < 0x100 => {
+                out.push_str(&format!("\\x{:02x}", c as u32));
+            }
+            c if is_unsafe(c) => out.push_str(&format!("\\u{{{:x}}}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// A name (a path, a profile name) for a message: every control character escaped, newlines
+/// included, capped at [`MAX_NAME_CHARS`].
+pub(crate) fn shown(name: &str) -> String {
+    escaped(name, MAX_NAME_CHARS, false)
+}
+
+/// An error message for stderr: multi-line messages keep their lines, everything else unsafe
+/// is escaped, capped at [`MAX_ERROR_CHARS`].
+pub(crate) fn message(text: &str) -> String {
+    escaped(text, MAX_ERROR_CHARS, true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn escape_sequences_are_shown_not_obeyed() {
+        assert_eq!(shown("a\x1b[2Jb\r\0"), "a\\x1b[2Jb\\r\\0");
+        assert_eq!(shown("x\ny"), "x\\ny");
+        assert_eq!(message("x\ny"), "x\ny");
+        assert_eq!(shown("\u{202e}txt.exe"), "\\u{202e}txt.exe");
+        assert_eq!(shown("\u{9b}31m"), "\\x9b31m");
+        assert_eq!(shown("kart°/μ.toml"), "kart°/μ.toml");
+    }
+
+    #[test]
+    fn a_gigantic_message_is_cut_with_a_count() {
+        let text = "\0".repeat(1 << 20);
+        let m = message(&text);
+        assert!(m.starts_with("\\0\\0"));
+        assert!(m.ends_with(&format!("… ({} bytes more)", (1 << 20) - MAX_ERROR_CHARS)));
+        assert!(m.chars().count() < 3 * MAX_ERROR_CHARS);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        /// Whatever the input, nothing unsafe reaches the terminal, and the length is bounded.
+        #[test]
+        fn nothing_unsafe_gets_through(text in ".*", bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
+            let lossy = String::from_utf8_lossy(&bytes).into_owned();
+            for input in [text, lossy] {
+                let s = shown(&input);
+                prop_assert!(!s.chars().any(is_unsafe), "{s:?}");
+                prop_assert!(s.chars().count() <= 8 * MAX_NAME_CHARS + 40);
+                let m = message(&input);
+                prop_assert!(!m.chars().any(|c| is_unsafe(c) && c != '\n' && c != '\t'));
+                // Text with nothing to escape, short enough, is shown as it is.
+                if !input.chars().any(is_unsafe) && input.chars().count() <= MAX_NAME_CHARS {
+                    prop_assert_eq!(s, input);
+                }
+            }
+        }
+    }
+}
