@@ -11,7 +11,7 @@ use super::session::Session;
 use super::survey::{plan, survey};
 use super::table::Table;
 use super::terminal::shown;
-use super::{Failure, bad_input, emit, json, move_failure, recording_path};
+use super::{Failure, bad_input, emit, first_failure, json, move_failure, recording_path};
 use crate::experiment::{
     ExperimentError, PAPER, Robustness, Row, Setup, refine_rows, robustness_into, table_into,
 };
@@ -177,7 +177,7 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
     } else {
         kept.join("; ")
     };
-    ending.conclude(work.and(saved).and(emitted), &kept)
+    ending.conclude(first_failure([work, saved, emitted]), &kept)
 }
 
 fn render(r: &Report) -> String {

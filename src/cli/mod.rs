@@ -116,6 +116,25 @@ pub(crate) fn emit(text: &str) -> Result<(), Failure> {
     }
 }
 
+/// The first failure of several, the others told as warnings: a command that failed in more
+/// than one way (the survey cut short, then the map unwritable) hides none of them.
+pub(crate) fn first_failure(
+    results: impl IntoIterator<Item = Result<(), Failure>>,
+) -> Result<(), Failure> {
+    let mut first = Ok(());
+    for r in results {
+        match (&first, r) {
+            (Ok(()), Err(e)) => first = Err(e),
+            (Err(_), Err(e)) => {
+                let text = format!("{:#}", e.error());
+                eprintln!("warning: {}", terminal::message(&text));
+            }
+            (_, Ok(())) => {}
+        }
+    }
+    first
+}
+
 /// Serialises a report as pretty JSON with a trailing newline.
 pub(crate) fn json(value: &impl serde::Serialize) -> Result<String, Failure> {
     serde_json::to_string_pretty(value)

@@ -254,16 +254,16 @@ pub(crate) fn replace(path: &Path, contents: &[u8]) -> std::io::Result<()> {
         _ => path.to_owned(),
     };
     let dir = parent(&target);
-    let permissions = std::fs::metadata(&target)
-        .map(|m| m.permissions())
-        // A new file gets what `File::create` gives (0666 less the umask).
-        .unwrap_or_else(|_| std::fs::Permissions::from_mode(0o666));
+    let existing = std::fs::metadata(&target).ok().map(|m| m.permissions());
     let mut temporary = tempfile::Builder::new()
         .prefix(".quell-")
         .suffix(".tmp")
-        .permissions(permissions.clone())
+        // A new file gets what `File::create` gives (0666 less the umask).
+        .permissions(std::fs::Permissions::from_mode(0o666))
         .tempfile_in(&dir)?;
-    temporary.as_file().set_permissions(permissions).ok();
+    if let Some(p) = existing {
+        temporary.as_file().set_permissions(p)?;
+    }
     temporary.write_all(contents)?;
     temporary.as_file().sync_all()?;
     temporary.persist(&target).map_err(|e| e.error)?;

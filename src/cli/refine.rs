@@ -10,7 +10,7 @@ use super::moves::load_map;
 use super::output::{Files, write_map};
 use super::session::Session;
 use super::terminal::shown;
-use super::{Failure, Pose, bad_input, emit, json};
+use super::{Failure, Pose, bad_input, emit, first_failure, json};
 use crate::experiment::ExperimentError;
 use crate::profile::Profile;
 use crate::refine::{RefineSetup, refine};
@@ -126,7 +126,10 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
     } else {
         render(&report)
     });
-    ending.conclude(written.and(emitted), "the refinement's report is above")
+    ending.conclude(
+        first_failure([written, emitted]),
+        "the refinement's report is above",
+    )
 }
 
 fn render(r: &Report) -> String {

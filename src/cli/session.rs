@@ -71,8 +71,9 @@ impl Drop for Signals {
 /// Why a session stopped early.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Stop {
-    /// By this signal (its name).
-    Signal(&'static str),
+    /// By this signal (its name), with what the rig said if it stopped itself (the hardware
+    /// rig catches the same signals and holds the arm).
+    Signal(&'static str, Option<String>),
     /// Its recording failed.
     Recording,
 }
@@ -113,7 +114,7 @@ impl Session {
     fn stopped(&mut self) -> Option<&Stop> {
         if self.stop.is_none() {
             if let Some(name) = self.signals.received() {
-                self.stop = Some(Stop::Signal(name));
+                self.stop = Some(Stop::Signal(name, None));
                 self.hold();
             } else if self.recording.is_some() && !self.rig.is_recording() {
                 self.stop = Some(Stop::Recording);
@@ -131,7 +132,7 @@ impl Session {
 
     fn refused(stop: &Stop) -> RigError {
         RigError::Fault(match stop {
-            Stop::Signal(name) => format!("interrupted by {name}"),
+            Stop::Signal(name, _) => format!("interrupted by {name}"),
             Stop::Recording => "the recording failed: no new move started".into(),
         })
     }
@@ -178,12 +179,13 @@ impl Ending {
             }
         });
         match (self.stop, recording) {
-            (Some(Stop::Signal(name)), recording) => {
+            (Some(Stop::Signal(name, detail)), recording) => {
                 if let Some(r) = recording {
                     eprintln!("warning: {}", super::terminal::message(&r));
                 }
+                let detail = detail.unwrap_or_else(|| "the arm was stopped".into());
                 Some(Failure::Runtime(anyhow!(
-                    "interrupted by {name}: the arm was stopped; {kept}"
+                    "interrupted by {name} ({detail}); {kept}"
                 )))
             }
             (Some(Stop::Recording), Some(r)) => Some(Failure::Runtime(anyhow!(
@@ -216,19 +218,34 @@ impl Rig for Session {
     }
     fn command(&mut self, goal: &[f64]) -> Result<(), RigError> {
         match self.stopped() {
-            Some(s @ Stop::Signal(_)) => Err(Self::refused(s)),
+            Some(s @ Stop::Signal(..)) => Err(Self::refused(s)),
             _ => self.rig.command(goal),
         }
     }
     fn advance(&mut self, until_s: f64, out: &mut Vec<Sample>) -> Result<(), RigError> {
-        if let Some(s @ Stop::Signal(_)) = self.stopped() {
+        if let Some(s @ Stop::Signal(..)) = &self.stop {
             return Err(Self::refused(s));
         }
+        // A signal is noticed after the rig's step: the hardware rig stops streaming on it
+        // itself (sending the hold goal), and says so.
         let result = self.rig.advance(until_s, out);
         if let Some(s) = out.last() {
             self.last_joints = Some(s.joints.clone());
         }
-        result
+        if self.stop.is_none()
+            && let Some(name) = self.signals.received()
+        {
+            let detail = match &result {
+                Err(RigError::Fault(m)) => Some(m.clone()),
+                _ => None,
+            };
+            self.stop = Some(Stop::Signal(name, detail));
+            self.hold();
+        }
+        match &self.stop {
+            Some(s @ Stop::Signal(..)) => Err(Self::refused(s)),
+            _ => result,
+        }
     }
     fn settle_at(&mut self, pose: &[f64]) -> Result<(), RigError> {
         // Every move starts here: the place to start no new one.

@@ -10,7 +10,9 @@ use super::output::{Files, write_map};
 use super::session::Session;
 use super::table::Table;
 use super::terminal::shown;
-use super::{Failure, bad_input, emit, json, move_failure, parse_angles, recording_path};
+use super::{
+    Failure, bad_input, emit, first_failure, json, move_failure, parse_angles, recording_path,
+};
 use crate::analysis::Mode;
 use crate::map::{FrequencyMap, grid_points};
 use crate::profile::Profile;
@@ -100,7 +102,7 @@ pub(crate) fn plan(profile: &Profile, grid: Option<&Grid>) -> Result<SurveyPlan,
 
 /// One progress line on stderr per node.
 pub(crate) fn progress_line(n: &NodeDone) {
-    eprintln!("survey: {}", shown(&n.summary()));
+    eprintln!("survey: {}", super::terminal::message(&n.summary()));
 }
 
 /// A survey run live: the map when every node was visited, else the map of the nodes that
@@ -167,7 +169,7 @@ pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) ->
 fn replayed(
     file: &std::path::Path,
     profile: Option<&str>,
-) -> Result<(FrequencyMap, f64, f64), Failure> {
+) -> Result<(FrequencyMap, usize, f64, f64), Failure> {
     let wall = std::time::Instant::now();
     let name = shown(&file.display().to_string());
     let recording = Recording::read(file).map_err(bad_input)?;
@@ -185,7 +187,12 @@ fn replayed(
             r.nodes_recorded
         );
     }
-    Ok((r.map, r.rig_time_s, wall.elapsed().as_secs_f64()))
+    Ok((
+        r.map,
+        r.nodes_recorded,
+        r.rig_time_s,
+        wall.elapsed().as_secs_f64(),
+    ))
 }
 
 pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
@@ -198,9 +205,9 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
     let (surveyed, ending) = match &args.from_recording {
         Some(file) => {
             files.check()?;
-            let (map, rig_time_s, wall_time_s) = replayed(file, profile_spec)?;
+            let (map, nodes_done, rig_time_s, wall_time_s) = replayed(file, profile_spec)?;
             let surveyed = Surveyed {
-                nodes_done: map.nodes().len(),
+                nodes_done,
                 map: Some(map),
                 rig_time_s,
                 wall_time_s,
@@ -261,7 +268,7 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
                     .collect(),
                 sim_time_s: surveyed.rig_time_s,
                 wall_time_s: surveyed.wall_time_s,
-                complete,
+                complete: complete && surveyed.nodes_done == map.nodes().len(),
                 map: out.map(|p| p.display().to_string()),
             };
             kept.push(format!(
@@ -278,10 +285,8 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
         None => Ok(()),
     };
     // The first failure is the one to tell: the survey's, then the map's, then stdout's.
-    let work = match surveyed.cut_short {
-        Some(e) => Err(e),
-        None => written.and(emitted),
-    };
+    let survey_result = surveyed.cut_short.map_or(Ok(()), Err);
+    let work = first_failure([survey_result, written, emitted]);
     let kept = if kept.is_empty() {
         "no node was finished".to_string()
     } else {

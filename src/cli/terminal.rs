@@ -14,9 +14,9 @@ fn is_unsafe(c: char) -> bool {
     c.is_control() || matches!(c, '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
 }
 
-/// `text` with every unsafe character escaped (`\x1b`, `\r`, `\0`, `\u{202e}`), newlines and
-/// tabs too unless `lines`, and cut after `max` characters with a note of what was left off.
-fn escaped(text: &str, max: usize, lines: bool) -> String {
+/// `text` on one line with every unsafe character escaped (`\x1b`, `\r`, `\n`, `\0`,
+/// `\u{202e}`), cut after `max` characters with a note of what was left off.
+fn escaped(text: &str, max: usize) -> String {
     let mut out = String::with_capacity(text.len().min(max + 32));
     let mut shown = 0usize;
     for (at, c) in text.char_indices() {
@@ -26,7 +26,6 @@ fn escaped(text: &str, max: usize, lines: bool) -> String {
         }
         shown += 1;
         match c {
-            '\n' | '\t' if lines => out.push(c),
             '\n' => out.push_str("\\n"),
             '\t' => out.push_str("\\t"),
             '\r' => out.push_str("\\r"),
@@ -41,16 +40,15 @@ fn escaped(text: &str, max: usize, lines: bool) -> String {
     out
 }
 
-/// A name (a path, a profile name) for a message: every control character escaped, newlines
-/// included, capped at [`MAX_NAME_CHARS`].
+/// A name (a path, a profile name) for a message, escaped and capped at [`MAX_NAME_CHARS`].
 pub(crate) fn shown(name: &str) -> String {
-    escaped(name, MAX_NAME_CHARS, false)
+    escaped(name, MAX_NAME_CHARS)
 }
 
-/// An error message for stderr: multi-line messages keep their lines, everything else unsafe
-/// is escaped, capped at [`MAX_ERROR_CHARS`].
+/// An error message for stderr, escaped (an error is one line: a newline in it came from a
+/// name or a file) and capped at [`MAX_ERROR_CHARS`].
 pub(crate) fn message(text: &str) -> String {
-    escaped(text, MAX_ERROR_CHARS, true)
+    escaped(text, MAX_ERROR_CHARS)
 }
 
 #[cfg(test)]
@@ -62,7 +60,7 @@ mod tests {
     fn escape_sequences_are_shown_not_obeyed() {
         assert_eq!(shown("a\x1b[2Jb\r\0"), "a\\x1b[2Jb\\r\\0");
         assert_eq!(shown("x\ny"), "x\\ny");
-        assert_eq!(message("x\ny"), "x\ny");
+        assert_eq!(message("x\ny\tz"), "x\\ny\\tz");
         assert_eq!(shown("\u{202e}txt.exe"), "\\u{202e}txt.exe");
         assert_eq!(shown("\u{9b}31m"), "\\x9b31m");
         assert_eq!(shown("kart°/μ.toml"), "kart°/μ.toml");
@@ -88,7 +86,7 @@ mod tests {
                 prop_assert!(!s.chars().any(is_unsafe), "{s:?}");
                 prop_assert!(s.chars().count() <= 8 * MAX_NAME_CHARS + 40);
                 let m = message(&input);
-                prop_assert!(!m.chars().any(|c| is_unsafe(c) && c != '\n' && c != '\t'));
+                prop_assert!(!m.chars().any(is_unsafe));
                 // Text with nothing to escape, short enough, is shown as it is.
                 if !input.chars().any(is_unsafe) && input.chars().count() <= MAX_NAME_CHARS {
                     prop_assert_eq!(s, input);

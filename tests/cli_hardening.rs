@@ -1,0 +1,822 @@
+//! The headless commands never lose finished work, and refuse what they cannot keep before the
+//! arm moves (issue 11): run through the binary, one test per class.
+//!
+//! A full disk is a small tmpfs mounted for the test (root only: under CI the tests that need
+//! one fail without it, elsewhere they say so and pass); /dev/full is a device, refused as an
+//! output before anything runs.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command as StdCommand, Stdio};
+use std::time::{Duration, Instant};
+
+use assert_cmd::Command;
+use serde_json::Value;
+
+const QUELL: &str = env!("CARGO_BIN_EXE_quell");
+const FIXTURES: &str = "tests/fixtures/cli";
+
+fn quell(dir: &Path) -> Command {
+    let mut c = Command::new(QUELL);
+    c.current_dir(dir).timeout(Duration::from_secs(120));
+    c
+}
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(FIXTURES)
+        .join(name)
+}
+
+fn stderr_of(out: &assert_cmd::assert::Assert) -> String {
+    String::from_utf8_lossy(&out.get_output().stderr).into_owned()
+}
+
+fn stdout_json(out: &assert_cmd::assert::Assert) -> Value {
+    serde_json::from_slice(&out.get_output().stdout).expect("a JSON report on stdout")
+}
+
+/// The files in `dir`, sorted.
+fn listing(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+/// A tmpfs of `size` mounted on a fresh directory, unmounted on drop.
+struct Tmpfs {
+    dir: tempfile::TempDir,
+}
+
+impl Tmpfs {
+    /// `None` (after saying why) where this machine cannot mount one; under CI that fails.
+    fn mount(size: &str) -> Option<Self> {
+        let dir = tempfile::tempdir().unwrap();
+        let ok = StdCommand::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "none"])
+            .arg(dir.path())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "this test needs to mount a tmpfs (run the tests as root)"
+            );
+            eprintln!("skipped: cannot mount a tmpfs here (not root?)");
+            return None;
+        }
+        Some(Self { dir })
+    }
+
+    fn path(&self) -> &Path {
+        self.dir.path()
+    }
+
+    /// Fills the filesystem to the last byte.
+    fn fill(&self) {
+        use std::io::Write;
+        let mut f = std::fs::File::create(self.path().join("filler")).unwrap();
+        let block = vec![0u8; 4096];
+        while f.write_all(&block).is_ok() {}
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = StdCommand::new("umount")
+            .arg("-l")
+            .arg(self.dir.path())
+            .status();
+    }
+}
+
+/// Exit 2, `error: FLAG PATH: …` naming why, and no sign that anything ran.
+fn refused(out: &assert_cmd::assert::Assert, needles: &[&str]) {
+    let stderr = stderr_of(out);
+    assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    for n in needles {
+        assert!(stderr.contains(n), "expected '{n}' in: {stderr}");
+    }
+    assert!(
+        !stderr.contains("survey: node") && !stderr.contains("recording to"),
+        "it ran: {stderr}"
+    );
+    assert!(out.get_output().stdout.is_empty());
+}
+
+#[test]
+fn outputs_that_cannot_be_written_are_refused_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::create_dir(d.join("a-dir")).unwrap();
+    std::os::unix::fs::symlink(d.join("gone.toml"), d.join("dangling.toml")).unwrap();
+    let map = fixture("map.toml");
+    let map = map.to_str().unwrap();
+    let bad: [(&str, &str); 5] = [
+        ("/dev/full", "not a regular file (a device)"),
+        ("/dev/null", "not a regular file (a device)"),
+        (
+            "no-such-dir/map.toml",
+            "the directory no-such-dir does not exist",
+        ),
+        ("a-dir", "is a directory"),
+        ("dangling.toml", "a symbolic link to a missing file"),
+    ];
+    for (path, why) in bad {
+        let commands: [Vec<&str>; 5] = [
+            vec!["survey", "--out", path, "--record", "rec.mcap"],
+            vec!["survey", "--record", path, "--out", "new.toml"],
+            vec!["move", "--to", "10,10", "--record", path],
+            vec![
+                "experiment",
+                "--map",
+                map,
+                "--save-map",
+                path,
+                "--record",
+                "rec.mcap",
+            ],
+            vec!["refine", "--to", "45,45", "--map", map, "--out", path],
+        ];
+        for args in commands {
+            let flag = args[args.iter().position(|a| *a == path).unwrap() - 1];
+            if flag == "--record" && path == "no-such-dir/map.toml" {
+                continue; // the recorder makes its directories: that one is fine
+            }
+            let out = quell(d).args(&args).assert();
+            refused(&out, &[&format!("{flag} {path}: {why}"), "nothing was run"]);
+            assert_eq!(
+                listing(d),
+                ["a-dir", "dangling.toml"],
+                "{args:?} created a file"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_full_filesystem_is_refused_before_anything_runs() {
+    let Some(fs) = Tmpfs::mount("256k") else {
+        return;
+    };
+    fs.fill();
+    let out_dir = tempfile::tempdir().unwrap();
+    let on_full = fs.path().join("s.mcap");
+    let out = quell(out_dir.path())
+        .args(["survey", "--out", "map.toml", "--record"])
+        .arg(&on_full)
+        .assert();
+    refused(
+        &out,
+        &["--record", "the filesystem is full", "No space left"],
+    );
+    assert!(!on_full.exists(), "the recording was created");
+    assert!(listing(out_dir.path()).is_empty());
+    let out = quell(out_dir.path())
+        .args(["move", "--to", "5,5", "--json", "--record"])
+        .arg(fs.path().join("m.mcap"))
+        .assert();
+    refused(&out, &["the filesystem is full"]);
+}
+
+#[test]
+fn an_output_that_is_an_input_is_refused_by_identity_not_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::copy(fixture("map.toml"), d.join("map.toml")).unwrap();
+    std::fs::copy("recordings/survey-3x3.mcap", d.join("survey.mcap")).unwrap();
+    std::fs::copy("profiles/sim.toml", d.join("rig.toml")).unwrap();
+    std::os::unix::fs::symlink("map.toml", d.join("link.toml")).unwrap();
+    std::fs::hard_link(d.join("map.toml"), d.join("hard.toml")).unwrap();
+    std::fs::create_dir(d.join("sub")).unwrap();
+    let before = |name: &str| std::fs::read(d.join(name)).unwrap();
+    let (map, survey, rig) = (
+        before("map.toml"),
+        before("survey.mcap"),
+        before("rig.toml"),
+    );
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &[
+                "move", "--to", "10,10", "--map", "map.toml", "--record", "map.toml",
+            ],
+            "--record map.toml: the same file as --map map.toml",
+        ),
+        (
+            &[
+                "move",
+                "--to",
+                "10,10",
+                "--map",
+                "map.toml",
+                "--record",
+                "./map.toml",
+            ],
+            "the same file as --map",
+        ),
+        (
+            &[
+                "move",
+                "--to",
+                "10,10",
+                "--map",
+                "map.toml",
+                "--record",
+                "sub/../map.toml",
+            ],
+            "the same file as --map",
+        ),
+        (
+            &[
+                "move",
+                "--to",
+                "10,10",
+                "--map",
+                "map.toml",
+                "--record",
+                "link.toml",
+            ],
+            "the same file as --map",
+        ),
+        (
+            &[
+                "move",
+                "--to",
+                "10,10",
+                "--map",
+                "link.toml",
+                "--record",
+                "hard.toml",
+            ],
+            "the same file as --map",
+        ),
+        (
+            &[
+                "survey",
+                "--from-recording",
+                "survey.mcap",
+                "--out",
+                "./survey.mcap",
+            ],
+            "--out ./survey.mcap: the same file as --from-recording",
+        ),
+        (
+            &["survey", "--record", "new.mcap", "--out", "./new.mcap"],
+            "the command writes it twice",
+        ),
+        (
+            &["survey", "--record", "sub/../new.toml", "--out", "new.toml"],
+            "the command writes it twice",
+        ),
+        (
+            &["experiment", "--map", "map.toml", "--save-map", "link.toml"],
+            "--save-map link.toml: the same file as --map",
+        ),
+        (
+            &["experiment", "--save-map", "x.toml", "--record", "./x.toml"],
+            "writes it twice",
+        ),
+        (
+            &[
+                "--profile",
+                "rig.toml",
+                "move",
+                "--to",
+                "5,5",
+                "--record",
+                "./rig.toml",
+            ],
+            "the same file as --profile rig.toml",
+        ),
+        (
+            &["--profile", "./rig.toml", "survey", "--out", "rig.toml"],
+            "the same file as --profile",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = quell(d).args(*args).assert();
+        refused(&out, &[needle]);
+    }
+    assert_eq!(before("map.toml"), map);
+    assert_eq!(before("survey.mcap"), survey);
+    assert_eq!(before("rig.toml"), rig);
+    assert_eq!(
+        listing(d),
+        [
+            "hard.toml",
+            "link.toml",
+            "map.toml",
+            "rig.toml",
+            "sub",
+            "survey.mcap"
+        ]
+    );
+    // Refinement stores its correction back into its map by design: read whole first, then
+    // replaced by a complete map.
+    let out = quell(d)
+        .args([
+            "refine",
+            "--to",
+            "45,45",
+            "--map",
+            "link.toml",
+            "--trials",
+            "3",
+            "--json",
+        ])
+        .assert()
+        .success();
+    assert_eq!(stdout_json(&out)["map"], "link.toml");
+    let text = std::fs::read_to_string(d.join("map.toml")).unwrap();
+    assert!(text.contains("[[corrections]]"), "{text}");
+    assert!(
+        std::fs::symlink_metadata(d.join("link.toml"))
+            .unwrap()
+            .file_type()
+            .is_symlink(),
+        "the link was replaced instead of its target"
+    );
+}
+
+/// The nodes of a map file that have modes, and those missing.
+fn nodes_of(map: &Path) -> (usize, usize) {
+    let map = quell::map::FrequencyMap::load(map).expect("a whole, valid map");
+    let measured = map
+        .nodes()
+        .iter()
+        .filter(|n| n.iter().any(Option::is_some))
+        .count();
+    (measured, map.nodes().len() - measured)
+}
+
+/// Exit 1 naming the recording and ENOSPC.
+fn recording_filled(out: &assert_cmd::assert::Assert, recording: &Path) -> String {
+    let stderr = stderr_of(out);
+    assert_eq!(out.get_output().status.code(), Some(1), "{stderr}");
+    let last = stderr.lines().last().unwrap_or_default();
+    assert!(last.starts_with("error: "), "{stderr}");
+    assert!(
+        last.contains(&format!("recording {}", recording.display()))
+            && last.contains("No space left on device (os error 28)"),
+        "{stderr}"
+    );
+    stderr
+}
+
+#[test]
+fn a_full_disk_mid_survey_keeps_the_map_of_the_finished_nodes() {
+    let Some(fs) = Tmpfs::mount("512k") else {
+        return;
+    };
+    let out_dir = tempfile::tempdir().unwrap();
+    let recording = fs.path().join("survey.mcap");
+    let out = quell(out_dir.path())
+        .args(["survey", "--out", "map.toml", "--json", "--record"])
+        .arg(&recording)
+        .assert();
+    let stderr = recording_filled(&out, &recording);
+    assert!(
+        stderr.contains("the map of the finished nodes is in map.toml"),
+        "{stderr}"
+    );
+    let (measured, missing) = nodes_of(&out_dir.path().join("map.toml"));
+    assert!(
+        measured >= 1 && missing >= 1,
+        "{measured} measured, {missing} missing"
+    );
+    let report = stdout_json(&out);
+    assert_eq!(report["complete"], false);
+    assert_eq!(report["nodes"].as_array().unwrap().len(), 16);
+    // Stopped after the move in progress: the nodes finished are the nodes reported.
+    let done = stderr.matches("survey: node").count();
+    assert_eq!(done, measured, "{stderr}");
+    assert_eq!(listing(out_dir.path()), ["map.toml"]);
+}
+
+#[test]
+fn a_full_disk_mid_move_keeps_the_report() {
+    let Some(fs) = Tmpfs::mount("128k") else {
+        return;
+    };
+    let recording = fs.path().join("move.mcap");
+    let out = quell(fs.path())
+        .args(["move", "--to", "45,45", "--json", "--record"])
+        .arg(&recording)
+        .assert();
+    recording_filled(&out, &recording);
+    let report = stdout_json(&out);
+    assert_eq!(report["to_deg"], serde_json::json!([45.0, 45.0]));
+    assert!(
+        report["residual"]["tip_p2p_mm"].as_f64().unwrap() > 10.0,
+        "{report}"
+    );
+}
+
+#[test]
+fn a_full_disk_mid_experiment_keeps_the_rows_and_never_truncates_a_map() {
+    let Some(fs) = Tmpfs::mount("576k") else {
+        return;
+    };
+    // The saved map is on the disk that fills: its old version must stay whole.
+    let saved = fs.path().join("saved.toml");
+    std::fs::write(&saved, "old map\n").unwrap();
+    let recording = fs.path().join("experiment.mcap");
+    let map = fixture("map.toml");
+    let out = quell(fs.path())
+        .args(["experiment", "--json", "--map"])
+        .arg(&map)
+        .arg("--save-map")
+        .arg(&saved)
+        .arg("--record")
+        .arg(&recording)
+        .assert();
+    let stderr = recording_filled(&out, &recording);
+    let rows = stdout_json(&out)["rows"].as_array().unwrap().len();
+    assert!((1..3).contains(&rows), "{rows} rows: {stderr}");
+    // The map could not be written on the full disk: said so, and the old file is as it was.
+    assert!(
+        stderr.contains("warning: --save-map") && stderr.contains("left as it was"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read_to_string(&saved).unwrap(), "old map\n");
+    assert_eq!(listing(fs.path()), ["experiment.mcap", "saved.toml"]);
+}
+
+/// A command running in the background, its stderr read as it comes.
+struct Running {
+    child: Child,
+    /// The stderr lines read so far, and a thread reading the rest (a full pipe would block
+    /// the command).
+    seen: String,
+    rest: std::thread::JoinHandle<String>,
+}
+
+impl Running {
+    /// Starts `quell ARGS` in `dir` and reads its stderr until a line contains `until`.
+    fn until(dir: &Path, args: &[&str], until: &str) -> Self {
+        let mut child = StdCommand::new(QUELL)
+            .current_dir(dir)
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stderr = BufReader::new(child.stderr.take().unwrap());
+        let mut seen = String::new();
+        let started = Instant::now();
+        while !seen.lines().any(|l| l.contains(until)) {
+            let n = stderr.read_line(&mut seen).unwrap();
+            assert!(n > 0, "it ended before '{until}': {seen}");
+            assert!(started.elapsed() < Duration::from_secs(60), "{seen}");
+        }
+        let rest = std::thread::spawn(move || {
+            let mut rest = String::new();
+            let _ = std::io::Read::read_to_string(&mut stderr, &mut rest);
+            rest
+        });
+        Self { child, seen, rest }
+    }
+
+    /// Signals it, waits for it (30 s at most): its exit code, stdout and stderr.
+    fn signal(mut self, sig: i32) -> (Option<i32>, String, String) {
+        // SAFETY: signalling our own child by its pid.
+        unsafe {
+            libc::kill(self.child.id() as libc::pid_t, sig);
+        }
+        let mut stdout = String::new();
+        // Read while it finishes (its report may not fit in the pipe).
+        let mut pipe = self.child.stdout.take().unwrap();
+        let reader = std::thread::spawn(move || {
+            let _ = std::io::Read::read_to_string(&mut pipe, &mut stdout);
+            stdout
+        });
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let status = loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                break s;
+            }
+            if Instant::now() > deadline {
+                let _ = self.child.kill();
+                panic!("it did not stop on signal {sig}");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let stdout = reader.join().unwrap();
+        let stderr = self.seen + &self.rest.join().unwrap();
+        (status.code(), stdout, stderr)
+    }
+}
+
+/// A survey long enough to be interrupted: 100 nodes.
+const BIG_GRID: &str = "0,10,20,30,40,50,60,70,80,90;0,10,20,30,40,50,60,70,80,90";
+
+#[test]
+fn a_signal_stops_the_arm_and_keeps_the_finished_nodes() {
+    for (sig, name) in [
+        (libc::SIGINT, "SIGINT"),
+        (libc::SIGTERM, "SIGTERM"),
+        (libc::SIGHUP, "SIGHUP"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let args = [
+            "survey", "--grid", BIG_GRID, "--out", "map.toml", "--record", "s.mcap", "--json",
+        ];
+        let (code, stdout, stderr) =
+            Running::until(dir.path(), &args, "survey: node 2/100").signal(sig);
+        assert_eq!(code, Some(1), "{name}: {stderr}");
+        let last = stderr.lines().last().unwrap();
+        assert!(
+            last.starts_with(&format!("error: interrupted by {name}"))
+                && last.contains("the map of the finished nodes is in map.toml"),
+            "{stderr}"
+        );
+        let done = stderr.matches("survey: node").count();
+        let (measured, missing) = nodes_of(&dir.path().join("map.toml"));
+        assert!(
+            done >= 2 && measured == done && missing == 100 - done,
+            "{stderr}"
+        );
+        let report: Value = serde_json::from_str(&stdout).unwrap();
+        assert_eq!(report["complete"], false);
+        // The recording is closed properly and holds the same nodes.
+        let replay = quell(dir.path())
+            .args(["survey", "--from-recording", "s.mcap", "--json"])
+            .assert()
+            .success();
+        let replayed = stdout_json(&replay)["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|n| n["modes"].as_array().unwrap().iter().any(|m| !m.is_null()))
+            .count();
+        assert_eq!(replayed, done, "{name}");
+    }
+}
+
+#[test]
+fn an_interrupted_survey_never_replaces_an_existing_map() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(fixture("map.toml"), dir.path().join("map.toml")).unwrap();
+    let before = std::fs::read(dir.path().join("map.toml")).unwrap();
+    let args = ["survey", "--grid", BIG_GRID, "--out", "map.toml"];
+    let (code, stdout, stderr) =
+        Running::until(dir.path(), &args, "survey: node 1/100").signal(libc::SIGTERM);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("map.toml was left as it was"), "{stderr}");
+    assert!(stdout.contains("survey cut short"), "{stdout}");
+    assert_eq!(std::fs::read(dir.path().join("map.toml")).unwrap(), before);
+    assert_eq!(listing(dir.path()), ["map.toml"]);
+}
+
+#[test]
+fn negative_values_get_domain_errors_not_parser_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = quell(d)
+        .args([
+            "move", "--to", "-5,5", "--from", "-5,0", "--window", "1", "--json",
+        ])
+        .assert()
+        .success();
+    let report = stdout_json(&out);
+    assert_eq!(report["to_deg"], serde_json::json!([-5.0, 5.0]));
+    assert_eq!(report["from_deg"], serde_json::json!([-5.0, 0.0]));
+    let cases: &[(&[&str], &str)] = &[
+        (&["move", "--to", "-50,5"], "-50.00° is outside its limits"),
+        (&["move", "--to", "5,5", "--from", "-5,-50"], "start pose"),
+        (
+            &["move", "--to", "5,5", "--window", "-1"],
+            "--window must be a positive number of seconds, got -1",
+        ),
+        (
+            &["move", "--to", "5,5", "--freq", "-1"],
+            "frequency must be a positive number of Hz",
+        ),
+        (
+            &["move", "--to", "5,5", "--freq", "2", "--damping", "-0.1"],
+            "damping",
+        ),
+        (&["move", "--to", "-5"], "joint"),
+        (
+            &["move", "--to", "--json"],
+            "'--json' is not an angle in degrees",
+        ),
+        (&["survey", "--grid", "-50,0;0,30"], "-50° is outside joint"),
+    ];
+    for (args, needle) in cases {
+        let out = quell(d).args(*args).assert();
+        let stderr = stderr_of(&out);
+        assert_eq!(
+            out.get_output().status.code(),
+            Some(2),
+            "{args:?}: {stderr}"
+        );
+        assert!(
+            !stderr.contains("unexpected argument"),
+            "{args:?}: {stderr}"
+        );
+        assert!(
+            stderr.contains(needle),
+            "{args:?}: expected '{needle}' in {stderr}"
+        );
+    }
+}
+
+fn hostile_names() -> Vec<String> {
+    let text = std::fs::read_to_string(fixture("hostile_names.json")).unwrap();
+    let v: Value = serde_json::from_str(&text).unwrap();
+    v["names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap().to_string())
+        .collect()
+}
+
+/// No control character but the newlines that end lines.
+fn clean(stderr: &str) -> bool {
+    !stderr
+        .chars()
+        .any(|c| (c.is_control() && c != '\n') || ('\u{202a}'..='\u{202e}').contains(&c))
+}
+
+#[test]
+fn names_with_escape_sequences_never_reach_the_terminal_raw() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for name in hostile_names() {
+        // In an error: a profile that does not exist, a map that does not exist.
+        for args in [
+            vec![
+                "--profile".to_string(),
+                name.clone(),
+                "move".into(),
+                "--to".into(),
+                "5,5".into(),
+            ],
+            vec![
+                "move".into(),
+                "--to".into(),
+                "5,5".into(),
+                "--map".into(),
+                format!("{name}.toml"),
+            ],
+        ] {
+            let out = quell(d).args(&args).assert().code(2);
+            let stderr = stderr_of(&out);
+            assert!(clean(&stderr), "raw: {stderr:?}");
+            assert_eq!(stderr.lines().count(), 1, "{stderr:?}");
+        }
+        // In a progress line: the recording's name.
+        let file = format!("{name}.mcap");
+        let out = quell(d)
+            .args(["move", "--to", "5,5", "--window", "0.5", "--record", &file])
+            .assert()
+            .success();
+        let stderr = stderr_of(&out);
+        assert!(clean(&stderr), "raw: {stderr:?}");
+        assert!(stderr.contains("recording to "), "{stderr}");
+        assert!(d.join(&file).is_file(), "the file has its real name");
+    }
+    let out = quell(d)
+        .args(["--profile", "\u{1b}[31mred", "move", "--to", "5,5"])
+        .assert()
+        .code(2);
+    assert!(
+        stderr_of(&out).contains("\\x1b[31mred"),
+        "{}",
+        stderr_of(&out)
+    );
+}
+
+#[test]
+fn a_gigantic_input_gives_a_short_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // 8 MB: under the map reader's size limit, over any sensible error line.
+    std::fs::write(d.join("nul.toml"), vec![0u8; 8 << 20]).unwrap();
+    std::fs::write(d.join("long.toml"), "x".repeat(8 << 20)).unwrap();
+    for file in ["nul.toml", "long.toml"] {
+        for args in [
+            vec!["move", "--to", "5,5", "--map", file],
+            vec!["--profile", file, "move", "--to", "5,5"],
+        ] {
+            let out = quell(d).args(&args).assert().code(2);
+            let stderr = stderr_of(&out);
+            assert!(stderr.len() < 4000, "{} bytes of stderr", stderr.len());
+            assert!(clean(&stderr), "{args:?}");
+            assert!(stderr.contains(file), "{stderr}");
+        }
+    }
+}
+
+/// `quell emulate` on a pty, its traffic logged; stopped on drop.
+struct Emulator {
+    child: Child,
+    dir: tempfile::TempDir,
+}
+
+impl Emulator {
+    fn start() -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let child = StdCommand::new(QUELL)
+            .args(["emulate", "--link"])
+            .arg(dir.path().join("bus"))
+            .arg("--log")
+            .arg(dir.path().join("log.jsonl"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let started = Instant::now();
+        while !dir.path().join("bus").exists() {
+            assert!(started.elapsed() < Duration::from_secs(10), "no link");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Self { child, dir }
+    }
+
+    fn events(&self) -> Vec<Value> {
+        std::fs::read_to_string(self.dir.path().join("log.jsonl"))
+            .unwrap_or_default()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        // SAFETY: signalling our own child by its pid.
+        unsafe {
+            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
+        }
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn on_hardware_a_refused_command_never_touches_the_bus() {
+    let emu = Emulator::start();
+    let work = tempfile::tempdir().unwrap();
+    let link = emu.dir.path().join("bus");
+    let link = link.to_str().unwrap();
+    let map = fixture("map.toml");
+    let profile = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/bench.toml");
+    let profile = profile.to_str().unwrap();
+    let cases: [Vec<&str>; 3] = [
+        vec!["move", "--to", "10,10", "--record", "/dev/full"],
+        vec!["survey", "--out", "no-such-dir/map.toml"],
+        vec![
+            "refine",
+            "--to",
+            "10,10",
+            "--map",
+            map.to_str().unwrap(),
+            "--out",
+            "/dev/full",
+        ],
+    ];
+    for args in cases {
+        let out = quell(work.path())
+            .args(["--profile", profile, "--port", link])
+            .args(&args)
+            .assert();
+        refused(&out, &["nothing was run"]);
+    }
+    // Opening the rig writes (torque, watchdog): nothing did.
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(emu.events(), Vec::<Value>::new());
+    // A command that is not refused talks to it: the log is live.
+    quell(work.path())
+        .args([
+            "--profile",
+            profile,
+            "--port",
+            link,
+            "move",
+            "--to",
+            "2,2",
+            "--window",
+            "0.2",
+        ])
+        .assert()
+        .success();
+    assert!(
+        emu.events().iter().any(|e| e["event"] == "sync_write"),
+        "the emulator logged no traffic at all"
+    );
+}
