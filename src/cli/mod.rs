@@ -355,9 +355,90 @@ impl Pose {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
     #[test]
     fn the_command_line_is_well_formed() {
         use clap::CommandFactory;
         super::Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn negative_lists_are_values_not_flags() {
+        let cli = Cli::try_parse_from(["quell", "move", "--to", "-5,5", "--from", "-5,0"]).unwrap();
+        let Some(Command::Move(_)) = cli.command else {
+            panic!("not a move");
+        };
+        assert!(Cli::try_parse_from(["quell", "move", "--to", "5,5", "--window", "-1"]).is_ok());
+        assert!(Cli::try_parse_from(["quell", "refine", "--to", "-5,5", "--map", "m"]).is_ok());
+    }
+
+    /// Pieces of command lines: flags, numbers, lists, separators and junk.
+    fn word() -> impl Strategy<Value = String> {
+        prop_oneof![
+            prop::sample::select(vec![
+                "move",
+                "survey",
+                "experiment",
+                "refine",
+                "--to",
+                "--from",
+                "--window",
+                "--freq",
+                "--damping",
+                "--k0",
+                "--grid",
+                "--out",
+                "--record",
+                "--map",
+                "--json",
+                "--trials",
+                "--",
+                "-",
+                "-5",
+                "-1,-2",
+                "5,5",
+                "0,30;0,30",
+                "--profile",
+                "nan",
+                "inf",
+            ])
+            .prop_map(String::from),
+            "[-0-9.,;:eE ]{0,12}",
+            any::<String>(),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(128))]
+
+        #[test]
+        fn angle_lists_parse_exactly_or_not_at_all(
+            values in proptest::collection::vec(-1e6f64..1e6, 1..6),
+            junk in any::<String>(),
+        ) {
+            let text = values.iter().map(|v| format!(" {v} ")).collect::<Vec<_>>().join(",");
+            prop_assert_eq!(parse_angles(&text).unwrap(), values);
+            // Anything else: a value or a message, never a panic or a non-finite angle.
+            if let Ok(v) = parse_angles(&junk) {
+                prop_assert!(v.iter().all(|x| x.is_finite()));
+            }
+        }
+
+        #[test]
+        fn bands_are_ordered_and_positive(text in "[-0-9.:eEnaif ]{0,16}", any_text in any::<String>()) {
+            for t in [text, any_text] {
+                if let Ok((lo, hi)) = parse_band(&t) {
+                    prop_assert!(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo < hi);
+                }
+            }
+        }
+
+        /// No command line makes the parser panic.
+        #[test]
+        fn the_parser_never_panics(words in proptest::collection::vec(word(), 0..8)) {
+            let _ = Cli::try_parse_from(std::iter::once("quell".to_string()).chain(words));
+        }
     }
 }

@@ -342,3 +342,30 @@ fn render(r: &Report) -> String {
         r.sim_time_s / r.wall_time_s.max(1e-9)
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(128))]
+
+        /// A grid written `A,B;C,D` reads back exactly; anything else is an error or finite.
+        #[test]
+        fn grids_parse_exactly_or_not_at_all(
+            axes in proptest::collection::vec(proptest::collection::vec(-1e3f64..1e3, 1..5), 1..4),
+            junk in "[-0-9.,; a-z]{0,24}",
+        ) {
+            let text = axes
+                .iter()
+                .map(|a| a.iter().map(f64::to_string).collect::<Vec<_>>().join(","))
+                .collect::<Vec<_>>()
+                .join(";");
+            prop_assert_eq!(parse_grid(&text).unwrap(), Grid(axes));
+            if let Ok(g) = parse_grid(&junk) {
+                prop_assert!(g.0.iter().flatten().all(|x| x.is_finite()));
+            }
+        }
+    }
+}

@@ -18,13 +18,11 @@ fn is_unsafe(c: char) -> bool {
 /// `\u{202e}`), cut after `max` characters with a note of what was left off.
 fn escaped(text: &str, max: usize) -> String {
     let mut out = String::with_capacity(text.len().min(max + 32));
-    let mut shown = 0usize;
-    for (at, c) in text.char_indices() {
+    for (shown, (at, c)) in text.char_indices().enumerate() {
         if shown >= max {
             out.push_str(&format!("… ({} bytes more)", text.len() - at));
             return out;
         }
-        shown += 1;
         match c {
             '\n' => out.push_str("\\n"),
             '\t' => out.push_str("\\t"),
