@@ -185,6 +185,32 @@ fn a_full_filesystem_is_refused_before_anything_runs() {
 }
 
 #[test]
+fn a_read_only_filesystem_is_refused_before_anything_runs() {
+    let Some(fs) = Tmpfs::mount("1m") else {
+        return;
+    };
+    std::fs::write(fs.path().join("map.toml"), "old\n").unwrap();
+    let ro = StdCommand::new("mount")
+        .args(["-o", "remount,ro"])
+        .arg(fs.path())
+        .status()
+        .unwrap();
+    assert!(ro.success());
+    for flag in ["--out", "--record"] {
+        let target = fs.path().join("map.toml");
+        let out = quell(fs.path())
+            .args(["survey", flag])
+            .arg(&target)
+            .assert();
+        refused(&out, &[flag, "Read-only file system"]);
+    }
+    assert_eq!(
+        std::fs::read_to_string(fs.path().join("map.toml")).unwrap(),
+        "old\n"
+    );
+}
+
+#[test]
 fn an_output_that_is_an_input_is_refused_by_identity_not_by_name() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
@@ -556,6 +582,46 @@ fn a_signal_stops_the_arm_and_keeps_the_finished_nodes() {
             .count();
         assert_eq!(replayed, done, "{name}");
     }
+}
+
+#[test]
+fn an_interrupted_experiment_keeps_its_rows_and_the_sweep_so_far() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = fixture("map.toml");
+    let mut child = StdCommand::new(QUELL)
+        .current_dir(dir.path())
+        .args([
+            "experiment",
+            "--robustness",
+            "--json",
+            "--record",
+            "e.mcap",
+            "--map",
+        ])
+        .arg(&map)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The table is 6 moves (about 1 MB of recording), the sweep 84 more: 3 MB is in the sweep.
+    let started = Instant::now();
+    while std::fs::metadata(dir.path().join("e.mcap")).map_or(0, |m| m.len()) < 3_000_000 {
+        assert!(child.try_wait().unwrap().is_none(), "it ended first");
+        assert!(started.elapsed() < Duration::from_secs(60));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SAFETY: signalling our own child by its pid.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGINT);
+    }
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("error: interrupted by SIGINT"), "{stderr}");
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["rows"].as_array().unwrap().len(), 3, "{report}");
+    let sweep = report["robustness"].as_array().unwrap().len();
+    assert!(sweep < 27, "{sweep} lines of the sweep");
 }
 
 #[test]
