@@ -89,10 +89,12 @@ pub(crate) struct Session {
 }
 
 /// How a session ended: why it stopped early, and its recording's failure.
-#[derive(Debug)]
 pub(crate) struct Ending {
-    pub stop: Option<Stop>,
+    stop: Option<Stop>,
     recording: Option<(PathBuf, Failure)>,
+    /// Still caught while the command writes what it finished: a signal then must not kill
+    /// it half way (the second one still does).
+    _signals: Signals,
 }
 
 impl Session {
@@ -137,14 +139,20 @@ impl Session {
         })
     }
 
-    /// Closes the recording and says how the session ended.
+    /// Closes the recording and the rig (on hardware its exit policy applies) and says how
+    /// the session ended.
     pub fn end(mut self) -> Ending {
         self.stopped();
         let path = self.recording.clone().unwrap_or_default();
         let failed = finish_recording(&mut self.rig).err().map(|e| (path, e));
+        let Session {
+            rig, stop, signals, ..
+        } = self;
+        drop(rig);
         Ending {
-            stop: self.stop.clone(),
+            stop,
             recording: failed,
+            _signals: signals,
         }
     }
 }
