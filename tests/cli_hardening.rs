@@ -369,6 +369,25 @@ fn an_output_that_is_an_input_is_refused_by_identity_not_by_name() {
     );
 }
 
+/// A tmpfs size for `n` moves' recording (measured: a recorded 4 s move to 45°, 45°), so
+/// that the disk fills where the test means it to whatever the recording format costs.
+fn moves_of_recording(n: f64) -> String {
+    static ONE_MOVE: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    let bytes = *ONE_MOVE.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        quell(dir.path())
+            .args(["move", "--to", "45,45", "--record", "one.mcap"])
+            .assert()
+            .success();
+        std::fs::metadata(dir.path().join("one.mcap"))
+            .unwrap()
+            .len()
+    });
+    // Never below what the output check asks for a start (64 KiB), in whole pages.
+    let size = ((bytes as f64 * n) as u64).max(80 << 10);
+    format!("{}k", size.div_ceil(4096) * 4)
+}
+
 /// The nodes of a map file that have modes, and those missing.
 fn nodes_of(map: &Path) -> (usize, usize) {
     let map = quell::map::FrequencyMap::load(map).expect("a whole, valid map");
@@ -396,7 +415,8 @@ fn recording_filled(out: &assert_cmd::assert::Assert, recording: &Path) -> Strin
 
 #[test]
 fn a_full_disk_mid_survey_keeps_the_map_of_the_finished_nodes() {
-    let Some(fs) = Tmpfs::mount("512k") else {
+    // Room for about three moves: the survey stops in its second node.
+    let Some(fs) = Tmpfs::mount(&moves_of_recording(3.0)) else {
         return;
     };
     let out_dir = tempfile::tempdir().unwrap();
@@ -426,7 +446,8 @@ fn a_full_disk_mid_survey_keeps_the_map_of_the_finished_nodes() {
 
 #[test]
 fn a_full_disk_mid_move_keeps_the_report() {
-    let Some(fs) = Tmpfs::mount("128k") else {
+    // Room for half the move.
+    let Some(fs) = Tmpfs::mount(&moves_of_recording(0.5)) else {
         return;
     };
     let recording = fs.path().join("move.mcap");
@@ -445,7 +466,8 @@ fn a_full_disk_mid_move_keeps_the_report() {
 
 #[test]
 fn a_full_disk_mid_experiment_keeps_the_rows_and_never_truncates_a_map() {
-    let Some(fs) = Tmpfs::mount("576k") else {
+    // Room for three and a half moves: a row is two.
+    let Some(fs) = Tmpfs::mount(&moves_of_recording(3.5)) else {
         return;
     };
     // The saved map is on the disk that fills: its old version must stay whole.
