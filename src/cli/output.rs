@@ -156,6 +156,9 @@ fn writable(path: &Path, writing: Writing) -> Result<Identity, String> {
             if std::fs::symlink_metadata(path).is_ok() {
                 return Err("a symbolic link to a missing file".into());
             }
+            if names_a_directory(path) {
+                return Err("names a directory, not a file".into());
+            }
             let dir = parent(path);
             let existing = match writing {
                 Writing::Replaced => dir.clone(),
@@ -194,6 +197,12 @@ fn writable(path: &Path, writing: Writing) -> Result<Identity, String> {
         }
         Err(e) => Err(format!("cannot check it: {e}")),
     }
+}
+
+/// Whether `path` can only be a directory: `x/`, `x/.`, `..`.
+fn names_a_directory(path: &Path) -> bool {
+    let bytes = path.as_os_str().as_bytes();
+    bytes.ends_with(b"/") || bytes.ends_with(b"/.") || bytes == b"." || path.file_name().is_none()
 }
 
 /// The directory a file is in (`.` for a bare name).
@@ -306,6 +315,13 @@ mod tests {
         check(Files::new().recording("--record", Some(&missing))).unwrap();
         let e = check(Files::new().output("--out", Some(dir.path()))).unwrap_err();
         assert!(e.contains("is a directory"), "{e}");
+        for name in ["new/", "new/.", "new/.."] {
+            let e = check(Files::new().output("--out", Some(&dir.path().join(name)))).unwrap_err();
+            assert!(
+                e.contains("names a directory") || e.contains("does not exist"),
+                "{e}"
+            );
+        }
         let e = check(Files::new().output("--out", Some(Path::new("/dev/full")))).unwrap_err();
         assert!(e.contains("not a regular file (a device)"), "{e}");
         check(Files::new().output("--out", Some(&dir.path().join("map.toml")))).unwrap();
@@ -359,5 +375,26 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         // A directory that cannot take the temporary file: the old file stays.
         assert!(replace(&dir.path().join("no/map.toml"), b"x").is_err());
+    }
+
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// Any name from outside: the check never panics, and an output it accepts can be
+        /// written (and then is the same file as an input of that name).
+        #[test]
+        fn an_accepted_output_can_be_written(name in "[a./ \x1b\n\\-]{1,12}") {
+            let dir = tempfile::tempdir().unwrap();
+            std::fs::create_dir(dir.path().join("a")).unwrap();
+            let path = dir.path().join(&name);
+            if Files::new().output("--out", Some(&path)).check().is_ok() {
+                prop_assert!(replace(&path, b"map").is_ok(), "{name:?} accepted, not writable");
+                prop_assert_eq!(std::fs::read(&path).unwrap(), b"map".to_vec());
+                let again = Files::new().input("--map", Some(&path)).output("--out", Some(&path));
+                prop_assert!(again.check().is_err());
+            }
+        }
     }
 }
