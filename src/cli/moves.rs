@@ -114,7 +114,7 @@ pub(crate) fn load_map(path: &std::path::Path, profile: &Profile) -> Result<Freq
 
 /// Refuses a start or target outside the profile's limits before the rig is even opened (on
 /// hardware, opening it switches the torque on); the move checks again on the rig.
-fn refuse_outside_limits(
+pub(crate) fn refuse_outside_limits(
     profile: &Profile,
     from_deg: &[f64],
     to_deg: &[f64],

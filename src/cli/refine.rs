@@ -6,7 +6,7 @@ use anyhow::anyhow;
 use clap::Args;
 use serde::Serialize;
 
-use super::moves::load_map;
+use super::moves::{load_map, refuse_outside_limits};
 use super::output::{Files, write_map};
 use super::session::Session;
 use super::terminal::shown;
@@ -15,7 +15,7 @@ use crate::experiment::ExperimentError;
 use crate::profile::Profile;
 use crate::refine::{RefineSetup, refine};
 use crate::rig::Rig;
-use crate::schedule::{ChainMode, Policy};
+use crate::schedule::{ChainMode, Policy, chain_at};
 use crate::shaping::ShaperKind;
 
 #[derive(Debug, Args)]
@@ -81,6 +81,10 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         || profile.joints.iter().map(|j| j.home_deg).collect(),
         |p| p.0.clone(),
     );
+    // What the search would refuse, refused before the rig is opened.
+    refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
+    chain_at(&map, &args.to.0, &policy)
+        .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&args.map.display().to_string()))))?;
     let mut rig = Session::open(&profile, None)?;
     let setup = RefineSetup {
         window_s: profile.analysis.window_s,

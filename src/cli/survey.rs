@@ -269,7 +269,9 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
                 sim_time_s: surveyed.rig_time_s,
                 wall_time_s: surveyed.wall_time_s,
                 complete: complete && surveyed.nodes_done == map.nodes().len(),
-                map: out.map(|p| p.display().to_string()),
+                map: out
+                    .filter(|_| written.is_ok())
+                    .map(|p| p.display().to_string()),
             };
             kept.push(format!(
                 "the finished nodes ({} of {}) are in the report above",
