@@ -15,10 +15,12 @@ use super::{Failure, bad_input, emit, first_failure, json, move_failure, recordi
 use crate::experiment::{
     ExperimentError, PAPER, Robustness, Row, Setup, refine_rows, robustness_into, table_into,
 };
+use crate::map::FrequencyMap;
 use crate::profile::Profile;
 use crate::rig::Rig;
 use crate::schedule::Policy;
 use crate::shaping::ShaperKind;
+use crate::survey::SurveyPlan;
 
 #[derive(Debug, Args)]
 pub struct ExperimentArgs {
@@ -58,6 +60,74 @@ struct Report {
 
 const ERRORS_PCT: [f64; 9] = [-20.0, -15.0, -10.0, -5.0, 0.0, 5.0, 10.0, 15.0, 20.0];
 
+/// Where the experiment's map comes from.
+enum MapSource {
+    Given(FrequencyMap),
+    Survey(SurveyPlan),
+}
+
+/// What the experiment has finished so far: kept whatever stops it.
+#[derive(Default)]
+struct Finished {
+    map: Option<FrequencyMap>,
+    /// False for the map of a survey cut short.
+    map_complete: bool,
+    rows: Vec<Row>,
+    sweep: Vec<Robustness>,
+}
+
+/// The experiment's moves on `rig`, everything finished kept in `done`.
+fn measure(
+    args: &ExperimentArgs,
+    profile: &Profile,
+    source: MapSource,
+    policy: &Policy,
+    rig: &mut Session,
+    done: &mut Finished,
+) -> Result<(), Failure> {
+    let map = match source {
+        MapSource::Given(m) => m,
+        MapSource::Survey(plan) => {
+            let s = survey(profile, &plan, rig);
+            match (s.cut_short, s.map) {
+                (None, Some(m)) => m,
+                (cut_short, partial) => {
+                    done.map = partial;
+                    return Err(cut_short.unwrap_or_else(|| {
+                        Failure::Runtime(anyhow::anyhow!("the survey made no map"))
+                    }));
+                }
+            }
+        }
+    };
+    done.map_complete = true;
+    let map = done.map.insert(map);
+    let setup = Setup {
+        window_s: profile.analysis.window_s,
+        control_rate_hz: profile.control.rate_hz,
+        sample_rate_hz: rig.sample_rate_hz(),
+    };
+    let failure = |e: ExperimentError| match e {
+        ExperimentError::Schedule(_) => bad_input(e),
+        ExperimentError::Move(m) => move_failure(m),
+        other => Failure::Runtime(other.into()),
+    };
+    table_into(rig, map, policy, &setup, &mut done.rows).map_err(failure)?;
+    // The sweep reads the map as given: after this run's refinement its corrections would
+    // hide the very frequency error the sweep puts in.
+    if args.robustness {
+        let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
+        let sweep = &mut done.sweep;
+        robustness_into(rig, map, policy, &setup, &kinds, &ERRORS_PCT, sweep).map_err(failure)?;
+    }
+    if args.refine {
+        let band = (profile.analysis.band_hz[0], profile.analysis.band_hz[1]);
+        refine_rows(rig, map, policy, &setup, band, args.trials, &mut done.rows)
+            .map_err(failure)?;
+    }
+    Ok(())
+}
+
 pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let record = recording_path(args.record.as_deref());
@@ -67,79 +137,23 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         .output("--save-map", args.save_map.as_deref())
         .recording("--record", record.as_deref())
         .check()?;
-    let given = args
-        .map
-        .as_ref()
-        .map(|p| load_map(p, &profile))
-        .transpose()?;
-    let plan = given.is_none().then(|| plan(&profile, None)).transpose()?;
-    // One rig (and one recording) for the survey and every move.
-    let mut rig = Session::open(&profile, record.as_deref())?;
-    let mut map = None;
-    let mut complete_map = true;
-    let mut rows = Vec::new();
-    let mut sweep = Vec::new();
+    let source = match &args.map {
+        Some(path) => MapSource::Given(load_map(path, &profile)?),
+        None => MapSource::Survey(plan(&profile, None)?),
+    };
     let mut policy = Policy::from_profile(&profile.shaping);
     if let Some(kind) = args.shaper {
         policy.kind = kind;
     }
-    let work = (|| -> Result<(), Failure> {
-        let used = match (given, &plan) {
-            (Some(m), _) => m,
-            (None, Some(plan)) => {
-                let s = survey(&profile, plan, &mut rig);
-                complete_map = s.cut_short.is_none();
-                match (s.cut_short, s.map) {
-                    (None, Some(m)) => m,
-                    (cut_short, partial) => {
-                        map = partial;
-                        return Err(cut_short.unwrap_or_else(|| {
-                            Failure::Runtime(anyhow::anyhow!("the survey made no map"))
-                        }));
-                    }
-                }
-            }
-            (None, None) => unreachable!("a plan is made when no map is given"),
-        };
-        let map = map.insert(used);
-        let setup = Setup {
-            window_s: profile.analysis.window_s,
-            control_rate_hz: profile.control.rate_hz,
-            sample_rate_hz: rig.sample_rate_hz(),
-        };
-        let failure = |e: ExperimentError| match e {
-            ExperimentError::Schedule(_) => bad_input(e),
-            ExperimentError::Move(m) => move_failure(m),
-            other => Failure::Runtime(other.into()),
-        };
-        table_into(&mut rig, map, &policy, &setup, &mut rows).map_err(failure)?;
-        // The sweep reads the map as given: after this run's refinement its corrections would
-        // hide the very frequency error the sweep puts in.
-        if args.robustness {
-            let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
-            robustness_into(
-                &mut rig,
-                map,
-                &policy,
-                &setup,
-                &kinds,
-                &ERRORS_PCT,
-                &mut sweep,
-            )
-            .map_err(failure)?;
-        }
-        if args.refine {
-            let band = (profile.analysis.band_hz[0], profile.analysis.band_hz[1]);
-            refine_rows(&mut rig, map, &policy, &setup, band, args.trials, &mut rows)
-                .map_err(failure)?;
-        }
-        Ok(())
-    })();
+    // One rig (and one recording) for the survey and every move.
+    let mut rig = Session::open(&profile, record.as_deref())?;
+    let mut done = Finished::default();
+    let work = measure(args, &profile, source, &policy, &mut rig, &mut done);
     let ending = rig.end();
     let mut kept = Vec::new();
     // The map used is kept; one cut short only where it replaces no file.
-    let saved = match (&args.save_map, &map) {
-        (Some(path), Some(map)) if complete_map || !path.exists() => {
+    let saved = match (&args.save_map, &done.map) {
+        (Some(path), Some(map)) if done.map_complete || !path.exists() => {
             let w = write_map("--save-map", path, map);
             if w.is_ok() {
                 kept.push(format!(
@@ -151,20 +165,20 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         }
         _ => Ok(()),
     };
-    let emitted = if rows.is_empty() {
+    let emitted = if done.rows.is_empty() {
         Ok(())
     } else {
         if work.is_err() {
             kept.push(format!(
                 "{} of the {} rows are above",
-                rows.len(),
+                done.rows.len(),
                 PAPER.len()
             ));
         }
         let report = Report {
             shaper: policy.kind,
-            rows,
-            robustness: args.robustness.then_some(sweep),
+            rows: done.rows,
+            robustness: args.robustness.then_some(done.sweep),
         };
         emit(&if args.json {
             json(&report)?
