@@ -679,11 +679,11 @@ fn negative_values_get_domain_errors_not_parser_errors() {
         (&["move", "--to", "5,5", "--from", "-5,-50"], "start pose"),
         (
             &["move", "--to", "5,5", "--window", "-1"],
-            "--window must be a positive number of seconds, got -1",
+            "--window: the residual window must be more than 0",
         ),
         (
             &["move", "--to", "5,5", "--freq", "-1"],
-            "frequency must be a positive number of Hz",
+            "--freq: mode 1: frequency must be within",
         ),
         (
             &["move", "--to", "5,5", "--freq", "2", "--damping", "-0.1"],

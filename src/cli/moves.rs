@@ -131,11 +131,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let kind = shaper_kind(args, &profile)?;
     let window_s = args.window.unwrap_or(profile.analysis.window_s);
-    if !(window_s.is_finite() && window_s > 0.0) {
-        return Err(bad_input(anyhow!(
-            "--window must be a positive number of seconds, got {window_s}"
-        )));
-    }
+    crate::moves::check_window(window_s).map_err(|e| bad_input(anyhow!("--window: {e}")))?;
     let from_deg: Vec<f64> = args.from.as_ref().map_or_else(
         || profile.joints.iter().map(|j| j.home_deg).collect(),
         |p| p.0.clone(),
@@ -174,6 +170,8 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         window_s,
         control_rate_hz: profile.control.rate_hz,
     };
+    // A refused chain or rate fails here, before the rig is opened (torque on), not on it.
+    spec.check().map_err(move_failure)?;
     let mut rig = Session::open(&profile, record.as_deref())?;
     let wall = Instant::now();
     let rig_start = rig.now();
