@@ -167,7 +167,11 @@ impl Ending {
                     let text = format!("{:#}", f.error());
                     eprintln!("warning: {}", super::terminal::message(&text));
                 }
-                Err(e)
+                // A rig that failed mid-run (a servo lost): say what was kept all the same.
+                Err(match e {
+                    Failure::Runtime(e) => Failure::Runtime(anyhow!("{e:#}; {kept}")),
+                    input => input,
+                })
             }
             (_, _) => self.failure(kept).map_or(Ok(()), Err),
         }
