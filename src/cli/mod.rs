@@ -8,11 +8,14 @@ mod emulate;
 mod experiment;
 mod export;
 mod moves;
+mod output;
 mod refine;
+mod session;
 mod shaper;
 mod sim;
 mod survey;
 mod table;
+mod terminal;
 mod tui;
 
 use std::io::Write;
@@ -89,6 +92,12 @@ impl Failure {
             Failure::Input(e) | Failure::Runtime(e) => e,
         }
     }
+
+    fn into_error(self) -> anyhow::Error {
+        match self {
+            Failure::Input(e) | Failure::Runtime(e) => e,
+        }
+    }
 }
 
 /// Marks an error as the input's fault.
@@ -105,6 +114,25 @@ pub(crate) fn emit(text: &str) -> Result<(), Failure> {
         )),
         _ => Ok(()),
     }
+}
+
+/// The first failure of several, the others told as warnings: a command that failed in more
+/// than one way (the survey cut short, then the map unwritable) hides none of them.
+pub(crate) fn first_failure(
+    results: impl IntoIterator<Item = Result<(), Failure>>,
+) -> Result<(), Failure> {
+    let mut first = Ok(());
+    for r in results {
+        match (&first, r) {
+            (Ok(()), Err(e)) => first = Err(e),
+            (Err(_), Err(e)) => {
+                let text = format!("{:#}", e.error());
+                eprintln!("warning: {}", terminal::message(&text));
+            }
+            (_, Ok(())) => {}
+        }
+    }
+    first
 }
 
 /// Serialises a report as pretty JSON with a trailing newline.
@@ -161,7 +189,9 @@ pub fn main() -> ExitCode {
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
-            eprintln!("error: {:#}", failure.error());
+            // Names and file contents quoted in errors come from outside: escaped and capped.
+            let text = format!("{:#}", failure.error());
+            eprintln!("error: {}", terminal::message(&text));
             ExitCode::from(failure.code())
         }
     }
@@ -198,21 +228,27 @@ pub(crate) fn open_rig_paced(
     }
 }
 
-/// The rig a profile describes, recording to `record` where `--record` asks for it (`-` or an
-/// empty value: the default name under `recordings/`).
+/// The file `--record` names (`-` or an empty value: the default name under `recordings/`).
+pub(crate) fn recording_path(record: Option<&std::path::Path>) -> Option<std::path::PathBuf> {
+    record.map(|path| {
+        if path.as_os_str().is_empty() || path == std::path::Path::new("-") {
+            crate::recording::default_path()
+        } else {
+            path.to_owned()
+        }
+    })
+}
+
+/// The rig a profile describes, recording to `record` where `--record` asks for it (see
+/// [`recording_path`]).
 pub(crate) fn open_recorded_rig(
     profile: &crate::profile::Profile,
     record: Option<&std::path::Path>,
 ) -> Result<crate::rig::recorded::Recorded<Box<dyn crate::rig::Rig + Send>>, Failure> {
     let rig = open_rig(profile)?;
-    let recorder = match record {
+    let recorder = match recording_path(record) {
         None => None,
         Some(path) => {
-            let path = if path.as_os_str().is_empty() || path == std::path::Path::new("-") {
-                crate::recording::default_path()
-            } else {
-                path.to_owned()
-            };
             let r = crate::recording::Recorder::create(
                 &path,
                 &profile.name,
@@ -220,7 +256,10 @@ pub(crate) fn open_recorded_rig(
                 rig.sample_rate_hz(),
             )
             .map_err(|e| Failure::Runtime(e.into()))?;
-            eprintln!("recording to {}", path.display());
+            eprintln!(
+                "recording to {}",
+                terminal::shown(&path.display().to_string())
+            );
             Some(r)
         }
     };
@@ -316,9 +355,90 @@ impl Pose {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
     #[test]
     fn the_command_line_is_well_formed() {
         use clap::CommandFactory;
         super::Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn negative_lists_are_values_not_flags() {
+        let cli = Cli::try_parse_from(["quell", "move", "--to", "-5,5", "--from", "-5,0"]).unwrap();
+        let Some(Command::Move(_)) = cli.command else {
+            panic!("not a move");
+        };
+        assert!(Cli::try_parse_from(["quell", "move", "--to", "5,5", "--window", "-1"]).is_ok());
+        assert!(Cli::try_parse_from(["quell", "refine", "--to", "-5,5", "--map", "m"]).is_ok());
+    }
+
+    /// Pieces of command lines: flags, numbers, lists, separators and junk.
+    fn word() -> impl Strategy<Value = String> {
+        prop_oneof![
+            prop::sample::select(vec![
+                "move",
+                "survey",
+                "experiment",
+                "refine",
+                "--to",
+                "--from",
+                "--window",
+                "--freq",
+                "--damping",
+                "--k0",
+                "--grid",
+                "--out",
+                "--record",
+                "--map",
+                "--json",
+                "--trials",
+                "--",
+                "-",
+                "-5",
+                "-1,-2",
+                "5,5",
+                "0,30;0,30",
+                "--profile",
+                "nan",
+                "inf",
+            ])
+            .prop_map(String::from),
+            "[-0-9.,;:eE ]{0,12}",
+            any::<String>(),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(128))]
+
+        #[test]
+        fn angle_lists_parse_exactly_or_not_at_all(
+            values in proptest::collection::vec(-1e6f64..1e6, 1..6),
+            junk in any::<String>(),
+        ) {
+            let text = values.iter().map(|v| format!(" {v} ")).collect::<Vec<_>>().join(",");
+            prop_assert_eq!(parse_angles(&text).unwrap(), values);
+            // Anything else: a value or a message, never a panic or a non-finite angle.
+            if let Ok(v) = parse_angles(&junk) {
+                prop_assert!(v.iter().all(|x| x.is_finite()));
+            }
+        }
+
+        #[test]
+        fn bands_are_ordered_and_positive(text in "[-0-9.:eEnaif ]{0,16}", any_text in any::<String>()) {
+            for t in [text, any_text] {
+                if let Ok((lo, hi)) = parse_band(&t) {
+                    prop_assert!(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo < hi);
+                }
+            }
+        }
+
+        /// No command line makes the parser panic.
+        #[test]
+        fn the_parser_never_panics(words in proptest::collection::vec(word(), 0..8)) {
+            let _ = Cli::try_parse_from(std::iter::once("quell".to_string()).chain(words));
+        }
     }
 }
