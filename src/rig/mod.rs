@@ -5,6 +5,7 @@
 pub mod dynamixel;
 pub mod hardware;
 pub mod imu;
+pub mod port_lock;
 pub mod recorded;
 pub mod sim;
 

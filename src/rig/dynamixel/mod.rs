@@ -6,6 +6,7 @@
 pub mod control;
 pub mod port;
 pub mod servos;
+pub mod status;
 
 use thiserror::Error;
 
@@ -31,6 +32,15 @@ pub enum BusError {
     Malformed { id: u8, detail: String },
     #[error("serial port {port}: {detail}")]
     Io { port: String, detail: String },
+    /// Another process holds the port.
+    #[error("servo bus {port}: {detail}; quell uses a bus alone, so that two programs never command the same servos")]
+    Busy { port: String, detail: String },
+    /// Our own instruction came back instead of an answer.
+    #[error(
+        "servo bus {port}: the bus echoes what quell sends (an RS-485 adapter with local echo, \
+         a loopback, or a miswired half-duplex link)"
+    )]
+    Echo { port: String },
 }
 
 impl BusError {
@@ -41,7 +51,7 @@ impl BusError {
             | BusError::Corrupt { id, .. }
             | BusError::Status { id, .. }
             | BusError::Malformed { id, .. } => Some(*id),
-            BusError::Io { .. } => None,
+            BusError::Io { .. } | BusError::Busy { .. } | BusError::Echo { .. } => None,
         }
     }
 }

@@ -1,20 +1,30 @@
-//! [`ServoBus`] on the `dynamixel2` crate, with the profile's status timeout, and the Linux
-//! USB-serial latency check.
+//! [`ServoBus`] on a serial port: `dynamixel2` writes the instruction packets, our own
+//! [`Framer`] reads the status packets (it never panics on bus bytes, and tells our own echoed
+//! instructions from answers). The port is opened exclusively. Also the Linux USB-serial
+//! latency check.
 
+use std::os::fd::OwnedFd;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use dynamixel2::Bus;
 use dynamixel2::instructions::{instruction_id, packet_id};
-use dynamixel2::{Bus, ReadError};
+use dynamixel2::serial2::SerialPort;
 
+use super::status::{FrameError, Framer, Packet};
 use super::{BusError, Reply, ServoBus};
+use crate::rig::port_lock::{self, OpenError};
 
-/// Large enough for a Sync Write or Sync Read of many servos.
+/// Large enough for a Sync Write of many servos.
 const BUFFER_BYTES: usize = 1024;
 
 /// A Protocol 2.0 bus on a serial port.
 pub struct Dxl2Bus {
+    /// Writes instructions (and flushes stale input before each).
     bus: Bus<Vec<u8>, Vec<u8>>,
+    /// The same open port, for reading with a per-read timeout.
+    reader: SerialPort,
+    framer: Framer,
     port: String,
     timeout: Duration,
 }
@@ -26,15 +36,38 @@ impl std::fmt::Debug for Dxl2Bus {
 }
 
 impl Dxl2Bus {
-    /// Opens `port` at `baud`; `timeout_ms` bounds the wait for every status packet.
+    /// Opens `port` exclusively at `baud`; `timeout_ms` bounds the wait for every status
+    /// packet. The lock comes first: a port another process holds is refused before its
+    /// settings are touched or a byte is sent.
     pub fn open(port: &str, baud: u32, timeout_ms: u32) -> Result<Self, BusError> {
-        let bus = Bus::open_with_buffers(port, baud, vec![0; BUFFER_BYTES], vec![0; BUFFER_BYTES])
-            .map_err(|e| BusError::Io {
+        let io = |detail: String| BusError::Io {
+            port: port.to_string(),
+            detail,
+        };
+        let file = port_lock::open_exclusive(Path::new(port)).map_err(|e| match e {
+            OpenError::Busy(holders) => BusError::Busy {
                 port: port.to_string(),
-                detail: format!("cannot open it at {baud} baud: {e}"),
-            })?;
+                detail: port_lock::busy_message(&holders),
+            },
+            OpenError::Io(e) => io(format!("cannot open it: {e}")),
+        })?;
+        let mut serial = SerialPort::from(OwnedFd::from(file));
+        let configure = |serial: &mut SerialPort| -> std::io::Result<()> {
+            let mut settings = serial.get_configuration()?;
+            settings.set_raw();
+            settings.set_baud_rate(baud)?;
+            serial.set_configuration(&settings)
+        };
+        configure(&mut serial).map_err(|e| io(format!("cannot set it to {baud} baud: {e}")))?;
+        let reader = serial
+            .try_clone()
+            .map_err(|e| io(format!("cannot share it for reading: {e}")))?;
+        let bus = Bus::with_buffers(serial, vec![0; BUFFER_BYTES], vec![0; BUFFER_BYTES])
+            .map_err(|e| io(format!("cannot read its settings: {e}")))?;
         Ok(Self {
             bus,
+            reader,
+            framer: Framer::default(),
             port: port.to_string(),
             timeout: Duration::from_millis(u64::from(timeout_ms.max(1))),
         })
@@ -48,6 +81,7 @@ impl Dxl2Bus {
     }
 
     fn send(&mut self, id: u8, instruction: u8, params: &[u8]) -> Result<(), BusError> {
+        self.framer.clear();
         self.bus
             .write_instruction(id, instruction, params.len(), |b| b.copy_from_slice(params))
             .map_err(|e| self.io(e))
@@ -55,65 +89,98 @@ impl Dxl2Bus {
 
     /// Reads one status packet from `id` carrying `len` parameter bytes. A signal interrupting
     /// the wait, or a late packet left from an earlier exchange, does not end it: it keeps
-    /// reading until the deadline.
+    /// reading until the deadline. Our own instruction read back means the bus echoes.
     fn receive(&mut self, id: u8, len: usize) -> Result<Reply, BusError> {
         let deadline = Instant::now() + self.timeout;
         let after_ms = self.timeout.as_millis() as u32;
+        let mut buf = [0u8; 256];
         loop {
-            let packet = match self.bus.read_status_response_deadline(deadline) {
-                Ok(packet) => packet,
-                Err(ReadError::Io(e)) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                Err(e) => {
-                    return Err(match classify(e, id, after_ms, &self.port) {
-                        // Silence from a port that no longer exists is the port's fault.
-                        BusError::Timeout { .. } if !Path::new(&self.port).exists() => {
-                            BusError::Io {
-                                port: self.port.clone(),
-                                detail: "the device is gone (was the adapter unplugged?)".into(),
-                            }
+            while let Some(framed) = self.framer.next_packet() {
+                match framed {
+                    Ok(Packet::Status { id: from, error, params }) => {
+                        if from != id {
+                            continue; // not the answer to this instruction
                         }
-                        e => e,
-                    });
+                        if error & 0x7F != 0 {
+                            return Err(BusError::Status {
+                                id,
+                                code: error & 0x7F,
+                            });
+                        }
+                        if params.len() != len {
+                            return Err(BusError::Malformed {
+                                id,
+                                detail: format!(
+                                    "{} parameter bytes, expected {len}",
+                                    params.len()
+                                ),
+                            });
+                        }
+                        return Ok(Reply {
+                            id,
+                            alert: error & 0x80 != 0,
+                            data: params,
+                        });
+                    }
+                    Ok(Packet::Instruction { .. }) => {
+                        return Err(BusError::Echo {
+                            port: self.port.clone(),
+                        });
+                    }
+                    Err(FrameError::Crc { message, computed, .. }) => {
+                        return Err(BusError::Corrupt {
+                            id,
+                            detail: format!(
+                                "CRC mismatch: packet says 0x{message:04x}, bytes give 0x{computed:04x}"
+                            ),
+                        });
+                    }
+                    Err(FrameError::Length { length, .. }) => {
+                        return Err(BusError::Corrupt {
+                            id,
+                            detail: format!("impossible length field {length}"),
+                        });
+                    }
                 }
-            };
-            if packet.packet_id() != id || packet.parameters().len() != len {
-                continue; // not the answer to this instruction
             }
-            return Ok(Reply {
-                id,
-                alert: packet.alert(),
-                data: packet.parameters().to_vec(),
-            });
+            let Some(left) = deadline.checked_duration_since(Instant::now()) else {
+                return Err(self.timed_out(id, after_ms));
+            };
+            let _ = self.reader.set_read_timeout(left.max(Duration::from_micros(100)));
+            match self.reader.read(&mut buf) {
+                Ok(0) => {
+                    // End of file: the other side of the line is gone.
+                    if !Path::new(&self.port).exists() {
+                        return Err(self.gone());
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Ok(n) => self.framer.push(&buf[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock
+                    ) => {}
+                Err(e) => return Err(self.io(e)),
+            }
         }
     }
-}
 
-fn classify(e: ReadError, id: u8, after_ms: u32, port: &str) -> BusError {
-    match e {
-        ReadError::Io(io) if io.kind() == std::io::ErrorKind::TimedOut => {
+    fn gone(&self) -> BusError {
+        BusError::Io {
+            port: self.port.clone(),
+            detail: "the device is gone (was the adapter unplugged?)".into(),
+        }
+    }
+
+    /// Silence from a port that no longer exists is the port's fault.
+    fn timed_out(&self, id: u8, after_ms: u32) -> BusError {
+        if Path::new(&self.port).exists() {
             BusError::Timeout { id, after_ms }
+        } else {
+            self.gone()
         }
-        ReadError::Io(io) => BusError::Io {
-            port: port.to_string(),
-            detail: format!("the port failed ({io}); was the adapter unplugged?"),
-        },
-        ReadError::MotorError(m) => BusError::Status {
-            id,
-            code: m.error_number(),
-        },
-        ReadError::InvalidMessage(dynamixel2::InvalidMessage::InvalidChecksum(c)) => {
-            BusError::Corrupt {
-                id,
-                detail: format!(
-                    "CRC mismatch: packet says 0x{:04x}, bytes give 0x{:04x}",
-                    c.message, c.computed
-                ),
-            }
-        }
-        other => BusError::Malformed {
-            id,
-            detail: other.to_string(),
-        },
     }
 }
 
