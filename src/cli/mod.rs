@@ -33,6 +33,10 @@ pub struct Cli {
     /// Serial port of the servo bus, instead of the profile's `[rig] port`.
     #[arg(long, global = true, value_name = "PATH")]
     port: Option<String>,
+    /// Hardware: drive a joint that stands outside its limits slowly back inside at start-up
+    /// (without it, quell refuses and leaves torque off).
+    #[arg(long, global = true)]
+    recover: bool,
     #[command(flatten)]
     workbench: tui::TuiArgs,
     #[command(subcommand)]
@@ -66,6 +70,9 @@ enum Command {
 
 /// `--port`, set once at start: every command that opens a rig reads it.
 static PORT_OVERRIDE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// `--recover`, set once at start: how the hardware rig treats a joint outside its limits.
+static RECOVER: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
 
 /// A failed command, classified by whose fault it is.
 #[derive(Debug)]
@@ -145,6 +152,7 @@ pub fn main() -> ExitCode {
     if let Some(port) = &cli.port {
         let _ = PORT_OVERRIDE.set(port.clone());
     }
+    let _ = RECOVER.set(cli.recover);
     let outcome = match cli.command {
         None => tui::run(&cli.workbench, cli.profile.as_deref(), cli.theme.as_deref()),
         Some(Command::Tui(args)) => tui::run(&args, cli.profile.as_deref(), cli.theme.as_deref()),
@@ -188,13 +196,21 @@ pub(crate) fn open_rig_paced(
                     profile.name
                 ))
             }),
-        // A device that is missing, silent or wrong is a runtime failure (exit 1).
-        crate::profile::RigKind::Dynamixel => crate::rig::hardware::HardwareRig::open(
+        // A device that is missing, silent or wrong is a runtime failure (exit 1); a profile
+        // the rig cannot run safely is bad input.
+        crate::profile::RigKind::Dynamixel => crate::rig::hardware::HardwareRig::open_with(
             profile,
             PORT_OVERRIDE.get().map(String::as_str),
+            match RECOVER.get() {
+                Some(true) => crate::rig::dynamixel::servos::OutsideLimits::Recover,
+                _ => crate::rig::dynamixel::servos::OutsideLimits::Refuse,
+            },
         )
         .map(|r| Box::new(r) as Box<dyn crate::rig::Rig + Send>)
-        .map_err(|e| Failure::Runtime(e.into())),
+        .map_err(|e| match e {
+            crate::rig::RigError::Profile(_) => bad_input(e),
+            e => Failure::Runtime(e.into()),
+        }),
     }
 }
 

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use super::dynamixel::ServoBus;
 use super::dynamixel::control::WATCHDOG_UNIT_MS;
 use super::dynamixel::port::{Dxl2Bus, latency_warning};
-use super::dynamixel::servos::{Servos, watchdog_register};
+use super::dynamixel::servos::{OutsideLimits, Servos, watchdog_register};
 use super::imu::{self, ImuReading, ImuSource};
 use super::{ControlStats, JointInfo, Rig, RigError, Sample, check_goal};
 use crate::profile::{Profile, TorqueOnExit};
@@ -29,6 +29,14 @@ const SETTLE_TIMEOUT_S: f64 = 10.0;
 /// before the lead-in is recorded (with an IMU); without one there is nothing to measure.
 const SETTLE_QUIET_S: f64 = 1.5;
 const SETTLE_QUIET_NO_IMU_S: f64 = 0.3;
+/// The Bus Watchdog must outlast this many control periods, or it trips between two goals.
+const WATCHDOG_MIN_PERIODS: f64 = 3.0;
+/// A live IMU must deliver its first reading this soon after the rig opens, s (a bridge that
+/// resets when its port opens, as an Arduino does, needs a moment to boot)...
+const IMU_FIRST_READING_S: f64 = 2.5;
+/// ...and then one at least this often, s, or every so many of its sample periods if longer.
+const IMU_SILENCE_S: f64 = 1.0;
+const IMU_SILENCE_PERIODS: f64 = 50.0;
 /// Sleep until this close to a tick, then yield-spin: `sleep` alone overshoots by up to a
 /// scheduler slice.
 const SPIN_S: f64 = 0.0006;
@@ -59,6 +67,10 @@ pub struct HardwareRig {
     watchdog_s: f64,
     signal: Arc<AtomicUsize>,
     signal_ids: Vec<signal_hook::SigId>,
+    /// Rig time of the last IMU reading (None: none yet).
+    imu_heard: Option<f64>,
+    /// The goal of the last Sync Write.
+    sent_goal: Vec<f64>,
     /// The thread last given real-time priority (the one that streams).
     realtime_thread: Option<std::thread::ThreadId>,
     closed: bool,
@@ -75,8 +87,19 @@ impl std::fmt::Debug for HardwareRig {
 
 impl HardwareRig {
     /// Opens the profile's servo bus (on `port`, or the profile's `[rig] port`) and IMU, checks
-    /// and configures the servos, and holds the arm where it is.
+    /// and configures the servos, and holds the arm where it is; a joint outside its limits is
+    /// refused.
     pub fn open(profile: &Profile, port: Option<&str>) -> Result<Self, RigError> {
+        Self::open_with(profile, port, OutsideLimits::Refuse)
+    }
+
+    /// [`open`](Self::open), with a choice for joints that stand outside their limits.
+    pub fn open_with(
+        profile: &Profile,
+        port: Option<&str>,
+        outside: OutsideLimits,
+    ) -> Result<Self, RigError> {
+        check_watchdog(profile)?;
         let port = port
             .map(str::to_string)
             .or_else(|| profile.rig.port.clone())
@@ -94,7 +117,7 @@ impl HardwareRig {
         }
         let bus = Dxl2Bus::open(&port, profile.rig.baud, profile.rig.timeout_ms)
             .map_err(|e| RigError::Fault(e.to_string()))?;
-        Self::with_bus(profile, Box::new(bus), &port)
+        Self::with_bus(profile, Box::new(bus), &port, outside)
     }
 
     /// The rig on an already open bus (any [`ServoBus`]).
@@ -102,9 +125,11 @@ impl HardwareRig {
         profile: &Profile,
         bus: Box<dyn ServoBus>,
         port: &str,
+        outside: OutsideLimits,
     ) -> Result<Self, RigError> {
+        check_watchdog(profile)?;
         let mut servos = Servos::new(profile, bus, port)?;
-        let measured = servos.start(&profile.rig)?;
+        let measured = servos.start(&profile.rig, outside)?;
         let start = Instant::now();
         let imu = imu::open(profile, start)?;
         let joints = JointInfo::of_profile(profile);
@@ -131,7 +156,9 @@ impl HardwareRig {
             dt: 1.0 / profile.control.rate_hz,
             next_tick: 1,
             goal: measured.clone(),
+            sent_goal: measured.clone(),
             measured,
+            imu_heard: None,
             fault: None,
             lateness: Vec::new(),
             sends: None,
@@ -221,9 +248,14 @@ impl HardwareRig {
     /// One control tick: the goal out, the positions in, the samples made.
     fn tick(&mut self, ideal: f64, out: &mut Vec<Sample>) -> Result<(), RigError> {
         // A pause between calls (a command computing between moves) may have tripped the
-        // watchdog, which locks the goals: clear and arm it again first.
+        // watchdog, which locks the goals: clear and arm it again first. A trip while the arm
+        // was still travelling stopped it short: that is a failure, not a pause.
         let last_contact = self.sends.map_or(0.0, |(_, last)| last);
-        if self.now() - last_contact > 0.5 * self.watchdog_s {
+        let gap = self.now() - last_contact;
+        if gap > 0.5 * self.watchdog_s {
+            if let Err(e) = self.check_watchdog_trip(gap) {
+                return Err(self.faulted(e));
+            }
             let register = self.watchdog;
             if let Err(e) = self.servos.rearm_watchdog(register) {
                 return Err(self.faulted(e));
@@ -234,6 +266,7 @@ impl HardwareRig {
         if let Err(e) = self.servos.send_goals(&goal) {
             return Err(self.faulted(e));
         }
+        self.sent_goal = goal;
         self.lateness.push((sent - ideal).max(0.0));
         self.sends = Some(self.sends.map_or((sent, sent), |(first, _)| (first, sent)));
         match self.servos.read_positions() {
@@ -244,6 +277,9 @@ impl HardwareRig {
             Some(imu) => {
                 self.imu_buf.clear();
                 if let Err(e) = imu.poll(&mut self.imu_buf) {
+                    return Err(self.faulted(e));
+                }
+                if let Err(e) = self.check_imu_alive() {
                     return Err(self.faulted(e));
                 }
                 out.extend(self.imu_buf.iter().map(|r| Sample {
@@ -263,6 +299,61 @@ impl HardwareRig {
             }),
         }
         Ok(())
+    }
+
+    /// After a gap of `gap` s in the stream: a servo whose Bus Watchdog tripped while the arm
+    /// was still travelling to the last goal is a failure. (At rest, a trip only held the arm
+    /// where it was, and the rearm that follows resumes.)
+    fn check_watchdog_trip(&mut self, gap: f64) -> Result<(), RigError> {
+        let Some(s) = self.servos.tripped_watchdog()? else {
+            return Ok(());
+        };
+        let at_rest = self
+            .measured
+            .iter()
+            .zip(&self.sent_goal)
+            .all(|(q, g)| (q - g).abs() <= SETTLE_TOLERANCE_RAD);
+        if at_rest {
+            return Ok(());
+        }
+        Err(RigError::Fault(format!(
+            "{}: its Bus Watchdog tripped: no goal for {:.0} ms (the watchdog allows {:.0} ms) \
+             while the arm was moving, so the servos stopped short; the control loop stalled \
+             (an overloaded computer?)",
+            self.servos.servos()[s].label(),
+            gap * 1e3,
+            self.watchdog_s * 1e3
+        )))
+    }
+
+    /// A live IMU that stopped delivering readings while the bus answers fails the session
+    /// within a second or two, naming the port and what it sent, rather than leaving a move
+    /// without samples until its arrival timeout.
+    fn check_imu_alive(&mut self) -> Result<(), RigError> {
+        let Some(imu) = &self.imu else {
+            return Ok(());
+        };
+        let now = self.now();
+        if !self.imu_buf.is_empty() {
+            self.imu_heard = Some(now);
+            return Ok(());
+        }
+        let (since, limit) = match self.imu_heard {
+            None => (0.0, IMU_FIRST_READING_S),
+            Some(t) => (t, IMU_SILENCE_S.max(IMU_SILENCE_PERIODS / imu.rate_hz())),
+        };
+        if now - since <= limit {
+            return Ok(());
+        }
+        let what = match self.imu_heard {
+            None => format!("no reading within {limit:.1} s of opening it"),
+            Some(_) => format!("no reading for {:.1} s", now - since),
+        };
+        Err(RigError::Fault(format!(
+            "{}: {what} while the servos answer: {}",
+            imu.describe(),
+            imu.since_last_reading()
+        )))
     }
 
     /// Applies the exit policy once (also on drop).
@@ -287,6 +378,34 @@ impl HardwareRig {
             }
         }
     }
+}
+
+/// Refuses a Bus Watchdog shorter than a few control periods: it would trip between goals.
+fn check_watchdog(profile: &Profile) -> Result<(), RigError> {
+    let rate = profile.control.rate_hz;
+    let period_ms = 1e3 / rate;
+    let watchdog_ms = u32::from(watchdog_register(profile.rig.watchdog_ms)) * WATCHDOG_UNIT_MS;
+    if f64::from(watchdog_ms) >= WATCHDOG_MIN_PERIODS * period_ms {
+        return Ok(());
+    }
+    let need_ms = (WATCHDOG_MIN_PERIODS * period_ms / f64::from(WATCHDOG_UNIT_MS)).ceil()
+        * f64::from(WATCHDOG_UNIT_MS);
+    let need_rate = WATCHDOG_MIN_PERIODS * 1e3 / f64::from(watchdog_ms);
+    let advice = if need_ms <= f64::from(127 * WATCHDOG_UNIT_MS) {
+        format!("raise watchdog_ms to at least {need_ms:.0}, or rate_hz to at least {need_rate:.0}")
+    } else {
+        format!("raise rate_hz to at least {need_rate:.0}")
+    };
+    let message = format!(
+        "{} ms is shorter than {WATCHDOG_MIN_PERIODS} periods of [control] rate_hz = {rate} \
+         ({:.0} ms): the servos would stop between goals; {advice}",
+        profile.rig.watchdog_ms,
+        WATCHDOG_MIN_PERIODS * period_ms
+    );
+    // Where the profile sets it (its file is not known here, only its name).
+    let origin = format!("profile '{}'", profile.name);
+    let at = crate::tomlfile::at_key(&profile.source, &origin, "rig", "watchdog_ms", message);
+    Err(RigError::Profile(at.to_string()))
 }
 
 impl Drop for HardwareRig {

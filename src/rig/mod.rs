@@ -74,6 +74,9 @@ pub enum RigError {
     NotFinite { joint: usize, value: f64 },
     #[error("{0}")]
     Fault(String),
+    /// The profile asks for something the rig cannot do safely (bad input: exit 2).
+    #[error("{0}")]
+    Profile(String),
 }
 
 /// How the rig's clock relates to the wall clock.

@@ -15,6 +15,8 @@ pub const PRESENT_POSITION: u16 = 132; // 4 bytes, signed
 pub const POSITION_MODE: u8 = 3;
 /// Counts per revolution.
 pub const COUNTS_PER_REV: f64 = 4096.0;
+/// Profile Velocity register unit, rev/min.
+pub const VELOCITY_UNIT_RPM: f64 = 0.229;
 /// Bus Watchdog register unit, ms.
 pub const WATCHDOG_UNIT_MS: u32 = 20;
 

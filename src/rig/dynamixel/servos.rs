@@ -32,10 +32,64 @@ impl Servo {
         f64::from(self.direction * (raw - self.zero_raw)) / COUNTS_PER_REV * std::f64::consts::TAU
     }
 
+    /// The raw positions inside the joint's limits, lowest first: every goal sent is in it.
+    pub fn raw_limits(&self) -> (i32, i32) {
+        let counts = |rad: f64| rad / std::f64::consts::TAU * COUNTS_PER_REV;
+        let (a, b) = if self.direction >= 0 {
+            (counts(self.min_rad), counts(self.max_rad))
+        } else {
+            (-counts(self.max_rad), -counts(self.min_rad))
+        };
+        // A hair of slack for limits that fall exactly on a count.
+        let lo = self.zero_raw + (a - 1e-9).ceil() as i32;
+        let hi = self.zero_raw + (b + 1e-9).floor() as i32;
+        (lo, hi.max(lo))
+    }
+
+    /// Raw Goal Position for a joint angle, never outside the limits.
+    pub fn goal_raw(&self, rad: f64) -> i32 {
+        let (lo, hi) = self.raw_limits();
+        self.to_raw(rad.clamp(self.min_rad, self.max_rad))
+            .clamp(lo, hi)
+    }
+
+    /// Whether a raw position counts as inside the limits at start-up: a joint resting on its
+    /// limit may read a count or two beyond it.
+    pub fn stands_inside(&self, raw: i32) -> bool {
+        let q = self.from_raw(raw);
+        (self.min_rad - STANDING_SLACK_RAD..=self.max_rad + STANDING_SLACK_RAD).contains(&q)
+    }
+
     /// "servo 2 (elbow)": how errors name it.
     pub fn label(&self) -> String {
         format!("servo {} ({})", self.id, self.name)
     }
+}
+
+/// How far outside its limits a joint may stand at start-up and still be taken as on them
+/// (its hold goal is then the limit itself), rad: two encoder counts.
+const STANDING_SLACK_RAD: f64 = 0.18 * std::f64::consts::PI / 180.0;
+/// Profile Velocity of the slow approach back inside the limits (`--recover`), register units
+/// of 0.229 rev/min: 4 is about 5.5°/s.
+const RECOVER_VELOCITY: u32 = 4;
+/// The approach aims this far inside the nearest limit, rad (less on a narrower range).
+const RECOVER_MARGIN_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
+/// Extra time allowed for the approach beyond its travel at the approach speed, s.
+const RECOVER_SLACK_S: f64 = 5.0;
+
+/// What start-up does with a joint that stands outside its limits.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum OutsideLimits {
+    /// Refuse: no torque, no goal; say where it stands and how to bring it back.
+    #[default]
+    Refuse,
+    /// Drive it slowly back inside (asked for with `--recover`), then start as usual.
+    Recover,
+}
+
+/// The slow approach's speed, degrees per second.
+pub fn recover_speed_deg_s() -> f64 {
+    f64::from(RECOVER_VELOCITY) * control::VELOCITY_UNIT_RPM * 360.0 / 60.0
 }
 
 /// The Bus Watchdog register for a timeout in ms (20 ms units, 1..=127).
@@ -141,16 +195,21 @@ impl Servos {
         }
     }
 
-    /// Start-up: every servo answers with the profile's model, is configured for position
-    /// control with torque off, holds where it is with torque on, and has its Bus Watchdog
+    /// Start-up: every servo answers with the profile's model and is configured for position
+    /// control with torque off; its position is read. A joint outside its limits is refused
+    /// (nothing sent, torque left off) or, with [`OutsideLimits::Recover`], driven slowly back
+    /// inside. Then every servo holds where it stands with torque on and its Bus Watchdog
     /// armed. Returns the joint angles read.
-    pub fn start(&mut self, rig: &RigConfig) -> Result<Vec<f64>, RigError> {
+    pub fn start(
+        &mut self,
+        rig: &RigConfig,
+        outside: OutsideLimits,
+    ) -> Result<Vec<f64>, RigError> {
         for s in 0..self.servos.len() {
             self.check_model(s, rig.baud)?;
         }
         let delay = (rig.return_delay_us / 2).min(254) as u8;
-        let watchdog = watchdog_register(rig.watchdog_ms);
-        let mut angles = Vec::with_capacity(self.servos.len());
+        let mut present = Vec::with_capacity(self.servos.len());
         for s in 0..self.servos.len() {
             let servo = self.servos[s].clone();
             // The EEPROM registers are writable only with torque off; a tripped watchdog
@@ -176,14 +235,149 @@ impl Servos {
                 control::PROFILE_VELOCITY,
                 &servo.profile_velocity.to_le_bytes(),
             )?;
-            // Hold where it stands: no jump to a goal left from an earlier session.
-            let present = self.read_raw(s)?;
-            self.write(s, control::GOAL_POSITION, &present.to_le_bytes())?;
+            present.push(self.read_raw(s)?);
+        }
+        let astray: Vec<usize> = (0..self.servos.len())
+            .filter(|&s| !self.servos[s].stands_inside(present[s]))
+            .collect();
+        if !astray.is_empty() {
+            match outside {
+                OutsideLimits::Refuse => return Err(self.outside_limits(&astray, &present)),
+                OutsideLimits::Recover => self.recover(&astray, &mut present)?,
+            }
+        }
+        let watchdog = watchdog_register(rig.watchdog_ms);
+        let mut angles = Vec::with_capacity(self.servos.len());
+        for s in 0..self.servos.len() {
+            // Hold where it stands (on the limit, for one a count beyond it): no jump to a goal
+            // left from an earlier session.
+            let servo = &self.servos[s];
+            let hold = servo.goal_raw(servo.from_raw(present[s]));
+            self.write(s, control::GOAL_POSITION, &hold.to_le_bytes())?;
             self.write(s, control::TORQUE_ENABLE, &[1])?;
             self.write(s, control::BUS_WATCHDOG, &[watchdog])?;
-            angles.push(servo.from_raw(present));
+            angles.push(self.servos[s].from_raw(hold));
         }
         Ok(angles)
+    }
+
+    /// Where a servo stands, for messages: "−20.0° (raw 1820)".
+    fn standing(&self, s: usize, raw: i32) -> String {
+        format!("{:.1}° (raw {raw})", self.servos[s].from_raw(raw).to_degrees())
+    }
+
+    fn limits(&self, s: usize) -> String {
+        let servo = &self.servos[s];
+        format!(
+            "{:.1}°..{:.1}°",
+            servo.min_rad.to_degrees(),
+            servo.max_rad.to_degrees()
+        )
+    }
+
+    /// The refusal: which joints stand where, and how to bring them back.
+    fn outside_limits(&self, astray: &[usize], present: &[i32]) -> RigError {
+        let each: Vec<String> = astray
+            .iter()
+            .map(|&s| {
+                format!(
+                    "{} stands at {}, outside its limits {}",
+                    self.servos[s].label(),
+                    self.standing(s, present[s]),
+                    self.limits(s)
+                )
+            })
+            .collect();
+        RigError::Fault(format!(
+            "{}. Nothing was sent to move it and torque is off: bring it inside by hand, or \
+             run again with --recover to drive it slowly ({:.1}°/s) to just inside its nearest \
+             limit",
+            each.join("; "),
+            recover_speed_deg_s()
+        ))
+    }
+
+    /// Where the approach aims: just inside the limit nearest to `raw`.
+    fn recovery_goal(&self, s: usize, raw: i32) -> i32 {
+        let servo = &self.servos[s];
+        let q = servo.from_raw(raw);
+        let margin = RECOVER_MARGIN_RAD.min(0.5 * (servo.max_rad - servo.min_rad));
+        let aim = if q < servo.min_rad {
+            servo.min_rad + margin
+        } else {
+            servo.max_rad - margin
+        };
+        servo.goal_raw(aim)
+    }
+
+    /// The slow approach: low Profile Velocity, the goal just inside the nearest limit, torque
+    /// on, then wait (bounded) until every joint stands inside. On failure torque goes off.
+    fn recover(&mut self, astray: &[usize], present: &mut [i32]) -> Result<(), RigError> {
+        let speed = recover_speed_deg_s().to_radians();
+        let mut travel_s: f64 = 0.0;
+        for &s in astray {
+            let goal = self.recovery_goal(s, present[s]);
+            let servo = self.servos[s].clone();
+            eprintln!(
+                "note: {} stands at {}, outside its limits {}: bringing it to {:.1}° at \
+                 {:.1}°/s (--recover)",
+                servo.label(),
+                self.standing(s, present[s]),
+                self.limits(s),
+                servo.from_raw(goal).to_degrees(),
+                recover_speed_deg_s()
+            );
+            let velocity = match servo.profile_velocity {
+                0 => RECOVER_VELOCITY,
+                v => v.min(RECOVER_VELOCITY),
+            };
+            self.write(s, control::PROFILE_VELOCITY, &velocity.to_le_bytes())?;
+            self.write(s, control::GOAL_POSITION, &goal.to_le_bytes())?;
+            self.write(s, control::TORQUE_ENABLE, &[1])?;
+            travel_s = travel_s.max((servo.from_raw(goal) - servo.from_raw(present[s])).abs() / speed);
+        }
+        let limit_s = travel_s + RECOVER_SLACK_S;
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(limit_s);
+        loop {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            let mut all_inside = true;
+            for &s in astray {
+                present[s] = match self.read_raw(s) {
+                    Ok(raw) => raw,
+                    Err(e) => return Err(self.abandon_recovery(astray, e)),
+                };
+                let (lo, hi) = self.servos[s].raw_limits();
+                all_inside &= (lo..=hi).contains(&present[s]);
+            }
+            if all_inside {
+                break;
+            }
+            if std::time::Instant::now() > deadline {
+                let stuck: Vec<String> = astray
+                    .iter()
+                    .map(|&s| format!("{} at {}", self.servos[s].label(), self.standing(s, present[s])))
+                    .collect();
+                let e = RigError::Fault(format!(
+                    "--recover: not back inside the limits within {limit_s:.1} s: {} (blocked, \
+                     or too weak to lift it?); torque is off again",
+                    stuck.join(", ")
+                ));
+                return Err(self.abandon_recovery(astray, e));
+            }
+        }
+        for &s in astray {
+            let velocity = self.servos[s].profile_velocity;
+            self.write(s, control::PROFILE_VELOCITY, &velocity.to_le_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// A failed approach: torque off again (best effort), and the error.
+    fn abandon_recovery(&mut self, astray: &[usize], e: RigError) -> RigError {
+        for &s in astray {
+            let _ = self.bus.write(self.servos[s].id, control::TORQUE_ENABLE, &[0]);
+        }
+        e
     }
 
     /// Clears a possibly tripped Bus Watchdog and arms it again at `register` (20 ms units):
@@ -194,6 +388,20 @@ impl Servos {
             self.write(s, control::BUS_WATCHDOG, &[register])?;
         }
         Ok(())
+    }
+
+    /// The first servo whose Bus Watchdog has tripped (reads -1), if any.
+    pub fn tripped_watchdog(&mut self) -> Result<Option<usize>, RigError> {
+        for s in 0..self.servos.len() {
+            let r = self
+                .bus
+                .read(self.servos[s].id, control::BUS_WATCHDOG, 1)
+                .map_err(|e| self.fault(e))?;
+            if r.data[0] as i8 == -1 {
+                return Ok(Some(s));
+            }
+        }
+        Ok(None)
     }
 
     fn read_raw(&mut self, s: usize) -> Result<i32, RigError> {
@@ -246,8 +454,7 @@ impl Servos {
     pub fn send_goals(&mut self, goals: &[f64]) -> Result<(), RigError> {
         let mut data = Vec::with_capacity(4 * self.servos.len());
         for (servo, &g) in self.servos.iter().zip(goals) {
-            let g = g.clamp(servo.min_rad, servo.max_rad);
-            data.extend_from_slice(&servo.to_raw(g).to_le_bytes());
+            data.extend_from_slice(&servo.goal_raw(g).to_le_bytes());
         }
         let ids = self.ids.clone();
         self.bus
@@ -329,5 +536,42 @@ mod tests {
         assert_eq!(r.to_raw(90f64.to_radians()), 2048 - 1024);
         assert!((r.from_raw(2048 - 512) - 45f64.to_radians()).abs() < 1e-12);
         assert_eq!(r.label(), "servo 1 (shoulder)");
+    }
+
+    #[test]
+    fn goals_never_leave_the_limits_in_raw_counts() {
+        use proptest::prelude::*;
+        let check = |direction: i32, zero_raw: i32, min_deg: f64, max_deg: f64, goal: f64| {
+            let s = Servo {
+                zero_raw,
+                min_rad: min_deg.to_radians(),
+                max_rad: max_deg.to_radians(),
+                ..servo(direction)
+            };
+            let raw = s.goal_raw(goal);
+            let q = s.from_raw(raw);
+            assert!(
+                s.min_rad - 1e-12 <= q && q <= s.max_rad + 1e-12,
+                "{direction} {zero_raw} {min_deg}..{max_deg}: goal {goal} went to raw {raw} = {}°",
+                q.to_degrees()
+            );
+        };
+        // 10° is not a whole number of counts: the limit raw rounds inward.
+        check(1, 2048, -10.0, 10.0, 1.0);
+        check(-1, 2048, -10.0, 10.0, -1.0);
+        check(-1, 1000, 3.3, 47.1, f64::NAN);
+        proptest!(ProptestConfig::with_cases(256), |(
+            direction in prop_oneof![Just(1), Just(-1)],
+            zero in 0i32..4096,
+            min in -180.0f64..170.0,
+            span in 0.1f64..180.0,
+            goal in -4.0f64..4.0,
+        )| {
+            check(direction, zero, min, min + span, goal);
+        });
+        let s = servo(1);
+        assert_eq!(s.raw_limits(), (2048, 2048 + 651)); // 1 rad is 651.9 counts: rounded in
+        assert!(s.stands_inside(2047), "one count under the limit is on it");
+        assert!(!s.stands_inside(2040));
     }
 }

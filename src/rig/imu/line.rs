@@ -117,7 +117,14 @@ pub struct LineReader {
     /// Inside an overlong line (already counted as garbage): drop bytes up to the next `\n`.
     skipping: bool,
     counts: LineCounts,
+    /// Bytes fed so far.
+    bytes: u64,
+    /// The start of the last garbage line (at most [`GARBAGE_SAMPLE`] bytes), for messages.
+    last_garbage: Vec<u8>,
 }
+
+/// Bytes of a garbage line kept to show in a message.
+pub const GARBAGE_SAMPLE: usize = 32;
 
 impl LineReader {
     pub fn new(format: LineFormat) -> Self {
@@ -126,6 +133,8 @@ impl LineReader {
             pending: Vec::with_capacity(MAX_LINE),
             skipping: false,
             counts: LineCounts::default(),
+            bytes: 0,
+            last_garbage: Vec::new(),
         }
     }
 
@@ -133,8 +142,19 @@ impl LineReader {
         self.counts
     }
 
+    /// Bytes fed so far, lines or not.
+    pub fn bytes(&self) -> u64 {
+        self.bytes
+    }
+
+    /// The first bytes of the last garbage line, escaped for a message (`\xff`, `\r`…).
+    pub fn last_garbage(&self) -> Option<String> {
+        (self.counts.garbage > 0).then(|| self.last_garbage.escape_ascii().to_string())
+    }
+
     /// Feeds bytes as they arrived; appends the samples of every line they complete.
     pub fn feed(&mut self, mut bytes: &[u8], out: &mut Vec<BridgeSample>) {
+        self.bytes += bytes.len() as u64;
         while !bytes.is_empty() {
             let (chunk, complete) = match bytes.iter().position(|&b| b == b'\n') {
                 Some(i) => (&bytes[..i], Some(i + 1)),
@@ -143,6 +163,7 @@ impl LineReader {
             if !self.skipping {
                 if self.pending.len() + chunk.len() > MAX_LINE {
                     self.counts.garbage += 1;
+                    self.last_garbage = self.pending.iter().chain(chunk).take(GARBAGE_SAMPLE).copied().collect();
                     self.pending.clear();
                     self.skipping = true;
                 } else {
@@ -166,7 +187,10 @@ impl LineReader {
             }
             LineKind::Blank => self.counts.blanks += 1,
             LineKind::Comment => self.counts.comments += 1,
-            LineKind::Garbage => self.counts.garbage += 1,
+            LineKind::Garbage => {
+                self.counts.garbage += 1;
+                self.last_garbage = self.pending.iter().take(GARBAGE_SAMPLE).copied().collect();
+            }
         }
         self.pending.clear();
     }
@@ -428,6 +452,13 @@ mod proptests {
                 stream.push(b'\n');
             }
             let (out, counts) = feed_in_pieces(&stream, &cuts);
+            // The message about a garbage stream shows the start of its last garbage line.
+            let mut reader = LineReader::new(FORMAT);
+            reader.feed(&stream, &mut Vec::new());
+            let last = lines.iter().rev().find_map(|l| l.as_ref().err());
+            let shown = last.map(|b| b[..b.len().min(GARBAGE_SAMPLE)].escape_ascii().to_string());
+            prop_assert_eq!(reader.last_garbage(), shown);
+            prop_assert_eq!(reader.bytes(), stream.len() as u64);
             prop_assert_eq!(counts.garbage, garbage);
             prop_assert_eq!(counts.samples, expected.len() as u64);
             prop_assert_eq!(counts.total(), lines.len() as u64);

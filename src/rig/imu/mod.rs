@@ -45,6 +45,11 @@ pub trait ImuSource: Send {
     /// blocking for long (at most a few ms). A vanished device is an error; garbage is not.
     fn poll(&mut self, out: &mut Vec<ImuReading>) -> Result<(), RigError>;
     fn health(&self) -> ImuHealth;
+    /// What the device has sent since its last reading, for the message when readings stop:
+    /// "it sent nothing", "it sent 57 lines that are not readings (the last: …)".
+    fn since_last_reading(&self) -> String {
+        "no readings arrived".into()
+    }
 }
 
 /// The IMU a hardware profile names, started and delivering on the clock of `session_start`;

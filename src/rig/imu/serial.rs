@@ -4,6 +4,7 @@
 //! arrival times the clock fit runs on do not depend on how often the rig calls `poll`.
 
 use std::io::{ErrorKind, Read};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
@@ -15,7 +16,7 @@ use super::clock::DeviceClock;
 use super::line::{BridgeSample, LineFormat, LineReader};
 use super::{ImuHealth, ImuReading, ImuSource};
 use crate::profile::{Imu, ImuUnits};
-use crate::rig::RigError;
+use crate::rig::{RigError, port_lock};
 
 /// How long the reader thread blocks in one read: bounds how long dropping the source takes.
 const READ_TIMEOUT: Duration = Duration::from_millis(20);
@@ -45,6 +46,8 @@ pub struct SerialImu {
     /// Observed, not yet timed: (device time, accel).
     pending: Vec<(f64, [f64; 3])>,
     failure: Option<String>,
+    /// Bytes, garbage lines and stale stamps seen when the last reading came out.
+    at_last_reading: (u64, u64, u64),
 }
 
 impl SerialImu {
@@ -56,10 +59,21 @@ impl SerialImu {
             ));
         };
         let fault = |why: String| RigError::Fault(format!("IMU serial port {port_name}: {why}"));
+        // serialport opens exclusively (TIOCEXCL and an exclusive flock): a port another
+        // process reads is refused, and the holder named.
         let port = serialport::new(&port_name, imu.baud)
             .timeout(READ_TIMEOUT)
             .open()
-            .map_err(|e| fault(format!("cannot open ({e})")))?;
+            .map_err(|e| {
+                let holders = port_lock::holders(Path::new(&port_name));
+                let busy = e.kind() == serialport::ErrorKind::NoDevice
+                    && Path::new(&port_name).exists();
+                if busy || !holders.is_empty() {
+                    fault(format!("{} ({e})", port_lock::busy_message(&holders)))
+                } else {
+                    fault(format!("cannot open ({e})"))
+                }
+            })?;
         let (tx, chunks) = crossbeam_channel::bounded(QUEUE_CHUNKS);
         let stop = Arc::new(AtomicBool::new(false));
         let thread = std::thread::Builder::new()
@@ -86,6 +100,7 @@ impl SerialImu {
             parsed: Vec::new(),
             pending: Vec::new(),
             failure: None,
+            at_last_reading: (0, 0, 0),
         })
     }
 
@@ -94,6 +109,7 @@ impl SerialImu {
     }
 
     fn take(&mut self, arrived: Instant, bytes: &[u8], out: &mut Vec<ImuReading>) {
+        let before = out.len();
         let arrival_s = arrived
             .saturating_duration_since(self.session_start)
             .as_secs_f64();
@@ -110,6 +126,13 @@ impl SerialImu {
             }
         }
         time_pending(&mut self.clock, &mut self.pending, out);
+        if out.len() > before {
+            self.at_last_reading = (
+                self.reader.bytes(),
+                self.reader.counts().garbage,
+                self.clock.stale(),
+            );
+        }
     }
 }
 
@@ -197,6 +220,33 @@ impl ImuSource for SerialImu {
                 }
             }
         }
+    }
+
+    fn since_last_reading(&self) -> String {
+        let (bytes, garbage, stale) = self.at_last_reading;
+        let bytes = self.reader.bytes() - bytes;
+        let garbage = self.reader.counts().garbage - garbage;
+        let stale = self.clock.stale() - stale;
+        if bytes == 0 {
+            return "it sent nothing (is the bridge running, at this baud rate?)".into();
+        }
+        let mut what = Vec::new();
+        if garbage > 0 {
+            let last = self.reader.last_garbage().unwrap_or_default();
+            what.push(format!(
+                "{garbage} lines that are not readings (the last began \"{last}\")"
+            ));
+        }
+        if stale > 0 {
+            what.push(format!("{stale} lines with repeated or backward timestamps"));
+        }
+        if what.is_empty() {
+            return format!("it sent {bytes} bytes but no reading line");
+        }
+        format!(
+            "it sent {bytes} bytes: {} (is the baud rate or the line format wrong?)",
+            what.join(" and ")
+        )
     }
 
     fn health(&self) -> ImuHealth {

@@ -1,0 +1,373 @@
+//! The hardware path is safe at start-up and owns its ports (issue 11): a joint standing
+//! outside its limits, two processes on one bus, a bus that echoes, a watchdog shorter than the
+//! control period, an IMU bridge that is silent or sends garbage. Each runs `quell` against
+//! `quell emulate` on a pty and checks the exit status, the message and, in the emulator's
+//! log, what reached the servos.
+#![cfg(unix)]
+
+mod hardware_support;
+
+use std::fs::File;
+use std::io::Write;
+use std::os::fd::{FromRawFd, OwnedFd};
+use std::process::Stdio;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use assert_cmd::Command;
+use hardware_support::*;
+use serde_json::Value;
+
+/// Raw Goal Position limits of the bench profile's joints (0°..90°, zero at 2048).
+const BENCH_RAW: std::ops::RangeInclusive<i64> = 2048..=3072;
+
+fn fixture(name: &str) -> String {
+    format!("{}/tests/fixtures/hardware/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Every goal the emulator received, (servo id, raw): single writes to Goal Position (116)
+/// and every Sync Write of it.
+fn every_goal(emu: &Emulator) -> Vec<(i64, i64)> {
+    let mut goals = Vec::new();
+    for v in emu.log() {
+        if v["address"] != 116 {
+            continue;
+        }
+        match v["event"].as_str() {
+            Some("write") => goals.push((
+                v["id"].as_i64().unwrap(),
+                // Logged unsigned; Goal Position is signed.
+                i64::from(v["value"].as_i64().unwrap() as u32 as i32),
+            )),
+            Some("sync_write") => {
+                for (id, raw) in v["goals"].as_object().unwrap() {
+                    goals.push((id.parse().unwrap(), raw.as_i64().unwrap()));
+                }
+            }
+            _ => {}
+        }
+    }
+    goals
+}
+
+fn torque_on_writes(emu: &Emulator) -> Vec<Value> {
+    emu.events("write")
+        .into_iter()
+        .filter(|w| w["address"] == 64 && w["value"] == 1)
+        .collect()
+}
+
+fn error_line(stderr: &str) -> &str {
+    stderr
+        .lines()
+        .find(|l| l.starts_with("error: "))
+        .unwrap_or_else(|| panic!("no error line in {stderr}"))
+}
+
+#[test]
+fn a_servo_outside_its_limits_is_refused_with_torque_off_and_nothing_sent() {
+    let _serial = lock();
+    // Raw 1820 is -20° on a joint limited to 0°..90°, as an arm left bent by hand.
+    let emu = Emulator::start(&["--present", "1:1820"]);
+    let out = emu
+        .quell("bench", &["move", "--to", "10,10"])
+        .assert()
+        .code(1);
+    let stderr = stderr_of(&out);
+    println!("outside the limits: {stderr}");
+    let error = error_line(&stderr);
+    for needle in [
+        "servo 1 (shoulder) stands at -20.0° (raw 1820), outside its limits 0.0°..90.0°",
+        "torque is off",
+        "by hand",
+        "--recover",
+    ] {
+        assert!(error.contains(needle), "expected '{needle}' in {stderr}");
+    }
+    assert!(!error.contains("elbow"), "the elbow stands inside: {stderr}");
+    assert!(every_goal(&emu).is_empty(), "no goal may be sent: {:?}", emu.log());
+    assert!(torque_on_writes(&emu).is_empty(), "torque switched on unasked");
+}
+
+#[test]
+fn recover_brings_it_back_slowly_and_every_goal_stays_inside() {
+    let _serial = lock();
+    let emu = Emulator::start(&["--present", "1:1820", "--present", "2:3300"]);
+    let started = Instant::now();
+    let out = emu
+        .quell(
+            "bench",
+            &["--recover", "move", "--to", "10,10", "--window", "0.3"],
+        )
+        .assert()
+        .success();
+    let took = started.elapsed().as_secs_f64();
+    let stderr = stderr_of(&out);
+    println!("--recover ({took:.1} s): {stderr}");
+    assert!(
+        stderr.contains("servo 1 (shoulder) stands at -20.0° (raw 1820)")
+            && stderr.contains("bringing it to 0.5°"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("servo 2 (elbow) stands at 110.0° (raw 3300)"), "{stderr}");
+    let goals = every_goal(&emu);
+    assert!(!goals.is_empty());
+    for &(id, raw) in &goals {
+        assert!(BENCH_RAW.contains(&raw), "servo {id}: goal {raw} outside the limits");
+    }
+    // The approach is slow: Profile Velocity 4 (about 5.5°/s) before torque goes on.
+    let writes = emu.events("write");
+    let first_torque = writes
+        .iter()
+        .position(|w| w["id"] == 1 && w["address"] == 64 && w["value"] == 1)
+        .unwrap();
+    let slow = writes[..first_torque]
+        .iter()
+        .rev()
+        .find(|w| w["id"] == 1 && w["address"] == 112)
+        .unwrap();
+    assert_eq!(slow["value"], 4, "{slow}");
+    // 20.5° at about 5.5°/s, then the move: the approach took its time.
+    assert!(took > 3.0, "the approach took only {took:.1} s");
+    // The move itself arrived where asked.
+    let last = *goal_stream(&emu).last().unwrap();
+    assert_eq!((last.1, last.2), (2048 + 114, 2048 + 114));
+}
+
+#[test]
+fn a_second_process_on_the_bus_is_refused_at_once_and_the_first_completes() {
+    let _serial = lock();
+    let emu = Emulator::start(&[]);
+    let first = std::process::Command::new(QUELL)
+        .args(["--profile", "bench", "--port", &emu.link()])
+        .args(["move", "--to", "10,10", "--window", "3"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the first streams goals.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while goal_stream(&emu).is_empty() {
+        assert!(Instant::now() < deadline, "the first move never streamed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let log_before = emu.log().len();
+    let started = Instant::now();
+    let second = emu
+        .quell("bench", &["move", "--to", "20,20"])
+        .timeout(Duration::from_secs(10))
+        .assert()
+        .code(1);
+    let refused_in = started.elapsed().as_secs_f64();
+    let stderr = stderr_of(&second);
+    println!("second process ({refused_in:.2} s): {stderr}");
+    let error = error_line(&stderr);
+    assert!(
+        error.contains(&format!("servo bus {}: in use by pid {}", emu.link(), first.id())),
+        "{stderr}"
+    );
+    assert!(error.contains("quell"), "the holder's command line: {stderr}");
+    assert!(refused_in < 2.0, "refused only after {refused_in:.2} s");
+    let out = wait_with_timeout(first, Duration::from_secs(30));
+    let first_stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "the first move failed: {first_stderr}");
+    // The second sent nothing: no torque write, no goal but the first's own stream (10°).
+    let log = emu.log();
+    assert!(
+        log[log_before..]
+            .iter()
+            .all(|v| v["event"] != "write" || v["address"] != 64),
+        "a torque write reached the servos during the first move"
+    );
+    assert!(
+        goal_stream(&emu).iter().all(|&(_, a, b)| a <= 2048 + 114 && b <= 2048 + 114),
+        "a goal toward 20° reached the servos"
+    );
+    assert!(emu.events("watchdog_trip").is_empty());
+}
+
+#[test]
+fn an_echoing_bus_is_named_not_a_panic() {
+    let _serial = lock();
+    let emu = Emulator::start(&["--echo"]);
+    let out = emu
+        .quell("bench", &["move", "--to", "10,10"])
+        .assert()
+        .code(1);
+    let stderr = stderr_of(&out);
+    println!("echo: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(
+        error_line(&stderr).contains(&format!(
+            "servo bus {}: the bus echoes what quell sends (an RS-485 adapter with local echo, \
+             a loopback, or a miswired half-duplex link)",
+            emu.link()
+        )),
+        "{stderr}"
+    );
+    assert!(emu.events("write").is_empty(), "nothing may be written");
+    assert!(every_goal(&emu).is_empty());
+}
+
+#[test]
+fn a_watchdog_shorter_than_three_control_periods_is_refused_before_the_bus_is_touched() {
+    let _serial = lock();
+    let emu = Emulator::start(&[]);
+    let out = emu
+        .quell(&fixture("watchdog-vs-rate.toml"), &["move", "--to", "10,10"])
+        .assert()
+        .code(2);
+    let stderr = stderr_of(&out);
+    println!("watchdog vs rate: {stderr}");
+    let error = error_line(&stderr);
+    for needle in [
+        "profile 'watchdog-vs-rate':8: key 'rig.watchdog_ms': 100 ms is shorter than 3 periods",
+        "rate_hz = 2",
+        "raise watchdog_ms to at least 1500",
+    ] {
+        assert!(error.contains(needle), "expected '{needle}' in {stderr}");
+    }
+    assert!(emu.log().is_empty(), "refused before the servos are touched");
+}
+
+#[test]
+fn a_watchdog_trip_while_the_arm_moves_is_a_failure() {
+    use quell::rig::Rig;
+    let _serial = lock();
+    let emu = Emulator::start(&[]);
+    let profile = quell::profile::Profile::resolve(Some("bench")).unwrap();
+    let mut rig = quell::rig::hardware::HardwareRig::open(&profile, Some(&emu.link())).unwrap();
+    let mut samples = Vec::new();
+    rig.command(&[80f64.to_radians(), 0.0]).unwrap();
+    rig.advance(rig.now() + 0.05, &mut samples).unwrap();
+    // The stream stalls for longer than the 100 ms watchdog while the shoulder travels.
+    std::thread::sleep(Duration::from_millis(300));
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while emu.events("watchdog_trip").is_empty() {
+        assert!(Instant::now() < deadline, "the watchdog did not trip");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let err = rig.advance(rig.now() + 0.1, &mut samples).unwrap_err();
+    let message = err.to_string();
+    println!("trip mid-motion: {message}");
+    assert!(message.contains("Bus Watchdog tripped"), "{message}");
+    assert!(message.contains("while the arm was moving"), "{message}");
+}
+
+/// A pty pair: the master to play the IMU bridge on, the slave (kept open) and its path.
+fn pty() -> (File, OwnedFd, String) {
+    let (mut master, mut slave) = (-1, -1);
+    // SAFETY: openpty writes two fds; the name, termios and winsize arguments may be null.
+    let rc = unsafe {
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+            std::ptr::null(),
+        )
+    };
+    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
+    let mut name = [0 as libc::c_char; 128];
+    // SAFETY: the buffer is as long as we say.
+    let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
+    assert_eq!(rc, 0, "ttyname_r");
+    // SAFETY: ttyname_r wrote a NUL-terminated string; the fds are ours alone.
+    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
+        .to_string_lossy()
+        .into_owned();
+    let (master, slave) = unsafe { (File::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
+    (master, slave, path)
+}
+
+/// Plays a bridge on `master` at 100 Hz until `stop`: `line(k)` is the k-th line (None: stay
+/// silent from then on).
+fn bridge(
+    mut master: File,
+    stop: Arc<AtomicBool>,
+    line: impl Fn(u64) -> Option<Vec<u8>> + Send + 'static,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let mut k = 0;
+        while !stop.load(Ordering::Relaxed) {
+            if let Some(bytes) = line(k) {
+                let _ = master.write_all(&bytes);
+            }
+            k += 1;
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    })
+}
+
+/// `quell move` on the bench servos with the IMU bridge on `imu_port`: exit 1 within a few
+/// seconds, an error naming the port; returns the error line and the time taken.
+fn move_with_imu(emu: &Emulator, imu_port: &str) -> (String, f64) {
+    let text = std::fs::read_to_string(fixture("imu-bridge.toml")).unwrap();
+    let profile = emu.path("imu-bridge.toml");
+    std::fs::write(&profile, text.replace("IMU_PORT", imu_port)).unwrap();
+    let started = Instant::now();
+    let out = emu
+        .quell(
+            profile.to_str().unwrap(),
+            &["move", "--to", "10,10", "--window", "1"],
+        )
+        .assert()
+        .code(1);
+    let took = started.elapsed().as_secs_f64();
+    let stderr = stderr_of(&out);
+    assert!(!stderr.contains("did not reach the target"), "{stderr}");
+    let error = error_line(&stderr).to_string();
+    assert!(
+        error.contains(&format!("serial IMU bridge on {imu_port}")),
+        "{stderr}"
+    );
+    (error, took)
+}
+
+#[test]
+fn a_silent_imu_bridge_fails_the_move_within_seconds_naming_it() {
+    let _serial = lock();
+    let emu = Emulator::start(&[]);
+    let (_master, _slave, path) = pty();
+    let (error, took) = move_with_imu(&emu, &path);
+    println!("silent IMU ({took:.1} s): {error}");
+    assert!(error.contains("no reading within 2.5 s"), "{error}");
+    assert!(error.contains("it sent nothing"), "{error}");
+    assert!(took < 8.0, "took {took:.1} s");
+}
+
+#[test]
+fn a_garbage_imu_bridge_fails_the_move_showing_what_it_sent() {
+    let _serial = lock();
+    let emu = Emulator::start(&[]);
+    let (master, _slave, path) = pty();
+    let stop = Arc::new(AtomicBool::new(false));
+    let player = bridge(master, stop.clone(), |_| Some(b"\xff\xfeACC?,1,2\r\n".to_vec()));
+    let (error, took) = move_with_imu(&emu, &path);
+    stop.store(true, Ordering::Relaxed);
+    player.join().unwrap();
+    println!("garbage IMU ({took:.1} s): {error}");
+    assert!(error.contains("lines that are not readings"), "{error}");
+    assert!(error.contains(r#"(the last began "\xff\xfeACC?,1,2\r")"#), "{error}");
+    assert!(took < 8.0, "took {took:.1} s");
+}
+
+#[test]
+fn an_imu_bridge_that_stops_mid_session_fails_within_a_second_or_two() {
+    let _serial = lock();
+    let emu = Emulator::start(&[]);
+    let (master, _slave, path) = pty();
+    let stop = Arc::new(AtomicBool::new(false));
+    // 1 g on z at 100 Hz for 1.5 s (counts at ±2 g), then nothing.
+    let player = bridge(master, stop.clone(), |k| {
+        (k < 150).then(|| format!("{},0,0,16384\n", 1_000_000 + k * 10_000).into_bytes())
+    });
+    let (error, took) = move_with_imu(&emu, &path);
+    stop.store(true, Ordering::Relaxed);
+    player.join().unwrap();
+    println!("IMU stopped ({took:.1} s): {error}");
+    assert!(error.contains("no reading for 1."), "{error}");
+    assert!(error.contains("it sent nothing"), "{error}");
+    assert!(took < 8.0, "took {took:.1} s");
+}
