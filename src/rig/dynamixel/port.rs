@@ -108,13 +108,7 @@ impl Dxl2Bus {
                             });
                         }
                         if params.len() != len {
-                            return Err(BusError::Malformed {
-                                id,
-                                detail: format!(
-                                    "{} parameter bytes, expected {len}",
-                                    params.len()
-                                ),
-                            });
+                            continue; // a late answer to an earlier instruction
                         }
                         return Ok(Reply {
                             id,
