@@ -15,7 +15,6 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use assert_cmd::Command;
 use hardware_support::*;
 use serde_json::Value;
 
@@ -23,7 +22,10 @@ use serde_json::Value;
 const BENCH_RAW: std::ops::RangeInclusive<i64> = 2048..=3072;
 
 fn fixture(name: &str) -> String {
-    format!("{}/tests/fixtures/hardware/{name}", env!("CARGO_MANIFEST_DIR"))
+    format!(
+        "{}/tests/fixtures/hardware/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    )
 }
 
 /// Every goal the emulator received, (servo id, raw): single writes to Goal Position (116)
@@ -85,9 +87,19 @@ fn a_servo_outside_its_limits_is_refused_with_torque_off_and_nothing_sent() {
     ] {
         assert!(error.contains(needle), "expected '{needle}' in {stderr}");
     }
-    assert!(!error.contains("elbow"), "the elbow stands inside: {stderr}");
-    assert!(every_goal(&emu).is_empty(), "no goal may be sent: {:?}", emu.log());
-    assert!(torque_on_writes(&emu).is_empty(), "torque switched on unasked");
+    assert!(
+        !error.contains("elbow"),
+        "the elbow stands inside: {stderr}"
+    );
+    assert!(
+        every_goal(&emu).is_empty(),
+        "no goal may be sent: {:?}",
+        emu.log()
+    );
+    assert!(
+        torque_on_writes(&emu).is_empty(),
+        "torque switched on unasked"
+    );
 }
 
 #[test]
@@ -110,11 +122,17 @@ fn recover_brings_it_back_slowly_and_every_goal_stays_inside() {
             && stderr.contains("bringing it to 0.5°"),
         "{stderr}"
     );
-    assert!(stderr.contains("servo 2 (elbow) stands at 110.0° (raw 3300)"), "{stderr}");
+    assert!(
+        stderr.contains("servo 2 (elbow) stands at 110.0° (raw 3300)"),
+        "{stderr}"
+    );
     let goals = every_goal(&emu);
     assert!(!goals.is_empty());
     for &(id, raw) in &goals {
-        assert!(BENCH_RAW.contains(&raw), "servo {id}: goal {raw} outside the limits");
+        assert!(
+            BENCH_RAW.contains(&raw),
+            "servo {id}: goal {raw} outside the limits"
+        );
     }
     // The approach is slow: Profile Velocity 4 (about 5.5°/s) before torque goes on.
     let writes = emu.events("write");
@@ -164,14 +182,24 @@ fn a_second_process_on_the_bus_is_refused_at_once_and_the_first_completes() {
     println!("second process ({refused_in:.2} s): {stderr}");
     let error = error_line(&stderr);
     assert!(
-        error.contains(&format!("servo bus {}: in use by pid {}", emu.link(), first.id())),
+        error.contains(&format!(
+            "servo bus {}: in use by pid {}",
+            emu.link(),
+            first.id()
+        )),
         "{stderr}"
     );
-    assert!(error.contains("quell"), "the holder's command line: {stderr}");
+    assert!(
+        error.contains("quell"),
+        "the holder's command line: {stderr}"
+    );
     assert!(refused_in < 2.0, "refused only after {refused_in:.2} s");
     let out = wait_with_timeout(first, Duration::from_secs(30));
     let first_stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "the first move failed: {first_stderr}");
+    assert!(
+        out.status.success(),
+        "the first move failed: {first_stderr}"
+    );
     // The second sent nothing: no torque write, no goal but the first's own stream (10°).
     let log = emu.log();
     assert!(
@@ -181,7 +209,9 @@ fn a_second_process_on_the_bus_is_refused_at_once_and_the_first_completes() {
         "a torque write reached the servos during the first move"
     );
     assert!(
-        goal_stream(&emu).iter().all(|&(_, a, b)| a <= 2048 + 114 && b <= 2048 + 114),
+        goal_stream(&emu)
+            .iter()
+            .all(|&(_, a, b)| a <= 2048 + 114 && b <= 2048 + 114),
         "a goal toward 20° reached the servos"
     );
     assert!(emu.events("watchdog_trip").is_empty());
@@ -215,7 +245,10 @@ fn a_watchdog_shorter_than_three_control_periods_is_refused_before_the_bus_is_to
     let _serial = lock();
     let emu = Emulator::start(&[]);
     let out = emu
-        .quell(&fixture("watchdog-vs-rate.toml"), &["move", "--to", "10,10"])
+        .quell(
+            &fixture("watchdog-vs-rate.toml"),
+            &["move", "--to", "10,10"],
+        )
         .assert()
         .code(2);
     let stderr = stderr_of(&out);
@@ -228,7 +261,10 @@ fn a_watchdog_shorter_than_three_control_periods_is_refused_before_the_bus_is_to
     ] {
         assert!(error.contains(needle), "expected '{needle}' in {stderr}");
     }
-    assert!(emu.log().is_empty(), "refused before the servos are touched");
+    assert!(
+        emu.log().is_empty(),
+        "refused before the servos are touched"
+    );
 }
 
 #[test]
@@ -343,13 +379,18 @@ fn a_garbage_imu_bridge_fails_the_move_showing_what_it_sent() {
     let emu = Emulator::start(&[]);
     let (master, _slave, path) = pty();
     let stop = Arc::new(AtomicBool::new(false));
-    let player = bridge(master, stop.clone(), |_| Some(b"\xff\xfeACC?,1,2\r\n".to_vec()));
+    let player = bridge(master, stop.clone(), |_| {
+        Some(b"\xff\xfeACC?,1,2\r\n".to_vec())
+    });
     let (error, took) = move_with_imu(&emu, &path);
     stop.store(true, Ordering::Relaxed);
     player.join().unwrap();
     println!("garbage IMU ({took:.1} s): {error}");
     assert!(error.contains("lines that are not readings"), "{error}");
-    assert!(error.contains(r#"(the last began "\xff\xfeACC?,1,2\r")"#), "{error}");
+    assert!(
+        error.contains(r#"(the last began "\xff\xfeACC?,1,2\r")"#),
+        "{error}"
+    );
     assert!(took < 8.0, "took {took:.1} s");
 }
 

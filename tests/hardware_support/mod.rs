@@ -175,4 +175,3 @@ pub fn wait_with_timeout(mut child: Child, limit: Duration) -> std::process::Out
         std::thread::sleep(Duration::from_millis(20));
     }
 }
-

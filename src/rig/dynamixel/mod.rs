@@ -33,7 +33,9 @@ pub enum BusError {
     #[error("serial port {port}: {detail}")]
     Io { port: String, detail: String },
     /// Another process holds the port.
-    #[error("servo bus {port}: {detail}; quell uses a bus alone, so that two programs never command the same servos")]
+    #[error(
+        "servo bus {port}: {detail}; quell uses a bus alone, so that two programs never command the same servos"
+    )]
     Busy { port: String, detail: String },
     /// Our own instruction came back instead of an answer.
     #[error(

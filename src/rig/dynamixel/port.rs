@@ -97,7 +97,11 @@ impl Dxl2Bus {
         loop {
             while let Some(framed) = self.framer.next_packet() {
                 match framed {
-                    Ok(Packet::Status { id: from, error, params }) => {
+                    Ok(Packet::Status {
+                        id: from,
+                        error,
+                        params,
+                    }) => {
                         if from != id {
                             continue; // not the answer to this instruction
                         }
@@ -121,7 +125,9 @@ impl Dxl2Bus {
                             port: self.port.clone(),
                         });
                     }
-                    Err(FrameError::Crc { message, computed, .. }) => {
+                    Err(FrameError::Crc {
+                        message, computed, ..
+                    }) => {
                         return Err(BusError::Corrupt {
                             id,
                             detail: format!(
@@ -140,7 +146,9 @@ impl Dxl2Bus {
             let Some(left) = deadline.checked_duration_since(Instant::now()) else {
                 return Err(self.timed_out(id, after_ms));
             };
-            let _ = self.reader.set_read_timeout(left.max(Duration::from_micros(100)));
+            let _ = self
+                .reader
+                .set_read_timeout(left.max(Duration::from_micros(100)));
             match self.reader.read(&mut buf) {
                 Ok(0) => {
                     // End of file: the other side of the line is gone.

@@ -200,11 +200,7 @@ impl Servos {
     /// (nothing sent, torque left off) or, with [`OutsideLimits::Recover`], driven slowly back
     /// inside. Then every servo holds where it stands with torque on and its Bus Watchdog
     /// armed. Returns the joint angles read.
-    pub fn start(
-        &mut self,
-        rig: &RigConfig,
-        outside: OutsideLimits,
-    ) -> Result<Vec<f64>, RigError> {
+    pub fn start(&mut self, rig: &RigConfig, outside: OutsideLimits) -> Result<Vec<f64>, RigError> {
         for s in 0..self.servos.len() {
             self.check_model(s, rig.baud)?;
         }
@@ -248,11 +244,11 @@ impl Servos {
         }
         let watchdog = watchdog_register(rig.watchdog_ms);
         let mut angles = Vec::with_capacity(self.servos.len());
-        for s in 0..self.servos.len() {
+        for (s, &raw) in present.iter().enumerate() {
             // Hold where it stands (on the limit, for one a count beyond it): no jump to a goal
             // left from an earlier session.
             let servo = &self.servos[s];
-            let hold = servo.goal_raw(servo.from_raw(present[s]));
+            let hold = servo.goal_raw(servo.from_raw(raw));
             self.write(s, control::GOAL_POSITION, &hold.to_le_bytes())?;
             self.write(s, control::TORQUE_ENABLE, &[1])?;
             self.write(s, control::BUS_WATCHDOG, &[watchdog])?;
@@ -261,9 +257,12 @@ impl Servos {
         Ok(angles)
     }
 
-    /// Where a servo stands, for messages: "−20.0° (raw 1820)".
+    /// Where a servo stands, for messages: "-20.0° (raw 1820)".
     fn standing(&self, s: usize, raw: i32) -> String {
-        format!("{:.1}° (raw {raw})", self.servos[s].from_raw(raw).to_degrees())
+        format!(
+            "{:.1}° (raw {raw})",
+            self.servos[s].from_raw(raw).to_degrees()
+        )
     }
 
     fn limits(&self, s: usize) -> String {
@@ -334,7 +333,8 @@ impl Servos {
             self.write(s, control::PROFILE_VELOCITY, &velocity.to_le_bytes())?;
             self.write(s, control::GOAL_POSITION, &goal.to_le_bytes())?;
             self.write(s, control::TORQUE_ENABLE, &[1])?;
-            travel_s = travel_s.max((servo.from_raw(goal) - servo.from_raw(present[s])).abs() / speed);
+            travel_s =
+                travel_s.max((servo.from_raw(goal) - servo.from_raw(present[s])).abs() / speed);
         }
         let limit_s = travel_s + RECOVER_SLACK_S;
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(limit_s);
@@ -355,7 +355,13 @@ impl Servos {
             if std::time::Instant::now() > deadline {
                 let stuck: Vec<String> = astray
                     .iter()
-                    .map(|&s| format!("{} at {}", self.servos[s].label(), self.standing(s, present[s])))
+                    .map(|&s| {
+                        format!(
+                            "{} at {}",
+                            self.servos[s].label(),
+                            self.standing(s, present[s])
+                        )
+                    })
                     .collect();
                 let e = RigError::Fault(format!(
                     "--recover: not back inside the limits within {limit_s:.1} s: {} (blocked, \
@@ -375,7 +381,9 @@ impl Servos {
     /// A failed approach: torque off again (best effort), and the error.
     fn abandon_recovery(&mut self, astray: &[usize], e: RigError) -> RigError {
         for &s in astray {
-            let _ = self.bus.write(self.servos[s].id, control::TORQUE_ENABLE, &[0]);
+            let _ = self
+                .bus
+                .write(self.servos[s].id, control::TORQUE_ENABLE, &[0]);
         }
         e
     }

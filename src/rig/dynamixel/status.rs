@@ -33,8 +33,15 @@ pub enum Packet {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum FrameError {
     /// The length field is too short for any packet, or too long to be one.
-    Length { id: u8, length: usize },
-    Crc { id: u8, message: u16, computed: u16 },
+    Length {
+        id: u8,
+        length: usize,
+    },
+    Crc {
+        id: u8,
+        message: u16,
+        computed: u16,
+    },
 }
 
 /// Collects bus bytes and cuts them into packets; skips garbage between packets.
@@ -220,7 +227,10 @@ mod tests {
     #[test]
     fn an_echoed_ping_is_an_instruction_not_a_panic() {
         let ping = encode(1, 0x01, &[]);
-        assert_eq!(ping, [0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x03, 0x00, 0x01, 0x19, 0x4E]);
+        assert_eq!(
+            ping,
+            [0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x03, 0x00, 0x01, 0x19, 0x4E]
+        );
         let mut f = Framer::default();
         f.push(&ping);
         let echo = Packet::Instruction {
@@ -242,8 +252,18 @@ mod tests {
         f.push(&good);
         let got = all(&mut f);
         assert_eq!(got[0], Err(FrameError::Length { id: 1, length: 2 }));
-        assert!(matches!(got[1], Err(FrameError::Crc { id: 1, .. })), "{got:?}");
-        assert_eq!(got.last(), Some(&Ok(Packet::Status { id: 1, error: 0, params: vec![7] })));
+        assert!(
+            matches!(got[1], Err(FrameError::Crc { id: 1, .. })),
+            "{got:?}"
+        );
+        assert_eq!(
+            got.last(),
+            Some(&Ok(Packet::Status {
+                id: 1,
+                error: 0,
+                params: vec![7]
+            }))
+        );
         // A huge length field is not waited for.
         f.push(&[0xFF, 0xFF, 0xFD, 0x00, 0x01, 0xFF, 0xFF]);
         assert_eq!(
@@ -255,13 +275,20 @@ mod tests {
         );
         // A status packet without its error byte (length 3, CRC right).
         f.push(&encode(1, STATUS, &[]));
-        assert_eq!(f.next_packet(), Some(Err(FrameError::Length { id: 1, length: 3 })));
+        assert_eq!(
+            f.next_packet(),
+            Some(Err(FrameError::Length { id: 1, length: 3 }))
+        );
     }
 
     fn status_strategy() -> impl Strategy<Value = (u8, u8, Vec<u8>)> {
         // Bytes near the header values make stuffing and false headers likely.
         let byte = prop_oneof![any::<u8>(), Just(0xFF), Just(0xFD), Just(0x00)];
-        (0u8..=252, any::<u8>(), proptest::collection::vec(byte, 0..40))
+        (
+            0u8..=252,
+            any::<u8>(),
+            proptest::collection::vec(byte, 0..40),
+        )
     }
 
     proptest! {

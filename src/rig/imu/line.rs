@@ -163,7 +163,13 @@ impl LineReader {
             if !self.skipping {
                 if self.pending.len() + chunk.len() > MAX_LINE {
                     self.counts.garbage += 1;
-                    self.last_garbage = self.pending.iter().chain(chunk).take(GARBAGE_SAMPLE).copied().collect();
+                    self.last_garbage = self
+                        .pending
+                        .iter()
+                        .chain(chunk)
+                        .take(GARBAGE_SAMPLE)
+                        .copied()
+                        .collect();
                     self.pending.clear();
                     self.skipping = true;
                 } else {

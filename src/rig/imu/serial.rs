@@ -66,8 +66,8 @@ impl SerialImu {
             .open()
             .map_err(|e| {
                 let holders = port_lock::holders(Path::new(&port_name));
-                let busy = e.kind() == serialport::ErrorKind::NoDevice
-                    && Path::new(&port_name).exists();
+                let busy =
+                    e.kind() == serialport::ErrorKind::NoDevice && Path::new(&port_name).exists();
                 if busy || !holders.is_empty() {
                     fault(format!("{} ({e})", port_lock::busy_message(&holders)))
                 } else {
@@ -238,7 +238,9 @@ impl ImuSource for SerialImu {
             ));
         }
         if stale > 0 {
-            what.push(format!("{stale} lines with repeated or backward timestamps"));
+            what.push(format!(
+                "{stale} lines with repeated or backward timestamps"
+            ));
         }
         if what.is_empty() {
             return format!("it sent {bytes} bytes but no reading line");
