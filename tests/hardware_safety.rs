@@ -412,3 +412,29 @@ fn an_imu_bridge_that_stops_mid_session_fails_within_a_second_or_two() {
     assert!(error.contains("it sent nothing"), "{error}");
     assert!(took < 8.0, "took {took:.1} s");
 }
+
+#[test]
+fn the_imu_port_is_opened_exclusively_too() {
+    let (_master, _slave, path) = pty();
+    let text = std::fs::read_to_string(fixture("imu-bridge.toml")).unwrap();
+    let profile = quell::profile::Profile::parse(&text.replace("IMU_PORT", &path), "imu.toml")
+        .unwrap_or_else(|e| panic!("{e}"));
+    let start = Instant::now();
+    let first = quell::rig::imu::open(&profile, start).unwrap();
+    assert!(first.is_some());
+    // A second opener (here this very process: a lock is per open file) is refused.
+    let Err(e) = quell::rig::imu::open(&profile, start) else {
+        panic!("the IMU port was opened twice");
+    };
+    let message = e.to_string();
+    println!("second IMU open: {message}");
+    assert!(
+        message.contains(&format!("IMU serial port {path}: in use by")),
+        "{message}"
+    );
+    drop(first);
+    assert!(
+        quell::rig::imu::open(&profile, start).is_ok(),
+        "closing frees it"
+    );
+}
