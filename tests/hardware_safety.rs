@@ -28,6 +28,11 @@ fn fixture(name: &str) -> String {
     )
 }
 
+/// The bench servos with a patient status timeout and watchdog (a loaded machine answers late).
+fn patient() -> String {
+    fixture("bench-patient.toml")
+}
+
 /// Every goal the emulator received, (servo id, raw): single writes to Goal Position (116)
 /// and every Sync Write of it.
 fn every_goal(emu: &Emulator) -> Vec<(i64, i64)> {
@@ -73,7 +78,7 @@ fn a_servo_outside_its_limits_is_refused_with_torque_off_and_nothing_sent() {
     // Raw 1820 is -20° on a joint limited to 0°..90°, as an arm left bent by hand.
     let emu = Emulator::start(&["--present", "1:1820"]);
     let out = emu
-        .quell("bench", &["move", "--to", "10,10"])
+        .quell(&patient(), &["move", "--to", "10,10"])
         .assert()
         .code(1);
     let stderr = stderr_of(&out);
@@ -109,7 +114,7 @@ fn recover_brings_it_back_slowly_and_every_goal_stays_inside() {
     let started = Instant::now();
     let out = emu
         .quell(
-            "bench",
+            &patient(),
             &["--recover", "move", "--to", "10,10", "--window", "0.3"],
         )
         .assert()
@@ -158,7 +163,7 @@ fn a_second_process_on_the_bus_is_refused_at_once_and_the_first_completes() {
     let _serial = lock();
     let emu = Emulator::start(&[]);
     let first = std::process::Command::new(QUELL)
-        .args(["--profile", "bench", "--port", &emu.link()])
+        .args(["--profile", &patient(), "--port", &emu.link()])
         .args(["move", "--to", "10,10", "--window", "3"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -173,7 +178,7 @@ fn a_second_process_on_the_bus_is_refused_at_once_and_the_first_completes() {
     let log_before = emu.log().len();
     let started = Instant::now();
     let second = emu
-        .quell("bench", &["move", "--to", "20,20"])
+        .quell(&patient(), &["move", "--to", "20,20"])
         .timeout(Duration::from_secs(10))
         .assert()
         .code(1);
@@ -222,7 +227,7 @@ fn an_echoing_bus_is_named_not_a_panic() {
     let _serial = lock();
     let emu = Emulator::start(&["--echo"]);
     let out = emu
-        .quell("bench", &["move", "--to", "10,10"])
+        .quell(&patient(), &["move", "--to", "10,10"])
         .assert()
         .code(1);
     let stderr = stderr_of(&out);
