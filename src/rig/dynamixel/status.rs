@@ -1,7 +1,8 @@
 //! Protocol 2.0 packets as they come off the bus: framing, length and CRC checks, byte
-//! unstuffing. Our own reader, because `dynamixel2` 0.9.1 panics on a packet shorter than a
-//! status header (an echoed Ping, a corrupt length field; see README, Hardware). Every byte
-//! sequence yields a packet, a classified error or "need more bytes", never a panic.
+//! unstuffing. Our own reader, because `dynamixel2` 0.9.1 panics on a packet whose length field
+//! is below 4 (bus.rs:251 underflows, bus.rs:302 slices backwards): our own Ping echoed back is
+//! one. Every byte sequence yields a packet, a classified error or "need more bytes", never a
+//! panic.
 
 use dynamixel2::checksum::calculate_checksum;
 
