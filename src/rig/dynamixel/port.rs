@@ -267,3 +267,98 @@ pub fn latency_warning(port: &Path) -> Option<String> {
         )
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use std::fs::File;
+    use std::io::Write;
+    use std::os::fd::FromRawFd;
+
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::rig::dynamixel::status::encode_status;
+
+    /// A pty pair: the master (the "servo" side) and the slave's path, with the slave fd kept.
+    fn pty() -> (File, OwnedFd, String) {
+        let (mut master, mut slave) = (-1, -1);
+        // SAFETY: openpty writes two fds; the name, termios and winsize arguments may be null.
+        let rc = unsafe {
+            libc::openpty(
+                &mut master,
+                &mut slave,
+                std::ptr::null_mut(),
+                std::ptr::null(),
+                std::ptr::null(),
+            )
+        };
+        assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
+        let mut name = [0 as libc::c_char; 128];
+        // SAFETY: the buffer is as long as we say.
+        let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
+        assert_eq!(rc, 0, "ttyname_r");
+        // SAFETY: ttyname_r wrote a NUL-terminated string; the fds are ours alone.
+        let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
+            .to_string_lossy()
+            .into_owned();
+        let (master, slave) = unsafe { (File::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
+        (master, slave, path)
+    }
+
+    /// What the "servo" answers a Ping with: arbitrary bytes, or a valid reply mutated.
+    fn reply() -> impl Strategy<Value = Vec<u8>> {
+        let valid = encode_status(1, 0, &[0xE8, 0x03, 45]);
+        prop_oneof![
+            proptest::collection::vec(any::<u8>(), 0..80),
+            (any::<prop::sample::Index>(), 1u8..=255).prop_map(move |(at, flip)| {
+                let mut bytes = valid.clone();
+                let i = at.index(bytes.len());
+                bytes[i] ^= flip;
+                bytes
+            }),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+
+        /// Any bytes on a real port as the answer to a Ping: an answer or a classified bus
+        /// error naming servo 1, never a panic, never the port's fault.
+        #[test]
+        fn any_answer_on_the_port_is_classified(answer in reply()) {
+            let (mut master, _slave, path) = pty();
+            let mut bus = Dxl2Bus::open(&path, 1_000_000, 5).unwrap();
+            bus.send(1, instruction_id::PING, &[]).unwrap();
+            master.write_all(&answer).unwrap();
+            match bus.receive(1, 3) {
+                Ok(r) => prop_assert_eq!((r.id, r.data.len()), (1, 3)),
+                Err(BusError::Echo { .. }) => {}
+                Err(e) => prop_assert_eq!(e.id(), Some(1), "{}", e),
+            }
+        }
+    }
+
+    #[test]
+    fn the_answer_is_read_and_an_echo_is_named() {
+        let (mut master, _slave, path) = pty();
+        let mut bus = Dxl2Bus::open(&path, 1_000_000, 50).unwrap();
+        bus.send(1, instruction_id::PING, &[]).unwrap();
+        master
+            .write_all(&encode_status(1, 0, &[0xE8, 0x03, 45]))
+            .unwrap();
+        assert_eq!(bus.receive(1, 3).unwrap().data, [0xE8, 0x03, 45]);
+        bus.send(1, instruction_id::PING, &[]).unwrap();
+        master
+            .write_all(&crate::rig::dynamixel::status::encode(
+                1,
+                instruction_id::PING,
+                &[],
+            ))
+            .unwrap();
+        assert!(matches!(bus.receive(1, 3), Err(BusError::Echo { .. })));
+        // A second open of the same port is refused before anything is configured or sent.
+        let Err(BusError::Busy { .. }) = Dxl2Bus::open(&path, 57_600, 50) else {
+            panic!("the port was opened twice");
+        };
+    }
+}
