@@ -23,6 +23,18 @@ pub struct I2cDev {
 impl I2cDev {
     pub fn open(bus: &str, address: u16) -> io::Result<Self> {
         let file = OpenOptions::new().read(true).write(true).open(bus)?;
+        // Exclusive among quell processes (an advisory lock: other programs are not stopped),
+        // so that two sessions never reset and drain the same FIFO.
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let holders = crate::rig::port_lock::holders(std::path::Path::new(bus));
+                return Err(io::Error::other(crate::rig::port_lock::busy_message(
+                    &holders,
+                )));
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(e),
+        }
         // SAFETY: I2C_SLAVE takes the address as its integer argument; the fd is open.
         // (The request's C type differs between libcs, hence `as _`.)
         let rc = unsafe {
@@ -130,5 +142,17 @@ mod tests {
             .unwrap()
             .to_string();
         assert!(err.contains("rate_hz 300 is not 1000 Hz"), "{err}");
+    }
+
+    #[test]
+    fn a_bus_another_session_holds_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let bus = dir.path().join("i2c-1");
+        std::fs::write(&bus, b"").unwrap();
+        let _held = crate::rig::port_lock::open_exclusive(&bus).unwrap();
+        let Err(e) = I2cDev::open(bus.to_str().unwrap(), 0x68) else {
+            panic!("opened a held bus");
+        };
+        assert!(e.to_string().starts_with("in use by"), "{e}");
     }
 }
