@@ -162,7 +162,7 @@ fn recover_brings_it_back_slowly_and_every_goal_stays_inside() {
 fn a_second_process_on_the_bus_is_refused_at_once_and_the_first_completes() {
     let _serial = lock();
     let emu = Emulator::start(&[]);
-    let first = std::process::Command::new(QUELL)
+    let mut first = std::process::Command::new(QUELL)
         .args(["--profile", &patient(), "--port", &emu.link()])
         .args(["move", "--to", "10,10", "--window", "3"])
         .stdout(Stdio::null())
@@ -172,6 +172,13 @@ fn a_second_process_on_the_bus_is_refused_at_once_and_the_first_completes() {
     // Wait until the first streams goals.
     let deadline = Instant::now() + Duration::from_secs(10);
     while goal_stream(&emu).is_empty() {
+        if let Ok(Some(_)) = first.try_wait() {
+            let out = first.wait_with_output().unwrap();
+            panic!(
+                "the first move ended before it streamed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
         assert!(Instant::now() < deadline, "the first move never streamed");
         std::thread::sleep(Duration::from_millis(20));
     }
