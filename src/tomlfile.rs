@@ -199,17 +199,31 @@ fn locate(text: &str, offset: usize) -> (usize, Option<String>, Option<String>) 
         .count()
         + 1;
     let mut table: Option<String> = None;
+    // Entries seen of each array of tables, keyed by its resolved path: `[[nodes.modes]]`
+    // counts afresh under each `[[nodes]]`, so its path reads `nodes.3.modes.0`.
     let mut entries = std::collections::HashMap::<String, usize>::new();
     for l in text.lines().take(line) {
         let t = l.trim_start();
         if t.starts_with('[') {
             let name = header_name(t);
+            let mut resolved = String::new();
+            let segments: Vec<&str> = name.split('.').collect();
+            for (i, segment) in segments.iter().enumerate() {
+                if !resolved.is_empty() {
+                    resolved.push('.');
+                }
+                resolved.push_str(segment);
+                match entries.get(&resolved) {
+                    Some(n) if i + 1 < segments.len() => resolved = format!("{resolved}.{}", n - 1),
+                    _ => {}
+                }
+            }
             table = Some(if t.starts_with("[[") {
-                let n = entries.entry(name.clone()).or_insert(0);
+                let n = entries.entry(resolved.clone()).or_insert(0);
                 *n += 1;
-                format!("{name}.{}", *n - 1)
+                format!("{resolved}.{}", *n - 1)
             } else {
-                name
+                resolved
             });
         }
     }

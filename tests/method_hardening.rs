@@ -223,7 +223,7 @@ fn bad_maps_name_file_line_and_key_and_move_nothing() {
         ),
         ("modes_25.toml", 8, "map.modes", "must be 1 to 8"),
         ("window_1e12.toml", 10, "map.window_s", "at most 120 s"),
-        ("syntax.toml", 20, "nodes.modes.snr_db", ""),
+        ("syntax.toml", 20, "nodes.0.modes.0.snr_db", ""),
     ] {
         let path = fixture("maps", name);
         let located = format!("{path}:{line}: key '{key}': ");

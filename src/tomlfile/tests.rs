@@ -116,3 +116,12 @@ fn a_long_file_name_is_kept_whole() {
     let e = at_key("", &origin, "", "k", "m".into());
     assert_eq!(e.origin, origin);
 }
+
+#[test]
+fn a_nested_array_of_tables_is_counted_under_its_own_parent() {
+    let text = "[[a]]\n[[a.b]]\nx = 1\n[[a]]\n[[a.b]]\nx = 1\n[[a.b]]\nx = oops\n";
+    let (line, table, key) = locate(text, text.find("oops").unwrap());
+    assert_eq!(line, 8);
+    assert_eq!(table.as_deref(), Some("a.1.b.1"));
+    assert_eq!(key.as_deref(), Some("a.1.b.1.x"));
+}
