@@ -559,21 +559,9 @@ fn servos_standing_outside_their_limits_are_named_and_not_driven() {
         "the joint outside its limits is named: {}",
         run.shown
     );
-    if run.came_up {
-        // The workbench side: the worker held nothing and sent nothing for the stop or the
-        // quit. What the rig streams by itself before any command (its start-up hold) is the
-        // hardware layer's, which refuses to open on such servos (the branch below).
-        eprintln!(
-            "note: the rig opened on servos outside their limits; goals {:?}",
-            {
-                let mut g = run.goals.clone();
-                g.dedup();
-                g
-            }
-        );
-    } else {
-        assert!(run.goals.is_empty(), "a refused start sends no goal");
-    }
+    // The rig refuses to open on such servos: the workbench never comes up, nothing is sent.
+    assert!(!run.came_up, "the workbench opened on it: {}", run.shown);
+    assert!(run.goals.is_empty(), "a refused start sends no goal: {:?}", run.goals);
     run.session.assert_restored();
 }
 
