@@ -61,7 +61,8 @@ pub enum RigError {
     #[error("goal has {got} joint angles, the rig has {expected} joints")]
     JointCount { expected: usize, got: usize },
     #[error(
-        "joint {joint} ({name}): {value_deg:.2}° is outside its limits {min_deg:.1}°..{max_deg:.1}°"
+        "joint {joint} ({name}): {}° is outside its limits {min_deg:.1}°..{max_deg:.1}°",
+        degrees(*value_deg)
     )]
     OutOfLimits {
         joint: usize,
@@ -167,6 +168,16 @@ pub struct ControlStats {
     /// Median and 99th percentile of the lateness of a write behind its tick, ms.
     pub jitter_p50_ms: f64,
     pub jitter_p99_ms: f64,
+}
+
+/// An angle for a message: two decimals, or exponent form for absurd values (`1e308`, not
+/// three hundred digits).
+fn degrees(v: f64) -> String {
+    if v.abs() < 1e6 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:e}")
+    }
 }
 
 /// Checks a goal against the joints: count, finiteness and limits.
