@@ -228,17 +228,12 @@ pub(crate) fn open_recorded_rig(
 }
 
 /// Closes a command's recording; a write failure on the way, or in closing, is the command's
-/// failure (exit 1).
+/// failure (exit 1). Call it once the command's outputs are written: the recording's failure
+/// must not cost them.
 pub(crate) fn finish_recording<R: crate::rig::Rig>(
     rig: &mut crate::rig::recorded::Recorded<R>,
 ) -> Result<(), Failure> {
-    if let Some(e) = rig.take_error() {
-        return Err(Failure::Runtime(e.into()));
-    }
-    rig.finish()
-        .transpose()
-        .map(|_| ())
-        .map_err(|e| Failure::Runtime(e.into()))
+    rig.close().map_err(|e| Failure::Runtime(e.into()))
 }
 
 /// The profile to read a recording with: the one recorded in it, unless `--profile` names one

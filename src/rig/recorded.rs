@@ -38,6 +38,18 @@ impl<R: Rig> Recorded<R> {
         self.recorder.take().map(Recorder::finish)
     }
 
+    /// Ends the recording: `Ok` if every sample and event reached the file and it closed with
+    /// its summary, else the first write failure (naming the file, with the OS cause). Call it
+    /// after the command's own outputs (report, map) are written, so a full disk under the
+    /// recording costs only the recording.
+    pub fn close(&mut self) -> Result<(), RecordingError> {
+        if let Some(e) = self.take_error() {
+            self.recorder = None;
+            return Err(e);
+        }
+        self.finish().unwrap_or(Ok(()))
+    }
+
     /// The write failure that ended the last recording, once.
     pub fn take_error(&mut self) -> Option<RecordingError> {
         self.error.take()

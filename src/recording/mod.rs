@@ -1,0 +1,609 @@
+//! Recordings: every sample and event of a session in an MCAP file (JSON messages with JSON
+//! schemas, one topic per stream), which Foxglove and the `mcap` tools open.
+//!
+//! Integrity: every message is inside an uncompressed chunk whose CRC covers it; a finished
+//! recording ends with message indexes, a summary, the data section's CRC and the summary's.
+//! The reader checks every CRC: a damaged chunk's messages are never used, and the warning says
+//! how many messages and which seconds of session were lost; the chunks after it still read.
+//! Crash safety: chunks are closed and written at least every 250 ms, so a `kill -9` loses at
+//! most that, and the reader says where an unfinished file stops. Log times never run
+//! backwards in file order. Recordings made before chunks (top-level messages) still read.
+//!
+//! Non-finite values (a NaN from a diverging simulation, say) cannot be JSON numbers: they are
+//! written as `null` and read back as NaN, and the reader's warning counts the samples that
+//! hold one. Refusing them would end the recording at the moment something odd happened, when
+//! it matters most.
+
+mod reader;
+mod writer;
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::analysis::Mode;
+use crate::rig::Sample;
+use crate::shaping::Impulse;
+
+pub use writer::{CHUNK_BYTES, Recorder};
+
+/// The first eight bytes of every MCAP file.
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// Whether `path` is an MCAP recording (by its first bytes; by its name when unreadable).
+pub fn is_recording(path: &Path) -> bool {
+    let mut start = [0u8; 8];
+    match File::open(path).and_then(|mut f| std::io::Read::read_exact(&mut f, &mut start)) {
+        Ok(()) => &start == MAGIC,
+        Err(_) => path.extension().is_some_and(|e| e == "mcap"),
+    }
+}
+
+/// Longest time data waits before it reaches the disk.
+pub const FLUSH_EVERY: Duration = Duration::from_millis(250);
+
+/// Something that happened, on the `/events` topic.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum RecordEvent {
+    /// The profile the session ran with (TOML text), first in every recording.
+    Profile {
+        name: String,
+        toml: String,
+        /// The rig's IMU rate, Hz: what the analysis of a window used live.
+        sample_rate_hz: f64,
+    },
+    MoveStart {
+        t: f64,
+        from_deg: Vec<f64>,
+        to_deg: Vec<f64>,
+        /// The chain's impulses, or `None` for a raw step.
+        shaper: Option<Vec<Impulse>>,
+    },
+    /// The command ended at `command_end_s`; the residual window follows for `window_s`.
+    MoveEnd {
+        t: f64,
+        to_deg: Vec<f64>,
+        command_end_s: f64,
+        window_s: f64,
+    },
+    /// A survey begins over this grid (one list of angles per joint).
+    SurveyStart { t: f64, grid_deg: Vec<Vec<f64>> },
+    /// The survey ended: all its nodes done, or stopped (or failed) on the way.
+    SurveyEnd { t: f64, completed: bool },
+    /// A survey node and the residual window its modes came from.
+    SurveyNode {
+        t: f64,
+        pose_deg: Vec<f64>,
+        modes: Vec<Mode>,
+        window_s: [f64; 2],
+    },
+}
+
+impl RecordEvent {
+    /// Rig time of the event, s (0 for the profile, which comes first).
+    pub fn t(&self) -> f64 {
+        match self {
+            RecordEvent::Profile { .. } => 0.0,
+            RecordEvent::MoveStart { t, .. }
+            | RecordEvent::MoveEnd { t, .. }
+            | RecordEvent::SurveyStart { t, .. }
+            | RecordEvent::SurveyEnd { t, .. }
+            | RecordEvent::SurveyNode { t, .. } => *t,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Error)]
+pub enum RecordingError {
+    /// `message` ends with the operating system's cause ("No space left on device (os error
+    /// 28)"): UIs that show only the top line still show it.
+    #[error("cannot write the recording {}: {message}", path.display())]
+    Write { path: PathBuf, message: String },
+    #[error("cannot read the recording {}: {message}", path.display())]
+    Read { path: PathBuf, message: String },
+    #[error(
+        "cannot record to {}: another process is recording to it (the file is locked)",
+        path.display()
+    )]
+    Locked { path: PathBuf },
+}
+
+impl RecordingError {
+    /// A write failure at `path`, with the root cause of `e` (wrappers such as the mcap
+    /// crate's "I/O error" say less than the OS error under them).
+    fn write(path: &Path, e: &dyn std::error::Error) -> Self {
+        let mut root = e;
+        while let Some(next) = root.source() {
+            root = next;
+        }
+        RecordingError::Write {
+            path: path.to_owned(),
+            message: root.to_string(),
+        }
+    }
+}
+
+const TOPICS: [(&str, &str); 5] = [
+    (
+        "/imu",
+        r#"{"type":"object","properties":{"t":{"type":"number"},"accel":{"type":"array","items":{"type":"number"}}}}"#,
+    ),
+    (
+        "/joints",
+        r#"{"type":"object","properties":{"t":{"type":"number"},"deg":{"type":"array","items":{"type":"number"}}}}"#,
+    ),
+    (
+        "/command",
+        r#"{"type":"object","properties":{"t":{"type":"number"},"deg":{"type":"array","items":{"type":"number"}}}}"#,
+    ),
+    (
+        "/tip",
+        r#"{"type":"object","properties":{"t":{"type":"number"},"mm":{"type":"array","items":{"type":"number"}}}}"#,
+    ),
+    (
+        "/events",
+        r#"{"type":"object","properties":{"kind":{"type":"string"}}}"#,
+    ),
+];
+
+/// A recording read back.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Recording {
+    pub samples: Vec<Sample>,
+    pub events: Vec<RecordEvent>,
+    /// What was damaged, lost, missing or odd, when anything was (see [`reader`]).
+    pub warning: Option<String>,
+}
+
+impl Recording {
+    pub fn read(path: &Path) -> Result<Recording, RecordingError> {
+        let bytes = std::fs::read(path).map_err(|e| RecordingError::Read {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        Self::parse(&bytes, path)
+    }
+
+    /// Reads every intact message of an MCAP recording; an error only when nothing in `bytes`
+    /// is an MCAP recording.
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
+        reader::parse(bytes, path)
+    }
+
+    /// Sample rate: as the rig reported it, or else from the median interval.
+    pub fn sample_rate_hz(&self) -> Option<f64> {
+        let recorded = self.events.iter().find_map(|e| match e {
+            RecordEvent::Profile { sample_rate_hz, .. } => Some(*sample_rate_hz),
+            _ => None,
+        });
+        if recorded.is_some() {
+            return recorded;
+        }
+        let mut dt: Vec<f64> = self
+            .samples
+            .windows(2)
+            .map(|w| w[1].t - w[0].t)
+            .filter(|d| *d > 0.0)
+            .collect();
+        if dt.is_empty() {
+            return None;
+        }
+        let mid = dt.len() / 2;
+        Some(1.0 / *dt.select_nth_unstable_by(mid, f64::total_cmp).1)
+    }
+
+    /// The samples from `start_s` to `end_s` (inclusive), as the live residual window held them.
+    pub fn window(&self, start_s: f64, end_s: f64) -> &[Sample] {
+        let first = self.samples.partition_point(|s| s.t < start_s);
+        let last = self.samples.partition_point(|s| s.t <= end_s + 1e-9);
+        &self.samples[first..last.max(first)]
+    }
+
+    /// Every window of [`Recording::windows`] analysed, on every core: (pose, start, end,
+    /// the samples it holds, its analysis). The same analysis as live, bit for bit.
+    pub fn analyze_windows(
+        &self,
+        config: crate::analysis::AnalysisConfig,
+        choice: crate::analysis::AxisChoice,
+    ) -> Vec<AnalysedWindow> {
+        let Some(fs) = self.sample_rate_hz() else {
+            return Vec::new();
+        };
+        let windows = self.windows();
+        on_every_core(
+            &windows,
+            1,
+            || crate::analysis::Analyzer::new(config),
+            |analyzer, (pose, start, end)| {
+                let samples = self.window(*start, *end);
+                let axes: [Vec<f64>; 3] =
+                    [0, 1, 2].map(|c| samples.iter().map(|s| s.accel[c]).collect());
+                let analysis = match analyzer.as_mut() {
+                    Ok(a) => a
+                        .analyze_axes([&axes[0], &axes[1], &axes[2]], fs, choice)
+                        .map_err(|e| e.to_string()),
+                    Err(e) => Err(e.to_string()),
+                };
+                AnalysedWindow {
+                    pose_deg: pose.clone(),
+                    start_s: *start,
+                    end_s: samples.last().map_or(*start, |s| s.t),
+                    samples: samples.len(),
+                    sample_rate_hz: fs,
+                    analysis,
+                }
+            },
+        )
+    }
+
+    /// The recorded profile (name, TOML text).
+    pub fn profile(&self) -> Option<(&str, &str)> {
+        self.events.iter().find_map(|e| match e {
+            RecordEvent::Profile { name, toml, .. } => Some((name.as_str(), toml.as_str())),
+            _ => None,
+        })
+    }
+
+    /// The residual windows of the recorded moves and survey nodes: (pose, start, end). A
+    /// survey's own steps are left out: its nodes stand for them.
+    pub fn windows(&self) -> Vec<(Vec<f64>, f64, f64)> {
+        let mut in_survey = 0usize; // nodes still to come in the survey under way
+        let mut out = Vec::new();
+        for e in &self.events {
+            match e {
+                RecordEvent::SurveyStart { grid_deg, .. } => {
+                    in_survey = grid_deg.iter().map(Vec::len).product();
+                }
+                RecordEvent::SurveyEnd { .. } => in_survey = 0,
+                RecordEvent::SurveyNode {
+                    pose_deg, window_s, ..
+                } => {
+                    in_survey = in_survey.saturating_sub(1);
+                    out.push((pose_deg.clone(), window_s[0], window_s[1]));
+                }
+                RecordEvent::MoveEnd {
+                    to_deg,
+                    command_end_s,
+                    window_s,
+                    ..
+                } if in_survey == 0 => {
+                    out.push((to_deg.clone(), *command_end_s, command_end_s + window_s));
+                }
+                _ => {}
+            }
+        }
+        out
+    }
+}
+
+/// One recorded window, analysed.
+#[derive(Debug)]
+pub struct AnalysedWindow {
+    pub pose_deg: Vec<f64>,
+    pub start_s: f64,
+    /// Time of its last sample, s.
+    pub end_s: f64,
+    pub samples: usize,
+    pub sample_rate_hz: f64,
+    /// Or why the window could not be analysed.
+    pub analysis: Result<crate::analysis::WindowAnalysis, String>,
+}
+
+/// `f` over `items` in order, the items split into one run per core (of at least `min_run`),
+/// each run with its own `state`.
+fn on_every_core<T: Sync, S, U: Send>(
+    items: &[T],
+    min_run: usize,
+    state: impl Fn() -> S + Sync,
+    f: impl Fn(&mut S, &T) -> U + Sync,
+) -> Vec<U> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let run = items.len().div_ceil(threads).max(min_run).max(1);
+    let (state, f) = (&state, &f);
+    std::thread::scope(|scope| {
+        let parts: Vec<_> = items
+            .chunks(run)
+            .map(|part| {
+                scope.spawn(move || {
+                    let mut s = state();
+                    part.iter().map(|item| f(&mut s, item)).collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        parts
+            .into_iter()
+            .flat_map(|p| p.join().unwrap_or_default())
+            .collect()
+    })
+}
+
+/// A fresh recording name, `recordings/quell-YYYYMMDD-HHMMSS-mmm.mcap` (UTC, to the
+/// millisecond), reserved by creating the file empty with `create_new`: two recordings never
+/// get one name (a name taken, even by another process in the same millisecond, gets `-2`,
+/// `-3`… after it). Should the directory be unwritable, the name is returned unreserved and
+/// [`Recorder::create`] reports why.
+pub fn default_path() -> PathBuf {
+    default_path_in(Path::new("recordings"), std::time::SystemTime::now())
+}
+
+fn default_path_in(dir: &Path, now: std::time::SystemTime) -> PathBuf {
+    let stamp = humantime::format_rfc3339_millis(now).to_string();
+    // 2026-12-15T14:45:52.123Z -> 20261215-144552-123
+    let digits: String = stamp.chars().filter(char::is_ascii_digit).collect();
+    let stamp = format!("{}-{}-{}", &digits[..8], &digits[8..14], &digits[14..]);
+    let _ = std::fs::create_dir_all(dir);
+    let mut path = dir.join(format!("quell-{stamp}.mcap"));
+    for n in 2..1000 {
+        match std::fs::File::create_new(&path) {
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                path = dir.join(format!("quell-{stamp}-{n}.mcap"));
+            }
+            _ => break,
+        }
+    }
+    path
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::moves::{MoveSpec, execute};
+    use crate::profile::Profile;
+    use crate::rig::Pace;
+    use crate::rig::sim::SimRig;
+
+    fn record_a_move(path: &Path) -> Vec<Sample> {
+        let p = Profile::resolve(Some("sim")).unwrap();
+        let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+        let spec = MoveSpec {
+            from: vec![0.0, 0.0],
+            to: vec![0.5, 0.5],
+            shaper: None,
+            window_s: 2.0,
+            control_rate_hz: 200.0,
+        };
+        let record = execute(&mut rig, &spec).unwrap();
+        let mut r = Recorder::create(path, "sim", crate::profile::BUILTIN_SIM, 200.0).unwrap();
+        r.event(
+            &RecordEvent::MoveStart {
+                t: record.start_s,
+                from_deg: vec![0.0, 0.0],
+                to_deg: vec![28.6, 28.6],
+                shaper: None,
+            },
+            record.start_s,
+        )
+        .unwrap();
+        for chunk in record.samples.chunks(50) {
+            r.samples(chunk).unwrap();
+            r.flush().unwrap();
+        }
+        r.event(
+            &RecordEvent::MoveEnd {
+                t: record.command_end_s,
+                to_deg: vec![28.6, 28.6],
+                command_end_s: record.command_end_s,
+                window_s: 2.0,
+            },
+            record.command_end_s,
+        )
+        .unwrap();
+        r.finish().unwrap();
+        record.samples
+    }
+
+    #[test]
+    fn a_recording_reads_back_what_was_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let samples = record_a_move(&path);
+        let back = Recording::read(&path).unwrap();
+        assert_eq!(back.warning, None);
+        assert_eq!(back.samples.len(), samples.len());
+        for (a, b) in back.samples.iter().zip(&samples) {
+            assert_eq!(a.t, b.t);
+            assert_eq!(a.accel, b.accel, "IMU bit for bit");
+            assert!(
+                a.joints
+                    .iter()
+                    .zip(&b.joints)
+                    .all(|(x, y)| (x - y).abs() < 1e-6),
+                "joints to 0.0001°"
+            );
+            assert!(
+                (a.tip.unwrap()[1] - b.tip.unwrap()[1]).abs() <= 0.5e-6,
+                "tip to the micrometre"
+            );
+        }
+        assert!(matches!(back.events[0], RecordEvent::Profile { .. }));
+        assert_eq!(back.windows().len(), 1);
+        assert!((back.sample_rate_hz().unwrap() - 200.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn truncated_or_corrupted_recordings_read_up_to_the_damage() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let samples = record_a_move(&path);
+        let bytes = std::fs::read(&path).unwrap();
+        let mut state = 0x1234_5678_9abc_def0u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for _ in 0..20 {
+            let cut = (next() % bytes.len() as u64) as usize;
+            if let Ok(r) = Recording::parse(&bytes[..cut], &path) {
+                assert!(r.samples.len() <= samples.len());
+                assert!(
+                    r.samples
+                        .iter()
+                        .zip(&samples)
+                        .all(|(a, b)| a.accel == b.accel),
+                    "a prefix"
+                );
+            }
+        }
+        // Three quarters of the file: most of the samples, and a warning.
+        let r = Recording::parse(&bytes[..bytes.len() * 3 / 4], &path).unwrap();
+        assert!(
+            r.samples.len() > samples.len() / 2,
+            "{} of {}",
+            r.samples.len(),
+            samples.len()
+        );
+        for _ in 0..50 {
+            let mut damaged = bytes.clone();
+            for _ in 0..1 + next() % 8 {
+                let i = (next() % damaged.len() as u64) as usize;
+                damaged[i] ^= (next() % 255 + 1) as u8;
+            }
+            let _ = Recording::parse(&damaged, &path);
+        }
+        assert!(Recording::parse(b"not an mcap", &path).is_err());
+    }
+
+    /// The session in `bytes` as written, in file order: its samples and events (but the
+    /// profile).
+    fn session_of(bytes: &[u8]) -> (Recording, Vec<Result<Sample, RecordEvent>>) {
+        let mut steps: Vec<Result<Sample, RecordEvent>> = Vec::new();
+        let (mut joints, mut commanded) = (Vec::new(), Vec::new());
+        let rad = |v: &serde_json::Value| -> Vec<f64> {
+            v["deg"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|d| d.as_f64().unwrap().to_radians())
+                .collect()
+        };
+        for m in mcap::MessageStream::new(bytes).unwrap() {
+            let m = m.unwrap();
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            let last = steps.iter_mut().rev().find_map(|s| s.as_mut().ok());
+            match m.channel.topic.as_str() {
+                "/imu" => steps.push(Ok(Sample {
+                    t: v["t"].as_f64().unwrap(),
+                    accel: serde_json::from_value(v["accel"].clone()).unwrap(),
+                    joints: joints.clone(),
+                    commanded: commanded.clone(),
+                    tip: None,
+                })),
+                "/joints" => {
+                    joints = rad(&v);
+                    last.unwrap().joints.clone_from(&joints);
+                }
+                "/command" => {
+                    commanded = rad(&v);
+                    last.unwrap().commanded.clone_from(&commanded);
+                }
+                "/tip" => {
+                    let mm: [f64; 2] = serde_json::from_value(v["mm"].clone()).unwrap();
+                    last.unwrap().tip = Some(mm.map(|x| x * 1e-3));
+                }
+                "/events" => match serde_json::from_value(v).unwrap() {
+                    RecordEvent::Profile { .. } => {}
+                    e => steps.push(Err(e)),
+                },
+                other => panic!("topic {other}"),
+            }
+        }
+        (Recording::parse(bytes, Path::new("old")).unwrap(), steps)
+    }
+
+    /// Rewrites the bundled recordings in the current format, the same session message for
+    /// message: `cargo test --lib rewrite_the_bundled -- --ignored`.
+    #[test]
+    #[ignore = "rewrites recordings/*.mcap"]
+    fn rewrite_the_bundled_recordings_in_the_current_format() {
+        for name in ["survey-3x3", "moves-abc"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("recordings")
+                .join(format!("{name}.mcap"));
+            let (old, steps) = session_of(&std::fs::read(&path).unwrap());
+            let Some(RecordEvent::Profile {
+                name: profile,
+                toml,
+                sample_rate_hz,
+            }) = old.events.first()
+            else {
+                panic!("no profile in {name}");
+            };
+            let fresh = path.with_extension("new");
+            let mut r = Recorder::create(&fresh, profile, toml, *sample_rate_hz).unwrap();
+            for step in &steps {
+                match step {
+                    Ok(s) => r.samples(std::slice::from_ref(s)).unwrap(),
+                    Err(e) => r.event(e, e.t()).unwrap(),
+                }
+            }
+            r.finish().unwrap();
+            let new = Recording::read(&fresh).unwrap();
+            assert_eq!(new.warning, None);
+            assert_eq!(new.samples, old.samples, "{name}: the same samples");
+            assert_eq!(new.events, old.events, "{name}: the same events");
+            std::fs::rename(&fresh, &path).unwrap();
+        }
+    }
+
+    /// One recorded move, its bytes and samples, shared by the property tests.
+    fn recorded() -> &'static (Vec<u8>, Vec<Sample>) {
+        static ONE: std::sync::OnceLock<(Vec<u8>, Vec<Sample>)> = std::sync::OnceLock::new();
+        ONE.get_or_init(|| {
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("a.mcap");
+            let samples = record_a_move(&path);
+            (std::fs::read(&path).unwrap(), samples)
+        })
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+
+        /// Any mutation of a recording (bytes flipped, a stretch overwritten, a stretch cut
+        /// out or repeated, the end cut off) reads without a panic, never invents samples, and
+        /// where the file is only cut short reads exactly the samples before the cut.
+        #[test]
+        fn mutated_recordings_never_panic(
+            cut in 0.0..=1.0f64,
+            flips in proptest::collection::vec((0.0..1.0f64, 1u8..=255), 0..12),
+            splice in proptest::option::of((0.0..1.0f64, 0.0..1.0f64, proptest::bool::ANY)),
+        ) {
+            let (bytes, samples) = recorded();
+            let path = Path::new("mutated.mcap");
+            let mut damaged = bytes[..(cut * bytes.len() as f64) as usize].to_vec();
+            let prefix_only = flips.is_empty() && splice.is_none();
+            for (at, x) in &flips {
+                if !damaged.is_empty() {
+                    let i = (at * damaged.len() as f64) as usize % damaged.len();
+                    damaged[i] ^= x;
+                }
+            }
+            if let Some((a, b, repeat)) = splice {
+                let n = damaged.len();
+                let (lo, hi) = ((a.min(b) * n as f64) as usize, (a.max(b) * n as f64) as usize);
+                let stretch = damaged[lo..hi].to_vec();
+                if repeat {
+                    damaged.splice(hi..hi, stretch);
+                } else {
+                    damaged.drain(lo..hi);
+                }
+            }
+            if let Ok(r) = Recording::parse(&damaged, path) {
+                proptest::prop_assert!(r.samples.len() <= 2 * samples.len());
+                if prefix_only {
+                    proptest::prop_assert!(r.samples.len() <= samples.len());
+                    for (a, b) in r.samples.iter().zip(samples) {
+                        proptest::prop_assert_eq!(a.accel, b.accel);
+                    }
+                    let _ = r.windows();
+                }
+            }
+        }
+    }
+}
