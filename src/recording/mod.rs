@@ -551,31 +551,125 @@ mod tests {
         }
     }
 
-    /// One recorded move, its bytes and samples, shared by the property tests.
-    fn recorded() -> &'static (Vec<u8>, Vec<Sample>) {
-        static ONE: std::sync::OnceLock<(Vec<u8>, Vec<Sample>)> = std::sync::OnceLock::new();
+    #[test]
+    fn default_names_are_to_the_millisecond_and_never_taken_twice() {
+        let dir = tempfile::tempdir().unwrap();
+        let now = std::time::UNIX_EPOCH + Duration::from_millis(1_797_259_552_123);
+        let first = default_path_in(dir.path(), now);
+        let second = default_path_in(dir.path(), now);
+        let name = |p: &Path| p.file_name().unwrap().to_string_lossy().into_owned();
+        assert_eq!(name(&first), "quell-20261214-144552-123.mcap");
+        assert_eq!(name(&second), "quell-20261214-144552-123-2.mcap");
+        assert!(first.exists() && second.exists(), "reserved");
+        // A reserved name records like any other.
+        Recorder::create(&second, "sim", "", 100.0)
+            .unwrap()
+            .finish()
+            .unwrap();
+        assert_eq!(Recording::read(&second).unwrap().warning, None);
+    }
+
+    #[test]
+    fn log_times_run_forward_and_events_keep_their_own_time() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        record_a_move(&path);
+        let bytes = std::fs::read(&path).unwrap();
+        let mut last = 0;
+        let mut move_end = None;
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            assert!(m.log_time >= last, "{} after {last}", m.log_time);
+            last = m.log_time;
+            if m.data.starts_with(br#"{"kind":"move_end""#) {
+                move_end = Some((m.log_time, m.publish_time));
+            }
+        }
+        let (log, publish) = move_end.unwrap();
+        assert!(
+            publish < log,
+            "move_end: logged after its window, published at its time"
+        );
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert!(summary.chunk_indexes.len() > 5, "chunks");
+    }
+
+    /// One recorded move (a chunk every 50 samples), its bytes and what they read as.
+    fn recorded() -> &'static (Vec<u8>, Recording) {
+        static ONE: std::sync::OnceLock<(Vec<u8>, Recording)> = std::sync::OnceLock::new();
         ONE.get_or_init(|| {
             let dir = tempfile::tempdir().unwrap();
             let path = dir.path().join("a.mcap");
-            let samples = record_a_move(&path);
-            (std::fs::read(&path).unwrap(), samples)
+            record_a_move(&path);
+            let bytes = std::fs::read(&path).unwrap();
+            let read = Recording::parse(&bytes, &path).unwrap();
+            assert_eq!(read.warning, None);
+            (bytes, read)
         })
     }
 
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+    /// Whether `part` is `whole` with items left out: nothing invented, altered or repeated.
+    fn is_subsequence<T: PartialEq>(part: &[T], whole: &[T]) -> bool {
+        let mut rest = whole.iter();
+        part.iter().all(|x| rest.any(|w| w == x))
+    }
 
-        /// Any mutation of a recording (bytes flipped, a stretch overwritten, a stretch cut
-        /// out or repeated, the end cut off) reads without a panic, never invents samples, and
-        /// where the file is only cut short reads exactly the samples before the cut.
+    /// What reading `damaged` must give whatever the damage: no panic; samples and events that
+    /// are the intact file's with some left out; and a warning (or an error) when the bytes
+    /// differ at all.
+    fn check_damaged(damaged: &[u8]) -> Result<Option<Recording>, String> {
+        let (bytes, intact) = recorded();
+        let Ok(r) = Recording::parse(damaged, Path::new("damaged.mcap")) else {
+            return Ok(None);
+        };
+        if !is_subsequence(&r.samples, &intact.samples) {
+            return Err("a sample invented, altered or repeated".into());
+        }
+        if !is_subsequence(&r.events, &intact.events) {
+            return Err("an event invented, altered or repeated".into());
+        }
+        if damaged != bytes.as_slice() && r.warning.is_none() {
+            return Err("damage without a warning".into());
+        }
+        let _ = r.windows();
+        Ok(Some(r))
+    }
+
+    #[test]
+    fn every_flipped_byte_is_reported_and_alters_nothing() {
+        let (bytes, intact) = recorded();
+        let (mut reported_loss, mut flips) = (0, 0);
+        // About 1500 bytes spread through every record of the file (magic, header, chunks,
+        // message indexes, data end, summary, footer), and the last 64 (the footer) each.
+        let step = (bytes.len() / 1500) | 1;
+        let every = (0..bytes.len()).step_by(step);
+        for i in every.chain(bytes.len().saturating_sub(64)..bytes.len()) {
+            let mut damaged = bytes.clone();
+            damaged[i] ^= 0x5a;
+            flips += 1;
+            match check_damaged(&damaged) {
+                Err(e) => panic!("byte {i} flipped: {e}"),
+                Ok(Some(r)) if r.samples.len() < intact.samples.len() => reported_loss += 1,
+                Ok(_) => {}
+            }
+        }
+        assert!(reported_loss > flips / 2, "{reported_loss} of {flips}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+
+        /// Any mutation of a recording (bytes flipped, a stretch cut out or repeated, the end
+        /// cut off) reads without a panic, never invents, alters or repeats a sample or an
+        /// event, always warns, and where the file is only cut short reads exactly the samples
+        /// before the cut.
         #[test]
-        fn mutated_recordings_never_panic(
+        fn mutated_recordings_never_panic_invent_or_go_unreported(
             cut in 0.0..=1.0f64,
             flips in proptest::collection::vec((0.0..1.0f64, 1u8..=255), 0..12),
             splice in proptest::option::of((0.0..1.0f64, 0.0..1.0f64, proptest::bool::ANY)),
         ) {
-            let (bytes, samples) = recorded();
-            let path = Path::new("mutated.mcap");
+            let (bytes, intact) = recorded();
             let mut damaged = bytes[..(cut * bytes.len() as f64) as usize].to_vec();
             let prefix_only = flips.is_empty() && splice.is_none();
             for (at, x) in &flips {
@@ -594,15 +688,10 @@ mod tests {
                     damaged.drain(lo..hi);
                 }
             }
-            if let Ok(r) = Recording::parse(&damaged, path) {
-                proptest::prop_assert!(r.samples.len() <= 2 * samples.len());
-                if prefix_only {
-                    proptest::prop_assert!(r.samples.len() <= samples.len());
-                    for (a, b) in r.samples.iter().zip(samples) {
-                        proptest::prop_assert_eq!(a.accel, b.accel);
-                    }
-                    let _ = r.windows();
-                }
+            let read = check_damaged(&damaged);
+            proptest::prop_assert!(read.is_ok(), "{:?}", read.err());
+            if let (true, Ok(Some(r))) = (prefix_only, read) {
+                proptest::prop_assert_eq!(&r.samples[..], &intact.samples[..r.samples.len()]);
             }
         }
     }

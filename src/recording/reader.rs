@@ -83,15 +83,14 @@ impl<'a> Chunk<'a> {
     fn fault(&self) -> Option<String> {
         if !self.compression.is_empty() {
             return Some(format!(
-                "compressed ({}), which quell does not read",
+                "is compressed ({}), which quell does not read",
                 String::from_utf8_lossy(self.compression)
             ));
         }
         if self.uncompressed_size != self.records.len() as u64 {
-            return Some("its declared size is wrong".into());
+            return Some("declares a wrong size".into());
         }
-        (self.crc != 0 && crc32fast::hash(self.records) != self.crc)
-            .then(|| "it fails its CRC".into())
+        (self.crc != 0 && crc32fast::hash(self.records) != self.crc).then(|| "fails its CRC".into())
     }
 }
 
@@ -133,6 +132,13 @@ struct Loss {
     messages: Option<u64>,
 }
 
+/// Why a chunk's messages are not used.
+enum ChunkFault {
+    Damaged(String),
+    /// Its messages go back in sequence: a stretch of the file repeated.
+    OutOfOrder,
+}
+
 /// Where the reader is in the file.
 #[derive(PartialEq)]
 enum Section {
@@ -155,6 +161,8 @@ struct Scan<'a> {
     /// (before): the first data record says.
     chunked: Option<bool>,
     stray_records: usize,
+    /// Top-level messages that go back in sequence (a stretch repeated).
+    repeated: usize,
 }
 
 /// A message record's header fields: channel, sequence, log time; and its data.
@@ -178,6 +186,7 @@ impl<'a> Scan<'a> {
             notes: Vec::new(),
             chunked: None,
             stray_records: 0,
+            repeated: 0,
         }
     }
 
@@ -239,31 +248,35 @@ impl<'a> Scan<'a> {
                 data,
             });
         } else {
-            self.lose(at_byte, "a message is repeated or out of order".into());
+            self.repeated += 1;
         }
     }
 
     /// The messages of an intact chunk, unless its records do not frame or it goes back in
     /// sequence (then the reason).
-    fn chunk(&mut self, chunk: &Chunk<'a>, at_byte: usize) -> Result<(), String> {
+    fn chunk(&mut self, chunk: &Chunk<'a>, at_byte: usize) -> Result<(), ChunkFault> {
+        use ChunkFault::Damaged;
         let records = chunk.records;
         let mut messages = Vec::new();
         let mut channels = Vec::new();
         let mut at = 0;
         while at < records.len() {
-            let (opcode, body, end) = frame(records, at).ok_or("its records do not frame")?;
+            let (opcode, body, end) =
+                frame(records, at).ok_or(Damaged("has records that do not frame".into()))?;
             match opcode {
-                op::MESSAGE => messages.push(message(body).ok_or("a message is damaged")?),
+                op::MESSAGE => {
+                    messages.push(message(body).ok_or(Damaged("holds a damaged message".into()))?)
+                }
                 op::CHANNEL => channels.push(body),
                 op::SCHEMA => {}
-                _ => return Err(format!("it holds a record of type {opcode:#04x}")),
+                _ => return Err(Damaged(format!("holds a record of type {opcode:#04x}"))),
             }
             at = end;
         }
         if let Some((_, seq, log_ns, _)) = messages.first()
             && !self.in_sequence(*seq, *log_ns, at_byte)
         {
-            return Err("its messages are repeated or out of order".into());
+            return Err(ChunkFault::OutOfOrder);
         }
         for body in channels {
             self.channel(body, true);
@@ -304,14 +317,19 @@ impl<'a> Scan<'a> {
                 (op::CHUNK, Section::Data) => {
                     self.chunked.get_or_insert(true);
                     let read = match Chunk::parse(body) {
-                        None => Err("it is damaged".to_string()),
+                        None => Err(ChunkFault::Damaged("is damaged".into())),
                         Some(chunk) => match chunk.fault() {
-                            Some(fault) => Err(fault),
+                            Some(fault) => Err(ChunkFault::Damaged(fault)),
                             None => self.chunk(&chunk, at),
                         },
                     };
-                    if let Err(why) = read {
-                        self.lose(at, format!("a chunk at byte {at} is skipped: {why}"));
+                    if let Err(ChunkFault::OutOfOrder) = read {
+                        self.notes.push(format!(
+                            "a chunk at byte {at} repeats messages already read (or is out of \
+                             order): skipped"
+                        ));
+                    } else if let Err(ChunkFault::Damaged(why)) = read {
+                        self.lose(at, format!("a chunk {why}"));
                         // Its declared length may be damaged too: go on at the next intact
                         // chunk inside it, if any.
                         if let Some(next) = next_intact_chunk(bytes, at + 1).filter(|n| *n < end) {
@@ -413,6 +431,12 @@ pub(super) fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingErr
         problems.push(format!(
             "{} records where none belong were skipped",
             scan.stray_records
+        ));
+    }
+    if scan.repeated > 0 {
+        problems.push(format!(
+            "{} messages repeat ones already read (or are out of order): skipped",
+            scan.repeated
         ));
     }
     problems.append(&mut scan.notes);

@@ -104,3 +104,41 @@ impl<R: Rig> Rig for Recorded<R> {
         self.inner.control_stats()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::moves::{MoveSpec, execute};
+    use crate::profile::Profile;
+    use crate::rig::Pace;
+    use crate::rig::sim::SimRig;
+
+    /// A full disk (/dev/full fails every write with ENOSPC) costs the recording only: the
+    /// move runs to its end, and `close` then names the file and the OS cause.
+    #[test]
+    fn a_full_disk_ends_the_recording_not_the_move() {
+        let full = std::path::Path::new("/dev/full");
+        if !full.exists() {
+            return;
+        }
+        let p = Profile::resolve(Some("sim")).unwrap();
+        let sim = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+        let recorder = Recorder::create(full, "sim", &p.source, p.imu.rate_hz).unwrap();
+        let mut rig = Recorded::new(sim, Some(recorder));
+        let spec = MoveSpec {
+            from: vec![0.0, 0.0],
+            to: vec![0.2, 0.2],
+            shaper: None,
+            window_s: 1.0,
+            control_rate_hz: 200.0,
+        };
+        let record = execute(&mut rig, &spec).unwrap();
+        assert!(record.samples.len() > 100, "the move and its window");
+        let e = rig.close().unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "cannot write the recording /dev/full: No space left on device (os error 28)"
+        );
+        assert!(rig.close().is_ok(), "reported once");
+    }
+}
