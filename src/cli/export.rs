@@ -27,7 +27,14 @@ pub fn run(args: &ExportArgs) -> Result<(), Failure> {
     std::fs::create_dir_all(&args.csv)
         .with_context(|| format!("cannot create {}", args.csv.display()))
         .map_err(Failure::Runtime)?;
-    let joints = recording.samples.first().map_or(0, |s| s.joints.len());
+    // Angles are unknown (empty) before the first joint message and after a stretch lost to
+    // damage: those rows get NaN, so every row has every column.
+    let joints = recording
+        .samples
+        .iter()
+        .map(|s| s.joints.len().max(s.commanded.len()))
+        .max()
+        .unwrap_or(0);
     let names: String = (1..=joints).map(|j| format!(",joint{j}_deg")).collect();
     let mut imu = String::from("#time,accel_x,accel_y,accel_z\n");
     let mut measured = format!("time{names}\n");
@@ -43,8 +50,8 @@ pub fn run(args: &ExportArgs) -> Result<(), Failure> {
             1e3 * s.accel[2]
         );
         let deg = |v: &[f64]| {
-            v.iter()
-                .map(|r| format!(",{:.4}", r.to_degrees()))
+            (0..joints)
+                .map(|j| format!(",{:.4}", v.get(j).map_or(f64::NAN, |r| r.to_degrees())))
                 .collect::<String>()
         };
         let _ = writeln!(measured, "{:.6}{}", s.t, deg(&s.joints));
