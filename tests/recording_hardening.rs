@@ -295,6 +295,64 @@ fn a_full_disk_names_the_file_and_the_os_cause() {
     );
 }
 
+/// A real `kill -9` mid-recording: a move on the emulated servo bus (real time), killed once
+/// two chunks of samples are on disk. What is on disk reads, with a warning that it stops.
+#[test]
+fn a_recording_killed_mid_move_reads_to_its_last_chunk() {
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("bus");
+    let quell_bin = env!("CARGO_BIN_EXE_quell");
+    let mut emulator = StdCommand::new(quell_bin)
+        .arg("emulate")
+        .arg("--link")
+        .arg(&link)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !link.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let file = dir.path().join("killed.mcap");
+    let mut mover = StdCommand::new(quell_bin)
+        .args(["--profile", "bench", "--port"])
+        .arg(&link)
+        .args(["move", "--to", "10,10", "--window", "10", "--record"])
+        .arg(&file)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The profile's chunk, then two of samples.
+    let chunks = || {
+        let bytes = std::fs::read(&file).unwrap_or_default();
+        records(&bytes)
+            .iter()
+            .filter(|r| r.1 == CHUNK && r.2 <= bytes.len())
+            .count()
+    };
+    while chunks() < 3 && Instant::now() < deadline && mover.try_wait().unwrap().is_none() {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let still_running = mover.try_wait().unwrap().is_none();
+    let _ = mover.kill(); // SIGKILL
+    let _ = mover.wait();
+    let _ = emulator.kill();
+    let _ = emulator.wait();
+    assert!(still_running, "the move ended before the kill");
+    assert!(chunks() >= 3, "no samples reached the disk in 20 s");
+    let (code, stderr, read) = export(&file);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stderr.contains("incomplete") && stderr.contains("read to"),
+        "{stderr}"
+    );
+    assert!(!read.is_empty(), "the samples on disk read");
+}
+
 // --- The fixtures, made from one recorded move ---
 
 /// The records of an MCAP file: (offset, opcode, offset after).
