@@ -231,6 +231,16 @@ fn garbage_after_the_magic_is_bad_input_naming_the_file() {
         stderr.contains("no-header.mcap") && stderr.contains("not an MCAP recording"),
         "{stderr}"
     );
+    // An endless file is refused by its first bytes, not read forever.
+    if Path::new("/dev/zero").exists() {
+        let dir = tempfile::tempdir().unwrap();
+        quell()
+            .args(["export", "/dev/zero", "--csv"])
+            .arg(dir.path())
+            .timeout(std::time::Duration::from_secs(60))
+            .assert()
+            .code(2);
+    }
 }
 
 #[test]

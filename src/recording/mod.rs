@@ -160,11 +160,23 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// Reads the recording at `path`; its first bytes must be the MCAP magic before the rest
+    /// is read (a wrong path such as /dev/zero is refused, not read forever).
     pub fn read(path: &Path) -> Result<Recording, RecordingError> {
-        let bytes = std::fs::read(path).map_err(|e| RecordingError::Read {
+        use std::io::Read;
+        let fail = |e: std::io::Error| RecordingError::Read {
             path: path.to_owned(),
             message: e.to_string(),
-        })?;
+        };
+        let mut file = File::open(path).map_err(fail)?;
+        let mut bytes = Vec::new();
+        (&mut file)
+            .take(MAGIC.len() as u64)
+            .read_to_end(&mut bytes)
+            .map_err(fail)?;
+        if bytes.as_slice() == MAGIC.as_slice() {
+            file.read_to_end(&mut bytes).map_err(fail)?;
+        }
         Self::parse(&bytes, path)
     }
 
