@@ -79,8 +79,9 @@ impl<'a> Chunk<'a> {
         })
     }
 
-    /// Why its records cannot be trusted, if they cannot.
-    fn fault(&self) -> Option<String> {
+    /// Why its records cannot be trusted, if they cannot; `verified` when a CRC over the
+    /// whole data section covered them already.
+    fn fault_unless(&self, verified: bool) -> Option<String> {
         if !self.compression.is_empty() {
             return Some(format!(
                 "is compressed ({}), which quell does not read",
@@ -90,15 +91,38 @@ impl<'a> Chunk<'a> {
         if self.uncompressed_size != self.records.len() as u64 {
             return Some("declares a wrong size".into());
         }
-        (self.crc != 0 && crc32fast::hash(self.records) != self.crc).then(|| "fails its CRC".into())
+        (!verified && self.crc != 0 && crc32fast::hash(self.records) != self.crc)
+            .then(|| "fails its CRC".into())
     }
+}
+
+/// The offset of the data end record, if the file ends with a footer and the data section's
+/// CRC checks: every byte before it (every chunk) is then verified in one pass.
+fn verified_data_end(bytes: &[u8]) -> Option<usize> {
+    const FOOTER_RECORD: usize = RECORD_HEAD + 20;
+    const DATA_END_RECORD: usize = RECORD_HEAD + 4;
+    let footer_at = bytes.len().checked_sub(MAGIC.len() + FOOTER_RECORD)?;
+    let (opcode, body, _) = frame(bytes, footer_at)?;
+    if opcode != op::FOOTER || !bytes.ends_with(MAGIC) {
+        return None;
+    }
+    let summary_start = usize::try_from(u64_at(body, 0)?).ok()?;
+    let data_end_at = match summary_start {
+        0 => footer_at,
+        s => s,
+    }
+    .checked_sub(DATA_END_RECORD)?;
+    let (opcode, body, _) = frame(bytes, data_end_at)?;
+    let crc = u32_at(body, 0)?;
+    (opcode == op::DATA_END && crc != 0 && crc32fast::hash(&bytes[..data_end_at]) == crc)
+        .then_some(data_end_at)
 }
 
 /// The chunk at `at` if it is whole and passes its checks.
 fn intact_chunk(bytes: &[u8], at: usize) -> Option<(Chunk<'_>, usize)> {
     let (opcode, body, end) = frame(bytes, at)?;
     let chunk = (opcode == op::CHUNK).then(|| Chunk::parse(body))??;
-    chunk.fault().is_none().then_some((chunk, end))
+    chunk.fault_unless(false).is_none().then_some((chunk, end))
 }
 
 /// The first intact chunk at or after `from`.
@@ -161,6 +185,8 @@ struct Scan<'a> {
     /// (before): the first data record says.
     chunked: Option<bool>,
     stray_records: usize,
+    /// Bytes before this offset passed the data section's CRC.
+    verified_to: usize,
     /// Top-level messages that go back in sequence (a stretch repeated).
     repeated: usize,
 }
@@ -186,6 +212,7 @@ impl<'a> Scan<'a> {
             notes: Vec::new(),
             chunked: None,
             stray_records: 0,
+            verified_to: verified_data_end(bytes).unwrap_or(0),
             repeated: 0,
         }
     }
@@ -318,7 +345,7 @@ impl<'a> Scan<'a> {
                     self.chunked.get_or_insert(true);
                     let read = match Chunk::parse(body) {
                         None => Err(ChunkFault::Damaged("is damaged".into())),
-                        Some(chunk) => match chunk.fault() {
+                        Some(chunk) => match chunk.fault_unless(end <= self.verified_to) {
                             Some(fault) => Err(ChunkFault::Damaged(fault)),
                             None => self.chunk(&chunk, at),
                         },
@@ -352,7 +379,8 @@ impl<'a> Scan<'a> {
                 (op::MESSAGE_INDEX | op::ATTACHMENT | op::METADATA, Section::Data) => {}
                 (op::DATA_END, Section::Data) => {
                     let expected = u32_at(body, 0).unwrap_or(0);
-                    if expected != 0 && crc32fast::hash(&bytes[..at]) != expected {
+                    let verified = at == self.verified_to;
+                    if !verified && expected != 0 && crc32fast::hash(&bytes[..at]) != expected {
                         self.notes.push("its data section fails its CRC".into());
                     }
                     section = Section::Summary;
