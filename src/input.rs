@@ -1,6 +1,8 @@
 //! Reading a text file from outside (a profile, map, theme or CSV) with a size bound, so that
 //! `/dev/zero`, a 1 GB file of NULs or the wrong file picked by a tab completion gives a clear
-//! error at once instead of exhausting memory or printing a gigabyte of error line.
+//! error at once instead of exhausting memory or printing a gigabyte of error line; and text
+//! from outside made safe to print (a name with an escape sequence cannot restyle or clear the
+//! user's terminal).
 
 use std::io::Read;
 use std::path::Path;
@@ -33,6 +35,36 @@ pub fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
             e.utf8_error().valid_up_to()
         ))
     })
+}
+
+/// Whether `c` must not reach a terminal raw: C0 and C1 controls, DEL, and the bidirectional
+/// overrides and isolates (they reorder what follows them on the line).
+pub fn is_unsafe(c: char) -> bool {
+    c.is_control() || matches!(c, '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
+}
+
+/// `text` on one line with every unsafe character escaped (`\x1b`, `\r`, `\n`, `\0`,
+/// `\u{202e}`), cut after `max` characters with a note of what was left off.
+pub fn escaped(text: &str, max: usize) -> String {
+    let mut out = String::with_capacity(text.len().min(max + 32));
+    for (shown, (at, c)) in text.char_indices().enumerate() {
+        if shown >= max {
+            out.push_str(&format!("… ({} bytes more)", text.len() - at));
+            return out;
+        }
+        match c {
+            '\n' => out.push_str("\\n"),
+            '\t' => out.push_str("\\t"),
+            '\r' => out.push_str("\\r"),
+            '\0' => out.push_str("\\0"),
+            c if is_unsafe(c) && (c as u32) < 0x100 => {
+                out.push_str(&format!("\\x{:02x}", c as u32));
+            }
+            c if is_unsafe(c) => out.push_str(&format!("\\u{{{:x}}}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 fn invalid(message: String) -> std::io::Error {

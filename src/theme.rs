@@ -348,7 +348,7 @@ mod tests {
         let text = BUILTIN_DARK.replacen("accent = ", "accent = \"\\u001b[31mred\" # ", 1);
         let e = error(&text);
         assert!(
-            e.contains("key 'colors.accent': '\\u{1b}[31mred' is not a colour"),
+            e.contains("key 'colors.accent': '\\x1b[31mred' is not a colour"),
             "{e}"
         );
         let long = "x".repeat(5000);

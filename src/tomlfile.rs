@@ -114,19 +114,7 @@ pub fn quote_path(s: &str) -> String {
 }
 
 fn clip(s: &str, max: usize) -> String {
-    let mut out = String::new();
-    for (n, c) in s.chars().enumerate() {
-        if n == max {
-            out.push('…');
-            break;
-        }
-        if c.is_control() {
-            out.extend(c.escape_default());
-        } else {
-            out.push(c);
-        }
-    }
-    out
+    crate::input::escaped(s, max)
 }
 
 /// A message of the TOML parser, which quotes values between `"` or backticks: each quoted run

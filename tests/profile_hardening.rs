@@ -114,9 +114,13 @@ const BAD_PROFILES: [(&str, &str, &str); 14] = [
     (
         "name-escape",
         "key 'name'",
-        "'\\u{1b}[2J\\u{1b}]0;owned\\u{7}' must be 1..=64 printable characters",
+        "'\\x1b[2J\\x1b]0;owned\\x07' must be 1..=64 printable characters",
     ),
-    ("value-long", "key 'control.rate_hz'", "…\", expected f64"),
+    (
+        "value-long",
+        "key 'control.rate_hz'",
+        "… (19920 bytes more)\", expected f64",
+    ),
     (
         "grid-huge",
         "key 'survey.grid_deg'",
@@ -258,7 +262,7 @@ const BAD_THEMES: [(&str, &str, &str); 5] = [
     (
         "colour-escape",
         "key 'colors.accent'",
-        "'\\u{1b}[31m' is not a colour",
+        "'\\x1b[31m' is not a colour",
     ),
     (
         "colour-missing",

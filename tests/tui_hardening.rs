@@ -561,7 +561,11 @@ fn servos_standing_outside_their_limits_are_named_and_not_driven() {
     );
     // The rig refuses to open on such servos: the workbench never comes up, nothing is sent.
     assert!(!run.came_up, "the workbench opened on it: {}", run.shown);
-    assert!(run.goals.is_empty(), "a refused start sends no goal: {:?}", run.goals);
+    assert!(
+        run.goals.is_empty(),
+        "a refused start sends no goal: {:?}",
+        run.goals
+    );
     run.session.assert_restored();
 }
 

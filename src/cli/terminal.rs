@@ -8,35 +8,7 @@ pub(crate) const MAX_ERROR_CHARS: usize = 2000;
 /// Characters of a name (a path) shown at most.
 pub(crate) const MAX_NAME_CHARS: usize = 300;
 
-/// Whether `c` must not reach a terminal raw: C0 and C1 controls, DEL, and the bidirectional
-/// overrides and isolates (they reorder what follows them on the line).
-fn is_unsafe(c: char) -> bool {
-    c.is_control() || matches!(c, '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
-}
-
-/// `text` on one line with every unsafe character escaped (`\x1b`, `\r`, `\n`, `\0`,
-/// `\u{202e}`), cut after `max` characters with a note of what was left off.
-fn escaped(text: &str, max: usize) -> String {
-    let mut out = String::with_capacity(text.len().min(max + 32));
-    for (shown, (at, c)) in text.char_indices().enumerate() {
-        if shown >= max {
-            out.push_str(&format!("… ({} bytes more)", text.len() - at));
-            return out;
-        }
-        match c {
-            '\n' => out.push_str("\\n"),
-            '\t' => out.push_str("\\t"),
-            '\r' => out.push_str("\\r"),
-            '\0' => out.push_str("\\0"),
-            c if is_unsafe(c) && (c as u32) < 0x100 => {
-                out.push_str(&format!("\\x{:02x}", c as u32));
-            }
-            c if is_unsafe(c) => out.push_str(&format!("\\u{{{:x}}}", c as u32)),
-            c => out.push(c),
-        }
-    }
-    out
-}
+use crate::input::escaped;
 
 /// A name (a path, a profile name) for a message, escaped and capped at [`MAX_NAME_CHARS`].
 pub(crate) fn shown(name: &str) -> String {
@@ -52,6 +24,7 @@ pub(crate) fn message(text: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::input::is_unsafe;
     use proptest::prelude::*;
 
     #[test]

@@ -385,7 +385,7 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
             "name = \"sim\"",
             "name = \"\\u001b[2J\"",
             "name",
-            "'\\u{1b}[2J' must be 1..=64 printable characters",
+            "'\\x1b[2J' must be 1..=64 printable characters",
         ),
         (
             "name = \"elbow\"",

@@ -268,7 +268,8 @@ impl Recording {
         for e in &self.events {
             match e {
                 RecordEvent::SurveyStart { grid_deg, .. } => {
-                    in_survey = grid_deg.iter().map(Vec::len).product();
+                    // Saturating: a damaged grid of 40 axes overflows the product.
+                    in_survey = grid_deg.iter().map(Vec::len).fold(1, usize::saturating_mul);
                 }
                 RecordEvent::SurveyEnd { .. } => in_survey = 0,
                 RecordEvent::SurveyNode {

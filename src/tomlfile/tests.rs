@@ -76,7 +76,7 @@ fn quoted_values_are_shortened_and_escaped() {
     .to_string();
     assert!(e.len() < 300, "{} chars: {}", e.len(), &e[..300]);
     assert!(
-        e.contains(&format!("\"{}…\"", "x".repeat(QUOTE_MAX_CHARS))),
+        e.contains(&format!("\"{}… (", "x".repeat(QUOTE_MAX_CHARS))),
         "{e}"
     );
     assert!(e.contains("expected f64"), "{e}");
@@ -89,10 +89,13 @@ fn quoted_values_are_shortened_and_escaped() {
     let e = error("name = \"x\"\n\"\\u001b]0;owned\\u0007\" = 1\n").to_string();
     assert!(!e.chars().any(char::is_control), "{e:?}");
 
-    assert_eq!(quote("a\u{0}b\nc"), "a\\u{0}b\\nc");
-    assert_eq!(quote(&"é".repeat(90)), format!("{}…", "é".repeat(80)));
+    assert_eq!(quote("a\u{0}b\nc"), "a\\0b\\nc");
+    assert_eq!(
+        quote(&"é".repeat(90)),
+        format!("{}… (20 bytes more)", "é".repeat(80))
+    );
     let e = at_key("", "bad\u{1b}name", "", "k", "m".into());
-    assert_eq!(e.origin, "bad\\u{1b}name");
+    assert_eq!(e.origin, "bad\\x1bname");
 }
 
 proptest! {
