@@ -549,7 +549,7 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+        #![proptest_config(crate::testing::proptest_cases(300))]
 
         /// Arbitrary bytes: never a panic, and every error names the file (and a line within
         /// the input where it has one).

@@ -917,7 +917,7 @@ mod proptests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        #![proptest_config(crate::testing::proptest_cases(48))]
 
         #[test]
         fn any_recording_replays_into_the_workbench_without_a_panic(recording in recording()) {

@@ -392,7 +392,7 @@ mod tests {
         }
 
         proptest! {
-            #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+            #![proptest_config(crate::testing::proptest_cases(200))]
 
             #[test]
             fn any_text_is_refused_cleanly(text in "(?s).{0,300}") {

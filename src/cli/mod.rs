@@ -422,7 +422,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(128))]
+        #![proptest_config(crate::testing::proptest_cases(128))]
 
         #[test]
         fn angle_lists_parse_exactly_or_not_at_all(

@@ -380,7 +380,7 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(64))]
+        #![proptest_config(crate::testing::proptest_cases(64))]
 
         /// Any name from outside: the check never panics, and an output it accepts can be
         /// written (and then is the same file as an input of that name).

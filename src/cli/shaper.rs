@@ -281,7 +281,7 @@ mod tests {
     use super::*;
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+        #![proptest_config(crate::testing::proptest_cases(300))]
 
         /// `--bode` from outside: never a panic, and what it accepts gives finite frequencies.
         #[test]

@@ -354,7 +354,7 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(128))]
+        #![proptest_config(crate::testing::proptest_cases(128))]
 
         /// A grid written `A,B;C,D` reads back exactly; anything else is an error or finite.
         #[test]

@@ -47,7 +47,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(256))]
+        #![proptest_config(crate::testing::proptest_cases(256))]
         /// Whatever the input, nothing unsafe reaches the terminal, and the length is bounded.
         #[test]
         fn nothing_unsafe_gets_through(text in ".*", bytes in proptest::collection::vec(any::<u8>(), 0..600)) {

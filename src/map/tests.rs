@@ -369,7 +369,7 @@ fn assert_located(text: &str) {
 }
 
 proptest::proptest! {
-    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+    #![proptest_config(crate::testing::proptest_cases(200))]
 
     #[test]
     fn arbitrary_text_never_panics_and_errors_are_located(text in "(?s).{0,400}") {

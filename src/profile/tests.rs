@@ -598,7 +598,7 @@ mod fuzz {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+        #![proptest_config(crate::testing::proptest_cases(200))]
 
         #[test]
         fn any_text_is_refused_cleanly(text in "(?s).{0,300}") {
@@ -636,7 +636,7 @@ mod fuzz {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        #![proptest_config(crate::testing::proptest_cases(48))]
 
         /// Any arm the bounds let through integrates without blowing up, even a full-speed step
         /// to the far limit; the springs and the step are drawn from the bounds' edge (sag at

@@ -670,7 +670,7 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+        #![proptest_config(crate::testing::proptest_cases(256))]
 
         /// Any mutation of a recording (bytes flipped, a stretch cut out or repeated, the end
         /// cut off) reads without a panic, never invents, alters or repeats a sample or an

@@ -316,7 +316,7 @@ fn streaming_integer_delays_are_exact() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(200))]
+    #![proptest_config(crate::testing::proptest_cases(200))]
 
     #[test]
     fn shapers_have_unit_dc_gain_and_null_their_mode(

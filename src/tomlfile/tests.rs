@@ -99,7 +99,7 @@ fn quoted_values_are_shortened_and_escaped() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(crate::testing::proptest_cases(256))]
 
     /// Whatever the text, an error has a line inside the file and no control character.
     #[test]

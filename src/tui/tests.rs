@@ -327,7 +327,7 @@ mod key_proptests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+        #![proptest_config(crate::testing::proptest_cases(64))]
 
         #[test]
         fn any_keys_leave_the_workbench_whole_and_move_nothing_unasked(

@@ -320,7 +320,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(48))]
+        #![proptest_config(crate::testing::proptest_cases(48))]
 
         /// Any bytes on a real port as the answer to a Ping: an answer or a classified bus
         /// error naming servo 1, never a panic, never the port's fault.

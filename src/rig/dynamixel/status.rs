@@ -293,7 +293,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(512))]
+        #![proptest_config(crate::testing::proptest_cases(512))]
 
         /// Arbitrary bus bytes: no panic, bounded memory, every outcome classified.
         #[test]

@@ -415,7 +415,7 @@ mod proptests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(300))]
+        #![proptest_config(crate::testing::proptest_cases(300))]
 
         #[test]
         fn arbitrary_bytes_never_panic_and_chunking_does_not_matter(
