@@ -908,3 +908,57 @@ fn on_hardware_a_refused_command_never_touches_the_bus() {
         "the emulator logged no traffic at all"
     );
 }
+
+#[test]
+fn export_never_writes_over_its_recording_or_into_a_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/moves-abc.mcap");
+    let original = std::fs::read(&bundled).unwrap();
+    // A recording that happens to be named like one of export's outputs, exported beside itself.
+    std::fs::write(d.join("imu.csv"), &original).unwrap();
+    let out = quell(d)
+        .args(["export", "imu.csv", "--csv", "."])
+        .assert()
+        .code(2);
+    assert!(
+        stderr_of(&out).contains("the same file as FILE"),
+        "{}",
+        stderr_of(&out)
+    );
+    assert_eq!(
+        std::fs::read(d.join("imu.csv")).unwrap(),
+        original,
+        "untouched"
+    );
+    assert!(
+        !d.join("joints.csv").exists(),
+        "nothing written before the refusal"
+    );
+    // An output name taken by a directory.
+    std::fs::create_dir_all(d.join("x/tip.csv")).unwrap();
+    let out = quell(d)
+        .args(["export", bundled.to_str().unwrap(), "--csv", "x"])
+        .assert()
+        .code(2);
+    assert!(
+        stderr_of(&out).contains("is a directory"),
+        "{}",
+        stderr_of(&out)
+    );
+    assert!(!d.join("x/imu.csv").exists());
+    // And a healthy export writes all five.
+    quell(d)
+        .args(["export", bundled.to_str().unwrap(), "--csv", "ok"])
+        .assert()
+        .success();
+    for f in [
+        "imu.csv",
+        "joints.csv",
+        "command.csv",
+        "tip.csv",
+        "events.jsonl",
+    ] {
+        assert!(d.join("ok").join(f).is_file(), "{f}");
+    }
+}

@@ -6,6 +6,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
+use super::output::{Files, replace};
+use super::terminal::shown;
 use super::{Failure, bad_input};
 use crate::recording::Recording;
 
@@ -19,14 +21,33 @@ pub struct ExportArgs {
     csv: PathBuf,
 }
 
+/// The files written into the `--csv` directory.
+const FILES: [&str; 5] = [
+    "imu.csv",
+    "joints.csv",
+    "command.csv",
+    "tip.csv",
+    "events.jsonl",
+];
+
 pub fn run(args: &ExportArgs) -> Result<(), Failure> {
+    std::fs::create_dir_all(&args.csv)
+        .with_context(|| format!("cannot create {}", shown(&args.csv.display().to_string())))
+        .map_err(bad_input)?;
+    // Every file checked before any is written: none may be the recording itself (`--csv .`
+    // beside a recording named imu.csv), a directory or a device.
+    let outputs = FILES.map(|name| args.csv.join(name));
+    outputs
+        .iter()
+        .fold(
+            Files::new().input("FILE", Some(&args.file)),
+            |files, path| files.output("--csv", Some(path)),
+        )
+        .check()?;
     let recording = Recording::read(&args.file).map_err(bad_input)?;
     if let Some(w) = &recording.warning {
         eprintln!("warning: {w}");
     }
-    std::fs::create_dir_all(&args.csv)
-        .with_context(|| format!("cannot create {}", args.csv.display()))
-        .map_err(Failure::Runtime)?;
     // Angles are unknown (empty) before the first joint message and after a stretch lost to
     // damage: those rows get NaN, so every row has every column.
     let joints = recording
@@ -66,16 +87,9 @@ pub fn run(args: &ExportArgs) -> Result<(), Failure> {
         .filter_map(|e| serde_json::to_string(e).ok())
         .map(|l| l + "\n")
         .collect();
-    for (name, text) in [
-        ("imu.csv", imu),
-        ("joints.csv", measured),
-        ("command.csv", commanded),
-        ("tip.csv", tip),
-        ("events.jsonl", events),
-    ] {
-        let path = args.csv.join(name);
-        std::fs::write(&path, text)
-            .with_context(|| format!("cannot write {}", path.display()))
+    for (path, text) in outputs.iter().zip([imu, measured, commanded, tip, events]) {
+        replace(path, text.as_bytes())
+            .with_context(|| format!("cannot write {}", shown(&path.display().to_string())))
             .map_err(Failure::Runtime)?;
     }
     eprintln!(
