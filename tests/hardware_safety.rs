@@ -267,9 +267,9 @@ fn a_watchdog_shorter_than_three_control_periods_is_refused_before_the_bus_is_to
     println!("watchdog vs rate: {stderr}");
     let error = error_line(&stderr);
     for needle in [
-        "profile 'watchdog-vs-rate':8: key 'rig.watchdog_ms': 100 ms is shorter than 3 periods",
-        "rate_hz = 2",
-        "raise watchdog_ms to at least 1500",
+        "watchdog-vs-rate.toml:8: key 'rig.watchdog_ms': 100 ms is less than 3 control ticks",
+        "control.rate_hz = 2 Hz",
+        "at least 1500 ms",
     ] {
         assert!(error.contains(needle), "expected '{needle}' in {stderr}");
     }

@@ -284,6 +284,28 @@ fn a_full_disk_names_the_file_and_the_os_cause() {
         eprintln!("skipped: no /dev/full here");
         return;
     }
+    // The recorder on a device that fails every write with ENOSPC (the CLI refuses /dev/full
+    // as an output before anything runs; this is what a disk that fills mid-run gives it).
+    let path = Path::new("/dev/full");
+    let sample = quell::rig::Sample {
+        t: 0.0,
+        accel: [0.0, 0.0, 9.81],
+        joints: vec![0.0, 0.0],
+        commanded: vec![0.0, 0.0],
+        tip: None,
+    };
+    let failed = quell::recording::Recorder::create(path, "sim", "name = \"sim\"", 200.0)
+        .and_then(|mut r| {
+            r.samples(&[sample])?;
+            r.finish()
+        })
+        .unwrap_err()
+        .to_string();
+    assert!(
+        failed.contains("/dev/full") && failed.contains("No space left on device (os error 28)"),
+        "{failed}"
+    );
+    // Through the binary: refused before the move, naming why.
     let out = quell()
         .args([
             "move",
@@ -296,11 +318,10 @@ fn a_full_disk_names_the_file_and_the_os_cause() {
         ])
         .timeout(std::time::Duration::from_secs(60))
         .assert()
-        .code(1);
+        .code(2);
     let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
     assert!(
-        stderr.contains("error: cannot write the recording /dev/full")
-            && stderr.contains("No space left on device (os error 28)"),
+        stderr.contains("--record /dev/full: not a regular file"),
         "{stderr}"
     );
 }
