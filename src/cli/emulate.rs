@@ -73,7 +73,7 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
     let mut servos =
         servos_of(&profile).map_err(|e| bad_input(anyhow!("profile '{}': {e}", profile.name)))?;
     for p in &args.present {
-        let servo = servos.iter_mut().find(|s| s.id == p.id).ok_or_else(|| {
+        let servo = servos.iter_mut().find(|s| s.id() == p.id).ok_or_else(|| {
             bad_input(anyhow!(
                 "--present: no servo with ID {} in profile '{}'",
                 p.id,
@@ -83,7 +83,7 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
         servo.stand_at(p.raw);
     }
     for f in &args.fault {
-        if !servos.iter().any(|s| s.id == f.id) {
+        if !servos.iter().any(|s| s.id() == f.id) {
             return Err(bad_input(anyhow!(
                 "--fault: no servo with ID {} in profile '{}'",
                 f.id,
@@ -113,12 +113,14 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
         .map(|s| {
             format!(
                 "{} ({})",
-                s.id,
+                s.id(),
                 crate::rig::dynamixel::control::model_name(s.model())
             )
         })
         .collect();
-    let mut emulator = Emulator::new(servos, args.fault.clone(), log).with_echo(args.echo);
+    let mut emulator = Emulator::new(servos, args.fault.clone(), log)
+        .with_echo(args.echo)
+        .with_baud(profile.rig.baud);
     if args.sim {
         emulator = emulator.with_sim(coupling(args, &profile)?);
     }

@@ -120,7 +120,7 @@ impl SimCoupling {
         }
         let q = self.rig.state().q;
         for (map, &q) in self.joints.iter().zip(&q) {
-            if let Some(s) = servos.iter_mut().find(|s| s.id == map.id) {
+            if let Some(s) = servos.iter_mut().find(|s| s.id() == map.id) {
                 s.set_position(map.to_raw(q));
             }
         }
@@ -129,7 +129,7 @@ impl SimCoupling {
     fn command(&mut self, servos: &[VirtualServo]) {
         let mut goal = self.goal.clone();
         for (g, map) in goal.iter_mut().zip(&self.joints) {
-            if let Some(s) = servos.iter().find(|s| s.id == map.id)
+            if let Some(s) = servos.iter().find(|s| s.id() == map.id)
                 && s.torque_on()
             {
                 *g = map.to_rad(s.goal());
@@ -215,7 +215,7 @@ impl ImuStream {
     /// Reads and discards whatever the client sent (a bridge takes no commands).
     fn drain_input(&self) {
         let mut buf = [0u8; 256];
-        while matches!(self.pty.read(&mut buf, 0), Ok(n) if n > 0) {}
+        while matches!(self.pty.read(&mut buf, std::time::Duration::ZERO), Ok(n) if n > 0) {}
     }
 }
 

@@ -1,32 +1,48 @@
 //! `quell emulate`: a virtual Dynamixel bus. X-series servos (IDs and models from a profile)
-//! answer Protocol 2.0 on a pseudo-terminal, so the hardware path runs, and is tested, without
-//! hardware. Faults can be injected; every Sync Write can be logged as a JSON line.
+//! answer Protocol 2.0 on a pseudo-terminal as the e-manual says they do, so the hardware
+//! path runs, and is tested, without hardware. Replies come after the bytes' wire time at the
+//! bus's baud and each servo's Return Delay Time. Faults can be injected; every write can be
+//! logged as a JSON line (refused ones as refused, with the error).
 
 pub mod coupled;
 pub mod fault;
 pub mod packet;
 pub mod pty;
 pub mod servo;
+pub mod table;
 
+use std::collections::VecDeque;
 use std::io::Write;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use coupled::SimCoupling;
 use dynamixel2::instructions::{instruction_id, packet_id};
 use fault::{Fault, FaultKind};
 use packet::{Instruction, Parsed, Parser};
-use servo::{ERR_CRC, ERR_INSTRUCTION, ERR_LENGTH, VirtualServo, WriteOutcome};
+use servo::{ERR_CRC, ERR_INSTRUCTION, ERR_LENGTH, VirtualServo, WriteOutcome, error_name};
 
 use crate::profile::Profile;
 use crate::rig::dynamixel::control;
 
-/// How long the loop waits for bytes before it moves the servos on, ms.
-const POLL_MS: i32 = 1;
+/// Fast Sync Read and Fast Bulk Read (newer than the dynamixel2 crate's list).
+pub const FAST_SYNC_READ: u8 = 0x8A;
+pub const FAST_BULK_READ: u8 = 0x9A;
 
-/// The servos a profile describes, at rest at their home poses.
+/// The longest the loop waits for bytes before it moves the servos on.
+const POLL: Duration = Duration::from_millis(1);
+/// Bits per byte on the wire: start, 8 data, stop.
+const BITS_PER_BYTE: f64 = 10.0;
+
+/// The servos a profile describes, at rest at their home poses, set to the profile's baud.
 pub fn servos_of(profile: &Profile) -> Result<Vec<VirtualServo>, String> {
+    let baud = table::baud_register(profile.rig.baud).ok_or_else(|| {
+        format!(
+            "baud {} is not one an X-series servo has (9600, 57600, 115200, 1M, 2M, 3M, 4M, 4.5M)",
+            profile.rig.baud
+        )
+    })?;
     let mut servos: Vec<VirtualServo> = Vec::new();
     for j in &profile.joints {
         let id =
@@ -37,16 +53,32 @@ pub fn servos_of(profile: &Profile) -> Result<Vec<VirtualServo>, String> {
             None => control::model_number("XM430-W350").unwrap_or(1020),
         };
         let counts = (j.home_deg / 360.0 * control::COUNTS_PER_REV).round() as i32;
-        servos.push(VirtualServo::new(
-            id,
-            model,
-            j.zero_raw + j.direction * counts,
-        ));
+        let mut servo = VirtualServo::new(id, model, j.zero_raw + j.direction * counts);
+        servo.set_baud_register(baud);
+        servos.push(servo);
     }
     Ok(servos)
 }
 
-/// The bus: servos, faults and the log.
+/// One status packet (or part of a fast one) and how long its servo waits before sending it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reply {
+    pub delay_s: f64,
+    pub bytes: Vec<u8>,
+}
+
+/// Which Status Return Level a reply needs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    /// Ping: always answered.
+    Ping,
+    /// Read, Sync/Bulk Read: answered from level 1.
+    Read,
+    /// Everything else: answered at level 2 only.
+    Other,
+}
+
+/// The bus: servos, faults, the log and the replies on their way.
 pub struct Emulator {
     servos: Vec<VirtualServo>,
     faults: Vec<(Fault, bool)>,
@@ -57,6 +89,12 @@ pub struct Emulator {
     last_step: f64,
     /// Send every received byte straight back (a bus with local echo).
     echo: bool,
+    /// The bus's bit rate, for wire time.
+    baud: u32,
+    /// Replies not yet on the wire: when each is complete (emulator time, s), and its bytes.
+    pending: VecDeque<(f64, Vec<u8>)>,
+    /// When the bus is free again, s.
+    bus_free: f64,
 }
 
 impl std::fmt::Debug for Emulator {
@@ -64,7 +102,21 @@ impl std::fmt::Debug for Emulator {
         f.debug_struct("Emulator")
             .field("servos", &self.servos)
             .field("faults", &self.faults)
+            .field("baud", &self.baud)
             .finish_non_exhaustive()
+    }
+}
+
+/// A little-endian value for the log (signed when it has 4 bytes, like positions).
+fn log_value(data: &[u8]) -> i64 {
+    let v = data
+        .iter()
+        .rev()
+        .fold(0i64, |v, &b| (v << 8) | i64::from(b));
+    if data.len() == 4 {
+        i64::from(v as u32 as i32)
+    } else {
+        v
     }
 }
 
@@ -82,6 +134,9 @@ impl Emulator {
             start: Instant::now(),
             last_step: 0.0,
             echo: false,
+            baud: 1_000_000,
+            pending: VecDeque::new(),
+            bus_free: 0.0,
         }
     }
 
@@ -94,6 +149,12 @@ impl Emulator {
     /// Echoes every received byte back before any reply, as a bus with local echo does.
     pub fn with_echo(mut self, echo: bool) -> Self {
         self.echo = echo;
+        self
+    }
+
+    /// The bus's bit rate (wire time of every byte).
+    pub fn with_baud(mut self, baud: u32) -> Self {
+        self.baud = baud.max(1);
         self
     }
 
@@ -120,6 +181,18 @@ impl Emulator {
         }
     }
 
+    /// A write's log line: "write", or "write_refused" with the error.
+    fn log_write(&mut self, now: f64, id: u8, address: u16, data: &[u8], outcome: WriteOutcome) {
+        let mut line = serde_json::json!({
+            "t": now, "event": "write", "id": id, "address": address, "value": log_value(data)
+        });
+        if let WriteOutcome::Refused(e) = outcome {
+            line["event"] = "write_refused".into();
+            line["error"] = error_name(e).into();
+        }
+        self.log(line);
+    }
+
     /// Moves the servos on to now: faults that come due, the watchdogs, motion.
     pub fn step(&mut self) {
         let now = self.now();
@@ -130,7 +203,7 @@ impl Emulator {
             if !applied && now >= f.at_s {
                 self.faults[i].1 = true;
                 if f.kind == FaultKind::HwError
-                    && let Some(s) = self.servos.iter_mut().find(|s| s.id == f.id)
+                    && let Some(s) = self.servos.iter_mut().find(|s| s.id() == f.id)
                 {
                     s.fail_hardware();
                 }
@@ -141,7 +214,7 @@ impl Emulator {
         let mut tripped = Vec::new();
         for s in &mut self.servos {
             if s.step(now, dt) {
-                tripped.push(s.id);
+                tripped.push(s.id());
             }
         }
         if let Some(sim) = &mut self.sim {
@@ -152,124 +225,304 @@ impl Emulator {
         }
     }
 
-    /// Handles one parsed packet; the bytes to send back.
-    pub fn handle(&mut self, parsed: Parsed) -> Vec<u8> {
+    /// Handles one parsed packet: the replies, in the order they go on the wire.
+    pub fn handle(&mut self, parsed: Parsed) -> Vec<Reply> {
         let now = self.now();
         match parsed {
-            Parsed::BadCrc(id) => self.reply(id, now, |_| Ok(Vec::new()), ERR_CRC),
+            Parsed::BadCrc(id) => match self.index_of(id) {
+                Some(i) => self.status(i, id, now, Kind::Other, ERR_CRC, &[]),
+                None => None,
+            }
+            .into_iter()
+            .collect(),
             Parsed::Packet(p) => self.instruction(p, now),
         }
     }
 
-    /// A status packet from servo `id` (if it exists and answers): `body` gives its
-    /// parameters or an error number; `error` forces one.
-    fn reply(
-        &mut self,
-        id: u8,
-        now: f64,
-        body: impl FnOnce(&mut VirtualServo) -> Result<Vec<u8>, u8>,
-        error: u8,
-    ) -> Vec<u8> {
-        if self.fault_active(FaultKind::Silent, id, now) {
-            return Vec::new();
-        }
-        let corrupt = self.fault_active(FaultKind::Crc, id, now);
-        let Some(s) = self.servos.iter_mut().find(|s| s.id == id) else {
-            return Vec::new();
-        };
-        let (err, params) = if error != 0 {
-            (error, Vec::new())
-        } else {
-            match body(s) {
-                Ok(p) => (0, p),
-                Err(e) => (e, Vec::new()),
-            }
-        };
-        packet::status(id, s.error_byte(err), &params, corrupt)
+    /// The servo with this ID that hears Protocol 2.0.
+    fn index_of(&self, id: u8) -> Option<usize> {
+        self.servos
+            .iter()
+            .position(|s| s.id() == id && s.speaks_protocol_2())
     }
 
-    fn instruction(&mut self, p: Instruction, now: f64) -> Vec<u8> {
+    /// Servo `i`'s status packet, sent as `id`, if it answers this kind of instruction.
+    fn status(
+        &self,
+        i: usize,
+        id: u8,
+        now: f64,
+        kind: Kind,
+        error: u8,
+        params: &[u8],
+    ) -> Option<Reply> {
+        let s = &self.servos[i];
+        let level = s.status_return_level();
+        let answers = match kind {
+            Kind::Ping => true,
+            Kind::Read => level >= 1,
+            Kind::Other => level >= 2,
+        };
+        if !answers || self.fault_active(FaultKind::Silent, id, now) {
+            return None;
+        }
+        let corrupt = self.fault_active(FaultKind::Crc, id, now);
+        Some(Reply {
+            delay_s: s.return_delay_s(),
+            bytes: packet::status(id, s.error_byte(error), params, corrupt),
+        })
+    }
+
+    /// Servo `i`'s answer to a read: data or an error.
+    fn read_status(&self, i: usize, now: f64, address: u16, len: u16) -> Option<Reply> {
+        let id = self.servos[i].id();
+        match self.servos[i].read(address, len) {
+            Ok(data) => self.status(i, id, now, Kind::Read, 0, &data),
+            Err(e) => self.status(i, id, now, Kind::Read, e, &[]),
+        }
+    }
+
+    fn instruction(&mut self, p: Instruction, now: f64) -> Vec<Reply> {
         let broadcast = p.id == packet_id::BROADCAST;
+        // The servos this instruction is for: every one on a broadcast.
+        let targets: Vec<usize> = (0..self.servos.len())
+            .filter(|&i| {
+                let s = &self.servos[i];
+                s.speaks_protocol_2() && (broadcast || s.id() == p.id)
+            })
+            .collect();
         // Every instruction on the bus feeds the watchdog of the servos it reaches, unless
         // they have gone silent (a dead servo hears nothing).
-        for i in 0..self.servos.len() {
-            let id = self.servos[i].id;
-            if (broadcast || id == p.id) && !self.fault_active(FaultKind::Silent, id, now) {
+        for &i in &targets {
+            if !self.fault_active(FaultKind::Silent, self.servos[i].id(), now) {
                 self.servos[i].heard(now);
             }
         }
+        let unicast = |replies: Option<Reply>| replies.into_iter().collect::<Vec<_>>();
         let u16_at = |i: usize| u16::from_le_bytes([p.params[i], p.params[i + 1]]);
         match p.instruction {
-            instruction_id::PING if broadcast => {
-                let ids: Vec<u8> = self.servos.iter().map(|s| s.id).collect();
-                ids.into_iter()
-                    .flat_map(|id| self.reply(id, now, |s| Ok(s.ping()), 0))
-                    .collect()
+            instruction_id::PING => targets
+                .iter()
+                .filter_map(|&i| {
+                    let id = self.servos[i].id();
+                    self.status(i, id, now, Kind::Ping, 0, &self.servos[i].ping())
+                })
+                .collect(),
+            // A read sent to everyone is not executed.
+            instruction_id::READ if broadcast => Vec::new(),
+            instruction_id::READ => {
+                let Some(&i) = targets.first() else {
+                    return Vec::new();
+                };
+                if p.params.len() != 4 {
+                    return unicast(self.status(i, p.id, now, Kind::Read, ERR_LENGTH, &[]));
+                }
+                unicast(self.read_status(i, now, u16_at(0), u16_at(2)))
             }
-            instruction_id::PING => self.reply(p.id, now, |s| Ok(s.ping()), 0),
-            instruction_id::READ if p.params.len() == 4 => {
-                let (address, len) = (u16_at(0), u16_at(2));
-                self.reply(p.id, now, |s| s.read(address, len), 0)
+            instruction_id::WRITE | instruction_id::REG_WRITE => {
+                self.write_like(&p, &targets, broadcast, now)
             }
-            instruction_id::WRITE if p.params.len() > 2 && !broadcast => {
-                let address = u16_at(0);
-                let data = p.params[2..].to_vec();
-                let value = data
-                    .iter()
-                    .rev()
-                    .fold(0i64, |v, &b| (v << 8) | i64::from(b));
-                self.log(serde_json::json!({
-                    "t": now, "event": "write", "id": p.id, "address": address, "value": value
-                }));
-                self.reply(
-                    p.id,
-                    now,
-                    |s| match s.write(address, &data) {
-                        WriteOutcome::Done => Ok(Vec::new()),
-                        WriteOutcome::Refused(e) => Err(e),
-                    },
-                    0,
-                )
-            }
-            instruction_id::SYNC_WRITE if p.params.len() >= 4 => {
-                self.sync_write(&p.params, now);
-                Vec::new()
-            }
-            instruction_id::SYNC_READ if p.params.len() >= 4 => {
-                let (address, len) = (u16_at(0), u16_at(2));
-                // Each servo answers after the one before it in the list: a silent one
-                // leaves the rest of the chain waiting, as on the real bus.
+            instruction_id::ACTION => {
                 let mut out = Vec::new();
-                for &id in &p.params[4..] {
-                    let status = self.reply(id, now, |s| s.read(address, len), 0);
-                    if status.is_empty() {
-                        break;
+                for &i in &targets {
+                    let id = self.servos[i].id();
+                    let error = match self.servos[i].action() {
+                        None => ERR_INSTRUCTION, // Action without Reg Write
+                        Some((address, data, outcome)) => {
+                            self.log_write(now, id, address, &data, outcome);
+                            outcome.result().err().unwrap_or(0)
+                        }
+                    };
+                    if !broadcast {
+                        out.extend(self.status(i, id, now, Kind::Other, error, &[]));
                     }
-                    out.extend(status);
                 }
                 out
             }
-            instruction_id::REBOOT if !broadcast => {
-                self.log(serde_json::json!({"t": now, "event": "reboot", "id": p.id}));
-                self.reply(
-                    p.id,
-                    now,
-                    |s| {
-                        s.reboot();
-                        Ok(Vec::new())
-                    },
-                    0,
-                )
+            instruction_id::REBOOT | instruction_id::FACTORY_RESET | instruction_id::CLEAR => {
+                self.maintenance(&p, &targets, broadcast, now)
             }
-            instruction_id::READ
-            | instruction_id::WRITE
-            | instruction_id::SYNC_WRITE
-            | instruction_id::SYNC_READ => self.reply(p.id, now, |_| Ok(Vec::new()), ERR_LENGTH),
-            _ => self.reply(p.id, now, |_| Ok(Vec::new()), ERR_INSTRUCTION),
+            instruction_id::SYNC_WRITE if broadcast && p.params.len() >= 4 => {
+                self.sync_write(&p.params, now);
+                Vec::new()
+            }
+            instruction_id::BULK_WRITE if broadcast => {
+                self.bulk_write(&p.params, now);
+                Vec::new()
+            }
+            instruction_id::SYNC_READ | FAST_SYNC_READ if broadcast && p.params.len() >= 4 => {
+                let (address, len) = (u16_at(0), u16_at(2));
+                let reads: Vec<(u8, u16, u16)> =
+                    p.params[4..].iter().map(|&id| (id, address, len)).collect();
+                self.chain_read(&reads, p.instruction == FAST_SYNC_READ, now)
+            }
+            instruction_id::BULK_READ | FAST_BULK_READ if broadcast => {
+                let reads: Vec<(u8, u16, u16)> = p
+                    .params
+                    .chunks_exact(5)
+                    .map(|c| {
+                        (
+                            c[0],
+                            u16::from_le_bytes([c[1], c[2]]),
+                            u16::from_le_bytes([c[3], c[4]]),
+                        )
+                    })
+                    .collect();
+                self.chain_read(&reads, p.instruction == FAST_BULK_READ, now)
+            }
+            // Sync and bulk instructions need the broadcast ID and their parameters; anything
+            // else is unknown. Either way only a servo addressed alone can say so.
+            _ if broadcast => Vec::new(),
+            _ => targets
+                .first()
+                .and_then(|&i| self.status(i, p.id, now, Kind::Other, ERR_INSTRUCTION, &[]))
+                .into_iter()
+                .collect(),
         }
     }
 
-    /// Sync Write: `address`, `len`, then (ID, `len` bytes) per servo. No replies.
+    /// Write and Reg Write: `address`, then the data.
+    fn write_like(
+        &mut self,
+        p: &Instruction,
+        targets: &[usize],
+        broadcast: bool,
+        now: f64,
+    ) -> Vec<Reply> {
+        let mut out = Vec::new();
+        for &i in targets {
+            let id = self.servos[i].id();
+            let error = if p.params.len() < 3 {
+                ERR_LENGTH
+            } else {
+                let address = u16::from_le_bytes([p.params[0], p.params[1]]);
+                let data = &p.params[2..];
+                if p.instruction == instruction_id::REG_WRITE {
+                    self.servos[i].reg_write(address, data);
+                    self.log(serde_json::json!({
+                        "t": now, "event": "reg_write", "id": id, "address": address,
+                        "value": log_value(data)
+                    }));
+                    0
+                } else {
+                    let outcome = self.servos[i].write(address, data);
+                    self.log_write(now, id, address, data, outcome);
+                    outcome.result().err().unwrap_or(0)
+                }
+            };
+            // The status goes out from the ID the packet was sent to (an ID write included).
+            if !broadcast {
+                out.extend(self.status(i, id, now, Kind::Other, error, &[]));
+            }
+        }
+        out
+    }
+
+    /// Reboot, Factory Reset and Clear: the status first, then the deed.
+    fn maintenance(
+        &mut self,
+        p: &Instruction,
+        targets: &[usize],
+        broadcast: bool,
+        now: f64,
+    ) -> Vec<Reply> {
+        let mut out = Vec::new();
+        for &i in targets {
+            let id = self.servos[i].id();
+            let result = match p.instruction {
+                instruction_id::REBOOT => {
+                    self.log(serde_json::json!({"t": now, "event": "reboot", "id": id}));
+                    Ok(())
+                }
+                instruction_id::FACTORY_RESET => match p.params.as_slice() {
+                    // The manual: a broadcast Reset All is not executed.
+                    [0xFF] if broadcast => continue,
+                    &[option] => {
+                        self.log(serde_json::json!({
+                            "t": now, "event": "factory_reset", "id": id, "option": option
+                        }));
+                        Ok(())
+                    }
+                    _ => Err(ERR_LENGTH),
+                },
+                _ => {
+                    let r = self.servos[i].clear(&p.params);
+                    if r.is_ok() {
+                        self.log(serde_json::json!({"t": now, "event": "clear", "id": id}));
+                    }
+                    r
+                }
+            };
+            let error = result.err().unwrap_or(0);
+            if !broadcast {
+                out.extend(self.status(i, id, now, Kind::Other, error, &[]));
+            }
+            if error == 0 {
+                let s = &mut self.servos[i];
+                match p.instruction {
+                    instruction_id::REBOOT => s.reboot(),
+                    instruction_id::FACTORY_RESET => {
+                        let _ = s.factory_reset(p.params[0]);
+                    }
+                    _ => {}
+                }
+            }
+        }
+        out
+    }
+
+    /// Sync Read, Bulk Read and their fast forms: (ID, address, length) per servo. Each servo
+    /// answers after the one before it: a silent one leaves the rest of the chain waiting, as
+    /// on the real bus. The fast forms build one status packet together.
+    fn chain_read(&self, reads: &[(u8, u16, u16)], fast: bool, now: f64) -> Vec<Reply> {
+        if !fast {
+            let mut out = Vec::new();
+            for &(id, address, len) in reads {
+                let Some(reply) = self
+                    .index_of(id)
+                    .and_then(|i| self.read_status(i, now, address, len))
+                else {
+                    break;
+                };
+                out.push(reply);
+            }
+            return out;
+        }
+        let len_field = reads
+            .iter()
+            .map(|&(_, _, len)| usize::from(len) + 4)
+            .sum::<usize>()
+            + 1;
+        let Ok(len_field) = u16::try_from(len_field) else {
+            return Vec::new();
+        };
+        let mut fast_status = packet::FastStatus::new(len_field);
+        let mut delay_s = 0.0;
+        for &(id, address, len) in reads {
+            let Some(i) = self.index_of(id) else { break };
+            let s = &self.servos[i];
+            if s.status_return_level() < 1 || self.fault_active(FaultKind::Silent, id, now) {
+                break;
+            }
+            let (error, data) = match s.read(address, len) {
+                Ok(data) => (0, data),
+                Err(e) => (e, vec![0; usize::from(len)]),
+            };
+            delay_s += s.return_delay_s();
+            let corrupt = self.fault_active(FaultKind::Crc, id, now);
+            fast_status.push(s.error_byte(error), id, &data, corrupt);
+        }
+        if fast_status.is_empty() {
+            return Vec::new();
+        }
+        vec![Reply {
+            delay_s,
+            bytes: fast_status.into_bytes(),
+        }]
+    }
+
+    /// Sync Write: `address`, `len`, then (ID, `len` bytes) per servo. No replies, so a
+    /// refusal shows only in the log.
     fn sync_write(&mut self, params: &[u8], now: f64) {
         let address = u16::from_le_bytes([params[0], params[1]]);
         let len = usize::from(u16::from_le_bytes([params[2], params[3]]));
@@ -277,29 +530,64 @@ impl Emulator {
             return;
         }
         let mut values = serde_json::Map::new();
+        let mut refused = serde_json::Map::new();
         for chunk in params[4..].chunks_exact(len + 1) {
             let (id, data) = (chunk[0], &chunk[1..]);
-            let value = data
-                .iter()
-                .rev()
-                .fold(0i64, |v, &b| (v << 8) | i64::from(b));
-            // Goal Position is signed.
-            let value = if len == 4 {
-                i64::from(value as u32 as i32)
-            } else {
-                value
-            };
-            values.insert(id.to_string(), value.into());
+            values.insert(id.to_string(), log_value(data).into());
             if self.fault_active(FaultKind::Silent, id, now) {
                 continue;
             }
-            if let Some(s) = self.servos.iter_mut().find(|s| s.id == id) {
-                let _ = s.write(address, data); // no status packet to carry a refusal
+            if let Some(i) = self.index_of(id)
+                && let WriteOutcome::Refused(e) = self.servos[i].write(address, data)
+            {
+                refused.insert(id.to_string(), error_name(e).into());
             }
         }
-        self.log(serde_json::json!({
+        let mut line = serde_json::json!({
             "t": now, "event": "sync_write", "address": address, "goals": values
-        }));
+        });
+        if !refused.is_empty() {
+            line["refused"] = refused.into();
+        }
+        self.log(line);
+    }
+
+    /// Bulk Write: (ID, address, length, data) per servo. No replies.
+    fn bulk_write(&mut self, mut params: &[u8], now: f64) {
+        let mut writes = Vec::new();
+        while params.len() >= 5 {
+            let id = params[0];
+            let address = u16::from_le_bytes([params[1], params[2]]);
+            let len = usize::from(u16::from_le_bytes([params[3], params[4]]));
+            let Some(data) = params.get(5..5 + len) else {
+                break; // a cut packet: the rest is not there to write
+            };
+            let mut entry = serde_json::json!({
+                "id": id, "address": address, "value": log_value(data)
+            });
+            if !self.fault_active(FaultKind::Silent, id, now)
+                && let Some(i) = self.index_of(id)
+                && let WriteOutcome::Refused(e) = self.servos[i].write(address, data)
+            {
+                entry["refused"] = error_name(e).into();
+            }
+            writes.push(entry);
+            params = &params[5 + len..];
+        }
+        self.log(serde_json::json!({"t": now, "event": "bulk_write", "writes": writes}));
+    }
+
+    /// Puts `replies` to an instruction of `wire_len` bytes that arrived at `now` on the
+    /// bus's timeline: the instruction's own bytes first, then each servo's Return Delay Time
+    /// and bytes, one after the other.
+    fn schedule(&mut self, now: f64, wire_len: usize, replies: Vec<Reply>) {
+        let byte_s = BITS_PER_BYTE / f64::from(self.baud);
+        let mut t = now.max(self.bus_free) + wire_len as f64 * byte_s;
+        for r in replies {
+            t += r.delay_s + r.bytes.len() as f64 * byte_s;
+            self.pending.push_back((t, r.bytes));
+        }
+        self.bus_free = t;
     }
 
     /// Serves the bus on `pty` until `stop` is set.
@@ -307,7 +595,18 @@ impl Emulator {
         let mut parser = Parser::default();
         let mut buf = [0u8; 4096];
         while !stop.load(Ordering::Relaxed) {
-            let n = pty.read(&mut buf, POLL_MS)?;
+            let now = self.now();
+            while let Some((due, _)) = self.pending.front()
+                && *due <= now
+            {
+                if let Some((_, bytes)) = self.pending.pop_front() {
+                    pty.write(&bytes)?;
+                }
+            }
+            let wait = self.pending.front().map_or(POLL, |(due, _)| {
+                Duration::from_secs_f64((due - now).max(0.0)).min(POLL)
+            });
+            let n = pty.read(&mut buf, wait)?;
             self.step();
             if n > 0 {
                 if self.echo {
@@ -315,10 +614,9 @@ impl Emulator {
                 }
                 parser.push(&buf[..n]);
                 while let Some(parsed) = parser.next_packet() {
-                    let out = self.handle(parsed);
-                    if !out.is_empty() {
-                        pty.write(&out)?;
-                    }
+                    let arrived = self.now();
+                    let replies = self.handle(parsed);
+                    self.schedule(arrived, parser.last_len(), replies);
                 }
             }
         }
@@ -327,7 +625,7 @@ impl Emulator {
 }
 
 /// Opens a pty, links `link` to it and serves `emulator` until `stop` is set; the link is
-/// removed on the way out.
+/// removed on the way out (if it still points at this pty).
 pub fn run(emulator: &mut Emulator, link: &Path, stop: &AtomicBool) -> std::io::Result<()> {
     let pty = pty::Pty::open()?;
     let _link = pty::Link::create(link, pty.slave_path())?;
@@ -335,105 +633,4 @@ pub fn run(emulator: &mut Emulator, link: &Path, stop: &AtomicBool) -> std::io::
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn bus(faults: &[&str]) -> Emulator {
-        let servos = vec![
-            VirtualServo::new(1, 1100, 2048),
-            VirtualServo::new(2, 1000, 2048),
-        ];
-        let faults = faults.iter().map(|f| f.parse().unwrap()).collect();
-        Emulator::new(servos, faults, None)
-    }
-
-    fn ask(emu: &mut Emulator, id: u8, instruction: u8, params: &[u8]) -> Vec<Parsed> {
-        let out = emu.handle(Parsed::Packet(Instruction {
-            id,
-            instruction,
-            params: params.to_vec(),
-        }));
-        // Status packets frame like instruction packets: the parser reads them back.
-        let mut p = Parser::default();
-        p.push(&out);
-        std::iter::from_fn(|| p.next_packet()).collect()
-    }
-
-    fn status_of(parsed: &Parsed) -> (u8, u8, Vec<u8>) {
-        match parsed {
-            Parsed::Packet(i) => (i.id, i.params[0], i.params[1..].to_vec()),
-            Parsed::BadCrc(id) => panic!("bad CRC from {id}"),
-        }
-    }
-
-    const SYNC_READ_POSITION: [u8; 6] = [132, 0, 4, 0, 1, 2];
-
-    #[test]
-    fn ping_reports_the_model() {
-        let mut emu = bus(&[]);
-        let replies = ask(&mut emu, 2, instruction_id::PING, &[]);
-        assert_eq!(status_of(&replies[0]), (2, 0, vec![0xE8, 0x03, 45]));
-        assert!(ask(&mut emu, 7, instruction_id::PING, &[]).is_empty());
-    }
-
-    #[test]
-    fn a_silent_servo_leaves_the_sync_read_chain_waiting() {
-        let mut emu = bus(&["silent:1"]);
-        emu.step();
-        assert!(
-            ask(
-                &mut emu,
-                0xFE,
-                instruction_id::SYNC_READ,
-                &SYNC_READ_POSITION
-            )
-            .is_empty()
-        );
-        let mut emu = bus(&["silent:2"]);
-        emu.step();
-        let replies = ask(
-            &mut emu,
-            0xFE,
-            instruction_id::SYNC_READ,
-            &SYNC_READ_POSITION,
-        );
-        assert_eq!(replies.len(), 1);
-        assert_eq!(
-            status_of(&replies[0]),
-            (1, 0, 2048i32.to_le_bytes().to_vec())
-        );
-    }
-
-    #[test]
-    fn faults_show_in_the_status_packets() {
-        let mut emu = bus(&["crc:2", "hwerror:1"]);
-        emu.step();
-        let replies = ask(
-            &mut emu,
-            0xFE,
-            instruction_id::SYNC_READ,
-            &SYNC_READ_POSITION,
-        );
-        let (id, error, data) = status_of(&replies[0]);
-        assert_eq!((id, error & servo::ALERT, data.len()), (1, servo::ALERT, 4));
-        assert_eq!(replies[1], Parsed::BadCrc(2));
-        let hw = ask(&mut emu, 1, instruction_id::READ, &[70, 0, 1, 0]);
-        assert_eq!(status_of(&hw[0]).2, vec![0x20]);
-    }
-
-    #[test]
-    fn sync_write_moves_the_goals() {
-        let mut emu = bus(&[]);
-        for id in [1, 2] {
-            let r = ask(&mut emu, id, instruction_id::WRITE, &[64, 0, 1]);
-            assert_eq!(status_of(&r[0]).1, 0);
-        }
-        let mut params = vec![116, 0, 4, 0, 1];
-        params.extend(2100i32.to_le_bytes());
-        params.push(2);
-        params.extend(2000i32.to_le_bytes());
-        assert!(ask(&mut emu, 0xFE, instruction_id::SYNC_WRITE, &params).is_empty());
-        assert_eq!(emu.servos[0].goal(), 2100);
-        assert_eq!(emu.servos[1].goal(), 2000);
-    }
-}
+mod tests;

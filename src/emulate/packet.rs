@@ -33,6 +33,8 @@ pub enum Parsed {
 #[derive(Debug, Default)]
 pub struct Parser {
     buf: Vec<u8>,
+    /// Bytes on the wire of the last packet returned (stuffing included).
+    last_len: usize,
 }
 
 impl Parser {
@@ -40,34 +42,86 @@ impl Parser {
         self.buf.extend_from_slice(bytes);
     }
 
-    /// The next complete packet, if any; garbage before a header is dropped.
+    /// Bytes on the wire of the packet [`Self::next_packet`] returned last.
+    pub fn last_len(&self) -> usize {
+        self.last_len
+    }
+
+    /// The next complete packet, if any; garbage before a header is dropped. A header whose
+    /// packet is incomplete or fails its CRC gives way to a valid packet that starts inside
+    /// it, so a stray header in noise cannot swallow the packets after it.
     pub fn next_packet(&mut self) -> Option<Parsed> {
         loop {
             let start = find_header(&self.buf);
             self.buf.drain(..start);
-            if self.buf.len() < 7 {
-                return None;
-            }
-            let len = usize::from(u16::from_le_bytes([self.buf[5], self.buf[6]]));
-            if !(3..=MAX_LEN).contains(&len) {
-                self.buf.drain(..1); // not a real header: look further on
-                continue;
-            }
-            let total = 7 + len;
-            if self.buf.len() < total {
-                return None;
+            let total = match frame_len(&self.buf) {
+                Frame::Short => return None,
+                Frame::NotAHeader => {
+                    self.buf.drain(..1); // not a real header: look further on
+                    continue;
+                }
+                Frame::Len(total) => total,
+            };
+            let complete = self.buf.len() >= total;
+            if !complete || !crc_ok(&self.buf[..total]) {
+                let within = self.buf.len().min(total);
+                if let Some(next) = (1..within).find(|&i| valid_packet_at(&self.buf[i..])) {
+                    self.buf.drain(..next);
+                    continue;
+                }
+                if !complete {
+                    return None;
+                }
+                let id = self.buf[4];
+                self.buf.drain(..total);
+                self.last_len = total;
+                return Some(Parsed::BadCrc(id));
             }
             let packet: Vec<u8> = self.buf.drain(..total).collect();
-            let crc = u16::from_le_bytes([packet[total - 2], packet[total - 1]]);
-            if calculate_checksum(0, &packet[..total - 2]) != crc {
-                return Some(Parsed::BadCrc(packet[4]));
-            }
+            self.last_len = total;
             return Some(Parsed::Packet(Instruction {
                 id: packet[4],
                 instruction: packet[7],
                 params: unstuff(&packet[8..total - 2]),
             }));
         }
+    }
+}
+
+enum Frame {
+    /// Too few bytes to tell.
+    Short,
+    NotAHeader,
+    /// A header announcing a packet of this many bytes.
+    Len(usize),
+}
+
+/// What the bytes at the start of `buf` (a header there) announce.
+fn frame_len(buf: &[u8]) -> Frame {
+    if buf.len() < 7 {
+        return Frame::Short;
+    }
+    if buf[..4] != HEADER {
+        return Frame::NotAHeader;
+    }
+    let len = usize::from(u16::from_le_bytes([buf[5], buf[6]]));
+    if (3..=MAX_LEN).contains(&len) {
+        Frame::Len(7 + len)
+    } else {
+        Frame::NotAHeader
+    }
+}
+
+fn crc_ok(packet: &[u8]) -> bool {
+    let n = packet.len();
+    calculate_checksum(0, &packet[..n - 2]) == u16::from_le_bytes([packet[n - 2], packet[n - 1]])
+}
+
+/// Whether a complete packet with a good CRC starts at `buf[0]`.
+fn valid_packet_at(buf: &[u8]) -> bool {
+    match frame_len(buf) {
+        Frame::Len(total) => buf.len() >= total && crc_ok(&buf[..total]),
+        _ => false,
     }
 }
 
@@ -119,6 +173,53 @@ pub fn status(id: u8, error: u8, params: &[u8], corrupt: bool) -> Vec<u8> {
     }
     out.extend_from_slice(&crc.to_le_bytes());
     out
+}
+
+/// The one status packet of a Fast Sync Read or Fast Bulk Read (ID 0xFE, not stuffed): each
+/// servo adds its error, ID, data and the CRC of the packet so far; the last CRC closes it.
+#[derive(Debug, Clone)]
+pub struct FastStatus {
+    bytes: Vec<u8>,
+    corrupt: bool,
+    servos: usize,
+}
+
+impl FastStatus {
+    /// `len_field`: the Length of the whole packet, as its first servo writes it.
+    pub fn new(len_field: u16) -> Self {
+        let mut bytes = HEADER.to_vec();
+        bytes.push(0xFE);
+        bytes.extend_from_slice(&len_field.to_le_bytes());
+        bytes.push(STATUS);
+        Self {
+            bytes,
+            corrupt: false,
+            servos: 0,
+        }
+    }
+
+    /// One servo's part; `corrupt` spoils the packet's CRC (fault injection).
+    pub fn push(&mut self, error: u8, id: u8, data: &[u8], corrupt: bool) {
+        self.bytes.push(error);
+        self.bytes.push(id);
+        self.bytes.extend_from_slice(data);
+        self.corrupt |= corrupt;
+        self.servos += 1;
+        let crc = calculate_checksum(0, &self.bytes);
+        self.bytes.extend_from_slice(&crc.to_le_bytes());
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.servos == 0
+    }
+
+    pub fn into_bytes(mut self) -> Vec<u8> {
+        if self.corrupt {
+            let n = self.bytes.len();
+            self.bytes[n - 2] ^= 0x5a;
+        }
+        self.bytes
+    }
 }
 
 #[cfg(test)]
@@ -175,6 +276,56 @@ mod tests {
         let mut p = Parser::default();
         p.push(&bytes);
         assert_eq!(p.next_packet(), Some(Parsed::BadCrc(7)));
+    }
+
+    #[test]
+    fn the_manuals_fast_sync_read_example_has_its_crcs() {
+        // Protocol 2.0 page, Fast Sync Read of IDs 3, 7, 4 (Present Position 166, 2079, 1023).
+        let mut f = FastStatus::new(0x19);
+        f.push(0, 3, &166u32.to_le_bytes(), false);
+        f.push(0, 7, &2079u32.to_le_bytes(), false);
+        f.push(0, 4, &1023u32.to_le_bytes(), false);
+        let bytes = f.into_bytes();
+        assert_eq!(
+            &bytes[..16],
+            &[
+                0xFF, 0xFF, 0xFD, 0, 0xFE, 0x19, 0, 0x55, 0, 3, 0xA6, 0, 0, 0, 0x84, 0x08
+            ]
+        );
+        assert_eq!(&bytes[22..24], &[0x16, 0xCA]);
+        assert_eq!(&bytes[30..], &[0xD1, 0x9E]);
+        assert_eq!(bytes.len(), 8 + 3 * (4 + 4));
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config::with_cases(256))]
+        /// Any bytes from outside: no panic, and the next valid packet after them still comes
+        /// out whole.
+        #[test]
+        fn garbage_never_panics_and_the_next_packet_comes_through(
+            garbage in proptest::collection::vec(proptest::num::u8::ANY, 0..600),
+            params in proptest::collection::vec(proptest::num::u8::ANY, 0..40),
+            chunk in 1usize..64,
+        ) {
+            let mut p = Parser::default();
+            p.push(&garbage);
+            while p.next_packet().is_some() {}
+            // A header cut at the end of the garbage may swallow the start of what follows,
+            // like on a real line; a second copy must come through.
+            let good = instruction(1, 0x03, &params);
+            let mut bytes = good.clone();
+            bytes.extend_from_slice(&good);
+            let mut found = false;
+            for c in bytes.chunks(chunk) {
+                p.push(c);
+                while let Some(parsed) = p.next_packet() {
+                    if parsed == Parsed::Packet(Instruction { id: 1, instruction: 0x03, params: params.clone() }) {
+                        found = true;
+                    }
+                }
+            }
+            proptest::prop_assert!(found);
+        }
     }
 
     #[test]

@@ -5,6 +5,7 @@ use std::ffi::CStr;
 use std::io;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// The master side, and the slave kept open so that the master never sees a hang-up between
 /// clients.
@@ -59,17 +60,22 @@ impl Pty {
         &self.slave_path
     }
 
-    /// Waits up to `timeout_ms` for bytes from the client and reads what is there.
-    pub fn read(&self, buf: &mut [u8], timeout_ms: i32) -> io::Result<usize> {
+    /// Waits up to `timeout` for bytes from the client and reads what is there.
+    pub fn read(&self, buf: &mut [u8], timeout: Duration) -> io::Result<usize> {
         let fd = self.master.as_raw_fd();
         let mut pfd = libc::pollfd {
             fd,
             events: libc::POLLIN,
             revents: 0,
         };
-        // SAFETY: one valid pollfd; buf is valid for its length.
+        // Microseconds matter here (a reply is due after its wire time): ppoll, not poll.
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs() as libc::time_t,
+            tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+        };
+        // SAFETY: one valid pollfd and timespec; buf is valid for its length.
         unsafe {
-            let ready = libc::poll(&mut pfd, 1, timeout_ms);
+            let ready = libc::ppoll(&mut pfd, 1, &ts, std::ptr::null());
             if ready < 0 {
                 let e = io::Error::last_os_error();
                 return if e.kind() == io::ErrorKind::Interrupted {
@@ -126,18 +132,26 @@ impl Pty {
     }
 }
 
-/// The symlink at `link` to the pty; removed on drop.
+/// The symlink at `path` to a pty, held with a lock file beside it (`PATH.lock`, holding the
+/// pid) so that a second emulator cannot take it over. On drop the link is removed only if it
+/// still points at this pty, then the lock.
 #[derive(Debug)]
 pub struct Link {
     path: PathBuf,
+    target: PathBuf,
+    lock_path: PathBuf,
+    _lock: std::fs::File,
 }
 
 impl Link {
-    /// Links `path` to `target`, replacing a stale symlink but never a real file.
+    /// Links `path` to `target`, replacing a stale symlink (one no running emulator holds) but
+    /// never a real file, nor a link another emulator serves.
     pub fn create(path: &Path, target: &Path) -> io::Result<Self> {
+        let lock_path = lock_path_of(path);
+        let lock = take_lock(&lock_path, path)?;
         if let Ok(meta) = std::fs::symlink_metadata(path) {
             if meta.file_type().is_symlink() {
-                std::fs::remove_file(path)?;
+                std::fs::remove_file(path)?; // ours now: the lock was free
             } else {
                 return Err(io::Error::new(
                     io::ErrorKind::AlreadyExists,
@@ -145,15 +159,114 @@ impl Link {
                 ));
             }
         }
-        std::os::unix::fs::symlink(target, path)?;
+        if let Err(e) = std::os::unix::fs::symlink(target, path) {
+            let _ = std::fs::remove_file(&lock_path);
+            return Err(e);
+        }
         Ok(Self {
             path: path.to_owned(),
+            target: target.to_owned(),
+            lock_path,
+            _lock: lock,
         })
     }
 }
 
 impl Drop for Link {
     fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
+        if std::fs::read_link(&self.path).is_ok_and(|t| t == self.target) {
+            let _ = std::fs::remove_file(&self.path);
+        }
+        // Removed while still held: whoever opened it meanwhile sees it is gone and retries.
+        let _ = std::fs::remove_file(&self.lock_path);
+    }
+}
+
+fn lock_path_of(link: &Path) -> PathBuf {
+    let mut name = link.file_name().unwrap_or_default().to_os_string();
+    name.push(".lock");
+    link.with_file_name(name)
+}
+
+/// Takes the lock file exclusively and writes our pid in it; refuses, naming the holder's
+/// pid, when another process holds it.
+fn take_lock(lock_path: &Path, link: &Path) -> io::Result<std::fs::File> {
+    use std::io::{Read, Seek, Write};
+    use std::os::unix::fs::MetadataExt;
+    for _ in 0..10 {
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(lock_path)?;
+        // SAFETY: flock on a descriptor we own.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            let e = io::Error::last_os_error();
+            if e.kind() != io::ErrorKind::WouldBlock {
+                return Err(e);
+            }
+            let mut pid = String::new();
+            let _ = file.read_to_string(&mut pid);
+            let holder = match pid.trim() {
+                "" => "another process".to_string(),
+                pid => format!("another quell emulate (pid {pid})"),
+            };
+            return Err(io::Error::new(
+                io::ErrorKind::AddrInUse,
+                format!(
+                    "{} is already served by {holder}; stop it or pick another --link",
+                    link.display()
+                ),
+            ));
+        }
+        // The holder before us may have removed the file after we opened it: then our lock
+        // is on a file nobody else will look at, and we start again.
+        let same = std::fs::metadata(lock_path).is_ok_and(|m| {
+            file.metadata()
+                .is_ok_and(|f| f.ino() == m.ino() && f.dev() == m.dev())
+        });
+        if !same {
+            continue;
+        }
+        file.set_len(0)?;
+        file.rewind()?;
+        write!(file, "{}", std::process::id())?;
+        file.flush()?;
+        return Ok(file);
+    }
+    Err(io::Error::other(format!(
+        "cannot take the lock {}: it keeps changing",
+        lock_path.display()
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_second_link_is_refused_and_a_stale_one_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bus");
+        std::os::unix::fs::symlink("/nonexistent/pty", &path).unwrap(); // stale
+        let first = Link::create(&path, Path::new("/dev/null")).unwrap();
+        assert_eq!(std::fs::read_link(&path).unwrap(), Path::new("/dev/null"));
+        let e = Link::create(&path, Path::new("/dev/zero")).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains(&format!("pid {}", std::process::id())),
+            "{e}"
+        );
+        assert_eq!(std::fs::read_link(&path).unwrap(), Path::new("/dev/null"));
+        // Someone re-pointed the link: it is not ours to remove any more.
+        std::fs::remove_file(&path).unwrap();
+        std::os::unix::fs::symlink("/dev/zero", &path).unwrap();
+        drop(first);
+        assert_eq!(std::fs::read_link(&path).unwrap(), Path::new("/dev/zero"));
+        assert!(!lock_path_of(&path).exists());
+        let again = Link::create(&path, Path::new("/dev/null")).unwrap();
+        drop(again);
+        assert!(std::fs::symlink_metadata(&path).is_err(), "ours: removed");
     }
 }
