@@ -91,6 +91,10 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
             )));
         }
     }
+    // The link first: a second emulator on a served link must leave everything alone.
+    let (pty, _link) = crate::emulate::bind(&args.link)
+        .with_context(|| format!("virtual bus at {}", args.link.display()))
+        .map_err(Failure::Runtime)?;
     let log = match &args.log {
         Some(path) => Some(Box::new(std::io::BufWriter::new(
             std::fs::File::create(path)
@@ -130,7 +134,8 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
         args.link.display(),
         describe_sim(args)
     );
-    let served = crate::emulate::run(&mut emulator, &args.link, &stop)
+    let served = emulator
+        .serve(&pty, &stop)
         .with_context(|| format!("virtual bus at {}", args.link.display()))
         .map_err(Failure::Runtime);
     if args.imu_link.is_some() {

@@ -95,6 +95,8 @@ pub struct Emulator {
     pending: VecDeque<(f64, Vec<u8>)>,
     /// When the bus is free again, s.
     bus_free: f64,
+    /// The bit rate the client talks at, when known: a servo set to another one hears noise.
+    host_baud: Option<u32>,
 }
 
 impl std::fmt::Debug for Emulator {
@@ -137,6 +139,7 @@ impl Emulator {
             baud: 1_000_000,
             pending: VecDeque::new(),
             bus_free: 0.0,
+            host_baud: None,
         }
     }
 
@@ -239,11 +242,16 @@ impl Emulator {
         }
     }
 
-    /// The servo with this ID that hears Protocol 2.0.
+    /// Whether a servo understands the host: Protocol 2.0 at the host's bit rate.
+    fn hears(&self, s: &VirtualServo) -> bool {
+        s.speaks_protocol_2() && self.host_baud.is_none_or(|b| b == s.baud())
+    }
+
+    /// The servo with this ID that hears the host.
     fn index_of(&self, id: u8) -> Option<usize> {
         self.servos
             .iter()
-            .position(|s| s.id() == id && s.speaks_protocol_2())
+            .position(|s| s.id() == id && self.hears(s))
     }
 
     /// Servo `i`'s status packet, sent as `id`, if it answers this kind of instruction.
@@ -288,7 +296,7 @@ impl Emulator {
         let targets: Vec<usize> = (0..self.servos.len())
             .filter(|&i| {
                 let s = &self.servos[i];
-                s.speaks_protocol_2() && (broadcast || s.id() == p.id)
+                self.hears(s) && (broadcast || s.id() == p.id)
             })
             .collect();
         // Every instruction on the bus feeds the watchdog of the servos it reaches, unless
@@ -581,7 +589,7 @@ impl Emulator {
     /// bus's timeline: the instruction's own bytes first, then each servo's Return Delay Time
     /// and bytes, one after the other.
     fn schedule(&mut self, now: f64, wire_len: usize, replies: Vec<Reply>) {
-        let byte_s = BITS_PER_BYTE / f64::from(self.baud);
+        let byte_s = BITS_PER_BYTE / f64::from(self.host_baud.unwrap_or(self.baud));
         let mut t = now.max(self.bus_free) + wire_len as f64 * byte_s;
         for r in replies {
             t += r.delay_s + r.bytes.len() as f64 * byte_s;
@@ -613,6 +621,7 @@ impl Emulator {
                     pty.write(&buf[..n])?;
                 }
                 parser.push(&buf[..n]);
+                self.host_baud = pty.client_baud();
                 while let Some(parsed) = parser.next_packet() {
                     let arrived = self.now();
                     let replies = self.handle(parsed);
@@ -624,12 +633,12 @@ impl Emulator {
     }
 }
 
-/// Opens a pty, links `link` to it and serves `emulator` until `stop` is set; the link is
-/// removed on the way out (if it still points at this pty).
-pub fn run(emulator: &mut Emulator, link: &Path, stop: &AtomicBool) -> std::io::Result<()> {
+/// Opens a pty and links `link` to it (refused while another emulator serves `link`); the
+/// link goes when the [`pty::Link`] is dropped, if it still points at this pty.
+pub fn bind(link: &Path) -> std::io::Result<(pty::Pty, pty::Link)> {
     let pty = pty::Pty::open()?;
-    let _link = pty::Link::create(link, pty.slave_path())?;
-    emulator.serve(&pty, stop)
+    let link = pty::Link::create(link, pty.slave_path())?;
+    Ok((pty, link))
 }
 
 #[cfg(test)]

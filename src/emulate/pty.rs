@@ -99,6 +99,31 @@ impl Pty {
         }
     }
 
+    /// The bit rate the client set on its side of the pty, when it is one an X-series servo
+    /// can run at (a client that set none leaves the pty's 38400: unknown).
+    pub fn client_baud(&self) -> Option<u32> {
+        // SAFETY: TCGETS2 fills a termios2 we own; on a master it reports the slave's settings.
+        let t = unsafe {
+            let mut t: libc::termios2 = std::mem::zeroed();
+            if libc::ioctl(self.master.as_raw_fd(), libc::TCGETS2, &mut t) != 0 {
+                return None;
+            }
+            t
+        };
+        let baud = match t.c_cflag & libc::CBAUD {
+            libc::BOTHER => t.c_ospeed,
+            libc::B9600 => 9_600,
+            libc::B57600 => 57_600,
+            libc::B115200 => 115_200,
+            libc::B1000000 => 1_000_000,
+            libc::B2000000 => 2_000_000,
+            libc::B3000000 => 3_000_000,
+            libc::B4000000 => 4_000_000,
+            _ => return None,
+        };
+        super::table::baud_register(baud).map(|_| baud)
+    }
+
     /// Writes a reply; when no client drains the slave and its queue is full, the rest is
     /// dropped (a real bus would lose it too).
     pub fn write(&self, mut bytes: &[u8]) -> io::Result<()> {

@@ -47,8 +47,10 @@ pub struct VirtualServo {
     table: Vec<u8>,
     /// Where the horn is, counts (fractional while moving; set from outside when coupled).
     position: f64,
-    /// Position at the previous step, for Present Velocity.
+    /// Position at the previous step, for Present Velocity when moved from outside.
     last_position: f64,
+    /// Moved by something outside (the coupled simulated arm), not by its own trajectory.
+    moved_from_outside: bool,
     /// Measured velocity, counts/s.
     velocity: f64,
     /// The profile generator's output: Position and Velocity Trajectory, counts and counts/s.
@@ -104,6 +106,7 @@ impl VirtualServo {
             table: vec![0; TABLE_BYTES],
             position: f64::from(position),
             last_position: f64::from(position),
+            moved_from_outside: false,
             velocity: 0.0,
             trajectory: f64::from(position),
             trajectory_velocity: 0.0,
@@ -280,14 +283,15 @@ impl VirtualServo {
         p
     }
 
-    /// `len` bytes from `address`; an Indirect Data byte reads the address it points at.
-    /// Outside the control table: Access Error.
+    /// `len` bytes from `address`; an Indirect Data byte reads the address it points at, and
+    /// gaps between items read 0. Outside the control table, or with no item at all in the
+    /// range: Access Error.
     pub fn read(&self, address: u16, len: u16) -> Result<Vec<u8>, u8> {
         let end = usize::from(address) + usize::from(len);
         if len == 0 {
             return Err(ERR_LENGTH);
         }
-        if end > TABLE_BYTES {
+        if end > TABLE_BYTES || (address..address + len).all(|a| self.item_at(a).is_none()) {
             return Err(ERR_ACCESS);
         }
         Ok((address..address + len)
@@ -559,6 +563,7 @@ impl VirtualServo {
     /// counts, fractional.
     pub fn set_position(&mut self, raw: f64) {
         self.position = raw;
+        self.moved_from_outside = true;
         self.sync_present();
     }
 
@@ -583,9 +588,13 @@ impl VirtualServo {
             tripped = true;
         }
         if dt > 0.0 {
-            self.velocity = (self.position - self.last_position) / dt;
-            self.last_position = self.position;
             self.advance_trajectory(dt);
+            self.velocity = if self.moved_from_outside {
+                (self.position - self.last_position) / dt
+            } else {
+                self.trajectory_velocity
+            };
+            self.last_position = self.position;
         }
         self.set(
             addr::REALTIME_TICK,
@@ -635,7 +644,9 @@ impl VirtualServo {
         }
         self.trajectory = next;
         self.trajectory_velocity = v;
-        self.position = next;
+        if !self.moved_from_outside {
+            self.position = next; // an ideal motor; when coupled, the arm says where it is
+        }
     }
 }
 
