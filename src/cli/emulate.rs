@@ -58,7 +58,9 @@ impl std::str::FromStr for StartPosition {
         let id = id
             .trim()
             .parse()
-            .map_err(|_| format!("'{id}' is not a servo ID (0-252)"))?;
+            .ok()
+            .filter(|&id: &u8| id <= 252)
+            .ok_or_else(|| format!("'{id}' is not a servo ID (0-252)"))?;
         let raw = raw
             .trim()
             .parse()
@@ -159,5 +161,27 @@ fn describe_sim(args: &EmulateArgs) -> String {
         (Some(imu), _) => format!(", moved by the simulated arm, its IMU on {}", imu.display()),
         (None, true) => ", moved by the simulated arm".into(),
         (None, false) => String::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config::with_cases(256))]
+        /// `--present` from the command line: parsed or refused, never a panic.
+        #[test]
+        fn any_present_text_parses_or_is_refused(text in ".{0,30}") {
+            if let Ok(p) = text.parse::<StartPosition>() {
+                proptest::prop_assert!(p.id <= 252);
+            }
+        }
+
+        #[test]
+        fn written_start_positions_read_back(id in 0u8..=252, raw in proptest::num::i32::ANY) {
+            let p: StartPosition = format!("{id}:{raw}").parse().unwrap();
+            proptest::prop_assert_eq!((p.id, p.raw), (id, raw));
+        }
     }
 }

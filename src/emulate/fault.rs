@@ -75,4 +75,25 @@ mod tests {
         assert!("crc:x".parse::<Fault>().is_err());
         assert!("crc:1@-2".parse::<Fault>().is_err());
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config::with_cases(256))]
+        /// Anything on the command line: an error or a fault, never a panic.
+        #[test]
+        fn any_text_parses_or_is_refused(text in ".{0,40}") {
+            if let Ok(f) = text.parse::<Fault>() {
+                proptest::prop_assert!(f.id < 0xFD && f.at_s.is_finite() && f.at_s >= 0.0);
+            }
+        }
+
+        #[test]
+        fn written_faults_read_back(
+            kind in proptest::sample::select(vec!["silent", "crc", "hwerror"]),
+            id in 0u8..0xFD,
+            at in 0.0f64..1e6,
+        ) {
+            let f: Fault = format!("{kind}:{id}@{at}").parse().unwrap();
+            proptest::prop_assert_eq!((f.id, f.at_s), (id, at));
+        }
+    }
 }

@@ -97,6 +97,8 @@ pub struct Emulator {
     bus_free: f64,
     /// The bit rate the client talks at, when known: a servo set to another one hears noise.
     host_baud: Option<u32>,
+    /// Servos the instruction in hand reached through their Secondary ID.
+    quiet: Vec<usize>,
 }
 
 impl std::fmt::Debug for Emulator {
@@ -140,6 +142,7 @@ impl Emulator {
             pending: VecDeque::new(),
             bus_free: 0.0,
             host_baud: None,
+            quiet: Vec::new(),
         }
     }
 
@@ -231,6 +234,7 @@ impl Emulator {
     /// Handles one parsed packet: the replies, in the order they go on the wire.
     pub fn handle(&mut self, parsed: Parsed) -> Vec<Reply> {
         let now = self.now();
+        self.quiet.clear();
         match parsed {
             Parsed::BadCrc(id) => match self.index_of(id) {
                 Some(i) => self.status(i, id, now, Kind::Other, ERR_CRC, &[]),
@@ -271,7 +275,7 @@ impl Emulator {
             Kind::Read => level >= 1,
             Kind::Other => level >= 2,
         };
-        if !answers || self.fault_active(FaultKind::Silent, id, now) {
+        if !answers || self.quiet.contains(&i) || self.fault_active(FaultKind::Silent, id, now) {
             return None;
         }
         let corrupt = self.fault_active(FaultKind::Crc, id, now);
@@ -296,8 +300,14 @@ impl Emulator {
         let targets: Vec<usize> = (0..self.servos.len())
             .filter(|&i| {
                 let s = &self.servos[i];
-                self.hears(s) && (broadcast || s.id() == p.id)
+                self.hears(s) && (broadcast || s.id() == p.id || s.secondary_id() == Some(p.id))
             })
+            .collect();
+        // Reached through its Secondary ID, a servo does the work but never answers.
+        self.quiet = targets
+            .iter()
+            .copied()
+            .filter(|&i| self.servos[i].id() != p.id && !broadcast)
             .collect();
         // Every instruction on the bus feeds the watchdog of the servos it reaches, unless
         // they have gone silent (a dead servo hears nothing).

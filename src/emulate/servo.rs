@@ -245,6 +245,12 @@ impl VirtualServo {
         f64::from(self.table[usize::from(addr::RETURN_DELAY_TIME)]) * 2e-6
     }
 
+    /// The Secondary ID it also listens to (253-255: none).
+    pub fn secondary_id(&self) -> Option<u8> {
+        let id = self.table[12];
+        (id <= 252).then_some(id)
+    }
+
     /// Its bit rate, from the Baud Rate register.
     pub fn baud(&self) -> u32 {
         table::baud_of_register(self.table[usize::from(addr::BAUD_RATE)])

@@ -225,3 +225,52 @@ fn a_broadcast_factory_reset_all_is_not_executed() {
     );
     assert_eq!(emu.servos[1].id(), 2);
 }
+
+#[test]
+fn a_secondary_id_is_obeyed_without_a_reply() {
+    let mut emu = bus(&[]);
+    for id in [1, 2] {
+        assert_eq!(
+            error_of(&mut emu, id, instruction_id::WRITE, &[12, 0, 9]),
+            0
+        );
+    }
+    assert!(ask(&mut emu, 9, instruction_id::WRITE, &[65, 0, 1]).is_empty());
+    assert_eq!(emu.servos[0].read(65, 1).unwrap(), [1]);
+    assert_eq!(emu.servos[1].read(65, 1).unwrap(), [1]);
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::test_runner::Config::with_cases(512))]
+    /// Any instruction from outside: no panic, every reply frames and checks out, the ID
+    /// stays a valid one.
+    #[test]
+    fn any_instruction_is_answered_sanely(
+        program in proptest::collection::vec(
+            (
+                proptest::sample::select(vec![1u8, 2, 7, 0xFE]),
+                proptest::sample::select(vec![
+                    0x01u8, 0x02, 0x03, 0x04, 0x05, 0x06, 0x08, 0x10, 0x55, 0x82, 0x83, 0x8A,
+                    0x92, 0x93, 0x9A, 0x00, 0xFF,
+                ]),
+                proptest::collection::vec(proptest::num::u8::ANY, 0..24),
+            ),
+            1..12,
+        ),
+    ) {
+        let mut emu = bus(&[]);
+        for (id, instruction, params) in program {
+            for reply in emu.handle(Parsed::Packet(Instruction { id, instruction, params })) {
+                let n = reply.bytes.len();
+                proptest::prop_assert!(n >= 11, "{:?}", reply.bytes);
+                proptest::prop_assert_eq!(&reply.bytes[..4], &[0xFF, 0xFF, 0xFD, 0x00]);
+                let crc = dynamixel2::checksum::calculate_checksum(0, &reply.bytes[..n - 2]);
+                proptest::prop_assert_eq!(crc.to_le_bytes(), [reply.bytes[n - 2], reply.bytes[n - 1]]);
+                proptest::prop_assert!(reply.delay_s >= 0.0 && reply.delay_s < 0.01);
+            }
+            for s in &emu.servos {
+                proptest::prop_assert!(s.id() <= 252);
+            }
+        }
+    }
+}
