@@ -450,6 +450,7 @@ impl VirtualServo {
         let end = address + data.len() as u16;
         let touches = |reg: u16| (address..end).contains(&reg);
         let mode_before = self.value(addr::OPERATING_MODE);
+        let offset_before = self.value(addr::HOMING_OFFSET);
         let torque_before = self.torque_on();
         self.put(address, data);
         if touches(addr::OPERATING_MODE) && self.value(addr::OPERATING_MODE) != mode_before {
@@ -460,6 +461,11 @@ impl VirtualServo {
             self.set(addr::GOAL_PWM, pwm);
             self.set(addr::GOAL_CURRENT, current);
         }
+        // Present Position = the horn's position + Homing Offset: the whole frame moves.
+        let shift = (self.value(addr::HOMING_OFFSET) - offset_before) as f64;
+        self.position += shift;
+        self.last_position += shift;
+        self.trajectory += shift;
         if touches(addr::TORQUE_ENABLE) && self.torque_on() != torque_before {
             self.trajectory = self.position;
             self.trajectory_velocity = 0.0;
@@ -815,6 +821,19 @@ mod tests {
         assert_eq!((s.id(), s.return_delay_s()), (9, 500e-6));
         s.factory_reset(0xFF).unwrap();
         assert_eq!((s.id(), s.baud()), (1, 57_600));
+    }
+
+    #[test]
+    fn homing_offset_moves_present_position() {
+        let mut s = xh540();
+        assert_eq!(
+            s.write(addr::HOMING_OFFSET, &1000i32.to_le_bytes()),
+            WriteOutcome::Done
+        );
+        s.step(0.001, 0.001);
+        assert_eq!(read_i32(&s, ct::PRESENT_POSITION), 3048);
+        s.write(addr::HOMING_OFFSET, &(-48i32).to_le_bytes());
+        assert_eq!(read_i32(&s, ct::PRESENT_POSITION), 2000);
     }
 
     #[test]

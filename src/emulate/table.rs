@@ -30,6 +30,7 @@ pub mod addr {
     pub const RETURN_DELAY_TIME: u16 = 9;
     pub const OPERATING_MODE: u16 = 11;
     pub const PROTOCOL_TYPE: u16 = 13;
+    pub const HOMING_OFFSET: u16 = 20;
     pub const MOVING_THRESHOLD: u16 = 24;
     pub const PWM_LIMIT: u16 = 36;
     pub const CURRENT_LIMIT: u16 = 38;
