@@ -93,8 +93,10 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
             )));
         }
     }
-    // The link first: a second emulator on a served link must leave everything alone.
-    let (pty, _link) = crate::emulate::bind(&args.link)
+    // The link claimed first: a second emulator on a served link must leave everything alone.
+    // It is made only when serving starts, so that a client never finds a bus that is not
+    // answering yet.
+    let (pty, mut link) = crate::emulate::claim(&args.link)
         .with_context(|| format!("virtual bus at {}", args.link.display()))
         .map_err(Failure::Runtime)?;
     let log = match &args.log {
@@ -136,8 +138,9 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
         args.link.display(),
         describe_sim(args)
     );
-    let served = emulator
-        .serve(&pty, &stop)
+    let served = link
+        .point_to(pty.slave_path())
+        .and_then(|()| emulator.serve(&pty, &stop))
         .with_context(|| format!("virtual bus at {}", args.link.display()))
         .map_err(Failure::Runtime);
     if args.imu_link.is_some() {

@@ -32,6 +32,8 @@ pub const FAST_BULK_READ: u8 = 0x9A;
 
 /// The longest the loop waits for bytes before it moves the servos on.
 const POLL: Duration = Duration::from_millis(1);
+/// A reply due within this long is waited for awake, s.
+const SPIN_S: f64 = 0.002;
 /// Bits per byte on the wire: start, 8 data, stop.
 const BITS_PER_BYTE: f64 = 10.0;
 
@@ -610,19 +612,14 @@ impl Emulator {
 
     /// Serves the bus on `pty` until `stop` is set.
     pub fn serve(&mut self, pty: &pty::Pty, stop: &AtomicBool) -> std::io::Result<()> {
+        realtime();
         let mut parser = Parser::default();
         let mut buf = [0u8; 4096];
         while !stop.load(Ordering::Relaxed) {
+            self.send_due(pty)?;
             let now = self.now();
-            while let Some((due, _)) = self.pending.front()
-                && *due <= now
-            {
-                if let Some((_, bytes)) = self.pending.pop_front() {
-                    pty.write(&bytes)?;
-                }
-            }
             let wait = self.pending.front().map_or(POLL, |(due, _)| {
-                Duration::from_secs_f64((due - now).max(0.0)).min(POLL)
+                Duration::from_secs_f64((due - now - SPIN_S).max(0.0)).min(POLL)
             });
             let n = pty.read(&mut buf, wait)?;
             self.step();
@@ -641,13 +638,57 @@ impl Emulator {
         }
         Ok(())
     }
+
+    /// Writes the replies whose time has come. One due within [`SPIN_S`] is waited for
+    /// awake: on a loaded machine a second sleep per exchange can cost tens of ms, more than
+    /// a host's timeout, where the real bus is never late.
+    fn send_due(&mut self, pty: &pty::Pty) -> std::io::Result<()> {
+        while let Some(&(due, _)) = self.pending.front() {
+            let now = self.now();
+            if due > now + SPIN_S {
+                return Ok(());
+            }
+            while self.now() < due {
+                std::hint::spin_loop();
+            }
+            if let Some((_, bytes)) = self.pending.pop_front() {
+                pty.write(&bytes)?;
+            }
+        }
+        Ok(())
+    }
 }
 
-/// Opens a pty and links `link` to it (refused while another emulator serves `link`); the
-/// link goes when the [`pty::Link`] is dropped, if it still points at this pty.
-pub fn bind(link: &Path) -> std::io::Result<(pty::Pty, pty::Link)> {
+/// SCHED_FIFO priority of the bus: above quell's control loop (10). Real servos are hardware
+/// and never starved by the host; on a small machine the control loop's spinning could
+/// otherwise keep the emulator off the CPU for longer than a status timeout.
+const REALTIME_PRIORITY: libc::c_int = 20;
+
+/// Asks for real-time scheduling for the calling thread; without it (no privilege) the bus
+/// still works, with replies late under load.
+fn realtime() {
+    let param = libc::sched_param {
+        sched_priority: REALTIME_PRIORITY,
+    };
+    // SAFETY: plain syscalls on the calling thread (pid 0) with a valid parameter.
+    let ok = unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong);
+        libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0
+    };
+    if !ok {
+        eprintln!(
+            "note: no real-time priority for the virtual bus ({}); replies may be late under load",
+            std::io::Error::last_os_error()
+        );
+    }
+}
+
+/// Opens a pty and claims `link` for it (refused while another emulator serves `link`); the
+/// caller makes the link with [`pty::Link::point_to`] once it is ready to serve. The link goes
+/// when the [`pty::Link`] is dropped, if it still points at this pty.
+pub fn claim(link: &Path) -> std::io::Result<(pty::Pty, pty::Link)> {
+    let link = pty::Link::claim(link)?;
     let pty = pty::Pty::open()?;
-    let link = pty::Link::create(link, pty.slave_path())?;
     Ok((pty, link))
 }
 

@@ -163,43 +163,56 @@ impl Pty {
 #[derive(Debug)]
 pub struct Link {
     path: PathBuf,
-    target: PathBuf,
+    /// What the link points at, once made.
+    target: Option<PathBuf>,
     lock_path: PathBuf,
     _lock: std::fs::File,
 }
 
 impl Link {
-    /// Links `path` to `target`, replacing a stale symlink (one no running emulator holds) but
-    /// never a real file, nor a link another emulator serves.
+    /// Links `path` to `target` at once (see [`Self::claim`] and [`Self::point_to`]).
     pub fn create(path: &Path, target: &Path) -> io::Result<Self> {
+        let mut link = Self::claim(path)?;
+        link.point_to(target)?;
+        Ok(link)
+    }
+
+    /// Takes `path` for a link: refused while another emulator serves it, or when a real
+    /// file is there. Nothing is changed on disk but the lock.
+    pub fn claim(path: &Path) -> io::Result<Self> {
         let lock_path = lock_path_of(path);
         let lock = take_lock(&lock_path, path)?;
-        if let Ok(meta) = std::fs::symlink_metadata(path) {
-            if meta.file_type().is_symlink() {
-                std::fs::remove_file(path)?; // ours now: the lock was free
-            } else {
-                return Err(io::Error::new(
-                    io::ErrorKind::AlreadyExists,
-                    format!("{} exists and is not a symlink", path.display()),
-                ));
-            }
-        }
-        if let Err(e) = std::os::unix::fs::symlink(target, path) {
-            let _ = std::fs::remove_file(&lock_path);
-            return Err(e);
-        }
-        Ok(Self {
+        let link = Self {
             path: path.to_owned(),
-            target: target.to_owned(),
+            target: None,
             lock_path,
             _lock: lock,
-        })
+        };
+        if std::fs::symlink_metadata(path).is_ok_and(|m| !m.file_type().is_symlink()) {
+            return Err(io::Error::new(
+                io::ErrorKind::AlreadyExists,
+                format!("{} exists and is not a symlink", path.display()),
+            ));
+        }
+        Ok(link)
+    }
+
+    /// Makes the link, replacing a stale one (the lock says nobody serves it).
+    pub fn point_to(&mut self, target: &Path) -> io::Result<()> {
+        if std::fs::symlink_metadata(&self.path).is_ok_and(|m| m.file_type().is_symlink()) {
+            std::fs::remove_file(&self.path)?;
+        }
+        std::os::unix::fs::symlink(target, &self.path)?;
+        self.target = Some(target.to_owned());
+        Ok(())
     }
 }
 
 impl Drop for Link {
     fn drop(&mut self) {
-        if std::fs::read_link(&self.path).is_ok_and(|t| t == self.target) {
+        if let Some(target) = &self.target
+            && std::fs::read_link(&self.path).is_ok_and(|t| &t == target)
+        {
             let _ = std::fs::remove_file(&self.path);
         }
         // Removed while still held: whoever opened it meanwhile sees it is gone and retries.
