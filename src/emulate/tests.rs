@@ -1,3 +1,7 @@
+use dynamixel2::instructions::instruction_id;
+
+use super::packet::{Instruction, Parsed, Parser};
+use super::servo::ERR_INSTRUCTION;
 use super::table::addr;
 use super::*;
 
