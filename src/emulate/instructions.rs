@@ -8,6 +8,9 @@ use super::packet::{self, Instruction, Parsed};
 use super::servo::{ERR_CRC, ERR_INSTRUCTION, ERR_LENGTH, VirtualServo, WriteOutcome, error_name};
 use super::{Emulator, FAST_BULK_READ, FAST_SYNC_READ, Reply, log_value};
 
+/// Control Table Backup (X430/540 firmware 45 and later).
+pub const CONTROL_TABLE_BACKUP: u8 = 0x20;
+
 /// Which Status Return Level a reply needs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Kind {
@@ -146,9 +149,10 @@ impl Emulator {
                 }
                 out
             }
-            instruction_id::REBOOT | instruction_id::FACTORY_RESET | instruction_id::CLEAR => {
-                self.maintenance(&p, &targets, broadcast, now)
-            }
+            instruction_id::REBOOT
+            | instruction_id::FACTORY_RESET
+            | instruction_id::CLEAR
+            | CONTROL_TABLE_BACKUP => self.maintenance(&p, &targets, broadcast, now),
             instruction_id::SYNC_WRITE if broadcast && p.params.len() >= 4 => {
                 self.sync_write(&p.params, now);
                 Vec::new()
@@ -225,7 +229,8 @@ impl Emulator {
         out
     }
 
-    /// Reboot, Factory Reset and Clear: the status first, then the deed.
+    /// Reboot, Factory Reset, Clear and Control Table Backup: the status first, then the
+    /// reboot or reset.
     fn maintenance(
         &mut self,
         p: &Instruction,
@@ -252,12 +257,21 @@ impl Emulator {
                     }
                     _ => Err(ERR_LENGTH),
                 },
-                _ => {
+                instruction_id::CLEAR => {
                     let r = self.servos[i].clear(&p.params);
                     if r.is_ok() {
                         self.log(serde_json::json!({"t": now, "event": "clear", "id": id}));
                     }
                     r
+                }
+                _ => {
+                    let r = self.servos[i].backup(&p.params);
+                    if r.is_ok() {
+                        self.log(serde_json::json!({
+                            "t": now, "event": "backup", "id": id, "option": p.params[0]
+                        }));
+                    }
+                    r.map(|_| ())
                 }
             };
             let error = result.err().unwrap_or(0);
@@ -271,6 +285,7 @@ impl Emulator {
                     instruction_id::FACTORY_RESET => {
                         let _ = s.factory_reset(p.params[0]);
                     }
+                    CONTROL_TABLE_BACKUP if p.params[0] == 0x02 => s.reboot(),
                     _ => {}
                 }
             }

@@ -29,6 +29,8 @@ const MULTI_TURN_GOAL: i64 = 1_048_575;
 /// What a servo on a 12 V bench supply reports.
 const INPUT_VOLTAGE_DV: u16 = 120;
 const TEMPERATURE_C: u8 = 30;
+/// Control Table Backup's fixed parameters after the option ("CTRL").
+pub const BACKUP_KEY: [u8; 4] = [0x43, 0x54, 0x52, 0x4C];
 /// Clear's parameters: reset the multi-turn count ("DXL\"" after option 0x01).
 pub const CLEAR_MULTI_TURN: [u8; 5] = [0x01, 0x44, 0x58, 0x4C, 0x22];
 
@@ -62,6 +64,8 @@ pub struct VirtualServo {
     last_heard: f64,
     /// A Reg Write waiting for Action: address and data.
     registered: Option<(u16, Vec<u8>)>,
+    /// What Control Table Backup stored: (address, bytes) of each item it keeps.
+    backup: Option<Vec<(u16, Vec<u8>)>>,
 }
 
 /// What a write did, for the log.
@@ -114,6 +118,7 @@ impl VirtualServo {
             profile_type: 0,
             last_heard: 0.0,
             registered: None,
+            backup: None,
         };
         s.reset_area(|_| true);
         s.put(addr::ID, &[id]);
@@ -173,6 +178,7 @@ impl VirtualServo {
     /// What a servo does at power-up: RAM at its initial values, holding where it stands.
     fn boot(&mut self) {
         self.reset_area(|i| !i.is_eeprom());
+        self.put(addr::BACKUP_READY, &[u8::from(self.backup.is_some())]);
         let raw = self.position.round() as i64;
         self.set(addr::GOAL_POSITION, raw);
         self.trajectory = self.position;
@@ -542,6 +548,45 @@ impl VirtualServo {
         self.set(addr::GOAL_POSITION, goal);
         self.sync_present();
         Ok(())
+    }
+
+    /// Control Table Backup: 0x01 stores the EEPROM area, the gains, the profile and the
+    /// Indirect Addresses; 0x02 puts the stored EEPROM back (the caller then reboots it).
+    /// Only with torque off, else Result Fail.
+    pub fn backup(&mut self, params: &[u8]) -> Result<u8, u8> {
+        let (&option, key) = params.split_first().ok_or(ERR_RESULT_FAIL)?;
+        if key != BACKUP_KEY || self.torque_on() {
+            return Err(ERR_RESULT_FAIL);
+        }
+        let kept = |i: &Item| {
+            i.is_eeprom()
+                || (76..=90).contains(&i.address)
+                || [addr::PROFILE_ACCELERATION, addr::PROFILE_VELOCITY].contains(&i.address)
+                || i.range == Range::IndirectAddress
+        };
+        match option {
+            0x01 => {
+                let stored = self
+                    .items
+                    .iter()
+                    .filter(|i| i.access == Access::RW && kept(i))
+                    .map(|i| {
+                        let (a, e) = (usize::from(i.address), usize::from(i.end()));
+                        (i.address, self.table[a..e].to_vec())
+                    })
+                    .collect();
+                self.backup = Some(stored);
+                self.put(addr::BACKUP_READY, &[1]);
+            }
+            0x02 => {
+                let stored = self.backup.clone().ok_or(ERR_RESULT_FAIL)?;
+                for (a, bytes) in stored.iter().filter(|(a, _)| *a < RAM_START) {
+                    self.put(*a, bytes);
+                }
+            }
+            _ => return Err(ERR_RESULT_FAIL),
+        }
+        Ok(option)
     }
 
     /// Reboot: RAM back to its initial values (torque off, errors and the watchdog cleared),

@@ -57,6 +57,7 @@ pub mod addr {
     pub const POSITION_TRAJECTORY: u16 = 140;
     pub const PRESENT_INPUT_VOLTAGE: u16 = 144;
     pub const PRESENT_TEMPERATURE: u16 = 146;
+    pub const BACKUP_READY: u16 = 147;
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
