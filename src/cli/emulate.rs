@@ -58,7 +58,9 @@ impl std::str::FromStr for StartPosition {
         let id = id
             .trim()
             .parse()
-            .map_err(|_| format!("'{id}' is not a servo ID (0-252)"))?;
+            .ok()
+            .filter(|&id: &u8| id <= 252)
+            .ok_or_else(|| format!("'{id}' is not a servo ID (0-252)"))?;
         let raw = raw
             .trim()
             .parse()
@@ -73,7 +75,7 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
     let mut servos =
         servos_of(&profile).map_err(|e| bad_input(anyhow!("profile '{}': {e}", profile.name)))?;
     for p in &args.present {
-        let servo = servos.iter_mut().find(|s| s.id == p.id).ok_or_else(|| {
+        let servo = servos.iter_mut().find(|s| s.id() == p.id).ok_or_else(|| {
             bad_input(anyhow!(
                 "--present: no servo with ID {} in profile '{}'",
                 p.id,
@@ -83,7 +85,7 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
         servo.stand_at(p.raw);
     }
     for f in &args.fault {
-        if !servos.iter().any(|s| s.id == f.id) {
+        if !servos.iter().any(|s| s.id() == f.id) {
             return Err(bad_input(anyhow!(
                 "--fault: no servo with ID {} in profile '{}'",
                 f.id,
@@ -91,6 +93,12 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
             )));
         }
     }
+    // The link claimed first: a second emulator on a served link must leave everything alone.
+    // It is made only when serving starts, so that a client never finds a bus that is not
+    // answering yet.
+    let (pty, mut link) = crate::emulate::claim(&args.link)
+        .with_context(|| format!("virtual bus at {}", args.link.display()))
+        .map_err(Failure::Runtime)?;
     let log = match &args.log {
         Some(path) => Some(Box::new(std::io::BufWriter::new(
             std::fs::File::create(path)
@@ -113,12 +121,14 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
         .map(|s| {
             format!(
                 "{} ({})",
-                s.id,
+                s.id(),
                 crate::rig::dynamixel::control::model_name(s.model())
             )
         })
         .collect();
-    let mut emulator = Emulator::new(servos, args.fault.clone(), log).with_echo(args.echo);
+    let mut emulator = Emulator::new(servos, args.fault.clone(), log)
+        .with_echo(args.echo)
+        .with_baud(profile.rig.baud);
     if args.sim {
         emulator = emulator.with_sim(coupling(args, &profile)?);
     }
@@ -128,7 +138,9 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
         args.link.display(),
         describe_sim(args)
     );
-    let served = crate::emulate::run(&mut emulator, &args.link, &stop)
+    let served = link
+        .point_to(pty.slave_path())
+        .and_then(|()| emulator.serve(&pty, &stop))
         .with_context(|| format!("virtual bus at {}", args.link.display()))
         .map_err(Failure::Runtime);
     if args.imu_link.is_some() {
@@ -152,5 +164,27 @@ fn describe_sim(args: &EmulateArgs) -> String {
         (Some(imu), _) => format!(", moved by the simulated arm, its IMU on {}", imu.display()),
         (None, true) => ", moved by the simulated arm".into(),
         (None, false) => String::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config::with_cases(256))]
+        /// `--present` from the command line: parsed or refused, never a panic.
+        #[test]
+        fn any_present_text_parses_or_is_refused(text in ".{0,30}") {
+            if let Ok(p) = text.parse::<StartPosition>() {
+                proptest::prop_assert!(p.id <= 252);
+            }
+        }
+
+        #[test]
+        fn written_start_positions_read_back(id in 0u8..=252, raw in proptest::num::i32::ANY) {
+            let p: StartPosition = format!("{id}:{raw}").parse().unwrap();
+            proptest::prop_assert_eq!((p.id, p.raw), (id, raw));
+        }
     }
 }

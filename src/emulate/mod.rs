@@ -1,32 +1,50 @@
 //! `quell emulate`: a virtual Dynamixel bus. X-series servos (IDs and models from a profile)
-//! answer Protocol 2.0 on a pseudo-terminal, so the hardware path runs, and is tested, without
-//! hardware. Faults can be injected; every Sync Write can be logged as a JSON line.
+//! answer Protocol 2.0 on a pseudo-terminal as the e-manual says they do, so the hardware
+//! path runs, and is tested, without hardware. Replies come after the bytes' wire time at the
+//! bus's baud and each servo's Return Delay Time. Faults can be injected; every write can be
+//! logged as a JSON line (refused ones as refused, with the error).
 
 pub mod coupled;
 pub mod fault;
+mod instructions;
 pub mod packet;
 pub mod pty;
 pub mod servo;
+pub mod table;
 
+use std::collections::VecDeque;
 use std::io::Write;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use coupled::SimCoupling;
-use dynamixel2::instructions::{instruction_id, packet_id};
 use fault::{Fault, FaultKind};
-use packet::{Instruction, Parsed, Parser};
-use servo::{ERR_CRC, ERR_INSTRUCTION, ERR_LENGTH, VirtualServo, WriteOutcome};
+use packet::Parser;
+use servo::{VirtualServo, WriteOutcome, error_name};
 
 use crate::profile::Profile;
 use crate::rig::dynamixel::control;
 
-/// How long the loop waits for bytes before it moves the servos on, ms.
-const POLL_MS: i32 = 1;
+/// Fast Sync Read and Fast Bulk Read (newer than the dynamixel2 crate's list).
+pub const FAST_SYNC_READ: u8 = 0x8A;
+pub const FAST_BULK_READ: u8 = 0x9A;
 
-/// The servos a profile describes, at rest at their home poses.
+/// The longest the loop waits for bytes before it moves the servos on.
+const POLL: Duration = Duration::from_millis(1);
+/// A reply due within this long is waited for awake, s.
+const SPIN_S: f64 = 0.002;
+/// Bits per byte on the wire: start, 8 data, stop.
+const BITS_PER_BYTE: f64 = 10.0;
+
+/// The servos a profile describes, at rest at their home poses, set to the profile's baud.
 pub fn servos_of(profile: &Profile) -> Result<Vec<VirtualServo>, String> {
+    let baud = table::baud_register(profile.rig.baud).ok_or_else(|| {
+        format!(
+            "baud {} is not one an X-series servo has (9600, 57600, 115200, 1M, 2M, 3M, 4M, 4.5M)",
+            profile.rig.baud
+        )
+    })?;
     let mut servos: Vec<VirtualServo> = Vec::new();
     for j in &profile.joints {
         let id =
@@ -37,16 +55,21 @@ pub fn servos_of(profile: &Profile) -> Result<Vec<VirtualServo>, String> {
             None => control::model_number("XM430-W350").unwrap_or(1020),
         };
         let counts = (j.home_deg / 360.0 * control::COUNTS_PER_REV).round() as i32;
-        servos.push(VirtualServo::new(
-            id,
-            model,
-            j.zero_raw + j.direction * counts,
-        ));
+        let mut servo = VirtualServo::new(id, model, j.zero_raw + j.direction * counts);
+        servo.set_baud_register(baud);
+        servos.push(servo);
     }
     Ok(servos)
 }
 
-/// The bus: servos, faults and the log.
+/// One status packet (or part of a fast one) and how long its servo waits before sending it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reply {
+    pub delay_s: f64,
+    pub bytes: Vec<u8>,
+}
+
+/// The bus: servos, faults, the log and the replies on their way.
 pub struct Emulator {
     servos: Vec<VirtualServo>,
     faults: Vec<(Fault, bool)>,
@@ -57,6 +80,16 @@ pub struct Emulator {
     last_step: f64,
     /// Send every received byte straight back (a bus with local echo).
     echo: bool,
+    /// The bus's bit rate, for wire time.
+    baud: u32,
+    /// Replies not yet on the wire: when each is complete (emulator time, s), and its bytes.
+    pending: VecDeque<(f64, Vec<u8>)>,
+    /// When the bus is free again, s.
+    bus_free: f64,
+    /// The bit rate the client talks at, when known: a servo set to another one hears noise.
+    host_baud: Option<u32>,
+    /// Servos the instruction in hand reached through their Secondary ID.
+    quiet: Vec<usize>,
 }
 
 impl std::fmt::Debug for Emulator {
@@ -64,7 +97,21 @@ impl std::fmt::Debug for Emulator {
         f.debug_struct("Emulator")
             .field("servos", &self.servos)
             .field("faults", &self.faults)
+            .field("baud", &self.baud)
             .finish_non_exhaustive()
+    }
+}
+
+/// A little-endian value for the log (signed when it has 4 bytes, like positions).
+fn log_value(data: &[u8]) -> i64 {
+    let v = data
+        .iter()
+        .rev()
+        .fold(0i64, |v, &b| (v << 8) | i64::from(b));
+    if data.len() == 4 {
+        i64::from(v as u32 as i32)
+    } else {
+        v
     }
 }
 
@@ -82,6 +129,11 @@ impl Emulator {
             start: Instant::now(),
             last_step: 0.0,
             echo: false,
+            baud: 1_000_000,
+            pending: VecDeque::new(),
+            bus_free: 0.0,
+            host_baud: None,
+            quiet: Vec::new(),
         }
     }
 
@@ -94,6 +146,12 @@ impl Emulator {
     /// Echoes every received byte back before any reply, as a bus with local echo does.
     pub fn with_echo(mut self, echo: bool) -> Self {
         self.echo = echo;
+        self
+    }
+
+    /// The bus's bit rate (wire time of every byte).
+    pub fn with_baud(mut self, baud: u32) -> Self {
+        self.baud = baud.max(1);
         self
     }
 
@@ -120,6 +178,18 @@ impl Emulator {
         }
     }
 
+    /// A write's log line: "write", or "write_refused" with the error.
+    fn log_write(&mut self, now: f64, id: u8, address: u16, data: &[u8], outcome: WriteOutcome) {
+        let mut line = serde_json::json!({
+            "t": now, "event": "write", "id": id, "address": address, "value": log_value(data)
+        });
+        if let WriteOutcome::Refused(e) = outcome {
+            line["event"] = "write_refused".into();
+            line["error"] = error_name(e).into();
+        }
+        self.log(line);
+    }
+
     /// Moves the servos on to now: faults that come due, the watchdogs, motion.
     pub fn step(&mut self) {
         let now = self.now();
@@ -130,7 +200,7 @@ impl Emulator {
             if !applied && now >= f.at_s {
                 self.faults[i].1 = true;
                 if f.kind == FaultKind::HwError
-                    && let Some(s) = self.servos.iter_mut().find(|s| s.id == f.id)
+                    && let Some(s) = self.servos.iter_mut().find(|s| s.id() == f.id)
                 {
                     s.fail_hardware();
                 }
@@ -141,7 +211,7 @@ impl Emulator {
         let mut tripped = Vec::new();
         for s in &mut self.servos {
             if s.step(now, dt) {
-                tripped.push(s.id);
+                tripped.push(s.id());
             }
         }
         if let Some(sim) = &mut self.sim {
@@ -152,288 +222,100 @@ impl Emulator {
         }
     }
 
-    /// Handles one parsed packet; the bytes to send back.
-    pub fn handle(&mut self, parsed: Parsed) -> Vec<u8> {
-        let now = self.now();
-        match parsed {
-            Parsed::BadCrc(id) => self.reply(id, now, |_| Ok(Vec::new()), ERR_CRC),
-            Parsed::Packet(p) => self.instruction(p, now),
+    /// Puts `replies` to an instruction of `wire_len` bytes that arrived at `now` on the
+    /// bus's timeline: the instruction's own bytes first, then each servo's Return Delay Time
+    /// and bytes, one after the other.
+    fn schedule(&mut self, now: f64, wire_len: usize, replies: Vec<Reply>) {
+        let byte_s = BITS_PER_BYTE / f64::from(self.host_baud.unwrap_or(self.baud));
+        let mut t = now.max(self.bus_free) + wire_len as f64 * byte_s;
+        for r in replies {
+            t += r.delay_s + r.bytes.len() as f64 * byte_s;
+            self.pending.push_back((t, r.bytes));
         }
-    }
-
-    /// A status packet from servo `id` (if it exists and answers): `body` gives its
-    /// parameters or an error number; `error` forces one.
-    fn reply(
-        &mut self,
-        id: u8,
-        now: f64,
-        body: impl FnOnce(&mut VirtualServo) -> Result<Vec<u8>, u8>,
-        error: u8,
-    ) -> Vec<u8> {
-        if self.fault_active(FaultKind::Silent, id, now) {
-            return Vec::new();
-        }
-        let corrupt = self.fault_active(FaultKind::Crc, id, now);
-        let Some(s) = self.servos.iter_mut().find(|s| s.id == id) else {
-            return Vec::new();
-        };
-        let (err, params) = if error != 0 {
-            (error, Vec::new())
-        } else {
-            match body(s) {
-                Ok(p) => (0, p),
-                Err(e) => (e, Vec::new()),
-            }
-        };
-        packet::status(id, s.error_byte(err), &params, corrupt)
-    }
-
-    fn instruction(&mut self, p: Instruction, now: f64) -> Vec<u8> {
-        let broadcast = p.id == packet_id::BROADCAST;
-        // Every instruction on the bus feeds the watchdog of the servos it reaches, unless
-        // they have gone silent (a dead servo hears nothing).
-        for i in 0..self.servos.len() {
-            let id = self.servos[i].id;
-            if (broadcast || id == p.id) && !self.fault_active(FaultKind::Silent, id, now) {
-                self.servos[i].heard(now);
-            }
-        }
-        let u16_at = |i: usize| u16::from_le_bytes([p.params[i], p.params[i + 1]]);
-        match p.instruction {
-            instruction_id::PING if broadcast => {
-                let ids: Vec<u8> = self.servos.iter().map(|s| s.id).collect();
-                ids.into_iter()
-                    .flat_map(|id| self.reply(id, now, |s| Ok(s.ping()), 0))
-                    .collect()
-            }
-            instruction_id::PING => self.reply(p.id, now, |s| Ok(s.ping()), 0),
-            instruction_id::READ if p.params.len() == 4 => {
-                let (address, len) = (u16_at(0), u16_at(2));
-                self.reply(p.id, now, |s| s.read(address, len), 0)
-            }
-            instruction_id::WRITE if p.params.len() > 2 && !broadcast => {
-                let address = u16_at(0);
-                let data = p.params[2..].to_vec();
-                let value = data
-                    .iter()
-                    .rev()
-                    .fold(0i64, |v, &b| (v << 8) | i64::from(b));
-                self.log(serde_json::json!({
-                    "t": now, "event": "write", "id": p.id, "address": address, "value": value
-                }));
-                self.reply(
-                    p.id,
-                    now,
-                    |s| match s.write(address, &data) {
-                        WriteOutcome::Done => Ok(Vec::new()),
-                        WriteOutcome::Refused(e) => Err(e),
-                    },
-                    0,
-                )
-            }
-            instruction_id::SYNC_WRITE if p.params.len() >= 4 => {
-                self.sync_write(&p.params, now);
-                Vec::new()
-            }
-            instruction_id::SYNC_READ if p.params.len() >= 4 => {
-                let (address, len) = (u16_at(0), u16_at(2));
-                // Each servo answers after the one before it in the list: a silent one
-                // leaves the rest of the chain waiting, as on the real bus.
-                let mut out = Vec::new();
-                for &id in &p.params[4..] {
-                    let status = self.reply(id, now, |s| s.read(address, len), 0);
-                    if status.is_empty() {
-                        break;
-                    }
-                    out.extend(status);
-                }
-                out
-            }
-            instruction_id::REBOOT if !broadcast => {
-                self.log(serde_json::json!({"t": now, "event": "reboot", "id": p.id}));
-                self.reply(
-                    p.id,
-                    now,
-                    |s| {
-                        s.reboot();
-                        Ok(Vec::new())
-                    },
-                    0,
-                )
-            }
-            instruction_id::READ
-            | instruction_id::WRITE
-            | instruction_id::SYNC_WRITE
-            | instruction_id::SYNC_READ => self.reply(p.id, now, |_| Ok(Vec::new()), ERR_LENGTH),
-            _ => self.reply(p.id, now, |_| Ok(Vec::new()), ERR_INSTRUCTION),
-        }
-    }
-
-    /// Sync Write: `address`, `len`, then (ID, `len` bytes) per servo. No replies.
-    fn sync_write(&mut self, params: &[u8], now: f64) {
-        let address = u16::from_le_bytes([params[0], params[1]]);
-        let len = usize::from(u16::from_le_bytes([params[2], params[3]]));
-        if len == 0 {
-            return;
-        }
-        let mut values = serde_json::Map::new();
-        for chunk in params[4..].chunks_exact(len + 1) {
-            let (id, data) = (chunk[0], &chunk[1..]);
-            let value = data
-                .iter()
-                .rev()
-                .fold(0i64, |v, &b| (v << 8) | i64::from(b));
-            // Goal Position is signed.
-            let value = if len == 4 {
-                i64::from(value as u32 as i32)
-            } else {
-                value
-            };
-            values.insert(id.to_string(), value.into());
-            if self.fault_active(FaultKind::Silent, id, now) {
-                continue;
-            }
-            if let Some(s) = self.servos.iter_mut().find(|s| s.id == id) {
-                let _ = s.write(address, data); // no status packet to carry a refusal
-            }
-        }
-        self.log(serde_json::json!({
-            "t": now, "event": "sync_write", "address": address, "goals": values
-        }));
+        self.bus_free = t;
     }
 
     /// Serves the bus on `pty` until `stop` is set.
     pub fn serve(&mut self, pty: &pty::Pty, stop: &AtomicBool) -> std::io::Result<()> {
+        realtime();
         let mut parser = Parser::default();
         let mut buf = [0u8; 4096];
         while !stop.load(Ordering::Relaxed) {
-            let n = pty.read(&mut buf, POLL_MS)?;
+            self.send_due(pty)?;
+            let now = self.now();
+            let wait = self.pending.front().map_or(POLL, |(due, _)| {
+                Duration::from_secs_f64((due - now - SPIN_S).max(0.0)).min(POLL)
+            });
+            let n = pty.read(&mut buf, wait)?;
             self.step();
             if n > 0 {
                 if self.echo {
                     pty.write(&buf[..n])?;
                 }
                 parser.push(&buf[..n]);
+                self.host_baud = pty.client_baud();
                 while let Some(parsed) = parser.next_packet() {
-                    let out = self.handle(parsed);
-                    if !out.is_empty() {
-                        pty.write(&out)?;
-                    }
+                    let arrived = self.now();
+                    let replies = self.handle(parsed);
+                    self.schedule(arrived, parser.last_len(), replies);
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the replies whose time has come. One due within [`SPIN_S`] is waited for
+    /// awake: on a loaded machine a second sleep per exchange can cost tens of ms, more than
+    /// a host's timeout, where the real bus is never late.
+    fn send_due(&mut self, pty: &pty::Pty) -> std::io::Result<()> {
+        while let Some(&(due, _)) = self.pending.front() {
+            let now = self.now();
+            if due > now + SPIN_S {
+                return Ok(());
+            }
+            while self.now() < due {
+                std::hint::spin_loop();
+            }
+            if let Some((_, bytes)) = self.pending.pop_front() {
+                pty.write(&bytes)?;
             }
         }
         Ok(())
     }
 }
 
-/// Opens a pty, links `link` to it and serves `emulator` until `stop` is set; the link is
-/// removed on the way out.
-pub fn run(emulator: &mut Emulator, link: &Path, stop: &AtomicBool) -> std::io::Result<()> {
+/// SCHED_FIFO priority of the bus: above quell's control loop (10). Real servos are hardware
+/// and never starved by the host; on a small machine the control loop's spinning could
+/// otherwise keep the emulator off the CPU for longer than a status timeout.
+const REALTIME_PRIORITY: libc::c_int = 20;
+
+/// Asks for real-time scheduling for the calling thread; without it (no privilege) the bus
+/// still works, with replies late under load.
+fn realtime() {
+    let param = libc::sched_param {
+        sched_priority: REALTIME_PRIORITY,
+    };
+    // SAFETY: plain syscalls on the calling thread (pid 0) with a valid parameter.
+    let ok = unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong);
+        libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0
+    };
+    if !ok {
+        eprintln!(
+            "note: no real-time priority for the virtual bus ({}); replies may be late under load",
+            std::io::Error::last_os_error()
+        );
+    }
+}
+
+/// Opens a pty and claims `link` for it (refused while another emulator serves `link`); the
+/// caller makes the link with [`pty::Link::point_to`] once it is ready to serve. The link goes
+/// when the [`pty::Link`] is dropped, if it still points at this pty.
+pub fn claim(link: &Path) -> std::io::Result<(pty::Pty, pty::Link)> {
+    let link = pty::Link::claim(link)?;
     let pty = pty::Pty::open()?;
-    let _link = pty::Link::create(link, pty.slave_path())?;
-    emulator.serve(&pty, stop)
+    Ok((pty, link))
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn bus(faults: &[&str]) -> Emulator {
-        let servos = vec![
-            VirtualServo::new(1, 1100, 2048),
-            VirtualServo::new(2, 1000, 2048),
-        ];
-        let faults = faults.iter().map(|f| f.parse().unwrap()).collect();
-        Emulator::new(servos, faults, None)
-    }
-
-    fn ask(emu: &mut Emulator, id: u8, instruction: u8, params: &[u8]) -> Vec<Parsed> {
-        let out = emu.handle(Parsed::Packet(Instruction {
-            id,
-            instruction,
-            params: params.to_vec(),
-        }));
-        // Status packets frame like instruction packets: the parser reads them back.
-        let mut p = Parser::default();
-        p.push(&out);
-        std::iter::from_fn(|| p.next_packet()).collect()
-    }
-
-    fn status_of(parsed: &Parsed) -> (u8, u8, Vec<u8>) {
-        match parsed {
-            Parsed::Packet(i) => (i.id, i.params[0], i.params[1..].to_vec()),
-            Parsed::BadCrc(id) => panic!("bad CRC from {id}"),
-        }
-    }
-
-    const SYNC_READ_POSITION: [u8; 6] = [132, 0, 4, 0, 1, 2];
-
-    #[test]
-    fn ping_reports_the_model() {
-        let mut emu = bus(&[]);
-        let replies = ask(&mut emu, 2, instruction_id::PING, &[]);
-        assert_eq!(status_of(&replies[0]), (2, 0, vec![0xE8, 0x03, 45]));
-        assert!(ask(&mut emu, 7, instruction_id::PING, &[]).is_empty());
-    }
-
-    #[test]
-    fn a_silent_servo_leaves_the_sync_read_chain_waiting() {
-        let mut emu = bus(&["silent:1"]);
-        emu.step();
-        assert!(
-            ask(
-                &mut emu,
-                0xFE,
-                instruction_id::SYNC_READ,
-                &SYNC_READ_POSITION
-            )
-            .is_empty()
-        );
-        let mut emu = bus(&["silent:2"]);
-        emu.step();
-        let replies = ask(
-            &mut emu,
-            0xFE,
-            instruction_id::SYNC_READ,
-            &SYNC_READ_POSITION,
-        );
-        assert_eq!(replies.len(), 1);
-        assert_eq!(
-            status_of(&replies[0]),
-            (1, 0, 2048i32.to_le_bytes().to_vec())
-        );
-    }
-
-    #[test]
-    fn faults_show_in_the_status_packets() {
-        let mut emu = bus(&["crc:2", "hwerror:1"]);
-        emu.step();
-        let replies = ask(
-            &mut emu,
-            0xFE,
-            instruction_id::SYNC_READ,
-            &SYNC_READ_POSITION,
-        );
-        let (id, error, data) = status_of(&replies[0]);
-        assert_eq!((id, error & servo::ALERT, data.len()), (1, servo::ALERT, 4));
-        assert_eq!(replies[1], Parsed::BadCrc(2));
-        let hw = ask(&mut emu, 1, instruction_id::READ, &[70, 0, 1, 0]);
-        assert_eq!(status_of(&hw[0]).2, vec![0x20]);
-    }
-
-    #[test]
-    fn sync_write_moves_the_goals() {
-        let mut emu = bus(&[]);
-        for id in [1, 2] {
-            let r = ask(&mut emu, id, instruction_id::WRITE, &[64, 0, 1]);
-            assert_eq!(status_of(&r[0]).1, 0);
-        }
-        let mut params = vec![116, 0, 4, 0, 1];
-        params.extend(2100i32.to_le_bytes());
-        params.push(2);
-        params.extend(2000i32.to_le_bytes());
-        assert!(ask(&mut emu, 0xFE, instruction_id::SYNC_WRITE, &params).is_empty());
-        assert_eq!(emu.servos[0].goal(), 2100);
-        assert_eq!(emu.servos[1].goal(), 2000);
-    }
-}
+mod tests;
