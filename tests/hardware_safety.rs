@@ -33,8 +33,8 @@ fn patient() -> String {
     fixture("bench-patient.toml")
 }
 
-/// Every goal the emulator received, (servo id, raw): single writes to Goal Position (116)
-/// and every Sync Write of it.
+/// Every goal quell sent, (servo id, raw): single writes to Goal Position (116), accepted or
+/// refused by the servo, and every Sync Write of it.
 fn every_goal(emu: &Emulator) -> Vec<(i64, i64)> {
     let mut goals = Vec::new();
     for v in emu.log() {
@@ -42,7 +42,7 @@ fn every_goal(emu: &Emulator) -> Vec<(i64, i64)> {
             continue;
         }
         match v["event"].as_str() {
-            Some("write") => goals.push((
+            Some("write" | "write_refused") => goals.push((
                 v["id"].as_i64().unwrap(),
                 // Logged unsigned; Goal Position is signed.
                 i64::from(v["value"].as_i64().unwrap() as u32 as i32),
@@ -59,8 +59,9 @@ fn every_goal(emu: &Emulator) -> Vec<(i64, i64)> {
 }
 
 fn torque_on_writes(emu: &Emulator) -> Vec<Value> {
-    emu.events("write")
-        .into_iter()
+    let mut sent = emu.events("write");
+    sent.extend(emu.events("write_refused"));
+    sent.into_iter()
         .filter(|w| w["address"] == 64 && w["value"] == 1)
         .collect()
 }
@@ -215,9 +216,10 @@ fn a_second_process_on_the_bus_is_refused_at_once_and_the_first_completes() {
     // The second sent nothing: no torque write, no goal but the first's own stream (10°).
     let log = emu.log();
     assert!(
-        log[log_before..]
-            .iter()
-            .all(|v| v["event"] != "write" || v["address"] != 64),
+        log[log_before..].iter().all(|v| !matches!(
+            v["event"].as_str(),
+            Some("write" | "write_refused")
+        ) || v["address"] != 64),
         "a torque write reached the servos during the first move"
     );
     assert!(
@@ -248,7 +250,10 @@ fn an_echoing_bus_is_named_not_a_panic() {
         )),
         "{stderr}"
     );
-    assert!(emu.events("write").is_empty(), "nothing may be written");
+    assert!(
+        emu.events("write").is_empty() && emu.events("write_refused").is_empty(),
+        "nothing may be written"
+    );
     assert!(every_goal(&emu).is_empty());
 }
 

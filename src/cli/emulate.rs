@@ -172,7 +172,7 @@ mod tests {
     use super::*;
 
     proptest::proptest! {
-        #![proptest_config(proptest::test_runner::Config::with_cases(256))]
+        #![proptest_config(crate::testing::proptest_cases(256))]
         /// `--present` from the command line: parsed or refused, never a panic.
         #[test]
         fn any_present_text_parses_or_is_refused(text in ".{0,30}") {

@@ -77,7 +77,7 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::test_runner::Config::with_cases(256))]
+        #![proptest_config(crate::testing::proptest_cases(256))]
         /// Anything on the command line: an error or a fault, never a panic.
         #[test]
         fn any_text_parses_or_is_refused(text in ".{0,40}") {

@@ -298,7 +298,7 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::test_runner::Config::with_cases(256))]
+        #![proptest_config(crate::testing::proptest_cases(256))]
         /// Any bytes from outside: no panic, and the next valid packet after them still comes
         /// out whole.
         #[test]

@@ -245,7 +245,7 @@ fn a_secondary_id_is_obeyed_without_a_reply() {
 }
 
 proptest::proptest! {
-    #![proptest_config(proptest::test_runner::Config::with_cases(512))]
+    #![proptest_config(crate::testing::proptest_cases(512))]
     /// Any instruction from outside: no panic, every reply frames and checks out, the ID
     /// stays a valid one.
     #[test]
