@@ -1,11 +1,13 @@
 //! The paper's experiment (Table I): from (0°, 0°) to poses A, B and C, one raw and one shaped
-//! move each, residual amplitude on the truth channel; and the robustness sweep that tells a
-//! user which shaper to choose.
+//! move each; and the robustness sweep that tells a user which shaper to choose. Every figure
+//! comes from the IMU alone (a real arm has no laser tracker), with the truth channel's beside
+//! it where the rig has one.
 
 use serde::Serialize;
 
+use crate::analysis::AnalysisConfig;
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, execute, tip_p2p_mm};
+use crate::moves::{MoveError, MoveSpec, Residual, execute, measure, tip_p2p_mm};
 use crate::rig::Rig;
 use crate::schedule::{Policy, ScheduleError, chain_at, chain_of};
 use crate::shaping::{Shaper, ShaperKind};
@@ -54,21 +56,42 @@ pub struct Setup {
     pub window_s: f64,
     pub control_rate_hz: f64,
     pub sample_rate_hz: f64,
+    /// How residual windows are analysed (the settling band, the tilt correction's arm).
+    pub analysis: AnalysisConfig,
 }
 
+/// One pose's raw and shaped moves. The truth channel's figures (`raw_mm`, `shaped_mm`,
+/// `reduction_pct`) are null without one; the IMU's are null where a window held no mode to
+/// estimate the displacement by.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Row {
     pub name: String,
     pub to_deg: Vec<f64>,
-    pub raw_mm: f64,
-    pub shaped_mm: f64,
-    pub reduction_pct: f64,
+    pub raw_mm: Option<f64>,
+    pub shaped_mm: Option<f64>,
+    pub reduction_pct: Option<f64>,
+    pub imu_raw_mm: Option<f64>,
+    pub imu_shaped_mm: Option<f64>,
+    pub imu_reduction_pct: Option<f64>,
+    /// From the command's start until the tip stays within the settling band (IMU), s.
+    pub raw_settle_s: Option<f64>,
+    pub shaped_settle_s: Option<f64>,
+    /// Whether those lie past the window's end, extrapolated from the modes' decay.
+    pub raw_settle_extrapolated: bool,
+    pub shaped_settle_extrapolated: bool,
     pub time_penalty_s: f64,
-    /// With refinement: the refined chain's residual, its reduction, and the trials it took.
+    /// With refinement: the refined chain's residual (truth and IMU), their reductions, and
+    /// the trials it took.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refined_mm: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refined_reduction_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refined_imu_mm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refined_imu_reduction_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refined_settle_s: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trials: Option<usize>,
 }
@@ -83,26 +106,50 @@ pub enum ExperimentError {
     NoTruth,
 }
 
-/// Tip residual (mm, peak-to-peak) of one move from [`START_DEG`] to `to_deg`.
+fn spec(to_deg: &[f64], shaper: Option<Shaper>, setup: &Setup) -> MoveSpec {
+    MoveSpec {
+        from: START_DEG.iter().map(|d| d.to_radians()).collect(),
+        to: to_deg.iter().map(|d| d.to_radians()).collect(),
+        shaper,
+        window_s: setup.window_s,
+        control_rate_hz: setup.control_rate_hz,
+    }
+}
+
+/// True tip residual (mm, peak-to-peak) of one move from [`START_DEG`] to `to_deg`; an error
+/// on a rig without a truth channel.
 pub fn residual_mm(
     rig: &mut dyn Rig,
     to_deg: &[f64],
     shaper: Option<Shaper>,
     setup: &Setup,
 ) -> Result<f64, ExperimentError> {
-    let spec = MoveSpec {
-        from: START_DEG.iter().map(|d| d.to_radians()).collect(),
-        to: to_deg.iter().map(|d| d.to_radians()).collect(),
-        shaper,
-        window_s: setup.window_s,
-        control_rate_hz: setup.control_rate_hz,
-    };
-    let record = execute(rig, &spec)?;
+    let record = execute(rig, &spec(to_deg, shaper, setup))?;
     tip_p2p_mm(record.residual()).ok_or(ExperimentError::NoTruth)
+}
+
+/// The measured residual (IMU estimate, truth where there is one, settling times) of one move
+/// from [`START_DEG`] to `to_deg`.
+pub fn residual(
+    rig: &mut dyn Rig,
+    to_deg: &[f64],
+    shaper: Option<Shaper>,
+    setup: &Setup,
+) -> Result<Residual, ExperimentError> {
+    if !rig.has_imu() {
+        return Err(MoveError::NoImu.into());
+    }
+    let record = execute(rig, &spec(to_deg, shaper, setup))?;
+    Ok(measure(&record, 0.0, setup.sample_rate_hz, &setup.analysis))
 }
 
 fn reduction(raw: f64, shaped: f64) -> f64 {
     100.0 * (1.0 - shaped / raw)
+}
+
+/// The reduction where both figures are known.
+fn reduction_of(raw: Option<f64>, shaped: Option<f64>) -> Option<f64> {
+    raw.zip(shaped).map(|(r, s)| reduction(r, s))
 }
 
 /// Table I: a raw and a map-shaped move to each of the paper's poses.
@@ -128,18 +175,28 @@ pub fn table_into(
 ) -> Result<(), ExperimentError> {
     for p in &PAPER {
         let chain = chain_at(map, &p.to_deg, policy)?.shaper;
-        let raw_mm = residual_mm(rig, &p.to_deg, None, setup)?;
+        let raw = residual(rig, &p.to_deg, None, setup)?;
         let time_penalty_s = chain.duration();
-        let shaped_mm = residual_mm(rig, &p.to_deg, Some(chain), setup)?;
+        let shaped = residual(rig, &p.to_deg, Some(chain), setup)?;
         rows.push(Row {
             name: p.name.to_string(),
             to_deg: p.to_deg.to_vec(),
-            raw_mm,
-            shaped_mm,
-            reduction_pct: reduction(raw_mm, shaped_mm),
+            raw_mm: raw.tip_p2p_mm,
+            shaped_mm: shaped.tip_p2p_mm,
+            reduction_pct: reduction_of(raw.tip_p2p_mm, shaped.tip_p2p_mm),
+            imu_raw_mm: raw.imu_tip_p2p_mm,
+            imu_shaped_mm: shaped.imu_tip_p2p_mm,
+            imu_reduction_pct: reduction_of(raw.imu_tip_p2p_mm, shaped.imu_tip_p2p_mm),
+            raw_settle_s: raw.settle_s,
+            shaped_settle_s: shaped.settle_s,
+            raw_settle_extrapolated: raw.settle_extrapolated,
+            shaped_settle_extrapolated: shaped.settle_extrapolated,
             time_penalty_s,
             refined_mm: None,
             refined_reduction_pct: None,
+            refined_imu_mm: None,
+            refined_imu_reduction_pct: None,
+            refined_settle_s: None,
             trials: None,
         });
     }
@@ -147,13 +204,16 @@ pub fn table_into(
 }
 
 /// One line of the robustness sweep: every shaper's reduction with the map's frequencies off by
-/// `error_pct`, per pose (A, B, C) and on average.
+/// `error_pct`, per pose (A, B, C) and on average, from the IMU (null for a window that held
+/// no mode to estimate by; the mean is over the others), and by the truth where there is one.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Robustness {
     pub error_pct: f64,
     pub shaper: ShaperKind,
-    pub reduction_pct: Vec<f64>,
+    pub reduction_pct: Vec<Option<f64>>,
     pub mean_reduction_pct: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth_reduction_pct: Option<Vec<f64>>,
 }
 
 /// Sweeps a deliberate frequency error over the map's modes for each shaper kind.
@@ -181,30 +241,36 @@ pub fn robustness_into(
     errors_pct: &[f64],
     out: &mut Vec<Robustness>,
 ) -> Result<(), ExperimentError> {
-    let raw: Vec<f64> = PAPER
+    let raw: Vec<Residual> = PAPER
         .iter()
-        .map(|p| residual_mm(rig, &p.to_deg, None, setup))
+        .map(|p| residual(rig, &p.to_deg, None, setup))
         .collect::<Result<_, _>>()?;
     for &kind in kinds {
         for &e in errors_pct {
             let mut reductions = Vec::new();
-            for (p, raw_mm) in PAPER.iter().zip(&raw) {
+            let mut truth = Vec::new();
+            for (p, raw) in PAPER.iter().zip(&raw) {
                 let modes = chain_at(map, &p.to_deg, policy)?.modes;
                 let pairs: Vec<(f64, f64)> = modes
                     .iter()
                     .map(|m| (m.freq_hz * (1.0 + e / 100.0), m.zeta))
                     .collect();
                 let chain = chain_of(kind, &pairs, policy.ei_tolerance)?;
-                reductions.push(reduction(
-                    *raw_mm,
-                    residual_mm(rig, &p.to_deg, Some(chain), setup)?,
-                ));
+                let shaped = residual(rig, &p.to_deg, Some(chain), setup)?;
+                reductions.push(reduction_of(raw.imu_tip_p2p_mm, shaped.imu_tip_p2p_mm));
+                truth.push(reduction_of(raw.tip_p2p_mm, shaped.tip_p2p_mm));
             }
+            let known: Vec<f64> = reductions.iter().flatten().copied().collect();
             out.push(Robustness {
                 error_pct: e,
                 shaper: kind,
-                mean_reduction_pct: reductions.iter().sum::<f64>() / reductions.len() as f64,
+                mean_reduction_pct: if known.is_empty() {
+                    f64::NAN
+                } else {
+                    known.iter().sum::<f64>() / known.len() as f64
+                },
                 reduction_pct: reductions,
+                truth_reduction_pct: truth.into_iter().collect(),
             });
         }
     }
@@ -229,6 +295,7 @@ pub fn refine_rows(
         sample_rate_hz: setup.sample_rate_hz,
         band,
         max_trials,
+        analysis: setup.analysis,
     };
     for row in rows.iter_mut() {
         let refined =
@@ -238,9 +305,12 @@ pub fn refine_rows(
     }
     for row in rows.iter_mut() {
         let chain = chain_at(map, &row.to_deg, policy)?.shaper;
-        let refined_mm = residual_mm(rig, &row.to_deg, Some(chain), setup)?;
-        row.refined_mm = Some(refined_mm);
-        row.refined_reduction_pct = Some(reduction(row.raw_mm, refined_mm));
+        let refined = residual(rig, &row.to_deg, Some(chain), setup)?;
+        row.refined_mm = refined.tip_p2p_mm;
+        row.refined_reduction_pct = reduction_of(row.raw_mm, refined.tip_p2p_mm);
+        row.refined_imu_mm = refined.imu_tip_p2p_mm;
+        row.refined_imu_reduction_pct = reduction_of(row.imu_raw_mm, refined.imu_tip_p2p_mm);
+        row.refined_settle_s = refined.settle_s;
     }
     Ok(())
 }

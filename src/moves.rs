@@ -244,13 +244,27 @@ pub fn execute_observed(
     })
 }
 
-/// Residual amplitude as DESIGN.md defines it, and the modes in the window.
+/// Residual amplitude as DESIGN.md defines it, how soon the tip settles, and the modes in the
+/// window.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Residual {
     pub window_s: f64,
     /// Peak-to-peak of the tip position (the larger in-plane component), mm; `None` without a
     /// truth channel.
     pub tip_p2p_mm: Option<f64>,
+    /// The same from the IMU alone (see [`crate::analysis::displacement`]), mm; `None` when the
+    /// window holds no mode to estimate it by.
+    pub imu_tip_p2p_mm: Option<f64>,
+    /// From the command's start until the tip stays within ±`settle_band_mm` of rest, by the
+    /// IMU estimate, s; `None` when it cannot be told (no modes, a mode of unknown damping).
+    pub settle_s: Option<f64>,
+    /// Whether `settle_s` lies past the window's end, extrapolated from the modes' decay.
+    pub settle_extrapolated: bool,
+    /// The same by the truth channel, s; `None` without one, or when the tip was still outside
+    /// the band near the window's end.
+    pub settle_truth_s: Option<f64>,
+    /// The band the settling times are taken in, mm.
+    pub settle_band_mm: f64,
     /// Peak-to-peak of the IMU (the largest axis), m/s².
     pub imu_p2p_mps2: f64,
     pub modes: Vec<Mode>,
@@ -277,6 +291,35 @@ pub fn tip_p2p_mm(window: &[Sample]) -> Option<f64> {
     Some(1e3 * component(0).max(component(1)))
 }
 
+/// The tip's rest is taken as its mean over this last stretch of the window, s ...
+const TRUTH_REST_S: f64 = 1.0;
+/// ... and a tip still outside the band this close to the window's end has not settled, s.
+const TRUTH_UNSETTLED_S: f64 = 0.5;
+
+/// From `start_s` until the true tip stays within ±`band_mm` of its rest, s: `samples` run from
+/// the command's start to the window's end. `None` without truth, or when the tip was still
+/// outside the band in the window's last half second.
+pub fn truth_settle_s(samples: &[Sample], start_s: f64, band_mm: f64) -> Option<f64> {
+    let tips: Vec<(f64, [f64; 2])> = samples
+        .iter()
+        .map(|s| s.tip.map(|p| (s.t, p)))
+        .collect::<Option<_>>()?;
+    let &(end, _) = tips.last()?;
+    let tail: Vec<[f64; 2]> = tips
+        .iter()
+        .filter(|(t, _)| *t >= end - TRUTH_REST_S)
+        .map(|(_, p)| *p)
+        .collect();
+    let rest = [0, 1].map(|c| tail.iter().map(|p| p[c]).sum::<f64>() / tail.len() as f64);
+    let band = band_mm / 1e3;
+    let outside = |p: &[f64; 2]| (0..2).any(|c| (p[c] - rest[c]).abs() > band);
+    match tips.iter().rposition(|(_, p)| outside(p)) {
+        None => Some(0.0),
+        Some(i) if tips[i].0 > end - TRUTH_UNSETTLED_S => None,
+        Some(i) => Some(tips.get(i + 1).map_or(end, |(t, _)| *t) - start_s),
+    }
+}
+
 /// Measures the residual window of a move, from `skip_s` after the command ended; `analysis`
 /// finds its modes (none when the window is too short for the analysis band).
 pub fn measure(
@@ -285,13 +328,58 @@ pub fn measure(
     sample_rate_hz: f64,
     analysis: &AnalysisConfig,
 ) -> Residual {
-    measure_window(record.residual_after(skip_s), sample_rate_hz, analysis).0
+    measure_analysed(record, skip_s, sample_rate_hz, analysis).0
+}
+
+/// [`measure`], also returning the window's analysis (its spectrum) where it could run.
+pub fn measure_analysed(
+    record: &MoveRecord,
+    skip_s: f64,
+    sample_rate_hz: f64,
+    analysis: &AnalysisConfig,
+) -> (Residual, Option<WindowAnalysis>) {
+    let window = record.residual_after(skip_s);
+    let first = record.samples.partition_point(|s| s.t < record.start_s);
+    let lead_s = window.first().map_or(0.0, |s| s.t - record.start_s);
+    let (mut residual, analysed) = measure_window_after(window, lead_s, sample_rate_hz, analysis);
+    residual.settle_truth_s = truth_settle_s(
+        &record.samples[first..],
+        record.start_s,
+        analysis.settle_band_mm,
+    );
+    (residual, analysed)
 }
 
 /// [`measure`] on a window of samples, also returning the window's analysis (its spectrum)
-/// where the analysis could run.
+/// where the analysis could run; settling times count from the window's start.
 pub fn measure_window(
     window: &[Sample],
+    sample_rate_hz: f64,
+    analysis: &AnalysisConfig,
+) -> (Residual, Option<WindowAnalysis>) {
+    let (mut residual, analysed) = measure_window_after(window, 0.0, sample_rate_hz, analysis);
+    residual.settle_truth_s = window
+        .first()
+        .and_then(|f| truth_settle_s(window, f.t, analysis.settle_band_mm));
+    (residual, analysed)
+}
+
+/// The tilt correction's arm: the link lengths where the profile knows them, link 1 at the
+/// shoulder servo's angle at the window's end.
+fn kinematics(
+    window: &[Sample],
+    analysis: &AnalysisConfig,
+) -> Option<crate::analysis::displacement::Kinematics> {
+    let lengths = analysis.link_lengths_m?;
+    let link1_rad = *window.last()?.joints.first()?;
+    Some(crate::analysis::displacement::Kinematics { lengths, link1_rad })
+}
+
+/// The window's measures, its settling time counted from `lead_s` before its start (the
+/// command's start); the truth's settling time is left to the caller.
+fn measure_window_after(
+    window: &[Sample],
+    lead_s: f64,
     sample_rate_hz: f64,
     analysis: &AnalysisConfig,
 ) -> (Residual, Option<WindowAnalysis>) {
@@ -307,17 +395,33 @@ pub fn measure_window(
             AxisChoice::Auto,
         )
     });
+    let modes = analysed
+        .as_ref()
+        .map(|w| w.modes.clone())
+        .unwrap_or_default();
+    let estimate = crate::analysis::displacement::estimate(
+        [&axes[0], &axes[1], &axes[2]],
+        sample_rate_hz,
+        &modes,
+        analysis.settle_band_mm,
+        kinematics(window, analysis),
+    );
     let residual = Residual {
         window_s: window
             .last()
             .zip(window.first())
             .map_or(0.0, |(l, f)| l.t - f.t),
         tip_p2p_mm: tip_p2p_mm(window),
-        imu_p2p_mps2,
-        modes: analysed
+        imu_tip_p2p_mm: estimate.as_ref().map(|e| e.p2p_mm),
+        settle_s: estimate
             .as_ref()
-            .map(|w| w.modes.clone())
-            .unwrap_or_default(),
+            .and_then(|e| e.settle_s)
+            .map(|s| lead_s + s),
+        settle_extrapolated: estimate.as_ref().is_some_and(|e| e.extrapolated),
+        settle_truth_s: None,
+        settle_band_mm: analysis.settle_band_mm,
+        imu_p2p_mps2,
+        modes,
         analysis_error: analysed.as_ref().err().map(ToString::to_string),
     };
     (residual, analysed.ok())

@@ -297,6 +297,13 @@ pub struct Analysis {
     pub modes: usize,
     /// Length of the residual window after a move, s.
     pub window_s: f64,
+    /// The tip has settled once it stays within ± this of rest, mm.
+    #[serde(default = "default_settle_band")]
+    pub settle_band_mm: f64,
+}
+
+fn default_settle_band() -> f64 {
+    2.0
 }
 
 impl Default for Analysis {
@@ -305,6 +312,7 @@ impl Default for Analysis {
             band_hz: [0.5, 20.0],
             modes: 2,
             window_s: 4.0,
+            settle_band_mm: default_settle_band(),
         }
     }
 }
@@ -332,6 +340,14 @@ pub struct Sim {
     pub servo_gain_per_s: [f64; 2],
     /// Lowest physics rate, Hz (the integrator runs at a multiple of the IMU rate above it).
     pub min_step_hz: f64,
+    /// Whether samples carry the true tip position (the laser tracker); `false` runs every
+    /// path a real arm takes, judged by the IMU alone.
+    #[serde(default = "default_truth")]
+    pub truth: bool,
+}
+
+fn default_truth() -> bool {
+    true
 }
 
 /// A profile that could not be loaded.
@@ -393,6 +409,8 @@ impl Profile {
         crate::analysis::AnalysisConfig {
             band: (self.analysis.band_hz[0], self.analysis.band_hz[1]),
             max_modes: self.analysis.modes,
+            settle_band_mm: self.analysis.settle_band_mm,
+            link_lengths_m: self.sim.as_ref().map(|s| s.link_lengths_m),
             ..crate::analysis::AnalysisConfig::default()
         }
     }

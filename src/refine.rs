@@ -7,7 +7,7 @@
 use realfft::RealFftPlanner;
 
 use crate::map::{Correction, FrequencyMap};
-use crate::moves::{MoveSpec, execute, tip_p2p_mm};
+use crate::moves::{MoveSpec, Residual, execute, measure};
 use crate::rig::{Rig, Sample};
 use crate::schedule::{ChainMode, Policy, chain_at, chain_of};
 use crate::shaping::zeta_from_k0;
@@ -22,10 +22,12 @@ pub struct RefineSetup {
     pub band: (f64, f64),
     /// Shaped moves allowed.
     pub max_trials: usize,
+    /// How each trial's window is measured for the report (the IMU's tip estimate).
+    pub analysis: crate::analysis::AnalysisConfig,
 }
 
-/// The outcome: the correction to store, and the move's tip residual where the rig has a truth
-/// channel (reported, never used by the search).
+/// The outcome: the correction to store, and the move's tip residual from the IMU, and from
+/// the truth channel where the rig has one (reported, never used by the search).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Refined {
     pub correction: Correction,
@@ -33,6 +35,11 @@ pub struct Refined {
     pub modes: Vec<ChainMode>,
     pub tip_before_mm: Option<f64>,
     pub tip_after_mm: Option<f64>,
+    /// The IMU's estimate of the same (any rig), and the settling times (IMU), s.
+    pub imu_before_mm: Option<f64>,
+    pub imu_after_mm: Option<f64>,
+    pub settle_before_s: Option<f64>,
+    pub settle_after_s: Option<f64>,
 }
 
 /// Displacement-equivalent RMS (mm) of the residual from the IMU: the Hann-windowed power
@@ -109,7 +116,7 @@ pub fn refine(
     };
     let base = chain_at(map, to_deg, &fresh)?.modes;
     let mut trials = 0;
-    let mut tips: Vec<Option<f64>> = Vec::new();
+    let mut measured: Vec<Residual> = Vec::new();
     // One trial: a shaped move, scored from the IMU.
     let mut trial =
         |x: &[f64], rig: &mut dyn Rig| -> Result<f64, crate::experiment::ExperimentError> {
@@ -124,9 +131,12 @@ pub fn refine(
             };
             let record = execute(rig, &spec)?;
             trials += 1;
-            let window = record.residual();
-            tips.push(tip_p2p_mm(window));
-            Ok(imu_score_mm(window, setup.sample_rate_hz, setup.band))
+            measured.push(measure(&record, 0.0, setup.sample_rate_hz, &setup.analysis));
+            Ok(imu_score_mm(
+                record.residual(),
+                setup.sample_rate_hz,
+                setup.band,
+            ))
         };
     let start: Vec<f64> = base.iter().flat_map(|m| [0.0, m.k0]).collect();
     let (best, best_score, before) = nelder_mead(&start, setup.max_trials, |x| trial(x, rig))?;
@@ -146,8 +156,12 @@ pub fn refine(
     Ok(Refined {
         correction,
         modes,
-        tip_before_mm: tips.first().copied().flatten(),
-        tip_after_mm: tips.get(best.1).copied().flatten(),
+        tip_before_mm: measured.first().and_then(|r| r.tip_p2p_mm),
+        tip_after_mm: measured.get(best.1).and_then(|r| r.tip_p2p_mm),
+        imu_before_mm: measured.first().and_then(|r| r.imu_tip_p2p_mm),
+        imu_after_mm: measured.get(best.1).and_then(|r| r.imu_tip_p2p_mm),
+        settle_before_s: measured.first().and_then(|r| r.settle_s),
+        settle_after_s: measured.get(best.1).and_then(|r| r.settle_s),
     })
 }
 

@@ -226,6 +226,18 @@ fn plausible(poles: &[Complex64], seeds: &[Seed]) -> bool {
     near_seeds && distinct
 }
 
+/// The complex amplitude `Cₖ` of each mode with its pole `pₖ` fixed, so that the record is
+/// `c₀ + c₁τ + Σₖ Re(Cₖ e^(pₖt))` (t from the first sample); `None` when the fit is singular.
+pub fn complex_amplitudes(x: &[f64], fs: f64, poles: &[Complex64]) -> Option<Vec<Complex64>> {
+    let linear = linear_fit(x, 1.0 / fs, poles)?;
+    // a cos ωt + b sin ωt = Re((a − jb) e^(jωt)).
+    Some(
+        (0..poles.len())
+            .map(|k| Complex64::new(linear[2 + 2 * k], -linear[3 + 2 * k]))
+            .collect(),
+    )
+}
+
 /// Linear least squares for `[c₀, c₁, a₁, b₁, …]` with the poles fixed (normal equations; the
 /// columns are nearly orthogonal, and the trend column is scaled to the record's length).
 fn linear_fit(y: &[f64], h: f64, poles: &[Complex64]) -> Option<Vec<f64>> {

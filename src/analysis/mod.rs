@@ -4,6 +4,7 @@
 //! a noise floor, refined below the bin spacing → a least-squares fit of damped sinusoids seeded
 //! by those peaks, which gives each mode's natural frequency, damping ratio and amplitude.
 
+pub mod displacement;
 pub mod fit;
 pub mod peaks;
 pub mod spectrum;
@@ -94,6 +95,12 @@ pub struct AnalysisConfig {
     /// targets (a large, nonlinear residual also shows slow, heavily damped intermodulation
     /// products): they are dropped, and the next candidate takes their place.
     pub max_damping: f64,
+    /// The tip has settled once it stays within ± this of rest, mm (`[analysis]
+    /// settle_band_mm`).
+    pub settle_band_mm: f64,
+    /// The arm's link lengths, m, where known (the simulator's): they let the tip's
+    /// displacement estimate take out the sensor's tilt ([`displacement`]).
+    pub link_lengths_m: Option<[f64; 2]>,
 }
 
 impl Default for AnalysisConfig {
@@ -108,6 +115,8 @@ impl Default for AnalysisConfig {
             min_separation_hz: 0.25,
             pad_factor: 4,
             max_damping: 0.15,
+            settle_band_mm: 2.0,
+            link_lengths_m: None,
         }
     }
 }

@@ -53,6 +53,8 @@ pub struct ExperimentArgs {
 #[derive(Debug, Serialize)]
 struct Report {
     shaper: ShaperKind,
+    /// The band the settling times are taken in, mm.
+    settle_band_mm: f64,
     rows: Vec<Row>,
     #[serde(skip_serializing_if = "Option::is_none")]
     robustness: Option<Vec<Robustness>>,
@@ -106,6 +108,7 @@ fn measure(
         window_s: profile.analysis.window_s,
         control_rate_hz: profile.control.rate_hz,
         sample_rate_hz: rig.sample_rate_hz(),
+        analysis: profile.analysis_config(),
     };
     let failure = |e: ExperimentError| match e {
         ExperimentError::Schedule(_) => bad_input(e),
@@ -177,6 +180,7 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         }
         let report = Report {
             shaper: policy.kind,
+            settle_band_mm: profile.analysis.settle_band_mm,
             rows: done.rows,
             robustness: args.robustness.then_some(done.sweep),
         };
@@ -194,19 +198,38 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
     ending.conclude(first_failure([work, saved, emitted]), &kept)
 }
 
+/// A figure in a table cell, or a dash where it is not known.
+fn cell(v: Option<f64>, decimals: usize, unit: &str) -> String {
+    v.filter(|v| v.is_finite())
+        .map_or("–".into(), |v| format!("{v:.decimals$} {unit}"))
+}
+
+/// A settling time, marked `~` when extrapolated past the window.
+fn settle_cell(v: Option<f64>, extrapolated: bool) -> String {
+    match v {
+        Some(s) if extrapolated => format!("~{s:.1} s"),
+        Some(s) => format!("{s:.1} s"),
+        None => "–".into(),
+    }
+}
+
 fn render(r: &Report) -> String {
-    let refined = r.rows.iter().any(|row| row.refined_mm.is_some());
+    let refined = r.rows.iter().any(|row| row.trials.is_some());
+    let truth = r.rows.iter().any(|row| row.raw_mm.is_some());
     let mut header = vec![
         "pose",
         "to (°)",
         "paper raw",
         "paper IS",
         "paper",
-        "quell raw",
-        "quell IS",
-        "quell",
-        "penalty",
+        "IMU raw",
+        "IMU IS",
+        "IMU",
     ];
+    if truth {
+        header.extend(["truth raw", "truth IS", "truth"]);
+    }
+    header.extend(["settle raw", "settle IS", "penalty"]);
     if refined {
         header.extend(["refined", "refined %", "trials"]);
     }
@@ -218,15 +241,28 @@ fn render(r: &Report) -> String {
             format!("{:.0} mm", paper.raw_mm),
             format!("{:.1} mm", paper.shaped_mm),
             format!("{:.1} %", paper.reduction_pct),
-            format!("{:.0} mm", row.raw_mm),
-            format!("{:.1} mm", row.shaped_mm),
-            format!("{:.1} %", row.reduction_pct),
-            format!("{:.3} s", row.time_penalty_s),
+            cell(row.imu_raw_mm, 0, "mm"),
+            cell(row.imu_shaped_mm, 1, "mm"),
+            cell(row.imu_reduction_pct, 1, "%"),
         ];
-        if let (Some(mm), Some(pct), Some(n)) =
-            (row.refined_mm, row.refined_reduction_pct, row.trials)
-        {
-            cells.extend([format!("{mm:.1} mm"), format!("{pct:.1} %"), n.to_string()]);
+        if truth {
+            cells.extend([
+                cell(row.raw_mm, 0, "mm"),
+                cell(row.shaped_mm, 1, "mm"),
+                cell(row.reduction_pct, 1, "%"),
+            ]);
+        }
+        cells.extend([
+            settle_cell(row.raw_settle_s, row.raw_settle_extrapolated),
+            settle_cell(row.shaped_settle_s, row.shaped_settle_extrapolated),
+            format!("{:.3} s", row.time_penalty_s),
+        ]);
+        if let Some(n) = row.trials {
+            cells.extend([
+                cell(row.refined_imu_mm, 1, "mm"),
+                cell(row.refined_imu_reduction_pct, 1, "%"),
+                n.to_string(),
+            ]);
         }
         t.row(cells);
     }
@@ -235,8 +271,15 @@ fn render(r: &Report) -> String {
         r.shaper,
         t.render()
     );
+    out += &format!(
+        "IMU: the tip's displacement estimated from the IMU alone; settle: from the command's \
+         start until the tip stays within ±{} mm (~ extrapolated past the window from the \
+         modes' decay)\n",
+        r.settle_band_mm
+    );
     if let Some(sweep) = &r.robustness {
-        out += "\nrobustness: mean reduction over A, B, C with the map's frequencies off by\n";
+        out +=
+            "\nrobustness: mean reduction (IMU) over A, B, C with the map's frequencies off by\n";
         let kinds: Vec<ShaperKind> = {
             let mut k: Vec<ShaperKind> = sweep.iter().map(|s| s.shaper).collect();
             k.dedup();
@@ -251,7 +294,7 @@ fn render(r: &Report) -> String {
                 let cell = sweep
                     .iter()
                     .find(|s| s.shaper == *k && s.error_pct == e)
-                    .map_or("–".into(), |s| format!("{:.1} %", s.mean_reduction_pct));
+                    .map_or("–".into(), |s| cell(Some(s.mean_reduction_pct), 1, "%"));
                 row.push(cell);
             }
             t.row(row);

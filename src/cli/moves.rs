@@ -231,11 +231,24 @@ fn render(r: &Report) -> String {
     match &r.residual {
         Some(res) => {
             out += &format!(
-                "residual over {:.1} s: tip {} peak-to-peak, IMU {:.3} m/s² peak-to-peak\n",
+                "residual over {:.1} s: tip {} peak-to-peak from the IMU, {} by the truth; \
+                 IMU {:.3} m/s² peak-to-peak\n",
                 res.window_s,
+                res.imu_tip_p2p_mm
+                    .map_or("– (no mode found)".into(), |mm| format!("{mm:.2} mm")),
                 res.tip_p2p_mm
-                    .map_or("(no truth channel)".into(), |mm| format!("{mm:.2} mm")),
+                    .map_or("– (no truth channel)".into(), |mm| format!("{mm:.2} mm")),
                 res.imu_p2p_mps2
+            );
+            out += &format!(
+                "settles within ±{} mm {} after the command's start{}\n",
+                res.settle_band_mm,
+                res.settle_s.map_or("–".into(), |s| format!("{s:.2} s")),
+                match (res.settle_extrapolated, res.settle_truth_s) {
+                    (true, _) => " (extrapolated from the modes' decay)".to_string(),
+                    (false, Some(t)) => format!(" (truth {t:.2} s)"),
+                    (false, None) => String::new(),
+                }
             );
             if !res.modes.is_empty() {
                 out += &super::table::modes(&res.modes);

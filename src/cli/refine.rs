@@ -56,6 +56,11 @@ struct Report {
     /// Tip residual before and after, where the rig has a truth channel (not used to search).
     tip_before_mm: Option<f64>,
     tip_after_mm: Option<f64>,
+    /// The tip residual before and after from the IMU alone (any rig), and the settling times.
+    imu_before_mm: Option<f64>,
+    imu_after_mm: Option<f64>,
+    settle_before_s: Option<f64>,
+    settle_after_s: Option<f64>,
     /// Where the corrected map was written (none when writing it failed).
     map: Option<String>,
 }
@@ -92,6 +97,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         sample_rate_hz: rig.sample_rate_hz(),
         band: (profile.analysis.band_hz[0], profile.analysis.band_hz[1]),
         max_trials: args.trials,
+        analysis: profile.analysis_config(),
     };
     let refined = refine(&mut rig, &map, &policy, &from_deg, &args.to.0, &setup);
     let ending = rig.end();
@@ -123,6 +129,10 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         modes: refined.modes,
         tip_before_mm: refined.tip_before_mm,
         tip_after_mm: refined.tip_after_mm,
+        imu_before_mm: refined.imu_before_mm,
+        imu_after_mm: refined.imu_after_mm,
+        settle_before_s: refined.settle_before_s,
+        settle_after_s: refined.settle_after_s,
         map: written.is_ok().then(|| out.display().to_string()),
     };
     let emitted = emit(&if args.json {
@@ -153,8 +163,14 @@ fn render(r: &Report) -> String {
         r.score_before_mm,
         r.score_after_mm
     );
+    if let (Some(a), Some(b)) = (r.imu_before_mm, r.imu_after_mm) {
+        out += &format!("; tip (IMU) {a:.1} → {b:.1} mm");
+    }
     if let (Some(a), Some(b)) = (r.tip_before_mm, r.tip_after_mm) {
-        out += &format!(" (tip {a:.1} → {b:.1} mm)");
+        out += &format!(" (truth {a:.1} → {b:.1} mm)");
+    }
+    if let (Some(a), Some(b)) = (r.settle_before_s, r.settle_after_s) {
+        out += &format!("; settles in {a:.1} → {b:.1} s");
     }
     out += "\n";
     for (k, m) in r.modes.iter().enumerate() {

@@ -103,6 +103,8 @@ const WINDOW_S: (f64, f64) = (0.25, 120.0);
 /// Modes fitted per window: the fit's cost grows with their number, and an arm rarely shows
 /// more than a few in the band.
 const MODES: (u64, u64) = (1, 8);
+/// The settling band: finer than an encoder count at the tip means nothing, a metre is no band.
+const SETTLE_BAND_MM: (f64, f64) = (0.01, 1000.0);
 const JOINTS: (u64, u64) = (1, 8);
 /// The survey grid: per axis and in all (each node is one move and one window).
 const GRID_AXIS_POINTS: (u64, u64) = (1, 32);
@@ -389,6 +391,14 @@ impl Profile {
             WINDOW_S,
             "s",
             "the residual window after a move",
+        )?;
+        within(
+            "analysis",
+            "settle_band_mm",
+            self.analysis.settle_band_mm,
+            SETTLE_BAND_MM,
+            "mm",
+            "the band the tip settles in",
         )
     }
 

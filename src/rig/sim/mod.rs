@@ -43,6 +43,8 @@ pub struct SimRig {
     steps: u64,
     imu: ImuModel,
     imu_rate_hz: f64,
+    /// Whether samples carry the true tip position (`[sim] truth`).
+    truth: bool,
     pace: Pace,
     /// Wall-clock instant that corresponds to rig time 0 (real-time pacing, from the first
     /// advance on).
@@ -73,6 +75,7 @@ impl SimRig {
             steps: 0,
             imu: ImuModel::new(&profile.imu, h),
             imu_rate_hz,
+            truth: sim.truth,
             pace,
             epoch: None,
             diverged: None,
@@ -203,7 +206,7 @@ impl SimRig {
             accel: self.imu.read(),
             joints: self.state.q.iter().map(|&q| quantise(q)).collect(),
             commanded: self.goal.to_vec(),
-            tip: Some(self.arm.tip(self.state.link.theta)),
+            tip: self.truth.then(|| self.arm.tip(self.state.link.theta)),
         }
     }
 }
@@ -236,7 +239,7 @@ impl Rig for SimRig {
     }
 
     fn has_truth(&self) -> bool {
-        true
+        self.truth
     }
 
     fn command(&mut self, goal: &[f64]) -> Result<(), RigError> {
