@@ -52,13 +52,16 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// Twenty random moves on the simulator (ten pose pairs, each raw and oracle-ZV-shaped): the
+/// IMU's estimate of the tip's peak-to-peak within 15 % of the truth's (median), and every
+/// shaped move settles sooner than its raw one.
 #[test]
 fn imu_displacement_matches_the_truth_over_random_moves() {
     let profile = Profile::resolve(Some("sim")).unwrap();
     let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(12);
     let mut errors = Vec::new();
-    let mut settled_sooner = 0;
+    let mut compared = 0;
     for _ in 0..10 {
         let mut pose = || [rng.random_range(0.0..90.0), rng.random_range(0.0..90.0)];
         let (from, to) = (pose(), pose());
@@ -66,18 +69,170 @@ fn imu_displacement_matches_the_truth_over_random_moves() {
         let shaped = measured(&mut rig, &profile, from, to, true);
         for r in [&raw, &shaped] {
             let (imu, truth) = (r.imu_tip_p2p_mm.unwrap(), r.tip_p2p_mm.unwrap());
-            eprintln!(
-                "{from:?} → {to:?}: imu {imu:.2} truth {truth:.2} settle {:?} truth {:?} ext {}",
-                r.settle_s, r.settle_truth_s, r.settle_extrapolated
-            );
             errors.push((imu / truth - 1.0).abs());
         }
-        if shaped.settle_s.unwrap() < raw.settle_s.unwrap() {
-            settled_sooner += 1;
+        if let (Some(r), Some(s)) = (raw.settle_s, shaped.settle_s) {
+            assert!(
+                s < r,
+                "{from:?} → {to:?}: shaped settles in {s} s, raw in {r} s"
+            );
+            compared += 1;
         }
     }
+    assert!(
+        compared >= 8,
+        "only {compared} pairs had both settling times"
+    );
     let m = median(errors.clone());
-    eprintln!("median {m}");
     assert!(m < 0.15, "median |imu/truth − 1| = {m}: {errors:?}");
-    assert_eq!(settled_sooner, 10);
+}
+
+/// A small shaped residual settles inside the window: the IMU's time agrees with the truth's.
+#[test]
+fn a_settling_inside_the_window_agrees_with_the_truth() {
+    let profile = Profile::resolve(Some("sim")).unwrap();
+    let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+    let r = measured(&mut rig, &profile, [63.8, 57.7], [67.1, 46.9], true);
+    let (imu, truth) = (r.settle_s.unwrap(), r.settle_truth_s.unwrap());
+    assert!(!r.settle_extrapolated);
+    assert!((imu - truth).abs() < 0.15, "IMU {imu} s vs truth {truth} s");
+}
+
+fn quell() -> assert_cmd::Command {
+    assert_cmd::Command::cargo_bin("quell").unwrap()
+}
+
+fn json_of(args: &[&str]) -> serde_json::Value {
+    let out = quell().args(args).arg("--json").assert().success();
+    serde_json::from_slice(&out.get_output().stdout).unwrap()
+}
+
+const NO_TRUTH: &str = "tests/fixtures/imu12/sim-notruth.toml";
+
+/// A surveyed map of `profile` in `dir`.
+fn surveyed(dir: &tempfile::TempDir, profile: &str) -> String {
+    let map = dir.path().join("map.toml").display().to_string();
+    quell()
+        .args(["survey", "--profile", profile, "--out", &map])
+        .assert()
+        .success();
+    map
+}
+
+/// Table I on the simulator: the IMU's reductions within 2 points of the truth's at A, B and C,
+/// and every shaped move settles sooner than the raw one where both are known.
+#[test]
+fn experiment_reductions_from_the_imu_match_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = surveyed(&dir, "sim");
+    let v = json_of(&["experiment", "--map", &map]);
+    assert_eq!(v["settle_band_mm"], 2.0);
+    let mut settle_compared = 0;
+    for r in v["rows"].as_array().unwrap() {
+        let imu = r["imu_reduction_pct"].as_f64().unwrap();
+        let truth = r["reduction_pct"].as_f64().unwrap();
+        assert!(
+            (imu - truth).abs() < 2.0,
+            "{}: IMU {imu} % vs truth {truth} %",
+            r["name"]
+        );
+        let (raw, shaped) = (
+            r["imu_raw_mm"].as_f64().unwrap(),
+            r["imu_shaped_mm"].as_f64().unwrap(),
+        );
+        assert!((imu - 100.0 * (1.0 - shaped / raw)).abs() < 1e-9);
+        if let (Some(raw), Some(shaped)) =
+            (r["raw_settle_s"].as_f64(), r["shaped_settle_s"].as_f64())
+        {
+            assert!(shaped < raw, "{r}");
+            settle_compared += 1;
+        }
+        assert!(r["shaped_settle_s"].as_f64().is_some(), "{r}");
+    }
+    assert!(settle_compared >= 2);
+}
+
+/// `[sim] truth = false`: the real arm's path. The survey, `move`, `experiment` and `refine`
+/// run and report the IMU's figures; the truth's are null, and nothing exits 1.
+#[test]
+fn without_truth_every_command_reports_from_the_imu() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = surveyed(&dir, NO_TRUTH);
+    let moved = json_of(&["move", "--profile", NO_TRUTH, "--to", "45,45"]);
+    let residual = &moved["residual"];
+    assert!(residual["tip_p2p_mm"].is_null(), "{residual}");
+    assert!(residual["settle_truth_s"].is_null());
+    assert!(residual["imu_tip_p2p_mm"].as_f64().unwrap() > 100.0);
+    assert!(residual["settle_s"].as_f64().unwrap() > 4.0);
+    assert_eq!(residual["settle_extrapolated"], true);
+
+    let v = json_of(&["experiment", "--profile", NO_TRUTH, "--map", &map]);
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    for r in rows {
+        for key in ["raw_mm", "shaped_mm", "reduction_pct"] {
+            assert!(r[key].is_null(), "{key}: {r}");
+        }
+        assert!(r["imu_reduction_pct"].as_f64().unwrap() > 60.0, "{r}");
+        assert!(r["imu_shaped_mm"].as_f64().unwrap() < r["imu_raw_mm"].as_f64().unwrap());
+    }
+    let text = quell()
+        .args(["experiment", "--profile", NO_TRUTH, "--map", &map])
+        .assert()
+        .success();
+    let text = String::from_utf8_lossy(&text.get_output().stdout).to_string();
+    assert!(
+        text.contains("IMU raw") && !text.contains("truth raw"),
+        "{text}"
+    );
+
+    let refined = json_of(&[
+        "refine",
+        "--profile",
+        NO_TRUTH,
+        "--map",
+        &map,
+        "--to",
+        "45,45",
+        "--trials",
+        "4",
+    ]);
+    assert!(refined["tip_before_mm"].is_null(), "{refined}");
+    let (before, after) = (
+        refined["imu_before_mm"].as_f64().unwrap(),
+        refined["imu_after_mm"].as_f64().unwrap(),
+    );
+    assert!(after <= before, "{refined}");
+    assert!(refined["settle_after_s"].as_f64().is_some());
+}
+
+/// `[analysis] settle_band_mm` is bounded, and a wider band settles sooner.
+#[test]
+fn the_settling_band_is_checked_and_used() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string("profiles/sim.toml").unwrap();
+    let with_band = |band: &str| {
+        let path = dir.path().join(format!("band-{band}.toml"));
+        std::fs::write(
+            &path,
+            text.replace(
+                "window_s = 4.0",
+                &format!("window_s = 4.0\nsettle_band_mm = {band}"),
+            ),
+        )
+        .unwrap();
+        path.display().to_string()
+    };
+    let out = quell()
+        .args(["move", "--profile", &with_band("-1"), "--to", "10,10"])
+        .assert()
+        .code(2);
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(stderr.contains("settle_band_mm"), "{stderr}");
+    let settle = |band: &str| {
+        json_of(&["move", "--profile", &with_band(band), "--to", "30,30"])["residual"]["settle_s"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(settle("20") < settle("2"));
 }

@@ -37,6 +37,7 @@ fn setup() -> Setup {
         window_s: p.analysis.window_s,
         control_rate_hz: p.control.rate_hz,
         sample_rate_hz: p.imu.rate_hz,
+        analysis: p.analysis_config(),
     }
 }
 
@@ -91,12 +92,12 @@ fn the_survey_costs_almost_nothing_against_the_oracle() {
         let pairs: Vec<(f64, f64)> = oracle.iter().map(|m| (m.freq_hz, m.damping)).collect();
         let chain = chain_of(ShaperKind::Zv, &pairs, 0.05).unwrap();
         let shaped = residual_mm(&mut rig, &paper.to_deg, Some(chain), &setup()).unwrap();
-        let oracle_pct = 100.0 * (1.0 - shaped / row.raw_mm);
+        let oracle_pct = 100.0 * (1.0 - shaped / row.raw_mm.unwrap());
         assert!(
-            row.reduction_pct > oracle_pct - 3.0,
+            row.reduction_pct.unwrap() > oracle_pct - 3.0,
             "{}: map {:.1} % vs oracle {oracle_pct:.1} %",
             row.name,
-            row.reduction_pct
+            row.reduction_pct.unwrap()
         );
     }
 }
@@ -172,7 +173,7 @@ fn refinement_beats_the_paper_at_every_pose_within_30_trials() {
             paper.reduction_pct
         );
         assert!(
-            refined > row.reduction_pct,
+            refined > row.reduction_pct.unwrap(),
             "{}: refinement made it worse",
             row.name
         );
