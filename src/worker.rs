@@ -11,7 +11,7 @@ use crossbeam_channel::{Receiver, SendTimeoutError, Sender, TryRecvError, TrySen
 
 use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, Residual, execute_observed, measure_window};
+use crate::moves::{MoveError, MoveSpec, Residual, execute_observed, measure_analysed};
 use crate::profile::Profile;
 use crate::recording::Recorder;
 use crate::rig::recorded::Recorded;
@@ -493,11 +493,8 @@ pub fn outcome(
     profile: &Profile,
     sample_rate_hz: f64,
 ) -> MoveOutcome {
-    let (residual, analysis) = measure_window(
-        record.residual(),
-        sample_rate_hz,
-        &profile.analysis_config(),
-    );
+    let (residual, analysis) =
+        measure_analysed(record, 0.0, sample_rate_hz, &profile.analysis_config());
     let window: [Vec<f64>; 3] =
         [0, 1, 2].map(|c| record.residual().iter().map(|s| s.accel[c]).collect());
     MoveOutcome {

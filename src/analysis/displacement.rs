@@ -250,7 +250,7 @@ fn tilt_corrected(
         for _ in 0..TILT_ITERATIONS {
             let mut wx = Vec::with_capacity(n);
             let mut wy = Vec::with_capacity(n);
-            for i in 0..n {
+            for (i, (&fx, &fy)) in axes[0].iter().zip(axes[1]).enumerate() {
                 let t = i as f64 / fs;
                 let dphi: f64 = poles
                     .iter()
@@ -258,7 +258,6 @@ fn tilt_corrected(
                     .map(|(p, (_, r))| (r * (p * t).exp()).re)
                     .sum();
                 let (s, c) = (phi + dphi).sin_cos();
-                let (fx, fy) = (axes[0][i], axes[1][i]);
                 wx.push(fx * c - fy * s);
                 wy.push(fx * s + fy * c);
             }

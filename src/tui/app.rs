@@ -447,23 +447,28 @@ impl App {
     }
 
     fn move_done(&mut self, outcome: MoveOutcome) {
-        if let Some(mm) = outcome.residual.tip_p2p_mm {
+        // The reduction comes from the IMU's estimate, on any rig (the truth is shown beside).
+        if let Some(mm) = outcome.residual.imu_tip_p2p_mm {
             self.results
                 .insert(key_of(&outcome.to_deg, outcome.shaped), mm);
         }
         if let (Some(a), false) = (&outcome.analysis, self.rolling) {
             self.show_spectrum(a, outcome.window.clone());
         }
-        self.message = match outcome.residual.tip_p2p_mm {
+        self.message = match outcome.residual.imu_tip_p2p_mm {
             Some(mm) => format!(
-                "{} move to ({}): residual {mm:.1} mm peak-to-peak",
+                "{} move to ({}): residual {mm:.1} mm peak-to-peak (IMU){}",
                 if outcome.shaped { "shaped" } else { "raw" },
                 outcome
                     .to_deg
                     .iter()
                     .map(|d| format!("{d:.0}°"))
                     .collect::<Vec<_>>()
-                    .join(", ")
+                    .join(", "),
+                outcome
+                    .residual
+                    .tip_p2p_mm
+                    .map_or(String::new(), |t| format!(", truth {t:.1} mm"))
             ),
             None if self.profile.imu.kind == crate::profile::ImuKind::None => {
                 "move done (no IMU: nothing measured)".into()
