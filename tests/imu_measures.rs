@@ -84,6 +84,7 @@ fn imu_displacement_matches_the_truth_over_random_moves() {
         "only {compared} pairs had both settling times"
     );
     let m = median(errors.clone());
+    eprintln!("median |imu/truth − 1| = {m}");
     assert!(m < 0.15, "median |imu/truth − 1| = {m}: {errors:?}");
 }
 

@@ -68,14 +68,29 @@ fn pole(m: &Mode) -> Complex64 {
     Complex64::new(-zeta * omega, omega * (1.0 - zeta * zeta).sqrt())
 }
 
+/// Each axis's mean with the window's modes taken out: gravity, even where a large residual
+/// does not average out over the window (a stuck, constant axis is its own mean).
+fn steady_means(axes: [&[f64]; 3], fs: f64, poles: &[Complex64]) -> Option<[f64; 3]> {
+    let mut out = [0.0; 3];
+    for (o, a) in out.iter_mut().zip(axes) {
+        let mean = a.iter().sum::<f64>() / a.len().max(1) as f64;
+        *o = if a.iter().all(|v| *v == a[0]) {
+            mean
+        } else {
+            fit::steady_mean(a, fs, poles)?
+        };
+    }
+    Some(out)
+}
+
 /// The world components of the residual specific force (horizontal in the plane, vertical),
 /// m/s², the mean taken out; `None` without gravity in the mean.
-fn world_components(axes: [&[f64]; 3]) -> Option<[Vec<f64>; 2]> {
+fn world_components(axes: [&[f64]; 3], fs: f64, poles: &[Complex64]) -> Option<[Vec<f64>; 2]> {
     let n = axes[0].len();
     if n == 0 || axes.iter().any(|a| a.len() != n) {
         return None;
     }
-    let mean = [0, 1, 2].map(|c| axes[c].iter().sum::<f64>() / n as f64);
+    let mean = steady_means(axes, fs, poles)?;
     let g = (mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]).sqrt();
     if !g.is_finite() || g < MIN_GRAVITY_MPS2 {
         return None;
@@ -154,7 +169,7 @@ pub fn estimate(
         .and_then(|k| tilt_corrected(axes, fs, &poles, k));
     let modal = match corrected {
         Some(modal) => modal,
-        None => world_components(axes)?
+        None => world_components(axes, fs, &poles)?
             .iter()
             .map(|x| {
                 let c = fit::complex_amplitudes(x, fs, &poles)?;
@@ -180,9 +195,7 @@ pub fn estimate(
             1e3 * (hi - lo)
         })
         .fold(0.0, f64::max);
-    let settle_s = damped
-        .then(|| settle_time(&modal, band_mm / 1e3, fs))
-        .flatten();
+    let settle_s = damped.then(|| settle_time(&modal, band_mm / 1e3)).flatten();
     Some(TipEstimate {
         p2p_mm,
         settle_s,
@@ -210,7 +223,7 @@ fn tilt_corrected(
     if n == 0 || axes[1].len() != n {
         return None;
     }
-    let mean = [0, 1].map(|c| axes[c].iter().sum::<f64>() / n as f64);
+    let mean = steady_means(axes, fs, poles)?;
     let g = mean[0].hypot(mean[1]);
     if !g.is_finite() || g < MIN_GRAVITY_MPS2 {
         return None;
@@ -288,13 +301,15 @@ fn tilt_corrected(
 
 /// From t = 0 until every component stays within ±`band` (m): the last time one is outside,
 /// looked for on a grid finer than the fastest mode until the envelope is inside for good.
-fn settle_time(modal: &[Modal], band: f64, fs: f64) -> Option<f64> {
+fn settle_time(modal: &[Modal], band: f64) -> Option<f64> {
     let fastest = modal
         .iter()
         .flatten()
         .map(|(p, _)| p.im)
         .fold(0.0, f64::max);
-    let step = (1.0 / fs).min(TAU / fastest.max(1e-9) / 40.0);
+    // Forty points a period of the fastest mode place the last exit from the band to a few
+    // ms; the sample rate does not matter (the modes are known between samples).
+    let step = (TAU / fastest.max(1e-9) / 40.0).min(0.05);
     let outside = |t: f64| modal.iter().any(|m| displacement_at(m, t).abs() > band);
     let inside_for_good = |t: f64| modal.iter().all(|m| envelope(m, t) <= band);
     let mut last_outside = None;
@@ -420,5 +435,41 @@ mod tests {
             estimate([&zero, &zero, &zero], 200.0, &[mode(1.9, 0.02)], 2.0, None),
             None
         );
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+
+        /// Any lightly damped mode, any amplitude up to 6 g, any in-plane mounting: the
+        /// displacement is found within 2 %, and a wider band never settles later.
+        #[test]
+        fn one_mode_anywhere(
+            f in 1.0f64..8.0,
+            zeta in 0.005f64..0.08,
+            accel in 0.5f64..60.0,
+            vertical in 0.0f64..1.0,
+            phi in -3.0f64..3.0,
+        ) {
+            let amp_m = accel / (TAU * f).powi(2);
+            let motion = |t: f64| {
+                let x = decay(f, zeta, amp_m, t);
+                [x * (1.0 - vertical), x * vertical]
+            };
+            let w = window(200.0, 4.0, phi, motion);
+            let truth = (0..2)
+                .map(|c| {
+                    let xs: Vec<f64> = (0..800).map(|i| motion(i as f64 / 200.0)[c]).collect();
+                    let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+                    1e3 * (hi - lo)
+                })
+                .fold(0.0, f64::max);
+            let axes = [&w[0][..], &w[1][..], &w[2][..]];
+            let est = estimate(axes, 200.0, &[mode(f, zeta)], 2.0, None).unwrap();
+            proptest::prop_assert!((est.p2p_mm - truth).abs() < 0.02 * truth + 1e-3,
+                "{} vs {truth}", est.p2p_mm);
+            let wide = estimate(axes, 200.0, &[mode(f, zeta)], 10.0, None).unwrap();
+            proptest::prop_assert!(wide.settle_s.unwrap() <= est.settle_s.unwrap() + 1e-9);
+        }
     }
 }

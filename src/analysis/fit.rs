@@ -238,6 +238,14 @@ pub fn complex_amplitudes(x: &[f64], fs: f64, poles: &[Complex64]) -> Option<Vec
     )
 }
 
+/// The record's mean with its modes taken out, `c₀ + c₁/2` (what is left of gravity when a
+/// large decaying residual does not average out over the window); `None` when the fit is
+/// singular.
+pub fn steady_mean(x: &[f64], fs: f64, poles: &[Complex64]) -> Option<f64> {
+    let linear = linear_fit(x, 1.0 / fs, poles)?;
+    Some(linear[0] + 0.5 * linear[1])
+}
+
 /// Linear least squares for `[c₀, c₁, a₁, b₁, …]` with the poles fixed (normal equations; the
 /// columns are nearly orthogonal, and the trend column is scaled to the record's length).
 fn linear_fit(y: &[f64], h: f64, poles: &[Complex64]) -> Option<Vec<f64>> {
