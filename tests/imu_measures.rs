@@ -237,3 +237,46 @@ fn the_settling_band_is_checked_and_used() {
     };
     assert!(settle("20") < settle("2"));
 }
+
+/// The workbench's `m` on a rig without truth: the raw and shaped results are kept from the
+/// IMU's estimate, and the reduction shows.
+#[test]
+fn the_workbench_reduction_comes_from_the_imu_without_truth() {
+    use quell::survey::{SurveyPlan, run};
+    use quell::theme::{Palette, Theme};
+    use quell::tui::app::App;
+    use quell::worker::{Event, outcome};
+
+    let p = Profile::load(std::path::Path::new(NO_TRUTH)).unwrap();
+    let plan =
+        SurveyPlan::from_profile(&p, Some(vec![vec![0.0, 45.0, 90.0], vec![0.0, 45.0, 90.0]]));
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    assert!(!rig.has_truth());
+    let map = run(&mut rig, &plan, |_| {}).unwrap().map;
+    let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
+    let mut app = App::new(p.clone(), theme, rig.describe(), Some(map));
+    app.target_deg = vec![45.0, 45.0];
+    let to: Vec<f64> = app.target_deg.iter().map(|d| d.to_radians()).collect();
+    let chain =
+        quell::schedule::chain_at(app.map.as_ref().unwrap(), &app.target_deg, &app.policy())
+            .unwrap()
+            .shaper;
+    for shaper in [None, Some(chain)] {
+        let spec = MoveSpec {
+            from: vec![0.0, 0.0],
+            to: to.clone(),
+            shaper: shaper.clone(),
+            window_s: p.analysis.window_s,
+            control_rate_hz: p.control.rate_hz,
+        };
+        let record = execute(&mut rig, &spec).unwrap();
+        let o = outcome(&record, &to, shaper.as_ref(), &p, rig.sample_rate_hz());
+        assert!(o.residual.tip_p2p_mm.is_none());
+        app.event(Event::MoveDone(Box::new(o)));
+    }
+    let (raw, shaped, pct) = app.reduction().expect("a reduction from the IMU alone");
+    assert!(
+        raw > 300.0 && shaped < 0.2 * raw && pct > 80.0,
+        "{raw} → {shaped}: {pct} %"
+    );
+}
