@@ -330,6 +330,12 @@ pub fn read_csv_from(
     })
 }
 
+/// The value `frac` (0 to 1) of the way from `a` to `b`: how a gap is bridged, here and on
+/// the live IMU path.
+pub(crate) fn lerp(a: f64, b: f64, frac: f64) -> f64 {
+    a + frac * (b - a)
+}
+
 /// Puts samples on a uniform time grid: as they are when the timestamps are regular, by linear
 /// interpolation at the median period when they jitter or have gaps. The resampled length is
 /// checked before anything is allocated; an error names the sample after the longest gap.
@@ -396,7 +402,7 @@ fn uniform(
         }
         let frac = ((t - times[j]) / (times[j + 1] - times[j])).clamp(0.0, 1.0);
         for (out, v) in axes.iter_mut().zip(&values) {
-            out.push(v[j] + frac * (v[j + 1] - v[j]));
+            out.push(lerp(v[j], v[j + 1], frac));
         }
     }
     Ok(AccelRecord {

@@ -257,6 +257,10 @@ pub struct Residual {
     /// Why the window could not be analysed (a stuck sensor, a window too short), if so.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub analysis_error: Option<String>,
+    /// `"ok"`, or `"lossy: 2.5 % dropped"` when more than 1 % of the window's IMU samples
+    /// never arrived (filled in); `None` where the rig cannot lose samples.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quality: Option<String>,
 }
 
 /// Peak-to-peak of one coordinate over samples.
@@ -319,6 +323,7 @@ pub fn measure_window(
             .map(|w| w.modes.clone())
             .unwrap_or_default(),
         analysis_error: analysed.as_ref().err().map(ToString::to_string),
+        quality: None,
     };
     (residual, analysed.ok())
 }

@@ -8,7 +8,7 @@ use anyhow::{Context, anyhow};
 use clap::Args;
 
 use super::{Failure, bad_input};
-use crate::emulate::coupled::SimCoupling;
+use crate::emulate::coupled::{ImuFaults, SimCoupling};
 use crate::emulate::fault::Fault;
 use crate::emulate::{Emulator, servos_of};
 use crate::profile::Profile;
@@ -32,6 +32,13 @@ pub struct EmulateArgs {
     /// virtual port, a symlink at PATH (the profile's [imu] port).
     #[arg(long, value_name = "PATH", requires = "sim")]
     imu_link: Option<PathBuf>,
+    /// With --imu-link: the bridge streams for S seconds before its link appears; what nobody
+    /// reads is queued up to S seconds old, as a bridge that was streaming before quell started.
+    #[arg(long, value_name = "S", requires = "imu_link", default_value_t = 0.0)]
+    imu_backlog_s: f64,
+    /// With --imu-link: lose each IMU line with probability P (0 to 1, seeded: runs repeat).
+    #[arg(long, value_name = "P", requires = "imu_link", default_value_t = 0.0)]
+    imu_drop: f64,
     /// Start servo ID standing at raw position RAW instead of its home (e.g. outside its joint
     /// limits, as an arm left bent by hand). Repeatable.
     #[arg(long, value_name = "ID:RAW", conflicts_with = "sim")]
@@ -145,8 +152,9 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
         .map_err(Failure::Runtime);
     if args.imu_link.is_some() {
         eprintln!(
-            "IMU lines dropped (nobody reading): {}",
-            emulator.imu_dropped()
+            "IMU lines dropped (nobody reading): {}; lost on purpose (--imu-drop): {}",
+            emulator.imu_dropped(),
+            emulator.imu_lost()
         );
     }
     served
@@ -155,7 +163,30 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
 /// The simulated arm under the profile's servos, and its IMU pty if asked for.
 fn coupling(args: &EmulateArgs, profile: &Profile) -> Result<SimCoupling, Failure> {
     let sim = Profile::resolve(Some("sim")).map_err(bad_input)?;
-    SimCoupling::new(profile, &sim, args.imu_link.as_deref())
+    let faults = ImuFaults {
+        backlog_s: args.imu_backlog_s,
+        drop: args.imu_drop,
+    };
+    for (name, value, ok) in [
+        (
+            "--imu-backlog-s",
+            faults.backlog_s,
+            (0.0..=60.0).contains(&faults.backlog_s),
+        ),
+        ("--imu-drop", faults.drop, (0.0..1.0).contains(&faults.drop)),
+    ] {
+        if !ok {
+            return Err(bad_input(anyhow!(
+                "{name}: {value} is out of range ({})",
+                if name == "--imu-drop" {
+                    "0 to below 1"
+                } else {
+                    "0 to 60 s"
+                }
+            )));
+        }
+    }
+    SimCoupling::new(profile, &sim, args.imu_link.as_deref(), faults)
         .map_err(|e| Failure::Runtime(anyhow!("--sim: {e}")))
 }
 

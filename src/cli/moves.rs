@@ -74,6 +74,9 @@ struct Report {
     /// How well the goals were streamed in real time (hardware).
     #[serde(skip_serializing_if = "Option::is_none")]
     control: Option<ControlStats>,
+    /// What the live IMU stream put up with over the session (hardware).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    imu: Option<crate::rig::imu::ImuHealth>,
     /// Rig time simulated per second of wall time.
     #[serde(skip_serializing_if = "Option::is_none")]
     sim_speed_x: Option<f64>,
@@ -189,10 +192,18 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             modes: chain_modes,
         }),
         command_end_s: record.command_end_s - record.start_s,
-        residual: rig
-            .has_imu()
-            .then(|| measure(&record, 0.0, rig.sample_rate_hz(), &analysis)),
+        residual: rig.has_imu().then(|| {
+            let mut residual = measure(&record, 0.0, rig.sample_rate_hz(), &analysis);
+            let window = record.residual();
+            residual.quality = window
+                .first()
+                .zip(window.last())
+                .and_then(|(first, last)| rig.imu_filled_between(first.t, last.t))
+                .map(|filled| crate::rig::imu::window_quality(filled, window.len()));
+            residual
+        }),
         control: rig.control_stats(),
+        imu: rig.imu_health(),
         // Hardware runs in real time: its speed says nothing.
         sim_speed_x: rig.control_stats().is_none().then_some(speed),
     });

@@ -275,4 +275,10 @@ impl Rig for Session {
     fn control_stats(&self) -> Option<ControlStats> {
         self.rig.control_stats()
     }
+    fn imu_health(&self) -> Option<crate::rig::imu::ImuHealth> {
+        self.rig.imu_health()
+    }
+    fn imu_filled_between(&self, from_s: f64, to_s: f64) -> Option<usize> {
+        self.rig.imu_filled_between(from_s, to_s)
+    }
 }

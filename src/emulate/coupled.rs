@@ -5,8 +5,12 @@
 //! Torque off: the arm holds its last goal (the sim has no model of a limp servo under
 //! gravity), so switching torque off and on again does not move it.
 
+use std::collections::VecDeque;
 use std::io;
 use std::path::Path;
+
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
 
 use super::pty::{Link, Pty};
 use super::servo::VirtualServo;
@@ -38,6 +42,19 @@ impl JointMap {
     }
 }
 
+/// How the emulated IMU bridge misbehaves, as real ones do.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ImuFaults {
+    /// Seconds the bridge streams before its link appears; lines nobody reads are queued (on
+    /// the pty and in the bridge) up to this age, as a bridge streaming before quell started.
+    pub backlog_s: f64,
+    /// Chance that a line is lost (0 to 1), drawn from a fixed seed so that a run repeats.
+    pub drop: f64,
+}
+
+/// The seed of `--imu-drop`'s losses.
+const DROP_SEED: u64 = 12;
+
 /// The simulated arm behind the virtual servos.
 #[derive(Debug)]
 pub struct SimCoupling {
@@ -49,16 +66,36 @@ pub struct SimCoupling {
     /// m/s² per count at the sim IMU's range.
     lsb: f64,
     samples: Vec<Sample>,
+    /// Sim time minus emulator time: the IMU's backlog, streamed before the link appeared.
+    lead_s: f64,
+    drop: f64,
+    rng: Xoshiro256PlusPlus,
+    /// Lines lost on purpose (`--imu-drop`).
+    lost: u64,
 }
 
 impl SimCoupling {
     /// The sim arm of `sim_profile` under the servos of `bus_profile`, at rest at the bus
-    /// profile's home pose; with `imu_link`, its IMU streams on a pty linked there.
+    /// profile's home pose; with `imu_link`, its IMU streams on a pty linked there, with
+    /// `faults`.
     pub fn new(
         bus_profile: &Profile,
         sim_profile: &Profile,
         imu_link: Option<&Path>,
+        faults: ImuFaults,
     ) -> Result<Self, String> {
+        if !(faults.backlog_s.is_finite() && (0.0..=60.0).contains(&faults.backlog_s)) {
+            return Err(format!(
+                "the IMU backlog must be 0 to 60 s, got {} s",
+                faults.backlog_s
+            ));
+        }
+        if !(0.0..1.0).contains(&faults.drop) {
+            return Err(format!(
+                "the IMU drop rate must be at least 0 and below 1, got {}",
+                faults.drop
+            ));
+        }
         let mut rig = SimRig::new(sim_profile, Pace::AsFastAsPossible)
             .ok_or_else(|| format!("profile '{}' is not a simulator", sim_profile.name))?;
         if bus_profile.joints.len() != rig.joints().len() {
@@ -86,18 +123,51 @@ impl SimCoupling {
         rig.settle_at(&home).map_err(|e| e.to_string())?;
         let imu = match imu_link {
             Some(path) => Some(
-                ImuStream::open(path).map_err(|e| format!("IMU pty at {}: {e}", path.display()))?,
+                ImuStream::open(path, faults.backlog_s)
+                    .map_err(|e| format!("IMU pty at {}: {e}", path.display()))?,
             ),
             None => None,
         };
-        Ok(Self {
+        let mut coupling = Self {
             rig,
             joints,
             imu,
             goal: home,
             lsb: sim_profile.imu.range_g * STANDARD_GRAVITY / 32768.0,
             samples: Vec::new(),
-        })
+            lead_s: 0.0,
+            drop: faults.drop,
+            rng: Xoshiro256PlusPlus::seed_from_u64(DROP_SEED),
+            lost: 0,
+        };
+        if coupling.imu.is_some() && faults.backlog_s > 0.0 {
+            // The arm rests at home while the bridge streams its backlog.
+            let _ = coupling
+                .rig
+                .advance(faults.backlog_s, &mut coupling.samples);
+            coupling.send_samples();
+            coupling.lead_s = coupling.rig.now();
+        }
+        Ok(coupling)
+    }
+
+    /// IMU lines lost on purpose (`--imu-drop`).
+    pub fn imu_lost(&self) -> u64 {
+        self.lost
+    }
+
+    fn send_samples(&mut self) {
+        let Some(imu) = &mut self.imu else {
+            return;
+        };
+        imu.drain_input();
+        for s in &self.samples {
+            if self.drop > 0.0 && self.rng.random::<f64>() < self.drop {
+                self.lost += 1;
+                continue;
+            }
+            imu.send(s.t, bridge_line(s.t, s.accel, self.lsb).as_bytes());
+        }
     }
 
     /// IMU lines dropped because nobody read them.
@@ -111,13 +181,8 @@ impl SimCoupling {
         self.command(servos);
         self.samples.clear();
         // Goals are clamped to the sim's limits, so the rig cannot refuse them.
-        let _ = self.rig.advance(now, &mut self.samples);
-        if let Some(imu) = &mut self.imu {
-            imu.drain_input();
-            for s in &self.samples {
-                imu.send(bridge_line(s.t, s.accel, self.lsb).as_bytes());
-            }
-        }
+        let _ = self.rig.advance(now + self.lead_s, &mut self.samples);
+        self.send_samples();
         let q = self.rig.state().q;
         for (map, &q) in self.joints.iter().zip(&q) {
             if let Some(s) = servos.iter_mut().find(|s| s.id() == map.id) {
@@ -170,31 +235,51 @@ struct ImuStream {
     _link: Link,
     /// The tail of a line the pty took only part of.
     pending: Vec<u8>,
+    /// Lines the pty would not take yet, with their sample times: the bridge's own buffer.
+    queue: VecDeque<(f64, Vec<u8>)>,
+    /// How old a queued line may grow before it is dropped, s.
+    max_age_s: f64,
     dropped: u64,
 }
 
 impl ImuStream {
-    fn open(link: &Path) -> io::Result<Self> {
+    fn open(link: &Path, max_age_s: f64) -> io::Result<Self> {
         let pty = Pty::open()?;
         let link = Link::create(link, pty.slave_path())?;
         Ok(Self {
             pty,
             _link: link,
             pending: Vec::new(),
+            queue: VecDeque::new(),
+            max_age_s,
             dropped: 0,
         })
     }
 
-    /// Sends one line, or drops it when the pty's buffer is full (nobody is reading).
-    fn send(&mut self, line: &[u8]) {
-        if !self.flush_pending() {
-            self.dropped += 1;
-            return;
+    /// Sends the line of the sample at `t`, after those queued; what the pty does not take
+    /// waits, up to `max_age_s`, then is dropped (nobody is reading).
+    fn send(&mut self, t: f64, line: &[u8]) {
+        self.queue.push_back((t, line.to_vec()));
+        while self.flush_pending() {
+            let Some((queued, line)) = self.queue.pop_front() else {
+                break;
+            };
+            match self.pty.try_write(&line) {
+                Ok(0) | Err(_) => {
+                    self.queue.push_front((queued, line));
+                    break;
+                }
+                // Only part went in: the rest goes first next time, so the line stays whole.
+                Ok(n) => self.pending.extend_from_slice(&line[n..]),
+            }
         }
-        match self.pty.try_write(line) {
-            Ok(0) | Err(_) => self.dropped += 1,
-            // Only part went in: the rest goes first next time, so the line stays whole.
-            Ok(n) => self.pending.extend_from_slice(&line[n..]),
+        while self
+            .queue
+            .front()
+            .is_some_and(|(queued, _)| t - queued > self.max_age_s)
+        {
+            self.queue.pop_front();
+            self.dropped += 1;
         }
     }
 
@@ -256,20 +341,36 @@ mod tests {
     #[test]
     fn unread_lines_are_dropped_whole_without_blocking() {
         let dir = tempfile::tempdir().unwrap();
-        let mut imu = ImuStream::open(&dir.path().join("imu")).unwrap();
+        let mut imu = ImuStream::open(&dir.path().join("imu"), 0.0).unwrap();
         let line = b"4294967295,-32768,-32768,-32768\n";
-        for _ in 0..20_000 {
-            imu.send(line); // 640 kB: far more than a pty queues
+        for k in 0..20_000 {
+            imu.send(f64::from(k) * 1e-3, line); // 640 kB: far more than a pty queues
         }
         assert!(imu.dropped > 0);
         assert!(imu.pending.len() < line.len());
+        assert!(imu.queue.len() <= 1);
+    }
+
+    #[test]
+    fn unread_lines_queue_up_to_the_backlog_then_the_oldest_go() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut imu = ImuStream::open(&dir.path().join("imu"), 2.0).unwrap();
+        let line = b"4294967295,-32768,-32768,-32768\n";
+        for k in 0..20_000 {
+            imu.send(f64::from(k) * 1e-3, line); // 20 s at 1 kHz
+        }
+        // At most 2 s of lines wait beyond what the pty holds; the rest were dropped.
+        assert!(imu.queue.len() <= 2001, "{}", imu.queue.len());
+        assert!(imu.queue.len() > 1000, "{}", imu.queue.len());
+        assert!(imu.dropped > 10_000);
+        assert_eq!(imu.queue.front().map(|q| q.0 >= 17.999), Some(true));
     }
 
     #[test]
     fn the_servos_follow_the_simulated_arm() {
         let bench = Profile::resolve(Some("bench")).unwrap();
         let sim = Profile::resolve(Some("sim")).unwrap();
-        let mut c = SimCoupling::new(&bench, &sim, None).unwrap();
+        let mut c = SimCoupling::new(&bench, &sim, None, ImuFaults::default()).unwrap();
         let mut servos = super::super::servos_of(&bench).unwrap();
         use crate::rig::dynamixel::control as ct;
         for s in &mut servos {

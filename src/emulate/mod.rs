@@ -160,6 +160,11 @@ impl Emulator {
         self.sim.as_ref().map_or(0, SimCoupling::imu_dropped)
     }
 
+    /// IMU lines the coupled simulator lost on purpose (`--imu-drop`).
+    pub fn imu_lost(&self) -> u64 {
+        self.sim.as_ref().map_or(0, SimCoupling::imu_lost)
+    }
+
     /// Seconds since the emulator started.
     pub fn now(&self) -> f64 {
         self.start.elapsed().as_secs_f64()

@@ -49,6 +49,8 @@ pub struct HardwareRig {
     servos: Servos,
     imu: Option<Box<dyn ImuSource>>,
     imu_buf: Vec<ImuReading>,
+    /// Session times of the samples filled in for lost ones, oldest first.
+    imu_filled: Vec<f64>,
     joints: Vec<JointInfo>,
     port: String,
     start: Instant,
@@ -150,6 +152,7 @@ impl HardwareRig {
             servos,
             imu,
             imu_buf: Vec::new(),
+            imu_filled: Vec::new(),
             joints,
             port: port.to_string(),
             start,
@@ -282,6 +285,8 @@ impl HardwareRig {
                 if let Err(e) = self.check_imu_alive() {
                     return Err(self.faulted(e));
                 }
+                self.imu_filled
+                    .extend(self.imu_buf.iter().filter(|r| r.filled).map(|r| r.t));
                 out.extend(self.imu_buf.iter().map(|r| Sample {
                     t: r.t,
                     accel: r.accel,
@@ -445,6 +450,17 @@ impl Rig for HardwareRig {
 
     fn has_imu(&self) -> bool {
         self.imu.is_some()
+    }
+
+    fn imu_health(&self) -> Option<imu::ImuHealth> {
+        self.imu.as_ref().map(|i| i.health())
+    }
+
+    fn imu_filled_between(&self, from_s: f64, to_s: f64) -> Option<usize> {
+        self.imu.as_ref()?;
+        let from = self.imu_filled.partition_point(|&t| t < from_s);
+        let to = self.imu_filled.partition_point(|&t| t <= to_s);
+        Some(to.saturating_sub(from))
     }
 
     fn command(&mut self, goal: &[f64]) -> Result<(), RigError> {

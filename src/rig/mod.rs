@@ -121,6 +121,16 @@ pub trait Rig {
     fn control_stats(&self) -> Option<ControlStats> {
         None
     }
+    /// What the live IMU stream has put up with so far (lines received, dropped, garbled,
+    /// filled in), where the rig reads one (hardware); for a status bar and reports.
+    fn imu_health(&self) -> Option<imu::ImuHealth> {
+        None
+    }
+    /// How many samples timed within `from_s..=to_s` were filled in for ones the IMU never
+    /// delivered; `None` where the rig's samples are all real (the simulator, a replay).
+    fn imu_filled_between(&self, _from_s: f64, _to_s: f64) -> Option<usize> {
+        None
+    }
 }
 
 /// A boxed rig is a rig (the worker and the CLI hold them boxed).
@@ -157,6 +167,12 @@ impl<R: Rig + ?Sized> Rig for Box<R> {
     }
     fn control_stats(&self) -> Option<ControlStats> {
         (**self).control_stats()
+    }
+    fn imu_health(&self) -> Option<imu::ImuHealth> {
+        (**self).imu_health()
+    }
+    fn imu_filled_between(&self, from_s: f64, to_s: f64) -> Option<usize> {
+        (**self).imu_filled_between(from_s, to_s)
     }
 }
 

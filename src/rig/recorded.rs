@@ -103,6 +103,12 @@ impl<R: Rig> Rig for Recorded<R> {
     fn control_stats(&self) -> Option<super::ControlStats> {
         self.inner.control_stats()
     }
+    fn imu_health(&self) -> Option<super::imu::ImuHealth> {
+        self.inner.imu_health()
+    }
+    fn imu_filled_between(&self, from_s: f64, to_s: f64) -> Option<usize> {
+        self.inner.imu_filled_between(from_s, to_s)
+    }
 }
 
 #[cfg(test)]

@@ -66,6 +66,41 @@ const BLOCK_S: f64 = 1.0;
 /// crystal warming up.
 const WINDOW_BLOCKS: usize = 30;
 
+/// How far a block's earliest arrival may sit above the fitted line before the block is taken
+/// for a burst and left out of the fit, s (USB frames and the scheduler jitter by ~1 ms).
+const BURST_S: f64 = 2e-3;
+
+/// lead = offset + drift·(device − pivot).
+#[derive(Debug, Clone, Copy)]
+struct Line {
+    pivot_s: f64,
+    offset_s: f64,
+    drift: f64,
+}
+
+impl Line {
+    fn at(self, device_s: f64) -> f64 {
+        self.offset_s + self.drift * (device_s - self.pivot_s)
+    }
+}
+
+/// Least squares of lead against device time.
+fn fit_line(points: &[Envelope]) -> Line {
+    let n = points.len() as f64;
+    let mean_d = points.iter().map(|e| e.device_s).sum::<f64>() / n;
+    let mean_l = points.iter().map(|e| e.lead_s).sum::<f64>() / n;
+    let (mut sdd, mut sdl) = (0.0, 0.0);
+    for e in points {
+        sdd += (e.device_s - mean_d).powi(2);
+        sdl += (e.device_s - mean_d) * (e.lead_s - mean_l);
+    }
+    Line {
+        pivot_s: mean_d,
+        offset_s: mean_l,
+        drift: if sdd > 0.0 { sdl / sdd } else { 0.0 },
+    }
+}
+
 /// The earliest arrival in one block: device time and (host − device) at that sample.
 #[derive(Debug, Clone, Copy)]
 struct Envelope {
@@ -145,25 +180,47 @@ impl Aligner {
 
     /// Least squares of lead against device time through the closed blocks' envelopes. A
     /// block with less than half the samples of the fullest (the stream's first, partial
-    /// block; a stall) has a poorer minimum and is left out.
+    /// block; a stall) has a poorer minimum and is left out. So is a block whose earliest
+    /// arrival still sits well above the line through the others: every sample in it waited
+    /// (a burst after a stall, a backlog), and delays are never negative, so the lowest
+    /// line is the true one.
     fn refit(&mut self) {
         let fullest = self.closed.iter().map(|e| e.count).max().unwrap_or(0);
-        let full = || self.closed.iter().filter(|e| 2 * e.count >= fullest);
-        let n = full().count();
-        if n < 2 {
+        let mut used: Vec<Envelope> = self
+            .closed
+            .iter()
+            .filter(|e| 2 * e.count >= fullest)
+            .copied()
+            .collect();
+        let mut fit = None;
+        while used.len() >= 2 {
+            let line = fit_line(&used);
+            let above = |e: &Envelope| e.lead_s - line.at(e.device_s) > BURST_S;
+            fit = Some(line);
+            let worst = used
+                .iter()
+                .enumerate()
+                .filter(|(_, e)| above(e))
+                .max_by(|a, b| {
+                    (a.1.lead_s - line.at(a.1.device_s))
+                        .total_cmp(&(b.1.lead_s - line.at(b.1.device_s)))
+                })
+                .map(|(i, _)| i);
+            match worst {
+                // One at a time: a burst pulls the line up towards itself.
+                Some(i) if used.len() > 2 => {
+                    used.remove(i);
+                }
+                _ => break,
+            }
+        }
+        let Some(line) = fit else {
             return;
-        }
+        };
         self.fitted = true;
-        let mean_d = full().map(|e| e.device_s).sum::<f64>() / n as f64;
-        let mean_l = full().map(|e| e.lead_s).sum::<f64>() / n as f64;
-        let (mut sdd, mut sdl) = (0.0, 0.0);
-        for e in full() {
-            sdd += (e.device_s - mean_d).powi(2);
-            sdl += (e.device_s - mean_d) * (e.lead_s - mean_l);
-        }
-        self.pivot_s = mean_d;
-        self.offset_s = mean_l;
-        self.drift = if sdd > 0.0 { sdl / sdd } else { 0.0 };
+        self.pivot_s = line.pivot_s;
+        self.offset_s = line.offset_s;
+        self.drift = line.drift;
     }
 
     /// Host clock rate relative to the device's, minus one (ppm × 1e-6).
@@ -269,6 +326,113 @@ impl DeviceClock {
 
     pub fn drift(&self) -> f64 {
         self.aligner.drift()
+    }
+}
+
+/// How long the lowest lead must hold (within [`BURST_S`]) before a fresh stream is live, s:
+/// a backlog drains as a run of ever-lower leads, a live stream's lowest lead holds still.
+const LIVE_AFTER_S: f64 = 0.3;
+/// The longest a fresh stream is held, s: one that never settles goes live anyway.
+const HOLD_MAX_S: f64 = 3.0;
+
+/// What the gate made of a fresh stream's samples once it went live.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Released<T> {
+    /// Samples taken after the port was opened, oldest first, with their arrivals.
+    pub kept: Vec<(u32, f64, T)>,
+    /// Samples the device took before the port was opened (queued in the bridge or the port).
+    pub stale: u64,
+}
+
+/// Holds a fresh stream until it runs live, then lets through only what the device sampled
+/// after the port was opened. A bridge that was streaming before (or a port that queued its
+/// lines) delivers them as a burst on open: their device stamps are seconds old, their
+/// arrivals all now. Once the stream is live its lowest lead (arrival − device time) is the
+/// transport delay, and a held sample is stale when its device time plus that delay falls
+/// before the open.
+#[derive(Debug, Clone)]
+pub struct Gate<T> {
+    open_s: f64,
+    unwrapper: Unwrapper,
+    held: Vec<(u32, f64, f64, T)>,
+    lowest_lead_s: f64,
+    lowered_at_s: f64,
+    first_arrival_s: Option<f64>,
+    live: bool,
+}
+
+impl<T> Gate<T> {
+    /// A gate for a port opened at session time `open_s`.
+    pub fn new(open_s: f64) -> Self {
+        Self {
+            open_s,
+            unwrapper: Unwrapper::default(),
+            held: Vec::new(),
+            lowest_lead_s: f64::INFINITY,
+            lowered_at_s: f64::NEG_INFINITY,
+            first_arrival_s: None,
+            live: false,
+        }
+    }
+
+    pub fn is_live(&self) -> bool {
+        self.live
+    }
+
+    /// Holds a sample stamped `raw_us` that arrived at `arrival_s`; returns what the gate lets
+    /// through when this sample makes the stream live. Call only while not live.
+    pub fn hold(&mut self, raw_us: u32, arrival_s: f64, value: T) -> Option<Released<T>> {
+        let device_s = match self.unwrapper.unwrap(raw_us) {
+            Unwrapped::Time(us) => us as f64 * 1e-6,
+            // The clock behind the gate counts these.
+            Unwrapped::Stale => f64::NAN,
+            Unwrapped::Restarted(us) => {
+                // What came before the restart belongs to another run of the device.
+                let stale = self.held.len() as u64;
+                self.held.clear();
+                self.lowest_lead_s = f64::INFINITY;
+                self.held.push((raw_us, arrival_s, us as f64 * 1e-6, value));
+                self.note_lead(arrival_s, us as f64 * 1e-6);
+                return (stale > 0).then(|| self.release_stale_only(stale));
+            }
+        };
+        let first = *self.first_arrival_s.get_or_insert(arrival_s);
+        if !device_s.is_nan() {
+            self.note_lead(arrival_s, device_s);
+        }
+        self.held.push((raw_us, arrival_s, device_s, value));
+        let settled = arrival_s - self.lowered_at_s >= LIVE_AFTER_S;
+        if !(settled || arrival_s - first >= HOLD_MAX_S) {
+            return None;
+        }
+        self.live = true;
+        let lead = self.lowest_lead_s;
+        let mut stale = 0;
+        let mut kept = Vec::with_capacity(self.held.len());
+        for (raw, arrival, device_s, value) in self.held.drain(..) {
+            // A stale stamp (NaN) goes on to be counted by the clock.
+            if device_s + lead < self.open_s {
+                stale += 1;
+            } else {
+                kept.push((raw, arrival, value));
+            }
+        }
+        Some(Released { kept, stale })
+    }
+
+    fn note_lead(&mut self, arrival_s: f64, device_s: f64) {
+        let lead = arrival_s - device_s;
+        if lead < self.lowest_lead_s - BURST_S {
+            self.lowered_at_s = arrival_s;
+        }
+        self.lowest_lead_s = self.lowest_lead_s.min(lead);
+    }
+
+    fn release_stale_only(&self, stale: u64) -> Released<T> {
+        Released {
+            kept: Vec::new(),
+            stale,
+        }
     }
 }
 

@@ -152,6 +152,12 @@ impl LineReader {
         (self.counts.garbage > 0).then(|| self.last_garbage.escape_ascii().to_string())
     }
 
+    /// Skips everything up to the first newline: the port's start may be the tail of a line.
+    pub fn skipping_first_line(mut self) -> Self {
+        self.skipping = true;
+        self
+    }
+
     /// Feeds bytes as they arrived; appends the samples of every line they complete.
     pub fn feed(&mut self, mut bytes: &[u8], out: &mut Vec<BridgeSample>) {
         self.bytes += bytes.len() as u64;

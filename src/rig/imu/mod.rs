@@ -22,17 +22,45 @@ pub struct ImuReading {
     pub t: f64,
     /// Specific force in the sensor frame, m/s².
     pub accel: [f64; 3],
+    /// Filled in (linearly) for a sample the device took that never arrived.
+    pub filled: bool,
 }
 
 /// What a source has had to put up with so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct ImuHealth {
-    /// Lines that did not parse (skipped).
+    /// Readings that arrived and were delivered.
+    pub received: u64,
+    /// Lines that did not parse, or repeated a timestamp (skipped).
+    #[serde(rename = "garbage")]
     pub garbage_lines: u64,
     /// Samples the device took that never arrived (from gaps in its timestamps).
+    #[serde(rename = "dropped")]
     pub dropped_samples: u64,
+    /// Samples filled in across those gaps, on the live path as the CSV path does.
+    pub resampled: u64,
+    /// Samples the device took before the port was opened, discarded.
+    pub stale_on_open: u64,
     /// FIFO overflows (i2c).
     pub overflows: u64,
+}
+
+/// Share of a window's samples that are filled in above which the window is flagged, %.
+pub const LOSSY_PCT: f64 = 1.0;
+
+/// `"ok"`, or `"lossy: 2.5 % dropped"` when more than [`LOSSY_PCT`] of a window's `total`
+/// samples were filled in for ones that never arrived.
+pub fn window_quality(filled: usize, total: usize) -> String {
+    let pct = if total == 0 {
+        0.0
+    } else {
+        100.0 * filled as f64 / total as f64
+    };
+    if pct > LOSSY_PCT {
+        format!("lossy: {pct:.1} % dropped")
+    } else {
+        "ok".into()
+    }
 }
 
 /// A live IMU.

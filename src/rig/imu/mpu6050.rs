@@ -272,6 +272,7 @@ impl<R: Registers> Mpu6050<R> {
                 out.push(ImuReading {
                     t: self.aligner.time(device_s),
                     accel: decode_frame(frame, self.settings.scale),
+                    filled: false,
                 });
             }
             frames -= n;

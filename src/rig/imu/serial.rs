@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError};
 
-use super::clock::DeviceClock;
+use super::clock::{DeviceClock, Gate};
 use super::line::{BridgeSample, LineFormat, LineReader};
 use super::{ImuHealth, ImuReading, ImuSource};
 use crate::profile::{Imu, ImuUnits};
@@ -23,6 +23,9 @@ const READ_TIMEOUT: Duration = Duration::from_millis(20);
 /// Chunks the reader may queue while nobody polls (a few seconds of a 1 kHz stream); beyond
 /// that chunks are dropped, which shows up as garbage and dropped samples, not as memory.
 const QUEUE_CHUNKS: usize = 4096;
+/// The longest gap filled in, samples: a longer one is a stall the rig reports, not a few
+/// lost lines.
+const MAX_FILL_SAMPLES: i64 = 1000;
 
 enum Chunk {
     Bytes(Instant, Vec<u8>),
@@ -43,8 +46,18 @@ pub struct SerialImu {
     reader: LineReader,
     clock: DeviceClock,
     parsed: Vec<BridgeSample>,
-    /// Observed, not yet timed: (device time, accel).
-    pending: Vec<(f64, [f64; 3])>,
+    /// Holds the stream until it runs live, dropping what was sampled before the open.
+    gate: Gate<[f64; 3]>,
+    /// Samples from before the open that the gate dropped.
+    stale_on_open: u64,
+    /// The last sample observed: (device time, accel), the start of a gap to fill.
+    last: Option<(f64, [f64; 3])>,
+    /// Samples filled in across gaps.
+    resampled: u64,
+    /// Readings delivered that the device sent (not filled in).
+    received: u64,
+    /// Observed, not yet timed: (device time, accel, filled in).
+    pending: Vec<(f64, [f64; 3], bool)>,
     failure: Option<String>,
     /// Bytes, garbage lines and stale stamps seen when the last reading came out.
     at_last_reading: (u64, u64, u64),
@@ -74,6 +87,13 @@ impl SerialImu {
                     fault(format!("cannot open ({e})"))
                 }
             })?;
+        // What the port queued before we opened it is old: gone, so that the first reading is
+        // a fresh one. (A bridge's own buffer still bursts out; the gate drops that.)
+        port.clear(serialport::ClearBuffer::Input)
+            .map_err(|e| fault(format!("cannot discard what it queued before ({e})")))?;
+        let open_s = Instant::now()
+            .saturating_duration_since(session_start)
+            .as_secs_f64();
         let (tx, chunks) = crossbeam_channel::bounded(QUEUE_CHUNKS);
         let stop = Arc::new(AtomicBool::new(false));
         let thread = std::thread::Builder::new()
@@ -92,12 +112,19 @@ impl SerialImu {
             chunks,
             stop,
             thread: Some(thread),
+            // The flush may have cut a line: the first one is skipped.
             reader: LineReader::new(LineFormat {
                 units: imu.units,
                 range_g: imu.range_g,
-            }),
+            })
+            .skipping_first_line(),
             clock: DeviceClock::new(imu.rate_hz),
             parsed: Vec::new(),
+            gate: Gate::new(open_s),
+            stale_on_open: 0,
+            last: None,
+            resampled: 0,
+            received: 0,
             pending: Vec::new(),
             failure: None,
             at_last_reading: (0, 0, 0),
@@ -115,17 +142,19 @@ impl SerialImu {
             .as_secs_f64();
         self.parsed.clear();
         self.reader.feed(bytes, &mut self.parsed);
-        // Lines that came in one chunk are all observed before any is timed (the last carries
-        // the least delay), except across a device restart, which starts a new fit.
-        for s in &self.parsed {
-            if self.clock.starts_over(s.t_us) {
-                time_pending(&mut self.clock, &mut self.pending, out);
-            }
-            if let Some(device_s) = self.clock.observe(s.t_us, arrival_s) {
-                self.pending.push((device_s, s.accel));
+        let parsed = std::mem::take(&mut self.parsed);
+        for s in &parsed {
+            if self.gate.is_live() {
+                self.observe(s.t_us, arrival_s, s.accel, out);
+            } else if let Some(released) = self.gate.hold(s.t_us, arrival_s, s.accel) {
+                self.stale_on_open += released.stale;
+                for (raw, arrival, accel) in released.kept {
+                    self.observe(raw, arrival, accel, out);
+                }
             }
         }
-        time_pending(&mut self.clock, &mut self.pending, out);
+        self.parsed = parsed;
+        self.time_pending(out);
         if out.len() > before {
             self.at_last_reading = (
                 self.reader.bytes(),
@@ -134,18 +163,46 @@ impl SerialImu {
             );
         }
     }
-}
 
-fn time_pending(
-    clock: &mut DeviceClock,
-    pending: &mut Vec<(f64, [f64; 3])>,
-    out: &mut Vec<ImuReading>,
-) {
-    for (device_s, accel) in pending.drain(..) {
-        out.push(ImuReading {
-            t: clock.time(device_s),
-            accel,
-        });
+    /// One sample on into the clock, the gap before it filled in. Lines that came in one
+    /// chunk are all observed before any is timed (the last carries the least delay), except
+    /// across a device restart, which starts a new fit.
+    fn observe(&mut self, raw_us: u32, arrival_s: f64, accel: [f64; 3], out: &mut Vec<ImuReading>) {
+        if self.clock.starts_over(raw_us) {
+            self.time_pending(out);
+            self.last = None;
+        }
+        let Some(device_s) = self.clock.observe(raw_us, arrival_s) else {
+            return;
+        };
+        if let Some((last_s, last_accel)) = self.last {
+            let period = 1.0 / self.rate_hz;
+            let missing = ((device_s - last_s) / period).round() as i64 - 1;
+            // As the CSV path does: linear between the samples either side, on the grid.
+            if (1..=MAX_FILL_SAMPLES).contains(&missing) {
+                let step = (device_s - last_s) / (missing + 1) as f64;
+                for k in 1..=missing {
+                    let frac = k as f64 / (missing + 1) as f64;
+                    let value =
+                        std::array::from_fn(|c| crate::accel::lerp(last_accel[c], accel[c], frac));
+                    self.pending.push((last_s + k as f64 * step, value, true));
+                }
+                self.resampled += missing as u64;
+            }
+        }
+        self.last = Some((device_s, accel));
+        self.received += 1;
+        self.pending.push((device_s, accel, false));
+    }
+
+    fn time_pending(&mut self, out: &mut Vec<ImuReading>) {
+        for (device_s, accel, filled) in self.pending.drain(..) {
+            out.push(ImuReading {
+                t: self.clock.time(device_s),
+                accel,
+                filled,
+            });
+        }
     }
 }
 
@@ -253,9 +310,12 @@ impl ImuSource for SerialImu {
 
     fn health(&self) -> ImuHealth {
         ImuHealth {
+            received: self.received,
             // Stale stamps (repeated or out of order) are skipped lines too.
             garbage_lines: self.reader.counts().garbage + self.clock.stale(),
             dropped_samples: self.clock.dropped(),
+            resampled: self.resampled,
+            stale_on_open: self.stale_on_open,
             overflows: 0,
         }
     }

@@ -1,0 +1,130 @@
+//! The IMU stream on the whole hardware path (`quell emulate --sim --imu-link`, the bench-sim
+//! profile): lines queued before quell opened the port, and lines lost on the way, must not
+//! change what a move measures.
+
+mod hardware_support;
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use hardware_support::{Emulator, lock};
+use serde_json::Value;
+
+/// A raw move to (30°, 30°) on an emulator started with `extra` IMU options; its report.
+fn raw_move_with(extra: &[&str]) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let imu = dir.path().join("imu").to_string_lossy().into_owned();
+    let mut args = vec!["--sim".to_string(), "--imu-link".into(), imu];
+    args.extend(extra.iter().map(|a| a.to_string()));
+    let emu = Emulator::start_in(dir, &args);
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !emu.path("imu").exists() {
+        assert!(Instant::now() < deadline, "the emulator made no IMU link");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let text = std::fs::read_to_string(Path::new("profiles/bench-sim.toml")).unwrap();
+    let text = text
+        .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
+        .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")));
+    let profile = emu.path("bench-sim.toml");
+    std::fs::write(&profile, text).unwrap();
+    let out = emu
+        .quell(
+            &profile.to_string_lossy(),
+            &["move", "--to", "30,30", "--window", "4", "--json"],
+        )
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "quell move with {extra:?} failed ({}): {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn freqs(report: &Value) -> Vec<f64> {
+    report["residual"]["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["freq_hz"].as_f64().unwrap())
+        .collect()
+}
+
+/// The largest relative difference, %, between each mode of `clean` and the nearest of `found`.
+fn worst_mode_error_pct(clean: &[f64], found: &[f64]) -> f64 {
+    assert!(
+        !clean.is_empty() && !found.is_empty(),
+        "{clean:?} {found:?}"
+    );
+    clean
+        .iter()
+        .map(|f| {
+            found
+                .iter()
+                .map(|g| 100.0 * (g - f).abs() / f)
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max)
+}
+
+fn count(report: &Value, what: &str) -> u64 {
+    report["imu"][what]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no imu.{what}: {report}"))
+}
+
+#[test]
+fn lines_queued_before_open_change_nothing() {
+    let _serial = lock();
+    let clean = raw_move_with(&[]);
+    let clean_modes = freqs(&clean);
+    for backlog in ["0", "1", "3", "6"] {
+        let report = raw_move_with(&["--imu-backlog-s", backlog]);
+        let end = report["command_end_s"].as_f64().unwrap();
+        let window = report["residual"]["window_s"].as_f64().unwrap();
+        let modes = freqs(&report);
+        let error = worst_mode_error_pct(&clean_modes, &modes);
+        println!(
+            "backlog {backlog} s: command_end_s {end:.3} s, window {window:.3} s, modes \
+             {modes:.3?} Hz (clean {clean_modes:.3?}), worst mode error {error:.3} %, \
+             stale on open {}, garbage {}",
+            count(&report, "stale_on_open"),
+            count(&report, "garbage"),
+        );
+        assert!(end >= 0.0, "{report}");
+        assert!((window - 4.0).abs() <= 0.02, "{report}");
+        assert!(error <= 0.3, "{report}");
+        assert_eq!(report["residual"]["quality"], "ok", "{report}");
+        assert_eq!(count(&report, "dropped"), 0, "{report}");
+    }
+}
+
+#[test]
+fn lost_lines_are_filled_in_counted_and_flagged() {
+    let _serial = lock();
+    let clean = raw_move_with(&[]);
+    let lossy = raw_move_with(&["--imu-drop", "0.025"]);
+    let (clean_modes, modes) = (freqs(&clean), freqs(&lossy));
+    let error = worst_mode_error_pct(&clean_modes, &modes);
+    let (received, dropped, resampled) = (
+        count(&lossy, "received"),
+        count(&lossy, "dropped"),
+        count(&lossy, "resampled"),
+    );
+    let quality = lossy["residual"]["quality"].as_str().unwrap().to_string();
+    println!(
+        "2.5 % of lines lost: modes {modes:.3?} Hz (clean {clean_modes:.3?}), worst mode error \
+         {error:.3} %, received {received}, dropped {dropped}, resampled {resampled}, quality \
+         {quality:?}"
+    );
+    assert!(error <= 0.3, "{lossy}");
+    let share = dropped as f64 / (received + dropped) as f64;
+    assert!((0.015..0.035).contains(&share), "{lossy}");
+    assert_eq!(resampled, dropped, "{lossy}");
+    assert!(quality.starts_with("lossy: "), "{lossy}");
+    assert_eq!(count(&clean, "dropped"), 0, "{clean}");
+    assert_eq!(clean["residual"]["quality"], "ok", "{clean}");
+}
