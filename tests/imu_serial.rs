@@ -96,11 +96,12 @@ fn a_bridge_streams_through_a_pty() {
             text += "garbage after a reset\n12,34\n";
         }
         for k in burst * 10..burst * 10 + 10 {
+            // Filled in (linearly, on the device's grid) when 151 arrives.
+            expected.push(k);
             if k == 150 {
                 continue;
             }
             let line = format!("{},{},{},2048\r\n", stamp(k), k, -(k as i32));
-            expected.push(k);
             text += &line;
         }
         // Real time: burst b holds samples up to 50 ms × (b + 1) after the first.
@@ -120,9 +121,15 @@ fn a_bridge_streams_through_a_pty() {
 
     let scale = 16.0 * G / 32768.0;
     for (r, &k) in out.iter().zip(&expected) {
-        assert_eq!(r.accel, [f64::from(k) * scale, -f64::from(k) * scale, G]);
+        let want = [f64::from(k) * scale, -f64::from(k) * scale, G];
+        assert!(
+            r.accel.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),
+            "sample {k}: {:?}, not {want:?}",
+            r.accel
+        );
+        assert_eq!(r.filled, k == 150, "sample {k}");
     }
-    // Evenly spaced by the device's clock, the lost sample leaving a double step. In the
+    // Evenly spaced by the device's clock, the lost sample filled in. In the
     // first bursts the offset is still settling on the least-delayed arrival (times hold
     // still rather than run back), so spacing is checked after the first 0.1 s.
     let mut spacing_errors: Vec<f64> = out
@@ -161,6 +168,8 @@ fn a_bridge_streams_through_a_pty() {
     );
     assert_eq!(health.garbage_lines, 2);
     assert_eq!(health.dropped_samples, 1);
+    assert_eq!(health.resampled, 1);
+    assert_eq!(health.received, expected.len() as u64 - 1);
     assert_eq!(health.overflows, 0);
 
     // The device goes away: the next polls fail, naming the port.

@@ -570,6 +570,93 @@ mod tests {
         assert_eq!(clock.dropped(), 8);
     }
 
+    /// A 200 Hz device 3 ms behind on the wire, whose samples before `stall_from` are fine,
+    /// then all arrive `late_s` late for `stall_s` (a burst after a stall), then fine again.
+    /// Returns the worst timing error over the whole stream after the first 3 s.
+    fn error_through_a_stall(stall_from: f64, stall_s: f64, late_s: f64) -> f64 {
+        let mut clock = DeviceClock::new(200.0);
+        let mut worst: f64 = 0.0;
+        for k in 0..(60.0 * 200.0) as u32 {
+            let device_s = f64::from(k) / 200.0;
+            let host = 5.0 + device_s + 3e-3;
+            let stalled = (stall_from..stall_from + stall_s).contains(&device_s);
+            // In the stall every sample waits for its end, then they come out together.
+            let arrival = if stalled {
+                stall_from + stall_s + 5.0 + 3e-3 + late_s
+            } else {
+                host
+            };
+            let t = clock.map(k * 5_000, arrival).unwrap();
+            if device_s > 3.0 {
+                worst = worst.max((t - host).abs());
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn a_burst_after_a_stall_does_not_throw_the_fit() {
+        let worst = error_through_a_stall(20.0, 2.5, 0.3);
+        eprintln!(
+            "2.5 s stall then a burst: worst error {:.1} µs",
+            worst * 1e6
+        );
+        // Without the rejection the two late blocks tilt the line by tens of ms.
+        assert!(worst < 0.2e-3, "worst error {worst} s");
+    }
+
+    /// The gate on a stream whose bridge queued `backlog_s` before the open at session
+    /// time 10 s: the queue bursts out at once, then the stream runs live.
+    fn through_the_gate(backlog_s: f64) -> (Released<u32>, u64, f64) {
+        let open_s = 10.0;
+        let delay = 2e-3;
+        let mut gate = Gate::new(open_s);
+        // The device's clock reads 50 s at the open.
+        let device_at_open = 50.0;
+        let mut released = None;
+        let mut held = 0;
+        for k in 0u32.. {
+            let device_s = device_at_open - backlog_s + f64::from(k) / 200.0;
+            let due = open_s + (device_s - device_at_open) + delay;
+            // Queued lines all come out 30 ms after the open.
+            let arrival = due.max(open_s + 0.03);
+            let raw = (device_s * 1e6).round() as u32;
+            held += 1;
+            if let Some(r) = gate.hold(raw, arrival, k) {
+                released = Some(r);
+                break;
+            }
+            assert!(k < 200 * 20, "the gate never opened");
+        }
+        let released = released.unwrap();
+        let first = released.kept.first().map_or(f64::NAN, |k| k.1);
+        (released, held, first)
+    }
+
+    #[test]
+    fn the_gate_drops_what_was_sampled_before_the_open() {
+        for backlog in [0.0, 1.0, 6.0] {
+            let (released, held, first_arrival) = through_the_gate(backlog);
+            let stale = released.stale;
+            eprintln!(
+                "backlog {backlog} s: held {held}, stale {stale}, kept {}",
+                released.kept.len()
+            );
+            assert!(stale + released.kept.len() as u64 == held);
+            // Every sample taken before the open (device time < 50 s) is gone, no later one.
+            let expected = (backlog * 200.0).round() as u64;
+            assert!(
+                stale.abs_diff(expected) <= 1,
+                "stale {stale}, expected {expected}"
+            );
+            // The samples kept are the ones after those dropped, none missing.
+            assert_eq!(u64::from(released.kept[0].2), stale);
+            assert!(first_arrival >= 10.0);
+            // Live within a fraction of a second of the open.
+            assert!(held as f64 - expected as f64 <= 0.5 * 200.0, "held {held}");
+        }
+    }
+
     #[test]
     fn session_time_never_runs_back_even_across_a_restart() {
         let mut clock = DeviceClock::new(100.0);
