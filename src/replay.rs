@@ -102,7 +102,8 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
     let mut survey: Option<(Grid, Grid, usize)> = None;
     for e in &recording.events {
         match e {
-            RecordEvent::Profile { .. } => {}
+            // Counts for the reader of the file; nothing to replay.
+            RecordEvent::Profile { .. } | RecordEvent::Imu { .. } => {}
             RecordEvent::MoveStart {
                 t,
                 from_deg: from,

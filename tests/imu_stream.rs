@@ -12,6 +12,11 @@ use serde_json::Value;
 
 /// A raw move to (30°, 30°) on an emulator started with `extra` IMU options; its report.
 fn raw_move_with(extra: &[&str]) -> Value {
+    raw_move_recorded(extra, None)
+}
+
+/// [`raw_move_with`], recording the session to `record` if given.
+fn raw_move_recorded(extra: &[&str], record: Option<&Path>) -> Value {
     let dir = tempfile::tempdir().unwrap();
     let imu = dir.path().join("imu").to_string_lossy().into_owned();
     let mut args = vec!["--sim".to_string(), "--imu-link".into(), imu];
@@ -28,11 +33,13 @@ fn raw_move_with(extra: &[&str]) -> Value {
         .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")));
     let profile = emu.path("bench-sim.toml");
     std::fs::write(&profile, text).unwrap();
+    let mut move_args = vec!["move", "--to", "30,30", "--window", "4", "--json"];
+    let record = record.map(|p| p.to_string_lossy().into_owned());
+    if let Some(path) = &record {
+        move_args.extend(["--record", path]);
+    }
     let out = emu
-        .quell(
-            &profile.to_string_lossy(),
-            &["move", "--to", "30,30", "--window", "4", "--json"],
-        )
+        .quell(&profile.to_string_lossy(), &move_args)
         .output()
         .unwrap();
     assert!(
@@ -106,7 +113,9 @@ fn lines_queued_before_open_change_nothing() {
 fn lost_lines_are_filled_in_counted_and_flagged() {
     let _serial = lock();
     let clean = raw_move_with(&[]);
-    let lossy = raw_move_with(&["--imu-drop", "0.025"]);
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("lossy.mcap");
+    let lossy = raw_move_recorded(&["--imu-drop", "0.025"], Some(&recording));
     let (clean_modes, modes) = (freqs(&clean), freqs(&lossy));
     let error = worst_mode_error_pct(&clean_modes, &modes);
     let (received, dropped, resampled) = (
@@ -126,5 +135,17 @@ fn lost_lines_are_filled_in_counted_and_flagged() {
     assert_eq!(resampled, dropped, "{lossy}");
     assert!(quality.starts_with("lossy: "), "{lossy}");
     assert_eq!(count(&clean, "dropped"), 0, "{clean}");
+    // The recording keeps the counts, after the move.
+    let recorded = quell::recording::Recording::read(&recording).unwrap();
+    let health = recorded
+        .events
+        .iter()
+        .find_map(|e| match e {
+            quell::recording::RecordEvent::Imu { health, .. } => Some(*health),
+            _ => None,
+        })
+        .expect("an imu event in the recording");
+    assert_eq!(health.dropped_samples, dropped);
+    assert_eq!(health.resampled, resampled);
     assert_eq!(clean["residual"]["quality"], "ok", "{clean}");
 }

@@ -81,6 +81,11 @@ pub enum RecordEvent {
         modes: Vec<Mode>,
         window_s: [f64; 2],
     },
+    /// What the live IMU stream had put up with by then (after each move on hardware).
+    Imu {
+        t: f64,
+        health: crate::rig::imu::ImuHealth,
+    },
 }
 
 impl RecordEvent {
@@ -92,7 +97,8 @@ impl RecordEvent {
             | RecordEvent::MoveEnd { t, .. }
             | RecordEvent::SurveyStart { t, .. }
             | RecordEvent::SurveyEnd { t, .. }
-            | RecordEvent::SurveyNode { t, .. } => *t,
+            | RecordEvent::SurveyNode { t, .. }
+            | RecordEvent::Imu { t, .. } => *t,
         }
     }
 }

@@ -96,6 +96,11 @@ impl<R: Rig> Rig for Recorded<R> {
     fn note(&mut self, event: &RecordEvent) {
         self.write(|r| r.event(event, event.t()));
         self.inner.note(event);
+        // After each move, the IMU's counts so far: a recording shows what its stream lost.
+        if let (RecordEvent::MoveEnd { t, .. }, Some(health)) = (event, self.inner.imu_health()) {
+            let imu = RecordEvent::Imu { t: *t, health };
+            self.write(|r| r.event(&imu, *t));
+        }
     }
     fn has_imu(&self) -> bool {
         self.inner.has_imu()

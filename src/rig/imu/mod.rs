@@ -27,7 +27,7 @@ pub struct ImuReading {
 }
 
 /// What a source has had to put up with so far.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ImuHealth {
     /// Readings that arrived and were delivered.
     pub received: u64,
