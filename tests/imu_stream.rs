@@ -15,8 +15,21 @@ fn raw_move_with(extra: &[&str]) -> Value {
     raw_move_recorded(extra, None)
 }
 
-/// [`raw_move_with`], recording the session to `record` if given.
+/// [`raw_move_with`], recording the session to `record` if given. A servo that missed its
+/// reply deadline (34 ms) on this shared, loaded machine is the bus's trouble, not the IMU's:
+/// that run is retried once, on a fresh emulator.
 fn raw_move_recorded(extra: &[&str], record: Option<&Path>) -> Value {
+    match try_raw_move(extra, record) {
+        Ok(report) => report,
+        Err(why) if why.contains("no response (timed out") => {
+            println!("retrying once after a bus timeout: {why}");
+            try_raw_move(extra, record).unwrap_or_else(|why| panic!("{why}"))
+        }
+        Err(why) => panic!("{why}"),
+    }
+}
+
+fn try_raw_move(extra: &[&str], record: Option<&Path>) -> Result<Value, String> {
     let dir = tempfile::tempdir().unwrap();
     let imu = dir.path().join("imu").to_string_lossy().into_owned();
     let mut args = vec!["--sim".to_string(), "--imu-link".into(), imu];
@@ -42,13 +55,14 @@ fn raw_move_recorded(extra: &[&str], record: Option<&Path>) -> Value {
         .quell(&profile.to_string_lossy(), &move_args)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "quell move with {extra:?} failed ({}): {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    if !out.status.success() {
+        return Err(format!(
+            "quell move with {extra:?} failed ({}): {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    Ok(serde_json::from_slice(&out.stdout).unwrap())
 }
 
 fn freqs(report: &Value) -> Vec<f64> {

@@ -329,11 +329,37 @@ impl DeviceClock {
     }
 }
 
+/// The samples missing between one at `last` and the next at `next` (device time, s, and
+/// value), on the grid of `period_s`: linear between the two, as the CSV path bridges a gap.
+/// None for a step under 1.5 periods, or a gap of more than `max` samples (a stall, not lost
+/// lines).
+pub fn fill_gap(
+    last: (f64, [f64; 3]),
+    next: (f64, [f64; 3]),
+    period_s: f64,
+    max: usize,
+) -> Vec<(f64, [f64; 3])> {
+    let missing = ((next.0 - last.0) / period_s).round() - 1.0;
+    if !(missing >= 1.0 && missing <= max as f64) {
+        return Vec::new();
+    }
+    let missing = missing as usize;
+    let step = (next.0 - last.0) / (missing + 1) as f64;
+    (1..=missing)
+        .map(|k| {
+            let frac = k as f64 / (missing + 1) as f64;
+            let value = std::array::from_fn(|c| crate::accel::lerp(last.1[c], next.1[c], frac));
+            (last.0 + k as f64 * step, value)
+        })
+        .collect()
+}
+
 /// How long the lowest lead must hold (within [`BURST_S`]) before a fresh stream is live, s:
 /// a backlog drains as a run of ever-lower leads, a live stream's lowest lead holds still.
 const LIVE_AFTER_S: f64 = 0.3;
-/// The longest a fresh stream is held, s: one that never settles goes live anyway.
-const HOLD_MAX_S: f64 = 3.0;
+/// The longest a fresh stream is held, s: one that never settles goes live anyway (well before
+/// the rig gives up on a first reading).
+const HOLD_MAX_S: f64 = 1.5;
 
 /// What the gate made of a fresh stream's samples once it went live.
 #[derive(Debug, Clone, PartialEq)]
@@ -654,6 +680,43 @@ mod tests {
             assert!(first_arrival >= 10.0);
             // Live within a fraction of a second of the open.
             assert!(held as f64 - expected as f64 <= 0.5 * 200.0, "held {held}");
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(crate::testing::proptest_cases(256))]
+        /// Whatever lines a 200 Hz stream loses, filling its gaps puts every sample back on
+        /// the device's grid, as many as the clock counted dropped, each between its
+        /// neighbours.
+        #[test]
+        fn filled_gaps_restore_the_grid(lost in proptest::collection::vec(proptest::bool::weighted(0.1), 2..400)) {
+            let period = 0.005;
+            let mut clock = DeviceClock::new(200.0);
+            let mut out: Vec<(f64, [f64; 3])> = Vec::new();
+            let mut last: Option<(f64, [f64; 3])> = None;
+            let mut filled = 0u64;
+            let value = |k: usize| [k as f64, -(k as f64), 1.0];
+            for (k, &lost) in lost.iter().enumerate() {
+                // The first is kept (a gap is only known once it ends, so the last may be lost).
+                if lost && k > 0 {
+                    continue;
+                }
+                let d = clock.observe((k * 5000) as u32, k as f64 * period).unwrap();
+                if let Some(l) = last {
+                    let gap = fill_gap(l, (d, value(k)), period, 1000);
+                    filled += gap.len() as u64;
+                    out.extend(gap);
+                }
+                last = Some((d, value(k)));
+                out.push((d, value(k)));
+            }
+            proptest::prop_assert_eq!(filled, clock.dropped());
+            for (i, (t, v)) in out.iter().enumerate() {
+                proptest::prop_assert!((t - i as f64 * period).abs() < 1e-9);
+                for (c, want) in value(i).iter().enumerate() {
+                    proptest::prop_assert!((v[c] - want).abs() < 1e-9);
+                }
+            }
         }
     }
 

@@ -160,6 +160,8 @@ pub struct Mpu6050<R> {
     index: u64,
     aligner: Aligner,
     overflows: u64,
+    /// Readings delivered.
+    received: u64,
     buf: Vec<u8>,
 }
 
@@ -180,6 +182,7 @@ impl<R: Registers> Mpu6050<R> {
             index: 0,
             aligner: Aligner::default(),
             overflows: 0,
+            received: 0,
             buf: vec![0; FRAMES_PER_READ * FRAME_BYTES],
         };
         let mut who = [0];
@@ -269,6 +272,7 @@ impl<R: Registers> Mpu6050<R> {
             for frame in self.buf[..n * FRAME_BYTES].chunks_exact(FRAME_BYTES) {
                 let device_s = self.index as f64 * period;
                 self.index += 1;
+                self.received += 1;
                 out.push(ImuReading {
                     t: self.aligner.time(device_s),
                     accel: decode_frame(frame, self.settings.scale),
@@ -294,6 +298,7 @@ impl<R: Registers> Mpu6050<R> {
     pub fn health(&self) -> ImuHealth {
         ImuHealth {
             overflows: self.overflows,
+            received: self.received,
             ..ImuHealth::default()
         }
     }

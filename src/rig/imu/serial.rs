@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError};
 
-use super::clock::{DeviceClock, Gate};
+use super::clock::{DeviceClock, Gate, fill_gap};
 use super::line::{BridgeSample, LineFormat, LineReader};
 use super::{ImuHealth, ImuReading, ImuSource};
 use crate::profile::{Imu, ImuUnits};
@@ -25,7 +25,7 @@ const READ_TIMEOUT: Duration = Duration::from_millis(20);
 const QUEUE_CHUNKS: usize = 4096;
 /// The longest gap filled in, samples: a longer one is a stall the rig reports, not a few
 /// lost lines.
-const MAX_FILL_SAMPLES: i64 = 1000;
+const MAX_FILL_SAMPLES: usize = 1000;
 
 enum Chunk {
     Bytes(Instant, Vec<u8>),
@@ -175,20 +175,16 @@ impl SerialImu {
         let Some(device_s) = self.clock.observe(raw_us, arrival_s) else {
             return;
         };
-        if let Some((last_s, last_accel)) = self.last {
-            let period = 1.0 / self.rate_hz;
-            let missing = ((device_s - last_s) / period).round() as i64 - 1;
-            // As the CSV path does: linear between the samples either side, on the grid.
-            if (1..=MAX_FILL_SAMPLES).contains(&missing) {
-                let step = (device_s - last_s) / (missing + 1) as f64;
-                for k in 1..=missing {
-                    let frac = k as f64 / (missing + 1) as f64;
-                    let value =
-                        std::array::from_fn(|c| crate::accel::lerp(last_accel[c], accel[c], frac));
-                    self.pending.push((last_s + k as f64 * step, value, true));
-                }
-                self.resampled += missing as u64;
-            }
+        if let Some(last) = self.last {
+            let gap = fill_gap(
+                last,
+                (device_s, accel),
+                1.0 / self.rate_hz,
+                MAX_FILL_SAMPLES,
+            );
+            self.resampled += gap.len() as u64;
+            self.pending
+                .extend(gap.into_iter().map(|(t, value)| (t, value, true)));
         }
         self.last = Some((device_s, accel));
         self.received += 1;
