@@ -15,6 +15,13 @@ mod validate;
 /// The simulated arm's profile, compiled in so that `quell` works from any directory.
 pub const BUILTIN_SIM: &str = include_str!("../profiles/sim.toml");
 
+/// Every shipped profile, compiled in: `--profile NAME` finds them from any directory.
+pub const BUILTIN: [(&str, &str); 3] = [
+    ("sim", BUILTIN_SIM),
+    ("bench", include_str!("../profiles/bench.toml")),
+    ("bench-sim", include_str!("../profiles/bench-sim.toml")),
+];
+
 /// What drives the joints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -344,25 +351,23 @@ pub enum ProfileError {
     },
     #[error(transparent)]
     Invalid(#[from] TomlError),
-    #[error("unknown profile '{}': no file profiles/{}.toml (give a name or a path to a .toml)", tomlfile::quote(.0), tomlfile::quote(.0))]
+    #[error(
+        "unknown profile '{}': not in {} (give a name from `quell profiles`, or a path to a .toml)",
+        tomlfile::quote(.0),
+        searched()
+    )]
     Unknown(String),
 }
 
 impl Profile {
-    /// Resolves `--profile`: a path (anything with a `/` or ending in `.toml`), or a name looked
-    /// up as `profiles/NAME.toml`; `sim` falls back to the compiled-in profile.
+    /// Resolves `--profile` (default `sim`): a path (anything with a `/` or ending in `.toml`),
+    /// or a name looked up as in [`locate`].
     pub fn resolve(spec: Option<&str>) -> Result<Profile, ProfileError> {
         let spec = spec.unwrap_or("sim");
-        if spec.contains('/') || spec.ends_with(".toml") {
-            return Self::load(Path::new(spec));
-        }
-        let path = Path::new("profiles").join(format!("{spec}.toml"));
-        if path.is_file() {
-            Self::load(&path)
-        } else if spec == "sim" {
-            Self::parse(BUILTIN_SIM, "<built-in sim profile>")
-        } else {
-            Err(ProfileError::Unknown(spec.to_string()))
+        match locate(spec) {
+            Some(Location::File(path)) => Self::load(&path),
+            Some(Location::BuiltIn(text)) => Self::parse(text, &builtin_origin(spec)),
+            None => Err(ProfileError::Unknown(spec.to_string())),
         }
     }
 
@@ -403,6 +408,143 @@ impl Profile {
             .iter()
             .map(|j| j.home_deg.to_radians())
             .collect()
+    }
+}
+
+/// Where a named profile was found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Location {
+    File(PathBuf),
+    BuiltIn(&'static str),
+}
+
+/// Whether `spec` names a file rather than a profile to look up.
+pub fn is_path(spec: &str) -> bool {
+    spec.contains('/') || spec.ends_with(".toml")
+}
+
+/// The user's profile directory: `$XDG_CONFIG_HOME/quell/profiles`, by default
+/// `~/.config/quell/profiles` (a relative XDG_CONFIG_HOME is ignored, as the spec says).
+pub fn user_dir() -> Option<PathBuf> {
+    let absolute = |var: &str| {
+        std::env::var_os(var)
+            .map(PathBuf::from)
+            .filter(|p| p.is_absolute())
+    };
+    let config = absolute("XDG_CONFIG_HOME").or_else(|| absolute("HOME").map(|h| h.join(".config")))?;
+    Some(config.join("quell").join("profiles"))
+}
+
+/// The directories searched for `NAME.toml`, in order: `./profiles`, then [`user_dir`].
+pub fn search_dirs() -> Vec<PathBuf> {
+    std::iter::once(PathBuf::from("./profiles")).chain(user_dir()).collect()
+}
+
+/// What an unknown name was looked for in, for its error.
+fn searched() -> String {
+    let dirs: Vec<String> = search_dirs()
+        .iter()
+        .map(|d| format!("{}/", tomlfile::quote_path(&d.display().to_string())))
+        .collect();
+    let builtin: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
+    format!("{} nor built in ({})", dirs.join(", "), builtin.join(", "))
+}
+
+fn builtin_origin(name: &str) -> String {
+    format!("<built-in {name} profile>")
+}
+
+/// Finds `--profile SPEC`: a path as given; a name in the first of [`search_dirs`] that has
+/// `NAME.toml`, else among the compiled-in profiles.
+pub fn locate(spec: &str) -> Option<Location> {
+    if is_path(spec) {
+        return Some(Location::File(PathBuf::from(spec)));
+    }
+    search_dirs()
+        .into_iter()
+        .map(|d| d.join(format!("{spec}.toml")))
+        .find(|p| p.is_file())
+        .map(Location::File)
+        .or_else(|| {
+            BUILTIN
+                .iter()
+                .find(|(n, _)| *n == spec)
+                .map(|(_, text)| Location::BuiltIn(text))
+        })
+}
+
+/// One profile `quell profiles` found.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Listed {
+    /// What `--profile` takes: the file's stem.
+    pub name: String,
+    /// The file, or `built-in`.
+    pub location: String,
+    /// The rig it describes; `None` when the file does not load.
+    pub kind: Option<String>,
+    /// Why it does not load.
+    pub error: Option<String>,
+    /// False when a profile of the same name earlier in the search hides it.
+    pub used: bool,
+}
+
+/// Most `.toml` files listed per directory: a directory of thousands is not a profile set.
+const MAX_LISTED_PER_DIR: usize = 256;
+
+/// Every profile `--profile NAME` can reach, in search order, each loaded to say its rig kind.
+pub fn list() -> Vec<Listed> {
+    let mut found: Vec<Listed> = Vec::new();
+    let mut add = |name: String, location: String, loaded: Result<Profile, ProfileError>| {
+        let used = !found.iter().any(|f| f.name == name);
+        let (kind, error) = match loaded {
+            Ok(p) => (Some(kind_name(p.rig.kind).to_string()), None),
+            Err(e) => (None, Some(format!("{:#}", anyhow::Error::new(e)))),
+        };
+        found.push(Listed {
+            name,
+            location,
+            kind,
+            error,
+            used,
+        });
+    };
+    for dir in search_dirs() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        let mut files: Vec<PathBuf> = entries
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml") && p.is_file())
+            .take(MAX_LISTED_PER_DIR)
+            .collect();
+        files.sort();
+        for path in files {
+            let Some(name) = path.file_stem().and_then(|s| s.to_str()) else {
+                continue;
+            };
+            add(
+                name.to_string(),
+                path.display().to_string(),
+                Profile::load(&path),
+            );
+        }
+    }
+    for (name, text) in BUILTIN {
+        add(
+            name.to_string(),
+            "built-in".into(),
+            Profile::parse(text, &builtin_origin(name)),
+        );
+    }
+    found
+}
+
+/// The rig kind as profiles spell it.
+pub fn kind_name(kind: RigKind) -> &'static str {
+    match kind {
+        RigKind::Sim => "sim",
+        RigKind::Dynamixel => "dynamixel",
     }
 }
 

@@ -9,6 +9,7 @@ mod experiment;
 mod export;
 mod moves;
 mod output;
+mod profiles;
 mod refine;
 mod session;
 mod shaper;
@@ -27,7 +28,8 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "quell", version, about, long_about = None)]
 pub struct Cli {
-    /// Rig profile: a name (profiles/NAME.toml; `sim` is built in) or a path to a .toml.
+    /// Rig profile: a name (./profiles/NAME.toml, then $XDG_CONFIG_HOME/quell/profiles, then
+    /// the built-in sim, bench, bench-sim; see `quell profiles`) or a path to a .toml.
     #[arg(long, global = true, value_name = "NAME|PATH")]
     profile: Option<String>,
     /// Workbench theme: dark (default), light, high-contrast, mono, or a path to a .toml.
@@ -66,6 +68,8 @@ enum Command {
     Refine(refine::RefineArgs),
     /// The simulated arm itself: its true modes at a pose.
     Sim(sim::SimArgs),
+    /// The profiles `--profile NAME` finds: name, rig kind and where, in lookup order.
+    Profiles(profiles::ProfilesArgs),
     /// A virtual Dynamixel bus on a pseudo-terminal: the profile's servos, for trying the
     /// hardware path (and testing it) without hardware.
     Emulate(emulate::EmulateArgs),
@@ -192,6 +196,7 @@ pub fn main() -> ExitCode {
         Some(Command::Experiment(args)) => experiment::run(&args, cli.profile.as_deref()),
         Some(Command::Refine(args)) => refine::run(&args, cli.profile.as_deref()),
         Some(Command::Sim(args)) => sim::run(&args, cli.profile.as_deref()),
+        Some(Command::Profiles(args)) => profiles::run(&args),
         Some(Command::Emulate(args)) => emulate::run(&args, cli.profile.as_deref()),
     };
     match outcome {

@@ -73,13 +73,10 @@ impl Files {
 
     /// The profile file `spec` names, if it names one (a built-in profile is no file).
     pub fn profile(self, spec: Option<&str>) -> Self {
-        // As `Profile::resolve` finds it.
-        let path = spec.and_then(|s| {
-            if s.contains('/') || s.ends_with(".toml") {
-                Some(PathBuf::from(s))
-            } else {
-                Some(Path::new("profiles").join(format!("{s}.toml"))).filter(|p| p.is_file())
-            }
+        // As `Profile::resolve` finds it (a built-in profile is no file).
+        let path = spec.and_then(|s| match crate::profile::locate(s)? {
+            crate::profile::Location::File(path) => Some(path),
+            crate::profile::Location::BuiltIn(_) => None,
         });
         self.input("--profile", path.as_deref())
     }
