@@ -130,6 +130,14 @@ fn measure(
 
 pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
+    // The paper's poses A, B, C set two joints: refused before anything opens.
+    if profile.joints.len() != 2 {
+        return Err(bad_input(anyhow::anyhow!(
+            "the experiment moves to the paper's poses A, B, C, which set 2 joints; profile '{}' has {}",
+            super::terminal::shown(&profile.name),
+            profile.joints.len()
+        )));
+    }
     let record = recording_path(args.record.as_deref());
     Files::new()
         .profile(profile_spec)

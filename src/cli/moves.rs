@@ -103,12 +103,17 @@ fn shaper_kind(args: &MoveArgs, profile: &Profile) -> Result<Option<ShaperKind>,
     }
 }
 
-/// Loads a map and checks it fits the profile's joints.
+/// Loads a map and checks it fits the profile's joints; what it cannot be trusted for (another
+/// profile's, nodes filled in) is told on stderr.
 pub(crate) fn load_map(path: &std::path::Path, profile: &Profile) -> Result<FrequencyMap, Failure> {
     let map = FrequencyMap::load(path).map_err(bad_input)?;
     let names: Vec<String> = profile.joints.iter().map(|j| j.name.clone()).collect();
     map.check_joints(&names)
         .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&path.display().to_string()))))?;
+    for w in map.warnings(&profile.name) {
+        let text = format!("{}: {w}", path.display());
+        eprintln!("warning: {}", super::terminal::message(&text));
+    }
     Ok(map)
 }
 
@@ -223,9 +228,16 @@ fn render(r: &Report) -> String {
             s.duration_s
         )
     });
+    // Any joint count the profile has.
+    let pose = |deg: &[f64]| {
+        let parts: Vec<String> = deg.iter().map(|d| format!("{d:.1}°")).collect();
+        format!("({})", parts.join(", "))
+    };
     let mut out = format!(
-        "{}: ({:.1}°, {:.1}°) → ({:.1}°, {:.1}°), {shaper}\n",
-        r.rig, r.from_deg[0], r.from_deg[1], r.to_deg[0], r.to_deg[1]
+        "{}: {} → {}, {shaper}\n",
+        r.rig,
+        pose(&r.from_deg),
+        pose(&r.to_deg)
     );
     out += &format!("command ended {:.3} s after the step\n", r.command_end_s);
     match &r.residual {

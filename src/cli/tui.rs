@@ -48,13 +48,21 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
         .as_ref()
         .map(|p| load_map(p, &profile))
         .transpose()?;
+    let map_warnings: Vec<String> = map
+        .as_ref()
+        .map(|m| m.warnings(&profile.name))
+        .unwrap_or_default();
     let spawned = |e: std::io::Error| Failure::Runtime(e.into());
     let (app, worker) = match recording {
         None => {
             let rig = super::open_rig_paced(&profile, Pace::RealTime)?;
             let name = rig.describe();
             let worker = Worker::spawn(rig, profile.clone()).map_err(spawned)?;
-            (App::new(profile, theme, name, map), worker)
+            let mut app = App::new(profile, theme, name, map);
+            if !map_warnings.is_empty() {
+                app.message = format!("warning: {}", map_warnings.join("; "));
+            }
+            (app, worker)
         }
         Some((file, recording)) => {
             let status = crate::replay::ReplayStatus {

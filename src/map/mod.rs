@@ -233,6 +233,52 @@ impl FrequencyMap {
         Ok(())
     }
 
+    /// What a user of this map under `profile` should be told before trusting it: a map
+    /// surveyed under another profile, and every node whose modes are filled in from its
+    /// neighbours (missing in the file), by pose.
+    pub fn warnings(&self, profile: &str) -> Vec<String> {
+        let mut out = Vec::new();
+        if self.meta.profile != profile {
+            out.push(format!(
+                "the map was surveyed under profile '{}', not '{}' (this run's)",
+                tomlfile::quote(&self.meta.profile),
+                tomlfile::quote(profile)
+            ));
+        }
+        let points = grid_points(&self.meta.axes_deg);
+        for k in 0..self.meta.modes {
+            let missing: Vec<&Vec<f64>> = points
+                .iter()
+                .zip(&self.nodes)
+                .filter(|(_, n)| n[k].is_none())
+                .map(|(p, _)| p)
+                .collect();
+            if missing.is_empty() {
+                continue;
+            }
+            if missing.len() == points.len() {
+                out.push(format!(
+                    "mode {} is missing at every node: no shaper is designed for it",
+                    k + 1
+                ));
+                continue;
+            }
+            const SHOWN: usize = 8;
+            let mut poses: Vec<String> = missing.iter().take(SHOWN).map(|p| pose(p)).collect();
+            if missing.len() > SHOWN {
+                poses.push(format!("and {} more", missing.len() - SHOWN));
+            }
+            out.push(format!(
+                "mode {} is missing at {} of {} nodes, filled in from their neighbours: {}",
+                k + 1,
+                missing.len(),
+                points.len(),
+                poses.join(", ")
+            ));
+        }
+        out
+    }
+
     pub fn load(path: &Path) -> Result<Self, MapError> {
         let text = crate::input::read_text(path, crate::input::MAP_MAX_BYTES).map_err(|e| {
             MapError::Io {
@@ -402,6 +448,12 @@ impl FrequencyMap {
             .retain(|c| c.pose_deg != correction.pose_deg);
         self.corrections.push(correction);
     }
+}
+
+/// A pose as `(0°, 30°)`.
+fn pose(deg: &[f64]) -> String {
+    let parts: Vec<String> = deg.iter().map(|d| format!("{d}°")).collect();
+    format!("({})", parts.join(", "))
 }
 
 /// Points in the grid of `axes`, saturating (the product of 40 axes overflows).
