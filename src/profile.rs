@@ -387,10 +387,38 @@ impl Profile {
         }
         let mut profile: Profile = tomlfile::parse(text, origin)?;
         profile.source = text.to_string();
-        profile.validate().map_err(|(table, key, message)| {
-            tomlfile::at_key(text, origin, &table, &key, message)
-        })?;
+        profile
+            .check_joint_count()
+            .and_then(|()| profile.validate())
+            .map_err(|(table, key, message)| {
+                tomlfile::at_key(text, origin, &table, &key, message)
+            })?;
         Ok(profile)
+    }
+
+    /// The joint count checked first, so that a profile with one joint (or three) is told why
+    /// it cannot load, not what follows from it: the simulated arm has two links, and the
+    /// default survey grid is the paper's 4 × 4 over two joints.
+    fn check_joint_count(&self) -> Result<(), validate::Invalid> {
+        let n = self.joints.len();
+        if self.rig.kind == RigKind::Sim && n != 2 {
+            return Err((
+                String::new(),
+                "joints".into(),
+                format!("the simulated arm has 2 joints, the profile lists {n}"),
+            ));
+        }
+        if n != 2 && n > 0 && self.survey == Survey::default() {
+            return Err((
+                "survey".into(),
+                "grid_deg".into(),
+                format!(
+                    "the default survey grid is the paper's 4 × 4 over 2 joints, the profile \
+                     lists {n}: give [survey] grid_deg, one list of angles per joint"
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// The analysis settings for residual windows on this rig.
@@ -431,13 +459,16 @@ pub fn user_dir() -> Option<PathBuf> {
             .map(PathBuf::from)
             .filter(|p| p.is_absolute())
     };
-    let config = absolute("XDG_CONFIG_HOME").or_else(|| absolute("HOME").map(|h| h.join(".config")))?;
+    let config =
+        absolute("XDG_CONFIG_HOME").or_else(|| absolute("HOME").map(|h| h.join(".config")))?;
     Some(config.join("quell").join("profiles"))
 }
 
 /// The directories searched for `NAME.toml`, in order: `./profiles`, then [`user_dir`].
 pub fn search_dirs() -> Vec<PathBuf> {
-    std::iter::once(PathBuf::from("./profiles")).chain(user_dir()).collect()
+    std::iter::once(PathBuf::from("./profiles"))
+        .chain(user_dir())
+        .collect()
 }
 
 /// What an unknown name was looked for in, for its error.

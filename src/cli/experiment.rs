@@ -13,7 +13,8 @@ use super::table::Table;
 use super::terminal::shown;
 use super::{Failure, bad_input, emit, first_failure, json, move_failure, recording_path};
 use crate::experiment::{
-    ExperimentError, PAPER, Robustness, Row, Setup, refine_rows, robustness_into, table_into,
+    ExperimentError, PAPER, Robustness, Row, START_DEG, Setup, refine_rows, robustness_into,
+    table_into,
 };
 use crate::map::FrequencyMap;
 use crate::profile::Profile;
@@ -138,6 +139,7 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
             profile.joints.len()
         )));
     }
+    super::refuse_without_imu(&profile)?;
     let record = recording_path(args.record.as_deref());
     Files::new()
         .profile(profile_spec)
@@ -145,6 +147,11 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         .output("--save-map", args.save_map.as_deref())
         .recording("--record", record.as_deref())
         .check()?;
+    // Every pose is checked against the limits (and a given map) before the rig is opened:
+    // a refusal at pose A must not come after the torque is on.
+    for p in &PAPER {
+        super::moves::refuse_outside_limits(&profile, &START_DEG, &p.to_deg)?;
+    }
     let source = match &args.map {
         Some(path) => MapSource::Given(load_map(path, &profile)?),
         None => MapSource::Survey(plan(&profile, None)?),
@@ -152,6 +159,17 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
     let mut policy = Policy::from_profile(&profile.shaping);
     if let Some(kind) = args.shaper {
         policy.kind = kind;
+    }
+    if let (MapSource::Given(map), Some(path)) = (&source, &args.map) {
+        for p in &PAPER {
+            crate::schedule::chain_at(map, &p.to_deg, &policy).map_err(|e| {
+                bad_input(anyhow::anyhow!(
+                    "{}: pose {}: {e}",
+                    shown(&path.display().to_string()),
+                    p.name
+                ))
+            })?;
+        }
     }
     // One rig (and one recording) for the survey and every move.
     let mut rig = Session::open(&profile, record.as_deref())?;

@@ -210,6 +210,42 @@ pub fn main() -> ExitCode {
     }
 }
 
+/// Refuses a measuring command (survey, experiment, refine) on a rig without an IMU before the
+/// rig is opened: on hardware, opening it switches the torque on.
+pub(crate) fn refuse_without_imu(profile: &crate::profile::Profile) -> Result<(), Failure> {
+    if profile.imu.kind == crate::profile::ImuKind::None {
+        return Err(bad_input(crate::moves::MoveError::NoImu));
+    }
+    Ok(())
+}
+
+/// Refuses a hardware IMU whose device is not there before the servos are opened (and torque
+/// switched on); only the path is checked: opening a serial bridge can reset its board.
+fn refuse_missing_imu_device(profile: &crate::profile::Profile) -> Result<(), Failure> {
+    use crate::profile::ImuKind;
+    let device = match profile.imu.kind {
+        ImuKind::Serial => profile.imu.port.clone(),
+        ImuKind::I2c => Some(profile.imu.i2c_bus.clone()),
+        ImuKind::None | ImuKind::Sim => None,
+    };
+    // A serial IMU without a port is the profile's error, told by the IMU's own open.
+    let Some(device) = device.filter(|d| !std::path::Path::new(d).exists()) else {
+        return Ok(());
+    };
+    let d = terminal::shown(&device);
+    let why = if profile.imu.kind == ImuKind::Serial {
+        format!(
+            "IMU serial port {d}: no such device (is the bridge plugged in? \
+             `quell emulate --sim --imu-link {d}` makes a virtual one)"
+        )
+    } else {
+        format!("IMU i2c bus {d}: no such device (is i2c-dev loaded? `sudo modprobe i2c-dev`)")
+    };
+    Err(Failure::Runtime(anyhow::anyhow!(
+        "{why}; the servos were not touched"
+    )))
+}
+
 /// The rig a profile describes, running as fast as it can (headless commands).
 pub(crate) fn open_rig(
     profile: &crate::profile::Profile,
@@ -233,18 +269,20 @@ pub(crate) fn open_rig_paced(
             }),
         // A device that is missing, silent or wrong is a runtime failure (exit 1); a profile
         // the rig cannot run safely is bad input.
-        crate::profile::RigKind::Dynamixel => crate::rig::hardware::HardwareRig::open_with(
-            profile,
-            PORT_OVERRIDE.get().map(String::as_str),
-            match RECOVER.get() {
-                Some(true) => crate::rig::dynamixel::servos::OutsideLimits::Recover,
-                _ => crate::rig::dynamixel::servos::OutsideLimits::Refuse,
-            },
-        )
-        .map(|r| Box::new(r) as Box<dyn crate::rig::Rig + Send>)
-        .map_err(|e| match e {
-            crate::rig::RigError::Profile(_) => bad_input(e),
-            e => Failure::Runtime(e.into()),
+        crate::profile::RigKind::Dynamixel => refuse_missing_imu_device(profile).and_then(|()| {
+            crate::rig::hardware::HardwareRig::open_with(
+                profile,
+                PORT_OVERRIDE.get().map(String::as_str),
+                match RECOVER.get() {
+                    Some(true) => crate::rig::dynamixel::servos::OutsideLimits::Recover,
+                    _ => crate::rig::dynamixel::servos::OutsideLimits::Refuse,
+                },
+            )
+            .map(|r| Box::new(r) as Box<dyn crate::rig::Rig + Send>)
+            .map_err(|e| match e {
+                crate::rig::RigError::Profile(_) => bad_input(e),
+                e => Failure::Runtime(e.into()),
+            })
         }),
     }
 }

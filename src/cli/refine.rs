@@ -62,6 +62,7 @@ struct Report {
 
 pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
+    super::refuse_without_imu(&profile)?;
     if args.trials < 3 {
         return Err(bad_input(anyhow!("--trials must be at least 3")));
     }

@@ -220,6 +220,7 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
         }
         None => {
             let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
+            super::refuse_without_imu(&profile)?;
             let plan = plan(&profile, args.grid.as_ref())?;
             files.check()?;
             let mut rig = Session::open(&profile, record.as_deref())?;
