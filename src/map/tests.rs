@@ -402,3 +402,31 @@ proptest::proptest! {
         assert_located(&lines.join("\n"));
     }
 }
+
+#[test]
+fn warnings_name_another_profile_and_every_filled_node() {
+    assert!(bilinear_map(&[]).warnings("sim").is_empty());
+    // Nodes 1 and 5 of the 4 × 3 grid: (0°, 45°) and (30°, 90°).
+    let map = bilinear_map(&[1, 5]);
+    assert_eq!(
+        map.warnings("bench"),
+        [
+            "the map was surveyed under profile 'sim', not 'bench' (this run's)",
+            "mode 1 is missing at 2 of 12 nodes, filled in from their neighbours: (0°, 45°), (30°, 90°)",
+        ]
+    );
+    // Many missing nodes are counted past the first few; a mode found nowhere is told as such.
+    let axes = vec![(0..12).map(|i| f64::from(i) * 5.0).collect::<Vec<_>>()];
+    let nodes = (0..12)
+        .map(|i| vec![if i < 2 { mode(2.0, 0.02) } else { None }, None])
+        .collect();
+    let map = FrequencyMap::new(meta(axes, 2), nodes).unwrap();
+    assert_eq!(
+        map.warnings("sim"),
+        [
+            "mode 1 is missing at 10 of 12 nodes, filled in from their neighbours: (10°), (15°), \
+             (20°), (25°), (30°), (35°), (40°), (45°), and 2 more",
+            "mode 2 is missing at every node: no shaper is designed for it",
+        ]
+    );
+}

@@ -697,3 +697,40 @@ mod fuzz {
         }
     }
 }
+
+#[test]
+fn every_shipped_profile_is_compiled_in_and_loads() {
+    for (name, text) in BUILTIN {
+        let on_disk = std::fs::read_to_string(format!(
+            "{}/profiles/{name}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap();
+        assert_eq!(text, on_disk, "{name}");
+        let p = Profile::parse(text, name).unwrap();
+        assert_eq!(p.name, name);
+    }
+    assert!(matches!(locate("bench.toml"), Some(Location::File(_))));
+    assert!(matches!(locate("a/b"), Some(Location::File(_))));
+}
+
+#[test]
+fn a_joint_count_the_defaults_cannot_serve_is_told_first() {
+    let one_joint = BENCH.replacen(
+        "[[joints]]\nname = \"elbow\"\nid = 2\nmodel = \"XH430-W350\"\nzero_raw = 2048\ndirection = 1\nmin_deg = 0.0\nmax_deg = 90.0\n",
+        "",
+        1,
+    );
+    assert_ne!(one_joint, BENCH);
+    let e = Profile::parse(&one_joint, "one.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(
+            "the default survey grid is the paper's 4 × 4 over 2 joints, the profile lists 1"
+        ),
+        "{e}"
+    );
+    let given = one_joint + "[survey]\ngrid_deg = [[0.0, 45.0, 90.0]]\napproach_deg = 20.0\n";
+    assert_eq!(Profile::parse(&given, "one.toml").unwrap().joints.len(), 1);
+}
