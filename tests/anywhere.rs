@@ -520,7 +520,7 @@ fn a_three_joint_arm_moves_end_to_end() {
     let three = shipped("bench.toml").replace("name = \"bench\"", "name = \"three\"")
         + "[[joints]]\nname = \"wrist\"\nid = 3\nmodel = \"XH430-W350\"\nmin_deg = -45.0\nmax_deg = 45.0\n";
     // Without its own survey grid it is refused on load, saying why.
-    let path = at.user_profile("three", &three);
+    at.user_profile("three", &three);
     let out = at
         .quell(&["--profile", "three", "move", "--to", "10,20,-30"])
         .assert()
@@ -580,4 +580,129 @@ fn a_simulated_arm_with_one_joint_is_refused_on_load() {
         stderr.contains("the simulated arm has 2 joints, the profile lists 1"),
         "{stderr}"
     );
+}
+
+fn tmux(args: &[&str]) -> String {
+    let out = std::process::Command::new("tmux")
+        .args(args)
+        .output()
+        .expect("tmux runs");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Waits until the tmux session's screen shows `needle` (or panics with what it shows).
+fn wait_for_screen(session: &str, needle: &str, timeout_s: u64) -> String {
+    let start = std::time::Instant::now();
+    loop {
+        let text = tmux(&["capture-pane", "-p", "-t", session]);
+        if text.contains(needle) {
+            return text;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(timeout_s),
+            "'{needle}' did not appear within {timeout_s} s; the screen:\n{text}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+/// The workbench in a detached 160 × 48 tmux session, run from `at`; `check` sees it, then it
+/// is quit and must exit 0.
+fn in_workbench(at: &Elsewhere, name: &str, args: &[&str], check: impl FnOnce(&str)) {
+    if std::process::Command::new("tmux")
+        .arg("-V")
+        .output()
+        .is_err()
+    {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "tmux is missing on CI: .ci/run installs it"
+        );
+        eprintln!("skipped: tmux is not installed");
+        return;
+    }
+    let exit_file = at.cwd.path().join("exit");
+    let session = format!("quell-anywhere-{name}-{}", std::process::id());
+    let script = format!(
+        "cd {:?} && XDG_CONFIG_HOME={:?} HOME={:?} {QUELL} {} ; echo $? > {:?}; sleep 30",
+        at.cwd.path(),
+        at.config.path(),
+        at.home.path(),
+        args.iter()
+            .map(|a| format!("{a:?}"))
+            .collect::<Vec<_>>()
+            .join(" "),
+        exit_file
+    );
+    tmux(&[
+        "new-session",
+        "-d",
+        "-s",
+        &session,
+        "-x",
+        "160",
+        "-y",
+        "48",
+        &script,
+    ]);
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        check(&session);
+        tmux(&["send-keys", "-t", &session, "q"]);
+        let start = std::time::Instant::now();
+        while !exit_file.exists() {
+            if start.elapsed() > Duration::from_secs(3) {
+                // The quit may ask first (unsaved work): yes.
+                tmux(&["send-keys", "-t", &session, "y"]);
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(15),
+                "quell did not exit"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        assert_eq!(std::fs::read_to_string(&exit_file).unwrap().trim(), "0");
+    }));
+    tmux(&["kill-session", "-t", &session]);
+    if let Err(e) = result {
+        std::panic::resume_unwind(e);
+    }
+}
+
+#[test]
+fn the_workbench_tells_the_map_warnings_on_its_status_line() {
+    let at = Elsewhere::new();
+    let map = fixture("bench-filled.toml");
+    in_workbench(&at, "sim", &["--map", &map], |session| {
+        let screen = wait_for_screen(session, "warning: the map was surveyed", 20);
+        assert!(
+            screen.contains("under profile 'bench', not 'sim' (this run's); mode 1 is missing"),
+            "{screen}"
+        );
+    });
+}
+
+#[test]
+fn the_workbench_drives_a_one_joint_arm_with_its_map() {
+    let _serial = lock();
+    let profile = fixture("one-joint.toml");
+    let emu = Emulator::start(&["--profile", &profile]);
+    let at = Elsewhere::new();
+    let map = fixture("one-joint-map.toml");
+    let port = emu.link();
+    let args = ["--profile", &profile, "--port", &port, "--map", &map];
+    in_workbench(&at, "one", &args, |session| {
+        let screen = wait_for_screen(session, "(1 servos)", 20);
+        assert!(
+            screen.contains("warning: mode 1 is missing at 1 of 4 nodes"),
+            "{screen}"
+        );
+        // Every pane, the map's cursor and the paper's poses (clamped to the one joint).
+        for key in ["Tab", "Tab", "Tab", "Right", "Up", "Down", "c", "Tab"] {
+            tmux(&["send-keys", "-t", session, key]);
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        let screen = wait_for_screen(session, "target shoulder 75.0°", 10);
+        assert!(screen.contains("Map"), "{screen}");
+    });
 }
