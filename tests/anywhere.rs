@@ -517,7 +517,9 @@ fn a_one_joint_arm_moves_raw_and_shaped_from_its_map_and_refuses_what_needs_two(
 fn a_three_joint_arm_moves_end_to_end() {
     let _serial = lock();
     let at = Elsewhere::new();
-    let three = shipped("bench.toml").replace("name = \"bench\"", "name = \"three\"")
+    let three = shipped("bench.toml")
+        .replace("name = \"bench\"", "name = \"three\"")
+        .replace("baud = 1000000\n", "baud = 1000000\ntimeout_ms = 200\n")
         + "[[joints]]\nname = \"wrist\"\nid = 3\nmodel = \"XH430-W350\"\nmin_deg = -45.0\nmax_deg = 45.0\n";
     // Without its own survey grid it is refused on load, saying why.
     at.user_profile("three", &three);

@@ -139,7 +139,6 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
             profile.joints.len()
         )));
     }
-    super::refuse_without_imu(&profile)?;
     let record = recording_path(args.record.as_deref());
     Files::new()
         .profile(profile_spec)
@@ -147,6 +146,7 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         .output("--save-map", args.save_map.as_deref())
         .recording("--record", record.as_deref())
         .check()?;
+    super::refuse_without_imu(&profile)?;
     // Every pose is checked against the limits (and a given map) before the rig is opened:
     // a refusal at pose A must not come after the torque is on.
     for p in &PAPER {

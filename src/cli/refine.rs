@@ -62,7 +62,6 @@ struct Report {
 
 pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
-    super::refuse_without_imu(&profile)?;
     if args.trials < 3 {
         return Err(bad_input(anyhow!("--trials must be at least 3")));
     }
@@ -73,6 +72,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         .profile(profile_spec)
         .output("--out", Some(&out))
         .check()?;
+    super::refuse_without_imu(&profile)?;
     let mut map = load_map(&args.map, &profile)?;
     let mut policy = Policy::from_profile(&profile.shaping);
     if let Some(kind) = args.shaper {

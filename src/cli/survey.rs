@@ -220,9 +220,9 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
         }
         None => {
             let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
-            super::refuse_without_imu(&profile)?;
             let plan = plan(&profile, args.grid.as_ref())?;
             files.check()?;
+            super::refuse_without_imu(&profile)?;
             let mut rig = Session::open(&profile, record.as_deref())?;
             let surveyed = survey(&profile, &plan, &mut rig);
             (surveyed, Some(rig.end()))
