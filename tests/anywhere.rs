@@ -708,3 +708,127 @@ fn the_workbench_drives_a_one_joint_arm_with_its_map() {
         assert!(screen.contains("Map"), "{screen}");
     });
 }
+
+/// A pty pair: the master to write into (the test plays the IMU bridge), the slave's path.
+fn pty() -> (std::fs::File, std::os::fd::OwnedFd, String) {
+    use std::os::fd::FromRawFd;
+    let (mut master, mut slave) = (-1, -1);
+    // SAFETY: openpty writes two fds; the name, termios and winsize arguments may be null.
+    let rc = unsafe {
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+            std::ptr::null(),
+        )
+    };
+    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
+    let mut name = [0 as libc::c_char; 128];
+    // SAFETY: the buffer is as long as we say.
+    let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
+    assert_eq!(rc, 0, "ttyname_r");
+    // SAFETY: ttyname_r wrote a NUL-terminated string; the fds are ours alone.
+    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
+        .to_string_lossy()
+        .into_owned();
+    let (master, slave) = unsafe {
+        (
+            std::fs::File::from_raw_fd(master),
+            std::os::fd::OwnedFd::from_raw_fd(slave),
+        )
+    };
+    (master, slave, path)
+}
+
+/// Plays a serial IMU bridge on `master` in real time until `stop`: 200 lines a second of
+/// gravity on z and a 2.2 Hz sway on x (a one-link arm that never quite settles), m/s².
+fn bridge(
+    mut master: std::fs::File,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<()> {
+    use std::io::Write;
+    std::thread::spawn(move || {
+        let start = std::time::Instant::now();
+        let mut n: u64 = 0;
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            let t = n as f64 / 200.0;
+            let due = start + Duration::from_secs_f64(t);
+            if let Some(wait) = due.checked_duration_since(std::time::Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            let x = 0.4 * (2.0 * std::f64::consts::PI * 2.2 * t).sin();
+            let line = format!("{},{x:.5},0.00000,9.80665\n", (t * 1e6) as u64);
+            if master.write_all(line.as_bytes()).is_err() {
+                return;
+            }
+            n += 1;
+        }
+    })
+}
+
+#[test]
+fn a_one_joint_arm_is_surveyed_into_a_map_and_moved_from_it() {
+    let _serial = lock();
+    let (master, _slave, imu) = pty();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let streaming = bridge(master, stop.clone());
+    let at = Elsewhere::new();
+    let one = std::fs::read_to_string(fixture("one-joint.toml"))
+        .unwrap()
+        .replace("name = \"one-joint\"", "name = \"one-imu\"")
+        .replace(
+            "[imu]\nkind = \"none\"\n",
+            &format!("[imu]\nkind = \"serial\"\nport = {imu:?}\nunits = \"mps2\"\n"),
+        )
+        .replace(
+            "[survey]\ngrid_deg = [[0.0, 30.0, 60.0]]\napproach_deg = 20.0\n",
+            "[survey]\ngrid_deg = [[30.0, 60.0]]\napproach_deg = 20.0\nprobe_deg = 0.0\n\
+             [analysis]\nband_hz = [0.5, 20.0]\nmodes = 1\nwindow_s = 2.0\n",
+        );
+    assert!(one.contains("units = \"mps2\"") && one.contains("window_s = 2.0"));
+    let profile = at.user_profile("one-imu", &one).display().to_string();
+    let emu = Emulator::start(&["--profile", &profile]);
+    let port = emu.link();
+    let map = at.cwd.path().join("one.toml").display().to_string();
+    let surveyed = at
+        .quell(&[
+            "--profile",
+            "one-imu",
+            "--port",
+            &port,
+            "survey",
+            "--out",
+            &map,
+            "--json",
+        ])
+        .assert();
+    let shaped = at
+        .quell(&[
+            "--profile",
+            "one-imu",
+            "--port",
+            &port,
+            "move",
+            "--to",
+            "45",
+            "--map",
+            &map,
+            "--json",
+        ])
+        .assert();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    streaming.join().unwrap();
+    let surveyed = surveyed.success();
+    println!("survey: {}", stderr_of(&surveyed));
+    let text = std::fs::read_to_string(&map).unwrap();
+    assert!(text.contains("joints = [\"shoulder\"]"), "{text}");
+    assert!(text.contains("axes_deg = [[30.0, 60.0]]"), "{text}");
+    let shaped = shaped.success();
+    let report = stdout_json(&shaped);
+    println!("{report}");
+    let f = report["shaper"]["modes"][0]["freq_hz"].as_f64().unwrap();
+    assert!((f - 2.2).abs() < 0.05, "the bridge's 2.2 Hz sway: {report}");
+    let seen = report["residual"]["modes"][0]["freq_hz"].as_f64().unwrap();
+    assert!((seen - 2.2).abs() < 0.05, "{report}");
+}
