@@ -832,3 +832,59 @@ fn a_one_joint_arm_is_surveyed_into_a_map_and_moved_from_it() {
     let seen = report["residual"]["modes"][0]["freq_hz"].as_f64().unwrap();
     assert!((seen - 2.2).abs() < 0.05, "{report}");
 }
+
+#[test]
+fn the_workbench_on_an_imu_that_is_not_plugged_in_is_refused_before_the_servos() {
+    let _serial = lock();
+    if std::process::Command::new("tmux")
+        .arg("-V")
+        .output()
+        .is_err()
+    {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "tmux is missing on CI: .ci/run installs it"
+        );
+        eprintln!("skipped: tmux is not installed");
+        return;
+    }
+    let emu = Emulator::start(&[]);
+    let at = Elsewhere::new();
+    // bench-sim with its IMU port in an empty directory.
+    at.local_profile("unplugged", &bench_sim_in(at.home.path()));
+    let exit_file = at.cwd.path().join("exit");
+    let err_file = at.cwd.path().join("stderr");
+    let session = format!("quell-anywhere-unplugged-{}", std::process::id());
+    let script = format!(
+        "cd {:?} && {QUELL} --profile unplugged --port {:?} 2> {:?}; echo $? > {:?}; sleep 30",
+        at.cwd.path(),
+        emu.link(),
+        err_file,
+        exit_file
+    );
+    tmux(&[
+        "new-session",
+        "-d",
+        "-s",
+        &session,
+        "-x",
+        "160",
+        "-y",
+        "48",
+        &script,
+    ]);
+    let start = std::time::Instant::now();
+    while !exit_file.exists() && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    tmux(&["kill-session", "-t", &session]);
+    let code = std::fs::read_to_string(&exit_file).unwrap_or_default();
+    let stderr = std::fs::read_to_string(&err_file).unwrap_or_default();
+    assert_eq!(code.trim(), "1", "{stderr}");
+    assert!(
+        stderr.contains("no such device") && stderr.contains("the servos were not touched"),
+        "{stderr}"
+    );
+    assert_untouched(&emu, "the workbench on an unplugged IMU");
+}
