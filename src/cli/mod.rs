@@ -9,6 +9,7 @@ mod experiment;
 mod export;
 mod moves;
 mod output;
+mod profiles;
 mod refine;
 mod session;
 mod shaper;
@@ -27,7 +28,8 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "quell", version, about, long_about = None)]
 pub struct Cli {
-    /// Rig profile: a name (profiles/NAME.toml; `sim` is built in) or a path to a .toml.
+    /// Rig profile: a name (./profiles/NAME.toml, then $XDG_CONFIG_HOME/quell/profiles, then
+    /// the built-in sim, bench, bench-sim; see `quell profiles`) or a path to a .toml.
     #[arg(long, global = true, value_name = "NAME|PATH")]
     profile: Option<String>,
     /// Workbench theme: dark (default), light, high-contrast, mono, or a path to a .toml.
@@ -66,6 +68,8 @@ enum Command {
     Refine(refine::RefineArgs),
     /// The simulated arm itself: its true modes at a pose.
     Sim(sim::SimArgs),
+    /// The profiles `--profile NAME` finds: name, rig kind and where, in lookup order.
+    Profiles(profiles::ProfilesArgs),
     /// A virtual Dynamixel bus on a pseudo-terminal: the profile's servos, for trying the
     /// hardware path (and testing it) without hardware.
     Emulate(emulate::EmulateArgs),
@@ -192,6 +196,7 @@ pub fn main() -> ExitCode {
         Some(Command::Experiment(args)) => experiment::run(&args, cli.profile.as_deref()),
         Some(Command::Refine(args)) => refine::run(&args, cli.profile.as_deref()),
         Some(Command::Sim(args)) => sim::run(&args, cli.profile.as_deref()),
+        Some(Command::Profiles(args)) => profiles::run(&args),
         Some(Command::Emulate(args)) => emulate::run(&args, cli.profile.as_deref()),
     };
     match outcome {
@@ -203,6 +208,42 @@ pub fn main() -> ExitCode {
             ExitCode::from(failure.code())
         }
     }
+}
+
+/// Refuses a measuring command (survey, experiment, refine) on a rig without an IMU before the
+/// rig is opened: on hardware, opening it switches the torque on.
+pub(crate) fn refuse_without_imu(profile: &crate::profile::Profile) -> Result<(), Failure> {
+    if profile.imu.kind == crate::profile::ImuKind::None {
+        return Err(bad_input(crate::moves::MoveError::NoImu));
+    }
+    Ok(())
+}
+
+/// Refuses a hardware IMU whose device is not there before the servos are opened (and torque
+/// switched on); only the path is checked: opening a serial bridge can reset its board.
+fn refuse_missing_imu_device(profile: &crate::profile::Profile) -> Result<(), Failure> {
+    use crate::profile::ImuKind;
+    let device = match profile.imu.kind {
+        ImuKind::Serial => profile.imu.port.clone(),
+        ImuKind::I2c => Some(profile.imu.i2c_bus.clone()),
+        ImuKind::None | ImuKind::Sim => None,
+    };
+    // A serial IMU without a port is the profile's error, told by the IMU's own open.
+    let Some(device) = device.filter(|d| !std::path::Path::new(d).exists()) else {
+        return Ok(());
+    };
+    let d = terminal::shown(&device);
+    let why = if profile.imu.kind == ImuKind::Serial {
+        format!(
+            "IMU serial port {d}: no such device (is the bridge plugged in? \
+             `quell emulate --sim --imu-link {d}` makes a virtual one)"
+        )
+    } else {
+        format!("IMU i2c bus {d}: no such device (is i2c-dev loaded? `sudo modprobe i2c-dev`)")
+    };
+    Err(Failure::Runtime(anyhow::anyhow!(
+        "{why}; the servos were not touched"
+    )))
 }
 
 /// The rig a profile describes, running as fast as it can (headless commands).
@@ -228,18 +269,20 @@ pub(crate) fn open_rig_paced(
             }),
         // A device that is missing, silent or wrong is a runtime failure (exit 1); a profile
         // the rig cannot run safely is bad input.
-        crate::profile::RigKind::Dynamixel => crate::rig::hardware::HardwareRig::open_with(
-            profile,
-            PORT_OVERRIDE.get().map(String::as_str),
-            match RECOVER.get() {
-                Some(true) => crate::rig::dynamixel::servos::OutsideLimits::Recover,
-                _ => crate::rig::dynamixel::servos::OutsideLimits::Refuse,
-            },
-        )
-        .map(|r| Box::new(r) as Box<dyn crate::rig::Rig + Send>)
-        .map_err(|e| match e {
-            crate::rig::RigError::Profile(_) => bad_input(e),
-            e => Failure::Runtime(e.into()),
+        crate::profile::RigKind::Dynamixel => refuse_missing_imu_device(profile).and_then(|()| {
+            crate::rig::hardware::HardwareRig::open_with(
+                profile,
+                PORT_OVERRIDE.get().map(String::as_str),
+                match RECOVER.get() {
+                    Some(true) => crate::rig::dynamixel::servos::OutsideLimits::Recover,
+                    _ => crate::rig::dynamixel::servos::OutsideLimits::Refuse,
+                },
+            )
+            .map(|r| Box::new(r) as Box<dyn crate::rig::Rig + Send>)
+            .map_err(|e| match e {
+                crate::rig::RigError::Profile(_) => bad_input(e),
+                e => Failure::Runtime(e.into()),
+            })
         }),
     }
 }

@@ -77,6 +77,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         .profile(profile_spec)
         .output("--out", Some(&out))
         .check()?;
+    super::refuse_without_imu(&profile)?;
     let mut map = load_map(&args.map, &profile)?;
     let mut policy = Policy::from_profile(&profile.shaping);
     if let Some(kind) = args.shaper {
