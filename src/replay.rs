@@ -295,10 +295,14 @@ impl Player {
                 Ok(Command::Record(_)) => {
                     self.send(Event::Error("replay: this is a recording already".into()))
                 }
-                Ok(Command::Move { .. } | Command::Measure { .. } | Command::Survey(_)) => self
-                    .send(Event::Error(
-                        "replay: moves are not sent anywhere (no arm is connected)".into(),
-                    )),
+                Ok(
+                    Command::Move { .. }
+                    | Command::Home { .. }
+                    | Command::Measure { .. }
+                    | Command::Survey(_),
+                ) => self.send(Event::Error(
+                    "replay: moves are not sent anywhere (no arm is connected)".into(),
+                )),
                 Err(RecvTimeoutError::Timeout) => {
                     let wall = last_tick.elapsed().as_secs_f64();
                     last_tick = Instant::now();

@@ -27,6 +27,11 @@ pub enum Command {
         to: Vec<f64>,
         shaper: Option<Shaper>,
     },
+    /// Home (`to`, rad) through the rig's gentle approach (`Rig::settle_at`: hardware ramps
+    /// slowly and waits for the ringing to die), never a full-speed step.
+    Home {
+        to: Vec<f64>,
+    },
     /// The paper's measurement at `to`: home, raw move, home, shaped move; the reduction.
     Measure {
         to: Vec<f64>,
@@ -70,6 +75,8 @@ pub enum Event {
     },
     SurveyNode(NodeDone),
     SurveyDone(Box<FrequencyMap>),
+    /// The arm is at rest at home.
+    Homed,
     /// The rig failed (communication lost, a servo fault): the session ends in error.
     Fault(String),
     /// Nothing runs.
@@ -398,6 +405,21 @@ impl Job {
                 };
                 self.one_move(from, to, shaper, &mut observer)
                     .map(|o| Event::MoveDone(Box::new(o)))
+            }
+            Command::Home { to } => {
+                self.send(Event::Busy("homing (gentle approach)".into()));
+                match self.rig.settle_at(&to) {
+                    Ok(()) => {
+                        self.pose = Some(to);
+                        Ok(Event::Homed)
+                    }
+                    Err(e) => {
+                        if let Some(hold) = self.held() {
+                            self.pose = Some(hold);
+                        }
+                        Err(MoveError::Rig(e))
+                    }
+                }
             }
             Command::Measure { to, shaper } => {
                 self.send(Event::Busy("measuring: raw, then shaped".into()));

@@ -91,6 +91,7 @@ fn fresh_and_bundled_recordings_pass_the_python_mcap_reader() {
         .assert()
         .success();
     quell()
+        .env("XDG_DATA_HOME", dir.path())
         .args(["survey", "--grid", "0,45;0,45", "--record"])
         .arg(&surveyed)
         .timeout(std::time::Duration::from_secs(300))

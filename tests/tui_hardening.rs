@@ -38,7 +38,7 @@ impl Session {
         let dir = tempfile::tempdir().unwrap();
         let d = dir.path().display();
         let script = format!(
-            "cd {d} && {QUELL} {args} 2> {d}/err; echo $? > {d}/exit.tmp; \
+            "cd {d} && XDG_DATA_HOME={d}/data {QUELL} {args} 2> {d}/err; echo $? > {d}/exit.tmp; \
              stty -a > {d}/stty; mv {d}/exit.tmp {d}/exit; sleep 60"
         );
         Self::start(tag, dir, &script)
@@ -47,7 +47,12 @@ impl Session {
     /// An interactive shell with job control (for Ctrl-Z and `fg`).
     fn shell(tag: &str) -> Self {
         let dir = tempfile::tempdir().unwrap();
-        Self::start(tag, dir, "env PS1='$ ' bash --norc --noprofile -i")
+        // Maps the workbench keeps go to the test's directory, never the real home.
+        let script = format!(
+            "env PS1='$ ' XDG_DATA_HOME={}/data bash --norc --noprofile -i",
+            dir.path().display()
+        );
+        Self::start(tag, dir, &script)
     }
 
     fn start(tag: &str, dir: tempfile::TempDir, script: &str) -> Self {

@@ -65,7 +65,8 @@ fn a_shaped_move_to_pose_a_then_help_then_quit() {
     let exit_file = dir.path().join("exit");
     let session = format!("quell-e2e-{}", std::process::id());
     let script = format!(
-        "{quell} --map {} ; echo $? > {}; sleep 30",
+        "XDG_DATA_HOME={}/data {quell} --map {} ; echo $? > {}; sleep 30",
+        dir.path().display(),
         map.display(),
         exit_file.display()
     );
@@ -118,7 +119,11 @@ fn a_bundled_survey_replays_into_the_map_and_moves_are_refused() {
     let quell = env!("CARGO_BIN_EXE_quell");
     let recording = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/survey-3x3.mcap");
     let session = format!("quell-replay-{}", std::process::id());
-    let script = format!("{quell} --replay {recording}; sleep 30");
+    let data = tempfile::tempdir().unwrap();
+    let script = format!(
+        "XDG_DATA_HOME={} {quell} --replay {recording}; sleep 30",
+        data.path().display()
+    );
     start_session(&session, &script);
     let result = std::panic::catch_unwind(|| {
         let first = wait_for(&session, "moves are not sent anywhere", 15);

@@ -2,9 +2,8 @@
 //! cannot keep its results never moves the arm), and maps and reports replace their file
 //! atomically (so a failed write never leaves a truncated map behind).
 
-use std::io::Write;
 use std::os::unix::ffi::OsStrExt;
-use std::os::unix::fs::{FileTypeExt, MetadataExt, PermissionsExt};
+use std::os::unix::fs::{FileTypeExt, MetadataExt};
 use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
@@ -254,34 +253,7 @@ fn free_bytes(dir: &Path) -> std::io::Result<u64> {
     Ok(stat.f_bavail as u64 * stat.f_frsize as u64)
 }
 
-/// Replaces `path` with `contents` atomically: written to a temporary file beside it, synced,
-/// then renamed over it. A failure leaves the old file (or none) as it was. A symlink's target
-/// is replaced, and an existing file keeps its permissions.
-pub(crate) fn replace(path: &Path, contents: &[u8]) -> std::io::Result<()> {
-    let target = match std::fs::symlink_metadata(path) {
-        Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(path)?,
-        _ => path.to_owned(),
-    };
-    let dir = parent(&target);
-    let existing = std::fs::metadata(&target).ok().map(|m| m.permissions());
-    let mut temporary = tempfile::Builder::new()
-        .prefix(".quell-")
-        .suffix(".tmp")
-        // A new file gets what `File::create` gives (0666 less the umask).
-        .permissions(std::fs::Permissions::from_mode(0o666))
-        .tempfile_in(&dir)?;
-    if let Some(p) = existing {
-        temporary.as_file().set_permissions(p)?;
-    }
-    temporary.write_all(contents)?;
-    temporary.as_file().sync_all()?;
-    temporary.persist(&target).map_err(|e| e.error)?;
-    // The rename itself reaches the disk with the directory.
-    if let Ok(d) = std::fs::File::open(&dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
-}
+pub(crate) use crate::map::store::replace;
 
 /// Writes a map (or a report) to `path` for `flag`, naming the file and the OS cause on failure.
 pub(crate) fn write_map(
@@ -300,6 +272,7 @@ pub(crate) fn write_map(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::os::unix::fs::PermissionsExt;
 
     fn check(files: Files) -> Result<(), String> {
         files.check().map_err(|f| format!("{:#}", f.error()))

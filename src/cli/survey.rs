@@ -1,6 +1,6 @@
 //! `quell survey`: a raw step into every node of a grid, the modes at each, and the map.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
 use clap::Args;
@@ -14,6 +14,7 @@ use super::{
     Failure, bad_input, emit, first_failure, json, move_failure, parse_angles, recording_path,
 };
 use crate::analysis::Mode;
+use crate::map::store::profile_map_path;
 use crate::map::{FrequencyMap, grid_points};
 use crate::profile::Profile;
 use crate::recording::Recording;
@@ -26,7 +27,9 @@ pub struct SurveyArgs {
     /// Default: the profile's (the paper's 4 × 4 over 0–90°).
     #[arg(long, value_name = "J1S;J2S", value_parser = parse_grid, allow_hyphen_values = true)]
     grid: Option<Grid>,
-    /// Write the frequency map here (TOML).
+    /// Write the frequency map here (TOML). Default for a survey run on the rig: the profile's
+    /// map in the data directory ($XDG_DATA_HOME/quell/maps/PROFILE.toml), which the workbench
+    /// opens next.
     #[arg(long, value_name = "MAP.toml")]
     out: Option<PathBuf>,
     /// Record the session (MCAP) to this file.
@@ -200,10 +203,25 @@ fn replayed(
 
 pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let record = recording_path(args.record.as_deref());
+    // A survey on the rig without --out keeps its map where the workbench finds it.
+    let profile = match &args.from_recording {
+        Some(_) => None,
+        None => Some(Profile::resolve(profile_spec).map_err(bad_input)?),
+    };
+    let out = match (&args.out, &profile) {
+        (Some(path), _) => Some(path.clone()),
+        (None, Some(profile)) => Some(default_out(profile)?),
+        (None, None) => None,
+    };
+    // The data directory is made just before the rig opens (nothing for a refused command);
+    // until it exists there is nothing there to check.
+    let checked = out
+        .as_deref()
+        .filter(|p| args.out.is_some() || p.parent().is_some_and(Path::exists));
     let files = Files::new()
         .profile(profile_spec)
         .input("--from-recording", args.from_recording.as_deref())
-        .output("--out", args.out.as_deref())
+        .output("--out", checked)
         .recording("--record", record.as_deref());
     let (surveyed, ending) = match &args.from_recording {
         Some(file) => {
@@ -219,9 +237,17 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
             (surveyed, None)
         }
         None => {
-            let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
+            let profile = profile.expect("resolved above for a survey on the rig");
             let plan = plan(&profile, args.grid.as_ref())?;
             files.check()?;
+            if let (None, Some(dir)) = (&args.out, out.as_deref().and_then(Path::parent)) {
+                std::fs::create_dir_all(dir).map_err(|e| {
+                    Failure::Runtime(anyhow::Error::new(e).context(format!(
+                        "cannot make the map directory {}",
+                        shown(&dir.display().to_string())
+                    )))
+                })?;
+            }
             let mut rig = Session::open(&profile, record.as_deref())?;
             let surveyed = survey(&profile, &plan, &mut rig);
             (surveyed, Some(rig.end()))
@@ -230,9 +256,8 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
     let complete = surveyed.cut_short.is_none();
     // A survey cut short writes the nodes it finished, but never in place of an existing map:
     // a map is replaced only by a complete one.
-    let out = args
-        .out
-        .as_ref()
+    let wanted = out.as_ref();
+    let out = wanted
         .filter(|p| complete || !p.exists())
         .filter(|_| surveyed.map.is_some());
     let mut kept = Vec::new();
@@ -252,7 +277,7 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
         }
         _ => Ok(()),
     };
-    if let (Some(path), false, Some(_)) = (&args.out, out.is_some(), &surveyed.map) {
+    if let (Some(path), false, Some(_)) = (wanted, out.is_some(), &surveyed.map) {
         kept.push(format!(
             "{} was left as it was",
             shown(&path.display().to_string())
@@ -301,6 +326,15 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
         Some(ending) => ending.conclude(work, &kept),
         None => work,
     }
+}
+
+/// The profile's map file in the data directory, for a survey without --out.
+fn default_out(profile: &Profile) -> Result<PathBuf, Failure> {
+    profile_map_path(&profile.name).ok_or_else(|| {
+        bad_input(anyhow!(
+            "no data directory to keep the map in (set XDG_DATA_HOME or HOME), or give --out"
+        ))
+    })
 }
 
 fn render(r: &Report) -> String {

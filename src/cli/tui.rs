@@ -8,6 +8,8 @@ use clap::Args;
 
 use super::moves::load_map;
 use super::{Failure, USAGE, bad_input};
+use crate::map::FrequencyMap;
+use crate::map::store::profile_map_path;
 use crate::profile::Profile;
 use crate::recording::Recording;
 use crate::rig::Pace;
@@ -17,9 +19,14 @@ use crate::worker::Worker;
 
 #[derive(Debug, Args)]
 pub struct TuiArgs {
-    /// Open the workbench with this frequency map (otherwise survey with S).
+    /// Open the workbench with this frequency map, and keep it there (Ctrl-S, and after every
+    /// survey and edit); a file not there yet is made by the first save. Default: the
+    /// profile's last map, $XDG_DATA_HOME/quell/maps/PROFILE.toml.
     #[arg(long, value_name = "MAP.toml")]
     map: Option<PathBuf>,
+    /// Start without a map (the first survey is then saved over the profile's last map).
+    #[arg(long, conflicts_with = "map")]
+    no_map: bool,
     /// Play a recording back in the workbench instead of driving a rig (its own profile unless
     /// --profile is given); moves are not sent anywhere.
     #[arg(long, value_name = "FILE.mcap")]
@@ -43,18 +50,16 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
         None => Profile::resolve(profile).map_err(bad_input)?,
     };
     // The map before the rig: a bad map must not leave hardware switched on.
-    let map = args
-        .map
-        .as_ref()
-        .map(|p| load_map(p, &profile))
-        .transpose()?;
+    let (map, map_path) = start_map(args, &profile, recording.is_some())?;
     let spawned = |e: std::io::Error| Failure::Runtime(e.into());
     let (app, worker) = match recording {
         None => {
             let rig = super::open_rig_paced(&profile, Pace::RealTime)?;
             let name = rig.describe();
             let worker = Worker::spawn(rig, profile.clone()).map_err(spawned)?;
-            (App::new(profile, theme, name, map), worker)
+            let mut app = App::new(profile, theme, name, map);
+            app.map_path = map_path;
+            (app, worker)
         }
         Some((file, recording)) => {
             let status = crate::replay::ReplayStatus {
@@ -68,6 +73,7 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
             let worker = Worker::spawn_replay(recording, profile.clone()).map_err(spawned)?;
             let name = format!("replay of {}", file.display());
             let mut app = App::new(profile, theme, name, map);
+            app.map_path = map_path;
             app.replaying(status);
             if let Some(w) = warning {
                 app.message = format!("warning: {w}");
@@ -76,4 +82,36 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
         }
     };
     crate::tui::run(app, worker).map_err(Failure::Runtime)
+}
+
+/// The map the workbench starts with, and where it keeps it: `--map` (loaded when it exists),
+/// else the profile's last map in the data directory (not loaded by a replay, which shows the
+/// recording's own map, nor with `--no-map`).
+fn start_map(
+    args: &TuiArgs,
+    profile: &Profile,
+    replay: bool,
+) -> Result<(Option<FrequencyMap>, Option<PathBuf>), Failure> {
+    if let Some(path) = &args.map {
+        let map = if replay || path.exists() {
+            Some(load_map(path, profile)?)
+        } else {
+            None
+        };
+        return Ok((map, Some(path.clone())));
+    }
+    let path = profile_map_path(&profile.name);
+    let load = !(args.no_map || replay);
+    let map = match &path {
+        Some(p) if load && p.exists() => Some(load_map(p, profile).map_err(|f| {
+            bad_input(anyhow!(
+                "{:#}\n(this is the workbench's saved map of profile {}: --no-map starts \
+                 without it, --map FILE with another)",
+                f.error(),
+                profile.name
+            ))
+        })?),
+        _ => None,
+    };
+    Ok((map, path))
 }

@@ -3,6 +3,7 @@
 //! interpolated at the end pose of every shaped move.
 
 mod interp;
+pub mod store;
 
 use std::path::Path;
 
@@ -327,10 +328,6 @@ impl FrequencyMap {
             "# quell frequency map: modes measured over a grid of joint poses (`quell survey`).\n\
              # Each node lists its modes (mode 1 the lowest); `missing = true` where none was found.\n\n{body}"
         )
-    }
-
-    pub fn save(&self, path: &Path) -> std::io::Result<()> {
-        std::fs::write(path, self.to_toml())
     }
 
     /// Per mode, the interpolated frequency and damping at `pose_deg` (as the map's

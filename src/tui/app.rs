@@ -2,6 +2,7 @@
 //! nothing else (see [`super::render`]).
 
 use std::collections::HashMap;
+use std::path::PathBuf;
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
@@ -86,7 +87,7 @@ pub const KEYS: &[(&str, &str)] = &[
         "a  b  c",
         "jog target to pose A, B, C (and focus the jog pane)",
     ),
-    ("h", "move home (raw)"),
+    ("h", "home: the rig's gentle approach (slow, no step)"),
     ("s", "shaped / raw moves"),
     ("t", "shaper type: zv, zvd, ei, mzv"),
     (
@@ -94,6 +95,12 @@ pub const KEYS: &[(&str, &str)] = &[
         "measure at the jog target: raw, then shaped, and the reduction",
     ),
     ("S", "survey the whole grid (builds the map)"),
+    (
+        "Ctrl-S",
+        "save the map (also done after every survey and edit)",
+    ),
+    ("u", "undo the last map edit (pick, re-measure, survey)"),
+    ("y  n", "answer a question (hardware motion asks first)"),
     ("r", "record on / off"),
     (
         "Jog: ←/→ ↑/↓",
@@ -103,18 +110,19 @@ pub const KEYS: &[(&str, &str)] = &[
     ("Spectrum: ←/→", "move the cursor (Shift: faster)"),
     (
         "Spectrum: Enter",
-        "pick the peak under the cursor as the map's shown mode",
+        "pick the peak as the shown mode of the window's node",
     ),
-    (
-        "Spectrum: 1  2",
-        "pick it as mode 1 / mode 2 of the selected map node",
-    ),
+    ("Spectrum: 1  2", "pick it as mode 1 / mode 2 of that node"),
     (
         "Spectrum: w",
         "last residual window / rolling window of live samples",
     ),
     ("Map: arrows", "select a node"),
     ("Map: Enter  n", "(re)measure the selected node"),
+    (
+        "Map: o",
+        "open the selected node's survey window in the spectrum",
+    ),
     ("Map: f", "show mode 1 / mode 2"),
     ("IMU: j", "accelerations / joint angles"),
     ("IMU: + -", "longer / shorter time window"),
@@ -132,7 +140,34 @@ pub struct SpectrumView {
     pub sample_rate_hz: f64,
     pub window: [Vec<f64>; 3],
     pub axis: usize,
+    /// The pose the window was measured at, degrees (`None`: the rolling window of live
+    /// samples, which belongs to no node).
+    pub pose_deg: Option<Vec<f64>>,
 }
+
+/// A question the workbench waits on (y / n), and what a yes does.
+#[derive(Debug, Clone)]
+pub struct Ask {
+    pub question: String,
+    then: Then,
+}
+
+#[derive(Debug, Clone)]
+enum Then {
+    /// Send these commands (arm motion); `remeasuring` as for a node re-measure.
+    Motion {
+        commands: Vec<Command>,
+        remeasuring: Option<usize>,
+    },
+    /// Quit with unsaved map changes: y saves first, n drops them.
+    Quit,
+}
+
+/// A survey node's pose (degrees) and residual window (IMU axes).
+pub type NodeWindow = (Vec<f64>, [Vec<f64>; 3]);
+
+/// How many map edits `u` can undo.
+const UNDO_DEPTH: usize = 32;
 
 #[derive(Debug)]
 pub struct App {
@@ -182,6 +217,34 @@ pub struct App {
     pub outbox: Vec<Command>,
     /// Set when something visible changed.
     pub dirty: bool,
+    /// Where the map is kept (Ctrl-S, and after every survey and edit); `None`: nowhere.
+    pub map_path: Option<PathBuf>,
+    /// The map has changes not written to `map_path`.
+    pub unsaved: bool,
+    /// The maps before each edit, newest last, for `u`.
+    undo: Vec<Option<FrequencyMap>>,
+    /// The question shown, waiting for y / n.
+    pub ask: Option<Ask>,
+    /// Arm motion asks first (a hardware rig).
+    pub confirm_motion: bool,
+    /// The terminal's size (columns, rows), as the event loop last saw it.
+    pub screen: (u16, u16),
+    /// Each survey node's pose and residual window (IMU axes), by pose (see `pose_key`), so
+    /// that any node's spectrum can be opened from the map pane and picked from.
+    pub node_windows: HashMap<Vec<i64>, NodeWindow>,
+}
+
+/// Angles for a message: `45°, 30°`.
+fn degrees(deg: &[f64]) -> String {
+    deg.iter()
+        .map(|d| format!("{d:.0}°"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// A pose as a map key, to a tenth of a degree.
+fn pose_key(deg: &[f64]) -> Vec<i64> {
+    deg.iter().map(|v| (v * 10.0).round() as i64).collect()
 }
 
 fn key_of(deg: &[f64], shaped: bool) -> (i64, i64, bool) {
@@ -261,6 +324,13 @@ impl App {
             replay: None,
             outbox: Vec::new(),
             dirty: true,
+            map_path: None,
+            unsaved: false,
+            undo: Vec::new(),
+            ask: None,
+            confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
+            screen: (u16::MAX, u16::MAX),
+            node_windows: HashMap::new(),
             profile,
         }
     }
@@ -317,9 +387,14 @@ impl App {
             Event::SurveyNode(n) => {
                 self.survey = Some((n.done + 1, n.total));
                 self.message = format!("survey {}", n.summary());
+                self.keep_node_window(&n);
+            }
+            Event::Homed => {
+                self.message = "home: the arm is at rest there".into();
             }
             Event::SurveyDone(new) => {
                 self.survey = None;
+                let before = self.map.clone();
                 match (self.remeasuring.take(), &mut self.map) {
                     (Some(index), Some(map)) => {
                         let mut nodes = map.nodes().to_vec();
@@ -333,19 +408,24 @@ impl App {
                         let updated = FrequencyMap::new(map.meta.clone(), nodes)
                             .ok()
                             .filter(|_| replaced);
-                        self.message = match updated {
+                        match updated {
                             Some(mut updated) => {
                                 updated.corrections = map.corrections.clone();
                                 *map = updated;
-                                "node re-measured".into()
+                                self.message = "node re-measured".into();
+                                self.edited(before);
                             }
-                            None => "the re-measured node does not fit the map; kept it".into(),
-                        };
+                            None => {
+                                self.message =
+                                    "the re-measured node does not fit the map; kept it".into()
+                            }
+                        }
                     }
                     _ => {
                         self.map_cursor = vec![0; new.meta.axes_deg.len()];
                         self.map = Some(*new);
                         self.message = "survey done: the map is ready".into();
+                        self.edited(before);
                     }
                 }
             }
@@ -406,6 +486,17 @@ impl App {
         let since = self.now - self.profile.analysis.window_s;
         let window: [Vec<f64>; 3] =
             [0, 1, 2].map(|c| self.accel[c].since(since).iter().map(|p| p.1).collect());
+        if let Err(e) = self.analyse_window(window, None) {
+            self.message = format!("rolling spectrum: {e}");
+        }
+    }
+
+    /// Analyses a window of IMU axes and shows its spectrum, as measured at `pose_deg`.
+    fn analyse_window(
+        &mut self,
+        window: [Vec<f64>; 3],
+        pose_deg: Option<Vec<f64>>,
+    ) -> Result<(), String> {
         let fs = self.profile.imu.rate_hz;
         let analysis = Analyzer::new(self.profile.analysis_config()).and_then(|mut a| {
             a.analyze_axes(
@@ -414,12 +505,199 @@ impl App {
                 crate::analysis::AxisChoice::Auto,
             )
         });
-        if let Ok(a) = analysis {
-            self.show_spectrum(&a, window);
+        let a = analysis.map_err(|e| e.to_string())?;
+        self.show_spectrum(&a, window, pose_deg);
+        Ok(())
+    }
+
+    /// Keeps a survey node's residual window (from the live traces) so that its spectrum can
+    /// be opened and picked from later, and shows it.
+    fn keep_node_window(&mut self, n: &crate::survey::NodeDone) {
+        let [t0, t1] = n.window_s;
+        let window: [Vec<f64>; 3] = [0, 1, 2].map(|c| {
+            self.accel[c]
+                .since(t0)
+                .iter()
+                .take_while(|p| p.0 <= t1)
+                .map(|p| p.1)
+                .collect()
+        });
+        if window[0].is_empty() {
+            return;
+        }
+        self.node_windows
+            .insert(pose_key(&n.pose_deg), (n.pose_deg.clone(), window.clone()));
+        if !self.rolling {
+            let _ = self.analyse_window(window, Some(n.pose_deg.clone()));
         }
     }
 
-    fn show_spectrum(&mut self, a: &crate::analysis::WindowAnalysis, window: [Vec<f64>; 3]) {
+    /// The pose of the selected map node, degrees.
+    pub fn selected_pose(&self) -> Option<Vec<f64>> {
+        self.map_cursor
+            .iter()
+            .zip(self.axes())
+            .map(|(&i, a)| a.get(i).copied())
+            .collect()
+    }
+
+    /// Row-major index of the map node at `pose_deg` (to a hundredth of a degree), if any.
+    pub fn node_at(&self, pose_deg: &[f64]) -> Option<usize> {
+        let axes = &self.map.as_ref()?.meta.axes_deg;
+        if axes.len() != pose_deg.len() {
+            return None;
+        }
+        axes.iter().zip(pose_deg).try_fold(0, |index, (a, p)| {
+            let i = a.iter().position(|v| (v - p).abs() < 0.01)?;
+            Some(index * a.len() + i)
+        })
+    }
+
+    /// After a map edit: `before` goes on the undo stack, and the map is saved (not in a
+    /// replay, whose maps must not overwrite the kept one unasked: Ctrl-S saves there).
+    fn edited(&mut self, before: Option<FrequencyMap>) {
+        if self.undo.len() == UNDO_DEPTH {
+            self.undo.remove(0);
+        }
+        self.undo.push(before);
+        self.unsaved = true;
+        if self.replay.is_none() {
+            self.autosave();
+        }
+    }
+
+    /// Saves and says so after the current message (or why not).
+    fn autosave(&mut self) {
+        match self.save() {
+            Ok(path) => self.message = format!("{}; saved to {path}", self.message),
+            Err(e) => self.message = format!("{}; error: {e}", self.message),
+        }
+    }
+
+    /// Writes the map to `map_path` (atomically); the path written, or why not.
+    pub fn save(&mut self) -> Result<String, String> {
+        let Some(map) = &self.map else {
+            return Err("no map to save yet".into());
+        };
+        let Some(path) = &self.map_path else {
+            return Err(
+                "nowhere to save the map (no data directory: set XDG_DATA_HOME or \
+                 HOME, or start with --map FILE)"
+                    .into(),
+            );
+        };
+        let shown = path.display().to_string();
+        map.save(path)
+            .map_err(|e| format!("cannot save the map to {shown}: {e} (Ctrl-S retries)"))?;
+        self.unsaved = false;
+        Ok(shown)
+    }
+
+    /// `u`: back to the map before the last edit.
+    fn undo(&mut self) {
+        let Some(before) = self.undo.pop() else {
+            self.message = "nothing to undo".into();
+            return;
+        };
+        self.message = match &before {
+            Some(_) => "undid the last map edit".into(),
+            None => "undid the survey: no map now (the saved file keeps the last map)".into(),
+        };
+        if let Some(m) = &before {
+            self.map_cursor.resize(m.meta.axes_deg.len(), 0);
+        }
+        let had_map = before.is_some();
+        self.map = before;
+        self.unsaved = had_map;
+        if had_map && self.replay.is_none() {
+            self.autosave();
+        }
+    }
+
+    /// Arm motion: sent at once on the simulator; on hardware asked first (y / n).
+    fn motion(&mut self, question: String, commands: Vec<Command>, remeasuring: Option<usize>) {
+        if self.confirm_motion && self.replay.is_none() {
+            self.message = format!("{question}? y: go, any other key: cancel");
+            self.ask = Some(Ask {
+                question: self.message.clone(),
+                then: Then::Motion {
+                    commands,
+                    remeasuring,
+                },
+            });
+        } else {
+            if remeasuring.is_some() {
+                self.remeasuring = remeasuring;
+            }
+            self.outbox.extend(commands);
+        }
+    }
+
+    /// The answer to the question shown.
+    fn answer(&mut self, ask: Ask, code: KeyCode) {
+        match ask.then {
+            Then::Motion {
+                commands,
+                remeasuring,
+            } => {
+                if code == KeyCode::Char('y') && !self.too_small() {
+                    if remeasuring.is_some() {
+                        self.remeasuring = remeasuring;
+                    }
+                    self.outbox.extend(commands);
+                    self.message = "going".into();
+                } else {
+                    self.message = "cancelled: nothing moved".into();
+                }
+            }
+            Then::Quit => match code {
+                KeyCode::Char('y') => match self.save() {
+                    Ok(path) => {
+                        self.message = format!("map saved to {path}; quitting");
+                        self.outbox.push(Command::Stop);
+                        self.quit = true;
+                    }
+                    Err(e) => self.message = format!("error: {e}; not quitting"),
+                },
+                KeyCode::Char('n') => {
+                    self.outbox.push(Command::Stop);
+                    self.quit = true;
+                }
+                _ => self.message = "quit cancelled".into(),
+            },
+        }
+    }
+
+    /// Below the size the panes need nothing is drawn, so no key may start anything unseen.
+    pub fn too_small(&self) -> bool {
+        self.screen.0 < super::MIN_SIZE.0 || self.screen.1 < super::MIN_SIZE.1
+    }
+
+    /// `q`: quits, asking first when the map has unsaved changes.
+    fn ask_quit(&mut self) {
+        if !(self.unsaved && self.map.is_some()) {
+            self.outbox.push(Command::Stop);
+            self.quit = true;
+            return;
+        }
+        let save = match &self.map_path {
+            Some(p) => format!("y: save to {} and quit", p.display()),
+            None => "(nowhere to save it)".into(),
+        };
+        self.message =
+            format!("the map has unsaved changes: {save}, n: quit without saving, Esc: stay");
+        self.ask = Some(Ask {
+            question: self.message.clone(),
+            then: Then::Quit,
+        });
+    }
+
+    fn show_spectrum(
+        &mut self,
+        a: &crate::analysis::WindowAnalysis,
+        window: [Vec<f64>; 3],
+        pose_deg: Option<Vec<f64>>,
+    ) {
         let axis = a.axis.map_or(0, |x| x.index());
         let points = a
             .spectrum
@@ -443,6 +721,7 @@ impl App {
             sample_rate_hz: a.sample_rate_hz,
             window,
             axis,
+            pose_deg,
         });
     }
 
@@ -452,7 +731,7 @@ impl App {
                 .insert(key_of(&outcome.to_deg, outcome.shaped), mm);
         }
         if let (Some(a), false) = (&outcome.analysis, self.rolling) {
-            self.show_spectrum(a, outcome.window.clone());
+            self.show_spectrum(a, outcome.window.clone(), Some(outcome.to_deg.clone()));
         }
         self.message = match outcome.residual.tip_p2p_mm {
             Some(mm) => format!(
@@ -534,7 +813,21 @@ impl App {
                 self.quit = true;
                 return;
             }
+            KeyCode::Char('s') if ctrl => {
+                self.message = match self.save() {
+                    Ok(path) => format!("map saved to {path}"),
+                    Err(e) => format!("error: {e}"),
+                };
+                return;
+            }
             _ => {}
+        }
+        if let Some(ask) = self.ask.take() {
+            return self.answer(ask, key.code);
+        }
+        if self.too_small() && !matches!(key.code, KeyCode::Char('q' | ' ')) {
+            self.message = "the terminal is too small to draw: only q and space act".into();
+            return;
         }
         if self.help {
             if matches!(
@@ -549,10 +842,8 @@ impl App {
             return;
         }
         match key.code {
-            KeyCode::Char('q') => {
-                self.outbox.push(Command::Stop);
-                self.quit = true;
-            }
+            KeyCode::Char('q') => self.ask_quit(),
+            KeyCode::Char('u') => self.undo(),
             KeyCode::Char('?') => self.help = true,
             KeyCode::Tab => self.cycle(1),
             KeyCode::BackTab => self.cycle(-1),
@@ -568,16 +859,16 @@ impl App {
                 );
             }
             KeyCode::Char('h') => {
-                let home = self
-                    .profile
-                    .joints
-                    .iter()
-                    .map(|j| j.home_deg.to_radians())
-                    .collect();
-                self.outbox.push(Command::Move {
-                    to: home,
-                    shaper: None,
-                });
+                let home: Vec<f64> = self.profile.joints.iter().map(|j| j.home_deg).collect();
+                let to = home.iter().map(|d| d.to_radians()).collect();
+                self.motion(
+                    format!(
+                        "home: the arm moves slowly to ({}) and settles",
+                        degrees(&home)
+                    ),
+                    vec![Command::Home { to }],
+                    None,
+                );
             }
             KeyCode::Char('s') => self.shaped = !self.shaped,
             KeyCode::Char('t') => {
@@ -586,16 +877,37 @@ impl App {
                 self.kind = all[(i + 1) % all.len()];
             }
             KeyCode::Char('m') => match self.chain() {
-                Ok(c) => self.outbox.push(Command::Measure {
-                    to: self.target_deg.iter().map(|d| d.to_radians()).collect(),
-                    shaper: c.shaper,
-                }),
+                Ok(c) => {
+                    let command = Command::Measure {
+                        to: self.target_deg.iter().map(|d| d.to_radians()).collect(),
+                        shaper: c.shaper,
+                    };
+                    let question = format!(
+                        "measure: the arm goes home, makes a raw move to ({}), home again, \
+                         then a shaped move there",
+                        degrees(&self.target_deg)
+                    );
+                    self.motion(question, vec![command], None);
+                }
                 Err(e) => self.message = format!("cannot measure: {e}"),
             },
             KeyCode::Char('S') => {
                 self.remeasuring = None;
                 let plan = self.survey_plan(None);
-                self.outbox.push(Command::Survey(plan));
+                let grid = &self.profile.survey.grid_deg;
+                let question = format!(
+                    "survey: the arm visits {} nodes over {} (a raw step into each)",
+                    grid.iter().map(Vec::len).product::<usize>(),
+                    grid.iter()
+                        .map(|a| {
+                            let lo = a.iter().copied().fold(f64::INFINITY, f64::min);
+                            let hi = a.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                            format!("{lo:.0}–{hi:.0}°")
+                        })
+                        .collect::<Vec<_>>()
+                        .join(" × ")
+                );
+                self.motion(question, vec![Command::Survey(plan)], None);
             }
             KeyCode::Char('r') => {
                 let to = (!self.recording).then(crate::recording::default_path);
@@ -697,13 +1009,22 @@ impl App {
                                 "this map's grid does not fit the profile's joints".into();
                             return;
                         };
+                        let pose: Vec<f64> = grid.iter().map(|g| g[0]).collect();
                         let plan = self.survey_plan(Some(grid));
                         // With a map, the node's new modes replace its old ones; without one,
                         // the one-node survey becomes the map.
-                        self.remeasuring = self.map.as_ref().map(|_| self.selected_node());
-                        self.outbox.push(Command::Survey(plan));
+                        let remeasuring = self.map.as_ref().map(|_| self.selected_node());
                         self.message = "measuring the selected node".into();
+                        self.motion(
+                            format!(
+                                "measure node ({}): the arm approaches it slowly and steps in",
+                                degrees(&pose)
+                            ),
+                            vec![Command::Survey(plan)],
+                            remeasuring,
+                        );
                     }
+                    KeyCode::Char('o') => self.open_node_window(),
                     _ => {}
                 }
             }
@@ -733,7 +1054,27 @@ impl App {
             self.message = format!("no peak near {f:.2} Hz");
             return;
         };
-        let index = self.selected_node();
+        let Some(pose) = view.pose_deg.clone() else {
+            self.message = "the rolling window belongs to no map node: pick from a move's or a \
+                 node's window (w, or Map: o)"
+                .into();
+            return;
+        };
+        if self.map.is_none() {
+            self.message = format!(
+                "picked {:.3} Hz, but there is no map to put it in",
+                found.freq_hz
+            );
+            return;
+        }
+        let Some(index) = self.node_at(&pose) else {
+            self.message = format!(
+                "this window was measured at ({}), which is not a node of the map: nothing set",
+                degrees(&pose)
+            );
+            return;
+        };
+        let before = self.map.clone();
         let Some(map) = &mut self.map else {
             self.message = format!(
                 "picked {:.3} Hz, but there is no map to put it in",
@@ -753,10 +1094,32 @@ impl App {
             updated.corrections = map.corrections.clone();
             *map = updated;
             self.message = format!(
-                "mode {} of the selected node set to {:.3} Hz (picked)",
+                "mode {} of node ({}) set to {:.3} Hz (picked)",
                 mode + 1,
+                degrees(&pose),
                 found.freq_hz
             );
+            self.edited(before);
         }
+    }
+
+    /// `o` in the map pane: the selected node's survey window in the spectrum pane.
+    fn open_node_window(&mut self) {
+        let Some(pose) = self.selected_pose() else {
+            return;
+        };
+        let Some((pose, window)) = self.node_windows.get(&pose_key(&pose)).cloned() else {
+            self.message = format!(
+                "no window of node ({}) in this session: measure it (Enter)",
+                degrees(&pose)
+            );
+            return;
+        };
+        self.rolling = false;
+        self.message = match self.analyse_window(window, Some(pose.clone())) {
+            Ok(()) => format!("spectrum: the window of node ({})", degrees(&pose)),
+            Err(e) => format!("node ({}): {e}", degrees(&pose)),
+        };
+        self.focus = Pane::Spectrum;
     }
 }

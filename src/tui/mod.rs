@@ -32,8 +32,15 @@ pub fn render(app: &App, frame: &mut Frame) {
     let area = frame.area();
     if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
         let msg = format!(
-            "quell needs a terminal of at least {}×{}; this one is {}×{}. Enlarge it (q quits).",
-            MIN_SIZE.0, MIN_SIZE.1, area.width, area.height
+            "quell needs a terminal of at least {}×{}; this one is {}×{}. Enlarge it (q quits; \
+             no other key acts until then).{}",
+            MIN_SIZE.0,
+            MIN_SIZE.1,
+            area.width,
+            area.height,
+            app.ask
+                .as_ref()
+                .map_or(String::new(), |a| format!(" {}", a.question))
         );
         frame.render_widget(
             Paragraph::new(msg).wrap(ratatui::widgets::Wrap { trim: true }),
@@ -233,6 +240,9 @@ pub fn run(mut app: App, mut worker: Worker) -> anyhow::Result<()> {
     let mut last_key = Instant::now();
     let mut events = worker.events.clone();
     let mut worker_gone = false;
+    if let Ok(size) = terminal.size() {
+        app.screen = (size.width, size.height);
+    }
     let result = (|| -> std::io::Result<()> {
         loop {
             select! {
@@ -241,7 +251,10 @@ pub fn run(mut app: App, mut worker: Worker) -> anyhow::Result<()> {
                         app.key(k);
                         last_key = Instant::now();
                     }
-                    Ok(TermEvent::Resize(..)) => app.dirty = true,
+                    Ok(TermEvent::Resize(w, h)) => {
+                        app.screen = (w, h);
+                        app.dirty = true;
+                    }
                     Ok(_) => {}
                     Err(_) => app.quit = true,
                 },

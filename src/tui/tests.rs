@@ -280,6 +280,140 @@ fn a_rig_fault_is_kept_and_shown() {
     assert!(a.message.contains("the rig failed"), "{}", a.message);
 }
 
+/// A workbench on the bench profile (a hardware rig), with a map.
+fn hardware_app() -> App {
+    let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
+    let bench = Profile::resolve(Some("bench")).unwrap();
+    App::new(bench, theme, "bench".into(), Some(map()))
+}
+
+#[test]
+fn on_hardware_h_s_m_and_a_node_measure_ask_first_and_only_y_goes() {
+    let mut app = hardware_app();
+    assert!(app.confirm_motion);
+    for (k, says) in [
+        ('h', "moves slowly to (0°, 0°)"),
+        ('S', "visits 16 nodes over 0–90° × 0–90°"),
+        ('m', "raw move to (45°, 45°)"),
+    ] {
+        key(&mut app, KeyCode::Char(k));
+        assert!(app.outbox.is_empty(), "{k} moved unasked");
+        let ask = app.ask.as_ref().expect("a question");
+        assert!(ask.question.contains(says), "{k}: {}", ask.question);
+        key(&mut app, KeyCode::Char('n'));
+        assert!(app.outbox.is_empty() && app.ask.is_none());
+        assert!(app.message.contains("cancelled"), "{}", app.message);
+    }
+    key(&mut app, KeyCode::Char('h'));
+    key(&mut app, KeyCode::Char('y'));
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [crate::worker::Command::Home { to }] if to == &vec![0.0, 0.0]
+    ));
+    app.outbox.clear();
+    app.focus = Pane::Map;
+    key(&mut app, KeyCode::Right);
+    key(&mut app, KeyCode::Enter);
+    assert!(app.outbox.is_empty() && app.remeasuring.is_none());
+    assert!(
+        app.message.contains("measure node (45°, 0°)"),
+        "{}",
+        app.message
+    );
+    key(&mut app, KeyCode::Char('y'));
+    assert_eq!(app.remeasuring, Some(3));
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [crate::worker::Command::Survey(_)]
+    ));
+}
+
+#[test]
+fn h_on_the_simulator_homes_through_the_gentle_approach_not_a_step() {
+    let mut app = app();
+    key(&mut app, KeyCode::Char('h'));
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [crate::worker::Command::Home { .. }]
+    ));
+}
+
+#[test]
+fn keys_do_nothing_while_the_screen_is_too_small_to_draw() {
+    let mut app = app();
+    app.map = Some(map());
+    app.screen = (40, 10);
+    for k in ['m', 'S', 'h', 'a'] {
+        key(&mut app, KeyCode::Char(k));
+    }
+    key(&mut app, KeyCode::Enter);
+    assert!(app.outbox.is_empty(), "{:?}", app.outbox);
+    assert!(app.message.contains("too small"), "{}", app.message);
+    // Space still stops, q still quits.
+    key(&mut app, KeyCode::Char(' '));
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [crate::worker::Command::Stop]
+    ));
+    app.screen = (160, 48);
+    key(&mut app, KeyCode::Char('m'));
+    assert!(matches!(
+        app.outbox.last(),
+        Some(crate::worker::Command::Measure { .. })
+    ));
+}
+
+#[test]
+fn a_pick_lands_on_the_measured_node_is_saved_and_u_undoes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("kept.toml");
+    let mut app = app();
+    app.map_path = Some(path.clone());
+    app.event(Event::SurveyDone(Box::new(map())));
+    assert!(!app.unsaved, "{}", app.message);
+    let surveyed = FrequencyMap::load(&path).unwrap();
+    // The move to pose A (45°, 45°: node 4) while node 0 stays selected.
+    after_moves(&mut app);
+    assert_eq!(app.selected_node(), 0);
+    app.focus = Pane::Spectrum;
+    let view = app.spectrum.as_mut().unwrap();
+    view.cursor = view.points.partition_point(|p| p.0 < 1.7);
+    key(&mut app, KeyCode::Enter);
+    assert!(app.message.contains("node (45°, 45°)"), "{}", app.message);
+    let picked = app.map.as_ref().unwrap().node(4)[0].unwrap();
+    assert_eq!(app.map.as_ref().unwrap().node(0), surveyed.node(0));
+    assert_ne!(Some(picked), surveyed.node(4)[0]);
+    assert_eq!(FrequencyMap::load(&path).unwrap().node(4)[0], Some(picked));
+    key(&mut app, KeyCode::Char('u'));
+    assert_eq!(app.map.as_ref().unwrap().node(4), surveyed.node(4));
+    assert_eq!(FrequencyMap::load(&path).unwrap().node(4), surveyed.node(4));
+}
+
+#[test]
+fn q_with_an_unsaved_map_asks_and_y_saves_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = app();
+    // Nowhere to save yet: the survey's map stays unsaved.
+    app.event(Event::SurveyDone(Box::new(map())));
+    assert!(app.unsaved);
+    key(&mut app, KeyCode::Char('q'));
+    assert!(!app.quit);
+    assert!(app.message.contains("unsaved changes"), "{}", app.message);
+    key(&mut app, KeyCode::Esc);
+    assert!(!app.quit && app.message.contains("cancelled"));
+    let path = dir.path().join("map.toml");
+    app.map_path = Some(path.clone());
+    key(&mut app, KeyCode::Char('q'));
+    key(&mut app, KeyCode::Char('y'));
+    assert!(app.quit && !app.unsaved);
+    assert!(FrequencyMap::load(&path).is_ok());
+    // Saved: q quits at once.
+    let mut saved = self::app();
+    saved.map = Some(map());
+    key(&mut saved, KeyCode::Char('q'));
+    assert!(saved.quit);
+}
+
 /// Keys are outside input: any sequence of them leaves the workbench whole, and never makes it
 /// command a motion the keys did not ask for, or one outside the joint limits.
 mod key_proptests {
@@ -347,7 +481,9 @@ mod key_proptests {
                 app.key(*k);
                 for command in app.outbox.drain(..) {
                     let to = match command {
-                        Command::Move { to, .. } | Command::Measure { to, .. } => Some(to),
+                        Command::Move { to, .. }
+                        | Command::Measure { to, .. }
+                        | Command::Home { to } => Some(to),
                         Command::Survey(_) => None,
                         _ => continue,
                     };
