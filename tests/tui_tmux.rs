@@ -138,7 +138,21 @@ fn a_bundled_survey_replays_into_the_map_and_moves_are_refused() {
         assert!(done.contains("impulses at"), "a chain from it: {done}");
         tmux(&["send-keys", "-t", &session, "Enter"]);
         wait_for(&session, "error: replay: moves are not sent anywhere", 5);
+        // A replay never saves over the kept map unasked: its survey's map is unsaved, and q
+        // asks; Esc stays, y saves to the profile's map file and quits.
         tmux(&["send-keys", "-t", &session, "q"]);
+        wait_for(&session, "the map has unsaved changes", 5);
+        tmux(&["send-keys", "-t", &session, "Escape"]);
+        wait_for(&session, "quit cancelled", 5);
+        tmux(&["send-keys", "-t", &session, "q"]);
+        wait_for(&session, "the map has unsaved changes", 5);
+        tmux(&["send-keys", "-t", &session, "y"]);
+        let kept = data.path().join("quell/maps");
+        let start = Instant::now();
+        while std::fs::read_dir(&kept).map_or(0, |d| d.count()) == 0 {
+            assert!(start.elapsed() < Duration::from_secs(10), "nothing saved");
+            std::thread::sleep(Duration::from_millis(100));
+        }
     });
     tmux(&["kill-session", "-t", &session]);
     if let Err(e) = result {

@@ -1,0 +1,261 @@
+//! The workbench keeps its work and asks before moving real servos: the real binary in a
+//! 160 × 48 tmux pane, keys sent, the screen and the kept map files read. Every session keeps
+//! its maps under a temporary XDG_DATA_HOME, never the real home.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const QUELL: &str = env!("CARGO_BIN_EXE_quell");
+const BENCH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/profiles/bench.toml");
+
+fn tmux(args: &[&str]) -> String {
+    let out = Command::new("tmux").args(args).output().expect("tmux runs");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn have_tmux() -> bool {
+    if Command::new("tmux").arg("-V").output().is_ok() {
+        return true;
+    }
+    assert!(std::env::var_os("CI").is_none(), "tmux is missing on CI");
+    eprintln!("skipped: tmux is not installed");
+    false
+}
+
+/// `quell ARGS` in a detached tmux session, with XDG_DATA_HOME in `data`; its exit status
+/// goes to `exit` beside it. Killed on drop.
+struct Pane {
+    name: String,
+    exit: PathBuf,
+}
+
+impl Pane {
+    fn start(tag: &str, data: &Path, args: &str) -> Self {
+        let name = format!("quell-work-{tag}-{}", std::process::id());
+        let exit = data.join(format!("exit-{tag}"));
+        let _ = std::fs::remove_file(&exit);
+        let script = format!(
+            "XDG_DATA_HOME={} {QUELL} {args} 2> {}.err; echo $? > {}; sleep 60",
+            data.display(),
+            exit.display(),
+            exit.display()
+        );
+        tmux(&[
+            "new-session",
+            "-d",
+            "-s",
+            &name,
+            "-x",
+            "160",
+            "-y",
+            "48",
+            &script,
+        ]);
+        Self { name, exit }
+    }
+
+    fn keys(&self, keys: &[&str]) {
+        let mut args = vec!["send-keys", "-t", &self.name];
+        args.extend_from_slice(keys);
+        tmux(&args);
+    }
+
+    fn wait_for(&self, needle: &str, timeout_s: u64) -> String {
+        let start = Instant::now();
+        loop {
+            let text = tmux(&["capture-pane", "-p", "-t", &self.name]);
+            if text.contains(needle) {
+                return text;
+            }
+            if start.elapsed() > Duration::from_secs(timeout_s) {
+                panic!("'{needle}' did not appear within {timeout_s} s; the screen:\n{text}");
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    fn exit_status(&self, timeout_s: u64) -> String {
+        let start = Instant::now();
+        while !self.exit.exists() {
+            assert!(
+                start.elapsed() < Duration::from_secs(timeout_s),
+                "quell did not exit"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        std::fs::read_to_string(&self.exit).unwrap().trim().into()
+    }
+}
+
+impl Drop for Pane {
+    fn drop(&mut self) {
+        tmux(&["kill-session", "-t", &self.name]);
+    }
+}
+
+/// A `quell emulate` servo bus (no IMU), stopped on drop.
+struct Emulator {
+    child: Child,
+    link: PathBuf,
+    log: PathBuf,
+}
+
+impl Emulator {
+    fn start(dir: &Path) -> Self {
+        let link = dir.join("bus");
+        let log = dir.join("bus.jsonl");
+        let child = Command::new(QUELL)
+            .args(["emulate", "--link"])
+            .arg(&link)
+            .arg("--log")
+            .arg(&log)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let start = Instant::now();
+        while !link.exists() {
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "no emulator link"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Self { child, link, log }
+    }
+
+    /// The distinct goals (joint 1, joint 2; raw counts) the bus was sent: the hold the
+    /// rig streams while idle repeats one.
+    fn goals(&self) -> std::collections::BTreeSet<(i64, i64)> {
+        std::fs::read_to_string(&self.log)
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter(|v| v["event"] == "sync_write" && v["address"] == 116)
+            .map(|v| {
+                (
+                    v["goals"]["1"].as_i64().unwrap_or(-1),
+                    v["goals"]["2"].as_i64().unwrap_or(-1),
+                )
+            })
+            .collect()
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        // SAFETY: signalling our own child by its pid.
+        unsafe {
+            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
+        }
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(3) {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A 3 × 3 map of the simulated arm (the same joints as the bench profile) at `out`.
+fn survey_to(data: &Path, out: Option<&Path>) -> String {
+    let mut cmd = Command::new(QUELL);
+    cmd.env("XDG_DATA_HOME", data)
+        .args(["survey", "--grid", "0,45,90;0,45,90"]);
+    if let Some(out) = out {
+        cmd.arg("--out").arg(out);
+    }
+    let run = cmd.output().unwrap();
+    assert!(run.status.success(), "{run:?}");
+    String::from_utf8_lossy(&run.stderr).into_owned()
+}
+
+#[test]
+fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
+    if !have_tmux() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("map.toml");
+    survey_to(dir.path(), Some(&map));
+    let emu = Emulator::start(dir.path());
+    let pane = Pane::start(
+        "asks",
+        dir.path(),
+        &format!(
+            "--profile {BENCH} --port {} --map {}",
+            emu.link.display(),
+            map.display()
+        ),
+    );
+    pane.wait_for("Jog", 15);
+    let before = emu.goals();
+    pane.keys(&["h"]);
+    pane.wait_for(
+        "home: the arm moves slowly to (0°, 0°) and settles? y: go",
+        5,
+    );
+    pane.keys(&["n"]);
+    pane.wait_for("cancelled: nothing moved", 5);
+    pane.keys(&["S"]);
+    pane.wait_for("survey: the arm visits 16 nodes", 5);
+    pane.keys(&["x"]);
+    pane.wait_for("cancelled: nothing moved", 5);
+    pane.keys(&["a"]);
+    pane.wait_for("pose A", 5);
+    pane.keys(&["m"]);
+    pane.wait_for("raw move to (45°, 45°)", 5);
+    pane.keys(&["Escape"]);
+    pane.wait_for("cancelled: nothing moved", 5);
+    assert!(before.len() <= 1, "{before:?}");
+    assert_eq!(emu.goals(), before, "a cancelled question moved the arm");
+    // The map was opened, not changed: q quits at once.
+    pane.keys(&["q"]);
+    assert_eq!(pane.exit_status(15), "0");
+}
+
+#[test]
+fn a_survey_is_kept_opened_next_time_and_a_pick_lands_on_its_node_and_u_undoes_it() {
+    if !have_tmux() {
+        return;
+    }
+    let data = tempfile::tempdir().unwrap();
+    let said = survey_to(data.path(), None);
+    let kept = data.path().join("quell/maps/sim.toml");
+    assert!(
+        said.contains("map written to") && said.contains("quell/maps/sim.toml"),
+        "{said}"
+    );
+    let surveyed = std::fs::read_to_string(&kept).unwrap();
+    let pane = Pane::start("kept", data.path(), "");
+    let first = pane.wait_for("Jog", 15);
+    assert!(!first.contains("no map yet"), "the kept map: {first}");
+    // The shaped move to pose A (45°, 45°) with node (0°, 0°) selected; the pick from its
+    // window lands on (45°, 45°).
+    pane.keys(&["a"]);
+    pane.wait_for("pose A", 5);
+    pane.keys(&["Enter"]);
+    pane.wait_for("shaped move to (45°, 45°): residual", 30);
+    pane.keys(&["Tab", "Tab"]);
+    pane.keys(&["Right", "Enter"]);
+    pane.wait_for("of node (45°, 45°) set to", 10);
+    pane.wait_for("saved to", 5);
+    let picked = std::fs::read_to_string(&kept).unwrap();
+    assert_ne!(picked, surveyed, "the pick was saved");
+    pane.keys(&["u"]);
+    pane.wait_for("undid the last map edit", 5);
+    assert_eq!(std::fs::read_to_string(&kept).unwrap(), surveyed);
+    pane.keys(&["q"]);
+    assert_eq!(pane.exit_status(15), "0");
+    // --no-map starts empty.
+    let empty = Pane::start("empty", data.path(), "--no-map");
+    let shown = empty.wait_for("Jog", 15);
+    assert!(shown.contains("no map yet"), "{shown}");
+    empty.keys(&["q"]);
+    assert_eq!(empty.exit_status(15), "0");
+}
