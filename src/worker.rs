@@ -641,6 +641,41 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn home_settles_there_and_a_stop_then_holds_home() {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        let send = |c| worker.commands.send(c).unwrap();
+        send(Command::Move {
+            to: vec![0.5, 0.3],
+            shaper: None,
+        });
+        wait_for(&worker, |e| matches!(e, Event::MoveDone(_)));
+        send(Command::Home { to: vec![0.0, 0.0] });
+        let Event::Busy(what) = wait_for(&worker, |e| matches!(e, Event::Busy(_))) else {
+            unreachable!()
+        };
+        assert!(what.contains("gentle"), "{what}");
+        wait_for(&worker, |e| matches!(e, Event::Homed));
+        send(Command::Stop);
+        wait_for(&worker, |e| matches!(e, Event::Stopped));
+        let Event::Samples(s) =
+            wait_for(&worker, |e| matches!(e, Event::Samples(v) if !v.is_empty()))
+        else {
+            unreachable!()
+        };
+        let last = s.last().unwrap();
+        assert_eq!(last.commanded, vec![0.0, 0.0]);
+        // At rest there: the simulator's approach leaves no swing.
+        assert!(
+            last.joints.iter().all(|q| q.abs() < 1e-3),
+            "{:?}",
+            last.joints
+        );
+        worker.shutdown().unwrap();
+    }
+
+    #[test]
     fn a_recorded_session_holds_its_moves() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("session.mcap");

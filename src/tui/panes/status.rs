@@ -49,7 +49,16 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             }),
             Style::default().fg(app.theme.warn),
         ),
-        Span::styled(app.message.clone(), Style::default().fg(app.theme.text)),
+        // A question waiting for y / n stays in view whatever else is said meanwhile.
+        match &app.ask {
+            Some(ask) => Span::styled(
+                ask.question.clone(),
+                Style::default()
+                    .fg(app.theme.warn)
+                    .add_modifier(Modifier::BOLD),
+            ),
+            None => Span::styled(app.message.clone(), Style::default().fg(app.theme.text)),
+        },
         Span::styled("   ? help  q quit", Style::default().fg(app.theme.dim)),
     ]);
     frame.render_widget(Paragraph::new(line), area);
