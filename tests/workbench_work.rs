@@ -235,6 +235,10 @@ fn a_survey_is_kept_opened_next_time_and_a_pick_lands_on_its_node_and_u_undoes_i
     let pane = Pane::start("kept", data.path(), "");
     let first = pane.wait_for("Jog", 15);
     assert!(!first.contains("no map yet"), "the kept map: {first}");
+    assert!(
+        first.contains("quell/maps/sim.toml (saved there"),
+        "{first}"
+    );
     // The shaped move to pose A (45°, 45°) with node (0°, 0°) selected; the pick from its
     // window lands on (45°, 45°).
     pane.keys(&["a"]);
@@ -256,6 +260,34 @@ fn a_survey_is_kept_opened_next_time_and_a_pick_lands_on_its_node_and_u_undoes_i
     let empty = Pane::start("empty", data.path(), "--no-map");
     let shown = empty.wait_for("Jog", 15);
     assert!(shown.contains("no map yet"), "{shown}");
+    empty.keys(&["q"]);
+    assert_eq!(empty.exit_status(15), "0");
+}
+
+#[test]
+fn a_damaged_kept_map_is_refused_with_a_way_out() {
+    if !have_tmux() {
+        return;
+    }
+    let data = tempfile::tempdir().unwrap();
+    let dir = data.path().join("quell/maps");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("sim.toml"), "[map]\nmodes = \"two\"\n").unwrap();
+    let pane = Pane::start("damaged", data.path(), "");
+    assert_eq!(pane.exit_status(15), "2");
+    let err = std::fs::read_to_string(data.path().join("exit-damaged.err")).unwrap();
+    assert!(
+        err.contains("sim.toml") && err.contains("--no-map starts without it"),
+        "{err}"
+    );
+    // The file is left as it was, and --no-map opens the workbench.
+    assert!(
+        std::fs::read_to_string(dir.join("sim.toml"))
+            .unwrap()
+            .contains("two")
+    );
+    let empty = Pane::start("damaged-empty", data.path(), "--no-map");
+    empty.wait_for("no map yet", 15);
     empty.keys(&["q"]);
     assert_eq!(empty.exit_status(15), "0");
 }

@@ -58,6 +58,13 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
             let name = rig.describe();
             let worker = Worker::spawn(rig, profile.clone()).map_err(spawned)?;
             let mut app = App::new(profile, theme, name, map);
+            if let Some(path) = &map_path {
+                let shown = path.display();
+                app.message = match &app.map {
+                    Some(_) => format!("map: {shown} (saved there after every change)"),
+                    None => format!("no map yet: S surveys, and the map is kept in {shown}"),
+                };
+            }
             app.map_path = map_path;
             (app, worker)
         }

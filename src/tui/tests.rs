@@ -305,6 +305,10 @@ fn on_hardware_h_s_m_and_a_node_measure_ask_first_and_only_y_goes() {
         assert!(app.message.contains("cancelled"), "{}", app.message);
     }
     key(&mut app, KeyCode::Char('h'));
+    // The question stays in the status bar whatever the worker says meanwhile.
+    app.event(Event::Error("something else".into()));
+    let shown = screen(&app, 160, 48);
+    assert!(shown.contains("home: the arm moves slowly"), "{shown}");
     key(&mut app, KeyCode::Char('y'));
     assert!(matches!(
         app.outbox.as_slice(),
