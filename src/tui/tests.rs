@@ -394,6 +394,64 @@ fn a_pick_lands_on_the_measured_node_is_saved_and_u_undoes_it() {
 }
 
 #[test]
+fn any_survey_node_window_opens_from_the_map_and_a_pick_there_lands_on_that_node() {
+    let mut app = app();
+    let p = profile();
+    let plan =
+        SurveyPlan::from_profile(&p, Some(vec![vec![0.0, 45.0, 90.0], vec![0.0, 45.0, 90.0]]));
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    // The worker's order: each node's samples, then the node.
+    let events = std::cell::RefCell::new(Vec::new());
+    let survey = crate::survey::run_observed(
+        &mut rig,
+        &plan,
+        |n| events.borrow_mut().push(Event::SurveyNode(n.clone())),
+        &mut |s| {
+            events.borrow_mut().push(Event::Samples(s.to_vec()));
+            true
+        },
+    )
+    .unwrap();
+    for e in events.into_inner() {
+        app.event(e);
+    }
+    app.event(Event::SurveyDone(Box::new(survey.map.clone())));
+    assert_eq!(app.node_windows.len(), 9);
+    app.focus = Pane::Map;
+    key(&mut app, KeyCode::Right);
+    key(&mut app, KeyCode::Right);
+    key(&mut app, KeyCode::Up);
+    key(&mut app, KeyCode::Char('o'));
+    assert!(app.message.contains("node (90°, 45°)"), "{}", app.message);
+    assert_eq!(app.focus, Pane::Spectrum);
+    let view = app.spectrum.as_ref().unwrap();
+    assert_eq!(view.pose_deg, Some(vec![90.0, 45.0]));
+    // With node (0°, 0°) selected the pick still goes to the window's node, (90°, 45°):
+    // row-major index 2 · 3 + 1 = 7.
+    app.map_cursor = vec![0, 0];
+    key(&mut app, KeyCode::Char('1'));
+    assert!(
+        app.message.contains("mode 1 of node (90°, 45°)"),
+        "{}",
+        app.message
+    );
+    let map = app.map.as_ref().unwrap();
+    assert_eq!(app.node_at(&[90.0, 45.0]), Some(7));
+    assert_eq!(map.node(0), survey.map.node(0));
+    assert!(map.node(7)[0].is_some());
+    // A node with no window in this session says so.
+    let mut fresh = self::app();
+    fresh.map = Some(survey.map);
+    fresh.focus = Pane::Map;
+    key(&mut fresh, KeyCode::Char('o'));
+    assert!(
+        fresh.message.contains("no window of node (0°, 0°)"),
+        "{}",
+        fresh.message
+    );
+}
+
+#[test]
 fn q_with_an_unsaved_map_asks_and_y_saves_first() {
     let dir = tempfile::tempdir().unwrap();
     let mut app = app();
