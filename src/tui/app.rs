@@ -232,6 +232,9 @@ pub struct App {
     /// Each survey node's pose and residual window (IMU axes), by pose (see `pose_key`), so
     /// that any node's spectrum can be opened from the map pane and picked from.
     pub node_windows: HashMap<Vec<i64>, NodeWindow>,
+    /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
+    /// reached yet), so that a survey cut short keeps what it finished.
+    survey_found: Vec<Option<Vec<Mode>>>,
 }
 
 /// Angles for a message: `45°, 30°`.
@@ -331,6 +334,7 @@ impl App {
             confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
             screen: (u16::MAX, u16::MAX),
             node_windows: HashMap::new(),
+            survey_found: Vec::new(),
             profile,
         }
     }
@@ -388,12 +392,22 @@ impl App {
                 self.survey = Some((n.done + 1, n.total));
                 self.message = format!("survey {}", n.summary());
                 self.keep_node_window(&n);
+                if self.remeasuring.is_none() {
+                    if n.done == 0 {
+                        self.survey_found.clear();
+                    }
+                    self.survey_found.resize(n.total, None);
+                    if let Some(slot) = self.survey_found.get_mut(n.index) {
+                        *slot = Some(n.found.clone());
+                    }
+                }
             }
             Event::Homed => {
                 self.message = "home: the arm is at rest there".into();
             }
             Event::SurveyDone(new) => {
                 self.survey = None;
+                self.survey_found.clear();
                 let before = self.map.clone();
                 match (self.remeasuring.take(), &mut self.map) {
                     (Some(index), Some(map)) => {
@@ -436,6 +450,7 @@ impl App {
                 self.remeasuring = None;
                 self.stopped = true;
                 self.message = "stopped: the arm holds where it is".into();
+                self.keep_finished_nodes();
             }
             Event::Recording(path) => {
                 self.recording = path.is_some();
@@ -455,6 +470,7 @@ impl App {
             Event::Fault(e) => {
                 self.message = format!("error: the rig failed: {e} (q quits)");
                 self.fault.get_or_insert(e);
+                self.keep_finished_nodes();
             }
         }
     }
@@ -530,6 +546,75 @@ impl App {
         if !self.rolling {
             let _ = self.analyse_window(window, Some(n.pose_deg.clone()));
         }
+    }
+
+    /// A survey stopped or failed part way: its finished nodes become the map when there is
+    /// none, or replace those nodes of the map when it has the survey's grid (an edit, which
+    /// `u` undoes); nothing is ever dropped silently.
+    fn keep_finished_nodes(&mut self) {
+        let found = std::mem::take(&mut self.survey_found);
+        let done = found.iter().filter(|f| f.is_some()).count();
+        let grid = self.profile.survey.grid_deg.clone();
+        if done == 0 || found.len() != grid.iter().map(Vec::len).product::<usize>() {
+            return;
+        }
+        let source = format!(
+            "workbench survey on the {}, cut short after {done} of {} nodes",
+            self.rig_name,
+            found.len()
+        );
+        let modes: Vec<Vec<Mode>> = found
+            .iter()
+            .map(|f| f.clone().unwrap_or_default())
+            .collect();
+        let rate = self.profile.imu.rate_hz;
+        let partial = match crate::survey::map_of(&self.profile, &grid, &modes, rate, source) {
+            Ok(m) => m,
+            Err(e) => {
+                self.message = format!(
+                    "{}; the finished nodes do not make a map: {e}",
+                    self.message
+                );
+                return;
+            }
+        };
+        let before = self.map.clone();
+        let kept = match &mut self.map {
+            None => {
+                self.map_cursor = vec![0; grid.len()];
+                self.map = Some(partial);
+                format!("the {done} finished nodes make the map (the others missing)")
+            }
+            Some(map) if map.meta.axes_deg == grid => {
+                let mut nodes = map.nodes().to_vec();
+                for (i, f) in found.iter().enumerate() {
+                    if f.is_some() {
+                        nodes[i] = partial.node(i).to_vec();
+                    }
+                }
+                match FrequencyMap::new(map.meta.clone(), nodes) {
+                    Ok(mut updated) => {
+                        updated.corrections = map.corrections.clone();
+                        *map = updated;
+                        format!("the {done} finished nodes replace theirs in the map")
+                    }
+                    Err(e) => {
+                        self.message =
+                            format!("{}; the finished nodes do not fit: {e}", self.message);
+                        return;
+                    }
+                }
+            }
+            Some(_) => {
+                self.message = format!(
+                    "{}; the {done} finished nodes are not kept: the map has another grid",
+                    self.message
+                );
+                return;
+            }
+        };
+        self.message = format!("{}; {kept}", self.message);
+        self.edited(before);
     }
 
     /// The pose of the selected map node, degrees.

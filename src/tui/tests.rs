@@ -452,6 +452,58 @@ fn any_survey_node_window_opens_from_the_map_and_a_pick_there_lands_on_that_node
 }
 
 #[test]
+fn a_survey_stopped_part_way_keeps_its_finished_nodes_and_u_undoes_that() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("kept.toml");
+    let mut app = app();
+    app.map_path = Some(path.clone());
+    let grid = app.profile.survey.grid_deg.clone();
+    let total: usize = grid.iter().map(Vec::len).product();
+    let found = |index: usize, done: usize| crate::survey::NodeDone {
+        done,
+        total,
+        index,
+        pose_deg: crate::map::grid_points(&grid)[index].clone(),
+        from_deg: vec![0.0, 0.0],
+        found: vec![crate::analysis::Mode {
+            freq_hz: 1.5 + index as f64 * 0.01,
+            damping: Some(0.02),
+            amplitude: 1.0,
+            snr_db: 30.0,
+        }],
+        window_s: [0.0, 0.0],
+    };
+    // Two nodes of the whole grid, then a stop: they make the map, saved.
+    app.event(Event::SurveyNode(found(0, 0)));
+    app.event(Event::SurveyNode(found(5, 1)));
+    app.event(Event::Stopped);
+    assert!(
+        app.message.contains("the 2 finished nodes make the map"),
+        "{}",
+        app.message
+    );
+    let map = app.map.as_ref().unwrap();
+    assert!(map.node(0)[0].is_some() && map.node(5)[0].is_some());
+    assert!(map.node(1)[0].is_none());
+    assert!(!app.unsaved);
+    assert_eq!(FrequencyMap::load(&path).unwrap().nodes(), map.nodes());
+    // Another survey stopped after one node: that node is replaced, the rest kept.
+    let mut again = found(1, 0);
+    again.found[0].freq_hz = 1.9;
+    app.event(Event::SurveyNode(again));
+    app.event(Event::Stopped);
+    let map = app.map.as_ref().unwrap();
+    assert!((map.node(1)[0].unwrap().freq_hz - 1.9).abs() < 1e-9);
+    assert!(map.node(0)[0].is_some() && map.node(5)[0].is_some());
+    key(&mut app, KeyCode::Char('u'));
+    assert!(app.map.as_ref().unwrap().node(1)[0].is_none());
+    // A stop with no survey running changes nothing.
+    let before = app.map.clone();
+    app.event(Event::Stopped);
+    assert_eq!(app.map, before);
+}
+
+#[test]
 fn q_with_an_unsaved_map_asks_and_y_saves_first() {
     let dir = tempfile::tempdir().unwrap();
     let mut app = app();
