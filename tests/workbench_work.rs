@@ -103,7 +103,8 @@ struct Emulator {
 }
 
 impl Emulator {
-    fn start(dir: &Path) -> Self {
+    /// Servos standing at `raw` counts (joint 1, joint 2).
+    fn start(dir: &Path, raw: [i64; 2]) -> Self {
         let link = dir.join("bus");
         let log = dir.join("bus.jsonl");
         let child = Command::new(QUELL)
@@ -111,6 +112,8 @@ impl Emulator {
             .arg(&link)
             .arg("--log")
             .arg(&log)
+            .args(["--present", &format!("1:{}", raw[0])])
+            .args(["--present", &format!("2:{}", raw[1])])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -183,7 +186,8 @@ fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let map = dir.path().join("map.toml");
     survey_to(dir.path(), Some(&map));
-    let emu = Emulator::start(dir.path());
+    // Standing about 31° from home on both joints.
+    let emu = Emulator::start(dir.path(), [2400, 2400]);
     let pane = Pane::start(
         "asks",
         dir.path(),
@@ -214,6 +218,13 @@ fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
     pane.wait_for("cancelled: nothing moved", 5);
     assert!(before.len() <= 1, "{before:?}");
     assert_eq!(emu.goals(), before, "a cancelled question moved the arm");
+    // A yes homes the arm, by a slow ramp of many small goals, not one step.
+    pane.keys(&["h"]);
+    pane.wait_for("home: the arm moves slowly", 5);
+    pane.keys(&["y"]);
+    pane.wait_for("home: the arm is at rest there", 30);
+    let ramp = emu.goals();
+    assert!(ramp.len() > 20, "{ramp:?}");
     // The map was opened, not changed: q quits at once.
     pane.keys(&["q"]);
     assert_eq!(pane.exit_status(15), "0");
