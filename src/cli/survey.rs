@@ -213,8 +213,8 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
         (None, Some(profile)) => Some(default_out(profile)?),
         (None, None) => None,
     };
-    // The data directory is made just before the rig opens (nothing for a refused command);
-    // until it exists there is nothing there to check.
+    // The data directory is made only when there is a map to write (nothing for a refused
+    // command); until it exists there is nothing there to check.
     let checked = out
         .as_deref()
         .filter(|p| args.out.is_some() || p.parent().is_some_and(Path::exists));
@@ -240,14 +240,6 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
             let profile = profile.expect("resolved above for a survey on the rig");
             let plan = plan(&profile, args.grid.as_ref())?;
             files.check()?;
-            if let (None, Some(dir)) = (&args.out, out.as_deref().and_then(Path::parent)) {
-                std::fs::create_dir_all(dir).map_err(|e| {
-                    Failure::Runtime(anyhow::Error::new(e).context(format!(
-                        "cannot make the map directory {}",
-                        shown(&dir.display().to_string())
-                    )))
-                })?;
-            }
             let mut rig = Session::open(&profile, record.as_deref())?;
             let surveyed = survey(&profile, &plan, &mut rig);
             (surveyed, Some(rig.end()))
@@ -263,7 +255,16 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
     let mut kept = Vec::new();
     let written = match (out, &surveyed.map) {
         (Some(path), Some(map)) => {
-            let w = write_map("--out", path, map);
+            let w = match (&args.out, path.parent()) {
+                (None, Some(dir)) => std::fs::create_dir_all(dir).map_err(|e| {
+                    Failure::Runtime(anyhow::Error::new(e).context(format!(
+                        "cannot make the map directory {}",
+                        shown(&dir.display().to_string())
+                    )))
+                }),
+                _ => Ok(()),
+            }
+            .and_then(|()| write_map("--out", path, map));
             if w.is_ok() {
                 let name = shown(&path.display().to_string());
                 eprintln!("survey: map written to {name}");
