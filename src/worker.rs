@@ -27,6 +27,11 @@ pub enum Command {
         to: Vec<f64>,
         shaper: Option<Shaper>,
     },
+    /// Home (`to`, rad) through the rig's gentle approach (`Rig::settle_at`: hardware ramps
+    /// slowly and waits for the ringing to die), never a full-speed step.
+    Home {
+        to: Vec<f64>,
+    },
     /// The paper's measurement at `to`: home, raw move, home, shaped move; the reduction.
     Measure {
         to: Vec<f64>,
@@ -70,6 +75,8 @@ pub enum Event {
     },
     SurveyNode(NodeDone),
     SurveyDone(Box<FrequencyMap>),
+    /// The arm is at rest at home.
+    Homed,
     /// The rig failed (communication lost, a servo fault): the session ends in error.
     Fault(String),
     /// Nothing runs.
@@ -399,6 +406,21 @@ impl Job {
                 self.one_move(from, to, shaper, &mut observer)
                     .map(|o| Event::MoveDone(Box::new(o)))
             }
+            Command::Home { to } => {
+                self.send(Event::Busy("homing (gentle approach)".into()));
+                match self.rig.settle_at(&to) {
+                    Ok(()) => {
+                        self.pose = Some(to);
+                        Ok(Event::Homed)
+                    }
+                    Err(e) => {
+                        if let Some(hold) = self.held() {
+                            self.pose = Some(hold);
+                        }
+                        Err(MoveError::Rig(e))
+                    }
+                }
+            }
             Command::Measure { to, shaper } => {
                 self.send(Event::Busy("measuring: raw, then shaped".into()));
                 let home: Vec<f64> = self.rig.joints().iter().map(|j| j.home_rad).collect();
@@ -612,6 +634,41 @@ pub(crate) mod tests {
             unreachable!()
         };
         assert_eq!(s.last().unwrap().commanded, to);
+        worker.shutdown().unwrap();
+    }
+
+    #[test]
+    fn home_settles_there_and_a_stop_then_holds_home() {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        let send = |c| worker.commands.send(c).unwrap();
+        send(Command::Move {
+            to: vec![0.5, 0.3],
+            shaper: None,
+        });
+        wait_for(&worker, |e| matches!(e, Event::MoveDone(_)));
+        send(Command::Home { to: vec![0.0, 0.0] });
+        let Event::Busy(what) = wait_for(&worker, |e| matches!(e, Event::Busy(_))) else {
+            unreachable!()
+        };
+        assert!(what.contains("gentle"), "{what}");
+        wait_for(&worker, |e| matches!(e, Event::Homed));
+        send(Command::Stop);
+        wait_for(&worker, |e| matches!(e, Event::Stopped));
+        let Event::Samples(s) =
+            wait_for(&worker, |e| matches!(e, Event::Samples(v) if !v.is_empty()))
+        else {
+            unreachable!()
+        };
+        let last = s.last().unwrap();
+        assert_eq!(last.commanded, vec![0.0, 0.0]);
+        // At rest there: the simulator's approach leaves no swing.
+        assert!(
+            last.joints.iter().all(|q| q.abs() < 1e-3),
+            "{:?}",
+            last.joints
+        );
         worker.shutdown().unwrap();
     }
 

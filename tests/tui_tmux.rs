@@ -65,7 +65,8 @@ fn a_shaped_move_to_pose_a_then_help_then_quit() {
     let exit_file = dir.path().join("exit");
     let session = format!("quell-e2e-{}", std::process::id());
     let script = format!(
-        "{quell} --map {} ; echo $? > {}; sleep 30",
+        "XDG_DATA_HOME={}/data {quell} --map {} ; echo $? > {}; sleep 30",
+        dir.path().display(),
         map.display(),
         exit_file.display()
     );
@@ -118,7 +119,11 @@ fn a_bundled_survey_replays_into_the_map_and_moves_are_refused() {
     let quell = env!("CARGO_BIN_EXE_quell");
     let recording = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/survey-3x3.mcap");
     let session = format!("quell-replay-{}", std::process::id());
-    let script = format!("{quell} --replay {recording}; sleep 30");
+    let data = tempfile::tempdir().unwrap();
+    let script = format!(
+        "XDG_DATA_HOME={} {quell} --replay {recording}; sleep 30",
+        data.path().display()
+    );
     start_session(&session, &script);
     let result = std::panic::catch_unwind(|| {
         let first = wait_for(&session, "moves are not sent anywhere", 15);
@@ -133,7 +138,21 @@ fn a_bundled_survey_replays_into_the_map_and_moves_are_refused() {
         assert!(done.contains("impulses at"), "a chain from it: {done}");
         tmux(&["send-keys", "-t", &session, "Enter"]);
         wait_for(&session, "error: replay: moves are not sent anywhere", 5);
+        // A replay never saves over the kept map unasked: its survey's map is unsaved, and q
+        // asks; Esc stays, y saves to the profile's map file and quits.
         tmux(&["send-keys", "-t", &session, "q"]);
+        wait_for(&session, "the map has unsaved changes", 5);
+        tmux(&["send-keys", "-t", &session, "Escape"]);
+        wait_for(&session, "quit cancelled", 5);
+        tmux(&["send-keys", "-t", &session, "q"]);
+        wait_for(&session, "the map has unsaved changes", 5);
+        tmux(&["send-keys", "-t", &session, "y"]);
+        let kept = data.path().join("quell/maps");
+        let start = Instant::now();
+        while std::fs::read_dir(&kept).map_or(0, |d| d.count()) == 0 {
+            assert!(start.elapsed() < Duration::from_secs(10), "nothing saved");
+            std::thread::sleep(Duration::from_millis(100));
+        }
     });
     tmux(&["kill-session", "-t", &session]);
     if let Err(e) = result {

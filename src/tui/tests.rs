@@ -280,6 +280,254 @@ fn a_rig_fault_is_kept_and_shown() {
     assert!(a.message.contains("the rig failed"), "{}", a.message);
 }
 
+/// A workbench on the bench profile (a hardware rig), with a map.
+fn hardware_app() -> App {
+    let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
+    let bench = Profile::resolve(Some("bench")).unwrap();
+    App::new(bench, theme, "bench".into(), Some(map()))
+}
+
+#[test]
+fn on_hardware_h_s_m_and_a_node_measure_ask_first_and_only_y_goes() {
+    let mut app = hardware_app();
+    assert!(app.confirm_motion);
+    for (k, says) in [
+        ('h', "moves slowly to (0°, 0°)"),
+        ('S', "visits 16 nodes over 0–90° × 0–90°"),
+        ('m', "raw move to (45°, 45°)"),
+    ] {
+        key(&mut app, KeyCode::Char(k));
+        assert!(app.outbox.is_empty(), "{k} moved unasked");
+        let ask = app.ask.as_ref().expect("a question");
+        assert!(ask.question.contains(says), "{k}: {}", ask.question);
+        key(&mut app, KeyCode::Char('n'));
+        assert!(app.outbox.is_empty() && app.ask.is_none());
+        assert!(app.message.contains("cancelled"), "{}", app.message);
+    }
+    key(&mut app, KeyCode::Char('h'));
+    // The question stays in the status bar whatever the worker says meanwhile.
+    app.event(Event::Error("something else".into()));
+    let shown = screen(&app, 160, 48);
+    assert!(shown.contains("home: the arm moves slowly"), "{shown}");
+    key(&mut app, KeyCode::Char('y'));
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [crate::worker::Command::Home { to }] if to == &vec![0.0, 0.0]
+    ));
+    app.outbox.clear();
+    app.focus = Pane::Map;
+    key(&mut app, KeyCode::Right);
+    key(&mut app, KeyCode::Enter);
+    assert!(app.outbox.is_empty() && app.remeasuring.is_none());
+    assert!(
+        app.message.contains("measure node (45°, 0°)"),
+        "{}",
+        app.message
+    );
+    key(&mut app, KeyCode::Char('y'));
+    assert_eq!(app.remeasuring, Some(3));
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [crate::worker::Command::Survey(_)]
+    ));
+}
+
+#[test]
+fn h_on_the_simulator_homes_through_the_gentle_approach_not_a_step() {
+    let mut app = app();
+    key(&mut app, KeyCode::Char('h'));
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [crate::worker::Command::Home { .. }]
+    ));
+}
+
+#[test]
+fn keys_do_nothing_while_the_screen_is_too_small_to_draw() {
+    let mut app = app();
+    app.map = Some(map());
+    app.screen = (40, 10);
+    for k in ['m', 'S', 'h', 'a'] {
+        key(&mut app, KeyCode::Char(k));
+    }
+    key(&mut app, KeyCode::Enter);
+    assert!(app.outbox.is_empty(), "{:?}", app.outbox);
+    assert!(app.message.contains("too small"), "{}", app.message);
+    // Space still stops, q still quits.
+    key(&mut app, KeyCode::Char(' '));
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [crate::worker::Command::Stop]
+    ));
+    app.screen = (160, 48);
+    key(&mut app, KeyCode::Char('m'));
+    assert!(matches!(
+        app.outbox.last(),
+        Some(crate::worker::Command::Measure { .. })
+    ));
+}
+
+#[test]
+fn a_pick_lands_on_the_measured_node_is_saved_and_u_undoes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("kept.toml");
+    let mut app = app();
+    app.map_path = Some(path.clone());
+    app.event(Event::SurveyDone(Box::new(map())));
+    assert!(!app.unsaved, "{}", app.message);
+    let surveyed = FrequencyMap::load(&path).unwrap();
+    // The move to pose A (45°, 45°: node 4) while node 0 stays selected.
+    after_moves(&mut app);
+    assert_eq!(app.selected_node(), 0);
+    app.focus = Pane::Spectrum;
+    let view = app.spectrum.as_mut().unwrap();
+    view.cursor = view.points.partition_point(|p| p.0 < 1.7);
+    key(&mut app, KeyCode::Enter);
+    assert!(app.message.contains("node (45°, 45°)"), "{}", app.message);
+    let picked = app.map.as_ref().unwrap().node(4)[0].unwrap();
+    assert_eq!(app.map.as_ref().unwrap().node(0), surveyed.node(0));
+    assert_ne!(Some(picked), surveyed.node(4)[0]);
+    assert_eq!(FrequencyMap::load(&path).unwrap().node(4)[0], Some(picked));
+    key(&mut app, KeyCode::Char('u'));
+    assert_eq!(app.map.as_ref().unwrap().node(4), surveyed.node(4));
+    assert_eq!(FrequencyMap::load(&path).unwrap().node(4), surveyed.node(4));
+}
+
+#[test]
+fn any_survey_node_window_opens_from_the_map_and_a_pick_there_lands_on_that_node() {
+    let mut app = app();
+    let p = profile();
+    let plan =
+        SurveyPlan::from_profile(&p, Some(vec![vec![0.0, 45.0, 90.0], vec![0.0, 45.0, 90.0]]));
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    // The worker's order: each node's samples, then the node.
+    let events = std::cell::RefCell::new(Vec::new());
+    let survey = crate::survey::run_observed(
+        &mut rig,
+        &plan,
+        |n| events.borrow_mut().push(Event::SurveyNode(n.clone())),
+        &mut |s| {
+            events.borrow_mut().push(Event::Samples(s.to_vec()));
+            true
+        },
+    )
+    .unwrap();
+    for e in events.into_inner() {
+        app.event(e);
+    }
+    app.event(Event::SurveyDone(Box::new(survey.map.clone())));
+    assert_eq!(app.node_windows.len(), 9);
+    app.focus = Pane::Map;
+    key(&mut app, KeyCode::Right);
+    key(&mut app, KeyCode::Right);
+    key(&mut app, KeyCode::Up);
+    key(&mut app, KeyCode::Char('o'));
+    assert!(app.message.contains("node (90°, 45°)"), "{}", app.message);
+    assert_eq!(app.focus, Pane::Spectrum);
+    let view = app.spectrum.as_ref().unwrap();
+    assert_eq!(view.pose_deg, Some(vec![90.0, 45.0]));
+    // With node (0°, 0°) selected the pick still goes to the window's node, (90°, 45°):
+    // row-major index 2 · 3 + 1 = 7.
+    app.map_cursor = vec![0, 0];
+    key(&mut app, KeyCode::Char('1'));
+    assert!(
+        app.message.contains("mode 1 of node (90°, 45°)"),
+        "{}",
+        app.message
+    );
+    let map = app.map.as_ref().unwrap();
+    assert_eq!(app.node_at(&[90.0, 45.0]), Some(7));
+    assert_eq!(map.node(0), survey.map.node(0));
+    assert!(map.node(7)[0].is_some());
+    // A node with no window in this session says so.
+    let mut fresh = self::app();
+    fresh.map = Some(survey.map);
+    fresh.focus = Pane::Map;
+    key(&mut fresh, KeyCode::Char('o'));
+    assert!(
+        fresh.message.contains("no window of node (0°, 0°)"),
+        "{}",
+        fresh.message
+    );
+}
+
+#[test]
+fn a_survey_stopped_part_way_keeps_its_finished_nodes_and_u_undoes_that() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("kept.toml");
+    let mut app = app();
+    app.map_path = Some(path.clone());
+    let grid = app.profile.survey.grid_deg.clone();
+    let total: usize = grid.iter().map(Vec::len).product();
+    let found = |index: usize, done: usize| crate::survey::NodeDone {
+        done,
+        total,
+        index,
+        pose_deg: crate::map::grid_points(&grid)[index].clone(),
+        from_deg: vec![0.0, 0.0],
+        found: vec![crate::analysis::Mode {
+            freq_hz: 1.5 + index as f64 * 0.01,
+            damping: Some(0.02),
+            amplitude: 1.0,
+            snr_db: 30.0,
+        }],
+        window_s: [0.0, 0.0],
+    };
+    // Two nodes of the whole grid, then a stop: they make the map, saved.
+    app.event(Event::SurveyNode(found(0, 0)));
+    app.event(Event::SurveyNode(found(5, 1)));
+    app.event(Event::Stopped);
+    assert!(
+        app.message.contains("the 2 finished nodes make the map"),
+        "{}",
+        app.message
+    );
+    let map = app.map.as_ref().unwrap();
+    assert!(map.node(0)[0].is_some() && map.node(5)[0].is_some());
+    assert!(map.node(1)[0].is_none());
+    assert!(!app.unsaved);
+    assert_eq!(FrequencyMap::load(&path).unwrap().nodes(), map.nodes());
+    // Another survey stopped after one node: that node is replaced, the rest kept.
+    let mut again = found(1, 0);
+    again.found[0].freq_hz = 1.9;
+    app.event(Event::SurveyNode(again));
+    app.event(Event::Stopped);
+    let map = app.map.as_ref().unwrap();
+    assert!((map.node(1)[0].unwrap().freq_hz - 1.9).abs() < 1e-9);
+    assert!(map.node(0)[0].is_some() && map.node(5)[0].is_some());
+    key(&mut app, KeyCode::Char('u'));
+    assert!(app.map.as_ref().unwrap().node(1)[0].is_none());
+    // A stop with no survey running changes nothing.
+    let before = app.map.clone();
+    app.event(Event::Stopped);
+    assert_eq!(app.map, before);
+}
+
+#[test]
+fn q_with_an_unsaved_map_asks_and_y_saves_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = app();
+    // Nowhere to save yet: the survey's map stays unsaved.
+    app.event(Event::SurveyDone(Box::new(map())));
+    assert!(app.unsaved);
+    key(&mut app, KeyCode::Char('q'));
+    assert!(!app.quit);
+    assert!(app.message.contains("unsaved changes"), "{}", app.message);
+    key(&mut app, KeyCode::Esc);
+    assert!(!app.quit && app.message.contains("cancelled"));
+    let path = dir.path().join("map.toml");
+    app.map_path = Some(path.clone());
+    key(&mut app, KeyCode::Char('q'));
+    key(&mut app, KeyCode::Char('y'));
+    assert!(app.quit && !app.unsaved);
+    assert!(FrequencyMap::load(&path).is_ok());
+    // Saved: q quits at once.
+    let mut saved = self::app();
+    saved.map = Some(map());
+    key(&mut saved, KeyCode::Char('q'));
+    assert!(saved.quit);
+}
+
 /// Keys are outside input: any sequence of them leaves the workbench whole, and never makes it
 /// command a motion the keys did not ask for, or one outside the joint limits.
 mod key_proptests {
@@ -347,7 +595,9 @@ mod key_proptests {
                 app.key(*k);
                 for command in app.outbox.drain(..) {
                     let to = match command {
-                        Command::Move { to, .. } | Command::Measure { to, .. } => Some(to),
+                        Command::Move { to, .. }
+                        | Command::Measure { to, .. }
+                        | Command::Home { to } => Some(to),
                         Command::Survey(_) => None,
                         _ => continue,
                     };
