@@ -152,6 +152,56 @@ fn reduction_of(raw: Option<f64>, shaped: Option<f64>) -> Option<f64> {
     raw.zip(shaped).map(|(r, s)| reduction(r, s))
 }
 
+/// One step of the experiment, told as it begins (for progress: the library never prints).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Step<'a> {
+    /// A move from [`START_DEG`] to the pose: raw (`shaper` none) or shaped, its chain's
+    /// frequencies off by `error_pct` (the robustness sweep; 0 otherwise).
+    Move {
+        pose: &'a str,
+        shaper: Option<ShaperKind>,
+        error_pct: f64,
+    },
+    /// A refinement trial of the pose's chain, just finished.
+    Trial {
+        pose: &'a str,
+        trial: crate::refine::Trial,
+    },
+    /// The pose's move again, with the refined chain.
+    Refined { pose: &'a str },
+}
+
+impl std::fmt::Display for Step<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Step::Move {
+                pose, shaper: None, ..
+            } => write!(f, "raw move to {pose}"),
+            Step::Move {
+                pose,
+                shaper: Some(kind),
+                error_pct,
+            } if *error_pct != 0.0 => {
+                write!(
+                    f,
+                    "{kind} move to {pose}, frequencies off by {error_pct:+}%"
+                )
+            }
+            Step::Move {
+                pose,
+                shaper: Some(kind),
+                ..
+            } => write!(f, "{kind} move to {pose}"),
+            Step::Trial { pose, trial } => write!(
+                f,
+                "refine {pose}: trial {}/{}: IMU score {:.2} mm, best {:.2} mm",
+                trial.trial, trial.of, trial.score_mm, trial.best_mm
+            ),
+            Step::Refined { pose } => write!(f, "refined move to {pose}"),
+        }
+    }
+}
+
 /// Table I: a raw and a map-shaped move to each of the paper's poses.
 pub fn table(
     rig: &mut dyn Rig,
@@ -160,7 +210,7 @@ pub fn table(
     setup: &Setup,
 ) -> Result<Vec<Row>, ExperimentError> {
     let mut rows = Vec::new();
-    table_into(rig, map, policy, setup, &mut rows)?;
+    table_into(rig, map, policy, setup, &mut rows, &mut |_| {})?;
     Ok(rows)
 }
 
@@ -172,11 +222,19 @@ pub fn table_into(
     policy: &Policy,
     setup: &Setup,
     rows: &mut Vec<Row>,
+    on_step: &mut dyn FnMut(Step),
 ) -> Result<(), ExperimentError> {
     for p in &PAPER {
         let chain = chain_at(map, &p.to_deg, policy)?.shaper;
+        let mv = |shaper| Step::Move {
+            pose: p.name,
+            shaper,
+            error_pct: 0.0,
+        };
+        on_step(mv(None));
         let raw = residual(rig, &p.to_deg, None, setup)?;
         let time_penalty_s = chain.duration();
+        on_step(mv(Some(policy.kind)));
         let shaped = residual(rig, &p.to_deg, Some(chain), setup)?;
         rows.push(Row {
             name: p.name.to_string(),
@@ -226,12 +284,22 @@ pub fn robustness(
     errors_pct: &[f64],
 ) -> Result<Vec<Robustness>, ExperimentError> {
     let mut out = Vec::new();
-    robustness_into(rig, map, policy, setup, kinds, errors_pct, &mut out)?;
+    robustness_into(
+        rig,
+        map,
+        policy,
+        setup,
+        kinds,
+        errors_pct,
+        &mut out,
+        &mut |_| {},
+    )?;
     Ok(out)
 }
 
 /// [`robustness`], each line pushed to `out` as soon as it is measured: a failure keeps the
 /// lines before it.
+#[allow(clippy::too_many_arguments)]
 pub fn robustness_into(
     rig: &mut dyn Rig,
     map: &FrequencyMap,
@@ -240,10 +308,18 @@ pub fn robustness_into(
     kinds: &[ShaperKind],
     errors_pct: &[f64],
     out: &mut Vec<Robustness>,
+    on_step: &mut dyn FnMut(Step),
 ) -> Result<(), ExperimentError> {
     let raw: Vec<Residual> = PAPER
         .iter()
-        .map(|p| residual(rig, &p.to_deg, None, setup))
+        .map(|p| {
+            on_step(Step::Move {
+                pose: p.name,
+                shaper: None,
+                error_pct: 0.0,
+            });
+            residual(rig, &p.to_deg, None, setup)
+        })
         .collect::<Result<_, _>>()?;
     for &kind in kinds {
         for &e in errors_pct {
@@ -256,6 +332,11 @@ pub fn robustness_into(
                     .map(|m| (m.freq_hz * (1.0 + e / 100.0), m.zeta))
                     .collect();
                 let chain = chain_of(kind, &pairs, policy.ei_tolerance)?;
+                on_step(Step::Move {
+                    pose: p.name,
+                    shaper: Some(kind),
+                    error_pct: e,
+                });
                 let shaped = residual(rig, &p.to_deg, Some(chain), setup)?;
                 reductions.push(reduction_of(raw.imu_tip_p2p_mm, shaped.imu_tip_p2p_mm));
                 truth.push(reduction_of(raw.tip_p2p_mm, shaped.tip_p2p_mm));
@@ -289,6 +370,21 @@ pub fn refine_rows(
     max_trials: usize,
     rows: &mut [Row],
 ) -> Result<(), ExperimentError> {
+    refine_rows_told(rig, map, policy, setup, band, max_trials, rows, &mut |_| {})
+}
+
+/// [`refine_rows`], telling `on_step` each trial and move as it goes.
+#[allow(clippy::too_many_arguments)]
+pub fn refine_rows_told(
+    rig: &mut dyn Rig,
+    map: &mut FrequencyMap,
+    policy: &Policy,
+    setup: &Setup,
+    band: (f64, f64),
+    max_trials: usize,
+    rows: &mut [Row],
+    on_step: &mut dyn FnMut(Step),
+) -> Result<(), ExperimentError> {
     let refine_setup = crate::refine::RefineSetup {
         window_s: setup.window_s,
         control_rate_hz: setup.control_rate_hz,
@@ -298,13 +394,26 @@ pub fn refine_rows(
         analysis: setup.analysis,
     };
     for row in rows.iter_mut() {
-        let refined =
-            crate::refine::refine(rig, map, policy, &START_DEG, &row.to_deg, &refine_setup)?;
+        let refined = crate::refine::refine(
+            rig,
+            map,
+            policy,
+            &START_DEG,
+            &row.to_deg,
+            &refine_setup,
+            &mut |trial| {
+                on_step(Step::Trial {
+                    pose: &row.name,
+                    trial: *trial,
+                })
+            },
+        )?;
         row.trials = Some(refined.correction.trials);
         map.set_correction(refined.correction);
     }
     for row in rows.iter_mut() {
         let chain = chain_at(map, &row.to_deg, policy)?.shaper;
+        on_step(Step::Refined { pose: &row.name });
         let refined = residual(rig, &row.to_deg, Some(chain), setup)?;
         row.refined_mm = refined.tip_p2p_mm;
         row.refined_reduction_pct = reduction_of(row.raw_mm, refined.tip_p2p_mm);

@@ -143,12 +143,48 @@ pub fn execute(rig: &mut dyn Rig, spec: &MoveSpec) -> Result<MoveRecord, MoveErr
     execute_observed(rig, spec, &mut |_| true)
 }
 
+/// A phase of a move, told as it begins (for progress: the library never prints).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Phase {
+    /// Settling at the start pose.
+    Settling,
+    /// Streaming the (shaped) step: `duration_s` of goals.
+    Streaming { duration_s: f64 },
+    /// Waiting for the servos to arrive at the target.
+    Arriving,
+    /// Measuring the residual window of `window_s`.
+    Measuring { window_s: f64 },
+}
+
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Phase::Settling => write!(f, "settling at the start pose"),
+            Phase::Streaming { duration_s } => write!(f, "streaming the step ({duration_s:.3} s)"),
+            Phase::Arriving => write!(f, "waiting for arrival"),
+            Phase::Measuring { window_s } => {
+                write!(f, "measuring the residual window ({window_s:.1} s)")
+            }
+        }
+    }
+}
+
 /// Runs one move, showing `observer` the new samples after every step of rig time; the move
 /// stops (holding where the arm is) as soon as the observer returns false.
 pub fn execute_observed(
     rig: &mut dyn Rig,
     spec: &MoveSpec,
     observer: &mut dyn FnMut(&[Sample]) -> bool,
+) -> Result<MoveRecord, MoveError> {
+    execute_phased(rig, spec, observer, &mut |_| {})
+}
+
+/// [`execute_observed`], telling `phase` each phase of the move as it begins.
+pub fn execute_phased(
+    rig: &mut dyn Rig,
+    spec: &MoveSpec,
+    observer: &mut dyn FnMut(&[Sample]) -> bool,
+    phase: &mut dyn FnMut(Phase),
 ) -> Result<MoveRecord, MoveError> {
     check_goal(rig.joints(), &spec.from).map_err(MoveError::BadStart)?;
     check_goal(rig.joints(), &spec.to).map_err(MoveError::BadTarget)?;
@@ -168,6 +204,7 @@ pub fn execute_observed(
                 Err(MoveError::Stopped)
             }
         };
+    phase(Phase::Settling);
     rig.settle_at(&spec.from)?;
     rig.command(&spec.from)?;
     // Poses as the user gave them: degrees to a micro-degree (60° → rad → deg is 59.99…).
@@ -200,6 +237,9 @@ pub fn execute_observed(
         .collect::<Result<_, MoveError>>()?;
     // Stream the shaped step until every impulse has arrived, then hold the target exactly.
     let ticks = filters[0].latency_samples() + 1;
+    phase(Phase::Streaming {
+        duration_s: ticks as f64 * dt,
+    });
     let mut goal = vec![0.0; spec.to.len()];
     for k in 0..ticks {
         for (g, (f, &target)) in goal.iter_mut().zip(filters.iter_mut().zip(&spec.to)) {
@@ -209,6 +249,7 @@ pub fn execute_observed(
         step(rig, start_s + (k + 1) as f64 * dt, &mut samples)?;
     }
     rig.command(&spec.to)?;
+    phase(Phase::Arriving);
     let mut t = start_s + ticks as f64 * dt;
     let arrived = |s: &Sample| {
         s.joints
@@ -226,6 +267,9 @@ pub fn execute_observed(
     let command_end_s = samples.last().map_or(t, |s| s.t);
     // The residual window, a tenth of a second at a time so that a stop is heard.
     let end = command_end_s + spec.window_s;
+    phase(Phase::Measuring {
+        window_s: spec.window_s,
+    });
     let mut t = command_end_s;
     while t < end {
         t = (t + 0.1).min(end);

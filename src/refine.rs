@@ -97,6 +97,19 @@ fn chain_modes(base: &[ChainMode], x: &[f64]) -> Vec<ChainMode> {
         .collect()
 }
 
+/// One finished trial of [`refine`], told as it ends (for progress: the library never prints).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trial {
+    /// Which trial, from 1, ...
+    pub trial: usize,
+    /// ... of at most this many.
+    pub of: usize,
+    /// Its IMU score, mm.
+    pub score_mm: f64,
+    /// The best IMU score so far, this one included, mm.
+    pub best_mm: f64,
+}
+
 /// Refines the chain for the move `from_deg` → `to_deg`, starting from the map's (ignoring any
 /// correction already stored there).
 pub fn refine(
@@ -106,6 +119,7 @@ pub fn refine(
     from_deg: &[f64],
     to_deg: &[f64],
     setup: &RefineSetup,
+    on_trial: &mut dyn FnMut(&Trial),
 ) -> Result<Refined, crate::experiment::ExperimentError> {
     if !rig.has_imu() {
         return Err(crate::moves::MoveError::NoImu.into());
@@ -116,6 +130,7 @@ pub fn refine(
     };
     let base = chain_at(map, to_deg, &fresh)?.modes;
     let mut trials = 0;
+    let mut best_mm = f64::INFINITY;
     let mut measured: Vec<Residual> = Vec::new();
     // One trial: a shaped move, scored from the IMU.
     let mut trial =
@@ -132,11 +147,15 @@ pub fn refine(
             let record = execute(rig, &spec)?;
             trials += 1;
             measured.push(measure(&record, 0.0, setup.sample_rate_hz, &setup.analysis));
-            Ok(imu_score_mm(
-                record.residual(),
-                setup.sample_rate_hz,
-                setup.band,
-            ))
+            let score = imu_score_mm(record.residual(), setup.sample_rate_hz, setup.band);
+            best_mm = best_mm.min(score);
+            on_trial(&Trial {
+                trial: trials,
+                of: setup.max_trials,
+                score_mm: score,
+                best_mm,
+            });
+            Ok(score)
         };
     let start: Vec<f64> = base.iter().flat_map(|m| [0.0, m.k0]).collect();
     let (best, best_score, before) = nelder_mead(&start, setup.max_trials, |x| trial(x, rig))?;

@@ -13,7 +13,7 @@ use super::table::Table;
 use super::terminal::shown;
 use super::{Failure, bad_input, emit, first_failure, json, move_failure, recording_path};
 use crate::experiment::{
-    ExperimentError, PAPER, Robustness, Row, START_DEG, Setup, refine_rows, robustness_into,
+    ExperimentError, PAPER, Robustness, Row, START_DEG, Setup, refine_rows_told, robustness_into,
     table_into,
 };
 use crate::map::FrequencyMap;
@@ -116,17 +116,30 @@ fn measure(
         ExperimentError::Move(m) => move_failure(m),
         other => Failure::Runtime(other.into()),
     };
-    table_into(rig, map, policy, &setup, &mut done.rows).map_err(failure)?;
+    let progress = super::progress::Progress::new("experiment");
+    let mut told = |step: crate::experiment::Step| progress.line(&step.to_string());
+    table_into(rig, map, policy, &setup, &mut done.rows, &mut told).map_err(failure)?;
     // The sweep reads the map as given: after this run's refinement its corrections would
     // hide the very frequency error the sweep puts in.
     if args.robustness {
         let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
         let sweep = &mut done.sweep;
-        robustness_into(rig, map, policy, &setup, &kinds, &ERRORS_PCT, sweep).map_err(failure)?;
+        robustness_into(
+            rig,
+            map,
+            policy,
+            &setup,
+            &kinds,
+            &ERRORS_PCT,
+            sweep,
+            &mut told,
+        )
+        .map_err(failure)?;
     }
     if args.refine {
         let band = (profile.analysis.band_hz[0], profile.analysis.band_hz[1]);
-        refine_rows(rig, map, policy, &setup, band, args.trials, &mut done.rows)
+        let rows = &mut done.rows;
+        refine_rows_told(rig, map, policy, &setup, band, args.trials, rows, &mut told)
             .map_err(failure)?;
     }
     Ok(())

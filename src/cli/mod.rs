@@ -10,6 +10,7 @@ mod export;
 mod moves;
 mod output;
 mod profiles;
+mod progress;
 mod refine;
 mod session;
 mod shaper;
@@ -42,6 +43,9 @@ pub struct Cli {
     /// (without it, quell refuses and leaves torque off).
     #[arg(long, global = true)]
     recover: bool,
+    /// No progress lines on stderr (warnings and errors are still told).
+    #[arg(long, global = true)]
+    quiet: bool,
     #[command(flatten)]
     workbench: tui::TuiArgs,
     #[command(subcommand)]
@@ -185,6 +189,7 @@ pub fn main() -> ExitCode {
         let _ = PORT_OVERRIDE.set(port.clone());
     }
     let _ = RECOVER.set(cli.recover);
+    progress::set_quiet(cli.quiet);
     let outcome = match cli.command {
         None => tui::run(&cli.workbench, cli.profile.as_deref(), cli.theme.as_deref()),
         Some(Command::Tui(args)) => tui::run(&args, cli.profile.as_deref(), cli.theme.as_deref()),

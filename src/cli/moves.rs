@@ -12,7 +12,7 @@ use super::shaper::{ModeArgs, design_chain};
 use super::terminal::shown;
 use super::{Failure, Pose, bad_input, emit, json, move_failure, recording_path};
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, Residual, execute_observed, measure};
+use crate::moves::{MoveError, MoveSpec, Residual, execute_phased, measure};
 use crate::profile::Profile;
 use crate::rig::{ControlStats, JointInfo, Rig, check_goal};
 use crate::schedule::{ChainMode, Policy, chain_at};
@@ -183,7 +183,13 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let mut rig = Session::open(&profile, record.as_deref())?;
     let wall = Instant::now();
     let rig_start = rig.now();
-    let moved = execute_observed(&mut rig, &spec, &mut |_| true);
+    let progress = super::progress::Progress::new("move");
+    let moved = execute_phased(&mut rig, &spec, &mut |_| true, &mut |phase| {
+        progress.line(&phase.to_string())
+    });
+    if moved.is_ok() {
+        progress.line("done");
+    }
     let speed = (rig.now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
     let analysis = profile.analysis_config();
     let report = moved.map(|record| Report {

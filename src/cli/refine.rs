@@ -100,7 +100,16 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         max_trials: args.trials,
         analysis: profile.analysis_config(),
     };
-    let refined = refine(&mut rig, &map, &policy, &from_deg, &args.to.0, &setup);
+    let progress = super::progress::Progress::new("refine");
+    let refined = refine(
+        &mut rig,
+        &map,
+        &policy,
+        &from_deg,
+        &args.to.0,
+        &setup,
+        &mut |t| progress.line(&trial_line(t)),
+    );
     let ending = rig.end();
     let refined = match refined {
         Ok(r) => r,
@@ -144,6 +153,14 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
     ending.conclude(
         first_failure([written, emitted]),
         "the refinement's report is above",
+    )
+}
+
+/// A trial's progress line: `trial k/N: IMU score S mm, best B mm`.
+pub(crate) fn trial_line(t: &crate::refine::Trial) -> String {
+    format!(
+        "trial {}/{}: IMU score {:.2} mm, best {:.2} mm",
+        t.trial, t.of, t.score_mm, t.best_mm
     )
 }
 

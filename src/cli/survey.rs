@@ -107,8 +107,8 @@ pub(crate) fn plan(profile: &Profile, grid: Option<&Grid>) -> Result<SurveyPlan,
 }
 
 /// One progress line on stderr per node.
-pub(crate) fn progress_line(n: &NodeDone) {
-    eprintln!("survey: {}", super::terminal::message(&n.summary()));
+pub(crate) fn progress_line(progress: &super::progress::Progress, n: &NodeDone) {
+    progress.line(&n.summary());
 }
 
 /// A survey run live: the map when every node was visited, else the map of the nodes that
@@ -128,8 +128,9 @@ pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) ->
     let points = grid_points(&plan.grid_deg);
     let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
     let mut nodes_done = 0;
+    let progress = super::progress::Progress::new("survey");
     let result = run(rig, plan, |n| {
-        progress_line(n);
+        progress_line(&progress, n);
         found[n.index] = n.found.clone();
         nodes_done += 1;
     });
