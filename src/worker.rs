@@ -11,7 +11,7 @@ use crossbeam_channel::{Receiver, SendTimeoutError, Sender, TryRecvError, TrySen
 
 use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, Residual, execute_observed, measure_analysed};
+use crate::moves::{MoveError, MoveSpec, Residual, execute_phased, measure_analysed};
 use crate::profile::Profile;
 use crate::recording::Recorder;
 use crate::rig::recorded::Recorded;
@@ -68,6 +68,11 @@ pub enum Event {
     Samples(Vec<Sample>),
     /// A job started (what it is).
     Busy(String),
+    /// A move's phase began: of the raw or the shaped move.
+    Phase {
+        shaped: bool,
+        phase: crate::moves::Phase,
+    },
     MoveDone(Box<MoveOutcome>),
     MeasureDone {
         raw: Box<MoveOutcome>,
@@ -486,7 +491,10 @@ impl Job {
             window_s: self.profile.analysis.window_s,
             control_rate_hz: self.profile.control.rate_hz,
         };
-        let record = match execute_observed(&mut self.rig, &spec, observer) {
+        let (events, stop) = (self.events.clone(), self.stop.clone());
+        let shaped = spec.shaper.is_some();
+        let mut told = |phase| send_event(&events, &stop, Event::Phase { shaped, phase });
+        let record = match execute_phased(&mut self.rig, &spec, observer, &mut told) {
             Ok(r) => r,
             Err(e) => {
                 // A stopped move holds where the servos were (execute commanded that).

@@ -206,6 +206,8 @@ pub struct App {
     /// Residuals per target, raw and shaped, for the reduction.
     pub results: HashMap<(i64, i64, bool), f64>,
     pub busy: Option<String>,
+    /// The running move's phase (raw or shaped), and the rig time it began at.
+    pub phase: Option<(bool, crate::moves::Phase, f64)>,
     pub message: String,
     pub stopped: bool,
     pub recording: bool,
@@ -320,6 +322,7 @@ impl App {
             last_move: None,
             results: HashMap::new(),
             busy: None,
+            phase: None,
             message: "ready: a/b/c pick a target, Enter moves, S surveys, ? help".into(),
             stopped: false,
             recording: false,
@@ -383,6 +386,7 @@ impl App {
                 self.stopped = false;
                 self.message = format!("{what}…");
             }
+            Event::Phase { shaped, phase } => self.phase = Some((shaped, phase, self.now)),
             Event::MoveDone(outcome) => self.move_done(*outcome),
             Event::MeasureDone { raw, shaped } => {
                 self.move_done(*raw);
@@ -443,9 +447,13 @@ impl App {
                     }
                 }
             }
-            Event::Idle => self.busy = None,
+            Event::Idle => {
+                self.busy = None;
+                self.phase = None;
+            }
             Event::Stopped => {
                 self.busy = None;
+                self.phase = None;
                 self.survey = None;
                 self.remeasuring = None;
                 self.stopped = true;
@@ -1211,5 +1219,67 @@ impl App {
             Err(e) => format!("node ({}): {e}", degrees(&pose)),
         };
         self.focus = Pane::Spectrum;
+    }
+}
+
+impl App {
+    /// The running move's phase for the status bar: which move, what it does, and the time
+    /// left where the phase has a known length (the step's stream, the residual window), else
+    /// the time it has taken so far.
+    pub fn phase_text(&self) -> Option<String> {
+        use crate::moves::Phase;
+        let (shaped, phase, since) = self.phase?;
+        let which = if shaped { "shaped" } else { "raw" };
+        let elapsed = (self.now - since).max(0.0);
+        let (what, time) = match phase {
+            Phase::Settling => ("settling", format!("{elapsed:.1} s")),
+            Phase::Streaming { duration_s } => (
+                "streaming",
+                format!("{:.1} s left", (duration_s - elapsed).max(0.0)),
+            ),
+            Phase::Arriving => ("arriving", format!("{elapsed:.1} s")),
+            Phase::Measuring { window_s } => (
+                "measuring",
+                format!("{:.1} s left", (window_s - elapsed).max(0.0)),
+            ),
+        };
+        Some(format!("{which}: {what}, {time}"))
+    }
+}
+
+#[cfg(test)]
+mod phase_tests {
+    use super::*;
+    use crate::moves::Phase;
+    use crate::theme::{Palette, Theme};
+
+    fn app() -> App {
+        let profile = crate::profile::Profile::resolve(Some("sim")).unwrap();
+        let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
+        App::new(profile, theme, "sim".into(), None)
+    }
+
+    #[test]
+    fn the_status_bar_shows_the_moves_phase_and_the_time_left() {
+        let mut app = app();
+        assert_eq!(app.phase_text(), None);
+        app.event(Event::Busy("measuring: raw, then shaped".into()));
+        app.now = 10.0;
+        app.event(Event::Phase {
+            shaped: false,
+            phase: Phase::Settling,
+        });
+        app.now = 10.4;
+        assert_eq!(app.phase_text().unwrap(), "raw: settling, 0.4 s");
+        app.event(Event::Phase {
+            shaped: true,
+            phase: Phase::Measuring { window_s: 3.0 },
+        });
+        app.now = 11.2;
+        assert_eq!(app.phase_text().unwrap(), "shaped: measuring, 2.2 s left");
+        app.now = 20.0;
+        assert_eq!(app.phase_text().unwrap(), "shaped: measuring, 0.0 s left");
+        app.event(Event::Idle);
+        assert_eq!(app.phase_text(), None);
     }
 }

@@ -11,7 +11,10 @@ use crate::tui::app::App;
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let state = match (&app.busy, app.stopped) {
         (Some(what), _) => Span::styled(
-            format!(" {what} "),
+            match app.phase_text() {
+                Some(phase) => format!(" {what} · {phase} "),
+                None => format!(" {what} "),
+            },
             Style::default()
                 .fg(app.theme.warn)
                 .add_modifier(Modifier::BOLD),
