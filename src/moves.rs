@@ -160,10 +160,12 @@ impl std::fmt::Display for Phase {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Phase::Settling => write!(f, "settling at the start pose"),
-            Phase::Streaming { duration_s } => write!(f, "streaming the step ({duration_s:.3} s)"),
+            Phase::Streaming { duration_s } => {
+                write!(f, "streaming the step: {duration_s:.3} s of goals")
+            }
             Phase::Arriving => write!(f, "waiting for arrival"),
             Phase::Measuring { window_s } => {
-                write!(f, "measuring the residual window ({window_s:.1} s)")
+                write!(f, "measuring the residual window: {window_s:.1} s")
             }
         }
     }

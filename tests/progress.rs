@@ -20,9 +20,9 @@ fn stderr(out: &assert_cmd::assert::Assert) -> String {
 /// The phases of a move, in the order a move goes through them.
 const PHASES: [&str; 5] = [
     "move: settling at the start pose (",
-    "move: streaming the step (",
+    "move: streaming the step: ",
     "move: waiting for arrival (",
-    "move: measuring the residual window (",
+    "move: measuring the residual window: ",
     "move: done (",
 ];
 
