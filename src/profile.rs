@@ -307,6 +307,17 @@ pub struct Analysis {
     /// The tip has settled once it stays within ± this of rest, mm.
     #[serde(default = "default_settle_band")]
     pub settle_band_mm: f64,
+    /// The arm's two link lengths, m, for the IMU's tilt correction on a rig without `[sim]`
+    /// (which states them itself); without either, the IMU's horizontal reads high.
+    #[serde(default, deserialize_with = "exactly_some")]
+    pub link_lengths_m: Option<[f64; 2]>,
+}
+
+fn exactly_some<'de, D, const N: usize>(d: D) -> Result<Option<[f64; N]>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+{
+    exactly(d).map(Some)
 }
 
 fn default_settle_band() -> f64 {
@@ -320,6 +331,7 @@ impl Default for Analysis {
             modes: 2,
             window_s: 4.0,
             settle_band_mm: default_settle_band(),
+            link_lengths_m: None,
         }
     }
 }
@@ -443,7 +455,10 @@ impl Profile {
             band: (self.analysis.band_hz[0], self.analysis.band_hz[1]),
             max_modes: self.analysis.modes,
             settle_band_mm: self.analysis.settle_band_mm,
-            link_lengths_m: self.sim.as_ref().map(|s| s.link_lengths_m),
+            link_lengths_m: self
+                .analysis
+                .link_lengths_m
+                .or(self.sim.as_ref().map(|s| s.link_lengths_m)),
             ..crate::analysis::AnalysisConfig::default()
         }
     }

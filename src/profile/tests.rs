@@ -277,6 +277,12 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
             "1e300 m is outside 0.001..=10 m",
         ),
         (
+            "window_s = 4.0",
+            "link_lengths_m = [0.40, 0.0]\nwindow_s = 4.0",
+            "analysis.link_lengths_m",
+            "0 m is outside 0.001..=10 m",
+        ),
+        (
             "link_masses_kg = [0.25, 0.12]",
             "link_masses_kg = [1e300, 0.12]",
             "sim.link_masses_kg",
@@ -331,6 +337,12 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
             "link_lengths_m = [0.40]",
             "sim.link_lengths_m",
             "invalid length 1, expected exactly 2 values",
+        ),
+        (
+            "window_s = 4.0",
+            "link_lengths_m = [0.40, 0.20, 0.1]\nwindow_s = 4.0",
+            "analysis.link_lengths_m",
+            "invalid length 3, expected exactly 2 values",
         ),
         (
             "bias_mps2 = [0.06, -0.04, 0.09]",

@@ -399,7 +399,18 @@ impl Profile {
             SETTLE_BAND_MM,
             "mm",
             "the band the tip settles in",
-        )
+        )?;
+        for v in self.analysis.link_lengths_m.into_iter().flatten() {
+            within(
+                "analysis",
+                "link_lengths_m",
+                v,
+                LENGTH_M,
+                "m",
+                "a desk-sized arm",
+            )?;
+        }
+        Ok(())
     }
 
     fn validate_survey(&self) -> Result<(), Invalid> {

@@ -29,6 +29,16 @@ const SETTLE_TIMEOUT_S: f64 = 10.0;
 /// before the lead-in is recorded (with an IMU); without one there is nothing to measure.
 const SETTLE_QUIET_S: f64 = 1.5;
 const SETTLE_QUIET_NO_IMU_S: f64 = 0.3;
+/// With an IMU, the wait goes on until the arm is still: a lightly damped arm left ringing by
+/// the move before (a raw step's residual takes tens of seconds to decay) would otherwise
+/// start the next move vibrating, and its window would measure both. Still: the IMU's RMS
+/// deviation from its mean over the last [`STILL_WINDOW_S`] is below this, m/s² (an
+/// MPU6050's noise is about 0.03; 0.06 is a tip ringing ~0.5 mm at 2 Hz).
+const STILL_RMS_MPS2: f64 = 0.06;
+const STILL_WINDOW_S: f64 = 1.0;
+/// Longest wait for stillness, s: an arm that never gets there (a hunting servo, a fan) is
+/// measured as it is.
+const STILL_TIMEOUT_S: f64 = 90.0;
 /// The Bus Watchdog must outlast this many control periods, or it trips between two goals.
 const WATCHDOG_MIN_PERIODS: f64 = 3.0;
 /// A live IMU must deliver its first reading this soon after the rig opens, s (a bridge that
@@ -546,8 +556,20 @@ impl Rig for HardwareRig {
             SETTLE_QUIET_NO_IMU_S
         };
         scratch.clear();
-        let until = self.now() + quiet;
-        self.advance(until, &mut scratch)
+        let quiet_from = self.now();
+        let mut until = quiet_from + quiet;
+        loop {
+            self.advance(until, &mut scratch)?;
+            if self.imu.is_none()
+                || until - quiet_from >= STILL_TIMEOUT_S
+                || ringing_mps2(&scratch, STILL_WINDOW_S) <= STILL_RMS_MPS2
+            {
+                return Ok(());
+            }
+            let old = scratch.partition_point(|s| s.t < until - STILL_WINDOW_S);
+            scratch.drain(..old);
+            until += 0.5;
+        }
     }
 
     fn control_stats(&self) -> Option<ControlStats> {
@@ -563,5 +585,61 @@ impl Rig for HardwareRig {
             jitter_p50_ms: pct(0.5),
             jitter_p99_ms: pct(0.99),
         })
+    }
+}
+
+/// The IMU's RMS deviation from its mean over the last `window_s` of `samples`, all three axes
+/// together, m/s²; infinite with fewer than two samples in it (nothing shows it still).
+fn ringing_mps2(samples: &[Sample], window_s: f64) -> f64 {
+    let Some(last) = samples.last() else {
+        return f64::INFINITY;
+    };
+    let tail = &samples[samples.partition_point(|s| s.t < last.t - window_s)..];
+    if tail.len() < 2 {
+        return f64::INFINITY;
+    }
+    let n = tail.len() as f64;
+    (0..3)
+        .map(|axis| {
+            let mean = tail.iter().map(|s| s.accel[axis]).sum::<f64>() / n;
+            tail.iter()
+                .map(|s| (s.accel[axis] - mean).powi(2))
+                .sum::<f64>()
+                / n
+        })
+        .sum::<f64>()
+        .sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::TAU;
+
+    fn at(t: f64, accel: [f64; 3]) -> Sample {
+        Sample {
+            t,
+            accel,
+            joints: vec![0.0, 0.0],
+            commanded: vec![0.0, 0.0],
+            tip: None,
+        }
+    }
+
+    #[test]
+    fn ringing_is_the_deviation_over_the_last_window_only() {
+        // Ringing at 2 Hz, ±1 m/s² on x, for 2 s, then still (gravity on y) for 1.5 s.
+        let samples: Vec<Sample> = (0..700)
+            .map(|i| {
+                let t = i as f64 / 200.0;
+                let x = if t < 2.0 { (TAU * 2.0 * t).sin() } else { 0.0 };
+                at(t, [x, 9.81, 0.0])
+            })
+            .collect();
+        let ringing = ringing_mps2(&samples[..400], 1.0);
+        assert!((ringing - 0.5f64.sqrt()).abs() < 0.01, "{ringing}");
+        assert!(ringing_mps2(&samples, 1.0) < 1e-12);
+        assert_eq!(ringing_mps2(&samples[..1], 1.0), f64::INFINITY);
+        assert_eq!(ringing_mps2(&[], 1.0), f64::INFINITY);
     }
 }

@@ -1,0 +1,114 @@
+//! The paper's experiment on the whole hardware path, judged by the IMU alone: `quell emulate
+//! --sim --imu-link` (virtual servos moved by the simulated arm, its MPU6050 on a serial
+//! bridge) under the bench-sim profile. Each pose's IMU-based reduction must lie within 3
+//! points of the built-in simulator's truth-based one, on the same map.
+
+mod hardware_support;
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use assert_cmd::Command;
+use hardware_support::{Emulator, QUELL, lock};
+use serde_json::Value;
+
+/// How far, in points, the IMU's reduction may lie from the simulator's truth.
+const TOLERANCE_PTS: f64 = 3.0;
+
+/// Each row's (name, value of `key`) in an experiment's JSON report.
+fn reductions(report: &Value, key: &str) -> Vec<(String, f64)> {
+    report["rows"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .map(|r| {
+            let value = r[key].as_f64().unwrap_or_else(|| panic!("{key} in {r}"));
+            (r["name"].as_str().unwrap().to_string(), value)
+        })
+        .collect()
+}
+
+fn json_of(out: &std::process::Output, what: &str) -> Value {
+    assert!(
+        out.status.success(),
+        "{what} failed ({}): {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn imu_reductions_on_the_hardware_path_match_the_simulators_truth() {
+    let _bus = lock();
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("map.toml");
+    let map_arg = map.to_string_lossy().into_owned();
+
+    // The built-in simulator (the same arm model as the emulator's): its map, and its
+    // truth-based reductions on that map.
+    let survey = Command::new(QUELL)
+        .args(["survey", "--out", &map_arg])
+        .timeout(Duration::from_secs(120))
+        .output()
+        .unwrap();
+    assert!(survey.status.success(), "survey: {survey:?}");
+    let truth = Command::new(QUELL)
+        .args(["experiment", "--map", &map_arg, "--json"])
+        .timeout(Duration::from_secs(120))
+        .output()
+        .unwrap();
+    let truth = reductions(
+        &json_of(&truth, "the simulator's experiment"),
+        "reduction_pct",
+    );
+
+    // The hardware path, in real time.
+    let run = tempfile::tempdir().unwrap();
+    let imu = run.path().join("imu").to_string_lossy().into_owned();
+    let emu = Emulator::start_in(run, &["--sim".into(), "--imu-link".into(), imu]);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !emu.path("imu").exists() {
+        assert!(Instant::now() < deadline, "the emulator made no IMU link");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // bench-sim as shipped (its arm's link lengths included), on this run's ports, with a
+    // patient status timeout: a loaded machine answering late is no measuring error.
+    let text = std::fs::read_to_string(Path::new("profiles/bench-sim.toml")).unwrap();
+    assert!(text.contains("link_lengths_m"), "bench-sim states its arm");
+    let text = text
+        .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
+        .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")))
+        .replacen("baud = 1000000\n", "baud = 1000000\ntimeout_ms = 250\n", 1);
+    let profile = emu.path("bench-sim.toml");
+    std::fs::write(&profile, text).unwrap();
+    let hardware = emu
+        .quell(
+            &profile.to_string_lossy(),
+            &["experiment", "--map", &map_arg, "--json"],
+        )
+        .timeout(Duration::from_secs(600))
+        .output()
+        .unwrap();
+    let imu = reductions(
+        &json_of(&hardware, "the experiment on the hardware path"),
+        "imu_reduction_pct",
+    );
+
+    assert_eq!(
+        truth.iter().map(|r| &r.0).collect::<Vec<_>>(),
+        imu.iter().map(|r| &r.0).collect::<Vec<_>>(),
+        "the same poses"
+    );
+    assert_eq!(truth.len(), 3, "poses A, B, C");
+    for ((pose, t), (_, m)) in truth.iter().zip(&imu) {
+        println!("pose {pose}: simulator truth {t:.2} %, IMU on the hardware path {m:.2} %");
+    }
+    for ((pose, t), (_, m)) in truth.iter().zip(&imu) {
+        assert!(
+            (t - m).abs() <= TOLERANCE_PTS,
+            "pose {pose}: the IMU's reduction {m:.2} % is more than {TOLERANCE_PTS} points \
+             from the simulator's truth {t:.2} %"
+        );
+    }
+}
