@@ -36,9 +36,12 @@ const SETTLE_QUIET_NO_IMU_S: f64 = 0.3;
 /// MPU6050's noise is about 0.03; 0.06 is a tip ringing ~0.5 mm at 2 Hz).
 const STILL_RMS_MPS2: f64 = 0.06;
 const STILL_WINDOW_S: f64 = 1.0;
-/// Longest wait for stillness, s: an arm that never gets there (a hunting servo, a fan) is
-/// measured as it is.
-const STILL_TIMEOUT_S: f64 = 90.0;
+/// Longest wait for stillness, s.
+const STILL_TIMEOUT_S: f64 = 60.0;
+/// A vibration whose RMS over the last window is above this fraction of the window's two
+/// seconds before is not dying away (a fan, a hunting servo): waiting would not end it, and the
+/// arm is measured as it is. A residual decays faster (the simulated arm's to 0.7 in 2 s).
+const STILL_DECAY_RATIO: f64 = 0.9;
 /// The Bus Watchdog must outlast this many control periods, or it trips between two goals.
 const WATCHDOG_MIN_PERIODS: f64 = 3.0;
 /// A live IMU must deliver its first reading this soon after the rig opens, s (a bridge that
@@ -560,13 +563,21 @@ impl Rig for HardwareRig {
         let mut until = quiet_from + quiet;
         loop {
             self.advance(until, &mut scratch)?;
-            if self.imu.is_none()
-                || until - quiet_from >= STILL_TIMEOUT_S
-                || ringing_mps2(&scratch, STILL_WINDOW_S) <= STILL_RMS_MPS2
+            if self.imu.is_none() || until - quiet_from >= STILL_TIMEOUT_S {
+                return Ok(());
+            }
+            let w = STILL_WINDOW_S;
+            let now = ringing_mps2(&scratch, until - w, until);
+            if now <= STILL_RMS_MPS2 {
+                return Ok(());
+            }
+            if until - quiet_from >= 3.0 * w
+                && now
+                    > STILL_DECAY_RATIO * ringing_mps2(&scratch, until - 3.0 * w, until - 2.0 * w)
             {
                 return Ok(());
             }
-            let old = scratch.partition_point(|s| s.t < until - STILL_WINDOW_S);
+            let old = scratch.partition_point(|s| s.t < until - 3.0 * w);
             scratch.drain(..old);
             until += 0.5;
         }
@@ -588,13 +599,11 @@ impl Rig for HardwareRig {
     }
 }
 
-/// The IMU's RMS deviation from its mean over the last `window_s` of `samples`, all three axes
-/// together, m/s²; infinite with fewer than two samples in it (nothing shows it still).
-fn ringing_mps2(samples: &[Sample], window_s: f64) -> f64 {
-    let Some(last) = samples.last() else {
-        return f64::INFINITY;
-    };
-    let tail = &samples[samples.partition_point(|s| s.t < last.t - window_s)..];
+/// The IMU's RMS deviation from its mean over the samples timed `from_s..=to_s`, all three
+/// axes together, m/s²; infinite with fewer than two samples there (nothing shows it still).
+fn ringing_mps2(samples: &[Sample], from_s: f64, to_s: f64) -> f64 {
+    let tail = &samples[samples.partition_point(|s| s.t < from_s)..];
+    let tail = &tail[..tail.partition_point(|s| s.t <= to_s)];
     if tail.len() < 2 {
         return f64::INFINITY;
     }
@@ -627,7 +636,7 @@ mod tests {
     }
 
     #[test]
-    fn ringing_is_the_deviation_over_the_last_window_only() {
+    fn ringing_is_the_deviation_within_the_window_only() {
         // Ringing at 2 Hz, ±1 m/s² on x, for 2 s, then still (gravity on y) for 1.5 s.
         let samples: Vec<Sample> = (0..700)
             .map(|i| {
@@ -636,10 +645,10 @@ mod tests {
                 at(t, [x, 9.81, 0.0])
             })
             .collect();
-        let ringing = ringing_mps2(&samples[..400], 1.0);
+        let ringing = ringing_mps2(&samples, 1.0, 2.0);
         assert!((ringing - 0.5f64.sqrt()).abs() < 0.01, "{ringing}");
-        assert!(ringing_mps2(&samples, 1.0) < 1e-12);
-        assert_eq!(ringing_mps2(&samples[..1], 1.0), f64::INFINITY);
-        assert_eq!(ringing_mps2(&[], 1.0), f64::INFINITY);
+        assert!(ringing_mps2(&samples, 2.0, 3.5) < 1e-12);
+        assert_eq!(ringing_mps2(&samples, 1.0, 1.004), f64::INFINITY);
+        assert_eq!(ringing_mps2(&[], 0.0, 1.0), f64::INFINITY);
     }
 }
