@@ -29,6 +29,19 @@ const SETTLE_TIMEOUT_S: f64 = 10.0;
 /// before the lead-in is recorded (with an IMU); without one there is nothing to measure.
 const SETTLE_QUIET_S: f64 = 1.5;
 const SETTLE_QUIET_NO_IMU_S: f64 = 0.3;
+/// With an IMU, the wait goes on until the arm is still: a lightly damped arm left ringing by
+/// the move before (a raw step's residual takes tens of seconds to decay) would otherwise
+/// start the next move vibrating, and its window would measure both. Still: the IMU's RMS
+/// deviation from its mean over the last [`STILL_WINDOW_S`] is below this, m/s² (an
+/// MPU6050's noise is about 0.03; 0.06 is a tip ringing ~0.5 mm at 2 Hz).
+const STILL_RMS_MPS2: f64 = 0.06;
+const STILL_WINDOW_S: f64 = 1.0;
+/// Longest wait for stillness, s.
+const STILL_TIMEOUT_S: f64 = 60.0;
+/// A vibration whose RMS over the last window is above this fraction of the window's two
+/// seconds before is not dying away (a fan, a hunting servo): waiting would not end it, and the
+/// arm is measured as it is. A residual decays faster (the simulated arm's to 0.7 in 2 s).
+const STILL_DECAY_RATIO: f64 = 0.9;
 /// The Bus Watchdog must outlast this many control periods, or it trips between two goals.
 const WATCHDOG_MIN_PERIODS: f64 = 3.0;
 /// A live IMU must deliver its first reading this soon after the rig opens, s (a bridge that
@@ -546,8 +559,28 @@ impl Rig for HardwareRig {
             SETTLE_QUIET_NO_IMU_S
         };
         scratch.clear();
-        let until = self.now() + quiet;
-        self.advance(until, &mut scratch)
+        let quiet_from = self.now();
+        let mut until = quiet_from + quiet;
+        loop {
+            self.advance(until, &mut scratch)?;
+            if self.imu.is_none() || until - quiet_from >= STILL_TIMEOUT_S {
+                return Ok(());
+            }
+            let w = STILL_WINDOW_S;
+            let now = ringing_mps2(&scratch, until - w, until);
+            if now <= STILL_RMS_MPS2 {
+                return Ok(());
+            }
+            if until - quiet_from >= 3.0 * w
+                && now
+                    > STILL_DECAY_RATIO * ringing_mps2(&scratch, until - 3.0 * w, until - 2.0 * w)
+            {
+                return Ok(());
+            }
+            let old = scratch.partition_point(|s| s.t < until - 3.0 * w);
+            scratch.drain(..old);
+            until += 0.5;
+        }
     }
 
     fn control_stats(&self) -> Option<ControlStats> {
@@ -563,5 +596,59 @@ impl Rig for HardwareRig {
             jitter_p50_ms: pct(0.5),
             jitter_p99_ms: pct(0.99),
         })
+    }
+}
+
+/// The IMU's RMS deviation from its mean over the samples timed `from_s..=to_s`, all three
+/// axes together, m/s²; infinite with fewer than two samples there (nothing shows it still).
+fn ringing_mps2(samples: &[Sample], from_s: f64, to_s: f64) -> f64 {
+    let tail = &samples[samples.partition_point(|s| s.t < from_s)..];
+    let tail = &tail[..tail.partition_point(|s| s.t <= to_s)];
+    if tail.len() < 2 {
+        return f64::INFINITY;
+    }
+    let n = tail.len() as f64;
+    (0..3)
+        .map(|axis| {
+            let mean = tail.iter().map(|s| s.accel[axis]).sum::<f64>() / n;
+            tail.iter()
+                .map(|s| (s.accel[axis] - mean).powi(2))
+                .sum::<f64>()
+                / n
+        })
+        .sum::<f64>()
+        .sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::TAU;
+
+    fn at(t: f64, accel: [f64; 3]) -> Sample {
+        Sample {
+            t,
+            accel,
+            joints: vec![0.0, 0.0],
+            commanded: vec![0.0, 0.0],
+            tip: None,
+        }
+    }
+
+    #[test]
+    fn ringing_is_the_deviation_within_the_window_only() {
+        // Ringing at 2 Hz, ±1 m/s² on x, for 2 s, then still (gravity on y) for 1.5 s.
+        let samples: Vec<Sample> = (0..700)
+            .map(|i| {
+                let t = i as f64 / 200.0;
+                let x = if t < 2.0 { (TAU * 2.0 * t).sin() } else { 0.0 };
+                at(t, [x, 9.81, 0.0])
+            })
+            .collect();
+        let ringing = ringing_mps2(&samples, 1.0, 2.0);
+        assert!((ringing - 0.5f64.sqrt()).abs() < 0.01, "{ringing}");
+        assert!(ringing_mps2(&samples, 2.0, 3.5) < 1e-12);
+        assert_eq!(ringing_mps2(&samples, 1.0, 1.004), f64::INFINITY);
+        assert_eq!(ringing_mps2(&[], 0.0, 1.0), f64::INFINITY);
     }
 }
