@@ -292,23 +292,14 @@ impl Emulator {
 /// SCHED_FIFO priority of the bus: above quell's control loop (10). Real servos are hardware
 /// and never starved by the host; on a small machine the control loop's spinning could
 /// otherwise keep the emulator off the CPU for longer than a status timeout.
-const REALTIME_PRIORITY: libc::c_int = 20;
+const REALTIME_PRIORITY: i32 = 20;
 
 /// Asks for real-time scheduling for the calling thread; without it (no privilege) the bus
 /// still works, with replies late under load.
 fn realtime() {
-    let param = libc::sched_param {
-        sched_priority: REALTIME_PRIORITY,
-    };
-    // SAFETY: plain syscalls on the calling thread (pid 0) with a valid parameter.
-    let ok = unsafe {
-        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong);
-        libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0
-    };
-    if !ok {
+    if let Err(e) = crate::rig::realtime::request(REALTIME_PRIORITY) {
         eprintln!(
-            "note: no real-time priority for the virtual bus ({}); replies may be late under load",
-            std::io::Error::last_os_error()
+            "note: no real-time priority for the virtual bus ({e}); replies may be late under load"
         );
     }
 }

@@ -54,8 +54,7 @@ const IMU_SILENCE_PERIODS: f64 = 50.0;
 /// scheduler slice.
 const SPIN_S: f64 = 0.0006;
 /// SCHED_FIFO priority of the streaming thread: above normal work, far below the kernel's own.
-#[cfg(target_os = "linux")]
-const REALTIME_PRIORITY: libc::c_int = 10;
+const REALTIME_PRIORITY: i32 = 10;
 
 /// Dynamixel servos and an optional IMU, in real time.
 pub struct HardwareRig {
@@ -208,23 +207,12 @@ impl HardwareRig {
             return;
         }
         self.realtime_thread = Some(me);
-        #[cfg(target_os = "linux")]
-        {
-            let param = libc::sched_param {
-                sched_priority: REALTIME_PRIORITY,
-            };
-            // SAFETY: plain syscalls on the calling thread (pid 0) with a valid parameter.
-            let ok = unsafe {
-                libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong);
-                libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0
-            };
-            if !ok {
-                eprintln!(
-                    "note: no real-time priority for the control loop ({}); goal timing may \
-                     jitter under load (see README, Hardware)",
-                    std::io::Error::last_os_error()
-                );
-            }
+        match super::realtime::request(REALTIME_PRIORITY) {
+            Err(e) if e.kind() != std::io::ErrorKind::Unsupported => eprintln!(
+                "note: no real-time priority for the control loop ({e}); goal timing may \
+                 jitter under load (see README, Hardware)"
+            ),
+            _ => {}
         }
     }
 

@@ -6,6 +6,7 @@ pub mod dynamixel;
 pub mod hardware;
 pub mod imu;
 pub mod port_lock;
+pub mod realtime;
 pub mod recorded;
 pub mod sim;
 
