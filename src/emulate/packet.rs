@@ -5,6 +5,7 @@
 //! LE, CRC-16/BUYPASS over all bytes before it). Inside the parameters, FF FF FD is sent as
 //! FF FF FD FD so a header never appears in a body.
 
+use crate::rig::dynamixel::status::{stuff, unstuff};
 use dynamixel2::checksum::calculate_checksum;
 
 const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
@@ -133,28 +134,6 @@ fn find_header(buf: &[u8]) -> usize {
             buf[i..i + n] == HEADER[..n]
         })
         .unwrap_or(buf.len())
-}
-
-fn unstuff(body: &[u8]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(body.len());
-    for &b in body {
-        if b == 0xFD && out.ends_with(&[0xFF, 0xFF, 0xFD]) {
-            continue; // the stuffing byte
-        }
-        out.push(b);
-    }
-    out
-}
-
-fn stuff(params: &[u8]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(params.len() + 2);
-    for &b in params {
-        out.push(b);
-        if out.ends_with(&[0xFF, 0xFF, 0xFD]) {
-            out.push(0xFD);
-        }
-    }
-    out
 }
 
 /// A status packet from `id`; `corrupt` flips the CRC (fault injection).

@@ -150,7 +150,7 @@ pub fn unstuff(body: &[u8]) -> Vec<u8> {
     out
 }
 
-/// Byte stuffing, for building packets in tests and fixtures.
+/// Byte stuffing: the virtual bus's status packets, and packets built in tests and fixtures.
 pub fn stuff(body: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(body.len() + 2);
     for &b in body {
