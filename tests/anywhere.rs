@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use assert_cmd::Command;
-use hardware_support::{Emulator, QUELL, lock, stderr_of};
+use hardware_support::{Emulator, QUELL, lock, pty, stderr_of};
 use serde_json::Value;
 
 fn fixture(name: &str) -> String {
@@ -707,38 +707,6 @@ fn the_workbench_drives_a_one_joint_arm_with_its_map() {
         let screen = wait_for_screen(session, "target shoulder 75.0°", 10);
         assert!(screen.contains("Map"), "{screen}");
     });
-}
-
-/// A pty pair: the master to write into (the test plays the IMU bridge), the slave's path.
-fn pty() -> (std::fs::File, std::os::fd::OwnedFd, String) {
-    use std::os::fd::FromRawFd;
-    let (mut master, mut slave) = (-1, -1);
-    // SAFETY: openpty writes two fds; the name, termios and winsize arguments may be null.
-    let rc = unsafe {
-        libc::openpty(
-            &mut master,
-            &mut slave,
-            std::ptr::null_mut(),
-            std::ptr::null(),
-            std::ptr::null(),
-        )
-    };
-    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
-    let mut name = [0 as libc::c_char; 128];
-    // SAFETY: the buffer is as long as we say.
-    let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
-    assert_eq!(rc, 0, "ttyname_r");
-    // SAFETY: ttyname_r wrote a NUL-terminated string; the fds are ours alone.
-    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
-        .to_string_lossy()
-        .into_owned();
-    let (master, slave) = unsafe {
-        (
-            std::fs::File::from_raw_fd(master),
-            std::os::fd::OwnedFd::from_raw_fd(slave),
-        )
-    };
-    (master, slave, path)
 }
 
 /// Plays a serial IMU bridge on `master` in real time until `stop`: 200 lines a second of

@@ -9,7 +9,6 @@ mod hardware_support;
 
 use std::fs::File;
 use std::io::Write;
-use std::os::fd::{FromRawFd, OwnedFd};
 use std::process::Stdio;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -306,32 +305,6 @@ fn a_watchdog_trip_while_the_arm_moves_is_a_failure() {
     println!("trip mid-motion: {message}");
     assert!(message.contains("Bus Watchdog tripped"), "{message}");
     assert!(message.contains("while the arm was moving"), "{message}");
-}
-
-/// A pty pair: the master to play the IMU bridge on, the slave (kept open) and its path.
-fn pty() -> (File, OwnedFd, String) {
-    let (mut master, mut slave) = (-1, -1);
-    // SAFETY: openpty writes two fds; the name, termios and winsize arguments may be null.
-    let rc = unsafe {
-        libc::openpty(
-            &mut master,
-            &mut slave,
-            std::ptr::null_mut(),
-            std::ptr::null(),
-            std::ptr::null(),
-        )
-    };
-    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
-    let mut name = [0 as libc::c_char; 128];
-    // SAFETY: the buffer is as long as we say.
-    let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
-    assert_eq!(rc, 0, "ttyname_r");
-    // SAFETY: ttyname_r wrote a NUL-terminated string; the fds are ours alone.
-    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
-        .to_string_lossy()
-        .into_owned();
-    let (master, slave) = unsafe { (File::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
-    (master, slave, path)
 }
 
 /// Plays a bridge on `master` at 100 Hz until `stop`: `line(k)` is the k-th line (None: stay

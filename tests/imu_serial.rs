@@ -2,41 +2,16 @@
 //! microcontroller on its master side, `rig::imu::open` reads the slave like a real port.
 #![cfg(unix)]
 
-use std::fs::File;
+mod hardware_support;
+
 use std::io::Write;
-use std::os::fd::{FromRawFd, OwnedFd};
 use std::time::{Duration, Instant};
 
+use hardware_support::pty;
 use quell::profile::Profile;
 use quell::rig::imu::{self, ImuReading, ImuSource};
 
 const G: f64 = 9.80665;
-
-/// A pty pair: the master as a file to write into, the slave's path for the profile.
-fn pty() -> (File, OwnedFd, String) {
-    let (mut master, mut slave) = (-1, -1);
-    // SAFETY: openpty writes two fds; the name, termios and winsize arguments may be null.
-    let rc = unsafe {
-        libc::openpty(
-            &mut master,
-            &mut slave,
-            std::ptr::null_mut(),
-            std::ptr::null(),
-            std::ptr::null(),
-        )
-    };
-    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
-    let mut name = [0 as libc::c_char; 128];
-    // SAFETY: the buffer is as long as we say.
-    let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
-    assert_eq!(rc, 0, "ttyname_r");
-    // SAFETY: ttyname_r wrote a NUL-terminated string; the fds are ours alone.
-    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
-        .to_string_lossy()
-        .into_owned();
-    let (master, slave) = unsafe { (File::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
-    (master, slave, path)
-}
 
 fn profile(imu_table: &str) -> Profile {
     let bench =

@@ -1,8 +1,10 @@
 //! The virtual servo bus for the hardware tests: a running `quell emulate` stopped by a
-//! guard, its JSON log, and helpers shared by tests/hardware_pty.rs and
-//! tests/hardware_safety.rs.
+//! guard, its JSON log, and helpers shared by the tests that drive the hardware path (a pty
+//! to play an IMU bridge on among them).
 #![allow(dead_code)] // each test file uses its own part
 
+use std::fs::File;
+use std::os::fd::{FromRawFd, OwnedFd};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as StdCommand, Stdio};
 use std::sync::Mutex;
@@ -174,4 +176,31 @@ pub fn wait_with_timeout(mut child: Child, limit: Duration) -> std::process::Out
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// A pty pair: the master to play a device on (the IMU bridge), the slave (kept open) and
+/// its path for the profile.
+pub fn pty() -> (File, OwnedFd, String) {
+    let (mut master, mut slave) = (-1, -1);
+    // SAFETY: openpty writes two fds; the name, termios and winsize arguments may be null.
+    let rc = unsafe {
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+            std::ptr::null(),
+        )
+    };
+    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
+    let mut name = [0 as libc::c_char; 128];
+    // SAFETY: the buffer is as long as we say.
+    let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
+    assert_eq!(rc, 0, "ttyname_r");
+    // SAFETY: ttyname_r wrote a NUL-terminated string; the fds are ours alone.
+    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
+        .to_string_lossy()
+        .into_owned();
+    let (master, slave) = unsafe { (File::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
+    (master, slave, path)
 }
