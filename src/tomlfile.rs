@@ -221,11 +221,11 @@ fn locate(text: &str, offset: usize) -> (usize, Option<String>, Option<String>) 
         .map(|(k, _)| k.trim())
         .filter(|k| !k.is_empty() && !k.starts_with('['))
         .map(|k| {
-            let k = quote(k);
-            match &table {
+            // Quoted whole: the table's name is from the file too (a NUL in a header).
+            quote(&match &table {
                 Some(t) => format!("{t}.{k}"),
-                None => k,
-            }
+                None => k.to_string(),
+            })
         });
     (line, table.map(|t| quote(&t)), key)
 }
