@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use crate::analysis::AnalysisConfig;
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, Residual, execute, measure, tip_p2p_mm};
+use crate::moves::{MoveError, MoveSpec, Residual, execute, execute_measured, tip_p2p_mm};
 use crate::rig::Rig;
 use crate::schedule::{Policy, ScheduleError, chain_at, chain_of};
 use crate::shaping::{Shaper, ShaperKind};
@@ -79,6 +79,11 @@ pub struct Row {
     /// Whether those lie past the window's end, extrapolated from the modes' decay.
     pub raw_settle_extrapolated: bool,
     pub shaped_settle_extrapolated: bool,
+    /// The IMU windows' quality (`"ok"`, `"lossy: …"`), where the rig's IMU can lose samples.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub raw_quality: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shaped_quality: Option<String>,
     pub time_penalty_s: f64,
     /// With refinement: the refined chain's residual (truth and IMU), their reductions, and
     /// the trials it took.
@@ -139,8 +144,9 @@ pub fn residual(
     if !rig.has_imu() {
         return Err(MoveError::NoImu.into());
     }
-    let record = execute(rig, &spec(to_deg, shaper, setup))?;
-    Ok(measure(&record, 0.0, setup.sample_rate_hz, &setup.analysis))
+    let spec = spec(to_deg, shaper, setup);
+    let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
+    Ok(measured.residual)
 }
 
 fn reduction(raw: f64, shaped: f64) -> f64 {
@@ -249,6 +255,8 @@ pub fn table_into(
             shaped_settle_s: shaped.settle_s,
             raw_settle_extrapolated: raw.settle_extrapolated,
             shaped_settle_extrapolated: shaped.settle_extrapolated,
+            raw_quality: raw.quality.clone(),
+            shaped_quality: shaped.quality.clone(),
             time_penalty_s,
             refined_mm: None,
             refined_reduction_pct: None,

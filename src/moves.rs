@@ -12,8 +12,9 @@ use crate::recording::RecordEvent;
 use crate::rig::{Rig, RigError, Sample, check_goal};
 use crate::shaping::{Shaper, StreamingShaper};
 
-/// Samples recorded at the start pose before the step.
-const LEAD_IN_S: f64 = 0.2;
+/// Samples recorded at the start pose before the step: the step starts this long after the
+/// move's `MoveStart` event.
+pub const LEAD_IN_S: f64 = 0.2;
 /// The servos have arrived when every measured joint is this close to its goal (rad): a bit
 /// over two encoder counts.
 const ARRIVAL_TOLERANCE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
@@ -26,6 +27,11 @@ pub const MAX_WINDOW_S: f64 = 120.0;
 /// step is not streamed at all.
 pub const MIN_CONTROL_RATE_HZ: f64 = 1.0;
 pub const MAX_CONTROL_RATE_HZ: f64 = 10_000.0;
+/// Longest watch past the residual window for a settling time the window could not tell, s:
+/// a raw full-speed step's slowest band crossing on the simulated arm is under 30 s.
+pub const MAX_WATCH_S: f64 = 30.0;
+/// The watch analyses a new window every this many seconds.
+pub const WATCH_STEP_S: f64 = 2.0;
 
 /// What to do.
 #[derive(Debug, Clone, PartialEq)]
@@ -154,6 +160,9 @@ pub enum Phase {
     Arriving,
     /// Measuring the residual window of `window_s`.
     Measuring { window_s: f64 },
+    /// Watching the arm past the window, at most `max_s`, for a settling time the window could
+    /// not tell.
+    Watching { max_s: f64 },
 }
 
 impl std::fmt::Display for Phase {
@@ -167,6 +176,10 @@ impl std::fmt::Display for Phase {
             Phase::Measuring { window_s } => {
                 write!(f, "measuring the residual window: {window_s:.1} s")
             }
+            Phase::Watching { max_s } => write!(
+                f,
+                "watching it settle, up to {max_s:.0} s more (a mode did not decay in the window)"
+            ),
         }
     }
 }
@@ -191,6 +204,11 @@ pub fn execute_phased(
     check_goal(rig.joints(), &spec.from).map_err(MoveError::BadStart)?;
     check_goal(rig.joints(), &spec.to).map_err(MoveError::BadTarget)?;
     spec.check()?;
+    phase(Phase::Settling);
+    rig.settle_at(&spec.from, observer).map_err(|e| match e {
+        RigError::Stopped => MoveError::Stopped,
+        e => MoveError::Rig(e),
+    })?;
     let mut samples = Vec::new();
     let mut step =
         |rig: &mut dyn Rig, until: f64, samples: &mut Vec<Sample>| -> Result<(), MoveError> {
@@ -206,8 +224,6 @@ pub fn execute_phased(
                 Err(MoveError::Stopped)
             }
         };
-    phase(Phase::Settling);
-    rig.settle_at(&spec.from)?;
     rig.command(&spec.from)?;
     // Poses as the user gave them: degrees to a micro-degree (60° → rad → deg is 59.99…).
     let degrees = |v: &[f64]| {
@@ -306,6 +322,10 @@ pub struct Residual {
     pub settle_s: Option<f64>,
     /// Whether `settle_s` lies past the window's end, extrapolated from the modes' decay.
     pub settle_extrapolated: bool,
+    /// How long past the residual window the arm was watched for `settle_s`, s, where the
+    /// window could not tell it (a mode that did not decay in it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub settle_watched_s: Option<f64>,
     /// The same by the truth channel, s; `None` without one, or when the tip was still outside
     /// the band near the window's end.
     pub settle_truth_s: Option<f64>,
@@ -414,6 +434,117 @@ pub fn measure_window(
     (residual, analysed)
 }
 
+/// A move made and measured as every command reports it.
+#[derive(Debug, Clone)]
+pub struct Measured {
+    pub record: MoveRecord,
+    pub residual: Residual,
+    /// The window's analysis (its spectrum), where it could run.
+    pub analysis: Option<WindowAnalysis>,
+}
+
+/// [`execute_phased`], then the residual ([`measure_analysed`], with the window's IMU quality
+/// where the rig can lose samples); where the window could not tell the settling time (a mode
+/// that did not decay in it, as the internal resonance of a raw step to pose C holds), the arm
+/// is watched past it (see [`settle_in_watch`]) and the watch noted in the recording. A stop
+/// during the watch ends the watch, not the move.
+pub fn execute_measured(
+    rig: &mut dyn Rig,
+    spec: &MoveSpec,
+    analysis: &AnalysisConfig,
+    observer: &mut dyn FnMut(&[Sample]) -> bool,
+    phase: &mut dyn FnMut(Phase),
+) -> Result<Measured, MoveError> {
+    let record = execute_phased(rig, spec, observer, phase)?;
+    let fs = rig.sample_rate_hz();
+    let (mut residual, analysed) = measure_analysed(&record, 0.0, fs, analysis);
+    residual.quality = window_quality(rig, &record);
+    if residual.settle_s.is_none() && !residual.modes.is_empty() {
+        phase(Phase::Watching { max_s: MAX_WATCH_S });
+        let mut samples = record.samples.clone();
+        let window_end = record.command_end_s + spec.window_s;
+        let mut watched = 0.0;
+        'watch: while watched < MAX_WATCH_S {
+            let next = window_end + watched + WATCH_STEP_S;
+            let mut t = window_end + watched;
+            while t < next {
+                t = (t + 0.1).min(next);
+                let seen = samples.len();
+                rig.advance(t, &mut samples)?;
+                if !observer(&samples[seen..]) {
+                    break 'watch;
+                }
+            }
+            watched += WATCH_STEP_S;
+            if let Some(found) =
+                settle_in_watch(&samples, &record, spec.window_s, watched, fs, analysis)
+            {
+                found.apply(&mut residual, watched);
+                break;
+            }
+        }
+        rig.note(&RecordEvent::SettleWatch {
+            t: rig.now(),
+            command_end_s: record.command_end_s,
+            watched_s: watched,
+        });
+    }
+    Ok(Measured {
+        record,
+        residual,
+        analysis: analysed,
+    })
+}
+
+/// `"ok"` or `"lossy: …"` for the move's residual window, where the rig's IMU can lose
+/// samples (see [`crate::rig::imu::window_quality`]).
+pub fn window_quality(rig: &dyn Rig, record: &MoveRecord) -> Option<String> {
+    let window = record.residual();
+    let (first, last) = window.first().zip(window.last())?;
+    let filled = rig.imu_filled_between(first.t, last.t)?;
+    Some(crate::rig::imu::window_quality(filled, window.len()))
+}
+
+/// What one step of a settling watch found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WatchFound {
+    /// From the command's start, s.
+    pub settle_s: f64,
+    pub extrapolated: bool,
+}
+
+impl WatchFound {
+    /// Sets the residual's settling time from a watch of `watched_s`.
+    pub fn apply(self, residual: &mut Residual, watched_s: f64) {
+        residual.settle_s = Some(self.settle_s);
+        residual.settle_extrapolated = self.extrapolated;
+        residual.settle_watched_s = Some(watched_s);
+    }
+}
+
+/// The settling time from a window of the residual window's length that ends `watched_s` past
+/// it, analysed afresh (its own modes and their decay); `None` when it cannot tell either. Live
+/// and replay call it on the same samples, so they agree.
+pub fn settle_in_watch(
+    samples: &[Sample],
+    record: &MoveRecord,
+    window_s: f64,
+    watched_s: f64,
+    sample_rate_hz: f64,
+    analysis: &AnalysisConfig,
+) -> Option<WatchFound> {
+    let from = record.command_end_s + watched_s;
+    let lo = samples.partition_point(|s| s.t < from);
+    let hi = samples.partition_point(|s| s.t <= from + window_s);
+    let window = samples.get(lo..hi)?;
+    let lead_s = window.first()?.t - record.start_s;
+    let (residual, _) = measure_window_after(window, lead_s, sample_rate_hz, analysis);
+    residual.settle_s.map(|settle_s| WatchFound {
+        settle_s,
+        extrapolated: residual.settle_extrapolated,
+    })
+}
+
 /// The tilt correction's arm: the link lengths where the profile knows them, link 1 at the
 /// shoulder servo's angle at the window's end.
 fn kinematics(
@@ -468,6 +599,7 @@ fn measure_window_after(
             .and_then(|e| e.settle_s)
             .map(|s| lead_s + s),
         settle_extrapolated: estimate.as_ref().is_some_and(|e| e.extrapolated),
+        settle_watched_s: None,
         settle_truth_s: None,
         settle_band_mm: analysis.settle_band_mm,
         imu_p2p_mps2,

@@ -7,7 +7,7 @@
 use realfft::RealFftPlanner;
 
 use crate::map::{Correction, FrequencyMap};
-use crate::moves::{MoveSpec, Residual, execute, measure};
+use crate::moves::{MoveSpec, Residual, execute, measure, window_quality};
 use crate::rig::{Rig, Sample};
 use crate::schedule::{ChainMode, Policy, chain_at, chain_of};
 use crate::shaping::zeta_from_k0;
@@ -40,6 +40,8 @@ pub struct Refined {
     pub imu_after_mm: Option<f64>,
     pub settle_before_s: Option<f64>,
     pub settle_after_s: Option<f64>,
+    /// Trials whose IMU window lost samples (each made again once).
+    pub lossy_trials: usize,
 }
 
 /// Displacement-equivalent RMS (mm) of the residual from the IMU: the Hann-windowed power
@@ -130,6 +132,7 @@ pub fn refine(
     };
     let base = chain_at(map, to_deg, &fresh)?.modes;
     let mut trials = 0;
+    let mut lossy_trials = 0;
     let mut best_mm = f64::INFINITY;
     let mut measured: Vec<Residual> = Vec::new();
     // One trial: a shaped move, scored from the IMU.
@@ -144,9 +147,19 @@ pub fn refine(
                 window_s: setup.window_s,
                 control_rate_hz: setup.control_rate_hz,
             };
-            let record = execute(rig, &spec)?;
+            // A window that lost IMU samples scores what was filled in: that trial is made
+            // again once, and counted.
+            let mut record = execute(rig, &spec)?;
+            let mut quality = window_quality(rig, &record);
+            if quality.as_deref().is_some_and(|q| q != "ok") {
+                lossy_trials += 1;
+                record = execute(rig, &spec)?;
+                quality = window_quality(rig, &record);
+            }
             trials += 1;
-            measured.push(measure(&record, 0.0, setup.sample_rate_hz, &setup.analysis));
+            let mut residual = measure(&record, 0.0, setup.sample_rate_hz, &setup.analysis);
+            residual.quality = quality;
+            measured.push(residual);
             let score = imu_score_mm(record.residual(), setup.sample_rate_hz, setup.band);
             best_mm = best_mm.min(score);
             on_trial(&Trial {
@@ -181,6 +194,7 @@ pub fn refine(
         imu_after_mm: measured.get(best.1).and_then(|r| r.imu_tip_p2p_mm),
         settle_before_s: measured.first().and_then(|r| r.settle_s),
         settle_after_s: measured.get(best.1).and_then(|r| r.settle_s),
+        lossy_trials,
     })
 }
 

@@ -71,6 +71,11 @@ enum Marker {
         to_deg: Vec<f64>,
         shaper: Option<Shaper>,
         window: [f64; 2],
+        window_s: f64,
+        /// How long the arm was watched past the window for its settling time, s.
+        watched_s: f64,
+        /// When the step started, s (the window's start for a file without it).
+        step_s: f64,
     },
     Node {
         done: usize,
@@ -97,6 +102,8 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
     let mut out = Vec::new();
     let mut shaper = None;
     let mut from_deg = Vec::new();
+    // When the step of the move under way started (settling times count from it), s.
+    let mut step_s = None;
     // The survey under way: its grid (axes), its nodes, and how many are still to come.
     type Grid = Vec<Vec<f64>>;
     let mut survey: Option<(Grid, Grid, usize)> = None;
@@ -112,6 +119,7 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
             } => {
                 shaper = impulses.clone().and_then(|i| Shaper::new(i).ok());
                 from_deg = from.clone();
+                step_s = Some(t + crate::moves::LEAD_IN_S);
                 if survey.is_none() {
                     let what = if shaper.is_some() { "shaped" } else { "raw" };
                     out.push((*t, Marker::Busy(format!("{what} move to {}", pose(to_deg)))));
@@ -130,8 +138,35 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
                         to_deg: to_deg.clone(),
                         shaper: shaper.take(),
                         window,
+                        window_s: *window_s,
+                        watched_s: 0.0,
+                        step_s: step_s
+                            .take()
+                            .filter(|s| *s <= window[0])
+                            .unwrap_or(window[0]),
                     },
                 ));
+            }
+            RecordEvent::SettleWatch {
+                command_end_s,
+                watched_s,
+                ..
+            } => {
+                // The watch belongs to the move just ended: its result waits for the watch.
+                if let Some((
+                    at,
+                    Marker::MoveDone {
+                        window,
+                        watched_s: w,
+                        ..
+                    },
+                )) = out.last_mut()
+                    && window[0] == *command_end_s
+                    && watched_s.is_finite()
+                {
+                    *w = watched_s.clamp(0.0, crate::moves::MAX_WATCH_S);
+                    *at = window[1] + *w;
+                }
             }
             RecordEvent::MoveEnd { .. } => {}
             RecordEvent::SurveyStart { t, grid_deg } => {
@@ -391,20 +426,40 @@ impl Player {
                 to_deg,
                 shaper,
                 window,
+                window_s,
+                watched_s,
+                step_s,
             } => {
                 let record = MoveRecord {
-                    start_s: window[0],
+                    start_s: step_s,
                     command_end_s: window[0],
                     samples: self.recording.window(window[0], window[1]).to_vec(),
                 };
                 let to: Vec<f64> = to_deg.iter().map(|d| d.to_radians()).collect();
-                let done = outcome(
+                let mut done = outcome(
                     &record,
                     &to,
                     shaper.as_ref(),
                     &self.profile,
                     self.sample_rate_hz,
                 );
+                // The watch past the window, step by step as it ran live.
+                let watch = self.recording.window(window[0], window[1] + watched_s);
+                let steps = (watched_s / crate::moves::WATCH_STEP_S).round() as usize;
+                if let Some((k, found)) = (1..=steps).find_map(|k| {
+                    let watched = k as f64 * crate::moves::WATCH_STEP_S;
+                    crate::moves::settle_in_watch(
+                        watch,
+                        &record,
+                        window_s,
+                        watched,
+                        self.sample_rate_hz,
+                        &analysis,
+                    )
+                    .map(|found| (watched, found))
+                }) {
+                    found.apply(&mut done.residual, k);
+                }
                 self.send(Event::MoveDone(Box::new(done)));
                 self.send(Event::Idle);
             }
@@ -434,6 +489,7 @@ impl Player {
                     from_deg,
                     found,
                     window_s: window,
+                    lossy: None,
                 }));
             }
             Marker::SurveyDone { axes } => {
@@ -504,6 +560,23 @@ mod tests {
             let fs = rig.sample_rate_hz();
             live.push(outcome(&record, &spec.to, shaper.as_ref(), &profile, fs));
         }
+        // Raw to pose C: its settling time is watched past the window.
+        let spec = MoveSpec {
+            from: vec![0.0, 0.0],
+            to: [75.0f64, 60.0].map(f64::to_radians).to_vec(),
+            shaper: None,
+            window_s: 4.0,
+            control_rate_hz: 200.0,
+        };
+        let analysis = profile.analysis_config();
+        let m =
+            crate::moves::execute_measured(&mut rig, &spec, &analysis, &mut |_| true, &mut |_| {})
+                .unwrap();
+        assert!(m.residual.settle_watched_s.is_some());
+        let fs = rig.sample_rate_hz();
+        let mut watched = outcome(&m.record, &spec.to, None, &profile, fs);
+        watched.residual = m.residual;
+        live.push(watched);
         let grid = vec![vec![30.0, 60.0], vec![30.0, 60.0]];
         let plan = crate::survey::SurveyPlan::from_profile(&profile, Some(grid));
         crate::survey::run(&mut rig, &plan, |_| {}).unwrap();
@@ -553,9 +626,20 @@ mod tests {
         worker.shutdown().unwrap();
         assert!(refused, "a move in a replay is refused");
         assert_eq!(seen, samples, "every sample, none dropped");
-        assert_eq!(moves.len(), 2);
+        assert_eq!(moves.len(), 3);
         for (replayed, live) in moves.iter().zip(&live) {
             assert_eq!(replayed.shaped, live.shaped);
+            // Settling times count from the step, and a watch past the window replays too
+            // (the recording rounds joint angles, which the tilt correction reads).
+            assert_eq!(
+                replayed.residual.settle_watched_s,
+                live.residual.settle_watched_s
+            );
+            let (r, l) = (replayed.residual.settle_s, live.residual.settle_s);
+            assert!(
+                r.zip(l).map_or(r == l, |(r, l)| (r - l).abs() < 0.05),
+                "replayed {r:?} s, live {l:?} s"
+            );
             assert_eq!(replayed.residual.modes, live.residual.modes, "bit for bit");
             assert_eq!(replayed.window, live.window);
             assert_eq!(

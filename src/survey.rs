@@ -5,7 +5,9 @@ use std::time::Instant;
 
 use crate::analysis::{AnalysisConfig, Mode};
 use crate::map::{FrequencyMap, Meta, grid_points};
-use crate::moves::{MoveError, MoveRecord, MoveSpec, execute_observed, measure, measure_window};
+use crate::moves::{
+    MoveError, MoveRecord, MoveSpec, execute_observed, measure, measure_window, window_quality,
+};
 use crate::recording::RecordEvent;
 use crate::rig::Rig;
 
@@ -117,6 +119,12 @@ pub struct NodeDone {
     pub found: Vec<Mode>,
     /// Rig time of the residual window they were found in, s.
     pub window_s: [f64; 2],
+    /// `"lossy: …"` when that window lost IMU samples even when measured again.
+    pub lossy: Option<String>,
+}
+
+fn is_lossy(quality: &Option<String>) -> bool {
+    quality.as_deref().is_some_and(|q| q != "ok")
 }
 
 impl NodeDone {
@@ -144,7 +152,10 @@ impl NodeDone {
             } else {
                 modes.join(", ")
             }
-        )
+        ) + &self
+            .lossy
+            .as_ref()
+            .map_or(String::new(), |q| format!(" [{q}, measured twice]"))
     }
 }
 
@@ -263,18 +274,31 @@ fn visit_nodes(
             window_s: plan.window_s,
             control_rate_hz: plan.control_rate_hz,
         };
-        let record = execute_observed(rig, &step(&from), observer)?;
+        // A window that lost IMU samples is measured once more; if it loses them again, the
+        // node is kept and marked.
+        let mut measured =
+            |rig: &mut dyn Rig, from: &[f64]| -> Result<(MoveRecord, Option<String>), MoveError> {
+                let mut record = execute_observed(rig, &step(from), observer)?;
+                let mut quality = window_quality(rig, &record);
+                if is_lossy(&quality) {
+                    record = execute_observed(rig, &step(from), observer)?;
+                    quality = window_quality(rig, &record);
+                }
+                Ok((record, quality))
+            };
+        let (record, mut quality) = measured(rig, &from)?;
         let mut modes = measure(&record, 0.0, rig.sample_rate_hz(), &plan.analysis).modes;
         let mut window_s = [record.command_end_s, record.command_end_s + plan.window_s];
         if plan.probe_deg > 0.0
             && let Some(probe_from) = approach(node, &limits, plan.probe_deg)
         {
-            let probe = execute_observed(rig, &step(&probe_from), observer)?;
+            let (probe, probe_quality) = measured(rig, &probe_from)?;
             let probed = measure(&probe, 0.0, rig.sample_rate_hz(), &plan.analysis).modes;
             // The small step's modes, unless it found fewer than the big one.
             if probed.len() >= modes.len() {
                 modes = probed;
                 window_s = [probe.command_end_s, probe.command_end_s + plan.window_s];
+                quality = probe_quality;
             }
         }
         found[index] = modes;
@@ -293,6 +317,7 @@ fn visit_nodes(
             from_deg: from,
             found: found[index].clone(),
             window_s,
+            lossy: quality.filter(|q| is_lossy(&Some(q.clone()))),
         });
     }
     let nodes = associate(&plan.grid_deg, &found, plan.analysis.max_modes);

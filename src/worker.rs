@@ -11,11 +11,11 @@ use crossbeam_channel::{Receiver, SendTimeoutError, Sender, TryRecvError, TrySen
 
 use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, Residual, execute_phased, measure_analysed};
+use crate::moves::{MoveError, MoveSpec, Residual, execute_measured, measure_analysed};
 use crate::profile::Profile;
 use crate::recording::Recorder;
 use crate::rig::recorded::Recorded;
-use crate::rig::{Rig, Sample};
+use crate::rig::{Rig, RigError, Sample};
 use crate::shaping::Shaper;
 use crate::survey::{NodeDone, SurveyPlan, run_observed};
 
@@ -91,6 +91,8 @@ pub enum Event {
     Recording(Option<String>),
     /// Where a replay is.
     Replay(crate::replay::ReplayStatus),
+    /// What the live IMU stream has put up with so far (rigs whose IMU can lose samples).
+    Imu(crate::rig::imu::ImuHealth),
     Error(String),
 }
 
@@ -134,6 +136,7 @@ impl Worker {
                     commands: command_rx,
                     events: event_tx,
                     stop: stop_flag,
+                    imu_told: None,
                 }
                 .run()
             })?;
@@ -225,6 +228,8 @@ struct Job {
     commands: Receiver<Command>,
     events: Sender<Event>,
     stop: Arc<AtomicBool>,
+    /// The IMU counts last told to the UI.
+    imu_told: Option<crate::rig::imu::ImuHealth>,
 }
 
 impl Job {
@@ -324,6 +329,7 @@ impl Job {
     /// Sends live samples (and records them); drops them when the UI is behind.
     fn live(&mut self, samples: &mut Vec<Sample>) {
         self.check_recording();
+        self.tell_imu();
         if samples.is_empty() {
             return;
         }
@@ -333,6 +339,16 @@ impl Job {
         {
             Ok(()) | Err(TrySendError::Full(_)) => {}
             Err(TrySendError::Disconnected(_)) => {}
+        }
+    }
+
+    /// Tells the UI the IMU's counts when they changed.
+    fn tell_imu(&mut self) {
+        let health = self.rig.imu_health();
+        if let Some(h) = health.filter(|h| Some(*h) != self.imu_told)
+            && self.events.try_send(Event::Imu(h)).is_ok()
+        {
+            self.imu_told = Some(h);
         }
     }
 
@@ -413,7 +429,7 @@ impl Job {
             }
             Command::Home { to } => {
                 self.send(Event::Busy("homing (gentle approach)".into()));
-                match self.rig.settle_at(&to) {
+                match self.rig.settle_at(&to, &mut observer) {
                     Ok(()) => {
                         self.pose = Some(to);
                         Ok(Event::Homed)
@@ -422,7 +438,10 @@ impl Job {
                         if let Some(hold) = self.held() {
                             self.pose = Some(hold);
                         }
-                        Err(MoveError::Rig(e))
+                        Err(match e {
+                            RigError::Stopped => MoveError::Stopped,
+                            e => MoveError::Rig(e),
+                        })
                     }
                 }
             }
@@ -494,8 +513,10 @@ impl Job {
         let (events, stop) = (self.events.clone(), self.stop.clone());
         let shaped = spec.shaper.is_some();
         let mut told = |phase| send_event(&events, &stop, Event::Phase { shaped, phase });
-        let record = match execute_phased(&mut self.rig, &spec, observer, &mut told) {
-            Ok(r) => r,
+        let analysis = self.profile.analysis_config();
+        let measured = match execute_measured(&mut self.rig, &spec, &analysis, observer, &mut told)
+        {
+            Ok(m) => m,
             Err(e) => {
                 // A stopped move holds where the servos were (execute commanded that).
                 if let Some(hold) = self.held() {
@@ -505,12 +526,12 @@ impl Job {
             }
         };
         self.pose = Some(to.clone());
-        Ok(outcome(
-            &record,
+        Ok(outcome_of(
+            &measured.record,
+            measured.residual,
+            measured.analysis,
             &to,
             shaper.as_ref(),
-            &self.profile,
-            self.rig.sample_rate_hz(),
         ))
     }
 }
@@ -525,6 +546,16 @@ pub fn outcome(
 ) -> MoveOutcome {
     let (residual, analysis) =
         measure_analysed(record, 0.0, sample_rate_hz, &profile.analysis_config());
+    outcome_of(record, residual, analysis, to, shaper)
+}
+
+fn outcome_of(
+    record: &crate::moves::MoveRecord,
+    residual: Residual,
+    analysis: Option<crate::analysis::WindowAnalysis>,
+    to: &[f64],
+    shaper: Option<&Shaper>,
+) -> MoveOutcome {
     let window: [Vec<f64>; 3] =
         [0, 1, 2].map(|c| record.residual().iter().map(|s| s.accel[c]).collect());
     MoveOutcome {
@@ -600,7 +631,7 @@ pub(crate) mod tests {
         let profile = Profile::resolve(Some("sim")).unwrap();
         let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
         let standing = vec![0.4, 0.2];
-        rig.settle_at(&standing).unwrap();
+        rig.settle_at(&standing, &mut |_| true).unwrap();
         let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
         // A stop right away holds where the arm stands, not home.
         worker.commands.send(Command::Stop).unwrap();

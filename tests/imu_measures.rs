@@ -2,7 +2,7 @@
 //! the accelerometer alone, against the simulator's truth channel, and the real-arm path
 //! (`[sim] truth = false`) through the binary.
 
-use quell::moves::{MoveSpec, Residual, execute, measure};
+use quell::moves::{MoveSpec, Phase, Residual, execute, execute_measured, measure};
 use quell::profile::Profile;
 use quell::rig::sim::SimRig;
 use quell::rig::{Pace, Rig};
@@ -121,7 +121,8 @@ fn surveyed(dir: &tempfile::TempDir, profile: &str) -> String {
 }
 
 /// Table I on the simulator: the IMU's reductions within 2 points of the truth's at A, B and C,
-/// and every shaped move settles sooner than the raw one where both are known.
+/// and at every pose the shaped move settles sooner than the raw one (raw C's settling is
+/// watched past its window: its second mode does not decay within it).
 #[test]
 fn experiment_reductions_from_the_imu_match_the_truth() {
     let dir = tempfile::tempdir().unwrap();
@@ -150,7 +151,50 @@ fn experiment_reductions_from_the_imu_match_the_truth() {
         }
         assert!(r["shaped_settle_s"].as_f64().is_some(), "{r}");
     }
-    assert!(settle_compared >= 2);
+    assert_eq!(settle_compared, 3);
+}
+
+/// Raw C's window (4 s) holds a mode that does not decay in it (the 2:1 internal resonance of
+/// a large swing): the arm is watched past the window, and the settling time found agrees with
+/// the truth's from a window long enough to see the tip settle.
+#[test]
+fn a_settling_the_window_cannot_tell_is_watched_for() {
+    let profile = Profile::resolve(Some("sim")).unwrap();
+    let raw_c = |window_s: f64| {
+        let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+        let spec = MoveSpec {
+            from: vec![0.0, 0.0],
+            to: [75.0f64, 60.0].map(f64::to_radians).to_vec(),
+            shaper: None,
+            window_s,
+            control_rate_hz: profile.control.rate_hz,
+        };
+        let mut phases = Vec::new();
+        let m = execute_measured(
+            &mut rig,
+            &spec,
+            &profile.analysis_config(),
+            &mut |_| true,
+            &mut |p| phases.push(p),
+        )
+        .unwrap();
+        (m.residual, phases)
+    };
+    let (short, phases) = raw_c(profile.analysis.window_s);
+    let (long, _) = raw_c(60.0);
+    let watched = short.settle_watched_s.expect("watched past the window");
+    assert!(watched > 0.0 && watched <= quell::moves::MAX_WATCH_S);
+    assert!(
+        matches!(phases.last(), Some(Phase::Watching { .. })),
+        "{phases:?}"
+    );
+    let (imu, truth) = (short.settle_s.unwrap(), long.settle_truth_s.unwrap());
+    assert!(
+        (imu / truth - 1.0).abs() < 0.2,
+        "IMU {imu} s (watched {watched} s) vs truth {truth} s"
+    );
+    // A window that tells its settling time is not watched.
+    assert_eq!(long.settle_watched_s, None);
 }
 
 /// `[sim] truth = false`: the real arm's path. The survey, `move`, `experiment` and `refine`

@@ -161,6 +161,20 @@ pub fn estimate(
     if modes.is_empty() || !(fs.is_finite() && fs > 0.0) {
         return None;
     }
+    // Where the joint fit failed, each mode's decay with its frequency held: what the
+    // settling time and the tilt correction need.
+    let known: Vec<Option<f64>> = modes.iter().map(|m| m.damping).collect();
+    let dampings = if known.iter().all(Option::is_some) {
+        known
+    } else {
+        let freqs: Vec<f64> = modes.iter().map(|m| m.freq_hz).collect();
+        fit::decay_ratios(&axes, fs, &freqs, &known)
+    };
+    let modes: Vec<Mode> = modes
+        .iter()
+        .zip(&dampings)
+        .map(|(m, z)| Mode { damping: *z, ..*m })
+        .collect();
     let poles: Vec<Complex64> = modes.iter().map(pole).collect();
     let n = axes[0].len();
     let damped = modes.iter().all(|m| m.damping.is_some());
@@ -417,12 +431,26 @@ mod tests {
         // A wider band is reached sooner, inside the window.
         let wide = estimate([&w[0], &w[1], &w[2]], 200.0, &[mode(1.9, 0.02)], 25.0, None).unwrap();
         assert!(!wide.extrapolated && wide.settle_s.unwrap() < 4.0);
-        // Undamped (damping unknown) and outside the band: it never settles.
-        let undamped = Mode {
+        // A damping the joint fit could not give is measured with the frequency held.
+        let unknown = Mode {
             damping: None,
             ..mode(1.9, 0.02)
         };
-        let never = estimate([&w[0], &w[1], &w[2]], 200.0, &[undamped], 2.0, None).unwrap();
+        let held = estimate([&w[0], &w[1], &w[2]], 200.0, &[unknown], 2.0, None).unwrap();
+        assert!(
+            (held.settle_s.unwrap() / s - 1.0).abs() < 0.1,
+            "{held:?} vs {s}"
+        );
+        // A mode that does not decay in the window, outside the band: no settling time.
+        let steady = window(200.0, 4.0, 0.3, |t| [decay(1.9, 0.0, 0.030, t), 0.0]);
+        let never = estimate(
+            [&steady[0], &steady[1], &steady[2]],
+            200.0,
+            &[unknown],
+            2.0,
+            None,
+        )
+        .unwrap();
         assert_eq!(never.settle_s, None);
     }
 

@@ -246,9 +246,75 @@ pub fn steady_mean(x: &[f64], fs: f64, poles: &[Complex64]) -> Option<f64> {
     Some(linear[0] + 0.5 * linear[1])
 }
 
+/// Grid of damping ratios [`decay_ratios`] searches, log-spaced: 0.002 … 0.25.
+const DECAY_GRID: usize = 48;
+const DECAY_GRID_RANGE: (f64, f64) = (0.002, 0.25);
+/// Rounds of coordinate descent over the modes in [`decay_ratios`].
+const DECAY_ROUNDS: usize = 3;
+
+/// Each mode's damping ratio with its natural frequency held, for windows where the joint fit
+/// fails (a large, nonlinear residual: harmonics and a drifting frequency throw
+/// Levenberg–Marquardt off, but the modes still decay). `known` keeps a mode's fitted damping;
+/// the others are chosen in turn, a few rounds, on a log grid of ζ, as the ζ whose fixed-pole
+/// linear fit leaves the least residual summed over `records` (the IMU's axes). `None` for a
+/// mode whose best ζ is at the grid's end (no decay this model can tell).
+pub fn decay_ratios(
+    records: &[&[f64]],
+    fs: f64,
+    natural_hz: &[f64],
+    known: &[Option<f64>],
+) -> Vec<Option<f64>> {
+    let (lo, hi) = DECAY_GRID_RANGE;
+    let grid: Vec<f64> = (0..DECAY_GRID)
+        .map(|i| lo * (hi / lo).powf(i as f64 / (DECAY_GRID - 1) as f64))
+        .collect();
+    let mut zetas: Vec<f64> = known.iter().map(|z| z.unwrap_or(0.02)).collect();
+    let cost = |zetas: &[f64]| -> f64 {
+        let poles: Vec<Complex64> = natural_hz
+            .iter()
+            .zip(zetas)
+            .map(|(f, z)| {
+                let w = TAU * f;
+                Complex64::new(-z * w, w * (1.0 - z * z).sqrt())
+            })
+            .collect();
+        records
+            .iter()
+            .map(|x| solve(x, 1.0 / fs, &poles).map_or(f64::INFINITY, |(_, rss)| rss))
+            .sum()
+    };
+    let unknown: Vec<usize> = (0..known.len()).filter(|&k| known[k].is_none()).collect();
+    let mut at_edge = vec![false; known.len()];
+    for _ in 0..DECAY_ROUNDS {
+        for &k in &unknown {
+            let mut best = (f64::INFINITY, 0);
+            for (i, &z) in grid.iter().enumerate() {
+                zetas[k] = z;
+                let c = cost(&zetas);
+                if c < best.0 {
+                    best = (c, i);
+                }
+            }
+            zetas[k] = grid[best.1];
+            at_edge[k] = best.0.is_infinite() || best.1 == 0 || best.1 == DECAY_GRID - 1;
+        }
+    }
+    (0..known.len())
+        .map(|k| match known[k] {
+            Some(z) => Some(z),
+            None => (!at_edge[k]).then_some(zetas[k]),
+        })
+        .collect()
+}
+
 /// Linear least squares for `[c₀, c₁, a₁, b₁, …]` with the poles fixed (normal equations; the
 /// columns are nearly orthogonal, and the trend column is scaled to the record's length).
 fn linear_fit(y: &[f64], h: f64, poles: &[Complex64]) -> Option<Vec<f64>> {
+    solve(y, h, poles).map(|(c, _)| c)
+}
+
+/// [`linear_fit`]'s solution and its residual sum of squares (yᵀy − cᵀAᵀy at the optimum).
+fn solve(y: &[f64], h: f64, poles: &[Complex64]) -> Option<(Vec<f64>, f64)> {
     let n = 2 + 2 * poles.len();
     let span = y.len() as f64 * h;
     let steps: Vec<Complex64> = poles.iter().map(|p| (p * h).exp()).collect();
@@ -273,10 +339,10 @@ fn linear_fit(y: &[f64], h: f64, poles: &[Complex64]) -> Option<Vec<f64>> {
     }
     ata.fill_lower_triangle_with_upper_triangle();
     let solution = ata.cholesky()?.solve(&aty);
-    solution
-        .iter()
-        .all(|v| v.is_finite())
-        .then(|| solution.iter().copied().collect())
+    let yy: f64 = y.iter().map(|v| v * v).sum();
+    let rss = (yy - solution.dot(&aty)).max(0.0);
+    (solution.iter().all(|v| v.is_finite()) && rss.is_finite())
+        .then(|| (solution.iter().copied().collect(), rss))
 }
 
 #[cfg(test)]
@@ -319,6 +385,20 @@ mod tests {
         assert!((fitted[1].zeta - 0.05).abs() < 1e-6);
         assert!((fitted[0].amplitude - 1.0).abs() < 1e-6);
         assert!((fitted[1].amplitude - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn decay_ratios_hold_the_frequencies_and_find_the_dampings() {
+        let x = decay(200.0, 4.0, &[(1.9, 0.02, 1.0), (3.8, 0.05, 0.5)]);
+        let y: Vec<f64> = x.iter().map(|v| 0.3 * v).collect();
+        let found = decay_ratios(&[&x, &y], 200.0, &[1.9, 3.8], &[None, Some(0.05)]);
+        let z = found[0].unwrap();
+        // The grid's step is 11 % of ζ.
+        assert!((z / 0.02 - 1.0).abs() < 0.08, "{found:?}");
+        assert_eq!(found[1], Some(0.05));
+        // A mode that does not decay in the record has no damping to tell.
+        let steady = decay(200.0, 4.0, &[(1.9, 0.0, 1.0)]);
+        assert_eq!(decay_ratios(&[&steady], 200.0, &[1.9], &[None]), vec![None]);
     }
 
     #[test]

@@ -305,6 +305,19 @@ fn render(r: &Report) -> String {
         }
         t.row(cells);
     }
+    let lossy: Vec<String> = r
+        .rows
+        .iter()
+        .flat_map(|row| {
+            [("raw", &row.raw_quality), ("shaped", &row.shaped_quality)]
+                .into_iter()
+                .filter_map(move |(which, q)| {
+                    q.as_ref()
+                        .filter(|q| q.as_str() != "ok")
+                        .map(|q| format!("{which} {}: {q}", row.name))
+                })
+        })
+        .collect();
     let mut out = format!(
         "Table I: residual tip vibration (peak-to-peak) from (0°, 0°), raw and shaped ({} chain from the map)\n{}",
         r.shaper,
@@ -316,6 +329,12 @@ fn render(r: &Report) -> String {
          modes' decay)\n",
         r.settle_band_mm
     );
+    if !lossy.is_empty() {
+        out += &format!(
+            "warning: IMU windows that lost samples (filled in; figures less sure): {}\n",
+            lossy.join(", ")
+        );
+    }
     if let Some(sweep) = &r.robustness {
         out +=
             "\nrobustness: mean reduction (IMU) over A, B, C with the map's frequencies off by\n";

@@ -12,7 +12,10 @@ use super::shaper::{ModeArgs, design_chain};
 use super::terminal::shown;
 use super::{Failure, Pose, bad_input, emit, json, move_failure, recording_path};
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, Residual, execute_phased, measure};
+use crate::moves::{Measured, MoveError, MoveSpec, Phase, Residual, execute_measured};
+
+/// How often a long settling wait says it is still waiting, s.
+const HEARTBEAT_S: f64 = 5.0;
 use crate::profile::Profile;
 use crate::rig::{ControlStats, JointInfo, Rig, check_goal};
 use crate::schedule::{ChainMode, Policy, chain_at};
@@ -184,40 +187,53 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let wall = Instant::now();
     let rig_start = rig.now();
     let progress = super::progress::Progress::new("move");
-    let moved = execute_phased(&mut rig, &spec, &mut |_| true, &mut |phase| {
+    let analysis = profile.analysis_config();
+    // Settling on hardware waits for stillness, up to a minute: a line every few seconds
+    // says it is still waiting, and for how long at most.
+    let waiting_since = std::cell::Cell::new(None::<(Instant, Instant)>);
+    let mut heartbeat = |_: &[crate::rig::Sample]| {
+        if let Some((since, told)) = waiting_since.get()
+            && told.elapsed().as_secs_f64() >= HEARTBEAT_S
+        {
+            let left = crate::rig::hardware::STILL_TIMEOUT_S - since.elapsed().as_secs_f64();
+            progress.line(&format!(
+                "still settling: waiting for the arm to be still, at most {:.0} s more",
+                left.max(0.0)
+            ));
+            waiting_since.set(Some((since, Instant::now())));
+        }
+        true
+    };
+    let moved = execute_measured(&mut rig, &spec, &analysis, &mut heartbeat, &mut |phase| {
+        let now = Instant::now();
+        waiting_since.set(matches!(phase, Phase::Settling).then_some((now, now)));
         progress.line(&phase.to_string())
     });
     if moved.is_ok() {
         progress.line("done");
     }
     let speed = (rig.now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
-    let analysis = profile.analysis_config();
-    let report = moved.map(|record| Report {
-        rig: rig.describe(),
-        from_deg,
-        to_deg: args.to.0.clone(),
-        shaper: kind.zip(chain).map(|(kind, c)| ShaperReport {
-            kind,
-            impulses: c.impulses().to_vec(),
-            duration_s: c.duration(),
-            modes: chain_modes,
-        }),
-        command_end_s: record.command_end_s - record.start_s,
-        residual: rig.has_imu().then(|| {
-            let mut residual = measure(&record, 0.0, rig.sample_rate_hz(), &analysis);
-            let window = record.residual();
-            residual.quality = window
-                .first()
-                .zip(window.last())
-                .and_then(|(first, last)| rig.imu_filled_between(first.t, last.t))
-                .map(|filled| crate::rig::imu::window_quality(filled, window.len()));
-            residual
-        }),
-        control: rig.control_stats(),
-        imu: rig.imu_health(),
-        // Hardware runs in real time: its speed says nothing.
-        sim_speed_x: rig.control_stats().is_none().then_some(speed),
-    });
+    let report = moved.map(
+        |Measured {
+             record, residual, ..
+         }| Report {
+            rig: rig.describe(),
+            from_deg,
+            to_deg: args.to.0.clone(),
+            shaper: kind.zip(chain).map(|(kind, c)| ShaperReport {
+                kind,
+                impulses: c.impulses().to_vec(),
+                duration_s: c.duration(),
+                modes: chain_modes,
+            }),
+            command_end_s: record.command_end_s - record.start_s,
+            residual: rig.has_imu().then_some(residual),
+            control: rig.control_stats(),
+            imu: rig.imu_health(),
+            // Hardware runs in real time: its speed says nothing.
+            sim_speed_x: rig.control_stats().is_none().then_some(speed),
+        },
+    );
     let ending = rig.end();
     // The move finished: its report is kept whatever happened to the recording.
     let work = match report {
@@ -273,11 +289,7 @@ fn render(r: &Report) -> String {
                 "settles within ±{} mm {} after the command's start{}\n",
                 res.settle_band_mm,
                 res.settle_s.map_or("–".into(), |s| format!("{s:.2} s")),
-                match (res.settle_extrapolated, res.settle_truth_s) {
-                    (true, _) => " (extrapolated from the modes' decay)".to_string(),
-                    (false, Some(t)) => format!(" (truth {t:.2} s)"),
-                    (false, None) => String::new(),
-                }
+                settle_note(res)
             );
             if !res.modes.is_empty() {
                 out += &super::table::modes(&res.modes);
@@ -295,4 +307,29 @@ fn render(r: &Report) -> String {
         out += &format!("simulated at {x:.0}× real time\n");
     }
     out
+}
+
+/// How the settling time was found, for the table: watched past the window, extrapolated,
+/// or with the truth's beside it.
+fn settle_note(res: &Residual) -> String {
+    let mut notes = Vec::new();
+    if let Some(w) = res.settle_watched_s {
+        notes.push(format!("watched {w:.0} s past the window"));
+    } else if res.settle_s.is_none() && !res.modes.is_empty() {
+        notes.push(format!(
+            "a mode did not decay within the window, nor in {:.0} s past it",
+            crate::moves::MAX_WATCH_S
+        ));
+    }
+    if res.settle_extrapolated {
+        notes.push("extrapolated from the modes' decay".into());
+    }
+    if let Some(t) = res.settle_truth_s {
+        notes.push(format!("truth {t:.2} s"));
+    }
+    if notes.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", notes.join("; "))
+    }
 }

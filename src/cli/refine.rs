@@ -61,6 +61,8 @@ struct Report {
     imu_after_mm: Option<f64>,
     settle_before_s: Option<f64>,
     settle_after_s: Option<f64>,
+    /// Trials whose IMU window lost samples (each made again once).
+    lossy_trials: usize,
     /// Where the corrected map was written (none when writing it failed).
     map: Option<String>,
 }
@@ -143,6 +145,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         imu_after_mm: refined.imu_after_mm,
         settle_before_s: refined.settle_before_s,
         settle_after_s: refined.settle_after_s,
+        lossy_trials: refined.lossy_trials,
         map: written.is_ok().then(|| out.display().to_string()),
     };
     let emitted = emit(&if args.json {
@@ -191,6 +194,12 @@ fn render(r: &Report) -> String {
         out += &format!("; settles in {a:.1} → {b:.1} s");
     }
     out += "\n";
+    if r.lossy_trials > 0 {
+        out += &format!(
+            "warning: {} trial(s) lost IMU samples and were made again\n",
+            r.lossy_trials
+        );
+    }
     for (k, m) in r.modes.iter().enumerate() {
         out += &format!(
             "  mode {}: {:.4} Hz (×{:.4} of the map), k0 {:.3}\n",

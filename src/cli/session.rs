@@ -259,11 +259,15 @@ impl Rig for Session {
             _ => result,
         }
     }
-    fn settle_at(&mut self, pose: &[f64]) -> Result<(), RigError> {
+    fn settle_at(
+        &mut self,
+        pose: &[f64],
+        observer: &mut dyn FnMut(&[Sample]) -> bool,
+    ) -> Result<(), RigError> {
         // Every move starts here: the place to start no new one.
         match self.stopped() {
             Some(s) => Err(Self::refused(s)),
-            None => self.rig.settle_at(pose),
+            None => self.rig.settle_at(pose, observer),
         }
     }
     fn note(&mut self, event: &RecordEvent) {

@@ -58,6 +58,9 @@ fn parse_grid(s: &str) -> Result<Grid, String> {
 struct NodeReport {
     pose_deg: Vec<f64>,
     modes: Vec<Option<Mode>>,
+    /// `"lossy: …"` when the node's window lost IMU samples even when measured twice.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    quality: Option<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -116,6 +119,8 @@ pub(crate) fn progress_line(progress: &super::progress::Progress, n: &NodeDone) 
 pub(crate) struct Surveyed {
     pub map: Option<FrequencyMap>,
     nodes_done: usize,
+    /// Per node (row-major), the quality of a window that stayed lossy.
+    lossy: Vec<Option<String>>,
     rig_time_s: f64,
     wall_time_s: f64,
     pub cut_short: Option<Failure>,
@@ -127,18 +132,28 @@ pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) ->
     let rig_start = rig.now();
     let points = grid_points(&plan.grid_deg);
     let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
+    let mut lossy: Vec<Option<String>> = vec![None; points.len()];
     let mut nodes_done = 0;
     let progress = super::progress::Progress::new("survey");
     let result = run(rig, plan, |n| {
         progress_line(&progress, n);
         found[n.index] = n.found.clone();
+        lossy[n.index] = n.lossy.clone();
         nodes_done += 1;
     });
+    let lossy_count = lossy.iter().flatten().count();
+    if lossy_count > 0 {
+        eprintln!(
+            "warning: {lossy_count} node(s) lost IMU samples even when measured twice (see \
+             `quality` in the report): check the IMU's cable and port"
+        );
+    }
     let (rig_time_s, wall_time_s) = (rig.now() - rig_start, wall.elapsed().as_secs_f64());
     match result {
         Ok(s) => Surveyed {
             map: Some(s.map),
             nodes_done,
+            lossy,
             rig_time_s: s.rig_time_s,
             wall_time_s: s.wall_time_s,
             cut_short: None,
@@ -163,6 +178,7 @@ pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) ->
             Surveyed {
                 map,
                 nodes_done,
+                lossy,
                 rig_time_s,
                 wall_time_s,
                 cut_short: Some(move_failure(e)),
@@ -230,6 +246,7 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
             let (map, nodes_done, rig_time_s, wall_time_s) = replayed(file, profile_spec)?;
             let surveyed = Surveyed {
                 nodes_done,
+                lossy: Vec::new(),
                 map: Some(map),
                 rig_time_s,
                 wall_time_s,
@@ -292,9 +309,11 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
                 nodes: grid_points(&map.meta.axes_deg)
                     .into_iter()
                     .zip(map.nodes())
-                    .map(|(pose_deg, modes)| NodeReport {
+                    .enumerate()
+                    .map(|(i, (pose_deg, modes))| NodeReport {
                         pose_deg,
                         modes: modes.clone(),
+                        quality: surveyed.lossy.get(i).cloned().flatten(),
                     })
                     .collect(),
                 sim_time_s: surveyed.rig_time_s,
@@ -354,7 +373,10 @@ fn render(r: &Report) -> String {
                 .iter()
                 .map(|d| format!("{d:.0}"))
                 .collect::<Vec<_>>()
-                .join(", "),
+                .join(", ")
+                + &n.quality
+                    .as_ref()
+                    .map_or(String::new(), |q| format!(" [{q}]")),
         ];
         for m in &n.modes {
             match m {

@@ -120,7 +120,8 @@ impl SimCoupling {
             })
             .collect::<Result<Vec<_>, String>>()?;
         let home = clamp_to(rig.joints(), &bus_profile.home_rad());
-        rig.settle_at(&home).map_err(|e| e.to_string())?;
+        rig.settle_at(&home, &mut |_| true)
+            .map_err(|e| e.to_string())?;
         let imu = match imu_link {
             Some(path) => Some(
                 ImuStream::open(path, faults.backlog_s)

@@ -70,6 +70,13 @@ pub enum RecordEvent {
         command_end_s: f64,
         window_s: f64,
     },
+    /// The arm was watched `watched_s` past the residual window of the move whose command
+    /// ended at `command_end_s`, for a settling time the window could not tell.
+    SettleWatch {
+        t: f64,
+        command_end_s: f64,
+        watched_s: f64,
+    },
     /// A survey begins over this grid (one list of angles per joint).
     SurveyStart { t: f64, grid_deg: Vec<Vec<f64>> },
     /// The survey ended: all its nodes done, or stopped (or failed) on the way.
@@ -98,6 +105,7 @@ impl RecordEvent {
             | RecordEvent::SurveyStart { t, .. }
             | RecordEvent::SurveyEnd { t, .. }
             | RecordEvent::SurveyNode { t, .. }
+            | RecordEvent::SettleWatch { t, .. }
             | RecordEvent::Imu { t, .. } => *t,
         }
     }

@@ -37,7 +37,7 @@ const SETTLE_QUIET_NO_IMU_S: f64 = 0.3;
 const STILL_RMS_MPS2: f64 = 0.06;
 const STILL_WINDOW_S: f64 = 1.0;
 /// Longest wait for stillness, s.
-const STILL_TIMEOUT_S: f64 = 60.0;
+pub const STILL_TIMEOUT_S: f64 = 60.0;
 /// A vibration whose RMS over the last window is above this fraction of the window's two
 /// seconds before is not dying away (a fan, a hunting servo): waiting would not end it, and the
 /// arm is measured as it is. A residual decays faster (the simulated arm's to 0.7 in 2 s).
@@ -187,6 +187,21 @@ impl HardwareRig {
             realtime_thread: None,
             closed: false,
         })
+    }
+
+    /// Shows the observer the samples of a gentle approach; when it asks to stop, holds where
+    /// the arm stands.
+    fn heard(
+        &mut self,
+        samples: &[Sample],
+        observer: &mut dyn FnMut(&[Sample]) -> bool,
+    ) -> Result<(), RigError> {
+        if observer(samples) {
+            return Ok(());
+        }
+        let here = self.measured.clone();
+        self.command(&here)?;
+        Err(RigError::Stopped)
     }
 
     fn faulted(&mut self, e: RigError) -> RigError {
@@ -501,7 +516,11 @@ impl Rig for HardwareRig {
         Ok(())
     }
 
-    fn settle_at(&mut self, pose: &[f64]) -> Result<(), RigError> {
+    fn settle_at(
+        &mut self,
+        pose: &[f64],
+        observer: &mut dyn FnMut(&[Sample]) -> bool,
+    ) -> Result<(), RigError> {
         check_goal(&self.joints, pose)?;
         let from = self.measured.clone();
         let distance = from
@@ -522,6 +541,7 @@ impl Rig for HardwareRig {
             self.command(&goal)?;
             scratch.clear();
             self.advance(self.next_tick as f64 * self.dt, &mut scratch)?;
+            self.heard(&scratch, observer)?;
             if f >= 1.0 {
                 break;
             }
@@ -540,6 +560,7 @@ impl Rig for HardwareRig {
             }
             scratch.clear();
             self.advance(self.next_tick as f64 * self.dt, &mut scratch)?;
+            self.heard(&scratch, observer)?;
         }
         let quiet = if self.imu.is_some() {
             SETTLE_QUIET_S
@@ -550,7 +571,12 @@ impl Rig for HardwareRig {
         let quiet_from = self.now();
         let mut until = quiet_from + quiet;
         loop {
-            self.advance(until, &mut scratch)?;
+            // A tenth of a second at a time, so that a stop is heard and the traces move.
+            while self.now() < until {
+                let seen = scratch.len();
+                self.advance((self.now() + 0.1).min(until), &mut scratch)?;
+                self.heard(&scratch[seen..], observer)?;
+            }
             if self.imu.is_none() || until - quiet_from >= STILL_TIMEOUT_S {
                 return Ok(());
             }

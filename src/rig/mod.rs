@@ -76,6 +76,9 @@ pub enum RigError {
     NotFinite { joint: usize, value: f64 },
     #[error("{0}")]
     Fault(String),
+    /// Stopped on request while it brought the arm to rest (it holds where it was).
+    #[error("stopped")]
+    Stopped,
     /// The profile asks for something the rig cannot do safely (bad input: exit 2).
     #[error("{0}")]
     Profile(String),
@@ -108,8 +111,14 @@ pub trait Rig {
     /// Lets rig time run to `until_s`, appending every sample taken on the way.
     fn advance(&mut self, until_s: f64, out: &mut Vec<Sample>) -> Result<(), RigError>;
     /// Brings the arm to rest at `pose` (rad): the simulator starts there at rest, hardware
-    /// moves there gently and waits for the ringing to die.
-    fn settle_at(&mut self, pose: &[f64]) -> Result<(), RigError>;
+    /// moves there gently and waits for the ringing to die, showing `observer` the samples on
+    /// the way; when it returns false the arm holds where it is and the call ends in
+    /// [`RigError::Stopped`].
+    fn settle_at(
+        &mut self,
+        pose: &[f64],
+        observer: &mut dyn FnMut(&[Sample]) -> bool,
+    ) -> Result<(), RigError>;
     /// Hears what the layers above are doing (a move starts, a survey node is done), for a
     /// rig that records the session; the others ignore it.
     fn note(&mut self, _event: &crate::recording::RecordEvent) {}
@@ -157,8 +166,12 @@ impl<R: Rig + ?Sized> Rig for Box<R> {
     fn advance(&mut self, until_s: f64, out: &mut Vec<Sample>) -> Result<(), RigError> {
         (**self).advance(until_s, out)
     }
-    fn settle_at(&mut self, pose: &[f64]) -> Result<(), RigError> {
-        (**self).settle_at(pose)
+    fn settle_at(
+        &mut self,
+        pose: &[f64],
+        observer: &mut dyn FnMut(&[Sample]) -> bool,
+    ) -> Result<(), RigError> {
+        (**self).settle_at(pose, observer)
     }
     fn note(&mut self, event: &crate::recording::RecordEvent) {
         (**self).note(event)

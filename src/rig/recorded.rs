@@ -90,8 +90,12 @@ impl<R: Rig> Rig for Recorded<R> {
         self.write(|r| r.samples(&out[seen..]));
         result
     }
-    fn settle_at(&mut self, pose: &[f64]) -> Result<(), RigError> {
-        self.inner.settle_at(pose)
+    fn settle_at(
+        &mut self,
+        pose: &[f64],
+        observer: &mut dyn FnMut(&[Sample]) -> bool,
+    ) -> Result<(), RigError> {
+        self.inner.settle_at(pose, observer)
     }
     fn note(&mut self, event: &RecordEvent) {
         self.write(|r| r.event(event, event.t()));

@@ -211,6 +211,8 @@ pub struct App {
     pub message: String,
     pub stopped: bool,
     pub recording: bool,
+    /// The live IMU stream's counts, on rigs whose IMU can lose samples.
+    pub imu: Option<crate::rig::imu::ImuHealth>,
     /// The file being recorded to, while a recording runs.
     pub recording_to: Option<String>,
     /// Where the replay is, when the workbench plays a recording back (`quell --replay`).
@@ -326,6 +328,7 @@ impl App {
             message: "ready: a/b/c pick a target, Enter moves, S surveys, ? help".into(),
             stopped: false,
             recording: false,
+            imu: None,
             recording_to: None,
             replay: None,
             outbox: Vec::new(),
@@ -387,6 +390,7 @@ impl App {
                 self.message = format!("{what}…");
             }
             Event::Phase { shaped, phase } => self.phase = Some((shaped, phase, self.now)),
+            Event::Imu(health) => self.imu = Some(health),
             Event::MoveDone(outcome) => self.move_done(*outcome),
             Event::MeasureDone { raw, shaped } => {
                 self.move_done(*raw);
@@ -1241,6 +1245,10 @@ impl App {
             Phase::Measuring { window_s } => (
                 "measuring",
                 format!("{:.1} s left", (window_s - elapsed).max(0.0)),
+            ),
+            Phase::Watching { max_s } => (
+                "watching it settle",
+                format!("at most {:.1} s left", (max_s - elapsed).max(0.0)),
             ),
         };
         Some(format!("{which}: {what}, {time}"))

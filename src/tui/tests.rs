@@ -472,6 +472,7 @@ fn a_survey_stopped_part_way_keeps_its_finished_nodes_and_u_undoes_that() {
             snr_db: 30.0,
         }],
         window_s: [0.0, 0.0],
+        lossy: None,
     };
     // Two nodes of the whole grid, then a stop: they make the map, saved.
     app.event(Event::SurveyNode(found(0, 0)));

@@ -287,7 +287,13 @@ impl Rig for SimRig {
         Ok(())
     }
 
-    fn settle_at(&mut self, pose: &[f64]) -> Result<(), RigError> {
+    fn settle_at(
+        &mut self,
+        pose: &[f64],
+        observer: &mut dyn FnMut(&[Sample]) -> bool,
+    ) -> Result<(), RigError> {
+        // The simulator starts there at rest: nothing to watch or stop.
+        let _ = observer;
         check_goal(&self.joints, pose)?;
         self.rest_at([pose[0], pose[1]]);
         Ok(())

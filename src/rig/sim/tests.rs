@@ -282,7 +282,7 @@ fn goals_outside_the_limits_are_refused() {
         rig.command(&[f64::NAN, 0.0]),
         Err(RigError::NotFinite { joint: 1, .. })
     ));
-    assert!(rig.settle_at(&deg(0.0, 101.0)).is_err());
+    assert!(rig.settle_at(&deg(0.0, 101.0), &mut |_| true).is_err());
 }
 
 /// Physics no profile may have (the bounds refuse it): the integration blows up, and the rig
@@ -326,7 +326,7 @@ fn a_blown_up_integration_fails_the_move_instead_of_reporting_nonsense() {
     });
     let e = rig.advance(0.1, &mut out).unwrap_err().to_string();
     assert!(e.contains("link 2 is wound 2"), "{e}");
-    rig.settle_at(&q).unwrap();
+    rig.settle_at(&q, &mut |_| true).unwrap();
     rig.advance(rig.now() + 0.1, &mut out).unwrap();
 }
 
@@ -360,7 +360,7 @@ fn the_shipped_arm_stays_well_inside_its_bounds() {
     assert!(wind.iter().all(|w| w.to_degrees() < 45.0), "{wind:?}");
     // A raw full-speed step winds the links less than the bound says.
     let mut rig = rig_with(|_| {});
-    rig.settle_at(&deg(0.0, 0.0)).unwrap();
+    rig.settle_at(&deg(0.0, 0.0), &mut |_| true).unwrap();
     rig.command(&deg(90.0, 90.0)).unwrap();
     let mut out = Vec::new();
     let mut worst: f64 = 0.0;

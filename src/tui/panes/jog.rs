@@ -82,22 +82,33 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         ))),
     }
     if let Some(last) = &app.last_move {
-        let residual = last
-            .residual
-            .tip_p2p_mm
-            .map_or("–".into(), |mm| format!("{mm:.1} mm"));
+        let r = &last.residual;
+        // From the IMU alone, as on a real arm; the truth beside it where the rig has one.
+        let residual = match (r.imu_tip_p2p_mm, r.tip_p2p_mm) {
+            (Some(imu), Some(truth)) => format!("{imu:.1} mm p-p (truth {truth:.1})"),
+            (Some(imu), None) => format!("{imu:.1} mm p-p"),
+            (None, _) => format!("– mm (IMU {:.2} m/s² p-p)", r.imu_p2p_mps2),
+        };
+        let settle = r.settle_s.map_or(String::new(), |s| {
+            let approx = if r.settle_extrapolated { "~" } else { "" };
+            format!(", settles {approx}{s:.1} s")
+        });
+        let quality = r
+            .quality
+            .as_ref()
+            .filter(|q| q.as_str() != "ok")
+            .map_or(String::new(), |q| format!(" [{q}]"));
         lines.push(Line::from(vec![
             Span::styled("last   ", dim),
             Span::styled(
                 format!(
-                    "{} to ({}): residual {residual} p-p, IMU {:.2} m/s²",
+                    "{} to ({}): {residual}{settle}{quality}",
                     if last.shaped { "shaped" } else { "raw" },
                     last.to_deg
                         .iter()
                         .map(|d| format!("{d:.0}°"))
                         .collect::<Vec<_>>()
                         .join(", "),
-                    last.residual.imu_p2p_mps2
                 ),
                 text,
             ),

@@ -41,6 +41,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             if app.recording { "● rec " } else { "" },
             Style::default().fg(app.theme.error),
         ),
+        imu_span(app),
         Span::styled(
             app.replay.as_ref().map_or(String::new(), |r| {
                 let state = match (r.finished, r.paused) {
@@ -65,4 +66,22 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         Span::styled("   ? help  q quit", Style::default().fg(app.theme.dim)),
     ]);
     frame.render_widget(Paragraph::new(line), area);
+}
+
+/// The live IMU stream's losses, on rigs whose IMU can lose samples: what a flaky USB cable
+/// does shows here before it spoils a window.
+fn imu_span(app: &App) -> Span<'static> {
+    let Some(h) = app.imu else {
+        return Span::raw("");
+    };
+    let lossy = h.dropped_samples > 0 || h.garbage_lines > 0 || h.overflows > 0;
+    let mut text = format!("IMU {} dropped {} junk", h.dropped_samples, h.garbage_lines);
+    if h.overflows > 0 {
+        text += &format!(" {} overflows", h.overflows);
+    }
+    text.push(' ');
+    Span::styled(
+        text,
+        Style::default().fg(if lossy { app.theme.warn } else { app.theme.dim }),
+    )
 }
