@@ -527,6 +527,96 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rig::{JointInfo, RigError, Sample};
+
+    /// The simulator with an IMU that loses 5 % of the samples of its first `lossy` windows.
+    struct Lossy {
+        sim: crate::rig::sim::SimRig,
+        lossy: usize,
+        asked: std::cell::Cell<usize>,
+        moves: usize,
+    }
+
+    impl Rig for Lossy {
+        fn describe(&self) -> String {
+            "lossy".into()
+        }
+        fn joints(&self) -> &[JointInfo] {
+            self.sim.joints()
+        }
+        fn sample_rate_hz(&self) -> f64 {
+            self.sim.sample_rate_hz()
+        }
+        fn now(&self) -> f64 {
+            self.sim.now()
+        }
+        fn has_truth(&self) -> bool {
+            false
+        }
+        fn command(&mut self, goal: &[f64]) -> Result<(), RigError> {
+            self.sim.command(goal)
+        }
+        fn advance(&mut self, until_s: f64, out: &mut Vec<Sample>) -> Result<(), RigError> {
+            self.sim.advance(until_s, out)
+        }
+        fn settle_at(
+            &mut self,
+            pose: &[f64],
+            observer: &mut dyn FnMut(&[Sample]) -> bool,
+        ) -> Result<(), RigError> {
+            self.sim.settle_at(pose, observer)
+        }
+        fn note(&mut self, event: &RecordEvent) {
+            self.moves += usize::from(matches!(event, RecordEvent::MoveStart { .. }));
+        }
+        fn imu_filled_between(&self, from_s: f64, to_s: f64) -> Option<usize> {
+            let k = self.asked.get();
+            self.asked.set(k + 1);
+            let samples = (to_s - from_s) * self.sample_rate_hz();
+            Some(if k < self.lossy {
+                (0.05 * samples) as usize
+            } else {
+                0
+            })
+        }
+    }
+
+    fn lossy_survey(lossy: usize) -> (Vec<NodeDone>, usize) {
+        let profile = crate::profile::Profile::resolve(Some("sim")).unwrap();
+        let sim = crate::rig::sim::SimRig::new(&profile, crate::rig::Pace::AsFastAsPossible);
+        let mut rig = Lossy {
+            sim: sim.unwrap(),
+            lossy,
+            asked: 0.into(),
+            moves: 0,
+        };
+        let mut plan = SurveyPlan::from_profile(&profile, Some(vec![vec![30.0], vec![30.0]]));
+        plan.probe_deg = 0.0;
+        let mut nodes = Vec::new();
+        run(&mut rig, &plan, |n| nodes.push(n.clone())).unwrap();
+        (nodes, rig.moves)
+    }
+
+    #[test]
+    fn a_lossy_node_window_is_measured_again_and_marked_if_lossy_again() {
+        let (clean, moves) = lossy_survey(0);
+        assert_eq!((clean[0].lossy.clone(), moves), (None, 1));
+        // Lossy once: measured again, and the second window is clean.
+        let (again, moves) = lossy_survey(1);
+        assert_eq!((again[0].lossy.clone(), moves), (None, 2));
+        assert!(!again[0].found.is_empty());
+        // Lossy twice: kept, and marked.
+        let (marked, moves) = lossy_survey(2);
+        assert_eq!(moves, 2);
+        let q = marked[0].lossy.clone().unwrap();
+        assert!(q.starts_with("lossy: 5.0 %"), "{q}");
+        assert!(
+            marked[0]
+                .summary()
+                .ends_with("[lossy: 5.0 % dropped, measured twice]")
+        );
+        assert!(!marked[0].found.is_empty());
+    }
 
     fn mode(f: f64) -> Mode {
         Mode {

@@ -40,12 +40,7 @@ fn try_raw_move(extra: &[&str], record: Option<&Path>) -> Result<Value, String> 
         assert!(Instant::now() < deadline, "the emulator made no IMU link");
         std::thread::sleep(Duration::from_millis(10));
     }
-    let text = std::fs::read_to_string(Path::new("profiles/bench-sim.toml")).unwrap();
-    let text = text
-        .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
-        .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")));
-    let profile = emu.path("bench-sim.toml");
-    std::fs::write(&profile, text).unwrap();
+    let profile = bench_sim(&emu, "");
     let mut move_args = vec!["move", "--to", "30,30", "--window", "4", "--json"];
     let record = record.map(|p| p.to_string_lossy().into_owned());
     if let Some(path) = &record {
@@ -63,6 +58,19 @@ fn try_raw_move(extra: &[&str], record: Option<&Path>) -> Result<Value, String> 
         ));
     }
     Ok(serde_json::from_slice(&out.stdout).unwrap())
+}
+
+/// The emulator's bench-sim profile in its directory, pointing at its links, with `extra`
+/// appended (whole tables).
+fn bench_sim(emu: &Emulator, extra: &str) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(Path::new("profiles/bench-sim.toml")).unwrap();
+    let text = text
+        .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
+        .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")))
+        + extra;
+    let profile = emu.path("bench-sim.toml");
+    std::fs::write(&profile, text).unwrap();
+    profile
 }
 
 fn freqs(report: &Value) -> Vec<f64> {

@@ -218,6 +218,19 @@ fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
     pane.wait_for("cancelled: nothing moved", 5);
     assert!(before.len() <= 1, "{before:?}");
     assert_eq!(emu.goals(), before, "a cancelled question moved the arm");
+    // Homing hears a stop: space mid-ramp holds the arm short of home.
+    pane.keys(&["h"]);
+    pane.wait_for("home: the arm moves slowly", 5);
+    pane.keys(&["y"]);
+    std::thread::sleep(Duration::from_millis(300));
+    pane.keys(&["Space"]);
+    pane.wait_for("stopped", 5);
+    std::thread::sleep(Duration::from_millis(500));
+    let held = emu.goals();
+    assert!(
+        !held.contains(&(2048, 2048)),
+        "homing went on after the stop: {held:?}"
+    );
     // A yes homes the arm, by a slow ramp of many small goals, not one step.
     pane.keys(&["h"]);
     pane.wait_for("home: the arm moves slowly", 5);
@@ -225,6 +238,7 @@ fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
     pane.wait_for("home: the arm is at rest there", 30);
     let ramp = emu.goals();
     assert!(ramp.len() > 20, "{ramp:?}");
+    assert!(ramp.contains(&(2048, 2048)), "{ramp:?}");
     // The map was opened, not changed: q quits at once.
     pane.keys(&["q"]);
     assert_eq!(pane.exit_status(15), "0");

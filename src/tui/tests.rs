@@ -628,3 +628,22 @@ mod key_proptests {
         MAP.get_or_init(map)
     }
 }
+
+#[test]
+fn the_status_bar_shows_the_imu_streams_losses() {
+    let mut app = hardware_app();
+    let clean = crate::rig::imu::ImuHealth {
+        received: 1178,
+        ..Default::default()
+    };
+    app.event(Event::Imu(clean));
+    assert!(screen(&app, 160, 48).contains("IMU 0 dropped 0 junk"));
+    app.event(Event::Imu(crate::rig::imu::ImuHealth {
+        dropped_samples: 29,
+        garbage_lines: 3,
+        ..clean
+    }));
+    assert!(screen(&app, 160, 48).contains("IMU 29 dropped 3 junk"));
+    // A rig whose IMU cannot lose samples says nothing of it.
+    assert!(!screen(&self::app(), 160, 48).contains("dropped"));
+}
