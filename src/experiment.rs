@@ -107,6 +107,8 @@ pub enum ExperimentError {
     Move(#[from] MoveError),
     #[error(transparent)]
     Schedule(#[from] ScheduleError),
+    #[error(transparent)]
+    Refine(#[from] crate::refine::RefineError),
     #[error("the rig has no truth channel: the residual amplitude needs the tip position")]
     NoTruth,
 }

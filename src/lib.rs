@@ -23,6 +23,7 @@ pub mod survey;
 pub mod theme;
 pub mod tomlfile;
 pub mod tui;
+pub mod vocabulary;
 pub mod worker;
 
 /// What the unit tests share.

@@ -112,6 +112,15 @@ pub struct Trial {
     pub best_mm: f64,
 }
 
+/// Why a refinement could not finish.
+#[derive(Debug, thiserror::Error)]
+pub enum RefineError {
+    #[error(transparent)]
+    Move(#[from] crate::moves::MoveError),
+    #[error(transparent)]
+    Schedule(#[from] crate::schedule::ScheduleError),
+}
+
 /// Refines the chain for the move `from_deg` → `to_deg`, starting from the map's (ignoring any
 /// correction already stored there).
 pub fn refine(
@@ -122,7 +131,7 @@ pub fn refine(
     to_deg: &[f64],
     setup: &RefineSetup,
     on_trial: &mut dyn FnMut(&Trial),
-) -> Result<Refined, crate::experiment::ExperimentError> {
+) -> Result<Refined, RefineError> {
     if !rig.has_imu() {
         return Err(crate::moves::MoveError::NoImu.into());
     }
@@ -136,40 +145,39 @@ pub fn refine(
     let mut best_mm = f64::INFINITY;
     let mut measured: Vec<Residual> = Vec::new();
     // One trial: a shaped move, scored from the IMU.
-    let mut trial =
-        |x: &[f64], rig: &mut dyn Rig| -> Result<f64, crate::experiment::ExperimentError> {
-            let modes = chain_modes(&base, x);
-            let pairs: Vec<(f64, f64)> = modes.iter().map(|m| (m.freq_hz, m.zeta)).collect();
-            let spec = MoveSpec {
-                from: from_deg.iter().map(|d| d.to_radians()).collect(),
-                to: to_deg.iter().map(|d| d.to_radians()).collect(),
-                shaper: Some(chain_of(policy.kind, &pairs, policy.ei_tolerance)?),
-                window_s: setup.window_s,
-                control_rate_hz: setup.control_rate_hz,
-            };
-            // A window that lost IMU samples scores what was filled in: that trial is made
-            // again once, and counted.
-            let mut record = execute(rig, &spec)?;
-            let mut quality = window_quality(rig, &record);
-            if quality.as_deref().is_some_and(|q| q != "ok") {
-                lossy_trials += 1;
-                record = execute(rig, &spec)?;
-                quality = window_quality(rig, &record);
-            }
-            trials += 1;
-            let mut residual = measure(&record, 0.0, setup.sample_rate_hz, &setup.analysis);
-            residual.quality = quality;
-            measured.push(residual);
-            let score = imu_score_mm(record.residual(), setup.sample_rate_hz, setup.band);
-            best_mm = best_mm.min(score);
-            on_trial(&Trial {
-                trial: trials,
-                of: setup.max_trials,
-                score_mm: score,
-                best_mm,
-            });
-            Ok(score)
+    let mut trial = |x: &[f64], rig: &mut dyn Rig| -> Result<f64, RefineError> {
+        let modes = chain_modes(&base, x);
+        let pairs: Vec<(f64, f64)> = modes.iter().map(|m| (m.freq_hz, m.zeta)).collect();
+        let spec = MoveSpec {
+            from: from_deg.iter().map(|d| d.to_radians()).collect(),
+            to: to_deg.iter().map(|d| d.to_radians()).collect(),
+            shaper: Some(chain_of(policy.kind, &pairs, policy.ei_tolerance)?),
+            window_s: setup.window_s,
+            control_rate_hz: setup.control_rate_hz,
         };
+        // A window that lost IMU samples scores what was filled in: that trial is made
+        // again once, and counted.
+        let mut record = execute(rig, &spec)?;
+        let mut quality = window_quality(rig, &record);
+        if quality.as_deref().is_some_and(|q| q != "ok") {
+            lossy_trials += 1;
+            record = execute(rig, &spec)?;
+            quality = window_quality(rig, &record);
+        }
+        trials += 1;
+        let mut residual = measure(&record, 0.0, setup.sample_rate_hz, &setup.analysis);
+        residual.quality = quality;
+        measured.push(residual);
+        let score = imu_score_mm(record.residual(), setup.sample_rate_hz, setup.band);
+        best_mm = best_mm.min(score);
+        on_trial(&Trial {
+            trial: trials,
+            of: setup.max_trials,
+            score_mm: score,
+            best_mm,
+        });
+        Ok(score)
+    };
     let start: Vec<f64> = base.iter().flat_map(|m| [0.0, m.k0]).collect();
     let (best, best_score, before) = nelder_mead(&start, setup.max_trials, |x| trial(x, rig))?;
     let modes = chain_modes(&base, &best.0);

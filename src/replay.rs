@@ -16,24 +16,7 @@ use crate::profile::Profile;
 use crate::recording::{RecordEvent, Recording};
 use crate::shaping::Shaper;
 use crate::survey::{NodeDone, map_of};
-use crate::worker::{Command, Event, Worker, outcome};
-
-/// What the user asks of the playback.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Playback {
-    TogglePause,
-    /// To the next move result or survey node (and pause).
-    Step,
-    Faster,
-    Slower,
-}
-
-/// Playback speed: a multiple of real time, or as fast as the workbench takes the events.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Speed {
-    Times(f64),
-    Max,
-}
+use crate::worker::{Command, Event, Playback, ReplayStatus, Speed, Worker, outcome};
 
 const SPEEDS: [Speed; 6] = [
     Speed::Times(1.0),
@@ -43,25 +26,6 @@ const SPEEDS: [Speed; 6] = [
     Speed::Times(16.0),
     Speed::Max,
 ];
-
-impl std::fmt::Display for Speed {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Speed::Times(x) => write!(f, "{x:.0}×"),
-            Speed::Max => write!(f, "max"),
-        }
-    }
-}
-
-/// Where the playback is, for the status bar.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ReplayStatus {
-    pub t: f64,
-    pub end_s: f64,
-    pub speed: Speed,
-    pub paused: bool,
-    pub finished: bool,
-}
 
 /// Something the recording says happened, at the rig time it shows up live.
 #[derive(Debug, Clone)]

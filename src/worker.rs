@@ -44,7 +44,7 @@ pub enum Command {
     /// Start recording to this file, or (`None`) stop.
     Record(Option<std::path::PathBuf>),
     /// Pause, step, speed (a replay).
-    Playback(crate::replay::Playback),
+    Playback(Playback),
     Quit,
 }
 
@@ -90,10 +90,46 @@ pub enum Event {
     /// Recording started (to this file) or stopped (`None`).
     Recording(Option<String>),
     /// Where a replay is.
-    Replay(crate::replay::ReplayStatus),
+    Replay(ReplayStatus),
     /// What the live IMU stream has put up with so far (rigs whose IMU can lose samples).
     Imu(crate::rig::imu::ImuHealth),
     Error(String),
+}
+
+/// What the user asks of the playback.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Playback {
+    TogglePause,
+    /// To the next move result or survey node (and pause).
+    Step,
+    Faster,
+    Slower,
+}
+
+/// Playback speed: a multiple of real time, or as fast as the workbench takes the events.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Speed {
+    Times(f64),
+    Max,
+}
+
+impl std::fmt::Display for Speed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Speed::Times(x) => write!(f, "{x:.0}×"),
+            Speed::Max => write!(f, "max"),
+        }
+    }
+}
+
+/// Where the playback is, for the status bar.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayStatus {
+    pub t: f64,
+    pub end_s: f64,
+    pub speed: Speed,
+    pub paused: bool,
+    pub finished: bool,
 }
 
 /// The UI's end of the worker.

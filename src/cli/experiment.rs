@@ -18,6 +18,7 @@ use crate::experiment::{
 };
 use crate::map::FrequencyMap;
 use crate::profile::Profile;
+use crate::refine::RefineError;
 use crate::rig::Rig;
 use crate::schedule::Policy;
 use crate::shaping::ShaperKind;
@@ -112,8 +113,10 @@ fn measure(
         analysis: profile.analysis_config(),
     };
     let failure = |e: ExperimentError| match e {
-        ExperimentError::Schedule(_) => bad_input(e),
-        ExperimentError::Move(m) => move_failure(m),
+        ExperimentError::Schedule(_) | ExperimentError::Refine(RefineError::Schedule(_)) => {
+            bad_input(e)
+        }
+        ExperimentError::Move(m) | ExperimentError::Refine(RefineError::Move(m)) => move_failure(m),
         other => Failure::Runtime(other.into()),
     };
     let progress = super::progress::Progress::new("experiment");

@@ -11,8 +11,8 @@ use super::output::{Files, write_map};
 use super::session::Session;
 use super::terminal::shown;
 use super::{Failure, Pose, bad_input, emit, first_failure, json};
-use crate::experiment::ExperimentError;
 use crate::profile::Profile;
+use crate::refine::RefineError;
 use crate::refine::{RefineSetup, refine};
 use crate::rig::Rig;
 use crate::schedule::{ChainMode, Policy, chain_at};
@@ -117,7 +117,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         Ok(r) => r,
         Err(e) => {
             let e = match e {
-                ExperimentError::Move(m) => super::move_failure(m),
+                RefineError::Move(m) => super::move_failure(m),
                 other => bad_input(other),
             };
             let kept = format!(

@@ -76,10 +76,10 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
             (app, worker)
         }
         Some((file, recording)) => {
-            let status = crate::replay::ReplayStatus {
+            let status = crate::worker::ReplayStatus {
                 t: 0.0,
                 end_s: recording.samples.last().map_or(0.0, |s| s.t),
-                speed: crate::replay::Speed::Times(1.0),
+                speed: crate::worker::Speed::Times(1.0),
                 paused: false,
                 finished: false,
             };

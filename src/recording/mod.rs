@@ -25,8 +25,8 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::analysis::Mode;
-use crate::rig::Sample;
 use crate::shaping::Impulse;
+use crate::vocabulary::Sample;
 
 pub use writer::{CHUNK_BYTES, Recorder};
 
@@ -91,7 +91,7 @@ pub enum RecordEvent {
     /// What the live IMU stream had put up with by then (after each move on hardware).
     Imu {
         t: f64,
-        health: crate::rig::imu::ImuHealth,
+        health: crate::vocabulary::ImuHealth,
     },
 }
 

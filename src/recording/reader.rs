@@ -16,7 +16,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::{MAGIC, RecordEvent, Recording, RecordingError, on_every_core};
-use crate::rig::Sample;
+use crate::vocabulary::Sample;
 
 /// MCAP opcodes (the spec's record types).
 mod op {

@@ -11,7 +11,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::{FLUSH_EVERY, RecordEvent, RecordingError, TOPICS};
-use crate::rig::Sample;
+use crate::vocabulary::Sample;
 
 /// Largest chunk the recorder lets grow before closing it, bytes of records. A damaged byte
 /// costs its chunk: at 1 kHz this is about half a second of session.

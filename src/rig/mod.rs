@@ -12,20 +12,7 @@ pub mod sim;
 
 use thiserror::Error;
 
-/// One time-stamped sample. Every rig uses one time base: seconds since the session started.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Sample {
-    pub t: f64,
-    /// IMU specific force (gravity included) in the sensor frame, m/s².
-    pub accel: [f64; 3],
-    /// Joint angles as the servos measure them, rad.
-    pub joints: Vec<f64>,
-    /// Joint goals in force at this instant, rad.
-    pub commanded: Vec<f64>,
-    /// True tip position in the arm's plane, m, where the rig knows it (the simulator, a laser
-    /// tracker).
-    pub tip: Option<[f64; 2]>,
-}
+pub use crate::vocabulary::Sample;
 
 /// A joint as the rig reports it.
 #[derive(Debug, Clone, PartialEq)]

@@ -216,7 +216,7 @@ pub struct App {
     /// The file being recorded to, while a recording runs.
     pub recording_to: Option<String>,
     /// Where the replay is, when the workbench plays a recording back (`quell --replay`).
-    pub replay: Option<crate::replay::ReplayStatus>,
+    pub replay: Option<crate::worker::ReplayStatus>,
     /// Commands for the worker, taken by the event loop.
     pub outbox: Vec<Command>,
     /// Set when something visible changed.
@@ -488,7 +488,7 @@ impl App {
     }
 
     /// Plays a recording back: the status bar shows where, and the keys drive the playback.
-    pub fn replaying(&mut self, status: crate::replay::ReplayStatus) {
+    pub fn replaying(&mut self, status: crate::worker::ReplayStatus) {
         self.replay = Some(status);
         self.message =
             "replay: p pause, . next result, < > speed; moves are not sent anywhere".into();
@@ -496,7 +496,7 @@ impl App {
 
     /// The playback keys, in a replay.
     fn playback_key(&mut self, code: KeyCode) -> bool {
-        use crate::replay::Playback;
+        use crate::worker::Playback;
         let playback = match code {
             KeyCode::Char('p' | ' ') => Playback::TogglePause,
             KeyCode::Char('.') => Playback::Step,

@@ -26,24 +26,7 @@ pub struct ImuReading {
     pub filled: bool,
 }
 
-/// What a source has had to put up with so far.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct ImuHealth {
-    /// Readings that arrived and were delivered.
-    pub received: u64,
-    /// Lines that did not parse, or repeated a timestamp (skipped).
-    #[serde(rename = "garbage")]
-    pub garbage_lines: u64,
-    /// Samples the device took that never arrived (from gaps in its timestamps).
-    #[serde(rename = "dropped")]
-    pub dropped_samples: u64,
-    /// Samples filled in across those gaps, on the live path as the CSV path does.
-    pub resampled: u64,
-    /// Samples the device took before the port was opened, discarded.
-    pub stale_on_open: u64,
-    /// FIFO overflows (i2c).
-    pub overflows: u64,
-}
+pub use crate::vocabulary::ImuHealth;
 
 /// Share of a window's samples that are filled in above which the window is flagged, %.
 pub const LOSSY_PCT: f64 = 1.0;
