@@ -20,9 +20,7 @@ pub const LEAD_IN_S: f64 = 0.2;
 const ARRIVAL_TOLERANCE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
 /// Longest wait for the servos to arrive, s.
 const ARRIVAL_TIMEOUT_S: f64 = 20.0;
-/// Longest residual window, s: two minutes hold six periods of the slowest mode a shaper is
-/// designed for, and [`crate::analysis::MAX_WINDOW_SAMPLES`] samples at 8 kHz.
-pub const MAX_WINDOW_S: f64 = 120.0;
+pub use crate::analysis::MAX_WINDOW_S;
 /// Goal streaming rates, Hz: servo buses take goals at a few kHz at most, and below 1 Hz a
 /// step is not streamed at all.
 pub const MIN_CONTROL_RATE_HZ: f64 = 1.0;
@@ -74,14 +72,7 @@ impl MoveSpec {
 
 /// Checks a residual window length, s.
 pub fn check_window(window_s: f64) -> Result<(), MoveError> {
-    if window_s > 0.0 && window_s <= MAX_WINDOW_S {
-        Ok(())
-    } else {
-        Err(MoveError::BadSpec(format!(
-            "the residual window must be more than 0 and at most {MAX_WINDOW_S} s, got {} s",
-            crate::shaping::show(window_s)
-        )))
-    }
+    crate::analysis::check_window(window_s).map_err(MoveError::BadSpec)
 }
 
 /// Checks a goal streaming rate, Hz.

@@ -129,36 +129,7 @@ impl Default for Survey {
     }
 }
 
-/// How shaped moves are designed from the map.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Shaping {
-    #[serde(rename = "type")]
-    pub kind: crate::shaping::ShaperKind,
-    pub damping: DampingPolicy,
-    /// How far outside the map's grid a move may go before it is refused, degrees.
-    pub map_margin_deg: f64,
-}
-
-impl Default for Shaping {
-    fn default() -> Self {
-        Self {
-            kind: crate::shaping::ShaperKind::Zv,
-            damping: DampingPolicy::Measured,
-            map_margin_deg: 10.0,
-        }
-    }
-}
-
-/// Which damping a scheduled shaper uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum DampingPolicy {
-    /// The damping ratio measured at the nodes, interpolated.
-    Measured,
-    /// None: k0 = 1, as the paper assumed for a lightly damped arm.
-    Undamped,
-}
+pub use crate::schedule::{DampingPolicy, Shaping};
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]

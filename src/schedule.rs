@@ -4,7 +4,6 @@
 use thiserror::Error;
 
 use crate::map::{FrequencyMap, MapError};
-use crate::profile;
 use crate::shaping::design::design_with_tolerance;
 use crate::shaping::{Damping, Shaper, ShaperError, ShaperKind, k0_from_zeta, zeta_from_k0};
 
@@ -38,11 +37,42 @@ pub enum ScheduleError {
     Chain(ShaperError),
 }
 
+/// How shaped moves are designed from the map: a profile's `[shaping]` table.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Shaping {
+    #[serde(rename = "type")]
+    pub kind: ShaperKind,
+    pub damping: DampingPolicy,
+    /// How far outside the map's grid a move may go before it is refused, degrees.
+    pub map_margin_deg: f64,
+}
+
+impl Default for Shaping {
+    fn default() -> Self {
+        Self {
+            kind: ShaperKind::Zv,
+            damping: DampingPolicy::Measured,
+            map_margin_deg: 10.0,
+        }
+    }
+}
+
+/// Which damping a scheduled shaper uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DampingPolicy {
+    /// The damping ratio measured at the nodes, interpolated.
+    Measured,
+    /// None: k0 = 1, as the paper assumed for a lightly damped arm.
+    Undamped,
+}
+
 /// How a chain is designed from the map.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Policy {
     pub kind: ShaperKind,
-    pub damping: profile::DampingPolicy,
+    pub damping: DampingPolicy,
     /// How far outside the grid (degrees) the map may extrapolate; `None`: no limit.
     pub margin_deg: Option<f64>,
     pub ei_tolerance: f64,
@@ -51,7 +81,7 @@ pub struct Policy {
 }
 
 impl Policy {
-    pub fn from_profile(p: &profile::Shaping) -> Self {
+    pub fn from_profile(p: &Shaping) -> Self {
         Self {
             kind: p.kind,
             damping: p.damping,
@@ -103,8 +133,8 @@ pub fn chain_at(
     for (k, estimate) in estimates.iter().enumerate() {
         let Some(e) = estimate else { continue };
         let zeta = match policy.damping {
-            profile::DampingPolicy::Measured => e.damping.unwrap_or(0.0),
-            profile::DampingPolicy::Undamped => 0.0,
+            DampingPolicy::Measured => e.damping.unwrap_or(0.0),
+            DampingPolicy::Undamped => 0.0,
         };
         let mode = match &correction {
             Some((factor, k0, w)) => {

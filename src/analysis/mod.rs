@@ -123,6 +123,21 @@ impl Default for AnalysisConfig {
 
 /// Most samples in one window: 17 minutes at 1 kHz; its zero-padded FFT takes about 100 MB.
 pub const MAX_WINDOW_SAMPLES: usize = 1 << 20;
+/// Longest residual window, s: two minutes hold six periods of the slowest mode a shaper is
+/// designed for, and [`MAX_WINDOW_SAMPLES`] samples at 8 kHz.
+pub const MAX_WINDOW_S: f64 = 120.0;
+
+/// Checks a residual window length, s (a map's, a profile's, a move's).
+pub fn check_window(window_s: f64) -> Result<(), String> {
+    if window_s > 0.0 && window_s <= MAX_WINDOW_S {
+        Ok(())
+    } else {
+        Err(format!(
+            "the residual window must be more than 0 and at most {MAX_WINDOW_S} s, got {} s",
+            crate::shaping::show(window_s)
+        ))
+    }
+}
 /// Most modes asked of one window: the longest chain a shaper is built from.
 pub const MAX_MODES: usize = crate::shaping::MAX_CHAIN_MODES;
 /// Most zero padding (FFT length over window length).

@@ -534,7 +534,7 @@ fn check_meta(meta: &Meta) -> Result<(), (&'static str, String)> {
             ),
         ));
     }
-    crate::moves::check_window(meta.window_s).map_err(|e| ("window_s", e.to_string()))?;
+    crate::analysis::check_window(meta.window_s).map_err(|e| ("window_s", e))?;
     Ok(())
 }
 
