@@ -137,11 +137,8 @@ fn every_bad_profile_is_refused_by_move_and_sim_modes() {
         let out = quell(&["--profile", &path, "sim", "modes", "--at", "45,60"]);
         assert_refused(&out, &path, key, message);
     }
-    // Every fixture is in the table.
-    let committed = std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(PROFILES))
-        .unwrap()
-        .count();
-    assert_eq!(committed, BAD_PROFILES.len());
+    // The directory holds more bad profiles than this table: tests/bad_inputs.rs runs every
+    // one (this table's too) from its manifest, bad.toml, and fails on a file it does not list.
 }
 
 #[test]
@@ -283,10 +280,7 @@ const BAD_THEMES: [(&str, &str, &str); 5] = [
 
 #[test]
 fn every_bad_theme_is_refused_before_the_workbench_starts() {
-    let committed = std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(THEMES))
-        .unwrap()
-        .count();
-    assert_eq!(committed, BAD_THEMES.len());
+    // More bad themes lie beside these: tests/bad_inputs.rs runs them all from bad.toml.
     for (name, key, message) in BAD_THEMES {
         let path = format!("{THEMES}/{name}.toml");
         let full = Path::new(env!("CARGO_MANIFEST_DIR")).join(&path);
