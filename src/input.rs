@@ -7,6 +7,15 @@
 use std::io::Read;
 use std::path::Path;
 
+/// `n` and the noun, plural unless one: "1 joint", "2 joints".
+pub fn counted(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
 /// Profiles, themes: hand-written TOML of a few KB.
 pub const CONFIG_MAX_BYTES: u64 = 1 << 20;
 /// Maps: thousands of nodes at most.
@@ -30,9 +39,14 @@ pub fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
         )));
     }
     String::from_utf8(bytes).map_err(|e| {
+        // Where an editor shows it: the line, and the column in characters.
+        let at = e.utf8_error().valid_up_to();
+        let before = String::from_utf8_lossy(&e.as_bytes()[..at]).into_owned();
+        let line = before.matches('\n').count() + 1;
+        let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
         invalid(format!(
-            "not UTF-8 text (an invalid byte at offset {})",
-            e.utf8_error().valid_up_to()
+            "not UTF-8 text (an invalid byte on line {line}, column {column}, offset {at}: \
+             saved as Latin-1?)"
         ))
     })
 }
@@ -109,6 +123,10 @@ mod tests {
                 .to_string()
                 .contains("offset 3")
         );
+        // The line and the column (in characters) an editor shows.
+        std::fs::write(&path, b"a = 1\nname = \"\xe2\x9c\x93 caf\xe9\"").unwrap();
+        let e = read_text(&path, 100).unwrap_err().to_string();
+        assert!(e.contains("on line 2, column 14, offset 21"), "{e}");
         std::fs::write(&path, "ok ✓").unwrap();
         assert_eq!(read_text(&path, 100).unwrap(), "ok ✓");
     }

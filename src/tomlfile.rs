@@ -258,7 +258,17 @@ fn find_key(text: &str, table: &str, key: &str) -> Option<usize> {
             return Some(n + 1);
         }
     }
-    header_line
+    // A key that is itself a table or an array of tables (`[[joints]]`): its first header.
+    let path = if table.is_empty() {
+        key.to_string()
+    } else {
+        format!("{table}.{key}")
+    };
+    header_line.or_else(|| {
+        text.lines()
+            .position(|l| l.trim().starts_with('[') && header_name(l.trim()) == path)
+            .map(|n| n + 1)
+    })
 }
 
 /// `#[serde(deserialize_with = "tomlfile::exactly")]` for a fixed-size array: refuses a list of

@@ -378,7 +378,7 @@ fn commands_refused_for_their_profile_leave_the_servos_untouched() {
         .assert()
         .code(2);
     assert!(
-        stderr_of(&out).contains("the map has 1 joints (shoulder), the profile 2"),
+        stderr_of(&out).contains("the map has 1 joint (shoulder), the profile 2"),
         "{}",
         stderr_of(&out)
     );
@@ -475,7 +475,7 @@ fn a_one_joint_arm_moves_raw_and_shaped_from_its_map_and_refuses_what_needs_two(
     run(&["survey"]).assert().code(2);
     let out = run(&["move", "--to", "30,30"]).assert().code(2);
     assert!(
-        stderr_of(&out).contains("goal has 2 joint angles, the rig has 1 joints"),
+        stderr_of(&out).contains("goal has 2 joint angles, the rig has 1 joint"),
         "{}",
         stderr_of(&out)
     );

@@ -370,7 +370,7 @@ fn move_refuses_bad_requests_with_exit_2() {
     );
     fails_with(
         &["move", "--to", "45"],
-        "goal has 1 joint angles, the rig has 2 joints",
+        "goal has 1 joint angle, the rig has 2 joints",
     );
     fails_with(
         &["move", "--to", "45,45", "--shaper", "zv"],

@@ -124,7 +124,8 @@ pub fn run(args: &AnalyzeArgs) -> Result<(), Failure> {
         .read_to_end(&mut head)
         .map_err(cannot_read)?;
     let named_mcap = args.file.extension().is_some_and(|e| e == "mcap");
-    if head == MAGIC || (head.len() < MAGIC.len() && named_mcap) {
+    // A .mcap file is a recording whatever it holds: its error says so, not a CSV's.
+    if head == MAGIC || named_mcap {
         let mut bytes = head;
         file.read_to_end(&mut bytes).map_err(cannot_read)?;
         let recording = Recording::parse(&bytes, &args.file).map_err(bad_input)?;

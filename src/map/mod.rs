@@ -224,8 +224,8 @@ impl FrequencyMap {
     pub fn check_joints(&self, joints: &[String]) -> Result<(), MapError> {
         if joints.len() != self.joint_count() {
             return Err(MapError::Mismatch(format!(
-                "the map has {} joints ({}), the profile {} ({})",
-                self.joint_count(),
+                "the map has {} ({}), the profile {} ({})",
+                crate::input::counted(self.joint_count(), "joint"),
                 self.meta.joints.join(", "),
                 joints.len(),
                 joints.join(", ")
@@ -549,7 +549,10 @@ fn check_correction(c: &Correction, meta: &Meta) -> Result<(), (&'static str, St
     if c.freq_factor.len() != meta.modes || c.freq_factor.iter().any(|f| !(0.5..=2.0).contains(f)) {
         return Err((
             "freq_factor",
-            format!("needs {} factors within 0.5–2", meta.modes),
+            format!(
+                "needs {} within 0.5–2",
+                crate::input::counted(meta.modes, "factor")
+            ),
         ));
     }
     if c.k0.len() != meta.modes || c.k0.iter().any(|&k| check_k0(k).is_err()) {

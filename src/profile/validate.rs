@@ -512,7 +512,10 @@ impl Profile {
                 return fail(
                     "imu",
                     "kind",
-                    format!("the simulated arm has the simulated IMU, not {other:?}"),
+                    format!(
+                        "the simulated arm has the simulated IMU, not \"{}\"",
+                        format!("{other:?}").to_lowercase()
+                    ),
                 );
             }
             (RigKind::Dynamixel, ImuKind::Sim) => {

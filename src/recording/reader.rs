@@ -649,14 +649,16 @@ impl Faults {
         let mut out = Vec::new();
         if self.nulls > 0 {
             out.push(format!(
-                "{} messages hold non-finite numbers (written as null), read as NaN",
-                self.nulls
+                "{} {} non-finite numbers (written as null), read as NaN",
+                crate::input::counted(self.nulls, "message"),
+                if self.nulls == 1 { "holds" } else { "hold" }
             ));
         }
         if self.unreadable > 0 {
             out.push(format!(
-                "{} messages could not be decoded and were skipped (first: {})",
-                self.unreadable,
+                "{} could not be decoded and {} skipped (first: {})",
+                crate::input::counted(self.unreadable, "message"),
+                if self.unreadable == 1 { "was" } else { "were" },
                 self.first_unreadable.as_deref().unwrap_or("?")
             ));
         }

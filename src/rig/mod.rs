@@ -46,7 +46,11 @@ impl JointInfo {
 /// What went wrong talking to a rig.
 #[derive(Debug, Error, PartialEq)]
 pub enum RigError {
-    #[error("goal has {got} joint angles, the rig has {expected} joints")]
+    #[error(
+        "goal has {}, the rig has {}",
+        crate::input::counted(*got, "joint angle"),
+        crate::input::counted(*expected, "joint")
+    )]
     JointCount { expected: usize, got: usize },
     #[error(
         "joint {joint} ({name}): {}° is outside its limits {min_deg:.1}°..{max_deg:.1}°",
