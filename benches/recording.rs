@@ -8,7 +8,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use quell::analysis::AxisChoice;
-use quell::moves::{MoveSpec, execute};
+use quell::method::moves::{MoveSpec, execute};
 use quell::profile::Profile;
 use quell::recording::{Recorder, Recording};
 use quell::rig::recorded::Recorded;

@@ -2,14 +2,14 @@
 //! state update per IMU sample allocation-free (see the Trace test) and cheap.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use quell::moves::{MoveSpec, execute};
+use quell::method::moves::{MoveSpec, execute};
 use quell::profile::Profile;
 use quell::rig::sim::SimRig;
 use quell::rig::{Pace, Rig};
-use quell::theme::{Palette, Theme};
-use quell::tui::app::App;
-use quell::tui::render;
-use quell::worker::{Event, outcome};
+use quell::workbench::theme::{Palette, Theme};
+use quell::workbench::tui::app::App;
+use quell::workbench::tui::render;
+use quell::workbench::worker::{Event, outcome};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use std::hint::black_box;

@@ -50,57 +50,27 @@
 //! # }
 //! ```
 
-#[cfg(feature = "app")]
-pub mod accel;
 pub mod analysis;
 #[cfg(feature = "app")]
-pub mod cli;
-#[cfg(feature = "app")]
 pub mod emulate;
-#[cfg(feature = "app")]
-pub mod experiment;
 pub mod input;
 pub mod map;
 #[cfg(feature = "app")]
-pub mod moves;
+pub mod method;
 #[cfg(feature = "app")]
 pub mod profile;
 #[cfg(feature = "app")]
 pub mod recording;
 #[cfg(feature = "app")]
-pub mod refine;
-#[cfg(feature = "app")]
-pub mod replay;
-#[cfg(feature = "app")]
 pub mod rig;
 pub mod schedule;
 pub mod shaping;
-#[cfg(feature = "app")]
-pub mod survey;
-#[cfg(feature = "app")]
-pub mod theme;
 pub mod tomlfile;
-#[cfg(feature = "app")]
-pub mod tui;
 #[cfg(feature = "app")]
 pub mod vocabulary;
 #[cfg(feature = "app")]
-pub mod worker;
+pub mod workbench;
 
-/// What the unit tests share.
+/// What the unit tests share (the binary's too).
 #[cfg(test)]
-pub(crate) mod testing {
-    /// A proptest configuration of `cases` cases whose failures are kept under
-    /// `tests/proptest-regressions/` (the repository's top level holds no other folders).
-    pub fn proptest_cases(cases: u32) -> proptest::test_runner::Config {
-        proptest::test_runner::Config {
-            cases,
-            failure_persistence: Some(Box::new(
-                proptest::test_runner::FileFailurePersistence::SourceParallel(
-                    "tests/proptest-regressions",
-                ),
-            )),
-            ..proptest::test_runner::Config::default()
-        }
-    }
-}
+pub(crate) mod testing;

@@ -1,3 +1,9 @@
+//! The `quell` command: the workbench and every headless command, on the library.
+
+mod cli;
+#[cfg(test)]
+mod testing;
+
 fn main() -> std::process::ExitCode {
-    quell::cli::main()
+    cli::main()
 }

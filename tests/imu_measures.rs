@@ -2,7 +2,7 @@
 //! the accelerometer alone, against the simulator's truth channel, and the real-arm path
 //! (`[sim] truth = false`) through the binary.
 
-use quell::moves::{MoveSpec, Phase, Residual, execute, execute_measured, measure};
+use quell::method::moves::{MoveSpec, Phase, Residual, execute, execute_measured, measure};
 use quell::profile::Profile;
 use quell::rig::sim::SimRig;
 use quell::rig::{Pace, Rig};
@@ -183,7 +183,7 @@ fn a_settling_the_window_cannot_tell_is_watched_for() {
     let (short, phases) = raw_c(profile.analysis.window_s);
     let (long, _) = raw_c(60.0);
     let watched = short.settle_watched_s.expect("watched past the window");
-    assert!(watched > 0.0 && watched <= quell::moves::MAX_WATCH_S);
+    assert!(watched > 0.0 && watched <= quell::method::moves::MAX_WATCH_S);
     assert!(
         matches!(phases.last(), Some(Phase::Watching { .. })),
         "{phases:?}"
@@ -286,10 +286,10 @@ fn the_settling_band_is_checked_and_used() {
 /// IMU's estimate, and the reduction shows.
 #[test]
 fn the_workbench_reduction_comes_from_the_imu_without_truth() {
-    use quell::survey::{SurveyPlan, run};
-    use quell::theme::{Palette, Theme};
-    use quell::tui::app::App;
-    use quell::worker::{Event, outcome};
+    use quell::method::survey::{SurveyPlan, run};
+    use quell::workbench::theme::{Palette, Theme};
+    use quell::workbench::tui::app::App;
+    use quell::workbench::worker::{Event, outcome};
 
     let p = Profile::load(std::path::Path::new(NO_TRUTH)).unwrap();
     let plan =

@@ -1,7 +1,7 @@
 //! The whole chain on the simulated arm: oracle-tuned ZV shaping through the move executor.
 
 use quell::analysis::AnalysisConfig;
-use quell::moves::{MoveSpec, execute, measure};
+use quell::method::moves::{MoveSpec, execute, measure};
 use quell::profile::Profile;
 use quell::rig::sim::SimRig;
 use quell::rig::{Pace, Rig};

@@ -284,9 +284,9 @@ fn every_bad_theme_is_refused_before_the_workbench_starts() {
     for (name, key, message) in BAD_THEMES {
         let path = format!("{THEMES}/{name}.toml");
         let full = Path::new(env!("CARGO_MANIFEST_DIR")).join(&path);
-        let e = quell::theme::Theme::resolve(
+        let e = quell::workbench::theme::Theme::resolve(
             Some(full.to_str().unwrap()),
-            quell::theme::Palette::Ansi16,
+            quell::workbench::theme::Palette::Ansi16,
         )
         .unwrap_err();
         let head = format!("{}:{}: ", full.display(), marked_line(&path));

@@ -405,7 +405,7 @@ const DATA_END: u8 = 0x0F;
 /// The session the fixtures hold: a recorded raw move of the simulated arm, with a chunk
 /// closed every 25 samples (as the 250 ms flush does at 100 Hz).
 fn record_intact(path: &Path, nan: bool) {
-    use quell::moves::{MoveSpec, execute};
+    use quell::method::moves::{MoveSpec, execute};
     use quell::profile::Profile;
     use quell::recording::{RecordEvent, Recorder};
     use quell::rig::Pace;

@@ -1,13 +1,13 @@
 //! The paper's method end to end on the simulated arm: survey → map → scheduled shaping.
 
-use quell::experiment::{PAPER, Setup, residual_mm, robustness, table};
 use quell::map::FrequencyMap;
+use quell::method::experiment::{PAPER, Setup, residual_mm, robustness, table};
+use quell::method::survey::{SurveyPlan, run};
 use quell::profile::Profile;
 use quell::rig::sim::SimRig;
 use quell::rig::{Pace, Rig};
 use quell::schedule::{Policy, chain_of};
 use quell::shaping::ShaperKind;
-use quell::survey::{SurveyPlan, run};
 use std::sync::OnceLock;
 
 fn profile() -> Profile {
@@ -160,8 +160,16 @@ fn refinement_beats_the_paper_at_every_pose_within_30_trials() {
     let mut rig = rig();
     let mut rows = table(&mut rig, &map, &policy, &setup()).unwrap();
     let band = (p.analysis.band_hz[0], p.analysis.band_hz[1]);
-    quell::experiment::refine_rows(&mut rig, &mut map, &policy, &setup(), band, 30, &mut rows)
-        .unwrap();
+    quell::method::experiment::refine_rows(
+        &mut rig,
+        &mut map,
+        &policy,
+        &setup(),
+        band,
+        30,
+        &mut rows,
+    )
+    .unwrap();
     let mut sum = 0.0;
     for (row, paper) in rows.iter().zip(PAPER) {
         let refined = row.refined_reduction_pct.unwrap();
@@ -205,7 +213,7 @@ fn a_recorded_survey_replayed_yields_the_live_map() {
     recorded.finish().unwrap().unwrap();
     let recording = Recording::read(&path).unwrap();
     assert_eq!(recording.warning, None);
-    let replayed = quell::survey::from_recording(&recording, &p, "replay".into()).unwrap();
+    let replayed = quell::method::survey::from_recording(&recording, &p, "replay".into()).unwrap();
     assert_eq!(replayed.nodes_recorded, 9);
     assert_eq!(replayed.map.nodes(), live.map.nodes(), "bit for bit");
     assert_eq!(replayed.map.meta.axes_deg, live.map.meta.axes_deg);
@@ -214,7 +222,7 @@ fn a_recorded_survey_replayed_yields_the_live_map() {
     let bytes = std::fs::read(&path).unwrap();
     let cut = Recording::parse(&bytes[..bytes.len() / 2], &path).unwrap();
     assert!(cut.warning.is_some());
-    let partial = quell::survey::from_recording(&cut, &p, "cut".into()).unwrap();
+    let partial = quell::method::survey::from_recording(&cut, &p, "cut".into()).unwrap();
     assert!(
         (3..9).contains(&partial.nodes_recorded),
         "{}",

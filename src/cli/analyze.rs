@@ -9,9 +9,9 @@ use clap::Args;
 use serde::Serialize;
 
 use super::{Failure, bad_input, emit, json, parse_band};
-use crate::accel::{AccelUnit, read_csv_from};
-use crate::analysis::{AnalysisConfig, Analyzer, Axis, AxisChoice, Mode};
-use crate::recording::{MAGIC, Recording};
+use quell::analysis::{AnalysisConfig, Analyzer, Axis, AxisChoice, Mode};
+use quell::recording::csv::{AccelUnit, read_csv_from};
+use quell::recording::{MAGIC, Recording};
 
 #[derive(Debug, Args)]
 pub struct AnalyzeArgs {
@@ -69,7 +69,7 @@ fn run_recording(
     // The recorded profile is outside input like any: held to the same bounds as in --replay.
     if let Some((profile, toml)) = recording.profile() {
         let origin = format!("{name} (profile '{profile}')");
-        crate::profile::Profile::parse(toml, &origin).map_err(bad_input)?;
+        quell::profile::Profile::parse(toml, &origin).map_err(bad_input)?;
     }
     if recording.sample_rate_hz().is_none() {
         return Err(bad_input(anyhow::anyhow!("{name}: no IMU samples")));

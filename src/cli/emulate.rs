@@ -8,10 +8,10 @@ use anyhow::{Context, anyhow};
 use clap::Args;
 
 use super::{Failure, bad_input};
-use crate::emulate::coupled::{ImuFaults, SimCoupling};
-use crate::emulate::fault::Fault;
-use crate::emulate::{Emulator, servos_of};
-use crate::profile::Profile;
+use quell::emulate::coupled::{ImuFaults, SimCoupling};
+use quell::emulate::fault::Fault;
+use quell::emulate::{Emulator, servos_of};
+use quell::profile::Profile;
 
 #[derive(Debug, Args)]
 pub struct EmulateArgs {
@@ -103,7 +103,7 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
     // The link claimed first: a second emulator on a served link must leave everything alone.
     // It is made only when serving starts, so that a client never finds a bus that is not
     // answering yet.
-    let (pty, mut link) = crate::emulate::claim(&args.link)
+    let (pty, mut link) = quell::emulate::claim(&args.link)
         .with_context(|| format!("virtual bus at {}", args.link.display()))
         .map_err(Failure::Runtime)?;
     let log = match &args.log {
@@ -129,7 +129,7 @@ pub fn run(args: &EmulateArgs, profile: Option<&str>) -> Result<(), Failure> {
             format!(
                 "{} ({})",
                 s.id(),
-                crate::rig::dynamixel::control::model_name(s.model())
+                quell::rig::dynamixel::control::model_name(s.model())
             )
         })
         .collect();

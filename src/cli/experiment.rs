@@ -12,17 +12,17 @@ use super::survey::{plan, survey};
 use super::table::Table;
 use super::terminal::shown;
 use super::{Failure, bad_input, emit, first_failure, json, move_failure, recording_path};
-use crate::experiment::{
+use quell::map::FrequencyMap;
+use quell::method::experiment::{
     ExperimentError, PAPER, Robustness, Row, START_DEG, Setup, refine_rows_told, robustness_into,
     table_into,
 };
-use crate::map::FrequencyMap;
-use crate::profile::Profile;
-use crate::refine::RefineError;
-use crate::rig::Rig;
-use crate::schedule::Policy;
-use crate::shaping::ShaperKind;
-use crate::survey::SurveyPlan;
+use quell::method::refine::RefineError;
+use quell::method::survey::SurveyPlan;
+use quell::profile::Profile;
+use quell::rig::Rig;
+use quell::schedule::Policy;
+use quell::shaping::ShaperKind;
 
 #[derive(Debug, Args)]
 pub struct ExperimentArgs {
@@ -120,7 +120,7 @@ fn measure(
         other => Failure::Runtime(other.into()),
     };
     let progress = super::progress::Progress::new("experiment");
-    let mut told = |step: crate::experiment::Step| progress.line(&step.to_string());
+    let mut told = |step: quell::method::experiment::Step| progress.line(&step.to_string());
     table_into(rig, map, policy, &setup, &mut done.rows, &mut told).map_err(failure)?;
     // The sweep reads the map as given: after this run's refinement its corrections would
     // hide the very frequency error the sweep puts in.
@@ -181,7 +181,7 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
     }
     if let (MapSource::Given(map), Some(path)) = (&source, &args.map) {
         for p in &PAPER {
-            crate::schedule::chain_at(map, &p.to_deg, &policy).map_err(|e| {
+            quell::schedule::chain_at(map, &p.to_deg, &policy).map_err(|e| {
                 bad_input(anyhow::anyhow!(
                     "{}: pose {}: {e}",
                     shown(&path.display().to_string()),

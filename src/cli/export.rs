@@ -9,7 +9,7 @@ use clap::Args;
 use super::output::{Files, replace};
 use super::terminal::shown;
 use super::{Failure, bad_input};
-use crate::recording::Recording;
+use quell::recording::Recording;
 
 #[derive(Debug, Args)]
 pub struct ExportArgs {

@@ -217,17 +217,17 @@ pub fn main() -> ExitCode {
 
 /// Refuses a measuring command (survey, experiment, refine) on a rig without an IMU before the
 /// rig is opened: on hardware, opening it switches the torque on.
-pub(crate) fn refuse_without_imu(profile: &crate::profile::Profile) -> Result<(), Failure> {
-    if profile.imu.kind == crate::profile::ImuKind::None {
-        return Err(bad_input(crate::moves::MoveError::NoImu));
+pub(crate) fn refuse_without_imu(profile: &quell::profile::Profile) -> Result<(), Failure> {
+    if profile.imu.kind == quell::profile::ImuKind::None {
+        return Err(bad_input(quell::method::moves::MoveError::NoImu));
     }
     Ok(())
 }
 
 /// Refuses a hardware IMU whose device is not there before the servos are opened (and torque
 /// switched on); only the path is checked: opening a serial bridge can reset its board.
-fn refuse_missing_imu_device(profile: &crate::profile::Profile) -> Result<(), Failure> {
-    use crate::profile::ImuKind;
+fn refuse_missing_imu_device(profile: &quell::profile::Profile) -> Result<(), Failure> {
+    use quell::profile::ImuKind;
     let device = match profile.imu.kind {
         ImuKind::Serial => profile.imu.port.clone(),
         ImuKind::I2c => Some(profile.imu.i2c_bus.clone()),
@@ -253,19 +253,19 @@ fn refuse_missing_imu_device(profile: &crate::profile::Profile) -> Result<(), Fa
 
 /// The rig a profile describes, running as fast as it can (headless commands).
 pub(crate) fn open_rig(
-    profile: &crate::profile::Profile,
-) -> Result<Box<dyn crate::rig::Rig + Send>, Failure> {
-    open_rig_paced(profile, crate::rig::Pace::AsFastAsPossible)
+    profile: &quell::profile::Profile,
+) -> Result<Box<dyn quell::rig::Rig + Send>, Failure> {
+    open_rig_paced(profile, quell::rig::Pace::AsFastAsPossible)
 }
 
 /// The rig a profile describes; `pace` applies to the simulator (hardware runs in real time).
 pub(crate) fn open_rig_paced(
-    profile: &crate::profile::Profile,
-    pace: crate::rig::Pace,
-) -> Result<Box<dyn crate::rig::Rig + Send>, Failure> {
+    profile: &quell::profile::Profile,
+    pace: quell::rig::Pace,
+) -> Result<Box<dyn quell::rig::Rig + Send>, Failure> {
     match profile.rig.kind {
-        crate::profile::RigKind::Sim => crate::rig::sim::SimRig::new(profile, pace)
-            .map(|r| Box::new(r) as Box<dyn crate::rig::Rig + Send>)
+        quell::profile::RigKind::Sim => quell::rig::sim::SimRig::new(profile, pace)
+            .map(|r| Box::new(r) as Box<dyn quell::rig::Rig + Send>)
             .ok_or_else(|| {
                 bad_input(anyhow::anyhow!(
                     "profile '{}' has no [sim] table",
@@ -274,18 +274,18 @@ pub(crate) fn open_rig_paced(
             }),
         // A device that is missing, silent or wrong is a runtime failure (exit 1); a profile
         // the rig cannot run safely is bad input.
-        crate::profile::RigKind::Dynamixel => refuse_missing_imu_device(profile).and_then(|()| {
-            crate::rig::hardware::HardwareRig::open_with(
+        quell::profile::RigKind::Dynamixel => refuse_missing_imu_device(profile).and_then(|()| {
+            quell::rig::hardware::HardwareRig::open_with(
                 profile,
                 PORT_OVERRIDE.get().map(String::as_str),
                 match RECOVER.get() {
-                    Some(true) => crate::rig::dynamixel::servos::OutsideLimits::Recover,
-                    _ => crate::rig::dynamixel::servos::OutsideLimits::Refuse,
+                    Some(true) => quell::rig::dynamixel::servos::OutsideLimits::Recover,
+                    _ => quell::rig::dynamixel::servos::OutsideLimits::Refuse,
                 },
             )
-            .map(|r| Box::new(r) as Box<dyn crate::rig::Rig + Send>)
+            .map(|r| Box::new(r) as Box<dyn quell::rig::Rig + Send>)
             .map_err(|e| match e {
-                crate::rig::RigError::Profile(_) => bad_input(e),
+                quell::rig::RigError::Profile(_) => bad_input(e),
                 e => Failure::Runtime(e.into()),
             })
         }),
@@ -296,7 +296,7 @@ pub(crate) fn open_rig_paced(
 pub(crate) fn recording_path(record: Option<&std::path::Path>) -> Option<std::path::PathBuf> {
     record.map(|path| {
         if path.as_os_str().is_empty() || path == std::path::Path::new("-") {
-            crate::recording::default_path()
+            quell::recording::default_path()
         } else {
             path.to_owned()
         }
@@ -306,14 +306,14 @@ pub(crate) fn recording_path(record: Option<&std::path::Path>) -> Option<std::pa
 /// The rig a profile describes, recording to `record` where `--record` asks for it (see
 /// [`recording_path`]).
 pub(crate) fn open_recorded_rig(
-    profile: &crate::profile::Profile,
+    profile: &quell::profile::Profile,
     record: Option<&std::path::Path>,
-) -> Result<crate::rig::recorded::Recorded<Box<dyn crate::rig::Rig + Send>>, Failure> {
+) -> Result<quell::rig::recorded::Recorded<Box<dyn quell::rig::Rig + Send>>, Failure> {
     let rig = open_rig(profile)?;
     let recorder = match recording_path(record) {
         None => None,
         Some(path) => {
-            let r = crate::recording::Recorder::create(
+            let r = quell::recording::Recorder::create(
                 &path,
                 &profile.name,
                 &profile.source,
@@ -327,14 +327,14 @@ pub(crate) fn open_recorded_rig(
             Some(r)
         }
     };
-    Ok(crate::rig::recorded::Recorded::new(rig, recorder))
+    Ok(quell::rig::recorded::Recorded::new(rig, recorder))
 }
 
 /// Closes a command's recording; a write failure on the way, or in closing, is the command's
 /// failure (exit 1). Call it once the command's outputs are written: the recording's failure
 /// must not cost them.
-pub(crate) fn finish_recording<R: crate::rig::Rig>(
-    rig: &mut crate::rig::recorded::Recorded<R>,
+pub(crate) fn finish_recording<R: quell::rig::Rig>(
+    rig: &mut quell::rig::recorded::Recorded<R>,
 ) -> Result<(), Failure> {
     rig.close().map_err(|e| Failure::Runtime(e.into()))
 }
@@ -343,20 +343,20 @@ pub(crate) fn finish_recording<R: crate::rig::Rig>(
 /// (or the file has none).
 pub(crate) fn recorded_profile(
     file: &std::path::Path,
-    recording: &crate::recording::Recording,
+    recording: &quell::recording::Recording,
     spec: Option<&str>,
-) -> Result<crate::profile::Profile, Failure> {
+) -> Result<quell::profile::Profile, Failure> {
     match (spec, recording.profile()) {
         (None, Some((name, toml))) => {
             let origin = format!("{} (profile '{name}')", file.display());
-            crate::profile::Profile::parse(toml, &origin).map_err(bad_input)
+            quell::profile::Profile::parse(toml, &origin).map_err(bad_input)
         }
-        (spec, _) => crate::profile::Profile::resolve(spec).map_err(bad_input),
+        (spec, _) => quell::profile::Profile::resolve(spec).map_err(bad_input),
     }
 }
 
 /// A failed move: the request's fault (exit 2) or the rig's (exit 1).
-pub(crate) fn move_failure(e: crate::moves::MoveError) -> Failure {
+pub(crate) fn move_failure(e: quell::method::moves::MoveError) -> Failure {
     if e.is_bad_input() {
         bad_input(e)
     } else {

@@ -11,16 +11,16 @@ use super::session::Session;
 use super::shaper::{ModeArgs, design_chain};
 use super::terminal::shown;
 use super::{Failure, Pose, bad_input, emit, json, move_failure, recording_path};
-use crate::map::FrequencyMap;
-use crate::moves::{Measured, MoveError, MoveSpec, Phase, Residual, execute_measured};
+use quell::map::FrequencyMap;
+use quell::method::moves::{Measured, MoveError, MoveSpec, Phase, Residual, execute_measured};
 
 /// How often a long settling wait says it is still waiting, s.
 const HEARTBEAT_S: f64 = 5.0;
-use crate::profile::Profile;
-use crate::rig::{ControlStats, JointInfo, Rig, check_goal};
-use crate::schedule::{ChainMode, Policy, chain_at};
-use crate::shaping::design::EI_DEFAULT_TOLERANCE;
-use crate::shaping::{Impulse, ShaperKind};
+use quell::profile::Profile;
+use quell::rig::{ControlStats, JointInfo, Rig, check_goal};
+use quell::schedule::{ChainMode, Policy, chain_at};
+use quell::shaping::design::EI_DEFAULT_TOLERANCE;
+use quell::shaping::{Impulse, ShaperKind};
 
 #[derive(Debug, Args)]
 pub struct MoveArgs {
@@ -79,7 +79,7 @@ struct Report {
     control: Option<ControlStats>,
     /// What the live IMU stream put up with over the session (hardware).
     #[serde(skip_serializing_if = "Option::is_none")]
-    imu: Option<crate::rig::imu::ImuHealth>,
+    imu: Option<quell::rig::imu::ImuHealth>,
     /// Rig time simulated per second of wall time.
     #[serde(skip_serializing_if = "Option::is_none")]
     sim_speed_x: Option<f64>,
@@ -142,7 +142,8 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let kind = shaper_kind(args, &profile)?;
     let window_s = args.window.unwrap_or(profile.analysis.window_s);
-    crate::moves::check_window(window_s).map_err(|e| bad_input(anyhow!("--window: {e}")))?;
+    quell::method::moves::check_window(window_s)
+        .map_err(|e| bad_input(anyhow!("--window: {e}")))?;
     let from_deg: Vec<f64> = args.from.as_ref().map_or_else(
         || profile.joints.iter().map(|j| j.home_deg).collect(),
         |p| p.0.clone(),
@@ -191,11 +192,11 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     // Settling on hardware waits for stillness, up to a minute: a line every few seconds
     // says it is still waiting, and for how long at most.
     let waiting_since = std::cell::Cell::new(None::<(Instant, Instant)>);
-    let mut heartbeat = |_: &[crate::rig::Sample]| {
+    let mut heartbeat = |_: &[quell::rig::Sample]| {
         if let Some((since, told)) = waiting_since.get()
             && told.elapsed().as_secs_f64() >= HEARTBEAT_S
         {
-            let left = crate::rig::hardware::STILL_TIMEOUT_S - since.elapsed().as_secs_f64();
+            let left = quell::rig::hardware::STILL_TIMEOUT_S - since.elapsed().as_secs_f64();
             progress.line(&format!(
                 "still settling: waiting for the arm to be still, at most {:.0} s more",
                 left.max(0.0)
@@ -318,7 +319,7 @@ fn settle_note(res: &Residual) -> String {
     } else if res.settle_s.is_none() && !res.modes.is_empty() {
         notes.push(format!(
             "a mode did not decay within the window, nor in {:.0} s past it",
-            crate::moves::MAX_WATCH_S
+            quell::method::moves::MAX_WATCH_S
         ));
     }
     if res.settle_extrapolated {

@@ -73,9 +73,9 @@ impl Files {
     /// The profile file `spec` names, if it names one (a built-in profile is no file).
     pub fn profile(self, spec: Option<&str>) -> Self {
         // As `Profile::resolve` finds it (a built-in profile is no file).
-        let path = spec.and_then(|s| match crate::profile::locate(s)? {
-            crate::profile::Location::File(path) => Some(path),
-            crate::profile::Location::BuiltIn(_) => None,
+        let path = spec.and_then(|s| match quell::profile::locate(s)? {
+            quell::profile::Location::File(path) => Some(path),
+            quell::profile::Location::BuiltIn(_) => None,
         });
         self.input("--profile", path.as_deref())
     }
@@ -231,7 +231,7 @@ fn has_room(dir: &Path) -> Result<(), String> {
     if free < MIN_FREE_BYTES {
         return Err(format!(
             "the filesystem is full ({} free, No space left on device)",
-            crate::input::human_bytes(free)
+            quell::input::human_bytes(free)
         ));
     }
     Ok(())
@@ -250,13 +250,13 @@ fn free_bytes(dir: &Path) -> std::io::Result<u64> {
     Ok(stat.f_bavail as u64 * stat.f_frsize as u64)
 }
 
-pub(crate) use crate::map::store::replace;
+pub(crate) use quell::map::store::replace;
 
 /// Writes a map (or a report) to `path` for `flag`, naming the file and the OS cause on failure.
 pub(crate) fn write_map(
     flag: &str,
     path: &Path,
-    map: &crate::map::FrequencyMap,
+    map: &quell::map::FrequencyMap,
 ) -> Result<(), Failure> {
     replace(path, map.to_toml().as_bytes()).map_err(|e| {
         Failure::Runtime(anyhow::Error::new(e).context(format!(

@@ -7,7 +7,7 @@ use serde::Serialize;
 use super::table::Table;
 use super::terminal::shown;
 use super::{Failure, emit, json};
-use crate::profile::{Listed, list, search_dirs};
+use quell::profile::{Listed, list, search_dirs};
 
 #[derive(Debug, Args)]
 pub struct ProfilesArgs {

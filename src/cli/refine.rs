@@ -11,12 +11,12 @@ use super::output::{Files, write_map};
 use super::session::Session;
 use super::terminal::shown;
 use super::{Failure, Pose, bad_input, emit, first_failure, json};
-use crate::profile::Profile;
-use crate::refine::RefineError;
-use crate::refine::{RefineSetup, refine};
-use crate::rig::Rig;
-use crate::schedule::{ChainMode, Policy, chain_at};
-use crate::shaping::ShaperKind;
+use quell::method::refine::RefineError;
+use quell::method::refine::{RefineSetup, refine};
+use quell::profile::Profile;
+use quell::rig::Rig;
+use quell::schedule::{ChainMode, Policy, chain_at};
+use quell::shaping::ShaperKind;
 
 #[derive(Debug, Args)]
 pub struct RefineArgs {
@@ -160,7 +160,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
 }
 
 /// A trial's progress line: `trial k/N: IMU score S mm, best B mm`.
-pub(crate) fn trial_line(t: &crate::refine::Trial) -> String {
+pub(crate) fn trial_line(t: &quell::method::refine::Trial) -> String {
     format!(
         "trial {}/{}: IMU score {:.2} mm, best {:.2} mm",
         t.trial, t.of, t.score_mm, t.best_mm

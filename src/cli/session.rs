@@ -18,9 +18,9 @@ use anyhow::anyhow;
 
 use super::terminal::shown;
 use super::{Failure, finish_recording, open_recorded_rig};
-use crate::recording::RecordEvent;
-use crate::rig::recorded::Recorded;
-use crate::rig::{ControlStats, JointInfo, Rig, RigError, Sample};
+use quell::recording::RecordEvent;
+use quell::rig::recorded::Recorded;
+use quell::rig::{ControlStats, JointInfo, Rig, RigError, Sample};
 
 /// The signals a headless command stops on.
 const SIGNALS: [i32; 3] = [
@@ -100,7 +100,7 @@ pub(crate) struct Ending {
 impl Session {
     /// Opens the profile's rig, recording to `record` (a path already resolved by
     /// [`super::recording_path`] and checked).
-    pub fn open(profile: &crate::profile::Profile, record: Option<&Path>) -> Result<Self, Failure> {
+    pub fn open(profile: &quell::profile::Profile, record: Option<&Path>) -> Result<Self, Failure> {
         let signals = Signals::catch();
         let rig = open_recorded_rig(profile, record)?;
         Ok(Self {
@@ -279,7 +279,7 @@ impl Rig for Session {
     fn control_stats(&self) -> Option<ControlStats> {
         self.rig.control_stats()
     }
-    fn imu_health(&self) -> Option<crate::rig::imu::ImuHealth> {
+    fn imu_health(&self) -> Option<quell::rig::imu::ImuHealth> {
         self.rig.imu_health()
     }
     fn imu_filled_between(&self, from_s: f64, to_s: f64) -> Option<usize> {

@@ -6,8 +6,8 @@ use serde::Serialize;
 
 use super::table::Table;
 use super::{Failure, bad_input, emit, json};
-use crate::shaping::design::{EI_DEFAULT_TOLERANCE, design_with_tolerance};
-use crate::shaping::{
+use quell::shaping::design::{EI_DEFAULT_TOLERANCE, design_with_tolerance};
+use quell::shaping::{
     Damping, Impulse, MAX_CHAIN_MODES, Shaper, ShaperKind, k0_from_zeta, zeta_from_k0,
 };
 

@@ -6,11 +6,11 @@ use serde::Serialize;
 
 use super::table::Table;
 use super::{Failure, Pose, bad_input, emit, json};
-use crate::profile::Profile;
-use crate::rig::check_goal;
-use crate::rig::sim::SimRig;
-use crate::rig::sim::arm::LinearMode;
-use crate::rig::{Pace, Rig};
+use quell::profile::Profile;
+use quell::rig::check_goal;
+use quell::rig::sim::SimRig;
+use quell::rig::sim::arm::LinearMode;
+use quell::rig::{Pace, Rig};
 
 #[derive(Debug, Args)]
 pub struct SimArgs {

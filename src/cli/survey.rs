@@ -13,13 +13,13 @@ use super::terminal::shown;
 use super::{
     Failure, bad_input, emit, first_failure, json, move_failure, parse_angles, recording_path,
 };
-use crate::analysis::Mode;
-use crate::map::store::profile_map_path;
-use crate::map::{FrequencyMap, grid_points};
-use crate::profile::Profile;
-use crate::recording::Recording;
-use crate::rig::Rig;
-use crate::survey::{NodeDone, SurveyPlan, map_of, run};
+use quell::analysis::Mode;
+use quell::map::store::profile_map_path;
+use quell::map::{FrequencyMap, grid_points};
+use quell::method::survey::{NodeDone, SurveyPlan, map_of, run};
+use quell::profile::Profile;
+use quell::recording::Recording;
+use quell::rig::Rig;
 
 #[derive(Debug, Args)]
 pub struct SurveyArgs {
@@ -201,7 +201,7 @@ fn replayed(
     }
     let profile = super::recorded_profile(file, &recording, profile)?;
     let source = format!("survey replayed from {}", file.display());
-    let r = crate::survey::from_recording(&recording, &profile, source)
+    let r = quell::method::survey::from_recording(&recording, &profile, source)
         .map_err(|e| bad_input(anyhow!("{name}: {e}")))?;
     let total = grid_points(&r.map.meta.axes_deg).len();
     if r.nodes_recorded < total {

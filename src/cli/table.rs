@@ -44,7 +44,7 @@ impl Table {
 }
 
 /// The modes of a window, one row each.
-pub fn modes(modes: &[crate::analysis::Mode]) -> String {
+pub fn modes(modes: &[quell::analysis::Mode]) -> String {
     let mut t = Table::new([
         "mode",
         "freq (Hz)",

@@ -8,7 +8,7 @@ pub(crate) const MAX_ERROR_CHARS: usize = 2000;
 /// Characters of a name (a path) shown at most.
 pub(crate) const MAX_NAME_CHARS: usize = 300;
 
-use crate::input::escaped;
+use quell::input::escaped;
 
 /// A name (a path, a profile name) for a message, escaped and capped at [`MAX_NAME_CHARS`].
 pub(crate) fn shown(name: &str) -> String {
@@ -24,8 +24,8 @@ pub(crate) fn message(text: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::input::is_unsafe;
     use proptest::prelude::*;
+    use quell::input::is_unsafe;
 
     #[test]
     fn escape_sequences_are_shown_not_obeyed() {

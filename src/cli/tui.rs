@@ -8,14 +8,14 @@ use clap::Args;
 
 use super::moves::load_map;
 use super::{Failure, USAGE, bad_input};
-use crate::map::FrequencyMap;
-use crate::map::store::profile_map_path;
-use crate::profile::Profile;
-use crate::recording::Recording;
-use crate::rig::Pace;
-use crate::theme::{Palette, Theme};
-use crate::tui::app::App;
-use crate::worker::Worker;
+use quell::map::FrequencyMap;
+use quell::map::store::profile_map_path;
+use quell::profile::Profile;
+use quell::recording::Recording;
+use quell::rig::Pace;
+use quell::workbench::theme::{Palette, Theme};
+use quell::workbench::tui::app::App;
+use quell::workbench::worker::Worker;
 
 #[derive(Debug, Args)]
 pub struct TuiArgs {
@@ -76,10 +76,10 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
             (app, worker)
         }
         Some((file, recording)) => {
-            let status = crate::worker::ReplayStatus {
+            let status = quell::workbench::worker::ReplayStatus {
                 t: 0.0,
                 end_s: recording.samples.last().map_or(0.0, |s| s.t),
-                speed: crate::worker::Speed::Times(1.0),
+                speed: quell::workbench::worker::Speed::Times(1.0),
                 paused: false,
                 finished: false,
             };
@@ -95,7 +95,7 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
             (app, worker)
         }
     };
-    crate::tui::run(app, worker).map_err(Failure::Runtime)
+    quell::workbench::tui::run(app, worker).map_err(Failure::Runtime)
 }
 
 /// The map the workbench starts with, and where it keeps it: `--map` (loaded when it exists),

@@ -14,6 +14,7 @@
 //! hold one. Refusing them would end the recording at the moment something odd happened, when
 //! it matters most.
 
+pub mod csv;
 mod reader;
 mod writer;
 
@@ -378,7 +379,7 @@ fn default_path_in(dir: &Path, now: std::time::SystemTime) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::moves::{MoveSpec, execute};
+    use crate::method::moves::{MoveSpec, execute};
     use crate::profile::Profile;
     use crate::rig::Pace;
     use crate::rig::sim::SimRig;

@@ -123,7 +123,7 @@ impl<R: Rig> Rig for Recorded<R> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::moves::{MoveSpec, execute};
+    use crate::method::moves::{MoveSpec, execute};
     use crate::profile::Profile;
     use crate::rig::Pace;
     use crate::rig::sim::SimRig;

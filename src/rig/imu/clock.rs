@@ -348,7 +348,8 @@ pub fn fill_gap(
     (1..=missing)
         .map(|k| {
             let frac = k as f64 / (missing + 1) as f64;
-            let value = std::array::from_fn(|c| crate::accel::lerp(last.1[c], next.1[c], frac));
+            let value =
+                std::array::from_fn(|c| crate::recording::csv::lerp(last.1[c], next.1[c], frac));
             (last.0 + k as f64 * step, value)
         })
         .collect()

@@ -294,14 +294,14 @@ fn a_blown_up_integration_fails_the_move_instead_of_reporting_nonsense() {
         let sim = p.sim.as_mut().unwrap();
         sim.stiffness_nm_per_rad = [1e300, 1e300];
     });
-    let spec = crate::moves::MoveSpec {
+    let spec = crate::method::moves::MoveSpec {
         from: deg(0.0, 0.0).to_vec(),
         to: deg(30.0, 30.0).to_vec(),
         shaper: None,
         window_s: 2.0,
         control_rate_hz: 200.0,
     };
-    let e = crate::moves::execute(&mut rig, &spec).unwrap_err();
+    let e = crate::method::moves::execute(&mut rig, &spec).unwrap_err();
     assert!(!e.is_bad_input(), "{e}");
     let shown = e.to_string();
     assert!(

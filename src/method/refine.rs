@@ -7,7 +7,7 @@
 use realfft::RealFftPlanner;
 
 use crate::map::{Correction, FrequencyMap};
-use crate::moves::{MoveSpec, Residual, execute, measure, window_quality};
+use crate::method::moves::{MoveSpec, Residual, execute, measure, window_quality};
 use crate::rig::{Rig, Sample};
 use crate::schedule::{ChainMode, Policy, chain_at, chain_of};
 use crate::shaping::zeta_from_k0;
@@ -116,7 +116,7 @@ pub struct Trial {
 #[derive(Debug, thiserror::Error)]
 pub enum RefineError {
     #[error(transparent)]
-    Move(#[from] crate::moves::MoveError),
+    Move(#[from] crate::method::moves::MoveError),
     #[error(transparent)]
     Schedule(#[from] crate::schedule::ScheduleError),
 }
@@ -133,7 +133,7 @@ pub fn refine(
     on_trial: &mut dyn FnMut(&Trial),
 ) -> Result<Refined, RefineError> {
     if !rig.has_imu() {
-        return Err(crate::moves::MoveError::NoImu.into());
+        return Err(crate::method::moves::MoveError::NoImu.into());
     }
     let fresh = Policy {
         corrections: false,

@@ -7,15 +7,15 @@ use std::path::PathBuf;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
 use crate::analysis::{Analyzer, Mode};
-use crate::experiment::PAPER;
 use crate::map::FrequencyMap;
+use crate::method::experiment::PAPER;
+use crate::method::survey::SurveyPlan;
 use crate::profile::Profile;
 use crate::rig::Sample;
 use crate::schedule::{Policy, Scheduled, chain_at};
 use crate::shaping::ShaperKind;
-use crate::survey::SurveyPlan;
-use crate::theme::Theme;
-use crate::worker::{Command, Event, MoveOutcome};
+use crate::workbench::theme::Theme;
+use crate::workbench::worker::{Command, Event, MoveOutcome};
 
 /// The panes, in focus order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -207,7 +207,7 @@ pub struct App {
     pub results: HashMap<(i64, i64, bool), f64>,
     pub busy: Option<String>,
     /// The running move's phase (raw or shaped), and the rig time it began at.
-    pub phase: Option<(bool, crate::moves::Phase, f64)>,
+    pub phase: Option<(bool, crate::method::moves::Phase, f64)>,
     pub message: String,
     pub stopped: bool,
     pub recording: bool,
@@ -216,7 +216,7 @@ pub struct App {
     /// The file being recorded to, while a recording runs.
     pub recording_to: Option<String>,
     /// Where the replay is, when the workbench plays a recording back (`quell --replay`).
-    pub replay: Option<crate::worker::ReplayStatus>,
+    pub replay: Option<crate::workbench::worker::ReplayStatus>,
     /// Commands for the worker, taken by the event loop.
     pub outbox: Vec<Command>,
     /// Set when something visible changed.
@@ -488,7 +488,7 @@ impl App {
     }
 
     /// Plays a recording back: the status bar shows where, and the keys drive the playback.
-    pub fn replaying(&mut self, status: crate::worker::ReplayStatus) {
+    pub fn replaying(&mut self, status: crate::workbench::worker::ReplayStatus) {
         self.replay = Some(status);
         self.message =
             "replay: p pause, . next result, < > speed; moves are not sent anywhere".into();
@@ -496,7 +496,7 @@ impl App {
 
     /// The playback keys, in a replay.
     fn playback_key(&mut self, code: KeyCode) -> bool {
-        use crate::worker::Playback;
+        use crate::workbench::worker::Playback;
         let playback = match code {
             KeyCode::Char('p' | ' ') => Playback::TogglePause,
             KeyCode::Char('.') => Playback::Step,
@@ -540,7 +540,7 @@ impl App {
 
     /// Keeps a survey node's residual window (from the live traces) so that its spectrum can
     /// be opened and picked from later, and shows it.
-    fn keep_node_window(&mut self, n: &crate::survey::NodeDone) {
+    fn keep_node_window(&mut self, n: &crate::method::survey::NodeDone) {
         let [t0, t1] = n.window_s;
         let window: [Vec<f64>; 3] = [0, 1, 2].map(|c| {
             self.accel[c]
@@ -580,16 +580,17 @@ impl App {
             .map(|f| f.clone().unwrap_or_default())
             .collect();
         let rate = self.profile.imu.rate_hz;
-        let partial = match crate::survey::map_of(&self.profile, &grid, &modes, rate, source) {
-            Ok(m) => m,
-            Err(e) => {
-                self.message = format!(
-                    "{}; the finished nodes do not make a map: {e}",
-                    self.message
-                );
-                return;
-            }
-        };
+        let partial =
+            match crate::method::survey::map_of(&self.profile, &grid, &modes, rate, source) {
+                Ok(m) => m,
+                Err(e) => {
+                    self.message = format!(
+                        "{}; the finished nodes do not make a map: {e}",
+                        self.message
+                    );
+                    return;
+                }
+            };
         let before = self.map.clone();
         let kept = match &mut self.map {
             None => {
@@ -1231,7 +1232,7 @@ impl App {
     /// left where the phase has a known length (the step's stream, the residual window), else
     /// the time it has taken so far.
     pub fn phase_text(&self) -> Option<String> {
-        use crate::moves::Phase;
+        use crate::method::moves::Phase;
         let (shaped, phase, since) = self.phase?;
         let which = if shaped { "shaped" } else { "raw" };
         let elapsed = (self.now - since).max(0.0);
@@ -1258,8 +1259,8 @@ impl App {
 #[cfg(test)]
 mod phase_tests {
     use super::*;
-    use crate::moves::Phase;
-    use crate::theme::{Palette, Theme};
+    use crate::method::moves::Phase;
+    use crate::workbench::theme::{Palette, Theme};
 
     fn app() -> App {
         let profile = crate::profile::Profile::resolve(Some("sim")).unwrap();

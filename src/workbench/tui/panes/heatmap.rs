@@ -8,8 +8,8 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
 use super::block;
-use crate::experiment::PAPER;
-use crate::tui::app::{App, Pane};
+use crate::method::experiment::PAPER;
+use crate::workbench::tui::app::{App, Pane};
 
 /// Width of one cell, characters.
 const CELL: usize = 7;

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use crate::analysis::{AnalysisConfig, Mode};
 use crate::map::{FrequencyMap, Meta, grid_points};
-use crate::moves::{
+use crate::method::moves::{
     MoveError, MoveRecord, MoveSpec, execute_observed, measure, measure_window, window_quality,
 };
 use crate::recording::RecordEvent;
@@ -73,8 +73,8 @@ impl SurveyPlan {
     pub fn check(&self, joints: usize) -> Result<(), MoveError> {
         check_grid(&self.grid_deg, joints)
             .map_err(|e| MoveError::BadSpec(format!("survey grid: {e}")))?;
-        crate::moves::check_window(self.window_s)?;
-        crate::moves::check_control_rate(self.control_rate_hz)?;
+        crate::method::moves::check_window(self.window_s)?;
+        crate::method::moves::check_control_rate(self.control_rate_hz)?;
         // The analysis settings too: a survey must not fail once it has visited every node.
         crate::analysis::Analyzer::new(self.analysis)
             .map_err(|e| MoveError::BadSpec(format!("analysis: {e}")))?;
@@ -217,7 +217,7 @@ pub fn run(
     run_observed(rig, plan, progress, &mut |_| true)
 }
 
-/// [`run`], showing `observer` every new sample (see [`crate::moves::execute_observed`]).
+/// [`run`], showing `observer` every new sample (see [`crate::method::moves::execute_observed`]).
 pub fn run_observed(
     rig: &mut dyn Rig,
     plan: &SurveyPlan,

@@ -13,13 +13,13 @@ use crate::tomlfile::{self, TomlError, exactly};
 mod validate;
 
 /// The simulated arm's profile, compiled in so that `quell` works from any directory.
-pub const BUILTIN_SIM: &str = include_str!("../profiles/sim.toml");
+pub const BUILTIN_SIM: &str = include_str!("../../profiles/sim.toml");
 
 /// Every shipped profile, compiled in: `--profile NAME` finds them from any directory.
 pub const BUILTIN: [(&str, &str); 3] = [
     ("sim", BUILTIN_SIM),
-    ("bench", include_str!("../profiles/bench.toml")),
-    ("bench-sim", include_str!("../profiles/bench-sim.toml")),
+    ("bench", include_str!("../../profiles/bench.toml")),
+    ("bench-sim", include_str!("../../profiles/bench-sim.toml")),
 ];
 
 /// What drives the joints.

@@ -20,7 +20,7 @@ use ratatui::widgets::Paragraph;
 
 use app::{App, Pane};
 
-use crate::worker::{Command, Event, Worker};
+use crate::workbench::worker::{Command, Event, Worker};
 
 /// Below this the panes do not fit.
 pub const MIN_SIZE: (u16, u16) = (80, 24);

@@ -8,7 +8,7 @@ use ratatui::text::Span;
 use ratatui::widgets::{Axis, Chart, Dataset, GraphType};
 
 use super::block;
-use crate::tui::app::{App, Pane};
+use crate::workbench::tui::app::{App, Pane};
 
 /// About this many points per trace are drawn: the chart has a few hundred dots across.
 const MAX_POINTS: usize = 600;

@@ -6,7 +6,7 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders, Clear, Paragraph};
 
-use crate::tui::app::{App, KEYS};
+use crate::workbench::tui::app::{App, KEYS};
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let width = 80.min(area.width);

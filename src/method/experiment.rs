@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use crate::analysis::AnalysisConfig;
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, Residual, execute, execute_measured, tip_p2p_mm};
+use crate::method::moves::{MoveError, MoveSpec, Residual, execute, execute_measured, tip_p2p_mm};
 use crate::rig::Rig;
 use crate::schedule::{Policy, ScheduleError, chain_at, chain_of};
 use crate::shaping::{Shaper, ShaperKind};
@@ -108,7 +108,7 @@ pub enum ExperimentError {
     #[error(transparent)]
     Schedule(#[from] ScheduleError),
     #[error(transparent)]
-    Refine(#[from] crate::refine::RefineError),
+    Refine(#[from] crate::method::refine::RefineError),
     #[error("the rig has no truth channel: the residual amplitude needs the tip position")]
     NoTruth,
 }
@@ -173,7 +173,7 @@ pub enum Step<'a> {
     /// A refinement trial of the pose's chain, just finished.
     Trial {
         pose: &'a str,
-        trial: crate::refine::Trial,
+        trial: crate::method::refine::Trial,
     },
     /// The pose's move again, with the refined chain.
     Refined { pose: &'a str },
@@ -395,7 +395,7 @@ pub fn refine_rows_told(
     rows: &mut [Row],
     on_step: &mut dyn FnMut(Step),
 ) -> Result<(), ExperimentError> {
-    let refine_setup = crate::refine::RefineSetup {
+    let refine_setup = crate::method::refine::RefineSetup {
         window_s: setup.window_s,
         control_rate_hz: setup.control_rate_hz,
         sample_rate_hz: setup.sample_rate_hz,
@@ -404,7 +404,7 @@ pub fn refine_rows_told(
         analysis: setup.analysis,
     };
     for row in rows.iter_mut() {
-        let refined = crate::refine::refine(
+        let refined = crate::method::refine::refine(
             rig,
             map,
             policy,

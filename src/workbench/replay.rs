@@ -11,12 +11,12 @@ use crossbeam_channel::{Receiver, RecvTimeoutError, SendTimeoutError, Sender, bo
 
 use crate::analysis::Mode;
 use crate::map::grid_points;
-use crate::moves::{MoveRecord, measure_window};
+use crate::method::moves::{MoveRecord, measure_window};
+use crate::method::survey::{NodeDone, map_of};
 use crate::profile::Profile;
 use crate::recording::{RecordEvent, Recording};
 use crate::shaping::Shaper;
-use crate::survey::{NodeDone, map_of};
-use crate::worker::{Command, Event, Playback, ReplayStatus, Speed, Worker, outcome};
+use crate::workbench::worker::{Command, Event, Playback, ReplayStatus, Speed, Worker, outcome};
 
 const SPEEDS: [Speed; 6] = [
     Speed::Times(1.0),
@@ -83,7 +83,7 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
             } => {
                 shaper = impulses.clone().and_then(|i| Shaper::new(i).ok());
                 from_deg = from.clone();
-                step_s = Some(t + crate::moves::LEAD_IN_S);
+                step_s = Some(t + crate::method::moves::LEAD_IN_S);
                 if survey.is_none() {
                     let what = if shaper.is_some() { "shaped" } else { "raw" };
                     out.push((*t, Marker::Busy(format!("{what} move to {}", pose(to_deg)))));
@@ -128,7 +128,7 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
                     && window[0] == *command_end_s
                     && watched_s.is_finite()
                 {
-                    *w = watched_s.clamp(0.0, crate::moves::MAX_WATCH_S);
+                    *w = watched_s.clamp(0.0, crate::method::moves::MAX_WATCH_S);
                     *at = window[1] + *w;
                 }
             }
@@ -409,10 +409,10 @@ impl Player {
                 );
                 // The watch past the window, step by step as it ran live.
                 let watch = self.recording.window(window[0], window[1] + watched_s);
-                let steps = (watched_s / crate::moves::WATCH_STEP_S).round() as usize;
+                let steps = (watched_s / crate::method::moves::WATCH_STEP_S).round() as usize;
                 if let Some((k, found)) = (1..=steps).find_map(|k| {
-                    let watched = k as f64 * crate::moves::WATCH_STEP_S;
-                    crate::moves::settle_in_watch(
+                    let watched = k as f64 * crate::method::moves::WATCH_STEP_S;
+                    crate::method::moves::settle_in_watch(
                         watch,
                         &record,
                         window_s,
@@ -498,14 +498,14 @@ impl Player {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::moves::MoveSpec;
+    use crate::method::moves::MoveSpec;
     use crate::recording::Recorder;
     use crate::rig::recorded::Recorded;
     use crate::rig::sim::SimRig;
     use crate::rig::{Pace, Rig};
 
     /// A raw move, a shaped one and a 2 × 2 survey, recorded.
-    fn session(path: &std::path::Path) -> (Profile, Vec<crate::worker::MoveOutcome>) {
+    fn session(path: &std::path::Path) -> (Profile, Vec<crate::workbench::worker::MoveOutcome>) {
         let profile = Profile::resolve(Some("sim")).unwrap();
         let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
         let recorder = Recorder::create(path, "sim", &profile.source, rig.sample_rate_hz());
@@ -520,7 +520,7 @@ mod tests {
                 window_s: 2.0,
                 control_rate_hz: 200.0,
             };
-            let record = crate::moves::execute(&mut rig, &spec).unwrap();
+            let record = crate::method::moves::execute(&mut rig, &spec).unwrap();
             let fs = rig.sample_rate_hz();
             live.push(outcome(&record, &spec.to, shaper.as_ref(), &profile, fs));
         }
@@ -533,17 +533,22 @@ mod tests {
             control_rate_hz: 200.0,
         };
         let analysis = profile.analysis_config();
-        let m =
-            crate::moves::execute_measured(&mut rig, &spec, &analysis, &mut |_| true, &mut |_| {})
-                .unwrap();
+        let m = crate::method::moves::execute_measured(
+            &mut rig,
+            &spec,
+            &analysis,
+            &mut |_| true,
+            &mut |_| {},
+        )
+        .unwrap();
         assert!(m.residual.settle_watched_s.is_some());
         let fs = rig.sample_rate_hz();
         let mut watched = outcome(&m.record, &spec.to, None, &profile, fs);
         watched.residual = m.residual;
         live.push(watched);
         let grid = vec![vec![30.0, 60.0], vec![30.0, 60.0]];
-        let plan = crate::survey::SurveyPlan::from_profile(&profile, Some(grid));
-        crate::survey::run(&mut rig, &plan, |_| {}).unwrap();
+        let plan = crate::method::survey::SurveyPlan::from_profile(&profile, Some(grid));
+        crate::method::survey::run(&mut rig, &plan, |_| {}).unwrap();
         rig.finish().unwrap().unwrap();
         (profile, live)
     }
@@ -628,8 +633,9 @@ mod tests {
                 .send(Command::Playback(Playback::Faster))
                 .unwrap();
         }
-        crate::worker::tests::until_full(&worker);
-        let drained = crate::worker::tests::shut_down_or_hang(worker).expect("a clean shutdown");
+        crate::workbench::worker::tests::until_full(&worker);
+        let drained =
+            crate::workbench::worker::tests::shut_down_or_hang(worker).expect("a clean shutdown");
         assert!(drained.len() >= 256, "{}", drained.len());
     }
 
@@ -674,13 +680,16 @@ mod tests {
         let recorder = Recorder::create(&path, "sim", &profile.source, rig.sample_rate_hz());
         let mut rig = Recorded::new(rig, Some(recorder.unwrap()));
         let grid = vec![vec![30.0, 60.0], vec![30.0, 60.0]];
-        let plan = crate::survey::SurveyPlan::from_profile(&profile, Some(grid));
+        let plan = crate::method::survey::SurveyPlan::from_profile(&profile, Some(grid));
         let mut seen = 0;
-        let stopped = crate::survey::run_observed(&mut rig, &plan, |_| {}, &mut |s| {
+        let stopped = crate::method::survey::run_observed(&mut rig, &plan, |_| {}, &mut |s| {
             seen += s.len();
             seen < 3000 // 15 s at 200 Hz: stopped in the second node
         });
-        assert!(matches!(stopped, Err(crate::moves::MoveError::Stopped)));
+        assert!(matches!(
+            stopped,
+            Err(crate::method::moves::MoveError::Stopped)
+        ));
         let spec = MoveSpec {
             from: vec![0.0, 0.0],
             to: vec![0.5, 0.5],
@@ -688,7 +697,7 @@ mod tests {
             window_s: 2.0,
             control_rate_hz: 200.0,
         };
-        crate::moves::execute(&mut rig, &spec).unwrap();
+        crate::method::moves::execute(&mut rig, &spec).unwrap();
         rig.finish().unwrap().unwrap();
         let recording = Recording::read(&path).unwrap();
         let last = recording.windows().pop().unwrap();
@@ -929,9 +938,12 @@ mod proptests {
         assert_eq!(recording.warning, None);
         assert!(recording.events.len() > 10, "{}", recording.events.len());
         let profile = Profile::resolve(Some("sim")).unwrap();
-        let theme =
-            crate::theme::Theme::resolve(Some("dark"), crate::theme::Palette::Indexed256).unwrap();
-        let mut app = crate::tui::app::App::new(profile, theme, "replay".into(), None);
+        let theme = crate::workbench::theme::Theme::resolve(
+            Some("dark"),
+            crate::workbench::theme::Palette::Indexed256,
+        )
+        .unwrap();
+        let mut app = crate::workbench::tui::app::App::new(profile, theme, "replay".into(), None);
         let events = play(recording);
         assert!(
             events
@@ -945,7 +957,9 @@ mod proptests {
         }
         let backend = ratatui::backend::TestBackend::new(160, 48);
         let mut terminal = ratatui::Terminal::new(backend).unwrap();
-        terminal.draw(|f| crate::tui::render(&app, f)).unwrap();
+        terminal
+            .draw(|f| crate::workbench::tui::render(&app, f))
+            .unwrap();
     }
 
     #[test]
@@ -975,16 +989,16 @@ mod proptests {
         #[test]
         fn any_recording_replays_into_the_workbench_without_a_panic(recording in recording()) {
             let profile = Profile::resolve(Some("sim")).unwrap();
-            let theme = crate::theme::Theme::resolve(Some("dark"), crate::theme::Palette::Indexed256)
+            let theme = crate::workbench::theme::Theme::resolve(Some("dark"), crate::workbench::theme::Palette::Indexed256)
                 .unwrap();
-            let mut app = crate::tui::app::App::new(profile, theme, "replay".into(), None);
+            let mut app = crate::workbench::tui::app::App::new(profile, theme, "replay".into(), None);
             for event in play(recording) {
                 app.event(event);
             }
             for (w, h) in [(160, 48), (80, 24)] {
                 let backend = ratatui::backend::TestBackend::new(w, h);
                 let mut terminal = ratatui::Terminal::new(backend).unwrap();
-                terminal.draw(|f| crate::tui::render(&app, f)).unwrap();
+                terminal.draw(|f| crate::workbench::tui::render(&app, f)).unwrap();
             }
         }
     }

@@ -7,7 +7,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
 use super::block;
-use crate::tui::app::{App, Pane};
+use crate::workbench::tui::app::{App, Pane};
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let dim = Style::default().fg(app.theme.dim);

@@ -7,14 +7,14 @@ use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use super::app::{App, Pane};
 use super::render;
 use crate::map::FrequencyMap;
-use crate::moves::{MoveSpec, execute};
+use crate::method::moves::{MoveSpec, execute};
+use crate::method::survey::{SurveyPlan, run};
 use crate::profile::Profile;
 use crate::rig::sim::SimRig;
 use crate::rig::{Pace, Rig};
 use crate::schedule::chain_at;
-use crate::survey::{SurveyPlan, run};
-use crate::theme::{Palette, Theme};
-use crate::worker::{Event, outcome};
+use crate::workbench::theme::{Palette, Theme};
+use crate::workbench::worker::{Event, outcome};
 
 fn profile() -> Profile {
     Profile::resolve(Some("sim")).unwrap()
@@ -155,7 +155,7 @@ fn keys_do_what_the_help_says() {
     key(&mut app, KeyCode::Enter);
     assert!(matches!(
         app.outbox.pop(),
-        Some(crate::worker::Command::Move { shaper: None, .. })
+        Some(crate::workbench::worker::Command::Move { shaper: None, .. })
     ));
     key(&mut app, KeyCode::Char('s'));
     key(&mut app, KeyCode::Enter);
@@ -168,24 +168,24 @@ fn keys_do_what_the_help_says() {
     key(&mut app, KeyCode::Char('S'));
     assert!(matches!(
         app.outbox.pop(),
-        Some(crate::worker::Command::Survey(_))
+        Some(crate::workbench::worker::Command::Survey(_))
     ));
     key(&mut app, KeyCode::Char(' '));
     assert!(matches!(
         app.outbox.pop(),
-        Some(crate::worker::Command::Stop)
+        Some(crate::workbench::worker::Command::Stop)
     ));
     key(&mut app, KeyCode::Char('r'));
     assert!(matches!(
         app.outbox.pop(),
-        Some(crate::worker::Command::Record(Some(_)))
+        Some(crate::workbench::worker::Command::Record(Some(_)))
     ));
     app.event(Event::Recording(Some("recordings/x.mcap".into())));
     assert!(app.recording && screen(&app, 160, 48).contains("● rec"));
     key(&mut app, KeyCode::Char('r'));
     assert!(matches!(
         app.outbox.pop(),
-        Some(crate::worker::Command::Record(None))
+        Some(crate::workbench::worker::Command::Record(None))
     ));
     key(&mut app, KeyCode::Char('q'));
     assert!(app.quit);
@@ -218,7 +218,7 @@ fn remeasuring_a_node_updates_only_that_node_and_picks_refine() {
     key(&mut app, KeyCode::Up);
     assert_eq!(app.selected_node(), 4);
     key(&mut app, KeyCode::Enter);
-    let Some(crate::worker::Command::Survey(plan)) = app.outbox.pop() else {
+    let Some(crate::workbench::worker::Command::Survey(plan)) = app.outbox.pop() else {
         panic!("no survey sent")
     };
     assert_eq!(plan.grid_deg, vec![vec![45.0], vec![45.0]]);
@@ -312,7 +312,7 @@ fn on_hardware_h_s_m_and_a_node_measure_ask_first_and_only_y_goes() {
     key(&mut app, KeyCode::Char('y'));
     assert!(matches!(
         app.outbox.as_slice(),
-        [crate::worker::Command::Home { to }] if to == &vec![0.0, 0.0]
+        [crate::workbench::worker::Command::Home { to }] if to == &vec![0.0, 0.0]
     ));
     app.outbox.clear();
     app.focus = Pane::Map;
@@ -328,7 +328,7 @@ fn on_hardware_h_s_m_and_a_node_measure_ask_first_and_only_y_goes() {
     assert_eq!(app.remeasuring, Some(3));
     assert!(matches!(
         app.outbox.as_slice(),
-        [crate::worker::Command::Survey(_)]
+        [crate::workbench::worker::Command::Survey(_)]
     ));
 }
 
@@ -338,7 +338,7 @@ fn h_on_the_simulator_homes_through_the_gentle_approach_not_a_step() {
     key(&mut app, KeyCode::Char('h'));
     assert!(matches!(
         app.outbox.as_slice(),
-        [crate::worker::Command::Home { .. }]
+        [crate::workbench::worker::Command::Home { .. }]
     ));
 }
 
@@ -357,13 +357,13 @@ fn keys_do_nothing_while_the_screen_is_too_small_to_draw() {
     key(&mut app, KeyCode::Char(' '));
     assert!(matches!(
         app.outbox.as_slice(),
-        [crate::worker::Command::Stop]
+        [crate::workbench::worker::Command::Stop]
     ));
     app.screen = (160, 48);
     key(&mut app, KeyCode::Char('m'));
     assert!(matches!(
         app.outbox.last(),
-        Some(crate::worker::Command::Measure { .. })
+        Some(crate::workbench::worker::Command::Measure { .. })
     ));
 }
 
@@ -402,7 +402,7 @@ fn any_survey_node_window_opens_from_the_map_and_a_pick_there_lands_on_that_node
     let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
     // The worker's order: each node's samples, then the node.
     let events = std::cell::RefCell::new(Vec::new());
-    let survey = crate::survey::run_observed(
+    let survey = crate::method::survey::run_observed(
         &mut rig,
         &plan,
         |n| events.borrow_mut().push(Event::SurveyNode(n.clone())),
@@ -459,7 +459,7 @@ fn a_survey_stopped_part_way_keeps_its_finished_nodes_and_u_undoes_that() {
     app.map_path = Some(path.clone());
     let grid = app.profile.survey.grid_deg.clone();
     let total: usize = grid.iter().map(Vec::len).product();
-    let found = |index: usize, done: usize| crate::survey::NodeDone {
+    let found = |index: usize, done: usize| crate::method::survey::NodeDone {
         done,
         total,
         index,
@@ -533,7 +533,7 @@ fn q_with_an_unsaved_map_asks_and_y_saves_first() {
 /// command a motion the keys did not ask for, or one outside the joint limits.
 mod key_proptests {
     use super::*;
-    use crate::worker::Command;
+    use crate::workbench::worker::Command;
     use proptest::prelude::*;
 
     fn any_key() -> impl Strategy<Value = KeyEvent> {

@@ -15,14 +15,14 @@ const TRACE_COLOURS_MAX: usize = 16;
 const HEAT_COLOURS_MAX: usize = 64;
 const NAME_CHARS_MAX: usize = 64;
 
-pub const BUILTIN_DARK: &str = include_str!("../themes/dark.toml");
-pub const BUILTIN_MONO: &str = include_str!("../themes/mono.toml");
+pub const BUILTIN_DARK: &str = include_str!("../../themes/dark.toml");
+pub const BUILTIN_MONO: &str = include_str!("../../themes/mono.toml");
 const BUILTIN: [(&str, &str); 4] = [
     ("dark", BUILTIN_DARK),
-    ("light", include_str!("../themes/light.toml")),
+    ("light", include_str!("../../themes/light.toml")),
     (
         "high-contrast",
-        include_str!("../themes/high-contrast.toml"),
+        include_str!("../../themes/high-contrast.toml"),
     ),
     ("mono", BUILTIN_MONO),
 ];

@@ -11,13 +11,13 @@ use crossbeam_channel::{Receiver, SendTimeoutError, Sender, TryRecvError, TrySen
 
 use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
-use crate::moves::{MoveError, MoveSpec, Residual, execute_measured, measure_analysed};
+use crate::method::moves::{MoveError, MoveSpec, Residual, execute_measured, measure_analysed};
+use crate::method::survey::{NodeDone, SurveyPlan, run_observed};
 use crate::profile::Profile;
 use crate::recording::Recorder;
 use crate::rig::recorded::Recorded;
 use crate::rig::{Rig, RigError, Sample};
 use crate::shaping::Shaper;
-use crate::survey::{NodeDone, SurveyPlan, run_observed};
 
 /// What the UI asks for.
 #[derive(Debug, Clone)]
@@ -71,7 +71,7 @@ pub enum Event {
     /// A move's phase began: of the raw or the shaped move.
     Phase {
         shaped: bool,
-        phase: crate::moves::Phase,
+        phase: crate::method::moves::Phase,
     },
     MoveDone(Box<MoveOutcome>),
     MeasureDone {
@@ -574,7 +574,7 @@ impl Job {
 
 /// What the UI shows of a finished move: its residual, the window's spectrum and modes.
 pub fn outcome(
-    record: &crate::moves::MoveRecord,
+    record: &crate::method::moves::MoveRecord,
     to: &[f64],
     shaper: Option<&Shaper>,
     profile: &Profile,
@@ -586,7 +586,7 @@ pub fn outcome(
 }
 
 fn outcome_of(
-    record: &crate::moves::MoveRecord,
+    record: &crate::method::moves::MoveRecord,
     residual: Residual,
     analysis: Option<crate::analysis::WindowAnalysis>,
     to: &[f64],

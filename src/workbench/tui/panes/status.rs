@@ -6,7 +6,7 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
-use crate::tui::app::App;
+use crate::workbench::tui::app::App;
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let state = match (&app.busy, app.stopped) {

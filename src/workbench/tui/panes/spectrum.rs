@@ -8,7 +8,7 @@ use ratatui::text::Span;
 use ratatui::widgets::{Axis, Chart, Dataset, GraphType, Paragraph};
 
 use super::block;
-use crate::tui::app::{App, Pane};
+use crate::workbench::tui::app::{App, Pane};
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     if app.spectrum.is_none() && app.rolling {

@@ -1,0 +1,8 @@
+//! The method on a rig: one move and its residual (`moves`), the survey of the joint grid
+//! (`survey`), the paper's experiment (`experiment`) and refining one move from IMU data
+//! (`refine`). Each drives any [`crate::rig::Rig`] and measures from its samples.
+
+pub mod experiment;
+pub mod moves;
+pub mod refine;
+pub mod survey;
