@@ -58,6 +58,8 @@ pub mod map;
 #[cfg(feature = "app")]
 pub mod method;
 #[cfg(feature = "app")]
+pub mod models;
+#[cfg(feature = "app")]
 pub mod profile;
 #[cfg(feature = "app")]
 pub mod recording;

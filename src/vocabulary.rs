@@ -35,3 +35,6 @@ pub struct ImuHealth {
     /// FIFO overflows (i2c).
     pub overflows: u64,
 }
+
+/// Standard gravity, m/s².
+pub const STANDARD_GRAVITY: f64 = 9.80665;

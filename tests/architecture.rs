@@ -1,16 +1,9 @@
 //! The module graph stays acyclic: every top-level module of `src/` (a file or a folder) and the
 //! modules it names by `crate::…` paths, outside its unit tests; a cycle fails here, naming the
-//! modules and a file on each edge. One cycle is known and listed (issue 13 is open on it).
+//! modules and a file on each edge.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-
-/// Cycles known today, each as its sorted module names.
-const KNOWN: &[&[&str]] = &[
-    // profile validation asks the MPU6050 driver and the simulated arm (rig); rigs are built
-    // from profiles.
-    &["profile", "rig"],
-];
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {
@@ -134,18 +127,11 @@ fn cycles(edges: &BTreeMap<String, BTreeMap<String, PathBuf>>) -> Vec<BTreeSet<S
 }
 
 #[test]
-fn the_top_level_modules_form_no_new_cycle() {
+fn the_top_level_modules_form_no_cycle() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     let edges = graph(&src);
-    let known: Vec<BTreeSet<String>> = KNOWN
-        .iter()
-        .map(|c| c.iter().map(|m| m.to_string()).collect())
-        .collect();
     let mut report = Vec::new();
     for cycle in cycles(&edges) {
-        if known.contains(&cycle) {
-            continue;
-        }
         let mut lines = vec![format!("cycle: {cycle:?}")];
         for a in &cycle {
             for (b, file) in &edges[a] {

@@ -6,10 +6,10 @@ use serde::Serialize;
 
 use super::table::Table;
 use super::{Failure, Pose, bad_input, emit, json};
+use quell::models::arm::LinearMode;
 use quell::profile::Profile;
 use quell::rig::check_goal;
 use quell::rig::sim::SimRig;
-use quell::rig::sim::arm::LinearMode;
 use quell::rig::{Pace, Rig};
 
 #[derive(Debug, Args)]

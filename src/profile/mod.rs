@@ -340,6 +340,20 @@ fn default_truth() -> bool {
     true
 }
 
+impl Sim {
+    /// The arm these parameters describe.
+    pub fn arm(&self) -> crate::models::arm::Arm {
+        crate::models::arm::Arm::new(
+            self.link_lengths_m,
+            self.link_masses_kg,
+            self.tip_mass_kg,
+            self.stiffness_nm_per_rad,
+            self.damping_nms_per_rad,
+            self.gravity_mps2,
+        )
+    }
+}
+
 /// A profile that could not be loaded.
 #[derive(Debug, Error)]
 pub enum ProfileError {

@@ -673,13 +673,13 @@ mod fuzz {
             sim.damping_nms_per_rad = exp(damping);
             sim.servo_gain_per_s = exp(gain);
             // The stiffness that sags exactly 30°, times 10^stiffer.
-            let sag = crate::rig::sim::arm::Arm::new(sim).worst_sag_rad();
+            let sag = sim.arm().worst_sag_rad();
             for i in 0..2 {
                 sim.stiffness_nm_per_rad[i] *=
                     sag[i] / std::f64::consts::FRAC_PI_6 * 10f64.powf(stiffer[i]) * (1.0 + 1e-12);
             }
             // The servo speed that winds a link 45° in a step or by spinning, over 10^slower.
-            let arm = crate::rig::sim::arm::Arm::new(sim);
+            let arm = sim.arm();
             let mut per_unit: f64 = 0.0;
             for q1 in [-10.0, 0.0, 100.0f64] {
                 for q2 in [-10.0, 0.0, 100.0f64] {
@@ -693,7 +693,7 @@ mod fuzz {
                 .to_degrees()
                 * (1.0 - 1e-9);
             sim.servo_speed_dps = [fastest_step * 10f64.powf(-slower); 2];
-            let fastest = crate::rig::sim::arm::Arm::new(sim).fastest_rates();
+            let fastest = sim.arm().fastest_rates();
             let needed = (20.0 * fastest.mode_hz)
                 .max(2.0 * fastest.damper_per_s)
                 .max(2.0 * sim.servo_gain_per_s[0].max(sim.servo_gain_per_s[1]));

@@ -341,13 +341,10 @@ impl Profile {
                         ),
                     );
                 }
-                if let Err(e) = crate::rig::imu::mpu6050::Settings::from_profile(imu) {
-                    let key = if e.starts_with("dlpf_hz") {
-                        "dlpf_hz"
-                    } else {
-                        "rate_hz"
-                    };
-                    return fail("imu", key, format!("the MPU6050 cannot do this: {e}"));
+                let chip =
+                    crate::models::mpu6050::Settings::new(imu.rate_hz, imu.dlpf_hz, imu.range_g);
+                if let Err(e) = chip {
+                    return fail("imu", e.key, format!("the MPU6050 cannot do this: {e}"));
                 }
             }
             ImuKind::Sim | ImuKind::None => {}
@@ -676,7 +673,7 @@ fn validate_sim(sim: &Sim, imu_rate_hz: f64, joints: &[super::Joint]) -> Result<
         "Hz",
         "physics steps per simulated second",
     )?;
-    let arm = crate::rig::sim::arm::Arm::new(sim);
+    let arm = sim.arm();
     let sag = arm.worst_sag_rad();
     for (i, s) in sag.iter().enumerate() {
         if *s > SAG_MAX_RAD {

@@ -86,7 +86,7 @@ pub struct I2cImu {
 pub fn open(imu: &Imu, session_start: Instant) -> Result<I2cImu, RigError> {
     let name = format!("MPU6050 on {} at 0x{:02X}", imu.i2c_bus, imu.i2c_address);
     let fault = |why: String| RigError::Fault(format!("IMU {name}: {why}"));
-    let settings = Settings::from_profile(imu).map_err(fault)?;
+    let settings = Settings::from_profile(imu).map_err(|e| fault(e.to_string()))?;
     if imu.i2c_address > 0x7F {
         return Err(fault(format!(
             "i2c_address 0x{:X} is not a 7-bit address",

@@ -4,7 +4,7 @@
 use crate::profile::ImuUnits;
 
 /// Standard gravity, m/s² per g.
-pub const STANDARD_GRAVITY: f64 = 9.80665;
+pub use crate::vocabulary::STANDARD_GRAVITY;
 
 /// Longest line kept, bytes without the newline; a longer one is garbage. A bridge line with
 /// gyro fields is under 60 bytes, so this only catches a stream that lost its newlines.

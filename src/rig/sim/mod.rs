@@ -1,14 +1,13 @@
-//! The simulated flexible arm: quell's default rig. The arm's equations of motion ([`arm`]) are
+//! The simulated flexible arm: quell's default rig. The arm's equations of motion ([`crate::models::arm`]) are
 //! integrated with RK4 at ≥ 1 kHz; each joint is driven by a servo model (a position loop with
 //! the servo's speed limit, so a goal step is taken at full speed); an MPU6050 model ([`imu`])
 //! samples the tip; the exact tip position is the truth channel (the paper's laser tracker).
 
-pub mod arm;
 pub mod imu;
 
 use std::time::{Duration, Instant};
 
-use arm::{Arm, LinkState};
+use crate::models::arm::{Arm, LinkState};
 use imu::ImuModel;
 
 use super::{JointInfo, Pace, Rig, RigError, Sample, check_goal};
@@ -64,7 +63,7 @@ impl SimRig {
         let h = 1.0 / (imu_rate_hz * substeps as f64);
         let joints = JointInfo::of_profile(profile);
         let mut rig = Self {
-            arm: Arm::new(sim),
+            arm: sim.arm(),
             servo_speed: sim.servo_speed_dps.map(f64::to_radians),
             servo_gain: sim.servo_gain_per_s,
             joints,

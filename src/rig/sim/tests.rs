@@ -343,7 +343,7 @@ fn an_endless_advance_is_refused() {
 #[test]
 fn the_shipped_arm_stays_well_inside_its_bounds() {
     let p = profile();
-    let arm = Arm::new(p.sim.as_ref().unwrap());
+    let arm = p.sim.as_ref().unwrap().arm();
     // Against the modes it actually has (1.9 and 3.8 Hz at 45°, 60°).
     let fastest = arm.fastest_rates();
     assert!(

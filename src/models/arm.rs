@@ -16,8 +16,6 @@
 
 use nalgebra::{Matrix2, Matrix4, Vector2};
 
-use crate::profile;
-
 /// Physical parameters of the arm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Arm {
@@ -62,17 +60,26 @@ pub struct LinkState {
 }
 
 impl Arm {
-    pub fn new(sim: &profile::Sim) -> Self {
-        let [l1, l2] = sim.link_lengths_m;
-        let [m1, m2] = sim.link_masses_kg;
-        let mt = sim.tip_mass_kg;
+    /// The arm of these links (m, kg), tip mass (kg), joint springs (N·m/rad) and dampers
+    /// (N·m·s/rad), under this gravity (m/s²).
+    pub fn new(
+        lengths: [f64; 2],
+        masses: [f64; 2],
+        tip_mass: f64,
+        stiffness: [f64; 2],
+        damping: [f64; 2],
+        gravity: f64,
+    ) -> Self {
+        let [l1, l2] = lengths;
+        let [m1, m2] = masses;
+        let mt = tip_mass;
         Self {
-            lengths: sim.link_lengths_m,
-            masses: sim.link_masses_kg,
+            lengths,
+            masses,
             tip_mass: mt,
-            stiffness: sim.stiffness_nm_per_rad,
-            damping: sim.damping_nms_per_rad,
-            gravity: sim.gravity_mps2,
+            stiffness,
+            damping,
+            gravity,
             a1: m1 * l1 * l1 / 3.0 + (m2 + mt) * l1 * l1,
             a2: m2 * l2 * l2 / 3.0 + mt * l2 * l2,
             b: l1 * l2 * (m2 / 2.0 + mt),
