@@ -8,6 +8,7 @@ mod emulate;
 mod experiment;
 mod export;
 mod moves;
+mod notes;
 mod output;
 mod profiles;
 mod progress;
@@ -185,6 +186,7 @@ Add --json to any command for a machine-readable report; quell help <command> fo
 /// Parses the command line, runs it and turns the outcome into an exit status.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    notes::install();
     if let Some(port) = &cli.port {
         let _ = PORT_OVERRIDE.set(port.clone());
     }

@@ -51,6 +51,21 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
     };
     // The map before the rig: a bad map must not leave hardware switched on.
     let (map, map_path) = start_map(args, &profile, recording.is_some())?;
+    // From the rig's opening on, its notes go to the status bar, not over the screen.
+    super::notes::hold();
+    let ran = workbench(profile, theme, recording, map, map_path);
+    super::notes::release();
+    ran
+}
+
+/// The workbench on the rig (or the replay), once everything it starts from is checked.
+fn workbench(
+    profile: Profile,
+    theme: Theme,
+    recording: Option<(&PathBuf, Recording)>,
+    map: Option<FrequencyMap>,
+    map_path: Option<PathBuf>,
+) -> Result<(), Failure> {
     let map_warnings: Vec<String> = map
         .as_ref()
         .map(|m| m.warnings(&profile.name))
@@ -95,7 +110,7 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
             (app, worker)
         }
     };
-    quell::workbench::tui::run(app, worker).map_err(Failure::Runtime)
+    quell::workbench::tui::run(app, worker, &mut super::notes::drain).map_err(Failure::Runtime)
 }
 
 /// The map the workbench starts with, and where it keeps it: `--map` (loaded when it exists),

@@ -298,8 +298,8 @@ const REALTIME_PRIORITY: i32 = 20;
 /// still works, with replies late under load.
 fn realtime() {
     if let Err(e) = crate::rig::realtime::request(REALTIME_PRIORITY) {
-        eprintln!(
-            "note: no real-time priority for the virtual bus ({e}); replies may be late under load"
+        log::info!(
+            "no real-time priority for the virtual bus ({e}); replies may be late under load"
         );
     }
 }

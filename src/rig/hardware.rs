@@ -127,7 +127,7 @@ impl HardwareRig {
             )));
         }
         if let Some(warning) = latency_warning(Path::new(&port)) {
-            eprintln!("{warning}");
+            log::warn!("{warning}");
         }
         let bus = Dxl2Bus::open(&port, profile.rig.baud, profile.rig.timeout_ms)
             .map_err(|e| RigError::Fault(e.to_string()))?;
@@ -223,9 +223,9 @@ impl HardwareRig {
         }
         self.realtime_thread = Some(me);
         match super::realtime::request(REALTIME_PRIORITY) {
-            Err(e) if e.kind() != std::io::ErrorKind::Unsupported => eprintln!(
-                "note: no real-time priority for the control loop ({e}); goal timing may \
-                 jitter under load (see README, Hardware)"
+            Err(e) if e.kind() != std::io::ErrorKind::Unsupported => log::info!(
+                "no real-time priority for the control loop ({e}); goal timing may jitter under \
+                 load (see README, Hardware)"
             ),
             _ => {}
         }
@@ -384,7 +384,7 @@ impl HardwareRig {
         }
         self.closed = true;
         for failure in self.servos.close(self.on_exit) {
-            eprintln!("warning: on exit: {failure}");
+            log::warn!("on exit: {failure}");
         }
         for id in self.signal_ids.drain(..) {
             signal_hook::low_level::unregister(id);

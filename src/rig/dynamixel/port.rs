@@ -259,7 +259,7 @@ pub fn latency_warning(port: &Path) -> Option<String> {
     let (file, ms) = latency_timer_ms(port)?;
     (ms != 1).then(|| {
         format!(
-            "warning: {} has latency_timer = {ms} ms; status packets arrive up to {ms} ms late. \
+            "{} has latency_timer = {ms} ms; status packets arrive up to {ms} ms late. \
              Set it to 1 ms: echo 1 | sudo tee {}  (or for good, a udev rule: \
              ACTION==\"add\", SUBSYSTEM==\"usb-serial\", DRIVER==\"ftdi_sio\", ATTR{{latency_timer}}=\"1\")",
             port.display(),

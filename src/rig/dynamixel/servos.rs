@@ -317,8 +317,8 @@ impl Servos {
         for &s in astray {
             let goal = self.recovery_goal(s, present[s]);
             let servo = self.servos[s].clone();
-            eprintln!(
-                "note: {} stands at {}, outside its limits {}: bringing it to {:.1}° at \
+            log::info!(
+                "{} stands at {}, outside its limits {}: bringing it to {:.1}° at \
                  {:.1}°/s (--recover)",
                 servo.label(),
                 self.standing(s, present[s]),
@@ -448,8 +448,8 @@ impl Servos {
             ))),
             Some(_) => Ok(()),
             None => {
-                eprintln!(
-                    "warning: {}: model '{name}' is not in quell's table; the bus reports {} ({found})",
+                log::warn!(
+                    "{}: model '{name}' is not in quell's table; the bus reports {} ({found})",
                     servo.label(),
                     control::model_name(found)
                 );

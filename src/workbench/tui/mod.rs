@@ -230,7 +230,11 @@ fn ending_error(signal: Option<i32>, app: &App, closed: Option<&str>) -> Option<
 /// terminal restored either way (a panic and an abort restore the terminal too, see
 /// [`terminal`]). Ctrl-Z and SIGTSTP stop the arm, give the terminal back and suspend; `fg`
 /// brings the workbench back. A session ended by a signal or a rig fault is an error (exit 1).
-pub fn run(mut app: App, mut worker: Worker) -> anyhow::Result<()> {
+pub fn run(
+    mut app: App,
+    mut worker: Worker,
+    notes: &mut dyn FnMut() -> Vec<String>,
+) -> anyhow::Result<()> {
     let signals = Signals::register()?;
     let mut terminal = terminal::enter()?;
     let stop_input = Arc::new(AtomicBool::new(false));
@@ -269,6 +273,11 @@ pub fn run(mut app: App, mut worker: Worker) -> anyhow::Result<()> {
                     }
                 },
                 recv(frames) -> _ => {},
+            }
+            // The rig's warnings and notes, where stderr would garble the screen.
+            for note in notes() {
+                app.message = note;
+                app.dirty = true;
             }
             for command in app.outbox.drain(..) {
                 if worker.commands.try_send(command).is_err() {
