@@ -1,6 +1,7 @@
 //! Accuracy table: quell's analysis against the plain highest-bin estimate (unpadded,
 //! unwindowed FFT; damping from the half-power bandwidth) on the synthetic two-mode decays of
 //! the test suite, over many noise seeds. Run with `cargo bench --bench accuracy`.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use quell::analysis::synth::{
     ACCURACY_DURATIONS, ACCURACY_RATES, ACCURACY_ZETAS, FreeDecay, accuracy_cases,

@@ -5,6 +5,7 @@
 //!   and analyse every move's residual window, as `quell analyze FILE.mcap` does.
 //! - "session": 10 s of a session at 1 kHz on the simulated arm, without and with recording;
 //!   the difference over the 10 s of real time it stands for is the CPU recording adds.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use quell::analysis::AxisChoice;

@@ -1,5 +1,6 @@
 //! Speed target: one minute of arm time with the IMU at 1 kHz simulated in < 0.5 s (≥ 120×
 //! real time).
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use quell::profile::Profile;

@@ -1,5 +1,6 @@
 //! Speed targets: one 4096-sample window analysed (peaks and damping included) under 1 ms, and
 //! the streaming shaper over 1 M samples under 10 ms.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use quell::analysis::synth::{FreeDecay, G};

@@ -1,5 +1,6 @@
 //! Speed targets: a full 160 × 48 frame with live traces and a spectrum rendered in < 1 ms; the
 //! state update per IMU sample allocation-free (see the Trace test) and cheap.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use quell::method::moves::{MoveSpec, execute};

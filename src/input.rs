@@ -3,6 +3,10 @@
 //! error at once instead of exhausting memory or printing a gigabyte of error line; and text
 //! from outside made safe to print (a name with an escape sequence cannot restyle or clear the
 //! user's terminal).
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use std::io::Read;
 use std::path::Path;

@@ -49,6 +49,7 @@
 //! # Ok(())
 //! # }
 //! ```
+#![cfg_attr(test, allow(clippy::unwrap_used, clippy::indexing_slicing))]
 
 pub mod analysis;
 #[cfg(feature = "app")]
@@ -67,6 +68,8 @@ pub mod recording;
 pub mod rig;
 pub mod schedule;
 pub mod shaping;
+#[cfg(feature = "app")]
+pub mod sys;
 pub mod tomlfile;
 #[cfg(feature = "app")]
 pub mod vocabulary;

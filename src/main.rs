@@ -1,4 +1,5 @@
 //! The `quell` command: the workbench and every headless command, on the library.
+#![cfg_attr(test, allow(clippy::unwrap_used, clippy::indexing_slicing))]
 
 mod cli;
 #[cfg(test)]

@@ -1,5 +1,9 @@
 //! Pose-scheduled shaping (the paper's step 6): the chain for a move is built from the map at
 //! the move's end pose, one shaper per mode, with any refinement correction found near there.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use thiserror::Error;
 

@@ -2,6 +2,7 @@
 //! every command runs in a temporary directory with its own XDG_CONFIG_HOME and HOME, so that
 //! nothing is found by being in the repository; the hardware path runs on `quell emulate`,
 //! whose log shows whether a refused command touched the servos.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 mod hardware_support;
 

@@ -1,6 +1,7 @@
 //! The module graph stays acyclic: every top-level module of `src/` (a file or a folder) and the
 //! modules it names by `crate::…` paths, outside its unit tests; a cycle fails here, naming the
 //! modules and a file on each edge.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};

@@ -5,6 +5,7 @@
 //! must not panic, abort, hang or print a raw control character.
 //!
 //! `cargo test --test bad_inputs -- --nocapture` prints each case's first line of stderr.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::path::Path;
 use std::time::{Duration, Instant};

@@ -1,4 +1,5 @@
 //! The headless commands, run as a user runs them: the real binary, real files.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::io::Write;
 use std::path::Path;

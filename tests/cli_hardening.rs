@@ -4,6 +4,7 @@
 //! A full disk is a small tmpfs mounted for the test (root only: under CI the tests that need
 //! one fail without it, elsewhere they say so and pass); /dev/full is a device, refused as an
 //! output before anything runs.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -532,10 +533,7 @@ impl Running {
 
     /// Signals it, waits for it (30 s at most): its exit code, stdout and stderr.
     fn signal(mut self, sig: i32) -> (Option<i32>, String, String) {
-        // SAFETY: signalling our own child by its pid.
-        unsafe {
-            libc::kill(self.child.id() as libc::pid_t, sig);
-        }
+        let _ = quell::sys::signal(self.child.id(), sig);
         let mut stdout = String::new();
         // Read while it finishes (its report may not fit in the pipe).
         let mut pipe = self.child.stdout.take().unwrap();
@@ -632,10 +630,7 @@ fn an_interrupted_experiment_keeps_its_rows_and_the_sweep_so_far() {
         assert!(started.elapsed() < Duration::from_secs(60));
         std::thread::sleep(Duration::from_millis(20));
     }
-    // SAFETY: signalling our own child by its pid.
-    unsafe {
-        libc::kill(child.id() as libc::pid_t, libc::SIGINT);
-    }
+    let _ = quell::sys::signal(child.id(), libc::SIGINT);
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
@@ -840,10 +835,7 @@ impl Emulator {
 
 impl Drop for Emulator {
     fn drop(&mut self) {
-        // SAFETY: signalling our own child by its pid.
-        unsafe {
-            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
-        }
+        let _ = quell::sys::signal(self.child.id(), libc::SIGTERM);
         let deadline = Instant::now() + Duration::from_secs(3);
         while Instant::now() < deadline {
             if let Ok(Some(_)) = self.child.try_wait() {

@@ -1,6 +1,7 @@
 //! `quell emulate` checked from outside: ROBOTIS's own Python SDK (`dynamixel_sdk`) probes the
 //! virtual bus against the e-manual (tests/fixtures/emulate/probes.py), and a second emulator
 //! may not take over a link that one serves.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::io::{Read, Write};
 use std::os::unix::fs::OpenOptionsExt;
@@ -42,10 +43,7 @@ impl Emulator {
 
     /// SIGTERM, and its exit within 3 s.
     fn stop(&mut self) -> bool {
-        // SAFETY: signalling our own child by its pid.
-        unsafe {
-            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
-        }
+        let _ = quell::sys::signal(self.child.id(), libc::SIGTERM);
         let deadline = Instant::now() + Duration::from_secs(3);
         while Instant::now() < deadline {
             if let Ok(Some(_)) = self.child.try_wait() {
@@ -162,14 +160,7 @@ fn ping_answers(link: &Path) -> bool {
         .open(link)
         .unwrap();
     // Raw mode: no echo or line editing on the client's side either.
-    // SAFETY: termios calls on a descriptor we own.
-    unsafe {
-        use std::os::fd::AsRawFd;
-        let mut tio: libc::termios = std::mem::zeroed();
-        libc::tcgetattr(port.as_raw_fd(), &mut tio);
-        libc::cfmakeraw(&mut tio);
-        libc::tcsetattr(port.as_raw_fd(), libc::TCSANOW, &tio);
-    }
+    quell::sys::set_raw(std::os::fd::AsRawFd::as_raw_fd(&port)).unwrap();
     port.write_all(&[0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x03, 0x00, 0x01, 0x19, 0x4E])
         .unwrap();
     let mut got = Vec::new();

@@ -2,6 +2,7 @@
 //! --sim --imu-link` (virtual servos moved by the simulated arm, its MPU6050 on a serial
 //! bridge) under the bench-sim profile. Each pose's IMU-based reduction must lie within 3
 //! points of the built-in simulator's truth-based one, on the same map.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 mod hardware_support;
 

@@ -3,6 +3,7 @@
 //!
 //! The tests run one at a time (a shared lock): they measure real-time behaviour on shared
 //! machines. Every command has a timeout, and the emulator is stopped by a guard.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 mod hardware_support;
 
@@ -18,10 +19,7 @@ fn the_emulator_stops_on_sigterm_and_removes_its_link() {
     let _serial = lock();
     let mut emu = Emulator::start(&[]);
     let link = emu.path("bus");
-    // SAFETY: signalling our own child by its pid.
-    unsafe {
-        libc::kill(emu.child.id() as libc::pid_t, libc::SIGTERM);
-    }
+    let _ = quell::sys::signal(emu.child.id(), libc::SIGTERM);
     let deadline = Instant::now() + Duration::from_secs(3);
     let status = loop {
         if let Some(status) = emu.child.try_wait().unwrap() {
@@ -335,10 +333,7 @@ fn sigterm_stops_streaming_and_holds() {
     let emu = Emulator::start(&[]);
     let child = emu.long_move_in_background();
     std::thread::sleep(Duration::from_millis(1500));
-    // SAFETY: signalling our own child by its pid.
-    unsafe {
-        libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
-    }
+    let _ = quell::sys::signal(child.id(), libc::SIGTERM);
     let out = wait_with_timeout(child, Duration::from_secs(5));
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert_eq!(out.status.code(), Some(1), "{stderr}");

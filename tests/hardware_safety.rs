@@ -3,6 +3,7 @@
 //! control period, an IMU bridge that is silent or sends garbage. Each runs `quell` against
 //! `quell emulate` on a pty and checks the exit status, the message and, in the emulator's
 //! log, what reached the servos.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 #![cfg(unix)]
 
 mod hardware_support;

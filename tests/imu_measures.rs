@@ -1,6 +1,7 @@
 //! IMU-only measures on the simulator: the tip displacement and settling time estimated from
 //! the accelerometer alone, against the simulator's truth channel, and the real-arm path
 //! (`[sim] truth = false`) through the binary.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use quell::method::moves::{MoveSpec, Phase, Residual, execute, execute_measured, measure};
 use quell::profile::Profile;

@@ -1,5 +1,6 @@
 //! The serial IMU bridge end to end: a profile names a pseudo-terminal, the test plays the
 //! microcontroller on its master side, `rig::imu::open` reads the slave like a real port.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 #![cfg(unix)]
 
 mod hardware_support;

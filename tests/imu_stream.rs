@@ -1,6 +1,7 @@
 //! The IMU stream on the whole hardware path (`quell emulate --sim --imu-link`, the bench-sim
 //! profile): lines queued before quell opened the port, and lines lost on the way, must not
 //! change what a move measures.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 mod hardware_support;
 

@@ -3,6 +3,7 @@
 //! line (and key, for maps) or the flag and its bound; no abort (101/134), no hang, and a
 //! refused `quell move` or `quell survey` fails before the rig is opened, so nothing moves:
 //! `--record` shows it, the recording is created when the rig is opened.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;

@@ -1,4 +1,5 @@
 //! The whole chain on the simulated arm: oracle-tuned ZV shaping through the move executor.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use quell::analysis::AnalysisConfig;
 use quell::method::moves::{MoveSpec, execute, measure};

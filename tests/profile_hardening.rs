@@ -2,6 +2,7 @@
 //! class of defect (tests/fixtures/profiles/, tests/fixtures/themes/), each refused with exit 2
 //! and an error naming the file, the line (the one marked `# <- `) and the key, before any rig
 //! is opened; nothing panics, hangs or prints raw control characters.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::path::Path;
 use std::process::{Command, Output};

@@ -1,6 +1,7 @@
 //! Progress of the long headless jobs, through the binary: one stderr line per phase of a
 //! move, per refinement trial and per experiment step; stdout stays the report (one JSON
 //! document with `--json`); `--quiet` silences progress.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 mod hardware_support;
 

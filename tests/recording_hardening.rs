@@ -11,6 +11,7 @@
 //! - old-unchunked.mcap: the format before chunks (top-level messages, log times as the events
 //!   had them), which must still read;
 //! - no-header.mcap: the MCAP magic and then garbage.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::path::{Path, PathBuf};
 use std::process::Command as StdCommand;

@@ -1,4 +1,5 @@
 //! The paper's method end to end on the simulated arm: survey → map → scheduled shaping.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use quell::map::FrequencyMap;
 use quell::method::experiment::{PAPER, Setup, residual_mm, robustness, table};

@@ -2,6 +2,7 @@
 //! pane, ended by keys and signals, with the terminal's state read afterwards (tmux's
 //! `alternate_on`, `stty -a` on the pane's tty) and the exit status and stderr checked. Every
 //! wait is bounded; a session is killed on drop.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -136,8 +137,8 @@ impl Session {
     }
 
     fn signal(&self, pid: i32, sig: i32) {
-        // SAFETY: signalling the quell this test started, by its pid.
-        assert_eq!(unsafe { libc::kill(pid, sig) }, 0);
+        // The quell this test started, by its pid.
+        quell::sys::signal(pid as u32, sig).unwrap();
     }
 
     /// The exit status quell ended with, waiting at most `timeout_s`.
@@ -452,10 +453,7 @@ fn read_log(path: &Path) -> Vec<serde_json::Value> {
 
 impl Drop for Emulator {
     fn drop(&mut self) {
-        // SAFETY: signalling our own child by its pid.
-        unsafe {
-            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
-        }
+        let _ = quell::sys::signal(self.child.id(), libc::SIGTERM);
         let start = Instant::now();
         while start.elapsed() < Duration::from_secs(3) {
             if let Ok(Some(_)) = self.child.try_wait() {

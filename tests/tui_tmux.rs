@@ -1,4 +1,5 @@
 //! The workbench as a user runs it: the real binary in tmux, keys sent, the screen read.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::path::Path;
 use std::process::Command;

@@ -1,6 +1,7 @@
 //! The workbench keeps its work and asks before moving real servos: the real binary in a
 //! 160 × 48 tmux pane, keys sent, the screen and the kept map files read. Every session keeps
 //! its maps under a temporary XDG_DATA_HOME, never the real home.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -149,10 +150,7 @@ impl Emulator {
 
 impl Drop for Emulator {
     fn drop(&mut self) {
-        // SAFETY: signalling our own child by its pid.
-        unsafe {
-            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
-        }
+        let _ = quell::sys::signal(self.child.id(), libc::SIGTERM);
         let start = Instant::now();
         while start.elapsed() < Duration::from_secs(3) {
             if let Ok(Some(_)) = self.child.try_wait() {

@@ -19,6 +19,10 @@
 //! included, and the tip's displacement follows from them. Without the lengths, the world
 //! components are used as measured: the vertical is free of tilt to first order, the
 //! horizontal reads high by that fraction.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use realfft::num_complex::Complex64;
 use std::f64::consts::TAU;

@@ -5,6 +5,10 @@
 //! cascaded boxcars): an LTI filter maps each damped exponential onto itself with a new complex
 //! amplitude, so σ and ω are untouched, and the fit runs on a few hundred samples instead of
 //! thousands. Amplitudes are then solved on the full-rate record.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use nalgebra::{DMatrix, DVector};
 use realfft::num_complex::Complex64;

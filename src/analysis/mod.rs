@@ -3,6 +3,10 @@
 //! detrend → Hann window → zero padding → real FFT → amplitude spectrum → automatic peaks above
 //! a noise floor, refined below the bin spacing → a least-squares fit of damped sinusoids seeded
 //! by those peaks, which gives each mode's natural frequency, damping ratio and amplitude.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 pub mod displacement;
 pub mod fit;

@@ -1,4 +1,8 @@
 //! Automatic peak picking on an amplitude spectrum, with sub-bin refinement.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use std::f64::consts::PI;
 

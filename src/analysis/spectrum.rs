@@ -1,4 +1,8 @@
 //! Detrending, windowing and the single-sided amplitude spectrum.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use std::f64::consts::TAU;
 use std::sync::Arc;

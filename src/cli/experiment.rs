@@ -1,4 +1,8 @@
 //! `quell experiment`: the paper's Table I on the rig, with ours beside it.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::path::PathBuf;
 

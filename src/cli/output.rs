@@ -227,7 +227,8 @@ fn can_create_in(dir: &Path) -> Result<(), String> {
 
 /// Refuses a full filesystem.
 fn has_room(dir: &Path) -> Result<(), String> {
-    let free = free_bytes(dir).map_err(|e| format!("cannot tell the free space: {e}"))?;
+    let free =
+        quell::sys::free_bytes(dir).map_err(|e| format!("cannot tell the free space: {e}"))?;
     if free < MIN_FREE_BYTES {
         return Err(format!(
             "the filesystem is full ({} free, No space left on device)",
@@ -235,19 +236,6 @@ fn has_room(dir: &Path) -> Result<(), String> {
         ));
     }
     Ok(())
-}
-
-/// Bytes an unprivileged writer may still use on the filesystem of `dir`.
-fn free_bytes(dir: &Path) -> std::io::Result<u64> {
-    let name = std::ffi::CString::new(dir.as_os_str().as_bytes())
-        .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?;
-    // SAFETY: statvfs writes into the zeroed struct we own; the name is NUL-terminated.
-    let mut stat: libc::statvfs = unsafe { std::mem::zeroed() };
-    if unsafe { libc::statvfs(name.as_ptr(), &mut stat) } != 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    #[allow(clippy::unnecessary_cast)] // the field types differ between platforms
-    Ok(stat.f_bavail as u64 * stat.f_frsize as u64)
 }
 
 pub(crate) use quell::map::store::replace;

@@ -1,4 +1,8 @@
 //! `quell refine`: tune one move's chain from IMU data and store it in the map.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::path::PathBuf;
 

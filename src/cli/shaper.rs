@@ -1,4 +1,8 @@
 //! `quell shaper`: design a shaper or chain and report it.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use anyhow::anyhow;
 use clap::Args;

@@ -1,4 +1,8 @@
 //! `quell sim`: the simulated arm's own view of itself (the oracle).
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use anyhow::anyhow;
 use clap::{Args, Subcommand};

@@ -1,4 +1,8 @@
 //! `quell survey`: a raw step into every node of a grid, the modes at each, and the map.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::path::{Path, PathBuf};
 

@@ -4,6 +4,10 @@
 //!
 //! Torque off: the arm holds its last goal (the sim has no model of a limp servo under
 //! gravity), so switching torque off and on again does not move it.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::collections::VecDeque;
 use std::io;

@@ -1,5 +1,9 @@
 //! The instructions of Protocol 2.0 as an X-series servo carries them out: who hears them,
 //! who answers (Status Return Level, broadcast, Secondary ID), and what each one does.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use dynamixel2::instructions::{instruction_id, packet_id};
 

@@ -3,6 +3,10 @@
 //! path runs, and is tested, without hardware. Replies come after the bytes' wire time at the
 //! bus's baud and each servo's Return Delay Time. Faults can be injected; every write can be
 //! logged as a JSON line (refused ones as refused, with the error).
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 pub mod coupled;
 pub mod fault;

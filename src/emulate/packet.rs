@@ -4,6 +4,10 @@
 //! A packet: FF FF FD 00, ID, LEN (2 B, LE: everything after it), INSTRUCTION, PARAMS, CRC (2 B,
 //! LE, CRC-16/BUYPASS over all bytes before it). Inside the parameters, FF FF FD is sent as
 //! FF FF FD FD so a header never appears in a body.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use crate::rig::dynamixel::status::{stuff, unstuff};
 use dynamixel2::checksum::calculate_checksum;

@@ -1,9 +1,12 @@
 //! A pseudo-terminal whose slave side stands in for a USB serial adapter, reached through a
 //! symlink (like socat's `link=`).
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
-use std::ffi::CStr;
 use std::io;
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::os::fd::OwnedFd;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -16,44 +19,14 @@ pub struct Pty {
     slave_path: PathBuf,
 }
 
-fn check(r: libc::c_int) -> io::Result<libc::c_int> {
-    if r < 0 {
-        Err(io::Error::last_os_error())
-    } else {
-        Ok(r)
-    }
-}
-
 impl Pty {
     pub fn open() -> io::Result<Self> {
-        // SAFETY: plain libc calls on descriptors this function owns; every result is checked.
-        unsafe {
-            let m = check(libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY))?;
-            let master = OwnedFd::from_raw_fd(m);
-            check(libc::grantpt(m))?;
-            check(libc::unlockpt(m))?;
-            let mut name = [0 as libc::c_char; 128];
-            let r = libc::ptsname_r(m, name.as_mut_ptr(), name.len());
-            if r != 0 {
-                return Err(io::Error::from_raw_os_error(r));
-            }
-            let slave_path =
-                PathBuf::from(CStr::from_ptr(name.as_ptr()).to_string_lossy().into_owned());
-            let s = check(libc::open(name.as_ptr(), libc::O_RDWR | libc::O_NOCTTY))?;
-            let slave = OwnedFd::from_raw_fd(s);
-            // Raw bytes both ways (no echo, no line editing) until the client sets its own.
-            let mut tio: libc::termios = std::mem::zeroed();
-            check(libc::tcgetattr(s, &mut tio))?;
-            libc::cfmakeraw(&mut tio);
-            check(libc::tcsetattr(s, libc::TCSANOW, &tio))?;
-            let flags = check(libc::fcntl(m, libc::F_GETFL))?;
-            check(libc::fcntl(m, libc::F_SETFL, flags | libc::O_NONBLOCK))?;
-            Ok(Self {
-                master,
-                _slave: slave,
-                slave_path,
-            })
-        }
+        let (master, slave, slave_path) = crate::sys::open_pty(true)?;
+        Ok(Self {
+            master,
+            _slave: slave,
+            slave_path,
+        })
     }
 
     pub fn slave_path(&self) -> &Path {
@@ -62,54 +35,14 @@ impl Pty {
 
     /// Waits up to `timeout` for bytes from the client and reads what is there.
     pub fn read(&self, buf: &mut [u8], timeout: Duration) -> io::Result<usize> {
-        let fd = self.master.as_raw_fd();
-        let mut pfd = libc::pollfd {
-            fd,
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        // Microseconds matter here (a reply is due after its wire time): ppoll, not poll.
-        let ts = libc::timespec {
-            tv_sec: timeout.as_secs() as libc::time_t,
-            tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
-        };
-        // SAFETY: one valid pollfd and timespec; buf is valid for its length.
-        unsafe {
-            let ready = libc::ppoll(&mut pfd, 1, &ts, std::ptr::null());
-            if ready < 0 {
-                let e = io::Error::last_os_error();
-                return if e.kind() == io::ErrorKind::Interrupted {
-                    Ok(0)
-                } else {
-                    Err(e)
-                };
-            }
-            if ready == 0 || pfd.revents & libc::POLLIN == 0 {
-                return Ok(0);
-            }
-            let n = libc::read(fd, buf.as_mut_ptr().cast(), buf.len());
-            if n < 0 {
-                let e = io::Error::last_os_error();
-                return match e.kind() {
-                    io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted => Ok(0),
-                    _ => Err(e),
-                };
-            }
-            Ok(n as usize)
-        }
+        crate::sys::read_within(&self.master, buf, timeout)
     }
 
     /// The bit rate the client set on its side of the pty, when it is one an X-series servo
     /// can run at (a client that set none leaves the pty's 38400: unknown).
     pub fn client_baud(&self) -> Option<u32> {
-        // SAFETY: TCGETS2 fills a termios2 we own; on a master it reports the slave's settings.
-        let t = unsafe {
-            let mut t: libc::termios2 = std::mem::zeroed();
-            if libc::ioctl(self.master.as_raw_fd(), libc::TCGETS2, &mut t) != 0 {
-                return None;
-            }
-            t
-        };
+        // On a master, TCGETS2 reports the slave's settings.
+        let t = crate::sys::termios2(&self.master)?;
         let baud = match t.c_cflag & libc::CBAUD {
             libc::BOTHER => t.c_ospeed,
             libc::B9600 => 9_600,
@@ -140,18 +73,12 @@ impl Pty {
     /// Writes what the slave's queue takes now, without waiting: the bytes written (0 when
     /// it is full).
     pub fn try_write(&self, bytes: &[u8]) -> io::Result<usize> {
-        let fd = self.master.as_raw_fd();
         loop {
-            // SAFETY: bytes is valid for its length.
-            let n = unsafe { libc::write(fd, bytes.as_ptr().cast(), bytes.len()) };
-            if n >= 0 {
-                return Ok(n as usize);
-            }
-            let e = io::Error::last_os_error();
-            match e.kind() {
-                io::ErrorKind::WouldBlock => return Ok(0),
-                io::ErrorKind::Interrupted => {}
-                _ => return Err(e),
+            match crate::sys::write_once(&self.master, bytes) {
+                Ok(n) => return Ok(n),
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(0),
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
             }
         }
     }
@@ -238,10 +165,9 @@ fn take_lock(lock_path: &Path, link: &Path) -> io::Result<std::fs::File> {
             .create(true)
             .truncate(false)
             .open(lock_path)?;
-        // SAFETY: flock on a descriptor we own.
-        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-            let e = io::Error::last_os_error();
-            if e.kind() != io::ErrorKind::WouldBlock {
+        // flock(2), as the rigs lock their ports.
+        if let Err(e) = file.try_lock() {
+            if let std::fs::TryLockError::Error(e) = e {
                 return Err(e);
             }
             let mut pid = String::new();

@@ -3,6 +3,10 @@
 //! toward its goal, the live items (Present Position and Velocity, Moving, Moving Status,
 //! Realtime Tick), the Bus Watchdog, hardware errors, Reg Write/Action, Clear, Reboot and
 //! Factory Reset.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use super::table::{
     self, Access, Initial, Item, ModelSpec, RAM_START, Range, TABLE_BYTES, addr, mode,

@@ -1,5 +1,9 @@
 //! Interpolation over the grid: missing nodes filled from their valid neighbours, then a
 //! cubic spline (or multilinear) along each axis inside the grid and linear outside it.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use crate::analysis::Mode;
 

@@ -1,6 +1,10 @@
 //! The frequency map: vibration modes measured over a grid of joint poses (any number of
 //! joints), with the metadata that makes it trustworthy, read and written as TOML, and
 //! interpolated at the end pose of every shaped move.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 mod interp;
 pub mod store;

@@ -4,6 +4,10 @@
 //! The command ends when the shaped goal has reached the target (the shaper's delay) *and* the
 //! servos have arrived there: a full-speed step still travels for a while after its goal jumps,
 //! and that travel is motion, not residual vibration. The residual window starts then.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use thiserror::Error;
 

@@ -3,6 +3,10 @@
 //! nonlinear), so the chain is tuned from data. The shaped move is repeated and each trial is
 //! scored from the IMU alone (a real arm has no laser tracker in the field); a Nelder–Mead
 //! search adjusts each mode's effective frequency and k0 until the score stops improving.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use realfft::RealFftPlanner;
 

@@ -1,5 +1,9 @@
 //! The survey (the paper's steps 1–5): a raw step into every pose of a grid, the residual at
 //! each analysed, and the modes associated across the grid into a frequency map.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::time::Instant;
 

@@ -13,6 +13,10 @@
 //! M θ̈ + [−b sin θ₂ (2θ̇₁θ̇₂ + θ̇₂²), b sin θ₂ θ̇₁²] + ∇V = −C(θ̇ − q̇)
 //! ```
 //! (uniform rods for the links, a point mass m_t at the tip).
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use nalgebra::{Matrix2, Matrix4, Vector2};
 

@@ -3,6 +3,10 @@
 //! checks its `[imu]` table against it, and the i2c driver (`rig::imu`) writes it.
 //!
 //! Register facts from the MPU-6000/MPU-6050 Register Map and Descriptions, rev. 4.2.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use crate::vocabulary::STANDARD_GRAVITY;
 

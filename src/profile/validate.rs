@@ -2,6 +2,10 @@
 //! IMU can physically have, and every count that sizes an allocation or a loop bounded, so that
 //! a profile that loads is one the simulator, the control loop and the analysis can run. Each
 //! error says the key, the value, the bound and its unit.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use super::{ImuKind, Profile, RigKind, Sim};
 use crate::analysis::synth::G;

@@ -4,6 +4,10 @@
 //! seconds, acceleration in mm/s², which is what Klipper writes) and a plain `time,ax,ay,az`
 //! header with acceleration in m/s². Columns are found by name, so extra columns (gyro, …) and
 //! other orders are fine. Inside quell everything is m/s².
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use std::fmt;
 use std::path::{Path, PathBuf};

@@ -13,6 +13,10 @@
 //! written as `null` and read back as NaN, and the reader's warning counts the samples that
 //! hold one. Refusing them would end the recording at the moment something odd happened, when
 //! it matters most.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 pub mod csv;
 mod reader;

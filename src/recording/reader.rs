@@ -9,6 +9,10 @@
 //! loss the joint angles and goals are unknown until the next chunk states them (the recorder
 //! repeats them at the start of every chunk), so no sample carries values from before a gap.
 //! Everything skipped, lost, missing or odd goes into one warning.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use std::fmt::Write as _;
 use std::path::Path;

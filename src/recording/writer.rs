@@ -1,6 +1,10 @@
 //! The recorder: a session written as it goes, in uncompressed MCAP chunks that each carry the
 //! CRC of their records, closed every 250 ms (and every [`CHUNK_BYTES`]), with message indexes,
 //! a summary and the data section's CRC when the recording finishes.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};

@@ -5,6 +5,10 @@
 //! commanded goal, so the Bus Watchdog is fed even while the arm holds) and one Sync Read of
 //! Present Position. The lateness of every write behind its tick is kept for
 //! [`Rig::control_stats`].
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::path::Path;
 use std::sync::Arc;
@@ -392,11 +396,7 @@ impl HardwareRig {
         // Whatever runs next on this thread (an analysis, the CLI's report) is normal work.
         #[cfg(target_os = "linux")]
         if self.realtime_thread == Some(std::thread::current().id()) {
-            let param = libc::sched_param { sched_priority: 0 };
-            // SAFETY: a plain syscall on the calling thread with a valid parameter.
-            unsafe {
-                libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
-            }
+            crate::sys::normal_priority();
         }
     }
 }

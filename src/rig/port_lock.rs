@@ -2,6 +2,10 @@
 //! bus (and the IMU port) before it configures or sends anything, so a second quell is refused
 //! before it can switch torque off under the first. (`TIOCEXCL` alone does not stop root.)
 //! A refusal names who holds the lock, from /proc/locks and /proc/PID/cmdline.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::fs::{File, TryLockError};
 use std::path::Path;

@@ -1,6 +1,10 @@
 //! A rig that records the session as it passes through: every sample `advance` returns and
 //! every event the layers above [`note`](super::Rig::note) go to an MCAP recording. Moves,
 //! surveys, the experiment and the workbench record the same way, whatever runs them.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use super::{JointInfo, Rig, RigError, Sample};
 use crate::recording::{RecordEvent, Recorder, RecordingError};

@@ -1,4 +1,8 @@
 //! Exact application of a shaper to a continuous reference: `v(t) = Σ aᵢ r(t − tᵢ)`.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use super::Shaper;
 

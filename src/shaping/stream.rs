@@ -1,4 +1,8 @@
 //! A streaming shaper for commands sampled at a fixed rate, as the worker sends them.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use super::{Shaper, ShaperError};
 

@@ -2,6 +2,10 @@
 //! file, the line and the key, for syntax, type and semantic errors alike. Whatever of the
 //! file an error quotes is shortened and has its control characters escaped, so a huge value or
 //! an escape sequence in a file never reaches the terminal raw.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use serde::Deserialize;
 use serde::de::DeserializeOwned;

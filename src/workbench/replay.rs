@@ -2,6 +2,10 @@
 //! workbench fills its panes as it did live (traces, each move's spectrum, the survey's nodes
 //! and map). Every residual window is analysed again from the recorded samples, bit for bit
 //! what the live analysis saw. Nothing is sent to any arm.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -1,6 +1,10 @@
 //! TUI themes: TOML files under `themes/` (dark is the default and is compiled in), colours as
 //! `#rrggbb`, an ANSI name or a 256-colour index, shown in truecolour only where the terminal
 //! says it has it, and monochrome under `NO_COLOR`.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::path::Path;
 
@@ -144,13 +148,12 @@ fn nearest_16(r: u8, g: u8, b: u8) -> Color {
 fn nearest_256(r: u8, g: u8, b: u8) -> u8 {
     let level = |v: u8| -> (u8, i32) {
         let steps: [i32; 6] = [0, 95, 135, 175, 215, 255];
-        let i = steps
+        let (i, step) = steps
             .iter()
             .enumerate()
             .min_by_key(|(_, s)| (**s - v as i32).abs())
-            .unwrap()
-            .0;
-        (i as u8, steps[i])
+            .map_or((0, 0), |(i, s)| (i, *s));
+        (i as u8, step)
     };
     let ((ri, rv), (gi, gv), (bi, bv)) = (level(r), level(g), level(b));
     let cube = 16 + 36 * ri + 6 * gi + bi;

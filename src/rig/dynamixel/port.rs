@@ -2,6 +2,10 @@
 //! [`Framer`] reads the status packets (it never panics on bus bytes, and tells our own echoed
 //! instructions from answers). The port is opened exclusively. Also the Linux USB-serial
 //! latency check.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use std::os::fd::OwnedFd;
 use std::path::{Path, PathBuf};
@@ -272,7 +276,6 @@ pub fn latency_warning(port: &Path) -> Option<String> {
 mod tests {
     use std::fs::File;
     use std::io::Write;
-    use std::os::fd::FromRawFd;
 
     use proptest::prelude::*;
 
@@ -281,28 +284,8 @@ mod tests {
 
     /// A pty pair: the master (the "servo" side) and the slave's path, with the slave fd kept.
     fn pty() -> (File, OwnedFd, String) {
-        let (mut master, mut slave) = (-1, -1);
-        // SAFETY: openpty writes two fds; the name, termios and winsize arguments may be null.
-        let rc = unsafe {
-            libc::openpty(
-                &mut master,
-                &mut slave,
-                std::ptr::null_mut(),
-                std::ptr::null(),
-                std::ptr::null(),
-            )
-        };
-        assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
-        let mut name = [0 as libc::c_char; 128];
-        // SAFETY: the buffer is as long as we say.
-        let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
-        assert_eq!(rc, 0, "ttyname_r");
-        // SAFETY: ttyname_r wrote a NUL-terminated string; the fds are ours alone.
-        let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
-            .to_string_lossy()
-            .into_owned();
-        let (master, slave) = unsafe { (File::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
-        (master, slave, path)
+        let (master, slave, path) = crate::sys::open_pty(false).unwrap();
+        (File::from(master), slave, path.display().to_string())
     }
 
     /// What the "servo" answers a Ping with: arbitrary bytes, or a valid reply mutated.

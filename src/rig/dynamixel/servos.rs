@@ -1,5 +1,9 @@
 //! The profile's joints as servos on a [`ServoBus`]: start-up checks and configuration, unit
 //! conversion, goal streaming and position reads, faults named by servo, the exit policy.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use super::control::{self, COUNTS_PER_REV};
 use super::{BusError, ServoBus};

@@ -3,6 +3,10 @@
 //! is below 4 (bus.rs:251 underflows, bus.rs:302 slices backwards): our own Ping echoed back is
 //! one. Every byte sequence yields a packet, a classified error or "need more bytes", never a
 //! panic.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use dynamixel2::checksum::calculate_checksum;
 

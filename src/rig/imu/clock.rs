@@ -6,6 +6,10 @@
 //! called). A least-squares fit through all arrivals would be biased by the mean delay and
 //! shaken by its jitter; instead the fit runs through the *earliest* arrival of each one-second
 //! block of device time (the lower envelope), which sits within a few µs of the minimum delay.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use std::collections::VecDeque;
 

@@ -11,9 +11,6 @@ use super::{ImuHealth, ImuReading, ImuSource};
 use crate::profile::Imu;
 use crate::rig::RigError;
 
-/// ioctl request that binds an i2c-dev file to a 7-bit target address (linux/i2c-dev.h).
-const I2C_SLAVE: u32 = 0x0703;
-
 /// An i2c-dev file bound to one target address. A register read is a write of the register
 /// number followed by a read: two transfers, which the MPU6050 accepts.
 pub struct I2cDev {
@@ -35,18 +32,7 @@ impl I2cDev {
             }
             Err(std::fs::TryLockError::Error(e)) => return Err(e),
         }
-        // SAFETY: I2C_SLAVE takes the address as its integer argument; the fd is open.
-        // (The request's C type differs between libcs, hence `as _`.)
-        let rc = unsafe {
-            libc::ioctl(
-                file.as_raw_fd(),
-                I2C_SLAVE as _,
-                libc::c_ulong::from(address),
-            )
-        };
-        if rc < 0 {
-            return Err(io::Error::last_os_error());
-        }
+        crate::sys::i2c_set_slave(file.as_raw_fd(), address)?;
         Ok(Self { file })
     }
 }

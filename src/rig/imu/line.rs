@@ -1,5 +1,9 @@
 //! The serial bridge's line format, `t_us,ax,ay,az[,gx,gy,gz]`, and a reader that turns an
 //! arbitrary byte stream (any chunking, any garbage) into readings with bounded memory.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+)]
 
 use crate::profile::ImuUnits;
 

@@ -3,6 +3,10 @@
 //! i2c-dev, in `i2c.rs`) is tested here against a simulated chip.
 //!
 //! Register facts from the MPU-6000/MPU-6050 Register Map and Descriptions, rev. 4.2.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::io;
 use std::time::Instant;

@@ -2,6 +2,10 @@
 //!
 //! A reader thread blocks on the port and stamps every chunk the moment it arrives, so the
 //! arrival times the clock fit runs on do not depend on how often the rig calls `poll`.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::io::{ErrorKind, Read};
 use std::path::Path;

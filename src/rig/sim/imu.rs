@@ -1,5 +1,9 @@
 //! The MPU6050 at the tip: specific force in the sensor frame through the digital low-pass
 //! filter, plus bias and white noise, clipped to the range and quantised to 16 bits.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};

@@ -2,6 +2,10 @@
 //! integrated with RK4 at ≥ 1 kHz; each joint is driven by a servo model (a position loop with
 //! the servo's speed limit, so a goal step is taken at full speed); an MPU6050 model ([`imu`])
 //! samples the tip; the exact tip position is the truth channel (the paper's laser tracker).
+#![allow(
+    clippy::indexing_slicing,
+    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+)]
 
 pub mod imu;
 

@@ -1,5 +1,9 @@
 //! The workbench's state and what keys and worker events do to it. Rendering reads it and
 //! nothing else (see [`super::render`]).
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use std::collections::HashMap;
 use std::path::PathBuf;

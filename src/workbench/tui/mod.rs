@@ -1,6 +1,10 @@
 //! The workbench: a ratatui TUI over the worker thread. The UI thread owns the state, reads
 //! terminal events and worker events, and redraws at most 30 times a second, only when
 //! something changed. Rendering is a pure function of the state.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 pub mod app;
 pub mod panes;

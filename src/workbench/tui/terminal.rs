@@ -72,30 +72,9 @@ fn save_modes() {
     } else {
         libc::STDOUT_FILENO
     };
-    // SAFETY: tcgetattr writes a termios on success; it is only read then.
-    let mut modes: libc::termios = unsafe { std::mem::zeroed() };
-    if unsafe { libc::tcgetattr(fd, &mut modes) } == 0 {
+    if let Some(modes) = crate::sys::terminal_modes(fd) {
         TTY_FD.store(fd, Ordering::SeqCst);
         let _ = SAVED_MODES.set(modes);
-    }
-}
-
-/// The terminal restored from inside a signal handler: async-signal-safe calls only.
-fn restore_from_handler() {
-    // SAFETY: write(2) and tcsetattr(3) are async-signal-safe; the buffer and the termios are
-    // statics that live for the whole program.
-    unsafe {
-        libc::write(
-            libc::STDOUT_FILENO,
-            LEAVE_SEQUENCE.as_ptr().cast(),
-            LEAVE_SEQUENCE.len(),
-        );
-        let fd = TTY_FD.load(Ordering::SeqCst);
-        if let Some(modes) = SAVED_MODES.get()
-            && fd >= 0
-        {
-            libc::tcsetattr(fd, libc::TCSANOW, modes);
-        }
     }
 }
 
@@ -106,12 +85,6 @@ fn install_hooks() {
         leave();
         previous(info);
     }));
-    // SAFETY: the action only calls async-signal-safe functions (see restore_from_handler;
-    // emulate_default_handler is documented async-signal-safe).
-    let _ = unsafe {
-        signal_hook::low_level::register(signal_hook::consts::SIGABRT, || {
-            restore_from_handler();
-            let _ = signal_hook::low_level::emulate_default_handler(signal_hook::consts::SIGABRT);
-        })
-    };
+    // An abort skips the panic hook: the terminal is put back from the signal handler.
+    let _ = crate::sys::restore_terminal_on_abort(LEAVE_SEQUENCE, &TTY_FD, &SAVED_MODES);
 }

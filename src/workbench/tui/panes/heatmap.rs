@@ -1,5 +1,9 @@
 //! The map pane: a heatmap of one mode's frequency over the joint grid, with the values where
 //! they fit, missing nodes, the arm's pose and the poses A, B, C.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use ratatui::Frame;
 use ratatui::layout::Rect;

@@ -1,4 +1,8 @@
 //! The IMU pane: live scrolling traces of the acceleration axes (or the joint angles).
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
 
 use ratatui::Frame;
 use ratatui::layout::Rect;
