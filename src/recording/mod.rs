@@ -348,7 +348,11 @@ fn on_every_core<T: Sync, S, U: Send>(
             .collect();
         parts
             .into_iter()
-            .flat_map(|p| p.join().unwrap_or_default())
+            // A part that panicked is a bug to see, not results to lose without a word.
+            .flat_map(|p| {
+                p.join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            })
             .collect()
     })
 }

@@ -104,11 +104,6 @@ impl SimRig {
         self.diverged = None;
     }
 
-    /// Physics step, s.
-    pub fn step_s(&self) -> f64 {
-        self.h
-    }
-
     fn rest_at(&mut self, q: [f64; 2]) {
         let theta = self.arm.equilibrium(q);
         self.set_state(State {
