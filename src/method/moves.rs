@@ -16,6 +16,8 @@ use crate::recording::RecordEvent;
 use crate::rig::{Rig, RigError, Sample, check_goal};
 use crate::shaping::{Shaper, StreamingShaper};
 
+pub use crate::analysis::MAX_WINDOW_S;
+
 /// Samples recorded at the start pose before the step: the step starts this long after the
 /// move's `MoveStart` event.
 pub const LEAD_IN_S: f64 = 0.2;
@@ -24,7 +26,6 @@ pub const LEAD_IN_S: f64 = 0.2;
 const ARRIVAL_TOLERANCE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
 /// Longest wait for the servos to arrive, s.
 const ARRIVAL_TIMEOUT_S: f64 = 20.0;
-pub use crate::analysis::MAX_WINDOW_S;
 /// Goal streaming rates, Hz: servo buses take goals at a few kHz at most, and below 1 Hz a
 /// step is not streamed at all.
 pub const MIN_CONTROL_RATE_HZ: f64 = 1.0;
