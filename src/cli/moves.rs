@@ -145,7 +145,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     quell::method::moves::check_window(window_s)
         .map_err(|e| bad_input(anyhow!("--window: {e}")))?;
     let from_deg: Vec<f64> = args.from.as_ref().map_or_else(
-        || profile.joints.iter().map(|j| j.home_deg).collect(),
+        || profile.home_deg(),
         |p| p.0.clone(),
     );
     // Everything that can be refused is refused before the rig is opened (on hardware,

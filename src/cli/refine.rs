@@ -90,7 +90,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         policy.kind = kind;
     }
     let from_deg = args.from.as_ref().map_or_else(
-        || profile.joints.iter().map(|j| j.home_deg).collect(),
+        || profile.home_deg(),
         |p| p.0.clone(),
     );
     // What the search would refuse, refused before the rig is opened.

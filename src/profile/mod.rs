@@ -448,12 +448,14 @@ impl Profile {
         }
     }
 
-    /// Home pose in radians.
+    /// The home pose, degrees: where moves start unless told, and where `h` goes.
+    pub fn home_deg(&self) -> Vec<f64> {
+        self.joints.iter().map(|j| j.home_deg).collect()
+    }
+
+    /// The home pose in radians.
     pub fn home_rad(&self) -> Vec<f64> {
-        self.joints
-            .iter()
-            .map(|j| j.home_deg.to_radians())
-            .collect()
+        self.home_deg().iter().map(|d| d.to_radians()).collect()
     }
 }
 

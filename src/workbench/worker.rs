@@ -487,7 +487,7 @@ impl Job {
             }
             Command::Measure { to, shaper } => {
                 self.send(Event::Busy("measuring: raw, then shaped".into()));
-                let home: Vec<f64> = self.rig.joints().iter().map(|j| j.home_rad).collect();
+                let home = self.profile.home_rad();
                 self.one_move(home.clone(), to.clone(), None, &mut observer)
                     .and_then(|raw| {
                         let shaped = self.one_move(home, to, Some(shaper), &mut observer)?;

@@ -290,7 +290,7 @@ impl App {
         let rate = profile.imu.rate_hz;
         let capacity = (rate * 60.0) as usize;
         let n = profile.joints.len();
-        let home: Vec<f64> = profile.joints.iter().map(|j| j.home_deg).collect();
+        let home = profile.home_deg();
         let axes = map
             .as_ref()
             .map_or(profile.survey.grid_deg.len(), |m| m.meta.axes_deg.len());
@@ -966,8 +966,8 @@ impl App {
                 );
             }
             KeyCode::Char('h') => {
-                let home: Vec<f64> = self.profile.joints.iter().map(|j| j.home_deg).collect();
-                let to = home.iter().map(|d| d.to_radians()).collect();
+                let home = self.profile.home_deg();
+                let to = self.profile.home_rad();
                 self.motion(
                     format!(
                         "home: the arm moves slowly to ({}) and settles",
