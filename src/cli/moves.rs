@@ -144,10 +144,10 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let window_s = args.window.unwrap_or(profile.analysis.window_s);
     quell::method::moves::check_window(window_s)
         .map_err(|e| bad_input(anyhow!("--window: {e}")))?;
-    let from_deg: Vec<f64> = args.from.as_ref().map_or_else(
-        || profile.home_deg(),
-        |p| p.0.clone(),
-    );
+    let from_deg: Vec<f64> = args
+        .from
+        .as_ref()
+        .map_or_else(|| profile.home_deg(), |p| p.0.clone());
     // Everything that can be refused is refused before the rig is opened (on hardware,
     // opening it switches the torque on) or the recording is created.
     let record = recording_path(args.record.as_deref());

@@ -89,10 +89,10 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
     if let Some(kind) = args.shaper {
         policy.kind = kind;
     }
-    let from_deg = args.from.as_ref().map_or_else(
-        || profile.home_deg(),
-        |p| p.0.clone(),
-    );
+    let from_deg = args
+        .from
+        .as_ref()
+        .map_or_else(|| profile.home_deg(), |p| p.0.clone());
     // What the search would refuse, refused before the rig is opened.
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
     chain_at(&map, &args.to.0, &policy)

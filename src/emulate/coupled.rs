@@ -20,7 +20,6 @@ use super::pty::{Link, Pty};
 use super::servo::VirtualServo;
 use crate::profile::Profile;
 use crate::rig::dynamixel::control::COUNTS_PER_REV;
-use crate::rig::imu::line::STANDARD_GRAVITY;
 use crate::rig::sim::SimRig;
 use crate::rig::{JointInfo, Pace, Rig, Sample};
 
@@ -138,7 +137,7 @@ impl SimCoupling {
             joints,
             imu,
             goal: home,
-            lsb: sim_profile.imu.range_g * STANDARD_GRAVITY / 32768.0,
+            lsb: crate::models::mpu6050::mps2_per_count(sim_profile.imu.range_g),
             samples: Vec::new(),
             lead_s: 0.0,
             drop: faults.drop,
@@ -328,7 +327,7 @@ mod tests {
 
     #[test]
     fn bridge_lines_parse_back_within_a_count() {
-        let lsb = 16.0 * STANDARD_GRAVITY / 32768.0;
+        let lsb = crate::models::mpu6050::mps2_per_count(16.0);
         let line = bridge_line(4_294.967_297, [9.80665, -1.0, 1e9], lsb);
         let format = LineFormat {
             units: ImuUnits::Counts,

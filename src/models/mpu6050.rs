@@ -97,7 +97,7 @@ impl Settings {
             smplrt_div,
             accel_config: afs_sel << 3,
             rate_hz: gyro_output_rate(dlpf_cfg) / (1.0 + f64::from(smplrt_div)),
-            scale: range_g * STANDARD_GRAVITY / 32768.0,
+            scale: mps2_per_count(range_g),
         })
     }
 
@@ -105,6 +105,11 @@ impl Settings {
     pub fn period_s(&self) -> f64 {
         1.0 / self.rate_hz
     }
+}
+
+/// m/s² per accelerometer count at a full-scale range of `range_g`: 16-bit counts over ±range.
+pub fn mps2_per_count(range_g: f64) -> f64 {
+    range_g * STANDARD_GRAVITY / 32768.0
 }
 
 /// The DLPF_CFG whose accelerometer bandwidth is `dlpf_hz` exactly.

@@ -34,7 +34,7 @@ pub struct LineFormat {
 impl LineFormat {
     /// m/s² per count.
     fn count_scale(&self) -> f64 {
-        self.range_g * STANDARD_GRAVITY / 32768.0
+        crate::models::mpu6050::mps2_per_count(self.range_g)
     }
 }
 
