@@ -104,14 +104,25 @@ pub fn chain_of(
     modes: &[(f64, f64)],
     ei_tolerance: f64,
 ) -> Result<Shaper, ScheduleError> {
+    let modes: Vec<(f64, Damping)> = modes.iter().map(|&(f, z)| (f, Damping::Zeta(z))).collect();
+    chain_of_dampings(kind, &modes, ei_tolerance)
+}
+
+/// [`chain_of`] with each mode's damping as ζ or as the paper's k0 (the frequency then being
+/// the observed, damped one): the one chain builder, for the map's schedule and `quell shaper`.
+pub fn chain_of_dampings(
+    kind: ShaperKind,
+    modes: &[(f64, Damping)],
+    ei_tolerance: f64,
+) -> Result<Shaper, ScheduleError> {
     if modes.len() > crate::shaping::MAX_CHAIN_MODES {
         return Err(ScheduleError::Chain(ShaperError::TooManyModes(modes.len())));
     }
     let shapers = modes
         .iter()
         .enumerate()
-        .map(|(i, &(f, z))| {
-            design_with_tolerance(kind, f, Damping::Zeta(z), ei_tolerance).map_err(|source| {
+        .map(|(i, &(f, damping))| {
+            design_with_tolerance(kind, f, damping, ei_tolerance).map_err(|source| {
                 ScheduleError::Shaper {
                     mode: i + 1,
                     source,

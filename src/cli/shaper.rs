@@ -10,7 +10,8 @@ use serde::Serialize;
 
 use super::table::Table;
 use super::{Failure, bad_input, emit, json};
-use quell::shaping::design::{EI_DEFAULT_TOLERANCE, design_with_tolerance};
+use quell::schedule::{ScheduleError, chain_of_dampings};
+use quell::shaping::design::EI_DEFAULT_TOLERANCE;
 use quell::shaping::{
     Damping, Impulse, MAX_CHAIN_MODES, Shaper, ShaperKind, k0_from_zeta, zeta_from_k0,
 };
@@ -150,30 +151,39 @@ pub fn design_chain(
     }
     let zetas = per_mode(&args.damping, count, "damping")?;
     let k0s = per_mode(&args.k0, count, "k0")?;
-    let mut shapers = Vec::with_capacity(count);
-    let mut modes = Vec::with_capacity(count);
-    for (i, &f) in args.freq.iter().enumerate() {
-        let damping = match (zetas[i], k0s[i]) {
-            (_, Some(k0)) => Damping::K0(k0),
-            (zeta, None) => Damping::Zeta(zeta.unwrap_or(0.0)),
-        };
-        let shaper = design_with_tolerance(kind, f, damping, tolerance)
-            .map_err(|e| bad_input(anyhow!("--freq: mode {}: {e}", i + 1)))?;
-        let (freq_hz, zeta) = match damping {
-            Damping::Zeta(z) => (f, z),
-            Damping::K0(k0) => {
-                let z = zeta_from_k0(k0);
-                (f / (1.0 - z * z).sqrt(), z)
+    let dampings: Vec<(f64, Damping)> = args
+        .freq
+        .iter()
+        .enumerate()
+        .map(|(i, &f)| match (zetas[i], k0s[i]) {
+            (_, Some(k0)) => (f, Damping::K0(k0)),
+            (zeta, None) => (f, Damping::Zeta(zeta.unwrap_or(0.0))),
+        })
+        .collect();
+    let chain = chain_of_dampings(kind, &dampings, tolerance).map_err(|e| match e {
+        ScheduleError::Shaper { mode, source } => {
+            bad_input(anyhow!("--freq: mode {mode}: {source}"))
+        }
+        ScheduleError::Chain(e) => bad_input(anyhow!("--freq: {e}")),
+        other => bad_input(anyhow!("--freq: {other}")),
+    })?;
+    let modes = dampings
+        .iter()
+        .map(|&(f, damping)| {
+            let (freq_hz, zeta) = match damping {
+                Damping::Zeta(z) => (f, z),
+                Damping::K0(k0) => {
+                    let z = zeta_from_k0(k0);
+                    (f / (1.0 - z * z).sqrt(), z)
+                }
+            };
+            ModeReport {
+                freq_hz,
+                damping: zeta,
+                k0: k0_from_zeta(zeta),
             }
-        };
-        modes.push(ModeReport {
-            freq_hz,
-            damping: zeta,
-            k0: k0_from_zeta(zeta),
-        });
-        shapers.push(shaper);
-    }
-    let chain = Shaper::chain(&shapers).map_err(|e| bad_input(anyhow!("--freq: {e}")))?;
+        })
+        .collect();
     Ok((chain, modes))
 }
 
