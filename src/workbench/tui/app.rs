@@ -10,6 +10,7 @@ use std::path::PathBuf;
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
+use super::keys::{self, Action, Scope};
 use crate::analysis::{Analyzer, Mode};
 use crate::map::FrequencyMap;
 use crate::method::experiment::PAPER;
@@ -40,6 +41,19 @@ impl Pane {
             Pane::Jog => "Jog",
         }
     }
+}
+
+/// Where a key goes, as [`App::route`] finds it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Route {
+    /// A binding's action.
+    Act(Action),
+    /// To the focused pane: its binding's action, if it has one.
+    Pane(Option<Action>),
+    /// Refused: the terminal is too small to show what it would do.
+    TooSmall,
+    /// Nothing (the help overlay swallows the keys it has no binding for).
+    Nothing,
 }
 
 /// A rolling buffer of (t, value) points that never reallocates once full.
@@ -78,62 +92,6 @@ impl Trace {
 
 /// How often the rolling spectrum is recomputed, s of rig time.
 const ROLLING_EVERY_S: f64 = 0.25;
-
-/// The keys, with what they do: the help overlay is made from this list.
-pub const KEYS: &[(&str, &str)] = &[
-    ("q", "quit (stops the arm first)"),
-    ("?  Esc", "this help / close it"),
-    ("Tab  Shift-Tab", "next / previous pane"),
-    ("z", "maximise the focused pane (or back)"),
-    ("Ctrl-Z", "stop the arm and suspend (fg resumes)"),
-    ("space", "stop: halt the move or survey, hold the arm"),
-    (
-        "a  b  c",
-        "jog target to pose A, B, C (and focus the jog pane)",
-    ),
-    ("h", "home: the rig's gentle approach (slow, no step)"),
-    ("s", "shaped / raw moves"),
-    ("t", "shaper type: zv, zvd, ei, mzv"),
-    (
-        "m",
-        "measure at the jog target: raw, then shaped, and the reduction",
-    ),
-    ("S", "survey the whole grid (builds the map)"),
-    (
-        "Ctrl-S",
-        "save the map (also done after every survey and edit)",
-    ),
-    ("u", "undo the last map edit (pick, re-measure, survey)"),
-    ("y  n", "answer a question (hardware motion asks first)"),
-    ("r", "record on / off"),
-    (
-        "Jog: ←/→ ↑/↓",
-        "choose a joint / change its target (Shift: ×10)",
-    ),
-    ("Jog: Enter", "send the move"),
-    ("Spectrum: ←/→", "move the cursor (Shift: faster)"),
-    (
-        "Spectrum: Enter",
-        "pick the peak as the shown mode of the window's node",
-    ),
-    ("Spectrum: 1  2", "pick it as mode 1 / mode 2 of that node"),
-    (
-        "Spectrum: w",
-        "last residual window / rolling window of live samples",
-    ),
-    ("Map: arrows", "select a node"),
-    ("Map: Enter  n", "(re)measure the selected node"),
-    (
-        "Map: o",
-        "open the selected node's survey window in the spectrum",
-    ),
-    ("Map: f", "show mode 1 / mode 2"),
-    ("IMU: j", "accelerations / joint angles"),
-    ("IMU: + -", "longer / shorter time window"),
-    ("Replay: p", "pause / play (space too)"),
-    ("Replay: .", "to the next move result or survey node"),
-    ("Replay: <  >", "slower / faster (1× … 16×, max)"),
-];
 
 /// The last spectrum shown, with its cursor.
 #[derive(Debug, Clone)]
@@ -496,20 +454,6 @@ impl App {
         self.replay = Some(status);
         self.message =
             "replay: p pause, . next result, < > speed; moves are not sent anywhere".into();
-    }
-
-    /// The playback keys, in a replay.
-    fn playback_key(&mut self, code: KeyCode) -> bool {
-        use crate::workbench::worker::Playback;
-        let playback = match code {
-            KeyCode::Char('p' | ' ') => Playback::TogglePause,
-            KeyCode::Char('.') => Playback::Step,
-            KeyCode::Char('>') => Playback::Faster,
-            KeyCode::Char('<') => Playback::Slower,
-            _ => return false,
-        };
-        self.outbox.push(Command::Playback(playback));
-        true
     }
 
     /// The spectrum of the live samples of the last analysis window.
@@ -905,59 +849,88 @@ impl App {
         )
     }
 
+    /// What `key` does now, looked up in [`keys::TABLE`] by precedence: the Ctrl keys that act
+    /// everywhere, then a pending question (any key answers it), then the too-small
+    /// terminal's refusal (only q and space pass), then the help overlay's keys, then the
+    /// replay's playback keys, then the global keys, then the focused pane's.
+    pub fn route(&self, key: KeyEvent) -> Route {
+        if let Some(action) = keys::lookup(Scope::Always, key) {
+            return Route::Act(action);
+        }
+        if self.ask.is_some() {
+            return Route::Act(Action::Answer);
+        }
+        let global = keys::lookup(Scope::Global, key);
+        if self.too_small() && !matches!(global, Some(Action::Quit | Action::Stop)) {
+            return Route::TooSmall;
+        }
+        if self.help {
+            return keys::lookup(Scope::Help, key).map_or(Route::Nothing, Route::Act);
+        }
+        if self.replay.is_some()
+            && let Some(action) = keys::lookup(Scope::Replay, key)
+        {
+            return Route::Act(action);
+        }
+        match global {
+            Some(action) => Route::Act(action),
+            None => Route::Pane(keys::lookup(Scope::Pane(self.focus), key)),
+        }
+    }
+
     pub fn key(&mut self, key: KeyEvent) {
         self.dirty = true;
-        let shift = key.modifiers.contains(KeyModifiers::SHIFT);
-        let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
-        // Raw mode turns the terminal's Ctrl-C and Ctrl-Z into keys: they act everywhere.
-        match key.code {
-            KeyCode::Char('z') if ctrl => {
-                self.suspend = true;
-                return;
+        match self.route(key) {
+            Route::Act(action) => self.act(action, key),
+            Route::Pane(action) => {
+                if self.focus == Pane::Map {
+                    // The cursor has one index per axis of the grid shown (a map read from a
+                    // file or replayed may have another number than the profile's survey).
+                    let axes = self.axes().len();
+                    self.map_cursor.resize(axes, 0);
+                }
+                if let Some(action) = action {
+                    self.act(action, key);
+                }
             }
-            KeyCode::Char('c') if ctrl => {
+            Route::TooSmall => {
+                self.message = "the terminal is too small to draw: only q and space act".into();
+            }
+            Route::Nothing => {}
+        }
+    }
+
+    /// Does what a binding says (see [`keys::TABLE`]); `key` is the key that matched it.
+    fn act(&mut self, action: Action, key: KeyEvent) {
+        let shift = key.modifiers.contains(KeyModifiers::SHIFT);
+        match action {
+            Action::Suspend => self.suspend = true,
+            Action::Interrupt => {
                 self.outbox.push(Command::Stop);
                 self.quit = true;
-                return;
             }
-            KeyCode::Char('s') if ctrl => {
+            Action::Save => {
                 self.message = match self.save() {
                     Ok(path) => format!("map saved to {path}"),
                     Err(e) => format!("error: {e}"),
                 };
-                return;
             }
-            _ => {}
-        }
-        if let Some(ask) = self.ask.take() {
-            return self.answer(ask, key.code);
-        }
-        if self.too_small() && !matches!(key.code, KeyCode::Char('q' | ' ')) {
-            self.message = "the terminal is too small to draw: only q and space act".into();
-            return;
-        }
-        if self.help {
-            if matches!(
-                key.code,
-                KeyCode::Esc | KeyCode::Char('?') | KeyCode::Char('q')
-            ) {
-                self.help = false;
+            Action::Answer => {
+                if let Some(ask) = self.ask.take() {
+                    self.answer(ask, key.code);
+                }
             }
-            return;
-        }
-        if self.replay.is_some() && self.playback_key(key.code) {
-            return;
-        }
-        match key.code {
-            KeyCode::Char('q') => self.ask_quit(),
-            KeyCode::Char('u') => self.undo(),
-            KeyCode::Char('?') => self.help = true,
-            KeyCode::Tab => self.cycle(1),
-            KeyCode::BackTab => self.cycle(-1),
-            KeyCode::Char('z') => self.maximized = !self.maximized,
-            KeyCode::Char(' ') => self.outbox.push(Command::Stop),
-            KeyCode::Char(c @ ('a' | 'b' | 'c')) => {
-                let pose = PAPER[(c as u8 - b'a') as usize];
+            Action::CloseHelp => self.help = false,
+            Action::Playback(playback) => self.outbox.push(Command::Playback(playback)),
+            Action::Quit => self.ask_quit(),
+            Action::Undo => self.undo(),
+            Action::Help => self.help = true,
+            Action::NextPane => self.cycle(1),
+            Action::PreviousPane => self.cycle(-1),
+            Action::Maximize => self.maximized = !self.maximized,
+            Action::Stop => self.outbox.push(Command::Stop),
+            Action::Pose(i) => {
+                let Some(pose) = PAPER.get(i) else { return };
                 self.target_deg = target_for(&self.profile, &pose.to_deg);
                 self.focus = Pane::Jog;
                 self.message = format!(
@@ -965,7 +938,7 @@ impl App {
                     pose.name, pose.to_deg[0], pose.to_deg[1]
                 );
             }
-            KeyCode::Char('h') => {
+            Action::Home => {
                 let home: Vec<f64> = self.profile.joints.iter().map(|j| j.home_deg).collect();
                 let to = home.iter().map(|d| d.to_radians()).collect();
                 self.motion(
@@ -977,13 +950,13 @@ impl App {
                     None,
                 );
             }
-            KeyCode::Char('s') => self.shaped = !self.shaped,
-            KeyCode::Char('t') => {
+            Action::ToggleShaped => self.shaped = !self.shaped,
+            Action::NextShaper => {
                 let all = ShaperKind::ALL;
                 let i = all.iter().position(|k| *k == self.kind).unwrap_or(0);
                 self.kind = all[(i + 1) % all.len()];
             }
-            KeyCode::Char('m') => match self.chain() {
+            Action::Measure => match self.chain() {
                 Ok(c) => {
                     let command = Command::Measure {
                         to: self.target_deg.iter().map(|d| d.to_radians()).collect(),
@@ -998,7 +971,7 @@ impl App {
                 }
                 Err(e) => self.message = format!("cannot measure: {e}"),
             },
-            KeyCode::Char('S') => {
+            Action::Survey => {
                 self.remeasuring = None;
                 let plan = self.survey_plan(None);
                 let grid = &self.profile.survey.grid_deg;
@@ -1016,42 +989,30 @@ impl App {
                 );
                 self.motion(question, vec![Command::Survey(plan)], None);
             }
-            KeyCode::Char('r') => {
+            Action::Record => {
                 let to = (!self.recording).then(crate::recording::default_path);
                 self.outbox.push(Command::Record(to));
             }
-            _ => self.pane_key(key, shift),
-        }
-    }
-
-    fn cycle(&mut self, step: isize) {
-        let i = Pane::ALL.iter().position(|p| *p == self.focus).unwrap_or(0) as isize;
-        let n = Pane::ALL.len() as isize;
-        self.focus = Pane::ALL[((i + step).rem_euclid(n)) as usize];
-    }
-
-    fn pane_key(&mut self, key: KeyEvent, shift: bool) {
-        match self.focus {
-            Pane::Jog => match key.code {
+            Action::JogJoint => match key.code {
                 KeyCode::Left => self.jog_joint = self.jog_joint.saturating_sub(1),
                 KeyCode::Right => {
                     self.jog_joint =
                         (self.jog_joint + 1).min(self.target_deg.len().saturating_sub(1))
                 }
-                KeyCode::Up | KeyCode::Down => {
-                    let step = if shift { 10.0 } else { 1.0 }
-                        * if key.code == KeyCode::Up { 1.0 } else { -1.0 };
-                    if let (Some(j), Some(v)) = (
-                        self.profile.joints.get(self.jog_joint),
-                        self.target_deg.get_mut(self.jog_joint),
-                    ) {
-                        *v = (*v + step).clamp(j.min_deg, j.max_deg);
-                    }
-                }
-                KeyCode::Enter => self.send_move(),
                 _ => {}
             },
-            Pane::Spectrum if key.code == KeyCode::Char('w') => {
+            Action::JogTarget => {
+                let step = if shift { 10.0 } else { 1.0 }
+                    * if key.code == KeyCode::Up { 1.0 } else { -1.0 };
+                if let (Some(j), Some(v)) = (
+                    self.profile.joints.get(self.jog_joint),
+                    self.target_deg.get_mut(self.jog_joint),
+                ) {
+                    *v = (*v + step).clamp(j.min_deg, j.max_deg);
+                }
+            }
+            Action::SendMove => self.send_move(),
+            Action::RollingWindow => {
                 self.rolling = !self.rolling;
                 self.rolling_at = f64::NEG_INFINITY;
                 self.message = if self.rolling {
@@ -1060,7 +1021,7 @@ impl App {
                     "spectrum: the last residual window (from the next move)".into()
                 };
             }
-            Pane::Spectrum => {
+            Action::SpectrumCursor => {
                 if let Some(view) = &mut self.spectrum {
                     let step = if shift { 20 } else { 1 };
                     match key.code {
@@ -1069,17 +1030,14 @@ impl App {
                             view.cursor =
                                 (view.cursor + step).min(view.points.len().saturating_sub(1))
                         }
-                        KeyCode::Char(c @ ('1' | '2')) => self.pick((c as u8 - b'1') as usize),
-                        KeyCode::Enter => self.pick(self.map_mode),
                         _ => {}
                     }
                 }
             }
-            Pane::Map => {
+            Action::Pick(mode) => self.pick(mode),
+            Action::PickShown => self.pick(self.map_mode),
+            Action::MapSelect => {
                 let axes = self.axes();
-                // The cursor has one index per axis of the grid shown (a map read from a file
-                // or replayed may have another number than the profile's survey).
-                self.map_cursor.resize(axes.len(), 0);
                 let last = |a: usize| axes.get(a).map_or(0, |v| v.len().saturating_sub(1));
                 match key.code {
                     KeyCode::Left if !axes.is_empty() => {
@@ -1094,56 +1052,54 @@ impl App {
                     KeyCode::Up if axes.len() > 1 => {
                         self.map_cursor[1] = (self.map_cursor[1] + 1).min(last(1))
                     }
-                    KeyCode::Char('f') => {
-                        self.map_mode = (self.map_mode + 1) % self.profile.analysis.modes
-                    }
-                    KeyCode::Enter | KeyCode::Char('n') if self.busy.is_some() => {
-                        self.message = "busy: stop (space) first".into();
-                    }
-                    KeyCode::Enter | KeyCode::Char('n') if self.replay.is_some() => {
-                        self.message = "replay: moves are not sent anywhere".into();
-                    }
-                    KeyCode::Enter | KeyCode::Char('n') => {
-                        let grid: Option<Vec<Vec<f64>>> = self
-                            .map_cursor
-                            .iter()
-                            .zip(&axes)
-                            .map(|(&i, a)| a.get(i).map(|v| vec![*v]))
-                            .collect();
-                        let Some(grid) = grid.filter(|g| g.len() == self.profile.joints.len())
-                        else {
-                            self.message =
-                                "this map's grid does not fit the profile's joints".into();
-                            return;
-                        };
-                        let pose: Vec<f64> = grid.iter().map(|g| g[0]).collect();
-                        let plan = self.survey_plan(Some(grid));
-                        // With a map, the node's new modes replace its old ones; without one,
-                        // the one-node survey becomes the map.
-                        let remeasuring = self.map.as_ref().map(|_| self.selected_node());
-                        self.message = "measuring the selected node".into();
-                        self.motion(
-                            format!(
-                                "measure node ({}): the arm approaches it slowly and steps in",
-                                degrees(&pose)
-                            ),
-                            vec![Command::Survey(plan)],
-                            remeasuring,
-                        );
-                    }
-                    KeyCode::Char('o') => self.open_node_window(),
                     _ => {}
                 }
             }
-            Pane::Imu => match key.code {
-                KeyCode::Char('j') => self.show_joints = !self.show_joints,
-                KeyCode::Char('+') | KeyCode::Char('=') => {
-                    self.window_s = (self.window_s * 2.0).min(60.0)
-                }
-                KeyCode::Char('-') => self.window_s = (self.window_s / 2.0).max(1.25),
-                _ => {}
-            },
+            Action::MapMode => self.map_mode = (self.map_mode + 1) % self.profile.analysis.modes,
+            Action::MapMeasure if self.busy.is_some() => {
+                self.message = "busy: stop (space) first".into();
+            }
+            Action::MapMeasure if self.replay.is_some() => {
+                self.message = "replay: moves are not sent anywhere".into();
+            }
+            Action::MapMeasure => {
+                let axes = self.axes();
+                let grid: Option<Vec<Vec<f64>>> = self
+                    .map_cursor
+                    .iter()
+                    .zip(&axes)
+                    .map(|(&i, a)| a.get(i).map(|v| vec![*v]))
+                    .collect();
+                let Some(grid) = grid.filter(|g| g.len() == self.profile.joints.len()) else {
+                    self.message = "this map's grid does not fit the profile's joints".into();
+                    return;
+                };
+                let pose: Vec<f64> = grid.iter().map(|g| g[0]).collect();
+                let plan = self.survey_plan(Some(grid));
+                // With a map, the node's new modes replace its old ones; without one,
+                // the one-node survey becomes the map.
+                let remeasuring = self.map.as_ref().map(|_| self.selected_node());
+                self.message = "measuring the selected node".into();
+                self.motion(
+                    format!(
+                        "measure node ({}): the arm approaches it slowly and steps in",
+                        degrees(&pose)
+                    ),
+                    vec![Command::Survey(plan)],
+                    remeasuring,
+                );
+            }
+            Action::OpenNodeWindow => self.open_node_window(),
+            Action::ShowJoints => self.show_joints = !self.show_joints,
+            Action::LongerWindow => self.window_s = (self.window_s * 2.0).min(60.0),
+            Action::ShorterWindow => self.window_s = (self.window_s / 2.0).max(1.25),
         }
+    }
+
+    fn cycle(&mut self, step: isize) {
+        let i = Pane::ALL.iter().position(|p| *p == self.focus).unwrap_or(0) as isize;
+        let n = Pane::ALL.len() as isize;
+        self.focus = Pane::ALL[((i + step).rem_euclid(n)) as usize];
     }
 
     /// The user's peak pick: the frequency under the cursor, refined by the analysis, stored as

@@ -4,7 +4,8 @@ use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
-use super::app::{App, Pane};
+use super::app::{App, Pane, Route};
+use super::keys::{Action, Scope};
 use super::render;
 use crate::map::FrequencyMap;
 use crate::method::moves::{MoveSpec, execute};
@@ -92,12 +93,31 @@ fn the_help_overlay_lists_every_key() {
     let mut app = app();
     key(&mut app, KeyCode::Char('?'));
     let text = screen(&app, 160, 48);
-    for (k, _) in super::app::KEYS {
+    for (k, _) in super::keys::help_lines() {
         assert!(
             text.contains(k.split_whitespace().next().unwrap()),
             "{k} missing"
         );
     }
+    // The overlay's rows are the table's listed entries, in its order, and nothing else.
+    let rows: Vec<&str> = text.lines().collect();
+    let title = rows
+        .iter()
+        .position(|r| r.contains("Help: keys"))
+        .expect("the help overlay");
+    let lines: Vec<_> = super::keys::help_lines().collect();
+    for (i, (k, what)) in lines.iter().enumerate() {
+        let shown: String = format!(" {k:<16}{what}").chars().take(78).collect();
+        let row = rows[title + 1 + i];
+        assert!(
+            row.contains(&format!("│{shown}")),
+            "row {i}: {row} is not {k}"
+        );
+    }
+    assert!(
+        rows[title + 1 + lines.len()].contains('└'),
+        "more rows than keys"
+    );
     insta::assert_snapshot!("help_160x48", text);
     key(&mut app, KeyCode::Esc);
     assert!(!app.help);
@@ -189,6 +209,105 @@ fn keys_do_what_the_help_says() {
     ));
     key(&mut app, KeyCode::Char('q'));
     assert!(app.quit);
+}
+
+/// The state in which a binding of `scope` acts (a pending question, the help overlay, a
+/// replay, or the focused pane).
+fn app_in(scope: Scope) -> App {
+    let mut app = app();
+    match scope {
+        Scope::Question => {
+            app.confirm_motion = true;
+            key(&mut app, KeyCode::Char('h'));
+            assert!(app.ask.is_some(), "h asks first on hardware");
+        }
+        Scope::Help => app.help = true,
+        Scope::Replay => app.replaying(crate::workbench::worker::ReplayStatus {
+            t: 0.0,
+            end_s: 10.0,
+            speed: crate::workbench::worker::Speed::Times(1.0),
+            paused: false,
+            finished: false,
+        }),
+        Scope::Pane(pane) => app.focus = pane,
+        Scope::Always | Scope::Global => {}
+    }
+    app
+}
+
+#[test]
+fn every_binding_dispatches_to_its_action() {
+    for b in super::keys::bindings() {
+        for &code in b.codes {
+            let event = KeyEvent::new(code, b.needs);
+            let expected = match b.scope {
+                Scope::Pane(_) => Route::Pane(Some(b.action)),
+                _ => Route::Act(b.action),
+            };
+            assert_eq!(app_in(b.scope).route(event), expected, "{code:?} in {b:?}");
+            match b.scope {
+                // Ahead of everything: a question, the help overlay, a replay, any pane.
+                Scope::Always => {
+                    for scope in [Scope::Question, Scope::Help, Scope::Replay] {
+                        assert_eq!(app_in(scope).route(event), expected, "{code:?} {scope:?}");
+                    }
+                    let mut small = app();
+                    small.screen = (40, 10);
+                    assert_eq!(small.route(event), expected, "{code:?} too small");
+                }
+                // In every pane.
+                Scope::Global => {
+                    for pane in Pane::ALL {
+                        let app = app_in(Scope::Pane(pane));
+                        assert_eq!(app.route(event), expected, "{code:?} in {pane:?}");
+                    }
+                }
+                _ => {}
+            }
+            // And the key does it: a question is answered, the overlay closed.
+            let mut app = app_in(b.scope);
+            app.key(event);
+            match b.action {
+                Action::Answer => assert!(app.ask.is_none()),
+                Action::CloseHelp => assert!(!app.help),
+                Action::Help => assert!(app.help),
+                _ => {}
+            }
+        }
+    }
+}
+
+#[test]
+fn only_the_table_routes_keys() {
+    let bound = |code: KeyCode| super::keys::bindings().any(|b| b.codes.contains(&code));
+    for code in [
+        KeyCode::Char('x'),
+        KeyCode::Char('Q'),
+        KeyCode::F(1),
+        KeyCode::Home,
+    ] {
+        assert!(!bound(code));
+        for pane in Pane::ALL {
+            assert_eq!(
+                app_in(Scope::Pane(pane)).route(KeyEvent::from(code)),
+                Route::Pane(None)
+            );
+        }
+        assert_eq!(
+            app_in(Scope::Help).route(KeyEvent::from(code)),
+            Route::Nothing
+        );
+    }
+    // A too-small terminal: only q and space act (the global Quit and Stop).
+    let mut small = app();
+    small.screen = (40, 10);
+    for b in super::keys::bindings().filter(|b| b.scope == Scope::Global) {
+        let route = small.route(KeyEvent::new(b.codes[0], b.needs));
+        match b.action {
+            Action::Quit | Action::Stop => assert_eq!(route, Route::Act(b.action)),
+            _ => assert_eq!(route, Route::TooSmall, "{b:?}"),
+        }
+    }
 }
 
 #[test]

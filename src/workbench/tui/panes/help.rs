@@ -1,4 +1,4 @@
-//! The help overlay: every key, from the same list the key handling documents.
+//! The help overlay: every key, from the table the key handling dispatches from.
 
 use ratatui::Frame;
 use ratatui::layout::Rect;
@@ -6,19 +6,19 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders, Clear, Paragraph};
 
-use crate::workbench::tui::app::{App, KEYS};
+use crate::workbench::tui::app::App;
+use crate::workbench::tui::keys;
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let width = 80.min(area.width);
-    let height = (KEYS.len() as u16 + 2).min(area.height);
+    let height = (keys::help_lines().count() as u16 + 2).min(area.height);
     let r = Rect {
         x: area.x + (area.width - width) / 2,
         y: area.y + (area.height - height) / 2,
         width,
         height,
     };
-    let lines: Vec<Line> = KEYS
-        .iter()
+    let lines: Vec<Line> = keys::help_lines()
         .map(|(k, what)| {
             Line::from(vec![
                 Span::styled(
@@ -27,7 +27,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                         .fg(app.theme.focus)
                         .add_modifier(Modifier::BOLD),
                 ),
-                Span::styled(*what, Style::default().fg(app.theme.text)),
+                Span::styled(what, Style::default().fg(app.theme.text)),
             ])
         })
         .collect();
