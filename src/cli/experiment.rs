@@ -219,9 +219,10 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
     } else {
         if work.is_err() {
             kept.push(format!(
-                "{} of the {} rows are above",
+                "{} of the {} rows {} above",
                 done.rows.len(),
-                PAPER.len()
+                PAPER.len(),
+                if done.rows.len() == 1 { "is" } else { "are" }
             ));
         }
         let report = Report {
