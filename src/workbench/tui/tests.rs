@@ -766,3 +766,16 @@ fn the_status_bar_shows_the_imu_streams_losses() {
     // A rig whose IMU cannot lose samples says nothing of it.
     assert!(!screen(&self::app(), 160, 48).contains("dropped"));
 }
+
+#[test]
+fn a_question_stays_whole_beside_a_long_rig_name() {
+    let mut app = hardware_app();
+    app.rig_name = "Dynamixel bus on /tmp/hw/bus (2 servos), serial IMU bridge on /tmp/hw/imu \
+                    at 115200 baud (counts)"
+        .into();
+    app.event(Event::Imu(crate::rig::imu::ImuHealth::default()));
+    key(&mut app, KeyCode::Char('h'));
+    let question = app.ask.as_ref().expect("h asks on hardware").question.clone();
+    let bottom = screen(&app, 160, 48).lines().last().unwrap_or_default().to_string();
+    assert!(bottom.contains(&question), "{bottom}");
+}

@@ -27,7 +27,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         ),
         (None, false) => Span::styled(" idle ", Style::default().fg(app.theme.ok)),
     };
-    let line = Line::from(vec![
+    let mut spans = vec![
         Span::styled(
             format!(" {} ", app.rig_name),
             Style::default().add_modifier(Modifier::REVERSED),
@@ -53,18 +53,29 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             }),
             Style::default().fg(app.theme.warn),
         ),
-        // A question waiting for y / n stays in view whatever else is said meanwhile.
-        match &app.ask {
-            Some(ask) => Span::styled(
-                ask.question.clone(),
+    ];
+    // A question waiting for y / n comes first, whatever else is said meanwhile: a long rig
+    // name (a serial IMU bridge's) would push it off a 160-column line.
+    match &app.ask {
+        Some(ask) => spans.insert(
+            0,
+            Span::styled(
+                format!("{} ", ask.question),
                 Style::default()
                     .fg(app.theme.warn)
                     .add_modifier(Modifier::BOLD),
             ),
-            None => Span::styled(app.message.clone(), Style::default().fg(app.theme.text)),
-        },
-        Span::styled("   ? help  q quit", Style::default().fg(app.theme.dim)),
-    ]);
+        ),
+        None => spans.push(Span::styled(
+            app.message.clone(),
+            Style::default().fg(app.theme.text),
+        )),
+    }
+    spans.push(Span::styled(
+        "   ? help  q quit",
+        Style::default().fg(app.theme.dim),
+    ));
+    let line = Line::from(spans);
     frame.render_widget(Paragraph::new(line), area);
 }
 
