@@ -775,7 +775,16 @@ fn a_question_stays_whole_beside_a_long_rig_name() {
         .into();
     app.event(Event::Imu(crate::rig::imu::ImuHealth::default()));
     key(&mut app, KeyCode::Char('h'));
-    let question = app.ask.as_ref().expect("h asks on hardware").question.clone();
-    let bottom = screen(&app, 160, 48).lines().last().unwrap_or_default().to_string();
+    let question = app
+        .ask
+        .as_ref()
+        .expect("h asks on hardware")
+        .question
+        .clone();
+    let bottom = screen(&app, 160, 48)
+        .lines()
+        .last()
+        .unwrap_or_default()
+        .to_string();
     assert!(bottom.contains(&question), "{bottom}");
 }
