@@ -4,33 +4,30 @@
 //! wait is bounded; a session is killed on drop.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
+mod tmux_support;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+use tmux_support::{have_tmux, tmux};
 
 const QUELL: &str = env!("CARGO_BIN_EXE_quell");
 const BENCH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/profiles/bench.toml");
 const LONG_RECORDING: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/survey-3x3.mcap");
 
-fn tmux(args: &[&str]) -> String {
-    let out = Command::new("tmux").args(args).output().expect("tmux runs");
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn have_tmux() -> bool {
-    if Command::new("tmux").arg("-V").output().is_ok() {
-        return true;
-    }
-    assert!(std::env::var_os("CI").is_none(), "tmux is missing on CI");
-    eprintln!("skipped: tmux is not installed");
-    false
-}
-
 /// One detached tmux session; `quell` runs in a shell that writes its exit status to `exit`
 /// and its stderr to `err` in `dir`, then the terminal's modes as quell left them to `stty`.
 struct Session {
-    name: String,
+    pane: tmux_support::Pane,
     dir: tempfile::TempDir,
+}
+
+impl std::ops::Deref for Session {
+    type Target = tmux_support::Pane;
+    fn deref(&self) -> &Self::Target {
+        &self.pane
+    }
 }
 
 impl Session {
@@ -58,47 +55,14 @@ impl Session {
 
     fn start(tag: &str, dir: tempfile::TempDir, script: &str) -> Self {
         let name = format!("quell-hard-{tag}-{}", std::process::id());
-        tmux(&[
-            "new-session",
-            "-d",
-            "-s",
-            &name,
-            "-x",
-            "160",
-            "-y",
-            "48",
-            script,
-        ]);
-        Self { name, dir }
+        Self {
+            pane: tmux_support::Pane::start(name, script),
+            dir,
+        }
     }
 
     fn path(&self, file: &str) -> PathBuf {
         self.dir.path().join(file)
-    }
-
-    fn screen(&self) -> String {
-        tmux(&["capture-pane", "-p", "-t", &self.name])
-    }
-
-    fn keys(&self, keys: &[&str]) {
-        let mut args = vec!["send-keys", "-t", &self.name];
-        args.extend_from_slice(keys);
-        tmux(&args);
-    }
-
-    /// Waits until the screen shows `needle` (or panics with what it shows).
-    fn wait_for(&self, needle: &str, timeout_s: u64) -> String {
-        let start = Instant::now();
-        loop {
-            let text = self.screen();
-            if text.contains(needle) {
-                return text;
-            }
-            if start.elapsed() > Duration::from_secs(timeout_s) {
-                panic!("'{needle}' did not appear within {timeout_s} s; the screen:\n{text}");
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
     }
 
     fn alternate_on(&self) -> bool {
@@ -165,12 +129,6 @@ impl Session {
         let modes = std::fs::read_to_string(self.path("stty")).unwrap();
         assert!(cooked(&modes), "the terminal is still raw: {modes}");
         assert!(!self.alternate_on(), "still on the alternate screen");
-    }
-}
-
-impl Drop for Session {
-    fn drop(&mut self) {
-        tmux(&["kill-session", "-t", &self.name]);
     }
 }
 

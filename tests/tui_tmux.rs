@@ -1,48 +1,13 @@
 //! The workbench as a user runs it: the real binary in tmux, keys sent, the screen read.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
+mod tmux_support;
+
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn tmux(args: &[&str]) -> String {
-    let out = Command::new("tmux").args(args).output().expect("tmux runs");
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn screen(session: &str) -> String {
-    tmux(&["capture-pane", "-p", "-t", session])
-}
-
-/// A detached 160 × 48 tmux session running `script`.
-fn start_session(session: &str, script: &str) {
-    tmux(&[
-        "new-session",
-        "-d",
-        "-s",
-        session,
-        "-x",
-        "160",
-        "-y",
-        "48",
-        script,
-    ]);
-}
-
-/// Waits until the screen shows `needle` (or panics with what it shows).
-fn wait_for(session: &str, needle: &str, timeout_s: u64) -> String {
-    let start = Instant::now();
-    loop {
-        let text = screen(session);
-        if text.contains(needle) {
-            return text;
-        }
-        if start.elapsed() > Duration::from_secs(timeout_s) {
-            panic!("'{needle}' did not appear within {timeout_s} s; the screen:\n{text}");
-        }
-        std::thread::sleep(Duration::from_millis(200));
-    }
-}
+use tmux_support::{screen, start_session, tmux, wait_for};
 
 #[test]
 fn a_shaped_move_to_pose_a_then_help_then_quit() {

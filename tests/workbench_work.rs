@@ -3,32 +3,29 @@
 //! its maps under a temporary XDG_DATA_HOME, never the real home.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
+mod tmux_support;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use tmux_support::have_tmux;
+
 const QUELL: &str = env!("CARGO_BIN_EXE_quell");
 const BENCH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/profiles/bench.toml");
-
-fn tmux(args: &[&str]) -> String {
-    let out = Command::new("tmux").args(args).output().expect("tmux runs");
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn have_tmux() -> bool {
-    if Command::new("tmux").arg("-V").output().is_ok() {
-        return true;
-    }
-    assert!(std::env::var_os("CI").is_none(), "tmux is missing on CI");
-    eprintln!("skipped: tmux is not installed");
-    false
-}
 
 /// `quell ARGS` in a detached tmux session, with XDG_DATA_HOME in `data`; its exit status
 /// goes to `exit` beside it. Killed on drop.
 struct Pane {
-    name: String,
+    pane: tmux_support::Pane,
     exit: PathBuf,
+}
+
+impl std::ops::Deref for Pane {
+    type Target = tmux_support::Pane;
+    fn deref(&self) -> &Self::Target {
+        &self.pane
+    }
 }
 
 impl Pane {
@@ -42,37 +39,9 @@ impl Pane {
             exit.display(),
             exit.display()
         );
-        tmux(&[
-            "new-session",
-            "-d",
-            "-s",
-            &name,
-            "-x",
-            "160",
-            "-y",
-            "48",
-            &script,
-        ]);
-        Self { name, exit }
-    }
-
-    fn keys(&self, keys: &[&str]) {
-        let mut args = vec!["send-keys", "-t", &self.name];
-        args.extend_from_slice(keys);
-        tmux(&args);
-    }
-
-    fn wait_for(&self, needle: &str, timeout_s: u64) -> String {
-        let start = Instant::now();
-        loop {
-            let text = tmux(&["capture-pane", "-p", "-t", &self.name]);
-            if text.contains(needle) {
-                return text;
-            }
-            if start.elapsed() > Duration::from_secs(timeout_s) {
-                panic!("'{needle}' did not appear within {timeout_s} s; the screen:\n{text}");
-            }
-            std::thread::sleep(Duration::from_millis(100));
+        Self {
+            pane: tmux_support::Pane::start(name, &script),
+            exit,
         }
     }
 
@@ -87,12 +56,6 @@ impl Pane {
         }
         std::thread::sleep(Duration::from_millis(100));
         std::fs::read_to_string(&self.exit).unwrap().trim().into()
-    }
-}
-
-impl Drop for Pane {
-    fn drop(&mut self) {
-        tmux(&["kill-session", "-t", &self.name]);
     }
 }
 
