@@ -6,12 +6,15 @@
 //! output before anything runs.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
+mod hardware_support;
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as StdCommand, Stdio};
 use std::time::{Duration, Instant};
 
 use assert_cmd::Command;
+use hardware_support::Emulator;
 use serde_json::Value;
 
 const QUELL: &str = env!("CARGO_BIN_EXE_quell");
@@ -798,61 +801,11 @@ fn a_gigantic_input_gives_a_short_error() {
     }
 }
 
-/// `quell emulate` on a pty, its traffic logged; stopped on drop.
-struct Emulator {
-    child: Child,
-    dir: tempfile::TempDir,
-}
-
-impl Emulator {
-    fn start() -> Self {
-        let dir = tempfile::tempdir().unwrap();
-        let child = StdCommand::new(QUELL)
-            .args(["emulate", "--link"])
-            .arg(dir.path().join("bus"))
-            .arg("--log")
-            .arg(dir.path().join("log.jsonl"))
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let started = Instant::now();
-        while !dir.path().join("bus").exists() {
-            assert!(started.elapsed() < Duration::from_secs(10), "no link");
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        Self { child, dir }
-    }
-
-    fn events(&self) -> Vec<Value> {
-        std::fs::read_to_string(self.dir.path().join("log.jsonl"))
-            .unwrap_or_default()
-            .lines()
-            .map(|l| serde_json::from_str(l).unwrap())
-            .collect()
-    }
-}
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        let _ = quell::sys::signal(self.child.id(), libc::SIGTERM);
-        let deadline = Instant::now() + Duration::from_secs(3);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
 #[test]
 fn on_hardware_a_refused_command_never_touches_the_bus() {
-    let emu = Emulator::start();
+    let emu = Emulator::start(&[]);
     let work = tempfile::tempdir().unwrap();
-    let link = emu.dir.path().join("bus");
+    let link = emu.path("bus");
     let link = link.to_str().unwrap();
     let map = fixture("map.toml");
     let profile = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/bench.toml");
@@ -879,7 +832,7 @@ fn on_hardware_a_refused_command_never_touches_the_bus() {
     }
     // Opening the rig writes (torque, watchdog): nothing did.
     std::thread::sleep(Duration::from_millis(200));
-    assert_eq!(emu.events(), Vec::<Value>::new());
+    assert_eq!(emu.log(), Vec::<Value>::new());
     // A command that is not refused talks to it: the log is live.
     quell(work.path())
         .args([
@@ -896,7 +849,7 @@ fn on_hardware_a_refused_command_never_touches_the_bus() {
         .assert()
         .success();
     assert!(
-        emu.events().iter().any(|e| e["event"] == "sync_write"),
+        emu.log().iter().any(|e| e["event"] == "sync_write"),
         "the emulator logged no traffic at all"
     );
 }
