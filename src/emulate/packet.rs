@@ -9,12 +9,9 @@
     reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
 )]
 
-use crate::rig::dynamixel::status::{stuff, unstuff};
+use crate::rig::dynamixel::status::{HEADER, STATUS, encode_status, find_header, unstuff};
 use dynamixel2::checksum::calculate_checksum;
 
-const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
-/// Status instruction.
-pub const STATUS: u8 = 0x55;
 /// Longest body the parser accepts; anything longer is noise.
 const MAX_LEN: usize = 4096;
 
@@ -130,31 +127,14 @@ fn valid_packet_at(buf: &[u8]) -> bool {
     }
 }
 
-/// Where a header starts (or could start, at the end of the buffer).
-fn find_header(buf: &[u8]) -> usize {
-    (0..buf.len())
-        .find(|&i| {
-            let n = HEADER.len().min(buf.len() - i);
-            buf[i..i + n] == HEADER[..n]
-        })
-        .unwrap_or(buf.len())
-}
-
 /// A status packet from `id`; `corrupt` flips the CRC (fault injection).
 pub fn status(id: u8, error: u8, params: &[u8], corrupt: bool) -> Vec<u8> {
-    let body = stuff(params);
-    let len = (body.len() + 4) as u16;
-    let mut out = HEADER.to_vec();
-    out.push(id);
-    out.extend_from_slice(&len.to_le_bytes());
-    out.push(STATUS);
-    out.push(error);
-    out.extend_from_slice(&body);
-    let mut crc = calculate_checksum(0, &out);
+    let mut out = encode_status(id, error, params);
     if corrupt {
-        crc ^= 0x5a5a;
+        let n = out.len();
+        out[n - 2] ^= 0x5a;
+        out[n - 1] ^= 0x5a;
     }
-    out.extend_from_slice(&crc.to_le_bytes());
     out
 }
 
@@ -209,17 +189,9 @@ impl FastStatus {
 mod tests {
     use super::*;
 
-    /// An instruction packet as a host sends it (the same framing as a status packet).
+    /// An instruction packet as a host sends it.
     fn instruction(id: u8, instruction: u8, params: &[u8]) -> Vec<u8> {
-        let body = stuff(params);
-        let mut out = HEADER.to_vec();
-        out.push(id);
-        out.extend_from_slice(&((body.len() + 3) as u16).to_le_bytes());
-        out.push(instruction);
-        out.extend_from_slice(&body);
-        let crc = calculate_checksum(0, &out);
-        out.extend_from_slice(&crc.to_le_bytes());
-        out
+        crate::rig::dynamixel::status::encode(id, instruction, params)
     }
 
     #[test]

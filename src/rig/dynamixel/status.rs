@@ -10,7 +10,8 @@
 
 use dynamixel2::checksum::calculate_checksum;
 
-const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
+/// Every Protocol 2.0 packet starts so.
+pub const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
 /// Header, ID, and the two length bytes: what must be in hand to know a packet's size.
 const PREFIX: usize = 7;
 /// The STATUS instruction byte: what a servo answers with.
@@ -131,7 +132,7 @@ impl Framer {
 }
 
 /// Where a header starts, or where a partial header at the end starts, or the length.
-fn find_header(buf: &[u8]) -> usize {
+pub fn find_header(buf: &[u8]) -> usize {
     (0..buf.len())
         .find(|&i| {
             let n = HEADER.len().min(buf.len() - i);
