@@ -4,12 +4,14 @@
 //! wait is bounded; a session is killed on drop.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
+mod hardware_support;
 mod tmux_support;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
+use hardware_support::Emulator;
 use tmux_support::{have_tmux, tmux};
 
 const QUELL: &str = env!("CARGO_BIN_EXE_quell");
@@ -357,48 +359,18 @@ fn ctrl_z_then_fg_in_a_shell_redraws_the_workbench() {
     assert!(!s.alternate_on());
 }
 
-/// A running `quell emulate`, stopped (SIGTERM, then SIGKILL) on drop.
-struct Emulator {
-    child: Child,
-    dir: tempfile::TempDir,
-}
-
-impl Emulator {
-    fn start(extra: &[&str]) -> Self {
-        let dir = tempfile::tempdir().unwrap();
-        let link = dir.path().join("bus");
-        let child = Command::new(QUELL)
-            .arg("emulate")
-            .arg("--link")
-            .arg(&link)
-            .arg("--log")
-            .arg(dir.path().join("log.jsonl"))
-            .args(extra)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        wait_until("the emulator's link", 10, || link.exists());
-        Self { child, dir }
-    }
-
-    fn link(&self) -> PathBuf {
-        self.dir.path().join("bus")
-    }
-
-    /// Every goal the bus was sent (joint 1, joint 2), raw counts.
-    fn goals(&self) -> Vec<(i64, i64)> {
-        read_log(&self.dir.path().join("log.jsonl"))
-            .iter()
-            .filter(|v| v["event"] == "sync_write" && v["address"] == 116)
-            .map(|v| {
-                (
-                    v["goals"]["1"].as_i64().unwrap(),
-                    v["goals"]["2"].as_i64().unwrap(),
-                )
-            })
-            .collect()
-    }
+/// Every goal the bus was sent (joint 1, joint 2), raw counts.
+fn goals(emu: &Emulator) -> Vec<(i64, i64)> {
+    read_log(&emu.path("log.jsonl"))
+        .iter()
+        .filter(|v| v["event"] == "sync_write" && v["address"] == 116)
+        .map(|v| {
+            (
+                v["goals"]["1"].as_i64().unwrap(),
+                v["goals"]["2"].as_i64().unwrap(),
+            )
+        })
+        .collect()
 }
 
 fn read_log(path: &Path) -> Vec<serde_json::Value> {
@@ -407,21 +379,6 @@ fn read_log(path: &Path) -> Vec<serde_json::Value> {
         .lines()
         .filter_map(|l| serde_json::from_str(l).ok())
         .collect()
-}
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        let _ = quell::sys::signal(self.child.id(), libc::SIGTERM);
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(3) {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
 }
 
 /// How a workbench on servos left standing somewhere went: what it showed (the screen, or
@@ -445,7 +402,7 @@ fn stand_and_stop(raw: [i64; 2], expect: &str) -> StandingRun {
     ]);
     let s = Session::quell(
         &format!("still-{}", raw[0]),
-        &format!("--profile {BENCH} --port {}", emu.link().display()),
+        &format!("--profile {BENCH} --port {}", emu.link()),
     );
     let start = Instant::now();
     // Either the rig refuses to open (exit 1, said on stderr) or the workbench comes up.
@@ -481,7 +438,7 @@ fn stand_and_stop(raw: [i64; 2], expect: &str) -> StandingRun {
         }
     };
     StandingRun {
-        goals: emu.goals(),
+        goals: goals(&emu),
         session: s,
         shown,
         came_up,
@@ -537,10 +494,7 @@ fn a_rig_fault_is_shown_and_the_session_ends_with_exit_1_naming_the_servo() {
     }
     // Servo 2 stops answering 3 s into the emulator's life, with the workbench idle on it.
     let emu = Emulator::start(&["--fault", "silent:2@3"]);
-    let s = Session::quell(
-        "fault",
-        &format!("--profile {BENCH} --port {}", emu.link().display()),
-    );
+    let s = Session::quell("fault", &format!("--profile {BENCH} --port {}", emu.link()));
     s.wait_for("Jog", 15);
     let shown = s.wait_for("the rig failed", 15);
     assert!(shown.contains("servo 2"), "{shown}");

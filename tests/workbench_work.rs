@@ -3,12 +3,14 @@
 //! its maps under a temporary XDG_DATA_HOME, never the real home.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
+mod hardware_support;
 mod tmux_support;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
+use hardware_support::Emulator;
 use tmux_support::have_tmux;
 
 const QUELL: &str = env!("CARGO_BIN_EXE_quell");
@@ -59,71 +61,31 @@ impl Pane {
     }
 }
 
-/// A `quell emulate` servo bus (no IMU), stopped on drop.
-struct Emulator {
-    child: Child,
-    link: PathBuf,
-    log: PathBuf,
+/// A `quell emulate` servo bus (no IMU), its servos standing at `raw` counts (joint 1, 2).
+fn emulator(raw: [i64; 2]) -> Emulator {
+    Emulator::start(&[
+        "--present",
+        &format!("1:{}", raw[0]),
+        "--present",
+        &format!("2:{}", raw[1]),
+    ])
 }
 
-impl Emulator {
-    /// Servos standing at `raw` counts (joint 1, joint 2).
-    fn start(dir: &Path, raw: [i64; 2]) -> Self {
-        let link = dir.join("bus");
-        let log = dir.join("bus.jsonl");
-        let child = Command::new(QUELL)
-            .args(["emulate", "--link"])
-            .arg(&link)
-            .arg("--log")
-            .arg(&log)
-            .args(["--present", &format!("1:{}", raw[0])])
-            .args(["--present", &format!("2:{}", raw[1])])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let start = Instant::now();
-        while !link.exists() {
-            assert!(
-                start.elapsed() < Duration::from_secs(10),
-                "no emulator link"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        Self { child, link, log }
-    }
-
-    /// The distinct goals (joint 1, joint 2; raw counts) the bus was sent: the hold the
-    /// rig streams while idle repeats one.
-    fn goals(&self) -> std::collections::BTreeSet<(i64, i64)> {
-        std::fs::read_to_string(&self.log)
-            .unwrap_or_default()
-            .lines()
-            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-            .filter(|v| v["event"] == "sync_write" && v["address"] == 116)
-            .map(|v| {
-                (
-                    v["goals"]["1"].as_i64().unwrap_or(-1),
-                    v["goals"]["2"].as_i64().unwrap_or(-1),
-                )
-            })
-            .collect()
-    }
-}
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        let _ = quell::sys::signal(self.child.id(), libc::SIGTERM);
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(3) {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// The distinct goals (joint 1, joint 2; raw counts) the bus was sent: the hold the rig
+/// streams while idle repeats one.
+fn goals(emu: &Emulator) -> std::collections::BTreeSet<(i64, i64)> {
+    std::fs::read_to_string(emu.path("log.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v["event"] == "sync_write" && v["address"] == 116)
+        .map(|v| {
+            (
+                v["goals"]["1"].as_i64().unwrap_or(-1),
+                v["goals"]["2"].as_i64().unwrap_or(-1),
+            )
+        })
+        .collect()
 }
 
 /// A 3 × 3 map of the simulated arm (the same joints as the bench profile) at `out`.
@@ -148,18 +110,18 @@ fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
     let map = dir.path().join("map.toml");
     survey_to(dir.path(), Some(&map));
     // Standing about 31° from home on both joints.
-    let emu = Emulator::start(dir.path(), [2400, 2400]);
+    let emu = emulator([2400, 2400]);
     let pane = Pane::start(
         "asks",
         dir.path(),
         &format!(
             "--profile {BENCH} --port {} --map {}",
-            emu.link.display(),
+            emu.link(),
             map.display()
         ),
     );
     pane.wait_for("Jog", 15);
-    let before = emu.goals();
+    let before = goals(&emu);
     pane.keys(&["h"]);
     pane.wait_for(
         "home: the arm moves slowly to (0°, 0°) and settles? y: go",
@@ -178,7 +140,7 @@ fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
     pane.keys(&["Escape"]);
     pane.wait_for("cancelled: nothing moved", 5);
     assert!(before.len() <= 1, "{before:?}");
-    assert_eq!(emu.goals(), before, "a cancelled question moved the arm");
+    assert_eq!(goals(&emu), before, "a cancelled question moved the arm");
     // Homing hears a stop: space mid-ramp holds the arm short of home.
     pane.keys(&["h"]);
     pane.wait_for("home: the arm moves slowly", 5);
@@ -187,7 +149,7 @@ fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
     pane.keys(&["Space"]);
     pane.wait_for("stopped", 5);
     std::thread::sleep(Duration::from_millis(500));
-    let held = emu.goals();
+    let held = goals(&emu);
     assert!(
         !held.contains(&(2048, 2048)),
         "homing went on after the stop: {held:?}"
@@ -197,7 +159,7 @@ fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
     pane.wait_for("home: the arm moves slowly", 5);
     pane.keys(&["y"]);
     pane.wait_for("home: the arm is at rest there", 30);
-    let ramp = emu.goals();
+    let ramp = goals(&emu);
     assert!(ramp.len() > 20, "{ramp:?}");
     assert!(ramp.contains(&(2048, 2048)), "{ramp:?}");
     // The map was opened, not changed: q quits at once.
