@@ -321,7 +321,7 @@ fn render(r: &Report) -> String {
                 .into_iter()
                 .filter_map(move |(which, q)| {
                     q.as_ref()
-                        .filter(|q| q.as_str() != "ok")
+                        .filter(|q| quell::rig::imu::is_lossy(q))
                         .map(|q| format!("{which} {}: {q}", row.name))
                 })
         })

@@ -163,7 +163,7 @@ pub fn refine(
         // again once, and counted.
         let mut record = execute(rig, &spec)?;
         let mut quality = window_quality(rig, &record);
-        if quality.as_deref().is_some_and(|q| q != "ok") {
+        if quality.as_deref().is_some_and(crate::rig::imu::is_lossy) {
             lossy_trials += 1;
             record = execute(rig, &spec)?;
             quality = window_quality(rig, &record);

@@ -14,6 +14,7 @@ use crate::method::moves::{
 };
 use crate::recording::RecordEvent;
 use crate::rig::Rig;
+use crate::rig::imu::is_lossy;
 
 pub use crate::map::{MAX_NODES, MAX_NODES_PER_AXIS};
 
@@ -125,10 +126,6 @@ pub struct NodeDone {
     pub window_s: [f64; 2],
     /// `"lossy: …"` when that window lost IMU samples even when measured again.
     pub lossy: Option<String>,
-}
-
-fn is_lossy(quality: &Option<String>) -> bool {
-    quality.as_deref().is_some_and(|q| q != "ok")
 }
 
 impl NodeDone {
@@ -284,7 +281,7 @@ fn visit_nodes(
             |rig: &mut dyn Rig, from: &[f64]| -> Result<(MoveRecord, Option<String>), MoveError> {
                 let mut record = execute_observed(rig, &step(from), observer)?;
                 let mut quality = window_quality(rig, &record);
-                if is_lossy(&quality) {
+                if quality.as_deref().is_some_and(is_lossy) {
                     record = execute_observed(rig, &step(from), observer)?;
                     quality = window_quality(rig, &record);
                 }
@@ -321,7 +318,7 @@ fn visit_nodes(
             from_deg: from,
             found: found[index].clone(),
             window_s,
-            lossy: quality.filter(|q| is_lossy(&Some(q.clone()))),
+            lossy: quality.filter(|q| is_lossy(q)),
         });
     }
     let nodes = associate(&plan.grid_deg, &found, plan.analysis.max_modes);

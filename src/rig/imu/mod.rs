@@ -46,6 +46,11 @@ pub fn window_quality(filled: usize, total: usize) -> String {
     }
 }
 
+/// Whether a window's quality (as [`window_quality`] gives it) says it lost samples.
+pub fn is_lossy(quality: &str) -> bool {
+    quality != "ok"
+}
+
 /// A live IMU.
 pub trait ImuSource: Send {
     /// A short description ("MPU6050 over /dev/ttyACM0", …).

@@ -96,7 +96,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         let quality = r
             .quality
             .as_ref()
-            .filter(|q| q.as_str() != "ok")
+            .filter(|q| crate::rig::imu::is_lossy(q))
             .map_or(String::new(), |q| format!(" [{q}]"));
         lines.push(Line::from(vec![
             Span::styled("last   ", dim),
