@@ -458,8 +458,15 @@ fn pose(deg: &[f64]) -> String {
 }
 
 /// Points in the grid of `axes`, saturating (the product of 40 axes overflows).
-fn node_count(axes: &[Vec<f64>]) -> usize {
+pub fn node_count(axes: &[Vec<f64>]) -> usize {
     axes.iter().map(Vec::len).fold(1, usize::saturating_mul)
+}
+
+/// Whether a survey over `axes` re-measures one node rather than making a map: the
+/// workbench's re-measurement surveys a grid of one node, and its result replaces that node
+/// of the map it has (a map of one node is no map).
+pub fn is_remeasure(axes: &[Vec<f64>]) -> bool {
+    node_count(axes) <= 1
 }
 
 fn check_meta(meta: &Meta) -> Result<(), (&'static str, String)> {

@@ -13,6 +13,7 @@ use crate::method::moves::{
     MoveError, MoveRecord, MoveSpec, execute_observed, measure, measure_window, window_quality,
 };
 use crate::recording::RecordEvent;
+use crate::recording::episodes::{Episode, episodes};
 use crate::rig::Rig;
 use crate::rig::imu::is_lossy;
 
@@ -365,58 +366,41 @@ pub fn from_recording(
     let sample_rate_hz = recording
         .sample_rate_hz()
         .ok_or("the recording holds no IMU samples")?;
-    // Each survey: its grid (from its start, or for recordings without one from the poses of
-    // its nodes), its start time and its nodes.
-    let mut surveys: Vec<RecordedSurvey> = Vec::new();
-    for e in &recording.events {
-        match e {
-            RecordEvent::SurveyStart { t, grid_deg } => {
-                surveys.push((Some(grid_deg.clone()), *t, Vec::new()))
-            }
-            RecordEvent::SurveyNode {
-                pose_deg, window_s, ..
-            } => {
-                if surveys.is_empty() {
-                    surveys.push((None, 0.0, Vec::new()));
-                }
-                let last = surveys.len() - 1;
-                surveys[last].2.push((pose_deg, *window_s));
-            }
-            _ => {}
-        }
-    }
-    let (grid, start_s, nodes) = surveys
+    let survey = episodes(recording)
         .into_iter()
         .rev()
-        .find(|(grid, _, nodes)| {
-            grid.as_ref().map_or(nodes.len(), |g| {
-                g.iter().map(Vec::len).fold(1, usize::saturating_mul)
-            }) > 1
+        .find_map(|e| match e {
+            Episode::Survey(s) if !s.is_remeasure() => Some(s),
+            _ => None,
         })
         .ok_or("the recording holds no survey")?;
+    let nodes = &survey.nodes;
     if nodes.len() > MAX_NODES {
         return Err(format!(
             "the survey has {} nodes, more than the {MAX_NODES} a survey may visit",
             nodes.len()
         ));
     }
-    let axes = grid.unwrap_or_else(|| axes_of(nodes.iter().map(|n| n.0)));
+    let axes = survey
+        .grid_deg
+        .map_or_else(|| axes_of(nodes.iter().map(|n| n.pose_deg)), <[_]>::to_vec);
     // Checked before the grid is built: a recorded grid of 40 axes is 2⁴⁰ points.
     check_grid(&axes, joints.len()).map_err(|e| format!("the survey's grid: {e}"))?;
     let points = grid_points(&axes);
     let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
-    for &(pose, window) in &nodes {
+    for node in nodes {
+        let pose = node.pose_deg;
         let Some(index) = points.iter().position(|p| distance(p, pose) < 1e-9) else {
             return Err(format!("node {pose:?} is not on the survey's grid"));
         };
-        let samples = recording.window(window[0], window[1]);
+        let samples = recording.window(node.window_s[0], node.window_s[1]);
         found[index] = measure_window(samples, sample_rate_hz, analysis).0.modes;
     }
     let map = map_of(profile, &axes, &found, sample_rate_hz, source)?;
     Ok(Replayed {
         map,
         nodes_recorded: nodes.len(),
-        rig_time_s: nodes.last().map_or(0.0, |n| n.1[1] - start_s),
+        rig_time_s: nodes.last().map_or(0.0, |n| n.window_s[1] - survey.t),
     })
 }
 
@@ -441,9 +425,6 @@ pub fn map_of(
     );
     FrequencyMap::new(meta, associate(axes, found, modes))
 }
-
-/// A survey in a recording: its grid (if recorded), start time, and nodes (pose, window).
-type RecordedSurvey<'a> = (Option<Vec<Vec<f64>>>, f64, Vec<(&'a [f64], [f64; 2])>);
 
 /// The grid axes that poses lie on: each joint's distinct angles, increasing.
 fn axes_of<'a>(poses: impl Iterator<Item = &'a [f64]>) -> Vec<Vec<f64>> {

@@ -19,6 +19,7 @@
 )]
 
 pub mod csv;
+pub mod episodes;
 mod reader;
 mod writer;
 
@@ -282,30 +283,20 @@ impl Recording {
     /// The residual windows of the recorded moves and survey nodes: (pose, start, end). A
     /// survey's own steps are left out: its nodes stand for them.
     pub fn windows(&self) -> Vec<(Vec<f64>, f64, f64)> {
-        let mut in_survey = 0usize; // nodes still to come in the survey under way
         let mut out = Vec::new();
-        for e in &self.events {
-            match e {
-                RecordEvent::SurveyStart { grid_deg, .. } => {
-                    // Saturating: a damaged grid of 40 axes overflows the product.
-                    in_survey = grid_deg.iter().map(Vec::len).fold(1, usize::saturating_mul);
+        for episode in episodes::episodes(self) {
+            match episode {
+                episodes::Episode::Move(m) => {
+                    if let Some(end) = m.end {
+                        let start = end.command_end_s;
+                        out.push((end.to_deg.to_vec(), start, start + end.window_s));
+                    }
                 }
-                RecordEvent::SurveyEnd { .. } => in_survey = 0,
-                RecordEvent::SurveyNode {
-                    pose_deg, window_s, ..
-                } => {
-                    in_survey = in_survey.saturating_sub(1);
-                    out.push((pose_deg.clone(), window_s[0], window_s[1]));
-                }
-                RecordEvent::MoveEnd {
-                    to_deg,
-                    command_end_s,
-                    window_s,
-                    ..
-                } if in_survey == 0 => {
-                    out.push((to_deg.clone(), *command_end_s, command_end_s + window_s));
-                }
-                _ => {}
+                episodes::Episode::Survey(s) => out.extend(
+                    s.nodes
+                        .iter()
+                        .map(|n| (n.pose_deg.to_vec(), n.window_s[0], n.window_s[1])),
+                ),
             }
         }
         out

@@ -18,7 +18,8 @@ use crate::map::grid_points;
 use crate::method::moves::{MoveRecord, measure_window};
 use crate::method::survey::{NodeDone, map_of};
 use crate::profile::Profile;
-use crate::recording::{RecordEvent, Recording};
+use crate::recording::Recording;
+use crate::recording::episodes::{self, Episode, episodes};
 use crate::shaping::Shaper;
 use crate::workbench::worker::{Command, Event, Playback, ReplayStatus, Speed, Worker, outcome};
 
@@ -68,131 +69,10 @@ const MAX_SURVEY_NODES: usize = 10_000;
 /// The markers of a recording, in time order.
 fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
     let mut out = Vec::new();
-    let mut shaper = None;
-    let mut from_deg = Vec::new();
-    // When the step of the move under way started (settling times count from it), s.
-    let mut step_s = None;
-    // The survey under way: its grid (axes), its nodes, and how many are still to come.
-    type Grid = Vec<Vec<f64>>;
-    let mut survey: Option<(Grid, Grid, usize)> = None;
-    for e in &recording.events {
-        match e {
-            // Counts for the reader of the file; nothing to replay.
-            RecordEvent::Profile { .. } | RecordEvent::Imu { .. } => {}
-            RecordEvent::MoveStart {
-                t,
-                from_deg: from,
-                to_deg,
-                shaper: impulses,
-            } => {
-                shaper = impulses.clone().and_then(|i| Shaper::new(i).ok());
-                from_deg = from.clone();
-                step_s = Some(t + crate::method::moves::LEAD_IN_S);
-                if survey.is_none() {
-                    let what = if shaper.is_some() { "shaped" } else { "raw" };
-                    out.push((*t, Marker::Busy(format!("{what} move to {}", pose(to_deg)))));
-                }
-            }
-            RecordEvent::MoveEnd {
-                to_deg,
-                command_end_s,
-                window_s,
-                ..
-            } if survey.is_none() => {
-                let window = [*command_end_s, command_end_s + window_s];
-                out.push((
-                    window[1],
-                    Marker::MoveDone {
-                        to_deg: to_deg.clone(),
-                        shaper: shaper.take(),
-                        window,
-                        window_s: *window_s,
-                        watched_s: 0.0,
-                        step_s: step_s
-                            .take()
-                            .filter(|s| *s <= window[0])
-                            .unwrap_or(window[0]),
-                    },
-                ));
-            }
-            RecordEvent::SettleWatch {
-                command_end_s,
-                watched_s,
-                ..
-            } => {
-                // The watch belongs to the move just ended: its result waits for the watch.
-                if let Some((
-                    at,
-                    Marker::MoveDone {
-                        window,
-                        watched_s: w,
-                        ..
-                    },
-                )) = out.last_mut()
-                    && window[0] == *command_end_s
-                    && watched_s.is_finite()
-                {
-                    *w = watched_s.clamp(0.0, crate::method::moves::MAX_WATCH_S);
-                    *at = window[1] + *w;
-                }
-            }
-            RecordEvent::MoveEnd { .. } => {}
-            RecordEvent::SurveyStart { t, grid_deg } => {
-                // A grid from a file: its size is checked before its nodes are listed.
-                let size = grid_deg
-                    .iter()
-                    .try_fold(1usize, |n, axis| n.checked_mul(axis.len()));
-                survey = match size {
-                    Some(n) if n <= MAX_SURVEY_NODES => {
-                        out.push((*t, Marker::Busy("survey".into())));
-                        let points = grid_points(grid_deg);
-                        Some((grid_deg.clone(), points, n))
-                    }
-                    _ => {
-                        out.push((
-                            *t,
-                            Marker::Warning(format!(
-                                "replay: a survey over more than {MAX_SURVEY_NODES} nodes is \
-                                 not rebuilt"
-                            )),
-                        ));
-                        None
-                    }
-                };
-            }
-            RecordEvent::SurveyEnd { t, completed } => {
-                // A survey stopped on the way: the moves after it are the user's again.
-                if survey.take().is_some() && !completed {
-                    out.push((*t, Marker::Stopped));
-                }
-            }
-            RecordEvent::SurveyNode {
-                pose_deg, window_s, ..
-            } => {
-                let Some((axes, points, left)) = survey.as_mut() else {
-                    continue;
-                };
-                let Some(index) = points.iter().position(|p| p == pose_deg) else {
-                    continue;
-                };
-                *left = left.saturating_sub(1);
-                out.push((
-                    window_s[1],
-                    Marker::Node {
-                        done: points.len() - 1 - *left,
-                        total: points.len(),
-                        index,
-                        pose_deg: pose_deg.clone(),
-                        from_deg: from_deg.clone(),
-                        window: *window_s,
-                    },
-                ));
-                if *left == 0 {
-                    let axes = axes.clone();
-                    survey = None;
-                    out.push((window_s[1], Marker::SurveyDone { axes }));
-                }
-            }
+    for episode in episodes(recording) {
+        match episode {
+            Episode::Move(m) => move_markers(&m, &mut out),
+            Episode::Survey(s) => survey_markers(&s, &mut out),
         }
     }
     // A time past the last sample (a window cut off, a bad number) is the end of the
@@ -205,6 +85,101 @@ fn markers(recording: &Recording) -> Vec<(f64, Marker)> {
     }
     out.sort_by(|a, b| a.0.total_cmp(&b.0));
     out
+}
+
+/// A user's move: busy from its start, its result at the end of its window (and of the
+/// watch past it, when the settling time needed one).
+fn move_markers(m: &episodes::Move, out: &mut Vec<(f64, Marker)>) {
+    if let Some(start) = &m.start {
+        let what = if start.shaper.is_some() {
+            "shaped"
+        } else {
+            "raw"
+        };
+        out.push((
+            start.t,
+            Marker::Busy(format!("{what} move to {}", pose(start.to_deg))),
+        ));
+    }
+    let Some(end) = &m.end else { return };
+    let window = [end.command_end_s, end.command_end_s + end.window_s];
+    let watched_s = if end.watched_s.is_finite() {
+        end.watched_s.clamp(0.0, crate::method::moves::MAX_WATCH_S)
+    } else {
+        0.0
+    };
+    let step_s = m
+        .start
+        .as_ref()
+        .map(|s| s.t + crate::method::moves::LEAD_IN_S)
+        .filter(|s| *s <= window[0])
+        .unwrap_or(window[0]);
+    out.push((
+        window[1] + watched_s,
+        Marker::MoveDone {
+            to_deg: end.to_deg.to_vec(),
+            shaper: m
+                .start
+                .as_ref()
+                .and_then(|s| s.shaper)
+                .and_then(|i| Shaper::new(i.to_vec()).ok()),
+            window,
+            window_s: end.window_s,
+            watched_s,
+            step_s,
+        },
+    ));
+}
+
+/// A survey: busy from its start, each node on its grid as it was measured, the map once every
+/// node is in, or the stop that cut it short. A survey without a grid (older files) or over
+/// more nodes than a replay rebuilds is not replayed.
+fn survey_markers(s: &episodes::Survey, out: &mut Vec<(f64, Marker)>) {
+    let Some(grid_deg) = s.grid_deg else { return };
+    // A grid from a file: its size is checked before its nodes are listed.
+    let size = grid_deg
+        .iter()
+        .try_fold(1usize, |n, axis| n.checked_mul(axis.len()));
+    if size.is_none_or(|n| n > MAX_SURVEY_NODES) {
+        out.push((
+            s.t,
+            Marker::Warning(format!(
+                "replay: a survey over more than {MAX_SURVEY_NODES} nodes is not rebuilt"
+            )),
+        ));
+        return;
+    }
+    out.push((s.t, Marker::Busy("survey".into())));
+    let points = grid_points(grid_deg);
+    let mut done = 0;
+    for node in &s.nodes {
+        let Some(index) = points.iter().position(|p| p == node.pose_deg) else {
+            continue;
+        };
+        out.push((
+            node.window_s[1],
+            Marker::Node {
+                done,
+                total: points.len(),
+                index,
+                pose_deg: node.pose_deg.to_vec(),
+                from_deg: node.from_deg.to_vec(),
+                window: node.window_s,
+            },
+        ));
+        done += 1;
+    }
+    if s.is_complete() {
+        let last = s.nodes.last().map_or(s.t, |n| n.window_s[1]);
+        out.push((
+            last,
+            Marker::SurveyDone {
+                axes: grid_deg.to_vec(),
+            },
+        ));
+    } else if let Some((t, false)) = s.ended {
+        out.push((t, Marker::Stopped));
+    }
 }
 
 fn pose(deg: &[f64]) -> String {
@@ -462,8 +437,7 @@ impl Player {
             }
             Marker::SurveyDone { axes } => {
                 let found = std::mem::take(&mut self.found);
-                // A workbench re-measurement of one node is not a map.
-                if found.len() > 1 {
+                if !crate::map::is_remeasure(&axes) {
                     match map_of(
                         &self.profile,
                         &axes,
@@ -717,6 +691,7 @@ mod tests {
 #[cfg(test)]
 mod proptests {
     use super::*;
+    use crate::recording::RecordEvent;
     use crate::rig::Sample;
     use crate::shaping::Impulse;
     use proptest::prelude::*;
