@@ -94,6 +94,15 @@ impl Policy {
             corrections: true,
         }
     }
+
+    /// This policy with another shaper type, where one is given (a `--shaper` flag, the
+    /// workbench's `t`).
+    pub fn with_kind(self, kind: Option<ShaperKind>) -> Self {
+        Self {
+            kind: kind.unwrap_or(self.kind),
+            ..self
+        }
+    }
 }
 
 /// One shaper per (natural frequency, ζ), chained. Every mode is checked against the shaper

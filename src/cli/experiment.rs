@@ -179,10 +179,7 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         Some(path) => MapSource::Given(load_map(path, &profile)?),
         None => MapSource::Survey(plan(&profile, None)?),
     };
-    let mut policy = Policy::from_profile(&profile.shaping);
-    if let Some(kind) = args.shaper {
-        policy.kind = kind;
-    }
+    let policy = Policy::from_profile(&profile.shaping).with_kind(args.shaper);
     if let (MapSource::Given(map), Some(path)) = (&source, &args.map) {
         for p in &PAPER {
             quell::schedule::chain_at(map, &p.to_deg, &policy).map_err(|e| {

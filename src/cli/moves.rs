@@ -161,8 +161,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         (None, _) => (None, None),
         (Some(kind), Some(path)) => {
             let map = load_map(path, &profile)?;
-            let mut policy = Policy::from_profile(&profile.shaping);
-            policy.kind = kind;
+            let mut policy = Policy::from_profile(&profile.shaping).with_kind(Some(kind));
             if args.allow_outside_map {
                 policy.margin_deg = None;
             }

@@ -462,6 +462,42 @@ pub fn node_count(axes: &[Vec<f64>]) -> usize {
     axes.iter().map(Vec::len).fold(1, usize::saturating_mul)
 }
 
+/// What is wrong with a grid's axes (see [`check_axes`]); each reader words it for its file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GridProblem {
+    /// Axis `axis` (from 1) has `len` angles, outside the bounds.
+    AxisLength { axis: usize, len: usize },
+    /// Axis `axis` (from 1) has a non-finite angle or is not strictly increasing.
+    NotIncreasing { axis: usize },
+    /// More nodes than the bound (saturating).
+    TooManyNodes(usize),
+}
+
+/// The one check of a survey grid's axes, without building the grid: each axis holds
+/// `per_axis` angles, finite and strictly increasing, and the grid at most `max_nodes` nodes.
+/// Axes are checked in order, each wholly before the next.
+pub fn check_axes(
+    axes: &[Vec<f64>],
+    per_axis: std::ops::RangeInclusive<usize>,
+    max_nodes: usize,
+) -> Result<(), GridProblem> {
+    for (j, axis) in axes.iter().enumerate() {
+        if !per_axis.contains(&axis.len()) {
+            return Err(GridProblem::AxisLength {
+                axis: j + 1,
+                len: axis.len(),
+            });
+        }
+        if axis.iter().any(|v| !v.is_finite()) || axis.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(GridProblem::NotIncreasing { axis: j + 1 });
+        }
+    }
+    match node_count(axes) {
+        n if n > max_nodes => Err(GridProblem::TooManyNodes(n)),
+        _ => Ok(()),
+    }
+}
+
 /// Whether a survey over `axes` re-measures one node rather than making a map: the
 /// workbench's re-measurement surveys a grid of one node, and its result replaces that node
 /// of the map it has (a map of one node is no map).

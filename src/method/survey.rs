@@ -28,29 +28,18 @@ pub fn check_grid(grid_deg: &[Vec<f64>], joints: usize) -> Result<(), String> {
             grid_deg.len()
         ));
     }
-    let mut total: usize = 1;
-    for (j, axis) in grid_deg.iter().enumerate() {
-        if axis.is_empty() || axis.len() > MAX_NODES_PER_AXIS {
-            return Err(format!(
-                "axis {} has {} angles; 1 to {MAX_NODES_PER_AXIS} are allowed",
-                j + 1,
-                axis.len()
-            ));
+    use crate::map::GridProblem;
+    crate::map::check_axes(grid_deg, 1..=MAX_NODES_PER_AXIS, MAX_NODES).map_err(|p| match p {
+        GridProblem::AxisLength { axis, len } => {
+            format!("axis {axis} has {len} angles; 1 to {MAX_NODES_PER_AXIS} are allowed")
         }
-        if axis.iter().any(|v| !v.is_finite()) || axis.windows(2).any(|w| w[1] <= w[0]) {
-            return Err(format!(
-                "axis {} must list finite, strictly increasing angles",
-                j + 1
-            ));
+        GridProblem::NotIncreasing { axis } => {
+            format!("axis {axis} must list finite, strictly increasing angles")
         }
-        total = total.saturating_mul(axis.len());
-    }
-    if total > MAX_NODES {
-        return Err(format!(
-            "the grid has {total} nodes, more than the {MAX_NODES} a survey may visit"
-        ));
-    }
-    Ok(())
+        GridProblem::TooManyNodes(total) => {
+            format!("the grid has {total} nodes, more than the {MAX_NODES} a survey may visit")
+        }
+    })
 }
 
 /// What to survey.
@@ -322,7 +311,6 @@ fn visit_nodes(
             lossy: quality.filter(|q| is_lossy(q)),
         });
     }
-    let nodes = associate(&plan.grid_deg, &found, plan.analysis.max_modes);
     let meta = Meta::now(
         &plan.profile_name,
         format!("survey on the {}", rig.describe()),
@@ -332,8 +320,8 @@ fn visit_nodes(
         plan.window_s,
         plan.grid_deg.clone(),
     );
-    let map = FrequencyMap::new(meta, nodes)
-        .map_err(|m| MoveError::Rig(crate::rig::RigError::Fault(m)))?;
+    let map =
+        map_of_nodes(meta, &found).map_err(|m| MoveError::Rig(crate::rig::RigError::Fault(m)))?;
     Ok(Survey {
         map,
         records: records.into_iter().flatten().collect(),
@@ -423,7 +411,14 @@ pub fn map_of(
         profile.analysis.window_s,
         axes.to_vec(),
     );
-    FrequencyMap::new(meta, associate(axes, found, modes))
+    map_of_nodes(meta, found)
+}
+
+/// The one way a survey's map is made: the modes `found` at each node of the grid in `meta`
+/// (row-major), associated across the grid.
+fn map_of_nodes(meta: Meta, found: &[Vec<Mode>]) -> Result<FrequencyMap, String> {
+    let nodes = associate(&meta.axes_deg, found, meta.modes);
+    FrequencyMap::new(meta, nodes)
 }
 
 /// The grid axes that poses lie on: each joint's distinct angles, increasing.

@@ -111,8 +111,8 @@ const MODES: (u64, u64) = (1, 8);
 const SETTLE_BAND_MM: (f64, f64) = (0.01, 1000.0);
 const JOINTS: (u64, u64) = (1, 8);
 /// The survey grid: per axis and in all (each node is one move and one window).
-const GRID_AXIS_POINTS: (u64, u64) = (1, 32);
-const GRID_NODES_MAX: u64 = 1024;
+const GRID_AXIS_POINTS: (usize, usize) = (1, 32);
+const GRID_NODES_MAX: usize = 1024;
 /// Joint limits: one turn either way (an X-series servo in position mode turns 0..360°).
 const JOINT_DEG: f64 = 360.0;
 /// X-series Profile Velocity and Profile Acceleration registers.
@@ -423,29 +423,24 @@ impl Profile {
                 format!("{} axes for {} joints", grid.len(), self.joints.len()),
             );
         }
-        let mut nodes: u64 = 1;
-        for (j, (axis, joint)) in grid.iter().zip(&self.joints).enumerate() {
-            if !(GRID_AXIS_POINTS.0..=GRID_AXIS_POINTS.1).contains(&(axis.len() as u64)) {
-                return fail(
-                    "survey",
-                    "grid_deg",
-                    format!(
-                        "axis {} has {} angles, not {}..={} (each is a surveyed pose)",
-                        j + 1,
-                        axis.len(),
-                        GRID_AXIS_POINTS.0,
-                        GRID_AXIS_POINTS.1
-                    ),
-                );
-            }
-            nodes = nodes.saturating_mul(axis.len() as u64);
-            if axis.iter().any(|v| !v.is_finite()) || axis.windows(2).any(|w| w[1] <= w[0]) {
-                return fail(
-                    "survey",
-                    "grid_deg",
-                    format!("axis {} must be strictly increasing", j + 1),
-                );
-            }
+        use crate::map::GridProblem;
+        let (per_axis, max_nodes) = (GRID_AXIS_POINTS, GRID_NODES_MAX);
+        crate::map::check_axes(grid, per_axis.0..=per_axis.1, max_nodes).or_else(|p| {
+            let problem = match p {
+                GridProblem::AxisLength { axis, len } => format!(
+                    "axis {axis} has {len} angles, not {}..={} (each is a surveyed pose)",
+                    per_axis.0, per_axis.1
+                ),
+                GridProblem::NotIncreasing { axis } => {
+                    format!("axis {axis} must be strictly increasing")
+                }
+                GridProblem::TooManyNodes(nodes) => {
+                    format!("{nodes} nodes, more than {max_nodes} (each is a move and a window)")
+                }
+            };
+            fail("survey", "grid_deg", problem)
+        })?;
+        for (axis, joint) in grid.iter().zip(&self.joints) {
             if let Some(v) = axis
                 .iter()
                 .find(|v| !(joint.min_deg..=joint.max_deg).contains(*v))
@@ -462,13 +457,6 @@ impl Profile {
                     ),
                 );
             }
-        }
-        if nodes > GRID_NODES_MAX {
-            return fail(
-                "survey",
-                "grid_deg",
-                format!("{nodes} nodes, more than {GRID_NODES_MAX} (each is a move and a window)"),
-            );
         }
         within(
             "survey",
