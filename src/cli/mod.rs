@@ -220,7 +220,7 @@ pub fn main() -> ExitCode {
 /// Refuses a measuring command (survey, experiment, refine) on a rig without an IMU before the
 /// rig is opened: on hardware, opening it switches the torque on.
 pub(crate) fn refuse_without_imu(profile: &quell::profile::Profile) -> Result<(), Failure> {
-    if profile.imu.kind == quell::profile::ImuKind::None {
+    if !profile.has_imu() {
         return Err(bad_input(quell::method::moves::MoveError::NoImu));
     }
     Ok(())

@@ -457,6 +457,13 @@ impl Profile {
     pub fn home_rad(&self) -> Vec<f64> {
         self.home_deg().iter().map(|d| d.to_radians()).collect()
     }
+
+    /// Whether the rig has an IMU to measure with (`[imu] kind = "none"`: it has not). The one
+    /// decision: a command refuses to measure before the rig is opened, and the rigs built from
+    /// the profile answer [`crate::rig::Rig::has_imu`] from it.
+    pub fn has_imu(&self) -> bool {
+        self.imu.kind != ImuKind::None
+    }
 }
 
 /// Where a named profile was found.

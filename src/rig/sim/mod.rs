@@ -48,6 +48,8 @@ pub struct SimRig {
     imu_rate_hz: f64,
     /// Whether samples carry the true tip position (`[sim] truth`).
     truth: bool,
+    /// Whether the profile gives the arm an IMU (without one, samples read zero).
+    has_imu: bool,
     pace: Pace,
     /// Wall-clock instant that corresponds to rig time 0 (real-time pacing, from the first
     /// advance on).
@@ -82,6 +84,7 @@ impl SimRig {
             pace,
             epoch: None,
             diverged: None,
+            has_imu: profile.has_imu(),
         };
         let home = profile.home_rad();
         rig.rest_at([home[0], home[1]]);
@@ -201,7 +204,11 @@ impl SimRig {
         let quantise = |a: f64| (a / ENCODER_RAD).round() * ENCODER_RAD;
         Sample {
             t: self.now(),
-            accel: self.imu.read(),
+            accel: if self.has_imu {
+                self.imu.read()
+            } else {
+                [0.0; 3]
+            },
             joints: self.state.q.iter().map(|&q| quantise(q)).collect(),
             commanded: self.goal.to_vec(),
             tip: self.truth.then(|| self.arm.tip(self.state.link.theta)),
@@ -234,6 +241,10 @@ impl Rig for SimRig {
 
     fn now(&self) -> f64 {
         self.steps as f64 * self.h
+    }
+
+    fn has_imu(&self) -> bool {
+        self.has_imu
     }
 
     fn has_truth(&self) -> bool {
