@@ -508,13 +508,9 @@ impl Job {
                 )
                 .map(|s| Event::SurveyDone(Box::new(s.map)))
             }
-            Command::Stop => Ok(Event::Stopped),
             Command::Playback(_) => Ok(Event::Error("not a replay".into())),
-            Command::Record(to) => {
-                self.record(to);
-                return true;
-            }
-            Command::Quit => return false,
+            // `run` takes these itself and never passes them here.
+            Command::Stop | Command::Record(_) | Command::Quit => return true,
         };
         self.check_recording();
         match result {
