@@ -300,12 +300,15 @@ fn the_workbench_reduction_comes_from_the_imu_without_truth() {
     let map = run(&mut rig, &plan, |_| {}).unwrap().map;
     let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
     let mut app = App::new(p.clone(), theme, rig.describe(), Some(map));
-    app.target_deg = vec![45.0, 45.0];
-    let to: Vec<f64> = app.target_deg.iter().map(|d| d.to_radians()).collect();
-    let chain =
-        quell::schedule::chain_at(app.map.as_ref().unwrap(), &app.target_deg, &app.policy())
-            .unwrap()
-            .shaper;
+    app.jog.target_deg = vec![45.0, 45.0];
+    let to: Vec<f64> = app.jog.target_deg.iter().map(|d| d.to_radians()).collect();
+    let chain = quell::schedule::chain_at(
+        app.map.as_ref().unwrap(),
+        &app.jog.target_deg,
+        &app.policy(),
+    )
+    .unwrap()
+    .shaper;
     for shaper in [None, Some(chain)] {
         let spec = MoveSpec {
             from: vec![0.0, 0.0],
@@ -319,7 +322,7 @@ fn the_workbench_reduction_comes_from_the_imu_without_truth() {
         assert!(o.residual.tip_p2p_mm.is_none());
         app.event(Event::MoveDone(Box::new(o)));
     }
-    let (raw, shaped, pct) = app.reduction().expect("a reduction from the IMU alone");
+    let (raw, shaped, pct) = app.jog.reduction().expect("a reduction from the IMU alone");
     assert!(
         raw > 300.0 && shaped < 0.2 * raw && pct > 80.0,
         "{raw} → {shaped}: {pct} %"

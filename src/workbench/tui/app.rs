@@ -1,23 +1,30 @@
-//! The workbench's state and what keys and worker events do to it. Rendering reads it and
-//! nothing else (see [`super::render`]).
+//! The workbench's session: what the panes share (the profile, the map, the running job, the
+//! message line, the question asked, the commands for the worker), the panes themselves (each
+//! owns its state, its keys and its drawing: see [`super::panes`]), and what keys and worker
+//! events do to them. Rendering reads it and nothing else (see [`super::render`]).
 #![allow(
     clippy::indexing_slicing,
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
 )]
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 
-use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
 
 use super::keys::{self, Action, Scope};
+use super::panes::heatmap::MapPane;
+pub use super::panes::heatmap::NodeWindow;
+use super::panes::jog::{JogPane, target_for};
+pub use super::panes::spectrum::{SpectrumPane, SpectrumView};
+use super::panes::traces::ImuPane;
+pub use super::panes::traces::Trace;
 use crate::analysis::{Analyzer, Mode};
 use crate::map::FrequencyMap;
 use crate::method::experiment::PAPER;
 use crate::method::survey::SurveyPlan;
 use crate::profile::Profile;
 use crate::rig::Sample;
-use crate::schedule::{Policy, Scheduled, chain_at};
+use crate::schedule::{Policy, Scheduled};
 use crate::shaping::ShaperKind;
 use crate::workbench::theme::Theme;
 use crate::workbench::worker::{Command, Event, MoveOutcome};
@@ -56,57 +63,6 @@ pub enum Route {
     Nothing,
 }
 
-/// A rolling buffer of (t, value) points that never reallocates once full.
-#[derive(Debug, Clone)]
-pub struct Trace {
-    points: Vec<(f64, f64)>,
-    capacity: usize,
-}
-
-impl Trace {
-    pub fn new(capacity: usize) -> Self {
-        Self {
-            points: Vec::with_capacity(2 * capacity),
-            capacity,
-        }
-    }
-
-    pub fn push(&mut self, t: f64, v: f64) {
-        if self.points.len() == 2 * self.capacity {
-            // Drop the older half in place: no allocation.
-            self.points.drain(..self.capacity);
-        }
-        self.points.push((t, v));
-    }
-
-    /// The points from `since` on.
-    pub fn since(&self, since: f64) -> &[(f64, f64)] {
-        let first = self.points.partition_point(|p| p.0 < since);
-        &self.points[first..]
-    }
-
-    pub fn last(&self) -> Option<(f64, f64)> {
-        self.points.last().copied()
-    }
-}
-
-/// How often the rolling spectrum is recomputed, s of rig time.
-const ROLLING_EVERY_S: f64 = 0.25;
-
-/// The last spectrum shown, with its cursor.
-#[derive(Debug, Clone)]
-pub struct SpectrumView {
-    pub points: Vec<(f64, f64)>,
-    pub modes: Vec<Mode>,
-    pub cursor: usize,
-    pub sample_rate_hz: f64,
-    pub window: [Vec<f64>; 3],
-    pub axis: usize,
-    /// The pose the window was measured at, degrees (`None`: the rolling window of live
-    /// samples, which belongs to no node).
-    pub pose_deg: Option<Vec<f64>>,
-}
-
 /// A question the workbench waits on (y / n), and what a yes does.
 #[derive(Debug, Clone)]
 pub struct Ask {
@@ -125,9 +81,6 @@ enum Then {
     Quit,
 }
 
-/// A survey node's pose (degrees) and residual window (IMU axes).
-pub type NodeWindow = (Vec<f64>, [Vec<f64>; 3]);
-
 /// How many map edits `u` can undo.
 const UNDO_DEPTH: usize = 32;
 
@@ -144,29 +97,18 @@ pub struct App {
     pub suspend: bool,
     /// The first rig failure of the session: shown, and the session ends in error.
     pub fault: Option<String>,
-    pub accel: [Trace; 3],
-    pub joints: Vec<Trace>,
-    pub show_joints: bool,
-    pub window_s: f64,
     pub now: f64,
     pub pose_deg: Vec<f64>,
-    pub spectrum: Option<SpectrumView>,
-    /// Spectrum of the last few seconds of live samples instead of the last residual window.
-    pub rolling: bool,
-    rolling_at: f64,
+    pub traces: ImuPane,
+    pub spectrum: SpectrumPane,
+    pub heatmap: MapPane,
+    pub jog: JogPane,
+    /// The map: the session's, not the map pane's, as surveys, picks in the spectrum pane,
+    /// the jog pane's chain and undo all use it.
     pub map: Option<FrequencyMap>,
-    pub map_cursor: Vec<usize>,
-    pub map_mode: usize,
     pub survey: Option<(usize, usize)>,
     /// The map node being re-measured (row-major index), if that is what the survey is.
     pub remeasuring: Option<usize>,
-    pub target_deg: Vec<f64>,
-    pub jog_joint: usize,
-    pub shaped: bool,
-    pub kind: ShaperKind,
-    pub last_move: Option<MoveOutcome>,
-    /// Residuals per target, raw and shaped, for the reduction.
-    pub results: HashMap<(i64, i64, bool), f64>,
     pub busy: Option<String>,
     /// The running move's phase (raw or shaped), and the rig time it began at.
     pub phase: Option<(bool, crate::method::moves::Phase, f64)>,
@@ -195,9 +137,6 @@ pub struct App {
     pub confirm_motion: bool,
     /// The terminal's size (columns, rows), as the event loop last saw it.
     pub screen: (u16, u16),
-    /// Each survey node's pose and residual window (IMU axes), by pose (see `pose_key`), so
-    /// that any node's spectrum can be opened from the map pane and picked from.
-    pub node_windows: HashMap<Vec<i64>, NodeWindow>,
     /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
     /// reached yet), so that a survey cut short keeps what it finished.
     survey_found: Vec<Option<Vec<Mode>>>,
@@ -216,28 +155,6 @@ fn pose_key(deg: &[f64]) -> Vec<i64> {
     deg.iter().map(|v| (v * 10.0).round() as i64).collect()
 }
 
-fn key_of(deg: &[f64], shaped: bool) -> (i64, i64, bool) {
-    let r = |v: f64| (v * 10.0).round() as i64;
-    let at = |i: usize| deg.get(i).copied().unwrap_or(0.0);
-    (r(at(0)), r(at(1)), shaped)
-}
-
-/// A jog target for `profile` from a pose given in degrees (the paper's have two joints): one
-/// value per joint, home where the pose has none, inside the limits.
-fn target_for(profile: &Profile, deg: &[f64]) -> Vec<f64> {
-    profile
-        .joints
-        .iter()
-        .enumerate()
-        .map(|(i, j)| {
-            deg.get(i)
-                .copied()
-                .unwrap_or(j.home_deg)
-                .clamp(j.min_deg, j.max_deg)
-        })
-        .collect()
-}
-
 impl App {
     pub fn new(
         profile: Profile,
@@ -245,15 +162,11 @@ impl App {
         rig_name: String,
         map: Option<FrequencyMap>,
     ) -> Self {
-        let rate = profile.imu.rate_hz;
-        let capacity = (rate * 60.0) as usize;
-        let n = profile.joints.len();
         let home = profile.home_deg();
         let axes = map
             .as_ref()
             .map_or(profile.survey.grid_deg.len(), |m| m.meta.axes_deg.len());
         Self {
-            kind: profile.shaping.kind,
             theme,
             rig_name,
             focus: Pane::Jog,
@@ -262,29 +175,15 @@ impl App {
             quit: false,
             suspend: false,
             fault: None,
-            accel: [
-                Trace::new(capacity),
-                Trace::new(capacity),
-                Trace::new(capacity),
-            ],
-            joints: (0..n).map(|_| Trace::new(capacity)).collect(),
-            show_joints: false,
-            window_s: 10.0,
             now: 0.0,
             pose_deg: home.clone(),
-            spectrum: None,
-            rolling: false,
-            rolling_at: f64::NEG_INFINITY,
+            traces: ImuPane::new(profile.imu.rate_hz, profile.joints.len()),
+            spectrum: SpectrumPane::default(),
+            heatmap: MapPane::new(axes),
+            jog: JogPane::new(&profile),
             map,
-            map_cursor: vec![0; axes],
-            map_mode: 0,
             survey: None,
             remeasuring: None,
-            target_deg: target_for(&profile, &PAPER[0].to_deg),
-            jog_joint: 0,
-            shaped: true,
-            last_move: None,
-            results: HashMap::new(),
             busy: None,
             phase: None,
             message: "ready: a/b/c pick a target, Enter moves, S surveys, ? help".into(),
@@ -301,7 +200,6 @@ impl App {
             ask: None,
             confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
             screen: (u16::MAX, u16::MAX),
-            node_windows: HashMap::new(),
             survey_found: Vec::new(),
             profile,
         }
@@ -309,12 +207,7 @@ impl App {
 
     /// Takes one sample into the traces (allocation-free).
     pub fn sample(&mut self, s: &Sample) {
-        for (trace, v) in self.accel.iter_mut().zip(s.accel) {
-            trace.push(s.t, v);
-        }
-        for (trace, v) in self.joints.iter_mut().zip(&s.joints) {
-            trace.push(s.t, v.to_degrees());
-        }
+        self.traces.sample(s);
         for (p, v) in self.pose_deg.iter_mut().zip(&s.joints) {
             *p = v.to_degrees();
         }
@@ -323,18 +216,13 @@ impl App {
     }
 
     pub fn policy(&self) -> Policy {
-        let mut p = Policy::from_profile(&self.profile.shaping);
-        p.kind = self.kind;
-        p
+        self.jog.policy(&self.profile)
     }
 
-    /// The chain the map gives at the jog target, or why there is none.
+    /// The chain the map gives at the jog target, or why there is none (cached: see
+    /// [`JogPane::chain`]).
     pub fn chain(&self) -> Result<Scheduled, String> {
-        let map = self
-            .map
-            .as_ref()
-            .ok_or("no map yet: survey (S) or start with --map")?;
-        chain_at(map, &self.target_deg, &self.policy()).map_err(|e| e.to_string())
+        self.jog.chain(self.map.as_ref(), &self.profile)
     }
 
     pub fn event(&mut self, event: Event) {
@@ -342,7 +230,7 @@ impl App {
         match event {
             Event::Samples(samples) => {
                 samples.iter().for_each(|s| self.sample(s));
-                if self.rolling && self.now - self.rolling_at >= ROLLING_EVERY_S {
+                if self.spectrum.rolling_due(self.now) {
                     self.rolling_spectrum();
                 }
             }
@@ -406,7 +294,7 @@ impl App {
                         }
                     }
                     _ => {
-                        self.map_cursor = vec![0; new.meta.axes_deg.len()];
+                        self.heatmap.cursor = vec![0; new.meta.axes_deg.len()];
                         self.map = Some(*new);
                         self.message = "survey done: the map is ready".into();
                         self.edited(before);
@@ -458,10 +346,8 @@ impl App {
 
     /// The spectrum of the live samples of the last analysis window.
     fn rolling_spectrum(&mut self) {
-        self.rolling_at = self.now;
         let since = self.now - self.profile.analysis.window_s;
-        let window: [Vec<f64>; 3] =
-            [0, 1, 2].map(|c| self.accel[c].since(since).iter().map(|p| p.1).collect());
+        let window = self.traces.window(since, f64::INFINITY);
         if let Err(e) = self.analyse_window(window, None) {
             self.message = format!("rolling spectrum: {e}");
         }
@@ -482,7 +368,8 @@ impl App {
             )
         });
         let a = analysis.map_err(|e| e.to_string())?;
-        self.show_spectrum(&a, window, pose_deg);
+        self.spectrum
+            .show(&a, window, pose_deg, self.profile.analysis.band_hz[1]);
         Ok(())
     }
 
@@ -490,20 +377,14 @@ impl App {
     /// be opened and picked from later, and shows it.
     fn keep_node_window(&mut self, n: &crate::method::survey::NodeDone) {
         let [t0, t1] = n.window_s;
-        let window: [Vec<f64>; 3] = [0, 1, 2].map(|c| {
-            self.accel[c]
-                .since(t0)
-                .iter()
-                .take_while(|p| p.0 <= t1)
-                .map(|p| p.1)
-                .collect()
-        });
+        let window = self.traces.window(t0, t1);
         if window[0].is_empty() {
             return;
         }
-        self.node_windows
+        self.heatmap
+            .node_windows
             .insert(pose_key(&n.pose_deg), (n.pose_deg.clone(), window.clone()));
-        if !self.rolling {
+        if !self.spectrum.rolling {
             let _ = self.analyse_window(window, Some(n.pose_deg.clone()));
         }
     }
@@ -542,7 +423,7 @@ impl App {
         let before = self.map.clone();
         let kept = match &mut self.map {
             None => {
-                self.map_cursor = vec![0; grid.len()];
+                self.heatmap.cursor = vec![0; grid.len()];
                 self.map = Some(partial);
                 format!("the {done} finished nodes make the map (the others missing)")
             }
@@ -580,7 +461,8 @@ impl App {
 
     /// The pose of the selected map node, degrees.
     pub fn selected_pose(&self) -> Option<Vec<f64>> {
-        self.map_cursor
+        self.heatmap
+            .cursor
             .iter()
             .zip(self.axes())
             .map(|(&i, a)| a.get(i).copied())
@@ -650,7 +532,7 @@ impl App {
             None => "undid the survey: no map now (the saved file keeps the last map)".into(),
         };
         if let Some(m) = &before {
-            self.map_cursor.resize(m.meta.axes_deg.len(), 0);
+            self.heatmap.cursor.resize(m.meta.axes_deg.len(), 0);
         }
         let had_map = before.is_some();
         self.map = before;
@@ -738,47 +620,14 @@ impl App {
         });
     }
 
-    fn show_spectrum(
-        &mut self,
-        a: &crate::analysis::WindowAnalysis,
-        window: [Vec<f64>; 3],
-        pose_deg: Option<Vec<f64>>,
-    ) {
-        let axis = a.axis.map_or(0, |x| x.index());
-        let points = a
-            .spectrum
-            .amplitude
-            .iter()
-            .enumerate()
-            .map(|(k, &v)| (a.spectrum.freq(k), v))
-            .filter(|(f, _)| *f <= self.profile.analysis.band_hz[1])
-            .collect::<Vec<_>>();
-        let cursor = match &self.spectrum {
-            Some(old) if self.rolling => old.cursor.min(points.len().saturating_sub(1)),
-            _ => a
-                .modes
-                .first()
-                .map_or(0, |m| points.partition_point(|p| p.0 < m.freq_hz)),
-        };
-        self.spectrum = Some(SpectrumView {
-            points,
-            modes: a.modes.clone(),
-            cursor,
-            sample_rate_hz: a.sample_rate_hz,
-            window,
-            axis,
-            pose_deg,
-        });
-    }
-
     fn move_done(&mut self, outcome: MoveOutcome) {
-        // The reduction comes from the IMU's estimate, on any rig (the truth is shown beside).
-        if let Some(mm) = outcome.residual.imu_tip_p2p_mm {
-            self.results
-                .insert(key_of(&outcome.to_deg, outcome.shaped), mm);
-        }
-        if let (Some(a), false) = (&outcome.analysis, self.rolling) {
-            self.show_spectrum(a, outcome.window.clone(), Some(outcome.to_deg.clone()));
+        if let (Some(a), false) = (&outcome.analysis, self.spectrum.rolling) {
+            self.spectrum.show(
+                a,
+                outcome.window.clone(),
+                Some(outcome.to_deg.clone()),
+                self.profile.analysis.band_hz[1],
+            );
         }
         self.message = match outcome.residual.imu_tip_p2p_mm {
             Some(mm) => format!(
@@ -803,19 +652,13 @@ impl App {
                 outcome.residual.imu_p2p_mps2
             ),
         };
-        self.last_move = Some(outcome);
+        self.jog.moved(outcome);
     }
 
-    /// The reduction at the jog target, once a raw and a shaped move to it exist.
-    pub fn reduction(&self) -> Option<(f64, f64, f64)> {
-        let raw = self.results.get(&key_of(&self.target_deg, false))?;
-        let shaped = self.results.get(&key_of(&self.target_deg, true))?;
-        Some((*raw, *shaped, 100.0 * (1.0 - shaped / raw)))
-    }
-
+    /// `Enter` in the jog pane: the move to the target, raw or shaped by the map's chain.
     fn send_move(&mut self) {
-        let to: Vec<f64> = self.target_deg.iter().map(|d| d.to_radians()).collect();
-        if !self.shaped {
+        let to: Vec<f64> = self.jog.target_deg.iter().map(|d| d.to_radians()).collect();
+        if !self.jog.shaped {
             self.outbox.push(Command::Move { to, shaper: None });
             return;
         }
@@ -835,18 +678,18 @@ impl App {
     /// Row-major index of the map node under the cursor.
     pub fn selected_node(&self) -> usize {
         let axes = self.axes();
-        self.map_cursor
+        self.heatmap
+            .cursor
             .iter()
-            .zip(&axes)
+            .zip(axes)
             .fold(0, |index, (&i, a)| index * a.len() + i)
     }
 
     /// The grid of the map shown (or of the profile's survey when there is no map yet).
-    pub fn axes(&self) -> Vec<Vec<f64>> {
-        self.map.as_ref().map_or_else(
-            || self.profile.survey.grid_deg.clone(),
-            |m| m.meta.axes_deg.clone(),
-        )
+    pub fn axes(&self) -> &[Vec<f64>] {
+        self.map
+            .as_ref()
+            .map_or(&self.profile.survey.grid_deg, |m| &m.meta.axes_deg)
     }
 
     /// What `key` does now, looked up in [`keys::TABLE`] by precedence: the Ctrl keys that act
@@ -887,10 +730,10 @@ impl App {
                     // The cursor has one index per axis of the grid shown (a map read from a
                     // file or replayed may have another number than the profile's survey).
                     let axes = self.axes().len();
-                    self.map_cursor.resize(axes, 0);
+                    self.heatmap.cursor.resize(axes, 0);
                 }
                 if let Some(action) = action {
-                    self.act(action, key);
+                    self.pane_act(action, key);
                 }
             }
             Route::TooSmall => {
@@ -902,7 +745,6 @@ impl App {
 
     /// Does what a binding says (see [`keys::TABLE`]); `key` is the key that matched it.
     fn act(&mut self, action: Action, key: KeyEvent) {
-        let shift = key.modifiers.contains(KeyModifiers::SHIFT);
         match action {
             Action::Suspend => self.suspend = true,
             Action::Interrupt => {
@@ -931,7 +773,7 @@ impl App {
             Action::Stop => self.outbox.push(Command::Stop),
             Action::Pose(i) => {
                 let Some(pose) = PAPER.get(i) else { return };
-                self.target_deg = target_for(&self.profile, &pose.to_deg);
+                self.jog.target_deg = target_for(&self.profile, &pose.to_deg);
                 self.focus = Pane::Jog;
                 self.message = format!(
                     "jog target: pose {} ({:.0}°, {:.0}°)",
@@ -950,22 +792,22 @@ impl App {
                     None,
                 );
             }
-            Action::ToggleShaped => self.shaped = !self.shaped,
+            Action::ToggleShaped => self.jog.shaped = !self.jog.shaped,
             Action::NextShaper => {
                 let all = ShaperKind::ALL;
-                let i = all.iter().position(|k| *k == self.kind).unwrap_or(0);
-                self.kind = all[(i + 1) % all.len()];
+                let i = all.iter().position(|k| *k == self.jog.kind).unwrap_or(0);
+                self.jog.kind = all[(i + 1) % all.len()];
             }
             Action::Measure => match self.chain() {
                 Ok(c) => {
                     let command = Command::Measure {
-                        to: self.target_deg.iter().map(|d| d.to_radians()).collect(),
+                        to: self.jog.target_deg.iter().map(|d| d.to_radians()).collect(),
                         shaper: c.shaper,
                     };
                     let question = format!(
                         "measure: the arm goes home, makes a raw move to ({}), home again, \
                          then a shaped move there",
-                        degrees(&self.target_deg)
+                        degrees(&self.jog.target_deg)
                     );
                     self.motion(question, vec![command], None);
                 }
@@ -993,107 +835,77 @@ impl App {
                 let to = (!self.recording).then(crate::recording::default_path);
                 self.outbox.push(Command::Record(to));
             }
-            Action::JogJoint => match key.code {
-                KeyCode::Left => self.jog_joint = self.jog_joint.saturating_sub(1),
-                KeyCode::Right => {
-                    self.jog_joint =
-                        (self.jog_joint + 1).min(self.target_deg.len().saturating_sub(1))
-                }
-                _ => {}
-            },
-            Action::JogTarget => {
-                let step = if shift { 10.0 } else { 1.0 }
-                    * if key.code == KeyCode::Up { 1.0 } else { -1.0 };
-                if let (Some(j), Some(v)) = (
-                    self.profile.joints.get(self.jog_joint),
-                    self.target_deg.get_mut(self.jog_joint),
-                ) {
-                    *v = (*v + step).clamp(j.min_deg, j.max_deg);
-                }
-            }
-            Action::SendMove => self.send_move(),
-            Action::RollingWindow => {
-                self.rolling = !self.rolling;
-                self.rolling_at = f64::NEG_INFINITY;
-                self.message = if self.rolling {
-                    "spectrum: rolling window of the live samples".into()
-                } else {
-                    "spectrum: the last residual window (from the next move)".into()
-                };
-            }
-            Action::SpectrumCursor => {
-                if let Some(view) = &mut self.spectrum {
-                    let step = if shift { 20 } else { 1 };
-                    match key.code {
-                        KeyCode::Left => view.cursor = view.cursor.saturating_sub(step),
-                        KeyCode::Right => {
-                            view.cursor =
-                                (view.cursor + step).min(view.points.len().saturating_sub(1))
-                        }
-                        _ => {}
-                    }
-                }
-            }
-            Action::Pick(mode) => self.pick(mode),
-            Action::PickShown => self.pick(self.map_mode),
-            Action::MapSelect => {
-                let axes = self.axes();
-                let last = |a: usize| axes.get(a).map_or(0, |v| v.len().saturating_sub(1));
-                match key.code {
-                    KeyCode::Left if !axes.is_empty() => {
-                        self.map_cursor[0] = self.map_cursor[0].saturating_sub(1)
-                    }
-                    KeyCode::Right if !axes.is_empty() => {
-                        self.map_cursor[0] = (self.map_cursor[0] + 1).min(last(0))
-                    }
-                    KeyCode::Down if axes.len() > 1 => {
-                        self.map_cursor[1] = self.map_cursor[1].saturating_sub(1)
-                    }
-                    KeyCode::Up if axes.len() > 1 => {
-                        self.map_cursor[1] = (self.map_cursor[1] + 1).min(last(1))
-                    }
-                    _ => {}
-                }
-            }
-            Action::MapMode => self.map_mode = (self.map_mode + 1) % self.profile.analysis.modes,
-            Action::MapMeasure if self.busy.is_some() => {
-                self.message = "busy: stop (space) first".into();
-            }
-            Action::MapMeasure if self.replay.is_some() => {
-                self.message = "replay: moves are not sent anywhere".into();
-            }
-            Action::MapMeasure => {
-                let axes = self.axes();
-                let grid: Option<Vec<Vec<f64>>> = self
-                    .map_cursor
-                    .iter()
-                    .zip(&axes)
-                    .map(|(&i, a)| a.get(i).map(|v| vec![*v]))
-                    .collect();
-                let Some(grid) = grid.filter(|g| g.len() == self.profile.joints.len()) else {
-                    self.message = "this map's grid does not fit the profile's joints".into();
-                    return;
-                };
-                let pose: Vec<f64> = grid.iter().map(|g| g[0]).collect();
-                let plan = self.survey_plan(Some(grid));
-                // With a map, the node's new modes replace its old ones; without one,
-                // the one-node survey becomes the map.
-                let remeasuring = self.map.as_ref().map(|_| self.selected_node());
-                self.message = "measuring the selected node".into();
-                self.motion(
-                    format!(
-                        "measure node ({}): the arm approaches it slowly and steps in",
-                        degrees(&pose)
-                    ),
-                    vec![Command::Survey(plan)],
-                    remeasuring,
-                );
-            }
-            Action::OpenNodeWindow => self.open_node_window(),
-            Action::ShowJoints => self.show_joints = !self.show_joints,
-            Action::LongerWindow => self.window_s = (self.window_s * 2.0).min(60.0),
-            Action::ShorterWindow => self.window_s = (self.window_s / 2.0).max(1.25),
+            // The focused pane's bindings come through `pane_act` (see `key`).
+            _ => {}
         }
+    }
+
+    /// Does what a binding of the focused pane says: the pane's own keys go to the pane; the
+    /// few that reach beyond it (a move, a pick into the map, a node's measure or window)
+    /// are the session's.
+    fn pane_act(&mut self, action: Action, key: KeyEvent) {
+        match action {
+            Action::SendMove => self.send_move(),
+            Action::Pick(mode) => self.pick(mode),
+            Action::PickShown => self.pick(self.heatmap.mode),
+            Action::MapMeasure => self.measure_node(),
+            Action::OpenNodeWindow => self.open_node_window(),
+            _ => match self.focus {
+                Pane::Imu => self.traces.act(action),
+                Pane::Spectrum => {
+                    if let Some(said) = self.spectrum.act(action, key) {
+                        self.message = said;
+                    }
+                }
+                Pane::Map => {
+                    let modes = self.profile.analysis.modes;
+                    let axes = self
+                        .map
+                        .as_ref()
+                        .map_or(&self.profile.survey.grid_deg, |m| &m.meta.axes_deg);
+                    self.heatmap.act(action, key, axes, modes);
+                }
+                Pane::Jog => self.jog.act(action, key, &self.profile),
+            },
+        }
+    }
+
+    /// `Enter` in the map pane: (re)measure the selected node.
+    fn measure_node(&mut self) {
+        if self.busy.is_some() {
+            self.message = "busy: stop (space) first".into();
+            return;
+        }
+        if self.replay.is_some() {
+            self.message = "replay: moves are not sent anywhere".into();
+            return;
+        }
+        let axes = self.axes();
+        let grid: Option<Vec<Vec<f64>>> = self
+            .heatmap
+            .cursor
+            .iter()
+            .zip(axes)
+            .map(|(&i, a)| a.get(i).map(|v| vec![*v]))
+            .collect();
+        let Some(grid) = grid.filter(|g| g.len() == self.profile.joints.len()) else {
+            self.message = "this map's grid does not fit the profile's joints".into();
+            return;
+        };
+        let pose: Vec<f64> = grid.iter().map(|g| g[0]).collect();
+        let plan = self.survey_plan(Some(grid));
+        // With a map, the node's new modes replace its old ones; without one,
+        // the one-node survey becomes the map.
+        let remeasuring = self.map.as_ref().map(|_| self.selected_node());
+        self.message = "measuring the selected node".into();
+        self.motion(
+            format!(
+                "measure node ({}): the arm approaches it slowly and steps in",
+                degrees(&pose)
+            ),
+            vec![Command::Survey(plan)],
+            remeasuring,
+        );
     }
 
     fn cycle(&mut self, step: isize) {
@@ -1105,7 +917,9 @@ impl App {
     /// The user's peak pick: the frequency under the cursor, refined by the analysis, stored as
     /// mode `mode` of the selected map node.
     fn pick(&mut self, mode: usize) {
-        let Some(view) = &self.spectrum else { return };
+        let Some(view) = &self.spectrum.view else {
+            return;
+        };
         let Some(&(f, _)) = view.points.get(view.cursor) else {
             return;
         };
@@ -1171,14 +985,14 @@ impl App {
         let Some(pose) = self.selected_pose() else {
             return;
         };
-        let Some((pose, window)) = self.node_windows.get(&pose_key(&pose)).cloned() else {
+        let Some((pose, window)) = self.heatmap.node_windows.get(&pose_key(&pose)).cloned() else {
             self.message = format!(
                 "no window of node ({}) in this session: measure it (Enter)",
                 degrees(&pose)
             );
             return;
         };
-        self.rolling = false;
+        self.spectrum.rolling = false;
         self.message = match self.analyse_window(window, Some(pose.clone())) {
             Ok(()) => format!("spectrum: the window of node ({})", degrees(&pose)),
             Err(e) => format!("node ({}): {e}", degrees(&pose)),

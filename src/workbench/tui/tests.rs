@@ -49,11 +49,12 @@ fn map() -> FrequencyMap {
 fn after_moves(app: &mut App) {
     let p = profile();
     let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
-    let to: Vec<f64> = app.target_deg.iter().map(|d| d.to_radians()).collect();
-    let chain = app
-        .map
-        .as_ref()
-        .map(|m| chain_at(m, &app.target_deg, &app.policy()).unwrap().shaper);
+    let to: Vec<f64> = app.jog.target_deg.iter().map(|d| d.to_radians()).collect();
+    let chain = app.map.as_ref().map(|m| {
+        chain_at(m, &app.jog.target_deg, &app.policy())
+            .unwrap()
+            .shaper
+    });
     for shaper in [None, chain] {
         let spec = MoveSpec {
             from: vec![0.0, 0.0],
@@ -164,14 +165,14 @@ fn a_finished_map_and_a_jog_result() {
 fn keys_do_what_the_help_says() {
     let mut app = app();
     key(&mut app, KeyCode::Char('c'));
-    assert_eq!(app.target_deg, vec![75.0, 60.0]);
+    assert_eq!(app.jog.target_deg, vec![75.0, 60.0]);
     assert_eq!(app.focus, Pane::Jog);
     key(&mut app, KeyCode::Up);
-    assert_eq!(app.target_deg, vec![76.0, 60.0]);
+    assert_eq!(app.jog.target_deg, vec![76.0, 60.0]);
     app.key(KeyEvent::new(KeyCode::Down, KeyModifiers::SHIFT));
-    assert_eq!(app.target_deg, vec![66.0, 60.0]);
+    assert_eq!(app.jog.target_deg, vec![66.0, 60.0]);
     key(&mut app, KeyCode::Char('s'));
-    assert!(!app.shaped);
+    assert!(!app.jog.shaped);
     key(&mut app, KeyCode::Enter);
     assert!(matches!(
         app.outbox.pop(),
@@ -182,7 +183,7 @@ fn keys_do_what_the_help_says() {
     assert!(app.outbox.is_empty(), "no map, no shaped move");
     assert!(app.message.contains("no map yet"), "{}", app.message);
     key(&mut app, KeyCode::Char('t'));
-    assert_eq!(app.kind, crate::shaping::ShaperKind::Zvd);
+    assert_eq!(app.jog.kind, crate::shaping::ShaperKind::Zvd);
     key(&mut app, KeyCode::Tab);
     assert_eq!(app.focus, Pane::Imu);
     key(&mut app, KeyCode::Char('S'));
@@ -363,14 +364,14 @@ fn the_rolling_spectrum_follows_the_live_samples() {
     let mut app = app();
     app.focus = Pane::Spectrum;
     key(&mut app, KeyCode::Char('w'));
-    assert!(app.rolling);
+    assert!(app.spectrum.rolling);
     let p = profile();
     let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
     rig.command(&[0.6, 0.6]).unwrap();
     let mut samples = Vec::new();
     rig.advance(5.0, &mut samples).unwrap();
     app.event(Event::Samples(samples));
-    let view = app.spectrum.as_ref().expect("a rolling spectrum");
+    let view = app.spectrum.view.as_ref().expect("a rolling spectrum");
     assert!(!view.modes.is_empty());
     let text = screen(&app, 160, 48);
     assert!(text.contains("Spectrum (rolling)"), "{text}");
@@ -499,7 +500,7 @@ fn a_pick_lands_on_the_measured_node_is_saved_and_u_undoes_it() {
     after_moves(&mut app);
     assert_eq!(app.selected_node(), 0);
     app.focus = Pane::Spectrum;
-    let view = app.spectrum.as_mut().unwrap();
+    let view = app.spectrum.view.as_mut().unwrap();
     view.cursor = view.points.partition_point(|p| p.0 < 1.7);
     key(&mut app, KeyCode::Enter);
     assert!(app.message.contains("node (45°, 45°)"), "{}", app.message);
@@ -535,7 +536,7 @@ fn any_survey_node_window_opens_from_the_map_and_a_pick_there_lands_on_that_node
         app.event(e);
     }
     app.event(Event::SurveyDone(Box::new(survey.map.clone())));
-    assert_eq!(app.node_windows.len(), 9);
+    assert_eq!(app.heatmap.node_windows.len(), 9);
     app.focus = Pane::Map;
     key(&mut app, KeyCode::Right);
     key(&mut app, KeyCode::Right);
@@ -543,11 +544,11 @@ fn any_survey_node_window_opens_from_the_map_and_a_pick_there_lands_on_that_node
     key(&mut app, KeyCode::Char('o'));
     assert!(app.message.contains("node (90°, 45°)"), "{}", app.message);
     assert_eq!(app.focus, Pane::Spectrum);
-    let view = app.spectrum.as_ref().unwrap();
+    let view = app.spectrum.view.as_ref().unwrap();
     assert_eq!(view.pose_deg, Some(vec![90.0, 45.0]));
     // With node (0°, 0°) selected the pick still goes to the window's node, (90°, 45°):
     // row-major index 2 · 3 + 1 = 7.
-    app.map_cursor = vec![0, 0];
+    app.heatmap.cursor = vec![0, 0];
     key(&mut app, KeyCode::Char('1'));
     assert!(
         app.message.contains("mode 1 of node (90°, 45°)"),

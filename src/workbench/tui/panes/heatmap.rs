@@ -1,11 +1,16 @@
 //! The map pane: a heatmap of one mode's frequency over the joint grid, with the values where
-//! they fit, missing nodes, the arm's pose and the poses A, B, C.
+//! they fit, missing nodes, the arm's pose and the poses A, B, C; the pane's selection, the
+//! survey windows it can open, and its keys. (The map itself is the session's, in the app:
+//! surveys, picks and undo change it from everywhere.)
 #![allow(
     clippy::indexing_slicing,
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
 )]
 
+use std::collections::HashMap;
+
 use ratatui::Frame;
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
 use ratatui::layout::Rect;
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::text::{Line, Span};
@@ -14,15 +19,72 @@ use ratatui::widgets::Paragraph;
 use super::block;
 use crate::method::experiment::PAPER;
 use crate::workbench::tui::app::{App, Pane};
+use crate::workbench::tui::keys::Action;
 
 /// Width of one cell, characters.
 const CELL: usize = 7;
+
+/// A survey node's pose (degrees) and residual window (IMU axes).
+pub type NodeWindow = (Vec<f64>, [Vec<f64>; 3]);
+
+/// The map pane's state.
+#[derive(Debug)]
+pub struct MapPane {
+    /// The selected node: one index per axis of the grid shown.
+    pub cursor: Vec<usize>,
+    /// The mode shown (0: the first).
+    pub mode: usize,
+    /// Each survey node's pose and residual window (IMU axes), by pose (see `pose_key`), so
+    /// that any node's spectrum can be opened from the map pane and picked from.
+    pub node_windows: HashMap<Vec<i64>, NodeWindow>,
+}
+
+impl MapPane {
+    pub fn new(axes: usize) -> Self {
+        Self {
+            cursor: vec![0; axes],
+            mode: 0,
+            node_windows: HashMap::new(),
+        }
+    }
+
+    /// The pane's own keys (`Scope::Pane(Pane::Map)`; measuring a node and opening its
+    /// window reach beyond the pane, which the app does), over the grid `axes` of a map
+    /// with `modes` modes.
+    pub fn act(&mut self, action: Action, key: KeyEvent, axes: &[Vec<f64>], modes: usize) {
+        match action {
+            Action::MapSelect => {
+                let last = |a: usize| axes.get(a).map_or(0, |v| v.len().saturating_sub(1));
+                match key.code {
+                    KeyCode::Left if !axes.is_empty() => {
+                        self.cursor[0] = self.cursor[0].saturating_sub(1)
+                    }
+                    KeyCode::Right if !axes.is_empty() => {
+                        self.cursor[0] = (self.cursor[0] + 1).min(last(0))
+                    }
+                    KeyCode::Down if axes.len() > 1 => {
+                        self.cursor[1] = self.cursor[1].saturating_sub(1)
+                    }
+                    KeyCode::Up if axes.len() > 1 => {
+                        self.cursor[1] = (self.cursor[1] + 1).min(last(1))
+                    }
+                    _ => {}
+                }
+            }
+            Action::MapMode => self.mode = (self.mode + 1) % modes,
+            _ => {}
+        }
+    }
+}
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let axes = app.axes();
     let title = match (&app.map, app.survey) {
         (_, Some((done, total))) => format!("Map: survey {done}/{total}…"),
-        (Some(_), None) => format!("Map: mode {} frequency (Hz), f toggles", app.map_mode + 1),
+        (Some(_), None) => format!(
+            "Map: mode {} frequency (Hz), f toggles",
+            app.heatmap.mode + 1
+        ),
         (None, None) => "Map: no map yet (S surveys)".into(),
     };
     let b = block(app, Pane::Map, title);
@@ -44,7 +106,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                         .as_ref()
                         .and_then(|m| {
                             m.node(i * a2.len() + j)
-                                .get(app.map_mode)
+                                .get(app.heatmap.mode)
                                 .copied()
                                 .flatten()
                         })
@@ -92,7 +154,8 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             Style::default().fg(app.theme.dim),
         )];
         for (i, v) in row.iter().enumerate() {
-            let selected = app.map_cursor.first() == Some(&i) && app.map_cursor.get(1) == Some(&j);
+            let cursor = &app.heatmap.cursor;
+            let selected = cursor.first() == Some(&i) && cursor.get(1) == Some(&j);
             let text = match v {
                 Some(f) => format!("{f:.2}{}", marks(i, j)),
                 None if app.map.is_some() => format!("--{}", marks(i, j)),

@@ -1,20 +1,171 @@
-//! The jog pane: the target, raw or shaped, the chain the map gives there, the last result.
+//! The jog pane: the target, raw or shaped, the chain the map gives there, the last result;
+//! the state behind them and the pane's keys.
+
+use std::cell::RefCell;
+use std::collections::HashMap;
 
 use ratatui::Frame;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::layout::Rect;
 use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
 use super::block;
+use crate::map::FrequencyMap;
+use crate::method::experiment::PAPER;
+use crate::profile::Profile;
+use crate::schedule::{Policy, Scheduled, chain_at};
+use crate::shaping::ShaperKind;
 use crate::workbench::tui::app::{App, Pane};
+use crate::workbench::tui::keys::Action;
+use crate::workbench::worker::MoveOutcome;
+
+/// The jog pane's state.
+#[derive(Debug)]
+pub struct JogPane {
+    pub target_deg: Vec<f64>,
+    /// The joint the arrows change.
+    pub joint: usize,
+    pub shaped: bool,
+    pub kind: ShaperKind,
+    pub last_move: Option<MoveOutcome>,
+    /// Residuals per target, raw and shaped, for the reduction.
+    pub results: HashMap<(i64, i64, bool), f64>,
+    /// The last chain worked out and what it was worked out from: every frame shows it, and
+    /// it only changes with the map, the target or the policy.
+    chain: RefCell<Option<ChainMemo>>,
+}
+
+#[derive(Debug)]
+struct ChainMemo {
+    map: Option<FrequencyMap>,
+    target_deg: Vec<f64>,
+    policy: Policy,
+    chain: Result<Scheduled, String>,
+}
+
+/// A jog target for `profile` from a pose given in degrees (the paper's have two joints): one
+/// value per joint, home where the pose has none, inside the limits.
+pub fn target_for(profile: &Profile, deg: &[f64]) -> Vec<f64> {
+    profile
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| {
+            deg.get(i)
+                .copied()
+                .unwrap_or(j.home_deg)
+                .clamp(j.min_deg, j.max_deg)
+        })
+        .collect()
+}
+
+fn key_of(deg: &[f64], shaped: bool) -> (i64, i64, bool) {
+    let r = |v: f64| (v * 10.0).round() as i64;
+    let at = |i: usize| deg.get(i).copied().unwrap_or(0.0);
+    (r(at(0)), r(at(1)), shaped)
+}
+
+impl JogPane {
+    /// Shaped moves of the profile's shaper to the paper's pose A.
+    pub fn new(profile: &Profile) -> Self {
+        Self {
+            target_deg: target_for(profile, &PAPER[0].to_deg),
+            joint: 0,
+            shaped: true,
+            kind: profile.shaping.kind,
+            last_move: None,
+            results: HashMap::new(),
+            chain: RefCell::new(None),
+        }
+    }
+
+    /// The profile's shaping policy with the shaper type chosen here.
+    pub fn policy(&self, profile: &Profile) -> Policy {
+        let mut p = Policy::from_profile(&profile.shaping);
+        p.kind = self.kind;
+        p
+    }
+
+    /// The chain `map` gives at the target, or why there is none; worked out again only when
+    /// the map, the target or the policy changed since the last time.
+    pub fn chain(
+        &self,
+        map: Option<&FrequencyMap>,
+        profile: &Profile,
+    ) -> Result<Scheduled, String> {
+        let policy = self.policy(profile);
+        let mut memo = self.chain.borrow_mut();
+        if let Some(m) = memo.as_ref().filter(|m| {
+            m.policy == policy && m.target_deg == self.target_deg && m.map.as_ref() == map
+        }) {
+            return m.chain.clone();
+        }
+        let chain = match map {
+            Some(map) => chain_at(map, &self.target_deg, &policy).map_err(|e| e.to_string()),
+            None => Err("no map yet: survey (S) or start with --map".into()),
+        };
+        memo.insert(ChainMemo {
+            map: map.cloned(),
+            target_deg: self.target_deg.clone(),
+            policy,
+            chain,
+        })
+        .chain
+        .clone()
+    }
+
+    /// A finished move: the last result, and its residual for the reduction.
+    pub fn moved(&mut self, outcome: MoveOutcome) {
+        // The reduction comes from the IMU's estimate, on any rig (the truth is shown beside).
+        if let Some(mm) = outcome.residual.imu_tip_p2p_mm {
+            self.results
+                .insert(key_of(&outcome.to_deg, outcome.shaped), mm);
+        }
+        self.last_move = Some(outcome);
+    }
+
+    /// The reduction at the jog target, once a raw and a shaped move to it exist.
+    pub fn reduction(&self) -> Option<(f64, f64, f64)> {
+        let raw = self.results.get(&key_of(&self.target_deg, false))?;
+        let shaped = self.results.get(&key_of(&self.target_deg, true))?;
+        Some((*raw, *shaped, 100.0 * (1.0 - shaped / raw)))
+    }
+
+    /// The pane's own keys (`Scope::Pane(Pane::Jog)`; sending the move is the app's).
+    pub fn act(&mut self, action: Action, key: KeyEvent, profile: &Profile) {
+        match action {
+            Action::JogJoint => match key.code {
+                KeyCode::Left => self.joint = self.joint.saturating_sub(1),
+                KeyCode::Right => {
+                    self.joint = (self.joint + 1).min(self.target_deg.len().saturating_sub(1))
+                }
+                _ => {}
+            },
+            Action::JogTarget => {
+                let shift = key.modifiers.contains(KeyModifiers::SHIFT);
+                let step = if shift { 10.0 } else { 1.0 }
+                    * if key.code == KeyCode::Up { 1.0 } else { -1.0 };
+                if let (Some(j), Some(v)) = (
+                    profile.joints.get(self.joint),
+                    self.target_deg.get_mut(self.joint),
+                ) {
+                    *v = (*v + step).clamp(j.min_deg, j.max_deg);
+                }
+            }
+            _ => {}
+        }
+    }
+}
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
+    let jog = &app.jog;
     let dim = Style::default().fg(app.theme.dim);
     let text = Style::default().fg(app.theme.text);
     let mut target = vec![Span::styled("target ", dim)];
-    for (i, (j, v)) in app.profile.joints.iter().zip(&app.target_deg).enumerate() {
-        let style = if i == app.jog_joint {
+    for (i, (j, v)) in app.profile.joints.iter().zip(&jog.target_deg).enumerate() {
+        let style = if i == jog.joint {
             Style::default()
                 .fg(app.theme.focus)
                 .add_modifier(Modifier::BOLD | Modifier::UNDERLINED)
@@ -24,8 +175,8 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         target.push(Span::styled(format!("{} {v:.1}°", j.name), style));
         target.push(Span::raw("  "));
     }
-    let mode = if app.shaped {
-        format!("shaped ({})", app.kind)
+    let mode = if jog.shaped {
+        format!("shaped ({})", jog.kind)
     } else {
         "raw".into()
     };
@@ -81,7 +232,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             Style::default().fg(app.theme.warn),
         ))),
     }
-    if let Some(last) = &app.last_move {
+    if let Some(last) = &jog.last_move {
         let r = &last.residual;
         // From the IMU alone, as on a real arm; the truth beside it where the rig has one.
         let residual = match (r.imu_tip_p2p_mm, r.tip_p2p_mm) {
@@ -114,7 +265,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             ),
         ]));
     }
-    if let Some((raw, shaped, pct)) = app.reduction() {
+    if let Some((raw, shaped, pct)) = jog.reduction() {
         lines.push(Line::from(Span::styled(
             format!("reduction at this target: {raw:.1} → {shaped:.1} mm = {pct:.1} %"),
             Style::default()

@@ -1,4 +1,7 @@
-//! One file per pane; each draws from the app state and nothing else.
+//! One module per pane, each with its state, its keys and its drawing (`traces`: the IMU pane,
+//! `spectrum`, `heatmap`: the map pane, `jog`), and the two strips that only draw (`status`,
+//! `help`). A pane's draw reads the app (the theme, the focus, the shared session) and its own
+//! state, and nothing else.
 
 pub mod heatmap;
 pub mod help;

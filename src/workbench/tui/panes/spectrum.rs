@@ -1,6 +1,8 @@
-//! The spectrum pane: the latest residual window's amplitude spectrum, its peaks, a cursor.
+//! The spectrum pane: the latest residual window's amplitude spectrum, its peaks, a cursor;
+//! the view it draws and the pane's keys.
 
 use ratatui::Frame;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::layout::Rect;
 use ratatui::style::Style;
 use ratatui::symbols::Marker;
@@ -8,10 +10,156 @@ use ratatui::text::Span;
 use ratatui::widgets::{Axis, Chart, Dataset, GraphType, Paragraph};
 
 use super::block;
+use crate::analysis::{Mode, WindowAnalysis};
 use crate::workbench::tui::app::{App, Pane};
+use crate::workbench::tui::keys::Action;
+
+/// How often the rolling spectrum is recomputed, s of rig time.
+const ROLLING_EVERY_S: f64 = 0.25;
+
+/// The last spectrum shown, with its cursor.
+#[derive(Debug, Clone)]
+pub struct SpectrumView {
+    pub points: Vec<(f64, f64)>,
+    pub modes: Vec<Mode>,
+    pub cursor: usize,
+    pub sample_rate_hz: f64,
+    pub window: [Vec<f64>; 3],
+    pub axis: usize,
+    /// The pose the window was measured at, degrees (`None`: the rolling window of live
+    /// samples, which belongs to no node).
+    pub pose_deg: Option<Vec<f64>>,
+    /// The modes' markers on the curve and their text in the title: worked out once per
+    /// spectrum, not per frame.
+    peaks: Vec<(f64, f64)>,
+    peaks_text: String,
+}
+
+/// The spectrum pane's state.
+#[derive(Debug)]
+pub struct SpectrumPane {
+    pub view: Option<SpectrumView>,
+    /// Spectrum of the last few seconds of live samples instead of the last residual window.
+    pub rolling: bool,
+    /// Rig time of the last rolling spectrum asked for.
+    rolling_at: f64,
+}
+
+impl Default for SpectrumPane {
+    fn default() -> Self {
+        Self {
+            view: None,
+            rolling: false,
+            rolling_at: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl SpectrumPane {
+    /// Whether a new rolling spectrum is due at rig time `now` (and, if so, that it is asked).
+    pub fn rolling_due(&mut self, now: f64) -> bool {
+        if !self.rolling || now - self.rolling_at < ROLLING_EVERY_S {
+            return false;
+        }
+        self.rolling_at = now;
+        true
+    }
+
+    /// Shows an analysed window (up to `band_hi_hz`), as measured at `pose_deg`; the rolling
+    /// window keeps its cursor, any other starts at the first mode.
+    pub fn show(
+        &mut self,
+        a: &WindowAnalysis,
+        window: [Vec<f64>; 3],
+        pose_deg: Option<Vec<f64>>,
+        band_hi_hz: f64,
+    ) {
+        let axis = a.axis.map_or(0, |x| x.index());
+        let points = a
+            .spectrum
+            .amplitude
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| (a.spectrum.freq(k), v))
+            .filter(|(f, _)| *f <= band_hi_hz)
+            .collect::<Vec<_>>();
+        let cursor = match &self.view {
+            Some(old) if self.rolling => old.cursor.min(points.len().saturating_sub(1)),
+            _ => a
+                .modes
+                .first()
+                .map_or(0, |m| points.partition_point(|p| p.0 < m.freq_hz)),
+        };
+        let peaks = a
+            .modes
+            .iter()
+            .filter_map(|m| {
+                let i = points
+                    .partition_point(|p| p.0 < m.freq_hz)
+                    .min(points.len().saturating_sub(1));
+                points.get(i).map(|p| (m.freq_hz, p.1))
+            })
+            .collect();
+        let peaks_text = a
+            .modes
+            .iter()
+            .map(|m| match m.damping {
+                Some(z) => format!("  {:.2} Hz ζ {z:.3}", m.freq_hz),
+                None => format!("  {:.2} Hz", m.freq_hz),
+            })
+            .collect();
+        self.view = Some(SpectrumView {
+            points,
+            modes: a.modes.clone(),
+            cursor,
+            sample_rate_hz: a.sample_rate_hz,
+            window,
+            axis,
+            pose_deg,
+            peaks,
+            peaks_text,
+        });
+    }
+
+    /// The pane's own keys (`Scope::Pane(Pane::Spectrum)`; the picks edit the map, which the
+    /// app does); what to say, if anything.
+    pub fn act(&mut self, action: Action, key: KeyEvent) -> Option<String> {
+        match action {
+            Action::RollingWindow => {
+                self.rolling = !self.rolling;
+                self.rolling_at = f64::NEG_INFINITY;
+                Some(if self.rolling {
+                    "spectrum: rolling window of the live samples".into()
+                } else {
+                    "spectrum: the last residual window (from the next move)".into()
+                })
+            }
+            Action::SpectrumCursor => {
+                if let Some(view) = &mut self.view {
+                    let step = if key.modifiers.contains(KeyModifiers::SHIFT) {
+                        20
+                    } else {
+                        1
+                    };
+                    match key.code {
+                        KeyCode::Left => view.cursor = view.cursor.saturating_sub(step),
+                        KeyCode::Right => {
+                            view.cursor =
+                                (view.cursor + step).min(view.points.len().saturating_sub(1))
+                        }
+                        _ => {}
+                    }
+                }
+                None
+            }
+            _ => None,
+        }
+    }
+}
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
-    if app.spectrum.is_none() && app.rolling {
+    let pane = &app.spectrum;
+    if pane.view.is_none() && pane.rolling {
         let p =
             Paragraph::new("Rolling window: waiting for samples (w: back to the last residual).")
                 .style(Style::default().fg(app.theme.dim))
@@ -19,7 +167,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         frame.render_widget(p, area);
         return;
     }
-    let Some(view) = &app.spectrum else {
+    let Some(view) = &pane.view else {
         let p = Paragraph::new("No residual window yet: make a move (Enter in the jog pane).")
             .style(Style::default().fg(app.theme.dim))
             .block(block(app, Pane::Spectrum, "Spectrum".into()));
@@ -30,17 +178,6 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let f_max = view.points.last().map_or(20.0, |p| p.0);
     let (cf, ca) = view.points.get(view.cursor).copied().unwrap_or((0.0, 0.0));
     let cursor = [(cf, 0.0), (cf, top * 1.05)];
-    let peaks: Vec<(f64, f64)> = view
-        .modes
-        .iter()
-        .filter_map(|m| {
-            let i = view
-                .points
-                .partition_point(|p| p.0 < m.freq_hz)
-                .min(view.points.len().saturating_sub(1));
-            view.points.get(i).map(|p| (m.freq_hz, p.1))
-        })
-        .collect();
     let datasets = vec![
         Dataset::default()
             .marker(Marker::Braille)
@@ -51,23 +188,18 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             .marker(Marker::Block)
             .graph_type(GraphType::Scatter)
             .style(Style::default().fg(app.theme.warn))
-            .data(&peaks),
+            .data(&view.peaks),
         Dataset::default()
             .marker(Marker::Braille)
             .graph_type(GraphType::Line)
             .style(Style::default().fg(app.theme.focus))
             .data(&cursor),
     ];
-    let peaks_text: String = view
-        .modes
-        .iter()
-        .map(|m| match m.damping {
-            Some(z) => format!("  {:.2} Hz ζ {z:.3}", m.freq_hz),
-            None => format!("  {:.2} Hz", m.freq_hz),
-        })
-        .collect();
-    let source = if app.rolling { "rolling" } else { "residual" };
-    let title = format!("Spectrum ({source}): cursor {cf:.2} Hz, {ca:.3} m/s²  peaks:{peaks_text}");
+    let source = if pane.rolling { "rolling" } else { "residual" };
+    let title = format!(
+        "Spectrum ({source}): cursor {cf:.2} Hz, {ca:.3} m/s²  peaks:{}",
+        view.peaks_text
+    );
     let label = |s: String| Span::styled(s, Style::default().fg(app.theme.dim));
     let chart = Chart::new(datasets)
         .block(block(app, Pane::Spectrum, title))

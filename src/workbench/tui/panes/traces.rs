@@ -1,4 +1,5 @@
-//! The IMU pane: live scrolling traces of the acceleration axes (or the joint angles).
+//! The IMU pane: live scrolling traces of the acceleration axes (or the joint angles), the
+//! state they scroll from, and the pane's keys.
 #![allow(
     clippy::indexing_slicing,
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
@@ -12,15 +13,110 @@ use ratatui::text::Span;
 use ratatui::widgets::{Axis, Chart, Dataset, GraphType};
 
 use super::block;
+use crate::rig::Sample;
 use crate::workbench::tui::app::{App, Pane};
+use crate::workbench::tui::keys::Action;
+
+/// A rolling buffer of (t, value) points that never reallocates once full.
+#[derive(Debug, Clone)]
+pub struct Trace {
+    points: Vec<(f64, f64)>,
+    capacity: usize,
+}
+
+impl Trace {
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            points: Vec::with_capacity(2 * capacity),
+            capacity,
+        }
+    }
+
+    pub fn push(&mut self, t: f64, v: f64) {
+        if self.points.len() == 2 * self.capacity {
+            // Drop the older half in place: no allocation.
+            self.points.drain(..self.capacity);
+        }
+        self.points.push((t, v));
+    }
+
+    /// The points from `since` on.
+    pub fn since(&self, since: f64) -> &[(f64, f64)] {
+        let first = self.points.partition_point(|p| p.0 < since);
+        &self.points[first..]
+    }
+
+    pub fn last(&self) -> Option<(f64, f64)> {
+        self.points.last().copied()
+    }
+}
+
+/// The IMU pane's state: the last minute of samples, and how much of it is shown.
+#[derive(Debug)]
+pub struct ImuPane {
+    pub accel: [Trace; 3],
+    pub joints: Vec<Trace>,
+    pub show_joints: bool,
+    pub window_s: f64,
+}
+
+impl ImuPane {
+    /// Traces for `joints` joints, a minute long at `rate_hz`.
+    pub fn new(rate_hz: f64, joints: usize) -> Self {
+        let capacity = (rate_hz * 60.0) as usize;
+        Self {
+            accel: [
+                Trace::new(capacity),
+                Trace::new(capacity),
+                Trace::new(capacity),
+            ],
+            joints: (0..joints).map(|_| Trace::new(capacity)).collect(),
+            show_joints: false,
+            window_s: 10.0,
+        }
+    }
+
+    /// Takes one sample into the traces (allocation-free).
+    pub fn sample(&mut self, s: &Sample) {
+        for (trace, v) in self.accel.iter_mut().zip(s.accel) {
+            trace.push(s.t, v);
+        }
+        for (trace, v) in self.joints.iter_mut().zip(&s.joints) {
+            trace.push(s.t, v.to_degrees());
+        }
+    }
+
+    /// The live acceleration axes from `t0` to `t1` (rig time), one vector per axis.
+    pub fn window(&self, t0: f64, t1: f64) -> [Vec<f64>; 3] {
+        [0, 1, 2].map(|c| {
+            self.accel[c]
+                .since(t0)
+                .iter()
+                .take_while(|p| p.0 <= t1)
+                .map(|p| p.1)
+                .collect()
+        })
+    }
+
+    /// The pane's keys (`Scope::Pane(Pane::Imu)`).
+    pub fn act(&mut self, action: Action) {
+        match action {
+            Action::ShowJoints => self.show_joints = !self.show_joints,
+            Action::LongerWindow => self.window_s = (self.window_s * 2.0).min(60.0),
+            Action::ShorterWindow => self.window_s = (self.window_s / 2.0).max(1.25),
+            _ => {}
+        }
+    }
+}
 
 /// About this many points per trace are drawn: the chart has a few hundred dots across.
 const MAX_POINTS: usize = 600;
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
-    let since = app.now - app.window_s;
-    let traces: Vec<(&str, &[(f64, f64)])> = if app.show_joints {
-        app.joints
+    let pane = &app.traces;
+    let since = app.now - pane.window_s;
+    let traces: Vec<(&str, &[(f64, f64)])> = if pane.show_joints {
+        pane.joints
             .iter()
             .enumerate()
             .map(|(i, t)| {
@@ -33,7 +129,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     } else {
         ["x", "y", "z"]
             .iter()
-            .zip(&app.accel)
+            .zip(&pane.accel)
             .map(|(n, t)| (*n, t.since(since)))
             .collect()
     };
@@ -71,15 +167,15 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                 .data(data)
         })
         .collect();
-    let unit = if app.show_joints { "°" } else { "m/s²" };
+    let unit = if pane.show_joints { "°" } else { "m/s²" };
     let title = format!(
         "IMU: {} over {:.0} s ({unit}){}",
-        if app.show_joints {
+        if pane.show_joints {
             "joint angles"
         } else {
             "acceleration x y z"
         },
-        app.window_s,
+        pane.window_s,
         traces
             .iter()
             .filter_map(|(n, p)| p.last().map(|v| format!("  {n} {:.2}", v.1)))
