@@ -186,7 +186,13 @@ impl App {
             remeasuring: None,
             busy: None,
             phase: None,
-            message: "ready: a/b/c pick a target, Enter moves, S surveys, ? help".into(),
+            message: format!(
+                "ready: {} pick a target, {} moves, {} surveys, {} help",
+                keys::hints(&[Action::Pose(0), Action::Pose(1), Action::Pose(2)], "/"),
+                keys::hint(Action::SendMove),
+                keys::hint(Action::Survey),
+                keys::hint(Action::Help),
+            ),
             stopped: false,
             recording: false,
             imu: None,
@@ -330,7 +336,10 @@ impl App {
             }
             Event::Error(e) => self.message = format!("error: {e}"),
             Event::Fault(e) => {
-                self.message = format!("error: the rig failed: {e} (q quits)");
+                self.message = format!(
+                    "error: the rig failed: {e} ({} quits)",
+                    keys::hint(Action::Quit)
+                );
                 self.fault.get_or_insert(e);
                 self.keep_finished_nodes();
             }
@@ -340,8 +349,19 @@ impl App {
     /// Plays a recording back: the status bar shows where, and the keys drive the playback.
     pub fn replaying(&mut self, status: crate::workbench::worker::ReplayStatus) {
         self.replay = Some(status);
-        self.message =
-            "replay: p pause, . next result, < > speed; moves are not sent anywhere".into();
+        use crate::workbench::worker::Playback;
+        self.message = format!(
+            "replay: {} pause, {} next result, {} speed; moves are not sent anywhere",
+            keys::hint(Action::Playback(Playback::TogglePause)),
+            keys::hint(Action::Playback(Playback::Step)),
+            keys::hints(
+                &[
+                    Action::Playback(Playback::Slower),
+                    Action::Playback(Playback::Faster)
+                ],
+                " "
+            ),
+        );
     }
 
     /// The spectrum of the live samples of the last analysis window.
@@ -515,8 +535,12 @@ impl App {
             );
         };
         let shown = path.display().to_string();
-        map.save(path)
-            .map_err(|e| format!("cannot save the map to {shown}: {e} (Ctrl-S retries)"))?;
+        map.save(path).map_err(|e| {
+            format!(
+                "cannot save the map to {shown}: {e} ({} retries)",
+                keys::hint(Action::Save)
+            )
+        })?;
         self.unsaved = false;
         Ok(shown)
     }
@@ -545,6 +569,7 @@ impl App {
     /// Arm motion: sent at once on the simulator; on hardware asked first (y / n).
     fn motion(&mut self, question: String, commands: Vec<Command>, remeasuring: Option<usize>) {
         if self.confirm_motion && self.replay.is_none() {
+            // y and n are what `answer` reads; the table's `Answer` binding routes them.
             self.message = format!("{question}? y: go, any other key: cancel");
             self.ask = Some(Ask {
                 question: self.message.clone(),
@@ -737,7 +762,11 @@ impl App {
                 }
             }
             Route::TooSmall => {
-                self.message = "the terminal is too small to draw: only q and space act".into();
+                self.message = format!(
+                    "the terminal is too small to draw: only {} and {} act",
+                    keys::hint(Action::Quit),
+                    keys::hint(Action::Stop)
+                );
             }
             Route::Nothing => {}
         }
@@ -873,7 +902,7 @@ impl App {
     /// `Enter` in the map pane: (re)measure the selected node.
     fn measure_node(&mut self) {
         if self.busy.is_some() {
-            self.message = "busy: stop (space) first".into();
+            self.message = format!("busy: stop ({}) first", keys::hint(Action::Stop));
             return;
         }
         if self.replay.is_some() {
@@ -932,9 +961,12 @@ impl App {
             return;
         };
         let Some(pose) = view.pose_deg.clone() else {
-            self.message = "the rolling window belongs to no map node: pick from a move's or a \
-                 node's window (w, or Map: o)"
-                .into();
+            self.message = format!(
+                "the rolling window belongs to no map node: pick from a move's or a node's \
+                 window ({}, or Map: {})",
+                keys::hint(Action::RollingWindow),
+                keys::hint(Action::OpenNodeWindow)
+            );
             return;
         };
         if self.map.is_none() {
@@ -987,8 +1019,9 @@ impl App {
         };
         let Some((pose, window)) = self.heatmap.node_windows.get(&pose_key(&pose)).cloned() else {
             self.message = format!(
-                "no window of node ({}) in this session: measure it (Enter)",
-                degrees(&pose)
+                "no window of node ({}) in this session: measure it ({})",
+                degrees(&pose),
+                keys::hint(Action::MapMeasure)
             );
             return;
         };

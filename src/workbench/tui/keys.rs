@@ -1,5 +1,6 @@
-//! The workbench's key bindings: one table that [`super::app::App::key`] dispatches from and
-//! the help overlay is drawn from, so that the two cannot drift apart.
+//! The workbench's key bindings: one table that [`super::app::App::key`] dispatches from, the
+//! help overlay is drawn from and the key hints on screen (titles, the status bar, messages)
+//! name their keys from ([`hint`]), so that none of them can drift apart.
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
@@ -346,4 +347,45 @@ pub fn lookup(scope: Scope, key: KeyEvent) -> Option<Action> {
             b.scope == scope && b.codes.contains(&key.code) && key.modifiers.contains(b.needs)
         })
         .map(|b| b.action)
+}
+
+/// How a key is named on screen: `Enter`, `space`, `Ctrl-S`, `←`.
+pub fn key_label(code: KeyCode, modifiers: KeyModifiers) -> String {
+    let key = match code {
+        Char(' ') => "space".to_string(),
+        Char(c) => c.to_string(),
+        Enter => "Enter".into(),
+        Esc => "Esc".into(),
+        Tab => "Tab".into(),
+        BackTab => "Shift-Tab".into(),
+        Left => "←".into(),
+        Right => "→".into(),
+        Up => "↑".into(),
+        Down => "↓".into(),
+        other => other.to_string(),
+    };
+    if modifiers.contains(KeyModifiers::CONTROL) {
+        format!("Ctrl-{}", key.to_uppercase())
+    } else {
+        key
+    }
+}
+
+/// The key that does `action`, named as on screen (the first of the first binding that does
+/// it), for the hints in titles, messages and the status bar: rebinding it in [`TABLE`]
+/// changes them too. `(unbound)` for an action no key does (a test keeps that from happening).
+pub fn hint(action: Action) -> String {
+    bindings()
+        .find(|b| b.action == action)
+        .and_then(|b| b.codes.first().map(|&c| key_label(c, b.needs)))
+        .unwrap_or_else(|| "(unbound)".into())
+}
+
+/// The keys of several actions, as `a/b/c`.
+pub fn hints(actions: &[Action], between: &str) -> String {
+    actions
+        .iter()
+        .map(|&a| hint(a))
+        .collect::<Vec<_>>()
+        .join(between)
 }

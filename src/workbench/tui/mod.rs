@@ -32,17 +32,22 @@ pub const MIN_SIZE: (u16, u16) = (80, 24);
 /// From this size on all four panes show at once.
 const GRID_SIZE: (u16, u16) = (120, 36);
 
+/// The pane strip's hint, from the binding table (once: the frame shows it every time).
+static NEXT_PANE_HINT: std::sync::LazyLock<String> =
+    std::sync::LazyLock::new(|| format!("  {}: next pane", keys::hint(keys::Action::NextPane)));
+
 /// Draws the whole screen from the state.
 pub fn render(app: &App, frame: &mut Frame) {
     let area = frame.area();
     if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
         let msg = format!(
-            "quell needs a terminal of at least {}×{}; this one is {}×{}. Enlarge it (q quits; \
+            "quell needs a terminal of at least {}×{}; this one is {}×{}. Enlarge it ({} quits; \
              no other key acts until then).{}",
             MIN_SIZE.0,
             MIN_SIZE.1,
             area.width,
             area.height,
+            keys::hint(keys::Action::Quit),
             app.ask
                 .as_ref()
                 .map_or(String::new(), |a| format!(" {}", a.question))
@@ -80,7 +85,7 @@ pub fn render(app: &App, frame: &mut Frame) {
                 ]
             })
             .chain([Span::styled(
-                "  Tab: next pane",
+                NEXT_PANE_HINT.as_str(),
                 Style::default().fg(app.theme.dim),
             )])
             .collect();

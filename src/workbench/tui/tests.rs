@@ -789,3 +789,27 @@ fn a_question_stays_whole_beside_a_long_rig_name() {
         .to_string();
     assert!(bottom.contains(&question), "{bottom}");
 }
+
+#[test]
+fn the_hints_name_the_keys_of_the_table() {
+    use super::keys::{self, hint};
+    use crate::workbench::worker::Playback;
+    // Every action a hint names has a key, and a hint is that key as the help shows it.
+    for b in keys::bindings() {
+        assert_ne!(hint(b.action), "(unbound)", "{b:?}");
+    }
+    assert_eq!(hint(Action::Save), "Ctrl-S");
+    assert_eq!(hint(Action::Stop), "space");
+    assert_eq!(hint(Action::SendMove), "Enter");
+    assert_eq!(hint(Action::CloseHelp), "Esc");
+    assert_eq!(hint(Action::Playback(Playback::Faster)), ">");
+    assert_eq!(
+        keys::hints(&[Action::Pose(0), Action::Pose(1), Action::Pose(2)], "/"),
+        "a/b/c"
+    );
+    assert!(
+        app()
+            .message
+            .starts_with("ready: a/b/c pick a target, Enter moves")
+    );
+}

@@ -8,6 +8,7 @@
 )]
 
 use std::collections::HashMap;
+use std::sync::LazyLock;
 
 use ratatui::Frame;
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
@@ -19,7 +20,11 @@ use ratatui::widgets::Paragraph;
 use super::block;
 use crate::method::experiment::PAPER;
 use crate::workbench::tui::app::{App, Pane};
-use crate::workbench::tui::keys::Action;
+use crate::workbench::tui::keys::{self, Action};
+
+/// The keys the title names, from the binding table (once: the frame shows them every time).
+static MODE_KEY: LazyLock<String> = LazyLock::new(|| keys::hint(Action::MapMode));
+static SURVEY_KEY: LazyLock<String> = LazyLock::new(|| keys::hint(Action::Survey));
 
 /// Width of one cell, characters.
 const CELL: usize = 7;
@@ -82,10 +87,11 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let title = match (&app.map, app.survey) {
         (_, Some((done, total))) => format!("Map: survey {done}/{total}…"),
         (Some(_), None) => format!(
-            "Map: mode {} frequency (Hz), f toggles",
-            app.heatmap.mode + 1
+            "Map: mode {} frequency (Hz), {} toggles",
+            app.heatmap.mode + 1,
+            *MODE_KEY
         ),
-        (None, None) => "Map: no map yet (S surveys)".into(),
+        (None, None) => format!("Map: no map yet ({} surveys)", *SURVEY_KEY),
     };
     let b = block(app, Pane::Map, title);
     let inner = b.inner(area);

@@ -1,5 +1,7 @@
 //! The help overlay: every key, from the table the key handling dispatches from.
 
+use std::sync::LazyLock;
+
 use ratatui::Frame;
 use ratatui::layout::Rect;
 use ratatui::style::{Modifier, Style};
@@ -7,7 +9,11 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders, Clear, Paragraph};
 
 use crate::workbench::tui::app::App;
-use crate::workbench::tui::keys;
+use crate::workbench::tui::keys::{self, Action};
+
+/// The overlay's title, with the key that closes it from the binding table.
+static TITLE: LazyLock<String> =
+    LazyLock::new(|| format!(" Help: keys ({} closes) ", keys::hint(Action::CloseHelp)));
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let width = 80.min(area.width);
@@ -33,11 +39,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         .collect();
     frame.render_widget(Clear, r);
     frame.render_widget(
-        Paragraph::new(lines).block(
-            Block::default()
-                .borders(Borders::ALL)
-                .title(" Help: keys (Esc closes) "),
-        ),
+        Paragraph::new(lines).block(Block::default().borders(Borders::ALL).title(TITLE.as_str())),
         r,
     );
 }

@@ -3,6 +3,7 @@
 
 use std::cell::RefCell;
 use std::collections::HashMap;
+use std::sync::LazyLock;
 
 use ratatui::Frame;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -18,8 +19,26 @@ use crate::profile::Profile;
 use crate::schedule::{Policy, Scheduled, chain_at};
 use crate::shaping::ShaperKind;
 use crate::workbench::tui::app::{App, Pane};
-use crate::workbench::tui::keys::Action;
+use crate::workbench::tui::keys::{self, Action};
 use crate::workbench::worker::MoveOutcome;
+
+/// The pane's key hints, from the binding table (once: the frame shows them every time).
+static SHAPING_HINT: LazyLock<String> = LazyLock::new(|| {
+    format!(
+        "   {}: raw/shaped  {}: type",
+        keys::hint(Action::ToggleShaped),
+        keys::hint(Action::NextShaper)
+    )
+});
+static KEYS_HINT: LazyLock<String> = LazyLock::new(|| {
+    format!(
+        "{}: move  {}: measure raw+shaped  {}: poses  {}: home",
+        keys::hint(Action::SendMove),
+        keys::hint(Action::Measure),
+        keys::hints(&[Action::Pose(0), Action::Pose(1), Action::Pose(2)], "/"),
+        keys::hint(Action::Home)
+    )
+});
 
 /// The jog pane's state.
 #[derive(Debug)]
@@ -104,7 +123,10 @@ impl JogPane {
         }
         let chain = match map {
             Some(map) => chain_at(map, &self.target_deg, &policy).map_err(|e| e.to_string()),
-            None => Err("no map yet: survey (S) or start with --map".into()),
+            None => Err(format!(
+                "no map yet: survey ({}) or start with --map",
+                keys::hint(Action::Survey)
+            )),
         };
         memo.insert(ChainMemo {
             map: map.cloned(),
@@ -194,7 +216,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         Line::from(vec![
             Span::styled("move   ", dim),
             Span::styled(mode, text),
-            Span::styled("   s: raw/shaped  t: type", dim),
+            Span::styled(SHAPING_HINT.as_str(), dim),
         ]),
     ]);
     match app.chain() {
@@ -273,10 +295,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                 .add_modifier(Modifier::BOLD),
         )));
     }
-    lines.push(Line::from(Span::styled(
-        "Enter: move  m: measure raw+shaped  a/b/c: poses  h: home",
-        dim,
-    )));
+    lines.push(Line::from(Span::styled(KEYS_HINT.as_str(), dim)));
     frame.render_widget(
         Paragraph::new(lines).block(block(app, Pane::Jog, "Jog".into())),
         area,

@@ -1,6 +1,8 @@
 //! The spectrum pane: the latest residual window's amplitude spectrum, its peaks, a cursor;
 //! the view it draws and the pane's keys.
 
+use std::sync::LazyLock;
+
 use ratatui::Frame;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::layout::Rect;
@@ -12,7 +14,21 @@ use ratatui::widgets::{Axis, Chart, Dataset, GraphType, Paragraph};
 use super::block;
 use crate::analysis::{Mode, WindowAnalysis};
 use crate::workbench::tui::app::{App, Pane};
-use crate::workbench::tui::keys::Action;
+use crate::workbench::tui::keys::{self, Action};
+
+/// The empty pane's hints, from the binding table (once: the frame shows them every time).
+static ROLLING_HINT: LazyLock<String> = LazyLock::new(|| {
+    format!(
+        "Rolling window: waiting for samples ({}: back to the last residual).",
+        keys::hint(Action::RollingWindow)
+    )
+});
+static EMPTY_HINT: LazyLock<String> = LazyLock::new(|| {
+    format!(
+        "No residual window yet: make a move ({} in the jog pane).",
+        keys::hint(Action::SendMove)
+    )
+});
 
 /// How often the rolling spectrum is recomputed, s of rig time.
 const ROLLING_EVERY_S: f64 = 0.25;
@@ -160,15 +176,14 @@ impl SpectrumPane {
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let pane = &app.spectrum;
     if pane.view.is_none() && pane.rolling {
-        let p =
-            Paragraph::new("Rolling window: waiting for samples (w: back to the last residual).")
-                .style(Style::default().fg(app.theme.dim))
-                .block(block(app, Pane::Spectrum, "Spectrum (rolling)".into()));
+        let p = Paragraph::new(ROLLING_HINT.as_str())
+            .style(Style::default().fg(app.theme.dim))
+            .block(block(app, Pane::Spectrum, "Spectrum (rolling)".into()));
         frame.render_widget(p, area);
         return;
     }
     let Some(view) = &pane.view else {
-        let p = Paragraph::new("No residual window yet: make a move (Enter in the jog pane).")
+        let p = Paragraph::new(EMPTY_HINT.as_str())
             .style(Style::default().fg(app.theme.dim))
             .block(block(app, Pane::Spectrum, "Spectrum".into()));
         frame.render_widget(p, area);

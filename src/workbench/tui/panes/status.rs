@@ -1,5 +1,7 @@
 //! The status bar: rig, state, recording, last message.
 
+use std::sync::LazyLock;
+
 use ratatui::Frame;
 use ratatui::layout::Rect;
 use ratatui::style::{Modifier, Style};
@@ -7,6 +9,16 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
 use crate::workbench::tui::app::App;
+use crate::workbench::tui::keys::{self, Action};
+
+/// The keys the bar ends with, from the binding table (once: every frame shows them).
+static KEYS_HINT: LazyLock<String> = LazyLock::new(|| {
+    format!(
+        "   {} help  {} quit",
+        keys::hint(Action::Help),
+        keys::hint(Action::Quit)
+    )
+});
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let state = match (&app.busy, app.stopped) {
@@ -72,7 +84,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         )),
     }
     spans.push(Span::styled(
-        "   ? help  q quit",
+        KEYS_HINT.as_str(),
         Style::default().fg(app.theme.dim),
     ));
     let line = Line::from(spans);
