@@ -11,6 +11,7 @@ use std::path::PathBuf;
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
 
+use super::analysis::{Analysis, Analyst, Done, Job, Purpose};
 use super::keys::{self, Action, Scope};
 use super::panes::heatmap::MapPane;
 pub use super::panes::heatmap::NodeWindow;
@@ -18,7 +19,7 @@ use super::panes::jog::{JogPane, target_for};
 pub use super::panes::spectrum::{SpectrumPane, SpectrumView};
 use super::panes::traces::ImuPane;
 pub use super::panes::traces::Trace;
-use crate::analysis::{Analyzer, Mode};
+use crate::analysis::Mode;
 use crate::map::FrequencyMap;
 use crate::method::experiment::PAPER;
 use crate::method::survey::SurveyPlan;
@@ -137,6 +138,8 @@ pub struct App {
     pub confirm_motion: bool,
     /// The terminal's size (columns, rows), as the event loop last saw it.
     pub screen: (u16, u16),
+    /// Where spectra are worked out (see [`super::analysis`]).
+    analysis: Analysis,
     /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
     /// reached yet), so that a survey cut short keeps what it finished.
     survey_found: Vec<Option<Vec<Mode>>>,
@@ -206,6 +209,10 @@ impl App {
             ask: None,
             confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
             screen: (u16::MAX, u16::MAX),
+            analysis: Analysis::Inline(Analyst {
+                config: profile.analysis_config(),
+                rate_hz: profile.imu.rate_hz,
+            }),
             survey_found: Vec::new(),
             profile,
         }
@@ -368,29 +375,97 @@ impl App {
     fn rolling_spectrum(&mut self) {
         let since = self.now - self.profile.analysis.window_s;
         let window = self.traces.window(since, f64::INFINITY);
-        if let Err(e) = self.analyse_window(window, None) {
-            self.message = format!("rolling spectrum: {e}");
+        self.ask_spectrum(Purpose::Rolling, window, None);
+    }
+
+    /// Asks for the spectrum of a window of IMU axes measured at `pose_deg`, to show.
+    fn ask_spectrum(
+        &mut self,
+        purpose: Purpose,
+        window: [Vec<f64>; 3],
+        pose_deg: Option<Vec<f64>>,
+    ) {
+        let ticket = self.spectrum.ticket();
+        self.ask_analysis(Job::Window {
+            ticket,
+            purpose,
+            window,
+            pose_deg,
+        });
+    }
+
+    fn ask_analysis(&mut self, job: Job) {
+        if let Some(done) = self.analysis.ask(job) {
+            self.analysed(done);
         }
     }
 
-    /// Analyses a window of IMU axes and shows its spectrum, as measured at `pose_deg`.
-    fn analyse_window(
-        &mut self,
-        window: [Vec<f64>; 3],
-        pose_deg: Option<Vec<f64>>,
-    ) -> Result<(), String> {
-        let fs = self.profile.imu.rate_hz;
-        let analysis = Analyzer::new(self.profile.analysis_config()).and_then(|mut a| {
-            a.analyze_axes(
-                [&window[0], &window[1], &window[2]],
-                fs,
-                crate::analysis::AxisChoice::Auto,
-            )
-        });
-        let a = analysis.map_err(|e| e.to_string())?;
-        self.spectrum
-            .show(&a, window, pose_deg, self.profile.analysis.band_hz[1]);
+    /// From here on the spectrum work runs on a thread of its own (the event loop's
+    /// workbench; an app driven directly does it inline: see [`super::analysis`]).
+    pub fn analyse_off_thread(&mut self) -> std::io::Result<()> {
+        self.analysis = Analysis::spawn(self.analyst())?;
         Ok(())
+    }
+
+    fn analyst(&self) -> Analyst {
+        Analyst {
+            config: self.profile.analysis_config(),
+            rate_hz: self.profile.imu.rate_hz,
+        }
+    }
+
+    /// Where finished spectrum work arrives, for the event loop (never, when inline).
+    pub fn analysis_results(&self) -> crossbeam_channel::Receiver<Done> {
+        self.analysis.results()
+    }
+
+    /// Finished spectrum work: shown (or said) if still wanted.
+    pub fn analysed(&mut self, done: Done) {
+        self.dirty = true;
+        match done {
+            Done::Window {
+                ticket,
+                purpose,
+                window,
+                pose_deg,
+                analysis,
+            } => {
+                if purpose == Purpose::Rolling {
+                    self.spectrum.rolling_asked = false;
+                }
+                // A rolling spectrum once the pane shows residual windows again, or a survey
+                // node's once it rolls, is no longer wanted.
+                let wanted = match purpose {
+                    Purpose::Rolling => self.spectrum.rolling,
+                    Purpose::Node => !self.spectrum.rolling,
+                    Purpose::Open => true,
+                };
+                if !wanted {
+                    return;
+                }
+                let band_hi = self.profile.analysis.band_hz[1];
+                let node = pose_deg.as_deref().map(degrees).unwrap_or_default();
+                match analysis {
+                    Ok(a) => {
+                        let shown = self.spectrum.show(ticket, &a, window, pose_deg, band_hi);
+                        if shown && purpose == Purpose::Open {
+                            self.message = format!("spectrum: the window of node ({node})");
+                        }
+                    }
+                    Err(e) => match purpose {
+                        Purpose::Rolling => self.message = format!("rolling spectrum: {e}"),
+                        Purpose::Open => self.message = format!("node ({node}): {e}"),
+                        Purpose::Node => {}
+                    },
+                }
+            }
+            Done::Pick {
+                mode,
+                f_hz,
+                pose_deg,
+                found,
+            } => self.picked(mode, f_hz, found, pose_deg),
+        }
     }
 
     /// Keeps a survey node's residual window (from the live traces) so that its spectrum can
@@ -405,7 +480,7 @@ impl App {
             .node_windows
             .insert(pose_key(&n.pose_deg), (n.pose_deg.clone(), window.clone()));
         if !self.spectrum.rolling {
-            let _ = self.analyse_window(window, Some(n.pose_deg.clone()));
+            self.ask_spectrum(Purpose::Node, window, Some(n.pose_deg.clone()));
         }
     }
 
@@ -647,7 +722,9 @@ impl App {
 
     fn move_done(&mut self, outcome: MoveOutcome) {
         if let (Some(a), false) = (&outcome.analysis, self.spectrum.rolling) {
+            let ticket = self.spectrum.ticket();
             self.spectrum.show(
+                ticket,
                 a,
                 outcome.window.clone(),
                 Some(outcome.to_deg.clone()),
@@ -943,24 +1020,33 @@ impl App {
         self.focus = Pane::ALL[((i + step).rem_euclid(n)) as usize];
     }
 
-    /// The user's peak pick: the frequency under the cursor, refined by the analysis, stored as
-    /// mode `mode` of the selected map node.
+    /// The user's peak pick: the frequency under the cursor, refined by the analysis (see
+    /// [`App::picked`]).
     fn pick(&mut self, mode: usize) {
         let Some(view) = &self.spectrum.view else {
             return;
         };
-        let Some(&(f, _)) = view.points.get(view.cursor) else {
+        let Some(&(f_hz, _)) = view.points.get(view.cursor) else {
             return;
         };
-        let refined = Analyzer::new(self.profile.analysis_config())
-            .and_then(|mut a| a.analyze_at(&view.window[view.axis], view.sample_rate_hz, &[f], 0.5))
-            .ok()
-            .and_then(|w| w.modes.first().copied());
-        let Some(found) = refined else {
-            self.message = format!("no peak near {f:.2} Hz");
+        let job = Job::Pick {
+            mode,
+            f_hz,
+            axis: view.window[view.axis].clone(),
+            fs: view.sample_rate_hz,
+            pose_deg: view.pose_deg.clone(),
+        };
+        self.ask_analysis(job);
+    }
+
+    /// A refined pick (`found`, near `f_hz`), stored as mode `mode` of the map node its window
+    /// was measured at (`pose_deg`).
+    fn picked(&mut self, mode: usize, f_hz: f64, found: Option<Mode>, pose_deg: Option<Vec<f64>>) {
+        let Some(found) = found else {
+            self.message = format!("no peak near {f_hz:.2} Hz");
             return;
         };
-        let Some(pose) = view.pose_deg.clone() else {
+        let Some(pose) = pose_deg else {
             self.message = format!(
                 "the rolling window belongs to no map node: pick from a move's or a node's \
                  window ({}, or Map: {})",
@@ -1026,10 +1112,7 @@ impl App {
             return;
         };
         self.spectrum.rolling = false;
-        self.message = match self.analyse_window(window, Some(pose.clone())) {
-            Ok(()) => format!("spectrum: the window of node ({})", degrees(&pose)),
-            Err(e) => format!("node ({}): {e}", degrees(&pose)),
-        };
+        self.ask_spectrum(Purpose::Open, window, Some(pose));
         self.focus = Pane::Spectrum;
     }
 }

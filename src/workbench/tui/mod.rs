@@ -1,11 +1,13 @@
 //! The workbench: a ratatui TUI over the worker thread. The UI thread owns the state, reads
-//! terminal events and worker events, and redraws at most 30 times a second, only when
-//! something changed. Rendering is a pure function of the state.
+//! terminal events, worker events and finished spectra (from its analysis thread), and redraws
+//! at most 30 times a second, only when something changed. Rendering is a pure function of the
+//! state.
 #![allow(
     clippy::indexing_slicing,
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
 )]
 
+pub mod analysis;
 pub mod app;
 pub mod keys;
 pub mod panes;
@@ -246,6 +248,9 @@ pub fn run(
     notes: &mut dyn FnMut() -> Vec<String>,
 ) -> anyhow::Result<()> {
     let signals = Signals::register()?;
+    // No thread for the spectra (the system refused one): they are worked out inline, as
+    // before, which only costs frames.
+    let _ = app.analyse_off_thread();
     let mut terminal = terminal::enter()?;
     let stop_input = Arc::new(AtomicBool::new(false));
     let input = terminal_events(stop_input.clone());
@@ -257,6 +262,7 @@ pub fn run(
     if let Ok(size) = terminal.size() {
         app.screen = (size.width, size.height);
     }
+    let mut analysed = app.analysis_results();
     let result = (|| -> std::io::Result<()> {
         loop {
             select! {
@@ -280,6 +286,15 @@ pub fn run(
                         worker_gone = true;
                         app.quit = true;
                         events = crossbeam_channel::never();
+                    }
+                },
+                recv(analysed) -> done => match done {
+                    Ok(done) => app.analysed(done),
+                    // The thread is gone (it panicked): from now on the work is done inline,
+                    // and a rolling spectrum it did not finish is asked again.
+                    Err(_) => {
+                        analysed = crossbeam_channel::never();
+                        app.spectrum.rolling_asked = false;
                     }
                 },
                 recv(frames) -> _ => {},

@@ -813,3 +813,42 @@ fn the_hints_name_the_keys_of_the_table() {
             .starts_with("ready: a/b/c pick a target, Enter moves")
     );
 }
+
+#[test]
+fn spectra_worked_out_off_the_ui_thread_are_those_worked_out_inline() {
+    let p = profile();
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    rig.command(&[0.6, 0.6]).unwrap();
+    let mut samples = Vec::new();
+    rig.advance(5.0, &mut samples).unwrap();
+    let rolling = |threaded: bool| {
+        let mut app = app();
+        if threaded {
+            app.analyse_off_thread().unwrap();
+        }
+        app.focus = Pane::Spectrum;
+        key(&mut app, KeyCode::Char('w'));
+        app.event(Event::Samples(samples.clone()));
+        app
+    };
+    let inline = rolling(false);
+    let mut threaded = rolling(true);
+    assert!(
+        threaded.spectrum.view.is_none(),
+        "shown when the thread is done"
+    );
+    let wait = std::time::Duration::from_secs(60);
+    let done = threaded.analysis_results().recv_timeout(wait).unwrap();
+    threaded.analysed(done);
+    let (a, b) = (
+        inline.spectrum.view.unwrap(),
+        threaded.spectrum.view.unwrap(),
+    );
+    assert_eq!((a.points, a.modes, a.cursor), (b.points, b.modes, b.cursor));
+    // One that comes back after the pane stopped rolling is not shown.
+    let mut late = rolling(true);
+    key(&mut late, KeyCode::Char('w'));
+    let done = late.analysis_results().recv_timeout(wait).unwrap();
+    late.analysed(done);
+    assert!(late.spectrum.view.is_none());
+}

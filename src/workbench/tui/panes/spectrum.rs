@@ -59,6 +59,11 @@ pub struct SpectrumPane {
     pub rolling: bool,
     /// Rig time of the last rolling spectrum asked for.
     rolling_at: f64,
+    /// A rolling spectrum is being worked out (one at a time: a slow one is not queued behind).
+    pub rolling_asked: bool,
+    /// The last ticket given, and that of the view shown (see [`SpectrumPane::ticket`]).
+    tickets: u64,
+    shown: u64,
 }
 
 impl Default for SpectrumPane {
@@ -67,6 +72,9 @@ impl Default for SpectrumPane {
             view: None,
             rolling: false,
             rolling_at: f64::NEG_INFINITY,
+            rolling_asked: false,
+            tickets: 0,
+            shown: 0,
         }
     }
 }
@@ -74,22 +82,36 @@ impl Default for SpectrumPane {
 impl SpectrumPane {
     /// Whether a new rolling spectrum is due at rig time `now` (and, if so, that it is asked).
     pub fn rolling_due(&mut self, now: f64) -> bool {
-        if !self.rolling || now - self.rolling_at < ROLLING_EVERY_S {
+        if !self.rolling || self.rolling_asked || now - self.rolling_at < ROLLING_EVERY_S {
             return false;
         }
         self.rolling_at = now;
+        self.rolling_asked = true;
         true
     }
 
-    /// Shows an analysed window (up to `band_hi_hz`), as measured at `pose_deg`; the rolling
-    /// window keeps its cursor, any other starts at the first mode.
+    /// A number for a view asked for, in the order asked: a spectrum worked out off the UI
+    /// thread may come back after a newer one was shown (a move's), and must not cover it.
+    pub fn ticket(&mut self) -> u64 {
+        self.tickets += 1;
+        self.tickets
+    }
+
+    /// Shows an analysed window (up to `band_hi_hz`), as measured at `pose_deg`, unless a
+    /// view asked for after `ticket` is shown already (then false); the rolling window keeps
+    /// its cursor, any other starts at the first mode.
     pub fn show(
         &mut self,
+        ticket: u64,
         a: &WindowAnalysis,
         window: [Vec<f64>; 3],
         pose_deg: Option<Vec<f64>>,
         band_hi_hz: f64,
-    ) {
+    ) -> bool {
+        if ticket < self.shown {
+            return false;
+        }
+        self.shown = ticket;
         let axis = a.axis.map_or(0, |x| x.index());
         let points = a
             .spectrum
@@ -135,6 +157,7 @@ impl SpectrumPane {
             peaks,
             peaks_text,
         });
+        true
     }
 
     /// The pane's own keys (`Scope::Pane(Pane::Spectrum)`; the picks edit the map, which the
