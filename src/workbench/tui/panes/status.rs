@@ -108,3 +108,70 @@ fn imu_span(app: &App) -> Span<'static> {
         Style::default().fg(if lossy { app.theme.warn } else { app.theme.dim }),
     )
 }
+
+impl App {
+    /// The running move's phase for the status bar: which move, what it does, and the time
+    /// left where the phase has a known length (the step's stream, the residual window), else
+    /// the time it has taken so far.
+    pub fn phase_text(&self) -> Option<String> {
+        use crate::method::moves::Phase;
+        let (shaped, phase, since) = self.phase?;
+        let which = if shaped { "shaped" } else { "raw" };
+        let elapsed = (self.now - since).max(0.0);
+        let (what, time) = match phase {
+            Phase::Settling => ("settling", format!("{elapsed:.1} s")),
+            Phase::Streaming { duration_s } => (
+                "streaming",
+                format!("{:.1} s left", (duration_s - elapsed).max(0.0)),
+            ),
+            Phase::Arriving => ("arriving", format!("{elapsed:.1} s")),
+            Phase::Measuring { window_s } => (
+                "measuring",
+                format!("{:.1} s left", (window_s - elapsed).max(0.0)),
+            ),
+            Phase::Watching { max_s } => (
+                "watching it settle",
+                format!("at most {:.1} s left", (max_s - elapsed).max(0.0)),
+            ),
+        };
+        Some(format!("{which}: {what}, {time}"))
+    }
+}
+
+#[cfg(test)]
+mod phase_tests {
+    use super::*;
+    use crate::method::moves::Phase;
+    use crate::workbench::theme::{Palette, Theme};
+    use crate::workbench::worker::Event;
+
+    fn app() -> App {
+        let profile = crate::profile::Profile::resolve(Some("sim")).unwrap();
+        let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
+        App::new(profile, theme, "sim".into(), None)
+    }
+
+    #[test]
+    fn the_status_bar_shows_the_moves_phase_and_the_time_left() {
+        let mut app = app();
+        assert_eq!(app.phase_text(), None);
+        app.event(Event::Busy("measuring: raw, then shaped".into()));
+        app.now = 10.0;
+        app.event(Event::Phase {
+            shaped: false,
+            phase: Phase::Settling,
+        });
+        app.now = 10.4;
+        assert_eq!(app.phase_text().unwrap(), "raw: settling, 0.4 s");
+        app.event(Event::Phase {
+            shaped: true,
+            phase: Phase::Measuring { window_s: 3.0 },
+        });
+        app.now = 11.2;
+        assert_eq!(app.phase_text().unwrap(), "shaped: measuring, 2.2 s left");
+        app.now = 20.0;
+        assert_eq!(app.phase_text().unwrap(), "shaped: measuring, 0.0 s left");
+        app.event(Event::Idle);
+        assert_eq!(app.phase_text(), None);
+    }
+}

@@ -1,0 +1,197 @@
+//! What the worker's events do to the session: samples into the traces, a job's progress and
+//! end, a move's result, survey nodes and the map a survey makes, recordings, a replay's
+//! position, errors and faults.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
+
+use super::*;
+
+impl App {
+    pub fn event(&mut self, event: Event) {
+        self.dirty = true;
+        match event {
+            Event::Samples(samples) => {
+                samples.iter().for_each(|s| self.sample(s));
+                if self.spectrum.rolling_due(self.now) {
+                    self.rolling_spectrum();
+                }
+            }
+            Event::Busy(what) => {
+                self.busy = Some(what.clone());
+                self.stopped = false;
+                self.message = format!("{what}…");
+            }
+            Event::Phase { shaped, phase } => self.phase = Some((shaped, phase, self.now)),
+            Event::Imu(health) => self.imu = Some(health),
+            Event::MoveDone(outcome) => self.move_done(*outcome),
+            Event::MeasureDone { raw, shaped } => {
+                self.move_done(*raw);
+                self.move_done(*shaped);
+            }
+            Event::SurveyNode(n) => {
+                self.survey = Some((n.done + 1, n.total));
+                self.message = format!("survey {}", n.summary());
+                self.keep_node_window(&n);
+                if self.remeasuring.is_none() {
+                    if n.done == 0 {
+                        self.survey_found.clear();
+                    }
+                    self.survey_found.resize(n.total, None);
+                    if let Some(slot) = self.survey_found.get_mut(n.index) {
+                        *slot = Some(n.found.clone());
+                    }
+                }
+            }
+            Event::Homed => {
+                self.message = "home: the arm is at rest there".into();
+            }
+            Event::SurveyDone(new) => {
+                self.survey = None;
+                self.survey_found.clear();
+                let before = self.map.clone();
+                match (self.remeasuring.take(), &mut self.map) {
+                    (Some(index), Some(map)) => {
+                        let mut nodes = map.nodes().to_vec();
+                        let replaced = match (nodes.get_mut(index), new.nodes().first()) {
+                            (Some(slot), Some(found)) => {
+                                *slot = found.clone();
+                                true
+                            }
+                            _ => false,
+                        };
+                        let updated = FrequencyMap::new(map.meta.clone(), nodes)
+                            .ok()
+                            .filter(|_| replaced);
+                        match updated {
+                            Some(mut updated) => {
+                                updated.corrections = map.corrections.clone();
+                                *map = updated;
+                                self.message = "node re-measured".into();
+                                self.edited(before);
+                            }
+                            None => {
+                                self.message =
+                                    "the re-measured node does not fit the map; kept it".into()
+                            }
+                        }
+                    }
+                    _ => {
+                        self.heatmap.cursor = vec![0; new.meta.axes_deg.len()];
+                        self.map = Some(*new);
+                        self.message = "survey done: the map is ready".into();
+                        self.edited(before);
+                    }
+                }
+            }
+            Event::Idle => {
+                self.busy = None;
+                self.phase = None;
+            }
+            Event::Stopped => {
+                self.busy = None;
+                self.phase = None;
+                self.survey = None;
+                self.remeasuring = None;
+                self.stopped = true;
+                self.message = "stopped: the arm holds where it is".into();
+                self.keep_finished_nodes();
+            }
+            Event::Recording(path) => {
+                self.recording = path.is_some();
+                self.recording_to = path.clone();
+                self.message = match path {
+                    Some(p) => format!("recording to {p}"),
+                    None => "recording stopped".into(),
+                };
+            }
+            Event::Replay(status) => {
+                if status.finished && !self.replay.as_ref().is_some_and(|r| r.finished) {
+                    self.message = "replay: end of the recording".into();
+                }
+                self.replay = Some(status);
+            }
+            Event::Error(e) => self.message = format!("error: {e}"),
+            Event::Fault(e) => {
+                self.message = format!(
+                    "error: the rig failed: {e} ({} quits)",
+                    keys::hint(Action::Quit)
+                );
+                self.fault.get_or_insert(e);
+                self.keep_finished_nodes();
+            }
+        }
+    }
+
+    /// Plays a recording back: the status bar shows where, and the keys drive the playback.
+    pub fn replaying(&mut self, status: crate::workbench::worker::ReplayStatus) {
+        self.replay = Some(status);
+        use crate::workbench::worker::Playback;
+        self.message = format!(
+            "replay: {} pause, {} next result, {} speed; moves are not sent anywhere",
+            keys::hint(Action::Playback(Playback::TogglePause)),
+            keys::hint(Action::Playback(Playback::Step)),
+            keys::hints(
+                &[
+                    Action::Playback(Playback::Slower),
+                    Action::Playback(Playback::Faster)
+                ],
+                " "
+            ),
+        );
+    }
+
+    pub(super) fn move_done(&mut self, outcome: MoveOutcome) {
+        if let (Some(a), false) = (&outcome.analysis, self.spectrum.rolling) {
+            let ticket = self.spectrum.ticket();
+            self.spectrum.show(
+                ticket,
+                a,
+                outcome.window.clone(),
+                Some(outcome.to_deg.clone()),
+                self.profile.analysis.band_hz[1],
+            );
+        }
+        self.message = match outcome.residual.imu_tip_p2p_mm {
+            Some(mm) => format!(
+                "{} move to ({}): residual {mm:.1} mm peak-to-peak (IMU){}",
+                if outcome.shaped { "shaped" } else { "raw" },
+                outcome
+                    .to_deg
+                    .iter()
+                    .map(|d| format!("{d:.0}°"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                outcome
+                    .residual
+                    .tip_p2p_mm
+                    .map_or(String::new(), |t| format!(", truth {t:.1} mm"))
+            ),
+            None if self.profile.imu.kind == crate::profile::ImuKind::None => {
+                "move done (no IMU: nothing measured)".into()
+            }
+            None => format!(
+                "move done: IMU {:.2} m/s² peak-to-peak",
+                outcome.residual.imu_p2p_mps2
+            ),
+        };
+        self.jog.moved(outcome);
+    }
+
+    /// Keeps a survey node's residual window (from the live traces) so that its spectrum can
+    /// be opened and picked from later, and shows it.
+    pub(super) fn keep_node_window(&mut self, n: &crate::method::survey::NodeDone) {
+        let [t0, t1] = n.window_s;
+        let window = self.traces.window(t0, t1);
+        if window[0].is_empty() {
+            return;
+        }
+        self.heatmap
+            .node_windows
+            .insert(pose_key(&n.pose_deg), (n.pose_deg.clone(), window.clone()));
+        if !self.spectrum.rolling {
+            self.ask_spectrum(Purpose::Node, window, Some(n.pose_deg.clone()));
+        }
+    }
+}

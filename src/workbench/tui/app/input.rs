@@ -1,0 +1,256 @@
+//! What keys do: routed by the binding table's precedence, the global actions here, the
+//! focused pane's to the pane (see [`App::pane_act`]).
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
+
+use super::*;
+
+impl App {
+    /// What `key` does now, looked up in [`keys::TABLE`] by precedence: the Ctrl keys that act
+    /// everywhere, then a pending question (any key answers it), then the too-small
+    /// terminal's refusal (only q and space pass), then the help overlay's keys, then the
+    /// replay's playback keys, then the global keys, then the focused pane's.
+    pub fn route(&self, key: KeyEvent) -> Route {
+        if let Some(action) = keys::lookup(Scope::Always, key) {
+            return Route::Act(action);
+        }
+        if self.ask.is_some() {
+            return Route::Act(Action::Answer);
+        }
+        let global = keys::lookup(Scope::Global, key);
+        if self.too_small() && !matches!(global, Some(Action::Quit | Action::Stop)) {
+            return Route::TooSmall;
+        }
+        if self.help {
+            return keys::lookup(Scope::Help, key).map_or(Route::Nothing, Route::Act);
+        }
+        if self.replay.is_some()
+            && let Some(action) = keys::lookup(Scope::Replay, key)
+        {
+            return Route::Act(action);
+        }
+        match global {
+            Some(action) => Route::Act(action),
+            None => Route::Pane(keys::lookup(Scope::Pane(self.focus), key)),
+        }
+    }
+
+    pub fn key(&mut self, key: KeyEvent) {
+        self.dirty = true;
+        match self.route(key) {
+            Route::Act(action) => self.act(action, key),
+            Route::Pane(action) => {
+                if self.focus == Pane::Map {
+                    // The cursor has one index per axis of the grid shown (a map read from a
+                    // file or replayed may have another number than the profile's survey).
+                    let axes = self.axes().len();
+                    self.heatmap.cursor.resize(axes, 0);
+                }
+                if let Some(action) = action {
+                    self.pane_act(action, key);
+                }
+            }
+            Route::TooSmall => {
+                self.message = format!(
+                    "the terminal is too small to draw: only {} and {} act",
+                    keys::hint(Action::Quit),
+                    keys::hint(Action::Stop)
+                );
+            }
+            Route::Nothing => {}
+        }
+    }
+
+    /// Does what a binding says (see [`keys::TABLE`]); `key` is the key that matched it.
+    pub(super) fn act(&mut self, action: Action, key: KeyEvent) {
+        match action {
+            Action::Suspend => self.suspend = true,
+            Action::Interrupt => {
+                self.outbox.push(Command::Stop);
+                self.quit = true;
+            }
+            Action::Save => {
+                self.message = match self.save() {
+                    Ok(path) => format!("map saved to {path}"),
+                    Err(e) => format!("error: {e}"),
+                };
+            }
+            Action::Answer => {
+                if let Some(ask) = self.ask.take() {
+                    self.answer(ask, key.code);
+                }
+            }
+            Action::CloseHelp => self.help = false,
+            Action::Playback(playback) => self.outbox.push(Command::Playback(playback)),
+            Action::Quit => self.ask_quit(),
+            Action::Undo => self.undo(),
+            Action::Help => self.help = true,
+            Action::NextPane => self.cycle(1),
+            Action::PreviousPane => self.cycle(-1),
+            Action::Maximize => self.maximized = !self.maximized,
+            Action::Stop => self.outbox.push(Command::Stop),
+            Action::Pose(i) => {
+                let Some(pose) = PAPER.get(i) else { return };
+                self.jog.target_deg = target_for(&self.profile, &pose.to_deg);
+                self.focus = Pane::Jog;
+                self.message = format!(
+                    "jog target: pose {} ({:.0}°, {:.0}°)",
+                    pose.name, pose.to_deg[0], pose.to_deg[1]
+                );
+            }
+            Action::Home => {
+                let home = self.profile.home_deg();
+                let to = self.profile.home_rad();
+                self.motion(
+                    format!(
+                        "home: the arm moves slowly to ({}) and settles",
+                        degrees(&home)
+                    ),
+                    vec![Command::Home { to }],
+                    None,
+                );
+            }
+            Action::ToggleShaped => self.jog.shaped = !self.jog.shaped,
+            Action::NextShaper => {
+                let all = ShaperKind::ALL;
+                let i = all.iter().position(|k| *k == self.jog.kind).unwrap_or(0);
+                self.jog.kind = all[(i + 1) % all.len()];
+            }
+            Action::Measure => match self.chain() {
+                Ok(c) => {
+                    let command = Command::Measure {
+                        to: self.jog.target_deg.iter().map(|d| d.to_radians()).collect(),
+                        shaper: c.shaper,
+                    };
+                    let question = format!(
+                        "measure: the arm goes home, makes a raw move to ({}), home again, \
+                         then a shaped move there",
+                        degrees(&self.jog.target_deg)
+                    );
+                    self.motion(question, vec![command], None);
+                }
+                Err(e) => self.message = format!("cannot measure: {e}"),
+            },
+            Action::Survey => {
+                self.remeasuring = None;
+                let plan = self.survey_plan(None);
+                let grid = &self.profile.survey.grid_deg;
+                let question = format!(
+                    "survey: the arm visits {} nodes over {} (a raw step into each)",
+                    grid.iter().map(Vec::len).product::<usize>(),
+                    grid.iter()
+                        .map(|a| {
+                            let lo = a.iter().copied().fold(f64::INFINITY, f64::min);
+                            let hi = a.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                            format!("{lo:.0}–{hi:.0}°")
+                        })
+                        .collect::<Vec<_>>()
+                        .join(" × ")
+                );
+                self.motion(question, vec![Command::Survey(plan)], None);
+            }
+            Action::Record => {
+                let to = (!self.recording).then(crate::recording::default_path);
+                self.outbox.push(Command::Record(to));
+            }
+            // The focused pane's bindings come through `pane_act` (see `key`).
+            _ => {}
+        }
+    }
+
+    /// Does what a binding of the focused pane says: the pane's own keys go to the pane; the
+    /// few that reach beyond it (a move, a pick into the map, a node's measure or window)
+    /// are the session's.
+    pub(super) fn pane_act(&mut self, action: Action, key: KeyEvent) {
+        match action {
+            Action::SendMove => self.send_move(),
+            Action::Pick(mode) => self.pick(mode),
+            Action::PickShown => self.pick(self.heatmap.mode),
+            Action::MapMeasure => self.measure_node(),
+            Action::OpenNodeWindow => self.open_node_window(),
+            _ => match self.focus {
+                Pane::Imu => self.traces.act(action),
+                Pane::Spectrum => {
+                    if let Some(said) = self.spectrum.act(action, key) {
+                        self.message = said;
+                    }
+                }
+                Pane::Map => {
+                    let modes = self.profile.analysis.modes;
+                    let axes = self
+                        .map
+                        .as_ref()
+                        .map_or(&self.profile.survey.grid_deg, |m| &m.meta.axes_deg);
+                    self.heatmap.act(action, key, axes, modes);
+                }
+                Pane::Jog => self.jog.act(action, key, &self.profile),
+            },
+        }
+    }
+
+    /// `Enter` in the map pane: (re)measure the selected node.
+    pub(super) fn measure_node(&mut self) {
+        if self.busy.is_some() {
+            self.message = format!("busy: stop ({}) first", keys::hint(Action::Stop));
+            return;
+        }
+        if self.replay.is_some() {
+            self.message = "replay: moves are not sent anywhere".into();
+            return;
+        }
+        let axes = self.axes();
+        let grid: Option<Vec<Vec<f64>>> = self
+            .heatmap
+            .cursor
+            .iter()
+            .zip(axes)
+            .map(|(&i, a)| a.get(i).map(|v| vec![*v]))
+            .collect();
+        let Some(grid) = grid.filter(|g| g.len() == self.profile.joints.len()) else {
+            self.message = "this map's grid does not fit the profile's joints".into();
+            return;
+        };
+        let pose: Vec<f64> = grid.iter().map(|g| g[0]).collect();
+        let plan = self.survey_plan(Some(grid));
+        // With a map, the node's new modes replace its old ones; without one,
+        // the one-node survey becomes the map.
+        let remeasuring = self.map.as_ref().map(|_| self.selected_node());
+        self.message = "measuring the selected node".into();
+        self.motion(
+            format!(
+                "measure node ({}): the arm approaches it slowly and steps in",
+                degrees(&pose)
+            ),
+            vec![Command::Survey(plan)],
+            remeasuring,
+        );
+    }
+
+    pub(super) fn cycle(&mut self, step: isize) {
+        let i = Pane::ALL.iter().position(|p| *p == self.focus).unwrap_or(0) as isize;
+        let n = Pane::ALL.len() as isize;
+        self.focus = Pane::ALL[((i + step).rem_euclid(n)) as usize];
+    }
+
+    /// `Enter` in the jog pane: the move to the target, raw or shaped by the map's chain.
+    pub(super) fn send_move(&mut self) {
+        let to: Vec<f64> = self.jog.target_deg.iter().map(|d| d.to_radians()).collect();
+        if !self.jog.shaped {
+            self.outbox.push(Command::Move { to, shaper: None });
+            return;
+        }
+        match self.chain() {
+            Ok(c) => self.outbox.push(Command::Move {
+                to,
+                shaper: Some(c.shaper),
+            }),
+            Err(e) => self.message = format!("cannot shape: {e}"),
+        }
+    }
+
+    pub(super) fn survey_plan(&self, grid: Option<Vec<Vec<f64>>>) -> SurveyPlan {
+        SurveyPlan::from_profile(&self.profile, grid)
+    }
+}

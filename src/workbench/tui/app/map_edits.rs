@@ -1,0 +1,184 @@
+//! The map as the session keeps it: the node selected, a survey cut short, every edit onto the
+//! undo stack and saved, undo.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
+
+use super::*;
+
+impl App {
+    /// A survey stopped or failed part way: its finished nodes become the map when there is
+    /// none, or replace those nodes of the map when it has the survey's grid (an edit, which
+    /// `u` undoes); nothing is ever dropped silently.
+    pub(super) fn keep_finished_nodes(&mut self) {
+        let found = std::mem::take(&mut self.survey_found);
+        let done = found.iter().filter(|f| f.is_some()).count();
+        let grid = self.profile.survey.grid_deg.clone();
+        if done == 0 || found.len() != grid.iter().map(Vec::len).product::<usize>() {
+            return;
+        }
+        let source = format!(
+            "workbench survey on the {}, cut short after {done} of {} nodes",
+            self.rig_name,
+            found.len()
+        );
+        let modes: Vec<Vec<Mode>> = found
+            .iter()
+            .map(|f| f.clone().unwrap_or_default())
+            .collect();
+        let rate = self.profile.imu.rate_hz;
+        let partial =
+            match crate::method::survey::map_of(&self.profile, &grid, &modes, rate, source) {
+                Ok(m) => m,
+                Err(e) => {
+                    self.message = format!(
+                        "{}; the finished nodes do not make a map: {e}",
+                        self.message
+                    );
+                    return;
+                }
+            };
+        let before = self.map.clone();
+        let kept = match &mut self.map {
+            None => {
+                self.heatmap.cursor = vec![0; grid.len()];
+                self.map = Some(partial);
+                format!("the {done} finished nodes make the map (the others missing)")
+            }
+            Some(map) if map.meta.axes_deg == grid => {
+                let mut nodes = map.nodes().to_vec();
+                for (i, f) in found.iter().enumerate() {
+                    if f.is_some() {
+                        nodes[i] = partial.node(i).to_vec();
+                    }
+                }
+                match FrequencyMap::new(map.meta.clone(), nodes) {
+                    Ok(mut updated) => {
+                        updated.corrections = map.corrections.clone();
+                        *map = updated;
+                        format!("the {done} finished nodes replace theirs in the map")
+                    }
+                    Err(e) => {
+                        self.message =
+                            format!("{}; the finished nodes do not fit: {e}", self.message);
+                        return;
+                    }
+                }
+            }
+            Some(_) => {
+                self.message = format!(
+                    "{}; the {done} finished nodes are not kept: the map has another grid",
+                    self.message
+                );
+                return;
+            }
+        };
+        self.message = format!("{}; {kept}", self.message);
+        self.edited(before);
+    }
+
+    /// The pose of the selected map node, degrees.
+    pub fn selected_pose(&self) -> Option<Vec<f64>> {
+        self.heatmap
+            .cursor
+            .iter()
+            .zip(self.axes())
+            .map(|(&i, a)| a.get(i).copied())
+            .collect()
+    }
+
+    /// Row-major index of the map node at `pose_deg` (to a hundredth of a degree), if any.
+    pub fn node_at(&self, pose_deg: &[f64]) -> Option<usize> {
+        let axes = &self.map.as_ref()?.meta.axes_deg;
+        if axes.len() != pose_deg.len() {
+            return None;
+        }
+        axes.iter().zip(pose_deg).try_fold(0, |index, (a, p)| {
+            let i = a.iter().position(|v| (v - p).abs() < 0.01)?;
+            Some(index * a.len() + i)
+        })
+    }
+
+    /// After a map edit: `before` goes on the undo stack, and the map is saved (not in a
+    /// replay, whose maps must not overwrite the kept one unasked: Ctrl-S saves there).
+    pub(super) fn edited(&mut self, before: Option<FrequencyMap>) {
+        if self.undo.len() == UNDO_DEPTH {
+            self.undo.remove(0);
+        }
+        self.undo.push(before);
+        self.unsaved = true;
+        if self.replay.is_none() {
+            self.autosave();
+        }
+    }
+
+    /// Saves and says so after the current message (or why not).
+    pub(super) fn autosave(&mut self) {
+        match self.save() {
+            Ok(path) => self.message = format!("{}; saved to {path}", self.message),
+            Err(e) => self.message = format!("{}; error: {e}", self.message),
+        }
+    }
+
+    /// Writes the map to `map_path` (atomically); the path written, or why not.
+    pub fn save(&mut self) -> Result<String, String> {
+        let Some(map) = &self.map else {
+            return Err("no map to save yet".into());
+        };
+        let Some(path) = &self.map_path else {
+            return Err(
+                "nowhere to save the map (no data directory: set XDG_DATA_HOME or \
+                 HOME, or start with --map FILE)"
+                    .into(),
+            );
+        };
+        let shown = path.display().to_string();
+        map.save(path).map_err(|e| {
+            format!(
+                "cannot save the map to {shown}: {e} ({} retries)",
+                keys::hint(Action::Save)
+            )
+        })?;
+        self.unsaved = false;
+        Ok(shown)
+    }
+
+    /// `u`: back to the map before the last edit.
+    pub(super) fn undo(&mut self) {
+        let Some(before) = self.undo.pop() else {
+            self.message = "nothing to undo".into();
+            return;
+        };
+        self.message = match &before {
+            Some(_) => "undid the last map edit".into(),
+            None => "undid the survey: no map now (the saved file keeps the last map)".into(),
+        };
+        if let Some(m) = &before {
+            self.heatmap.cursor.resize(m.meta.axes_deg.len(), 0);
+        }
+        let had_map = before.is_some();
+        self.map = before;
+        self.unsaved = had_map;
+        if had_map && self.replay.is_none() {
+            self.autosave();
+        }
+    }
+
+    /// Row-major index of the map node under the cursor.
+    pub fn selected_node(&self) -> usize {
+        let axes = self.axes();
+        self.heatmap
+            .cursor
+            .iter()
+            .zip(axes)
+            .fold(0, |index, (&i, a)| index * a.len() + i)
+    }
+
+    /// The grid of the map shown (or of the profile's survey when there is no map yet).
+    pub fn axes(&self) -> &[Vec<f64>] {
+        self.map
+            .as_ref()
+            .map_or(&self.profile.survey.grid_deg, |m| &m.meta.axes_deg)
+    }
+}

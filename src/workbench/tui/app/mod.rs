@@ -1,0 +1,330 @@
+//! The workbench's session: what the panes share (the profile, the map, the running job, the
+//! message line, the question asked, the commands for the worker), the panes themselves (each
+//! owns its state, its keys and its drawing: see [`super::panes`]), and what keys and worker
+//! events do to them. Rendering reads it and nothing else (see [`super::render`]).
+//!
+//! Here the state and the questions asked before arm motion; in `input` what keys do, in
+//! `events` what the worker's events do, in `spectra` the spectra asked of the analysis and
+//! what comes back, in `map_edits` the map's selection, edits, undo and saving. Each of those
+//! `use super::*`: this module's types and imports.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
+
+mod events;
+mod input;
+mod map_edits;
+mod spectra;
+
+use std::path::PathBuf;
+
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
+
+use super::analysis::{Analysis, Analyst, Done, Job, Purpose};
+use super::keys::{self, Action, Scope};
+use super::panes::heatmap::MapPane;
+pub use super::panes::heatmap::NodeWindow;
+use super::panes::jog::{JogPane, target_for};
+pub use super::panes::spectrum::{SpectrumPane, SpectrumView};
+use super::panes::traces::ImuPane;
+pub use super::panes::traces::Trace;
+use crate::analysis::Mode;
+use crate::map::FrequencyMap;
+use crate::method::experiment::PAPER;
+use crate::method::survey::SurveyPlan;
+use crate::profile::Profile;
+use crate::rig::Sample;
+use crate::schedule::{Policy, Scheduled};
+use crate::shaping::ShaperKind;
+use crate::workbench::theme::Theme;
+use crate::workbench::worker::{Command, Event, MoveOutcome};
+
+/// The panes, in focus order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Pane {
+    Imu,
+    Spectrum,
+    Map,
+    Jog,
+}
+
+impl Pane {
+    pub const ALL: [Pane; 4] = [Pane::Imu, Pane::Spectrum, Pane::Map, Pane::Jog];
+    pub fn title(self) -> &'static str {
+        match self {
+            Pane::Imu => "IMU",
+            Pane::Spectrum => "Spectrum",
+            Pane::Map => "Map",
+            Pane::Jog => "Jog",
+        }
+    }
+}
+
+/// Where a key goes, as [`App::route`] finds it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Route {
+    /// A binding's action.
+    Act(Action),
+    /// To the focused pane: its binding's action, if it has one.
+    Pane(Option<Action>),
+    /// Refused: the terminal is too small to show what it would do.
+    TooSmall,
+    /// Nothing (the help overlay swallows the keys it has no binding for).
+    Nothing,
+}
+
+/// A question the workbench waits on (y / n), and what a yes does.
+#[derive(Debug, Clone)]
+pub struct Ask {
+    pub question: String,
+    then: Then,
+}
+
+#[derive(Debug, Clone)]
+enum Then {
+    /// Send these commands (arm motion); `remeasuring` as for a node re-measure.
+    Motion {
+        commands: Vec<Command>,
+        remeasuring: Option<usize>,
+    },
+    /// Quit with unsaved map changes: y saves first, n drops them.
+    Quit,
+}
+
+/// How many map edits `u` can undo.
+const UNDO_DEPTH: usize = 32;
+
+#[derive(Debug)]
+pub struct App {
+    pub profile: Profile,
+    pub theme: Theme,
+    pub rig_name: String,
+    pub focus: Pane,
+    pub maximized: bool,
+    pub help: bool,
+    pub quit: bool,
+    /// Ctrl-Z: the event loop gives the terminal back and suspends.
+    pub suspend: bool,
+    /// The first rig failure of the session: shown, and the session ends in error.
+    pub fault: Option<String>,
+    pub now: f64,
+    pub pose_deg: Vec<f64>,
+    /// The panes, each with its own state, keys and drawing.
+    pub traces: ImuPane,
+    pub spectrum: SpectrumPane,
+    pub heatmap: MapPane,
+    pub jog: JogPane,
+    /// The map: the session's, not the map pane's, as surveys, picks in the spectrum pane,
+    /// the jog pane's chain and undo all use it.
+    pub map: Option<FrequencyMap>,
+    pub survey: Option<(usize, usize)>,
+    /// The map node being re-measured (row-major index), if that is what the survey is.
+    pub remeasuring: Option<usize>,
+    pub busy: Option<String>,
+    /// The running move's phase (raw or shaped), and the rig time it began at.
+    pub phase: Option<(bool, crate::method::moves::Phase, f64)>,
+    pub message: String,
+    pub stopped: bool,
+    pub recording: bool,
+    /// The live IMU stream's counts, on rigs whose IMU can lose samples.
+    pub imu: Option<crate::rig::imu::ImuHealth>,
+    /// The file being recorded to, while a recording runs.
+    pub recording_to: Option<String>,
+    /// Where the replay is, when the workbench plays a recording back (`quell --replay`).
+    pub replay: Option<crate::workbench::worker::ReplayStatus>,
+    /// Commands for the worker, taken by the event loop.
+    pub outbox: Vec<Command>,
+    /// Set when something visible changed.
+    pub dirty: bool,
+    /// Where the map is kept (Ctrl-S, and after every survey and edit); `None`: nowhere.
+    pub map_path: Option<PathBuf>,
+    /// The map has changes not written to `map_path`.
+    pub unsaved: bool,
+    /// The maps before each edit, newest last, for `u`.
+    undo: Vec<Option<FrequencyMap>>,
+    /// The question shown, waiting for y / n.
+    pub ask: Option<Ask>,
+    /// Arm motion asks first (a hardware rig).
+    pub confirm_motion: bool,
+    /// The terminal's size (columns, rows), as the event loop last saw it.
+    pub screen: (u16, u16),
+    /// Where spectra are worked out (see [`super::analysis`]).
+    analysis: Analysis,
+    /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
+    /// reached yet), so that a survey cut short keeps what it finished.
+    survey_found: Vec<Option<Vec<Mode>>>,
+}
+
+/// Angles for a message: `45°, 30°`.
+fn degrees(deg: &[f64]) -> String {
+    deg.iter()
+        .map(|d| format!("{d:.0}°"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// A pose as a map key, to a tenth of a degree.
+fn pose_key(deg: &[f64]) -> Vec<i64> {
+    deg.iter().map(|v| (v * 10.0).round() as i64).collect()
+}
+
+impl App {
+    pub fn new(
+        profile: Profile,
+        theme: Theme,
+        rig_name: String,
+        map: Option<FrequencyMap>,
+    ) -> Self {
+        let home = profile.home_deg();
+        let axes = map
+            .as_ref()
+            .map_or(profile.survey.grid_deg.len(), |m| m.meta.axes_deg.len());
+        Self {
+            theme,
+            rig_name,
+            focus: Pane::Jog,
+            maximized: false,
+            help: false,
+            quit: false,
+            suspend: false,
+            fault: None,
+            now: 0.0,
+            pose_deg: home.clone(),
+            traces: ImuPane::new(profile.imu.rate_hz, profile.joints.len()),
+            spectrum: SpectrumPane::default(),
+            heatmap: MapPane::new(axes),
+            jog: JogPane::new(&profile),
+            map,
+            survey: None,
+            remeasuring: None,
+            busy: None,
+            phase: None,
+            message: format!(
+                "ready: {} pick a target, {} moves, {} surveys, {} help",
+                keys::hints(&[Action::Pose(0), Action::Pose(1), Action::Pose(2)], "/"),
+                keys::hint(Action::SendMove),
+                keys::hint(Action::Survey),
+                keys::hint(Action::Help),
+            ),
+            stopped: false,
+            recording: false,
+            imu: None,
+            recording_to: None,
+            replay: None,
+            outbox: Vec::new(),
+            dirty: true,
+            map_path: None,
+            unsaved: false,
+            undo: Vec::new(),
+            ask: None,
+            confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
+            screen: (u16::MAX, u16::MAX),
+            analysis: Analysis::Inline(Analyst {
+                config: profile.analysis_config(),
+                rate_hz: profile.imu.rate_hz,
+            }),
+            survey_found: Vec::new(),
+            profile,
+        }
+    }
+
+    /// Takes one sample into the traces (allocation-free).
+    pub fn sample(&mut self, s: &Sample) {
+        self.traces.sample(s);
+        for (p, v) in self.pose_deg.iter_mut().zip(&s.joints) {
+            *p = v.to_degrees();
+        }
+        self.now = s.t;
+        self.dirty = true;
+    }
+
+    pub fn policy(&self) -> Policy {
+        self.jog.policy(&self.profile)
+    }
+
+    /// The chain the map gives at the jog target, or why there is none (cached: see
+    /// [`JogPane::chain`]).
+    pub fn chain(&self) -> Result<Scheduled, String> {
+        self.jog.chain(self.map.as_ref(), &self.profile)
+    }
+
+    /// Arm motion: sent at once on the simulator; on hardware asked first (y / n).
+    fn motion(&mut self, question: String, commands: Vec<Command>, remeasuring: Option<usize>) {
+        if self.confirm_motion && self.replay.is_none() {
+            // y and n are what `answer` reads; the table's `Answer` binding routes them.
+            self.message = format!("{question}? y: go, any other key: cancel");
+            self.ask = Some(Ask {
+                question: self.message.clone(),
+                then: Then::Motion {
+                    commands,
+                    remeasuring,
+                },
+            });
+        } else {
+            if remeasuring.is_some() {
+                self.remeasuring = remeasuring;
+            }
+            self.outbox.extend(commands);
+        }
+    }
+
+    /// The answer to the question shown.
+    fn answer(&mut self, ask: Ask, code: KeyCode) {
+        match ask.then {
+            Then::Motion {
+                commands,
+                remeasuring,
+            } => {
+                if code == KeyCode::Char('y') && !self.too_small() {
+                    if remeasuring.is_some() {
+                        self.remeasuring = remeasuring;
+                    }
+                    self.outbox.extend(commands);
+                    self.message = "going".into();
+                } else {
+                    self.message = "cancelled: nothing moved".into();
+                }
+            }
+            Then::Quit => match code {
+                KeyCode::Char('y') => match self.save() {
+                    Ok(path) => {
+                        self.message = format!("map saved to {path}; quitting");
+                        self.outbox.push(Command::Stop);
+                        self.quit = true;
+                    }
+                    Err(e) => self.message = format!("error: {e}; not quitting"),
+                },
+                KeyCode::Char('n') => {
+                    self.outbox.push(Command::Stop);
+                    self.quit = true;
+                }
+                _ => self.message = "quit cancelled".into(),
+            },
+        }
+    }
+
+    /// Below the size the panes need nothing is drawn, so no key may start anything unseen.
+    pub fn too_small(&self) -> bool {
+        self.screen.0 < super::MIN_SIZE.0 || self.screen.1 < super::MIN_SIZE.1
+    }
+
+    /// `q`: quits, asking first when the map has unsaved changes.
+    fn ask_quit(&mut self) {
+        if !(self.unsaved && self.map.is_some()) {
+            self.outbox.push(Command::Stop);
+            self.quit = true;
+            return;
+        }
+        let save = match &self.map_path {
+            Some(p) => format!("y: save to {} and quit", p.display()),
+            None => "(nowhere to save it)".into(),
+        };
+        self.message =
+            format!("the map has unsaved changes: {save}, n: quit without saving, Esc: stay");
+        self.ask = Some(Ask {
+            question: self.message.clone(),
+            then: Then::Quit,
+        });
+    }
+}

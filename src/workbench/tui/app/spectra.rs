@@ -1,0 +1,210 @@
+//! The spectra the spectrum pane shows and picks from: asked of the analysis (inline or on its
+//! thread, see [`crate::workbench::tui::analysis`]) and shown, said or put into the map when
+//! they come back.
+#![allow(
+    clippy::indexing_slicing,
+    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+)]
+
+use super::*;
+
+impl App {
+    /// The spectrum of the live samples of the last analysis window.
+    pub(super) fn rolling_spectrum(&mut self) {
+        let since = self.now - self.profile.analysis.window_s;
+        let window = self.traces.window(since, f64::INFINITY);
+        self.ask_spectrum(Purpose::Rolling, window, None);
+    }
+
+    /// Asks for the spectrum of a window of IMU axes measured at `pose_deg`, to show.
+    pub(super) fn ask_spectrum(
+        &mut self,
+        purpose: Purpose,
+        window: [Vec<f64>; 3],
+        pose_deg: Option<Vec<f64>>,
+    ) {
+        let ticket = self.spectrum.ticket();
+        self.ask_analysis(Job::Window {
+            ticket,
+            purpose,
+            window,
+            pose_deg,
+        });
+    }
+
+    pub(super) fn ask_analysis(&mut self, job: Job) {
+        if let Some(done) = self.analysis.ask(job) {
+            self.analysed(done);
+        }
+    }
+
+    /// From here on the spectrum work runs on a thread of its own (the event loop's
+    /// workbench; an app driven directly does it inline: see [`super::analysis`]).
+    pub fn analyse_off_thread(&mut self) -> std::io::Result<()> {
+        self.analysis = Analysis::spawn(self.analyst())?;
+        Ok(())
+    }
+
+    pub(super) fn analyst(&self) -> Analyst {
+        Analyst {
+            config: self.profile.analysis_config(),
+            rate_hz: self.profile.imu.rate_hz,
+        }
+    }
+
+    /// Where finished spectrum work arrives, for the event loop (never, when inline).
+    pub fn analysis_results(&self) -> crossbeam_channel::Receiver<Done> {
+        self.analysis.results()
+    }
+
+    /// Finished spectrum work: shown (or said) if still wanted.
+    pub fn analysed(&mut self, done: Done) {
+        self.dirty = true;
+        match done {
+            Done::Window {
+                ticket,
+                purpose,
+                window,
+                pose_deg,
+                analysis,
+            } => {
+                if purpose == Purpose::Rolling {
+                    self.spectrum.rolling_asked = false;
+                }
+                // A rolling spectrum once the pane shows residual windows again, or a survey
+                // node's once it rolls, is no longer wanted.
+                let wanted = match purpose {
+                    Purpose::Rolling => self.spectrum.rolling,
+                    Purpose::Node => !self.spectrum.rolling,
+                    Purpose::Open => true,
+                };
+                if !wanted {
+                    return;
+                }
+                let band_hi = self.profile.analysis.band_hz[1];
+                let node = pose_deg.as_deref().map(degrees).unwrap_or_default();
+                match analysis {
+                    Ok(a) => {
+                        let shown = self.spectrum.show(ticket, &a, window, pose_deg, band_hi);
+                        if shown && purpose == Purpose::Open {
+                            self.message = format!("spectrum: the window of node ({node})");
+                        }
+                    }
+                    Err(e) => match purpose {
+                        Purpose::Rolling => self.message = format!("rolling spectrum: {e}"),
+                        Purpose::Open => self.message = format!("node ({node}): {e}"),
+                        Purpose::Node => {}
+                    },
+                }
+            }
+            Done::Pick {
+                mode,
+                f_hz,
+                pose_deg,
+                found,
+            } => self.picked(mode, f_hz, found, pose_deg),
+        }
+    }
+
+    /// The user's peak pick: the frequency under the cursor, refined by the analysis (see
+    /// [`App::picked`]).
+    pub(super) fn pick(&mut self, mode: usize) {
+        let Some(view) = &self.spectrum.view else {
+            return;
+        };
+        let Some(&(f_hz, _)) = view.points.get(view.cursor) else {
+            return;
+        };
+        let job = Job::Pick {
+            mode,
+            f_hz,
+            axis: view.window[view.axis].clone(),
+            fs: view.sample_rate_hz,
+            pose_deg: view.pose_deg.clone(),
+        };
+        self.ask_analysis(job);
+    }
+
+    /// A refined pick (`found`, near `f_hz`), stored as mode `mode` of the map node its window
+    /// was measured at (`pose_deg`).
+    pub(super) fn picked(
+        &mut self,
+        mode: usize,
+        f_hz: f64,
+        found: Option<Mode>,
+        pose_deg: Option<Vec<f64>>,
+    ) {
+        let Some(found) = found else {
+            self.message = format!("no peak near {f_hz:.2} Hz");
+            return;
+        };
+        let Some(pose) = pose_deg else {
+            self.message = format!(
+                "the rolling window belongs to no map node: pick from a move's or a node's \
+                 window ({}, or Map: {})",
+                keys::hint(Action::RollingWindow),
+                keys::hint(Action::OpenNodeWindow)
+            );
+            return;
+        };
+        if self.map.is_none() {
+            self.message = format!(
+                "picked {:.3} Hz, but there is no map to put it in",
+                found.freq_hz
+            );
+            return;
+        }
+        let Some(index) = self.node_at(&pose) else {
+            self.message = format!(
+                "this window was measured at ({}), which is not a node of the map: nothing set",
+                degrees(&pose)
+            );
+            return;
+        };
+        let before = self.map.clone();
+        let Some(map) = &mut self.map else {
+            self.message = format!(
+                "picked {:.3} Hz, but there is no map to put it in",
+                found.freq_hz
+            );
+            return;
+        };
+        if mode >= map.meta.modes {
+            return;
+        }
+        let mut nodes = map.nodes().to_vec();
+        let Some(slot) = nodes.get_mut(index).and_then(|n| n.get_mut(mode)) else {
+            return;
+        };
+        *slot = Some(found);
+        if let Ok(mut updated) = FrequencyMap::new(map.meta.clone(), nodes) {
+            updated.corrections = map.corrections.clone();
+            *map = updated;
+            self.message = format!(
+                "mode {} of node ({}) set to {:.3} Hz (picked)",
+                mode + 1,
+                degrees(&pose),
+                found.freq_hz
+            );
+            self.edited(before);
+        }
+    }
+
+    /// `o` in the map pane: the selected node's survey window in the spectrum pane.
+    pub(super) fn open_node_window(&mut self) {
+        let Some(pose) = self.selected_pose() else {
+            return;
+        };
+        let Some((pose, window)) = self.heatmap.node_windows.get(&pose_key(&pose)).cloned() else {
+            self.message = format!(
+                "no window of node ({}) in this session: measure it ({})",
+                degrees(&pose),
+                keys::hint(Action::MapMeasure)
+            );
+            return;
+        };
+        self.spectrum.rolling = false;
+        self.ask_spectrum(Purpose::Open, window, Some(pose));
+        self.focus = Pane::Spectrum;
+    }
+}
