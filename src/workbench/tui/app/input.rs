@@ -179,10 +179,7 @@ impl App {
                 }
                 Pane::Map => {
                     let modes = self.profile.analysis.modes;
-                    let axes = self
-                        .map
-                        .as_ref()
-                        .map_or(&self.profile.survey.grid_deg, |m| &m.meta.axes_deg);
+                    let axes = map_edits::axes_of(self.map.as_ref(), &self.profile);
                     self.heatmap.act(action, key, axes, modes);
                 }
                 Pane::Jog => self.jog.act(action, key, &self.profile),

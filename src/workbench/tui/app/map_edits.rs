@@ -177,8 +177,12 @@ impl App {
 
     /// The grid of the map shown (or of the profile's survey when there is no map yet).
     pub fn axes(&self) -> &[Vec<f64>] {
-        self.map
-            .as_ref()
-            .map_or(&self.profile.survey.grid_deg, |m| &m.meta.axes_deg)
+        axes_of(self.map.as_ref(), &self.profile)
     }
+}
+
+/// The grid of `map`, or of `profile`'s survey without one (a free function, so that the map
+/// pane can change its cursor while it borrows the grid).
+pub(super) fn axes_of<'a>(map: Option<&'a FrequencyMap>, profile: &'a Profile) -> &'a [Vec<f64>] {
+    map.map_or(&profile.survey.grid_deg, |m| &m.meta.axes_deg)
 }

@@ -108,7 +108,8 @@ impl JogPane {
     }
 
     /// The chain `map` gives at the target, or why there is none; worked out again only when
-    /// the map, the target or the policy changed since the last time.
+    /// the map, the target or the policy (the profile's shaping, the type chosen) changed
+    /// since the last time. Raw or shaped does not change it: the pane shows it either way.
     pub fn chain(
         &self,
         map: Option<&FrequencyMap>,
