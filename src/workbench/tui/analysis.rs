@@ -72,6 +72,14 @@ pub struct Analyst {
 }
 
 impl Analyst {
+    /// The profile's analysis, on windows of its IMU.
+    pub fn of(profile: &crate::profile::Profile) -> Self {
+        Self {
+            config: profile.analysis_config(),
+            rate_hz: profile.imu.rate_hz,
+        }
+    }
+
     pub fn run(&self, job: Job) -> Done {
         match job {
             Job::Window {

@@ -220,10 +220,7 @@ impl App {
             ask: None,
             confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
             screen: (u16::MAX, u16::MAX),
-            analysis: Analysis::Inline(Analyst {
-                config: profile.analysis_config(),
-                rate_hz: profile.imu.rate_hz,
-            }),
+            analysis: Analysis::Inline(Analyst::of(&profile)),
             survey_found: Vec::new(),
             profile,
         }

@@ -41,15 +41,8 @@ impl App {
     /// From here on the spectrum work runs on a thread of its own (the event loop's
     /// workbench; an app driven directly does it inline: see [`super::analysis`]).
     pub fn analyse_off_thread(&mut self) -> std::io::Result<()> {
-        self.analysis = Analysis::spawn(self.analyst())?;
+        self.analysis = Analysis::spawn(Analyst::of(&self.profile))?;
         Ok(())
-    }
-
-    pub(super) fn analyst(&self) -> Analyst {
-        Analyst {
-            config: self.profile.analysis_config(),
-            rate_hz: self.profile.imu.rate_hz,
-        }
     }
 
     /// Where finished spectrum work arrives, for the event loop (never, when inline).
