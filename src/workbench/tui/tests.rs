@@ -852,3 +852,27 @@ fn spectra_worked_out_off_the_ui_thread_are_those_worked_out_inline() {
     late.analysed(done);
     assert!(late.spectrum.view.is_none());
 }
+
+#[test]
+fn the_jog_panes_chain_follows_the_map_the_target_and_the_shaper_type() {
+    let fresh = |app: &App| {
+        app.map
+            .as_ref()
+            .ok_or(())
+            .map(|m| chain_at(m, &app.jog.target_deg, &app.policy()).unwrap())
+    };
+    let mut app = app();
+    assert!(app.chain().is_err());
+    // The map set from outside (as the tests and a replay do) is seen too.
+    app.map = Some(map());
+    assert_eq!(app.chain().ok(), fresh(&app).ok());
+    key(&mut app, KeyCode::Up);
+    assert_eq!(app.chain().ok(), fresh(&app).ok());
+    key(&mut app, KeyCode::Char('t'));
+    let typed = app.chain().unwrap();
+    assert_eq!(Some(&typed), fresh(&app).ok().as_ref());
+    key(&mut app, KeyCode::Char('s'));
+    assert_eq!(app.chain().unwrap(), typed, "raw or shaped, the same chain");
+    app.map = None;
+    assert!(app.chain().is_err());
+}
