@@ -1,11 +1,13 @@
 //! The workbench: a ratatui TUI over the worker thread. The UI thread owns the state, reads
-//! terminal events and worker events, and redraws at most 30 times a second, only when
-//! something changed. Rendering is a pure function of the state.
+//! terminal events, worker events and finished spectra (from its analysis thread), and redraws
+//! at most 30 times a second, only when something changed. Rendering is a pure function of the
+//! state.
 #![allow(
     clippy::indexing_slicing,
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
 )]
 
+pub mod analysis;
 pub mod app;
 pub mod keys;
 pub mod panes;
@@ -32,17 +34,22 @@ pub const MIN_SIZE: (u16, u16) = (80, 24);
 /// From this size on all four panes show at once.
 const GRID_SIZE: (u16, u16) = (120, 36);
 
+/// The pane strip's hint, from the binding table (once: the frame shows it every time).
+static NEXT_PANE_HINT: std::sync::LazyLock<String> =
+    std::sync::LazyLock::new(|| format!("  {}: next pane", keys::hint(keys::Action::NextPane)));
+
 /// Draws the whole screen from the state.
 pub fn render(app: &App, frame: &mut Frame) {
     let area = frame.area();
     if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
         let msg = format!(
-            "quell needs a terminal of at least {}×{}; this one is {}×{}. Enlarge it (q quits; \
+            "quell needs a terminal of at least {}×{}; this one is {}×{}. Enlarge it ({} quits; \
              no other key acts until then).{}",
             MIN_SIZE.0,
             MIN_SIZE.1,
             area.width,
             area.height,
+            keys::hint(keys::Action::Quit),
             app.ask
                 .as_ref()
                 .map_or(String::new(), |a| format!(" {}", a.question))
@@ -80,7 +87,7 @@ pub fn render(app: &App, frame: &mut Frame) {
                 ]
             })
             .chain([Span::styled(
-                "  Tab: next pane",
+                NEXT_PANE_HINT.as_str(),
                 Style::default().fg(app.theme.dim),
             )])
             .collect();
@@ -241,6 +248,9 @@ pub fn run(
     notes: &mut dyn FnMut() -> Vec<String>,
 ) -> anyhow::Result<()> {
     let signals = Signals::register()?;
+    // No thread for the spectra (the system refused one): they are worked out inline, as
+    // before, which only costs frames.
+    let _ = app.analyse_off_thread();
     let mut terminal = terminal::enter()?;
     let stop_input = Arc::new(AtomicBool::new(false));
     let input = terminal_events(stop_input.clone());
@@ -252,6 +262,7 @@ pub fn run(
     if let Ok(size) = terminal.size() {
         app.screen = (size.width, size.height);
     }
+    let mut analysed = app.analysis_results();
     let result = (|| -> std::io::Result<()> {
         loop {
             select! {
@@ -275,6 +286,15 @@ pub fn run(
                         worker_gone = true;
                         app.quit = true;
                         events = crossbeam_channel::never();
+                    }
+                },
+                recv(analysed) -> done => match done {
+                    Ok(done) => app.analysed(done),
+                    // The thread is gone (it panicked): from now on the work is done inline,
+                    // and a rolling spectrum it did not finish is asked again.
+                    Err(_) => {
+                        analysed = crossbeam_channel::never();
+                        app.spectrum.rolling_asked = false;
                     }
                 },
                 recv(frames) -> _ => {},
