@@ -50,6 +50,42 @@ pub struct Shaping {
     pub damping: DampingPolicy,
     /// How far outside the map's grid a move may go before it is refused, degrees.
     pub map_margin_deg: f64,
+    /// Where along the move the modes are read from (`"path"` unless the profile says
+    /// `"end-pose"`, the paper's).
+    #[serde(default)]
+    pub schedule: Schedule,
+}
+
+/// Where along a move its chain's modes are read from the map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Schedule {
+    /// Each impulse's delay from the modes at the pose the arm holds while that delay runs
+    /// (see [`chain_along`]).
+    #[default]
+    Path,
+    /// All from the end pose, as the paper.
+    EndPose,
+}
+
+impl std::fmt::Display for Schedule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Schedule::Path => "path",
+            Schedule::EndPose => "end-pose",
+        })
+    }
+}
+
+impl std::str::FromStr for Schedule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "path" => Ok(Schedule::Path),
+            "end-pose" => Ok(Schedule::EndPose),
+            _ => Err(format!("'{s}' is not a schedule: path or end-pose")),
+        }
+    }
 }
 
 impl Default for Shaping {
@@ -58,6 +94,7 @@ impl Default for Shaping {
             kind: ShaperKind::Zv,
             damping: DampingPolicy::Measured,
             map_margin_deg: 10.0,
+            schedule: Schedule::Path,
         }
     }
 }
@@ -82,6 +119,7 @@ pub struct Policy {
     pub ei_tolerance: f64,
     /// Apply refinement corrections stored in the map.
     pub corrections: bool,
+    pub schedule: Schedule,
 }
 
 impl Policy {
@@ -92,6 +130,7 @@ impl Policy {
             margin_deg: Some(p.map_margin_deg),
             ei_tolerance: crate::shaping::design::EI_DEFAULT_TOLERANCE,
             corrections: true,
+            schedule: p.schedule,
         }
     }
 
@@ -100,6 +139,14 @@ impl Policy {
     pub fn with_kind(self, kind: Option<ShaperKind>) -> Self {
         Self {
             kind: kind.unwrap_or(self.kind),
+            ..self
+        }
+    }
+
+    /// This policy with another schedule, where one is given (`--schedule`).
+    pub fn with_schedule(self, schedule: Option<Schedule>) -> Self {
+        Self {
+            schedule: schedule.unwrap_or(self.schedule),
             ..self
         }
     }
@@ -187,4 +234,130 @@ pub fn chain_at(
         shaper: chain_of(policy.kind, &pairs, policy.ei_tolerance)?,
         modes,
     })
+}
+
+/// The chain for a move from `from_deg` to `to_deg`, by the policy's schedule: read along the
+/// path ([`chain_along`]) or at the end pose ([`chain_at`]).
+pub fn chain_for(
+    map: &FrequencyMap,
+    from_deg: &[f64],
+    to_deg: &[f64],
+    policy: &Policy,
+) -> Result<Scheduled, ScheduleError> {
+    match policy.schedule {
+        Schedule::EndPose => chain_at(map, to_deg, policy),
+        Schedule::Path => chain_along(map, from_deg, to_deg, policy),
+    }
+}
+
+/// The chain for a step from `from_deg` to `to_deg`, its delays read along the path.
+///
+/// A shaper's impulses are spaced so that the vibration each one starts is cancelled by the
+/// next ones: half a period of the mode apart (ZV, ZVD, EI; MZV 3/8). The paper takes that
+/// period at the end pose, but between two impulses the arm holds an intermediate pose (after
+/// the first of ZV's two halves, the midpoint), and there the mode rings at another frequency.
+/// Here each delay of a mode's shaper is stretched by f(end) / f(held), the held pose being
+/// where that shaper's impulses so far have taken the step: the vibration then turns through
+/// the phase the end-pose design intends between impulses, so the cancellation holds along the
+/// path. For impulses half a period apart this is exact for a mode whose frequency follows the
+/// pose (the vibration's velocity is zero at each impulse, so nothing is lost where the
+/// frequency changes); the amplitudes stay the end pose's (the decay per half period depends
+/// on ζ alone). The modes' shapers are then chained as at the end pose.
+pub fn chain_along(
+    map: &FrequencyMap,
+    from_deg: &[f64],
+    to_deg: &[f64],
+    policy: &Policy,
+) -> Result<Scheduled, ScheduleError> {
+    let end = chain_at(map, to_deg, policy)?;
+    if from_deg.len() != to_deg.len() {
+        return Err(ScheduleError::Map(MapError::Mismatch(format!(
+            "start has {} joints, target {}",
+            from_deg.len(),
+            to_deg.len()
+        ))));
+    }
+    // The map's modes at the end (uncorrected): each delay is scaled by their ratio to the
+    // held pose's, so a correction found at the end pose carries along the path. chain_at
+    // keeps the map's order and skips the modes it has no estimate of.
+    let at_end = map.at(to_deg, policy.margin_deg)?;
+    let estimated: Vec<usize> = (0..at_end.len()).filter(|&k| at_end[k].is_some()).collect();
+    let path = Path {
+        map,
+        from_deg,
+        to_deg,
+        end_hz: at_end.iter().map(|e| e.map(|e| e.freq_hz)).collect(),
+    };
+    let shapers = end
+        .modes
+        .iter()
+        .zip(&estimated)
+        .enumerate()
+        .map(|(i, (mode, &k))| {
+            let at_end = design_with_tolerance(
+                policy.kind,
+                mode.freq_hz,
+                Damping::Zeta(mode.zeta),
+                policy.ei_tolerance,
+            )
+            .map_err(|source| ScheduleError::Shaper {
+                mode: i + 1,
+                source,
+            })?;
+            path.warp(&at_end, k).map_err(ScheduleError::Chain)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Scheduled {
+        shaper: Shaper::chain(&shapers).map_err(ScheduleError::Chain)?,
+        modes: end.modes,
+    })
+}
+
+/// A move's path through the map.
+struct Path<'a> {
+    map: &'a FrequencyMap,
+    from_deg: &'a [f64],
+    to_deg: &'a [f64],
+    /// Each of the map's modes at the end pose, Hz.
+    end_hz: Vec<Option<f64>>,
+}
+
+impl Path<'_> {
+    /// `shaper` (designed at the end pose for the map's mode `k`) with each delay stretched
+    /// by [`Path::stretch`] at the level its impulses so far have taken the step to.
+    fn warp(&self, shaper: &Shaper, k: usize) -> Result<Shaper, ShaperError> {
+        let impulses = shaper.impulses();
+        let mut out = Vec::with_capacity(impulses.len());
+        let (mut t, mut level) = (0.0, 0.0);
+        for (j, imp) in impulses.iter().enumerate() {
+            out.push(crate::shaping::Impulse { t, a: imp.a });
+            level += imp.a;
+            if let Some(next) = impulses.get(j + 1) {
+                t += (next.t - imp.t) * self.stretch(k, level);
+            }
+        }
+        Shaper::new(out)
+    }
+
+    /// How much longer than at the end pose a delay of mode `k` (the map's index) runs while
+    /// the arm holds the fraction `level` of the way: f(end) / f(held); 1 where the map
+    /// cannot tell.
+    fn stretch(&self, k: usize, level: f64) -> f64 {
+        let pose: Vec<f64> = self
+            .from_deg
+            .iter()
+            .zip(self.to_deg)
+            .map(|(a, b)| a + level.clamp(0.0, 1.0) * (b - a))
+            .collect();
+        let held = self
+            .map
+            .at(&pose, None)
+            .ok()
+            .and_then(|e| e.get(k).copied().flatten())
+            .map(|e| e.freq_hz);
+        match (self.end_hz.get(k).copied().flatten(), held) {
+            (Some(end), Some(held)) if held > 0.0 && end > 0.0 => end / held,
+            _ => 1.0,
+        }
+    }
 }

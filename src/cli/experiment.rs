@@ -45,6 +45,10 @@ pub struct ExperimentArgs {
     /// Shaper type (default: the profile's, zv as in the paper).
     #[arg(long)]
     shaper: Option<ShaperKind>,
+    /// Where along each move the map's modes are read: path or end-pose (the paper's);
+    /// default: the profile's [shaping].
+    #[arg(long)]
+    schedule: Option<quell::schedule::Schedule>,
     /// Also sweep a deliberate frequency error (−20 % … +20 %) for ZV, ZVD and EI.
     #[arg(long)]
     robustness: bool,
@@ -54,6 +58,13 @@ pub struct ExperimentArgs {
     /// Print one JSON document instead of tables.
     #[arg(long)]
     json: bool,
+    /// Instead of Table I: N random moves (see README), raw and with every schedule and
+    /// shaper type.
+    #[arg(long, value_name = "N")]
+    random: Option<usize>,
+    /// Seed of the random moves (the same seed, the same moves).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
 }
 
 #[derive(Debug, Serialize)]
@@ -123,6 +134,9 @@ fn measure(
         ExperimentError::Move(m) | ExperimentError::Refine(RefineError::Move(m)) => move_failure(m),
         other => Failure::Runtime(other.into()),
     };
+    if let Some(n) = args.random {
+        return super::random::run(profile, map, policy, rig, n, args.seed, args.json);
+    }
     let progress = super::progress::Progress::new("experiment");
     let mut told = |step: quell::method::experiment::Step| progress.line(&step.to_string());
     table_into(rig, map, policy, &setup, &mut done.rows, &mut told).map_err(failure)?;
@@ -179,10 +193,12 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         Some(path) => MapSource::Given(load_map(path, &profile)?),
         None => MapSource::Survey(plan(&profile, None)?),
     };
-    let policy = Policy::from_profile(&profile.shaping).with_kind(args.shaper);
+    let policy = Policy::from_profile(&profile.shaping)
+        .with_kind(args.shaper)
+        .with_schedule(args.schedule);
     if let (MapSource::Given(map), Some(path)) = (&source, &args.map) {
         for p in &PAPER {
-            quell::schedule::chain_at(map, &p.to_deg, &policy).map_err(|e| {
+            quell::schedule::chain_for(map, &START_DEG, &p.to_deg, &policy).map_err(|e| {
                 bad_input(anyhow::anyhow!(
                     "{}: pose {}: {e}",
                     shown(&path.display().to_string()),

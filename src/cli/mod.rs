@@ -12,6 +12,7 @@ mod notes;
 mod output;
 mod profiles;
 mod progress;
+mod random;
 mod refine;
 mod session;
 mod shaper;

@@ -18,7 +18,7 @@ use quell::method::moves::{Measured, MoveError, MoveSpec, Phase, Residual, execu
 const HEARTBEAT_S: f64 = 5.0;
 use quell::profile::Profile;
 use quell::rig::{ControlStats, JointInfo, Rig, check_goal};
-use quell::schedule::{ChainMode, Policy, chain_at};
+use quell::schedule::{ChainMode, Policy, Schedule, chain_for};
 use quell::shaping::design::EI_DEFAULT_TOLERANCE;
 use quell::shaping::{Impulse, ShaperKind};
 
@@ -42,6 +42,10 @@ pub struct MoveArgs {
     /// Let the map extrapolate however far the target is outside its grid.
     #[arg(long)]
     allow_outside_map: bool,
+    /// Where along the move the map's modes are read: path (each delay at the pose the arm
+    /// holds while it runs) or end-pose (the paper's); default: the profile's [shaping].
+    #[arg(long, requires = "map")]
+    schedule: Option<Schedule>,
     /// Length of the residual window, s (default: the profile's).
     #[arg(long, allow_negative_numbers = true)]
     window: Option<f64>,
@@ -62,6 +66,9 @@ pub(crate) struct ShaperReport {
     /// The modes the chain was designed for, when it came from a map.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modes: Option<Vec<ChainMode>>,
+    /// Where along the move the map was read, when the chain came from one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<Schedule>,
 }
 
 #[derive(Debug, Serialize)]
@@ -157,15 +164,19 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         .recording("--record", record.as_deref())
         .check()?;
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
+    let mut schedule = None;
     let (chain, chain_modes) = match (kind, &args.map) {
         (None, _) => (None, None),
         (Some(kind), Some(path)) => {
             let map = load_map(path, &profile)?;
-            let mut policy = Policy::from_profile(&profile.shaping).with_kind(Some(kind));
+            let mut policy = Policy::from_profile(&profile.shaping)
+                .with_kind(Some(kind))
+                .with_schedule(args.schedule);
             if args.allow_outside_map {
                 policy.margin_deg = None;
             }
-            let scheduled = chain_at(&map, &args.to.0, &policy)
+            schedule = Some(policy.schedule);
+            let scheduled = chain_for(&map, &from_deg, &args.to.0, &policy)
                 .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&path.display().to_string()))))?;
             (Some(scheduled.shaper), Some(scheduled.modes))
         }
@@ -225,6 +236,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
                 impulses: c.impulses().to_vec(),
                 duration_s: c.duration(),
                 modes: chain_modes,
+                schedule,
             }),
             command_end_s: record.command_end_s - record.start_s,
             residual: rig.has_imu().then_some(residual),

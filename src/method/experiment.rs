@@ -9,7 +9,7 @@ use crate::analysis::AnalysisConfig;
 use crate::map::FrequencyMap;
 use crate::method::moves::{MoveError, MoveSpec, Residual, execute, execute_measured, tip_p2p_mm};
 use crate::rig::Rig;
-use crate::schedule::{Policy, ScheduleError, chain_at, chain_of};
+use crate::schedule::{Policy, ScheduleError, chain_at, chain_for, chain_of};
 use crate::shaping::{Shaper, ShaperKind};
 
 /// One of the paper's poses and its Table I row.
@@ -233,7 +233,7 @@ pub fn table_into(
     on_step: &mut dyn FnMut(Step),
 ) -> Result<(), ExperimentError> {
     for p in &PAPER {
-        let chain = chain_at(map, &p.to_deg, policy)?.shaper;
+        let chain = chain_for(map, &START_DEG, &p.to_deg, policy)?.shaper;
         let mv = |shaper| Step::Move {
             pose: p.name,
             shaper,
@@ -422,7 +422,7 @@ pub fn refine_rows_told(
         map.set_correction(refined.correction);
     }
     for row in rows.iter_mut() {
-        let chain = chain_at(map, &row.to_deg, policy)?.shaper;
+        let chain = chain_for(map, &START_DEG, &row.to_deg, policy)?.shaper;
         on_step(Step::Refined { pose: &row.name });
         let refined = residual(rig, &row.to_deg, Some(chain), setup)?;
         row.refined_mm = refined.tip_p2p_mm;

@@ -2,6 +2,7 @@
 //! (`survey`), the paper's experiment (`experiment`) and refining one move from IMU data
 //! (`refine`). Each drives any [`crate::rig::Rig`] and measures from its samples.
 
+pub mod benchmark;
 pub mod experiment;
 pub mod moves;
 pub mod refine;

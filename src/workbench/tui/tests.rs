@@ -13,7 +13,7 @@ use crate::method::survey::{SurveyPlan, run};
 use crate::profile::Profile;
 use crate::rig::sim::SimRig;
 use crate::rig::{Pace, Rig};
-use crate::schedule::chain_at;
+use crate::schedule::chain_for;
 use crate::workbench::theme::{Palette, Theme};
 use crate::workbench::worker::{Event, outcome};
 
@@ -51,7 +51,7 @@ fn after_moves(app: &mut App) {
     let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
     let to: Vec<f64> = app.jog.target_deg.iter().map(|d| d.to_radians()).collect();
     let chain = app.map.as_ref().map(|m| {
-        chain_at(m, &app.jog.target_deg, &app.policy())
+        chain_for(m, &[0.0, 0.0], &app.jog.target_deg, &app.policy())
             .unwrap()
             .shaper
     });
@@ -859,7 +859,7 @@ fn the_jog_panes_chain_follows_the_map_the_target_and_the_shaper_type() {
         app.map
             .as_ref()
             .ok_or(())
-            .map(|m| chain_at(m, &app.jog.target_deg, &app.policy()).unwrap())
+            .map(|m| chain_for(m, &app.pose_deg, &app.jog.target_deg, &app.policy()).unwrap())
     };
     let mut app = app();
     assert!(app.chain().is_err());

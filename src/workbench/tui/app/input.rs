@@ -118,7 +118,8 @@ impl App {
                 let i = all.iter().position(|k| *k == self.jog.kind).unwrap_or(0);
                 self.jog.kind = all[(i + 1) % all.len()];
             }
-            Action::Measure => match self.chain() {
+            // The measurement's moves start at home.
+            Action::Measure => match self.chain_from(&self.profile.home_deg()) {
                 Ok(c) => {
                     let command = Command::Measure {
                         to: self.jog.target_deg.iter().map(|d| d.to_radians()).collect(),

@@ -240,10 +240,15 @@ impl App {
         self.jog.policy(&self.profile)
     }
 
-    /// The chain the map gives at the jog target, or why there is none (cached: see
-    /// [`JogPane::chain`]).
+    /// The chain the map gives for the move from where the arm stands to the jog target (what
+    /// Enter sends), or why there is none (cached: see [`JogPane::chain`]).
     pub fn chain(&self) -> Result<Scheduled, String> {
-        self.jog.chain(self.map.as_ref(), &self.profile)
+        self.chain_from(&self.pose_deg)
+    }
+
+    /// [`App::chain`] for a move that starts at `from_deg`.
+    pub fn chain_from(&self, from_deg: &[f64]) -> Result<Scheduled, String> {
+        self.jog.chain(self.map.as_ref(), &self.profile, from_deg)
     }
 
     /// Arm motion: sent at once on the simulator; on hardware asked first (y / n).

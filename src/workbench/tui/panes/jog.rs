@@ -16,7 +16,7 @@ use super::block;
 use crate::map::FrequencyMap;
 use crate::method::experiment::PAPER;
 use crate::profile::Profile;
-use crate::schedule::{Policy, Scheduled, chain_at};
+use crate::schedule::{Policy, Scheduled, chain_for};
 use crate::shaping::ShaperKind;
 use crate::workbench::tui::app::{App, Pane};
 use crate::workbench::tui::keys::{self, Action};
@@ -59,6 +59,8 @@ pub struct JogPane {
 #[derive(Debug)]
 struct ChainMemo {
     map: Option<FrequencyMap>,
+    /// The start, to a tenth of a degree (the arm's pose jitters by an encoder count).
+    from: Vec<i64>,
     target_deg: Vec<f64>,
     policy: Policy,
     chain: Result<Scheduled, String>,
@@ -102,28 +104,34 @@ impl JogPane {
 
     /// The profile's shaping policy with the shaper type chosen here.
     pub fn policy(&self, profile: &Profile) -> Policy {
-        let mut p = Policy::from_profile(&profile.shaping);
-        p.kind = self.kind;
-        p
+        Policy::from_profile(&profile.shaping).with_kind(Some(self.kind))
     }
 
-    /// The chain `map` gives at the target, or why there is none; worked out again only when
-    /// the map, the target or the policy (the profile's shaping, the type chosen) changed
-    /// since the last time. Raw or shaped does not change it: the pane shows it either way.
+    /// The chain `map` gives for the move from `from_deg` to the target, or why there is
+    /// none; worked out again only when the map, the start, the target or the policy (the
+    /// profile's shaping, the type chosen) changed since the last time. Raw or shaped does not
+    /// change it: the pane shows it either way.
     pub fn chain(
         &self,
         map: Option<&FrequencyMap>,
         profile: &Profile,
+        from_deg: &[f64],
     ) -> Result<Scheduled, String> {
         let policy = self.policy(profile);
+        let from: Vec<i64> = from_deg.iter().map(|d| (d * 10.0).round() as i64).collect();
         let mut memo = self.chain.borrow_mut();
         if let Some(m) = memo.as_ref().filter(|m| {
-            m.policy == policy && m.target_deg == self.target_deg && m.map.as_ref() == map
+            m.policy == policy
+                && m.from == from
+                && m.target_deg == self.target_deg
+                && m.map.as_ref() == map
         }) {
             return m.chain.clone();
         }
         let chain = match map {
-            Some(map) => chain_at(map, &self.target_deg, &policy).map_err(|e| e.to_string()),
+            Some(map) => {
+                chain_for(map, from_deg, &self.target_deg, &policy).map_err(|e| e.to_string())
+            }
             None => Err(format!(
                 "no map yet: survey ({}) or start with --map",
                 keys::hint(Action::Survey)
@@ -131,6 +139,7 @@ impl JogPane {
         };
         memo.insert(ChainMemo {
             map: map.cloned(),
+            from,
             target_deg: self.target_deg.clone(),
             policy,
             chain,

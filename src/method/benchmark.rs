@@ -1,0 +1,235 @@
+//! The random-move benchmark (`quell experiment --random N --seed S`): the paper's Table I is
+//! three moves from one start, but a user's arm makes arbitrary ones. Each random move is made
+//! raw and with every variant asked for (a schedule and a shaper type), and the residuals are
+//! summarised per variant: mean, worst and median reduction, the time penalty, and the move +
+//! settle time against the raw step's.
+
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+
+use crate::map::FrequencyMap;
+use crate::method::experiment::{ExperimentError, Setup};
+use crate::method::moves::{MoveSpec, Residual, execute_measured};
+use crate::rig::{JointInfo, Rig};
+use crate::schedule::{Policy, Schedule, chain_for};
+use crate::shaping::ShaperKind;
+
+/// The box random moves are drawn in, degrees (the paper's poses lie in it), within each
+/// joint's limits.
+pub const BOX_DEG: (f64, f64) = (0.0, 90.0);
+/// Least travel of a random move on at least one joint, degrees: a smaller one barely rings.
+pub const MIN_TRAVEL_DEG: f64 = 15.0;
+
+/// One point-to-point move, degrees.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RandomMove {
+    pub from_deg: Vec<f64>,
+    pub to_deg: Vec<f64>,
+}
+
+/// `n` random moves for `joints`, the same for the same `seed`: start and target uniform in
+/// [`BOX_DEG`] (within the limits), at least [`MIN_TRAVEL_DEG`] on one joint, whole tenths
+/// of a degree (so that a report's poses can be typed back in).
+pub fn random_moves(joints: &[JointInfo], n: usize, seed: u64) -> Vec<RandomMove> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let bounds: Vec<(f64, f64)> = joints
+        .iter()
+        .map(|j| {
+            let (lo, hi) = (j.min_rad.to_degrees(), j.max_rad.to_degrees());
+            let (a, b) = (BOX_DEG.0.max(lo), BOX_DEG.1.min(hi));
+            if a < b { (a, b) } else { (lo, hi) }
+        })
+        .collect();
+    let draw = |rng: &mut Xoshiro256PlusPlus| -> Vec<f64> {
+        bounds
+            .iter()
+            .map(|&(lo, hi)| ((rng.random_range(lo..=hi) * 10.0).round() / 10.0).clamp(lo, hi))
+            .collect()
+    };
+    let mut out = Vec::with_capacity(n);
+    // Bounded: a joint range too small for the least travel still ends.
+    for _ in 0..n.saturating_mul(1000) {
+        if out.len() == n {
+            break;
+        }
+        let from = draw(&mut rng);
+        let to = draw(&mut rng);
+        let travel = from
+            .iter()
+            .zip(&to)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        if travel >= MIN_TRAVEL_DEG {
+            out.push(RandomMove {
+                from_deg: from,
+                to_deg: to,
+            });
+        }
+    }
+    out
+}
+
+/// A way of shaping the moves: where the modes are read and which shaper.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Variant {
+    pub schedule: Schedule,
+    pub shaper: ShaperKind,
+}
+
+/// One shaped move of a variant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Shaped {
+    pub variant: Variant,
+    pub residual: Residual,
+    /// By the truth channel where there is one, else by the IMU, %.
+    pub reduction_pct: Option<f64>,
+    /// By the IMU alone, %.
+    pub imu_reduction_pct: Option<f64>,
+    pub time_penalty_s: f64,
+}
+
+/// One random move: raw, then each variant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MoveResult {
+    #[serde(flatten)]
+    pub motion: RandomMove,
+    pub raw: Residual,
+    pub shaped: Vec<Shaped>,
+}
+
+/// A variant over all moves.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub variant: Variant,
+    pub moves: usize,
+    pub mean_reduction_pct: f64,
+    pub worst_reduction_pct: f64,
+    pub median_reduction_pct: f64,
+    /// The same by the IMU alone.
+    pub imu_mean_reduction_pct: f64,
+    pub mean_time_penalty_s: f64,
+    /// Median of move + settle time (from the command's start), s: shaped and raw.
+    pub median_settle_s: Option<f64>,
+    pub raw_median_settle_s: Option<f64>,
+}
+
+/// Makes every move raw and with every variant, telling `on_move` each result as it is
+/// measured (a failure keeps what was finished in `out`).
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the experiment's inputs, each its own"
+)]
+pub fn run_into(
+    rig: &mut dyn Rig,
+    map: &FrequencyMap,
+    policy: &Policy,
+    setup: &Setup,
+    moves: &[RandomMove],
+    variants: &[Variant],
+    out: &mut Vec<MoveResult>,
+    on_move: &mut dyn FnMut(usize, &MoveResult),
+) -> Result<(), ExperimentError> {
+    for (i, m) in moves.iter().enumerate() {
+        let raw = measure(rig, m, None, setup)?;
+        let mut shaped = Vec::with_capacity(variants.len());
+        for &variant in variants {
+            let policy = Policy {
+                kind: variant.shaper,
+                schedule: variant.schedule,
+                ..*policy
+            };
+            let chain = chain_for(map, &m.from_deg, &m.to_deg, &policy)?.shaper;
+            let time_penalty_s = chain.duration();
+            let residual = measure(rig, m, Some(chain), setup)?;
+            let truth = reduction(raw.tip_p2p_mm, residual.tip_p2p_mm);
+            let imu = reduction(raw.imu_tip_p2p_mm, residual.imu_tip_p2p_mm);
+            shaped.push(Shaped {
+                variant,
+                reduction_pct: truth.or(imu),
+                imu_reduction_pct: imu,
+                residual,
+                time_penalty_s,
+            });
+        }
+        out.push(MoveResult {
+            motion: m.clone(),
+            raw,
+            shaped,
+        });
+        if let Some(last) = out.last() {
+            on_move(i, last);
+        }
+    }
+    Ok(())
+}
+
+fn measure(
+    rig: &mut dyn Rig,
+    m: &RandomMove,
+    shaper: Option<crate::shaping::Shaper>,
+    setup: &Setup,
+) -> Result<Residual, ExperimentError> {
+    let spec = MoveSpec {
+        from: m.from_deg.iter().map(|d| d.to_radians()).collect(),
+        to: m.to_deg.iter().map(|d| d.to_radians()).collect(),
+        shaper,
+        window_s: setup.window_s,
+        control_rate_hz: setup.control_rate_hz,
+    };
+    let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
+    Ok(measured.residual)
+}
+
+fn reduction(raw: Option<f64>, shaped: Option<f64>) -> Option<f64> {
+    raw.zip(shaped)
+        .filter(|(r, _)| *r > 0.0)
+        .map(|(r, s)| 100.0 * (1.0 - s / r))
+}
+
+/// Each variant's figures over `results`.
+pub fn summarise(results: &[MoveResult], variants: &[Variant]) -> Vec<Summary> {
+    variants
+        .iter()
+        .enumerate()
+        .map(|(v, &variant)| {
+            let shaped: Vec<&Shaped> = results.iter().filter_map(|r| r.shaped.get(v)).collect();
+            let reductions: Vec<f64> = shaped.iter().filter_map(|s| s.reduction_pct).collect();
+            let imu: Vec<f64> = shaped.iter().filter_map(|s| s.imu_reduction_pct).collect();
+            let settle: Vec<f64> = shaped.iter().filter_map(|s| s.residual.settle_s).collect();
+            let raw_settle: Vec<f64> = results.iter().filter_map(|r| r.raw.settle_s).collect();
+            Summary {
+                variant,
+                moves: shaped.len(),
+                mean_reduction_pct: mean(&reductions),
+                worst_reduction_pct: reductions.iter().copied().fold(f64::NAN, f64::min),
+                median_reduction_pct: median(&reductions).unwrap_or(f64::NAN),
+                imu_mean_reduction_pct: mean(&imu),
+                mean_time_penalty_s: mean(
+                    &shaped.iter().map(|s| s.time_penalty_s).collect::<Vec<_>>(),
+                ),
+                median_settle_s: median(&settle),
+                raw_median_settle_s: median(&raw_settle),
+            }
+        })
+        .collect()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+fn median(v: &[f64]) -> Option<f64> {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => v.get(n / 2).copied(),
+        _ => Some(0.5 * (v.get(n / 2 - 1)? + v.get(n / 2)?)),
+    }
+}
