@@ -39,6 +39,7 @@ fn record_session(path: &std::path::Path, minutes: usize) {
             shaper: None,
             window_s: 8.0,
             control_rate_hz: 200.0,
+            limits: None,
         };
         execute(&mut rig, &spec).unwrap();
     }

@@ -32,6 +32,7 @@ fn workbench() -> (App, Vec<quell::rig::Sample>) {
         shaper: None,
         window_s: 8.0,
         control_rate_hz: 200.0,
+        limits: None,
     };
     let record = execute(&mut rig, &spec).unwrap();
     app.event(Event::Samples(record.samples.clone()));

@@ -364,6 +364,72 @@ fn move_raw_then_shaped_by_the_oracle() {
 }
 
 #[test]
+fn a_move_with_velocity_and_acceleration_limits_is_a_shaped_trapezoid() {
+    let oracle = json_of(&["sim", "modes", "--at", "75,60"]);
+    let freqs: Vec<String> = oracle["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["freq_hz"].as_f64().unwrap().to_string())
+        .collect();
+    let limited = ["--to", "75,60", "--vmax", "90", "--amax", "360"];
+    let step = json_of(&["move", "--to", "75,60"]);
+    let raw = json_of(&[&["move"][..], &limited].concat());
+    let out = quell()
+        .args(
+            [
+                &["move"][..],
+                &limited,
+                &["--freq", &freqs.join(","), "--json"],
+            ]
+            .concat(),
+        )
+        .assert()
+        .success();
+    let shaped: Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let mm = |v: &Value| v["residual"]["tip_p2p_mm"].as_f64().unwrap();
+    // 75° at 90 °/s and 360 °/s²: 0.25 s up, 0.58 s at speed, 0.25 s down.
+    let motion = &shaped["motion"];
+    assert!(
+        (motion["duration_s"].as_f64().unwrap() - 1.0833).abs() < 1e-3,
+        "{motion}"
+    );
+    assert!(raw["command_end_s"].as_f64().unwrap() > 1.0, "{raw}");
+    // The profile itself rings less than a full-speed step, and shaping it rings less again.
+    assert!(mm(&raw) < 0.6 * mm(&step), "{} vs {}", mm(&raw), mm(&step));
+    assert!(
+        mm(&shaped) < 0.5 * mm(&raw),
+        "{} vs {}",
+        mm(&shaped),
+        mm(&raw)
+    );
+    // Its timing sits near the elbow mode (t_acc + t_cruise = 0.83 s: zeros at 1.2, 2.4,
+    // 3.6 Hz), and the report says so.
+    let ratios: Vec<f64> = motion["profile_vibration"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["ratio"].as_f64().unwrap())
+        .collect();
+    assert_eq!(ratios.len(), freqs.len());
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert_eq!(
+        ratios.iter().any(|r| *r < 0.1),
+        stderr.contains("the profile's own timing places a zero near mode"),
+        "{ratios:?} {stderr}"
+    );
+    fails_with(
+        &["move", "--to", "5,5", "--vmax", "0", "--amax", "10"],
+        "--vmax must be above 0",
+    );
+    let out = quell()
+        .args(["move", "--to", "5,5", "--vmax", "10"])
+        .assert()
+        .code(2);
+    assert!(String::from_utf8_lossy(&out.get_output().stderr).contains("--amax"));
+}
+
+#[test]
 fn move_refuses_bad_requests_with_exit_2() {
     fails_with(
         &["move", "--to", "120,0"],

@@ -37,6 +37,7 @@ fn measured(
         shaper,
         window_s: profile.analysis.window_s,
         control_rate_hz: profile.control.rate_hz,
+        limits: None,
     };
     let record = execute(rig, &spec).unwrap();
     let rate = rig.sample_rate_hz();
@@ -169,6 +170,7 @@ fn a_settling_the_window_cannot_tell_is_watched_for() {
             shaper: None,
             window_s,
             control_rate_hz: profile.control.rate_hz,
+            limits: None,
         };
         let mut phases = Vec::new();
         let m = execute_measured(
@@ -316,6 +318,7 @@ fn the_workbench_reduction_comes_from_the_imu_without_truth() {
             shaper: shaper.clone(),
             window_s: p.analysis.window_s,
             control_rate_hz: p.control.rate_hz,
+            limits: None,
         };
         let record = execute(&mut rig, &spec).unwrap();
         let o = outcome(&record, &to, shaper.as_ref(), &p, rig.sample_rate_hz());

@@ -29,6 +29,7 @@ fn raw_and_shaped(from: [f64; 2], to: [f64; 2]) -> (f64, f64) {
             shaper,
             window_s: 4.0,
             control_rate_hz: profile.control.rate_hz,
+            limits: None,
         };
         let record = execute(&mut rig, &spec).unwrap();
         let rate = rig.sample_rate_hz();

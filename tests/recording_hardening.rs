@@ -419,6 +419,7 @@ fn record_intact(path: &Path, nan: bool) {
         shaper: None,
         window_s: 1.0,
         control_rate_hz: 200.0,
+        limits: None,
     };
     let mut record = execute(&mut rig, &spec).unwrap();
     if nan {

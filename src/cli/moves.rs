@@ -46,6 +46,23 @@ pub struct MoveArgs {
     /// holds while it runs) or end-pose (the paper's); default: the profile's [shaping].
     #[arg(long, requires = "map")]
     schedule: Option<Schedule>,
+    /// Limit the joints' velocity, °/s (with --amax): a trapezoidal profile instead of a
+    /// full-speed step, the joints arriving together, shaped the same way.
+    #[arg(
+        long,
+        value_name = "DEG_S",
+        requires = "amax",
+        allow_negative_numbers = true
+    )]
+    vmax: Option<f64>,
+    /// Limit the joints' acceleration, °/s² (with --vmax).
+    #[arg(
+        long,
+        value_name = "DEG_S2",
+        requires = "vmax",
+        allow_negative_numbers = true
+    )]
+    amax: Option<f64>,
     /// Length of the residual window, s (default: the profile's).
     #[arg(long, allow_negative_numbers = true)]
     window: Option<f64>,
@@ -77,6 +94,9 @@ struct Report {
     from_deg: Vec<f64>,
     to_deg: Vec<f64>,
     shaper: Option<ShaperReport>,
+    /// The velocity and acceleration limits and the profile they make, when given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    motion: Option<MotionReport>,
     /// From the step to the end of the command (shaper delay and servo travel), s.
     command_end_s: f64,
     /// `None` without an IMU: there is nothing to analyse.
@@ -91,6 +111,27 @@ struct Report {
     #[serde(skip_serializing_if = "Option::is_none")]
     sim_speed_x: Option<f64>,
 }
+
+#[derive(Debug, Serialize)]
+struct MotionReport {
+    vmax_dps: f64,
+    amax_dps2: f64,
+    /// How long the commanded profile lasts (before the chain's delay), s.
+    duration_s: f64,
+    /// Each mode of the chain (from the map or --freq): the share of a step's vibration the
+    /// profile alone leaves it (0 on one of the profile's own zeros).
+    profile_vibration: Vec<ProfileVibration>,
+}
+
+#[derive(Debug, Serialize)]
+struct ProfileVibration {
+    freq_hz: f64,
+    ratio: f64,
+}
+
+/// Below this share of a step's vibration, the profile's timing is said to place a zero on the
+/// mode itself.
+const PROFILE_ZERO: f64 = 0.1;
 
 /// The shaper type asked for: `None` for a raw step.
 fn shaper_kind(args: &MoveArgs, profile: &Profile) -> Result<Option<ShaperKind>, Failure> {
@@ -185,19 +226,59 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             None,
         ),
     };
+    let limits = match args.vmax.zip(args.amax) {
+        Some((v, a)) => {
+            Some(quell::method::motion::Limits::from_deg(v, a).map_err(|e| bad_input(anyhow!(e)))?)
+        }
+        None => None,
+    };
     let spec = MoveSpec {
         from: from_deg.iter().map(|d| d.to_radians()).collect(),
         to: args.to.radians(),
         shaper: chain.clone(),
         window_s,
         control_rate_hz: profile.control.rate_hz,
+        limits,
     };
+    let motion = limits.map(|l| {
+        let m = quell::method::motion::Motion::new(&spec.from, &spec.to, Some(l));
+        let freqs: Vec<f64> = match &chain_modes {
+            Some(modes) => modes.iter().map(|m| m.freq_hz).collect(),
+            None => args.modes.freq.clone(),
+        };
+        MotionReport {
+            vmax_dps: l.vmax_rad_s.to_degrees(),
+            amax_dps2: l.amax_rad_s2.to_degrees(),
+            duration_s: m.duration_s(),
+            profile_vibration: freqs
+                .into_iter()
+                .map(|f| ProfileVibration {
+                    freq_hz: f,
+                    ratio: m.vibration_ratio(f),
+                })
+                .collect(),
+        }
+    });
     // A refused chain or rate fails here, before the rig is opened (torque on), not on it.
     spec.check().map_err(move_failure)?;
     let mut rig = Session::open(&profile, record.as_deref())?;
     let wall = Instant::now();
     let rig_start = rig.now();
     let progress = super::progress::Progress::new("move");
+    for (k, v) in motion
+        .iter()
+        .flat_map(|m| m.profile_vibration.iter().enumerate())
+    {
+        if v.ratio < PROFILE_ZERO {
+            progress.line(&format!(
+                "the profile's own timing places a zero near mode {} ({:.2} Hz): alone it \
+                 leaves {:.1} % of a step's vibration there",
+                k + 1,
+                v.freq_hz,
+                100.0 * v.ratio
+            ));
+        }
+    }
     let analysis = profile.analysis_config();
     // Settling on hardware waits for stillness, up to a minute: a line every few seconds
     // says it is still waiting, and for how long at most.
@@ -238,6 +319,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
                 modes: chain_modes,
                 schedule,
             }),
+            motion,
             command_end_s: record.command_end_s - record.start_s,
             residual: rig.has_imu().then_some(residual),
             control: rig.control_stats(),

@@ -176,6 +176,7 @@ fn measure(
         shaper,
         window_s: setup.window_s,
         control_rate_hz: setup.control_rate_hz,
+        limits: None,
     };
     let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
     Ok(measured.residual)

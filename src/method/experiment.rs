@@ -120,6 +120,7 @@ fn spec(to_deg: &[f64], shaper: Option<Shaper>, setup: &Setup) -> MoveSpec {
         shaper,
         window_s: setup.window_s,
         control_rate_hz: setup.control_rate_hz,
+        limits: None,
     }
 }
 

@@ -48,6 +48,8 @@ pub struct MoveSpec {
     pub window_s: f64,
     /// Rate at which goals are streamed, Hz.
     pub control_rate_hz: f64,
+    /// Velocity and acceleration limits (a trapezoidal profile); `None`: a full-speed step.
+    pub limits: Option<crate::method::motion::Limits>,
 }
 
 /// What happened.
@@ -249,15 +251,21 @@ pub fn execute_phased(
             Ok(f)
         })
         .collect::<Result<_, MoveError>>()?;
-    // Stream the shaped step until every impulse has arrived, then hold the target exactly.
-    let ticks = filters[0].latency_samples() + 1;
+    // Stream the shaped step (or profile) until every impulse has arrived, then hold the
+    // target exactly.
+    let motion = crate::method::motion::Motion::new(&spec.from, &spec.to, spec.limits);
+    let ticks = filters[0].latency_samples() + (motion.duration_s() / dt).ceil() as usize + 1;
     phase(Phase::Streaming {
         duration_s: ticks as f64 * dt,
     });
     let mut goal = vec![0.0; spec.to.len()];
     for k in 0..ticks {
-        for (g, (f, &target)) in goal.iter_mut().zip(filters.iter_mut().zip(&spec.to)) {
-            *g = f.push(target);
+        let along = motion.fraction(k as f64 * dt);
+        for (g, (f, (&from, &to))) in goal
+            .iter_mut()
+            .zip(filters.iter_mut().zip(spec.from.iter().zip(&spec.to)))
+        {
+            *g = f.push(from + along * (to - from));
         }
         rig.command(&goal)?;
         step(rig, start_s + (k + 1) as f64 * dt, &mut samples)?;

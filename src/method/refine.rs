@@ -158,6 +158,7 @@ pub fn refine(
             shaper: Some(chain_of(policy.kind, &pairs, policy.ei_tolerance)?),
             window_s: setup.window_s,
             control_rate_hz: setup.control_rate_hz,
+            limits: None,
         };
         // A window that lost IMU samples scores what was filled in: that trial is made
         // again once, and counted.

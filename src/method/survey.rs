@@ -264,6 +264,7 @@ fn visit_nodes(
             shaper: None,
             window_s: plan.window_s,
             control_rate_hz: plan.control_rate_hz,
+            limits: None,
         };
         // A window that lost IMU samples is measured once more; if it loses them again, the
         // node is kept and marked.

@@ -392,6 +392,7 @@ mod tests {
             shaper: None,
             window_s: 2.0,
             control_rate_hz: 200.0,
+            limits: None,
         };
         let record = execute(&mut rig, &spec).unwrap();
         let mut r = Recorder::create(path, "sim", crate::profile::BUILTIN_SIM, 200.0).unwrap();

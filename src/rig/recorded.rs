@@ -150,6 +150,7 @@ mod tests {
             shaper: None,
             window_s: 1.0,
             control_rate_hz: 200.0,
+            limits: None,
         };
         let record = execute(&mut rig, &spec).unwrap();
         assert!(record.samples.len() > 100, "the move and its window");

@@ -39,7 +39,7 @@ pub struct Trapezoid {
 
 impl Trapezoid {
     /// (time spent accelerating, time at cruise, peak velocity) for this move.
-    fn phases(&self) -> (f64, f64, f64) {
+    pub fn phases(&self) -> (f64, f64, f64) {
         let distance = (self.to - self.from).abs();
         let (v, a) = (self.v_max.abs(), self.a_max.abs());
         if distance == 0.0 || v == 0.0 || a == 0.0 {

@@ -497,6 +497,7 @@ mod tests {
                 shaper: shaper.clone(),
                 window_s: 2.0,
                 control_rate_hz: 200.0,
+                limits: None,
             };
             let record = crate::method::moves::execute(&mut rig, &spec).unwrap();
             let fs = rig.sample_rate_hz();
@@ -509,6 +510,7 @@ mod tests {
             shaper: None,
             window_s: 4.0,
             control_rate_hz: 200.0,
+            limits: None,
         };
         let analysis = profile.analysis_config();
         let m = crate::method::moves::execute_measured(
@@ -674,6 +676,7 @@ mod tests {
             shaper: None,
             window_s: 2.0,
             control_rate_hz: 200.0,
+            limits: None,
         };
         crate::method::moves::execute(&mut rig, &spec).unwrap();
         rig.finish().unwrap().unwrap();

@@ -545,6 +545,7 @@ impl Job {
             shaper: shaper.clone(),
             window_s: self.profile.analysis.window_s,
             control_rate_hz: self.profile.control.rate_hz,
+            limits: None,
         };
         let (events, stop) = (self.events.clone(), self.stop.clone());
         let shaped = spec.shaper.is_some();

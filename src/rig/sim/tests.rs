@@ -300,6 +300,7 @@ fn a_blown_up_integration_fails_the_move_instead_of_reporting_nonsense() {
         shaper: None,
         window_s: 2.0,
         control_rate_hz: 200.0,
+        limits: None,
     };
     let e = crate::method::moves::execute(&mut rig, &spec).unwrap_err();
     assert!(!e.is_bad_input(), "{e}");

@@ -62,6 +62,7 @@ fn after_moves(app: &mut App) {
             shaper: shaper.clone(),
             window_s: 4.0,
             control_rate_hz: p.control.rate_hz,
+            limits: None,
         };
         let record = execute(&mut rig, &spec).unwrap();
         app.event(Event::Samples(record.samples.clone()));

@@ -1,0 +1,155 @@
+//! How a move travels: the paper's full-speed step, or as users command moves, with velocity
+//! and acceleration limits (`--vmax`, `--amax`): a trapezoidal velocity profile, the joints
+//! synchronised so that they arrive together, shaped the same way (the chain is applied to the
+//! profile, as to the step).
+//!
+//! A profile's own timing also filters: its velocity is a rectangle of the acceleration time
+//! convolved with one of the acceleration plus cruise time, so an undamped mode at f is left
+//! with |sinc(f·t_acc) · sinc(f·(t_acc + t_cruise))| of a step's vibration, which is zero
+//! where f is a multiple of 1/t_acc or 1/(t_acc + t_cruise): a profile timed so places a zero
+//! on that mode itself ([`Motion::vibration_ratio`]).
+
+use crate::shaping::{Reference, Trapezoid};
+
+/// The largest limits accepted, deg/s and deg/s²: beyond them a servo is at full speed anyway
+/// (an XH540 turns at about 300 °/s unloaded).
+pub const MAX_VMAX_DEG_S: f64 = 3600.0;
+pub const MAX_AMAX_DEG_S2: f64 = 1.0e6;
+
+/// Velocity and acceleration limits of a move, per joint, rad/s and rad/s².
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Limits {
+    pub vmax_rad_s: f64,
+    pub amax_rad_s2: f64,
+}
+
+impl Limits {
+    /// From degrees, checked: both positive and finite, within the bounds.
+    pub fn from_deg(vmax_deg_s: f64, amax_deg_s2: f64) -> Result<Self, String> {
+        for (name, v, max, unit) in [
+            ("--vmax", vmax_deg_s, MAX_VMAX_DEG_S, "°/s"),
+            ("--amax", amax_deg_s2, MAX_AMAX_DEG_S2, "°/s²"),
+        ] {
+            if !(v > 0.0 && v <= max) {
+                return Err(format!(
+                    "{name} must be above 0 and at most {max} {unit}, got {}",
+                    crate::shaping::show(v)
+                ));
+            }
+        }
+        Ok(Self {
+            vmax_rad_s: vmax_deg_s.to_radians(),
+            amax_rad_s2: amax_deg_s2.to_radians(),
+        })
+    }
+}
+
+/// The fraction of the way a move has gone, over time from its start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Motion {
+    /// All of it at once (the servos then travel at full speed).
+    Step,
+    /// A trapezoid from 0 to 1: the joint that travels furthest at the limits, the others
+    /// scaled to arrive with it.
+    Limited(Trapezoid),
+}
+
+impl Motion {
+    /// The motion from `from` to `to` (rad) under `limits` (a step without).
+    pub fn new(from: &[f64], to: &[f64], limits: Option<Limits>) -> Self {
+        let travel = from
+            .iter()
+            .zip(to)
+            .map(|(a, b)| (b - a).abs())
+            .fold(0.0, f64::max);
+        match limits {
+            Some(l) if travel > 0.0 => Motion::Limited(Trapezoid {
+                t0: 0.0,
+                from: 0.0,
+                to: 1.0,
+                v_max: l.vmax_rad_s / travel,
+                a_max: l.amax_rad_s2 / travel,
+            }),
+            _ => Motion::Step,
+        }
+    }
+
+    /// The fraction of the way at `t` s from the start (1 from the start on for a step).
+    pub fn fraction(&self, t: f64) -> f64 {
+        match self {
+            Motion::Step => 1.0,
+            Motion::Limited(p) => p.value(t),
+        }
+    }
+
+    /// How long the commanded profile lasts, s (0 for a step).
+    pub fn duration_s(&self) -> f64 {
+        match self {
+            Motion::Step => 0.0,
+            Motion::Limited(p) => p.duration(),
+        }
+    }
+
+    /// The share of a step's vibration an undamped mode at `freq_hz` is left with by the
+    /// profile alone (1 for a step; 0 on one of the profile's own zeros).
+    pub fn vibration_ratio(&self, freq_hz: f64) -> f64 {
+        let Motion::Limited(p) = self else { return 1.0 };
+        let (t_acc, t_cruise, _) = p.phases();
+        sinc(freq_hz * t_acc) * sinc(freq_hz * (t_acc + t_cruise))
+    }
+}
+
+/// |sin(πx) / (πx)|.
+fn sinc(x: f64) -> f64 {
+    let px = std::f64::consts::PI * x;
+    if px.abs() < 1e-9 {
+        1.0
+    } else {
+        (px.sin() / px).abs()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_joints_arrive_together_within_the_limits() {
+        let l = Limits::from_deg(90.0, 360.0).unwrap();
+        let (from, to) = ([0.0, 0.0], [90f64.to_radians(), 30f64.to_radians()]);
+        let m = Motion::new(&from, &to, Some(l));
+        // 90° at 90 °/s and 360 °/s²: 0.25 s up, 0.75 s cruise, 0.25 s down.
+        assert!((m.duration_s() - 1.25).abs() < 1e-12, "{}", m.duration_s());
+        assert_eq!(m.fraction(0.0), 0.0);
+        assert!((m.fraction(1.25) - 1.0).abs() < 1e-12);
+        let dt = 1e-3;
+        let fastest = (0..1250)
+            .map(|k| (m.fraction((k + 1) as f64 * dt) - m.fraction(k as f64 * dt)) / dt)
+            .fold(0.0, f64::max);
+        // The long joint at its limit, the short one at a third of it.
+        assert!((fastest * 90.0 - 90.0).abs() < 0.5, "{}", fastest * 90.0);
+    }
+
+    #[test]
+    fn a_profile_timed_on_a_mode_leaves_it_still() {
+        let l = Limits::from_deg(90.0, 360.0).unwrap();
+        let m = Motion::new(&[0.0], &[90f64.to_radians()], Some(l));
+        // t_acc = 0.25 s: zeros at 4, 8 Hz; t_acc + t_cruise = 1 s: zeros at 1, 2, 3 Hz.
+        for f in [1.0, 2.0, 4.0, 8.0] {
+            assert!(
+                m.vibration_ratio(f) < 1e-12,
+                "{f} Hz: {}",
+                m.vibration_ratio(f)
+            );
+        }
+        assert!(m.vibration_ratio(1.5) > 0.01);
+        assert_eq!(Motion::Step.vibration_ratio(1.0), 1.0);
+    }
+
+    #[test]
+    fn limits_out_of_bounds_are_refused() {
+        for (v, a) in [(0.0, 10.0), (10.0, -1.0), (f64::NAN, 1.0), (1e9, 1.0)] {
+            assert!(Limits::from_deg(v, a).is_err(), "{v} {a}");
+        }
+    }
+}
