@@ -271,7 +271,7 @@ impl Player {
                 Ok(Command::Quit) | Err(RecvTimeoutError::Disconnected) => return,
                 Ok(Command::Playback(p)) => self.playback(p),
                 Ok(Command::Stop) => self.paused = true,
-                Ok(Command::Record(_)) => {
+                Ok(Command::Record(_) | Command::RecordNew) => {
                     self.send(Event::Error("replay: this is a recording already".into()))
                 }
                 Ok(

@@ -47,6 +47,9 @@ pub enum Command {
     Stop,
     /// Start recording to this file, or (`None`) stop.
     Record(Option<std::path::PathBuf>),
+    /// Start recording to a new file under `recordings/`, named when the recording starts (so
+    /// that a start refused, in a replay say, leaves no empty file behind).
+    RecordNew,
     /// Pause, step, speed (a replay).
     Playback(Playback),
     Quit,
@@ -284,6 +287,7 @@ impl Job {
                 Ok(Command::Quit) => return self.record(None),
                 Ok(Command::Stop) => self.stop(),
                 Ok(Command::Record(to)) => self.record(to),
+                Ok(Command::RecordNew) => self.record_new(),
                 Ok(command) => {
                     if !self.job(command) {
                         return self.record(None);
@@ -355,6 +359,16 @@ impl Job {
                     self.send(Event::Error(e.to_string()));
                 }
             }
+        }
+    }
+
+    /// [`Command::RecordNew`]: a recording under a new default name; the name reserved is
+    /// given back when the recording cannot start there.
+    fn record_new(&mut self) {
+        let path = crate::recording::default_path();
+        self.record(Some(path.clone()));
+        if !self.rig.is_recording() {
+            let _ = std::fs::remove_file(&path);
         }
     }
 
@@ -510,7 +524,7 @@ impl Job {
             }
             Command::Playback(_) => Ok(Event::Error("not a replay".into())),
             // `run` takes these itself and never passes them here.
-            Command::Stop | Command::Record(_) | Command::Quit => return true,
+            Command::Stop | Command::Record(_) | Command::RecordNew | Command::Quit => return true,
         };
         self.check_recording();
         match result {

@@ -197,11 +197,17 @@ fn keys_do_what_the_help_says() {
         app.outbox.pop(),
         Some(crate::workbench::worker::Command::Stop)
     ));
+    // The worker names the file when the recording starts: the key creates none.
+    let before = std::fs::read_dir("recordings").map_or(0, |d| d.count());
     key(&mut app, KeyCode::Char('r'));
     assert!(matches!(
         app.outbox.pop(),
-        Some(crate::workbench::worker::Command::Record(Some(_)))
+        Some(crate::workbench::worker::Command::RecordNew)
     ));
+    assert_eq!(
+        std::fs::read_dir("recordings").map_or(0, |d| d.count()),
+        before
+    );
     app.event(Event::Recording(Some("recordings/x.mcap".into())));
     assert!(app.recording && screen(&app, 160, 48).contains("● rec"));
     key(&mut app, KeyCode::Char('r'));

@@ -153,8 +153,11 @@ impl App {
                 self.motion(question, vec![Command::Survey(plan)], None);
             }
             Action::Record => {
-                let to = (!self.recording).then(crate::recording::default_path);
-                self.outbox.push(Command::Record(to));
+                self.outbox.push(if self.recording {
+                    Command::Record(None)
+                } else {
+                    Command::RecordNew
+                });
             }
             // The focused pane's bindings come through `pane_act` (see `key`).
             _ => {}
