@@ -168,7 +168,7 @@ impl App {
                     .tip_p2p_mm
                     .map_or(String::new(), |t| format!(", truth {t:.1} mm"))
             ),
-            None if self.profile.imu.kind == crate::profile::ImuKind::None => {
+            None if !self.profile.has_imu() => {
                 "move done (no IMU: nothing measured)".into()
             }
             None => format!(
