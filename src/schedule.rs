@@ -270,6 +270,40 @@ pub fn chain_along(
     policy: &Policy,
 ) -> Result<Scheduled, ScheduleError> {
     let end = chain_at(map, to_deg, policy)?;
+    Ok(Scheduled {
+        shaper: design_along(map, from_deg, to_deg, policy, &end.modes)?,
+        modes: end.modes,
+    })
+}
+
+/// The chain for `modes` (as [`chain_at`] gives them at the end pose, or a refinement's trial
+/// of them) on a move from `from_deg` to `to_deg`, by the policy's schedule: at the end pose
+/// as they are, or along the path ([`chain_along`]).
+pub fn design_for(
+    map: &FrequencyMap,
+    from_deg: &[f64],
+    to_deg: &[f64],
+    policy: &Policy,
+    modes: &[ChainMode],
+) -> Result<Shaper, ScheduleError> {
+    match policy.schedule {
+        Schedule::EndPose => {
+            let pairs: Vec<(f64, f64)> = modes.iter().map(|m| (m.freq_hz, m.zeta)).collect();
+            chain_of(policy.kind, &pairs, policy.ei_tolerance)
+        }
+        Schedule::Path => design_along(map, from_deg, to_deg, policy, modes),
+    }
+}
+
+/// [`chain_along`]'s design for given end-pose `modes` (the map's modes with an estimate at
+/// the end, in order).
+fn design_along(
+    map: &FrequencyMap,
+    from_deg: &[f64],
+    to_deg: &[f64],
+    policy: &Policy,
+    modes: &[ChainMode],
+) -> Result<Shaper, ScheduleError> {
     if from_deg.len() != to_deg.len() {
         return Err(ScheduleError::Map(MapError::Mismatch(format!(
             "start has {} joints, target {}",
@@ -288,8 +322,10 @@ pub fn chain_along(
         to_deg,
         end_hz: at_end.iter().map(|e| e.map(|e| e.freq_hz)).collect(),
     };
-    let shapers = end
-        .modes
+    if modes.len() > crate::shaping::MAX_CHAIN_MODES {
+        return Err(ScheduleError::Chain(ShaperError::TooManyModes(modes.len())));
+    }
+    let shapers = modes
         .iter()
         .zip(&estimated)
         .enumerate()
@@ -307,10 +343,7 @@ pub fn chain_along(
             path.warp(&at_end, k).map_err(ScheduleError::Chain)
         })
         .collect::<Result<Vec<_>, _>>()?;
-    Ok(Scheduled {
-        shaper: Shaper::chain(&shapers).map_err(ScheduleError::Chain)?,
-        modes: end.modes,
-    })
+    Shaper::chain(&shapers).map_err(ScheduleError::Chain)
 }
 
 /// A move's path through the map.

@@ -9,7 +9,7 @@ use crate::analysis::AnalysisConfig;
 use crate::map::FrequencyMap;
 use crate::method::moves::{MoveError, MoveSpec, Residual, execute, execute_measured, tip_p2p_mm};
 use crate::rig::Rig;
-use crate::schedule::{Policy, ScheduleError, chain_at, chain_for, chain_of};
+use crate::schedule::{ChainMode, Policy, ScheduleError, chain_at, chain_for, design_for};
 use crate::shaping::{Shaper, ShaperKind};
 
 /// One of the paper's poses and its Table I row.
@@ -337,12 +337,16 @@ pub fn robustness_into(
             let mut reductions = Vec::new();
             let mut truth = Vec::new();
             for (p, raw) in PAPER.iter().zip(&raw) {
-                let modes = chain_at(map, &p.to_deg, policy)?.modes;
-                let pairs: Vec<(f64, f64)> = modes
+                let modes: Vec<ChainMode> = chain_at(map, &p.to_deg, policy)?
+                    .modes
                     .iter()
-                    .map(|m| (m.freq_hz * (1.0 + e / 100.0), m.zeta))
+                    .map(|m| ChainMode {
+                        freq_hz: m.freq_hz * (1.0 + e / 100.0),
+                        ..*m
+                    })
                     .collect();
-                let chain = chain_of(kind, &pairs, policy.ei_tolerance)?;
+                let policy = Policy { kind, ..*policy };
+                let chain = design_for(map, &START_DEG, &p.to_deg, &policy, &modes)?;
                 on_step(Step::Move {
                     pose: p.name,
                     shaper: Some(kind),

@@ -13,7 +13,7 @@ use realfft::RealFftPlanner;
 use crate::map::{Correction, FrequencyMap};
 use crate::method::moves::{MoveSpec, Residual, execute, measure, window_quality};
 use crate::rig::{Rig, Sample};
-use crate::schedule::{ChainMode, Policy, chain_at, chain_of};
+use crate::schedule::{ChainMode, Policy, chain_at, design_for};
 use crate::shaping::zeta_from_k0;
 
 /// What refinement needs to know about the moves.
@@ -150,12 +150,13 @@ pub fn refine(
     let mut measured: Vec<Residual> = Vec::new();
     // One trial: a shaped move, scored from the IMU.
     let mut trial = |x: &[f64], rig: &mut dyn Rig| -> Result<f64, RefineError> {
+        // Designed as the schedule will design the corrected chain later: along the path
+        // unless the policy says at the end pose.
         let modes = chain_modes(&base, x);
-        let pairs: Vec<(f64, f64)> = modes.iter().map(|m| (m.freq_hz, m.zeta)).collect();
         let spec = MoveSpec {
             from: from_deg.iter().map(|d| d.to_radians()).collect(),
             to: to_deg.iter().map(|d| d.to_radians()).collect(),
-            shaper: Some(chain_of(policy.kind, &pairs, policy.ei_tolerance)?),
+            shaper: Some(design_for(map, from_deg, to_deg, policy, &modes)?),
             window_s: setup.window_s,
             control_rate_hz: setup.control_rate_hz,
             limits: None,

@@ -460,7 +460,7 @@ impl Profile {
 
     /// Whether the rig has an IMU to measure with (`[imu] kind = "none"`: it has not). The one
     /// decision: a command refuses to measure before the rig is opened, and the rigs built from
-    /// the profile answer [`crate::rig::Rig::has_imu`] from it.
+    /// the profile answer `Rig::has_imu` from it.
     pub fn has_imu(&self) -> bool {
         self.imu.kind != ImuKind::None
     }

@@ -168,9 +168,7 @@ impl App {
                     .tip_p2p_mm
                     .map_or(String::new(), |t| format!(", truth {t:.1} mm"))
             ),
-            None if !self.profile.has_imu() => {
-                "move done (no IMU: nothing measured)".into()
-            }
+            None if !self.profile.has_imu() => "move done (no IMU: nothing measured)".into(),
             None => format!(
                 "move done: IMU {:.2} m/s² peak-to-peak",
                 outcome.residual.imu_p2p_mps2
