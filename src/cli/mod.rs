@@ -116,6 +116,23 @@ impl Failure {
     }
 }
 
+/// An error and its causes on one line, as `{:#}` prints them, except that a cause the text
+/// before it already quotes is not repeated: the rig's errors quote the errors they keep as
+/// their source ("IMU MPU6050 on …: cannot read FIFO_R_W (Remote I/O error (os error 121))").
+pub(crate) fn chained(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text.is_empty() {
+            text = part;
+        } else if !text.contains(&part) {
+            text.push_str(": ");
+            text.push_str(&part);
+        }
+    }
+    text
+}
+
 /// Marks an error as the input's fault.
 pub(crate) fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
     Failure::Input(e.into())
@@ -142,7 +159,7 @@ pub(crate) fn first_failure(
         match (&first, r) {
             (Ok(()), Err(e)) => first = Err(e),
             (Err(_), Err(e)) => {
-                let text = format!("{:#}", e.error());
+                let text = chained(e.error());
                 eprintln!("warning: {}", terminal::message(&text));
             }
             (_, Ok(())) => {}
@@ -210,7 +227,7 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
             // Names and file contents quoted in errors come from outside: escaped and capped.
-            let text = format!("{:#}", failure.error());
+            let text = chained(failure.error());
             eprintln!("error: {}", terminal::message(&text));
             ExitCode::from(failure.code())
         }

@@ -133,10 +133,12 @@ impl Session {
     }
 
     fn refused(stop: &Stop) -> RigError {
-        RigError::Fault(match stop {
-            Stop::Signal(name, _) => format!("interrupted by {name}"),
-            Stop::Recording => "the recording failed: no new move started".into(),
-        })
+        match stop {
+            Stop::Signal(name, _) => RigError::Interrupted {
+                name: name.to_string(),
+            },
+            Stop::Recording => RigError::RecordingFailed,
+        }
     }
 
     /// Closes the recording and the rig (on hardware its exit policy applies) and says how
@@ -164,12 +166,14 @@ impl Ending {
         match (work, &self.stop) {
             (Err(e), None) => {
                 if let Some(f) = self.failure(kept) {
-                    let text = format!("{:#}", f.error());
+                    let text = super::chained(f.error());
                     eprintln!("warning: {}", super::terminal::message(&text));
                 }
                 // A rig that failed mid-run (a servo lost): say what was kept all the same.
                 Err(match e {
-                    Failure::Runtime(e) => Failure::Runtime(anyhow!("{e:#}; {kept}")),
+                    Failure::Runtime(e) => {
+                        Failure::Runtime(anyhow!("{}; {kept}", super::chained(&e)))
+                    }
                     input => input,
                 })
             }
@@ -183,7 +187,7 @@ impl Ending {
         // "recording FILE: … No space left on device (os error 28)", the file named once.
         let recording = self.recording.map(|(path, e)| {
             let name = shown(&path.display().to_string());
-            let text = format!("{:#}", e.into_error());
+            let text = super::chained(&e.into_error());
             if text.contains(&name) {
                 text
             } else {
@@ -248,7 +252,8 @@ impl Rig for Session {
             && let Some(name) = self.signals.received()
         {
             let detail = match &result {
-                Err(RigError::Fault(m)) => Some(m.clone()),
+                // What the rig itself said of the stop (the hardware names the signal).
+                Err(e) if e.is_fault() => Some(e.to_string()),
                 _ => None,
             };
             self.stop = Some(Stop::Signal(name, detail));

@@ -134,9 +134,9 @@ fn start_map(
     let map = match &path {
         Some(p) if load && p.exists() => Some(load_map(p, profile).map_err(|f| {
             bad_input(anyhow!(
-                "{:#}\n(this is the workbench's saved map of profile {}: --no-map starts \
+                "{}\n(this is the workbench's saved map of profile {}: --no-map starts \
                  without it, --map FILE with another)",
-                f.error(),
+                super::chained(f.error()),
                 profile.name
             ))
         })?),

@@ -108,10 +108,18 @@ impl MoveRecord {
     }
 }
 
-#[derive(Debug, Error, PartialEq)]
+#[derive(Debug, Clone, Error, PartialEq)]
 pub enum MoveError {
     #[error("start pose: {0}")]
     BadStart(RigError),
+    /// A survey node whose approach step does not fit inside the joint limits.
+    #[error(
+        "start pose: no room for a {approach_deg}° step into {node_deg:?} within the joint limits"
+    )]
+    NoRoom {
+        approach_deg: f64,
+        node_deg: Vec<f64>,
+    },
     #[error("target: {0}")]
     BadTarget(RigError),
     #[error(transparent)]
@@ -125,6 +133,9 @@ pub enum MoveError {
     /// A quantity of the move or survey outside its bounds.
     #[error("{0}")]
     BadSpec(String),
+    /// The survey's nodes did not make a map (`FrequencyMap::new` says why, as text).
+    #[error("{0}")]
+    Map(String),
 }
 
 impl MoveError {
@@ -133,6 +144,7 @@ impl MoveError {
         matches!(
             self,
             MoveError::BadStart(_)
+                | MoveError::NoRoom { .. }
                 | MoveError::BadTarget(_)
                 | MoveError::NoImu
                 | MoveError::BadSpec(_)

@@ -262,11 +262,9 @@ fn visit_nodes(
     });
     for (done, &index) in order.iter().enumerate() {
         let node = &points[index];
-        let from = approach(node, &limits, plan.approach_deg).ok_or_else(|| {
-            MoveError::BadStart(crate::rig::RigError::Fault(format!(
-                "no room for a {}° step into {node:?} within the joint limits",
-                plan.approach_deg
-            )))
+        let from = approach(node, &limits, plan.approach_deg).ok_or_else(|| MoveError::NoRoom {
+            approach_deg: plan.approach_deg,
+            node_deg: node.clone(),
         })?;
         let step = |from: &[f64]| MoveSpec {
             from: from.iter().map(|d| d.to_radians()).collect(),
@@ -331,8 +329,7 @@ fn visit_nodes(
         plan.window_s,
         plan.grid_deg.clone(),
     );
-    let map = FrequencyMap::new(meta, nodes)
-        .map_err(|m| MoveError::Rig(crate::rig::RigError::Fault(m)))?;
+    let map = FrequencyMap::new(meta, nodes).map_err(MoveError::Map)?;
     Ok(Survey {
         map,
         records: records.into_iter().flatten().collect(),

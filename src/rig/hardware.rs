@@ -19,8 +19,8 @@ use super::dynamixel::ServoBus;
 use super::dynamixel::control::WATCHDOG_UNIT_MS;
 use super::dynamixel::port::{Dxl2Bus, latency_warning};
 use super::dynamixel::servos::{OutsideLimits, Servos, watchdog_register};
-use super::imu::{self, ImuReading, ImuSource};
-use super::{ControlStats, JointInfo, Rig, RigError, Sample, check_goal};
+use super::imu::{self, ImuError, ImuReading, ImuSource};
+use super::{ControlStats, JointInfo, Rig, RigError, Sample, ServoProblem, check_goal};
 use crate::profile::{Profile, TorqueOnExit};
 
 /// The slow approach of `settle_at`, rad/s.
@@ -75,7 +75,7 @@ pub struct HardwareRig {
     goal: Vec<f64>,
     measured: Vec<f64>,
     /// The first fault; the rig refuses to stream after it.
-    fault: Option<String>,
+    fault: Option<RigError>,
     /// Lateness of each Sync Write behind its tick, s, and the first and last send times.
     lateness: Vec<f64>,
     sends: Option<(f64, f64)>,
@@ -121,20 +121,17 @@ impl HardwareRig {
         let port = port
             .map(str::to_string)
             .or_else(|| profile.rig.port.clone())
-            .ok_or_else(|| {
-                RigError::Fault(format!("profile '{}' names no [rig] port", profile.name))
+            .ok_or_else(|| RigError::NoPort {
+                profile: profile.name.clone(),
             })?;
         if !Path::new(&port).exists() {
-            return Err(RigError::Fault(format!(
-                "servo bus {port}: no such device (is the USB adapter plugged in? `quell emulate \
-                 --link {port}` makes a virtual one)"
-            )));
+            return Err(RigError::NoBusDevice { port });
         }
         if let Some(warning) = latency_warning(Path::new(&port)) {
             log::warn!("{warning}");
         }
         let bus = Dxl2Bus::open(&port, profile.rig.baud, profile.rig.timeout_ms)
-            .map_err(|e| RigError::Fault(e.to_string()))?;
+            .map_err(RigError::Port)?;
         Self::with_bus(profile, Box::new(bus), &port, outside)
     }
 
@@ -209,11 +206,7 @@ impl HardwareRig {
     }
 
     fn faulted(&mut self, e: RigError) -> RigError {
-        let message = match &e {
-            RigError::Fault(m) => m.clone(),
-            other => other.to_string(),
-        };
-        self.fault.get_or_insert(message);
+        self.fault.get_or_insert_with(|| e.clone());
         e
     }
 
@@ -260,12 +253,10 @@ impl HardwareRig {
         let held = self.servos.send_goals(&hold).is_ok();
         self.goal = hold;
         let name = signal_hook::low_level::signal_name(sig as i32).unwrap_or("a signal");
-        let what = if held {
-            "holding where the arm is"
-        } else {
-            "the hold goal could not be sent"
-        };
-        Err(self.faulted(RigError::Fault(format!("stopped by {name}: {what}"))))
+        Err(self.faulted(RigError::StoppedBy {
+            name: name.to_string(),
+            held,
+        }))
     }
 
     /// One control tick: the goal out, the positions in, the samples made.
@@ -300,7 +291,7 @@ impl HardwareRig {
             Some(imu) => {
                 self.imu_buf.clear();
                 if let Err(e) = imu.poll(&mut self.imu_buf) {
-                    return Err(self.faulted(e));
+                    return Err(self.faulted(e.into()));
                 }
                 if let Err(e) = self.check_imu_alive() {
                     return Err(self.faulted(e));
@@ -341,14 +332,13 @@ impl HardwareRig {
         if at_rest {
             return Ok(());
         }
-        Err(RigError::Fault(format!(
-            "{}: its Bus Watchdog tripped: no goal for {:.0} ms (the watchdog allows {:.0} ms) \
-             while the arm was moving, so the servos stopped short; the control loop stalled \
-             (an overloaded computer?)",
-            self.servos.servos()[s].label(),
-            gap * 1e3,
-            self.watchdog_s * 1e3
-        )))
+        Err(self.servos.servo_fault(
+            s,
+            ServoProblem::WatchdogTripped {
+                gap_ms: gap * 1e3,
+                allowed_ms: self.watchdog_s * 1e3,
+            },
+        ))
     }
 
     /// A live IMU that stopped delivering readings while the bus answers fails the session
@@ -374,11 +364,12 @@ impl HardwareRig {
             None => format!("no reading within {limit:.1} s of opening it"),
             Some(_) => format!("no reading for {:.1} s", now - since),
         };
-        Err(RigError::Fault(format!(
-            "{}: {what} while the servos answer: {}",
-            imu.describe(),
-            imu.since_last_reading()
-        )))
+        Err(ImuError::Silent {
+            device: imu.describe(),
+            what,
+            sent: imu.since_last_reading(),
+        }
+        .into())
     }
 
     /// Applies the exit policy once (also on drop).
@@ -482,7 +473,7 @@ impl Rig for HardwareRig {
     fn command(&mut self, goal: &[f64]) -> Result<(), RigError> {
         check_goal(&self.joints, goal)?;
         if let Some(f) = &self.fault {
-            return Err(RigError::Fault(f.clone()));
+            return Err(f.clone());
         }
         self.goal = goal
             .iter()
@@ -494,7 +485,7 @@ impl Rig for HardwareRig {
 
     fn advance(&mut self, until_s: f64, out: &mut Vec<Sample>) -> Result<(), RigError> {
         if let Some(f) = &self.fault {
-            return Err(RigError::Fault(f.clone()));
+            return Err(f.clone());
         }
         self.promote_this_thread();
         loop {
@@ -554,9 +545,9 @@ impl Rig for HardwareRig {
             .all(|(q, p)| (q - p).abs() <= SETTLE_TOLERANCE_RAD)
         {
             if self.now() > arrive_by {
-                return Err(self.faulted(RigError::Fault(format!(
-                    "the servos did not reach the start pose within {SETTLE_TIMEOUT_S} s"
-                ))));
+                return Err(self.faulted(RigError::NoArrival {
+                    timeout_s: SETTLE_TIMEOUT_S,
+                }));
             }
             scratch.clear();
             self.advance(self.next_tick as f64 * self.dt, &mut scratch)?;

@@ -3,6 +3,7 @@
 //! on any of them.
 
 pub mod dynamixel;
+mod error;
 pub mod hardware;
 pub mod imu;
 pub mod port_lock;
@@ -10,9 +11,8 @@ pub mod realtime;
 pub mod recorded;
 pub mod sim;
 
-use thiserror::Error;
-
 pub use crate::vocabulary::Sample;
+pub use error::{RigError, ServoProblem, Shared, SimFault};
 
 /// A joint as the rig reports it.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,38 +41,6 @@ impl JointInfo {
     pub fn contains(&self, angle: f64) -> bool {
         (self.min_rad..=self.max_rad).contains(&angle)
     }
-}
-
-/// What went wrong talking to a rig.
-#[derive(Debug, Error, PartialEq)]
-pub enum RigError {
-    #[error(
-        "goal has {}, the rig has {}",
-        crate::input::counted(*got, "joint angle"),
-        crate::input::counted(*expected, "joint")
-    )]
-    JointCount { expected: usize, got: usize },
-    #[error(
-        "joint {joint} ({name}): {}° is outside its limits {min_deg:.1}°..{max_deg:.1}°",
-        degrees(*value_deg)
-    )]
-    OutOfLimits {
-        joint: usize,
-        name: String,
-        value_deg: f64,
-        min_deg: f64,
-        max_deg: f64,
-    },
-    #[error("joint {joint}: goal {value} is not a finite angle")]
-    NotFinite { joint: usize, value: f64 },
-    #[error("{0}")]
-    Fault(String),
-    /// Stopped on request while it brought the arm to rest (it holds where it was).
-    #[error("stopped")]
-    Stopped,
-    /// The profile asks for something the rig cannot do safely (bad input: exit 2).
-    #[error("{0}")]
-    Profile(String),
 }
 
 /// How the rig's clock relates to the wall clock.
@@ -189,16 +157,6 @@ pub struct ControlStats {
     /// Median and 99th percentile of the lateness of a write behind its tick, ms.
     pub jitter_p50_ms: f64,
     pub jitter_p99_ms: f64,
-}
-
-/// An angle for a message: two decimals, or exponent form for absurd values (`1e308`, not
-/// three hundred digits).
-fn degrees(v: f64) -> String {
-    if v.abs() < 1e6 {
-        format!("{v:.2}")
-    } else {
-        format!("{v:e}")
-    }
 }
 
 /// Checks a goal against the joints: count, finiteness and limits.

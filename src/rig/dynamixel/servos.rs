@@ -8,7 +8,7 @@
 use super::control::{self, COUNTS_PER_REV};
 use super::{BusError, ServoBus};
 use crate::profile::{Profile, RigConfig, TorqueOnExit};
-use crate::rig::RigError;
+use crate::rig::{RigError, ServoProblem};
 
 /// One joint's servo.
 #[derive(Debug, Clone, PartialEq)]
@@ -125,8 +125,8 @@ impl Servos {
             .joints
             .iter()
             .map(|j| {
-                let id = j.id.ok_or_else(|| {
-                    RigError::Fault(format!("joint {} has no servo id in the profile", j.name))
+                let id = j.id.ok_or_else(|| RigError::NoServoId {
+                    joint: j.name.clone(),
                 })?;
                 Ok(Servo {
                     id,
@@ -157,7 +157,7 @@ impl Servos {
     /// A bus error as a rig fault naming the servo.
     fn fault(&self, e: BusError) -> RigError {
         let Some(id) = e.id() else {
-            return RigError::Fault(e.to_string()); // the port itself: it names itself
+            return RigError::Port(e);
         };
         let who = self
             .servos
@@ -170,7 +170,21 @@ impl Servos {
             }
             _ => "",
         };
-        RigError::Fault(format!("{who}: {e}{hint}"))
+        RigError::Bus {
+            who,
+            source: e,
+            hint,
+        }
+    }
+
+    /// What servo `s` said, as a fault naming it.
+    pub fn servo_fault(&self, s: usize, problem: ServoProblem) -> RigError {
+        let servo = &self.servos[s];
+        RigError::Servo {
+            id: servo.id,
+            joint: servo.name.clone(),
+            problem,
+        }
     }
 
     fn write(&mut self, s: usize, address: u16, data: &[u8]) -> Result<(), RigError> {
@@ -184,19 +198,14 @@ impl Servos {
 
     /// The decoded Hardware Error Status of servo `s`, as a fault.
     fn hardware_fault(&mut self, s: usize) -> RigError {
-        let label = self.servos[s].label();
-        match self
+        let problem = match self
             .bus
             .read(self.servos[s].id, control::HARDWARE_ERROR_STATUS, 1)
         {
-            Ok(r) => RigError::Fault(format!(
-                "{label}: hardware error: {}; it has switched its torque off (reboot or power-cycle it)",
-                control::hardware_errors(r.data[0])
-            )),
-            Err(e) => RigError::Fault(format!(
-                "{label}: hardware error alert, and reading its Hardware Error Status failed: {e}"
-            )),
-        }
+            Ok(r) => ServoProblem::Hardware { status: r.data[0] },
+            Err(e) => ServoProblem::HardwareUnread(e),
+        };
+        self.servo_fault(s, problem)
     }
 
     /// Start-up: every servo answers with the profile's model and is configured for position
@@ -291,13 +300,10 @@ impl Servos {
                 )
             })
             .collect();
-        RigError::Fault(format!(
-            "{}. Nothing was sent to move it and torque is off: bring it inside by hand, or \
-             run again with --recover to drive it slowly ({:.1}°/s) to just inside its nearest \
-             limit",
-            each.join("; "),
-            recover_speed_deg_s()
-        ))
+        RigError::StandsOutside {
+            astray: each,
+            speed_deg_s: recover_speed_deg_s(),
+        }
     }
 
     /// Where the approach aims: just inside the limit nearest to `raw`.
@@ -367,11 +373,7 @@ impl Servos {
                         )
                     })
                     .collect();
-                let e = RigError::Fault(format!(
-                    "--recover: not back inside the limits within {limit_s:.1} s: {} (blocked, \
-                     or too weak to lift it?); torque is off again",
-                    stuck.join(", ")
-                ));
+                let e = RigError::RecoverFailed { limit_s, stuck };
                 return Err(self.abandon_recovery(astray, e));
             }
         }
@@ -432,24 +434,29 @@ impl Servos {
     fn check_model(&mut self, s: usize, baud: u32) -> Result<(), RigError> {
         let servo = self.servos[s].clone();
         let found = self.bus.ping(servo.id).map_err(|e| match e {
-            BusError::Timeout { after_ms, .. } => RigError::Fault(format!(
-                "{}: missing: no answer to ping on {} within {after_ms} ms (is it powered and \
-                 cabled, set to ID {} and {baud} baud?)",
-                servo.label(),
-                self.port,
-                servo.id
-            )),
+            BusError::Timeout { after_ms, .. } => self.servo_fault(
+                s,
+                ServoProblem::Missing {
+                    port: self.port.clone(),
+                    id: servo.id,
+                    after_ms,
+                    baud,
+                },
+            ),
             e => self.fault(e),
         })?;
         let Some(name) = servo.model.as_deref() else {
             return Ok(());
         };
         match control::model_number(name) {
-            Some(expected) if expected != found => Err(RigError::Fault(format!(
-                "{}: wrong model: the bus has {} ({found}), the profile says {name} ({expected})",
-                servo.label(),
-                control::model_name(found)
-            ))),
+            Some(expected) if expected != found => Err(self.servo_fault(
+                s,
+                ServoProblem::WrongModel {
+                    found,
+                    name: name.to_string(),
+                    expected,
+                },
+            )),
             Some(_) => Ok(()),
             None => {
                 log::warn!(

@@ -7,9 +7,9 @@ use std::os::fd::AsRawFd;
 use std::time::Instant;
 
 use super::mpu6050::{Mpu6050, Registers, Settings};
-use super::{ImuHealth, ImuReading, ImuSource};
+use super::{ChipProblem, ImuError, ImuHealth, ImuReading, ImuSource};
 use crate::profile::Imu;
-use crate::rig::RigError;
+use crate::rig::Shared;
 
 /// An i2c-dev file bound to one target address. A register read is a write of the register
 /// number followed by a read: two transfers, which the MPU6050 accepts.
@@ -69,18 +69,18 @@ pub struct I2cImu {
 }
 
 /// Opens the profile's bus, checks and configures the chip, starts its FIFO.
-pub fn open(imu: &Imu, session_start: Instant) -> Result<I2cImu, RigError> {
+pub fn open(imu: &Imu, session_start: Instant) -> Result<I2cImu, ImuError> {
     let name = format!("MPU6050 on {} at 0x{:02X}", imu.i2c_bus, imu.i2c_address);
-    let fault = |why: String| RigError::Fault(format!("IMU {name}: {why}"));
-    let settings = Settings::from_profile(imu).map_err(|e| fault(e.to_string()))?;
+    let fault = |problem| ImuError::Chip {
+        name: name.clone(),
+        problem,
+    };
+    let settings = Settings::from_profile(imu).map_err(|e| fault(ChipProblem::Settings(e)))?;
     if imu.i2c_address > 0x7F {
-        return Err(fault(format!(
-            "i2c_address 0x{:X} is not a 7-bit address",
-            imu.i2c_address
-        )));
+        return Err(fault(ChipProblem::Address(imu.i2c_address)));
     }
     let dev = I2cDev::open(&imu.i2c_bus, imu.i2c_address)
-        .map_err(|e| fault(format!("cannot open the bus ({e})")))?;
+        .map_err(|e| fault(ChipProblem::OpenBus(Shared::new(e))))?;
     let mpu = Mpu6050::start(dev, name.clone(), settings, session_start)?;
     Ok(I2cImu { mpu })
 }
@@ -94,7 +94,7 @@ impl ImuSource for I2cImu {
         self.mpu.rate_hz()
     }
 
-    fn poll(&mut self, out: &mut Vec<ImuReading>) -> Result<(), RigError> {
+    fn poll(&mut self, out: &mut Vec<ImuReading>) -> Result<(), ImuError> {
         self.mpu.poll_with(out, &mut Instant::now)
     }
 

@@ -3,6 +3,7 @@
 //! (seconds since the rig's start `Instant`), whatever clock the device keeps.
 
 pub mod clock;
+mod error;
 #[cfg(target_os = "linux")]
 pub mod i2c;
 pub mod line;
@@ -13,7 +14,7 @@ use std::time::Instant;
 
 use crate::profile::{ImuKind, Profile};
 
-use super::RigError;
+pub use error::{ChipProblem, ImuError, SerialProblem};
 
 /// One accelerometer reading on the session clock.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,7 +60,7 @@ pub trait ImuSource: Send {
     fn rate_hz(&self) -> f64;
     /// Appends every reading that has arrived since the last call, oldest first, without
     /// blocking for long (at most a few ms). A vanished device is an error; garbage is not.
-    fn poll(&mut self, out: &mut Vec<ImuReading>) -> Result<(), RigError>;
+    fn poll(&mut self, out: &mut Vec<ImuReading>) -> Result<(), ImuError>;
     fn health(&self) -> ImuHealth;
     /// What the device has sent since its last reading, for the message when readings stop:
     /// "it sent nothing", "it sent 57 lines that are not readings (the last: …)".
@@ -73,7 +74,7 @@ pub trait ImuSource: Send {
 pub fn open(
     profile: &Profile,
     session_start: Instant,
-) -> Result<Option<Box<dyn ImuSource>>, RigError> {
+) -> Result<Option<Box<dyn ImuSource>>, ImuError> {
     match profile.imu.kind {
         ImuKind::None => Ok(None),
         ImuKind::Serial => Ok(Some(Box::new(serial::SerialImu::open(
@@ -81,11 +82,7 @@ pub fn open(
             session_start,
         )?))),
         ImuKind::I2c => open_i2c(profile, session_start),
-        ImuKind::Sim => Err(RigError::Fault(
-            "IMU kind \"sim\": the simulated IMU belongs to the simulated rig; \
-             a hardware rig reads \"serial\", \"i2c\" or \"none\""
-                .into(),
-        )),
+        ImuKind::Sim => Err(ImuError::SimKind),
     }
 }
 
@@ -93,7 +90,7 @@ pub fn open(
 fn open_i2c(
     profile: &Profile,
     session_start: Instant,
-) -> Result<Option<Box<dyn ImuSource>>, RigError> {
+) -> Result<Option<Box<dyn ImuSource>>, ImuError> {
     Ok(Some(Box::new(i2c::open(&profile.imu, session_start)?)))
 }
 
@@ -101,9 +98,8 @@ fn open_i2c(
 fn open_i2c(
     profile: &Profile,
     _session_start: Instant,
-) -> Result<Option<Box<dyn ImuSource>>, RigError> {
-    Err(RigError::Fault(format!(
-        "IMU MPU6050 on {}: i2c-dev is Linux-only; use a serial bridge (kind = \"serial\")",
-        profile.imu.i2c_bus
-    )))
+) -> Result<Option<Box<dyn ImuSource>>, ImuError> {
+    Err(ImuError::LinuxOnly {
+        bus: profile.imu.i2c_bus.clone(),
+    })
 }

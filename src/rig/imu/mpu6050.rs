@@ -12,9 +12,10 @@ use std::io;
 use std::time::Instant;
 
 use super::clock::Aligner;
+use super::{ChipProblem, ImuError};
 use super::{ImuHealth, ImuReading};
 use crate::profile::Imu;
-use crate::rig::RigError;
+use crate::rig::Shared;
 
 pub use crate::models::mpu6050::*;
 
@@ -57,7 +58,7 @@ impl<R: Registers> Mpu6050<R> {
         name: String,
         settings: Settings,
         session_start: Instant,
-    ) -> Result<Self, RigError> {
+    ) -> Result<Self, ImuError> {
         let mut mpu = Self {
             regs,
             name,
@@ -72,11 +73,7 @@ impl<R: Registers> Mpu6050<R> {
         let mut who = [0];
         mpu.read(reg::WHO_AM_I, &mut who, "WHO_AM_I")?;
         if who[0] & 0x7E != WHO_AM_I_MPU6050 {
-            return Err(mpu.fault(&format!(
-                "WHO_AM_I reads 0x{:02X}, not 0x{WHO_AM_I_MPU6050:02X}: not an MPU6050 \
-                 (wrong address, or another chip)",
-                who[0]
-            )));
+            return Err(mpu.fault(ChipProblem::NotMpu6050(who[0])));
         }
         let s = mpu.settings;
         for (register, value, what) in [
@@ -92,24 +89,33 @@ impl<R: Registers> Mpu6050<R> {
         Ok(mpu)
     }
 
-    fn fault(&self, why: &str) -> RigError {
-        RigError::Fault(format!("IMU {}: {why}", self.name))
+    fn fault(&self, problem: ChipProblem) -> ImuError {
+        ImuError::Chip {
+            name: self.name.clone(),
+            problem,
+        }
     }
 
-    fn write(&mut self, register: u8, value: u8, what: &str) -> Result<(), RigError> {
-        self.regs
-            .write(register, value)
-            .map_err(|e| self.fault(&format!("cannot write {what} ({e})")))
+    fn write(&mut self, register: u8, value: u8, what: &'static str) -> Result<(), ImuError> {
+        self.regs.write(register, value).map_err(|e| {
+            self.fault(ChipProblem::Write {
+                register: what,
+                source: Shared::new(e),
+            })
+        })
     }
 
-    fn read(&mut self, register: u8, buf: &mut [u8], what: &str) -> Result<(), RigError> {
-        self.regs
-            .read(register, buf)
-            .map_err(|e| self.fault(&format!("cannot read {what} ({e})")))
+    fn read(&mut self, register: u8, buf: &mut [u8], what: &'static str) -> Result<(), ImuError> {
+        self.regs.read(register, buf).map_err(|e| {
+            self.fault(ChipProblem::Read {
+                register: what,
+                source: Shared::new(e),
+            })
+        })
     }
 
     /// Empties the FIFO and restarts its clock: what comes next is sample 0.
-    fn reset_fifo(&mut self) -> Result<(), RigError> {
+    fn reset_fifo(&mut self) -> Result<(), ImuError> {
         self.write(reg::USER_CTRL, USER_FIFO_RESET, "USER_CTRL")?;
         self.write(reg::USER_CTRL, USER_FIFO_EN, "USER_CTRL")?;
         let mut status = [0];
@@ -125,7 +131,7 @@ impl<R: Registers> Mpu6050<R> {
         &mut self,
         out: &mut Vec<ImuReading>,
         now: &mut dyn FnMut() -> Instant,
-    ) -> Result<(), RigError> {
+    ) -> Result<(), ImuError> {
         let mut status = [0];
         self.read(reg::INT_STATUS, &mut status, "INT_STATUS")?;
         let mut count = [0; 2];

@@ -18,9 +18,9 @@ use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError};
 
 use super::clock::{DeviceClock, Gate, fill_gap};
 use super::line::{BridgeSample, LineFormat, LineReader};
-use super::{ImuHealth, ImuReading, ImuSource};
+use super::{ImuError, ImuHealth, ImuReading, ImuSource, SerialProblem};
 use crate::profile::{Imu, ImuUnits};
-use crate::rig::{RigError, port_lock};
+use crate::rig::{Shared, port_lock};
 
 /// How long the reader thread blocks in one read: bounds how long dropping the source takes.
 const READ_TIMEOUT: Duration = Duration::from_millis(20);
@@ -34,7 +34,7 @@ const MAX_FILL_SAMPLES: usize = 1000;
 enum Chunk {
     Bytes(Instant, Vec<u8>),
     /// The port failed; the thread has stopped.
-    Failed(String),
+    Failed(SerialProblem),
 }
 
 /// A serial IMU bridge, open and streaming.
@@ -62,20 +62,21 @@ pub struct SerialImu {
     received: u64,
     /// Observed, not yet timed: (device time, accel, filled in).
     pending: Vec<(f64, [f64; 3], bool)>,
-    failure: Option<String>,
+    failure: Option<SerialProblem>,
     /// Bytes, garbage lines and stale stamps seen when the last reading came out.
     at_last_reading: (u64, u64, u64),
 }
 
 impl SerialImu {
     /// Opens the profile's port at its baud rate and starts reading.
-    pub fn open(imu: &Imu, session_start: Instant) -> Result<Self, RigError> {
+    pub fn open(imu: &Imu, session_start: Instant) -> Result<Self, ImuError> {
         let Some(port_name) = imu.port.clone() else {
-            return Err(RigError::Fault(
-                "IMU serial bridge: the profile's [imu] table names no port".into(),
-            ));
+            return Err(ImuError::NoPort);
         };
-        let fault = |why: String| RigError::Fault(format!("IMU serial port {port_name}: {why}"));
+        let fault = |problem| ImuError::Serial {
+            port: port_name.clone(),
+            problem,
+        };
         // serialport opens exclusively (TIOCEXCL and an exclusive flock): a port another
         // process reads is refused, and the holder named.
         let port = serialport::new(&port_name, imu.baud)
@@ -86,15 +87,18 @@ impl SerialImu {
                 let busy =
                     e.kind() == serialport::ErrorKind::NoDevice && Path::new(&port_name).exists();
                 if busy || !holders.is_empty() {
-                    fault(format!("{} ({e})", port_lock::busy_message(&holders)))
+                    fault(SerialProblem::Busy {
+                        holders: port_lock::busy_message(&holders),
+                        source: Shared::new(e),
+                    })
                 } else {
-                    fault(format!("cannot open ({e})"))
+                    fault(SerialProblem::Open(Shared::new(e)))
                 }
             })?;
         // What the port queued before we opened it is old: gone, so that the first reading is
         // a fresh one. (A bridge's own buffer still bursts out; the gate drops that.)
         port.clear(serialport::ClearBuffer::Input)
-            .map_err(|e| fault(format!("cannot discard what it queued before ({e})")))?;
+            .map_err(|e| fault(SerialProblem::Clear(Shared::new(e))))?;
         let open_s = Instant::now()
             .saturating_duration_since(session_start)
             .as_secs_f64();
@@ -106,7 +110,7 @@ impl SerialImu {
                 let stop = stop.clone();
                 move || read_port(port, &tx, &stop)
             })
-            .map_err(|e| fault(format!("cannot start its reader thread ({e})")))?;
+            .map_err(|e| fault(SerialProblem::Thread(Shared::new(e))))?;
         Ok(Self {
             port_name,
             baud: imu.baud,
@@ -135,8 +139,11 @@ impl SerialImu {
         })
     }
 
-    fn fault(&self, why: &str) -> RigError {
-        RigError::Fault(format!("IMU serial port {}: {why}", self.port_name))
+    fn fault(&self, problem: SerialProblem) -> ImuError {
+        ImuError::Serial {
+            port: self.port_name.clone(),
+            problem,
+        }
     }
 
     fn take(&mut self, arrived: Instant, bytes: &[u8], out: &mut Vec<ImuReading>) {
@@ -211,7 +218,7 @@ fn read_port(mut port: Box<dyn serialport::SerialPort>, tx: &Sender<Chunk>, stop
     let mut buf = [0u8; 4096];
     while !stop.load(Ordering::Relaxed) {
         let chunk = match port.read(&mut buf) {
-            Ok(0) => Chunk::Failed("the port was closed (end of file)".into()),
+            Ok(0) => Chunk::Failed(SerialProblem::Closed),
             Ok(n) => Chunk::Bytes(Instant::now(), buf[..n].to_vec()),
             Err(e)
                 if matches!(
@@ -221,7 +228,7 @@ fn read_port(mut port: Box<dyn serialport::SerialPort>, tx: &Sender<Chunk>, stop
             {
                 continue;
             }
-            Err(e) => Chunk::Failed(format!("read failed ({e}): unplugged or reset?")),
+            Err(e) => Chunk::Failed(SerialProblem::Read(Shared::new(e))),
         };
         let failed = matches!(chunk, Chunk::Failed(_));
         match tx.try_send(chunk) {
@@ -256,26 +263,22 @@ impl ImuSource for SerialImu {
         self.rate_hz
     }
 
-    fn poll(&mut self, out: &mut Vec<ImuReading>) -> Result<(), RigError> {
+    fn poll(&mut self, out: &mut Vec<ImuReading>) -> Result<(), ImuError> {
         if let Some(why) = &self.failure {
-            return Err(self.fault(why));
+            return Err(self.fault(why.clone()));
         }
         loop {
-            match self.chunks.try_recv() {
-                Ok(Chunk::Bytes(arrived, bytes)) => self.take(arrived, &bytes, out),
-                Ok(Chunk::Failed(why)) => {
-                    let err = self.fault(&why);
-                    self.failure = Some(why);
-                    return Err(err);
+            let why = match self.chunks.try_recv() {
+                Ok(Chunk::Bytes(arrived, bytes)) => {
+                    self.take(arrived, &bytes, out);
+                    continue;
                 }
+                Ok(Chunk::Failed(why)) => why,
                 Err(TryRecvError::Empty) => return Ok(()),
-                Err(TryRecvError::Disconnected) => {
-                    let why = "the reader thread stopped".to_string();
-                    let err = self.fault(&why);
-                    self.failure = Some(why);
-                    return Err(err);
-                }
-            }
+                Err(TryRecvError::Disconnected) => SerialProblem::ReaderGone,
+            };
+            self.failure = Some(why.clone());
+            return Err(self.fault(why));
         }
     }
 

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use crate::models::arm::{Arm, LinkState};
 use imu::ImuModel;
 
-use super::{JointInfo, Pace, Rig, RigError, Sample, check_goal};
+use super::{JointInfo, Pace, Rig, RigError, Sample, SimFault, check_goal};
 use crate::profile::Profile;
 
 /// Servo encoder resolution: 4096 counts per revolution.
@@ -54,7 +54,7 @@ pub struct SimRig {
     epoch: Option<Instant>,
     /// Why the integration stopped, once the state has blown up (until the arm is put
     /// somewhere new).
-    diverged: Option<String>,
+    diverged: Option<SimFault>,
 }
 
 impl SimRig {
@@ -250,26 +250,23 @@ impl Rig for SimRig {
         if self.pace == Pace::RealTime && self.epoch.is_none() {
             self.epoch = Some(Instant::now() - Duration::from_secs_f64(self.now()));
         }
-        if let Some(why) = &self.diverged {
-            return Err(RigError::Fault(why.clone()));
+        if let Some(fault) = &self.diverged {
+            return Err(fault.clone().into());
         }
         if !until_s.is_finite() {
-            return Err(RigError::Fault(format!(
-                "simulated arm: cannot advance to t = {until_s} s"
-            )));
+            return Err(SimFault::BadTime { until_s }.into());
         }
         let target = (until_s / self.h + 1e-9).floor() as u64;
         while self.steps < target {
             self.step();
             if let Some(why) = self.blown_up() {
-                let why = format!(
-                    "simulated arm: the integration blew up at t = {:.3} s ({why}): the \
-                     profile's [sim] physics are beyond what a {:.0} Hz step resolves",
-                    self.now(),
-                    1.0 / self.h
-                );
-                self.diverged = Some(why.clone());
-                return Err(RigError::Fault(why));
+                let fault = SimFault::BlewUp {
+                    t_s: self.now(),
+                    why,
+                    rate_hz: 1.0 / self.h,
+                };
+                self.diverged = Some(fault.clone());
+                return Err(fault.into());
             }
             if self.steps.is_multiple_of(self.substeps) {
                 let s = self.sample();
