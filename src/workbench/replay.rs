@@ -20,7 +20,9 @@ use crate::method::survey::{NodeDone, map_of};
 use crate::profile::Profile;
 use crate::recording::{RecordEvent, Recording};
 use crate::shaping::Shaper;
-use crate::workbench::worker::{Command, Event, Playback, ReplayStatus, Speed, Worker, outcome};
+use crate::workbench::worker::{
+    Command, Event, Playback, ReplayStatus, Speed, Worker, WorkerError, outcome,
+};
 
 const SPEEDS: [Speed; 6] = [
     Speed::Times(1.0),
@@ -296,17 +298,13 @@ impl Player {
                 Ok(Command::Quit) | Err(RecvTimeoutError::Disconnected) => return,
                 Ok(Command::Playback(p)) => self.playback(p),
                 Ok(Command::Stop) => self.paused = true,
-                Ok(Command::Record(_)) => {
-                    self.send(Event::Error("replay: this is a recording already".into()))
-                }
+                Ok(Command::Record(_)) => self.send(Event::Error(WorkerError::AlreadyRecording)),
                 Ok(
                     Command::Move { .. }
                     | Command::Home { .. }
                     | Command::Measure { .. }
                     | Command::Survey(_),
-                ) => self.send(Event::Error(
-                    "replay: moves are not sent anywhere (no arm is connected)".into(),
-                )),
+                ) => self.send(Event::Error(WorkerError::NoArm)),
                 Err(RecvTimeoutError::Timeout) => {
                     let wall = last_tick.elapsed().as_secs_f64();
                     last_tick = Instant::now();
@@ -389,7 +387,7 @@ impl Player {
         match marker {
             Marker::Busy(what) => self.send(Event::Busy(what)),
             Marker::Stopped => self.send(Event::Stopped),
-            Marker::Warning(w) => self.send(Event::Error(w)),
+            Marker::Warning(w) => self.send(Event::Error(WorkerError::Replay(w))),
             Marker::MoveDone {
                 to_deg,
                 shaper,
@@ -472,7 +470,7 @@ impl Player {
                         "survey (replayed)".into(),
                     ) {
                         Ok(map) => self.send(Event::SurveyDone(Box::new(map))),
-                        Err(e) => self.send(Event::Error(format!("replay: survey: {e}"))),
+                        Err(e) => self.send(Event::Error(WorkerError::ReplaySurvey(e))),
                     }
                 }
                 self.send(Event::Idle);
@@ -590,7 +588,7 @@ mod tests {
                 Ok(Event::MoveDone(m)) => moves.push(*m),
                 Ok(Event::SurveyNode(_)) => nodes += 1,
                 Ok(Event::SurveyDone(m)) => map = Some(*m),
-                Ok(Event::Error(e)) => refused |= e.contains("not sent anywhere"),
+                Ok(Event::Error(e)) => refused |= e.to_string().contains("not sent anywhere"),
                 Ok(Event::Replay(s)) if s.finished => break,
                 Ok(_) => {}
                 Err(_) => break,
@@ -952,7 +950,7 @@ mod proptests {
         assert!(
             events
                 .iter()
-                .any(|e| matches!(e, Event::Error(w) if w.contains("not rebuilt"))),
+                .any(|e| matches!(e, Event::Error(w) if w.to_string().contains("not rebuilt"))),
             "the huge survey is said to be skipped"
         );
         assert!(events.iter().any(|e| matches!(e, Event::MoveDone(_))));
@@ -982,7 +980,7 @@ mod proptests {
         assert!(
             events
                 .iter()
-                .any(|e| matches!(e, Event::Error(w) if w.contains("not rebuilt"))),
+                .any(|e| matches!(e, Event::Error(w) if w.to_string().contains("not rebuilt"))),
             "{events:?}"
         );
     }

@@ -23,6 +23,9 @@ use crate::rig::recorded::Recorded;
 use crate::rig::{Rig, RigError, Sample};
 use crate::shaping::Shaper;
 
+mod error;
+pub use error::WorkerError;
+
 /// What the UI asks for.
 #[derive(Debug, Clone)]
 pub enum Command {
@@ -87,7 +90,7 @@ pub enum Event {
     /// The arm is at rest at home.
     Homed,
     /// The rig failed (communication lost, a servo fault): the session ends in error.
-    Fault(String),
+    Fault(WorkerError),
     /// Nothing runs.
     Idle,
     Stopped,
@@ -97,7 +100,8 @@ pub enum Event {
     Replay(ReplayStatus),
     /// What the live IMU stream has put up with so far (rigs whose IMU can lose samples).
     Imu(crate::rig::imu::ImuHealth),
-    Error(String),
+    /// A request refused or failed, a recording's trouble: shown, the session goes on.
+    Error(WorkerError),
 }
 
 /// What the user asks of the playback.
@@ -293,7 +297,7 @@ impl Job {
                     // Idle: rig time keeps flowing (the live traces), paced by the rig.
                     let until = self.rig.now() + IDLE_TICK_S;
                     if let Err(e) = self.rig.advance(until, &mut samples) {
-                        self.send(Event::Fault(e.to_string()));
+                        self.send(Event::Fault(e.into()));
                         std::thread::sleep(Duration::from_millis(100));
                     }
                     self.live(&mut samples);
@@ -309,21 +313,19 @@ impl Job {
     fn start_pose(&mut self, samples: &mut Vec<Sample>) -> Option<Vec<f64>> {
         let until = self.rig.now() + 1.0 / self.rig.sample_rate_hz();
         if let Err(e) = self.rig.advance(until, samples) {
-            self.send(Event::Fault(e.to_string()));
+            self.send(Event::Fault(e.into()));
             return None;
         }
         let measured = samples.last()?.joints.clone();
         for (i, (q, j)) in measured.iter().zip(self.rig.joints()).enumerate() {
             if !j.contains(*q) {
-                self.send(Event::Error(format!(
-                    "joint {} ({}) stands at {:.1}°, outside its limits {:.1}°..{:.1}°: \
-                     nothing is held or moved until you send a move",
-                    i + 1,
-                    j.name,
-                    q.to_degrees(),
-                    j.min_rad.to_degrees(),
-                    j.max_rad.to_degrees()
-                )));
+                self.send(Event::Error(WorkerError::StandsOutside {
+                    joint: i + 1,
+                    name: j.name.clone(),
+                    at_deg: q.to_degrees(),
+                    min_deg: j.min_rad.to_degrees(),
+                    max_deg: j.max_rad.to_degrees(),
+                }));
                 return None;
             }
         }
@@ -339,7 +341,7 @@ impl Job {
         if let Some(done) = self.rig.finish() {
             self.send(match done {
                 Ok(()) => Event::Recording(None),
-                Err(e) => Event::Error(format!("recording: {e}")),
+                Err(e) => Event::Error(WorkerError::RecordingEnd(e)),
             });
         }
         if let Some(path) = to {
@@ -352,7 +354,7 @@ impl Job {
                         .send(Event::Recording(Some(path.display().to_string())));
                 }
                 Err(e) => {
-                    self.send(Event::Error(e.to_string()));
+                    self.send(Event::Error(WorkerError::RecordingStart(e)));
                 }
             }
         }
@@ -361,7 +363,7 @@ impl Job {
     /// Reports a write failure that ended the recording.
     fn check_recording(&mut self) {
         if let Some(e) = self.rig.take_error() {
-            self.send(Event::Error(format!("{e}; recording stopped")));
+            self.send(Event::Error(WorkerError::RecordingStopped(e)));
             self.send(Event::Recording(None));
         }
     }
@@ -442,7 +444,7 @@ impl Job {
                     false
                 }
                 Ok(_) => {
-                    let _ = events.try_send(Event::Error("busy: stop (space) first".into()));
+                    let _ = events.try_send(Event::Error(WorkerError::Busy));
                     true
                 }
                 Err(TryRecvError::Empty) => true,
@@ -509,7 +511,7 @@ impl Job {
                 .map(|s| Event::SurveyDone(Box::new(s.map)))
             }
             Command::Stop => Ok(Event::Stopped),
-            Command::Playback(_) => Ok(Event::Error("not a replay".into())),
+            Command::Playback(_) => Ok(Event::Error(WorkerError::NotAReplay)),
             Command::Record(to) => {
                 self.record(to);
                 return true;
@@ -524,12 +526,12 @@ impl Job {
             }
             Err(MoveError::Stopped) => self.send(Event::Stopped),
             // The rig failed under the move (not the request): the session ends in error.
-            Err(e @ (MoveError::Rig(_) | MoveError::NoArrival(_))) => {
-                self.send(Event::Fault(e.to_string()));
+            Err(e @ (MoveError::Rig(_) | MoveError::NoArrival(_) | MoveError::Map(_))) => {
+                self.send(Event::Fault(e.into()));
                 self.send(Event::Idle);
             }
             Err(e) => {
-                self.send(Event::Error(e.to_string()));
+                self.send(Event::Error(e.into()));
                 self.send(Event::Idle);
             }
         }

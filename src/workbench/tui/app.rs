@@ -443,7 +443,7 @@ impl App {
             Event::Error(e) => self.message = format!("error: {e}"),
             Event::Fault(e) => {
                 self.message = format!("error: the rig failed: {e} (q quits)");
-                self.fault.get_or_insert(e);
+                self.fault.get_or_insert(e.to_string());
                 self.keep_finished_nodes();
             }
         }

@@ -339,7 +339,7 @@ pub fn run(
     let mut closed = None;
     for event in drained {
         match &event {
-            Event::Error(e) | Event::Fault(e) => closing_errors.push(e.clone()),
+            Event::Error(e) | Event::Fault(e) => closing_errors.push(e.to_string()),
             Event::Recording(None) => closed = recording.clone(),
             _ => {}
         }

@@ -393,9 +393,18 @@ fn ctrl_z_suspends_from_anywhere_and_z_still_maximises() {
 #[test]
 fn a_rig_fault_is_kept_and_shown() {
     let mut a = app();
-    a.event(Event::Fault("servo 2 (elbow): no response".into()));
-    a.event(Event::Fault("later".into()));
-    assert_eq!(a.fault.as_deref(), Some("servo 2 (elbow): no response"));
+    let lost = crate::rig::RigError::Port(crate::rig::dynamixel::BusError::Io {
+        port: "/dev/ttyUSB0".into(),
+        detail: "the port is gone".into(),
+    });
+    a.event(Event::Fault(lost.into()));
+    a.event(Event::Fault(
+        crate::method::moves::MoveError::NoArrival(10.0).into(),
+    ));
+    assert_eq!(
+        a.fault.as_deref(),
+        Some("serial port /dev/ttyUSB0: the port is gone")
+    );
     assert!(a.message.contains("the rig failed"), "{}", a.message);
 }
 
@@ -425,7 +434,7 @@ fn on_hardware_h_s_m_and_a_node_measure_ask_first_and_only_y_goes() {
     }
     key(&mut app, KeyCode::Char('h'));
     // The question stays in the status bar whatever the worker says meanwhile.
-    app.event(Event::Error("something else".into()));
+    app.event(Event::Error(crate::workbench::worker::WorkerError::Busy));
     let shown = screen(&app, 160, 48);
     assert!(shown.contains("home: the arm moves slowly"), "{shown}");
     key(&mut app, KeyCode::Char('y'));
