@@ -437,6 +437,26 @@ mod tests {
     use proptest::prelude::*;
 
     #[test]
+    fn a_cause_the_message_quotes_is_printed_once() {
+        let lost = quell::rig::RigError::Bus {
+            who: "servo 2 (elbow)".into(),
+            source: quell::rig::dynamixel::BusError::Timeout {
+                id: 2,
+                after_ms: 50,
+            },
+            hint: "",
+        };
+        let e = anyhow::Error::new(lost).context("survey");
+        assert_eq!(
+            chained(&e),
+            "survey: servo 2 (elbow): no response (timed out after 50 ms)"
+        );
+        // A cause the message does not quote is told, as `{:#}` does.
+        let e = anyhow::Error::new(std::io::Error::other("disk full")).context("cannot write");
+        assert_eq!(chained(&e), format!("{e:#}"));
+    }
+
+    #[test]
     fn the_command_line_is_well_formed() {
         use clap::CommandFactory;
         super::Cli::command().debug_assert();

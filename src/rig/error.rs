@@ -223,3 +223,54 @@ fn degrees(v: f64) -> String {
         format!("{v:e}")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::imu::ChipProblem;
+    use std::error::Error as _;
+
+    #[test]
+    fn a_bus_fault_keeps_the_bus_error_as_its_source() {
+        let timeout = BusError::Timeout {
+            id: 2,
+            after_ms: 50,
+        };
+        let e = RigError::Bus {
+            who: "servo 2 (elbow)".into(),
+            source: timeout.clone(),
+            hint: "; check its power",
+        };
+        assert_eq!(
+            e.to_string(),
+            "servo 2 (elbow): no response (timed out after 50 ms); check its power"
+        );
+        let source = e.source().and_then(|s| s.downcast_ref::<BusError>());
+        assert_eq!(source, Some(&timeout));
+        assert!(e.is_fault());
+        assert!(!RigError::Stopped.is_fault());
+    }
+
+    #[test]
+    fn an_imu_fault_keeps_the_os_error_and_a_clone_shares_it() {
+        let e = RigError::from(ImuError::Chip {
+            name: "MPU6050 on /dev/i2c-1 at 0x68".into(),
+            problem: ChipProblem::Read {
+                register: "FIFO_R_W",
+                source: Shared::new(std::io::Error::other("remote I/O error")),
+            },
+        });
+        assert_eq!(
+            e.to_string(),
+            "IMU MPU6050 on /dev/i2c-1 at 0x68: cannot read FIFO_R_W (remote I/O error)"
+        );
+        let mut root: &dyn std::error::Error = &e;
+        while let Some(next) = root.source() {
+            root = next;
+        }
+        let io = root.downcast_ref::<Shared<std::io::Error>>();
+        assert_eq!(io.map(|s| s.0.kind()), Some(std::io::ErrorKind::Other));
+        let copy = e.clone();
+        assert_eq!(copy, e);
+    }
+}
