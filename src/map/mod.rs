@@ -105,6 +105,29 @@ pub struct FrequencyMap {
     fields: Vec<(Field, Field)>,
 }
 
+/// Why measured nodes do not make a map ([`FrequencyMap::new`]).
+#[derive(Debug, Clone, Error, PartialEq)]
+pub enum BuildError {
+    /// The metadata breaks a rule (`key`: the field it is about).
+    #[error("{message}")]
+    Meta { key: &'static str, message: String },
+    #[error("{got} nodes for a grid of {expected}")]
+    NodeCount { got: usize, expected: usize },
+    /// A mode no shaper could be designed from (`mode` counts from 1).
+    #[error("node {node}, mode {mode}: {why}")]
+    Mode {
+        node: usize,
+        mode: usize,
+        why: String,
+    },
+    #[error("node {node} has {got} modes, the map {expected}")]
+    ModeCount {
+        node: usize,
+        got: usize,
+        expected: usize,
+    },
+}
+
 /// Why a map could not be used.
 #[derive(Debug, Error, PartialEq)]
 pub enum MapError {
@@ -182,25 +205,32 @@ pub fn grid_points(axes: &[Vec<f64>]) -> Vec<Vec<f64>> {
 
 impl FrequencyMap {
     /// A map from measured nodes (in [`grid_points`] order). Checks the same rules as loading.
-    pub fn new(meta: Meta, nodes: Vec<Vec<Option<Mode>>>) -> Result<Self, String> {
-        check_meta(&meta).map_err(|(_, m)| m)?;
+    pub fn new(meta: Meta, nodes: Vec<Vec<Option<Mode>>>) -> Result<Self, BuildError> {
+        check_meta(&meta).map_err(|(key, message)| BuildError::Meta { key, message })?;
         let expected = node_count(&meta.axes_deg);
         if nodes.len() != expected {
-            return Err(format!("{} nodes for a grid of {expected}", nodes.len()));
+            return Err(BuildError::NodeCount {
+                got: nodes.len(),
+                expected,
+            });
         }
         for (i, node) in nodes.iter().enumerate() {
             for (k, m) in node.iter().enumerate() {
                 if let Some(m) = m {
-                    check_mode(m).map_err(|e| format!("node {i}, mode {}: {e}", k + 1))?;
+                    check_mode(m).map_err(|why| BuildError::Mode {
+                        node: i,
+                        mode: k + 1,
+                        why,
+                    })?;
                 }
             }
         }
         if let Some(i) = nodes.iter().position(|n| n.len() != meta.modes) {
-            return Err(format!(
-                "node {i} has {} modes, the map {}",
-                nodes[i].len(),
-                meta.modes
-            ));
+            return Err(BuildError::ModeCount {
+                node: i,
+                got: nodes[i].len(),
+                expected: meta.modes,
+            });
         }
         let fields = interp::fields(&meta.axes_deg, &nodes, meta.modes);
         Ok(Self {
@@ -353,7 +383,8 @@ impl FrequencyMap {
             check_correction(c, &file.map)
                 .map_err(|(key, m)| invalid(&format!("corrections.{i}"), key, m))?;
         }
-        let mut map = Self::new(file.map, nodes).map_err(|m| invalid("map", "axes_deg", m))?;
+        let mut map =
+            Self::new(file.map, nodes).map_err(|m| invalid("map", "axes_deg", m.to_string()))?;
         map.corrections = file.corrections;
         Ok(map)
     }

@@ -304,6 +304,7 @@ fn the_grid_size_is_checked_before_the_grid_is_built() {
     assert!(
         FrequencyMap::new(m.clone(), vec![])
             .unwrap_err()
+            .to_string()
             .contains("40 axes")
     );
     m.axes_deg = vec![(0..40).map(f64::from).collect(); 2];
@@ -311,6 +312,7 @@ fn the_grid_size_is_checked_before_the_grid_is_built() {
     assert!(
         FrequencyMap::new(m, vec![])
             .unwrap_err()
+            .to_string()
             .contains("1600 points")
     );
 }
@@ -325,7 +327,19 @@ fn node_values_must_be_designable() {
     )
     .unwrap_err();
     assert!(
-        e.starts_with("node 3, mode 2: frequency must be within"),
+        matches!(
+            e,
+            BuildError::Mode {
+                node: 3,
+                mode: 2,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(
+        e.to_string()
+            .starts_with("node 3, mode 2: frequency must be within"),
         "{e}"
     );
     let good = bilinear_map(&[]).to_toml();

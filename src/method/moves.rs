@@ -133,9 +133,9 @@ pub enum MoveError {
     /// A quantity of the move or survey outside its bounds.
     #[error("{0}")]
     BadSpec(String),
-    /// The survey's nodes did not make a map (`FrequencyMap::new` says why, as text).
-    #[error("{0}")]
-    Map(String),
+    /// The survey's nodes did not make a map.
+    #[error(transparent)]
+    Map(#[from] crate::map::BuildError),
 }
 
 impl MoveError {

@@ -409,7 +409,7 @@ pub fn from_recording(
         let samples = recording.window(window[0], window[1]);
         found[index] = measure_window(samples, sample_rate_hz, analysis).0.modes;
     }
-    let map = map_of(profile, &axes, &found, sample_rate_hz, source)?;
+    let map = map_of(profile, &axes, &found, sample_rate_hz, source).map_err(|e| e.to_string())?;
     Ok(Replayed {
         map,
         nodes_recorded: nodes.len(),
@@ -425,7 +425,7 @@ pub fn map_of(
     found: &[Vec<Mode>],
     sample_rate_hz: f64,
     source: String,
-) -> Result<FrequencyMap, String> {
+) -> Result<FrequencyMap, crate::map::BuildError> {
     let modes = profile.analysis.modes;
     let meta = Meta::now(
         &profile.name,

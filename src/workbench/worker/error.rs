@@ -46,7 +46,7 @@ pub enum WorkerError {
     /// What the replay could not rebuild from the recording (its own words).
     #[error("{0}")]
     Replay(String),
-    /// The replayed survey's nodes did not make a map (`map_of` says why, as text).
+    /// The replayed survey's nodes did not make a map.
     #[error("replay: survey: {0}")]
-    ReplaySurvey(String),
+    ReplaySurvey(#[source] crate::map::BuildError),
 }
