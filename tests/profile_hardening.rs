@@ -289,7 +289,8 @@ fn every_bad_theme_is_refused_before_the_workbench_starts() {
             Some(full.to_str().unwrap()),
             quell::workbench::theme::Palette::Ansi16,
         )
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         let head = format!("{}:{}: ", full.display(), marked_line(&path));
         assert!(
             e.starts_with(&head) && e.contains(key) && e.contains(message),

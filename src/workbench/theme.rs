@@ -97,6 +97,23 @@ impl Palette {
     }
 }
 
+/// Why `--theme` could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ThemeError {
+    /// The file could not be read (`path` as shown, quoted).
+    #[error("cannot read theme {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    /// It is not a valid theme: where, and why.
+    #[error(transparent)]
+    Invalid(#[from] TomlError),
+    /// No file and no built-in theme of that name (`name` quoted).
+    #[error("unknown theme '{name}' (dark, light, high-contrast, mono, or a path)")]
+    Unknown { name: String },
+}
+
 fn parse_color(s: &str, palette: Palette) -> Result<Color, String> {
     let t = s.trim();
     let not_a_colour = || format!("'{}' is not a colour (#rrggbb, a name or 0–255)", quote(s));
@@ -222,20 +239,18 @@ impl Theme {
 
     /// `--theme NAME|PATH`: a path, `themes/NAME.toml`, or a built-in name; `NO_COLOR` (when no
     /// theme is asked for) gives the monochrome one.
-    pub fn resolve(spec: Option<&str>, palette: Palette) -> Result<Theme, String> {
+    pub fn resolve(spec: Option<&str>, palette: Palette) -> Result<Theme, ThemeError> {
         let spec = match spec {
             Some(s) => s.to_string(),
             None if std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()) => "mono".into(),
             None => "dark".into(),
         };
-        let load = |path: &Path| -> Result<Theme, String> {
-            let text = read_text(path, CONFIG_MAX_BYTES).map_err(|e| {
-                format!(
-                    "cannot read theme {}: {e}",
-                    quote(&path.display().to_string())
-                )
+        let load = |path: &Path| -> Result<Theme, ThemeError> {
+            let text = read_text(path, CONFIG_MAX_BYTES).map_err(|source| ThemeError::Read {
+                path: quote(&path.display().to_string()),
+                source,
             })?;
-            Theme::parse(&text, &path.display().to_string(), palette).map_err(|e| e.to_string())
+            Ok(Theme::parse(&text, &path.display().to_string(), palette)?)
         };
         if spec.contains('/') || spec.ends_with(".toml") {
             return load(Path::new(&spec));
@@ -248,15 +263,13 @@ impl Theme {
             .iter()
             .find(|(name, _)| *name == spec)
             .map(|(name, text)| {
-                Theme::parse(text, &format!("<built-in theme {name}>"), palette)
-                    .map_err(|e| e.to_string())
+                Ok(Theme::parse(
+                    text,
+                    &format!("<built-in theme {name}>"),
+                    palette,
+                )?)
             })
-            .unwrap_or_else(|| {
-                Err(format!(
-                    "unknown theme '{}' (dark, light, high-contrast, mono, or a path)",
-                    quote(&spec)
-                ))
-            })
+            .unwrap_or_else(|| Err(ThemeError::Unknown { name: quote(&spec) }))
     }
 
     /// The heat colour for `t` in [0, 1].
@@ -372,8 +385,9 @@ mod tests {
         assert!(parse_color("#ééé", Palette::TrueColor).is_err());
         assert!(parse_color("#+12345", Palette::TrueColor).is_err());
         let e = Theme::resolve(Some("/dev/zero"), Palette::TrueColor).unwrap_err();
+        assert!(matches!(e, ThemeError::Read { .. }), "{e}");
         assert_eq!(
-            e,
+            e.to_string(),
             "cannot read theme /dev/zero: larger than 1 MiB (is it the right file?)"
         );
     }
