@@ -8,7 +8,7 @@
 use std::time::Instant;
 
 use crate::analysis::{AnalysisConfig, Mode};
-use crate::map::{FrequencyMap, Meta, grid_points};
+use crate::map::{BuildError, FrequencyMap, Meta, grid_points};
 use crate::method::moves::{
     MoveError, MoveRecord, MoveSpec, execute_observed, measure, measure_window, window_quality,
 };
@@ -338,6 +338,24 @@ fn visit_nodes(
     })
 }
 
+/// Why a recording's survey could not be rebuilt ([`from_recording`]).
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum RebuildError {
+    #[error("the recording holds no IMU samples")]
+    NoImu,
+    #[error("the recording holds no survey")]
+    NoSurvey,
+    #[error("the survey has {nodes} nodes, more than the {MAX_NODES} a survey may visit")]
+    TooManyNodes { nodes: usize },
+    /// The recorded grid breaks a rule ([`check_grid`] says which).
+    #[error("the survey's grid: {0}")]
+    Grid(String),
+    #[error("node {pose_deg:?} is not on the survey's grid")]
+    OffGrid { pose_deg: Vec<f64> },
+    #[error(transparent)]
+    Map(#[from] BuildError),
+}
+
 /// A survey read back from a recording.
 #[derive(Debug, Clone)]
 pub struct Replayed {
@@ -356,12 +374,10 @@ pub fn from_recording(
     recording: &crate::recording::Recording,
     profile: &crate::profile::Profile,
     source: String,
-) -> Result<Replayed, String> {
+) -> Result<Replayed, RebuildError> {
     let analysis = &profile.analysis_config();
     let joints = &profile.joints;
-    let sample_rate_hz = recording
-        .sample_rate_hz()
-        .ok_or("the recording holds no IMU samples")?;
+    let sample_rate_hz = recording.sample_rate_hz().ok_or(RebuildError::NoImu)?;
     // Each survey: its grid (from its start, or for recordings without one from the poses of
     // its nodes), its start time and its nodes.
     let mut surveys: Vec<RecordedSurvey> = Vec::new();
@@ -390,26 +406,25 @@ pub fn from_recording(
                 g.iter().map(Vec::len).fold(1, usize::saturating_mul)
             }) > 1
         })
-        .ok_or("the recording holds no survey")?;
+        .ok_or(RebuildError::NoSurvey)?;
     if nodes.len() > MAX_NODES {
-        return Err(format!(
-            "the survey has {} nodes, more than the {MAX_NODES} a survey may visit",
-            nodes.len()
-        ));
+        return Err(RebuildError::TooManyNodes { nodes: nodes.len() });
     }
     let axes = grid.unwrap_or_else(|| axes_of(nodes.iter().map(|n| n.0)));
     // Checked before the grid is built: a recorded grid of 40 axes is 2⁴⁰ points.
-    check_grid(&axes, joints.len()).map_err(|e| format!("the survey's grid: {e}"))?;
+    check_grid(&axes, joints.len()).map_err(RebuildError::Grid)?;
     let points = grid_points(&axes);
     let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
     for &(pose, window) in &nodes {
         let Some(index) = points.iter().position(|p| distance(p, pose) < 1e-9) else {
-            return Err(format!("node {pose:?} is not on the survey's grid"));
+            return Err(RebuildError::OffGrid {
+                pose_deg: pose.to_vec(),
+            });
         };
         let samples = recording.window(window[0], window[1]);
         found[index] = measure_window(samples, sample_rate_hz, analysis).0.modes;
     }
-    let map = map_of(profile, &axes, &found, sample_rate_hz, source).map_err(|e| e.to_string())?;
+    let map = map_of(profile, &axes, &found, sample_rate_hz, source)?;
     Ok(Replayed {
         map,
         nodes_recorded: nodes.len(),
