@@ -16,6 +16,7 @@ use std::path::Path;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 
+use super::EmulateError;
 use super::pty::{Link, Pty};
 use super::servo::VirtualServo;
 use crate::profile::Profile;
@@ -86,50 +87,49 @@ impl SimCoupling {
         sim_profile: &Profile,
         imu_link: Option<&Path>,
         faults: ImuFaults,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, EmulateError> {
         if !(faults.backlog_s.is_finite() && (0.0..=60.0).contains(&faults.backlog_s)) {
-            return Err(format!(
-                "the IMU backlog must be 0 to 60 s, got {} s",
-                faults.backlog_s
-            ));
+            return Err(EmulateError::Backlog {
+                backlog_s: faults.backlog_s,
+            });
         }
         if !(0.0..1.0).contains(&faults.drop) {
-            return Err(format!(
-                "the IMU drop rate must be at least 0 and below 1, got {}",
-                faults.drop
-            ));
+            return Err(EmulateError::DropRate { drop: faults.drop });
         }
-        let mut rig = SimRig::new(sim_profile, Pace::AsFastAsPossible)
-            .ok_or_else(|| format!("profile '{}' is not a simulator", sim_profile.name))?;
+        let mut rig = SimRig::new(sim_profile, Pace::AsFastAsPossible).ok_or_else(|| {
+            EmulateError::NotASim {
+                profile: sim_profile.name.clone(),
+            }
+        })?;
         if bus_profile.joints.len() != rig.joints().len() {
-            return Err(format!(
-                "profile '{}' has {} joints, the simulated arm {}",
-                bus_profile.name,
-                bus_profile.joints.len(),
-                rig.joints().len()
-            ));
+            return Err(EmulateError::JointCount {
+                profile: bus_profile.name.clone(),
+                bus: bus_profile.joints.len(),
+                sim: rig.joints().len(),
+            });
         }
         let joints = bus_profile
             .joints
             .iter()
             .map(|j| {
                 Ok(JointMap {
-                    id: j
-                        .id
-                        .ok_or_else(|| format!("joint {} has no servo id", j.name))?,
+                    id: j.id.ok_or_else(|| EmulateError::NoServoId {
+                        joint: j.name.clone(),
+                    })?,
                     zero_raw: j.zero_raw,
                     direction: j.direction,
                 })
             })
-            .collect::<Result<Vec<_>, String>>()?;
+            .collect::<Result<Vec<_>, EmulateError>>()?;
         let home = clamp_to(rig.joints(), &bus_profile.home_rad());
-        rig.settle_at(&home, &mut |_| true)
-            .map_err(|e| e.to_string())?;
+        rig.settle_at(&home, &mut |_| true)?;
         let imu = match imu_link {
-            Some(path) => Some(
-                ImuStream::open(path, faults.backlog_s)
-                    .map_err(|e| format!("IMU pty at {}: {e}", path.display()))?,
-            ),
+            Some(path) => Some(ImuStream::open(path, faults.backlog_s).map_err(|source| {
+                EmulateError::ImuPty {
+                    path: path.to_owned(),
+                    source,
+                }
+            })?),
             None => None,
         };
         let mut coupling = Self {

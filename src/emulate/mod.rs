@@ -9,6 +9,7 @@
 )]
 
 pub mod coupled;
+mod error;
 pub mod fault;
 mod instructions;
 pub mod packet;
@@ -29,6 +30,7 @@ use servo::{VirtualServo, WriteOutcome, error_name};
 
 use crate::profile::Profile;
 use crate::rig::dynamixel::control;
+pub use error::EmulateError;
 
 /// Fast Sync Read and Fast Bulk Read (newer than the dynamixel2 crate's list).
 pub const FAST_SYNC_READ: u8 = 0x8A;
@@ -42,20 +44,22 @@ const SPIN_S: f64 = 0.002;
 const BITS_PER_BYTE: f64 = 10.0;
 
 /// The servos a profile describes, at rest at their home poses, set to the profile's baud.
-pub fn servos_of(profile: &Profile) -> Result<Vec<VirtualServo>, String> {
-    let baud = table::baud_register(profile.rig.baud).ok_or_else(|| {
-        format!(
-            "baud {} is not one an X-series servo has (9600, 57600, 115200, 1M, 2M, 3M, 4M, 4.5M)",
-            profile.rig.baud
-        )
+pub fn servos_of(profile: &Profile) -> Result<Vec<VirtualServo>, EmulateError> {
+    let baud = table::baud_register(profile.rig.baud).ok_or(EmulateError::Baud {
+        baud: profile.rig.baud,
     })?;
     let mut servos: Vec<VirtualServo> = Vec::new();
     for j in &profile.joints {
-        let id =
-            j.id.ok_or_else(|| format!("joint {} has no servo id", j.name))?;
+        let id = j.id.ok_or_else(|| EmulateError::NoServoId {
+            joint: j.name.clone(),
+        })?;
         let model = match &j.model {
-            Some(name) => control::model_number(name)
-                .ok_or_else(|| format!("joint {}: unknown model '{name}'", j.name))?,
+            Some(name) => {
+                control::model_number(name).ok_or_else(|| EmulateError::UnknownModel {
+                    joint: j.name.clone(),
+                    model: name.clone(),
+                })?
+            }
             None => control::model_number("XM430-W350").unwrap_or(1020),
         };
         let counts = (j.home_deg / 360.0 * control::COUNTS_PER_REV).round() as i32;
