@@ -150,7 +150,7 @@ const MAX_PAD_FACTOR: usize = 16;
 const MIN_BAND_HZ: f64 = crate::shaping::MIN_FREQ_HZ;
 
 /// Why a window could not be analysed.
-#[derive(Debug, Error, PartialEq)]
+#[derive(Debug, Clone, Error, PartialEq)]
 pub enum AnalysisError {
     #[error("band {0}–{1} Hz is not an increasing frequency range from at least {MIN_BAND_HZ} Hz")]
     BadBand(f64, f64),

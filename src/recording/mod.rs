@@ -254,10 +254,8 @@ impl Recording {
                 let axes: [Vec<f64>; 3] =
                     [0, 1, 2].map(|c| samples.iter().map(|s| s.accel[c]).collect());
                 let analysis = match analyzer.as_mut() {
-                    Ok(a) => a
-                        .analyze_axes([&axes[0], &axes[1], &axes[2]], fs, choice)
-                        .map_err(|e| e.to_string()),
-                    Err(e) => Err(e.to_string()),
+                    Ok(a) => a.analyze_axes([&axes[0], &axes[1], &axes[2]], fs, choice),
+                    Err(e) => Err(e.clone()),
                 };
                 AnalysedWindow {
                     pose_deg: pose.clone(),
@@ -322,7 +320,7 @@ pub struct AnalysedWindow {
     pub samples: usize,
     pub sample_rate_hz: f64,
     /// Or why the window could not be analysed.
-    pub analysis: Result<crate::analysis::WindowAnalysis, String>,
+    pub analysis: Result<crate::analysis::WindowAnalysis, crate::analysis::AnalysisError>,
 }
 
 /// `f` over `items` in order, the items split into one run per core (of at least `min_run`),
