@@ -668,6 +668,81 @@ pub(crate) mod tests {
         assert!(drained.len() >= 256, "what was queued is handed back");
     }
 
+    /// A rig whose bus is gone: every step fails.
+    struct Unplugged(Vec<crate::rig::JointInfo>);
+
+    impl Unplugged {
+        fn gone() -> RigError {
+            RigError::Port(crate::rig::dynamixel::BusError::Io {
+                port: "/dev/ttyUSB0".into(),
+                detail: "the port is gone".into(),
+            })
+        }
+    }
+
+    impl Rig for Unplugged {
+        fn describe(&self) -> String {
+            "unplugged".into()
+        }
+        fn joints(&self) -> &[crate::rig::JointInfo] {
+            &self.0
+        }
+        fn sample_rate_hz(&self) -> f64 {
+            100.0
+        }
+        fn now(&self) -> f64 {
+            0.0
+        }
+        fn has_truth(&self) -> bool {
+            false
+        }
+        fn command(&mut self, _goal: &[f64]) -> Result<(), RigError> {
+            Err(Self::gone())
+        }
+        fn advance(&mut self, _until_s: f64, _out: &mut Vec<Sample>) -> Result<(), RigError> {
+            Err(Self::gone())
+        }
+        fn settle_at(
+            &mut self,
+            _pose: &[f64],
+            _observer: &mut dyn FnMut(&[Sample]) -> bool,
+        ) -> Result<(), RigError> {
+            Err(Self::gone())
+        }
+    }
+
+    #[test]
+    fn a_failed_rig_is_reported_as_its_typed_error() {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let rig = Unplugged(crate::rig::JointInfo::of_profile(&profile));
+        let worker = Worker::spawn(Box::new(rig), profile.clone()).unwrap();
+        let Event::Fault(e) = wait_for(&worker, |e| matches!(e, Event::Fault(_))) else {
+            unreachable!()
+        };
+        assert!(
+            matches!(&e, WorkerError::Rig(r) if *r == Unplugged::gone()),
+            "{e:?}"
+        );
+        assert_eq!(e.to_string(), "serial port /dev/ttyUSB0: the port is gone");
+        // A homing that fails is a fault too, the rig's error inside the move's.
+        worker
+            .commands
+            .send(Command::Home {
+                to: profile.home_rad(),
+            })
+            .unwrap();
+        let Event::Fault(e) =
+            wait_for(&worker, |e| matches!(e, Event::Fault(WorkerError::Move(_))))
+        else {
+            unreachable!()
+        };
+        assert!(
+            matches!(&e, WorkerError::Move(MoveError::Rig(r)) if *r == Unplugged::gone()),
+            "{e:?}"
+        );
+        drop(shut_down_or_hang(worker));
+    }
+
     #[test]
     fn a_start_pose_is_where_the_arm_stands() {
         let profile = Profile::resolve(Some("sim")).unwrap();
