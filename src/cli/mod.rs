@@ -117,6 +117,23 @@ impl Failure {
     }
 }
 
+/// An error and its causes on one line, as `{:#}` prints them, except that a cause the text
+/// before it already quotes is not repeated: the rig's errors quote the errors they keep as
+/// their source ("IMU MPU6050 on …: cannot read FIFO_R_W (Remote I/O error (os error 121))").
+pub(crate) fn chained(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text.is_empty() {
+            text = part;
+        } else if !text.contains(&part) {
+            text.push_str(": ");
+            text.push_str(&part);
+        }
+    }
+    text
+}
+
 /// Marks an error as the input's fault.
 pub(crate) fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
     Failure::Input(e.into())
@@ -143,7 +160,7 @@ pub(crate) fn first_failure(
         match (&first, r) {
             (Ok(()), Err(e)) => first = Err(e),
             (Err(_), Err(e)) => {
-                let text = format!("{:#}", e.error());
+                let text = chained(e.error());
                 eprintln!("warning: {}", terminal::message(&text));
             }
             (_, Ok(())) => {}
@@ -211,7 +228,7 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
             // Names and file contents quoted in errors come from outside: escaped and capped.
-            let text = format!("{:#}", failure.error());
+            let text = chained(failure.error());
             eprintln!("error: {}", terminal::message(&text));
             ExitCode::from(failure.code())
         }
@@ -419,6 +436,26 @@ impl Pose {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_cause_the_message_quotes_is_printed_once() {
+        let lost = quell::rig::RigError::Bus {
+            who: "servo 2 (elbow)".into(),
+            source: quell::rig::dynamixel::BusError::Timeout {
+                id: 2,
+                after_ms: 50,
+            },
+            hint: "",
+        };
+        let e = anyhow::Error::new(lost).context("survey");
+        assert_eq!(
+            chained(&e),
+            "survey: servo 2 (elbow): no response (timed out after 50 ms)"
+        );
+        // A cause the message does not quote is told, as `{:#}` does.
+        let e = anyhow::Error::new(std::io::Error::other("disk full")).context("cannot write");
+        assert_eq!(chained(&e), format!("{e:#}"));
+    }
 
     #[test]
     fn the_command_line_is_well_formed() {

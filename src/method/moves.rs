@@ -110,10 +110,18 @@ impl MoveRecord {
     }
 }
 
-#[derive(Debug, Error, PartialEq)]
+#[derive(Debug, Clone, Error, PartialEq)]
 pub enum MoveError {
     #[error("start pose: {0}")]
     BadStart(RigError),
+    /// A survey node whose approach step does not fit inside the joint limits.
+    #[error(
+        "start pose: no room for a {approach_deg}° step into {node_deg:?} within the joint limits"
+    )]
+    NoRoom {
+        approach_deg: f64,
+        node_deg: Vec<f64>,
+    },
     #[error("target: {0}")]
     BadTarget(RigError),
     #[error(transparent)]
@@ -127,6 +135,9 @@ pub enum MoveError {
     /// A quantity of the move or survey outside its bounds.
     #[error("{0}")]
     BadSpec(String),
+    /// The survey's nodes did not make a map.
+    #[error(transparent)]
+    Map(#[from] crate::map::BuildError),
 }
 
 impl MoveError {
@@ -135,6 +146,7 @@ impl MoveError {
         matches!(
             self,
             MoveError::BadStart(_)
+                | MoveError::NoRoom { .. }
                 | MoveError::BadTarget(_)
                 | MoveError::NoImu
                 | MoveError::BadSpec(_)

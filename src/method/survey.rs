@@ -8,7 +8,7 @@
 use std::time::Instant;
 
 use crate::analysis::{AnalysisConfig, Mode};
-use crate::map::{FrequencyMap, Meta, grid_points};
+use crate::map::{BuildError, FrequencyMap, Meta, grid_points};
 use crate::method::moves::{
     MoveError, MoveRecord, MoveSpec, execute_observed, measure, measure_window, window_quality,
 };
@@ -252,11 +252,9 @@ fn visit_nodes(
     });
     for (done, &index) in order.iter().enumerate() {
         let node = &points[index];
-        let from = approach(node, &limits, plan.approach_deg).ok_or_else(|| {
-            MoveError::BadStart(crate::rig::RigError::Fault(format!(
-                "no room for a {}° step into {node:?} within the joint limits",
-                plan.approach_deg
-            )))
+        let from = approach(node, &limits, plan.approach_deg).ok_or_else(|| MoveError::NoRoom {
+            approach_deg: plan.approach_deg,
+            node_deg: node.clone(),
         })?;
         let step = |from: &[f64]| MoveSpec {
             from: from.iter().map(|d| d.to_radians()).collect(),
@@ -321,14 +319,31 @@ fn visit_nodes(
         plan.window_s,
         plan.grid_deg.clone(),
     );
-    let map =
-        map_of_nodes(meta, &found).map_err(|m| MoveError::Rig(crate::rig::RigError::Fault(m)))?;
+    let map = map_of_nodes(meta, &found).map_err(MoveError::Map)?;
     Ok(Survey {
         map,
         records: records.into_iter().flatten().collect(),
         rig_time_s: rig.now() - rig_start,
         wall_time_s: wall.elapsed().as_secs_f64(),
     })
+}
+
+/// Why a recording's survey could not be rebuilt ([`from_recording`]).
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum RebuildError {
+    #[error("the recording holds no IMU samples")]
+    NoImu,
+    #[error("the recording holds no survey")]
+    NoSurvey,
+    #[error("the survey has {nodes} nodes, more than the {MAX_NODES} a survey may visit")]
+    TooManyNodes { nodes: usize },
+    /// The recorded grid breaks a rule ([`check_grid`] says which).
+    #[error("the survey's grid: {0}")]
+    Grid(String),
+    #[error("node {pose_deg:?} is not on the survey's grid")]
+    OffGrid { pose_deg: Vec<f64> },
+    #[error(transparent)]
+    Map(#[from] BuildError),
 }
 
 /// A survey read back from a recording.
@@ -349,12 +364,10 @@ pub fn from_recording(
     recording: &crate::recording::Recording,
     profile: &crate::profile::Profile,
     source: String,
-) -> Result<Replayed, String> {
+) -> Result<Replayed, RebuildError> {
     let analysis = &profile.analysis_config();
     let joints = &profile.joints;
-    let sample_rate_hz = recording
-        .sample_rate_hz()
-        .ok_or("the recording holds no IMU samples")?;
+    let sample_rate_hz = recording.sample_rate_hz().ok_or(RebuildError::NoImu)?;
     let survey = episodes(recording)
         .into_iter()
         .rev()
@@ -362,25 +375,24 @@ pub fn from_recording(
             Episode::Survey(s) if !s.is_remeasure() => Some(s),
             _ => None,
         })
-        .ok_or("the recording holds no survey")?;
+        .ok_or(RebuildError::NoSurvey)?;
     let nodes = &survey.nodes;
     if nodes.len() > MAX_NODES {
-        return Err(format!(
-            "the survey has {} nodes, more than the {MAX_NODES} a survey may visit",
-            nodes.len()
-        ));
+        return Err(RebuildError::TooManyNodes { nodes: nodes.len() });
     }
     let axes = survey
         .grid_deg
         .map_or_else(|| axes_of(nodes.iter().map(|n| n.pose_deg)), <[_]>::to_vec);
     // Checked before the grid is built: a recorded grid of 40 axes is 2⁴⁰ points.
-    check_grid(&axes, joints.len()).map_err(|e| format!("the survey's grid: {e}"))?;
+    check_grid(&axes, joints.len()).map_err(RebuildError::Grid)?;
     let points = grid_points(&axes);
     let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
     for node in nodes {
         let pose = node.pose_deg;
         let Some(index) = points.iter().position(|p| distance(p, pose) < 1e-9) else {
-            return Err(format!("node {pose:?} is not on the survey's grid"));
+            return Err(RebuildError::OffGrid {
+                pose_deg: pose.to_vec(),
+            });
         };
         let samples = recording.window(node.window_s[0], node.window_s[1]);
         found[index] = measure_window(samples, sample_rate_hz, analysis).0.modes;
@@ -401,7 +413,7 @@ pub fn map_of(
     found: &[Vec<Mode>],
     sample_rate_hz: f64,
     source: String,
-) -> Result<FrequencyMap, String> {
+) -> Result<FrequencyMap, crate::map::BuildError> {
     let modes = profile.analysis.modes;
     let meta = Meta::now(
         &profile.name,
@@ -417,7 +429,7 @@ pub fn map_of(
 
 /// The one way a survey's map is made: the modes `found` at each node of the grid in `meta`
 /// (row-major), associated across the grid.
-fn map_of_nodes(meta: Meta, found: &[Vec<Mode>]) -> Result<FrequencyMap, String> {
+fn map_of_nodes(meta: Meta, found: &[Vec<Mode>]) -> Result<FrequencyMap, crate::map::BuildError> {
     let nodes = associate(&meta.axes_deg, found, meta.modes);
     FrequencyMap::new(meta, nodes)
 }

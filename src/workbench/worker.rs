@@ -23,6 +23,9 @@ use crate::rig::recorded::Recorded;
 use crate::rig::{Rig, RigError, Sample};
 use crate::shaping::Shaper;
 
+mod error;
+pub use error::WorkerError;
+
 /// What the UI asks for.
 #[derive(Debug, Clone)]
 pub enum Command {
@@ -90,7 +93,7 @@ pub enum Event {
     /// The arm is at rest at home.
     Homed,
     /// The rig failed (communication lost, a servo fault): the session ends in error.
-    Fault(String),
+    Fault(WorkerError),
     /// Nothing runs.
     Idle,
     Stopped,
@@ -100,7 +103,8 @@ pub enum Event {
     Replay(ReplayStatus),
     /// What the live IMU stream has put up with so far (rigs whose IMU can lose samples).
     Imu(crate::rig::imu::ImuHealth),
-    Error(String),
+    /// A request refused or failed, a recording's trouble: shown, the session goes on.
+    Error(WorkerError),
 }
 
 /// What the user asks of the playback.
@@ -297,7 +301,7 @@ impl Job {
                     // Idle: rig time keeps flowing (the live traces), paced by the rig.
                     let until = self.rig.now() + IDLE_TICK_S;
                     if let Err(e) = self.rig.advance(until, &mut samples) {
-                        self.send(Event::Fault(e.to_string()));
+                        self.send(Event::Fault(e.into()));
                         std::thread::sleep(Duration::from_millis(100));
                     }
                     self.live(&mut samples);
@@ -313,21 +317,19 @@ impl Job {
     fn start_pose(&mut self, samples: &mut Vec<Sample>) -> Option<Vec<f64>> {
         let until = self.rig.now() + 1.0 / self.rig.sample_rate_hz();
         if let Err(e) = self.rig.advance(until, samples) {
-            self.send(Event::Fault(e.to_string()));
+            self.send(Event::Fault(e.into()));
             return None;
         }
         let measured = samples.last()?.joints.clone();
         for (i, (q, j)) in measured.iter().zip(self.rig.joints()).enumerate() {
             if !j.contains(*q) {
-                self.send(Event::Error(format!(
-                    "joint {} ({}) stands at {:.1}°, outside its limits {:.1}°..{:.1}°: \
-                     nothing is held or moved until you send a move",
-                    i + 1,
-                    j.name,
-                    q.to_degrees(),
-                    j.min_rad.to_degrees(),
-                    j.max_rad.to_degrees()
-                )));
+                self.send(Event::Error(WorkerError::StandsOutside {
+                    joint: i + 1,
+                    name: j.name.clone(),
+                    at_deg: q.to_degrees(),
+                    min_deg: j.min_rad.to_degrees(),
+                    max_deg: j.max_rad.to_degrees(),
+                }));
                 return None;
             }
         }
@@ -343,7 +345,7 @@ impl Job {
         if let Some(done) = self.rig.finish() {
             self.send(match done {
                 Ok(()) => Event::Recording(None),
-                Err(e) => Event::Error(format!("recording: {e}")),
+                Err(e) => Event::Error(WorkerError::RecordingEnd(e)),
             });
         }
         if let Some(path) = to {
@@ -356,7 +358,7 @@ impl Job {
                         .send(Event::Recording(Some(path.display().to_string())));
                 }
                 Err(e) => {
-                    self.send(Event::Error(e.to_string()));
+                    self.send(Event::Error(WorkerError::RecordingStart(e)));
                 }
             }
         }
@@ -375,7 +377,7 @@ impl Job {
     /// Reports a write failure that ended the recording.
     fn check_recording(&mut self) {
         if let Some(e) = self.rig.take_error() {
-            self.send(Event::Error(format!("{e}; recording stopped")));
+            self.send(Event::Error(WorkerError::RecordingStopped(e)));
             self.send(Event::Recording(None));
         }
     }
@@ -456,7 +458,7 @@ impl Job {
                     false
                 }
                 Ok(_) => {
-                    let _ = events.try_send(Event::Error("busy: stop (space) first".into()));
+                    let _ = events.try_send(Event::Error(WorkerError::Busy));
                     true
                 }
                 Err(TryRecvError::Empty) => true,
@@ -522,7 +524,7 @@ impl Job {
                 )
                 .map(|s| Event::SurveyDone(Box::new(s.map)))
             }
-            Command::Playback(_) => Ok(Event::Error("not a replay".into())),
+            Command::Playback(_) => Ok(Event::Error(WorkerError::NotAReplay)),
             // `run` takes these itself and never passes them here.
             Command::Stop | Command::Record(_) | Command::RecordNew | Command::Quit => return true,
         };
@@ -534,12 +536,12 @@ impl Job {
             }
             Err(MoveError::Stopped) => self.send(Event::Stopped),
             // The rig failed under the move (not the request): the session ends in error.
-            Err(e @ (MoveError::Rig(_) | MoveError::NoArrival(_))) => {
-                self.send(Event::Fault(e.to_string()));
+            Err(e @ (MoveError::Rig(_) | MoveError::NoArrival(_) | MoveError::Map(_))) => {
+                self.send(Event::Fault(e.into()));
                 self.send(Event::Idle);
             }
             Err(e) => {
-                self.send(Event::Error(e.to_string()));
+                self.send(Event::Error(e.into()));
                 self.send(Event::Idle);
             }
         }
@@ -675,6 +677,81 @@ pub(crate) mod tests {
         until_full(&worker);
         let drained = shut_down_or_hang(worker).expect("a clean shutdown");
         assert!(drained.len() >= 256, "what was queued is handed back");
+    }
+
+    /// A rig whose bus is gone: every step fails.
+    struct Unplugged(Vec<crate::rig::JointInfo>);
+
+    impl Unplugged {
+        fn gone() -> RigError {
+            RigError::Port(crate::rig::dynamixel::BusError::Io {
+                port: "/dev/ttyUSB0".into(),
+                detail: "the port is gone".into(),
+            })
+        }
+    }
+
+    impl Rig for Unplugged {
+        fn describe(&self) -> String {
+            "unplugged".into()
+        }
+        fn joints(&self) -> &[crate::rig::JointInfo] {
+            &self.0
+        }
+        fn sample_rate_hz(&self) -> f64 {
+            100.0
+        }
+        fn now(&self) -> f64 {
+            0.0
+        }
+        fn has_truth(&self) -> bool {
+            false
+        }
+        fn command(&mut self, _goal: &[f64]) -> Result<(), RigError> {
+            Err(Self::gone())
+        }
+        fn advance(&mut self, _until_s: f64, _out: &mut Vec<Sample>) -> Result<(), RigError> {
+            Err(Self::gone())
+        }
+        fn settle_at(
+            &mut self,
+            _pose: &[f64],
+            _observer: &mut dyn FnMut(&[Sample]) -> bool,
+        ) -> Result<(), RigError> {
+            Err(Self::gone())
+        }
+    }
+
+    #[test]
+    fn a_failed_rig_is_reported_as_its_typed_error() {
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let rig = Unplugged(crate::rig::JointInfo::of_profile(&profile));
+        let worker = Worker::spawn(Box::new(rig), profile.clone()).unwrap();
+        let Event::Fault(e) = wait_for(&worker, |e| matches!(e, Event::Fault(_))) else {
+            unreachable!()
+        };
+        assert!(
+            matches!(&e, WorkerError::Rig(r) if *r == Unplugged::gone()),
+            "{e:?}"
+        );
+        assert_eq!(e.to_string(), "serial port /dev/ttyUSB0: the port is gone");
+        // A homing that fails is a fault too, the rig's error inside the move's.
+        worker
+            .commands
+            .send(Command::Home {
+                to: profile.home_rad(),
+            })
+            .unwrap();
+        let Event::Fault(e) =
+            wait_for(&worker, |e| matches!(e, Event::Fault(WorkerError::Move(_))))
+        else {
+            unreachable!()
+        };
+        assert!(
+            matches!(&e, WorkerError::Move(MoveError::Rig(r)) if *r == Unplugged::gone()),
+            "{e:?}"
+        );
+        drop(shut_down_or_hang(worker));
     }
 
     #[test]

@@ -118,7 +118,7 @@ impl App {
                     "error: the rig failed: {e} ({} quits)",
                     keys::hint(Action::Quit)
                 );
-                self.fault.get_or_insert(e);
+                self.fault.get_or_insert(e.to_string());
                 self.keep_finished_nodes();
             }
         }
