@@ -244,33 +244,6 @@ pub(crate) fn refuse_without_imu(profile: &quell::profile::Profile) -> Result<()
     Ok(())
 }
 
-/// Refuses a hardware IMU whose device is not there before the servos are opened (and torque
-/// switched on); only the path is checked: opening a serial bridge can reset its board.
-fn refuse_missing_imu_device(profile: &quell::profile::Profile) -> Result<(), Failure> {
-    use quell::profile::ImuKind;
-    let device = match profile.imu.kind {
-        ImuKind::Serial => profile.imu.port.clone(),
-        ImuKind::I2c => Some(profile.imu.i2c_bus.clone()),
-        ImuKind::None | ImuKind::Sim => None,
-    };
-    // A serial IMU without a port is the profile's error, told by the IMU's own open.
-    let Some(device) = device.filter(|d| !std::path::Path::new(d).exists()) else {
-        return Ok(());
-    };
-    let d = terminal::shown(&device);
-    let why = if profile.imu.kind == ImuKind::Serial {
-        format!(
-            "IMU serial port {d}: no such device (is the bridge plugged in? \
-             `quell emulate --sim --imu-link {d}` makes a virtual one)"
-        )
-    } else {
-        format!("IMU i2c bus {d}: no such device (is i2c-dev loaded? `sudo modprobe i2c-dev`)")
-    };
-    Err(Failure::Runtime(anyhow::anyhow!(
-        "{why}; the servos were not touched"
-    )))
-}
-
 /// The rig a profile describes, running as fast as it can (headless commands).
 pub(crate) fn open_rig(
     profile: &quell::profile::Profile,
@@ -278,38 +251,27 @@ pub(crate) fn open_rig(
     open_rig_paced(profile, quell::rig::Pace::AsFastAsPossible)
 }
 
-/// The rig a profile describes; `pace` applies to the simulator (hardware runs in real time).
+/// The rig a profile describes (`quell::rig::open`), with the global `--port` and
+/// `--recover`; `pace` applies to the simulator (hardware runs in real time). A profile the
+/// rig cannot run safely is bad input (exit 2); a device missing, silent or wrong is a runtime
+/// failure (exit 1).
 pub(crate) fn open_rig_paced(
     profile: &quell::profile::Profile,
     pace: quell::rig::Pace,
 ) -> Result<Box<dyn quell::rig::Rig + Send>, Failure> {
-    match profile.rig.kind {
-        quell::profile::RigKind::Sim => quell::rig::sim::SimRig::new(profile, pace)
-            .map(|r| Box::new(r) as Box<dyn quell::rig::Rig + Send>)
-            .ok_or_else(|| {
-                bad_input(anyhow::anyhow!(
-                    "profile '{}' has no [sim] table",
-                    profile.name
-                ))
-            }),
-        // A device that is missing, silent or wrong is a runtime failure (exit 1); a profile
-        // the rig cannot run safely is bad input.
-        quell::profile::RigKind::Dynamixel => refuse_missing_imu_device(profile).and_then(|()| {
-            quell::rig::hardware::HardwareRig::open_with(
-                profile,
-                PORT_OVERRIDE.get().map(String::as_str),
-                match RECOVER.get() {
-                    Some(true) => quell::rig::dynamixel::servos::OutsideLimits::Recover,
-                    _ => quell::rig::dynamixel::servos::OutsideLimits::Refuse,
-                },
-            )
-            .map(|r| Box::new(r) as Box<dyn quell::rig::Rig + Send>)
-            .map_err(|e| match e {
-                quell::rig::RigError::Profile(_) => bad_input(e),
-                e => Failure::Runtime(e.into()),
-            })
-        }),
-    }
+    use quell::rig::dynamixel::servos::OutsideLimits;
+    let options = quell::rig::open::Options {
+        pace,
+        port: PORT_OVERRIDE.get().map(String::as_str),
+        outside_limits: match RECOVER.get() {
+            Some(true) => OutsideLimits::Recover,
+            _ => OutsideLimits::Refuse,
+        },
+    };
+    quell::rig::open::open(profile, options).map_err(|e| match e {
+        quell::rig::RigError::Profile(_) => bad_input(e),
+        e => Failure::Runtime(e.into()),
+    })
 }
 
 /// The file `--record` names (`-` or an empty value: the default name under `recordings/`).

@@ -93,6 +93,21 @@ pub enum RigError {
     NoArrival { timeout_s: f64 },
     #[error(transparent)]
     Imu(#[from] ImuError),
+    /// The profile's IMU device file is not there; checked before the servos are opened.
+    #[error(
+        "{}; the servos were not touched",
+        if *serial {
+            format!(
+                "IMU serial port {device}: no such device (is the bridge plugged in? `quell \
+                 emulate --sim --imu-link {device}` makes a virtual one)"
+            )
+        } else {
+            format!(
+                "IMU i2c bus {device}: no such device (is i2c-dev loaded? `sudo modprobe i2c-dev`)"
+            )
+        }
+    )]
+    NoImuDevice { device: String, serial: bool },
     /// A signal stopped the hardware's stream; whether the hold goal went out.
     #[error(
         "stopped by {name}: {}",

@@ -6,6 +6,7 @@ pub mod dynamixel;
 mod error;
 pub mod hardware;
 pub mod imu;
+pub mod open;
 pub mod port_lock;
 pub mod realtime;
 pub mod recorded;
