@@ -263,7 +263,7 @@ pub fn chain_for(
 /// pose (the vibration's velocity is zero at each impulse, so nothing is lost where the
 /// frequency changes); the amplitudes stay the end pose's (the decay per half period depends
 /// on ζ alone). The modes' shapers are then chained as at the end pose.
-pub fn chain_along(
+pub(crate) fn chain_along(
     map: &FrequencyMap,
     from_deg: &[f64],
     to_deg: &[f64],

@@ -22,7 +22,7 @@ fn check(r: libc::c_int) -> io::Result<libc::c_int> {
 }
 
 /// The terminal modes of `fd`; `None` when it is not a terminal.
-pub fn terminal_modes(fd: RawFd) -> Option<libc::termios> {
+pub(crate) fn terminal_modes(fd: RawFd) -> Option<libc::termios> {
     // SAFETY: tcgetattr writes a termios on success; it is only read then.
     let mut modes: libc::termios = unsafe { std::mem::zeroed() };
     (unsafe { libc::tcgetattr(fd, &mut modes) } == 0).then_some(modes)
@@ -30,7 +30,7 @@ pub fn terminal_modes(fd: RawFd) -> Option<libc::termios> {
 
 /// Writes `sequence` to stdout and puts back `modes` on the terminal `fd` (when one was saved):
 /// async-signal-safe calls only, for a signal handler.
-pub fn restore_terminal(sequence: &[u8], fd: &AtomicI32, modes: &OnceLock<libc::termios>) {
+pub(crate) fn restore_terminal(sequence: &[u8], fd: &AtomicI32, modes: &OnceLock<libc::termios>) {
     // SAFETY: write(2) and tcsetattr(3) are async-signal-safe; the buffer is valid for its
     // length and the termios lives as long as the OnceLock that holds it.
     unsafe {
@@ -49,7 +49,7 @@ pub fn restore_terminal(sequence: &[u8], fd: &AtomicI32, modes: &OnceLock<libc::
 }
 
 /// On SIGABRT: the terminal restored (see [`restore_terminal`]), then the default action.
-pub fn restore_terminal_on_abort(
+pub(crate) fn restore_terminal_on_abort(
     sequence: &'static [u8],
     fd: &'static AtomicI32,
     modes: &'static OnceLock<libc::termios>,
@@ -67,7 +67,7 @@ pub fn restore_terminal_on_abort(
 /// SCHED_FIFO at `priority` and a 1 ns timer slack for the calling thread. Needs CAP_SYS_NICE
 /// or an rtprio limit.
 #[cfg(target_os = "linux")]
-pub fn realtime_priority(priority: i32) -> io::Result<()> {
+pub(crate) fn realtime_priority(priority: i32) -> io::Result<()> {
     let param = libc::sched_param {
         sched_priority: priority,
     };
@@ -85,7 +85,7 @@ pub fn realtime_priority(priority: i32) -> io::Result<()> {
 
 /// Normal scheduling again for the calling thread.
 #[cfg(target_os = "linux")]
-pub fn normal_priority() {
+pub(crate) fn normal_priority() {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: a plain syscall on the calling thread with a valid parameter.
     unsafe {
@@ -135,7 +135,7 @@ pub fn set_raw(fd: RawFd) -> io::Result<()> {
 
 /// Waits up to `timeout` for bytes on `fd` and reads what is there (0 on a timeout or an
 /// interrupted wait).
-pub fn read_within(fd: &OwnedFd, buf: &mut [u8], timeout: Duration) -> io::Result<usize> {
+pub(crate) fn read_within(fd: &OwnedFd, buf: &mut [u8], timeout: Duration) -> io::Result<usize> {
     let mut pfd = libc::pollfd {
         fd: fd.as_raw_fd(),
         events: libc::POLLIN,
@@ -173,7 +173,7 @@ pub fn read_within(fd: &OwnedFd, buf: &mut [u8], timeout: Duration) -> io::Resul
 }
 
 /// One write(2) of `bytes` to `fd`: the bytes written, or the error.
-pub fn write_once(fd: &OwnedFd, bytes: &[u8]) -> io::Result<usize> {
+pub(crate) fn write_once(fd: &OwnedFd, bytes: &[u8]) -> io::Result<usize> {
     // SAFETY: bytes is valid for its length; the fd is open (borrowed from its owner).
     let n = unsafe { libc::write(fd.as_raw_fd(), bytes.as_ptr().cast(), bytes.len()) };
     if n >= 0 {
@@ -185,7 +185,7 @@ pub fn write_once(fd: &OwnedFd, bytes: &[u8]) -> io::Result<usize> {
 
 /// The termios2 of `fd` (TCGETS2: on a pty master, the slave's settings, its bit rate
 /// included); `None` when the ioctl fails.
-pub fn termios2(fd: &OwnedFd) -> Option<libc::termios2> {
+pub(crate) fn termios2(fd: &OwnedFd) -> Option<libc::termios2> {
     // SAFETY: TCGETS2 fills a termios2 we own.
     unsafe {
         let mut t: libc::termios2 = std::mem::zeroed();
@@ -197,7 +197,7 @@ pub fn termios2(fd: &OwnedFd) -> Option<libc::termios2> {
 const I2C_SLAVE: libc::c_ulong = 0x0703;
 
 /// Addresses later transfers on the i2c-dev `fd` to `address`.
-pub fn i2c_set_slave(fd: RawFd, address: u16) -> io::Result<()> {
+pub(crate) fn i2c_set_slave(fd: RawFd, address: u16) -> io::Result<()> {
     // SAFETY: I2C_SLAVE takes the address as its integer argument; the fd is open.
     // (The request's C type differs between libcs, hence `as _`.)
     let rc = unsafe { libc::ioctl(fd, I2C_SLAVE as _, libc::c_ulong::from(address)) };

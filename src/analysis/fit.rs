@@ -232,7 +232,11 @@ fn plausible(poles: &[Complex64], seeds: &[Seed]) -> bool {
 
 /// The complex amplitude `Cₖ` of each mode with its pole `pₖ` fixed, so that the record is
 /// `c₀ + c₁τ + Σₖ Re(Cₖ e^(pₖt))` (t from the first sample); `None` when the fit is singular.
-pub fn complex_amplitudes(x: &[f64], fs: f64, poles: &[Complex64]) -> Option<Vec<Complex64>> {
+pub(crate) fn complex_amplitudes(
+    x: &[f64],
+    fs: f64,
+    poles: &[Complex64],
+) -> Option<Vec<Complex64>> {
     let linear = linear_fit(x, 1.0 / fs, poles)?;
     // a cos ωt + b sin ωt = Re((a − jb) e^(jωt)).
     Some(
@@ -245,7 +249,7 @@ pub fn complex_amplitudes(x: &[f64], fs: f64, poles: &[Complex64]) -> Option<Vec
 /// The record's mean with its modes taken out, `c₀ + c₁/2` (what is left of gravity when a
 /// large decaying residual does not average out over the window); `None` when the fit is
 /// singular.
-pub fn steady_mean(x: &[f64], fs: f64, poles: &[Complex64]) -> Option<f64> {
+pub(crate) fn steady_mean(x: &[f64], fs: f64, poles: &[Complex64]) -> Option<f64> {
     let linear = linear_fit(x, 1.0 / fs, poles)?;
     Some(linear[0] + 0.5 * linear[1])
 }
@@ -262,7 +266,7 @@ const DECAY_ROUNDS: usize = 3;
 /// the others are chosen in turn, a few rounds, on a log grid of ζ, as the ζ whose fixed-pole
 /// linear fit leaves the least residual summed over `records` (the IMU's axes). `None` for a
 /// mode whose best ζ is at the grid's end (no decay this model can tell).
-pub fn decay_ratios(
+pub(crate) fn decay_ratios(
     records: &[&[f64]],
     fs: f64,
     natural_hz: &[f64],

@@ -46,7 +46,7 @@ pub enum Axis {
 }
 
 impl Axis {
-    pub const ALL: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
+    pub(crate) const ALL: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
     pub fn index(self) -> usize {
         self as usize
     }
@@ -126,7 +126,7 @@ impl Default for AnalysisConfig {
 }
 
 /// Most samples in one window: 17 minutes at 1 kHz; its zero-padded FFT takes about 100 MB.
-pub const MAX_WINDOW_SAMPLES: usize = 1 << 20;
+pub(crate) const MAX_WINDOW_SAMPLES: usize = 1 << 20;
 /// Longest residual window, s: two minutes hold six periods of the slowest mode a shaper is
 /// designed for, and [`MAX_WINDOW_SAMPLES`] samples at 8 kHz.
 pub const MAX_WINDOW_S: f64 = 120.0;
@@ -143,7 +143,7 @@ pub fn check_window(window_s: f64) -> Result<(), String> {
     }
 }
 /// Most modes asked of one window: the longest chain a shaper is built from.
-pub const MAX_MODES: usize = crate::shaping::MAX_CHAIN_MODES;
+pub(crate) const MAX_MODES: usize = crate::shaping::MAX_CHAIN_MODES;
 /// Most zero padding (FFT length over window length).
 const MAX_PAD_FACTOR: usize = 16;
 /// The band's low edge may be no lower than the slowest mode a shaper is designed for.

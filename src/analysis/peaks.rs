@@ -10,7 +10,7 @@ use super::spectrum::Spectrum;
 
 /// A spectral peak: refined frequency and height, and how it stands out.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Peak {
+pub(crate) struct Peak {
     pub bin: usize,
     /// Sub-bin frequency from a Gaussian (log-parabolic) fit to the three top bins.
     pub freq_hz: f64,
@@ -24,7 +24,7 @@ pub struct Peak {
 
 /// What counts as a mode peak.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PeakCriteria {
+pub(crate) struct PeakCriteria {
     pub band: (f64, f64),
     pub max_peaks: usize,
     /// Minimum height above the noise floor.
@@ -61,7 +61,7 @@ fn hann_leakage(d_bins: f64) -> f64 {
 /// Finds mode peaks in the band: local maxima above the floor by `min_snr_db`, prominent by
 /// `min_prominence_db`, not explained by window leakage from a stronger peak and at least
 /// `min_separation_hz` from one; the strongest `max_peaks`, in order of frequency.
-pub fn find_peaks(spectrum: &Spectrum, floor: f64, criteria: &PeakCriteria) -> Vec<Peak> {
+pub(crate) fn find_peaks(spectrum: &Spectrum, floor: f64, criteria: &PeakCriteria) -> Vec<Peak> {
     let a = &spectrum.amplitude;
     let bins = spectrum.bins_in(criteria.band.0, criteria.band.1);
     let min_height = floor * 10f64.powf(criteria.min_snr_db / 20.0);
@@ -96,7 +96,7 @@ pub fn find_peaks(spectrum: &Spectrum, floor: f64, criteria: &PeakCriteria) -> V
 
 /// The local maximum nearest `freq_hz` (searching `reach_hz` either side), refined: how a
 /// frequency the user points at becomes a peak.
-pub fn peak_near(spectrum: &Spectrum, freq_hz: f64, reach_hz: f64) -> Option<Peak> {
+pub(crate) fn peak_near(spectrum: &Spectrum, freq_hz: f64, reach_hz: f64) -> Option<Peak> {
     let a = &spectrum.amplitude;
     let bins = spectrum.bins_in(freq_hz - reach_hz, freq_hz + reach_hz);
     let k = bins

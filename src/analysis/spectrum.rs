@@ -23,7 +23,7 @@ impl Spectrum {
     }
 
     /// Bins whose frequency lies in `[lo, hi]`, clamped to the spectrum.
-    pub fn bins_in(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
+    pub(crate) fn bins_in(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
         let first = (lo / self.bin_hz).ceil().max(0.0) as usize;
         let last = ((hi / self.bin_hz).floor() as usize + 1).min(self.amplitude.len());
         first.min(last)..last

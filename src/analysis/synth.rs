@@ -10,7 +10,7 @@ use rand_distr::StandardNormal;
 /// Standard gravity, m/s².
 pub const G: f64 = 9.80665;
 /// The MPU6050's accelerometer noise density: 400 µg/√Hz, in m/s²/√Hz.
-pub const MPU6050_NOISE_DENSITY: f64 = 400e-6 * G;
+pub(crate) const MPU6050_NOISE_DENSITY: f64 = 400e-6 * G;
 
 /// One mode of a synthetic decay.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -13,7 +13,7 @@ use super::servo::{ERR_CRC, ERR_INSTRUCTION, ERR_LENGTH, VirtualServo, WriteOutc
 use super::{Emulator, FAST_BULK_READ, FAST_SYNC_READ, Reply, log_value};
 
 /// Control Table Backup (X430/540 firmware 45 and later).
-pub const CONTROL_TABLE_BACKUP: u8 = 0x20;
+pub(crate) const CONTROL_TABLE_BACKUP: u8 = 0x20;
 
 /// Which Status Return Level a reply needs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

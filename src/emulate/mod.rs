@@ -33,8 +33,8 @@ use crate::rig::dynamixel::control;
 pub use error::EmulateError;
 
 /// Fast Sync Read and Fast Bulk Read (newer than the dynamixel2 crate's list).
-pub const FAST_SYNC_READ: u8 = 0x8A;
-pub const FAST_BULK_READ: u8 = 0x9A;
+pub(crate) const FAST_SYNC_READ: u8 = 0x8A;
+pub(crate) const FAST_BULK_READ: u8 = 0x9A;
 
 /// The longest the loop waits for bytes before it moves the servos on.
 const POLL: Duration = Duration::from_millis(1);

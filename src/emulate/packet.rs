@@ -45,14 +45,14 @@ impl Parser {
     }
 
     /// Bytes on the wire of the packet [`Self::next_packet`] returned last.
-    pub fn last_len(&self) -> usize {
+    pub(crate) fn last_len(&self) -> usize {
         self.last_len
     }
 
     /// The next complete packet, if any; garbage before a header is dropped. A header whose
     /// packet is incomplete or fails its CRC gives way to a valid packet that starts inside
     /// it, so a stray header in noise cannot swallow the packets after it.
-    pub fn next_packet(&mut self) -> Option<Parsed> {
+    pub(crate) fn next_packet(&mut self) -> Option<Parsed> {
         loop {
             let start = find_header(&self.buf);
             self.buf.drain(..start);
@@ -141,7 +141,7 @@ pub fn status(id: u8, error: u8, params: &[u8], corrupt: bool) -> Vec<u8> {
 /// The one status packet of a Fast Sync Read or Fast Bulk Read (ID 0xFE, not stuffed): each
 /// servo adds its error, ID, data and the CRC of the packet so far; the last CRC closes it.
 #[derive(Debug, Clone)]
-pub struct FastStatus {
+pub(crate) struct FastStatus {
     bytes: Vec<u8>,
     corrupt: bool,
     servos: usize,

@@ -40,7 +40,7 @@ impl Pty {
 
     /// The bit rate the client set on its side of the pty, when it is one an X-series servo
     /// can run at (a client that set none leaves the pty's 38400: unknown).
-    pub fn client_baud(&self) -> Option<u32> {
+    pub(crate) fn client_baud(&self) -> Option<u32> {
         // On a master, TCGETS2 reports the slave's settings.
         let t = crate::sys::termios2(&self.master)?;
         let baud = match t.c_cflag & libc::CBAUD {
@@ -72,7 +72,7 @@ impl Pty {
 
     /// Writes what the slave's queue takes now, without waiting: the bytes written (0 when
     /// it is full).
-    pub fn try_write(&self, bytes: &[u8]) -> io::Result<usize> {
+    pub(crate) fn try_write(&self, bytes: &[u8]) -> io::Result<usize> {
         loop {
             match crate::sys::write_once(&self.master, bytes) {
                 Ok(n) => return Ok(n),

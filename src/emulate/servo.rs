@@ -13,15 +13,15 @@ use super::table::{
 };
 
 /// Status packet error numbers (Protocol 2.0).
-pub const ERR_RESULT_FAIL: u8 = 1;
-pub const ERR_INSTRUCTION: u8 = 2;
-pub const ERR_CRC: u8 = 3;
-pub const ERR_RANGE: u8 = 4;
-pub const ERR_LENGTH: u8 = 5;
-pub const ERR_LIMIT: u8 = 6;
-pub const ERR_ACCESS: u8 = 7;
+pub(crate) const ERR_RESULT_FAIL: u8 = 1;
+pub(crate) const ERR_INSTRUCTION: u8 = 2;
+pub(crate) const ERR_CRC: u8 = 3;
+pub(crate) const ERR_RANGE: u8 = 4;
+pub(crate) const ERR_LENGTH: u8 = 5;
+pub(crate) const ERR_LIMIT: u8 = 6;
+pub(crate) const ERR_ACCESS: u8 = 7;
 /// Alert bit of the error byte.
-pub const ALERT: u8 = 0x80;
+pub(crate) const ALERT: u8 = 0x80;
 
 /// Velocity unit (Profile Velocity, Present Velocity…), rev/min.
 const VELOCITY_UNIT_RPM: f64 = 0.229;
@@ -34,9 +34,9 @@ const MULTI_TURN_GOAL: i64 = 1_048_575;
 const INPUT_VOLTAGE_DV: u16 = 120;
 const TEMPERATURE_C: u8 = 30;
 /// Control Table Backup's fixed parameters after the option ("CTRL").
-pub const BACKUP_KEY: [u8; 4] = [0x43, 0x54, 0x52, 0x4C];
+pub(crate) const BACKUP_KEY: [u8; 4] = [0x43, 0x54, 0x52, 0x4C];
 /// Clear's parameters: reset the multi-turn count ("DXL\"" after option 0x01).
-pub const CLEAR_MULTI_TURN: [u8; 5] = [0x01, 0x44, 0x58, 0x4C, 0x22];
+pub(crate) const CLEAR_MULTI_TURN: [u8; 5] = [0x01, 0x44, 0x58, 0x4C, 0x22];
 
 /// Moving Status bits.
 const IN_POSITION: u8 = 0x01;
@@ -90,7 +90,7 @@ impl WriteOutcome {
 }
 
 /// The name of an error number, for the log.
-pub fn error_name(error: u8) -> &'static str {
+pub(crate) fn error_name(error: u8) -> &'static str {
     match error & 0x7F {
         ERR_RESULT_FAIL => "result fail",
         ERR_INSTRUCTION => "instruction error",
@@ -132,7 +132,7 @@ impl VirtualServo {
     }
 
     /// Sets the Baud Rate register, as when the servo was configured for its bus.
-    pub fn set_baud_register(&mut self, register: u8) {
+    pub(crate) fn set_baud_register(&mut self, register: u8) {
         self.put(addr::BAUD_RATE, &[register]);
     }
 
@@ -228,11 +228,11 @@ impl VirtualServo {
         self.spec.number
     }
 
-    pub fn torque_on(&self) -> bool {
+    pub(crate) fn torque_on(&self) -> bool {
         self.table[usize::from(addr::TORQUE_ENABLE)] == 1
     }
 
-    pub fn hardware_error(&self) -> u8 {
+    pub(crate) fn hardware_error(&self) -> u8 {
         self.table[usize::from(addr::HARDWARE_ERROR_STATUS)]
     }
 
@@ -246,17 +246,17 @@ impl VirtualServo {
     }
 
     /// 0: answers Ping only; 1: Ping and reads; 2: everything.
-    pub fn status_return_level(&self) -> u8 {
+    pub(crate) fn status_return_level(&self) -> u8 {
         self.table[usize::from(addr::STATUS_RETURN_LEVEL)]
     }
 
     /// Return Delay Time, s (the register counts 2 µs).
-    pub fn return_delay_s(&self) -> f64 {
+    pub(crate) fn return_delay_s(&self) -> f64 {
         f64::from(self.table[usize::from(addr::RETURN_DELAY_TIME)]) * 2e-6
     }
 
     /// The Secondary ID it also listens to (253-255: none).
-    pub fn secondary_id(&self) -> Option<u8> {
+    pub(crate) fn secondary_id(&self) -> Option<u8> {
         let id = self.table[12];
         (id <= 252).then_some(id)
     }
@@ -267,7 +267,7 @@ impl VirtualServo {
     }
 
     /// Whether it speaks Protocol 2.0 (Protocol Type 2); with 1 it no longer hears this bus.
-    pub fn speaks_protocol_2(&self) -> bool {
+    pub(crate) fn speaks_protocol_2(&self) -> bool {
         self.table[usize::from(addr::PROTOCOL_TYPE)] == 2
     }
 
@@ -279,7 +279,7 @@ impl VirtualServo {
     }
 
     /// The error byte of every status packet: the alert bit while a hardware error stands.
-    pub fn error_byte(&self, error: u8) -> u8 {
+    pub(crate) fn error_byte(&self, error: u8) -> u8 {
         if self.hardware_error() != 0 {
             error | ALERT
         } else {
@@ -288,7 +288,7 @@ impl VirtualServo {
     }
 
     /// An instruction reached this servo at `now`.
-    pub fn heard(&mut self, now: f64) {
+    pub(crate) fn heard(&mut self, now: f64) {
         self.last_heard = now;
     }
 
@@ -525,7 +525,7 @@ impl VirtualServo {
     }
 
     /// Reg Write: checked when Action runs it, as the firmware does.
-    pub fn reg_write(&mut self, address: u16, data: &[u8]) {
+    pub(crate) fn reg_write(&mut self, address: u16, data: &[u8]) {
         self.registered = Some((address, data.to_vec()));
         self.put(addr::REGISTERED_INSTRUCTION, &[1]);
     }
@@ -557,7 +557,7 @@ impl VirtualServo {
     /// Control Table Backup: 0x01 stores the EEPROM area, the gains, the profile and the
     /// Indirect Addresses; 0x02 puts the stored EEPROM back (the caller then reboots it).
     /// Only with torque off, else Result Fail.
-    pub fn backup(&mut self, params: &[u8]) -> Result<u8, u8> {
+    pub(crate) fn backup(&mut self, params: &[u8]) -> Result<u8, u8> {
         let (&option, key) = params.split_first().ok_or(ERR_RESULT_FAIL)?;
         if key != BACKUP_KEY || self.torque_on() {
             return Err(ERR_RESULT_FAIL);
@@ -595,13 +595,13 @@ impl VirtualServo {
 
     /// Reboot: RAM back to its initial values (torque off, errors and the watchdog cleared),
     /// EEPROM kept, holding where it stands.
-    pub fn reboot(&mut self) {
+    pub(crate) fn reboot(&mut self) {
         self.boot();
     }
 
     /// Factory Reset: 0xFF everything, 0x01 all but the ID, 0x02 all but the ID and baud;
     /// then a reboot.
-    pub fn factory_reset(&mut self, option: u8) -> Result<(), u8> {
+    pub(crate) fn factory_reset(&mut self, option: u8) -> Result<(), u8> {
         let keep: &[u16] = match option {
             0xFF => &[],
             0x01 => &[addr::ID],
@@ -614,7 +614,7 @@ impl VirtualServo {
     }
 
     /// Injects a hardware error (overload): the firmware switches torque off.
-    pub fn fail_hardware(&mut self) {
+    pub(crate) fn fail_hardware(&mut self) {
         self.table[usize::from(addr::HARDWARE_ERROR_STATUS)] = 0x20;
         self.table[usize::from(addr::TORQUE_ENABLE)] = 0;
         self.profile_ongoing = false;
@@ -622,7 +622,7 @@ impl VirtualServo {
 
     /// Puts the servo where something outside measured it (the coupled simulated arm), raw
     /// counts, fractional.
-    pub fn set_position(&mut self, raw: f64) {
+    pub(crate) fn set_position(&mut self, raw: f64) {
         self.position = raw;
         self.moved_from_outside = true;
         self.sync_present();

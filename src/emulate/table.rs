@@ -5,59 +5,56 @@
 //! off); the rest is RAM (back to its initial value at every boot).
 
 /// First RAM address.
-pub const RAM_START: u16 = 64;
+pub(crate) const RAM_START: u16 = 64;
 /// Bytes of the control table: the last Indirect Data item is at 661.
-pub const TABLE_BYTES: usize = 662;
+pub(crate) const TABLE_BYTES: usize = 662;
 /// Firmware version reported by Ping: 45 has Fast Sync/Bulk Read and the Bus Watchdog.
-pub const FIRMWARE: u8 = 45;
+pub(crate) const FIRMWARE: u8 = 45;
 
 /// Operating Mode values.
 pub mod mode {
-    pub const CURRENT: i64 = 0;
-    pub const VELOCITY: i64 = 1;
-    pub const POSITION: i64 = 3;
-    pub const EXTENDED_POSITION: i64 = 4;
-    pub const CURRENT_BASED_POSITION: i64 = 5;
-    pub const PWM: i64 = 16;
+    pub(crate) const CURRENT: i64 = 0;
+    pub(crate) const VELOCITY: i64 = 1;
+    pub(crate) const POSITION: i64 = 3;
+    pub(crate) const EXTENDED_POSITION: i64 = 4;
+    pub(crate) const CURRENT_BASED_POSITION: i64 = 5;
+    pub(crate) const PWM: i64 = 16;
 }
 
 /// Named addresses the servo model uses.
 pub mod addr {
-    pub const MODEL_NUMBER: u16 = 0;
-    pub const FIRMWARE_VERSION: u16 = 6;
     pub const ID: u16 = 7;
-    pub const BAUD_RATE: u16 = 8;
-    pub const RETURN_DELAY_TIME: u16 = 9;
-    pub const OPERATING_MODE: u16 = 11;
-    pub const PROTOCOL_TYPE: u16 = 13;
-    pub const HOMING_OFFSET: u16 = 20;
-    pub const MOVING_THRESHOLD: u16 = 24;
-    pub const PWM_LIMIT: u16 = 36;
-    pub const CURRENT_LIMIT: u16 = 38;
-    pub const VELOCITY_LIMIT: u16 = 44;
-    pub const MAX_POSITION_LIMIT: u16 = 48;
-    pub const MIN_POSITION_LIMIT: u16 = 52;
-    pub const TORQUE_ENABLE: u16 = 64;
-    pub const STATUS_RETURN_LEVEL: u16 = 68;
-    pub const REGISTERED_INSTRUCTION: u16 = 69;
-    pub const HARDWARE_ERROR_STATUS: u16 = 70;
-    pub const BUS_WATCHDOG: u16 = 98;
-    pub const GOAL_PWM: u16 = 100;
-    pub const GOAL_CURRENT: u16 = 102;
-    pub const GOAL_VELOCITY: u16 = 104;
-    pub const PROFILE_ACCELERATION: u16 = 108;
-    pub const PROFILE_VELOCITY: u16 = 112;
-    pub const GOAL_POSITION: u16 = 116;
-    pub const REALTIME_TICK: u16 = 120;
-    pub const MOVING: u16 = 122;
-    pub const MOVING_STATUS: u16 = 123;
-    pub const PRESENT_VELOCITY: u16 = 128;
-    pub const PRESENT_POSITION: u16 = 132;
-    pub const VELOCITY_TRAJECTORY: u16 = 136;
-    pub const POSITION_TRAJECTORY: u16 = 140;
-    pub const PRESENT_INPUT_VOLTAGE: u16 = 144;
-    pub const PRESENT_TEMPERATURE: u16 = 146;
-    pub const BACKUP_READY: u16 = 147;
+    pub(crate) const BAUD_RATE: u16 = 8;
+    pub(crate) const RETURN_DELAY_TIME: u16 = 9;
+    pub(crate) const OPERATING_MODE: u16 = 11;
+    pub(crate) const PROTOCOL_TYPE: u16 = 13;
+    pub(crate) const HOMING_OFFSET: u16 = 20;
+    pub(crate) const MOVING_THRESHOLD: u16 = 24;
+    pub(crate) const PWM_LIMIT: u16 = 36;
+    pub(crate) const CURRENT_LIMIT: u16 = 38;
+    pub(crate) const MAX_POSITION_LIMIT: u16 = 48;
+    pub(crate) const MIN_POSITION_LIMIT: u16 = 52;
+    pub(crate) const TORQUE_ENABLE: u16 = 64;
+    pub(crate) const STATUS_RETURN_LEVEL: u16 = 68;
+    pub(crate) const REGISTERED_INSTRUCTION: u16 = 69;
+    pub(crate) const HARDWARE_ERROR_STATUS: u16 = 70;
+    pub(crate) const BUS_WATCHDOG: u16 = 98;
+    pub(crate) const GOAL_PWM: u16 = 100;
+    pub(crate) const GOAL_CURRENT: u16 = 102;
+    pub(crate) const GOAL_VELOCITY: u16 = 104;
+    pub(crate) const PROFILE_ACCELERATION: u16 = 108;
+    pub(crate) const PROFILE_VELOCITY: u16 = 112;
+    pub(crate) const GOAL_POSITION: u16 = 116;
+    pub(crate) const REALTIME_TICK: u16 = 120;
+    pub(crate) const MOVING: u16 = 122;
+    pub(crate) const MOVING_STATUS: u16 = 123;
+    pub(crate) const PRESENT_VELOCITY: u16 = 128;
+    pub(crate) const PRESENT_POSITION: u16 = 132;
+    pub(crate) const VELOCITY_TRAJECTORY: u16 = 136;
+    pub(crate) const POSITION_TRAJECTORY: u16 = 140;
+    pub(crate) const PRESENT_INPUT_VOLTAGE: u16 = 144;
+    pub(crate) const PRESENT_TEMPERATURE: u16 = 146;
+    pub(crate) const BACKUP_READY: u16 = 147;
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -112,18 +109,18 @@ impl Item {
         self.address + self.size
     }
 
-    pub fn is_eeprom(&self) -> bool {
+    pub(crate) fn is_eeprom(&self) -> bool {
         self.address < RAM_START
     }
 
     /// An Indirect Data item: reading and writing it reach the address its Indirect Address
     /// holds.
-    pub fn is_indirect_data(&self) -> bool {
+    pub(crate) fn is_indirect_data(&self) -> bool {
         self.name == INDIRECT_DATA
     }
 
     /// The item's value in `bytes` (little-endian, sign-extended when signed).
-    pub fn decode(&self, bytes: &[u8]) -> i64 {
+    pub(crate) fn decode(&self, bytes: &[u8]) -> i64 {
         let raw = bytes
             .iter()
             .rev()
@@ -141,7 +138,7 @@ const INDIRECT_DATA: &str = "Indirect Data";
 
 /// Where the models of one family differ.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ModelSpec {
+pub(crate) struct ModelSpec {
     pub number: u16,
     /// Current Limit: its initial value and maximum, 2.69 mA units.
     pub current_limit: i64,
@@ -155,7 +152,7 @@ pub struct ModelSpec {
 }
 
 /// XH540-W270 (e-manual page values; 12 V).
-pub const XH540_W270: ModelSpec = ModelSpec {
+pub(crate) const XH540_W270: ModelSpec = ModelSpec {
     number: 1100,
     current_limit: 2047,
     velocity_limit: 167,
@@ -165,7 +162,7 @@ pub const XH540_W270: ModelSpec = ModelSpec {
 };
 
 /// XH430-W350 (e-manual page values; 12 V).
-pub const XH430_W350: ModelSpec = ModelSpec {
+pub(crate) const XH430_W350: ModelSpec = ModelSpec {
     number: 1000,
     current_limit: 648,
     velocity_limit: 130,
@@ -184,7 +181,7 @@ impl ModelSpec {
     }
 
     /// The control table of this model, sorted by address.
-    pub fn items(&self) -> Vec<Item> {
+    pub(crate) fn items(&self) -> Vec<Item> {
         use Access::{R, RW};
         use Initial::{Live, SameAs, Value};
         use Range::{Any, GoalPosition, IndirectAddress, OneOf, Span, WithinLimit};
@@ -446,7 +443,7 @@ impl ModelSpec {
 }
 
 /// Baud Rate register values and their bit rates.
-pub const BAUD_RATES: [(u8, u32); 8] = [
+pub(crate) const BAUD_RATES: [(u8, u32); 8] = [
     (0, 9_600),
     (1, 57_600),
     (2, 115_200),
@@ -458,7 +455,7 @@ pub const BAUD_RATES: [(u8, u32); 8] = [
 ];
 
 /// The Baud Rate register value of a bit rate, if the X series has it.
-pub fn baud_register(baud: u32) -> Option<u8> {
+pub(crate) fn baud_register(baud: u32) -> Option<u8> {
     BAUD_RATES
         .iter()
         .find(|&&(_, b)| b == baud)
@@ -466,7 +463,7 @@ pub fn baud_register(baud: u32) -> Option<u8> {
 }
 
 /// The bit rate of a Baud Rate register value.
-pub fn baud_of_register(register: u8) -> u32 {
+pub(crate) fn baud_of_register(register: u8) -> u32 {
     BAUD_RATES
         .iter()
         .find(|&&(r, _)| r == register)

@@ -24,7 +24,11 @@ pub struct Estimate {
 pub struct Field(Option<Vec<f64>>);
 
 /// Frequency and damping fields of every mode.
-pub fn fields(axes: &[Vec<f64>], nodes: &[Vec<Option<Mode>>], modes: usize) -> Vec<(Field, Field)> {
+pub(crate) fn fields(
+    axes: &[Vec<f64>],
+    nodes: &[Vec<Option<Mode>>],
+    modes: usize,
+) -> Vec<(Field, Field)> {
     (0..modes)
         .map(|k| {
             let freq: Vec<Option<f64>> = nodes.iter().map(|n| n[k].map(|m| m.freq_hz)).collect();
@@ -214,7 +218,7 @@ fn solve(mut a: Vec<Vec<f64>>) -> Vec<f64> {
 
 /// Blends the corrections within one mean grid spacing of `pose`: weight 1 at a correction's
 /// pose, falling linearly to 0 at that distance.
-pub fn correction_at(
+pub(crate) fn correction_at(
     corrections: &[Correction],
     axes: &[Vec<f64>],
     pose: &[f64],

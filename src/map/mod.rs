@@ -22,7 +22,7 @@ use crate::tomlfile::{self, TomlError};
 pub use interp::{Estimate, Field, Interpolation};
 
 /// Most joint axes in a map: arms with more joints than this are not surveyed joint by joint.
-pub const MAX_AXES: usize = 16;
+pub(crate) const MAX_AXES: usize = 16;
 /// Most nodes on one axis of a grid (a map's or a survey's): under 1.5° apart over 90°.
 pub const MAX_NODES_PER_AXIS: usize = 64;
 /// Most nodes in a grid: 1024 steps are hours of surveying on a real arm.
@@ -250,7 +250,7 @@ impl FrequencyMap {
         &self.nodes
     }
 
-    pub fn joint_count(&self) -> usize {
+    pub(crate) fn joint_count(&self) -> usize {
         self.meta.axes_deg.len()
     }
 
@@ -465,7 +465,7 @@ impl FrequencyMap {
 
     /// The refinement correction at `pose_deg`: per mode (frequency factor, k0) blended from the
     /// corrections within one grid spacing, with the blend weight (0 = none applies).
-    pub fn correction_at(&self, pose_deg: &[f64]) -> Option<(Vec<f64>, Vec<f64>, f64)> {
+    pub(crate) fn correction_at(&self, pose_deg: &[f64]) -> Option<(Vec<f64>, Vec<f64>, f64)> {
         interp::correction_at(
             &self.corrections,
             &self.meta.axes_deg,
@@ -489,7 +489,7 @@ fn pose(deg: &[f64]) -> String {
 }
 
 /// Points in the grid of `axes`, saturating (the product of 40 axes overflows).
-pub fn node_count(axes: &[Vec<f64>]) -> usize {
+pub(crate) fn node_count(axes: &[Vec<f64>]) -> usize {
     axes.iter().map(Vec::len).fold(1, usize::saturating_mul)
 }
 
@@ -665,7 +665,7 @@ fn mode_from_file(m: &ModeFile) -> Result<Option<Mode>, String> {
 
 /// A node's mode within the shaper design's bounds: a mode no chain could be designed for
 /// (10⁻⁶ Hz, ζ = 1) is refused when the map is read, not when a move is about to use it.
-pub fn check_mode(m: &Mode) -> Result<(), String> {
+pub(crate) fn check_mode(m: &Mode) -> Result<(), String> {
     check_freq(m.freq_hz).map_err(|e| e.to_string())?;
     if let Some(z) = m.damping {
         check_zeta(z).map_err(|e| e.to_string())?;

@@ -44,7 +44,7 @@ pub fn replace(path: &Path, contents: &[u8]) -> std::io::Result<()> {
 
 /// `$XDG_DATA_HOME/quell/maps`, or `~/.local/share/quell/maps` (the XDG default) when that is
 /// unset, empty or relative (the spec says to ignore a relative one). `None` without a home.
-pub fn maps_dir() -> Option<PathBuf> {
+pub(crate) fn maps_dir() -> Option<PathBuf> {
     let absolute = |v: std::ffi::OsString| Some(PathBuf::from(v)).filter(|p| p.is_absolute());
     let data = std::env::var_os("XDG_DATA_HOME")
         .and_then(absolute)

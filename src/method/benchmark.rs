@@ -17,9 +17,9 @@ use crate::shaping::ShaperKind;
 
 /// The box random moves are drawn in, degrees (the paper's poses lie in it), within each
 /// joint's limits.
-pub const BOX_DEG: (f64, f64) = (0.0, 90.0);
+pub(crate) const BOX_DEG: (f64, f64) = (0.0, 90.0);
 /// Least travel of a random move on at least one joint, degrees: a smaller one barely rings.
-pub const MIN_TRAVEL_DEG: f64 = 15.0;
+pub(crate) const MIN_TRAVEL_DEG: f64 = 15.0;
 
 /// One point-to-point move, degrees.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -13,8 +13,8 @@ use crate::shaping::{Reference, Trapezoid};
 
 /// The largest limits accepted, deg/s and deg/s²: beyond them a servo is at full speed anyway
 /// (an XH540 turns at about 300 °/s unloaded).
-pub const MAX_VMAX_DEG_S: f64 = 3600.0;
-pub const MAX_AMAX_DEG_S2: f64 = 1.0e6;
+pub(crate) const MAX_VMAX_DEG_S: f64 = 3600.0;
+pub(crate) const MAX_AMAX_DEG_S2: f64 = 1.0e6;
 
 /// Velocity and acceleration limits of a move, per joint, rad/s and rad/s².
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -75,7 +75,7 @@ impl Motion {
     }
 
     /// The fraction of the way at `t` s from the start (1 from the start on for a step).
-    pub fn fraction(&self, t: f64) -> f64 {
+    pub(crate) fn fraction(&self, t: f64) -> f64 {
         match self {
             Motion::Step => 1.0,
             Motion::Limited(p) => p.value(t),

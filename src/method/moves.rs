@@ -20,7 +20,7 @@ pub use crate::analysis::MAX_WINDOW_S;
 
 /// Samples recorded at the start pose before the step: the step starts this long after the
 /// move's `MoveStart` event.
-pub const LEAD_IN_S: f64 = 0.2;
+pub(crate) const LEAD_IN_S: f64 = 0.2;
 /// The servos have arrived when every measured joint is this close to its goal (rad): a bit
 /// over two encoder counts.
 const ARRIVAL_TOLERANCE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
@@ -28,13 +28,13 @@ const ARRIVAL_TOLERANCE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
 const ARRIVAL_TIMEOUT_S: f64 = 20.0;
 /// Goal streaming rates, Hz: servo buses take goals at a few kHz at most, and below 1 Hz a
 /// step is not streamed at all.
-pub const MIN_CONTROL_RATE_HZ: f64 = 1.0;
-pub const MAX_CONTROL_RATE_HZ: f64 = 10_000.0;
+pub(crate) const MIN_CONTROL_RATE_HZ: f64 = 1.0;
+pub(crate) const MAX_CONTROL_RATE_HZ: f64 = 10_000.0;
 /// Longest watch past the residual window for a settling time the window could not tell, s:
 /// a raw full-speed step's slowest band crossing on the simulated arm is under 30 s.
 pub const MAX_WATCH_S: f64 = 30.0;
 /// The watch analyses a new window every this many seconds.
-pub const WATCH_STEP_S: f64 = 2.0;
+pub(crate) const WATCH_STEP_S: f64 = 2.0;
 
 /// What to do.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,7 +83,7 @@ pub fn check_window(window_s: f64) -> Result<(), MoveError> {
 }
 
 /// Checks a goal streaming rate, Hz.
-pub fn check_control_rate(rate_hz: f64) -> Result<(), MoveError> {
+pub(crate) fn check_control_rate(rate_hz: f64) -> Result<(), MoveError> {
     if (MIN_CONTROL_RATE_HZ..=MAX_CONTROL_RATE_HZ).contains(&rate_hz) {
         Ok(())
     } else {
@@ -102,7 +102,7 @@ impl MoveRecord {
     }
 
     /// The residual window's samples from `skip_s` after the command ended.
-    pub fn residual_after(&self, skip_s: f64) -> &[Sample] {
+    pub(crate) fn residual_after(&self, skip_s: f64) -> &[Sample] {
         let first = self
             .samples
             .partition_point(|s| s.t < self.command_end_s + skip_s);
@@ -196,7 +196,7 @@ impl std::fmt::Display for Phase {
 
 /// Runs one move, showing `observer` the new samples after every step of rig time; the move
 /// stops (holding where the arm is) as soon as the observer returns false.
-pub fn execute_observed(
+pub(crate) fn execute_observed(
     rig: &mut dyn Rig,
     spec: &MoveSpec,
     observer: &mut dyn FnMut(&[Sample]) -> bool,
@@ -205,7 +205,7 @@ pub fn execute_observed(
 }
 
 /// [`execute_observed`], telling `phase` each phase of the move as it begins.
-pub fn execute_phased(
+pub(crate) fn execute_phased(
     rig: &mut dyn Rig,
     spec: &MoveSpec,
     observer: &mut dyn FnMut(&[Sample]) -> bool,
@@ -385,7 +385,7 @@ const TRUTH_UNSETTLED_S: f64 = 0.5;
 /// From `start_s` until the true tip stays within ±`band_mm` of its rest, s: `samples` run from
 /// the command's start to the window's end. `None` without truth, or when the tip was still
 /// outside the band in the window's last half second.
-pub fn truth_settle_s(samples: &[Sample], start_s: f64, band_mm: f64) -> Option<f64> {
+pub(crate) fn truth_settle_s(samples: &[Sample], start_s: f64, band_mm: f64) -> Option<f64> {
     let tips: Vec<(f64, [f64; 2])> = samples
         .iter()
         .map(|s| s.tip.map(|p| (s.t, p)))
@@ -418,7 +418,7 @@ pub fn measure(
 }
 
 /// [`measure`], also returning the window's analysis (its spectrum) where it could run.
-pub fn measure_analysed(
+pub(crate) fn measure_analysed(
     record: &MoveRecord,
     skip_s: f64,
     sample_rate_hz: f64,
@@ -438,7 +438,7 @@ pub fn measure_analysed(
 
 /// [`measure`] on a window of samples, also returning the window's analysis (its spectrum)
 /// where the analysis could run; settling times count from the window's start.
-pub fn measure_window(
+pub(crate) fn measure_window(
     window: &[Sample],
     sample_rate_hz: f64,
     analysis: &AnalysisConfig,
@@ -514,7 +514,7 @@ pub fn execute_measured(
 
 /// `"ok"` or `"lossy: …"` for the move's residual window, where the rig's IMU can lose
 /// samples (see [`crate::rig::imu::window_quality`]).
-pub fn window_quality(rig: &dyn Rig, record: &MoveRecord) -> Option<String> {
+pub(crate) fn window_quality(rig: &dyn Rig, record: &MoveRecord) -> Option<String> {
     let window = record.residual();
     let (first, last) = window.first().zip(window.last())?;
     let filled = rig.imu_filled_between(first.t, last.t)?;
@@ -523,7 +523,7 @@ pub fn window_quality(rig: &dyn Rig, record: &MoveRecord) -> Option<String> {
 
 /// What one step of a settling watch found.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WatchFound {
+pub(crate) struct WatchFound {
     /// From the command's start, s.
     pub settle_s: f64,
     pub extrapolated: bool,
@@ -541,7 +541,7 @@ impl WatchFound {
 /// The settling time from a window of the residual window's length that ends `watched_s` past
 /// it, analysed afresh (its own modes and their decay); `None` when it cannot tell either. Live
 /// and replay call it on the same samples, so they agree.
-pub fn settle_in_watch(
+pub(crate) fn settle_in_watch(
     samples: &[Sample],
     record: &MoveRecord,
     window_s: f64,

@@ -53,7 +53,7 @@ pub struct Refined {
 /// counts by how far it moves the tip, as the residual amplitude does. (The window keeps the
 /// leakage of the record's ends local: weighted by 1/ω⁴, leakage to low frequencies would rule
 /// the score.)
-pub fn imu_score_mm(window: &[Sample], sample_rate_hz: f64, band: (f64, f64)) -> f64 {
+pub(crate) fn imu_score_mm(window: &[Sample], sample_rate_hz: f64, band: (f64, f64)) -> f64 {
     let n = window.len();
     if n < 16 {
         return f64::INFINITY;

@@ -21,7 +21,7 @@ pub use crate::map::{MAX_NODES, MAX_NODES_PER_AXIS};
 
 /// Checks a survey grid against `joints` and the size bounds, without building it: one axis
 /// per joint, each a strictly increasing list of finite angles, within the node bounds.
-pub fn check_grid(grid_deg: &[Vec<f64>], joints: usize) -> Result<(), String> {
+pub(crate) fn check_grid(grid_deg: &[Vec<f64>], joints: usize) -> Result<(), String> {
     if grid_deg.len() != joints {
         return Err(format!(
             "the grid has {} axes, the rig {joints} joints",
@@ -184,7 +184,7 @@ pub fn approach(node: &[f64], limits_deg: &[(f64, f64)], step: f64) -> Option<Ve
 
 /// Visiting order: row-major with every other row reversed (boustrophedon), so that a real
 /// arm travels little between nodes.
-pub fn visiting_order(axes: &[Vec<f64>]) -> Vec<usize> {
+pub(crate) fn visiting_order(axes: &[Vec<f64>]) -> Vec<usize> {
     let last = axes.last().map_or(1, Vec::len);
     let rows = grid_points(axes).len() / last;
     (0..rows)
@@ -209,7 +209,7 @@ pub fn run(
 }
 
 /// [`run`], showing `observer` every new sample (see [`crate::method::moves::execute_observed`]).
-pub fn run_observed(
+pub(crate) fn run_observed(
     rig: &mut dyn Rig,
     plan: &SurveyPlan,
     progress: impl FnMut(&NodeDone),
@@ -454,7 +454,11 @@ fn axes_of<'a>(poses: impl Iterator<Item = &'a [f64]>) -> Vec<Vec<f64>> {
 /// mode). Where it found fewer, each peak goes to the mode whose frequency at the nearest
 /// complete node is closest (in ratio), and the others are missing: a gap is never filled with
 /// a neighbour's peak here (interpolation fills gaps, and knows it does).
-pub fn associate(axes: &[Vec<f64>], found: &[Vec<Mode>], modes: usize) -> Vec<Vec<Option<Mode>>> {
+pub(crate) fn associate(
+    axes: &[Vec<f64>],
+    found: &[Vec<Mode>],
+    modes: usize,
+) -> Vec<Vec<Option<Mode>>> {
     // A peak no shaper could be designed for (outside the physical band) is not a mode.
     let found: Vec<Vec<Mode>> = found
         .iter()

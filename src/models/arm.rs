@@ -49,7 +49,7 @@ pub struct LinearMode {
 /// Upper bounds, over every pose, on how fast the arm moves by itself: what the integrator's
 /// step must resolve.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FastestRates {
+pub(crate) struct FastestRates {
     /// The stiffest mode's frequency, Hz.
     pub mode_hz: f64,
     /// The quickest damper's decay rate, 1/s.
@@ -92,7 +92,7 @@ impl Arm {
         }
     }
 
-    pub fn mass_matrix(&self, theta2: f64) -> Matrix2<f64> {
+    pub(crate) fn mass_matrix(&self, theta2: f64) -> Matrix2<f64> {
         let c = self.b * theta2.cos();
         Matrix2::new(
             self.a1 + self.a2 + 2.0 * c,
@@ -103,7 +103,7 @@ impl Arm {
     }
 
     /// ∂V_gravity/∂θ.
-    pub fn gravity_torque(&self, theta: [f64; 2]) -> [f64; 2] {
+    pub(crate) fn gravity_torque(&self, theta: [f64; 2]) -> [f64; 2] {
         let c12 = (theta[0] + theta[1]).cos();
         [
             self.gravity * (self.big_a * theta[0].cos() + self.big_b * c12),
@@ -158,7 +158,7 @@ impl Arm {
     }
 
     /// Tip acceleration in the plane (m/s²).
-    pub fn tip_acceleration(&self, s: &LinkState, alpha: [f64; 2]) -> [f64; 2] {
+    pub(crate) fn tip_acceleration(&self, s: &LinkState, alpha: [f64; 2]) -> [f64; 2] {
         let [l1, l2] = self.lengths;
         let (t1, a) = (s.theta[0], s.theta[0] + s.theta[1]);
         let (w1, wa) = (s.omega[0], s.omega[0] + s.omega[1]);
@@ -204,7 +204,7 @@ impl Arm {
 
     /// Bounds on the fastest free motion: ω² ≤ ‖K‖ / λ_min(M), with ‖K‖ at most the stiffer
     /// spring plus the gravity Hessian's norm (≤ g(A + 2B)); the damper's rate ≤ c / λ_min(M).
-    pub fn fastest_rates(&self) -> FastestRates {
+    pub(crate) fn fastest_rates(&self) -> FastestRates {
         let m = self.least_inertia();
         let k = self.stiffness[0].max(self.stiffness[1])
             + self.gravity * (self.big_a + 2.0 * self.big_b);
@@ -215,7 +215,7 @@ impl Arm {
     }
 
     /// The static sag each spring allows at worst (the links horizontal), linearised, rad.
-    pub fn worst_sag_rad(&self) -> [f64; 2] {
+    pub(crate) fn worst_sag_rad(&self) -> [f64; 2] {
         [
             self.gravity * (self.big_a + self.big_b) / self.stiffness[0],
             self.gravity * self.big_b / self.stiffness[1],
@@ -227,7 +227,7 @@ impl Arm {
     /// velocity is an impulse to the deflection δ = θ − q (M δ̈ + K δ = 0, δ̇(0) = −v); with
     /// mass-normalised modes φᵢ each swings |φᵢ| |φᵢᵀMv| / ωᵢ, summed here as a bound. `None`
     /// when the springs cannot hold the arm at `q` (the stiffness about it is not positive).
-    pub fn step_wind_rad(&self, q: [f64; 2], speed: [f64; 2]) -> Option<[f64; 2]> {
+    pub(crate) fn step_wind_rad(&self, q: [f64; 2], speed: [f64; 2]) -> Option<[f64; 2]> {
         let theta = self.equilibrium(q);
         let m = self.mass_matrix(theta[1]);
         let l = m.cholesky()?.l();
@@ -252,7 +252,7 @@ impl Arm {
 
     /// How far link 2 is flung from its servo when joint 1 turns at `speed` (rad/s): the
     /// centrifugal torque b ω² sin θ₂ against the elbow's spring, at its worst, rad.
-    pub fn centrifugal_wind_rad(&self, speed: f64) -> f64 {
+    pub(crate) fn centrifugal_wind_rad(&self, speed: f64) -> f64 {
         self.b * speed * speed / self.stiffness[1]
     }
 

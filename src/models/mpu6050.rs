@@ -12,35 +12,35 @@ use crate::vocabulary::STANDARD_GRAVITY;
 
 /// Register addresses.
 pub mod reg {
-    pub const SMPLRT_DIV: u8 = 0x19;
-    pub const CONFIG: u8 = 0x1A;
-    pub const ACCEL_CONFIG: u8 = 0x1C;
-    pub const FIFO_EN: u8 = 0x23;
-    pub const INT_STATUS: u8 = 0x3A;
-    pub const USER_CTRL: u8 = 0x6A;
-    pub const PWR_MGMT_1: u8 = 0x6B;
+    pub(crate) const SMPLRT_DIV: u8 = 0x19;
+    pub(crate) const CONFIG: u8 = 0x1A;
+    pub(crate) const ACCEL_CONFIG: u8 = 0x1C;
+    pub(crate) const FIFO_EN: u8 = 0x23;
+    pub(crate) const INT_STATUS: u8 = 0x3A;
+    pub(crate) const USER_CTRL: u8 = 0x6A;
+    pub(crate) const PWR_MGMT_1: u8 = 0x6B;
     /// FIFO_COUNT_H; FIFO_COUNT_L follows. Reading H latches both.
-    pub const FIFO_COUNT_H: u8 = 0x72;
+    pub(crate) const FIFO_COUNT_H: u8 = 0x72;
     pub const FIFO_R_W: u8 = 0x74;
-    pub const WHO_AM_I: u8 = 0x75;
+    pub(crate) const WHO_AM_I: u8 = 0x75;
 }
 
 /// PWR_MGMT_1: SLEEP clear, CLKSEL = 1 (PLL on the X gyro, steadier than the internal
 /// oscillator).
-pub const PWR_WAKE_PLL_X: u8 = 0x01;
+pub(crate) const PWR_WAKE_PLL_X: u8 = 0x01;
 /// FIFO_EN: ACCEL_FIFO_EN (bit 3), the only data we queue: 6 bytes a sample.
-pub const FIFO_EN_ACCEL: u8 = 1 << 3;
+pub(crate) const FIFO_EN_ACCEL: u8 = 1 << 3;
 /// USER_CTRL: FIFO_EN (bit 6) and FIFO_RESET (bit 2, clears itself).
-pub const USER_FIFO_EN: u8 = 1 << 6;
-pub const USER_FIFO_RESET: u8 = 1 << 2;
+pub(crate) const USER_FIFO_EN: u8 = 1 << 6;
+pub(crate) const USER_FIFO_RESET: u8 = 1 << 2;
 /// INT_STATUS: FIFO_OFLOW_INT (bit 4), cleared by reading the register.
-pub const INT_FIFO_OFLOW: u8 = 1 << 4;
+pub(crate) const INT_FIFO_OFLOW: u8 = 1 << 4;
 /// WHO_AM_I reads 0x68 (bits 6:1) whatever the AD0 pin.
-pub const WHO_AM_I_MPU6050: u8 = 0x68;
+pub(crate) const WHO_AM_I_MPU6050: u8 = 0x68;
 /// FIFO capacity, bytes.
-pub const FIFO_BYTES: usize = 1024;
+pub(crate) const FIFO_BYTES: usize = 1024;
 /// One FIFO frame: ACCEL_XOUT, _YOUT, _ZOUT, big-endian.
-pub const FRAME_BYTES: usize = 6;
+pub(crate) const FRAME_BYTES: usize = 6;
 
 /// DLPF_CFG settings by accelerometer bandwidth, Hz; 0 is the filter off (260 Hz).
 const DLPF: [(f64, u8); 7] = [
@@ -55,7 +55,7 @@ const DLPF: [(f64, u8); 7] = [
 
 /// Register values for a profile's `[imu]` table.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Settings {
+pub(crate) struct Settings {
     pub dlpf_cfg: u8,
     pub smplrt_div: u8,
     /// ACCEL_CONFIG: AFS_SEL in bits 4:3.
@@ -102,18 +102,18 @@ impl Settings {
     }
 
     /// Sample period, s.
-    pub fn period_s(&self) -> f64 {
+    pub(crate) fn period_s(&self) -> f64 {
         1.0 / self.rate_hz
     }
 }
 
 /// m/s² per accelerometer count at a full-scale range of `range_g`: 16-bit counts over ±range.
-pub fn mps2_per_count(range_g: f64) -> f64 {
+pub(crate) fn mps2_per_count(range_g: f64) -> f64 {
     range_g * STANDARD_GRAVITY / 32768.0
 }
 
 /// The DLPF_CFG whose accelerometer bandwidth is `dlpf_hz` exactly.
-pub fn dlpf_cfg(dlpf_hz: f64) -> Result<u8, String> {
+pub(crate) fn dlpf_cfg(dlpf_hz: f64) -> Result<u8, String> {
     DLPF.iter()
         .find(|(hz, _)| (hz - dlpf_hz).abs() < 0.5)
         .map(|&(_, cfg)| cfg)
@@ -126,12 +126,12 @@ pub fn dlpf_cfg(dlpf_hz: f64) -> Result<u8, String> {
 }
 
 /// The rate SMPLRT_DIV divides: 8 kHz with the filter off, 1 kHz with it on.
-pub fn gyro_output_rate(dlpf_cfg: u8) -> f64 {
+pub(crate) fn gyro_output_rate(dlpf_cfg: u8) -> f64 {
     if dlpf_cfg == 0 { 8000.0 } else { 1000.0 }
 }
 
 /// SMPLRT_DIV for `rate_hz`: the rate must be the output rate over 1 + SMPLRT_DIV exactly.
-pub fn sample_rate_divider(rate_hz: f64, dlpf_cfg: u8) -> Result<u8, String> {
+pub(crate) fn sample_rate_divider(rate_hz: f64, dlpf_cfg: u8) -> Result<u8, String> {
     let base = gyro_output_rate(dlpf_cfg);
     if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 1000.0) {
         return Err(format!(
@@ -153,7 +153,7 @@ pub fn sample_rate_divider(rate_hz: f64, dlpf_cfg: u8) -> Result<u8, String> {
 }
 
 /// One FIFO frame as m/s².
-pub fn decode_frame(frame: &[u8], scale: f64) -> [f64; 3] {
+pub(crate) fn decode_frame(frame: &[u8], scale: f64) -> [f64; 3] {
     let axis = |i: usize| f64::from(i16::from_be_bytes([frame[2 * i], frame[2 * i + 1]])) * scale;
     [axis(0), axis(1), axis(2)]
 }

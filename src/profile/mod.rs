@@ -16,7 +16,7 @@ mod validate;
 pub const BUILTIN_SIM: &str = include_str!("../../profiles/sim.toml");
 
 /// Every shipped profile, compiled in: `--profile NAME` finds them from any directory.
-pub const BUILTIN: [(&str, &str); 3] = [
+pub(crate) const BUILTIN: [(&str, &str); 3] = [
     ("sim", BUILTIN_SIM),
     ("bench", include_str!("../../profiles/bench.toml")),
     ("bench-sim", include_str!("../../profiles/bench-sim.toml")),
@@ -454,7 +454,7 @@ impl Profile {
     }
 
     /// The home pose in radians.
-    pub fn home_rad(&self) -> Vec<f64> {
+    pub(crate) fn home_rad(&self) -> Vec<f64> {
         self.home_deg().iter().map(|d| d.to_radians()).collect()
     }
 
@@ -474,13 +474,13 @@ pub enum Location {
 }
 
 /// Whether `spec` names a file rather than a profile to look up.
-pub fn is_path(spec: &str) -> bool {
+pub(crate) fn is_path(spec: &str) -> bool {
     spec.contains('/') || spec.ends_with(".toml")
 }
 
 /// The user's profile directory: `$XDG_CONFIG_HOME/quell/profiles`, by default
 /// `~/.config/quell/profiles` (a relative XDG_CONFIG_HOME is ignored, as the spec says).
-pub fn user_dir() -> Option<PathBuf> {
+pub(crate) fn user_dir() -> Option<PathBuf> {
     let absolute = |var: &str| {
         std::env::var_os(var)
             .map(PathBuf::from)
@@ -599,7 +599,7 @@ pub fn list() -> Vec<Listed> {
 }
 
 /// The rig kind as profiles spell it.
-pub fn kind_name(kind: RigKind) -> &'static str {
+pub(crate) fn kind_name(kind: RigKind) -> &'static str {
     match kind {
         RigKind::Sim => "sim",
         RigKind::Dynamixel => "dynamixel",

@@ -25,7 +25,7 @@ pub enum AccelUnit {
 
 impl AccelUnit {
     /// Factor that turns a value in this unit into m/s².
-    pub fn to_si(self) -> f64 {
+    pub(crate) fn to_si(self) -> f64 {
         match self {
             Self::MetersPerSecond2 => 1.0,
             Self::MillimetersPerSecond2 => 1e-3,
@@ -118,12 +118,13 @@ pub enum CsvError {
 /// Timestamps may jitter this much (fraction of a period) before the record is resampled.
 const JITTER_TOLERANCE: f64 = 0.01;
 /// Longest line, bytes: a sample line is a few dozen; more is not an accelerometer CSV.
-pub const MAX_LINE_BYTES: usize = 4096;
+pub(crate) const MAX_LINE_BYTES: usize = 4096;
 /// Most samples read from a file, and most after resampling: one analysis window.
-pub const MAX_SAMPLES: usize = crate::analysis::MAX_WINDOW_SAMPLES;
+pub(crate) const MAX_SAMPLES: usize = crate::analysis::MAX_WINDOW_SAMPLES;
 
+#[cfg(test)]
 /// Reads an accelerometer CSV. `unit` overrides the unit implied by the header.
-pub fn read_csv(path: &Path, unit: Option<AccelUnit>) -> Result<AccelRecord, CsvError> {
+pub(crate) fn read_csv(path: &Path, unit: Option<AccelUnit>) -> Result<AccelRecord, CsvError> {
     let file = std::fs::File::open(path).map_err(|source| CsvError::Io {
         path: path.to_owned(),
         source,
@@ -131,8 +132,9 @@ pub fn read_csv(path: &Path, unit: Option<AccelUnit>) -> Result<AccelRecord, Csv
     read_csv_from(std::io::BufReader::new(file), path, unit)
 }
 
+#[cfg(test)]
 /// Parses CSV text; `path` is only used in error messages.
-pub fn parse_csv(
+pub(crate) fn parse_csv(
     text: &str,
     path: &Path,
     unit: Option<AccelUnit>,

@@ -66,18 +66,18 @@ pub struct Node<'a> {
 impl Survey<'_> {
     /// Nodes in its grid (saturating: a damaged grid of 40 axes overflows the product);
     /// `None` when the grid is unknown.
-    pub fn grid_nodes(&self) -> Option<usize> {
+    pub(crate) fn grid_nodes(&self) -> Option<usize> {
         self.grid_deg.map(crate::map::node_count)
     }
 
     /// Whether it measured every node of its grid.
-    pub fn is_complete(&self) -> bool {
+    pub(crate) fn is_complete(&self) -> bool {
         self.grid_nodes() == Some(self.nodes.len())
     }
 
     /// Whether it is the workbench's re-measurement of one node rather than a map (see
     /// [`crate::map::is_remeasure`]); for a file without a grid, whether it measured one node.
-    pub fn is_remeasure(&self) -> bool {
+    pub(crate) fn is_remeasure(&self) -> bool {
         self.grid_deg
             .map_or(self.nodes.len() <= 1, crate::map::is_remeasure)
     }
@@ -85,13 +85,13 @@ impl Survey<'_> {
 
 /// A part of a session, in the order it happened.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Episode<'a> {
+pub(crate) enum Episode<'a> {
     Move(Move<'a>),
     Survey(Survey<'a>),
 }
 
 /// The session's moves and surveys, in order (see the module's rules).
-pub fn episodes(recording: &Recording) -> Vec<Episode<'_>> {
+pub(crate) fn episodes(recording: &Recording) -> Vec<Episode<'_>> {
     let mut out = Vec::new();
     let mut reading = Reading::default();
     for e in &recording.events {

@@ -49,7 +49,7 @@ pub fn is_recording(path: &Path) -> bool {
 }
 
 /// Longest time data waits before it reaches the disk.
-pub const FLUSH_EVERY: Duration = Duration::from_millis(250);
+pub(crate) const FLUSH_EVERY: Duration = Duration::from_millis(250);
 
 /// Something that happened, on the `/events` topic.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

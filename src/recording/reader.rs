@@ -24,15 +24,15 @@ use crate::vocabulary::Sample;
 
 /// MCAP opcodes (the spec's record types).
 mod op {
-    pub const HEADER: u8 = 0x01;
-    pub const FOOTER: u8 = 0x02;
-    pub const SCHEMA: u8 = 0x03;
-    pub const CHANNEL: u8 = 0x04;
-    pub const MESSAGE: u8 = 0x05;
+    pub(crate) const HEADER: u8 = 0x01;
+    pub(crate) const FOOTER: u8 = 0x02;
+    pub(crate) const SCHEMA: u8 = 0x03;
+    pub(crate) const CHANNEL: u8 = 0x04;
+    pub(crate) const MESSAGE: u8 = 0x05;
     pub const CHUNK: u8 = 0x06;
-    pub const MESSAGE_INDEX: u8 = 0x07;
-    pub const ATTACHMENT: u8 = 0x09;
-    pub const METADATA: u8 = 0x0C;
+    pub(crate) const MESSAGE_INDEX: u8 = 0x07;
+    pub(crate) const ATTACHMENT: u8 = 0x09;
+    pub(crate) const METADATA: u8 = 0x0C;
     pub const DATA_END: u8 = 0x0F;
 }
 

@@ -112,7 +112,7 @@ impl HardwareRig {
     }
 
     /// [`open`](Self::open), with a choice for joints that stand outside their limits.
-    pub fn open_with(
+    pub(crate) fn open_with(
         profile: &Profile,
         port: Option<&str>,
         outside: OutsideLimits,
@@ -136,7 +136,7 @@ impl HardwareRig {
     }
 
     /// The rig on an already open bus (any [`ServoBus`]).
-    pub fn with_bus(
+    pub(crate) fn with_bus(
         profile: &Profile,
         bus: Box<dyn ServoBus>,
         port: &str,

@@ -12,7 +12,7 @@ use std::path::Path;
 
 /// A process holding a lock on a device.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Holder {
+pub(crate) struct Holder {
     pub pid: u32,
     /// Its command line, or "" where /proc does not tell (another pid namespace, gone).
     pub command: String,
@@ -20,7 +20,7 @@ pub struct Holder {
 
 /// How an exclusive open failed.
 #[derive(Debug)]
-pub enum OpenError {
+pub(crate) enum OpenError {
     /// Another open file holds the lock; the holders, where /proc tells.
     Busy(Vec<Holder>),
     Io(std::io::Error),
@@ -28,7 +28,7 @@ pub enum OpenError {
 
 /// Opens `path` read-write (non-blocking, not as a controlling terminal) and locks it
 /// exclusively, without waiting. Nothing is configured and nothing is sent.
-pub fn open_exclusive(path: &Path) -> Result<File, OpenError> {
+pub(crate) fn open_exclusive(path: &Path) -> Result<File, OpenError> {
     use std::os::unix::fs::OpenOptionsExt;
     let file = std::fs::OpenOptions::new()
         .read(true)
@@ -44,7 +44,7 @@ pub fn open_exclusive(path: &Path) -> Result<File, OpenError> {
 }
 
 /// The processes other than this one holding a lock on the file `path` names.
-pub fn holders(path: &Path) -> Vec<Holder> {
+pub(crate) fn holders(path: &Path) -> Vec<Holder> {
     use std::os::unix::fs::MetadataExt;
     let (Ok(meta), Ok(locks)) = (
         std::fs::metadata(path),
@@ -70,7 +70,7 @@ pub fn holders(path: &Path) -> Vec<Holder> {
 
 /// (pid, (major, minor, inode)) of every granted lock in /proc/locks text; waiters ("->") and
 /// lines that do not parse are skipped.
-pub fn parse_locks(text: &str) -> Vec<(u32, (u32, u32, u64))> {
+pub(crate) fn parse_locks(text: &str) -> Vec<(u32, (u32, u32, u64))> {
     text.lines()
         .filter_map(|line| {
             let fields: Vec<&str> = line.split_whitespace().collect();
@@ -107,7 +107,7 @@ fn command_line(pid: u32) -> String {
 }
 
 /// "in use by pid 1234 (quell move …)", for a refusal.
-pub fn busy_message(holders: &[Holder]) -> String {
+pub(crate) fn busy_message(holders: &[Holder]) -> String {
     if holders.is_empty() {
         return "in use by another process (it holds an exclusive lock on the port)".into();
     }

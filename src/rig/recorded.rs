@@ -55,7 +55,7 @@ impl<R: Rig> Recorded<R> {
     }
 
     /// The write failure that ended the last recording, once.
-    pub fn take_error(&mut self) -> Option<RecordingError> {
+    pub(crate) fn take_error(&mut self) -> Option<RecordingError> {
         self.error.take()
     }
 

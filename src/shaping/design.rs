@@ -28,7 +28,7 @@ pub enum ShaperKind {
 }
 
 impl ShaperKind {
-    pub const ALL: [ShaperKind; 4] = [Self::Zv, Self::Zvd, Self::Ei, Self::Mzv];
+    pub(crate) const ALL: [ShaperKind; 4] = [Self::Zv, Self::Zvd, Self::Ei, Self::Mzv];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -77,7 +77,7 @@ pub fn zeta_from_k0(k0: f64) -> f64 {
 }
 
 /// Checks a mode frequency against the physical band ([`MIN_FREQ_HZ`]–[`MAX_FREQ_HZ`]).
-pub fn check_freq(freq_hz: f64) -> Result<(), ShaperError> {
+pub(crate) fn check_freq(freq_hz: f64) -> Result<(), ShaperError> {
     if (MIN_FREQ_HZ..=MAX_FREQ_HZ).contains(&freq_hz) {
         Ok(())
     } else {
@@ -86,7 +86,7 @@ pub fn check_freq(freq_hz: f64) -> Result<(), ShaperError> {
 }
 
 /// Checks a damping ratio against 0–[`MAX_ZETA`].
-pub fn check_zeta(zeta: f64) -> Result<(), ShaperError> {
+pub(crate) fn check_zeta(zeta: f64) -> Result<(), ShaperError> {
     if (0.0..=MAX_ZETA).contains(&zeta) {
         Ok(())
     } else {
@@ -95,7 +95,7 @@ pub fn check_zeta(zeta: f64) -> Result<(), ShaperError> {
 }
 
 /// Checks a damping factor against [`MIN_K0`]–1.
-pub fn check_k0(k0: f64) -> Result<(), ShaperError> {
+pub(crate) fn check_k0(k0: f64) -> Result<(), ShaperError> {
     if (MIN_K0..=1.0).contains(&k0) {
         Ok(())
     } else {
@@ -125,7 +125,7 @@ fn geometric(weights: &[f64], step: f64, decay_per_step: f64) -> Shaper {
 }
 
 /// The paper's ZV shaper: `1/(1+k0)` at 0 and `k0/(1+k0)` at T/2, with T = 1/`freq_hz`.
-pub fn zv_k0(freq_hz: f64, k0: f64) -> Result<Shaper, ShaperError> {
+pub(crate) fn zv_k0(freq_hz: f64, k0: f64) -> Result<Shaper, ShaperError> {
     check_freq(freq_hz)?;
     check_k0(k0)?;
     Ok(geometric(&[1.0, 1.0], 0.5 / freq_hz, k0))
@@ -222,7 +222,7 @@ pub fn design(kind: ShaperKind, freq_hz: f64, damping: Damping) -> Result<Shaper
 }
 
 /// [`design`] with EI's vibration tolerance given (the other kinds ignore it).
-pub fn design_with_tolerance(
+pub(crate) fn design_with_tolerance(
     kind: ShaperKind,
     freq_hz: f64,
     damping: Damping,

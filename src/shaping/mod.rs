@@ -16,27 +16,27 @@ pub use stream::{MAX_DELAY_SAMPLES, StreamingShaper};
 use thiserror::Error;
 
 /// Two impulses closer than this (seconds) are one impulse.
-pub const MERGE_TOLERANCE_S: f64 = 1e-9;
+pub(crate) const MERGE_TOLERANCE_S: f64 = 1e-9;
 
 /// The physical bounds of what a shaper is designed for, checked where shapers are built so
 /// that every caller (command line, workbench, map, refinement) gets them.
 ///
 /// Slowest mode, Hz: a 20 s period is drift, not a structural mode, and its ZVD lasts 20 s.
-pub const MIN_FREQ_HZ: f64 = 0.05;
+pub(crate) const MIN_FREQ_HZ: f64 = 0.05;
 /// Fastest mode, Hz: servo goals stream at 1 kHz at most, and a shaper cannot act above its
 /// Nyquist frequency.
-pub const MAX_FREQ_HZ: f64 = 500.0;
+pub(crate) const MAX_FREQ_HZ: f64 = 500.0;
 /// Most damping (ratio ζ): a mode damped more barely rings (its overshoot is under 5 %), and as
 /// ζ → 1 the damped period, so the shaper, grows without bound (10⁸ periods at ζ = 1 − 10⁻¹⁶).
-pub const MAX_ZETA: f64 = 0.7;
+pub(crate) const MAX_ZETA: f64 = 0.7;
 /// Least damping factor k0 (the paper's form of [`MAX_ZETA`]: k0 = 0.05 is ζ = 0.69).
-pub const MIN_K0: f64 = 0.05;
+pub(crate) const MIN_K0: f64 = 0.05;
 /// Most modes in a chain: each shaper multiplies the impulses (2ᴺ for N ZV shapers).
 pub const MAX_CHAIN_MODES: usize = 8;
 /// Most impulses in a shaper: a chain of [`MAX_CHAIN_MODES`] three-impulse shapers, rounded up.
-pub const MAX_IMPULSES: usize = 8192;
+pub(crate) const MAX_IMPULSES: usize = 8192;
 /// Longest shaper, s: the delay it adds to every move.
-pub const MAX_DURATION_S: f64 = 30.0;
+pub(crate) const MAX_DURATION_S: f64 = 30.0;
 /// How far from 1 the amplitudes of a valid shaper may sum.
 const UNIT_SUM_TOLERANCE: f64 = 1e-9;
 
@@ -149,13 +149,14 @@ impl Shaper {
     }
 
     /// True when no impulse is negative: such a shaper never overshoots a monotonic command.
-    pub fn is_positive(&self) -> bool {
+    #[cfg(test)]
+    pub(crate) fn is_positive(&self) -> bool {
         self.impulses.iter().all(|i| i.a >= 0.0)
     }
 
     /// The convolution of two shapers (the paper's chained shapers: the output of one is the
     /// input of the other). Impulses that land within [`MERGE_TOLERANCE_S`] are merged.
-    pub fn convolve(&self, other: &Shaper) -> Shaper {
+    pub(crate) fn convolve(&self, other: &Shaper) -> Shaper {
         let mut all: Vec<Impulse> = self
             .impulses
             .iter()

@@ -21,7 +21,7 @@ impl Shaper {
     /// Residual-vibration ratio of a mode with natural frequency `f_hz` and damping ratio
     /// `zeta` (Singer & Seering): the amplitude of its vibration after the last impulse,
     /// relative to the vibration a single unit impulse leaves. 1 means no reduction.
-    pub fn residual_vibration(&self, f_hz: f64, zeta: f64) -> f64 {
+    pub(crate) fn residual_vibration(&self, f_hz: f64, zeta: f64) -> f64 {
         let omega = TAU * f_hz;
         let omega_d = omega * (1.0 - zeta * zeta).sqrt();
         let t_end = self.duration();

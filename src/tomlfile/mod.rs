@@ -12,7 +12,7 @@ use serde::de::DeserializeOwned;
 use thiserror::Error;
 
 /// Longest value or key quoted in an error, in characters.
-pub const QUOTE_MAX_CHARS: usize = 80;
+pub(crate) const QUOTE_MAX_CHARS: usize = 80;
 /// Longest file name (PATH_MAX); a recording's name for its profile is outside input too.
 const ORIGIN_MAX_CHARS: usize = 4096;
 
@@ -79,7 +79,13 @@ pub fn parse<T: DeserializeOwned>(text: &str, origin: &str) -> Result<T, TomlErr
 
 /// An error about `key` in `table` (`""` for the top level, `name.N` for the N-th, 0-based,
 /// `[[name]]` entry), located on the line that sets it.
-pub fn at_key(text: &str, origin: &str, table: &str, key: &str, message: String) -> TomlError {
+pub(crate) fn at_key(
+    text: &str,
+    origin: &str,
+    table: &str,
+    key: &str,
+    message: String,
+) -> TomlError {
     TomlError {
         origin: quote_path(origin),
         line: find_key(text, table, key).unwrap_or(1),
@@ -113,7 +119,7 @@ pub fn quote(s: &str) -> String {
 
 /// A file name (or a recording's name for its profile), fit to start an error: control
 /// characters escaped, at most PATH_MAX characters.
-pub fn quote_path(s: &str) -> String {
+pub(crate) fn quote_path(s: &str) -> String {
     clip(s, ORIGIN_MAX_CHARS)
 }
 

@@ -19,8 +19,8 @@ const TRACE_COLOURS_MAX: usize = 16;
 const HEAT_COLOURS_MAX: usize = 64;
 const NAME_CHARS_MAX: usize = 64;
 
-pub const BUILTIN_DARK: &str = include_str!("../../themes/dark.toml");
-pub const BUILTIN_MONO: &str = include_str!("../../themes/mono.toml");
+pub(crate) const BUILTIN_DARK: &str = include_str!("../../themes/dark.toml");
+pub(crate) const BUILTIN_MONO: &str = include_str!("../../themes/mono.toml");
 const BUILTIN: [(&str, &str); 4] = [
     ("dark", BUILTIN_DARK),
     ("light", include_str!("../../themes/light.toml")),
@@ -273,7 +273,7 @@ impl Theme {
     }
 
     /// The heat colour for `t` in [0, 1].
-    pub fn heat_at(&self, t: f64) -> Color {
+    pub(crate) fn heat_at(&self, t: f64) -> Color {
         let i = (t.clamp(0.0, 1.0) * (self.heat.len() - 1) as f64).round() as usize;
         self.heat[i.min(self.heat.len() - 1)]
     }

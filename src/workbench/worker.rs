@@ -155,11 +155,11 @@ pub struct Worker {
 
 /// How long [`Worker::shutdown`] waits for the thread. A hardware move checks for a stop every
 /// control tick; only a rig stuck in I/O takes longer, and then the servos' watchdog holds.
-pub const SHUTDOWN_LIMIT: Duration = Duration::from_secs(10);
+pub(crate) const SHUTDOWN_LIMIT: Duration = Duration::from_secs(10);
 
 /// Why a shutdown did not end cleanly.
 #[derive(Debug, thiserror::Error, PartialEq)]
-pub enum ShutdownError {
+pub(crate) enum ShutdownError {
     #[error("the worker did not stop within {0:?} (the rig may be stuck in I/O)")]
     Stuck(Duration),
     #[error("the worker thread panicked")]
@@ -215,7 +215,7 @@ impl Worker {
     /// here blocks on a channel: the stop goes by flag as well as by command, and the events the
     /// thread still sends meanwhile (the recording closing, a last error) are drained, so a
     /// thread blocked on a full event channel gets free; they are returned, in order.
-    pub fn shutdown(&mut self) -> Result<Vec<Event>, ShutdownError> {
+    pub(crate) fn shutdown(&mut self) -> Result<Vec<Event>, ShutdownError> {
         self.shutdown_within(SHUTDOWN_LIMIT)
     }
 

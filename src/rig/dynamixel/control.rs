@@ -1,27 +1,26 @@
 //! X-series control table (Protocol 2.0) and the codes the servos report.
 
-pub const MODEL_NUMBER: u16 = 0; // 2 bytes
-pub const RETURN_DELAY_TIME: u16 = 9; // 1 byte, 2 µs units
-pub const OPERATING_MODE: u16 = 11; // 1 byte
-pub const TORQUE_ENABLE: u16 = 64; // 1 byte
-pub const HARDWARE_ERROR_STATUS: u16 = 70; // 1 byte
-pub const BUS_WATCHDOG: u16 = 98; // 1 byte, signed, 20 ms units; -1 after a trip
-pub const PROFILE_ACCELERATION: u16 = 108; // 4 bytes
-pub const PROFILE_VELOCITY: u16 = 112; // 4 bytes
-pub const GOAL_POSITION: u16 = 116; // 4 bytes
-pub const PRESENT_POSITION: u16 = 132; // 4 bytes, signed
+pub(crate) const RETURN_DELAY_TIME: u16 = 9; // 1 byte, 2 µs units
+pub(crate) const OPERATING_MODE: u16 = 11; // 1 byte
+pub(crate) const TORQUE_ENABLE: u16 = 64; // 1 byte
+pub(crate) const HARDWARE_ERROR_STATUS: u16 = 70; // 1 byte
+pub(crate) const BUS_WATCHDOG: u16 = 98; // 1 byte, signed, 20 ms units; -1 after a trip
+pub(crate) const PROFILE_ACCELERATION: u16 = 108; // 4 bytes
+pub(crate) const PROFILE_VELOCITY: u16 = 112; // 4 bytes
+pub(crate) const GOAL_POSITION: u16 = 116; // 4 bytes
+pub(crate) const PRESENT_POSITION: u16 = 132; // 4 bytes, signed
 
 /// Operating Mode value for position control.
-pub const POSITION_MODE: u8 = 3;
+pub(crate) const POSITION_MODE: u8 = 3;
 /// Counts per revolution.
-pub const COUNTS_PER_REV: f64 = 4096.0;
+pub(crate) const COUNTS_PER_REV: f64 = 4096.0;
 /// Profile Velocity register unit, rev/min.
-pub const VELOCITY_UNIT_RPM: f64 = 0.229;
+pub(crate) const VELOCITY_UNIT_RPM: f64 = 0.229;
 /// Bus Watchdog register unit, ms.
-pub const WATCHDOG_UNIT_MS: u32 = 20;
+pub(crate) const WATCHDOG_UNIT_MS: u32 = 20;
 
 /// Model numbers of common X-series servos (Ping and address 0 report them).
-pub const MODELS: &[(&str, u16)] = &[
+pub(crate) const MODELS: &[(&str, u16)] = &[
     ("XL330-M077", 1190),
     ("XL330-M288", 1200),
     ("XL430-W250", 1060),
@@ -43,7 +42,7 @@ pub const MODELS: &[(&str, u16)] = &[
 ];
 
 /// The model number of a model name (case and spacing forgiving).
-pub fn model_number(name: &str) -> Option<u16> {
+pub(crate) fn model_number(name: &str) -> Option<u16> {
     let name = name.trim();
     MODELS
         .iter()
@@ -60,7 +59,7 @@ pub fn model_name(number: u16) -> String {
 }
 
 /// The error number (low 7 bits of a status packet's error byte).
-pub fn status_error_name(code: u8) -> String {
+pub(crate) fn status_error_name(code: u8) -> String {
     match code & 0x7f {
         1 => "result fail".into(),
         2 => "instruction error".into(),
@@ -74,7 +73,7 @@ pub fn status_error_name(code: u8) -> String {
 }
 
 /// Hardware Error Status bits, decoded.
-pub fn hardware_errors(status: u8) -> String {
+pub(crate) fn hardware_errors(status: u8) -> String {
     const BITS: [(u8, &str); 6] = [
         (0x01, "input voltage"),
         (0x02, "motor hall sensor"),

@@ -59,7 +59,7 @@ impl BusError {
 }
 
 /// The instructions quell uses. Multi-byte values are little-endian, as on the wire.
-pub trait ServoBus: Send {
+pub(crate) trait ServoBus: Send {
     /// Pings one servo; its model number.
     fn ping(&mut self, id: u8) -> Result<u16, BusError>;
     fn read(&mut self, id: u8, address: u16, len: u16) -> Result<Reply, BusError>;
@@ -69,5 +69,4 @@ pub trait ServoBus: Send {
     fn sync_write(&mut self, address: u16, ids: &[u8], data: &[u8]) -> Result<(), BusError>;
     /// One broadcast read of `len` bytes at `address`; the replies in the order of `ids`.
     fn sync_read(&mut self, ids: &[u8], address: u16, len: u16) -> Result<Vec<Reply>, BusError>;
-    fn reboot(&mut self, id: u8) -> Result<(), BusError>;
 }

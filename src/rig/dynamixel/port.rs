@@ -23,7 +23,7 @@ use crate::rig::port_lock::{self, OpenError};
 const BUFFER_BYTES: usize = 1024;
 
 /// A Protocol 2.0 bus on a serial port.
-pub struct Dxl2Bus {
+pub(crate) struct Dxl2Bus {
     /// Writes instructions (and flushes stale input before each).
     bus: Bus<Vec<u8>, Vec<u8>>,
     /// The same open port, for reading with a per-read timeout.
@@ -238,16 +238,11 @@ impl ServoBus for Dxl2Bus {
             .map(|&id| self.receive(id, usize::from(len)))
             .collect()
     }
-
-    fn reboot(&mut self, id: u8) -> Result<(), BusError> {
-        self.send(id, instruction_id::REBOOT, &[])?;
-        self.receive(id, 0).map(|_| ())
-    }
 }
 
 /// The USB-serial latency timer of `port`'s adapter, ms, where it has one (Linux FTDI, and
 /// the U2D2 is one): `None` for anything else (a pty, a native UART, another OS).
-pub fn latency_timer_ms(port: &Path) -> Option<(PathBuf, u32)> {
+pub(crate) fn latency_timer_ms(port: &Path) -> Option<(PathBuf, u32)> {
     let device = std::fs::canonicalize(port).ok()?;
     let name = device.file_name()?.to_str()?.to_string();
     let file = Path::new("/sys/bus/usb-serial/devices")
@@ -259,7 +254,7 @@ pub fn latency_timer_ms(port: &Path) -> Option<(PathBuf, u32)> {
 
 /// A warning when the adapter batches bytes for longer than 1 ms (FTDI's default is 16 ms:
 /// every status packet would arrive up to 16 ms late).
-pub fn latency_warning(port: &Path) -> Option<String> {
+pub(crate) fn latency_warning(port: &Path) -> Option<String> {
     let (file, ms) = latency_timer_ms(port)?;
     (ms != 1).then(|| {
         format!(

@@ -26,18 +26,18 @@ pub struct Servo {
 
 impl Servo {
     /// Raw Goal Position for a joint angle.
-    pub fn to_raw(&self, rad: f64) -> i32 {
+    pub(crate) fn to_raw(&self, rad: f64) -> i32 {
         let counts = rad / std::f64::consts::TAU * COUNTS_PER_REV;
         self.zero_raw + self.direction * counts.round() as i32
     }
 
     /// Joint angle of a raw Present Position.
-    pub fn from_raw(&self, raw: i32) -> f64 {
+    pub(crate) fn angle_of_raw(&self, raw: i32) -> f64 {
         f64::from(self.direction * (raw - self.zero_raw)) / COUNTS_PER_REV * std::f64::consts::TAU
     }
 
     /// The raw positions inside the joint's limits, lowest first: every goal sent is in it.
-    pub fn raw_limits(&self) -> (i32, i32) {
+    pub(crate) fn raw_limits(&self) -> (i32, i32) {
         let counts = |rad: f64| rad / std::f64::consts::TAU * COUNTS_PER_REV;
         let (a, b) = if self.direction >= 0 {
             (counts(self.min_rad), counts(self.max_rad))
@@ -51,7 +51,7 @@ impl Servo {
     }
 
     /// Raw Goal Position for a joint angle, never outside the limits.
-    pub fn goal_raw(&self, rad: f64) -> i32 {
+    pub(crate) fn goal_raw(&self, rad: f64) -> i32 {
         let (lo, hi) = self.raw_limits();
         self.to_raw(rad.clamp(self.min_rad, self.max_rad))
             .clamp(lo, hi)
@@ -59,13 +59,13 @@ impl Servo {
 
     /// Whether a raw position counts as inside the limits at start-up: a joint resting on its
     /// limit may read a count or two beyond it.
-    pub fn stands_inside(&self, raw: i32) -> bool {
-        let q = self.from_raw(raw);
+    pub(crate) fn stands_inside(&self, raw: i32) -> bool {
+        let q = self.angle_of_raw(raw);
         (self.min_rad - STANDING_SLACK_RAD..=self.max_rad + STANDING_SLACK_RAD).contains(&q)
     }
 
     /// "servo 2 (elbow)": how errors name it.
-    pub fn label(&self) -> String {
+    pub(crate) fn label(&self) -> String {
         format!("servo {} ({})", self.id, self.name)
     }
 }
@@ -92,17 +92,17 @@ pub enum OutsideLimits {
 }
 
 /// The slow approach's speed, degrees per second.
-pub fn recover_speed_deg_s() -> f64 {
+pub(crate) fn recover_speed_deg_s() -> f64 {
     f64::from(RECOVER_VELOCITY) * control::VELOCITY_UNIT_RPM * 360.0 / 60.0
 }
 
 /// The Bus Watchdog register for a timeout in ms (20 ms units, 1..=127).
-pub fn watchdog_register(ms: u32) -> u8 {
+pub(crate) fn watchdog_register(ms: u32) -> u8 {
     ms.div_ceil(control::WATCHDOG_UNIT_MS).clamp(1, 127) as u8
 }
 
 /// The servos of a profile on one bus.
-pub struct Servos {
+pub(crate) struct Servos {
     bus: Box<dyn ServoBus>,
     servos: Vec<Servo>,
     ids: Vec<u8>,
@@ -178,7 +178,7 @@ impl Servos {
     }
 
     /// What servo `s` said, as a fault naming it.
-    pub fn servo_fault(&self, s: usize, problem: ServoProblem) -> RigError {
+    pub(crate) fn servo_fault(&self, s: usize, problem: ServoProblem) -> RigError {
         let servo = &self.servos[s];
         RigError::Servo {
             id: servo.id,
@@ -261,11 +261,11 @@ impl Servos {
             // Hold where it stands (on the limit, for one a count beyond it): no jump to a goal
             // left from an earlier session.
             let servo = &self.servos[s];
-            let hold = servo.goal_raw(servo.from_raw(raw));
+            let hold = servo.goal_raw(servo.angle_of_raw(raw));
             self.write(s, control::GOAL_POSITION, &hold.to_le_bytes())?;
             self.write(s, control::TORQUE_ENABLE, &[1])?;
             self.write(s, control::BUS_WATCHDOG, &[watchdog])?;
-            angles.push(self.servos[s].from_raw(hold));
+            angles.push(self.servos[s].angle_of_raw(hold));
         }
         Ok(angles)
     }
@@ -274,7 +274,7 @@ impl Servos {
     fn standing(&self, s: usize, raw: i32) -> String {
         format!(
             "{:.1}° (raw {raw})",
-            self.servos[s].from_raw(raw).to_degrees()
+            self.servos[s].angle_of_raw(raw).to_degrees()
         )
     }
 
@@ -309,7 +309,7 @@ impl Servos {
     /// Where the approach aims: just inside the limit nearest to `raw`.
     fn recovery_goal(&self, s: usize, raw: i32) -> i32 {
         let servo = &self.servos[s];
-        let q = servo.from_raw(raw);
+        let q = servo.angle_of_raw(raw);
         let margin = RECOVER_MARGIN_RAD.min(0.5 * (servo.max_rad - servo.min_rad));
         let aim = if q < servo.min_rad {
             servo.min_rad + margin
@@ -333,7 +333,7 @@ impl Servos {
                 servo.label(),
                 self.standing(s, present[s]),
                 self.limits(s),
-                servo.from_raw(goal).to_degrees(),
+                servo.angle_of_raw(goal).to_degrees(),
                 recover_speed_deg_s()
             );
             let velocity = match servo.profile_velocity {
@@ -343,8 +343,8 @@ impl Servos {
             self.write(s, control::PROFILE_VELOCITY, &velocity.to_le_bytes())?;
             self.write(s, control::GOAL_POSITION, &goal.to_le_bytes())?;
             self.write(s, control::TORQUE_ENABLE, &[1])?;
-            travel_s =
-                travel_s.max((servo.from_raw(goal) - servo.from_raw(present[s])).abs() / speed);
+            travel_s = travel_s
+                .max((servo.angle_of_raw(goal) - servo.angle_of_raw(present[s])).abs() / speed);
         }
         let limit_s = travel_s + RECOVER_SLACK_S;
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(limit_s);
@@ -396,7 +396,7 @@ impl Servos {
 
     /// Clears a possibly tripped Bus Watchdog and arms it again at `register` (20 ms units):
     /// after a pause in streaming longer than the watchdog, goals would be locked.
-    pub fn rearm_watchdog(&mut self, register: u8) -> Result<(), RigError> {
+    pub(crate) fn rearm_watchdog(&mut self, register: u8) -> Result<(), RigError> {
         for s in 0..self.servos.len() {
             self.write(s, control::BUS_WATCHDOG, &[0])?;
             self.write(s, control::BUS_WATCHDOG, &[register])?;
@@ -405,7 +405,7 @@ impl Servos {
     }
 
     /// The first servo whose Bus Watchdog has tripped (reads -1), if any.
-    pub fn tripped_watchdog(&mut self) -> Result<Option<usize>, RigError> {
+    pub(crate) fn tripped_watchdog(&mut self) -> Result<Option<usize>, RigError> {
         for s in 0..self.servos.len() {
             let r = self
                 .bus
@@ -470,7 +470,7 @@ impl Servos {
     }
 
     /// One Sync Write of Goal Position, each goal clamped to its joint's limits.
-    pub fn send_goals(&mut self, goals: &[f64]) -> Result<(), RigError> {
+    pub(crate) fn send_goals(&mut self, goals: &[f64]) -> Result<(), RigError> {
         let mut data = Vec::with_capacity(4 * self.servos.len());
         for (servo, &g) in self.servos.iter().zip(goals) {
             data.extend_from_slice(&servo.goal_raw(g).to_le_bytes());
@@ -482,7 +482,7 @@ impl Servos {
     }
 
     /// One Sync Read of Present Position: joint angles, rad.
-    pub fn read_positions(&mut self) -> Result<Vec<f64>, RigError> {
+    pub(crate) fn read_positions(&mut self) -> Result<Vec<f64>, RigError> {
         let ids = self.ids.clone();
         let replies = self
             .bus
@@ -496,7 +496,7 @@ impl Servos {
             .iter()
             .zip(&replies)
             .map(|(servo, r)| {
-                servo.from_raw(i32::from_le_bytes([
+                servo.angle_of_raw(i32::from_le_bytes([
                     r.data[0], r.data[1], r.data[2], r.data[3],
                 ]))
             })
@@ -550,10 +550,10 @@ mod tests {
     fn joint_degrees_follow_direction_and_zero() {
         let s = servo(1);
         assert_eq!(s.to_raw(90f64.to_radians()), 2048 + 1024);
-        assert!((s.from_raw(2048 + 1024) - 90f64.to_radians()).abs() < 1e-12);
+        assert!((s.angle_of_raw(2048 + 1024) - 90f64.to_radians()).abs() < 1e-12);
         let r = servo(-1);
         assert_eq!(r.to_raw(90f64.to_radians()), 2048 - 1024);
-        assert!((r.from_raw(2048 - 512) - 45f64.to_radians()).abs() < 1e-12);
+        assert!((r.angle_of_raw(2048 - 512) - 45f64.to_radians()).abs() < 1e-12);
         assert_eq!(r.label(), "servo 1 (shoulder)");
     }
 
@@ -568,7 +568,7 @@ mod tests {
                 ..servo(direction)
             };
             let raw = s.goal_raw(goal);
-            let q = s.from_raw(raw);
+            let q = s.angle_of_raw(raw);
             assert!(
                 s.min_rad - 1e-12 <= q && q <= s.max_rad + 1e-12,
                 "{direction} {zero_raw} {min_deg}..{max_deg}: goal {goal} went to raw {raw} = {}°",

@@ -11,18 +11,18 @@
 use dynamixel2::checksum::calculate_checksum;
 
 /// Every Protocol 2.0 packet starts so.
-pub const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
+pub(crate) const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
 /// Header, ID, and the two length bytes: what must be in hand to know a packet's size.
 const PREFIX: usize = 7;
 /// The STATUS instruction byte: what a servo answers with.
-pub const STATUS: u8 = 0x55;
+pub(crate) const STATUS: u8 = 0x55;
 /// Longest packet accepted (length field), bytes: the whole buffer of a many-servo Sync Read
 /// fits in far less; a longer length field is corruption, not a packet to wait for.
-pub const MAX_LENGTH: usize = 1024;
+pub(crate) const MAX_LENGTH: usize = 1024;
 
 /// One whole packet read off the bus.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Packet {
+pub(crate) enum Packet {
     /// A servo's answer.
     Status {
         id: u8,
@@ -37,7 +37,7 @@ pub enum Packet {
 
 /// A packet that was framed but cannot be trusted.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum FrameError {
+pub(crate) enum FrameError {
     /// The length field is too short for any packet, or too long to be one.
     Length {
         id: u8,
@@ -52,7 +52,7 @@ pub enum FrameError {
 
 /// Collects bus bytes and cuts them into packets; skips garbage between packets.
 #[derive(Debug, Clone, Default)]
-pub struct Framer {
+pub(crate) struct Framer {
     buf: Vec<u8>,
     /// Bytes dropped as garbage so far (between packets, or resynchronising after an error).
     skipped: u64,
@@ -68,12 +68,14 @@ impl Framer {
         self.buf.clear();
     }
 
+    #[cfg(test)]
     pub fn skipped(&self) -> u64 {
         self.skipped
     }
 
+    #[cfg(test)]
     /// Bytes held, waiting for the rest of a packet (bounded by [`MAX_LENGTH`] and a header).
-    pub fn pending(&self) -> usize {
+    pub(crate) fn pending(&self) -> usize {
         self.buf.len()
     }
 
@@ -85,7 +87,7 @@ impl Framer {
     }
 
     /// The next whole packet or framing error; `None` until more bytes are needed.
-    pub fn next_packet(&mut self) -> Option<Result<Packet, FrameError>> {
+    pub(crate) fn next_packet(&mut self) -> Option<Result<Packet, FrameError>> {
         let start = find_header(&self.buf);
         self.drop_front(start, true);
         if self.buf.len() < PREFIX {
@@ -132,7 +134,7 @@ impl Framer {
 }
 
 /// Where a header starts, or where a partial header at the end starts, or the length.
-pub fn find_header(buf: &[u8]) -> usize {
+pub(crate) fn find_header(buf: &[u8]) -> usize {
     (0..buf.len())
         .find(|&i| {
             let n = HEADER.len().min(buf.len() - i);
@@ -142,7 +144,7 @@ pub fn find_header(buf: &[u8]) -> usize {
 }
 
 /// Undoes byte stuffing: the sender puts an extra 0xFD after every FF FF FD in a body.
-pub fn unstuff(body: &[u8]) -> Vec<u8> {
+pub(crate) fn unstuff(body: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(body.len());
     let mut stuffed_next = false;
     for &b in body {
@@ -156,7 +158,7 @@ pub fn unstuff(body: &[u8]) -> Vec<u8> {
 }
 
 /// Byte stuffing: the virtual bus's status packets, and packets built in tests and fixtures.
-pub fn stuff(body: &[u8]) -> Vec<u8> {
+pub(crate) fn stuff(body: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(body.len() + 2);
     for &b in body {
         out.push(b);
@@ -167,14 +169,15 @@ pub fn stuff(body: &[u8]) -> Vec<u8> {
     out
 }
 
+#[cfg(test)]
 /// An instruction packet on the wire: header, `id`, length, `instruction`, stuffed
 /// parameters, CRC.
-pub fn encode(id: u8, instruction: u8, params: &[u8]) -> Vec<u8> {
+pub(crate) fn encode(id: u8, instruction: u8, params: &[u8]) -> Vec<u8> {
     frame(id, &[instruction], &stuff(params))
 }
 
 /// A status packet on the wire (the parameters stuffed, as servos and `dynamixel2` do).
-pub fn encode_status(id: u8, error: u8, params: &[u8]) -> Vec<u8> {
+pub(crate) fn encode_status(id: u8, error: u8, params: &[u8]) -> Vec<u8> {
     frame(id, &[STATUS, error], &stuff(params))
 }
 

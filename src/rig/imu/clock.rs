@@ -15,13 +15,13 @@ use std::collections::VecDeque;
 
 /// Extends a wrapping 32-bit microsecond counter to 64 bits.
 #[derive(Debug, Clone, Default)]
-pub struct Unwrapper {
+pub(crate) struct Unwrapper {
     last: Option<u64>,
 }
 
 /// What the unwrapper made of a counter value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Unwrapped {
+pub(crate) enum Unwrapped {
     /// Device time, µs since the device's counter started (modulo nothing).
     Time(u64),
     /// Not after the previous sample but close behind it: a repeated or reordered line.
@@ -38,7 +38,7 @@ const MAX_STEP_US: u32 = 10_000_000;
 
 impl Unwrapper {
     /// What `raw` would be, without taking it.
-    pub fn classify(&self, raw: u32) -> Unwrapped {
+    pub(crate) fn classify(&self, raw: u32) -> Unwrapped {
         let Some(last) = self.last else {
             return Unwrapped::Time(u64::from(raw));
         };
@@ -117,7 +117,7 @@ struct Envelope {
 
 /// Maps device seconds to session seconds: host = device + offset + drift·(device − pivot).
 #[derive(Debug, Clone, Default)]
-pub struct Aligner {
+pub(crate) struct Aligner {
     closed: VecDeque<Envelope>,
     open: Option<Envelope>,
     pivot_s: f64,
@@ -130,7 +130,7 @@ pub struct Aligner {
 
 impl Aligner {
     /// Registers a sample's device time and the host time it arrived at.
-    pub fn observe(&mut self, device_s: f64, arrival_s: f64) {
+    pub(crate) fn observe(&mut self, device_s: f64, arrival_s: f64) {
         let block = (device_s / BLOCK_S).floor() as i64;
         let point = Envelope {
             block,
@@ -174,12 +174,6 @@ impl Aligner {
         let t = self.last_out.map_or(t, |last| t.max(last));
         self.last_out = Some(t);
         t
-    }
-
-    /// [`observe`](Self::observe), then [`time`](Self::time).
-    pub fn map(&mut self, device_s: f64, arrival_s: f64) -> f64 {
-        self.observe(device_s, arrival_s);
-        self.time(device_s)
     }
 
     /// Least squares of lead against device time through the closed blocks' envelopes. A
@@ -228,13 +222,14 @@ impl Aligner {
     }
 
     /// Host clock rate relative to the device's, minus one (ppm × 1e-6).
+    #[cfg(test)]
     pub fn drift(&self) -> f64 {
         self.drift
     }
 
     /// Forgets the fit (the device restarted, its FIFO was reset); session time still never
     /// runs backwards.
-    pub fn restart(&mut self) {
+    pub(crate) fn restart(&mut self) {
         let floor = self.last_out;
         *self = Self::default();
         self.last_out = floor;
@@ -243,7 +238,7 @@ impl Aligner {
 
 /// A device's timestamped stream on the session clock, with its losses counted.
 #[derive(Debug, Clone)]
-pub struct DeviceClock {
+pub(crate) struct DeviceClock {
     unwrapper: Unwrapper,
     aligner: Aligner,
     period_us: f64,
@@ -270,7 +265,7 @@ impl DeviceClock {
     /// time, s, for [`time`](Self::time), or `None` for a stale (repeated or out-of-order)
     /// stamp, which the caller drops. Samples that arrived together should all be observed
     /// before they are timed: the last of them carries the least delay.
-    pub fn observe(&mut self, raw_us: u32, arrival_s: f64) -> Option<f64> {
+    pub(crate) fn observe(&mut self, raw_us: u32, arrival_s: f64) -> Option<f64> {
         let now_us = match self.unwrapper.unwrap(raw_us) {
             Unwrapped::Time(us) => us,
             Unwrapped::Stale => {
@@ -303,19 +298,15 @@ impl DeviceClock {
     }
 
     /// [`observe`](Self::observe), then [`time`](Self::time).
+    #[cfg(test)]
     pub fn map(&mut self, raw_us: u32, arrival_s: f64) -> Option<f64> {
         let device_s = self.observe(raw_us, arrival_s)?;
         Some(self.time(device_s))
     }
 
     /// Whether a sample stamped `raw_us` would start a new fit (the device restarted).
-    pub fn starts_over(&self, raw_us: u32) -> bool {
+    pub(crate) fn starts_over(&self, raw_us: u32) -> bool {
         matches!(self.unwrapper.classify(raw_us), Unwrapped::Restarted(_))
-    }
-
-    /// Times the device counter started over.
-    pub fn restarts(&self) -> u64 {
-        self.restarts
     }
 
     /// Samples missing from gaps in the device's stamps.
@@ -328,6 +319,7 @@ impl DeviceClock {
         self.stale
     }
 
+    #[cfg(test)]
     pub fn drift(&self) -> f64 {
         self.aligner.drift()
     }
@@ -337,7 +329,7 @@ impl DeviceClock {
 /// value), on the grid of `period_s`: linear between the two, as the CSV path bridges a gap.
 /// None for a step under 1.5 periods, or a gap of more than `max` samples (a stall, not lost
 /// lines).
-pub fn fill_gap(
+pub(crate) fn fill_gap(
     last: (f64, [f64; 3]),
     next: (f64, [f64; 3]),
     period_s: f64,
@@ -368,7 +360,7 @@ const HOLD_MAX_S: f64 = 1.5;
 
 /// What the gate made of a fresh stream's samples once it went live.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Released<T> {
+pub(crate) struct Released<T> {
     /// Samples taken after the port was opened, oldest first, with their arrivals.
     pub kept: Vec<(u32, f64, T)>,
     /// Samples the device took before the port was opened (queued in the bridge or the port).
@@ -382,7 +374,7 @@ pub struct Released<T> {
 /// transport delay, and a held sample is stale when its device time plus that delay falls
 /// before the open.
 #[derive(Debug, Clone)]
-pub struct Gate<T> {
+pub(crate) struct Gate<T> {
     open_s: f64,
     unwrapper: Unwrapper,
     held: Vec<(u32, f64, f64, T)>,
@@ -406,7 +398,7 @@ impl<T> Gate<T> {
         }
     }
 
-    pub fn is_live(&self) -> bool {
+    pub(crate) fn is_live(&self) -> bool {
         self.live
     }
 

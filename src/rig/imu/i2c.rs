@@ -13,7 +13,7 @@ use crate::rig::Shared;
 
 /// An i2c-dev file bound to one target address. A register read is a write of the register
 /// number followed by a read: two transfers, which the MPU6050 accepts.
-pub struct I2cDev {
+pub(crate) struct I2cDev {
     file: File,
 }
 

@@ -12,11 +12,11 @@ pub use crate::vocabulary::STANDARD_GRAVITY;
 
 /// Longest line kept, bytes without the newline; a longer one is garbage. A bridge line with
 /// gyro fields is under 60 bytes, so this only catches a stream that lost its newlines.
-pub const MAX_LINE: usize = 256;
+pub(crate) const MAX_LINE: usize = 256;
 
 /// One parsed bridge line.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BridgeSample {
+pub(crate) struct BridgeSample {
     /// The device's microsecond counter, low 32 bits (it may wrap).
     pub t_us: u32,
     /// m/s².
@@ -25,7 +25,7 @@ pub struct BridgeSample {
 
 /// How to read the acceleration fields.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LineFormat {
+pub(crate) struct LineFormat {
     pub units: ImuUnits,
     /// Full-scale range, ±g: a count of ±32768 is this many g.
     pub range_g: f64,
@@ -40,7 +40,7 @@ impl LineFormat {
 
 /// What one line was.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum LineKind {
+pub(crate) enum LineKind {
     Sample(BridgeSample),
     /// Empty or whitespace only.
     Blank,
@@ -50,7 +50,7 @@ pub enum LineKind {
 }
 
 /// Classifies one line (without its `\n`; a trailing `\r` and surrounding spaces are allowed).
-pub fn parse_line(line: &[u8], format: &LineFormat) -> LineKind {
+pub(crate) fn parse_line(line: &[u8], format: &LineFormat) -> LineKind {
     let Ok(text) = std::str::from_utf8(line) else {
         return LineKind::Garbage;
     };
@@ -99,7 +99,7 @@ fn finite(field: &str) -> Option<f64> {
 
 /// What the reader has seen so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct LineCounts {
+pub(crate) struct LineCounts {
     pub samples: u64,
     pub garbage: u64,
     pub comments: u64,
@@ -107,6 +107,7 @@ pub struct LineCounts {
 }
 
 impl LineCounts {
+    #[cfg(test)]
     /// Every line classified so far (an overlong line counts once).
     pub fn total(&self) -> u64 {
         self.samples + self.garbage + self.comments + self.blanks
@@ -115,7 +116,7 @@ impl LineCounts {
 
 /// Splits a byte stream into lines and parses them; keeps at most [`MAX_LINE`] bytes.
 #[derive(Debug, Clone)]
-pub struct LineReader {
+pub(crate) struct LineReader {
     format: LineFormat,
     pending: Vec<u8>,
     /// Inside an overlong line (already counted as garbage): drop bytes up to the next `\n`.
@@ -128,7 +129,7 @@ pub struct LineReader {
 }
 
 /// Bytes of a garbage line kept to show in a message.
-pub const GARBAGE_SAMPLE: usize = 32;
+pub(crate) const GARBAGE_SAMPLE: usize = 32;
 
 impl LineReader {
     pub fn new(format: LineFormat) -> Self {
@@ -152,18 +153,18 @@ impl LineReader {
     }
 
     /// The first bytes of the last garbage line, escaped for a message (`\xff`, `\r`…).
-    pub fn last_garbage(&self) -> Option<String> {
+    pub(crate) fn last_garbage(&self) -> Option<String> {
         (self.counts.garbage > 0).then(|| self.last_garbage.escape_ascii().to_string())
     }
 
     /// Skips everything up to the first newline: the port's start may be the tail of a line.
-    pub fn skipping_first_line(mut self) -> Self {
+    pub(crate) fn skipping_first_line(mut self) -> Self {
         self.skipping = true;
         self
     }
 
     /// Feeds bytes as they arrived; appends the samples of every line they complete.
-    pub fn feed(&mut self, mut bytes: &[u8], out: &mut Vec<BridgeSample>) {
+    pub(crate) fn feed(&mut self, mut bytes: &[u8], out: &mut Vec<BridgeSample>) {
         self.bytes += bytes.len() as u64;
         while !bytes.is_empty() {
             let (chunk, complete) = match bytes.iter().position(|&b| b == b'\n') {

@@ -30,11 +30,11 @@ pub struct ImuReading {
 pub use crate::vocabulary::ImuHealth;
 
 /// Share of a window's samples that are filled in above which the window is flagged, %.
-pub const LOSSY_PCT: f64 = 1.0;
+pub(crate) const LOSSY_PCT: f64 = 1.0;
 
 /// `"ok"`, or `"lossy: 2.5 % dropped"` when more than [`LOSSY_PCT`] of a window's `total`
 /// samples were filled in for ones that never arrived.
-pub fn window_quality(filled: usize, total: usize) -> String {
+pub(crate) fn window_quality(filled: usize, total: usize) -> String {
     let pct = if total == 0 {
         0.0
     } else {

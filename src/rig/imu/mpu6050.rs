@@ -27,7 +27,7 @@ impl Settings {
 }
 
 /// A register bus to the chip: single-byte writes and burst reads from one address.
-pub trait Registers {
+pub(crate) trait Registers {
     fn write(&mut self, reg: u8, value: u8) -> io::Result<()>;
     fn read(&mut self, reg: u8, buf: &mut [u8]) -> io::Result<()>;
 }
@@ -36,7 +36,7 @@ pub trait Registers {
 const FRAMES_PER_READ: usize = FIFO_BYTES / FRAME_BYTES;
 
 /// An MPU6050 streaming accelerometer frames through its FIFO.
-pub struct Mpu6050<R> {
+pub(crate) struct Mpu6050<R> {
     regs: R,
     name: String,
     settings: Settings,
@@ -127,7 +127,7 @@ impl<R: Registers> Mpu6050<R> {
 
     /// Reads every whole frame queued. `now` is asked right after the FIFO count is read:
     /// every counted frame was sampled before it, the newest one by less than a period.
-    pub fn poll_with(
+    pub(crate) fn poll_with(
         &mut self,
         out: &mut Vec<ImuReading>,
         now: &mut dyn FnMut() -> Instant,

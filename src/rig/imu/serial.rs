@@ -38,7 +38,7 @@ enum Chunk {
 }
 
 /// A serial IMU bridge, open and streaming.
-pub struct SerialImu {
+pub(crate) struct SerialImu {
     port_name: String,
     baud: u32,
     units: ImuUnits,

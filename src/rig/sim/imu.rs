@@ -13,7 +13,7 @@ use crate::analysis::synth::G;
 use crate::profile;
 
 #[derive(Debug, Clone)]
-pub struct ImuModel {
+pub(crate) struct ImuModel {
     /// Full scale, m/s².
     range: f64,
     /// One count, m/s².

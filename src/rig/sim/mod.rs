@@ -100,7 +100,7 @@ impl SimRig {
     }
 
     /// Puts the arm in any state (tests, experiments); the goal becomes the servo angles.
-    pub fn set_state(&mut self, state: State) {
+    pub(crate) fn set_state(&mut self, state: State) {
         self.state = state;
         self.goal = state.q;
         self.imu.reset();

@@ -72,7 +72,7 @@ pub enum Action {
 /// Keys that do one thing where they act. A key matches whatever modifiers are held as long as
 /// those in `needs` are (so Shift-↑ is ↑, which the action reads as ×10).
 #[derive(Debug, Clone, Copy)]
-pub struct Binding {
+pub(crate) struct Binding {
     pub scope: Scope,
     pub codes: &'static [KeyCode],
     pub needs: KeyModifiers,
@@ -81,7 +81,7 @@ pub struct Binding {
 
 /// One line of the help overlay and the bindings it describes (`listed: false`: not shown).
 #[derive(Debug, Clone, Copy)]
-pub struct Entry {
+pub(crate) struct Entry {
     pub label: &'static str,
     pub help: &'static str,
     pub listed: bool,
@@ -120,7 +120,7 @@ use Pane::{Imu, Jog, Map, Spectrum};
 use Scope::{Global, Help, Question, Replay};
 
 /// Every binding, in the help overlay's order.
-pub const TABLE: &[Entry] = &[
+pub(crate) const TABLE: &[Entry] = &[
     line(
         "q",
         "quit (stops the arm first)",
@@ -331,12 +331,12 @@ pub const TABLE: &[Entry] = &[
 ];
 
 /// Every binding of the table, in its order.
-pub fn bindings() -> impl Iterator<Item = &'static Binding> {
+pub(crate) fn bindings() -> impl Iterator<Item = &'static Binding> {
     TABLE.iter().flat_map(|e| e.bindings)
 }
 
 /// The help overlay's lines: each listed entry's keys and what they do.
-pub fn help_lines() -> impl Iterator<Item = (&'static str, &'static str)> {
+pub(crate) fn help_lines() -> impl Iterator<Item = (&'static str, &'static str)> {
     TABLE.iter().filter(|e| e.listed).map(|e| (e.label, e.help))
 }
 
@@ -350,7 +350,7 @@ pub fn lookup(scope: Scope, key: KeyEvent) -> Option<Action> {
 }
 
 /// How a key is named on screen: `Enter`, `space`, `Ctrl-S`, `←`.
-pub fn key_label(code: KeyCode, modifiers: KeyModifiers) -> String {
+pub(crate) fn key_label(code: KeyCode, modifiers: KeyModifiers) -> String {
     let key = match code {
         Char(' ') => "space".to_string(),
         Char(c) => c.to_string(),
@@ -382,7 +382,7 @@ pub fn hint(action: Action) -> String {
 }
 
 /// The keys of several actions, as `a/b/c`.
-pub fn hints(actions: &[Action], between: &str) -> String {
+pub(crate) fn hints(actions: &[Action], between: &str) -> String {
     actions
         .iter()
         .map(|&a| hint(a))

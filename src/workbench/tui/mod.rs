@@ -30,7 +30,7 @@ use app::{App, Pane};
 use crate::workbench::worker::{Command, Event, Worker};
 
 /// Below this the panes do not fit.
-pub const MIN_SIZE: (u16, u16) = (80, 24);
+pub(crate) const MIN_SIZE: (u16, u16) = (80, 24);
 /// From this size on all four panes show at once.
 const GRID_SIZE: (u16, u16) = (120, 36);
 

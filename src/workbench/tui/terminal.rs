@@ -27,7 +27,7 @@ static TTY_FD: AtomicI32 = AtomicI32::new(-1);
 static HOOKS: OnceLock<()> = OnceLock::new();
 
 /// Raw mode, the alternate screen and a hidden cursor; the restoring hooks installed once.
-pub fn enter() -> io::Result<DefaultTerminal> {
+pub(crate) fn enter() -> io::Result<DefaultTerminal> {
     save_modes();
     HOOKS.get_or_init(install_hooks);
     let entered = enable_raw_mode()
@@ -50,7 +50,7 @@ pub fn leave() {
 
 /// Back into the workbench after a stop (SIGCONT): the shell may have reset the modes and
 /// drawn on the screen, so raw mode, the alternate screen and a full redraw.
-pub fn resume(terminal: &mut DefaultTerminal) -> io::Result<()> {
+pub(crate) fn resume(terminal: &mut DefaultTerminal) -> io::Result<()> {
     // crossterm keeps "raw already" state: leave first so that enable really applies it.
     let _ = disable_raw_mode();
     enable_raw_mode()?;
@@ -59,7 +59,7 @@ pub fn resume(terminal: &mut DefaultTerminal) -> io::Result<()> {
 }
 
 /// Ctrl-Z: the user's terminal back, then stop as SIGTSTP would; returns once continued.
-pub fn suspend(terminal: &mut DefaultTerminal) -> io::Result<()> {
+pub(crate) fn suspend(terminal: &mut DefaultTerminal) -> io::Result<()> {
     leave();
     // SIGTSTP's default action, now that its handler (the flag) has run: SIGSTOP.
     signal_hook::low_level::emulate_default_handler(signal_hook::consts::SIGTSTP)?;

@@ -12,7 +12,7 @@ impl App {
     /// everywhere, then a pending question (any key answers it), then the too-small
     /// terminal's refusal (only q and space pass), then the help overlay's keys, then the
     /// replay's playback keys, then the global keys, then the focused pane's.
-    pub fn route(&self, key: KeyEvent) -> Route {
+    pub(crate) fn route(&self, key: KeyEvent) -> Route {
         if let Some(action) = keys::lookup(Scope::Always, key) {
             return Route::Act(action);
         }

@@ -79,7 +79,7 @@ impl App {
     }
 
     /// The pose of the selected map node, degrees.
-    pub fn selected_pose(&self) -> Option<Vec<f64>> {
+    pub(crate) fn selected_pose(&self) -> Option<Vec<f64>> {
         self.heatmap
             .cursor
             .iter()
@@ -89,7 +89,7 @@ impl App {
     }
 
     /// Row-major index of the map node at `pose_deg` (to a hundredth of a degree), if any.
-    pub fn node_at(&self, pose_deg: &[f64]) -> Option<usize> {
+    pub(crate) fn node_at(&self, pose_deg: &[f64]) -> Option<usize> {
         let axes = &self.map.as_ref()?.meta.axes_deg;
         if axes.len() != pose_deg.len() {
             return None;
@@ -166,7 +166,7 @@ impl App {
     }
 
     /// Row-major index of the map node under the cursor.
-    pub fn selected_node(&self) -> usize {
+    pub(crate) fn selected_node(&self) -> usize {
         let axes = self.axes();
         self.heatmap
             .cursor

@@ -50,8 +50,8 @@ pub enum Pane {
 }
 
 impl Pane {
-    pub const ALL: [Pane; 4] = [Pane::Imu, Pane::Spectrum, Pane::Map, Pane::Jog];
-    pub fn title(self) -> &'static str {
+    pub(crate) const ALL: [Pane; 4] = [Pane::Imu, Pane::Spectrum, Pane::Map, Pane::Jog];
+    pub(crate) fn title(self) -> &'static str {
         match self {
             Pane::Imu => "IMU",
             Pane::Spectrum => "Spectrum",
@@ -63,7 +63,7 @@ impl Pane {
 
 /// Where a key goes, as [`App::route`] finds it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Route {
+pub(crate) enum Route {
     /// A binding's action.
     Act(Action),
     /// To the focused pane: its binding's action, if it has one.
@@ -247,7 +247,7 @@ impl App {
     }
 
     /// [`App::chain`] for a move that starts at `from_deg`.
-    pub fn chain_from(&self, from_deg: &[f64]) -> Result<Scheduled, String> {
+    pub(crate) fn chain_from(&self, from_deg: &[f64]) -> Result<Scheduled, String> {
         self.jog.chain(self.map.as_ref(), &self.profile, from_deg)
     }
 
@@ -307,7 +307,7 @@ impl App {
     }
 
     /// Below the size the panes need nothing is drawn, so no key may start anything unseen.
-    pub fn too_small(&self) -> bool {
+    pub(crate) fn too_small(&self) -> bool {
         self.screen.0 < super::MIN_SIZE.0 || self.screen.1 < super::MIN_SIZE.1
     }
 

@@ -40,13 +40,13 @@ impl App {
 
     /// From here on the spectrum work runs on a thread of its own (the event loop's
     /// workbench; an app driven directly does it inline: see [`super::analysis`]).
-    pub fn analyse_off_thread(&mut self) -> std::io::Result<()> {
+    pub(crate) fn analyse_off_thread(&mut self) -> std::io::Result<()> {
         self.analysis = Analysis::spawn(Analyst::of(&self.profile))?;
         Ok(())
     }
 
     /// Where finished spectrum work arrives, for the event loop (never, when inline).
-    pub fn analysis_results(&self) -> crossbeam_channel::Receiver<Done> {
+    pub(crate) fn analysis_results(&self) -> crossbeam_channel::Receiver<Done> {
         self.analysis.results()
     }
 

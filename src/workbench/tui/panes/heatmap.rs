@@ -56,7 +56,7 @@ impl MapPane {
     /// The pane's own keys (`Scope::Pane(Pane::Map)`; measuring a node and opening its
     /// window reach beyond the pane, which the app does), over the grid `axes` of a map
     /// with `modes` modes.
-    pub fn act(&mut self, action: Action, key: KeyEvent, axes: &[Vec<f64>], modes: usize) {
+    pub(crate) fn act(&mut self, action: Action, key: KeyEvent, axes: &[Vec<f64>], modes: usize) {
         match action {
             Action::MapSelect => {
                 let last = |a: usize| axes.get(a).map_or(0, |v| v.len().saturating_sub(1));

@@ -68,7 +68,7 @@ struct ChainMemo {
 
 /// A jog target for `profile` from a pose given in degrees (the paper's have two joints): one
 /// value per joint, home where the pose has none, inside the limits.
-pub fn target_for(profile: &Profile, deg: &[f64]) -> Vec<f64> {
+pub(crate) fn target_for(profile: &Profile, deg: &[f64]) -> Vec<f64> {
     profile
         .joints
         .iter()
@@ -166,7 +166,7 @@ impl JogPane {
     }
 
     /// The pane's own keys (`Scope::Pane(Pane::Jog)`; sending the move is the app's).
-    pub fn act(&mut self, action: Action, key: KeyEvent, profile: &Profile) {
+    pub(crate) fn act(&mut self, action: Action, key: KeyEvent, profile: &Profile) {
         match action {
             Action::JogJoint => match key.code {
                 KeyCode::Left => self.joint = self.joint.saturating_sub(1),

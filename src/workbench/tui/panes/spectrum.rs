@@ -81,7 +81,7 @@ impl Default for SpectrumPane {
 
 impl SpectrumPane {
     /// Whether a new rolling spectrum is due at rig time `now` (and, if so, that it is asked).
-    pub fn rolling_due(&mut self, now: f64) -> bool {
+    pub(crate) fn rolling_due(&mut self, now: f64) -> bool {
         if !self.rolling || self.rolling_asked || now - self.rolling_at < ROLLING_EVERY_S {
             return false;
         }
@@ -92,7 +92,7 @@ impl SpectrumPane {
 
     /// A number for a view asked for, in the order asked: a spectrum worked out off the UI
     /// thread may come back after a newer one was shown (a move's), and must not cover it.
-    pub fn ticket(&mut self) -> u64 {
+    pub(crate) fn ticket(&mut self) -> u64 {
         self.tickets += 1;
         self.tickets
     }
@@ -162,7 +162,7 @@ impl SpectrumPane {
 
     /// The pane's own keys (`Scope::Pane(Pane::Spectrum)`; the picks edit the map, which the
     /// app does); what to say, if anything.
-    pub fn act(&mut self, action: Action, key: KeyEvent) -> Option<String> {
+    pub(crate) fn act(&mut self, action: Action, key: KeyEvent) -> Option<String> {
         match action {
             Action::RollingWindow => {
                 self.rolling = !self.rolling;

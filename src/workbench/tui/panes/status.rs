@@ -113,7 +113,7 @@ impl App {
     /// The running move's phase for the status bar: which move, what it does, and the time
     /// left where the phase has a known length (the step's stream, the residual window), else
     /// the time it has taken so far.
-    pub fn phase_text(&self) -> Option<String> {
+    pub(crate) fn phase_text(&self) -> Option<String> {
         use crate::method::moves::Phase;
         let (shaped, phase, since) = self.phase?;
         let which = if shaped { "shaped" } else { "raw" };

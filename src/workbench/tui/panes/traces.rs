@@ -99,7 +99,7 @@ impl ImuPane {
     }
 
     /// The pane's keys (`Scope::Pane(Pane::Imu)`).
-    pub fn act(&mut self, action: Action) {
+    pub(crate) fn act(&mut self, action: Action) {
         match action {
             Action::ShowJoints => self.show_joints = !self.show_joints,
             Action::LongerWindow => self.window_s = (self.window_s * 2.0).min(60.0),
