@@ -7,21 +7,23 @@
 //! into vibration modes, [`map`] holds the frequency map over joint space that a survey
 //! measured, and [`schedule`] designs a move's chain from it.
 //!
-//! A controller loads the map the workbench saved, designs the chain at the move's end pose,
-//! and shapes its goal stream sample by sample, one filter per joint:
+//! A controller loads the map the workbench saved, designs the chain for the move (its delays
+//! read along the path, [`schedule::chain_for`]), and shapes its goal stream sample by sample,
+//! one filter per joint:
 //!
 //! ```
 //! use quell::map::FrequencyMap;
-//! use quell::schedule::{Policy, Shaping, chain_at};
-//! use quell::shaping::StreamingShaper;
+//! use quell::schedule::{Policy, Shaping, chain_for};
+//! use quell::shaping::{ShaperKind, StreamingShaper};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! # let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/maps/good.toml");
 //! let map = FrequencyMap::load(std::path::Path::new(path))?;
-//! // The profile's `[shaping]` table: ZV, the measured damping, 10° of margin.
-//! let policy = Policy::from_profile(&Shaping::default());
-//! let target = [45.0, 45.0]; // degrees
-//! let chain = chain_at(&map, &target, &policy)?;
+//! // The profile's `[shaping]` table (the measured damping, 10° of margin, read along the
+//! // path), here with the paper's ZV.
+//! let policy = Policy::from_profile(&Shaping::default()).with_kind(Some(ShaperKind::Zv));
+//! let (start, target) = ([0.0, 0.0], [45.0, 45.0]); // degrees
+//! let chain = chain_for(&map, &start, &target, &policy)?;
 //!
 //! let rate_hz = 200.0;
 //! let mut joints: Vec<StreamingShaper> = target

@@ -91,7 +91,7 @@ impl std::str::FromStr for Schedule {
 impl Default for Shaping {
     fn default() -> Self {
         Self {
-            kind: ShaperKind::Zv,
+            kind: ShaperKind::Mzv,
             damping: DampingPolicy::Measured,
             map_margin_deg: 10.0,
             schedule: Schedule::Path,
@@ -391,6 +391,118 @@ impl Path<'_> {
         match (self.end_hz.get(k).copied().flatten(), held) {
             (Some(end), Some(held)) if held > 0.0 && end > 0.0 => end / held,
             _ => 1.0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "tests")]
+    use super::*;
+    use crate::analysis::Mode;
+    use crate::map::{Interpolation, Meta};
+
+    /// A one-joint map over 0–90° whose single mode (ζ = `zeta`) runs at `f(q)` Hz.
+    fn map_of(f: impl Fn(f64) -> f64, zeta: f64) -> FrequencyMap {
+        let axis: Vec<f64> = (0..=6).map(|k| 15.0 * k as f64).collect();
+        let nodes = axis
+            .iter()
+            .map(|&q| {
+                vec![Some(Mode {
+                    freq_hz: f(q),
+                    damping: Some(zeta),
+                    amplitude: 1.0,
+                    snr_db: 40.0,
+                })]
+            })
+            .collect();
+        let meta = Meta {
+            profile: "sim".into(),
+            created: "2026-12-15T10:00:00Z".into(),
+            source: "test".into(),
+            joints: vec!["j".into()],
+            modes: 1,
+            sample_rate_hz: 200.0,
+            window_s: 4.0,
+            axes_deg: vec![axis],
+            interpolation: Interpolation::Cubic,
+        };
+        FrequencyMap::new(meta, nodes).unwrap()
+    }
+
+    fn policy(kind: ShaperKind, schedule: Schedule) -> Policy {
+        Policy::from_profile(&Shaping::default())
+            .with_kind(Some(kind))
+            .with_schedule(Some(schedule))
+    }
+
+    /// What a step through `shaper` leaves ringing, as a share of a raw step's, for an
+    /// undamped mode whose frequency follows the fraction of the step done (`f(level)`), the
+    /// arm holding each level between impulses: the vibration turns through ω·Δt between
+    /// impulses and keeps its position and velocity where ω changes.
+    fn residual(shaper: &Shaper, f: impl Fn(f64) -> f64) -> f64 {
+        let (mut x, mut v, mut level) = (0.0f64, 0.0f64, 0.0f64);
+        let impulses = shaper.impulses();
+        for (j, imp) in impulses.iter().enumerate() {
+            // The command steps by a: the deflection from the new rest is a more.
+            level += imp.a;
+            x -= imp.a;
+            let w = std::f64::consts::TAU * f(level);
+            let dt = impulses.get(j + 1).map_or(0.0, |n| n.t - imp.t);
+            let (s, c) = (w * dt).sin_cos();
+            (x, v) = (x * c + v / w * s, -x * w * s + v * c);
+        }
+        let w = std::f64::consts::TAU * f(1.0);
+        x.hypot(v / w)
+    }
+
+    #[test]
+    fn a_map_that_does_not_vary_gives_the_end_pose_chain() {
+        let map = map_of(|_| 2.0, 0.03);
+        for kind in ShaperKind::ALL {
+            let along = chain_for(&map, &[0.0], &[90.0], &policy(kind, Schedule::Path)).unwrap();
+            let end = chain_for(&map, &[0.0], &[90.0], &policy(kind, Schedule::EndPose)).unwrap();
+            for (a, b) in along.shaper.impulses().iter().zip(end.shaper.impulses()) {
+                assert!(
+                    (a.t - b.t).abs() < 1e-9 && (a.a - b.a).abs() < 1e-12,
+                    "{kind}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn each_delay_is_read_at_the_pose_the_arm_holds() {
+        // 2 Hz at 0°, 3 Hz at 90°: ZV's second impulse comes half a period of the midpoint's
+        // 2.5 Hz after the first, not of the end's 3 Hz.
+        let map = map_of(|q| 2.0 + q / 90.0, 0.0);
+        let zv = chain_for(
+            &map,
+            &[0.0],
+            &[90.0],
+            &policy(ShaperKind::Zv, Schedule::Path),
+        )
+        .unwrap();
+        let t = zv.shaper.impulses()[1].t;
+        assert!((t - 0.2).abs() < 1e-6, "{t}");
+        // The modes reported are still the end pose's.
+        assert!((zv.modes[0].freq_hz - 3.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn along_the_path_a_mode_that_follows_the_pose_is_left_still() {
+        // A mode stiffening 1.5 → 3 Hz over the move, the arm holding each level.
+        let f = |q: f64| 1.5 + 1.5 * (q / 90.0).powi(2);
+        let map = map_of(f, 0.0);
+        let held = |level: f64| f(90.0 * level);
+        for kind in [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei] {
+            let along = chain_for(&map, &[0.0], &[90.0], &policy(kind, Schedule::Path)).unwrap();
+            let end = chain_for(&map, &[0.0], &[90.0], &policy(kind, Schedule::EndPose)).unwrap();
+            let (a, e) = (residual(&along.shaper, held), residual(&end.shaper, held));
+            // EI leaves its tolerance by design; ZV and ZVD nothing.
+            let allowed = if kind == ShaperKind::Ei { 0.051 } else { 1e-3 };
+            assert!(a < allowed, "{kind} along the path: {a}");
+            assert!(e > 0.1, "{kind} at the end pose: {e}");
         }
     }
 }

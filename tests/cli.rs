@@ -516,7 +516,7 @@ fn survey_writes_a_map_that_moves_use() {
     assert!(v["wall_time_s"].as_f64().unwrap() > 0.0);
 
     let shaped = json_of(&["move", "--to", "45,45", "--map", map]);
-    assert_eq!(shaped["shaper"]["type"], "zv");
+    assert_eq!(shaped["shaper"]["type"], "mzv");
     assert_eq!(shaped["shaper"]["modes"].as_array().unwrap().len(), 2);
     let raw = json_of(&["move", "--to", "45,45"]);
     let ratio = shaped["residual"]["tip_p2p_mm"].as_f64().unwrap()
@@ -576,7 +576,7 @@ fn survey_and_experiment_refuse_bad_input() {
 #[test]
 fn experiment_prints_table_one_beside_the_papers() {
     let v = json_of(&["experiment"]);
-    assert_eq!(v["shaper"], "zv");
+    assert_eq!(v["shaper"], "mzv");
     let rows = v["rows"].as_array().unwrap();
     let names: Vec<&str> = rows.iter().map(|r| r["name"].as_str().unwrap()).collect();
     assert_eq!(names, ["A", "B", "C"]);

@@ -42,7 +42,7 @@ pub struct ExperimentArgs {
     /// Shaped moves per pose that refinement may make.
     #[arg(long, default_value_t = 30)]
     trials: usize,
-    /// Shaper type (default: the profile's, zv as in the paper).
+    /// Shaper type (default: the profile's [shaping] type; zv is the paper's).
     #[arg(long)]
     shaper: Option<ShaperKind>,
     /// Where along each move the map's modes are read: path or end-pose (the paper's);
@@ -59,9 +59,10 @@ pub struct ExperimentArgs {
     #[arg(long)]
     json: bool,
     /// Instead of Table I: N random moves (see README), raw and with every schedule and
-    /// shaper type.
-    #[arg(long, value_name = "N")]
-    random: Option<usize>,
+    /// shaper type (each is nine moves on the rig).
+    #[arg(long, value_name = "N", conflicts_with_all = ["refine", "robustness"],
+          value_parser = clap::value_parser!(u16).range(1..=1000))]
+    random: Option<u16>,
     /// Seed of the random moves (the same seed, the same moves).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -135,7 +136,7 @@ fn measure(
         other => Failure::Runtime(other.into()),
     };
     if let Some(n) = args.random {
-        return super::random::run(profile, map, policy, rig, n, args.seed, args.json);
+        return super::random::run(profile, map, policy, rig, n.into(), args.seed, args.json);
     }
     let progress = super::progress::Progress::new("experiment");
     let mut told = |step: quell::method::experiment::Step| progress.line(&step.to_string());

@@ -184,7 +184,7 @@ fn keys_do_what_the_help_says() {
     assert!(app.outbox.is_empty(), "no map, no shaped move");
     assert!(app.message.contains("no map yet"), "{}", app.message);
     key(&mut app, KeyCode::Char('t'));
-    assert_eq!(app.jog.kind, crate::shaping::ShaperKind::Zvd);
+    assert_eq!(app.jog.kind, crate::shaping::ShaperKind::Zv);
     key(&mut app, KeyCode::Tab);
     assert_eq!(app.focus, Pane::Imu);
     key(&mut app, KeyCode::Char('S'));
