@@ -234,3 +234,56 @@ fn median(v: &[f64]) -> Option<f64> {
         _ => Some(0.5 * (v.get(n / 2 - 1)? + v.get(n / 2)?)),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "tests")]
+    use super::*;
+
+    fn joints(lo_deg: f64, hi_deg: f64) -> Vec<JointInfo> {
+        (0..2)
+            .map(|j| JointInfo {
+                name: format!("j{j}"),
+                min_rad: lo_deg.to_radians(),
+                max_rad: hi_deg.to_radians(),
+                home_rad: 0.0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn random_moves_are_the_same_for_a_seed_and_keep_to_the_box_and_the_travel() {
+        let j = joints(-30.0, 120.0);
+        let moves = random_moves(&j, 50, 7);
+        assert_eq!(moves, random_moves(&j, 50, 7));
+        assert_ne!(moves, random_moves(&j, 50, 8));
+        assert_eq!(moves.len(), 50);
+        for m in &moves {
+            let travel = m
+                .from_deg
+                .iter()
+                .zip(&m.to_deg)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(travel >= MIN_TRAVEL_DEG, "{m:?}");
+            for v in m.from_deg.iter().chain(&m.to_deg) {
+                assert!((0.0..=90.0).contains(v), "{m:?}");
+                assert!(((v * 10.0).round() - v * 10.0).abs() < 1e-9, "{m:?}");
+            }
+        }
+        // Limits inside the box narrow it; a range too small for the travel ends, short.
+        let narrow = random_moves(&joints(10.0, 20.0), 5, 1);
+        assert!(narrow.is_empty(), "{narrow:?}");
+    }
+
+    #[test]
+    fn a_summary_is_over_the_moves_made() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), Some(2.5));
+        assert_eq!(median(&[]), None);
+        assert!(mean(&[]).is_nan());
+        assert_eq!(reduction(Some(100.0), Some(5.0)), Some(95.0));
+        assert_eq!(reduction(Some(0.0), Some(5.0)), None);
+        assert_eq!(summarise(&[], &[]).len(), 0);
+    }
+}
