@@ -518,6 +518,12 @@ fn survey_writes_a_map_that_moves_use() {
     let shaped = json_of(&["move", "--to", "45,45", "--map", map]);
     assert_eq!(shaped["shaper"]["type"], "mzv");
     assert_eq!(shaped["shaper"]["modes"].as_array().unwrap().len(), 2);
+    assert_eq!(shaped["shaper"]["schedule"], "path");
+    // How sure the 3 × 3 map is at the target: each mode's leave-one-out error, a few %.
+    for u in shaped["shaper"]["map_uncertainty_pct"].as_array().unwrap() {
+        let u = u.as_f64().unwrap();
+        assert!(u > 0.0 && u < 50.0, "{shaped}");
+    }
     let raw = json_of(&["move", "--to", "45,45"]);
     let ratio = shaped["residual"]["tip_p2p_mm"].as_f64().unwrap()
         / raw["residual"]["tip_p2p_mm"].as_f64().unwrap();

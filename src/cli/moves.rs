@@ -86,6 +86,10 @@ pub(crate) struct ShaperReport {
     /// Where along the move the map was read, when the chain came from one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub schedule: Option<Schedule>,
+    /// How sure the map is at the target, per mode of the map: the largest leave-one-out
+    /// error of the grid cell's nodes, % (see `FrequencyMap::uncertainty_at`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map_uncertainty_pct: Option<Vec<Option<f64>>>,
 }
 
 #[derive(Debug, Serialize)]
@@ -206,6 +210,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         .check()?;
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
     let mut schedule = None;
+    let mut map_uncertainty_pct = None;
     let (chain, chain_modes) = match (kind, &args.map) {
         (None, _) => (None, None),
         (Some(kind), Some(path)) => {
@@ -217,6 +222,12 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
                 policy.margin_deg = None;
             }
             schedule = Some(policy.schedule);
+            map_uncertainty_pct = Some(
+                map.uncertainty_at(&args.to.0)
+                    .into_iter()
+                    .map(|u| u.map(|u| 100.0 * u))
+                    .collect(),
+            );
             let scheduled = chain_for(&map, &from_deg, &args.to.0, &policy)
                 .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&path.display().to_string()))))?;
             (Some(scheduled.shaper), Some(scheduled.modes))
@@ -318,6 +329,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
                 duration_s: c.duration(),
                 modes: chain_modes,
                 schedule,
+                map_uncertainty_pct,
             }),
             motion,
             command_end_s: record.command_end_s - record.start_s,

@@ -8,6 +8,7 @@
 
 mod interp;
 pub mod store;
+mod uncertainty;
 
 use std::path::Path;
 
