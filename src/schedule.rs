@@ -400,7 +400,7 @@ mod tests {
     #![allow(clippy::unwrap_used, reason = "tests")]
     use super::*;
     use crate::analysis::Mode;
-    use crate::map::{Interpolation, Meta};
+    use crate::map::Meta;
 
     /// A one-joint map over 0–90° whose single mode (ζ = `zeta`) runs at `f(q)` Hz.
     fn map_of(f: impl Fn(f64) -> f64, zeta: f64) -> FrequencyMap {
@@ -416,18 +416,7 @@ mod tests {
                 })]
             })
             .collect();
-        let meta = Meta {
-            profile: "sim".into(),
-            created: "2026-12-15T10:00:00Z".into(),
-            source: "test".into(),
-            joints: vec!["j".into()],
-            modes: 1,
-            sample_rate_hz: 200.0,
-            window_s: 4.0,
-            axes_deg: vec![axis],
-            interpolation: Interpolation::Cubic,
-        };
-        FrequencyMap::new(meta, nodes).unwrap()
+        FrequencyMap::new(Meta::for_test(vec![axis], 1), nodes).unwrap()
     }
 
     fn policy(kind: ShaperKind, schedule: Schedule) -> Policy {

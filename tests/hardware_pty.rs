@@ -478,6 +478,16 @@ fn a_raw_step_on_the_coupled_simulator_shows_the_sim_arms_modes() {
         "{c}"
     );
     assert!(c["jitter_p99_ms"].as_f64().unwrap() < 1000.0, "{c}");
-    assert!(emu.events("watchdog_trip").is_empty());
+    // About 1 run in 20 under CI a trip shows up here although the goals streamed with
+    // sub-millisecond jitter: say when, against the bus's last writes, for whoever finds why.
+    let trips = emu.events("watchdog_trip");
+    assert!(
+        trips.is_empty(),
+        "watchdog tripped: {trips:?}; last events: {:?}; {c}",
+        {
+            let log = emu.log();
+            log[log.len().saturating_sub(12)..].to_vec()
+        }
+    );
     assert!(took < 15.0, "the move took {took:.1} s");
 }

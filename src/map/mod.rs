@@ -186,6 +186,24 @@ struct ModeFile {
     snr_db: Option<f64>,
 }
 
+#[cfg(test)]
+impl Meta {
+    /// The metadata of a test map over `axes` with `modes` modes (cubic, 200 Hz, 4 s).
+    pub(crate) fn for_test(axes: Vec<Vec<f64>>, modes: usize) -> Self {
+        Meta {
+            profile: "sim".into(),
+            created: "2026-12-13T10:00:00Z".into(),
+            source: "test".into(),
+            joints: (0..axes.len()).map(|j| format!("j{j}")).collect(),
+            modes,
+            sample_rate_hz: 200.0,
+            window_s: 4.0,
+            axes_deg: axes,
+            interpolation: Interpolation::Cubic,
+        }
+    }
+}
+
 /// Every grid point, row-major (the last axis fastest).
 pub fn grid_points(axes: &[Vec<f64>]) -> Vec<Vec<f64>> {
     let mut points = vec![Vec::new()];

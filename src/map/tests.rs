@@ -1,17 +1,7 @@
 use super::*;
 
 fn meta(axes: Vec<Vec<f64>>, modes: usize) -> Meta {
-    Meta {
-        profile: "sim".into(),
-        created: "2026-12-13T10:00:00Z".into(),
-        source: "test".into(),
-        joints: (0..axes.len()).map(|j| format!("j{j}")).collect(),
-        modes,
-        sample_rate_hz: 200.0,
-        window_s: 4.0,
-        axes_deg: axes,
-        interpolation: Interpolation::Cubic,
-    }
+    Meta::for_test(axes, modes)
 }
 
 fn mode(f: f64, z: f64) -> Option<Mode> {

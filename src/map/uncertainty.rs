@@ -79,7 +79,7 @@ mod tests {
     #![allow(clippy::unwrap_used, reason = "tests")]
     use super::*;
     use crate::analysis::Mode;
-    use crate::map::{Interpolation, Meta};
+    use crate::map::Meta;
 
     fn map_of(f: impl Fn(f64, f64) -> f64) -> FrequencyMap {
         let axes = vec![vec![0.0, 30.0, 60.0, 90.0], vec![0.0, 30.0, 60.0, 90.0]];
@@ -94,18 +94,7 @@ mod tests {
                 })]
             })
             .collect();
-        let meta = Meta {
-            profile: "sim".into(),
-            created: "2026-12-15T10:00:00Z".into(),
-            source: "test".into(),
-            joints: vec!["a".into(), "b".into()],
-            modes: 1,
-            sample_rate_hz: 200.0,
-            window_s: 4.0,
-            axes_deg: axes,
-            interpolation: Interpolation::Cubic,
-        };
-        FrequencyMap::new(meta, nodes).unwrap()
+        FrequencyMap::new(Meta::for_test(axes, 1), nodes).unwrap()
     }
 
     #[test]
