@@ -9,7 +9,7 @@ use quell::method::survey::{SurveyPlan, run};
 use quell::profile::Profile;
 use quell::rig::Pace;
 use quell::rig::sim::SimRig;
-use quell::schedule::{Policy, Schedule, chain_for};
+use quell::schedule::{Policy, Schedule, ShaperType, chain_for};
 use quell::shaping::{ShaperKind, StreamingShaper};
 use std::hint::black_box;
 
@@ -26,7 +26,11 @@ fn design(c: &mut Criterion) {
     let map = surveyed();
     let profile = Profile::resolve(Some("sim")).unwrap();
     let (from, to) = ([8.7, 12.1], [82.8, 30.9]);
-    for kind in [ShaperKind::Zv, ShaperKind::Zvd] {
+    for kind in [
+        ShaperType::Fixed(ShaperKind::Zv),
+        ShaperType::Fixed(ShaperKind::Zvd),
+        ShaperType::Auto,
+    ] {
         for schedule in [Schedule::EndPose, Schedule::Path] {
             let policy = Policy::from_profile(&profile.shaping)
                 .with_kind(Some(kind))
@@ -41,7 +45,7 @@ fn design(c: &mut Criterion) {
 fn apply(c: &mut Criterion) {
     let map = surveyed();
     let profile = Profile::resolve(Some("sim")).unwrap();
-    let policy = Policy::from_profile(&profile.shaping).with_kind(Some(ShaperKind::Zvd));
+    let policy = Policy::from_profile(&profile.shaping).with_kind(Some(ShaperKind::Zvd.into()));
     let chain = chain_for(&map, &[8.7, 12.1], &[82.8, 30.9], &policy)
         .unwrap()
         .shaper;

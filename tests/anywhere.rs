@@ -311,7 +311,7 @@ fn a_map_from_another_profile_or_with_filled_nodes_is_named_on_load() {
         .assert()
         .success();
     expect(&stderr_of(&out));
-    assert_eq!(stdout_json(&out)["shaper"]["type"], "mzv");
+    assert_eq!(stdout_json(&out)["shaper"]["type"], "zvd");
     // experiment --map: the table runs to its end.
     let out = at
         .quell(&["experiment", "--map", &map, "--json"])

@@ -390,10 +390,20 @@ fn a_move_with_velocity_and_acceleration_limits_is_a_shaped_trapezoid() {
     let mm = |v: &Value| v["residual"]["tip_p2p_mm"].as_f64().unwrap();
     // 75° at 90 °/s and 360 °/s²: 0.25 s up, 0.58 s at speed, 0.25 s down.
     let motion = &shaped["motion"];
+    assert_eq!(motion["kind"], "trapezoid", "{motion}");
     assert!(
         (motion["duration_s"].as_f64().unwrap() - 1.0833).abs() < 1e-3,
         "{motion}"
     );
+    // Without limits a shaped step is a ramp at the servos' full speed (75° at 200 °/s), and a
+    // raw step is the servos' own.
+    let ramped = json_of(&["move", "--to", "75,60", "--freq", &freqs.join(",")]);
+    assert_eq!(ramped["motion"]["kind"], "ramp", "{ramped}");
+    assert!(
+        (ramped["motion"]["duration_s"].as_f64().unwrap() - 0.375).abs() < 1e-9,
+        "{ramped}"
+    );
+    assert!(step.get("motion").is_none(), "{step}");
     assert!(raw["command_end_s"].as_f64().unwrap() > 1.0, "{raw}");
     // The profile itself rings less than a full-speed step, and shaping it rings less again.
     assert!(mm(&raw) < 0.6 * mm(&step), "{} vs {}", mm(&raw), mm(&step));
@@ -516,9 +526,41 @@ fn survey_writes_a_map_that_moves_use() {
     assert!(v["wall_time_s"].as_f64().unwrap() > 0.0);
 
     let shaped = json_of(&["move", "--to", "45,45", "--map", map]);
-    assert_eq!(shaped["shaper"]["type"], "mzv");
+    assert_eq!(shaped["shaper"]["type"], "zvd");
     assert_eq!(shaped["shaper"]["modes"].as_array().unwrap().len(), 2);
     assert_eq!(shaped["shaper"]["schedule"], "path");
+    // Auto: each mode's type, what it covers and why.
+    let auto = json_of(&["move", "--to", "45,45", "--map", map, "--shaper", "auto"]);
+    assert_eq!(auto["shaper"]["type"], "auto");
+    let choices = auto["shaper"]["auto"].as_array().unwrap();
+    assert_eq!(choices.len(), 2, "{auto}");
+    for (c, m) in choices
+        .iter()
+        .zip(auto["shaper"]["modes"].as_array().unwrap())
+    {
+        assert_eq!(c["kind"], m["kind"], "{c}");
+        assert!(["zv", "mzv", "zvd", "ei"].contains(&c["kind"].as_str().unwrap()));
+        assert!(c["reason"].as_str().unwrap().contains("within"), "{c}");
+        assert_eq!(c["path_followed"], true);
+    }
+    fails_with(
+        &["move", "--to", "45,45", "--freq", "2", "--shaper", "auto"],
+        "--shaper auto needs --map",
+    );
+    let picked = json_of(&[
+        "shaper", "--type", "auto", "--freq", "1.9,3.8", "--within", "2,10",
+    ]);
+    let kinds: Vec<&str> = picked["auto"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(kinds, ["zv", "zvd"], "{picked}");
+    fails_with(
+        &["shaper", "--type", "zv", "--freq", "2", "--within", "5"],
+        "--within is for --type auto",
+    );
     // How sure the 3 × 3 map is at the target: each mode's leave-one-out error, a few %.
     for u in shaped["shaper"]["map_uncertainty_pct"].as_array().unwrap() {
         let u = u.as_f64().unwrap();
@@ -582,7 +624,7 @@ fn survey_and_experiment_refuse_bad_input() {
 #[test]
 fn experiment_prints_table_one_beside_the_papers() {
     let v = json_of(&["experiment"]);
-    assert_eq!(v["shaper"], "mzv");
+    assert_eq!(v["shaper"], "zvd");
     let rows = v["rows"].as_array().unwrap();
     let names: Vec<&str> = rows.iter().map(|r| r["name"].as_str().unwrap()).collect();
     assert_eq!(names, ["A", "B", "C"]);

@@ -87,8 +87,11 @@ fn start_up_pings_checks_models_configures_and_arms_the_watchdog() {
     assert_eq!((last.1, last.2), (2048 + 114, 2048 + 114));
 }
 
+/// A shaped step is streamed as a ramp at the joints' full speed (200 °/s on the bench: 1° a
+/// tick) through the shaper: ZV's first half of the travel, a rest at half way, the second
+/// half a half period (0.25 s at 2 Hz) after the first, never faster than the servo goes.
 #[test]
-fn a_zv_move_streams_the_zv_staircase() {
+fn a_zv_move_streams_a_full_speed_ramp_through_the_zv_shaper() {
     let _serial = lock();
     let emu = Emulator::start(&[]);
     emu.quell(
@@ -110,19 +113,30 @@ fn a_zv_move_streams_the_zv_staircase() {
     let stream = goal_stream(&emu);
     let (zero, full) = ((2048, 2048), (2048 + 228, 2048 + 114));
     let half = (2048 + 114, 2048 + 57);
+    let counts_per_deg = 4096.0 / 360.0;
+    let fastest = stream
+        .windows(2)
+        .map(|w| (w[1].1 - w[0].1).abs().max((w[1].2 - w[0].2).abs()))
+        .max()
+        .unwrap();
     assert!(
-        stream
-            .iter()
-            .all(|&(_, a, b)| [zero, half, full].contains(&(a, b))),
-        "{stream:?}"
+        (fastest as f64) <= (200.0 * TICK_S * counts_per_deg).ceil(),
+        "{fastest} counts in a tick: {stream:?}"
     );
-    let first = |g: (i64, i64)| stream.iter().find(|s| (s.1, s.2) == g).unwrap().0;
-    let step = first(full) - first(half);
-    println!("ZV staircase: half the step, the rest {step:.4} s later");
+    for g in [zero, half, full] {
+        assert!(stream.iter().any(|s| (s.1, s.2) == g), "{g:?}: {stream:?}");
+    }
+    let leaves = |g: (i64, i64)| {
+        let at = stream.iter().position(|s| (s.1, s.2) == g).unwrap();
+        stream[at..].iter().find(|s| (s.1, s.2) != g).unwrap().0
+    };
+    let delay = leaves(half) - leaves(zero);
+    println!("ZV on a ramp: half the travel, the rest {delay:.4} s later");
     assert!(
-        (step - 0.25).abs() <= TICK_S,
-        "second impulse {step} s after the first"
+        (delay - 0.25).abs() <= 2.0 * TICK_S,
+        "second half {delay} s after the first"
     );
+    assert_eq!(stream.last().map(|s| (s.1, s.2)), Some(full));
 }
 
 #[test]

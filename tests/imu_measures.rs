@@ -8,7 +8,7 @@ use quell::profile::Profile;
 use quell::rig::sim::SimRig;
 use quell::rig::{Pace, Rig};
 use quell::shaping::Shaper;
-use quell::shaping::design::zv;
+use quell::shaping::design::zvd;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 
@@ -26,7 +26,7 @@ fn measured(
             &rig.arm()
                 .modes(to_rad)
                 .iter()
-                .map(|m| zv(m.freq_hz, m.damping).unwrap())
+                .map(|m| zvd(m.freq_hz, m.damping).unwrap())
                 .collect::<Vec<_>>(),
         )
         .unwrap()
@@ -54,7 +54,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Twenty random moves on the simulator (ten pose pairs, each raw and oracle-ZV-shaped): the
+/// Twenty random moves on the simulator (ten pose pairs, each raw and oracle-ZVD-shaped): the
 /// IMU's estimate of the tip's peak-to-peak within 15 % of the truth's (median), and every
 /// shaped move settles sooner than its raw one.
 #[test]

@@ -68,3 +68,44 @@ fn the_papers_moves_keep_their_nonlinearity() {
         );
     }
 }
+
+/// A shaped step is commanded as a ramp at the servos' full speed: a goal step would saturate
+/// them, and each of the chain's sub-steps would be smeared over its own travel time instead
+/// of adding up. On a long joint-1 sweep the ramp leaves well under half the residual of the
+/// same chain on goal steps (a near-instant trapezoid, as the chain's staircase was sent).
+#[test]
+fn a_long_shaped_sweep_is_ramped_so_that_the_servos_stay_linear() {
+    use quell::method::motion::Limits;
+    use quell::shaping::design::zvd;
+    let profile = Profile::resolve(Some("sim")).unwrap();
+    let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+    let (from, to) = ([8.7f64, 12.1], [82.8f64, 30.9]);
+    let to_rad = to.map(f64::to_radians);
+    let chain = Shaper::chain(
+        &rig.arm()
+            .modes(to_rad)
+            .iter()
+            .map(|m| zvd(m.freq_hz, m.damping).unwrap())
+            .collect::<Vec<_>>(),
+    )
+    .unwrap();
+    let mut residual = |limits: Option<Limits>| {
+        let spec = MoveSpec {
+            from: from.map(f64::to_radians).to_vec(),
+            to: to_rad.to_vec(),
+            shaper: Some(chain.clone()),
+            window_s: 4.0,
+            control_rate_hz: profile.control.rate_hz,
+            limits,
+        };
+        let record = execute(&mut rig, &spec).unwrap();
+        let rate = rig.sample_rate_hz();
+        measure(&record, 0.0, rate, &AnalysisConfig::default())
+            .tip_p2p_mm
+            .unwrap()
+    };
+    let ramped = residual(None);
+    let stepped = residual(Some(Limits::from_deg(3600.0, 1.0e6).unwrap()));
+    println!("74° sweep, end-pose ZVD: {ramped:.1} mm ramped, {stepped:.1} mm on goal steps");
+    assert!(ramped < 0.5 * stepped, "{ramped:.1} vs {stepped:.1} mm");
+}

@@ -149,7 +149,7 @@ fn the_experiment_tells_its_steps() {
         .flat_map(|p| {
             [
                 format!("experiment: raw move to {p}"),
-                format!("experiment: mzv move to {p}"),
+                format!("experiment: zvd move to {p}"),
             ]
         })
         .collect();

@@ -42,9 +42,9 @@ pub struct ExperimentArgs {
     /// Shaped moves per pose that refinement may make.
     #[arg(long, default_value_t = 30)]
     trials: usize,
-    /// Shaper type (default: the profile's [shaping] type; zv is the paper's).
+    /// Shaper type: zv (the paper's), zvd, ei, mzv or auto (default: the profile's [shaping]).
     #[arg(long)]
-    shaper: Option<ShaperKind>,
+    shaper: Option<quell::schedule::ShaperType>,
     /// Where along each move the map's modes are read: path or end-pose (the paper's);
     /// default: the profile's [shaping].
     #[arg(long)]
@@ -70,7 +70,7 @@ pub struct ExperimentArgs {
 
 #[derive(Debug, Serialize)]
 struct Report {
-    shaper: ShaperKind,
+    shaper: quell::schedule::ShaperType,
     /// The band the settling times are taken in, mm.
     settle_band_mm: f64,
     rows: Vec<Row>,

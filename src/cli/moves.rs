@@ -18,7 +18,8 @@ use quell::method::moves::{Measured, MoveError, MoveSpec, Phase, Residual, execu
 const HEARTBEAT_S: f64 = 5.0;
 use quell::profile::Profile;
 use quell::rig::{ControlStats, JointInfo, Rig, check_goal};
-use quell::schedule::{ChainMode, Policy, Schedule, chain_for};
+use quell::schedule::auto::Choice;
+use quell::schedule::{ChainMode, Policy, Schedule, ShaperType, chain_for};
 use quell::shaping::design::EI_DEFAULT_TOLERANCE;
 use quell::shaping::{Impulse, ShaperKind};
 
@@ -77,7 +78,7 @@ pub struct MoveArgs {
 #[derive(Debug, Serialize)]
 pub(crate) struct ShaperReport {
     #[serde(rename = "type")]
-    pub kind: ShaperKind,
+    pub kind: ShaperType,
     pub impulses: Vec<Impulse>,
     pub duration_s: f64,
     /// The modes the chain was designed for, when it came from a map.
@@ -90,6 +91,17 @@ pub(crate) struct ShaperReport {
     /// error of the grid cell's nodes, % (see `FrequencyMap::uncertainty_at`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub map_uncertainty_pct: Option<Vec<Option<f64>>>,
+    /// For `auto`: each mode's type and why.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub auto: Vec<AutoReport>,
+}
+
+/// One mode's choice under `type = "auto"`.
+#[derive(Debug, Serialize)]
+pub(crate) struct AutoReport {
+    #[serde(flatten)]
+    pub choice: Choice,
+    pub reason: String,
 }
 
 #[derive(Debug, Serialize)]
@@ -98,7 +110,8 @@ struct Report {
     from_deg: Vec<f64>,
     to_deg: Vec<f64>,
     shaper: Option<ShaperReport>,
-    /// The velocity and acceleration limits and the profile they make, when given.
+    /// How a shaped move (or one with limits) travels: a ramp at the joints' full speed, or
+    /// the profile --vmax and --amax make.
     #[serde(skip_serializing_if = "Option::is_none")]
     motion: Option<MotionReport>,
     /// From the step to the end of the command (shaper delay and servo travel), s.
@@ -118,9 +131,13 @@ struct Report {
 
 #[derive(Debug, Serialize)]
 struct MotionReport {
-    vmax_dps: f64,
-    amax_dps2: f64,
-    /// How long the commanded profile lasts (before the chain's delay), s.
+    /// "ramp" (a shaped step at the joints' full speed) or "trapezoid" (--vmax, --amax).
+    kind: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    vmax_dps: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    amax_dps2: Option<f64>,
+    /// How long the commanded motion lasts (before the chain's delay), s.
     duration_s: f64,
     /// Each mode of the chain (from the map or --freq): the share of a step's vibration the
     /// profile alone leaves it (0 on one of the profile's own zeros).
@@ -138,21 +155,25 @@ struct ProfileVibration {
 const PROFILE_ZERO: f64 = 0.1;
 
 /// The shaper type asked for: `None` for a raw step.
-fn shaper_kind(args: &MoveArgs, profile: &Profile) -> Result<Option<ShaperKind>, Failure> {
+fn shaper_kind(args: &MoveArgs, profile: &Profile) -> Result<Option<ShaperType>, Failure> {
     let has_modes = !args.modes.freq.is_empty() || args.map.is_some();
     let kind = match args.shaper.as_deref().map(str::trim) {
         Some("none") => None,
         Some(name) => Some(
-            name.parse::<ShaperKind>()
+            name.parse::<ShaperType>()
                 .map_err(|e| bad_input(anyhow!(e)))?,
         ),
         None if !has_modes => None,
         None if args.map.is_some() => Some(profile.shaping.kind),
-        None => Some(ShaperKind::Zv),
+        None => Some(ShaperKind::Zv.into()),
     };
     match (kind, has_modes) {
         (Some(k), false) => Err(bad_input(anyhow!(
             "--shaper {k} needs the modes: --freq F1[,F2…] or --map MAP.toml"
+        ))),
+        (Some(ShaperType::Auto), true) if args.map.is_none() => Err(bad_input(anyhow!(
+            "--shaper auto needs --map MAP.toml: the map's uncertainty and the path choose each \
+             mode's type (with --freq, name one: zv, zvd, ei or mzv)"
         ))),
         (None, true) => Err(bad_input(anyhow!(
             "modes given (--freq or --map), but --shaper is none"
@@ -211,6 +232,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
     let mut schedule = None;
     let mut map_uncertainty_pct = None;
+    let mut choices = Vec::new();
     let (chain, chain_modes) = match (kind, &args.map) {
         (None, _) => (None, None),
         (Some(kind), Some(path)) => {
@@ -230,12 +252,15 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             );
             let scheduled = chain_for(&map, &from_deg, &args.to.0, &policy)
                 .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&path.display().to_string()))))?;
+            choices = scheduled.choices;
             (Some(scheduled.shaper), Some(scheduled.modes))
         }
-        (Some(kind), None) => (
+        (Some(ShaperType::Fixed(kind)), None) => (
             Some(design_chain(kind, &args.modes, EI_DEFAULT_TOLERANCE)?.0),
             None,
         ),
+        // Refused above: auto needs a map.
+        (Some(ShaperType::Auto), None) => (None, None),
     };
     let limits = match args.vmax.zip(args.amax) {
         Some((v, a)) => {
@@ -251,15 +276,27 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         control_rate_hz: profile.control.rate_hz,
         limits,
     };
-    let motion = limits.map(|l| {
-        let m = quell::method::motion::Motion::new(&spec.from, &spec.to, Some(l));
+    let m = quell::method::motion::Motion::of_move(
+        &spec.from,
+        &spec.to,
+        limits,
+        chain.as_ref().is_some_and(|c| c.impulses().len() > 1),
+        &JointInfo::of_profile(&profile),
+    );
+    let motion_kind = match m {
+        quell::method::motion::Motion::Step => None,
+        quell::method::motion::Motion::Limited(_) => Some("trapezoid"),
+        quell::method::motion::Motion::Ramp { .. } => Some("ramp"),
+    };
+    let motion = motion_kind.map(|kind| {
         let freqs: Vec<f64> = match &chain_modes {
             Some(modes) => modes.iter().map(|m| m.freq_hz).collect(),
             None => args.modes.freq.clone(),
         };
         MotionReport {
-            vmax_dps: l.vmax_rad_s.to_degrees(),
-            amax_dps2: l.amax_rad_s2.to_degrees(),
+            kind,
+            vmax_dps: limits.map(|l| l.vmax_rad_s.to_degrees()),
+            amax_dps2: limits.map(|l| l.amax_rad_s2.to_degrees()),
             duration_s: m.duration_s(),
             profile_vibration: freqs
                 .into_iter()
@@ -330,6 +367,13 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
                 modes: chain_modes,
                 schedule,
                 map_uncertainty_pct,
+                auto: choices
+                    .into_iter()
+                    .map(|choice| AutoReport {
+                        reason: choice.reason(),
+                        choice,
+                    })
+                    .collect(),
             }),
             motion,
             command_end_s: record.command_end_s - record.start_s,
@@ -360,9 +404,14 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
 
 fn render(r: &Report) -> String {
     let shaper = r.shaper.as_ref().map_or("raw step".to_string(), |s| {
+        let kinds: Vec<String> = s.auto.iter().map(|a| a.choice.kind.to_string()).collect();
+        let kind = if kinds.is_empty() {
+            s.kind.to_string()
+        } else {
+            format!("{} ({})", s.kind, kinds.join(" + "))
+        };
         format!(
-            "{} chain, {} impulses, {:.3} s delay",
-            s.kind,
+            "{kind} chain, {} impulses, {:.3} s delay",
             s.impulses.len(),
             s.duration_s
         )
@@ -378,6 +427,9 @@ fn render(r: &Report) -> String {
         pose(&r.from_deg),
         pose(&r.to_deg)
     );
+    for (k, a) in r.shaper.iter().flat_map(|s| s.auto.iter().enumerate()) {
+        out += &format!("auto, mode {}: {}\n", k + 1, a.reason);
+    }
     out += &format!("command ended {:.3} s after the step\n", r.command_end_s);
     match &r.residual {
         Some(res) => {

@@ -13,16 +13,17 @@ use quell::method::benchmark::{
 use quell::method::experiment::{ExperimentError, Setup};
 use quell::profile::Profile;
 use quell::rig::Rig;
-use quell::schedule::{Policy, Schedule};
+use quell::schedule::{Policy, Schedule, ShaperType};
 use quell::shaping::ShaperKind;
 
 /// Every schedule with every shaper type, the paper's (end-pose ZV) first.
 pub(crate) fn all_variants() -> Vec<Variant> {
     let kinds = [
-        ShaperKind::Zv,
-        ShaperKind::Mzv,
-        ShaperKind::Zvd,
-        ShaperKind::Ei,
+        ShaperType::Fixed(ShaperKind::Zv),
+        ShaperType::Fixed(ShaperKind::Mzv),
+        ShaperType::Fixed(ShaperKind::Zvd),
+        ShaperType::Fixed(ShaperKind::Ei),
+        ShaperType::Auto,
     ];
     [Schedule::EndPose, Schedule::Path]
         .into_iter()
@@ -122,6 +123,7 @@ fn render(r: &Report) -> String {
         "median",
         "IMU mean",
         "penalty",
+        "T1 end",
         "move + settle",
         "raw",
     ]);
@@ -143,14 +145,16 @@ fn render(r: &Report) -> String {
             cell(s.median_reduction_pct, "%"),
             cell(s.imu_mean_reduction_pct, "%"),
             format!("{:.3} s", s.mean_time_penalty_s),
+            format!("{:.3} s", s.mean_end_period_s),
             settle(s.median_settle_s),
             settle(s.raw_median_settle_s),
         ]);
     }
     format!(
         "random moves (seed {}): residual reduction against the raw step (truth where the rig \
-         has it, else the IMU)\n{}move + settle: median time from the command's start until \
-         the tip stays within ±{} mm\n",
+         has it, else the IMU)\n{}T1 end: the mean period of the lowest mode at the end pose; \
+         move + settle: median time from the command's start until the tip stays within ±{} \
+         mm\n",
         r.seed,
         t.render(),
         r.settle_band_mm

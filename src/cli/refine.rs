@@ -85,7 +85,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
         .check()?;
     super::refuse_without_imu(&profile)?;
     let mut map = load_map(&args.map, &profile)?;
-    let policy = Policy::from_profile(&profile.shaping).with_kind(args.shaper);
+    let policy = Policy::from_profile(&profile.shaping).with_kind(args.shaper.map(Into::into));
     let from_deg = args
         .from
         .as_ref()

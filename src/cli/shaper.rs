@@ -10,7 +10,8 @@ use serde::Serialize;
 
 use super::table::Table;
 use super::{Failure, bad_input, emit, json};
-use quell::schedule::{ScheduleError, chain_of_dampings};
+use quell::schedule::auto::{Band, pick};
+use quell::schedule::{ScheduleError, ShaperType, chain_of_dampings, chain_typed};
 use quell::shaping::design::EI_DEFAULT_TOLERANCE;
 use quell::shaping::{
     Damping, Impulse, MAX_CHAIN_MODES, Shaper, ShaperKind, k0_from_zeta, zeta_from_k0,
@@ -18,11 +19,16 @@ use quell::shaping::{
 
 #[derive(Debug, Args)]
 pub struct ShaperArgs {
-    /// Shaper type: zv (the paper's), zvd, ei or mzv.
+    /// Shaper type: zv (the paper's), zvd, ei, mzv, or auto (per mode the shortest whose
+    /// insensitivity band at --tolerance covers --within).
     #[arg(long = "type", default_value = "zv")]
-    kind: ShaperKind,
+    kind: ShaperType,
     #[command(flatten)]
     modes: ModeArgs,
+    /// With --type auto: the frequency error each mode's shaper must cover, ± %, one for all
+    /// or one per frequency (a map's uncertainty there; default 5).
+    #[arg(long, value_delimiter = ',', num_args = 1.., value_name = "PCT")]
+    within: Vec<f64>,
     /// Vibration tolerance: EI's design tolerance and the insensitivity band's threshold.
     #[arg(long, default_value_t = EI_DEFAULT_TOLERANCE)]
     tolerance: f64,
@@ -109,8 +115,11 @@ struct BodePoint {
 #[derive(Debug, Serialize)]
 struct Report {
     #[serde(rename = "type")]
-    kind: ShaperKind,
+    kind: ShaperType,
     modes: Vec<ModeReport>,
+    /// With --type auto: each mode's type and why.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    auto: Vec<AutoPick>,
     impulses: Vec<Impulse>,
     duration_s: f64,
     tolerance: f64,
@@ -118,6 +127,19 @@ struct Report {
     #[serde(skip_serializing_if = "Option::is_none")]
     bode: Option<Vec<BodePoint>>,
 }
+
+/// One mode's pick under --type auto.
+#[derive(Debug, Serialize)]
+struct AutoPick {
+    kind: ShaperKind,
+    within_pct: f64,
+    covers: bool,
+    bands: Vec<Band>,
+}
+
+/// The bound of --within, %: a map that unsure is no map.
+const WITHIN_MAX_PCT: f64 = 100.0;
+const WITHIN_DEFAULT_PCT: f64 = 5.0;
 
 /// One value per frequency, or one for all.
 fn per_mode(values: &[f64], count: usize, what: &str) -> Result<Vec<Option<f64>>, Failure> {
@@ -187,13 +209,59 @@ pub fn design_chain(
     Ok((chain, modes))
 }
 
+/// --type auto: the modes as any type gives them, then per mode the shortest type whose band
+/// covers its --within, chained.
+fn design_auto(args: &ShaperArgs) -> Result<(Shaper, Vec<ModeReport>, Vec<AutoPick>), Failure> {
+    let (_, modes) = design_chain(ShaperKind::Zv, &args.modes, args.tolerance)?;
+    let within = per_mode(&args.within, modes.len(), "within")?;
+    let mut picks = Vec::with_capacity(modes.len());
+    for (m, w) in modes.iter().zip(within) {
+        let within_pct = w.unwrap_or(WITHIN_DEFAULT_PCT);
+        if !(0.0..=WITHIN_MAX_PCT).contains(&within_pct) {
+            return Err(bad_input(anyhow!(
+                "--within must be within 0–{WITHIN_MAX_PCT} %, got {within_pct}"
+            )));
+        }
+        let (kind, covers, bands) = pick(
+            m.freq_hz,
+            m.damping,
+            within_pct / 100.0,
+            args.tolerance,
+            args.tolerance,
+        );
+        picks.push(AutoPick {
+            kind,
+            within_pct,
+            covers,
+            bands,
+        });
+    }
+    let typed: Vec<(ShaperKind, f64, Damping)> = modes
+        .iter()
+        .zip(&picks)
+        .map(|(m, p)| (p.kind, m.freq_hz, Damping::Zeta(m.damping)))
+        .collect();
+    let chain =
+        chain_typed(&typed, args.tolerance).map_err(|e| bad_input(anyhow!("--freq: {e}")))?;
+    Ok((chain, modes, picks))
+}
+
 pub fn run(args: &ShaperArgs) -> Result<(), Failure> {
     if args.modes.freq.is_empty() {
         return Err(bad_input(anyhow!(
             "the following required argument was not provided: --freq <FREQ>..."
         )));
     }
-    let (chain, modes) = design_chain(args.kind, &args.modes, args.tolerance)?;
+    let (chain, modes, auto) = match args.kind {
+        ShaperType::Fixed(kind) => {
+            if !args.within.is_empty() {
+                return Err(bad_input(anyhow!("--within is for --type auto")));
+            }
+            let (chain, modes) = design_chain(kind, &args.modes, args.tolerance)?;
+            (chain, modes, Vec::new())
+        }
+        ShaperType::Auto => design_auto(args)?,
+    };
     let insensitivity_band = modes
         .iter()
         .map(|m| {
@@ -221,6 +289,7 @@ pub fn run(args: &ShaperArgs) -> Result<(), Failure> {
     let report = Report {
         kind: args.kind,
         modes,
+        auto,
         impulses: chain.impulses().to_vec(),
         duration_s: chain.duration(),
         tolerance: args.tolerance,
@@ -242,10 +311,35 @@ fn render(r: &Report) -> String {
         .collect();
     let mut out = format!(
         "{} {} for {}\n\n",
-        r.kind.name().to_uppercase(),
+        r.kind.to_string().to_uppercase(),
         if r.modes.len() > 1 { "chain" } else { "shaper" },
         modes.join(", ")
     );
+    for (k, p) in r.auto.iter().enumerate() {
+        let bands: Vec<String> = p
+            .bands
+            .iter()
+            .map(|b| match b.band_pct {
+                Some([lo, hi]) => format!("{} −{lo:.1}…+{hi:.1} %", b.kind),
+                None => format!("{} none", b.kind),
+            })
+            .collect();
+        out += &format!(
+            "mode {}: {} {} ±{:.1} % ({})\n",
+            k + 1,
+            p.kind,
+            if p.covers {
+                "covers"
+            } else {
+                "is the widest; none covers"
+            },
+            p.within_pct,
+            bands.join(", ")
+        );
+    }
+    if !r.auto.is_empty() {
+        out += "\n";
+    }
     let mut impulses = Table::new(["#", "t (s)", "a"]);
     for (i, imp) in r.impulses.iter().enumerate() {
         impulses.row([

@@ -104,6 +104,8 @@ pub struct FrequencyMap {
     nodes: Vec<Vec<Option<Mode>>>,
     pub corrections: Vec<Correction>,
     fields: Vec<(Field, Field)>,
+    /// [`FrequencyMap::leave_one_out`], worked out once (a map rebuilt per node).
+    leave_one_out: uncertainty::Once,
 }
 
 /// Why measured nodes do not make a map ([`FrequencyMap::new`]).
@@ -257,6 +259,7 @@ impl FrequencyMap {
             nodes,
             corrections: Vec::new(),
             fields,
+            leave_one_out: uncertainty::Once::default(),
         })
     }
 

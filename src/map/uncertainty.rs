@@ -10,10 +10,31 @@
 
 use super::{FrequencyMap, grid_points};
 
+/// Per node and mode, the leave-one-out error.
+type Errors = Vec<Vec<Option<f64>>>;
+
+/// The map's leave-one-out errors once worked out. A cache of what the nodes imply, so it is
+/// no part of what a map is: two maps are equal whether or not either has worked it out.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Once(std::sync::OnceLock<Errors>);
+
+impl PartialEq for Once {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 impl FrequencyMap {
     /// Per node (grid order) and mode: |f without the node − f measured| / f measured; `None`
-    /// where the node missed the mode or the rest of the map cannot tell it.
-    pub fn leave_one_out(&self) -> Vec<Vec<Option<f64>>> {
+    /// where the node missed the mode or the rest of the map cannot tell it. Worked out on
+    /// the first call (one map rebuilt per node, about a millisecond for 16 nodes).
+    pub fn leave_one_out(&self) -> &[Vec<Option<f64>>] {
+        self.leave_one_out
+            .0
+            .get_or_init(|| self.work_out_leave_one_out())
+    }
+
+    fn work_out_leave_one_out(&self) -> Errors {
         let points = grid_points(&self.meta.axes_deg);
         (0..self.nodes.len())
             .map(|i| {

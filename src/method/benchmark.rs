@@ -12,8 +12,7 @@ use crate::map::FrequencyMap;
 use crate::method::experiment::{ExperimentError, Setup};
 use crate::method::moves::{MoveSpec, Residual, execute_measured};
 use crate::rig::{JointInfo, Rig};
-use crate::schedule::{Policy, Schedule, chain_for};
-use crate::shaping::ShaperKind;
+use crate::schedule::{Policy, Schedule, ShaperType, chain_for};
 
 /// The box random moves are drawn in, degrees (the paper's poses lie in it), within each
 /// joint's limits.
@@ -74,7 +73,7 @@ pub fn random_moves(joints: &[JointInfo], n: usize, seed: u64) -> Vec<RandomMove
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Variant {
     pub schedule: Schedule,
-    pub shaper: ShaperKind,
+    pub shaper: ShaperType,
 }
 
 /// One shaped move of a variant.
@@ -87,6 +86,8 @@ pub struct Shaped {
     /// By the IMU alone, %.
     pub imu_reduction_pct: Option<f64>,
     pub time_penalty_s: f64,
+    /// The period of the chain's lowest mode at the end pose, s (the penalty's yardstick).
+    pub end_period_s: f64,
 }
 
 /// One random move: raw, then each variant.
@@ -109,6 +110,8 @@ pub struct Summary {
     /// The same by the IMU alone.
     pub imu_mean_reduction_pct: f64,
     pub mean_time_penalty_s: f64,
+    /// The mean period of the lowest mode at the end pose, s.
+    pub mean_end_period_s: f64,
     /// Median of move + settle time (from the command's start), s: shaped and raw.
     pub median_settle_s: Option<f64>,
     pub raw_median_settle_s: Option<f64>,
@@ -139,7 +142,13 @@ pub fn run_into(
                 schedule: variant.schedule,
                 ..*policy
             };
-            let chain = chain_for(map, &m.from_deg, &m.to_deg, &policy)?.shaper;
+            let scheduled = chain_for(map, &m.from_deg, &m.to_deg, &policy)?;
+            let lowest_hz = scheduled
+                .modes
+                .iter()
+                .map(|m| m.freq_hz)
+                .fold(f64::INFINITY, f64::min);
+            let chain = scheduled.shaper;
             let time_penalty_s = chain.duration();
             let residual = measure(rig, m, Some(chain), setup)?;
             let truth = reduction(raw.tip_p2p_mm, residual.tip_p2p_mm);
@@ -150,6 +159,7 @@ pub fn run_into(
                 imu_reduction_pct: imu,
                 residual,
                 time_penalty_s,
+                end_period_s: 1.0 / lowest_hz,
             });
         }
         out.push(MoveResult {
@@ -209,6 +219,7 @@ pub fn summarise(results: &[MoveResult], variants: &[Variant]) -> Vec<Summary> {
                 mean_time_penalty_s: mean(
                     &shaped.iter().map(|s| s.time_penalty_s).collect::<Vec<_>>(),
                 ),
+                mean_end_period_s: mean(&shaped.iter().map(|s| s.end_period_s).collect::<Vec<_>>()),
                 median_settle_s: median(&settle),
                 raw_median_settle_s: median(&raw_settle),
             }
@@ -247,6 +258,7 @@ mod tests {
                 min_rad: lo_deg.to_radians(),
                 max_rad: hi_deg.to_radians(),
                 home_rad: 0.0,
+                speed_rad_s: 1.0,
             })
             .collect()
     }

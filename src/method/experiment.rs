@@ -9,7 +9,9 @@ use crate::analysis::AnalysisConfig;
 use crate::map::FrequencyMap;
 use crate::method::moves::{MoveError, MoveSpec, Residual, execute, execute_measured, tip_p2p_mm};
 use crate::rig::Rig;
-use crate::schedule::{ChainMode, Policy, ScheduleError, chain_at, chain_for, design_for};
+use crate::schedule::{
+    ChainMode, Policy, ScheduleError, ShaperType, chain_at, chain_for, design_for,
+};
 use crate::shaping::{Shaper, ShaperKind};
 
 /// One of the paper's poses and its Table I row.
@@ -168,7 +170,7 @@ pub enum Step<'a> {
     /// frequencies off by `error_pct` (the robustness sweep; 0 otherwise).
     Move {
         pose: &'a str,
-        shaper: Option<ShaperKind>,
+        shaper: Option<ShaperType>,
         error_pct: f64,
     },
     /// A refinement trial of the pose's chain, just finished.
@@ -342,14 +344,18 @@ pub fn robustness_into(
                     .iter()
                     .map(|m| ChainMode {
                         freq_hz: m.freq_hz * (1.0 + e / 100.0),
+                        kind,
                         ..*m
                     })
                     .collect();
-                let policy = Policy { kind, ..*policy };
+                let policy = Policy {
+                    kind: kind.into(),
+                    ..*policy
+                };
                 let chain = design_for(map, &START_DEG, &p.to_deg, &policy, &modes)?;
                 on_step(Step::Move {
                     pose: p.name,
-                    shaper: Some(kind),
+                    shaper: Some(kind.into()),
                     error_pct: e,
                 });
                 let shaped = residual(rig, &p.to_deg, Some(chain), setup)?;

@@ -3,12 +3,22 @@
 //! synchronised so that they arrive together, shaped the same way (the chain is applied to the
 //! profile, as to the step).
 //!
+//! A shaped step is commanded as a ramp at the joints' full speed ([`Motion::of_move`]): a
+//! servo asked for a goal step moves at its full speed, so it takes a step of size a in a / v
+//! seconds, and a shaper's sub-steps (each a share of the travel) would each be smeared over a
+//! different time and no longer cancel: the superposition shaping relies on breaks, most on
+//! long moves (on the simulated arm a 74° sweep kept 14 % of its raw ringing under MZV, 4 %
+//! with the ramp). A ramp at full speed costs no more than the raw step's own travel time, and
+//! a chain of positive impulses summing to 1 never makes it faster, so the servos follow the
+//! shaped goals linearly.
+//!
 //! A profile's own timing also filters: its velocity is a rectangle of the acceleration time
 //! convolved with one of the acceleration plus cruise time, so an undamped mode at f is left
 //! with |sinc(f·t_acc) · sinc(f·(t_acc + t_cruise))| of a step's vibration, which is zero
 //! where f is a multiple of 1/t_acc or 1/(t_acc + t_cruise): a profile timed so places a zero
 //! on that mode itself ([`Motion::vibration_ratio`]).
 
+use crate::rig::JointInfo;
 use crate::shaping::{Reference, Trapezoid};
 
 /// The largest limits accepted, deg/s and deg/s²: beyond them a servo is at full speed anyway
@@ -52,9 +62,39 @@ pub enum Motion {
     /// A trapezoid from 0 to 1: the joint that travels furthest at the limits, the others
     /// scaled to arrive with it.
     Limited(Trapezoid),
+    /// From 0 to 1 at a constant rate over `duration_s`: the slowest joint (travel over full
+    /// speed) at its full speed, the others scaled to arrive with it.
+    Ramp { duration_s: f64 },
 }
 
 impl Motion {
+    /// How a move from `from` to `to` (rad) on `joints` travels: within `limits` when given;
+    /// else a shaped step as a ramp at the joints' full speed (see the module's note), and a
+    /// raw step as a step (the servos then take it at their full speed themselves).
+    pub fn of_move(
+        from: &[f64],
+        to: &[f64],
+        limits: Option<Limits>,
+        shaped: bool,
+        joints: &[JointInfo],
+    ) -> Self {
+        if limits.is_some() || !shaped {
+            return Self::new(from, to, limits);
+        }
+        let duration_s = from
+            .iter()
+            .zip(to)
+            .zip(joints)
+            .filter(|(_, j)| j.speed_rad_s > 0.0)
+            .map(|((a, b), j)| (b - a).abs() / j.speed_rad_s)
+            .fold(0.0, f64::max);
+        if duration_s > 0.0 {
+            Motion::Ramp { duration_s }
+        } else {
+            Motion::Step
+        }
+    }
+
     /// The motion from `from` to `to` (rad) under `limits` (a step without).
     pub fn new(from: &[f64], to: &[f64], limits: Option<Limits>) -> Self {
         let travel = from
@@ -79,6 +119,7 @@ impl Motion {
         match self {
             Motion::Step => 1.0,
             Motion::Limited(p) => p.value(t),
+            Motion::Ramp { duration_s } => (t / duration_s).clamp(0.0, 1.0),
         }
     }
 
@@ -87,15 +128,21 @@ impl Motion {
         match self {
             Motion::Step => 0.0,
             Motion::Limited(p) => p.duration(),
+            Motion::Ramp { duration_s } => *duration_s,
         }
     }
 
     /// The share of a step's vibration an undamped mode at `freq_hz` is left with by the
     /// profile alone (1 for a step; 0 on one of the profile's own zeros).
     pub fn vibration_ratio(&self, freq_hz: f64) -> f64 {
-        let Motion::Limited(p) = self else { return 1.0 };
-        let (t_acc, t_cruise, _) = p.phases();
-        sinc(freq_hz * t_acc) * sinc(freq_hz * (t_acc + t_cruise))
+        match self {
+            Motion::Step => 1.0,
+            Motion::Limited(p) => {
+                let (t_acc, t_cruise, _) = p.phases();
+                sinc(freq_hz * t_acc) * sinc(freq_hz * (t_acc + t_cruise))
+            }
+            Motion::Ramp { duration_s } => sinc(freq_hz * duration_s),
+        }
     }
 }
 
@@ -144,6 +191,41 @@ mod tests {
         }
         assert!(m.vibration_ratio(1.5) > 0.01);
         assert_eq!(Motion::Step.vibration_ratio(1.0), 1.0);
+    }
+
+    fn joints(speeds_deg_s: [f64; 2]) -> Vec<JointInfo> {
+        speeds_deg_s
+            .iter()
+            .map(|v| JointInfo {
+                name: "j".into(),
+                min_rad: -1.0,
+                max_rad: 2.0,
+                home_rad: 0.0,
+                speed_rad_s: v.to_radians(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_shaped_step_is_a_ramp_at_the_slowest_joints_full_speed() {
+        let j = joints([100.0, 200.0]);
+        let (from, to) = ([0.0, 0.0], [50f64.to_radians(), 80f64.to_radians()]);
+        // Joint 1 needs 0.5 s at 100 °/s, joint 2 0.4 s at 200 °/s: both take 0.5 s.
+        let ramp = Motion::of_move(&from, &to, None, true, &j);
+        assert!((ramp.duration_s() - 0.5).abs() < 1e-12, "{ramp:?}");
+        assert!((ramp.fraction(0.25) - 0.5).abs() < 1e-12);
+        assert_eq!(ramp.fraction(0.6), 1.0);
+        // Its own zeros: multiples of 1 / 0.5 s.
+        assert!(ramp.vibration_ratio(2.0) < 1e-12);
+        // A raw step stays a step (the servos take it at full speed themselves), limits win,
+        // and a move that goes nowhere is a step.
+        assert_eq!(Motion::of_move(&from, &to, None, false, &j), Motion::Step);
+        let l = Limits::from_deg(10.0, 100.0).unwrap();
+        assert!(matches!(
+            Motion::of_move(&from, &to, Some(l), true, &j),
+            Motion::Limited(_)
+        ));
+        assert_eq!(Motion::of_move(&from, &from, None, true, &j), Motion::Step);
     }
 
     #[test]

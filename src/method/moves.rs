@@ -48,7 +48,8 @@ pub struct MoveSpec {
     pub window_s: f64,
     /// Rate at which goals are streamed, Hz.
     pub control_rate_hz: f64,
-    /// Velocity and acceleration limits (a trapezoidal profile); `None`: a full-speed step.
+    /// Velocity and acceleration limits (a trapezoidal profile); `None`: a full-speed step
+    /// (shaped, a ramp at the joints' full speed: [`crate::method::motion::Motion::of_move`]).
     pub limits: Option<crate::method::motion::Limits>,
 }
 
@@ -265,7 +266,13 @@ pub(crate) fn execute_phased(
         .collect::<Result<_, MoveError>>()?;
     // Stream the shaped step (or profile) until every impulse has arrived, then hold the
     // target exactly.
-    let motion = crate::method::motion::Motion::new(&spec.from, &spec.to, spec.limits);
+    let motion = crate::method::motion::Motion::of_move(
+        &spec.from,
+        &spec.to,
+        spec.limits,
+        shaper.impulses().len() > 1,
+        rig.joints(),
+    );
     let ticks = filters[0].latency_samples() + (motion.duration_s() / dt).ceil() as usize + 1;
     phase(Phase::Streaming {
         duration_s: ticks as f64 * dt,

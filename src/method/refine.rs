@@ -98,6 +98,7 @@ fn chain_modes(base: &[ChainMode], x: &[f64]) -> Vec<ChainMode> {
                 zeta: zeta_from_k0(k0),
                 k0,
                 corrected: true,
+                kind: m.kind,
             }
         })
         .collect()

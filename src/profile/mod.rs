@@ -131,6 +131,31 @@ impl Default for Survey {
 
 pub use crate::schedule::{DampingPolicy, Shaping};
 
+impl Profile {
+    /// How fast joint `i` turns at full speed, °/s: a raw step travels at it, and a shaped
+    /// step is commanded as a ramp at it (the move executor's `Motion::of_move`).
+    /// The joint's `speed_dps`, else the simulated servo's (`[sim] servo_speed_dps`), else
+    /// [`DEFAULT_JOINT_SPEED_DPS`]; never above the speed its Profile Velocity allows.
+    pub fn joint_speed_dps(&self, i: usize) -> f64 {
+        let Some(joint) = self.joints.get(i) else {
+            return DEFAULT_JOINT_SPEED_DPS;
+        };
+        let speed = joint
+            .speed_dps
+            .or_else(|| {
+                self.sim
+                    .as_ref()
+                    .and_then(|s| s.servo_speed_dps.get(i).copied())
+            })
+            .unwrap_or(DEFAULT_JOINT_SPEED_DPS);
+        match joint.profile_velocity {
+            0 => speed,
+            // 0.229 rpm per unit, 6 °/s per rpm.
+            pv => speed.min(f64::from(pv) * 0.229 * 6.0),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Control {
@@ -165,7 +190,14 @@ pub struct Joint {
     pub profile_velocity: u32,
     #[serde(default)]
     pub profile_acceleration: u32,
+    /// The servo's full speed under the arm's load, °/s (default: [`Profile::joint_speed_dps`]).
+    #[serde(default)]
+    pub speed_dps: Option<f64>,
 }
+
+/// A joint's full speed when the profile names none and has no simulated servo to take it
+/// from, °/s: an X-series servo (46 rpm unloaded at 12 V) under a light arm, about 33 rpm.
+pub const DEFAULT_JOINT_SPEED_DPS: f64 = 200.0;
 
 fn default_zero_raw() -> i32 {
     2048

@@ -168,7 +168,13 @@ fn the_hardware_profile_loads_with_safe_defaults() {
     assert_eq!(p.joints[1].id, Some(2));
     assert_eq!(p.joints[0].home_deg, 0.0);
     let shipped = Profile::resolve(Some("bench")).unwrap();
-    assert_eq!(shipped.joints, p.joints);
+    // The shipped one writes each joint's full speed out: the default.
+    let mut named = shipped.joints.clone();
+    for (i, j) in named.iter_mut().enumerate() {
+        assert_eq!(j.speed_dps, Some(p.joint_speed_dps(i)));
+        j.speed_dps = None;
+    }
+    assert_eq!(named, p.joints);
 }
 
 #[test]
@@ -404,6 +410,12 @@ fn every_quantity_has_a_physical_bound_with_its_unit() {
             "name = \"shoulder\" # again",
             "joints.1.name",
             "a second joint named 'shoulder'",
+        ),
+        (
+            "name = \"elbow\"",
+            "speed_dps = 0.0\nname = \"elbow\"",
+            "joints.1.speed_dps",
+            "0°/s is outside 1..=3600°/s",
         ),
     ];
     for (from, to, key, message) in cases {
@@ -745,4 +757,51 @@ fn a_joint_count_the_defaults_cannot_serve_is_told_first() {
     );
     let given = one_joint + "[survey]\ngrid_deg = [[0.0, 45.0, 90.0]]\napproach_deg = 20.0\n";
     assert_eq!(Profile::parse(&given, "one.toml").unwrap().joints.len(), 1);
+}
+
+#[test]
+fn a_joints_full_speed_is_its_own_else_the_simulated_servos_and_never_above_its_profile_velocity() {
+    let sim = Profile::resolve(Some("sim")).unwrap();
+    assert_eq!(sim.joint_speed_dps(0), 200.0);
+    let slower = with(
+        "servo_speed_dps = [200.0, 200.0]",
+        "servo_speed_dps = [150.0, 120.0]",
+    );
+    let p = Profile::parse(&slower, "s.toml").unwrap();
+    assert_eq!((p.joint_speed_dps(0), p.joint_speed_dps(1)), (150.0, 120.0));
+    let own = with("name = \"elbow\"", "name = \"elbow\"\nspeed_dps = 90.0");
+    assert_eq!(
+        Profile::parse(&own, "s.toml").unwrap().joint_speed_dps(1),
+        90.0
+    );
+    // Profile Velocity 50 is 50 × 0.229 rpm = 68.7 °/s.
+    let capped = with(
+        "name = \"elbow\"",
+        "name = \"elbow\"\nprofile_velocity = 50",
+    );
+    let p = Profile::parse(&capped, "s.toml").unwrap();
+    assert!(
+        (p.joint_speed_dps(1) - 68.7).abs() < 1e-9,
+        "{}",
+        p.joint_speed_dps(1)
+    );
+    // A hardware profile without [sim] or its own: the X-series default.
+    let mut bench = Profile::resolve(Some("bench")).unwrap();
+    bench.joints[0].speed_dps = None;
+    assert_eq!(
+        bench.joint_speed_dps(0),
+        crate::profile::DEFAULT_JOINT_SPEED_DPS
+    );
+}
+
+#[test]
+fn the_shaping_type_is_a_shaper_or_auto() {
+    let shipped = "type = \"zvd\"";
+    let p = Profile::parse(&with(shipped, "type = \"auto\""), "s.toml").unwrap();
+    assert_eq!(p.shaping.kind, crate::schedule::ShaperType::Auto);
+    let e = error(&with(shipped, "type = \"fast\""));
+    assert!(
+        e.contains("shaping.type") || e.contains("zv, zvd, ei, mzv or auto"),
+        "{e}"
+    );
 }

@@ -257,6 +257,16 @@ impl Profile {
                     ),
                 );
             }
+            if let Some(speed) = j.speed_dps {
+                within(
+                    &table,
+                    "speed_dps",
+                    speed,
+                    SERVO_SPEED_DPS,
+                    "°/s",
+                    "up to ten turns a second",
+                )?;
+            }
             let register = "the X-series register's range, raw units";
             for (key, v) in [
                 ("profile_velocity", j.profile_velocity),

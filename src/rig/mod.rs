@@ -22,6 +22,8 @@ pub struct JointInfo {
     pub min_rad: f64,
     pub max_rad: f64,
     pub home_rad: f64,
+    /// Full speed, rad/s ([`crate::profile::Profile::joint_speed_dps`]).
+    pub speed_rad_s: f64,
 }
 
 impl JointInfo {
@@ -30,11 +32,13 @@ impl JointInfo {
         profile
             .joints
             .iter()
-            .map(|j| JointInfo {
+            .enumerate()
+            .map(|(i, j)| JointInfo {
                 name: j.name.clone(),
                 min_rad: j.min_deg.to_radians(),
                 max_rad: j.max_deg.to_radians(),
                 home_rad: j.home_deg.to_radians(),
+                speed_rad_s: profile.joint_speed_dps(i).to_radians(),
             })
             .collect()
     }

@@ -42,12 +42,12 @@ impl Shaper {
         let limit = tolerance * (1.0 + 1e-9) + 1e-12;
         let within = |f: f64| self.residual_vibration(f, zeta) <= limit;
         // Start from the deepest point within ±10 % of the nominal frequency.
-        let start = (0..=200)
-            .map(|k| f_hz * (0.9 + 0.2 * k as f64 / 200.0))
-            .min_by(|a, b| {
-                self.residual_vibration(*a, zeta)
-                    .total_cmp(&self.residual_vibration(*b, zeta))
-            })?;
+        let (start, _) = (0..=200)
+            .map(|k| {
+                let f = f_hz * (0.9 + 0.2 * k as f64 / 200.0);
+                (f, self.residual_vibration(f, zeta))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))?;
         if !within(start) {
             return None;
         }

@@ -184,7 +184,10 @@ fn keys_do_what_the_help_says() {
     assert!(app.outbox.is_empty(), "no map, no shaped move");
     assert!(app.message.contains("no map yet"), "{}", app.message);
     key(&mut app, KeyCode::Char('t'));
-    assert_eq!(app.jog.kind, crate::shaping::ShaperKind::Zv);
+    assert_eq!(
+        app.jog.kind,
+        crate::schedule::ShaperType::Fixed(crate::shaping::ShaperKind::Ei)
+    );
     key(&mut app, KeyCode::Tab);
     assert_eq!(app.focus, Pane::Imu);
     key(&mut app, KeyCode::Char('S'));

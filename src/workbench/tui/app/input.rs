@@ -114,7 +114,7 @@ impl App {
             }
             Action::ToggleShaped => self.jog.shaped = !self.jog.shaped,
             Action::NextShaper => {
-                let all = ShaperKind::ALL;
+                let all = crate::schedule::ShaperType::ALL;
                 let i = all.iter().position(|k| *k == self.jog.kind).unwrap_or(0);
                 self.jog.kind = all[(i + 1) % all.len()];
             }

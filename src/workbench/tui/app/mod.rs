@@ -36,7 +36,6 @@ use crate::method::survey::SurveyPlan;
 use crate::profile::Profile;
 use crate::rig::Sample;
 use crate::schedule::{Policy, Scheduled};
-use crate::shaping::ShaperKind;
 use crate::workbench::theme::Theme;
 use crate::workbench::worker::{Command, Event, MoveOutcome};
 

@@ -17,7 +17,6 @@ use crate::map::FrequencyMap;
 use crate::method::experiment::PAPER;
 use crate::profile::Profile;
 use crate::schedule::{Policy, Scheduled, chain_for};
-use crate::shaping::ShaperKind;
 use crate::workbench::tui::app::{App, Pane};
 use crate::workbench::tui::keys::{self, Action};
 use crate::workbench::worker::MoveOutcome;
@@ -47,7 +46,7 @@ pub struct JogPane {
     /// The joint the arrows change.
     pub joint: usize,
     pub shaped: bool,
-    pub kind: ShaperKind,
+    pub kind: crate::schedule::ShaperType,
     pub last_move: Option<MoveOutcome>,
     /// Residuals per target, raw and shaped, for the reduction.
     pub results: HashMap<(i64, i64, bool), f64>,
@@ -232,9 +231,19 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     match app.chain() {
         Ok(c) => {
             for (k, m) in c.modes.iter().enumerate() {
+                // Auto's choice and what it covers, in short (`quell move` has the reason).
+                let auto = c.choices.get(k).map_or(String::new(), |a| {
+                    format!(
+                        "  {}: ±{:.1} % within {:.1} %{}",
+                        a.kind,
+                        a.need_pct,
+                        a.tolerance_pct,
+                        if a.covers { "" } else { " (widest)" }
+                    )
+                });
                 lines.push(Line::from(Span::styled(
                     format!(
-                        "mode {}  {:.3} Hz  ζ {:.3}  k0 {:.3}{}",
+                        "mode {}  {:.3} Hz  ζ {:.3}  k0 {:.3}{}{auto}",
                         k + 1,
                         m.freq_hz,
                         m.zeta,

@@ -1,5 +1,6 @@
 //! Pose-scheduled shaping (the paper's step 6): the chain for a move is built from the map at
-//! the move's end pose, one shaper per mode, with any refinement correction found near there.
+//! the move's end pose, one shaper per mode, with any refinement correction found near there;
+//! along the path by default ([`Schedule::Path`]), its type per mode by [`auto`] where asked.
 #![allow(
     clippy::indexing_slicing,
     reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
@@ -11,6 +12,8 @@ use crate::map::{FrequencyMap, MapError};
 use crate::shaping::design::design_with_tolerance;
 use crate::shaping::{Damping, Shaper, ShaperError, ShaperKind, k0_from_zeta, zeta_from_k0};
 
+pub mod auto;
+
 /// One mode of a scheduled chain.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct ChainMode {
@@ -20,6 +23,8 @@ pub struct ChainMode {
     pub k0: f64,
     /// Whether a refinement correction changed it.
     pub corrected: bool,
+    /// The type of this mode's shaper.
+    pub kind: ShaperKind,
 }
 
 /// A chain and the modes it was designed for.
@@ -27,6 +32,8 @@ pub struct ChainMode {
 pub struct Scheduled {
     pub shaper: Shaper,
     pub modes: Vec<ChainMode>,
+    /// Why each mode's type was chosen, for `type = "auto"` (empty for a fixed type).
+    pub choices: Vec<auto::Choice>,
 }
 
 #[derive(Debug, Error, PartialEq)]
@@ -46,7 +53,7 @@ pub enum ScheduleError {
 #[serde(deny_unknown_fields)]
 pub struct Shaping {
     #[serde(rename = "type")]
-    pub kind: ShaperKind,
+    pub kind: ShaperType,
     pub damping: DampingPolicy,
     /// How far outside the map's grid a move may go before it is refused, degrees.
     pub map_margin_deg: f64,
@@ -56,12 +63,72 @@ pub struct Shaping {
     pub schedule: Schedule,
 }
 
+/// Which shaper a chain is made of: one type for every mode, or per mode the shortest whose
+/// band covers what the map does not know there ([`auto`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum ShaperType {
+    Fixed(ShaperKind),
+    Auto,
+}
+
+impl ShaperType {
+    /// Every type, in the order the workbench's `t` steps through them.
+    pub const ALL: [ShaperType; 5] = [
+        ShaperType::Fixed(ShaperKind::Zv),
+        ShaperType::Fixed(ShaperKind::Zvd),
+        ShaperType::Fixed(ShaperKind::Ei),
+        ShaperType::Fixed(ShaperKind::Mzv),
+        ShaperType::Auto,
+    ];
+}
+
+impl From<ShaperKind> for ShaperType {
+    fn from(kind: ShaperKind) -> Self {
+        ShaperType::Fixed(kind)
+    }
+}
+
+impl std::fmt::Display for ShaperType {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ShaperType::Fixed(kind) => kind.fmt(f),
+            ShaperType::Auto => f.write_str("auto"),
+        }
+    }
+}
+
+impl std::str::FromStr for ShaperType {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s.trim().eq_ignore_ascii_case("auto") {
+            return Ok(ShaperType::Auto);
+        }
+        s.parse::<ShaperKind>()
+            .map(ShaperType::Fixed)
+            .map_err(|_| format!("unknown shaper type '{s}' (expected zv, zvd, ei, mzv or auto)"))
+    }
+}
+
+impl TryFrom<String> for ShaperType {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<ShaperType> for String {
+    fn from(t: ShaperType) -> Self {
+        t.to_string()
+    }
+}
+
 /// Where along a move its chain's modes are read from the map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Schedule {
     /// Each impulse's delay from the modes at the pose the arm holds while that delay runs
-    /// (see [`chain_along`]).
+    /// (the delays stretched as the path goes: see `design_along`).
     #[default]
     Path,
     /// All from the end pose, as the paper.
@@ -91,7 +158,7 @@ impl std::str::FromStr for Schedule {
 impl Default for Shaping {
     fn default() -> Self {
         Self {
-            kind: ShaperKind::Mzv,
+            kind: ShaperType::Fixed(ShaperKind::Zvd),
             damping: DampingPolicy::Measured,
             map_margin_deg: 10.0,
             schedule: Schedule::Path,
@@ -112,7 +179,7 @@ pub enum DampingPolicy {
 /// How a chain is designed from the map.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Policy {
-    pub kind: ShaperKind,
+    pub kind: ShaperType,
     pub damping: DampingPolicy,
     /// How far outside the grid (degrees) the map may extrapolate; `None`: no limit.
     pub margin_deg: Option<f64>,
@@ -136,7 +203,7 @@ impl Policy {
 
     /// This policy with another shaper type, where one is given (a `--shaper` flag, the
     /// workbench's `t`).
-    pub fn with_kind(self, kind: Option<ShaperKind>) -> Self {
+    pub fn with_kind(self, kind: Option<ShaperType>) -> Self {
         Self {
             kind: kind.unwrap_or(self.kind),
             ..self
@@ -165,10 +232,19 @@ pub fn chain_of(
 }
 
 /// [`chain_of`] with each mode's damping as ζ or as the paper's k0 (the frequency then being
-/// the observed, damped one): the one chain builder, for the map's schedule and `quell shaper`.
+/// the observed, damped one), for `quell shaper`.
 pub fn chain_of_dampings(
     kind: ShaperKind,
     modes: &[(f64, Damping)],
+    ei_tolerance: f64,
+) -> Result<Shaper, ScheduleError> {
+    let typed: Vec<(ShaperKind, f64, Damping)> = modes.iter().map(|&(f, d)| (kind, f, d)).collect();
+    chain_typed(&typed, ei_tolerance)
+}
+
+/// The one chain builder: a shaper per (type, frequency, damping), chained.
+pub fn chain_typed(
+    modes: &[(ShaperKind, f64, Damping)],
     ei_tolerance: f64,
 ) -> Result<Shaper, ScheduleError> {
     if modes.len() > crate::shaping::MAX_CHAIN_MODES {
@@ -177,7 +253,7 @@ pub fn chain_of_dampings(
     let shapers = modes
         .iter()
         .enumerate()
-        .map(|(i, &(f, damping))| {
+        .map(|(i, &(kind, f, damping))| {
             design_with_tolerance(kind, f, damping, ei_tolerance).map_err(|source| {
                 ScheduleError::Shaper {
                     mode: i + 1,
@@ -189,17 +265,32 @@ pub fn chain_of_dampings(
     Shaper::chain(&shapers).map_err(ScheduleError::Chain)
 }
 
-/// The chain for a move ending at `pose_deg`.
+/// The chain for a move ending at `pose_deg`, read there alone (no path).
 pub fn chain_at(
     map: &FrequencyMap,
     pose_deg: &[f64],
     policy: &Policy,
 ) -> Result<Scheduled, ScheduleError> {
+    chain_for(map, pose_deg, pose_deg, policy)
+}
+
+/// The map's modes at `pose_deg` with any correction, each with its index among the map's
+/// modes (those it has no estimate of are skipped), typed by a fixed policy's type (auto's are
+/// chosen after).
+fn modes_at(
+    map: &FrequencyMap,
+    pose_deg: &[f64],
+    policy: &Policy,
+) -> Result<Vec<(usize, ChainMode)>, ScheduleError> {
     let estimates = map.at(pose_deg, policy.margin_deg)?;
     let correction = policy
         .corrections
         .then(|| map.correction_at(pose_deg))
         .flatten();
+    let kind = match policy.kind {
+        ShaperType::Fixed(kind) => kind,
+        ShaperType::Auto => ShaperKind::Zvd,
+    };
     let mut modes = Vec::new();
     for (k, estimate) in estimates.iter().enumerate() {
         let Some(e) = estimate else { continue };
@@ -215,6 +306,7 @@ pub fn chain_at(
                     zeta: zeta_from_k0(k0),
                     k0,
                     corrected: true,
+                    kind,
                 }
             }
             None => ChainMode {
@@ -222,35 +314,79 @@ pub fn chain_at(
                 zeta,
                 k0: k0_from_zeta(zeta),
                 corrected: false,
+                kind,
             },
         };
-        modes.push(mode);
+        modes.push((k, mode));
     }
     if modes.is_empty() {
         return Err(ScheduleError::Empty);
     }
-    let pairs: Vec<(f64, f64)> = modes.iter().map(|m| (m.freq_hz, m.zeta)).collect();
-    Ok(Scheduled {
-        shaper: chain_of(policy.kind, &pairs, policy.ei_tolerance)?,
-        modes,
-    })
+    Ok(modes)
 }
 
-/// The chain for a move from `from_deg` to `to_deg`, by the policy's schedule: read along the
-/// path ([`chain_along`]) or at the end pose ([`chain_at`]).
+/// The chain for a move from `from_deg` to `to_deg`: the modes at the end pose, each typed by
+/// the policy (or by [`auto`]), designed by the policy's schedule: along the path
+/// ([`Schedule::Path`]) or at the end pose.
 pub fn chain_for(
     map: &FrequencyMap,
     from_deg: &[f64],
     to_deg: &[f64],
     policy: &Policy,
 ) -> Result<Scheduled, ScheduleError> {
+    let mut indexed = modes_at(map, to_deg, policy)?;
+    let choices = match policy.kind {
+        ShaperType::Fixed(_) => Vec::new(),
+        ShaperType::Auto => {
+            let choices = auto::choose(
+                map,
+                from_deg,
+                to_deg,
+                &indexed,
+                policy.schedule == Schedule::Path,
+                policy.ei_tolerance,
+            );
+            for ((_, mode), choice) in indexed.iter_mut().zip(&choices) {
+                mode.kind = choice.kind;
+            }
+            choices
+        }
+    };
+    let modes: Vec<ChainMode> = indexed.into_iter().map(|(_, m)| m).collect();
+    Ok(Scheduled {
+        shaper: design_for(map, from_deg, to_deg, policy, &modes)?,
+        modes,
+        choices,
+    })
+}
+
+/// The chain for `modes` (as [`chain_at`] gives them at the end pose, or a refinement's trial
+/// of them, each with its type) on a move from `from_deg` to `to_deg`, by the policy's
+/// schedule: at the end pose as they are, or along the path ([`Schedule::Path`]).
+pub fn design_for(
+    map: &FrequencyMap,
+    from_deg: &[f64],
+    to_deg: &[f64],
+    policy: &Policy,
+    modes: &[ChainMode],
+) -> Result<Shaper, ScheduleError> {
     match policy.schedule {
-        Schedule::EndPose => chain_at(map, to_deg, policy),
-        Schedule::Path => chain_along(map, from_deg, to_deg, policy),
+        Schedule::EndPose => chain_of_modes(modes, policy.ei_tolerance),
+        Schedule::Path => design_along(map, from_deg, to_deg, policy, modes),
     }
 }
 
-/// The chain for a step from `from_deg` to `to_deg`, its delays read along the path.
+/// One shaper per mode, each of its own type, chained.
+fn chain_of_modes(modes: &[ChainMode], ei_tolerance: f64) -> Result<Shaper, ScheduleError> {
+    let typed: Vec<(ShaperKind, f64, Damping)> = modes
+        .iter()
+        .map(|m| (m.kind, m.freq_hz, Damping::Zeta(m.zeta)))
+        .collect();
+    chain_typed(&typed, ei_tolerance)
+}
+
+/// The chain for a step from `from_deg` to `to_deg` for the end-pose `modes` (the map's modes
+/// with an estimate at the end, in order), its delays read along the path.
 ///
 /// A shaper's impulses are spaced so that the vibration each one starts is cancelled by the
 /// next ones: half a period of the mode apart (ZV, ZVD, EI; MZV 3/8). The paper takes that
@@ -263,40 +399,6 @@ pub fn chain_for(
 /// pose (the vibration's velocity is zero at each impulse, so nothing is lost where the
 /// frequency changes); the amplitudes stay the end pose's (the decay per half period depends
 /// on ζ alone). The modes' shapers are then chained as at the end pose.
-pub(crate) fn chain_along(
-    map: &FrequencyMap,
-    from_deg: &[f64],
-    to_deg: &[f64],
-    policy: &Policy,
-) -> Result<Scheduled, ScheduleError> {
-    let end = chain_at(map, to_deg, policy)?;
-    Ok(Scheduled {
-        shaper: design_along(map, from_deg, to_deg, policy, &end.modes)?,
-        modes: end.modes,
-    })
-}
-
-/// The chain for `modes` (as [`chain_at`] gives them at the end pose, or a refinement's trial
-/// of them) on a move from `from_deg` to `to_deg`, by the policy's schedule: at the end pose
-/// as they are, or along the path ([`chain_along`]).
-pub fn design_for(
-    map: &FrequencyMap,
-    from_deg: &[f64],
-    to_deg: &[f64],
-    policy: &Policy,
-    modes: &[ChainMode],
-) -> Result<Shaper, ScheduleError> {
-    match policy.schedule {
-        Schedule::EndPose => {
-            let pairs: Vec<(f64, f64)> = modes.iter().map(|m| (m.freq_hz, m.zeta)).collect();
-            chain_of(policy.kind, &pairs, policy.ei_tolerance)
-        }
-        Schedule::Path => design_along(map, from_deg, to_deg, policy, modes),
-    }
-}
-
-/// [`chain_along`]'s design for given end-pose `modes` (the map's modes with an estimate at
-/// the end, in order).
 fn design_along(
     map: &FrequencyMap,
     from_deg: &[f64],
@@ -331,7 +433,7 @@ fn design_along(
         .enumerate()
         .map(|(i, (mode, &k))| {
             let at_end = design_with_tolerance(
-                policy.kind,
+                mode.kind,
                 mode.freq_hz,
                 Damping::Zeta(mode.zeta),
                 policy.ei_tolerance,
@@ -421,8 +523,75 @@ mod tests {
 
     fn policy(kind: ShaperKind, schedule: Schedule) -> Policy {
         Policy::from_profile(&Shaping::default())
-            .with_kind(Some(kind))
+            .with_kind(Some(kind.into()))
             .with_schedule(Some(schedule))
+    }
+
+    #[test]
+    fn auto_takes_the_shortest_shaper_whose_band_covers_the_need() {
+        use auto::pick;
+        let kind = |need: f64, tolerance: f64| {
+            let (kind, covers, bands) = pick(2.0, 0.0, need, tolerance, 0.05);
+            assert_eq!(bands.len(), auto::CANDIDATES.len());
+            (kind, covers)
+        };
+        // At 5 % vibration ZV holds ±3 %, MZV −4.9…+5.5 %, ZVD ±14 %, EI ±20 %.
+        assert_eq!(kind(0.0, 0.05), (ShaperKind::Zv, true));
+        assert_eq!(kind(0.04, 0.05), (ShaperKind::Mzv, true));
+        assert_eq!(kind(0.10, 0.05), (ShaperKind::Zvd, true));
+        assert_eq!(kind(0.18, 0.05), (ShaperKind::Ei, true));
+        assert_eq!(kind(0.30, 0.05), (ShaperKind::Ei, false));
+        // A mode allowed more vibration makes do with a shorter shaper.
+        assert_eq!(kind(0.10, 0.25), (ShaperKind::Zv, true));
+    }
+
+    #[test]
+    fn auto_counts_the_paths_change_only_where_the_schedule_does_not_follow_it() {
+        // One mode from 2 Hz at 0° to 3 Hz at 90°: a straight line, which the map interpolates
+        // without error (leave-one-out near 0), so only the path's change is unknown.
+        let map = map_of(|q| 2.0 + q / 90.0, 0.02);
+        let auto = |schedule| {
+            let p = Policy::from_profile(&Shaping::default())
+                .with_kind(Some(ShaperType::Auto))
+                .with_schedule(Some(schedule));
+            chain_for(&map, &[0.0], &[90.0], &p).unwrap()
+        };
+        let along = auto(Schedule::Path);
+        let c = &along.choices[0];
+        assert!((c.path_change_pct - 100.0 / 3.0).abs() < 0.5, "{c:?}");
+        assert!(c.path_followed && c.need_pct < 1.0, "{c:?}");
+        assert_eq!(
+            (c.kind, along.modes[0].kind),
+            (ShaperKind::Zv, ShaperKind::Zv)
+        );
+        assert!((c.share - 1.0).abs() < 1e-12 && (c.tolerance_pct - 5.0).abs() < 1e-9);
+        let end = auto(Schedule::EndPose);
+        let c = &end.choices[0];
+        assert!(!c.path_followed && c.need_pct > 33.0, "{c:?}");
+        assert_eq!((c.kind, c.covers), (ShaperKind::Ei, false));
+        assert!(c.reason().contains("none covers"), "{}", c.reason());
+        // A fixed type chooses nothing.
+        let fixed = chain_for(
+            &map,
+            &[0.0],
+            &[90.0],
+            &policy(ShaperKind::Zvd, Schedule::Path),
+        );
+        assert!(fixed.unwrap().choices.is_empty());
+    }
+
+    #[test]
+    fn a_shaper_type_is_a_shaper_or_auto() {
+        assert_eq!("auto".parse::<ShaperType>(), Ok(ShaperType::Auto));
+        assert_eq!(
+            " ZVD".parse::<ShaperType>(),
+            Ok(ShaperType::Fixed(ShaperKind::Zvd))
+        );
+        let e = "bogus".parse::<ShaperType>().unwrap_err();
+        assert!(e.contains("zv, zvd, ei, mzv or auto"), "{e}");
+        for t in ShaperType::ALL {
+            assert_eq!(t.to_string().parse::<ShaperType>(), Ok(t));
+        }
     }
 
     /// What a step through `shaper` leaves ringing, as a share of a raw step's, for an
