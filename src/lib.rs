@@ -21,7 +21,7 @@
 //! let map = FrequencyMap::load(std::path::Path::new(path))?;
 //! // The profile's `[shaping]` table (the measured damping, 10° of margin, read along the
 //! // path), here with the paper's ZV.
-//! let policy = Policy::from_profile(&Shaping::default()).with_kind(Some(ShaperKind::Zv));
+//! let policy = Policy::from_profile(&Shaping::default()).with_kind(Some(ShaperKind::Zv.into()));
 //! let (start, target) = ([0.0, 0.0], [45.0, 45.0]); // degrees
 //! let chain = chain_for(&map, &start, &target, &policy)?;
 //!
@@ -31,7 +31,8 @@
 //!     .map(|_| StreamingShaper::new(&chain.shaper, 1.0 / rate_hz))
 //!     .collect::<Result<_, _>>()?;
 //! joints.iter_mut().for_each(|j| j.reset(0.0));
-//! // Each control tick: the raw goal in, the shaped goal out (here a step to the target).
+//! // Each control tick: the raw goal in, the shaped goal out (here a step to the target; a
+//! // servo that would saturate on it wants a ramp at its full speed, `method::motion`).
 //! let mut goals = Vec::new();
 //! for _ in 0..joints[0].latency_samples() + 1 {
 //!     let tick: Vec<f64> = joints
