@@ -561,6 +561,32 @@ fn survey_writes_a_map_that_moves_use() {
         &["shaper", "--type", "zv", "--freq", "2", "--within", "5"],
         "--within is for --type auto",
     );
+    // Random moves: the paper's design as it sent it first, then every schedule and type.
+    let bench = json_of(&["experiment", "--map", map, "--random", "2", "--seed", "5"]);
+    let summary = bench["summary"].as_array().unwrap();
+    assert_eq!(summary.len(), 11, "{bench}");
+    let first = &summary[0]["variant"];
+    assert_eq!(
+        (&first["schedule"], &first["shaper"], &first["goal_steps"]),
+        (
+            &Value::from("end-pose"),
+            &Value::from("zv"),
+            &Value::from(true)
+        )
+    );
+    for s in summary {
+        assert_eq!(s["moves"], 2, "{s}");
+        let period = s["mean_end_period_s"].as_f64().unwrap();
+        assert!((0.2..1.0).contains(&period), "{s}");
+        assert!(s["mean_reduction_pct"].as_f64().unwrap() > 50.0, "{s}");
+    }
+    let moves = bench["moves"].as_array().unwrap();
+    assert_eq!(moves.len(), 2);
+    assert!(
+        moves
+            .iter()
+            .all(|m| m["shaped"].as_array().unwrap().len() == 11)
+    );
     // How sure the 3 × 3 map is at the target: each mode's leave-one-out error, a few %.
     for u in shaped["shaper"]["map_uncertainty_pct"].as_array().unwrap() {
         let u = u.as_f64().unwrap();

@@ -16,7 +16,8 @@ use quell::rig::Rig;
 use quell::schedule::{Policy, Schedule, ShaperType};
 use quell::shaping::ShaperKind;
 
-/// Every schedule with every shaper type, the paper's (end-pose ZV) first.
+/// The paper's design as it sent it (end-pose ZV, its goals as steps), then every schedule with
+/// every shaper type on quell's full-speed ramp.
 pub(crate) fn all_variants() -> Vec<Variant> {
     let kinds = [
         ShaperType::Fixed(ShaperKind::Zv),
@@ -25,13 +26,23 @@ pub(crate) fn all_variants() -> Vec<Variant> {
         ShaperType::Fixed(ShaperKind::Ei),
         ShaperType::Auto,
     ];
-    [Schedule::EndPose, Schedule::Path]
-        .into_iter()
-        .flat_map(|schedule| {
-            kinds
+    let papers = Variant {
+        schedule: Schedule::EndPose,
+        shaper: ShaperType::Fixed(ShaperKind::Zv),
+        goal_steps: true,
+    };
+    std::iter::once(papers)
+        .chain(
+            [Schedule::EndPose, Schedule::Path]
                 .into_iter()
-                .map(move |shaper| Variant { schedule, shaper })
-        })
+                .flat_map(|schedule| {
+                    kinds.into_iter().map(move |shaper| Variant {
+                        schedule,
+                        shaper,
+                        goal_steps: false,
+                    })
+                }),
+        )
         .collect()
 }
 
@@ -138,7 +149,11 @@ fn render(r: &Report) -> String {
     for s in &r.summary {
         t.row([
             s.variant.schedule.to_string(),
-            s.variant.shaper.to_string(),
+            if s.variant.goal_steps {
+                format!("{} steps", s.variant.shaper)
+            } else {
+                s.variant.shaper.to_string()
+            },
             s.moves.to_string(),
             cell(s.mean_reduction_pct, "%"),
             cell(s.worst_reduction_pct, "%"),
@@ -152,7 +167,9 @@ fn render(r: &Report) -> String {
     }
     format!(
         "random moves (seed {}): residual reduction against the raw step (truth where the rig \
-         has it, else the IMU)\n{}T1 end: the mean period of the lowest mode at the end pose; \
+         has it, else the IMU)\n{}zv steps: the paper's ZV with its goals sent as steps (every \
+         other row ramps them at the servos' full speed); T1 end: the mean period of the lowest \
+         mode at the end pose; \
          move + settle: median time from the command's start until the tip stays within ±{} \
          mm\n",
         r.seed,

@@ -74,6 +74,9 @@ pub fn random_moves(joints: &[JointInfo], n: usize, seed: u64) -> Vec<RandomMove
 pub struct Variant {
     pub schedule: Schedule,
     pub shaper: ShaperType,
+    /// The chain's goals sent as steps, as the paper's staircase, instead of quell's ramp at
+    /// the servos' full speed (see `method::motion`).
+    pub goal_steps: bool,
 }
 
 /// One shaped move of a variant.
@@ -134,7 +137,7 @@ pub fn run_into(
     on_move: &mut dyn FnMut(usize, &MoveResult),
 ) -> Result<(), ExperimentError> {
     for (i, m) in moves.iter().enumerate() {
-        let raw = measure(rig, m, None, setup)?;
+        let raw = measure(rig, m, None, false, setup)?;
         let mut shaped = Vec::with_capacity(variants.len());
         for &variant in variants {
             let policy = Policy {
@@ -150,7 +153,7 @@ pub fn run_into(
                 .fold(f64::INFINITY, f64::min);
             let chain = scheduled.shaper;
             let time_penalty_s = chain.duration();
-            let residual = measure(rig, m, Some(chain), setup)?;
+            let residual = measure(rig, m, Some(chain), variant.goal_steps, setup)?;
             let truth = reduction(raw.tip_p2p_mm, residual.tip_p2p_mm);
             let imu = reduction(raw.imu_tip_p2p_mm, residual.imu_tip_p2p_mm);
             shaped.push(Shaped {
@@ -178,6 +181,7 @@ fn measure(
     rig: &mut dyn Rig,
     m: &RandomMove,
     shaper: Option<crate::shaping::Shaper>,
+    goal_steps: bool,
     setup: &Setup,
 ) -> Result<Residual, ExperimentError> {
     let spec = MoveSpec {
@@ -186,7 +190,11 @@ fn measure(
         shaper,
         window_s: setup.window_s,
         control_rate_hz: setup.control_rate_hz,
-        limits: None,
+        // As fast as the limits go: the goals step within a tick or two, the servos saturate.
+        limits: goal_steps.then(|| crate::method::motion::Limits {
+            vmax_rad_s: crate::method::motion::MAX_VMAX_DEG_S.to_radians(),
+            amax_rad_s2: crate::method::motion::MAX_AMAX_DEG_S2.to_radians(),
+        }),
     };
     let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
     Ok(measured.residual)
