@@ -163,6 +163,22 @@ fn a_finished_map_and_a_jog_result() {
 }
 
 #[test]
+fn auto_shows_each_modes_choice_in_the_jog_pane() {
+    let mut app = app();
+    app.event(Event::SurveyDone(Box::new(map())));
+    app.focus = Pane::Jog;
+    // From ZVD (the default) through EI and MZV to auto.
+    for _ in 0..3 {
+        key(&mut app, KeyCode::Char('t'));
+    }
+    assert_eq!(app.jog.kind, crate::schedule::ShaperType::Auto);
+    let text = screen(&app, 160, 48);
+    assert!(text.contains("shaped (auto)"), "{text}");
+    let chosen = text.lines().filter(|l| l.contains(" within ")).count();
+    assert_eq!(chosen, 2, "a choice per mode: {text}");
+}
+
+#[test]
 fn keys_do_what_the_help_says() {
     let mut app = app();
     key(&mut app, KeyCode::Char('c'));
