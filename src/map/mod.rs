@@ -485,6 +485,19 @@ impl FrequencyMap {
             .collect())
     }
 
+    /// Mode `k`'s interpolated frequency at `pose_deg` alone, Hz, with no margin check: what
+    /// the path schedule reads at each held pose (a quarter of [`FrequencyMap::at`]'s work
+    /// for two modes).
+    pub(crate) fn freq_at(&self, k: usize, pose_deg: &[f64]) -> Option<f64> {
+        if pose_deg.len() != self.joint_count() {
+            return None;
+        }
+        self.fields
+            .get(k)?
+            .0
+            .at(&self.meta.axes_deg, pose_deg, self.meta.interpolation)
+    }
+
     /// The refinement correction at `pose_deg`: per mode (frequency factor, k0) blended from the
     /// corrections within one grid spacing, with the blend weight (0 = none applies).
     pub(crate) fn correction_at(&self, pose_deg: &[f64]) -> Option<(Vec<f64>, Vec<f64>, f64)> {

@@ -484,12 +484,7 @@ impl Path<'_> {
             .zip(self.to_deg)
             .map(|(a, b)| a + level.clamp(0.0, 1.0) * (b - a))
             .collect();
-        let held = self
-            .map
-            .at(&pose, None)
-            .ok()
-            .and_then(|e| e.get(k).copied().flatten())
-            .map(|e| e.freq_hz);
+        let held = self.map.freq_at(k, &pose);
         match (self.end_hz.get(k).copied().flatten(), held) {
             (Some(end), Some(held)) if held > 0.0 && end > 0.0 => end / held,
             _ => 1.0,
