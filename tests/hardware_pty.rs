@@ -492,12 +492,22 @@ fn a_raw_step_on_the_coupled_simulator_shows_the_sim_arms_modes() {
         "{c}"
     );
     assert!(c["jitter_p99_ms"].as_f64().unwrap() < 1000.0, "{c}");
-    // About 1 run in 20 under CI a trip shows up here although the goals streamed with
-    // sub-millisecond jitter: say when, against the bus's last writes, for whoever finds why.
-    let trips = emu.events("watchdog_trip");
+    // No trip while the goals streamed. After the last goal the move's window is analysed
+    // before quell disarms the watchdog on exit, and in a debug build under CI that can take
+    // longer than the 100 ms watchdog: the trip then is the watchdog doing its job (the servos
+    // hold; the next tick clears and re-arms it, see `HardwareRig::tick`), as the bus log of
+    // a failed run showed (last goal at 5.92 s, trip at 6.02 s, disarmed at 6.04 s).
+    let last_goal = goal_stream(&emu)
+        .last()
+        .map_or(f64::INFINITY, |&(t, _, _)| t);
+    let trips: Vec<Value> = emu
+        .events("watchdog_trip")
+        .into_iter()
+        .filter(|e| e["t"].as_f64().unwrap() <= last_goal)
+        .collect();
     assert!(
         trips.is_empty(),
-        "watchdog tripped: {trips:?}; last events: {:?}; {c}",
+        "watchdog tripped while streaming: {trips:?}; last events: {:?}; {c}",
         {
             let log = emu.log();
             log[log.len().saturating_sub(12)..].to_vec()
