@@ -247,10 +247,19 @@ pub fn chain_typed(
     modes: &[(ShaperKind, f64, Damping)],
     ei_tolerance: f64,
 ) -> Result<Shaper, ScheduleError> {
+    Shaper::chain(&design_each(modes, ei_tolerance)?).map_err(ScheduleError::Chain)
+}
+
+/// A shaper per (type, frequency, damping), each checked against the design's bounds: a
+/// chain's parts, before they are chained as they are or warped along the path.
+fn design_each(
+    modes: &[(ShaperKind, f64, Damping)],
+    ei_tolerance: f64,
+) -> Result<Vec<Shaper>, ScheduleError> {
     if modes.len() > crate::shaping::MAX_CHAIN_MODES {
         return Err(ScheduleError::Chain(ShaperError::TooManyModes(modes.len())));
     }
-    let shapers = modes
+    modes
         .iter()
         .enumerate()
         .map(|(i, &(kind, f, damping))| {
@@ -261,8 +270,7 @@ pub fn chain_typed(
                 }
             })
         })
-        .collect::<Result<Vec<_>, _>>()?;
-    Shaper::chain(&shapers).map_err(ScheduleError::Chain)
+        .collect()
 }
 
 /// The chain for a move ending at `pose_deg`, read there alone (no path).
@@ -378,11 +386,15 @@ pub fn design_for(
 
 /// One shaper per mode, each of its own type, chained.
 fn chain_of_modes(modes: &[ChainMode], ei_tolerance: f64) -> Result<Shaper, ScheduleError> {
-    let typed: Vec<(ShaperKind, f64, Damping)> = modes
+    chain_typed(&typed(modes), ei_tolerance)
+}
+
+/// Each mode as (type, natural frequency, ζ) for [`chain_typed`] and [`design_each`].
+fn typed(modes: &[ChainMode]) -> Vec<(ShaperKind, f64, Damping)> {
+    modes
         .iter()
         .map(|m| (m.kind, m.freq_hz, Damping::Zeta(m.zeta)))
-        .collect();
-    chain_typed(&typed, ei_tolerance)
+        .collect()
 }
 
 /// The chain for a step from `from_deg` to `to_deg` for the end-pose `modes` (the map's modes
@@ -424,27 +436,12 @@ fn design_along(
         to_deg,
         end_hz: at_end.iter().map(|e| e.map(|e| e.freq_hz)).collect(),
     };
-    if modes.len() > crate::shaping::MAX_CHAIN_MODES {
-        return Err(ScheduleError::Chain(ShaperError::TooManyModes(modes.len())));
-    }
-    let shapers = modes
+    let shapers = design_each(&typed(modes), policy.ei_tolerance)?
         .iter()
         .zip(&estimated)
-        .enumerate()
-        .map(|(i, (mode, &k))| {
-            let at_end = design_with_tolerance(
-                mode.kind,
-                mode.freq_hz,
-                Damping::Zeta(mode.zeta),
-                policy.ei_tolerance,
-            )
-            .map_err(|source| ScheduleError::Shaper {
-                mode: i + 1,
-                source,
-            })?;
-            path.warp(&at_end, k).map_err(ScheduleError::Chain)
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+        .map(|(at_end, &k)| path.warp(at_end, k))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(ScheduleError::Chain)?;
     Shaper::chain(&shapers).map_err(ScheduleError::Chain)
 }
 
