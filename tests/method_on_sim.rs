@@ -9,35 +9,52 @@ use quell::rig::{Pace, Rig};
 use quell::shaping::Shaper;
 use quell::shaping::design::zv;
 
+/// The oracle's chain at `to_deg`: one shaper per true mode, designed by `design`.
+fn oracle_chain(
+    rig: &SimRig,
+    to_deg: [f64; 2],
+    design: fn(f64, f64) -> Result<Shaper, quell::shaping::ShaperError>,
+) -> Shaper {
+    let modes = rig.arm().modes(to_deg.map(f64::to_radians));
+    let shapers: Vec<Shaper> = modes
+        .iter()
+        .map(|m| design(m.freq_hz, m.damping).unwrap())
+        .collect();
+    Shaper::chain(&shapers).unwrap()
+}
+
+/// The tip residual (mm, by the truth) of one move between poses in degrees.
+fn tip_residual(
+    rig: &mut SimRig,
+    profile: &Profile,
+    (from, to): ([f64; 2], [f64; 2]),
+    shaper: Option<Shaper>,
+    limits: Option<quell::method::motion::Limits>,
+) -> f64 {
+    let spec = MoveSpec {
+        from: from.map(f64::to_radians).to_vec(),
+        to: to.map(f64::to_radians).to_vec(),
+        shaper,
+        window_s: 4.0,
+        control_rate_hz: profile.control.rate_hz,
+        limits,
+    };
+    let record = execute(rig, &spec).unwrap();
+    let rate = rig.sample_rate_hz();
+    measure(&record, 0.0, rate, &AnalysisConfig::default())
+        .tip_p2p_mm
+        .unwrap()
+}
+
 /// Raw and oracle-ZV-shaped tip residuals (mm) of a move between poses in degrees.
 fn raw_and_shaped(from: [f64; 2], to: [f64; 2]) -> (f64, f64) {
     let profile = Profile::resolve(Some("sim")).unwrap();
     let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
-    let to_rad = to.map(f64::to_radians);
-    let chain = Shaper::chain(
-        &rig.arm()
-            .modes(to_rad)
-            .iter()
-            .map(|m| zv(m.freq_hz, m.damping).unwrap())
-            .collect::<Vec<_>>(),
+    let chain = oracle_chain(&rig, to, zv);
+    (
+        tip_residual(&mut rig, &profile, (from, to), None, None),
+        tip_residual(&mut rig, &profile, (from, to), Some(chain), None),
     )
-    .unwrap();
-    let mut residual = |shaper: Option<Shaper>| {
-        let spec = MoveSpec {
-            from: from.map(f64::to_radians).to_vec(),
-            to: to_rad.to_vec(),
-            shaper,
-            window_s: 4.0,
-            control_rate_hz: profile.control.rate_hz,
-            limits: None,
-        };
-        let record = execute(&mut rig, &spec).unwrap();
-        let rate = rig.sample_rate_hz();
-        measure(&record, 0.0, rate, &AnalysisConfig::default())
-            .tip_p2p_mm
-            .unwrap()
-    };
-    (residual(None), residual(Some(chain)))
 }
 
 const POSES: [(&str, [f64; 2]); 3] = [
@@ -79,33 +96,11 @@ fn a_long_shaped_sweep_is_ramped_so_that_the_servos_stay_linear() {
     use quell::shaping::design::zvd;
     let profile = Profile::resolve(Some("sim")).unwrap();
     let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
-    let (from, to) = ([8.7f64, 12.1], [82.8f64, 30.9]);
-    let to_rad = to.map(f64::to_radians);
-    let chain = Shaper::chain(
-        &rig.arm()
-            .modes(to_rad)
-            .iter()
-            .map(|m| zvd(m.freq_hz, m.damping).unwrap())
-            .collect::<Vec<_>>(),
-    )
-    .unwrap();
-    let mut residual = |limits: Option<Limits>| {
-        let spec = MoveSpec {
-            from: from.map(f64::to_radians).to_vec(),
-            to: to_rad.to_vec(),
-            shaper: Some(chain.clone()),
-            window_s: 4.0,
-            control_rate_hz: profile.control.rate_hz,
-            limits,
-        };
-        let record = execute(&mut rig, &spec).unwrap();
-        let rate = rig.sample_rate_hz();
-        measure(&record, 0.0, rate, &AnalysisConfig::default())
-            .tip_p2p_mm
-            .unwrap()
-    };
-    let ramped = residual(None);
-    let stepped = residual(Some(Limits::from_deg(3600.0, 1.0e6).unwrap()));
+    let sweep = ([8.7f64, 12.1], [82.8f64, 30.9]);
+    let chain = oracle_chain(&rig, sweep.1, zvd);
+    let ramped = tip_residual(&mut rig, &profile, sweep, Some(chain.clone()), None);
+    let steps = Limits::from_deg(3600.0, 1.0e6).unwrap();
+    let stepped = tip_residual(&mut rig, &profile, sweep, Some(chain), Some(steps));
     println!("74° sweep, end-pose ZVD: {ramped:.1} mm ramped, {stepped:.1} mm on goal steps");
     assert!(ramped < 0.5 * stepped, "{ramped:.1} vs {stepped:.1} mm");
 }
