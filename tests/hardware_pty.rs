@@ -198,6 +198,26 @@ fn a_corrupt_status_packet_stops_the_move_naming_the_servo() {
 }
 
 #[test]
+fn one_garbled_status_packet_is_asked_for_again_and_the_move_goes_on() {
+    let _serial = lock();
+    let emu = Emulator::start(&["--fault", "glitch:2@1.0"]);
+    let out = emu
+        .quell(
+            "bench",
+            &["move", "--to", "30,20", "--window", "3", "--json"],
+        )
+        .assert()
+        .success();
+    let report: Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let retries = report["control"]["bus_retries"].as_u64().unwrap();
+    assert!(retries >= 1, "{}", report["control"]);
+    // The glitch came while goals streamed, and they streamed on after it.
+    let glitch_t = emu.events("fault")[0]["t"].as_f64().unwrap();
+    let goals = goal_stream(&emu);
+    assert!(goals.iter().any(|g| g.0 > glitch_t + 0.5), "{goals:?}");
+}
+
+#[test]
 fn a_hardware_error_is_read_and_decoded() {
     fault_mid_move(
         "hwerror:2",
@@ -326,6 +346,7 @@ fn the_control_stats_are_in_the_json() {
     // Shared machines: only sanity, not the 1 ms target.
     assert!((150.0..=201.0).contains(&rate), "{c}");
     assert!(0.0 <= p50 && p50 <= p99 && p99 < 1000.0, "{c}");
+    assert!(c["bus_retries"].as_u64().is_some(), "{c}");
     assert!(report.get("sim_speed_x").is_none(), "{report}");
 }
 

@@ -18,8 +18,9 @@ pub struct EmulateArgs {
     /// Where the virtual port appears: a symlink to the pseudo-terminal (give it as --port).
     #[arg(long, value_name = "PATH")]
     link: PathBuf,
-    /// Inject a fault: silent:ID (stops answering), crc:ID (corrupt CRC) or hwerror:ID
-    /// (hardware error, alert bit), optionally @SECONDS after start. Repeatable.
+    /// Inject a fault: silent:ID (stops answering), crc:ID (corrupt CRC), hwerror:ID
+    /// (hardware error, alert bit) or glitch:ID (one garbled status packet, then healthy),
+    /// optionally @SECONDS after start. Repeatable.
     #[arg(long, value_name = "KIND:ID[@S]")]
     fault: Vec<Fault>,
     /// Write one JSON line per Sync Write (and per write, trip and fault) to this file.

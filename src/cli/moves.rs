@@ -460,6 +460,12 @@ fn render(r: &Report) -> String {
             "control: {:.1} Hz, jitter p50 {:.3} ms, p99 {:.3} ms\n",
             c.rate_hz, c.jitter_p50_ms, c.jitter_p99_ms
         );
+        if c.bus_retries > 0 {
+            out += &format!(
+                "bus: {} read(s) asked twice (a status packet lost or garbled; check the cable)\n",
+                c.bus_retries
+            );
+        }
     }
     if let Some(x) = r.sim_speed_x {
         out += &format!("simulated at {x:.0}× real time\n");

@@ -11,6 +11,8 @@ pub enum FaultKind {
     Crc,
     /// It reports a hardware error (overload): alert bit set, torque off.
     HwError,
+    /// One status packet garbled on the cable, then healthy again (a byte lost on USB).
+    Glitch,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,13 +26,15 @@ pub struct Fault {
 impl FromStr for Fault {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let usage =
-            || format!("'{s}': expected KIND:ID[@SECONDS], KIND one of silent, crc, hwerror");
+        let usage = || {
+            format!("'{s}': expected KIND:ID[@SECONDS], KIND one of silent, crc, hwerror, glitch")
+        };
         let (kind, rest) = s.split_once(':').ok_or_else(usage)?;
         let kind = match kind.trim() {
             "silent" => FaultKind::Silent,
             "crc" => FaultKind::Crc,
             "hwerror" => FaultKind::HwError,
+            "glitch" => FaultKind::Glitch,
             _ => return Err(usage()),
         };
         let (id, at) = match rest.split_once('@') {
@@ -88,7 +92,7 @@ mod tests {
 
         #[test]
         fn written_faults_read_back(
-            kind in proptest::sample::select(vec!["silent", "crc", "hwerror"]),
+            kind in proptest::sample::select(vec!["silent", "crc", "hwerror", "glitch"]),
             id in 0u8..0xFD,
             at in 0.0f64..1e6,
         ) {

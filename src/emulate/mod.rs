@@ -98,6 +98,8 @@ pub struct Emulator {
     host_baud: Option<u32>,
     /// Servos the instruction in hand reached through their Secondary ID.
     quiet: Vec<usize>,
+    /// Servos whose next status packet a due `glitch` fault garbles.
+    glitches: Vec<u8>,
 }
 
 impl std::fmt::Debug for Emulator {
@@ -142,6 +144,7 @@ impl Emulator {
             bus_free: 0.0,
             host_baud: None,
             quiet: Vec::new(),
+            glitches: Vec::new(),
         }
     }
 
@@ -217,6 +220,9 @@ impl Emulator {
                 {
                     s.fail_hardware();
                 }
+                if f.kind == FaultKind::Glitch {
+                    self.glitches.push(f.id);
+                }
                 let kind = format!("{:?}", f.kind).to_lowercase();
                 self.log(serde_json::json!({"t": now, "event": "fault", "id": f.id, "kind": kind}));
             }
@@ -241,11 +247,23 @@ impl Emulator {
     fn schedule(&mut self, now: f64, wire_len: usize, replies: Vec<Reply>) {
         let byte_s = BITS_PER_BYTE / f64::from(self.host_baud.unwrap_or(self.baud));
         let mut t = now.max(self.bus_free) + wire_len as f64 * byte_s;
-        for r in replies {
+        for mut r in replies {
+            self.garble_if_due(&mut r.bytes);
             t += r.delay_s + r.bytes.len() as f64 * byte_s;
             self.pending.push_back((t, r.bytes));
         }
         self.bus_free = t;
+    }
+
+    /// Flips a bit of the CRC of a status packet (ID at byte 4) from a servo with a glitch due.
+    fn garble_if_due(&mut self, bytes: &mut [u8]) {
+        let Some(&id) = bytes.get(4) else { return };
+        if let Some(at) = self.glitches.iter().position(|&g| g == id)
+            && let Some(last) = bytes.last_mut()
+        {
+            *last ^= 1;
+            self.glitches.swap_remove(at);
+        }
     }
 
     /// Serves the bus on `pty` until `stop` is set.

@@ -600,6 +600,7 @@ impl Rig for HardwareRig {
             rate_hz: (late.len() - 1) as f64 / (last - first),
             jitter_p50_ms: pct(0.5),
             jitter_p99_ms: pct(0.99),
+            bus_retries: self.servos.bus_retries(),
         })
     }
 }

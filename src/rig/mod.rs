@@ -162,6 +162,8 @@ pub struct ControlStats {
     /// Median and 99th percentile of the lateness of a write behind its tick, ms.
     pub jitter_p50_ms: f64,
     pub jitter_p99_ms: f64,
+    /// Reads of the servos that had to be asked twice (a lost or garbled status packet).
+    pub bus_retries: u64,
 }
 
 /// Checks a goal against the joints: count, finiteness and limits.

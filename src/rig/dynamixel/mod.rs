@@ -69,4 +69,8 @@ pub(crate) trait ServoBus: Send {
     fn sync_write(&mut self, address: u16, ids: &[u8], data: &[u8]) -> Result<(), BusError>;
     /// One broadcast read of `len` bytes at `address`; the replies in the order of `ids`.
     fn sync_read(&mut self, ids: &[u8], address: u16, len: u16) -> Result<Vec<Reply>, BusError>;
+    /// How many reads had to be asked twice (a lost or garbled answer) so far.
+    fn retries(&self) -> u64 {
+        0
+    }
 }

@@ -31,6 +31,8 @@ pub(crate) struct Dxl2Bus {
     framer: Framer,
     port: String,
     timeout: Duration,
+    /// Reads answered only at the second asking.
+    retries: u64,
 }
 
 impl std::fmt::Debug for Dxl2Bus {
@@ -74,7 +76,25 @@ impl Dxl2Bus {
             framer: Framer::default(),
             port: port.to_string(),
             timeout: Duration::from_millis(u64::from(timeout_ms.max(1))),
+            retries: 0,
         })
+    }
+
+    /// Runs a read, and runs it once more if its answer was lost or garbled: a USB cable that
+    /// drops a byte, or a host that was late to read, should not stop the arm. A servo that
+    /// stays silent or keeps sending bad packets fails the second time too, and that error
+    /// is the one reported. Reads have no side effects, so asking again is safe.
+    fn read_twice<T>(
+        &mut self,
+        mut read: impl FnMut(&mut Self) -> Result<T, BusError>,
+    ) -> Result<T, BusError> {
+        match read(self) {
+            Err(BusError::Timeout { .. } | BusError::Corrupt { .. }) => {
+                self.retries += 1;
+                read(self)
+            }
+            done => done,
+        }
     }
 
     fn io(&self, e: impl std::fmt::Display) -> BusError {
@@ -196,16 +216,20 @@ fn le16(v: u16) -> [u8; 2] {
 
 impl ServoBus for Dxl2Bus {
     fn ping(&mut self, id: u8) -> Result<u16, BusError> {
-        self.send(id, instruction_id::PING, &[])?;
-        let r = self.receive(id, 3)?;
+        let r = self.read_twice(|bus| {
+            bus.send(id, instruction_id::PING, &[])?;
+            bus.receive(id, 3)
+        })?;
         Ok(u16::from_le_bytes([r.data[0], r.data[1]]))
     }
 
     fn read(&mut self, id: u8, address: u16, len: u16) -> Result<Reply, BusError> {
         let [a0, a1] = le16(address);
         let [l0, l1] = le16(len);
-        self.send(id, instruction_id::READ, &[a0, a1, l0, l1])?;
-        self.receive(id, usize::from(len))
+        self.read_twice(|bus| {
+            bus.send(id, instruction_id::READ, &[a0, a1, l0, l1])?;
+            bus.receive(id, usize::from(len))
+        })
     }
 
     fn write(&mut self, id: u8, address: u16, data: &[u8]) -> Result<bool, BusError> {
@@ -233,10 +257,16 @@ impl ServoBus for Dxl2Bus {
         let mut params = le16(address).to_vec();
         params.extend_from_slice(&le16(len));
         params.extend_from_slice(ids);
-        self.send(packet_id::BROADCAST, instruction_id::SYNC_READ, &params)?;
-        ids.iter()
-            .map(|&id| self.receive(id, usize::from(len)))
-            .collect()
+        self.read_twice(|bus| {
+            bus.send(packet_id::BROADCAST, instruction_id::SYNC_READ, &params)?;
+            ids.iter()
+                .map(|&id| bus.receive(id, usize::from(len)))
+                .collect()
+        })
+    }
+
+    fn retries(&self) -> u64 {
+        self.retries
     }
 }
 
@@ -338,5 +368,36 @@ mod tests {
         let Err(BusError::Busy { .. }) = Dxl2Bus::open(&path, 57_600, 50) else {
             panic!("the port was opened twice");
         };
+    }
+
+    /// The "servo" side: reads one instruction packet (10 bytes for a Ping) and answers it.
+    fn answer_one_ping(master: &mut File, answer: &[u8]) {
+        use std::io::Read;
+        let mut ping = [0u8; 10];
+        master.read_exact(&mut ping).unwrap();
+        master.write_all(answer).unwrap();
+    }
+
+    #[test]
+    fn a_garbled_answer_is_asked_for_again_and_a_persistent_one_is_reported() {
+        let (mut master, _slave, path) = pty();
+        let mut bus = Dxl2Bus::open(&path, 1_000_000, 200).unwrap();
+        let good = encode_status(1, 0, &[0xE8, 0x03, 45]);
+        let mut garbled = good.clone();
+        *garbled.last_mut().unwrap() ^= 1;
+        let servo = std::thread::spawn(move || {
+            answer_one_ping(&mut master, &garbled); // a byte flipped on the cable
+            answer_one_ping(&mut master, &good);
+            answer_one_ping(&mut master, &garbled); // and now a servo that keeps garbling
+            answer_one_ping(&mut master, &garbled);
+            master
+        });
+        assert_eq!(bus.ping(1), Ok(1000));
+        assert_eq!(bus.retries(), 1);
+        let Err(BusError::Corrupt { id: 1, .. }) = bus.ping(1) else {
+            panic!("a servo that keeps garbling its answers was not reported");
+        };
+        assert_eq!(bus.retries(), 2);
+        let _master = servo.join().unwrap();
     }
 }

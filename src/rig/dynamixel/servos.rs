@@ -154,6 +154,11 @@ impl Servos {
         &self.servos
     }
 
+    /// Reads that had to be asked twice so far.
+    pub fn bus_retries(&self) -> u64 {
+        self.bus.retries()
+    }
+
     /// A bus error as a rig fault naming the servo.
     fn fault(&self, e: BusError) -> RigError {
         let Some(id) = e.id() else {
