@@ -587,6 +587,57 @@ fn survey_writes_a_map_that_moves_use() {
             .iter()
             .all(|m| m["shaped"].as_array().unwrap().len() == 11)
     );
+    // Learning: each --learn move is shaped with a probe on each mode, scored from the IMU and
+    // saved into the map file; the map keeps working for every move, and learning from the
+    // held-out benchmark's default shaping is reported move by move.
+    let learning_map = dir.path().join("learning.toml");
+    std::fs::copy(map, &learning_map).unwrap();
+    let learning_map = learning_map.to_str().unwrap();
+    for (i, to) in ["60,30", "20,70"].iter().enumerate() {
+        let taught = json_of(&["move", "--to", to, "--map", learning_map, "--learn"]);
+        let l = &taught["learning"];
+        assert_eq!(l["moves"], i + 1, "{taught}");
+        for f in l["shaped_factor"].as_array().unwrap() {
+            let probe = (f.as_f64().unwrap().ln()).abs();
+            assert!((probe - 0.03).abs() < 1e-9, "{l}");
+        }
+        assert!(l["score_mm"][0].as_f64().unwrap() > 0.0, "{l}");
+    }
+    let text = std::fs::read_to_string(learning_map).unwrap();
+    assert!(
+        text.contains("[learned]") && text.contains("moves = 2"),
+        "{text}"
+    );
+    assert_eq!(text.matches("[[learned.observations]]").count(), 2);
+    let after = json_of(&["move", "--to", "45,45", "--map", learning_map]);
+    assert!(after.get("learning").is_none());
+    fails_with(
+        &[
+            "move", "--to", "45,45", "--map", map, "--shaper", "none", "--learn",
+        ],
+        "--shaper is none",
+    );
+    fails_with(&["move", "--to", "45,45", "--learn"], "--map");
+    let learnt = json_of(&[
+        "experiment",
+        "--map",
+        map,
+        "--random",
+        "2",
+        "--seed",
+        "5",
+        "--learn-first",
+        "3",
+    ]);
+    let l = &learnt["learning"];
+    assert_eq!(l["moves"].as_array().unwrap().len(), 3, "{l}");
+    let curve = l["held_out_mean_pct"].as_array().unwrap();
+    assert_eq!(curve.len(), 4, "{l}");
+    assert_eq!(curve[0], summary[8]["mean_reduction_pct"], "{l}");
+    assert!(l["largest_drop_pts"].as_f64().unwrap() >= 0.0);
+    assert_eq!(l["after"]["moves"], 2);
+    // The map given is not changed by the experiment's learning.
+    assert!(!std::fs::read_to_string(map).unwrap().contains("[learned]"));
     // How sure the 3 × 3 map is at the target: each mode's leave-one-out error, a few %.
     for u in shaped["shaper"]["map_uncertainty_pct"].as_array().unwrap() {
         let u = u.as_f64().unwrap();

@@ -66,6 +66,11 @@ pub struct ExperimentArgs {
     /// Seed of the random moves (the same seed, the same moves).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// With --random: then make M learning moves (`move --learn`) on other random targets,
+    /// the held-out moves again after each, and report how the default shaping improved.
+    #[arg(long, value_name = "M", requires = "random",
+          value_parser = clap::value_parser!(u16).range(1..=1000))]
+    learn_first: Option<u16>,
 }
 
 #[derive(Debug, Serialize)]
@@ -136,7 +141,15 @@ fn measure(
         other => Failure::Runtime(other.into()),
     };
     if let Some(n) = args.random {
-        return super::random::run(profile, map, policy, rig, n.into(), args.seed, args.json);
+        let learn = args.learn_first.map(usize::from);
+        return super::random::run(
+            profile,
+            map,
+            policy,
+            rig,
+            (n.into(), args.seed, learn),
+            args.json,
+        );
     }
     let progress = super::progress::Progress::new("experiment");
     let mut told = |step: quell::method::experiment::Step| progress.line(&step.to_string());

@@ -70,9 +70,28 @@ pub struct MoveArgs {
     /// Record the session (MCAP) to this file.
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<std::path::PathBuf>,
+    /// Learn from this move: shape it with the map's learned corrections and a small probe,
+    /// score its IMU residual in each mode's band, and save what it taught into --map.
+    #[arg(long, requires = "map")]
+    learn: bool,
     /// Print one JSON document instead of a table.
     #[arg(long)]
     json: bool,
+}
+
+/// What a `--learn` move taught.
+#[derive(Debug, Serialize)]
+struct LearnReport {
+    /// Learning moves the map has now.
+    moves: usize,
+    /// Per mode of the chain: the frequency factor it was shaped with (learned and probe).
+    shaped_factor: Vec<f64>,
+    /// Per mode of the map: the IMU residual in its band, mm (0: not in the chain).
+    score_mm: Vec<f64>,
+    /// Per mode of the chain: the learned factor for this move now, without a probe.
+    learned_factor: Vec<f64>,
+    /// The map file it was saved to.
+    map: String,
 }
 
 #[derive(Debug, Serialize)]
@@ -127,6 +146,9 @@ struct Report {
     /// Rig time simulated per second of wall time.
     #[serde(skip_serializing_if = "Option::is_none")]
     sim_speed_x: Option<f64>,
+    /// With --learn.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    learning: Option<LearnReport>,
 }
 
 #[derive(Debug, Serialize)]
@@ -233,6 +255,8 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let mut schedule = None;
     let mut map_uncertainty_pct = None;
     let mut choices = Vec::new();
+    // With --learn: the map, and the chain as scheduled, to learn into after the move.
+    let mut learning = None;
     let (chain, chain_modes) = match (kind, &args.map) {
         (None, _) => (None, None),
         (Some(kind), Some(path)) => {
@@ -250,10 +274,21 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
                     .map(|u| u.map(|u| 100.0 * u))
                     .collect(),
             );
-            let scheduled = chain_for(&map, &from_deg, &args.to.0, &policy)
-                .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&path.display().to_string()))))?;
-            choices = scheduled.choices;
-            (Some(scheduled.shaper), Some(scheduled.modes))
+            let scheduled = if args.learn {
+                quell::method::learn::chain(&map, &from_deg, &args.to.0, &policy)
+            } else {
+                chain_for(&map, &from_deg, &args.to.0, &policy)
+            }
+            .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&path.display().to_string()))))?;
+            choices = scheduled.choices.clone();
+            let chain = (
+                Some(scheduled.shaper.clone()),
+                Some(scheduled.modes.clone()),
+            );
+            if args.learn {
+                learning = Some((map, scheduled, policy, path.clone()));
+            }
+            chain
         }
         (Some(ShaperType::Fixed(kind)), None) => (
             Some(design_chain(kind, &args.modes, EI_DEFAULT_TOLERANCE)?.0),
@@ -310,6 +345,14 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     // A refused chain or rate fails here, before the rig is opened (torque on), not on it.
     spec.check().map_err(move_failure)?;
     let mut rig = Session::open(&profile, record.as_deref())?;
+    if args.learn && !rig.has_imu() {
+        let ending = rig.end();
+        let refused = Err(bad_input(anyhow!(
+            "--learn scores the move from the IMU, and this rig has none (profile '{}')",
+            profile.name
+        )));
+        return ending.conclude(refused, "nothing was moved");
+    }
     let wall = Instant::now();
     let rig_start = rig.now();
     let progress = super::progress::Progress::new("move");
@@ -353,10 +396,33 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         progress.line("done");
     }
     let speed = (rig.now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
+    // What the move taught, saved before anything else can fail.
+    let learned = match (&moved, learning) {
+        (Ok(m), Some((mut map, scheduled, policy, path))) => Some(learn_from(
+            &mut map,
+            &scheduled,
+            &policy,
+            (&from_deg, &args.to.0),
+            (m.record.residual(), rig.sample_rate_hz()),
+            &path,
+        )),
+        _ => None,
+    }
+    .transpose();
+    let moved = match learned {
+        Ok(l) => moved.map(|m| (m, l)),
+        Err(e) => {
+            let ending = rig.end();
+            return ending.conclude(Err(e), "the move was made, but what it taught is not saved");
+        }
+    };
     let report = moved.map(
-        |Measured {
-             record, residual, ..
-         }| Report {
+        |(
+            Measured {
+                record, residual, ..
+            },
+            learning,
+        )| Report {
             rig: rig.describe(),
             from_deg,
             to_deg: args.to.0.clone(),
@@ -382,6 +448,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             imu: rig.imu_health(),
             // Hardware runs in real time: its speed says nothing.
             sim_speed_x: rig.control_stats().is_none().then_some(speed),
+            learning,
         },
     );
     let ending = rig.end();
@@ -400,6 +467,37 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         "the move was not finished"
     };
     ending.conclude(work, kept)
+}
+
+/// Learns from the move just made into `map` and saves it (atomically) to `path`.
+fn learn_from(
+    map: &mut FrequencyMap,
+    scheduled: &quell::schedule::Scheduled,
+    policy: &Policy,
+    (from_deg, to_deg): (&[f64], &[f64]),
+    (window, sample_rate_hz): (&[quell::rig::Sample], f64),
+    path: &std::path::Path,
+) -> Result<LearnReport, Failure> {
+    let observation =
+        quell::method::learn::observe(map, from_deg, to_deg, scheduled, window, sample_rate_hz);
+    let score_mm = observation.score_mm.clone();
+    quell::method::learn::learn(map, observation);
+    map.save(path).map_err(|e| {
+        Failure::Runtime(anyhow!(
+            "cannot save what the move taught into {}: {e}",
+            shown(&path.display().to_string())
+        ))
+    })?;
+    let now = chain_for(map, from_deg, to_deg, policy)
+        .map(|s| s.learned_factors)
+        .unwrap_or_default();
+    Ok(LearnReport {
+        moves: map.learned.moves,
+        shaped_factor: scheduled.learned_factors.clone(),
+        score_mm,
+        learned_factor: now,
+        map: path.display().to_string(),
+    })
 }
 
 fn render(r: &Report) -> String {
@@ -469,6 +567,22 @@ fn render(r: &Report) -> String {
     }
     if let Some(x) = r.sim_speed_x {
         out += &format!("simulated at {x:.0}× real time\n");
+    }
+    if let Some(l) = &r.learning {
+        let pct = |f: &[f64]| {
+            f.iter()
+                .map(|x| format!("{:+.1} %", 100.0 * (x - 1.0)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        out += &format!(
+            "learned: shaped at {} (learned + probe); now {} for this move; {} learning moves \
+             in {}\n",
+            pct(&l.shaped_factor),
+            pct(&l.learned_factor),
+            l.moves,
+            l.map
+        );
     }
     out
 }

@@ -8,7 +8,8 @@ use super::table::Table;
 use super::{Failure, emit, json, move_failure};
 use quell::map::FrequencyMap;
 use quell::method::benchmark::{
-    MoveResult, RandomMove, Summary, Variant, random_moves, run_into, summarise,
+    Learning, MoveResult, RandomMove, Summary, Variant, learn_first, random_moves, run_into,
+    summarise,
 };
 use quell::method::experiment::{ExperimentError, Setup};
 use quell::profile::Profile;
@@ -53,6 +54,14 @@ struct Report {
     settle_band_mm: f64,
     summary: Vec<Summary>,
     moves: Vec<MoveResult>,
+    /// With --learn-first.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    learning: Option<Learning>,
+}
+
+/// The learning moves' seed, from the held-out one: other targets, the same for a seed.
+fn learning_seed(seed: u64) -> u64 {
+    seed ^ 0x5EED_1EA2
 }
 
 /// The moves for the profile's joints (two: the box is the paper's joint space).
@@ -60,14 +69,14 @@ pub(crate) fn moves_for(profile: &Profile, n: usize, seed: u64) -> Vec<RandomMov
     random_moves(&quell::rig::JointInfo::of_profile(profile), n, seed)
 }
 
-/// Runs the benchmark on `rig` with `map`; the finished moves are reported whatever stops it.
+/// Runs the benchmark on `rig` with `map` (N moves, the seed, the learning moves first); the
+/// finished moves are reported whatever stops it.
 pub(crate) fn run(
     profile: &Profile,
     map: &FrequencyMap,
     policy: &Policy,
     rig: &mut Session,
-    n: usize,
-    seed: u64,
+    (n, seed, learn): (usize, u64, Option<usize>),
     as_json: bool,
 ) -> Result<(), Failure> {
     let setup = Setup {
@@ -98,16 +107,43 @@ pub(crate) fn run(
             ))
         },
     )
-    .map_err(|e| match e {
-        ExperimentError::Move(m) => move_failure(m),
-        e @ ExperimentError::Schedule(_) => super::bad_input(e),
-        other => Failure::Runtime(other.into()),
-    });
+    .map_err(failure);
+    let summary = summarise(&results, &variants);
+    let mut learning = None;
+    let work = match (work, learn) {
+        (Ok(()), Some(m)) => {
+            let default = Variant {
+                schedule: policy.schedule,
+                shaper: policy.kind,
+                goal_steps: false,
+            };
+            let before = summary
+                .iter()
+                .find(|s| s.variant == default)
+                .map_or(f64::NAN, |s| s.mean_reduction_pct);
+            let learning_moves = moves_for(profile, m, learning_seed(seed));
+            let mut learned = map.clone();
+            learn_first(
+                rig,
+                &mut learned,
+                policy,
+                &setup,
+                &learning_moves,
+                &results,
+                before,
+                &mut |i| progress.line(&format!("learning move {}/{m}", i + 1)),
+            )
+            .map(|l| learning = Some(l))
+            .map_err(failure)
+        }
+        (work, _) => work,
+    };
     let report = Report {
         seed,
         settle_band_mm: profile.analysis.settle_band_mm,
-        summary: summarise(&results, &variants),
+        summary,
         moves: results,
+        learning,
     };
     emit(&if as_json {
         json(&report)?
@@ -115,6 +151,14 @@ pub(crate) fn run(
         render(&report)
     })?;
     work
+}
+
+fn failure(e: ExperimentError) -> Failure {
+    match e {
+        ExperimentError::Move(m) => move_failure(m),
+        e @ ExperimentError::Schedule(_) => super::bad_input(e),
+        other => Failure::Runtime(other.into()),
+    }
 }
 
 fn degrees(deg: &[f64]) -> String {
@@ -165,9 +209,25 @@ fn render(r: &Report) -> String {
             settle(s.raw_median_settle_s),
         ]);
     }
+    let learned = r.learning.as_ref().map_or(String::new(), |l| {
+        let curve = &l.held_out_mean_pct;
+        format!(
+            "after {} learning moves (`move --learn`) on other random targets, {} {} on the \
+             same moves: mean {:.1} % (from {:.1} %), worst {:.1} %, median {:.1} %; the \
+             largest fall after one learning move {:.2} points\n",
+            l.moves.len(),
+            l.after.variant.schedule,
+            l.after.variant.shaper,
+            l.after.mean_reduction_pct,
+            curve.first().copied().unwrap_or(f64::NAN),
+            l.after.worst_reduction_pct,
+            l.after.median_reduction_pct,
+            l.largest_drop_pts
+        )
+    });
     format!(
         "random moves (seed {}): residual reduction against the raw step (truth where the rig \
-         has it, else the IMU)\n{}zv steps: the paper's ZV with its goals sent as steps (every \
+         has it, else the IMU)\n{}{learned}zv steps: the paper's ZV with its goals sent as steps (every \
          other row ramps them at the servos' full speed); T1 end: the mean period of the lowest \
          mode at the end pose; \
          move + settle: median time from the command's start until the tip stays within ±{} \

@@ -7,6 +7,7 @@
 )]
 
 mod interp;
+pub mod learned;
 pub mod store;
 mod uncertainty;
 
@@ -103,6 +104,8 @@ pub struct FrequencyMap {
     /// Per node (row-major over the axes, the last joint fastest), per mode; `None` = missing.
     nodes: Vec<Vec<Option<Mode>>>,
     pub corrections: Vec<Correction>,
+    /// What moves made with `--learn` taught (see [`learned`]).
+    pub learned: learned::Learned,
     fields: Vec<(Field, Field)>,
     /// [`FrequencyMap::leave_one_out`], worked out once (a map rebuilt per node).
     leave_one_out: uncertainty::Once,
@@ -163,6 +166,12 @@ struct MapFile {
     nodes: Vec<NodeFile>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     corrections: Vec<Correction>,
+    #[serde(default, skip_serializing_if = "learned_nothing")]
+    learned: learned::Learned,
+}
+
+fn learned_nothing(l: &learned::Learned) -> bool {
+    l.moves == 0
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -258,6 +267,7 @@ impl FrequencyMap {
             meta,
             nodes,
             corrections: Vec::new(),
+            learned: learned::Learned::default(),
             fields,
             leave_one_out: uncertainty::Once::default(),
         })
@@ -405,9 +415,12 @@ impl FrequencyMap {
             check_correction(c, &file.map)
                 .map_err(|(key, m)| invalid(&format!("corrections.{i}"), key, m))?;
         }
+        check_learned(&file.learned, &file.map)
+            .map_err(|(table, key, m)| invalid(&table, key, m))?;
         let mut map =
             Self::new(file.map, nodes).map_err(|m| invalid("map", "axes_deg", m.to_string()))?;
         map.corrections = file.corrections;
+        map.learned = file.learned;
         Ok(map)
     }
 
@@ -425,6 +438,7 @@ impl FrequencyMap {
                 })
                 .collect(),
             corrections: self.corrections.clone(),
+            learned: self.learned.clone(),
         };
         let body = toml::to_string(&file).expect("a map always serialises");
         format!(
@@ -673,6 +687,59 @@ fn check_correction(c: &Correction, meta: &Meta) -> Result<(), (&'static str, St
             "k0",
             format!("needs {} values within {MIN_K0}–1", meta.modes),
         ));
+    }
+    Ok(())
+}
+
+/// A learned model fits the map: θ per mode over the features of its joints, observations
+/// of its joints and modes, all finite and θ's corrections within the bound.
+fn check_learned(l: &learned::Learned, meta: &Meta) -> Result<(), (String, &'static str, String)> {
+    let joints = meta.axes_deg.len();
+    let width = 1 + 2 * joints;
+    if !l.theta.is_empty()
+        && (l.theta.len() != meta.modes
+            || l.theta
+                .iter()
+                .any(|t| t.len() != width || t.iter().any(|v| !v.is_finite())))
+    {
+        return Err((
+            "learned".into(),
+            "theta",
+            format!(
+                "needs {} of {width} finite coefficients",
+                crate::input::counted(meta.modes, "list")
+            ),
+        ));
+    }
+    if l.observations.len() > learned::MAX_OBSERVATIONS {
+        return Err((
+            "learned".into(),
+            "observations",
+            format!("more than {} observations", learned::MAX_OBSERVATIONS),
+        ));
+    }
+    for (i, o) in l.observations.iter().enumerate() {
+        let table = format!("learned.observations.{i}");
+        let poses_ok = |p: &[f64]| p.len() == joints && p.iter().all(|v| v.is_finite());
+        if !poses_ok(&o.from_deg) {
+            return Err((table, "from_deg", format!("needs {joints} finite angles")));
+        }
+        if !poses_ok(&o.to_deg) {
+            return Err((table, "to_deg", format!("needs {joints} finite angles")));
+        }
+        let per_mode = [
+            ("shaped_log_factor", &o.shaped_log_factor),
+            ("score_mm", &o.score_mm),
+            ("order", &o.order),
+        ];
+        for (key, v) in per_mode {
+            if v.len() != meta.modes
+                || v.iter()
+                    .any(|x| !x.is_finite() || (key != "shaped_log_factor" && *x < 0.0))
+            {
+                return Err((table, key, format!("needs {} finite values", meta.modes)));
+            }
+        }
     }
     Ok(())
 }

@@ -199,6 +199,36 @@ fn corrections_apply_near_their_pose_and_fade() {
     assert_eq!(map.correction_at(&[0.0, 0.0]), None);
 }
 
+#[test]
+fn what_moves_taught_survives_a_round_trip_and_a_bad_model_is_named() {
+    let mut map = bilinear_map(&[]);
+    map.learned.learn(
+        crate::map::learned::Observation {
+            from_deg: vec![10.0, 20.0],
+            to_deg: vec![70.0, 40.0],
+            shaped_log_factor: vec![0.03, -0.03],
+            score_mm: vec![1.5, 0.25],
+            order: vec![1.0, 0.5],
+        },
+        2,
+    );
+    map.learned.theta[1] = vec![-0.02, 0.0, 0.01, 0.0, 0.0];
+    let text = map.to_toml();
+    assert!(text.contains("[learned]"), "{text}");
+    assert_eq!(FrequencyMap::parse(&text, "m.toml").unwrap(), map);
+    // Learned on the way there and back.
+    let f = map.learned.log_factor(1, &[0.0, 0.0], &[0.0, 90.0]);
+    assert!((f - (-0.02 + 0.01)).abs() < 1e-12, "{f}");
+    let short = text.replace("[-0.02, 0.0, 0.01, 0.0, 0.0]", "[-0.02, 0.0]");
+    let e = error_of(&short);
+    assert!(e.contains("bad.toml") && e.contains("learned.theta"), "{e}");
+    let nan = text.replace("score_mm = [1.5, 0.25]", "score_mm = [1.5, -1.0]");
+    let e = error_of(&nan);
+    assert!(e.contains("learned.observations.0.score_mm"), "{e}");
+    // A map nothing was learned into has no [learned] table.
+    assert!(!bilinear_map(&[]).to_toml().contains("learned"));
+}
+
 fn error_of(text: &str) -> String {
     FrequencyMap::parse(text, "bad.toml")
         .unwrap_err()

@@ -137,39 +137,16 @@ pub fn run_into(
     on_move: &mut dyn FnMut(usize, &MoveResult),
 ) -> Result<(), ExperimentError> {
     for (i, m) in moves.iter().enumerate() {
-        let raw = measure(rig, m, None, false, setup)?;
-        let mut shaped = Vec::with_capacity(variants.len());
-        for &variant in variants {
-            let policy = Policy {
-                kind: variant.shaper,
-                schedule: variant.schedule,
-                ..*policy
-            };
-            let scheduled = chain_for(map, &m.from_deg, &m.to_deg, &policy)?;
-            let lowest_hz = scheduled
-                .modes
-                .iter()
-                .map(|m| m.freq_hz)
-                .fold(f64::INFINITY, f64::min);
-            let chain = scheduled.shaper;
-            let time_penalty_s = chain.duration();
-            let residual = measure(rig, m, Some(chain), variant.goal_steps, setup)?;
-            let truth = reduction(raw.tip_p2p_mm, residual.tip_p2p_mm);
-            let imu = reduction(raw.imu_tip_p2p_mm, residual.imu_tip_p2p_mm);
-            shaped.push(Shaped {
-                variant,
-                reduction_pct: truth.or(imu),
-                imu_reduction_pct: imu,
-                residual,
-                time_penalty_s,
-                end_period_s: 1.0 / lowest_hz,
-            });
-        }
-        out.push(MoveResult {
+        let mut result = MoveResult {
             motion: m.clone(),
-            raw,
-            shaped,
-        });
+            raw: measure(rig, m, None, false, setup)?,
+            shaped: Vec::with_capacity(variants.len()),
+        };
+        for &variant in variants {
+            let one = shaped_move(rig, map, policy, variant, &result, setup)?;
+            result.shaped.extend(one.shaped);
+        }
+        out.push(result);
         if let Some(last) = out.last() {
             on_move(i, last);
         }
@@ -177,14 +154,142 @@ pub fn run_into(
     Ok(())
 }
 
-fn measure(
+/// `--learn-first`: what the learning moves did to the held-out moves' default shaping.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Learning {
+    /// The learning moves, made before the held-out ones are made again.
+    pub moves: Vec<RandomMove>,
+    /// The held-out mean reduction of the default variant after 0, 1, … learning moves, %.
+    pub held_out_mean_pct: Vec<f64>,
+    /// The largest fall of that mean from one learning move to the next, points (0 if it
+    /// never fell).
+    pub largest_drop_pts: f64,
+    /// The default variant over the held-out moves with the learned map.
+    pub after: Summary,
+    /// The learned frequency factor per held-out move and mode (1: none).
+    pub factors: Vec<Vec<f64>>,
+}
+
+/// Makes `learning` moves with `--learn` on `map` (probes, IMU scores), and after each one the
+/// held-out `moves` again with the default `policy`, against their `raw` residuals.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the experiment's inputs, each its own"
+)]
+pub fn learn_first(
     rig: &mut dyn Rig,
+    map: &mut FrequencyMap,
+    policy: &Policy,
+    setup: &Setup,
+    learning: &[RandomMove],
+    held_out: &[MoveResult],
+    before_pct: f64,
+    on_move: &mut dyn FnMut(usize),
+) -> Result<Learning, ExperimentError> {
+    let variant = Variant {
+        schedule: policy.schedule,
+        shaper: policy.kind,
+        goal_steps: false,
+    };
+    let mut curve = vec![before_pct];
+    let mut last: Vec<MoveResult> = Vec::new();
+    for (i, m) in learning.iter().enumerate() {
+        let scheduled = crate::method::learn::chain(map, &m.from_deg, &m.to_deg, policy)?;
+        let spec = spec_of(m, Some(scheduled.shaper.clone()), false, setup);
+        let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
+        let observation = crate::method::learn::observe(
+            map,
+            &m.from_deg,
+            &m.to_deg,
+            &scheduled,
+            measured.record.residual(),
+            setup.sample_rate_hz,
+        );
+        crate::method::learn::learn(map, observation);
+        last = held_out
+            .iter()
+            .map(|h| shaped_move(rig, map, policy, variant, h, setup))
+            .collect::<Result<_, _>>()?;
+        curve.extend(
+            summarise(&last, &[variant])
+                .first()
+                .map(|s| s.mean_reduction_pct),
+        );
+        on_move(i);
+    }
+    let largest_drop_pts = curve
+        .iter()
+        .zip(curve.iter().skip(1))
+        .map(|(before, after)| before - after)
+        .fold(0.0, f64::max);
+    let factors = held_out
+        .iter()
+        .map(|h| {
+            crate::schedule::chain_for(map, &h.motion.from_deg, &h.motion.to_deg, policy)
+                .map(|s| s.learned_factors)
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(Learning {
+        moves: learning.to_vec(),
+        held_out_mean_pct: curve,
+        largest_drop_pts,
+        after: summarise(&last, &[variant])
+            .pop()
+            .ok_or(ExperimentError::Schedule(
+                crate::schedule::ScheduleError::Empty,
+            ))?,
+        factors,
+    })
+}
+
+/// `held`'s move shaped by `variant` on `map`, against its raw residual.
+fn shaped_move(
+    rig: &mut dyn Rig,
+    map: &FrequencyMap,
+    policy: &Policy,
+    variant: Variant,
+    held: &MoveResult,
+    setup: &Setup,
+) -> Result<MoveResult, ExperimentError> {
+    let m = &held.motion;
+    let policy = Policy {
+        kind: variant.shaper,
+        schedule: variant.schedule,
+        ..*policy
+    };
+    let scheduled = chain_for(map, &m.from_deg, &m.to_deg, &policy)?;
+    let lowest_hz = scheduled
+        .modes
+        .iter()
+        .map(|m| m.freq_hz)
+        .fold(f64::INFINITY, f64::min);
+    let chain = scheduled.shaper;
+    let time_penalty_s = chain.duration();
+    let residual = measure(rig, m, Some(chain), variant.goal_steps, setup)?;
+    let raw = &held.raw;
+    let truth = reduction(raw.tip_p2p_mm, residual.tip_p2p_mm);
+    let imu = reduction(raw.imu_tip_p2p_mm, residual.imu_tip_p2p_mm);
+    Ok(MoveResult {
+        motion: m.clone(),
+        raw: raw.clone(),
+        shaped: vec![Shaped {
+            variant,
+            reduction_pct: truth.or(imu),
+            imu_reduction_pct: imu,
+            residual,
+            time_penalty_s,
+            end_period_s: 1.0 / lowest_hz,
+        }],
+    })
+}
+
+fn spec_of(
     m: &RandomMove,
     shaper: Option<crate::shaping::Shaper>,
     goal_steps: bool,
     setup: &Setup,
-) -> Result<Residual, ExperimentError> {
-    let spec = MoveSpec {
+) -> MoveSpec {
+    MoveSpec {
         from: m.from_deg.iter().map(|d| d.to_radians()).collect(),
         to: m.to_deg.iter().map(|d| d.to_radians()).collect(),
         shaper,
@@ -195,7 +300,17 @@ fn measure(
             vmax_rad_s: crate::method::motion::MAX_VMAX_DEG_S.to_radians(),
             amax_rad_s2: crate::method::motion::MAX_AMAX_DEG_S2.to_radians(),
         }),
-    };
+    }
+}
+
+fn measure(
+    rig: &mut dyn Rig,
+    m: &RandomMove,
+    shaper: Option<crate::shaping::Shaper>,
+    goal_steps: bool,
+    setup: &Setup,
+) -> Result<Residual, ExperimentError> {
+    let spec = spec_of(m, shaper, goal_steps, setup);
     let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
     Ok(measured.residual)
 }

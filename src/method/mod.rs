@@ -4,6 +4,7 @@
 
 pub mod benchmark;
 pub mod experiment;
+pub mod learn;
 pub mod motion;
 pub mod moves;
 pub mod refine;

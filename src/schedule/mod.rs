@@ -34,6 +34,11 @@ pub struct Scheduled {
     pub modes: Vec<ChainMode>,
     /// Why each mode's type was chosen, for `type = "auto"` (empty for a fixed type).
     pub choices: Vec<auto::Choice>,
+    /// Each of `modes`' index among the map's modes.
+    pub map_modes: Vec<usize>,
+    /// Each mode's frequency factor learned from moves ([`crate::map::learned`]), probe
+    /// included; 1 where nothing is learned.
+    pub learned_factors: Vec<f64>,
 }
 
 #[derive(Debug, Error, PartialEq)]
@@ -342,7 +347,31 @@ pub fn chain_for(
     to_deg: &[f64],
     policy: &Policy,
 ) -> Result<Scheduled, ScheduleError> {
+    chain_probed(map, from_deg, to_deg, policy, &[])
+}
+
+/// [`chain_for`] with each map mode's frequency also moved by `probe` (a log factor per map
+/// mode; empty for none): a learning move's ([`crate::map::learned`]). The learned factor
+/// applies where the policy applies corrections.
+pub fn chain_probed(
+    map: &FrequencyMap,
+    from_deg: &[f64],
+    to_deg: &[f64],
+    policy: &Policy,
+    probe: &[f64],
+) -> Result<Scheduled, ScheduleError> {
     let mut indexed = modes_at(map, to_deg, policy)?;
+    let mut learned_factors = Vec::with_capacity(indexed.len());
+    for (k, mode) in &mut indexed {
+        let learned = if policy.corrections {
+            map.learned.log_factor(*k, from_deg, to_deg)
+        } else {
+            0.0
+        };
+        let factor = (learned + probe.get(*k).copied().unwrap_or(0.0)).exp();
+        mode.freq_hz *= factor;
+        learned_factors.push(factor);
+    }
     let choices = match policy.kind {
         ShaperType::Fixed(_) => Vec::new(),
         ShaperType::Auto => {
@@ -360,11 +389,14 @@ pub fn chain_for(
             choices
         }
     };
+    let map_modes: Vec<usize> = indexed.iter().map(|(k, _)| *k).collect();
     let modes: Vec<ChainMode> = indexed.into_iter().map(|(_, m)| m).collect();
     Ok(Scheduled {
         shaper: design_for(map, from_deg, to_deg, policy, &modes)?,
         modes,
         choices,
+        map_modes,
+        learned_factors,
     })
 }
 

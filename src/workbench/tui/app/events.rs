@@ -67,6 +67,7 @@ impl App {
                         match updated {
                             Some(mut updated) => {
                                 updated.corrections = map.corrections.clone();
+                                updated.learned = map.learned.clone();
                                 *map = updated;
                                 self.message = "node re-measured".into();
                                 self.edited(before);

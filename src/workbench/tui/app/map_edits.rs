@@ -56,6 +56,7 @@ impl App {
                 match FrequencyMap::new(map.meta.clone(), nodes) {
                     Ok(mut updated) => {
                         updated.corrections = map.corrections.clone();
+                        updated.learned = map.learned.clone();
                         *map = updated;
                         format!("the {done} finished nodes replace theirs in the map")
                     }

@@ -172,6 +172,7 @@ impl App {
         *slot = Some(found);
         if let Ok(mut updated) = FrequencyMap::new(map.meta.clone(), nodes) {
             updated.corrections = map.corrections.clone();
+            updated.learned = map.learned.clone();
             *map = updated;
             self.message = format!(
                 "mode {} of node ({}) set to {:.3} Hz (picked)",
