@@ -45,6 +45,9 @@ const PRIOR_SD: f64 = 0.05;
 const SCORE_SD: f64 = 0.3;
 /// Huber's threshold, in log score: a window 2.7× off the model counts linearly beyond it.
 const HUBER: f64 = 1.0;
+/// How much better the fit with a correction must explain the scores than the fit without:
+/// χ² at 1 % for five coefficients (the two joints' features and the constant).
+const EVIDENCE: f64 = 15.1;
 
 /// One learning move, as stored in the map file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -156,8 +159,18 @@ impl Learned {
                 continue;
             }
             let old = self.theta[k].clone();
-            let Some(new) = fit(&data, &old) else {
+            let (Some((fitted, with)), Some((_, without))) =
+                (fit(&data, &old, true), fit(&data, &vec![0.0; width], false))
+            else {
                 continue;
+            };
+            // A correction the scores do not call for is none: the fit with θ must explain
+            // them better than the fit without it by more than chance would (a likelihood
+            // ratio against χ² at 1 %, in units of the scores' spread).
+            let new = if (without - with) / (SCORE_SD * SCORE_SD) > EVIDENCE {
+                fitted
+            } else {
+                vec![0.0; width]
             };
             // The largest change of the factor at a move seen so far.
             let change = data
@@ -213,9 +226,10 @@ fn predict(p: &Point, x: &[f64], width: usize) -> (f64, Vec<f64>) {
     (value, grad)
 }
 
-/// Levenberg–Marquardt on the Huber-weighted log scores with the prior on θ, from `theta0`;
-/// θ, or `None` where the fit did not converge to finite numbers.
-fn fit(data: &[Point], theta0: &[f64]) -> Option<Vec<f64>> {
+/// Levenberg–Marquardt on the Huber-weighted log scores with the prior on θ, from `theta0`
+/// (held there unless `theta_free`); θ and the loss, or `None` where the fit did not
+/// converge to finite numbers.
+fn fit(data: &[Point], theta0: &[f64], theta_free: bool) -> Option<(Vec<f64>, f64)> {
     let width = theta0.len();
     let nb = data[0].psi.len();
     let n = width + nb + 1;
@@ -262,6 +276,14 @@ fn fit(data: &[Point], theta0: &[f64]) -> Option<Vec<f64>> {
         for a in 0..width {
             jtj[a][a] += prior * prior;
             jtr[a] -= prior * prior * x[a];
+            if !theta_free {
+                jtr[a] = 0.0;
+                jtj[a].iter_mut().for_each(|v| *v = 0.0);
+                for row in &mut jtj {
+                    row[a] = 0.0;
+                }
+                jtj[a][a] = 1.0;
+            }
         }
         let mut improved = false;
         for _ in 0..10 {
@@ -290,7 +312,7 @@ fn fit(data: &[Point], theta0: &[f64]) -> Option<Vec<f64>> {
         }
     }
     let theta = x[..width].to_vec();
-    theta.iter().all(|t| t.is_finite()).then_some(theta)
+    (theta.iter().all(|t| t.is_finite()) && current.is_finite()).then_some((theta, current))
 }
 
 /// Half the squared residual inside [`HUBER`], linear beyond.
