@@ -396,8 +396,18 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         progress.line("done");
     }
     let speed = (rig.now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
-    // What the move taught, saved before anything else can fail.
-    let learned = match (&moved, learning) {
+    // What the move taught, saved before anything else can fail. A window that lost IMU
+    // samples scores what was filled in: it teaches nothing.
+    let lossy = moved.as_ref().is_ok_and(|m| {
+        m.residual
+            .quality
+            .as_deref()
+            .is_some_and(quell::rig::imu::is_lossy)
+    });
+    if lossy && learning.is_some() {
+        progress.line("the IMU lost samples in the window: nothing learned from this move");
+    }
+    let learned = match (&moved, learning.filter(|_| !lossy)) {
         (Ok(m), Some((mut map, scheduled, policy, path))) => Some(learn_from(
             &mut map,
             &scheduled,
