@@ -29,8 +29,12 @@ pub struct TuiArgs {
     no_map: bool,
     /// Play a recording back in the workbench instead of driving a rig (its own profile unless
     /// --profile is given); moves are not sent anywhere.
-    #[arg(long, value_name = "FILE.mcap")]
+    #[arg(long, value_name = "FILE.mcap", conflicts_with = "learn")]
     replay: Option<PathBuf>,
+    /// Start with learning on (`l` toggles it): each shaped jog move probes the modes, and
+    /// the map learns from its IMU residual (as `quell move --learn`).
+    #[arg(long)]
+    learn: bool,
 }
 
 pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result<(), Failure> {
@@ -53,7 +57,7 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
     let (map, map_path) = start_map(args, &profile, recording.is_some())?;
     // From the rig's opening on, its notes go to the status bar, not over the screen.
     super::notes::hold();
-    let ran = workbench(profile, theme, recording, map, map_path);
+    let ran = workbench(profile, theme, recording, map, map_path, args.learn);
     super::notes::release();
     ran
 }
@@ -65,6 +69,7 @@ fn workbench(
     recording: Option<(&PathBuf, Recording)>,
     map: Option<FrequencyMap>,
     map_path: Option<PathBuf>,
+    learn: bool,
 ) -> Result<(), Failure> {
     let map_warnings: Vec<String> = map
         .as_ref()
@@ -88,6 +93,9 @@ fn workbench(
                 app.message = format!("warning: {}", map_warnings.join("; "));
             }
             app.map_path = map_path;
+            if learn {
+                app.toggle_learning();
+            }
             (app, worker)
         }
         Some((file, recording)) => {

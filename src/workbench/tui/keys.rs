@@ -47,6 +47,7 @@ pub enum Action {
     Pose(usize),
     Home,
     ToggleShaped,
+    ToggleLearn,
     NextShaper,
     Measure,
     Survey,
@@ -181,6 +182,11 @@ pub(crate) const TABLE: &[Entry] = &[
         "s",
         "shaped / raw moves",
         &[bind(Global, &[Char('s')], Action::ToggleShaped)],
+    ),
+    line(
+        "l",
+        "learn from each shaped move (probes its modes, saves the map)",
+        &[bind(Global, &[Char('l')], Action::ToggleLearn)],
     ),
     line(
         "t",

@@ -911,3 +911,63 @@ fn the_jog_panes_chain_follows_the_map_the_target_and_the_shaper_type() {
     app.map = None;
     assert!(app.chain().is_err());
 }
+
+#[test]
+fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("kept.toml");
+    let mut app = app();
+    app.map_path = Some(path.clone());
+    app.event(Event::SurveyDone(Box::new(map())));
+    key(&mut app, KeyCode::Char('l'));
+    assert!(app.learning, "{}", app.message);
+    assert!(screen(&app, 160, 48).contains("learning"));
+    // Enter in the jog pane sends the move to pose A through the learning chain: each mode's
+    // frequency probed by ±3 %.
+    app.focus = Pane::Jog;
+    key(&mut app, KeyCode::Char('a'));
+    key(&mut app, KeyCode::Enter);
+    let shaper = match app.outbox.pop() {
+        Some(crate::workbench::worker::Command::Move {
+            shaper: Some(s), ..
+        }) => s,
+        other => panic!("{other:?}"),
+    };
+    assert_ne!(Some(&shaper), app.chain().ok().map(|c| c.shaper).as_ref());
+    // The worker's outcome of that move teaches the map, which is saved.
+    let p = profile();
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    let to: Vec<f64> = app.jog.target_deg.iter().map(|d| d.to_radians()).collect();
+    let spec = MoveSpec {
+        from: vec![0.0, 0.0],
+        to: to.clone(),
+        shaper: Some(shaper.clone()),
+        window_s: 4.0,
+        control_rate_hz: p.control.rate_hz,
+        limits: None,
+    };
+    let record = execute(&mut rig, &spec).unwrap();
+    let o = outcome(&record, &to, Some(&shaper), &p, rig.sample_rate_hz());
+    app.event(Event::MoveDone(Box::new(o)));
+    assert!(
+        app.message.contains("learned (1 learning moves)"),
+        "{}",
+        app.message
+    );
+    assert_eq!(app.map.as_ref().unwrap().learned.moves, 1);
+    let kept = FrequencyMap::load(&path).unwrap();
+    assert_eq!(kept.learned.observations.len(), 1);
+    assert!(
+        kept.learned.observations[0]
+            .score_mm
+            .iter()
+            .all(|s| *s > 0.0)
+    );
+    // Off again: the next move is the map's own chain, and teaches nothing.
+    key(&mut app, KeyCode::Char('l'));
+    assert!(!app.learning);
+    key(&mut app, KeyCode::Enter);
+    let o = outcome(&record, &to, Some(&shaper), &p, rig.sample_rate_hz());
+    app.event(Event::MoveDone(Box::new(o)));
+    assert_eq!(app.map.as_ref().unwrap().learned.moves, 1);
+}

@@ -175,6 +175,7 @@ impl App {
                 outcome.residual.imu_p2p_mps2
             ),
         };
+        self.learn_from(&outcome);
         self.jog.moved(outcome);
     }
 

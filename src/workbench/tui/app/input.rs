@@ -113,6 +113,7 @@ impl App {
                 );
             }
             Action::ToggleShaped => self.jog.shaped = !self.jog.shaped,
+            Action::ToggleLearn => self.toggle_learning(),
             Action::NextShaper => {
                 let all = crate::schedule::ShaperType::ALL;
                 let i = all.iter().position(|k| *k == self.jog.kind).unwrap_or(0);
@@ -237,16 +238,30 @@ impl App {
 
     /// `Enter` in the jog pane: the move to the target, raw or shaped by the map's chain.
     pub(super) fn send_move(&mut self) {
+        self.learning_move = None;
         let to: Vec<f64> = self.jog.target_deg.iter().map(|d| d.to_radians()).collect();
         if !self.jog.shaped {
             self.outbox.push(Command::Move { to, shaper: None });
             return;
         }
-        match self.chain() {
-            Ok(c) => self.outbox.push(Command::Move {
-                to,
-                shaper: Some(c.shaper),
-            }),
+        let chain = match (self.learning, &self.map) {
+            (true, Some(map)) => crate::method::learn::chain(
+                map,
+                &self.pose_deg,
+                &self.jog.target_deg,
+                &self.jog.policy(&self.profile),
+            )
+            .map_err(|e| e.to_string()),
+            _ => self.chain(),
+        };
+        match chain {
+            Ok(c) => {
+                let shaper = Some(c.shaper.clone());
+                if self.learning {
+                    self.start_learning(c);
+                }
+                self.outbox.push(Command::Move { to, shaper });
+            }
             Err(e) => self.message = format!("cannot shape: {e}"),
         }
     }

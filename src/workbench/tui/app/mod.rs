@@ -14,6 +14,7 @@
 
 mod events;
 mod input;
+mod learning;
 mod map_edits;
 mod spectra;
 
@@ -146,6 +147,10 @@ pub struct App {
     pub ask: Option<Ask>,
     /// Arm motion asks first (a hardware rig).
     pub confirm_motion: bool,
+    /// `l` / `--learn`: each shaped jog move is a learning move ([`crate::map::learned`]).
+    pub learning: bool,
+    /// The learning move under way: its start, target and chain as scheduled.
+    learning_move: Option<(Vec<f64>, Vec<f64>, Scheduled)>,
     /// The terminal's size (columns, rows), as the event loop last saw it.
     pub screen: (u16, u16),
     /// Where spectra are worked out (see [`super::analysis`]).
@@ -218,6 +223,8 @@ impl App {
             undo: Vec::new(),
             ask: None,
             confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
+            learning: false,
+            learning_move: None,
             screen: (u16::MAX, u16::MAX),
             analysis: Analysis::Inline(Analyst::of(&profile)),
             survey_found: Vec::new(),

@@ -53,6 +53,10 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             if app.recording { "● rec " } else { "" },
             Style::default().fg(app.theme.error),
         ),
+        Span::styled(
+            if app.learning { "learning " } else { "" },
+            Style::default().fg(app.theme.ok),
+        ),
         imu_span(app),
         Span::styled(
             app.replay.as_ref().map_or(String::new(), |r| {

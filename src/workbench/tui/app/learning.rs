@@ -1,0 +1,83 @@
+//! `l`: learning from each shaped jog move, as `quell move --learn` does. The move is shaped
+//! with the map's learned factors and a probe; when it is done, its IMU residual teaches the
+//! map, which is saved where the session keeps it.
+
+use super::App;
+use crate::rig::Sample;
+use crate::schedule::Scheduled;
+use crate::workbench::worker::MoveOutcome;
+
+impl App {
+    /// `l` (and `--learn` at the start).
+    pub fn toggle_learning(&mut self) {
+        if self.replay.is_some() {
+            self.message = "a replay makes no moves: nothing to learn from".into();
+            return;
+        }
+        self.learning = !self.learning;
+        self.message = match (self.learning, self.profile.has_imu()) {
+            (true, false) => {
+                self.learning = false;
+                "learning needs the IMU: this rig has none".into()
+            }
+            (true, true) => {
+                let moves = self.map.as_ref().map_or(0, |m| m.learned.moves);
+                format!(
+                    "learning: each shaped move probes the modes and teaches the map ({moves} \
+                     learning moves so far)"
+                )
+            }
+            (false, _) => "learning off".into(),
+        };
+    }
+
+    /// A learning move is sent: kept until it is done.
+    pub(super) fn start_learning(&mut self, scheduled: Scheduled) {
+        self.learning_move = Some((
+            self.pose_deg.clone(),
+            self.jog.target_deg.clone(),
+            scheduled,
+        ));
+    }
+
+    /// A move is done: if it was a learning move, the map learns from its IMU window.
+    pub(super) fn learn_from(&mut self, outcome: &MoveOutcome) {
+        let Some((from, to, scheduled)) = self.learning_move.take() else {
+            return;
+        };
+        if !outcome.shaped || outcome.to_deg.len() != to.len() {
+            return;
+        }
+        if outcome
+            .residual
+            .quality
+            .as_deref()
+            .is_some_and(crate::rig::imu::is_lossy)
+        {
+            self.message += "; the IMU lost samples: nothing learned";
+            return;
+        }
+        let Some(map) = self.map.as_mut() else { return };
+        let rate = self.profile.imu.rate_hz;
+        let [x, y, z] = &outcome.window;
+        let window: Vec<Sample> = x
+            .iter()
+            .zip(y)
+            .zip(z)
+            .enumerate()
+            .map(|(i, ((&x, &y), &z))| Sample {
+                t: i as f64 / rate,
+                accel: [x, y, z],
+                joints: Vec::new(),
+                commanded: Vec::new(),
+                tip: None,
+            })
+            .collect();
+        let observation = crate::method::learn::observe(map, &from, &to, &scheduled, &window, rate);
+        crate::method::learn::learn(map, observation);
+        let moves = map.learned.moves;
+        self.unsaved = true;
+        self.message += &format!("; learned ({moves} learning moves)");
+        self.autosave();
+    }
+}
