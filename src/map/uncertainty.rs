@@ -1,6 +1,7 @@
 //! How sure the map is between its nodes: each node's leave-one-out error (the map read at the
-//! node's pose without that node, against what the node measured), and at any pose the largest
-//! such error among the corners of the grid cell it lies in. A smooth field the interpolation
+//! node's pose without that node, against what the node measured) together with the node's
+//! own fit error (see [`fit_error`]), and at any pose the largest such error among the corners
+//! of the grid cell it lies in. A smooth field the interpolation
 //! follows scores near zero; a node the others do not predict (a fold in the field, a poor
 //! peak) scores high, and so do the poses around it.
 #![allow(
@@ -55,9 +56,10 @@ impl FrequencyMap {
             .collect()
     }
 
-    /// The map's relative frequency uncertainty at `pose_deg`, per mode: the largest
-    /// leave-one-out error among the corners of the grid cell holding the pose (the nearest
-    /// cell outside the grid); `None` where no corner can tell.
+    /// The map's relative frequency uncertainty at `pose_deg`, per mode: the largest error
+    /// among the corners of the grid cell holding the pose (the nearest cell outside the
+    /// grid), each corner's being its leave-one-out error and twice its fit's relative
+    /// standard error added in quadrature; `None` where no corner can tell.
     pub fn uncertainty_at(&self, pose_deg: &[f64]) -> Vec<Option<f64>> {
         let loo = self.leave_one_out();
         let axes = &self.meta.axes_deg;
@@ -85,14 +87,32 @@ impl FrequencyMap {
                 .enumerate()
                 .map(|(j, (b, s))| b[(corner >> j) & 1] * s)
                 .sum();
-            for (w, e) in worst.iter_mut().zip(&loo[index]) {
+            for (k, (w, e)) in worst.iter_mut().zip(&loo[index]).enumerate() {
                 if let Some(e) = e {
-                    *w = Some(w.map_or(*e, |w: f64| w.max(*e)));
+                    let fit = self.nodes[index][k]
+                        .map_or(0.0, |m| 2.0 * fit_error(&m, self.meta.window_s));
+                    let e = e.hypot(fit);
+                    *w = Some(w.map_or(e, |w: f64| w.max(e)));
                 }
             }
         }
         worst
     }
+}
+
+/// A node's frequency as fitted: its relative standard error, by the Cramér–Rao bound for a
+/// sinusoid in white noise seen for `T` seconds with a spectral peak `snr` over the floor,
+/// σ_f = √(12 / snr) / (2π T); `T` is the window, or the mode's decay time 1/(ζω) where that
+/// is shorter (a damped mode is heard for less than the window).
+pub(crate) fn fit_error(mode: &crate::analysis::Mode, window_s: f64) -> f64 {
+    let omega = std::f64::consts::TAU * mode.freq_hz;
+    let heard_s = match mode.damping {
+        Some(zeta) if zeta > 0.0 => window_s.min(1.0 / (zeta * omega)),
+        _ => window_s,
+    };
+    let snr = 10f64.powf(mode.snr_db / 10.0).max(1.0);
+    let sd_hz = (12.0 / snr).sqrt() / (std::f64::consts::TAU * heard_s.max(1e-3));
+    sd_hz / mode.freq_hz.max(1e-9)
 }
 
 #[cfg(test)]
@@ -119,10 +139,27 @@ mod tests {
     }
 
     #[test]
+    fn a_nodes_fit_is_less_sure_with_less_snr_and_more_damping() {
+        let mode = |snr_db, zeta| Mode {
+            freq_hz: 2.0,
+            damping: Some(zeta),
+            amplitude: 1.0,
+            snr_db,
+        };
+        // 40 dB over 4 s at 2 Hz: σ_f = √(12e-4) / (2π · 4) = 1.4 mHz, 0.07 %.
+        let e = fit_error(&mode(40.0, 0.001), 4.0);
+        assert!((e - 12e-4f64.sqrt() / (std::f64::consts::TAU * 4.0) / 2.0).abs() < 1e-12);
+        assert!(fit_error(&mode(20.0, 0.001), 4.0) > 9.0 * e);
+        // ζ = 0.1 at 2 Hz decays in 0.8 s: heard for a fifth of the window.
+        assert!((fit_error(&mode(40.0, 0.1), 4.0) / e - 4.0 / 0.7957).abs() < 0.01);
+    }
+
+    #[test]
     fn a_field_the_interpolation_follows_is_sure_and_a_bump_is_not() {
         let flat = map_of(|a, b| 2.0 + 0.01 * a + 0.005 * b);
         let u = flat.uncertainty_at(&[45.0, 45.0])[0].unwrap();
-        assert!(u < 1e-6, "{u}");
+        // Only the nodes' fit error is left (40 dB, ζ = 0.02 at 2–3.5 Hz: under 0.5 %).
+        assert!(u < 5e-3, "{u}");
         // One node 20 % off the plane: its cell and its neighbours' are unsure, far cells not.
         let bump = map_of(|a, b| {
             let base = 2.0 + 0.01 * a + 0.005 * b;
