@@ -135,53 +135,137 @@ fn parse_color(s: &str, palette: Palette) -> Result<Color, String> {
     t.parse::<Color>().map_err(|_| not_a_colour())
 }
 
-/// The nearest of the 16 ANSI colours (xterm's values).
-fn nearest_16(r: u8, g: u8, b: u8) -> Color {
-    const ANSI: [(Color, [i32; 3]); 16] = [
-        (Color::Black, [0, 0, 0]),
-        (Color::Red, [205, 0, 0]),
-        (Color::Green, [0, 205, 0]),
-        (Color::Yellow, [205, 205, 0]),
-        (Color::Blue, [0, 0, 238]),
-        (Color::Magenta, [205, 0, 205]),
-        (Color::Cyan, [0, 205, 205]),
-        (Color::Gray, [229, 229, 229]),
-        (Color::DarkGray, [127, 127, 127]),
-        (Color::LightRed, [255, 0, 0]),
-        (Color::LightGreen, [0, 255, 0]),
-        (Color::LightYellow, [255, 255, 0]),
-        (Color::LightBlue, [92, 92, 255]),
-        (Color::LightMagenta, [255, 0, 255]),
-        (Color::LightCyan, [0, 255, 255]),
-        (Color::White, [255, 255, 255]),
-    ];
-    let c = [r as i32, g as i32, b as i32];
-    ANSI.iter()
-        .min_by_key(|(_, v)| (0..3).map(|i| (v[i] - c[i]).pow(2)).sum::<i32>())
-        .map_or(Color::Reset, |(color, _)| *color)
+/// The 16 ANSI colours as xterm draws them.
+const ANSI: [(Color, [u8; 3]); 16] = [
+    (Color::Black, [0, 0, 0]),
+    (Color::Red, [205, 0, 0]),
+    (Color::Green, [0, 205, 0]),
+    (Color::Yellow, [205, 205, 0]),
+    (Color::Blue, [0, 0, 238]),
+    (Color::Magenta, [205, 0, 205]),
+    (Color::Cyan, [0, 205, 205]),
+    (Color::Gray, [229, 229, 229]),
+    (Color::DarkGray, [127, 127, 127]),
+    (Color::LightRed, [255, 0, 0]),
+    (Color::LightGreen, [0, 255, 0]),
+    (Color::LightYellow, [255, 255, 0]),
+    (Color::LightBlue, [92, 92, 255]),
+    (Color::LightMagenta, [255, 0, 255]),
+    (Color::LightCyan, [0, 255, 255]),
+    (Color::White, [255, 255, 255]),
+];
+
+/// An sRGB channel (0–255) in linear light.
+fn linear(v: u8) -> f64 {
+    let c = f64::from(v) / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
 }
 
-/// The nearest colour of the xterm 256-colour cube or grey ramp.
-fn nearest_256(r: u8, g: u8, b: u8) -> u8 {
-    let level = |v: u8| -> (u8, i32) {
-        let steps: [i32; 6] = [0, 95, 135, 175, 215, 255];
-        let (i, step) = steps
-            .iter()
-            .enumerate()
-            .min_by_key(|(_, s)| (**s - v as i32).abs())
-            .map_or((0, 0), |(i, s)| (i, *s));
-        (i as u8, step)
+/// A colour in Oklab (Björn Ottosson's perceptual space): distances there follow how different
+/// two colours look, so a pastel green stays a green instead of the grey that is nearest in
+/// plain RGB.
+fn oklab([r, g, b]: [u8; 3]) -> [f64; 3] {
+    let (r, g, b) = (linear(r), linear(g), linear(b));
+    let l = (0.412_221_470_8 * r + 0.536_332_536_3 * g + 0.051_445_992_9 * b).cbrt();
+    let m = (0.211_903_498_2 * r + 0.680_699_545_1 * g + 0.107_396_956_6 * b).cbrt();
+    let s = (0.088_302_461_9 * r + 0.281_718_837_6 * g + 0.629_978_700_5 * b).cbrt();
+    [
+        0.210_454_255_3 * l + 0.793_617_785_0 * m - 0.004_072_046_8 * s,
+        1.977_998_495_1 * l - 2.428_592_205_0 * m + 0.450_593_709_9 * s,
+        0.025_904_037_1 * l + 0.782_771_766_2 * m - 0.808_675_766_0 * s,
+    ]
+}
+
+/// How different two colours look: Euclidean distance in Oklab.
+fn perceptual_distance(a: [u8; 3], b: [u8; 3]) -> f64 {
+    let (a, b) = (oklab(a), oklab(b));
+    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Below this Oklab chroma a colour is a grey.
+const GREY_CHROMA: f64 = 0.04;
+
+/// The ANSI colour that looks nearest, hue first: the 16 colours are four greys and twelve
+/// hues at two fixed brightnesses, so a colour is matched by its hue among the twelve (then by
+/// lightness), a grey among the greys. Nearest in any one space, a dark or pastel green is
+/// nearer the grey a border is drawn in than the ANSI green.
+fn nearest_16(r: u8, g: u8, b: u8) -> Color {
+    let [l, a, bb] = oklab([r, g, b]);
+    let grey = a.hypot(bb) < GREY_CHROMA;
+    let hue = bb.atan2(a);
+    let cost = |rgb: [u8; 3]| -> Option<f64> {
+        let [l2, a2, b2] = oklab(rgb);
+        if (a2.hypot(b2) < GREY_CHROMA) != grey {
+            return None;
+        }
+        let dh = (hue - b2.atan2(a2)).abs();
+        let dh = if grey {
+            0.0
+        } else {
+            dh.min(std::f64::consts::TAU - dh)
+        };
+        Some(dh * dh + 2.0 * (l - l2).powi(2))
     };
-    let ((ri, rv), (gi, gv), (bi, bv)) = (level(r), level(g), level(b));
-    let cube = 16 + 36 * ri + 6 * gi + bi;
-    let cube_err = (rv - r as i32).pow(2) + (gv - g as i32).pow(2) + (bv - b as i32).pow(2);
-    let grey_level = ((r as i32 + g as i32 + b as i32) / 3 - 8).clamp(0, 230) / 10;
-    let gv = 8 + 10 * grey_level;
-    let grey_err = (gv - r as i32).pow(2) + (gv - g as i32).pow(2) + (gv - b as i32).pow(2);
-    if grey_err < cube_err {
-        232 + grey_level as u8
+    ANSI.iter()
+        .filter_map(|(c, rgb)| cost(*rgb).map(|d| (*c, d)))
+        .min_by(|x, y| x.1.total_cmp(&y.1))
+        .map_or(Color::Reset, |(c, _)| c)
+}
+
+/// xterm's RGB for a 256-colour index: the 16 ANSI colours, the 6 × 6 × 6 cube, the grey ramp.
+fn rgb_of_index(i: u8) -> [u8; 3] {
+    const STEPS: [u8; 6] = [0, 95, 135, 175, 215, 255];
+    match i {
+        0..=15 => ANSI[usize::from(i)].1,
+        16..=231 => {
+            let c = usize::from(i - 16);
+            [STEPS[c / 36], STEPS[(c / 6) % 6], STEPS[c % 6]]
+        }
+        _ => {
+            let v = 8 + 10 * (i - 232);
+            [v, v, v]
+        }
+    }
+}
+
+/// The colour of the xterm 256-colour cube or grey ramp that looks nearest (the 16 ANSI
+/// colours are left out: terminals redefine them).
+fn nearest_256(r: u8, g: u8, b: u8) -> u8 {
+    (16..=255u8)
+        .min_by(|&x, &y| {
+            perceptual_distance(rgb_of_index(x), [r, g, b])
+                .total_cmp(&perceptual_distance(rgb_of_index(y), [r, g, b]))
+        })
+        .unwrap_or(16)
+}
+
+/// The RGB a colour is drawn in (xterm's for indexed and named ones); `None` for the
+/// terminal's own default.
+fn rgb_of(color: Color) -> Option<[u8; 3]> {
+    match color {
+        Color::Rgb(r, g, b) => Some([r, g, b]),
+        Color::Indexed(i) => Some(rgb_of_index(i)),
+        Color::Reset => None,
+        named => ANSI.iter().find(|(c, _)| *c == named).map(|(_, v)| *v),
+    }
+}
+
+/// Black or white, whichever reads better on `background` by the WCAG contrast ratio of
+/// their relative luminances (white where the background is the terminal's own).
+pub(crate) fn text_on(background: Color) -> Color {
+    let Some([r, g, b]) = rgb_of(background) else {
+        return Color::White;
+    };
+    let luminance = 0.2126 * linear(r) + 0.7152 * linear(g) + 0.0722 * linear(b);
+    // Contrast with black (L + 0.05) / 0.05 against white's 1.05 / (L + 0.05).
+    if (luminance + 0.05) / 0.05 >= 1.05 / (luminance + 0.05) {
+        Color::Black
     } else {
-        cube
+        Color::White
     }
 }
 
@@ -292,6 +376,55 @@ mod tests {
         }
         let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/themes");
         assert_eq!(std::fs::read_dir(dir).unwrap().count(), BUILTIN.len());
+    }
+
+    #[test]
+    fn colours_map_to_what_looks_nearest_on_16_and_256_colour_terminals() {
+        // The dark theme's pastel green and the light theme's: green, not the grey that plain
+        // RGB distance picks.
+        for green in ["#5fd75f", "#5faf5f", "#87d787"] {
+            let c = parse_color(green, Palette::Ansi16).unwrap();
+            assert!(
+                matches!(c, Color::Green | Color::LightGreen),
+                "{green}: {c:?}"
+            );
+        }
+        assert_eq!(parse_color("#808080", Palette::Ansi16), Ok(Color::DarkGray));
+        assert_eq!(parse_color("#ff5f5f", Palette::Ansi16), Ok(Color::LightRed));
+        // Every cube and grey colour maps onto itself.
+        for i in 16..=255u8 {
+            let [r, g, b] = rgb_of_index(i);
+            assert_eq!(nearest_256(r, g, b), i);
+        }
+    }
+
+    #[test]
+    fn on_16_colours_every_theme_keeps_its_traces_apart_and_off_the_greys() {
+        let greys = [Color::Black, Color::DarkGray, Color::Gray, Color::White];
+        for (name, text) in BUILTIN {
+            let t = Theme::parse(text, name, Palette::Ansi16).unwrap();
+            if t.mono {
+                continue;
+            }
+            let axes = &t.trace[..3];
+            for c in axes.iter().chain([&t.ok, &t.warn, &t.error]) {
+                assert!(!greys.contains(c), "{name}: {c:?} looks like a border");
+            }
+            assert!(
+                axes[0] != axes[1] && axes[1] != axes[2] && axes[0] != axes[2],
+                "{name}: {axes:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn text_on_a_heat_cell_is_chosen_by_its_luminance() {
+        assert_eq!(text_on(Color::Rgb(255, 255, 224)), Color::Black); // pale yellow
+        assert_eq!(text_on(Color::Rgb(0, 0, 95)), Color::White); // dark blue
+        assert_eq!(text_on(Color::Rgb(215, 0, 0)), Color::White); // dark red
+        assert_eq!(text_on(Color::Indexed(226)), Color::Black); // the cube's yellow
+        assert_eq!(text_on(Color::Blue), Color::White);
+        assert_eq!(text_on(Color::Reset), Color::White);
     }
 
     #[test]

@@ -13,7 +13,7 @@ use std::sync::LazyLock;
 use ratatui::Frame;
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
 use ratatui::layout::Rect;
-use ratatui::style::{Color, Modifier, Style};
+use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
@@ -173,7 +173,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                     let bg = app.theme.heat_at(t);
                     Style::default()
                         .bg(bg)
-                        .fg(if t > 0.5 { Color::Black } else { Color::White })
+                        .fg(crate::workbench::theme::text_on(bg))
                 }
                 _ => Style::default().fg(app.theme.text),
             };
