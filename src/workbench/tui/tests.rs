@@ -971,3 +971,32 @@ fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
     app.event(Event::MoveDone(Box::new(o)));
     assert_eq!(app.map.as_ref().unwrap().learned.moves, 1);
 }
+
+#[test]
+fn without_colour_the_axes_and_the_cursor_are_drawn_apart() {
+    let theme = Theme::resolve(Some("mono"), Palette::Indexed256).unwrap();
+    let mut app = App::new(profile(), theme, "simulated flexible arm".into(), None);
+    app.map = Some(map());
+    after_moves(&mut app);
+    let s = screen(&app, 160, 48);
+    // x in Braille, y in dots, z in half blocks; the spectrum's cursor a bar.
+    assert!(s.contains('•'), "{s}");
+    assert!(s.contains('▀') || s.contains('▄'), "{s}");
+    assert!(
+        s.chars().any(|c| ('\u{2800}'..='\u{28FF}').contains(&c)),
+        "{s}"
+    );
+    let colour = screen(&after(app_with_map()), 160, 48);
+    assert!(!colour.contains('•'), "{colour}");
+}
+
+fn app_with_map() -> App {
+    let mut app = app();
+    app.map = Some(map());
+    app
+}
+
+fn after(mut app: App) -> App {
+    after_moves(&mut app);
+    app
+}

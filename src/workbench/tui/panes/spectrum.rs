@@ -227,8 +227,13 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             .graph_type(GraphType::Scatter)
             .style(Style::default().fg(app.theme.warn))
             .data(&view.peaks),
+        // Without colour the cursor is a bar, apart from the peaks' blocks and the curve's dots.
         Dataset::default()
-            .marker(Marker::Braille)
+            .marker(if app.theme.mono {
+                Marker::Bar
+            } else {
+                Marker::Braille
+            })
             .graph_type(GraphType::Line)
             .style(Style::default().fg(app.theme.focus))
             .data(&cursor),

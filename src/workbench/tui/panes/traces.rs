@@ -161,7 +161,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         .map(|(i, ((name, _), data))| {
             Dataset::default()
                 .name(*name)
-                .marker(Marker::Braille)
+                .marker(trace_marker(app.theme.mono, i))
                 .graph_type(GraphType::Line)
                 .style(Style::default().fg(app.theme.trace[i % app.theme.trace.len()]))
                 .data(data)
@@ -197,4 +197,15 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                 .style(Style::default().fg(app.theme.dim)),
         );
     frame.render_widget(chart, area);
+}
+
+/// How trace `i` is drawn: in Braille dots; without colour (mono) each axis in its own
+/// marker, so that x, y and z stay apart.
+fn trace_marker(mono: bool, i: usize) -> Marker {
+    const MONO: [Marker; 3] = [Marker::Braille, Marker::Dot, Marker::HalfBlock];
+    if mono {
+        MONO[i % MONO.len()]
+    } else {
+        Marker::Braille
+    }
 }
