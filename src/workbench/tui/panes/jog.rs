@@ -190,6 +190,37 @@ impl JogPane {
     }
 }
 
+/// Where the move starts, how far each joint goes and how long it takes: the servos' travel
+/// at full speed, and the chain's delay on top when shaped.
+fn from_and_step(app: &App) -> String {
+    let jog = &app.jog;
+    let from: Vec<String> = app.pose_deg.iter().map(|v| format!("{v:.1}°")).collect();
+    let step: Vec<String> = app
+        .pose_deg
+        .iter()
+        .zip(&jog.target_deg)
+        .map(|(a, b)| format!("{:+.1}°", b - a))
+        .collect();
+    let radians = |d: &[f64]| d.iter().map(|v| v.to_radians()).collect::<Vec<_>>();
+    let travel_s = crate::method::motion::Motion::of_move(
+        &radians(&app.pose_deg),
+        &radians(&jog.target_deg),
+        None,
+        true,
+        &crate::rig::JointInfo::of_profile(&app.profile),
+    )
+    .duration_s();
+    let chain = match app.chain() {
+        Ok(c) if jog.shaped => format!(" + {:.2} s shaping", c.shaper.duration()),
+        _ => String::new(),
+    };
+    format!(
+        "from {}  step {}  takes {travel_s:.2} s{chain}",
+        from.join(" "),
+        step.join(" ")
+    )
+}
+
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let jog = &app.jog;
     let dim = Style::default().fg(app.theme.dim);
@@ -227,8 +258,11 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             Span::styled(mode, text),
             Span::styled(SHAPING_HINT.as_str(), dim),
         ]),
+        Line::from(Span::styled(from_and_step(app), dim)),
     ]);
+    // A raw step has no chain to list.
     match app.chain() {
+        _ if !jog.shaped => {}
         Ok(c) => {
             for (k, m) in c.modes.iter().enumerate() {
                 // Auto's choice and what it covers, in short (`quell move` has the reason).
