@@ -209,22 +209,25 @@ fn render(r: &Report) -> String {
             settle(s.raw_median_settle_s),
         ]);
     }
-    let learned = r.learning.as_ref().map_or(String::new(), |l| {
-        let curve = &l.held_out_mean_pct;
-        format!(
-            "after {} learning moves (`move --learn`) on other random targets, {} {} on the \
-             same moves: mean {:.1} % (from {:.1} %), worst {:.1} %, median {:.1} %; the \
-             largest fall after one learning move {:.2} points\n",
-            l.moves.len(),
-            l.after.variant.schedule,
-            l.after.variant.shaper,
-            l.after.mean_reduction_pct,
-            curve.first().copied().unwrap_or(f64::NAN),
-            l.after.worst_reduction_pct,
-            l.after.median_reduction_pct,
-            l.largest_drop_pts
-        )
-    });
+    let learned = r
+        .learning
+        .as_ref()
+        .and_then(|l| l.after.as_ref().map(|after| (l, after)))
+        .map_or(String::new(), |(l, after)| {
+            format!(
+                "after {} learning moves (`move --learn`) on other random targets, {} {} on \
+                 the same moves: mean {:.1} % (from {:.1} %), worst {:.1} %, median {:.1} %; \
+                 the largest fall after one learning move {:.2} points\n",
+                l.moves.len(),
+                after.variant.schedule,
+                after.variant.shaper,
+                after.mean_reduction_pct,
+                l.held_out_mean_pct.first().copied().unwrap_or(f64::NAN),
+                after.worst_reduction_pct,
+                after.median_reduction_pct,
+                l.largest_drop_pts
+            )
+        });
     format!(
         "random moves (seed {}): residual reduction against the raw step (truth where the rig \
          has it, else the IMU)\n{}{learned}zv steps: the paper's ZV with its goals sent as steps (every \

@@ -164,8 +164,9 @@ pub struct Learning {
     /// The largest fall of that mean from one learning move to the next, points (0 if it
     /// never fell).
     pub largest_drop_pts: f64,
-    /// The default variant over the held-out moves with the learned map.
-    pub after: Summary,
+    /// The default variant over the held-out moves with the learned map (none without
+    /// learning moves).
+    pub after: Option<Summary>,
     /// The learned frequency factor per held-out move and mode (1: none).
     pub factors: Vec<Vec<f64>>,
 }
@@ -233,11 +234,7 @@ pub fn learn_first(
         moves: learning.to_vec(),
         held_out_mean_pct: curve,
         largest_drop_pts,
-        after: summarise(&last, &[variant])
-            .pop()
-            .ok_or(ExperimentError::Schedule(
-                crate::schedule::ScheduleError::Empty,
-            ))?,
+        after: summarise(&last, &[variant]).pop().filter(|s| s.moves > 0),
         factors,
     })
 }
