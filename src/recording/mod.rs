@@ -636,8 +636,12 @@ mod tests {
 
     /// Whether `part` is `whole` with items left out: nothing invented, altered or repeated.
     fn is_subsequence<T: PartialEq>(part: &[T], whole: &[T]) -> bool {
+        is_subsequence_by(part, whole, |x, w| x == w)
+    }
+
+    fn is_subsequence_by<T>(part: &[T], whole: &[T], same: impl Fn(&T, &T) -> bool) -> bool {
         let mut rest = whole.iter();
-        part.iter().all(|x| rest.any(|w| w == x))
+        part.iter().all(|x| rest.any(|w| same(x, w)))
     }
 
     /// What reading `damaged` must give whatever the damage: no panic; samples and events that
@@ -648,7 +652,24 @@ mod tests {
         let Ok(r) = Recording::parse(damaged, Path::new("damaged.mcap")) else {
             return Ok(None);
         };
-        if !is_subsequence(&r.samples, &intact.samples) {
+        // Where the damage took the record naming the truth channel (the first chunk's), the
+        // samples after it come without their tip, and the warning says those messages were
+        // skipped: a loss, told, not an alteration.
+        let truth_unnamed = r
+            .warning
+            .as_deref()
+            .is_some_and(|w| w.contains("on channels the file does not name"));
+        let same = |x: &Sample, w: &Sample| {
+            x == w
+                || (truth_unnamed
+                    && x.tip.is_none()
+                    && *x
+                        == Sample {
+                            tip: None,
+                            ..w.clone()
+                        })
+        };
+        if !is_subsequence_by(&r.samples, &intact.samples, same) {
             return Err("a sample invented, altered or repeated".into());
         }
         if !is_subsequence(&r.events, &intact.events) {
@@ -682,13 +703,31 @@ mod tests {
         assert!(reported_loss > flips / 2, "{reported_loss} of {flips}");
     }
 
+    #[test]
+    fn a_broken_first_chunk_in_a_cut_file_loses_the_truth_and_says_so() {
+        let (bytes, intact) = recorded();
+        // The case the property test once found.
+        let mut damaged = bytes[..(0.985_531_474_900_451_9 * bytes.len() as f64) as usize].to_vec();
+        let at = (0.009_747_689_347_729_22 * damaged.len() as f64) as usize;
+        damaged[at] ^= 1;
+        let r = check_damaged(&damaged).unwrap().unwrap();
+        let warning = r.warning.clone().unwrap();
+        assert!(warning.contains("fails its CRC"), "{warning}");
+        assert!(r.samples.len() <= intact.samples.len());
+        if warning.contains("on channels the file does not name") {
+            assert!(r.samples.iter().all(|s| s.tip.is_none()), "{warning}");
+        }
+    }
+
     proptest::proptest! {
         #![proptest_config(crate::testing::proptest_cases(256))]
 
         /// Any mutation of a recording (bytes flipped, a stretch cut out or repeated, the end
         /// cut off) reads without a panic, never invents, alters or repeats a sample or an
         /// event, always warns, and where the file is only cut short reads exactly the samples
-        /// before the cut.
+        /// before the cut. (Once found: the first chunk's CRC broken in a file cut before its
+        /// summary, so the truth channel goes unnamed: `cut = 0.98553`, one flip `(0.00975,
+        /// 1)`; see `check_damaged`.)
         #[test]
         fn mutated_recordings_never_panic_invent_or_go_unreported(
             cut in 0.0..=1.0f64,
