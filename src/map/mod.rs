@@ -274,6 +274,15 @@ impl FrequencyMap {
     }
 
     /// The node at grid index `i` (row-major), per mode.
+    /// This map with other nodes on the same grid (a node re-measured, a peak picked, a
+    /// survey's finished nodes), keeping what refinement and learning found.
+    pub fn with_nodes(&self, nodes: Vec<Vec<Option<Mode>>>) -> Result<Self, BuildError> {
+        let mut updated = Self::new(self.meta.clone(), nodes)?;
+        updated.corrections = self.corrections.clone();
+        updated.learned = self.learned.clone();
+        Ok(updated)
+    }
+
     pub fn node(&self, i: usize) -> &[Option<Mode>] {
         &self.nodes[i]
     }

@@ -61,13 +61,9 @@ impl App {
                             }
                             _ => false,
                         };
-                        let updated = FrequencyMap::new(map.meta.clone(), nodes)
-                            .ok()
-                            .filter(|_| replaced);
+                        let updated = map.with_nodes(nodes).ok().filter(|_| replaced);
                         match updated {
-                            Some(mut updated) => {
-                                updated.corrections = map.corrections.clone();
-                                updated.learned = map.learned.clone();
+                            Some(updated) => {
                                 *map = updated;
                                 self.message = "node re-measured".into();
                                 self.edited(before);

@@ -53,10 +53,8 @@ impl App {
                         nodes[i] = partial.node(i).to_vec();
                     }
                 }
-                match FrequencyMap::new(map.meta.clone(), nodes) {
-                    Ok(mut updated) => {
-                        updated.corrections = map.corrections.clone();
-                        updated.learned = map.learned.clone();
+                match map.with_nodes(nodes) {
+                    Ok(updated) => {
                         *map = updated;
                         format!("the {done} finished nodes replace theirs in the map")
                     }

@@ -170,9 +170,7 @@ impl App {
             return;
         };
         *slot = Some(found);
-        if let Ok(mut updated) = FrequencyMap::new(map.meta.clone(), nodes) {
-            updated.corrections = map.corrections.clone();
-            updated.learned = map.learned.clone();
+        if let Ok(updated) = map.with_nodes(nodes) {
             *map = updated;
             self.message = format!(
                 "mode {} of node ({}) set to {:.3} Hz (picked)",
