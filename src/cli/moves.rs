@@ -413,7 +413,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             &scheduled,
             &policy,
             (&from_deg, &args.to.0),
-            (m.record.residual(), rig.sample_rate_hz()),
+            (&m.record.residual_axes(), rig.sample_rate_hz()),
             &path,
         )),
         _ => None,
@@ -485,13 +485,13 @@ fn learn_from(
     scheduled: &quell::schedule::Scheduled,
     policy: &Policy,
     (from_deg, to_deg): (&[f64], &[f64]),
-    (window, sample_rate_hz): (&[quell::rig::Sample], f64),
+    (window, sample_rate_hz): (&[Vec<f64>; 3], f64),
     path: &std::path::Path,
 ) -> Result<LearnReport, Failure> {
     let observation =
         quell::method::learn::observe(map, from_deg, to_deg, scheduled, window, sample_rate_hz);
     let score_mm = observation.score_mm.clone();
-    quell::method::learn::learn(map, observation);
+    map.learned.learn(observation);
     map.save(path).map_err(|e| {
         Failure::Runtime(anyhow!(
             "cannot save what the move taught into {}: {e}",

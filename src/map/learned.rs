@@ -25,6 +25,7 @@
     reason = "numeric kernel: parameter vectors and Jacobian rows built here to the length they are indexed by"
 )]
 
+use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 /// The probe on each mode's frequency during a learning move (log factor, ≈ ±3 %).
@@ -134,8 +135,10 @@ impl Learned {
         if z & 1 == 0 { PROBE } else { -PROBE }
     }
 
-    /// Adds a learning move and refits each mode, each step bounded by [`MAX_STEP`].
-    pub fn learn(&mut self, observation: Observation, modes: usize) {
+    /// Adds a learning move and refits each mode (as many as the observation has), each step
+    /// bounded by [`MAX_STEP`].
+    pub fn learn(&mut self, observation: Observation) {
+        let modes = observation.score_mm.len();
         self.moves += 1;
         self.observations.push(observation);
         if self.observations.len() > MAX_OBSERVATIONS {
@@ -343,32 +346,16 @@ fn least_squares(a: &[Vec<f64>], b: &[f64], ridge: f64) -> Option<Vec<f64>> {
     solve(ata, atb)
 }
 
-/// Gaussian elimination with partial pivoting; `None` for a singular system.
-fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+/// `a x = b` by LU decomposition (nalgebra's, with partial pivoting); `None` for a singular
+/// system.
+fn solve(a: Vec<Vec<f64>>, b: Vec<f64>) -> Option<Vec<f64>> {
     let n = b.len();
-    for col in 0..n {
-        let pivot = (col..n).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
-        if a[pivot][col].abs() < 1e-300 {
-            return None;
-        }
-        a.swap(col, pivot);
-        b.swap(col, pivot);
-        let (upper, lower) = a.split_at_mut(col + 1);
-        let pivot_row = &upper[col];
-        for (i, row) in lower.iter_mut().enumerate() {
-            let f = row[col] / pivot_row[col];
-            for (x, p) in row[col..].iter_mut().zip(&pivot_row[col..]) {
-                *x -= f * p;
-            }
-            b[col + 1 + i] -= f * b[col];
-        }
-    }
-    let mut x = vec![0.0; n];
-    for row in (0..n).rev() {
-        let s: f64 = (row + 1..n).map(|k| a[row][k] * x[k]).sum();
-        x[row] = (b[row] - s) / a[row][row];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    let x = DMatrix::from_fn(n, n, |i, j| a[i][j])
+        .lu()
+        .solve(&DVector::from_vec(b))?;
+    x.iter()
+        .all(|v| v.is_finite())
+        .then(|| x.iter().copied().collect())
 }
 
 #[cfg(test)]
@@ -415,7 +402,7 @@ mod tests {
         let mut learned = Learned::default();
         for (from, to) in moves(60, 1) {
             let o = observe(&learned, from, to, truth);
-            learned.learn(o, 1);
+            learned.learn(o);
         }
         for (from, to) in moves(20, 99) {
             let got = learned.log_factor(0, &from, &to);
@@ -432,7 +419,7 @@ mod tests {
         let mut learned = Learned::default();
         for (from, to) in moves(30, 3) {
             let o = observe(&learned, from, to, |_, _| 0.0);
-            learned.learn(o, 1);
+            learned.learn(o);
         }
         let probe = [([10.0, 10.0], [80.0, 60.0]), ([50.0, 70.0], [20.0, 5.0])];
         for (from, to) in probe {
@@ -444,7 +431,7 @@ mod tests {
             .collect();
         let mut wild = observe(&learned, [10.0, 10.0], [80.0, 60.0], |_, _| 0.0);
         wild.score_mm[0] *= 1e4; // a window ruined by a knock on the arm
-        learned.learn(wild, 1);
+        learned.learn(wild);
         for ((f, t), b) in probe.iter().zip(before) {
             assert!((learned.log_factor(0, f, t) - b).abs() <= MAX_STEP + 1e-12);
         }

@@ -202,16 +202,13 @@ fn corrections_apply_near_their_pose_and_fade() {
 #[test]
 fn what_moves_taught_survives_a_round_trip_and_a_bad_model_is_named() {
     let mut map = bilinear_map(&[]);
-    map.learned.learn(
-        crate::map::learned::Observation {
-            from_deg: vec![10.0, 20.0],
-            to_deg: vec![70.0, 40.0],
-            shaped_log_factor: vec![0.03, -0.03],
-            score_mm: vec![1.5, 0.25],
-            order: vec![1.0, 0.5],
-        },
-        2,
-    );
+    map.learned.learn(crate::map::learned::Observation {
+        from_deg: vec![10.0, 20.0],
+        to_deg: vec![70.0, 40.0],
+        shaped_log_factor: vec![0.03, -0.03],
+        score_mm: vec![1.5, 0.25],
+        order: vec![1.0, 0.5],
+    });
     map.learned.theta[1] = vec![-0.02, 0.0, 0.01, 0.0, 0.0];
     let text = map.to_toml();
     assert!(text.contains("[learned]"), "{text}");

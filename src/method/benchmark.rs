@@ -203,10 +203,10 @@ pub fn learn_first(
             &m.from_deg,
             &m.to_deg,
             &scheduled,
-            measured.record.residual(),
+            &measured.record.residual_axes(),
             setup.sample_rate_hz,
         );
-        crate::method::learn::learn(map, observation);
+        map.learned.learn(observation);
         last = held_out
             .iter()
             .map(|h| shaped_move(rig, map, policy, variant, h, setup))

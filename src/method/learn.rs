@@ -4,8 +4,7 @@
 
 use crate::map::FrequencyMap;
 use crate::map::learned::Observation;
-use crate::method::refine::imu_score_mm;
-use crate::rig::Sample;
+use crate::method::refine::band_scores_mm;
 use crate::schedule::{Policy, ScheduleError, Scheduled, chain_probed};
 use crate::shaping::ShaperKind;
 
@@ -33,13 +32,14 @@ fn order(kind: ShaperKind) -> f64 {
     }
 }
 
-/// What a learning move shaped by `scheduled` teaches, from the IMU's residual `window`.
+/// What a learning move shaped by `scheduled` teaches, from the IMU's residual window (its
+/// x, y, z accelerations, `axes`).
 pub fn observe(
     map: &FrequencyMap,
     from_deg: &[f64],
     to_deg: &[f64],
     scheduled: &Scheduled,
-    window: &[Sample],
+    axes: &[Vec<f64>; 3],
     sample_rate_hz: f64,
 ) -> Observation {
     let modes = map.meta.modes;
@@ -50,11 +50,25 @@ pub fn observe(
         score_mm: vec![0.0; modes],
         order: vec![0.0; modes],
     };
-    for ((&k, mode), &factor) in scheduled
+    // Each band is centred where the arm rings: the map's frequency, without the factor.
+    let bands: Vec<(f64, f64)> = scheduled
+        .modes
+        .iter()
+        .zip(&scheduled.learned_factors)
+        .map(|(mode, factor)| {
+            let ringing_hz = mode.freq_hz / factor;
+            (ringing_hz / BAND_RATIO, ringing_hz * BAND_RATIO)
+        })
+        .collect();
+    let n = axes.iter().map(Vec::len).min().unwrap_or(0);
+    let accel = |i: usize| axes.each_ref().map(|a| a.get(i).copied().unwrap_or(0.0));
+    let scores = band_scores_mm(n, accel, sample_rate_hz, &bands);
+    for (((&k, mode), &factor), s) in scheduled
         .map_modes
         .iter()
         .zip(&scheduled.modes)
         .zip(&scheduled.learned_factors)
+        .zip(scores)
     {
         let (Some(u), Some(score), Some(c)) = (
             o.shaped_log_factor.get_mut(k),
@@ -63,13 +77,6 @@ pub fn observe(
         ) else {
             continue;
         };
-        // The band is centred where the arm rings, the map's frequency.
-        let ringing_hz = mode.freq_hz / factor;
-        let s = imu_score_mm(
-            window,
-            sample_rate_hz,
-            (ringing_hz / BAND_RATIO, ringing_hz * BAND_RATIO),
-        );
         if s.is_finite() && s > 0.0 {
             *u = factor.ln();
             *score = s;
@@ -77,10 +84,4 @@ pub fn observe(
         }
     }
     o
-}
-
-/// Learns from one move: adds its observation to the map's model and refits it.
-pub fn learn(map: &mut FrequencyMap, observation: Observation) {
-    let modes = map.meta.modes;
-    map.learned.learn(observation, modes);
 }

@@ -102,6 +102,11 @@ impl MoveRecord {
         self.residual_after(0.0)
     }
 
+    /// The residual window's IMU x, y and z accelerations.
+    pub fn residual_axes(&self) -> [Vec<f64>; 3] {
+        [0, 1, 2].map(|c| self.residual().iter().map(|s| s.accel[c]).collect())
+    }
+
     /// The residual window's samples from `skip_s` after the command ended.
     pub(crate) fn residual_after(&self, skip_s: f64) -> &[Sample] {
         let first = self

@@ -54,9 +54,19 @@ pub struct Refined {
 /// leakage of the record's ends local: weighted by 1/ω⁴, leakage to low frequencies would rule
 /// the score.)
 pub(crate) fn imu_score_mm(window: &[Sample], sample_rate_hz: f64, band: (f64, f64)) -> f64 {
-    let n = window.len();
+    band_scores_mm(window.len(), |i| window[i].accel, sample_rate_hz, &[band])[0]
+}
+
+/// [`imu_score_mm`] of a window's `n` accelerations (`accel(i)`, the three axes of sample i)
+/// in each of `bands`, from one spectrum per axis.
+pub(crate) fn band_scores_mm(
+    n: usize,
+    accel: impl Fn(usize) -> [f64; 3],
+    sample_rate_hz: f64,
+    bands: &[(f64, f64)],
+) -> Vec<f64> {
     if n < 16 {
-        return f64::INFINITY;
+        return vec![f64::INFINITY; bands.len()];
     }
     let hann: Vec<f64> = (0..n)
         .map(|i| 0.5 - 0.5 * (std::f64::consts::TAU * i as f64 / (n - 1) as f64).cos())
@@ -64,27 +74,29 @@ pub(crate) fn imu_score_mm(window: &[Sample], sample_rate_hz: f64, band: (f64, f
     let hann_power: f64 = hann.iter().map(|w| w * w).sum();
     let mut planner = RealFftPlanner::<f64>::new();
     let fft = planner.plan_fft_forward(n);
-    let mut power = 0.0;
+    let mut power = vec![0.0; bands.len()];
     for axis in 0..3 {
-        let mean = window.iter().map(|s| s.accel[axis]).sum::<f64>() / n as f64;
-        let mut x: Vec<f64> = window
-            .iter()
+        let mean = (0..n).map(|i| accel(i)[axis]).sum::<f64>() / n as f64;
+        let mut x: Vec<f64> = (0..n)
             .zip(&hann)
-            .map(|(s, w)| (s.accel[axis] - mean) * w)
+            .map(|(i, w)| (accel(i)[axis] - mean) * w)
             .collect();
         let mut spectrum = fft.make_output_vec();
         if fft.process(&mut x, &mut spectrum).is_err() {
-            return f64::INFINITY;
+            return vec![f64::INFINITY; bands.len()];
         }
         for (k, c) in spectrum.iter().enumerate().skip(1) {
             let f = k as f64 * sample_rate_hz / n as f64;
-            if (band.0..=band.1).contains(&f) {
-                let omega2 = (std::f64::consts::TAU * f).powi(2);
-                power += 2.0 * c.norm_sqr() / (n as f64 * hann_power) / (omega2 * omega2);
+            let omega2 = (std::f64::consts::TAU * f).powi(2);
+            let p = 2.0 * c.norm_sqr() / (n as f64 * hann_power) / (omega2 * omega2);
+            for (sum, band) in power.iter_mut().zip(bands) {
+                if (band.0..=band.1).contains(&f) {
+                    *sum += p;
+                }
             }
         }
     }
-    1e3 * power.sqrt()
+    power.iter().map(|p| 1e3 * p.sqrt()).collect()
 }
 
 /// Per mode (log frequency factor, k0): the search's coordinates.

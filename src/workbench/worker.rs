@@ -609,8 +609,7 @@ fn outcome_of(
     to: &[f64],
     shaper: Option<&Shaper>,
 ) -> MoveOutcome {
-    let window: [Vec<f64>; 3] =
-        [0, 1, 2].map(|c| record.residual().iter().map(|s| s.accel[c]).collect());
+    let window = record.residual_axes();
     MoveOutcome {
         to_deg: to.iter().map(|r| r.to_degrees()).collect(),
         shaped: shaper.is_some(),

@@ -3,7 +3,6 @@
 //! map, which is saved where the session keeps it.
 
 use super::App;
-use crate::rig::Sample;
 use crate::schedule::Scheduled;
 use crate::workbench::worker::MoveOutcome;
 
@@ -59,22 +58,9 @@ impl App {
         }
         let Some(map) = self.map.as_mut() else { return };
         let rate = self.profile.imu.rate_hz;
-        let [x, y, z] = &outcome.window;
-        let window: Vec<Sample> = x
-            .iter()
-            .zip(y)
-            .zip(z)
-            .enumerate()
-            .map(|(i, ((&x, &y), &z))| Sample {
-                t: i as f64 / rate,
-                accel: [x, y, z],
-                joints: Vec::new(),
-                commanded: Vec::new(),
-                tip: None,
-            })
-            .collect();
-        let observation = crate::method::learn::observe(map, &from, &to, &scheduled, &window, rate);
-        crate::method::learn::learn(map, observation);
+        let observation =
+            crate::method::learn::observe(map, &from, &to, &scheduled, &outcome.window, rate);
+        map.learned.learn(observation);
         let moves = map.learned.moves;
         self.unsaved = true;
         self.message += &format!("; learned ({moves} learning moves)");
