@@ -180,9 +180,8 @@ fn oklab([r, g, b]: [u8; 3]) -> [f64; 3] {
     ]
 }
 
-/// How different two colours look: Euclidean distance in Oklab.
-fn perceptual_distance(a: [u8; 3], b: [u8; 3]) -> f64 {
-    let (a, b) = (oklab(a), oklab(b));
+/// How different two colours (in Oklab) look: their Euclidean distance.
+fn perceptual_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
 }
 
@@ -235,12 +234,11 @@ fn rgb_of_index(i: u8) -> [u8; 3] {
 /// The colour of the xterm 256-colour cube or grey ramp that looks nearest (the 16 ANSI
 /// colours are left out: terminals redefine them).
 fn nearest_256(r: u8, g: u8, b: u8) -> u8 {
+    let target = oklab([r, g, b]);
     (16..=255u8)
-        .min_by(|&x, &y| {
-            perceptual_distance(rgb_of_index(x), [r, g, b])
-                .total_cmp(&perceptual_distance(rgb_of_index(y), [r, g, b]))
-        })
-        .unwrap_or(16)
+        .map(|i| (i, perceptual_distance(oklab(rgb_of_index(i)), target)))
+        .min_by(|x, y| x.1.total_cmp(&y.1))
+        .map_or(16, |(i, _)| i)
 }
 
 /// The RGB a colour is drawn in (xterm's for indexed and named ones); `None` for the
