@@ -74,13 +74,19 @@ fn imu_reductions_on_the_hardware_path_match_the_simulators_truth() {
         std::thread::sleep(Duration::from_millis(10));
     }
     // bench-sim as shipped (its arm's link lengths included), on this run's ports, with a
-    // patient status timeout: a loaded machine answering late is no measuring error.
+    // patient status timeout and Bus Watchdog: a loaded machine answering late, or a test
+    // process descheduled for 166 ms (it happened on CI), is no measuring error. The watchdog
+    // itself is tested in hardware_pty and hardware_safety.
     let text = std::fs::read_to_string(Path::new("profiles/bench-sim.toml")).unwrap();
     assert!(text.contains("link_lengths_m"), "bench-sim states its arm");
     let text = text
         .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
         .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")))
-        .replacen("baud = 1000000\n", "baud = 1000000\ntimeout_ms = 250\n", 1);
+        .replacen(
+            "baud = 1000000\n",
+            "baud = 1000000\ntimeout_ms = 250\nwatchdog_ms = 500\n",
+            1,
+        );
     let profile = emu.path("bench-sim.toml");
     std::fs::write(&profile, text).unwrap();
     let hardware = emu

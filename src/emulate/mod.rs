@@ -208,6 +208,26 @@ impl Emulator {
 
     /// Moves the servos on to now: faults that come due, the watchdogs, motion.
     pub fn step(&mut self) {
+        self.watch();
+        self.advance();
+    }
+
+    /// Judges every servo's Bus Watchdog now.
+    fn watch(&mut self) {
+        let now = self.now();
+        let mut tripped = Vec::new();
+        for s in &mut self.servos {
+            if s.watch(now) {
+                tripped.push(s.id());
+            }
+        }
+        for id in tripped {
+            self.log(serde_json::json!({"t": now, "event": "watchdog_trip", "id": id}));
+        }
+    }
+
+    /// Moves the servos on to now: faults that come due, motion.
+    fn advance(&mut self) {
         let now = self.now();
         let dt = now - self.last_step;
         self.last_step = now;
@@ -227,17 +247,11 @@ impl Emulator {
                 self.log(serde_json::json!({"t": now, "event": "fault", "id": f.id, "kind": kind}));
             }
         }
-        let mut tripped = Vec::new();
         for s in &mut self.servos {
-            if s.step(now, dt) {
-                tripped.push(s.id());
-            }
+            s.advance(now, dt);
         }
         if let Some(sim) = &mut self.sim {
             sim.step(&mut self.servos, now);
-        }
-        for id in tripped {
-            self.log(serde_json::json!({"t": now, "event": "watchdog_trip", "id": id}));
         }
     }
 
@@ -278,21 +292,29 @@ impl Emulator {
                 Duration::from_secs_f64((due - now - SPIN_S).max(0.0)).min(POLL)
             });
             let n = pty.read(&mut buf, wait)?;
-            self.step();
             if n > 0 {
                 if self.echo {
                     pty.write(&buf[..n])?;
                 }
-                parser.push(&buf[..n]);
                 self.host_baud = pty.client_baud();
-                while let Some(parsed) = parser.next_packet() {
-                    let arrived = self.now();
-                    let replies = self.handle(parsed);
-                    self.schedule(arrived, parser.last_len(), replies);
-                }
             }
+            self.take_in(&mut parser, &buf[..n]);
         }
         Ok(())
+    }
+
+    /// Moves on to now and answers the instructions in `bytes` (what one read brought). The
+    /// watchdogs are judged after they are heard: bytes that waited in the pty while this
+    /// process was descheduled came on time, and a real servo would have heard them then.
+    fn take_in(&mut self, parser: &mut Parser, bytes: &[u8]) {
+        self.advance();
+        parser.push(bytes);
+        while let Some(parsed) = parser.next_packet() {
+            let arrived = self.now();
+            let replies = self.handle(parsed);
+            self.schedule(arrived, parser.last_len(), replies);
+        }
+        self.watch();
     }
 
     /// Writes the replies whose time has come. One due within [`SPIN_S`] is waited for

@@ -637,17 +637,28 @@ impl VirtualServo {
 
     /// Lets `dt` seconds pass at emulator time `now`; true when the watchdog tripped now.
     pub fn step(&mut self, now: f64, dt: f64) -> bool {
-        let mut tripped = false;
+        let tripped = self.watch(now);
+        self.advance(now, dt);
+        tripped
+    }
+
+    /// Judges the Bus Watchdog at `now`; true when it tripped now.
+    pub fn watch(&mut self, now: f64) -> bool {
         let wd = self.watchdog();
-        if self.torque_on() && wd > 0 && now - self.last_heard > f64::from(wd) * 0.020 {
-            // Stop where it is; goals are locked until 0 is written.
-            self.table[usize::from(addr::BUS_WATCHDOG)] = 0xFF;
-            self.set(addr::GOAL_POSITION, self.position.round() as i64);
-            self.trajectory = self.position;
-            self.trajectory_velocity = 0.0;
-            self.profile_ongoing = false;
-            tripped = true;
+        if !(self.torque_on() && wd > 0 && now - self.last_heard > f64::from(wd) * 0.020) {
+            return false;
         }
+        // Stop where it is; goals are locked until 0 is written.
+        self.table[usize::from(addr::BUS_WATCHDOG)] = 0xFF;
+        self.set(addr::GOAL_POSITION, self.position.round() as i64);
+        self.trajectory = self.position;
+        self.trajectory_velocity = 0.0;
+        self.profile_ongoing = false;
+        true
+    }
+
+    /// Lets `dt` seconds of motion pass, up to emulator time `now`.
+    pub fn advance(&mut self, now: f64, dt: f64) {
         if dt > 0.0 {
             self.advance_trajectory(dt);
             self.velocity = if self.moved_from_outside {
@@ -662,7 +673,6 @@ impl VirtualServo {
             ((now * 1000.0) as i64).rem_euclid(32768),
         );
         self.sync_present();
-        tripped
     }
 
     /// The profile generator, and an ideal motor following it.

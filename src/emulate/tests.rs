@@ -278,3 +278,37 @@ proptest::proptest! {
         }
     }
 }
+
+/// A Write of `data` at `address` to `id`, as the host puts it on the wire.
+fn write_packet(id: u8, address: u16, data: &[u8]) -> Vec<u8> {
+    let mut params = address.to_le_bytes().to_vec();
+    params.extend_from_slice(data);
+    crate::rig::dynamixel::status::encode(id, instruction_id::WRITE, &params)
+}
+
+#[test]
+fn goals_that_waited_in_the_pty_while_the_emulator_slept_feed_the_watchdog() {
+    let mut emu = bus(&[]);
+    let mut parser = Parser::default();
+    let arm = [
+        write_packet(1, addr::TORQUE_ENABLE, &[1]),
+        write_packet(1, addr::BUS_WATCHDOG, &[5]), // 100 ms
+    ]
+    .concat();
+    emu.take_in(&mut parser, &arm);
+    // The emulator is descheduled for 150 ms; the host's goal came on time and waited.
+    std::thread::sleep(Duration::from_millis(150));
+    emu.take_in(
+        &mut parser,
+        &write_packet(1, addr::GOAL_POSITION, &2100i32.to_le_bytes()),
+    );
+    assert_eq!(
+        emu.servos[0].watchdog(),
+        5,
+        "a goal that was read is a goal heard"
+    );
+    // Nothing for longer than the watchdog allows, and it trips.
+    std::thread::sleep(Duration::from_millis(150));
+    emu.take_in(&mut parser, &[]);
+    assert_eq!(emu.servos[0].watchdog(), -1);
+}
