@@ -65,6 +65,7 @@ pub enum Action {
     MapMeasure,
     OpenNodeWindow,
     MapMode,
+    MapLayer,
     ShowJoints,
     LongerWindow,
     ShorterWindow,
@@ -294,6 +295,11 @@ pub(crate) const TABLE: &[Entry] = &[
         "Map: f",
         "show mode 1 / mode 2",
         &[bind(Scope::Pane(Map), &[Char('f')], Action::MapMode)],
+    ),
+    line(
+        "Map: v",
+        "layer: frequency, damping ζ, SNR, uncertainty",
+        &[bind(Scope::Pane(Map), &[Char('v')], Action::MapLayer)],
     ),
     line(
         "IMU: j",

@@ -134,7 +134,8 @@ fn a_survey_in_progress() {
     let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
     let mut events = Vec::new();
     let mut short = plan.clone();
-    short.grid_deg = vec![vec![0.0, 30.0], vec![0.0]];
+    // The first two nodes of the 4 × 4 grid (row-major, joint 2 fastest).
+    short.grid_deg = vec![vec![0.0], vec![0.0, 30.0]];
     run(&mut rig, &short, |n| events.push(n.clone())).unwrap();
     for mut n in events {
         n.total = 16;
@@ -999,4 +1000,146 @@ fn app_with_map() -> App {
 fn after(mut app: App) -> App {
     after_moves(&mut app);
     app
+}
+
+/// The frame with its styles: the text, then one letter per cell naming its style, then what
+/// each letter is (foreground / background / modifiers), so that a snapshot shows colours.
+fn styled(app: &App, width: u16, height: u16) -> String {
+    let mut terminal = Terminal::new(TestBackend::new(width, height)).unwrap();
+    terminal.draw(|f| render(app, f)).unwrap();
+    let buf = terminal.backend().buffer();
+    let mut styles: Vec<String> = Vec::new();
+    let mut text = String::new();
+    let mut keys = String::new();
+    const LETTERS: &str = ".abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789";
+    for y in 0..height {
+        for x in 0..width {
+            let cell = &buf[(x, y)];
+            text.push_str(cell.symbol());
+            let style = format!("{:?}/{:?}/{:?}", cell.fg, cell.bg, cell.modifier);
+            let at = styles.iter().position(|s| *s == style).unwrap_or_else(|| {
+                styles.push(style);
+                styles.len() - 1
+            });
+            keys.push(LETTERS.chars().nth(at).unwrap_or('#'));
+        }
+        text.push('\n');
+        keys.push('\n');
+    }
+    let legend: Vec<String> = styles
+        .iter()
+        .enumerate()
+        .map(|(i, s)| format!("{} {s}", LETTERS.chars().nth(i).unwrap_or('#')))
+        .collect();
+    format!("{text}\n{keys}\n{}\n", legend.join("\n"))
+}
+
+/// The profile's own 4 × 4 survey of the simulated arm (seeded).
+fn map_4x4() -> FrequencyMap {
+    static MAP: std::sync::LazyLock<FrequencyMap> = std::sync::LazyLock::new(|| {
+        let p = profile();
+        let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+        run(&mut rig, &SurveyPlan::from_profile(&p, None), |_| {})
+            .unwrap()
+            .map
+    });
+    MAP.clone()
+}
+
+/// The map pane over the 4 × 4 map, with the arm home, the jog target at C and the node
+/// (30°, 60°) selected.
+fn heatmap_app(theme: &str, palette: Palette) -> App {
+    let theme = Theme::resolve(Some(theme), palette).unwrap();
+    let mut app = App::new(
+        profile(),
+        theme,
+        "simulated flexible arm".into(),
+        Some(map_4x4()),
+    );
+    app.focus = Pane::Map;
+    app.heatmap.cursor = vec![1, 2];
+    key(&mut app, KeyCode::Char('c'));
+    app.focus = Pane::Map;
+    app
+}
+
+#[test]
+fn the_heatmap_draws_the_interpolated_map_with_every_pose_where_it_is() {
+    let app = heatmap_app("dark", Palette::Indexed256);
+    let big = screen(&app, 160, 48);
+    insta::assert_snapshot!("heatmap_160x48", big);
+    let small = screen(&app, 80, 24);
+    insta::assert_snapshot!("heatmap_80x24", small);
+    // A at (45°, 45°), half-way between the nodes at 30° and 60° on both joints: its row is
+    // none of the nodes' (no `+` on it) and it sits mid-way between two node columns.
+    let rows: Vec<&str> = small.lines().collect();
+    let a_row = rows.iter().position(|l| l.contains('A')).unwrap();
+    assert!(!rows[a_row].contains('+'), "{}", rows[a_row]);
+    let col = |line: &str, c: char| line.chars().position(|x| x == c).unwrap();
+    let a = col(rows[a_row], 'A');
+    let nodes: Vec<usize> = rows[2]
+        .chars()
+        .enumerate()
+        .filter(|x| x.1 == '+')
+        .map(|x| x.0)
+        .collect();
+    assert_eq!(nodes.len(), 4, "{}", rows[2]);
+    assert!(
+        rows[a_row].contains('·'),
+        "the path to C runs past A: {}",
+        rows[a_row]
+    );
+    assert!(
+        a.abs_diff((nodes[1] + nodes[2]) / 2) <= 1,
+        "A at {a}, nodes at {nodes:?}"
+    );
+    // Half blocks: the surface, not a table.
+    assert!(small.matches('▀').count() > 500, "{small}");
+    // The selected node's readout, the joints' names and the colour bar's ends.
+    assert!(small.contains("node (30°, 60°): "), "{small}");
+    assert_eq!(
+        small.matches('◆').count(),
+        2,
+        "the selected node and the legend: {small}"
+    );
+    assert!(small.contains("→ shoulder (joint 1, °)"), "{small}");
+}
+
+#[test]
+fn every_theme_colours_the_heatmap_in_16_and_256_colours() {
+    for theme in ["dark", "light", "high-contrast"] {
+        for (palette, name) in [(Palette::Ansi16, "16"), (Palette::Indexed256, "256")] {
+            let app = heatmap_app(theme, palette);
+            insta::assert_snapshot!(format!("heatmap_{theme}_{name}"), styled(&app, 80, 24));
+        }
+    }
+    let app = heatmap_app("mono", Palette::Indexed256);
+    let mono = styled(&app, 80, 24);
+    // No colour at all: values by shade.
+    assert!(mono.contains('▒') || mono.contains('▓'), "{mono}");
+    insta::assert_snapshot!("heatmap_mono", mono);
+}
+
+#[test]
+fn a_survey_fills_the_heatmap_node_by_node() {
+    let mut app = app();
+    let p = profile();
+    let plan = SurveyPlan::from_profile(&p, None);
+    app.event(Event::Busy("survey".into()));
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    let mut short = plan.clone();
+    short.grid_deg = vec![vec![0.0], vec![0.0, 30.0, 60.0, 90.0]];
+    let mut events = Vec::new();
+    run(&mut rig, &short, |n| events.push(n.clone())).unwrap();
+    app.focus = Pane::Map;
+    let mut blocks = Vec::new();
+    for mut n in events {
+        n.total = 16;
+        app.event(Event::SurveyNode(n));
+        let s = screen(&app, 80, 24);
+        blocks.push(s.matches('▀').count() + s.matches('▄').count());
+    }
+    // Each node measured colours its own part of the pane, and only that.
+    assert!(blocks.windows(2).all(|w| w[1] > w[0]), "{blocks:?}");
+    assert!(blocks[0] > 0, "{blocks:?}");
 }

@@ -232,6 +232,12 @@ impl App {
         }
     }
 
+    /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
+    /// reached yet; empty when none runs).
+    pub fn survey_found(&self) -> &[Option<Vec<Mode>>] {
+        &self.survey_found
+    }
+
     /// Takes one sample into the traces (allocation-free).
     pub fn sample(&mut self, s: &Sample) {
         self.traces.sample(s);

@@ -172,6 +172,7 @@ impl App {
         *slot = Some(found);
         if let Ok(updated) = map.with_nodes(nodes) {
             *map = updated;
+            self.heatmap.picked.push((index, mode, found.freq_hz));
             self.message = format!(
                 "mode {} of node ({}) set to {:.3} Hz (picked)",
                 mode + 1,
