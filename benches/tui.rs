@@ -1,9 +1,13 @@
-//! Speed targets: a full 160 × 48 frame with live traces and a spectrum rendered in < 1 ms; the
-//! state update per IMU sample allocation-free (see the Trace test) and cheap.
+//! Speed targets: a full 160 × 48 frame with live traces, a spectrum and the heatmap of a
+//! 4 × 4 map rendered in < 1 ms; the heatmap's cells sampled afresh (after a map edit) in a
+//! few ms at most; the state update per IMU sample allocation-free (see the Trace test) and
+//! cheap.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use quell::method::moves::{MoveSpec, execute};
+use quell::method::survey::{SurveyPlan, run};
+use quell::workbench::tui::panes::heatmap::raster::{self, Layer, Source};
 use quell::profile::Profile;
 use quell::rig::sim::SimRig;
 use quell::rig::{Pace, Rig};
@@ -18,13 +22,16 @@ use std::hint::black_box;
 fn workbench() -> (App, Vec<quell::rig::Sample>) {
     let profile = Profile::resolve(Some("sim")).unwrap();
     let theme = Theme::resolve(Some("dark"), Palette::TrueColor).unwrap();
+    let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+    let map = run(&mut rig, &SurveyPlan::from_profile(&profile, None), |_| {})
+        .unwrap()
+        .map;
     let mut app = App::new(
         profile.clone(),
         theme,
         "simulated flexible arm".into(),
-        None,
+        Some(map),
     );
-    let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
     let to = vec![0.8, 0.8];
     let spec = MoveSpec {
         from: vec![0.0, 0.0],
@@ -49,11 +56,23 @@ fn workbench() -> (App, Vec<quell::rig::Sample>) {
 fn frame(c: &mut Criterion) {
     let (app, samples) = workbench();
     let mut terminal = Terminal::new(TestBackend::new(160, 48)).unwrap();
-    c.bench_function("render a 160x48 frame (10 s of traces, a spectrum)", |b| {
-        b.iter(|| {
-            terminal.draw(|f| render(black_box(&app), f)).unwrap();
-        })
-    });
+    c.bench_function(
+        "render a 160x48 frame (10 s of traces, a spectrum, the heatmap)",
+        |b| {
+            b.iter(|| {
+                terminal.draw(|f| render(black_box(&app), f)).unwrap();
+            })
+        },
+    );
+    // The map pane's plot at 160 × 48 (72 × 15 cells), sampled afresh as after a map edit.
+    let map = app.map.clone().unwrap();
+    let axes: [&[f64]; 2] = [&map.meta.axes_deg[0], &map.meta.axes_deg[1]];
+    let grid = raster::Frame::of(axes, 72, 15);
+    for layer in [Layer::Frequency, Layer::Uncertainty] {
+        c.bench_function(&format!("sample the heatmap's cells ({layer:?})"), |b| {
+            b.iter(|| raster::sample(Source::Map(black_box(&map)), axes, &grid, layer, 0))
+        });
+    }
     let (mut app, _) = workbench();
     c.bench_function("state update per IMU sample", |b| {
         let mut i = 0;
