@@ -7,12 +7,12 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use quell::method::moves::{MoveSpec, execute};
 use quell::method::survey::{SurveyPlan, run};
-use quell::workbench::tui::panes::heatmap::raster::{self, Layer, Source};
 use quell::profile::Profile;
 use quell::rig::sim::SimRig;
 use quell::rig::{Pace, Rig};
 use quell::workbench::theme::{Palette, Theme};
 use quell::workbench::tui::app::App;
+use quell::workbench::tui::panes::heatmap::raster::{self, Layer, Source};
 use quell::workbench::tui::render;
 use quell::workbench::worker::{Event, outcome};
 use ratatui::Terminal;

@@ -325,7 +325,10 @@ fn the_workbench_reduction_comes_from_the_imu_without_truth() {
         assert!(o.residual.tip_p2p_mm.is_none());
         app.event(Event::MoveDone(Box::new(o)));
     }
-    let (raw, shaped, pct) = app.jog.reduction().expect("a reduction from the IMU alone");
+    let (raw, shaped, pct) = app
+        .history
+        .reduction_to(&app.jog.target_deg)
+        .expect("a reduction from the IMU alone");
     assert!(
         raw > 300.0 && shaped < 0.2 * raw && pct > 80.0,
         "{raw} → {shaped}: {pct} %"

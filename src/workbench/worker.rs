@@ -61,7 +61,12 @@ pub enum Command {
 /// A finished move, as the UI shows it.
 #[derive(Debug, Clone)]
 pub struct MoveOutcome {
+    /// Where the move started (the arm's pose before the step), degrees.
+    pub from_deg: Vec<f64>,
     pub to_deg: Vec<f64>,
+    /// Rig time the command began and ended (shaper delay and travel included), s.
+    pub start_s: f64,
+    pub command_end_s: f64,
     pub shaped: bool,
     /// The shaper's delay, s (0 raw).
     pub time_penalty_s: f64,
@@ -610,8 +615,20 @@ fn outcome_of(
     shaper: Option<&Shaper>,
 ) -> MoveOutcome {
     let window = record.residual_axes();
+    let from_deg = record
+        .samples
+        .iter()
+        .take_while(|s| s.t <= record.start_s)
+        .last()
+        .or(record.samples.first())
+        .map_or_else(Vec::new, |s| {
+            s.joints.iter().map(|q| q.to_degrees()).collect()
+        });
     MoveOutcome {
+        from_deg,
         to_deg: to.iter().map(|r| r.to_degrees()).collect(),
+        start_s: record.start_s,
+        command_end_s: record.command_end_s,
         shaped: shaper.is_some(),
         time_penalty_s: shaper.map_or(0.0, |s| s.duration()),
         residual,

@@ -69,6 +69,11 @@ pub enum Action {
     ShowJoints,
     LongerWindow,
     ShorterWindow,
+    /// The history full screen (or back).
+    History,
+    HistorySelect,
+    HistoryOpen,
+    HistoryLog,
 }
 
 /// Keys that do one thing where they act. A key matches whatever modifiers are held as long as
@@ -148,6 +153,11 @@ pub(crate) const TABLE: &[Entry] = &[
         "z",
         "maximise the focused pane (or back)",
         &[bind(Global, &[Char('z')], Action::Maximize)],
+    ),
+    line(
+        "L",
+        "the history of moves, nodes and messages, full screen (or back)",
+        &[bind(Global, &[Char('L')], Action::History)],
     ),
     line(
         "Ctrl-Z",
@@ -300,6 +310,33 @@ pub(crate) const TABLE: &[Entry] = &[
         "Map: v",
         "layer: frequency, damping ζ, SNR, uncertainty",
         &[bind(Scope::Pane(Map), &[Char('v')], Action::MapLayer)],
+    ),
+    line(
+        "History: ↑/↓",
+        "select a move or node",
+        &[bind(
+            Scope::Pane(Pane::History),
+            &[Up, Down],
+            Action::HistorySelect,
+        )],
+    ),
+    line(
+        "History: Enter",
+        "show the selected move's or node's spectrum again",
+        &[bind(
+            Scope::Pane(Pane::History),
+            &[Enter],
+            Action::HistoryOpen,
+        )],
+    ),
+    line(
+        "History: e",
+        "the messages shown this session (errors, warnings) / the moves",
+        &[bind(
+            Scope::Pane(Pane::History),
+            &[Char('e')],
+            Action::HistoryLog,
+        )],
     ),
     line(
         "IMU: j",

@@ -31,8 +31,10 @@ use crate::workbench::worker::{Command, Event, Worker};
 
 /// Below this the panes do not fit.
 pub(crate) const MIN_SIZE: (u16, u16) = (80, 24);
-/// From this size on all four panes show at once.
+/// From this size on all the panes show at once.
 const GRID_SIZE: (u16, u16) = (120, 36);
+/// The jog pane's rows over the history's when all show (its lines and its frame).
+const JOG_ROWS: u16 = 13;
 
 /// The pane strip's hint, from the binding table (once: the frame shows it every time).
 static NEXT_PANE_HINT: std::sync::LazyLock<String> =
@@ -100,10 +102,16 @@ pub fn render(app: &App, frame: &mut Frame) {
             .split(body);
         let top = split_h(halves[0], 60);
         let bottom = split_h(halves[1], 50);
+        // The jog pane over the history: the jog pane needs a dozen lines, the rest lists.
+        let right = Layout::default()
+            .direction(Direction::Vertical)
+            .constraints([Constraint::Length(JOG_ROWS), Constraint::Min(3)])
+            .split(bottom[1]);
         draw_pane(app, frame, Pane::Imu, top[0]);
         draw_pane(app, frame, Pane::Spectrum, top[1]);
         draw_pane(app, frame, Pane::Map, bottom[0]);
-        draw_pane(app, frame, Pane::Jog, bottom[1]);
+        draw_pane(app, frame, Pane::Jog, right[0]);
+        draw_pane(app, frame, Pane::History, right[1]);
     }
     panes::status::draw(app, frame, status);
     if app.help {
@@ -127,6 +135,7 @@ fn draw_pane(app: &App, frame: &mut Frame, pane: Pane, area: Rect) {
         Pane::Spectrum => panes::spectrum::draw(app, frame, area),
         Pane::Map => panes::heatmap::draw(app, frame, area),
         Pane::Jog => panes::jog::draw(app, frame, area),
+        Pane::History => panes::history::draw(app, frame, area),
     }
 }
 

@@ -206,6 +206,8 @@ fn keys_do_what_the_help_says() {
         crate::schedule::ShaperType::Fixed(crate::shaping::ShaperKind::Ei)
     );
     key(&mut app, KeyCode::Tab);
+    assert_eq!(app.focus, Pane::History);
+    key(&mut app, KeyCode::Tab);
     assert_eq!(app.focus, Pane::Imu);
     key(&mut app, KeyCode::Char('S'));
     assert!(matches!(
@@ -1142,4 +1144,33 @@ fn a_survey_fills_the_heatmap_node_by_node() {
     // Each node measured colours its own part of the pane, and only that.
     assert!(blocks.windows(2).all(|w| w[1] > w[0]), "{blocks:?}");
     assert!(blocks[0] > 0, "{blocks:?}");
+}
+
+#[test]
+fn the_history_lists_raw_and_shaped_moves_with_the_reduction_and_shows_them_again() {
+    let mut app = app_with_map();
+    after_moves(&mut app);
+    key(&mut app, KeyCode::Char('L'));
+    assert_eq!((app.focus, app.maximized), (Pane::History, true));
+    let small = screen(&app, 80, 24);
+    insta::assert_snapshot!("history_80x24", small);
+    let rows: Vec<&str> = small.lines().collect();
+    let shaped = rows.iter().find(|l| l.contains(" zvd ")).unwrap();
+    let raw = rows.iter().find(|l| l.contains(" raw ")).unwrap();
+    assert!(shaped.contains('%') && !raw.contains('%'), "{small}");
+    insta::assert_snapshot!("history_160x48", screen(&app, 160, 48));
+    // The raw move (one down from the newest) shown again in the spectrum pane.
+    key(&mut app, KeyCode::Down);
+    key(&mut app, KeyCode::Enter);
+    assert_eq!(app.focus, Pane::Spectrum);
+    assert!(app.message.starts_with("spectrum of the raw move"), "{}", app.message);
+    // Every message kept: the moves' results are still there after others replaced them.
+    key(&mut app, KeyCode::Char('L'));
+    assert_eq!(app.focus, Pane::History);
+    key(&mut app, KeyCode::Char('e'));
+    let log = screen(&app, 80, 24);
+    assert!(log.contains("raw move to (45°, 45°): residual"), "{log}");
+    assert!(log.contains("shaped move to (45°, 45°): residual"), "{log}");
+    key(&mut app, KeyCode::Char('L'));
+    assert!(!app.maximized);
 }

@@ -10,6 +10,11 @@ use super::*;
 
 impl App {
     pub fn event(&mut self, event: Event) {
+        self.handle(event);
+        self.history.note(self.now, &self.message);
+    }
+
+    fn handle(&mut self, event: Event) {
         self.dirty = true;
         match event {
             Event::Samples(samples) => {
@@ -33,6 +38,7 @@ impl App {
             Event::SurveyNode(n) => {
                 self.survey = Some((n.done + 1, n.total));
                 self.message = format!("survey {}", n.summary());
+                self.history.node(n.pose_deg.clone(), n.summary());
                 self.keep_node_window(&n);
                 if self.remeasuring.is_none() {
                     if n.done == 0 {
@@ -172,6 +178,24 @@ impl App {
             ),
         };
         self.learn_from(&outcome);
+        let r = &outcome.residual;
+        self.history
+            .moved(crate::workbench::tui::panes::history::MoveEntry {
+                t_s: outcome.start_s,
+                from_deg: outcome.from_deg.clone(),
+                to_deg: outcome.to_deg.clone(),
+                shaper: if outcome.shaped {
+                    self.jog.kind.to_string()
+                } else {
+                    "raw".into()
+                },
+                residual_mm: r.imu_tip_p2p_mm,
+                truth_mm: r.tip_p2p_mm,
+                settle_s: r.settle_s,
+                reduction_pct: None,
+                window: outcome.window.clone(),
+                analysis: outcome.analysis.clone(),
+            });
         self.jog.moved(outcome);
     }
 

@@ -38,6 +38,11 @@ impl App {
     }
 
     pub fn key(&mut self, key: KeyEvent) {
+        self.press(key);
+        self.history.note(self.now, &self.message);
+    }
+
+    fn press(&mut self, key: KeyEvent) {
         self.dirty = true;
         match self.route(key) {
             Route::Act(action) => self.act(action, key),
@@ -90,6 +95,14 @@ impl App {
             Action::NextPane => self.cycle(1),
             Action::PreviousPane => self.cycle(-1),
             Action::Maximize => self.maximized = !self.maximized,
+            Action::History => {
+                if self.focus == Pane::History && self.maximized {
+                    self.maximized = false;
+                } else {
+                    self.focus = Pane::History;
+                    self.maximized = true;
+                }
+            }
             Action::Stop => self.outbox.push(Command::Stop),
             Action::Pose(i) => {
                 let Some(pose) = PAPER.get(i) else { return };
@@ -175,6 +188,7 @@ impl App {
             Action::PickShown => self.pick(self.heatmap.mode),
             Action::MapMeasure => self.measure_node(),
             Action::OpenNodeWindow => self.open_node_window(),
+            Action::HistoryOpen => self.open_history_entry(),
             _ => match self.focus {
                 Pane::Imu => self.traces.act(action),
                 Pane::Spectrum => {
@@ -188,6 +202,7 @@ impl App {
                     self.heatmap.act(action, key, axes, modes);
                 }
                 Pane::Jog => self.jog.act(action, key, &self.profile),
+                Pane::History => self.history.act(action, key),
             },
         }
     }

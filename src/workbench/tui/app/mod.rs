@@ -26,6 +26,7 @@ use super::analysis::{Analysis, Analyst, Done, Job, Purpose};
 use super::keys::{self, Action, Scope};
 use super::panes::heatmap::MapPane;
 pub use super::panes::heatmap::NodeWindow;
+use super::panes::history::HistoryPane;
 use super::panes::jog::{JogPane, target_for};
 pub use super::panes::spectrum::{SpectrumPane, SpectrumView};
 use super::panes::traces::ImuPane;
@@ -47,16 +48,24 @@ pub enum Pane {
     Spectrum,
     Map,
     Jog,
+    History,
 }
 
 impl Pane {
-    pub(crate) const ALL: [Pane; 4] = [Pane::Imu, Pane::Spectrum, Pane::Map, Pane::Jog];
+    pub(crate) const ALL: [Pane; 5] = [
+        Pane::Imu,
+        Pane::Spectrum,
+        Pane::Map,
+        Pane::Jog,
+        Pane::History,
+    ];
     pub(crate) fn title(self) -> &'static str {
         match self {
             Pane::Imu => "IMU",
             Pane::Spectrum => "Spectrum",
             Pane::Map => "Map",
             Pane::Jog => "Jog",
+            Pane::History => "History",
         }
     }
 }
@@ -115,6 +124,8 @@ pub struct App {
     pub spectrum: SpectrumPane,
     pub heatmap: MapPane,
     pub jog: JogPane,
+    /// Every move and node of the session, and every message shown.
+    pub history: HistoryPane,
     /// The map: the session's, not the map pane's, as surveys, picks in the spectrum pane,
     /// the jog pane's chain and undo all use it.
     pub map: Option<FrequencyMap>,
@@ -199,6 +210,7 @@ impl App {
             spectrum: SpectrumPane::default(),
             heatmap: MapPane::new(axes),
             jog: JogPane::new(&profile),
+            history: HistoryPane::default(),
             map,
             survey: None,
             remeasuring: None,

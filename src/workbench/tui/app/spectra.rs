@@ -200,4 +200,47 @@ impl App {
         self.ask_spectrum(Purpose::Open, window, Some(pose));
         self.focus = Pane::Spectrum;
     }
+
+    /// Enter in the history pane: the selected move's residual spectrum (or node's survey
+    /// window) in the spectrum pane again.
+    pub(super) fn open_history_entry(&mut self) {
+        use crate::workbench::tui::panes::history::Entry;
+        match self.history.selected_entry().cloned() {
+            Some(Entry::Move(m)) => {
+                let Some(analysis) = &m.analysis else {
+                    self.message = "that move's window had nothing to analyse".into();
+                    return;
+                };
+                self.spectrum.rolling = false;
+                let ticket = self.spectrum.ticket();
+                self.spectrum.show(
+                    ticket,
+                    analysis,
+                    m.window.clone(),
+                    Some(m.to_deg.clone()),
+                    self.profile.analysis.band_hz[1],
+                );
+                self.message = format!(
+                    "spectrum of the {} move from ({}) to ({}) at {:.1} s",
+                    m.shaper,
+                    degrees(&m.from_deg),
+                    degrees(&m.to_deg),
+                    m.t_s
+                );
+                self.focus = Pane::Spectrum;
+            }
+            Some(Entry::Node { pose_deg, .. }) => {
+                let Some((pose, window)) =
+                    self.heatmap.node_windows.get(&pose_key(&pose_deg)).cloned()
+                else {
+                    self.message = format!("no window of node ({}) kept", degrees(&pose_deg));
+                    return;
+                };
+                self.spectrum.rolling = false;
+                self.ask_spectrum(Purpose::Open, window, Some(pose));
+                self.focus = Pane::Spectrum;
+            }
+            None => {}
+        }
+    }
 }

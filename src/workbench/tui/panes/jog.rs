@@ -2,7 +2,6 @@
 //! the state behind them and the pane's keys.
 
 use std::cell::RefCell;
-use std::collections::HashMap;
 use std::sync::LazyLock;
 
 use ratatui::Frame;
@@ -48,8 +47,6 @@ pub struct JogPane {
     pub shaped: bool,
     pub kind: crate::schedule::ShaperType,
     pub last_move: Option<MoveOutcome>,
-    /// Residuals per target, raw and shaped, for the reduction.
-    pub results: HashMap<(i64, i64, bool), f64>,
     /// The last chain worked out and what it was worked out from: every frame shows it, and
     /// it only changes with the map, the target or the policy.
     chain: RefCell<Option<ChainMemo>>,
@@ -81,12 +78,6 @@ pub(crate) fn target_for(profile: &Profile, deg: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-fn key_of(deg: &[f64], shaped: bool) -> (i64, i64, bool) {
-    let r = |v: f64| (v * 10.0).round() as i64;
-    let at = |i: usize| deg.get(i).copied().unwrap_or(0.0);
-    (r(at(0)), r(at(1)), shaped)
-}
-
 impl JogPane {
     /// Shaped moves of the profile's shaper to the paper's pose A.
     pub fn new(profile: &Profile) -> Self {
@@ -96,7 +87,6 @@ impl JogPane {
             shaped: true,
             kind: profile.shaping.kind,
             last_move: None,
-            results: HashMap::new(),
             chain: RefCell::new(None),
         }
     }
@@ -149,19 +139,7 @@ impl JogPane {
 
     /// A finished move: the last result, and its residual for the reduction.
     pub fn moved(&mut self, outcome: MoveOutcome) {
-        // The reduction comes from the IMU's estimate, on any rig (the truth is shown beside).
-        if let Some(mm) = outcome.residual.imu_tip_p2p_mm {
-            self.results
-                .insert(key_of(&outcome.to_deg, outcome.shaped), mm);
-        }
         self.last_move = Some(outcome);
-    }
-
-    /// The reduction at the jog target, once a raw and a shaped move to it exist.
-    pub fn reduction(&self) -> Option<(f64, f64, f64)> {
-        let raw = self.results.get(&key_of(&self.target_deg, false))?;
-        let shaped = self.results.get(&key_of(&self.target_deg, true))?;
-        Some((*raw, *shaped, 100.0 * (1.0 - shaped / raw)))
     }
 
     /// The pane's own keys (`Scope::Pane(Pane::Jog)`; sending the move is the app's).
@@ -340,7 +318,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             ),
         ]));
     }
-    if let Some((raw, shaped, pct)) = jog.reduction() {
+    if let Some((raw, shaped, pct)) = app.history.reduction_to(&jog.target_deg) {
         lines.push(Line::from(Span::styled(
             format!("reduction at this target: {raw:.1} → {shaped:.1} mm = {pct:.1} %"),
             Style::default()

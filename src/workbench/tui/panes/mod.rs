@@ -1,10 +1,11 @@
 //! One module per pane, each with its state, its keys and its drawing (`traces`: the IMU pane,
-//! `spectrum`, `heatmap`: the map pane, `jog`), and the two strips that only draw (`status`,
+//! `spectrum`, `heatmap`: the map pane, `jog`, `history`), and the two strips that only draw (`status`,
 //! `help`). A pane's draw reads the app (the theme, the focus, the shared session) and its own
 //! state, and nothing else.
 
 pub mod heatmap;
 pub mod help;
+pub mod history;
 pub mod jog;
 pub mod spectrum;
 pub mod status;

@@ -1,0 +1,339 @@
+//! The history pane: every move and survey node of the session, newest first, with where the
+//! move started, its target, its shaper, its residual (by the IMU), its reduction against the
+//! raw move with the same start and target, and its settling time; and (`e`) the log of every
+//! message the status line showed, errors and warnings marked, so that none is lost at the
+//! next event. Selecting a move or node and pressing Enter shows its spectrum again.
+
+use ratatui::Frame;
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
+use ratatui::layout::Rect;
+use ratatui::style::{Modifier, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::Paragraph;
+
+use super::block;
+use crate::analysis::WindowAnalysis;
+use crate::workbench::tui::app::{App, Pane};
+use crate::workbench::tui::keys::{self, Action};
+
+/// Starts and targets match to this, degrees (an arm at rest reads within an encoder count or
+/// two of its goal).
+const SAME_POSE_DEG: f64 = 0.5;
+/// The most messages kept (a long session's oldest go first).
+const MAX_LOG: usize = 1000;
+
+/// A move the session made.
+#[derive(Debug, Clone)]
+pub struct MoveEntry {
+    /// Rig time the move's command began, s.
+    pub t_s: f64,
+    pub from_deg: Vec<f64>,
+    pub to_deg: Vec<f64>,
+    /// `raw`, or the shaper type.
+    pub shaper: String,
+    /// Residual peak-to-peak by the IMU, mm.
+    pub residual_mm: Option<f64>,
+    /// The same by the simulator's truth, mm, where there is one.
+    pub truth_mm: Option<f64>,
+    pub settle_s: Option<f64>,
+    /// Against the last raw move with the same start and target, %.
+    pub reduction_pct: Option<f64>,
+    /// The residual window and its analysis, to show again.
+    pub window: [Vec<f64>; 3],
+    pub analysis: Option<WindowAnalysis>,
+}
+
+/// One line of the history.
+#[derive(Debug, Clone)]
+pub enum Entry {
+    Move(Box<MoveEntry>),
+    /// A survey node measured: its pose and what was found.
+    Node {
+        pose_deg: Vec<f64>,
+        summary: String,
+    },
+}
+
+/// A message the status line showed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Logged {
+    pub t_s: f64,
+    pub text: String,
+}
+
+impl Logged {
+    fn is_error(&self) -> bool {
+        self.text.starts_with("error") || self.text.contains("failed")
+    }
+
+    fn is_warning(&self) -> bool {
+        ["warning", "refused", "cannot", "lost", "does not"]
+            .iter()
+            .any(|w| self.text.contains(w))
+    }
+}
+
+/// The history pane's state.
+#[derive(Debug, Default)]
+pub struct HistoryPane {
+    /// Oldest first.
+    pub entries: Vec<Entry>,
+    /// The entry selected, counted from the newest (0: the newest).
+    pub selected: usize,
+    /// Showing the message log instead of the moves.
+    pub log_view: bool,
+    pub log: Vec<Logged>,
+}
+
+fn same(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= SAME_POSE_DEG)
+}
+
+impl HistoryPane {
+    /// A move done: kept with its reduction against the last raw move from the same start to
+    /// the same target (a raw move has none).
+    pub fn moved(&mut self, mut entry: MoveEntry) {
+        if entry.shaper != "raw" {
+            entry.reduction_pct = self
+                .moves()
+                .rev()
+                .find(|m| {
+                    m.shaper == "raw"
+                        && same(&m.from_deg, &entry.from_deg)
+                        && same(&m.to_deg, &entry.to_deg)
+                })
+                .and_then(|raw| {
+                    let (raw, shaped) = (raw.residual_mm?, entry.residual_mm?);
+                    (raw > 0.0).then(|| 100.0 * (1.0 - shaped / raw))
+                });
+        }
+        self.entries.push(Entry::Move(Box::new(entry)));
+        self.selected = 0;
+    }
+
+    pub fn node(&mut self, pose_deg: Vec<f64>, summary: String) {
+        self.entries.push(Entry::Node { pose_deg, summary });
+        self.selected = 0;
+    }
+
+    /// Keeps a message the status line shows, once.
+    pub fn note(&mut self, t_s: f64, text: &str) {
+        if text.is_empty() || self.log.last().is_some_and(|l| l.text == text) {
+            return;
+        }
+        if self.log.len() == MAX_LOG {
+            self.log.remove(0);
+        }
+        self.log.push(Logged {
+            t_s,
+            text: text.to_string(),
+        });
+    }
+
+    pub fn moves(&self) -> impl DoubleEndedIterator<Item = &MoveEntry> {
+        self.entries.iter().filter_map(|e| match e {
+            Entry::Move(m) => Some(m.as_ref()),
+            Entry::Node { .. } => None,
+        })
+    }
+
+    /// The last shaped move to `to_deg` with a reduction: (raw mm, shaped mm, %).
+    pub fn reduction_to(&self, to_deg: &[f64]) -> Option<(f64, f64, f64)> {
+        let shaped = self
+            .moves()
+            .rev()
+            .find(|m| m.shaper != "raw" && same(&m.to_deg, to_deg))?;
+        let pct = shaped.reduction_pct?;
+        let raw = self.moves().rev().find(|m| {
+            m.shaper == "raw" && same(&m.from_deg, &shaped.from_deg) && same(&m.to_deg, to_deg)
+        })?;
+        Some((raw.residual_mm?, shaped.residual_mm?, pct))
+    }
+
+    /// The entry selected, if any.
+    pub fn selected_entry(&self) -> Option<&Entry> {
+        let n = self.entries.len();
+        (self.selected < n).then(|| &self.entries[n - 1 - self.selected])
+    }
+
+    /// The pane's own keys.
+    pub(crate) fn act(&mut self, action: Action, key: KeyEvent) {
+        match action {
+            Action::HistorySelect => {
+                let len = if self.log_view {
+                    self.log.len()
+                } else {
+                    self.entries.len()
+                };
+                match key.code {
+                    KeyCode::Up => self.selected = self.selected.saturating_sub(1),
+                    KeyCode::Down => self.selected = (self.selected + 1).min(len.saturating_sub(1)),
+                    _ => {}
+                }
+            }
+            Action::HistoryLog => {
+                self.log_view = !self.log_view;
+                self.selected = 0;
+            }
+            _ => {}
+        }
+    }
+}
+
+fn degrees(deg: &[f64]) -> String {
+    deg.iter()
+        .map(|d| format!("{d:.0}°"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
+    let h = &app.history;
+    let title = if h.log_view {
+        format!(
+            "History: messages ({}) · {} moves",
+            h.log.len(),
+            keys::hint(Action::HistoryLog)
+        )
+    } else {
+        format!(
+            "History: {} moves and nodes · {} shows again · {} messages",
+            h.entries.len(),
+            keys::hint(Action::HistoryOpen),
+            keys::hint(Action::HistoryLog)
+        )
+    };
+    let b = block(app, Pane::History, title);
+    let inner = b.inner(area);
+    frame.render_widget(b, area);
+    let dim = Style::default().fg(app.theme.dim);
+    let rows = usize::from(inner.height);
+    let mut lines: Vec<Line> = Vec::new();
+    if h.log_view {
+        for (k, l) in h
+            .log
+            .iter()
+            .rev()
+            .enumerate()
+            .skip(h.selected.saturating_sub(rows.saturating_sub(1)))
+            .take(rows)
+        {
+            let colour = if l.is_error() {
+                app.theme.error
+            } else if l.is_warning() {
+                app.theme.warn
+            } else {
+                app.theme.text
+            };
+            let mut style = Style::default().fg(colour);
+            if k == h.selected {
+                style = style.add_modifier(Modifier::REVERSED);
+            }
+            lines.push(Line::from(vec![
+                Span::styled(format!("{:>7.1} s  ", l.t_s), dim),
+                Span::styled(l.text.clone(), style),
+            ]));
+        }
+    } else {
+        lines.push(Line::from(Span::styled(
+            format!(
+                "{:<9}{:<15}{:<15}{:<8}{:>10}{:>11}{:>9}",
+                "t", "from", "to", "shaper", "residual", "reduction", "settle"
+            ),
+            dim.add_modifier(Modifier::BOLD),
+        )));
+        let first = h.selected.saturating_sub(rows.saturating_sub(2));
+        for (k, e) in h
+            .entries
+            .iter()
+            .rev()
+            .enumerate()
+            .skip(first)
+            .take(rows.saturating_sub(1))
+        {
+            let text = match e {
+                Entry::Move(m) => format!(
+                    "{:<9}{:<15}{:<15}{:<8}{:>10}{:>11}{:>9}",
+                    format!("{:.1} s", m.t_s),
+                    degrees(&m.from_deg),
+                    degrees(&m.to_deg),
+                    m.shaper,
+                    m.residual_mm.map_or("–".into(), |r| format!("{r:.1} mm")),
+                    m.reduction_pct
+                        .map_or(String::new(), |p| format!("{p:.1} %")),
+                    m.settle_s.map_or("–".into(), |s| format!("{s:.1} s")),
+                ),
+                Entry::Node { pose_deg, summary } => {
+                    format!("node     {:<15}{summary}", degrees(pose_deg))
+                }
+            };
+            let colour = match e {
+                Entry::Move(m) if m.reduction_pct.is_some() => app.theme.ok,
+                Entry::Move(_) => app.theme.text,
+                Entry::Node { .. } => app.theme.dim,
+            };
+            let mut style = Style::default().fg(colour);
+            if k == h.selected && app.focus == Pane::History {
+                style = style.add_modifier(Modifier::REVERSED);
+            }
+            lines.push(Line::from(Span::styled(text, style)));
+        }
+        if h.entries.is_empty() {
+            lines.push(Line::from(Span::styled(
+                "no moves yet: each move and survey node of the session is listed here",
+                dim,
+            )));
+        }
+    }
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(from: f64, to: f64, shaper: &str, mm: f64) -> MoveEntry {
+        MoveEntry {
+            t_s: 0.0,
+            from_deg: vec![from, from],
+            to_deg: vec![to, to],
+            shaper: shaper.into(),
+            residual_mm: Some(mm),
+            truth_mm: None,
+            settle_s: None,
+            reduction_pct: None,
+            window: Default::default(),
+            analysis: None,
+        }
+    }
+
+    #[test]
+    fn a_shaped_move_is_set_against_the_raw_move_with_its_start_and_target_only() {
+        let mut h = HistoryPane::default();
+        h.moved(entry(0.0, 45.0, "raw", 20.0));
+        h.moved(entry(10.0, 45.0, "raw", 40.0));
+        // From elsewhere than either raw move: no reduction.
+        h.moved(entry(30.0, 45.0, "ei", 1.0));
+        assert_eq!(h.moves().last().unwrap().reduction_pct, None);
+        // From home, against the raw move from home (not the later one from 10°).
+        h.moved(entry(0.0, 45.0, "zvd", 1.0));
+        let pct = h.moves().last().unwrap().reduction_pct.unwrap();
+        assert!((pct - 95.0).abs() < 1e-9, "{pct}");
+        assert_eq!(h.reduction_to(&[45.0, 45.0]), Some((20.0, 1.0, pct)));
+        assert_eq!(h.reduction_to(&[60.0, 60.0]), None);
+    }
+
+    #[test]
+    fn messages_are_kept_once_each_and_bounded() {
+        let mut h = HistoryPane::default();
+        h.note(0.0, "a");
+        h.note(0.1, "a");
+        h.note(0.2, "error: b");
+        assert_eq!(h.log.len(), 2);
+        assert!(h.log[1].is_error());
+        for k in 0..2 * MAX_LOG {
+            h.note(k as f64, &format!("m{k}"));
+        }
+        assert_eq!(h.log.len(), MAX_LOG);
+    }
+}
