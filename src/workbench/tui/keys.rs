@@ -35,6 +35,7 @@ pub enum Action {
     Save,
     Answer,
     CloseHelp,
+    HelpScroll,
     Playback(Playback),
     Quit,
     Undo,
@@ -135,10 +136,22 @@ pub(crate) const TABLE: &[Entry] = &[
     ),
     line(
         "?  Esc",
-        "this help / close it",
+        "this help / close it (↑/↓, PgUp/PgDn scroll it)",
         &[
             bind(Global, &[Char('?')], Action::Help),
             bind(Help, &[Esc, Char('?'), Char('q')], Action::CloseHelp),
+            bind(
+                Help,
+                &[
+                    Up,
+                    Down,
+                    KeyCode::PageUp,
+                    KeyCode::PageDown,
+                    KeyCode::Home,
+                    KeyCode::End,
+                ],
+                Action::HelpScroll,
+            ),
         ],
     ),
     line(

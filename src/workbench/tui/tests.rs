@@ -109,20 +109,55 @@ fn the_help_overlay_lists_every_key() {
         .expect("the help overlay");
     let lines: Vec<_> = super::keys::help_lines().collect();
     for (i, (k, what)) in lines.iter().enumerate() {
-        let shown: String = format!(" {k:<16}{what}").chars().take(78).collect();
+        let shown = format!(" {k:<16}{what}");
         let row = rows[title + 1 + i];
         assert!(
             row.contains(&format!("│{shown}")),
             "row {i}: {row} is not {k}"
         );
     }
+    // Then what the symbols and colours mean.
     assert!(
-        rows[title + 1 + lines.len()].contains('└'),
-        "more rows than keys"
+        rows[title + 2 + lines.len()].contains("Symbols and colours"),
+        "{text}"
     );
     insta::assert_snapshot!("help_160x48", text);
     key(&mut app, KeyCode::Esc);
     assert!(!app.help);
+}
+
+#[test]
+fn the_help_fits_80x24_and_scrolls_to_its_end() {
+    let mut app = app();
+    app.screen = (80, 24);
+    key(&mut app, KeyCode::Char('?'));
+    let top = screen(&app, 80, 24);
+    assert!(top.contains("scroll: lines 1–20 of"), "{top}");
+    insta::assert_snapshot!("help_80x24", top);
+    // Every line of the overlay lies inside the screen, none cut by its frame.
+    for row in top.lines().filter(|r| r.contains("│ ")) {
+        assert!(row.trim_end_matches('"').ends_with('│'), "{row}");
+    }
+    // Page by page, every line of the help comes into view.
+    let mut seen = top.clone();
+    for _ in 0..5 {
+        key(&mut app, KeyCode::PageDown);
+        seen.push_str(&screen(&app, 80, 24));
+    }
+    for (k, _) in super::keys::help_lines() {
+        assert!(seen.contains(&format!("│ {k:<16}")), "{k} never shown");
+    }
+    key(&mut app, KeyCode::End);
+    let end = screen(&app, 80, 24);
+    assert!(end.contains("status bar"), "{end}");
+    insta::assert_snapshot!("help_80x24_end", end);
+    // Past the end it stays at the end; one up and it moves; Home goes back to the top.
+    key(&mut app, KeyCode::Down);
+    assert_eq!(screen(&app, 80, 24), end);
+    key(&mut app, KeyCode::Up);
+    assert_ne!(screen(&app, 80, 24), end);
+    key(&mut app, KeyCode::Home);
+    assert_eq!(screen(&app, 80, 24), top);
 }
 
 #[test]
@@ -314,7 +349,7 @@ fn only_the_table_routes_keys() {
         KeyCode::Char('x'),
         KeyCode::Char('Q'),
         KeyCode::F(1),
-        KeyCode::Home,
+        KeyCode::Insert,
     ] {
         assert!(!bound(code));
         for pane in Pane::ALL {
@@ -1163,7 +1198,11 @@ fn the_history_lists_raw_and_shaped_moves_with_the_reduction_and_shows_them_agai
     key(&mut app, KeyCode::Down);
     key(&mut app, KeyCode::Enter);
     assert_eq!(app.focus, Pane::Spectrum);
-    assert!(app.message.starts_with("spectrum of the raw move"), "{}", app.message);
+    assert!(
+        app.message.starts_with("spectrum of the raw move"),
+        "{}",
+        app.message
+    );
     // Every message kept: the moves' results are still there after others replaced them.
     key(&mut app, KeyCode::Char('L'));
     assert_eq!(app.focus, Pane::History);

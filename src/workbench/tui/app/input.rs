@@ -88,10 +88,32 @@ impl App {
                 }
             }
             Action::CloseHelp => self.help = false,
+            Action::HelpScroll => {
+                use crate::workbench::tui::panes::help;
+                let (w, h) = self.screen;
+                let r = help::overlay(ratatui::layout::Rect::new(0, 0, w, h));
+                let rows = r.height.saturating_sub(2);
+                let last =
+                    help::last_scroll(help::content(self, r.width.saturating_sub(2)).len(), rows);
+                let page = usize::from(rows).max(1);
+                let at = self.help_scroll.min(last);
+                self.help_scroll = match key.code {
+                    KeyCode::Up => at.saturating_sub(1),
+                    KeyCode::Down => at + 1,
+                    KeyCode::PageUp => at.saturating_sub(page),
+                    KeyCode::PageDown => at + page,
+                    KeyCode::Home => 0,
+                    _ => last,
+                }
+                .min(last);
+            }
             Action::Playback(playback) => self.outbox.push(Command::Playback(playback)),
             Action::Quit => self.ask_quit(),
             Action::Undo => self.undo(),
-            Action::Help => self.help = true,
+            Action::Help => {
+                self.help = true;
+                self.help_scroll = 0;
+            }
             Action::NextPane => self.cycle(1),
             Action::PreviousPane => self.cycle(-1),
             Action::Maximize => self.maximized = !self.maximized,

@@ -160,6 +160,8 @@ pub struct App {
     pub confirm_motion: bool,
     /// `l` / `--learn`: each shaped jog move is a learning move ([`crate::map::learned`]).
     pub learning: bool,
+    /// The help overlay's first line shown (clamped when drawn).
+    pub help_scroll: usize,
     /// The learning move under way: its start, target and chain as scheduled.
     learning_move: Option<(Vec<f64>, Vec<f64>, Scheduled)>,
     /// The terminal's size (columns, rows), as the event loop last saw it.
@@ -236,6 +238,7 @@ impl App {
             ask: None,
             confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
             learning: false,
+            help_scroll: 0,
             learning_move: None,
             screen: (u16::MAX, u16::MAX),
             analysis: Analysis::Inline(Analyst::of(&profile)),
