@@ -1213,3 +1213,21 @@ fn the_history_lists_raw_and_shaped_moves_with_the_reduction_and_shows_them_agai
     key(&mut app, KeyCode::Char('L'));
     assert!(!app.maximized);
 }
+
+#[test]
+fn the_status_bar_keeps_state_an_error_and_the_help_key_at_80_columns() {
+    let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
+    let long = "dynamixel on /dev/serial/by-id/usb-FTDI_USB__-__Serial_Converter_FT4TFJ8K-if00";
+    let mut app = App::new(profile(), theme, long.into(), None);
+    app.event(Event::Error(crate::workbench::worker::WorkerError::Busy));
+    let text = screen(&app, 80, 24);
+    let bar = text.lines().last().unwrap();
+    assert!(bar.starts_with("\" idle error: busy"), "{bar}");
+    assert!(bar.ends_with("? help  q quit \""), "{bar}");
+    let wide = screen(&app, 160, 48);
+    let bar = wide.lines().last().unwrap();
+    assert!(
+        bar.contains("dynamixel on /dev/serial/by…  t 0.0 s"),
+        "the rig's name shortened: {bar}"
+    );
+}

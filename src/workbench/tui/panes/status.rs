@@ -1,4 +1,5 @@
-//! The status bar: rig, state, recording, last message.
+//! The status bar: state, an error, rig, rig time, recording, learning, the IMU's losses, a
+//! replay's place, the last message; the help key at the right end.
 
 use std::sync::LazyLock;
 
@@ -14,7 +15,7 @@ use crate::workbench::tui::keys::{self, Action};
 /// The keys the bar ends with, from the binding table (once: every frame shows them).
 static KEYS_HINT: LazyLock<String> = LazyLock::new(|| {
     format!(
-        "   {} help  {} quit",
+        "  {} help  {} quit ",
         keys::hint(Action::Help),
         keys::hint(Action::Quit)
     )
@@ -39,14 +40,29 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         ),
         (None, false) => Span::styled(" idle ", Style::default().fg(app.theme.ok)),
     };
-    let mut spans = vec![
+    // State, an error and the help key first: on a narrow terminal or with a long rig name
+    // (a serial IMU bridge's) the rest is what gets cut.
+    let error = app.message.starts_with("error");
+    let message = Span::styled(
+        app.message.clone(),
+        Style::default().fg(if error {
+            app.theme.error
+        } else {
+            app.theme.text
+        }),
+    );
+    let mut spans = vec![state];
+    if error && app.ask.is_none() {
+        spans.push(message.clone());
+        spans.push(Span::raw(" "));
+    }
+    spans.extend([
         Span::styled(
-            format!(" {} ", app.rig_name),
+            format!(" {} ", shortened(&app.rig_name, MAX_RIG_NAME)),
             Style::default().add_modifier(Modifier::REVERSED),
         ),
-        state,
         Span::styled(
-            format!("t {:.1} s ", app.now),
+            format!(" t {:.1} s ", app.now),
             Style::default().fg(app.theme.dim),
         ),
         Span::styled(
@@ -69,9 +85,8 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             }),
             Style::default().fg(app.theme.warn),
         ),
-    ];
-    // A question waiting for y / n comes first, whatever else is said meanwhile: a long rig
-    // name (a serial IMU bridge's) would push it off a 160-column line.
+    ]);
+    // A question waiting for y / n comes first, whatever else is said meanwhile.
     match &app.ask {
         Some(ask) => spans.insert(
             0,
@@ -82,17 +97,42 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                     .add_modifier(Modifier::BOLD),
             ),
         ),
-        None => spans.push(Span::styled(
-            app.message.clone(),
-            Style::default().fg(app.theme.text),
-        )),
+        None if !error => spans.push(message),
+        None => {}
     }
-    spans.push(Span::styled(
-        KEYS_HINT.as_str(),
-        Style::default().fg(app.theme.dim),
-    ));
-    let line = Line::from(spans);
-    frame.render_widget(Paragraph::new(line), area);
+    // The help key keeps its place at the right end.
+    let hint_width = (KEYS_HINT.chars().count() as u16).min(area.width / 3);
+    let left = Rect {
+        width: area.width - hint_width,
+        ..area
+    };
+    let right = Rect {
+        x: area.x + left.width,
+        width: hint_width,
+        ..area
+    };
+    frame.render_widget(Paragraph::new(Line::from(spans)), left);
+    frame.render_widget(
+        Paragraph::new(Span::styled(
+            KEYS_HINT.as_str(),
+            Style::default().fg(app.theme.dim),
+        ))
+        .alignment(ratatui::layout::Alignment::Right),
+        right,
+    );
+}
+
+/// The longest rig name shown whole, characters.
+const MAX_RIG_NAME: usize = 28;
+
+/// `text`, cut to `max` characters with an ellipsis.
+fn shortened(text: &str, max: usize) -> String {
+    if text.chars().count() <= max {
+        return text.to_string();
+    }
+    let mut out: String = text.chars().take(max.saturating_sub(1)).collect();
+    out.push('…');
+    out
 }
 
 /// The live IMU stream's losses, on rigs whose IMU can lose samples: what a flaky USB cable
