@@ -70,6 +70,8 @@ pub struct MoveOutcome {
     pub shaped: bool,
     /// The shaper's delay, s (0 raw).
     pub time_penalty_s: f64,
+    /// The chain the move was shaped with (`None`: raw).
+    pub shaper: Option<Shaper>,
     pub residual: Residual,
     /// The residual window's analysis (spectrum and modes), for the spectrum pane.
     pub analysis: Option<WindowAnalysis>,
@@ -631,6 +633,7 @@ fn outcome_of(
         command_end_s: record.command_end_s,
         shaped: shaper.is_some(),
         time_penalty_s: shaper.map_or(0.0, |s| s.duration()),
+        shaper: shaper.cloned(),
         residual,
         analysis,
         window,

@@ -57,6 +57,7 @@ pub enum Action {
     JogTarget,
     SendMove,
     SpectrumCursor,
+    SpectrumZoom,
     /// Pick the peak under the cursor as this mode of the window's node.
     Pick(usize),
     /// Pick it as the mode the map shows.
@@ -281,6 +282,15 @@ pub(crate) const TABLE: &[Entry] = &[
             bind(Scope::Pane(Spectrum), &[Char('1')], Action::Pick(0)),
             bind(Scope::Pane(Spectrum), &[Char('2')], Action::Pick(1)),
         ],
+    ),
+    line(
+        "Spectrum: x",
+        "0–10 Hz / the whole band",
+        &[bind(
+            Scope::Pane(Spectrum),
+            &[Char('x')],
+            Action::SpectrumZoom,
+        )],
     ),
     line(
         "Spectrum: w",

@@ -346,7 +346,7 @@ fn every_binding_dispatches_to_its_action() {
 fn only_the_table_routes_keys() {
     let bound = |code: KeyCode| super::keys::bindings().any(|b| b.codes.contains(&code));
     for code in [
-        KeyCode::Char('x'),
+        KeyCode::Char('k'),
         KeyCode::Char('Q'),
         KeyCode::F(1),
         KeyCode::Insert,
@@ -1230,4 +1230,49 @@ fn the_status_bar_keeps_state_an_error_and_the_help_key_at_80_columns() {
         bar.contains("dynamixel on /dev/serial/by…  t 0.0 s"),
         "the rig's name shortened: {bar}"
     );
+}
+
+#[test]
+fn a_shaped_moves_spectrum_lies_over_the_raw_ones_with_the_chains_response() {
+    let app = after(app_with_map());
+    let view = app.spectrum.view.as_ref().unwrap();
+    let compare = view
+        .compare
+        .as_ref()
+        .expect("a shaped move's window is compared");
+    let raw = compare
+        .raw
+        .as_ref()
+        .expect("the raw move from the same start");
+    assert_eq!(raw.len(), view.points.len());
+    // The raw window rings more than the shaped one at the first mode, and the chain's
+    // response is near zero there (ZVD's zero) and 1 at 0 Hz.
+    let f1 = view.modes[0].freq_hz;
+    let at =
+        |pts: &[(f64, f64)], f: f64| pts[pts.partition_point(|p| p.0 < f).min(pts.len() - 1)].1;
+    assert!(
+        at(raw, f1) > 10.0 * at(&view.points, f1),
+        "{} vs {}",
+        at(raw, f1),
+        at(&view.points, f1)
+    );
+    let h = &compare.response;
+    assert!((h[0].1 - 1.0).abs() < 1e-9);
+    assert!(at(h, f1) < 0.1, "|H({f1:.2})| = {}", at(h, f1));
+    let mut app = app;
+    app.focus = Pane::Spectrum;
+    let text = screen(&app, 160, 48);
+    assert!(
+        text.contains("Spectrum (shaped over raw, |H|, dB)"),
+        "{text}"
+    );
+    assert!(
+        text.contains(&format!("▲{f1:.2}")),
+        "the peak labelled on the plot: {text}"
+    );
+    insta::assert_snapshot!("spectrum_overlay_160x48", text);
+    // x: the whole band, and back.
+    assert!(text.contains("10 Hz"), "{text}");
+    key(&mut app, KeyCode::Char('x'));
+    assert!(screen(&app, 160, 48).contains("20 Hz"));
 }

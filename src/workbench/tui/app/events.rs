@@ -195,7 +195,11 @@ impl App {
                 reduction_pct: None,
                 window: outcome.window.clone(),
                 analysis: outcome.analysis.clone(),
+                chain: outcome.shaper.clone(),
             });
+        if let Some(m) = self.history.moves().last().cloned() {
+            self.overlay_raw(&m);
+        }
         self.jog.moved(outcome);
     }
 

@@ -220,6 +220,7 @@ impl App {
                     Some(m.to_deg.clone()),
                     self.profile.analysis.band_hz[1],
                 );
+                self.overlay_raw(&m);
                 self.message = format!(
                     "spectrum of the {} move from ({}) to ({}) at {:.1} s",
                     m.shaper,
@@ -242,5 +243,26 @@ impl App {
             }
             None => {}
         }
+    }
+
+    /// A shaped move's spectrum shown: the raw move with its start and target beneath it and
+    /// its chain's |H(f)| over both.
+    pub(super) fn overlay_raw(&mut self, m: &crate::workbench::tui::panes::history::MoveEntry) {
+        let Some(chain) = &m.chain else { return };
+        let shows_it = self
+            .spectrum
+            .view
+            .as_ref()
+            .is_some_and(|v| v.window == m.window);
+        if !shows_it {
+            return;
+        }
+        let band_hi = self.profile.analysis.band_hz[1];
+        let raw = self
+            .history
+            .raw_before(m)
+            .and_then(|r| r.analysis.as_ref())
+            .map(|a| crate::workbench::tui::panes::spectrum::points_of(a, band_hi));
+        self.spectrum.compare_with(raw, chain);
     }
 }

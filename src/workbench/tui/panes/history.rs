@@ -41,6 +41,8 @@ pub struct MoveEntry {
     /// The residual window and its analysis, to show again.
     pub window: [Vec<f64>; 3],
     pub analysis: Option<WindowAnalysis>,
+    /// The chain the move was shaped with (`None`: raw).
+    pub chain: Option<crate::shaping::Shaper>,
 }
 
 /// One line of the history.
@@ -135,6 +137,16 @@ impl HistoryPane {
             Entry::Move(m) => Some(m.as_ref()),
             Entry::Node { .. } => None,
         })
+    }
+
+    /// The latest raw move from `m`'s start to its target.
+    pub fn raw_before(&self, m: &MoveEntry) -> Option<&MoveEntry> {
+        self.moves()
+            .rev()
+            .filter(|r| !std::ptr::eq(*r, m))
+            .find(|r| {
+                r.shaper == "raw" && same(&r.from_deg, &m.from_deg) && same(&r.to_deg, &m.to_deg)
+            })
     }
 
     /// The last shaped move to `to_deg` with a reduction: (raw mm, shaped mm, %).
@@ -304,6 +316,7 @@ mod tests {
             reduction_pct: None,
             window: Default::default(),
             analysis: None,
+            chain: None,
         }
     }
 

@@ -1,5 +1,7 @@
-//! The spectrum pane: the latest residual window's amplitude spectrum, its peaks, a cursor;
-//! the view it draws and the pane's keys.
+//! The spectrum pane: the latest residual window's amplitude spectrum, its peaks labelled on
+//! the plot, a cursor; after a shaped move, the raw move's spectrum with the same start and
+//! target beneath it and the chain's |H(f)| over both, in dB so that both show; 0–10 Hz
+//! unless the modes lie higher (`x`: the whole band). The view it draws and the pane's keys.
 
 use std::sync::LazyLock;
 
@@ -9,7 +11,8 @@ use ratatui::layout::Rect;
 use ratatui::style::Style;
 use ratatui::symbols::Marker;
 use ratatui::text::Span;
-use ratatui::widgets::{Axis, Chart, Dataset, GraphType, Paragraph};
+use ratatui::widgets::Paragraph;
+use ratatui::widgets::canvas::{Canvas, Line as CanvasLine, Points};
 
 use super::block;
 use crate::analysis::{Mode, WindowAnalysis};
@@ -49,7 +52,24 @@ pub struct SpectrumView {
     /// spectrum, not per frame.
     peaks: Vec<(f64, f64)>,
     peaks_text: String,
+    /// The raw move's spectrum and the chain's |H(f)| at the same frequencies, when this is a
+    /// shaped move's window and both are known.
+    pub compare: Option<Compare>,
 }
+
+/// What a shaped move's spectrum is drawn against.
+#[derive(Debug, Clone)]
+pub struct Compare {
+    /// The raw move's spectrum (same start and target), if there was one.
+    pub raw: Option<Vec<(f64, f64)>>,
+    /// |H(f)| of the chain the move was shaped with.
+    pub response: Vec<(f64, f64)>,
+}
+
+/// The zoomed axis's end, Hz, unless a mode lies near or beyond it.
+const ZOOM_HZ: f64 = 10.0;
+/// The range a dB plot spans below its top.
+const DB_RANGE: f64 = 60.0;
 
 /// The spectrum pane's state.
 #[derive(Debug)]
@@ -64,6 +84,8 @@ pub struct SpectrumPane {
     /// The last ticket given, and that of the view shown (see [`SpectrumPane::ticket`]).
     tickets: u64,
     shown: u64,
+    /// The whole band instead of 0–10 Hz.
+    pub full_band: bool,
 }
 
 impl Default for SpectrumPane {
@@ -75,6 +97,7 @@ impl Default for SpectrumPane {
             rolling_asked: false,
             tickets: 0,
             shown: 0,
+            full_band: false,
         }
     }
 }
@@ -113,14 +136,7 @@ impl SpectrumPane {
         }
         self.shown = ticket;
         let axis = a.axis.map_or(0, |x| x.index());
-        let points = a
-            .spectrum
-            .amplitude
-            .iter()
-            .enumerate()
-            .map(|(k, &v)| (a.spectrum.freq(k), v))
-            .filter(|(f, _)| *f <= band_hi_hz)
-            .collect::<Vec<_>>();
+        let points = points_of(a, band_hi_hz);
         let cursor = match &self.view {
             Some(old) if self.rolling => old.cursor.min(points.len().saturating_sub(1)),
             _ => a
@@ -156,8 +172,23 @@ impl SpectrumPane {
             pose_deg,
             peaks,
             peaks_text,
+            compare: None,
         });
         true
+    }
+
+    /// Draws the view against the raw move's spectrum `raw` and the response of the chain
+    /// `shaper` (a shaped move's window).
+    pub fn compare_with(&mut self, raw: Option<Vec<(f64, f64)>>, shaper: &crate::shaping::Shaper) {
+        let Some(view) = &mut self.view else {
+            return;
+        };
+        let response = view
+            .points
+            .iter()
+            .map(|&(f, _)| (f, shaper.response(f).norm()))
+            .collect();
+        view.compare = Some(Compare { raw, response });
     }
 
     /// The pane's own keys (`Scope::Pane(Pane::Spectrum)`; the picks edit the map, which the
@@ -172,6 +203,10 @@ impl SpectrumPane {
                 } else {
                     "spectrum: the last residual window (from the next move)".into()
                 })
+            }
+            Action::SpectrumZoom => {
+                self.full_band = !self.full_band;
+                None
             }
             Action::SpectrumCursor => {
                 if let Some(view) = &mut self.view {
@@ -196,6 +231,40 @@ impl SpectrumPane {
     }
 }
 
+/// An analysed window's amplitude spectrum up to `band_hi_hz`: (Hz, m/s²).
+pub fn points_of(a: &WindowAnalysis, band_hi_hz: f64) -> Vec<(f64, f64)> {
+    a.spectrum
+        .amplitude
+        .iter()
+        .enumerate()
+        .map(|(k, &v)| (a.spectrum.freq(k), v))
+        .filter(|(f, _)| *f <= band_hi_hz)
+        .collect()
+}
+
+/// How amplitudes fall on the plot's height: linear, or dB below a top.
+#[derive(Debug, Clone, Copy)]
+enum Scale {
+    Linear { top: f64 },
+    Db { top_db: f64 },
+}
+
+impl Scale {
+    fn y(self, a: f64) -> f64 {
+        match self {
+            Scale::Linear { .. } => a,
+            Scale::Db { top_db } => (20.0 * a.max(1e-12).log10()).max(top_db - DB_RANGE),
+        }
+    }
+
+    fn bounds(self) -> [f64; 2] {
+        match self {
+            Scale::Linear { top } => [0.0, top * 1.08],
+            Scale::Db { top_db } => [top_db - DB_RANGE, top_db + 3.0],
+        }
+    }
+}
+
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let pane = &app.spectrum;
     if pane.view.is_none() && pane.rolling {
@@ -212,49 +281,173 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         frame.render_widget(p, area);
         return;
     };
-    let top = view.points.iter().map(|p| p.1).fold(1e-9, f64::max);
-    let f_max = view.points.last().map_or(20.0, |p| p.0);
+    let band_end = view.points.last().map_or(20.0, |p| p.0);
+    let highest = view.modes.iter().map(|m| m.freq_hz).fold(0.0, f64::max);
+    let f_max = if pane.full_band {
+        band_end
+    } else {
+        band_end.min(ZOOM_HZ.max(1.25 * highest))
+    };
+    let shown = |pts: &[(f64, f64)]| -> Vec<(f64, f64)> {
+        pts.iter().copied().filter(|p| p.0 <= f_max).collect()
+    };
+    let points = shown(&view.points);
+    let raw = view
+        .compare
+        .as_ref()
+        .and_then(|c| c.raw.as_deref())
+        .map(shown);
+    let top = points
+        .iter()
+        .chain(raw.iter().flatten())
+        .map(|p| p.1)
+        .fold(1e-9, f64::max);
+    let scale = match &view.compare {
+        Some(_) => Scale::Db {
+            top_db: 20.0 * top.log10(),
+        },
+        None => Scale::Linear { top },
+    };
     let (cf, ca) = view.points.get(view.cursor).copied().unwrap_or((0.0, 0.0));
-    let cursor = [(cf, 0.0), (cf, top * 1.05)];
-    let datasets = vec![
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(Style::default().fg(app.theme.accent))
-            .data(&view.points),
-        Dataset::default()
-            .marker(Marker::Block)
-            .graph_type(GraphType::Scatter)
-            .style(Style::default().fg(app.theme.warn))
-            .data(&view.peaks),
-        // Without colour the cursor is a bar, apart from the peaks' blocks and the curve's dots.
-        Dataset::default()
-            .marker(if app.theme.mono {
-                Marker::Bar
-            } else {
-                Marker::Braille
-            })
-            .graph_type(GraphType::Line)
-            .style(Style::default().fg(app.theme.focus))
-            .data(&cursor),
-    ];
-    let source = if pane.rolling { "rolling" } else { "residual" };
-    let title = format!(
-        "Spectrum ({source}): cursor {cf:.2} Hz, {ca:.3} m/s²  peaks:{}",
-        view.peaks_text
+    let source = match (&view.compare, pane.rolling) {
+        (_, true) => "rolling",
+        (Some(c), false) if c.raw.is_some() => "shaped over raw, |H|, dB",
+        (Some(_), false) => "shaped, |H|, dB",
+        (None, false) => "residual",
+    };
+    let mut title = format!("Spectrum ({source}): cursor {cf:.2} Hz, {ca:.3} m/s²");
+    if view.compare.is_none() || area.width > 120 {
+        title.push_str("  peaks:");
+        title.push_str(&view.peaks_text);
+    }
+    let b = block(app, Pane::Spectrum, title);
+    let inner = b.inner(area);
+    frame.render_widget(b, area);
+    if inner.width < 16 || inner.height < 4 {
+        return;
+    }
+    // Amplitude labels left of the plot, frequency labels under it.
+    let gutter = 7u16;
+    let plot = Rect {
+        x: inner.x + gutter,
+        y: inner.y,
+        width: inner.width - gutter,
+        height: inner.height - 1,
+    };
+    let dim = Style::default().fg(app.theme.dim);
+    let [y0, y1] = scale.bounds();
+    let (top_label, bottom_label) = match scale {
+        Scale::Linear { top } => (format!("{top:.2}"), "0".to_string()),
+        Scale::Db { .. } => ("0 dB".to_string(), format!("-{DB_RANGE:.0}")),
+    };
+    let buf = frame.buffer_mut();
+    buf.set_stringn(inner.x, plot.y, format!("{top_label:>6}"), 6, dim);
+    buf.set_stringn(
+        inner.x,
+        plot.y + plot.height - 1,
+        format!("{bottom_label:>6}"),
+        6,
+        dim,
     );
-    let label = |s: String| Span::styled(s, Style::default().fg(app.theme.dim));
-    let chart = Chart::new(datasets)
-        .block(block(app, Pane::Spectrum, title))
-        .x_axis(Axis::default().bounds([0.0, f_max]).labels([
-            label("0 Hz".into()),
-            label(format!("{:.0}", f_max / 2.0)),
-            label(format!("{f_max:.0} Hz")),
-        ]))
-        .y_axis(
-            Axis::default()
-                .bounds([0.0, top * 1.05])
-                .labels([label("0".into()), label(format!("{top:.2}"))]),
-        );
-    frame.render_widget(chart, area);
+    let axis_y = inner.y + inner.height - 1;
+    buf.set_string(plot.x, axis_y, "0", dim);
+    let mid = format!("{:.0}", f_max / 2.0);
+    buf.set_string(plot.x + plot.width / 2 - 1, axis_y, &mid, dim);
+    let end = format!("{f_max:.0} Hz");
+    buf.set_string(
+        (plot.x + plot.width).saturating_sub(end.len() as u16),
+        axis_y,
+        &end,
+        dim,
+    );
+    let mono = app.theme.mono;
+    let accent = app.theme.accent;
+    let curve = |pts: &[(f64, f64)]| -> Vec<(f64, f64, f64, f64)> {
+        pts.windows(2)
+            .map(|w| (w[0].0, scale.y(w[0].1), w[1].0, scale.y(w[1].1)))
+            .collect()
+    };
+    let shaped = curve(&points);
+    let raw_curve = raw.as_deref().map(curve);
+    // |H| on the dB scale, 0 dB at the top: where it dips the chain cancels.
+    let response: Option<Vec<(f64, f64)>> = view.compare.as_ref().map(|c| {
+        let top_db = match scale {
+            Scale::Db { top_db } => top_db,
+            Scale::Linear { .. } => 0.0,
+        };
+        shown(&c.response)
+            .into_iter()
+            .map(|(f, h)| (f, (top_db + 20.0 * h.max(1e-12).log10()).max(y0)))
+            .collect()
+    });
+    let peaks: Vec<(f64, f64, String)> = view
+        .modes
+        .iter()
+        .filter(|m| m.freq_hz <= f_max)
+        .zip(&view.peaks)
+        .map(|(m, &(f, a))| (f, scale.y(a), format!("{:.2}", m.freq_hz)))
+        .collect();
+    let (raw_colour, h_colour) = (app.theme.dim, app.theme.warn);
+    let (peak_colour, cursor_colour) = (app.theme.warn, app.theme.focus);
+    let canvas = Canvas::default()
+        .marker(Marker::Braille)
+        .x_bounds([0.0, f_max])
+        .y_bounds([y0, y1])
+        .paint(move |ctx| {
+            if let Some(raw) = &raw_curve {
+                if mono {
+                    // Without colour the raw curve is dotted apart from the shaped line.
+                    let dots: Vec<(f64, f64)> = raw.iter().step_by(2).map(|l| (l.0, l.1)).collect();
+                    ctx.draw(&Points {
+                        coords: &dots,
+                        color: raw_colour,
+                    });
+                } else {
+                    for &(x1, y1, x2, y2) in raw {
+                        ctx.draw(&CanvasLine {
+                            x1,
+                            y1,
+                            x2,
+                            y2,
+                            color: raw_colour,
+                        });
+                    }
+                }
+                ctx.layer();
+            }
+            if let Some(h) = &response {
+                let every = if mono { 4 } else { 1 };
+                let dots: Vec<(f64, f64)> = h.iter().copied().step_by(every).collect();
+                ctx.draw(&Points {
+                    coords: &dots,
+                    color: h_colour,
+                });
+                ctx.layer();
+            }
+            for &(x1, y1, x2, y2) in &shaped {
+                ctx.draw(&CanvasLine {
+                    x1,
+                    y1,
+                    x2,
+                    y2,
+                    color: accent,
+                });
+            }
+            ctx.layer();
+            ctx.draw(&CanvasLine {
+                x1: cf,
+                y1: y0,
+                x2: cf,
+                y2: y1,
+                color: cursor_colour,
+            });
+            for (f, y, label) in &peaks {
+                ctx.print(
+                    *f,
+                    (*y).min(y1),
+                    Span::styled(format!("▲{label}"), Style::default().fg(peak_colour)),
+                );
+            }
+        });
+    frame.render_widget(canvas, plot);
 }
