@@ -71,6 +71,7 @@ pub enum Action {
     ShowJoints,
     LongerWindow,
     ShorterWindow,
+    WholeScale,
     /// The history full screen (or back).
     History,
     HistorySelect,
@@ -365,6 +366,11 @@ pub(crate) const TABLE: &[Entry] = &[
         "IMU: j",
         "accelerations / joint angles",
         &[bind(Scope::Pane(Imu), &[Char('j')], Action::ShowJoints)],
+    ),
+    line(
+        "IMU: g",
+        "scale to the residual after the last move / to the whole window",
+        &[bind(Scope::Pane(Imu), &[Char('g')], Action::WholeScale)],
     ),
     line(
         "IMU: + -",

@@ -1276,3 +1276,28 @@ fn a_shaped_moves_spectrum_lies_over_the_raw_ones_with_the_chains_response() {
     key(&mut app, KeyCode::Char('x'));
     assert!(screen(&app, 160, 48).contains("20 Hz"));
 }
+
+#[test]
+fn the_traces_mark_each_move_and_scale_to_the_residual() {
+    let mut app = after(app_with_map());
+    app.focus = Pane::Imu;
+    let text = screen(&app, 160, 48);
+    let title = text.lines().next().unwrap();
+    // The move's ±30 m/s² transient is clipped: the scale is the residual's.
+    assert!(
+        title.contains("residual about each axis's mean ("),
+        "{title}"
+    );
+    assert!(title.contains("clipped)"), "{title}");
+    // The legend names the marks of the raw and the shaped moves' starts and their ends.
+    for name in ["raw", "shaped", "end"] {
+        assert!(text.contains(&format!("│{name}")), "{name}: {text}");
+    }
+    insta::assert_snapshot!("imu_marks_160x48", text);
+    key(&mut app, KeyCode::Char('g'));
+    let whole = screen(&app, 160, 48);
+    assert!(
+        !whole.lines().next().unwrap().contains("clipped"),
+        "{whole}"
+    );
+}

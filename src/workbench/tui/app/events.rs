@@ -178,6 +178,12 @@ impl App {
             ),
         };
         self.learn_from(&outcome);
+        self.traces
+            .mark(crate::workbench::tui::panes::traces::MoveMark {
+                start_s: outcome.start_s,
+                end_s: outcome.command_end_s,
+                shaped: outcome.shaped,
+            });
         let r = &outcome.residual;
         self.history
             .moved(crate::workbench::tui::panes::history::MoveEntry {

@@ -1,12 +1,14 @@
-//! The IMU pane: live scrolling traces of the acceleration axes (or the joint angles), the
-//! state they scroll from, and the pane's keys.
+//! The IMU pane: live scrolling traces of the acceleration axes (or the joint angles), each
+//! move marked where its command began (raw or shaped) and ended; scaled to the residual after
+//! the last move's command (the transient clipped, and the title says so) unless `g` asks for
+//! the whole window; the state they scroll from, and the pane's keys.
 #![allow(
     clippy::indexing_slicing,
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
 )]
 
 use ratatui::Frame;
-use ratatui::layout::Rect;
+use ratatui::layout::{Constraint, Rect};
 use ratatui::style::Style;
 use ratatui::symbols::Marker;
 use ratatui::text::Span;
@@ -58,7 +60,25 @@ pub struct ImuPane {
     pub joints: Vec<Trace>,
     pub show_joints: bool,
     pub window_s: f64,
+    /// The moves of the last minute: command start and end (rig time), shaped or raw.
+    pub marks: Vec<MoveMark>,
+    /// Scale to the whole window, transient included (`g`), instead of the residual.
+    pub whole_scale: bool,
 }
+
+/// Where a move's command began and ended on the traces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MoveMark {
+    pub start_s: f64,
+    pub end_s: f64,
+    pub shaped: bool,
+}
+
+/// Marks kept (a minute of moves at the shortest).
+const MAX_MARKS: usize = 64;
+/// The residual after a command must span this much of the window before the scale follows
+/// it, s.
+const MIN_RESIDUAL_S: f64 = 0.5;
 
 impl ImuPane {
     /// Traces for `joints` joints, a minute long at `rate_hz`.
@@ -73,7 +93,17 @@ impl ImuPane {
             joints: (0..joints).map(|_| Trace::new(capacity)).collect(),
             show_joints: false,
             window_s: 10.0,
+            marks: Vec::new(),
+            whole_scale: false,
         }
+    }
+
+    /// A move done: marked on the traces.
+    pub fn mark(&mut self, mark: MoveMark) {
+        if self.marks.len() == MAX_MARKS {
+            self.marks.remove(0);
+        }
+        self.marks.push(mark);
     }
 
     /// Takes one sample into the traces (allocation-free).
@@ -104,6 +134,7 @@ impl ImuPane {
             Action::ShowJoints => self.show_joints = !self.show_joints,
             Action::LongerWindow => self.window_s = (self.window_s * 2.0).min(60.0),
             Action::ShorterWindow => self.window_s = (self.window_s / 2.0).max(1.25),
+            Action::WholeScale => self.whole_scale = !self.whole_scale,
             _ => {}
         }
     }
@@ -133,28 +164,59 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             .map(|(n, t)| (*n, t.since(since)))
             .collect()
     };
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (_, pts) in &traces {
-        for p in pts.iter() {
-            lo = lo.min(p.1);
-            hi = hi.max(p.1);
+    // The residual after the last command in view, if enough of it shows: the ±1 m/s² that
+    // matters, not the move's ±30.
+    let residual_from = pane
+        .marks
+        .iter()
+        .rev()
+        .find(|m| m.end_s >= since)
+        .map(|m| m.end_s)
+        .filter(|&end| !pane.whole_scale && !pane.show_joints && app.now - end >= MIN_RESIDUAL_S);
+    // On the residual scale each axis is drawn about its mean after the command (gravity
+    // would otherwise set the scale); on the whole window as measured.
+    let offsets: Vec<f64> = traces
+        .iter()
+        .map(|(_, pts)| {
+            let Some(from) = residual_from else {
+                return 0.0;
+            };
+            let (sum, n) = pts
+                .iter()
+                .filter(|p| p.0 >= from)
+                .fold((0.0, 0usize), |(s, n), p| (s + p.1, n + 1));
+            if n == 0 { 0.0 } else { sum / n as f64 }
+        })
+        .collect();
+    let range = |from: f64| {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for ((_, pts), off) in traces.iter().zip(&offsets) {
+            for p in pts.iter().filter(|p| p.0 >= from) {
+                lo = lo.min(p.1 - off);
+                hi = hi.max(p.1 - off);
+            }
         }
-    }
+        (lo, hi)
+    };
+    let (all_lo, all_hi) = range(since);
+    let (mut lo, mut hi) = residual_from.map_or((all_lo, all_hi), range);
     if hi.is_nan() || lo.is_nan() || hi <= lo {
         (lo, hi) = (lo.min(0.0) - 1.0, hi.max(0.0) + 1.0);
     }
+    let clipped = all_lo < lo - 1e-9 || all_hi > hi + 1e-9;
     let pad = 0.05 * (hi - lo);
     // Every n-th point, so that a long window costs what the chart can show.
     let decimated: Vec<Vec<(f64, f64)>> = traces
         .iter()
-        .map(|(_, pts)| {
+        .zip(&offsets)
+        .map(|((_, pts), off)| {
             pts.iter()
                 .step_by((pts.len() / MAX_POINTS).max(1))
-                .copied()
+                .map(|p| (p.0, p.1 - off))
                 .collect()
         })
         .collect();
-    let datasets: Vec<Dataset> = traces
+    let mut datasets: Vec<Dataset> = traces
         .iter()
         .zip(&decimated)
         .enumerate()
@@ -167,9 +229,58 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                 .data(data)
         })
         .collect();
+    // Each move's command start (raw or shaped) and end, as vertical dotted lines.
+    let (y0, y1) = (lo - pad, hi + pad);
+    let vertical = |t: f64| (0..=24).map(move |k| (t, y0 + (y1 - y0) * f64::from(k) / 24.0));
+    let in_view = |t: &f64| *t >= since && *t <= app.now;
+    let starts = |shaped: bool| -> Vec<(f64, f64)> {
+        pane.marks
+            .iter()
+            .filter(|m| m.shaped == shaped)
+            .map(|m| m.start_s)
+            .filter(in_view)
+            .flat_map(vertical)
+            .collect()
+    };
+    let ends: Vec<(f64, f64)> = pane
+        .marks
+        .iter()
+        .map(|m| m.end_s)
+        .filter(in_view)
+        .flat_map(vertical)
+        .collect();
+    let (raw_starts, shaped_starts) = (starts(false), starts(true));
+    let mark_marker = if app.theme.mono {
+        Marker::Bar
+    } else {
+        Marker::Braille
+    };
+    for (name, data, colour) in [
+        ("raw", &raw_starts, app.theme.warn),
+        ("shaped", &shaped_starts, app.theme.ok),
+        ("end", &ends, app.theme.dim),
+    ] {
+        if !data.is_empty() {
+            datasets.push(
+                Dataset::default()
+                    .name(name)
+                    .marker(mark_marker)
+                    .graph_type(GraphType::Scatter)
+                    .style(Style::default().fg(colour))
+                    .data(data),
+            );
+        }
+    }
     let unit = if pane.show_joints { "°" } else { "m/s²" };
+    let scale = match (residual_from, clipped) {
+        (Some(_), true) => {
+            format!(" residual about each axis's mean ({all_lo:.0}…{all_hi:.0} clipped)")
+        }
+        (Some(_), false) => " residual about each axis's mean".into(),
+        (None, _) => String::new(),
+    };
     let title = format!(
-        "IMU: {} over {:.0} s ({unit}){}",
+        "IMU: {} over {:.0} s ({unit}){scale}{}",
         if pane.show_joints {
             "joint angles"
         } else {
@@ -184,6 +295,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let label = |v: f64| Span::styled(format!("{v:.1}"), Style::default().fg(app.theme.dim));
     let chart = Chart::new(datasets)
         .block(block(app, Pane::Imu, title))
+        .hidden_legend_constraints((Constraint::Ratio(1, 3), Constraint::Ratio(2, 3)))
         .x_axis(
             Axis::default()
                 .bounds([since, app.now.max(since + 1e-3)])
@@ -192,7 +304,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         )
         .y_axis(
             Axis::default()
-                .bounds([lo - pad, hi + pad])
+                .bounds([y0, y1])
                 .labels([label(lo), label(hi)])
                 .style(Style::default().fg(app.theme.dim)),
         );
