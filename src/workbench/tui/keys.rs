@@ -467,3 +467,57 @@ pub(crate) fn hints(actions: &[Action], between: &str) -> String {
         .collect::<Vec<_>>()
         .join(between)
 }
+
+/// A pane-scope action in a word or two, for the focused pane's key-hint line.
+fn short(action: Action) -> &'static str {
+    match action {
+        Action::JogJoint => "joint",
+        Action::JogTarget => "target",
+        Action::SendMove => "move",
+        Action::SpectrumCursor => "cursor",
+        Action::PickShown => "pick",
+        Action::Pick(_) => "pick as mode",
+        Action::RollingWindow => "rolling",
+        Action::SpectrumZoom => "band",
+        Action::MapSelect => "node",
+        Action::MapMeasure => "measure",
+        Action::OpenNodeWindow => "spectrum",
+        Action::MapMode => "mode",
+        Action::MapLayer => "layer",
+        Action::ShowJoints => "joints",
+        Action::LongerWindow | Action::ShorterWindow => "time span",
+        Action::WholeScale => "scale",
+        Action::HistorySelect => "select",
+        Action::HistoryOpen => "show again",
+        Action::HistoryLog => "messages",
+        _ => "",
+    }
+}
+
+/// The focused pane's own keys, as its frame's bottom line shows them:
+/// `←/→ joint  ↑/↓ target  Enter move`.
+pub(crate) fn pane_hints(pane: Pane) -> String {
+    let mut parts: Vec<(String, &str)> = Vec::new();
+    for b in bindings().filter(|b| b.scope == Scope::Pane(pane)) {
+        let what = short(b.action);
+        let keys = b
+            .codes
+            .iter()
+            .map(|&c| key_label(c, b.needs))
+            .collect::<Vec<_>>()
+            .join("/");
+        match parts.last_mut() {
+            // Two bindings that read the same (+ and -) share one hint.
+            Some((k, w)) if *w == what => {
+                k.push('/');
+                k.push_str(&keys);
+            }
+            _ => parts.push((keys, what)),
+        }
+    }
+    parts
+        .iter()
+        .map(|(k, w)| format!("{k} {w}"))
+        .collect::<Vec<_>>()
+        .join("  ")
+}

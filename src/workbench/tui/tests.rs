@@ -1301,3 +1301,20 @@ fn the_traces_mark_each_move_and_scale_to_the_residual() {
         "{whole}"
     );
 }
+
+#[test]
+fn the_focused_pane_names_its_own_keys_on_its_bottom_line() {
+    let mut app = app_with_map();
+    app.focus = Pane::Map;
+    let text = screen(&app, 160, 48);
+    let map_bottom = text
+        .lines()
+        .find(|l| l.contains("node  Enter/n measure  o spectrum  f mode  v layer"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(map_bottom.contains('└'), "{map_bottom}");
+    assert_eq!(
+        super::keys::pane_hints(Pane::Jog),
+        "←/→ joint  ↑/↓ target  Enter move"
+    );
+    assert_eq!(super::keys::pane_hints(Pane::Imu), "j joints  g scale  +/=/- time span");
+}

@@ -12,6 +12,7 @@ pub mod status;
 pub mod traces;
 
 use ratatui::style::{Modifier, Style};
+use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders};
 
 use super::app::{App, Pane};
@@ -27,12 +28,35 @@ pub fn block<'a>(app: &App, pane: Pane, title: String) -> Block<'a> {
     if focused && app.theme.mono {
         style = style.add_modifier(Modifier::BOLD);
     }
-    Block::default()
+    let block = Block::default()
         .borders(Borders::ALL)
         .border_style(style)
         .title(if focused {
             format!("[{title}]")
         } else {
             format!(" {title} ")
-        })
+        });
+    if !focused {
+        return block;
+    }
+    // The focused pane names its own keys on its bottom line.
+    let hints = PANE_HINTS
+        .iter()
+        .find(|(p, _)| *p == pane)
+        .map_or("", |(_, h)| h.as_str());
+    block.title_bottom(
+        Line::from(Span::styled(
+            format!(" {hints} "),
+            Style::default().fg(app.theme.dim),
+        ))
+        .right_aligned(),
+    )
 }
+
+/// Each pane's key hints, from the binding table (once: every frame shows them).
+static PANE_HINTS: std::sync::LazyLock<Vec<(Pane, String)>> = std::sync::LazyLock::new(|| {
+    Pane::ALL
+        .iter()
+        .map(|&p| (p, super::keys::pane_hints(p)))
+        .collect()
+});
