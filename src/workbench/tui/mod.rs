@@ -62,17 +62,13 @@ pub fn render(app: &App, frame: &mut Frame) {
         );
         return;
     }
-    let rows = Layout::default()
-        .direction(Direction::Vertical)
-        .constraints([Constraint::Min(1), Constraint::Length(1)])
-        .split(area);
-    let (body, status) = (rows[0], rows[1]);
-    if app.maximized || area.width < GRID_SIZE.0 || area.height < GRID_SIZE.1 {
-        // One pane at a time, with a strip naming them all.
-        let parts = Layout::default()
-            .direction(Direction::Vertical)
-            .constraints([Constraint::Length(1), Constraint::Min(1)])
-            .split(body);
+    let status = Rect {
+        y: area.y + area.height - 1,
+        height: 1,
+        ..area
+    };
+    let layout = layout(app, area);
+    if let Some(strip) = layout.tabs {
         let tabs: Vec<Span> = Pane::ALL
             .iter()
             .flat_map(|p| {
@@ -93,30 +89,74 @@ pub fn render(app: &App, frame: &mut Frame) {
                 Style::default().fg(app.theme.dim),
             )])
             .collect();
-        frame.render_widget(Paragraph::new(Line::from(tabs)), parts[0]);
-        draw_pane(app, frame, app.focus, parts[1]);
-    } else {
-        let halves = Layout::default()
-            .direction(Direction::Vertical)
-            .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
-            .split(body);
-        let top = split_h(halves[0], 60);
-        let bottom = split_h(halves[1], 50);
-        // The jog pane over the history: the jog pane needs a dozen lines, the rest lists.
-        let right = Layout::default()
-            .direction(Direction::Vertical)
-            .constraints([Constraint::Length(JOG_ROWS), Constraint::Min(3)])
-            .split(bottom[1]);
-        draw_pane(app, frame, Pane::Imu, top[0]);
-        draw_pane(app, frame, Pane::Spectrum, top[1]);
-        draw_pane(app, frame, Pane::Map, bottom[0]);
-        draw_pane(app, frame, Pane::Jog, right[0]);
-        draw_pane(app, frame, Pane::History, right[1]);
+        frame.render_widget(Paragraph::new(Line::from(tabs)), strip);
+    }
+    for &(pane, rect) in &layout.panes {
+        draw_pane(app, frame, pane, rect);
     }
     panes::status::draw(app, frame, status);
     if app.help {
         panes::help::draw(app, frame, area);
     }
+}
+
+/// Where the panes go on a screen of `area` (the status bar's line excluded), and the tab
+/// strip when one pane shows at a time: what is drawn, and what a mouse click lands on.
+pub(crate) struct Screen {
+    pub tabs: Option<Rect>,
+    pub panes: Vec<(Pane, Rect)>,
+}
+
+pub(crate) fn layout(app: &App, area: Rect) -> Screen {
+    let body = Rect {
+        height: area.height.saturating_sub(1),
+        ..area
+    };
+    if app.maximized || area.width < GRID_SIZE.0 || area.height < GRID_SIZE.1 {
+        // One pane at a time, with a strip naming them all.
+        let parts = Layout::default()
+            .direction(Direction::Vertical)
+            .constraints([Constraint::Length(1), Constraint::Min(1)])
+            .split(body);
+        return Screen {
+            tabs: Some(parts[0]),
+            panes: vec![(app.focus, parts[1])],
+        };
+    }
+    let halves = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
+        .split(body);
+    let top = split_h(halves[0], 60);
+    let bottom = split_h(halves[1], 50);
+    // The jog pane over the history: the jog pane needs a dozen lines, the rest lists.
+    let right = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Length(JOG_ROWS), Constraint::Min(3)])
+        .split(bottom[1]);
+    Screen {
+        tabs: None,
+        panes: vec![
+            (Pane::Imu, top[0]),
+            (Pane::Spectrum, top[1]),
+            (Pane::Map, bottom[0]),
+            (Pane::Jog, right[0]),
+            (Pane::History, right[1]),
+        ],
+    }
+}
+
+/// The pane whose tab in the strip covers column `x` (tabs are ` Title ` and a space).
+pub(crate) fn tab_at(x: u16, strip: Rect) -> Option<Pane> {
+    let mut left = strip.x;
+    for p in Pane::ALL {
+        let width = p.title().chars().count() as u16 + 2;
+        if x >= left && x < left + width {
+            return Some(p);
+        }
+        left += width + 1;
+    }
+    None
 }
 
 fn split_h(area: Rect, left_pct: u16) -> std::rc::Rc<[Rect]> {
@@ -280,6 +320,7 @@ pub fn run(
                         app.key(k);
                         last_key = Instant::now();
                     }
+                    Ok(TermEvent::Mouse(m)) => app.mouse(m),
                     Ok(TermEvent::Resize(w, h)) => {
                         app.screen = (w, h);
                         app.dirty = true;

@@ -17,8 +17,21 @@ use ratatui::crossterm::terminal::{
     EnterAlternateScreen, LeaveAlternateScreen, disable_raw_mode, enable_raw_mode,
 };
 
-/// Leave the alternate screen, show the cursor (what `leave` does, as bytes for the handler).
-const LEAVE_SEQUENCE: &[u8] = b"\x1b[?1049l\x1b[?25h";
+/// Stop reporting the mouse, leave the alternate screen, show the cursor (what `leave` does,
+/// as bytes for the handler).
+const LEAVE_SEQUENCE: &[u8] = b"\x1b[?1000l\x1b[?1006l\x1b[?1049l\x1b[?25h";
+/// Report mouse buttons and the wheel (not every motion: that would flood an SSH link), in
+/// SGR encoding; Shift-drag still selects text in most terminals.
+const MOUSE_ON: &[u8] = b"\x1b[?1000h\x1b[?1006h";
+const MOUSE_OFF: &[u8] = b"\x1b[?1000l\x1b[?1006l";
+
+/// Writes terminal control bytes to stdout.
+fn emit(bytes: &[u8]) -> io::Result<()> {
+    use std::io::Write;
+    let mut out = io::stdout();
+    out.write_all(bytes)?;
+    out.flush()
+}
 
 /// The terminal's modes before raw mode, for the abort handler.
 static SAVED_MODES: OnceLock<libc::termios> = OnceLock::new();
@@ -32,6 +45,7 @@ pub(crate) fn enter() -> io::Result<DefaultTerminal> {
     HOOKS.get_or_init(install_hooks);
     let entered = enable_raw_mode()
         .and_then(|()| execute!(io::stdout(), EnterAlternateScreen, Hide))
+        .and_then(|()| emit(MOUSE_ON))
         .and_then(|()| {
             ratatui::Terminal::new(ratatui::backend::CrosstermBackend::new(io::stdout()))
         });
@@ -44,6 +58,7 @@ pub(crate) fn enter() -> io::Result<DefaultTerminal> {
 
 /// The user's terminal back: cooked mode, the main screen, the cursor. Safe to call twice.
 pub fn leave() {
+    let _ = emit(MOUSE_OFF);
     let _ = disable_raw_mode();
     let _ = execute!(io::stdout(), LeaveAlternateScreen, Show);
 }
@@ -55,6 +70,7 @@ pub(crate) fn resume(terminal: &mut DefaultTerminal) -> io::Result<()> {
     let _ = disable_raw_mode();
     enable_raw_mode()?;
     execute!(io::stdout(), EnterAlternateScreen, Hide)?;
+    emit(MOUSE_ON)?;
     terminal.clear()
 }
 

@@ -1316,5 +1316,65 @@ fn the_focused_pane_names_its_own_keys_on_its_bottom_line() {
         super::keys::pane_hints(Pane::Jog),
         "←/→ joint  ↑/↓ target  Enter move"
     );
-    assert_eq!(super::keys::pane_hints(Pane::Imu), "j joints  g scale  +/=/- time span");
+    assert_eq!(
+        super::keys::pane_hints(Pane::Imu),
+        "j joints  g scale  +/=/- time span"
+    );
+}
+
+fn click(app: &mut App, column: u16, row: u16) {
+    use ratatui::crossterm::event::{MouseButton, MouseEvent, MouseEventKind};
+    app.mouse(MouseEvent {
+        kind: MouseEventKind::Down(MouseButton::Left),
+        column,
+        row,
+        modifiers: KeyModifiers::NONE,
+    });
+}
+
+#[test]
+fn a_click_focuses_a_pane_selects_a_node_and_places_the_cursor() {
+    let mut app = after(heatmap_app("dark", Palette::Indexed256));
+    app.screen = (160, 48);
+    app.focus = Pane::Jog;
+    let text = screen(&app, 160, 48);
+    // The node (60°, 30°): the third `+` on the map's 30° row.
+    let lines: Vec<&str> = text.lines().collect();
+    let (row, line) = lines
+        .iter()
+        .enumerate()
+        .find(|(_, l)| l.contains("  30° +"))
+        .unwrap();
+    let col = line
+        .trim_start_matches('"')
+        .chars()
+        .enumerate()
+        .filter(|c| c.1 == '+')
+        .nth(2)
+        .unwrap()
+        .0;
+    click(&mut app, col as u16, row as u16);
+    assert_eq!(app.focus, Pane::Map);
+    assert_eq!(app.heatmap.cursor, vec![2, 1]);
+    assert!(screen(&app, 160, 48).contains("node (60°, 30°): "));
+    // The spectrum pane: a click half-way across its plot puts the cursor near 5 Hz (0–10).
+    let areas = super::layout(&app, ratatui::layout::Rect::new(0, 0, 160, 48));
+    let (_, spectrum) = *areas
+        .panes
+        .iter()
+        .find(|(p, _)| *p == Pane::Spectrum)
+        .unwrap();
+    let plot_x0 = spectrum.x + 1 + 7;
+    let plot_w = spectrum.width - 2 - 7;
+    click(&mut app, plot_x0 + (plot_w - 1) / 2, spectrum.y + 5);
+    assert_eq!(app.focus, Pane::Spectrum);
+    let view = app.spectrum.view.as_ref().unwrap();
+    let f = view.points[view.cursor].0;
+    assert!((f - 5.0).abs() < 0.3, "{f} Hz");
+    // At 80 × 24 the tabs: a click on "History" shows it.
+    app.screen = (80, 24);
+    let strip = screen(&app, 80, 24);
+    let x = strip.lines().next().unwrap().find("History").unwrap() - 1;
+    click(&mut app, x as u16, 0);
+    assert_eq!(app.focus, Pane::History);
 }

@@ -16,6 +16,7 @@ mod events;
 mod input;
 mod learning;
 mod map_edits;
+mod mouse;
 mod spectra;
 
 use std::path::PathBuf;

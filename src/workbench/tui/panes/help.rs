@@ -74,7 +74,16 @@ fn symbols(app: &App) -> Vec<(&'static str, String, Option<Color>)> {
         ),
         (
             "status bar",
-            "rig · state · rig time · the last message (History: e keeps them all)".into(),
+            "state · an error · rig · rig time · the last message (History: e keeps them all)"
+                .into(),
+            None,
+        ),
+        (
+            "mouse",
+            "click: focus a pane or a tab, select a node, place the spectrum cursor, select a \
+             history line; wheel: the traces' time span, the spectrum's band, scrolling; \
+             Shift-drag selects text"
+                .into(),
             None,
         ),
     ]

@@ -265,6 +265,48 @@ impl Scale {
     }
 }
 
+/// The axis's end: the band's, or 0–10 Hz unless a mode lies near or beyond it.
+fn f_max(pane: &SpectrumPane, view: &SpectrumView) -> f64 {
+    let band_end = view.points.last().map_or(20.0, |p| p.0);
+    let highest = view.modes.iter().map(|m| m.freq_hz).fold(0.0, f64::max);
+    if pane.full_band {
+        band_end
+    } else {
+        band_end.min(ZOOM_HZ.max(1.25 * highest))
+    }
+}
+
+/// Columns left of the plot for the amplitude labels (a row under it for the frequencies).
+const GUTTER: u16 = 7;
+
+/// The plot inside the pane's frame `inner`.
+fn plot_of(inner: Rect) -> Rect {
+    Rect {
+        x: inner.x + GUTTER,
+        y: inner.y,
+        width: inner.width.saturating_sub(GUTTER),
+        height: inner.height.saturating_sub(1),
+    }
+}
+
+/// The spectrum point under column `x` of a spectrum pane drawn in `area`, if `x` is on its
+/// plot.
+pub(crate) fn point_at(pane: &SpectrumPane, area: Rect, x: u16) -> Option<usize> {
+    let view = pane.view.as_ref()?;
+    let plot = plot_of(Rect {
+        x: area.x + 1,
+        y: area.y + 1,
+        width: area.width.saturating_sub(2),
+        height: area.height.saturating_sub(2),
+    });
+    if x < plot.x || x >= plot.x + plot.width || plot.width < 2 {
+        return None;
+    }
+    let f = f_max(pane, view) * f64::from(x - plot.x) / f64::from(plot.width - 1);
+    let i = view.points.partition_point(|p| p.0 < f);
+    Some(i.min(view.points.len().saturating_sub(1)))
+}
+
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let pane = &app.spectrum;
     if pane.view.is_none() && pane.rolling {
@@ -281,13 +323,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         frame.render_widget(p, area);
         return;
     };
-    let band_end = view.points.last().map_or(20.0, |p| p.0);
-    let highest = view.modes.iter().map(|m| m.freq_hz).fold(0.0, f64::max);
-    let f_max = if pane.full_band {
-        band_end
-    } else {
-        band_end.min(ZOOM_HZ.max(1.25 * highest))
-    };
+    let f_max = f_max(pane, view);
     let shown = |pts: &[(f64, f64)]| -> Vec<(f64, f64)> {
         pts.iter().copied().filter(|p| p.0 <= f_max).collect()
     };
@@ -326,14 +362,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     if inner.width < 16 || inner.height < 4 {
         return;
     }
-    // Amplitude labels left of the plot, frequency labels under it.
-    let gutter = 7u16;
-    let plot = Rect {
-        x: inner.x + gutter,
-        y: inner.y,
-        width: inner.width - gutter,
-        height: inner.height - 1,
-    };
+    let plot = plot_of(inner);
     let dim = Style::default().fg(app.theme.dim);
     let [y0, y1] = scale.bounds();
     let (top_label, bottom_label) = match scale {

@@ -198,9 +198,9 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         frame.render_widget(Paragraph::new("the heatmap shows two joints"), inner);
         return;
     }
-    if inner.width < GUTTER + MARGIN + 4 || inner.height < MIN_PLOT_ROWS + 1 {
+    let Some(plot) = plot_of(inner) else {
         return;
-    }
+    };
     let axes2: [&[f64]; 2] = [&axes[0], &axes[1]];
     let mut footers = vec![
         Footer::Ticks,
@@ -210,7 +210,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         Footer::Names,
         Footer::Legend,
     ];
-    footers.truncate(usize::from(inner.height - MIN_PLOT_ROWS));
+    footers.truncate(usize::from(inner.height - plot.height));
     footers.sort_by_key(|f| match f {
         Footer::Ticks => 0,
         Footer::Names => 1,
@@ -219,12 +219,6 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         Footer::Readout => 4,
         Footer::Legend => 5,
     });
-    let plot = Rect {
-        x: inner.x + GUTTER,
-        y: inner.y,
-        width: inner.width - GUTTER - MARGIN,
-        height: inner.height - footers.len() as u16,
-    };
     let grid = raster::Frame::of(axes2, usize::from(plot.width), usize::from(plot.height));
     let values = source.map(|(s, _)| pane.values(s, axes2, &grid));
     let range = values.as_deref().and_then(|v| raster::range(v));
@@ -260,6 +254,45 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             Footer::Legend => draw_line(buf, line_area, legend(app)),
         }
     }
+}
+
+/// The plot inside the pane's frame `inner`: what the lines under it leave (all six when
+/// there is room), `None` when the pane is too small for one.
+fn plot_of(inner: Rect) -> Option<Rect> {
+    if inner.width < GUTTER + MARGIN + 4 || inner.height < MIN_PLOT_ROWS + 1 {
+        return None;
+    }
+    let footers = (inner.height - MIN_PLOT_ROWS).min(FOOTERS);
+    Some(Rect {
+        x: inner.x + GUTTER,
+        y: inner.y,
+        width: inner.width - GUTTER - MARGIN,
+        height: inner.height - footers,
+    })
+}
+
+/// The lines under the plot when all fit.
+const FOOTERS: u16 = 6;
+
+/// The grid node nearest the cell (`x`, `y`) of a map pane drawn in `area`, if the cell is on
+/// its plot: one index per axis.
+pub(crate) fn node_at(app: &App, area: Rect, x: u16, y: u16) -> Option<Vec<usize>> {
+    let axes: &[Vec<f64>] = source_of(app).map_or(app.axes(), |(_, a)| a);
+    let (a1, a2) = (axes.first()?, axes.get(1)?);
+    let plot = plot_of(Rect {
+        x: area.x + 1,
+        y: area.y + 1,
+        width: area.width.saturating_sub(2),
+        height: area.height.saturating_sub(2),
+    })?;
+    if !plot.contains(ratatui::layout::Position { x, y }) {
+        return None;
+    }
+    let grid = raster::Frame::of([a1, a2], usize::from(plot.width), usize::from(plot.height));
+    let col = usize::from(x - plot.x);
+    let sub = 2 * usize::from(y - plot.y);
+    let (q1, q2) = (grid.q1(col), grid.q2(sub));
+    Some(vec![raster::nearest(a1, q1), raster::nearest(a2, q2)])
 }
 
 /// Colours of values over the range shown.

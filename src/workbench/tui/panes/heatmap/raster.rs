@@ -113,12 +113,12 @@ impl Frame {
     }
 
     /// Joint 1 at column `c`.
-    fn q1(&self, c: usize) -> f64 {
+    pub fn q1(&self, c: usize) -> f64 {
         lerp(self.lo[0], self.hi[0], c, self.cols)
     }
 
     /// Joint 2 at sub-row `s` (0: the top, the highest angle).
-    fn q2(&self, s: usize) -> f64 {
+    pub fn q2(&self, s: usize) -> f64 {
         lerp(self.hi[1], self.lo[1], s, self.subrows())
     }
 
