@@ -125,3 +125,116 @@ fn a_bundled_survey_replays_into_the_map_and_moves_are_refused() {
         std::panic::resume_unwind(e);
     }
 }
+
+/// Clicks the left button at 0-based (`column`, `row`) of the session's pane, as a terminal
+/// reports it in SGR mouse mode.
+fn click(session: &str, column: usize, row: usize) {
+    let (x, y) = (column + 1, row + 1);
+    tmux(&[
+        "send-keys",
+        "-t",
+        session,
+        "-l",
+        &format!("\x1b[<0;{x};{y}M\x1b[<0;{x};{y}m"),
+    ]);
+}
+
+#[test]
+fn a_survey_fills_the_map_a_measure_fills_the_history_and_help_and_the_mouse_work() {
+    if !tmux_support::have_tmux() {
+        return;
+    }
+    let quell = env!("CARGO_BIN_EXE_quell");
+    let dir = tempfile::tempdir().unwrap();
+    // The simulated arm with a 2 × 2 survey, so that the whole survey takes seconds.
+    let sim =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/profiles/sim.toml")).unwrap();
+    let grid = "grid_deg = [[0.0, 30.0, 60.0, 90.0], [0.0, 30.0, 60.0, 90.0]]";
+    assert!(sim.contains(grid));
+    let profile = dir.path().join("small.toml");
+    std::fs::write(
+        &profile,
+        sim.replace(grid, "grid_deg = [[0.0, 90.0], [0.0, 90.0]]")
+            .replace("name = \"sim\"", "name = \"small\""),
+    )
+    .unwrap();
+    let session = format!("quell-tuner-{}", std::process::id());
+    let script = format!(
+        "XDG_DATA_HOME={}/data {quell} --profile {} ; sleep 30",
+        dir.path().display(),
+        profile.display()
+    );
+    start_session(&session, &script);
+    let result = std::panic::catch_unwind(|| {
+        wait_for(&session, "Jog", 15);
+        tmux(&["send-keys", "-t", &session, "S"]);
+        // Part way: the measured nodes' cells are coloured, the others still to measure.
+        let part = wait_for(&session, "survey 2/4", 60);
+        let map_rows: Vec<&str> = part.lines().skip(24).collect();
+        let cells = |rows: &[&str]| {
+            rows.iter()
+                .map(|l| l.matches('▀').count() + l.matches('▄').count())
+                .sum::<usize>()
+        };
+        assert!(cells(&map_rows) > 0, "{part}");
+        // (The legend names the mark too: only the plot's rows count.)
+        let unmeasured = |rows: &[&str]| {
+            rows.iter()
+                .any(|l| l.contains('○') && !l.contains("to measure"))
+        };
+        assert!(unmeasured(&map_rows), "nodes still to measure: {part}");
+        let done = wait_for(&session, "survey done", 60);
+        let map_rows: Vec<&str> = done.lines().skip(24).collect();
+        assert!(!unmeasured(&map_rows), "{done}");
+        assert!(
+            cells(&map_rows) > cells(&part.lines().skip(24).collect::<Vec<_>>()),
+            "{done}"
+        );
+        // Measure at A: the history shows the raw and the shaped move, the reduction, and
+        // the spectrum the shaped window over the raw one.
+        tmux(&["send-keys", "-t", &session, "a"]);
+        wait_for(&session, "pose A", 5);
+        tmux(&["send-keys", "-t", &session, "m"]);
+        let measured = wait_for(&session, "reduction at this target", 90);
+        let history: Vec<&str> = measured.lines().filter(|l| l.contains("45° 45°")).collect();
+        assert!(history.iter().any(|l| l.contains(" raw ")), "{measured}");
+        assert!(
+            history
+                .iter()
+                .any(|l| l.contains(" zvd ") && l.contains('%')),
+            "{measured}"
+        );
+        assert!(
+            measured.contains("Spectrum (shaped over raw, |H|, dB)"),
+            "{measured}"
+        );
+        // A click on the map's top-right node selects it.
+        let rows: Vec<&str> = measured.lines().collect();
+        let (row, line) = rows
+            .iter()
+            .enumerate()
+            .find(|(_, l)| l.contains("  90° +"))
+            .unwrap();
+        let col = line
+            .chars()
+            .enumerate()
+            .filter(|c| c.1 == '+')
+            .nth(1)
+            .unwrap()
+            .0;
+        click(&session, col, row);
+        wait_for(&session, "node (90°, 90°): ", 5);
+        // At 80 × 24 the help scrolls.
+        tmux(&["resize-window", "-t", &session, "-x", "80", "-y", "24"]);
+        tmux(&["send-keys", "-t", &session, "?"]);
+        wait_for(&session, "lines 1–20 of", 5);
+        tmux(&["send-keys", "-t", &session, "PageDown"]);
+        wait_for(&session, "lines 21–40 of", 5);
+        tmux(&["send-keys", "-t", &session, "Escape"]);
+        tmux(&["send-keys", "-t", &session, "q"]);
+    });
+    tmux(&["kill-session", "-t", &session]);
+    if let Err(e) = result {
+        std::panic::resume_unwind(e);
+    }
+}
