@@ -38,6 +38,8 @@ const SPEEDS: [Speed; 6] = [
 #[derive(Debug, Clone)]
 enum Marker {
     Busy(String),
+    /// A survey over this grid began.
+    SurveyStart(Vec<Vec<f64>>),
     MoveDone {
         to_deg: Vec<f64>,
         shaper: Option<Shaper>,
@@ -151,6 +153,7 @@ fn survey_markers(s: &episodes::Survey, out: &mut Vec<(f64, Marker)>) {
         ));
         return;
     }
+    out.push((s.t, Marker::SurveyStart(grid_deg.to_vec())));
     out.push((s.t, Marker::Busy("survey".into())));
     let points = grid_points(grid_deg);
     let mut done = 0;
@@ -363,6 +366,7 @@ impl Player {
         let analysis = self.profile.analysis_config();
         match marker {
             Marker::Busy(what) => self.send(Event::Busy(what)),
+            Marker::SurveyStart(grid) => self.send(Event::SurveyStarted(grid)),
             Marker::Stopped => self.send(Event::Stopped),
             Marker::Warning(w) => self.send(Event::Error(WorkerError::Replay(w))),
             Marker::MoveDone {

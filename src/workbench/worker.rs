@@ -95,6 +95,8 @@ pub enum Event {
         raw: Box<MoveOutcome>,
         shaped: Box<MoveOutcome>,
     },
+    /// A whole-grid survey began on this grid (a recording's own in a replay).
+    SurveyStarted(Vec<Vec<f64>>),
     SurveyNode(NodeDone),
     SurveyDone(Box<FrequencyMap>),
     /// The arm is at rest at home.
@@ -521,6 +523,7 @@ impl Job {
                     })
             }
             Command::Survey(plan) => {
+                self.send(Event::SurveyStarted(plan.grid_deg.clone()));
                 self.send(Event::Busy("survey".into()));
                 let (progress, stop) = (self.events.clone(), self.stop.clone());
                 run_observed(

@@ -1378,3 +1378,24 @@ fn a_click_focuses_a_pane_selects_a_node_and_places_the_cursor() {
     click(&mut app, x as u16, 0);
     assert_eq!(app.focus, Pane::History);
 }
+
+#[test]
+fn a_survey_on_another_grid_is_drawn_on_its_own_grid() {
+    let mut app = app();
+    let p = profile();
+    let grid = vec![vec![0.0, 45.0, 90.0], vec![0.0, 45.0, 90.0]];
+    let plan = SurveyPlan::from_profile(&p, Some(grid.clone()));
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    let mut events = Vec::new();
+    run(&mut rig, &plan, |n| events.push(n.clone())).unwrap();
+    app.event(Event::SurveyStarted(grid));
+    app.event(Event::Busy("survey".into()));
+    for n in events.into_iter().take(4) {
+        app.event(Event::SurveyNode(n));
+    }
+    app.focus = Pane::Map;
+    let text = screen(&app, 80, 24);
+    // The 3 × 3 grid's angles, not the profile's 4 × 4.
+    assert!(text.contains("45°") && !text.contains("30°"), "{text}");
+    assert!(text.contains("survey 4/9"), "{text}");
+}

@@ -35,6 +35,7 @@ impl App {
                 self.move_done(*raw);
                 self.move_done(*shaped);
             }
+            Event::SurveyStarted(grid) => self.survey_grid = Some(grid),
             Event::SurveyNode(n) => {
                 self.survey = Some((n.done + 1, n.total));
                 self.message = format!("survey {}", n.summary());

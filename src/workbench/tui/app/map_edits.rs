@@ -14,7 +14,7 @@ impl App {
     pub(super) fn keep_finished_nodes(&mut self) {
         let found = std::mem::take(&mut self.survey_found);
         let done = found.iter().filter(|f| f.is_some()).count();
-        let grid = self.profile.survey.grid_deg.clone();
+        let grid = self.survey_grid().to_vec();
         if done == 0 || found.len() != grid.iter().map(Vec::len).product::<usize>() {
             return;
         }

@@ -172,6 +172,9 @@ pub struct App {
     /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
     /// reached yet), so that a survey cut short keeps what it finished.
     survey_found: Vec<Option<Vec<Mode>>>,
+    /// The grid of the survey running or last run (a recording's own in a replay); `None`
+    /// before any: the profile's.
+    survey_grid: Option<Vec<Vec<f64>>>,
 }
 
 /// Angles for a message: `45°, 30°`.
@@ -244,6 +247,7 @@ impl App {
             screen: (u16::MAX, u16::MAX),
             analysis: Analysis::Inline(Analyst::of(&profile)),
             survey_found: Vec::new(),
+            survey_grid: None,
             profile,
         }
     }
@@ -252,6 +256,13 @@ impl App {
     /// reached yet; empty when none runs).
     pub fn survey_found(&self) -> &[Option<Vec<Mode>>] {
         &self.survey_found
+    }
+
+    /// The grid of the survey running or last run, else the profile's.
+    pub fn survey_grid(&self) -> &[Vec<f64>] {
+        self.survey_grid
+            .as_deref()
+            .unwrap_or(&self.profile.survey.grid_deg)
     }
 
     /// Takes one sample into the traces (allocation-free).

@@ -38,6 +38,23 @@ static KEYS_HINT: LazyLock<String> = LazyLock::new(|| {
     )
 });
 
+/// In a replay moves are not sent anywhere: the keys that drive the playback instead.
+static REPLAY_HINT: LazyLock<String> = LazyLock::new(|| {
+    use crate::workbench::worker::Playback;
+    format!(
+        "replay: {} pause  {} next result  {} speed  (moves are not sent anywhere)",
+        keys::hint(Action::Playback(Playback::TogglePause)),
+        keys::hint(Action::Playback(Playback::Step)),
+        keys::hints(
+            &[
+                Action::Playback(Playback::Slower),
+                Action::Playback(Playback::Faster)
+            ],
+            "/"
+        ),
+    )
+});
+
 /// The jog pane's state.
 #[derive(Debug)]
 pub struct JogPane {
@@ -326,7 +343,12 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                 .add_modifier(Modifier::BOLD),
         )));
     }
-    lines.push(Line::from(Span::styled(KEYS_HINT.as_str(), dim)));
+    let hint = if app.replay.is_some() {
+        REPLAY_HINT.as_str()
+    } else {
+        KEYS_HINT.as_str()
+    };
+    lines.push(Line::from(Span::styled(hint, dim)));
     frame.render_widget(
         Paragraph::new(lines).block(block(app, Pane::Jog, "Jog".into())),
         area,

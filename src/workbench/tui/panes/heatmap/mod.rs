@@ -160,10 +160,7 @@ impl MapPane {
 /// What the pane draws from: the survey running (its own grid) or the map.
 fn source_of(app: &App) -> Option<(Source<'_>, &[Vec<f64>])> {
     if app.survey.is_some() && app.remeasuring.is_none() && !app.survey_found().is_empty() {
-        return Some((
-            Source::Survey(app.survey_found()),
-            &app.profile.survey.grid_deg,
-        ));
+        return Some((Source::Survey(app.survey_found()), app.survey_grid()));
     }
     app.map
         .as_ref()
@@ -416,10 +413,13 @@ impl Canvas<'_> {
 /// Grid nodes, the next move's path, A, B, C, the jog target and the arm (the arm on top).
 fn draw_marks(app: &App, buf: &mut Buffer, canvas: &Canvas<'_>, axes: [&[f64]; 2]) {
     let plain = Modifier::empty();
-    // The path first, so that what lies on it stays visible.
+    // The path first, so that what lies on it stays visible; only at rest, where it is the
+    // next move's (while the arm moves it would be redrawn every frame, over SSH too).
     let from = &app.pose_deg;
     let to = &app.jog.target_deg;
-    if from.len() >= 2 && to.len() >= 2 && (from[0] - to[0]).hypot(from[1] - to[1]) > 0.5 {
+    let at_rest = app.busy.is_none();
+    if at_rest && from.len() >= 2 && to.len() >= 2 && (from[0] - to[0]).hypot(from[1] - to[1]) > 0.5
+    {
         let steps = 2 * usize::from(canvas.area.width.max(canvas.area.height * 2));
         for k in 1..steps {
             let t = k as f64 / steps as f64;
