@@ -1399,3 +1399,32 @@ fn a_survey_on_another_grid_is_drawn_on_its_own_grid() {
     assert!(text.contains("45°") && !text.contains("30°"), "{text}");
     assert!(text.contains("survey 4/9"), "{text}");
 }
+
+#[test]
+fn w_twice_gives_the_last_moves_spectrum_back() {
+    let mut app = after(app_with_map());
+    app.focus = Pane::Spectrum;
+    let before = app.spectrum.view.as_ref().unwrap().points.clone();
+    key(&mut app, KeyCode::Char('w'));
+    let p = profile();
+    let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
+    rig.command(&[0.6, 0.6]).unwrap();
+    let mut samples = Vec::new();
+    rig.advance(5.0, &mut samples).unwrap();
+    for s in &mut samples {
+        s.t += app.now;
+    }
+    app.event(Event::Samples(samples));
+    assert_ne!(
+        app.spectrum.view.as_ref().unwrap().points,
+        before,
+        "rolling"
+    );
+    key(&mut app, KeyCode::Char('w'));
+    assert_eq!(app.spectrum.view.as_ref().unwrap().points, before);
+    assert!(
+        app.message.contains("last residual window again"),
+        "{}",
+        app.message
+    );
+}

@@ -86,6 +86,8 @@ pub struct SpectrumPane {
     shown: u64,
     /// The whole band instead of 0–10 Hz.
     pub full_band: bool,
+    /// The residual view while the rolling window is shown.
+    kept: Option<SpectrumView>,
 }
 
 impl Default for SpectrumPane {
@@ -98,6 +100,7 @@ impl Default for SpectrumPane {
             tickets: 0,
             shown: 0,
             full_band: false,
+            kept: None,
         }
     }
 }
@@ -198,11 +201,18 @@ impl SpectrumPane {
             Action::RollingWindow => {
                 self.rolling = !self.rolling;
                 self.rolling_at = f64::NEG_INFINITY;
-                Some(if self.rolling {
-                    "spectrum: rolling window of the live samples".into()
+                // The residual window shown is kept while the rolling one plays, and back after.
+                if self.rolling {
+                    self.kept = self.view.clone();
+                    Some("spectrum: rolling window of the live samples".into())
                 } else {
-                    "spectrum: the last residual window (from the next move)".into()
-                })
+                    self.view = self.kept.take();
+                    self.shown = self.tickets;
+                    Some(match &self.view {
+                        Some(_) => "spectrum: the last residual window again".into(),
+                        None => "spectrum: the last residual window (from the next move)".into(),
+                    })
+                }
             }
             Action::SpectrumZoom => {
                 self.full_band = !self.full_band;
