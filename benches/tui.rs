@@ -1,5 +1,5 @@
-//! Speed targets: a full 160 × 48 frame with live traces, a spectrum and the heatmap of a
-//! 4 × 4 map rendered in < 1 ms; the heatmap's cells sampled afresh (after a map edit) in a
+//! Speed targets: a full 160 × 48 frame with live traces, a shaped move's spectrum over the
+//! raw one with the chain's |H(f)|, and the heatmap of a 4 × 4 map rendered in < 1 ms; the heatmap's cells sampled afresh (after a map edit) in a
 //! few ms at most; the state update per IMU sample allocation-free (see the Trace test) and
 //! cheap.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
@@ -10,6 +10,7 @@ use quell::method::survey::{SurveyPlan, run};
 use quell::profile::Profile;
 use quell::rig::sim::SimRig;
 use quell::rig::{Pace, Rig};
+use quell::schedule::chain_for;
 use quell::workbench::theme::{Palette, Theme};
 use quell::workbench::tui::app::App;
 use quell::workbench::tui::panes::heatmap::raster::{self, Layer, Source};
@@ -50,6 +51,35 @@ fn workbench() -> (App, Vec<quell::rig::Sample>) {
         &profile,
         rig.sample_rate_hz(),
     ))));
+    // The same move shaped: the spectrum pane draws it over the raw one with |H(f)|.
+    let to_deg: Vec<f64> = to.iter().map(|r: &f64| r.to_degrees()).collect();
+    let chain = chain_for(
+        app.map.as_ref().unwrap(),
+        &[0.0, 0.0],
+        &to_deg,
+        &app.policy(),
+    )
+    .unwrap()
+    .shaper;
+    let mut back = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+    let shaped = MoveSpec {
+        shaper: Some(chain.clone()),
+        ..spec
+    };
+    let record = execute(&mut back, &shaped).unwrap();
+    for s in &record.samples {
+        let mut s = s.clone();
+        s.t += app.now;
+        app.sample(&s);
+    }
+    app.event(Event::MoveDone(Box::new(outcome(
+        &record,
+        &to,
+        Some(&chain),
+        &profile,
+        back.sample_rate_hz(),
+    ))));
+    assert!(app.spectrum.view.as_ref().unwrap().compare.is_some());
     (app, record.samples)
 }
 
@@ -57,7 +87,7 @@ fn frame(c: &mut Criterion) {
     let (app, samples) = workbench();
     let mut terminal = Terminal::new(TestBackend::new(160, 48)).unwrap();
     c.bench_function(
-        "render a 160x48 frame (10 s of traces, a spectrum, the heatmap)",
+        "render a 160x48 frame (10 s of traces, the shaped spectrum over the raw one, the heatmap)",
         |b| {
             b.iter(|| {
                 terminal.draw(|f| render(black_box(&app), f)).unwrap();

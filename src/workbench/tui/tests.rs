@@ -1224,10 +1224,10 @@ fn the_status_bar_keeps_state_an_error_and_the_help_key_at_80_columns() {
     let bar = text.lines().last().unwrap();
     assert!(bar.starts_with("\" idle error: busy"), "{bar}");
     assert!(bar.ends_with("? help  q quit \""), "{bar}");
-    let wide = screen(&app, 160, 48);
+    let wide = screen(&app, 120, 40);
     let bar = wide.lines().last().unwrap();
     assert!(
-        bar.contains("dynamixel on /dev/serial/by…  t 0.0 s"),
+        bar.contains("dynamixel on /dev/serial/by-id/usb-FTDI_USB__-__Serial_Conv…  t"),
         "the rig's name shortened: {bar}"
     );
 }
@@ -1427,4 +1427,22 @@ fn w_twice_gives_the_last_moves_spectrum_back() {
         "{}",
         app.message
     );
+}
+
+#[test]
+fn every_pane_draws_at_every_size_without_panicking() {
+    let mut app = after(heatmap_app("dark", Palette::Ansi16));
+    for (w, h) in (80..=200)
+        .step_by(13)
+        .flat_map(|w| (24..=64).step_by(5).map(move |h| (w, h)))
+    {
+        for maximized in [false, true] {
+            for pane in Pane::ALL {
+                app.maximized = maximized;
+                app.focus = pane;
+                app.help = pane == Pane::History;
+                let _ = screen(&app, w, h);
+            }
+        }
+    }
 }

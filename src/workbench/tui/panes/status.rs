@@ -41,7 +41,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         (None, false) => Span::styled(" idle ", Style::default().fg(app.theme.ok)),
     };
     // State, an error and the help key first: on a narrow terminal or with a long rig name
-    // (a serial IMU bridge's) the rest is what gets cut.
+    // (a serial IMU bridge's, cut to half the bar) the rest is what gets cut.
     let error = app.message.starts_with("error");
     let message = Span::styled(
         app.message.clone(),
@@ -58,7 +58,10 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     }
     spans.extend([
         Span::styled(
-            format!(" {} ", shortened(&app.rig_name, MAX_RIG_NAME)),
+            format!(
+                " {} ",
+                shortened(&app.rig_name, usize::from(area.width / RIG_NAME_SHARE))
+            ),
             Style::default().add_modifier(Modifier::REVERSED),
         ),
         Span::styled(
@@ -122,8 +125,9 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     );
 }
 
-/// The longest rig name shown whole, characters.
-const MAX_RIG_NAME: usize = 28;
+/// The rig's name takes at most this fraction of the bar (1/2): a serial port's by-id path
+/// would leave no room for the message.
+const RIG_NAME_SHARE: u16 = 2;
 
 /// `text`, cut to `max` characters with an ellipsis.
 fn shortened(text: &str, max: usize) -> String {

@@ -26,7 +26,6 @@ use ratatui::widgets::Paragraph;
 
 use super::block;
 use crate::analysis::Mode;
-use crate::map::FrequencyMap;
 use crate::method::experiment::PAPER;
 use crate::workbench::theme::{Theme, text_on};
 use crate::workbench::tui::app::{App, Pane};
@@ -74,7 +73,9 @@ pub struct MapPane {
 /// Sampled cells and what they were sampled from.
 #[derive(Debug)]
 struct Memo {
-    map: Option<FrequencyMap>,
+    /// What the cells depend on: the map's nodes and grid (its interpolation is built from
+    /// them), compared every frame, not the whole map (its fields and learned moves).
+    map: Option<(Vec<Vec<Option<Mode>>>, crate::map::Meta)>,
     found: Vec<Option<Vec<Mode>>>,
     layer: Layer,
     mode: usize,
@@ -139,14 +140,14 @@ impl MapPane {
             && m.layer == self.layer
             && m.mode == self.mode
             && &m.frame == frame
-            && m.map.as_ref() == map
+            && m.map.as_ref().map(|(n, meta)| (&n[..], meta)) == map.map(|m| (m.nodes(), &m.meta))
             && m.found == found
         {
             return m.values.clone();
         }
         let values = std::rc::Rc::new(raster::sample(source, axes, frame, self.layer, self.mode));
         *memo = Some(Memo {
-            map: map.cloned(),
+            map: map.map(|m| (m.nodes().to_vec(), m.meta.clone())),
             found: found.to_vec(),
             layer: self.layer,
             mode: self.mode,
@@ -583,7 +584,8 @@ fn draw_bar_ticks(
         let centre = plot.x + (t * last).round() as u16;
         let x = centre
             .saturating_sub(len / 2)
-            .clamp(plot.x, (plot.x + plot.width).saturating_sub(len));
+            .min((plot.x + plot.width).saturating_sub(len))
+            .max(plot.x);
         buf.set_string(x, y, &label, style);
     }
 }
