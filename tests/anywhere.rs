@@ -701,7 +701,9 @@ fn the_workbench_drives_a_one_joint_arm_with_its_map() {
             "{screen}"
         );
         // Every pane, the map's cursor and the paper's poses (clamped to the one joint).
-        for key in ["Tab", "Tab", "Tab", "Right", "Up", "Down", "c", "Tab"] {
+        for key in [
+            "Tab", "Tab", "Tab", "Tab", "Right", "Up", "Down", "c", "Tab",
+        ] {
             tmux(&["send-keys", "-t", session, key]);
             std::thread::sleep(Duration::from_millis(200));
         }

@@ -193,7 +193,8 @@ fn a_survey_is_kept_opened_next_time_and_a_pick_lands_on_its_node_and_u_undoes_i
     pane.wait_for("pose A", 5);
     pane.keys(&["Enter"]);
     pane.wait_for("shaped move to (45°, 45°): residual", 30);
-    pane.keys(&["Tab", "Tab"]);
+    // Jog → History → IMU → Spectrum.
+    pane.keys(&["Tab", "Tab", "Tab"]);
     pane.keys(&["Right", "Enter"]);
     pane.wait_for("of node (45°, 45°) set to", 10);
     pane.wait_for("saved to", 5);
