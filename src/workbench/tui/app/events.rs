@@ -131,19 +131,7 @@ impl App {
     /// Plays a recording back: the status bar shows where, and the keys drive the playback.
     pub fn replaying(&mut self, status: crate::workbench::worker::ReplayStatus) {
         self.replay = Some(status);
-        use crate::workbench::worker::Playback;
-        self.message = format!(
-            "replay: {} pause, {} next result, {} speed; moves are not sent anywhere",
-            keys::hint(Action::Playback(Playback::TogglePause)),
-            keys::hint(Action::Playback(Playback::Step)),
-            keys::hints(
-                &[
-                    Action::Playback(Playback::Slower),
-                    Action::Playback(Playback::Faster)
-                ],
-                " "
-            ),
-        );
+        self.message = crate::workbench::tui::panes::jog::REPLAY_HINT.clone();
     }
 
     pub(super) fn move_done(&mut self, outcome: MoveOutcome) {

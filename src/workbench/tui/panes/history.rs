@@ -96,18 +96,10 @@ impl HistoryPane {
     /// the same target (a raw move has none).
     pub fn moved(&mut self, mut entry: MoveEntry) {
         if entry.shaper != "raw" {
-            entry.reduction_pct = self
-                .moves()
-                .rev()
-                .find(|m| {
-                    m.shaper == "raw"
-                        && same(&m.from_deg, &entry.from_deg)
-                        && same(&m.to_deg, &entry.to_deg)
-                })
-                .and_then(|raw| {
-                    let (raw, shaped) = (raw.residual_mm?, entry.residual_mm?);
-                    (raw > 0.0).then(|| 100.0 * (1.0 - shaped / raw))
-                });
+            entry.reduction_pct = self.raw_before(&entry).and_then(|raw| {
+                let (raw, shaped) = (raw.residual_mm?, entry.residual_mm?);
+                (raw > 0.0).then(|| 100.0 * (1.0 - shaped / raw))
+            });
         }
         self.entries.push(Entry::Move(Box::new(entry)));
         self.selected = 0;
@@ -141,12 +133,9 @@ impl HistoryPane {
 
     /// The latest raw move from `m`'s start to its target.
     pub fn raw_before(&self, m: &MoveEntry) -> Option<&MoveEntry> {
-        self.moves()
-            .rev()
-            .filter(|r| !std::ptr::eq(*r, m))
-            .find(|r| {
-                r.shaper == "raw" && same(&r.from_deg, &m.from_deg) && same(&r.to_deg, &m.to_deg)
-            })
+        self.moves().rev().find(|r| {
+            r.shaper == "raw" && same(&r.from_deg, &m.from_deg) && same(&r.to_deg, &m.to_deg)
+        })
     }
 
     /// The last shaped move to `to_deg` with a reduction: (raw mm, shaped mm, %).
@@ -156,9 +145,7 @@ impl HistoryPane {
             .rev()
             .find(|m| m.shaper != "raw" && same(&m.to_deg, to_deg))?;
         let pct = shaped.reduction_pct?;
-        let raw = self.moves().rev().find(|m| {
-            m.shaper == "raw" && same(&m.from_deg, &shaped.from_deg) && same(&m.to_deg, to_deg)
-        })?;
+        let raw = self.raw_before(shaped)?;
         Some((raw.residual_mm?, shaped.residual_mm?, pct))
     }
 

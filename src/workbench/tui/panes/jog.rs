@@ -38,8 +38,9 @@ static KEYS_HINT: LazyLock<String> = LazyLock::new(|| {
     )
 });
 
-/// In a replay moves are not sent anywhere: the keys that drive the playback instead.
-static REPLAY_HINT: LazyLock<String> = LazyLock::new(|| {
+/// In a replay moves are not sent anywhere: the keys that drive the playback instead (the jog
+/// pane's hint, and the status line's when a replay starts).
+pub(crate) static REPLAY_HINT: LazyLock<String> = LazyLock::new(|| {
     use crate::workbench::worker::Playback;
     format!(
         "replay: {} pause  {} next result  {} speed  (moves are not sent anywhere)",
