@@ -27,7 +27,7 @@ pub(crate) const MAP_MAX_BYTES: u64 = 16 << 20;
 
 /// Reads `path` as UTF-8 text of at most `limit` bytes. Works on pipes and devices too
 /// (`/dev/stdin`): it never reads more than `limit + 1` bytes. A NUL byte means a binary file.
-pub(crate) fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
+pub fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
     let file = std::fs::File::open(path)?;
     let mut bytes = Vec::new();
     file.take(limit + 1).read_to_end(&mut bytes)?;

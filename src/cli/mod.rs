@@ -14,6 +14,7 @@ mod profiles;
 mod progress;
 mod random;
 mod refine;
+mod report;
 mod session;
 mod shaper;
 mod sim;
@@ -72,6 +73,9 @@ enum Command {
     Experiment(experiment::ExperimentArgs),
     /// Tune one move's chain from IMU data (beyond the paper) and store it in the map.
     Refine(refine::RefineArgs),
+    /// One self-contained HTML page (inline SVG) of a recording, a map or an experiment:
+    /// heatmaps, Table I, every move's traces and spectra, the robustness sweep.
+    Report(report::ReportArgs),
     /// The simulated arm itself: its true modes at a pose.
     Sim(sim::SimArgs),
     /// The profiles `--profile NAME` finds: name, rig kind and where, in lookup order.
@@ -216,6 +220,9 @@ pub fn main() -> ExitCode {
         Some(Command::Shaper(args)) => shaper::run(&args),
         Some(Command::Analyze(args)) => analyze::run(&args),
         Some(Command::Export(args)) => export::run(&args),
+        Some(Command::Report(args)) => {
+            report::run(&args, cli.profile.as_deref(), cli.theme.as_deref())
+        }
         Some(Command::Move(args)) => moves::run(&args, cli.profile.as_deref()),
         Some(Command::Survey(args)) => survey::run_cli(&args, cli.profile.as_deref()),
         Some(Command::Experiment(args)) => experiment::run(&args, cli.profile.as_deref()),

@@ -352,20 +352,29 @@ fn on_every_core<T: Sync, S, U: Send>(
 /// `-3`… after it). Should the directory be unwritable, the name is returned unreserved and
 /// [`Recorder::create`] reports why.
 pub fn default_path() -> PathBuf {
-    default_path_in(Path::new("recordings"), std::time::SystemTime::now())
+    default_path_in(
+        Path::new("recordings"),
+        std::time::SystemTime::now(),
+        "mcap",
+    )
 }
 
-fn default_path_in(dir: &Path, now: std::time::SystemTime) -> PathBuf {
+/// A fresh name in `dir` as [`default_path`] makes them, ending in `.ext` (a report's `html`).
+pub fn fresh_path(dir: &Path, ext: &str) -> PathBuf {
+    default_path_in(dir, std::time::SystemTime::now(), ext)
+}
+
+fn default_path_in(dir: &Path, now: std::time::SystemTime, ext: &str) -> PathBuf {
     let stamp = humantime::format_rfc3339_millis(now).to_string();
     // 2026-12-15T14:45:52.123Z -> 20261215-144552-123
     let digits: String = stamp.chars().filter(char::is_ascii_digit).collect();
     let stamp = format!("{}-{}-{}", &digits[..8], &digits[8..14], &digits[14..]);
     let _ = std::fs::create_dir_all(dir);
-    let mut path = dir.join(format!("quell-{stamp}.mcap"));
+    let mut path = dir.join(format!("quell-{stamp}.{ext}"));
     for n in 2..1000 {
         match std::fs::File::create_new(&path) {
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                path = dir.join(format!("quell-{stamp}-{n}.mcap"));
+                path = dir.join(format!("quell-{stamp}-{n}.{ext}"));
             }
             _ => break,
         }
@@ -581,8 +590,8 @@ mod tests {
     fn default_names_are_to_the_millisecond_and_never_taken_twice() {
         let dir = tempfile::tempdir().unwrap();
         let now = std::time::UNIX_EPOCH + Duration::from_millis(1_797_259_552_123);
-        let first = default_path_in(dir.path(), now);
-        let second = default_path_in(dir.path(), now);
+        let first = default_path_in(dir.path(), now, "mcap");
+        let second = default_path_in(dir.path(), now, "mcap");
         let name = |p: &Path| p.file_name().unwrap().to_string_lossy().into_owned();
         assert_eq!(name(&first), "quell-20261214-144552-123.mcap");
         assert_eq!(name(&second), "quell-20261214-144552-123-2.mcap");

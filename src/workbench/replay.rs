@@ -41,6 +41,8 @@ enum Marker {
     /// A survey over this grid began.
     SurveyStart(Vec<Vec<f64>>),
     MoveDone {
+        /// Where the move started, as its `MoveStart` says (`None` in a file that lost it).
+        from_deg: Option<Vec<f64>>,
         to_deg: Vec<f64>,
         shaper: Option<Shaper>,
         window: [f64; 2],
@@ -121,6 +123,7 @@ fn move_markers(m: &episodes::Move, out: &mut Vec<(f64, Marker)>) {
     out.push((
         window[1] + watched_s,
         Marker::MoveDone {
+            from_deg: m.start.as_ref().map(|s| s.from_deg.to_vec()),
             to_deg: end.to_deg.to_vec(),
             shaper: m
                 .start
@@ -192,19 +195,150 @@ fn pose(deg: &[f64]) -> String {
     format!("({})", parts.join(", "))
 }
 
+/// Turns a recording's markers into the events the live session sent: each window analysed
+/// again from its samples, the survey's map rebuilt from its nodes.
+struct Rebuild {
+    profile: Profile,
+    sample_rate_hz: f64,
+    /// Modes found at each node of the survey under way.
+    found: Vec<Vec<Mode>>,
+}
+
+impl Rebuild {
+    fn new(recording: &Recording, profile: Profile) -> Rebuild {
+        Rebuild {
+            sample_rate_hz: recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz),
+            profile,
+            found: Vec::new(),
+        }
+    }
+
+    /// What the live session sent when `marker` happened.
+    fn events(&mut self, recording: &Recording, marker: Marker) -> Vec<Event> {
+        let mut out = Vec::new();
+        let analysis = self.profile.analysis_config();
+        match marker {
+            Marker::Busy(what) => out.push(Event::Busy(what)),
+            Marker::SurveyStart(grid) => out.push(Event::SurveyStarted(grid)),
+            Marker::Stopped => out.push(Event::Stopped),
+            Marker::Warning(w) => out.push(Event::Error(WorkerError::Replay(w))),
+            Marker::MoveDone {
+                from_deg,
+                to_deg,
+                shaper,
+                window,
+                window_s,
+                watched_s,
+                step_s,
+            } => {
+                let record = MoveRecord {
+                    start_s: step_s,
+                    command_end_s: window[0],
+                    samples: recording.window(window[0], window[1]).to_vec(),
+                };
+                let to: Vec<f64> = to_deg.iter().map(|d| d.to_radians()).collect();
+                let mut done = outcome(
+                    &record,
+                    &to,
+                    shaper.as_ref(),
+                    &self.profile,
+                    self.sample_rate_hz,
+                );
+                // The window starts after the command: its first sample is not where the
+                // move began.
+                if let Some(from) = from_deg {
+                    done.from_deg = from;
+                }
+                // The watch past the window, step by step as it ran live.
+                let watch = recording.window(window[0], window[1] + watched_s);
+                let steps = (watched_s / crate::method::moves::WATCH_STEP_S).round() as usize;
+                if let Some((k, found)) = (1..=steps).find_map(|k| {
+                    let watched = k as f64 * crate::method::moves::WATCH_STEP_S;
+                    crate::method::moves::settle_in_watch(
+                        watch,
+                        &record,
+                        window_s,
+                        watched,
+                        self.sample_rate_hz,
+                        &analysis,
+                    )
+                    .map(|found| (watched, found))
+                }) {
+                    found.apply(&mut done.residual, k);
+                }
+                out.push(Event::MoveDone(Box::new(done)));
+                out.push(Event::Idle);
+            }
+            Marker::Node {
+                done,
+                total,
+                index,
+                pose_deg,
+                from_deg,
+                window,
+            } => {
+                let samples = recording.window(window[0], window[1]);
+                let found = measure_window(samples, self.sample_rate_hz, &analysis)
+                    .0
+                    .modes;
+                if done == 0 {
+                    self.found = vec![Vec::new(); total];
+                }
+                if let Some(slot) = self.found.get_mut(index) {
+                    *slot = found.clone();
+                }
+                out.push(Event::SurveyNode(NodeDone {
+                    done,
+                    total,
+                    index,
+                    pose_deg,
+                    from_deg,
+                    found,
+                    window_s: window,
+                    lossy: None,
+                }));
+            }
+            Marker::SurveyDone { axes } => {
+                let found = std::mem::take(&mut self.found);
+                if !crate::map::is_remeasure(&axes) {
+                    match map_of(
+                        &self.profile,
+                        &axes,
+                        &found,
+                        self.sample_rate_hz,
+                        "survey (replayed)".into(),
+                    ) {
+                        Ok(map) => out.push(Event::SurveyDone(Box::new(map))),
+                        Err(e) => out.push(Event::Error(WorkerError::ReplaySurvey(e))),
+                    }
+                }
+                out.push(Event::Idle);
+            }
+        }
+        out
+    }
+}
+
+/// Every result a recording holds (moves, survey nodes, maps, warnings), as the events the
+/// live session sent, in order: what a replay shows, without the samples or the waiting.
+pub fn results(recording: &Recording, profile: Profile) -> Vec<Event> {
+    let mut rebuild = Rebuild::new(recording, profile);
+    markers(recording)
+        .into_iter()
+        .flat_map(|(_, marker)| rebuild.events(recording, marker))
+        .collect()
+}
+
 /// The player: the recording, where the playback is, and the survey it is rebuilding.
 struct Player {
     recording: Recording,
-    profile: Profile,
-    sample_rate_hz: f64,
+    rebuild: Rebuild,
     markers: Vec<(f64, Marker)>,
     next_marker: usize,
     next_sample: usize,
     t: f64,
     speed: usize,
     paused: bool,
-    /// Modes found at each node of the survey under way.
-    found: Vec<Vec<Mode>>,
     events: Sender<Event>,
     /// Raised by the workbench's shutdown: stop at the next step, whatever is queued.
     stop: Arc<AtomicBool>,
@@ -215,21 +349,19 @@ impl Worker {
     pub fn spawn_replay(recording: Recording, profile: Profile) -> std::io::Result<Self> {
         let (commands, command_rx) = bounded(16);
         let (event_tx, events) = bounded(256);
-        let sample_rate_hz = recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz);
+        let rebuild = Rebuild::new(&recording, profile);
         let markers = markers(&recording);
         let t = recording.samples.first().map_or(0.0, |s| s.t);
         let stop = Arc::new(AtomicBool::new(false));
         let player = Player {
             recording,
-            profile,
-            sample_rate_hz,
+            rebuild,
             markers,
             next_marker: 0,
             next_sample: 0,
             t,
             speed: 0,
             paused: false,
-            found: Vec::new(),
             events: event_tx,
             stop: stop.clone(),
         };
@@ -363,98 +495,8 @@ impl Player {
     }
 
     fn emit(&mut self, marker: Marker) {
-        let analysis = self.profile.analysis_config();
-        match marker {
-            Marker::Busy(what) => self.send(Event::Busy(what)),
-            Marker::SurveyStart(grid) => self.send(Event::SurveyStarted(grid)),
-            Marker::Stopped => self.send(Event::Stopped),
-            Marker::Warning(w) => self.send(Event::Error(WorkerError::Replay(w))),
-            Marker::MoveDone {
-                to_deg,
-                shaper,
-                window,
-                window_s,
-                watched_s,
-                step_s,
-            } => {
-                let record = MoveRecord {
-                    start_s: step_s,
-                    command_end_s: window[0],
-                    samples: self.recording.window(window[0], window[1]).to_vec(),
-                };
-                let to: Vec<f64> = to_deg.iter().map(|d| d.to_radians()).collect();
-                let mut done = outcome(
-                    &record,
-                    &to,
-                    shaper.as_ref(),
-                    &self.profile,
-                    self.sample_rate_hz,
-                );
-                // The watch past the window, step by step as it ran live.
-                let watch = self.recording.window(window[0], window[1] + watched_s);
-                let steps = (watched_s / crate::method::moves::WATCH_STEP_S).round() as usize;
-                if let Some((k, found)) = (1..=steps).find_map(|k| {
-                    let watched = k as f64 * crate::method::moves::WATCH_STEP_S;
-                    crate::method::moves::settle_in_watch(
-                        watch,
-                        &record,
-                        window_s,
-                        watched,
-                        self.sample_rate_hz,
-                        &analysis,
-                    )
-                    .map(|found| (watched, found))
-                }) {
-                    found.apply(&mut done.residual, k);
-                }
-                self.send(Event::MoveDone(Box::new(done)));
-                self.send(Event::Idle);
-            }
-            Marker::Node {
-                done,
-                total,
-                index,
-                pose_deg,
-                from_deg,
-                window,
-            } => {
-                let samples = self.recording.window(window[0], window[1]);
-                let found = measure_window(samples, self.sample_rate_hz, &analysis)
-                    .0
-                    .modes;
-                if done == 0 {
-                    self.found = vec![Vec::new(); total];
-                }
-                if let Some(slot) = self.found.get_mut(index) {
-                    *slot = found.clone();
-                }
-                self.send(Event::SurveyNode(NodeDone {
-                    done,
-                    total,
-                    index,
-                    pose_deg,
-                    from_deg,
-                    found,
-                    window_s: window,
-                    lossy: None,
-                }));
-            }
-            Marker::SurveyDone { axes } => {
-                let found = std::mem::take(&mut self.found);
-                if !crate::map::is_remeasure(&axes) {
-                    match map_of(
-                        &self.profile,
-                        &axes,
-                        &found,
-                        self.sample_rate_hz,
-                        "survey (replayed)".into(),
-                    ) {
-                        Ok(map) => self.send(Event::SurveyDone(Box::new(map))),
-                        Err(e) => self.send(Event::Error(WorkerError::ReplaySurvey(e))),
-                    }
-                }
-                self.send(Event::Idle);
-            }
+        for event in self.rebuild.events(&self.recording, marker) {
+            self.send(event);
         }
     }
 
@@ -798,16 +840,14 @@ mod proptests {
         let profile = Profile::resolve(Some("sim")).unwrap();
         let (events, received) = crossbeam_channel::unbounded();
         let mut player = Player {
-            sample_rate_hz: recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz),
+            rebuild: Rebuild::new(&recording, profile),
             markers: markers(&recording),
             recording,
-            profile,
             next_marker: 0,
             next_sample: 0,
             t: 0.0,
             speed: 0,
             paused: false,
-            found: Vec::new(),
             events,
             stop: Arc::new(AtomicBool::new(false)),
         };

@@ -33,6 +33,7 @@ pub enum Action {
     Suspend,
     Interrupt,
     Save,
+    Report,
     Answer,
     CloseHelp,
     HelpScroll,
@@ -233,6 +234,11 @@ pub(crate) const TABLE: &[Entry] = &[
         "Ctrl-S",
         "save the map (also done after every survey and edit)",
         &[ctrl(&[Char('s')], Action::Save)],
+    ),
+    line(
+        "R",
+        "write this session's report: one HTML page of the map, moves and spectra",
+        &[bind(Global, &[Char('R')], Action::Report)],
     ),
     line(
         "u",

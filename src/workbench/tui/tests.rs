@@ -1446,3 +1446,34 @@ fn every_pane_draws_at_every_size_without_panicking() {
         }
     }
 }
+
+#[test]
+fn shift_r_writes_the_sessions_report_beside_its_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = app_with_map();
+    app.jog.target_deg = vec![45.0, 45.0];
+    after_moves(&mut app);
+    let recording = dir.path().join("session.mcap");
+    app.recording_to = Some(recording.display().to_string());
+    key(&mut app, KeyCode::Char('R'));
+    let page = dir.path().join("session.html");
+    assert!(app.message.contains("report written to"), "{}", app.message);
+    assert!(app.message.contains("session.html"), "{}", app.message);
+    let html = std::fs::read_to_string(&page).unwrap();
+    // The raw and the shaped move to A, the shaped one's reduction, the map's heatmaps and
+    // the shaped move's figures over the raw one's.
+    assert!(html.contains("<h2 id=\"table1\">") && html.contains("<td class=\"l\">A</td>"));
+    assert!(html.contains("map-mode1-frequency") && html.contains("move-2-spectrum"));
+    let reduction = app.history.moves().last().unwrap().reduction_pct.unwrap();
+    assert!(html.contains(&format!("{reduction:.1} %")), "{reduction}");
+    // Unwritable (its directory would be under a file): said, not panicked.
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "").unwrap();
+    app.recording_to = Some(file.join("x.mcap").display().to_string());
+    key(&mut app, KeyCode::Char('R'));
+    assert!(
+        app.message.starts_with("error: cannot write the report"),
+        "{}",
+        app.message
+    );
+}

@@ -76,6 +76,12 @@ impl App {
                 self.outbox.push(Command::Stop);
                 self.quit = true;
             }
+            Action::Report => {
+                self.message = match self.write_report() {
+                    Ok(path) => format!("report written to {path} (open it in a browser)"),
+                    Err(e) => format!("error: {e}"),
+                };
+            }
             Action::Save => {
                 self.message = match self.save() {
                     Ok(path) => format!("map saved to {path}"),

@@ -143,6 +143,27 @@ impl App {
         Ok(shown)
     }
 
+    /// `R`: the session's report, beside the recording running (its name with `.html`) or as a
+    /// fresh name in [`App::reports_dir`]; where it was written.
+    pub fn write_report(&mut self) -> Result<String, String> {
+        let path = match &self.recording_to {
+            Some(p) => std::path::PathBuf::from(p).with_extension("html"),
+            None => crate::recording::fresh_path(&self.reports_dir, "html"),
+        };
+        let source = match (&self.replay, &self.recording_to) {
+            (Some(_), _) => self.rig_name.clone(),
+            (None, Some(p)) => format!("workbench session recorded to {p}"),
+            (None, None) => format!("workbench session on {}", self.rig_name),
+        };
+        let session = crate::report::Session::of_app(self, source);
+        let scale = crate::report::figures::HeatScale::of_theme(&self.theme);
+        let report = crate::report::build(&session, &scale).map_err(|e| e.to_string())?;
+        let shown = path.display().to_string();
+        crate::report::write(&path, &report.html)
+            .map_err(|e| format!("cannot write the report {shown}: {e}"))?;
+        Ok(shown)
+    }
+
     /// `u`: back to the map before the last edit.
     pub(super) fn undo(&mut self) {
         let Some(before) = self.undo.pop() else {

@@ -167,6 +167,8 @@ pub struct App {
     learning_move: Option<(Vec<f64>, Vec<f64>, Scheduled)>,
     /// The terminal's size (columns, rows), as the event loop last saw it.
     pub screen: (u16, u16),
+    /// Where `R` writes a report when no recording runs (`recordings/`, beside recordings).
+    pub reports_dir: PathBuf,
     /// Where spectra are worked out (see [`super::analysis`]).
     analysis: Analysis,
     /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
@@ -248,6 +250,12 @@ impl App {
             analysis: Analysis::Inline(Analyst::of(&profile)),
             survey_found: Vec::new(),
             survey_grid: None,
+            // Unit tests press every key: theirs go to the temporary directory, not the repo.
+            reports_dir: if cfg!(test) {
+                std::env::temp_dir()
+            } else {
+                PathBuf::from("recordings")
+            },
             profile,
         }
     }

@@ -87,7 +87,8 @@ pub struct HistoryPane {
     pub log: Vec<Logged>,
 }
 
-fn same(a: &[f64], b: &[f64]) -> bool {
+/// Whether two poses are one, to [`SAME_POSE_DEG`].
+pub fn same_pose(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= SAME_POSE_DEG)
 }
 
@@ -134,7 +135,9 @@ impl HistoryPane {
     /// The latest raw move from `m`'s start to its target.
     pub fn raw_before(&self, m: &MoveEntry) -> Option<&MoveEntry> {
         self.moves().rev().find(|r| {
-            r.shaper == "raw" && same(&r.from_deg, &m.from_deg) && same(&r.to_deg, &m.to_deg)
+            r.shaper == "raw"
+                && same_pose(&r.from_deg, &m.from_deg)
+                && same_pose(&r.to_deg, &m.to_deg)
         })
     }
 
@@ -143,7 +146,7 @@ impl HistoryPane {
         let shaped = self
             .moves()
             .rev()
-            .find(|m| m.shaper != "raw" && same(&m.to_deg, to_deg))?;
+            .find(|m| m.shaper != "raw" && same_pose(&m.to_deg, to_deg))?;
         let pct = shaped.reduction_pct?;
         let raw = self.raw_before(shaped)?;
         Some((raw.residual_mm?, shaped.residual_mm?, pct))

@@ -1,0 +1,167 @@
+//! `quell report`: a recording (and/or a map, an experiment's JSON) as one self-contained
+//! HTML page, and its figures as SVG files.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, anyhow};
+use clap::Args;
+
+use super::moves::load_map;
+use super::output::{Files, replace};
+use super::terminal::shown;
+use super::{Failure, bad_input, recorded_profile};
+use quell::profile::Profile;
+use quell::recording::Recording;
+use quell::report::{Session, build, figures::HeatScale};
+use quell::workbench::theme::{Palette, Theme};
+use quell::workbench::tui::app::App;
+
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The recording (.mcap): its moves, survey and map, analysed again as the workbench does.
+    recording: Option<PathBuf>,
+    /// A frequency map to draw (instead of the map the recording's survey makes).
+    #[arg(long, value_name = "MAP.toml")]
+    map: Option<PathBuf>,
+    /// `quell experiment --json`'s output: its tables and robustness sweep.
+    #[arg(long, value_name = "E.json")]
+    experiment: Option<PathBuf>,
+    /// The HTML file to write.
+    #[arg(long, value_name = "FILE.html")]
+    out: PathBuf,
+    /// Also write each figure as an SVG file in this directory.
+    #[arg(long, value_name = "DIR")]
+    svg: Option<PathBuf>,
+}
+
+/// Largest experiment document read (a 1000-move random run is well under 1 MB).
+const EXPERIMENT_MAX_BYTES: u64 = 16 * 1024 * 1024;
+
+pub fn run(
+    args: &ReportArgs,
+    profile_spec: Option<&str>,
+    theme: Option<&str>,
+) -> Result<(), Failure> {
+    if args.recording.is_none() && args.map.is_none() && args.experiment.is_none() {
+        return Err(bad_input(anyhow!(
+            "nothing to report: give a recording, --map or --experiment"
+        )));
+    }
+    Files::new()
+        .input("RECORDING", args.recording.as_deref())
+        .input("--map", args.map.as_deref())
+        .input("--experiment", args.experiment.as_deref())
+        .profile(profile_spec)
+        .output("--out", Some(&args.out))
+        .check()?;
+    let recording = match &args.recording {
+        Some(path) => Some((path, Recording::read(path).map_err(bad_input)?)),
+        None => None,
+    };
+    let profile = match &recording {
+        Some((path, r)) => recorded_profile(path, r, profile_spec)?,
+        None => Profile::resolve(profile_spec).map_err(bad_input)?,
+    };
+    let map = args
+        .map
+        .as_deref()
+        .map(|p| load_map(p, &profile))
+        .transpose()?;
+    let experiment = args
+        .experiment
+        .as_deref()
+        .map(read_experiment)
+        .transpose()?;
+    let theme = Theme::resolve(theme, Palette::TrueColor).map_err(bad_input)?;
+    let mut session = match &recording {
+        Some((path, r)) => of_recording(path, r, &profile, &theme, map),
+        None => {
+            let app = App::new(profile.clone(), theme.clone(), String::new(), map);
+            Session::of_app(&app, "a map".into())
+        }
+    };
+    session.experiment = experiment;
+    let report =
+        build(&session, &HeatScale::of_theme(&theme)).map_err(|e| Failure::Runtime(e.into()))?;
+    if let Some(dir) = &args.svg {
+        write_figures(dir, &report.figures)?;
+    }
+    replace(&args.out, report.html.as_bytes())
+        .with_context(|| format!("cannot write {}", shown(&args.out.display().to_string())))
+        .map_err(Failure::Runtime)?;
+    eprintln!(
+        "report: {} ({} KB, {} figures, {} moves)",
+        args.out.display(),
+        report.html.len().div_ceil(1024),
+        report.figures.len(),
+        session.moves.len()
+    );
+    Ok(())
+}
+
+/// The recording's session as the workbench replays it: every result fed to a workbench that
+/// is never drawn, so that the report and the replay read the recording one way.
+fn of_recording(
+    path: &Path,
+    recording: &Recording,
+    profile: &Profile,
+    theme: &Theme,
+    map: Option<quell::map::FrequencyMap>,
+) -> Session {
+    let given = map.is_some();
+    let mut app = App::new(profile.clone(), theme.clone(), String::new(), map.clone());
+    let mut warnings: Vec<String> = recording.warning.iter().cloned().collect();
+    for event in quell::workbench::replay::results(recording, profile.clone()) {
+        if let quell::workbench::worker::Event::Error(e) = &event {
+            warnings.push(e.to_string());
+        }
+        app.event(event);
+    }
+    // A recording does not say which type a chain was designed as: only that it was shaped.
+    let mut session = Session::of_app(&app, path.display().to_string());
+    for m in &mut session.moves {
+        if m.chain.is_some() {
+            m.shaper = "shaped".into();
+        }
+    }
+    if given {
+        session.map = map;
+    }
+    session.sample_rate_hz = recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz);
+    session.warnings = warnings;
+    session
+}
+
+fn read_experiment(path: &Path) -> Result<serde_json::Value, Failure> {
+    let text = quell::input::read_text(path, EXPERIMENT_MAX_BYTES)
+        .with_context(|| format!("cannot read {}", shown(&path.display().to_string())))
+        .map_err(bad_input)?;
+    let value: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| {
+            format!(
+                "{} is not quell experiment --json's output",
+                shown(&path.display().to_string())
+            )
+        })
+        .map_err(bad_input)?;
+    if !value.is_object() {
+        return Err(bad_input(anyhow!(
+            "{}: expected a JSON object (quell experiment --json's output)",
+            shown(&path.display().to_string())
+        )));
+    }
+    Ok(value)
+}
+
+fn write_figures(dir: &Path, figures: &[quell::report::figures::Figure]) -> Result<(), Failure> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create {}", shown(&dir.display().to_string())))
+        .map_err(bad_input)?;
+    for f in figures {
+        let path = dir.join(format!("{}.svg", f.name));
+        replace(&path, f.svg.as_bytes())
+            .with_context(|| format!("cannot write {}", shown(&path.display().to_string())))
+            .map_err(Failure::Runtime)?;
+    }
+    Ok(())
+}
