@@ -1,5 +1,6 @@
 //! Speed targets: a full 160 × 48 frame with live traces, a shaped move's spectrum over the
-//! raw one with the chain's |H(f)|, and the heatmap of a 4 × 4 map rendered in < 1 ms; the heatmap's cells sampled afresh (after a map edit) in a
+//! raw one with the chain's |H(f)|, and the heatmap of a 4 × 4 map rendered in < 1 ms, both
+//! as live traces redraw it (the spectrum's drawing kept) and after a move (drawn afresh); the heatmap's cells sampled afresh (after a map edit) in a
 //! few ms at most; the state update per IMU sample allocation-free (see the Trace test) and
 //! cheap.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
@@ -90,6 +91,16 @@ fn frame(c: &mut Criterion) {
         "render a 160x48 frame (10 s of traces, the shaped spectrum over the raw one, the heatmap)",
         |b| {
             b.iter(|| {
+                terminal.draw(|f| render(black_box(&app), f)).unwrap();
+            })
+        },
+    );
+    // The frame after a move, when the spectrum pane draws its new view afresh.
+    c.bench_function(
+        "render a 160x48 frame, the spectrum drawn afresh (as after a move)",
+        |b| {
+            b.iter(|| {
+                app.spectrum.redraw();
                 terminal.draw(|f| render(black_box(&app), f)).unwrap();
             })
         },

@@ -1477,3 +1477,41 @@ fn shift_r_writes_the_sessions_report_beside_its_recording() {
         app.message
     );
 }
+
+#[test]
+fn the_kept_spectrum_drawing_is_what_a_fresh_drawing_shows_after_every_key() {
+    let mut app = after(app_with_map());
+    let mut terminal = Terminal::new(TestBackend::new(160, 48)).unwrap();
+    let mut check = |app: &App, what: &str| {
+        terminal.draw(|f| render(app, f)).unwrap();
+        let kept = terminal.backend().buffer().clone();
+        app.spectrum.redraw();
+        terminal.draw(|f| render(app, f)).unwrap();
+        assert_eq!(&kept, terminal.backend().buffer(), "after {what}");
+    };
+    check(&app, "the move");
+    // Focus on the spectrum, the cursor moved, the band switched, the rolling window and back,
+    // the focus gone.
+    while app.focus != Pane::Spectrum {
+        key(&mut app, KeyCode::Tab);
+        check(&app, "Tab");
+    }
+    for (code, what) in [
+        (KeyCode::Right, "→"),
+        (KeyCode::Right, "→"),
+        (KeyCode::Left, "←"),
+        (KeyCode::Char('x'), "x"),
+        (KeyCode::Char('x'), "x again"),
+        (KeyCode::Char('w'), "w"),
+        (KeyCode::Char('w'), "w again"),
+        (KeyCode::Char('z'), "z"),
+        (KeyCode::Char('z'), "z again"),
+        (KeyCode::Tab, "Tab away"),
+    ] {
+        key(&mut app, code);
+        check(&app, what);
+    }
+    // A new move's window.
+    after_moves(&mut app);
+    check(&app, "another move");
+}

@@ -7,6 +7,7 @@ pub mod heatmap;
 pub mod help;
 pub mod history;
 pub mod jog;
+pub mod painted;
 pub mod spectrum;
 pub mod status;
 pub mod traces;

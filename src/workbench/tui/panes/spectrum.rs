@@ -88,6 +88,8 @@ pub struct SpectrumPane {
     pub full_band: bool,
     /// The residual view while the rolling window is shown.
     kept: Option<SpectrumView>,
+    /// The last drawing, copied back while the view and the focus are unchanged.
+    painted: super::painted::Painted,
 }
 
 impl Default for SpectrumPane {
@@ -101,6 +103,7 @@ impl Default for SpectrumPane {
             shown: 0,
             full_band: false,
             kept: None,
+            painted: Default::default(),
         }
     }
 }
@@ -192,6 +195,11 @@ impl SpectrumPane {
             .map(|&(f, _)| (f, shaper.response(f).norm()))
             .collect();
         view.compare = Some(Compare { raw, response });
+    }
+
+    /// Forgets the kept drawing: the next frame draws the spectrum afresh (as after a move).
+    pub fn redraw(&self) {
+        self.painted.forget();
     }
 
     /// The pane's own keys (`Scope::Pane(Pane::Spectrum)`; the picks edit the map, which the
@@ -318,6 +326,44 @@ pub(crate) fn point_at(pane: &SpectrumPane, area: Rect, x: u16) -> Option<usize>
 }
 
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
+    let pane = &app.spectrum;
+    let key = key_of(app);
+    pane.painted
+        .draw(key, frame, area, |frame| draw_afresh(app, frame, area));
+}
+
+/// Everything the pane's drawing reads, folded: the view (its curves, modes, cursor, what it
+/// is drawn against), the pane's switches and the focus. The theme is the session's own.
+fn key_of(app: &App) -> u64 {
+    let pane = &app.spectrum;
+    let k = super::painted::Key::default()
+        .b(app.focus == Pane::Spectrum)
+        .b(pane.rolling)
+        .b(pane.full_band);
+    let Some(view) = &pane.view else {
+        return k.done();
+    };
+    let k = view
+        .modes
+        .iter()
+        .fold(k.points(&view.points), |k, m| {
+            k.f(m.freq_hz).f(m.amplitude).f(m.snr_db)
+        })
+        .points(&view.peaks)
+        .u(view.cursor as u64)
+        .u(view.axis as u64);
+    match &view.compare {
+        None => k.b(false),
+        Some(c) => k
+            .b(true)
+            .points(&c.response)
+            .points(c.raw.as_deref().unwrap_or(&[]))
+            .b(c.raw.is_some()),
+    }
+    .done()
+}
+
+fn draw_afresh(app: &App, frame: &mut Frame, area: Rect) {
     let pane = &app.spectrum;
     if pane.view.is_none() && pane.rolling {
         let p = Paragraph::new(ROLLING_HINT.as_str())

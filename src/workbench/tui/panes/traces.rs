@@ -205,13 +205,15 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     }
     let clipped = all_lo < lo - 1e-9 || all_hi > hi + 1e-9;
     let pad = 0.05 * (hi - lo);
-    // Every n-th point, so that a long window costs what the chart can show.
+    // Every n-th point, so that a long window costs what the chart can show: two points per
+    // Braille dot column.
+    let max_points = (4 * usize::from(area.width)).clamp(100, MAX_POINTS);
     let decimated: Vec<Vec<(f64, f64)>> = traces
         .iter()
         .zip(&offsets)
         .map(|((_, pts), off)| {
             pts.iter()
-                .step_by((pts.len() / MAX_POINTS).max(1))
+                .step_by((pts.len() / max_points).max(1))
                 .map(|p| (p.0, p.1 - off))
                 .collect()
         })
