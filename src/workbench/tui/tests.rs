@@ -1515,3 +1515,53 @@ fn the_kept_spectrum_drawing_is_what_a_fresh_drawing_shows_after_every_key() {
     after_moves(&mut app);
     check(&app, "another move");
 }
+
+/// The session after a raw and a shaped move to A, in `theme`.
+fn themed(theme: &str, palette: Palette) -> App {
+    let mut app = after(app_with_map());
+    app.theme = Theme::resolve(Some(theme), palette).unwrap();
+    app
+}
+
+#[test]
+fn the_overlay_the_marked_traces_and_the_history_at_80x24_and_in_every_theme() {
+    // 80 × 24: one pane at a time, each drawn whole.
+    let mut app = after(app_with_map());
+    app.focus = Pane::Spectrum;
+    let text = screen(&app, 80, 24);
+    assert!(text.contains("shaped over raw"), "{text}");
+    insta::assert_snapshot!("spectrum_overlay_80x24", text);
+    app.focus = Pane::Imu;
+    let text = screen(&app, 80, 24);
+    assert!(text.contains("│raw") && text.contains("│shaped"), "{text}");
+    insta::assert_snapshot!("imu_marks_80x24", text);
+    // Every theme in 16 and 256 colours, and mono: each view full screen, with its styles.
+    let views: [(&str, fn(&mut App)); 3] = [
+        ("spectrum", |a| {
+            a.focus = Pane::Spectrum;
+            key(a, KeyCode::Char('z'));
+        }),
+        ("imu", |a| {
+            a.focus = Pane::Imu;
+            key(a, KeyCode::Char('z'));
+        }),
+        ("history", |a| key(a, KeyCode::Char('L'))),
+    ];
+    let mut themes: Vec<(&str, Palette, &str)> = Vec::new();
+    for theme in ["dark", "light", "high-contrast"] {
+        themes.push((theme, Palette::Ansi16, "16"));
+        themes.push((theme, Palette::Indexed256, "256"));
+    }
+    themes.push(("mono", Palette::Indexed256, "mono"));
+    for (theme, palette, name) in themes {
+        for (view, show) in views {
+            let mut app = themed(theme, palette);
+            show(&mut app);
+            let snap = name.replace("mono", "");
+            insta::assert_snapshot!(
+                format!("{view}_{theme}{}{snap}", if snap.is_empty() { "" } else { "_" }),
+                styled(&app, 80, 24)
+            );
+        }
+    }
+}

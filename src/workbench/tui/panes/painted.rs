@@ -71,6 +71,10 @@ impl Key {
         self.u(u64::from(v))
     }
 
+    pub fn s(self, v: &str) -> Self {
+        v.bytes().fold(self.u(v.len() as u64), |k, b| k.u(u64::from(b)))
+    }
+
     pub fn points(self, pts: &[(f64, f64)]) -> Self {
         pts.iter()
             .fold(self.u(pts.len() as u64), |k, p| k.f(p.0).f(p.1))

@@ -333,10 +333,12 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
 }
 
 /// Everything the pane's drawing reads, folded: the view (its curves, modes, cursor, what it
-/// is drawn against), the pane's switches and the focus. The theme is the session's own.
+/// is drawn against), the pane's switches, the focus and the theme.
 fn key_of(app: &App) -> u64 {
     let pane = &app.spectrum;
     let k = super::painted::Key::default()
+        .s(&app.theme.name)
+        .b(app.theme.mono)
         .b(app.focus == Pane::Spectrum)
         .b(pane.rolling)
         .b(pane.full_band);
