@@ -69,6 +69,11 @@ enum Marker {
     Warning(String),
 }
 
+/// Whether a marker is a result the playback steps to (not a job's start).
+fn is_result(m: &Marker) -> bool {
+    !matches!(m, Marker::Busy(_) | Marker::SurveyStart(_))
+}
+
 /// The largest survey grid a replay rebuilds (a 100 × 100 grid; real ones have tens of nodes).
 const MAX_SURVEY_NODES: usize = 10_000;
 
@@ -450,10 +455,44 @@ impl Player {
                     .markers
                     .iter()
                     .skip(self.next_marker)
-                    .find(|(_, m)| !matches!(m, Marker::Busy(_)))
+                    .find(|(_, m)| is_result(m))
                     .map_or(self.end_s(), |(at, _)| *at);
                 self.play_to(next);
             }
+            Playback::Back => {
+                self.paused = true;
+                // The results shown so far; back to the one before the last (the start when
+                // there is none).
+                let shown: Vec<f64> = self.markers[..self.next_marker]
+                    .iter()
+                    .filter(|(_, m)| is_result(m))
+                    .map(|(at, _)| *at)
+                    .collect();
+                let to = match shown.as_slice() {
+                    [.., before, _] => *before,
+                    _ => self.start_s(),
+                };
+                self.rewind_to(to);
+            }
+            Playback::Restart => {
+                self.paused = true;
+                self.rewind_to(self.start_s());
+            }
+        }
+    }
+
+    fn start_s(&self) -> f64 {
+        self.recording.samples.first().map_or(0.0, |s| s.t)
+    }
+
+    /// Forgets what was shown and plays again from the start to rig time `to`, at once.
+    fn rewind_to(&mut self, to: f64) {
+        self.rebuild.found.clear();
+        self.next_marker = 0;
+        self.next_sample = 0;
+        self.t = self.start_s();
+        if self.deliver(Event::ReplayRestart) {
+            self.play_to(to);
         }
     }
 
@@ -694,6 +733,39 @@ mod tests {
             }
         };
         assert!(status.paused && !status.finished, "{status:?}");
+        worker.shutdown().unwrap();
+    }
+
+    #[test]
+    fn back_and_restart_play_the_session_again_up_to_where_they_go() {
+        use crate::workbench::theme::{Palette, Theme};
+        use crate::workbench::tui::app::App;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.mcap");
+        let (profile, _) = session(&path);
+        let mut worker =
+            Worker::spawn_replay(Recording::read(&path).unwrap(), profile.clone()).unwrap();
+        let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
+        let mut app = App::new(profile, theme, "replay".into(), None);
+        // Each command, then every event until the playback has been quiet for a while.
+        let ask = |app: &mut App, p: Playback| {
+            worker.commands.send(Command::Playback(p)).unwrap();
+            while let Ok(e) = worker.events.recv_timeout(Duration::from_millis(700)) {
+                app.event(e);
+            }
+            app.history.moves().count()
+        };
+        assert_eq!(ask(&mut app, Playback::Step), 1, "the raw move");
+        assert_eq!(ask(&mut app, Playback::Step), 2, "and the shaped one");
+        let reduction = app.history.moves().last().unwrap().reduction_pct;
+        assert!(reduction.is_some_and(|r| r > 50.0), "{reduction:?}");
+        assert_eq!(ask(&mut app, Playback::Back), 1, "back to the raw move");
+        assert!(app.history.moves().all(|m| m.chain.is_none()));
+        assert_eq!(ask(&mut app, Playback::Restart), 0, "back to the start");
+        assert!(app.replay.as_ref().is_some_and(|r| r.paused && r.t < 1.0));
+        assert_eq!(ask(&mut app, Playback::Step), 1);
+        assert_eq!(ask(&mut app, Playback::Step), 2, "played again, the same");
+        assert_eq!(app.history.moves().last().unwrap().reduction_pct, reduction);
         worker.shutdown().unwrap();
     }
 

@@ -110,6 +110,9 @@ pub enum Event {
     Recording(Option<String>),
     /// Where a replay is.
     Replay(ReplayStatus),
+    /// A replay went back: what it showed is forgotten, and it plays again from its start
+    /// (at once, to where it was sent back to).
+    ReplayRestart,
     /// What the live IMU stream has put up with so far (rigs whose IMU can lose samples).
     Imu(crate::rig::imu::ImuHealth),
     /// A request refused or failed, a recording's trouble: shown, the session goes on.
@@ -122,6 +125,10 @@ pub enum Playback {
     TogglePause,
     /// To the next move result or survey node (and pause).
     Step,
+    /// Back to the move result or survey node before the last one shown (and pause).
+    Back,
+    /// Back to the start of the recording (and pause).
+    Restart,
     Faster,
     Slower,
 }

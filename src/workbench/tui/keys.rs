@@ -400,9 +400,21 @@ pub(crate) const TABLE: &[Entry] = &[
         )],
     ),
     line(
-        "Replay: .",
-        "to the next move result or survey node",
-        &[bind(Replay, &[Char('.')], Action::Playback(Playback::Step))],
+        "Replay: .  ,",
+        "to the next / back to the previous move result or survey node",
+        &[
+            bind(Replay, &[Char('.')], Action::Playback(Playback::Step)),
+            bind(Replay, &[Char(',')], Action::Playback(Playback::Back)),
+        ],
+    ),
+    line(
+        "Replay: 0",
+        "back to the start of the recording",
+        &[bind(
+            Replay,
+            &[Char('0')],
+            Action::Playback(Playback::Restart),
+        )],
     ),
     line(
         "Replay: <  >",

@@ -1536,7 +1536,8 @@ fn the_overlay_the_marked_traces_and_the_history_at_80x24_and_in_every_theme() {
     assert!(text.contains("│raw") && text.contains("│shaped"), "{text}");
     insta::assert_snapshot!("imu_marks_80x24", text);
     // Every theme in 16 and 256 colours, and mono: each view full screen, with its styles.
-    let views: [(&str, fn(&mut App)); 3] = [
+    type Show = fn(&mut App);
+    let views: [(&str, Show); 3] = [
         ("spectrum", |a| {
             a.focus = Pane::Spectrum;
             key(a, KeyCode::Char('z'));
@@ -1559,7 +1560,10 @@ fn the_overlay_the_marked_traces_and_the_history_at_80x24_and_in_every_theme() {
             show(&mut app);
             let snap = name.replace("mono", "");
             insta::assert_snapshot!(
-                format!("{view}_{theme}{}{snap}", if snap.is_empty() { "" } else { "_" }),
+                format!(
+                    "{view}_{theme}{}{snap}",
+                    if snap.is_empty() { "" } else { "_" }
+                ),
                 styled(&app, 80, 24)
             );
         }

@@ -110,6 +110,7 @@ impl App {
                     None => "recording stopped".into(),
                 };
             }
+            Event::ReplayRestart => self.restart_replay(),
             Event::Replay(status) => {
                 if status.finished && !self.replay.as_ref().is_some_and(|r| r.finished) {
                     self.message = "replay: end of the recording".into();
@@ -131,7 +132,31 @@ impl App {
     /// Plays a recording back: the status bar shows where, and the keys drive the playback.
     pub fn replaying(&mut self, status: crate::workbench::worker::ReplayStatus) {
         self.replay = Some(status);
+        self.replay_map = self.map.clone();
         self.message = crate::workbench::tui::panes::jog::REPLAY_HINT.clone();
+    }
+
+    /// The replay went back to its start: the session is as it was when the replay began (its
+    /// map, empty traces and history), the layout and the message log kept.
+    fn restart_replay(&mut self) {
+        let mut fresh = App::new(
+            self.profile.clone(),
+            self.theme.clone(),
+            self.rig_name.clone(),
+            self.replay_map.clone(),
+        );
+        fresh.focus = self.focus;
+        fresh.maximized = self.maximized;
+        fresh.screen = self.screen;
+        fresh.map_path = self.map_path.take();
+        fresh.reports_dir = std::mem::take(&mut self.reports_dir);
+        fresh.replay = self.replay.take();
+        fresh.replay_map = self.replay_map.take();
+        fresh.history.log = std::mem::take(&mut self.history.log);
+        fresh.history.log_view = self.history.log_view;
+        std::mem::swap(&mut fresh.analysis, &mut self.analysis);
+        *self = fresh;
+        self.message = "replay: back to the start".into();
     }
 
     pub(super) fn move_done(&mut self, outcome: MoveOutcome) {

@@ -167,6 +167,8 @@ pub struct App {
     learning_move: Option<(Vec<f64>, Vec<f64>, Scheduled)>,
     /// The terminal's size (columns, rows), as the event loop last saw it.
     pub screen: (u16, u16),
+    /// The map the replay began with, for a replay that goes back to its start.
+    pub replay_map: Option<FrequencyMap>,
     /// Where `R` writes a report when no recording runs (`recordings/`, beside recordings).
     pub reports_dir: PathBuf,
     /// Where spectra are worked out (see [`super::analysis`]).
@@ -250,6 +252,7 @@ impl App {
             analysis: Analysis::Inline(Analyst::of(&profile)),
             survey_found: Vec::new(),
             survey_grid: None,
+            replay_map: None,
             // Unit tests press every key: theirs go to the temporary directory, not the repo.
             reports_dir: if cfg!(test) {
                 std::env::temp_dir()

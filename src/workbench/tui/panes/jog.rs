@@ -43,9 +43,17 @@ static KEYS_HINT: LazyLock<String> = LazyLock::new(|| {
 pub(crate) static REPLAY_HINT: LazyLock<String> = LazyLock::new(|| {
     use crate::workbench::worker::Playback;
     format!(
-        "replay: {} pause  {} next result  {} speed  (moves are not sent anywhere)",
+        "replay: {} pause  {} next / previous result  {} start  {} speed  (moves are not \
+         sent anywhere)",
         keys::hint(Action::Playback(Playback::TogglePause)),
-        keys::hint(Action::Playback(Playback::Step)),
+        keys::hints(
+            &[
+                Action::Playback(Playback::Step),
+                Action::Playback(Playback::Back)
+            ],
+            "/"
+        ),
+        keys::hint(Action::Playback(Playback::Restart)),
         keys::hints(
             &[
                 Action::Playback(Playback::Slower),

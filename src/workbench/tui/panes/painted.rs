@@ -72,7 +72,8 @@ impl Key {
     }
 
     pub fn s(self, v: &str) -> Self {
-        v.bytes().fold(self.u(v.len() as u64), |k, b| k.u(u64::from(b)))
+        v.bytes()
+            .fold(self.u(v.len() as u64), |k, b| k.u(u64::from(b)))
     }
 
     pub fn points(self, pts: &[(f64, f64)]) -> Self {
