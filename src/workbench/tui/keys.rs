@@ -73,6 +73,7 @@ pub enum Action {
     LongerWindow,
     ShorterWindow,
     WholeScale,
+    LiveTraces,
     /// The history full screen (or back).
     History,
     HistorySelect,
@@ -379,6 +380,11 @@ pub(crate) const TABLE: &[Entry] = &[
         &[bind(Scope::Pane(Imu), &[Char('g')], Action::WholeScale)],
     ),
     line(
+        "IMU: Esc",
+        "back to the live traces from a move the history shows again",
+        &[bind(Scope::Pane(Imu), &[Esc], Action::LiveTraces)],
+    ),
+    line(
         "IMU: + -",
         "longer / shorter time window",
         &[
@@ -505,6 +511,7 @@ fn short(action: Action) -> &'static str {
         Action::ShowJoints => "joints",
         Action::LongerWindow | Action::ShorterWindow => "time span",
         Action::WholeScale => "scale",
+        Action::LiveTraces => "live",
         Action::HistorySelect => "select",
         Action::HistoryOpen => "show again",
         Action::HistoryLog => "messages",

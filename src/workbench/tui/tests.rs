@@ -1199,10 +1199,31 @@ fn the_history_lists_raw_and_shaped_moves_with_the_reduction_and_shows_them_agai
     key(&mut app, KeyCode::Enter);
     assert_eq!(app.focus, Pane::Spectrum);
     assert!(
-        app.message.starts_with("spectrum of the raw move"),
+        app.message
+            .starts_with("raw move from (0°, 0°) to (45°, 45°)"),
         "{}",
         app.message
     );
+    // The shaped move: its traces again over its raw move's, until Esc in the IMU pane.
+    key(&mut app, KeyCode::Char('L'));
+    key(&mut app, KeyCode::Up);
+    key(&mut app, KeyCode::Enter);
+    let recalled = app
+        .traces
+        .recalled
+        .as_ref()
+        .expect("the traces shown again");
+    assert!(recalled.raw.is_some() && recalled.what.starts_with("zvd move"));
+    app.focus = Pane::Imu;
+    let text = screen(&app, 160, 48);
+    assert!(
+        text.contains("IMU: zvd move from (0°, 0°) to (45°, 45°)"),
+        "{text}"
+    );
+    assert!(text.contains("│raw y") || text.contains("│raw x"), "{text}");
+    insta::assert_snapshot!("imu_recalled_160x48", text);
+    key(&mut app, KeyCode::Esc);
+    assert!(app.traces.recalled.is_none());
     // Every message kept: the moves' results are still there after others replaced them.
     key(&mut app, KeyCode::Char('L'));
     assert_eq!(app.focus, Pane::History);

@@ -24,6 +24,7 @@ impl App {
                 }
             }
             Event::Busy(what) => {
+                self.traces.recalled = None;
                 self.busy = Some(what.clone());
                 self.stopped = false;
                 self.message = format!("{what}…");

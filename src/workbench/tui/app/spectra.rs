@@ -221,12 +221,22 @@ impl App {
                     self.profile.analysis.band_hz[1],
                 );
                 self.overlay_raw(&m);
-                self.message = format!(
-                    "spectrum of the {} move from ({}) to ({}) at {:.1} s",
+                let what = format!(
+                    "{} move from ({}) to ({}) at {:.1} s",
                     m.shaper,
                     degrees(&m.from_deg),
                     degrees(&m.to_deg),
                     m.t_s
+                );
+                self.traces.recalled = Some(crate::workbench::tui::panes::traces::Recalled {
+                    what: what.clone(),
+                    axes: m.window.clone(),
+                    raw: self.history.raw_before(&m).map(|r| r.window.clone()),
+                    sample_rate_hz: analysis.sample_rate_hz,
+                });
+                self.message = format!(
+                    "{what}: its spectrum and traces again ({} in the IMU pane: live traces)",
+                    keys::hint(Action::LiveTraces)
                 );
                 self.focus = Pane::Spectrum;
             }

@@ -17,7 +17,7 @@ use ratatui::widgets::{Axis, Chart, Dataset, GraphType};
 use super::block;
 use crate::rig::Sample;
 use crate::workbench::tui::app::{App, Pane};
-use crate::workbench::tui::keys::Action;
+use crate::workbench::tui::keys::{self, Action};
 
 /// A rolling buffer of (t, value) points that never reallocates once full.
 #[derive(Debug, Clone)]
@@ -64,6 +64,19 @@ pub struct ImuPane {
     pub marks: Vec<MoveMark>,
     /// Scale to the whole window, transient included (`g`), instead of the residual.
     pub whole_scale: bool,
+    /// A past move's residual shown instead of the live traces (the history's Enter), until
+    /// Esc or the next job.
+    pub recalled: Option<Recalled>,
+}
+
+/// A move's residual window shown again: its axes and, for a shaped move, its raw move's.
+#[derive(Debug, Clone)]
+pub struct Recalled {
+    /// What it is: "shaped move from (0°, 0°) to (45°, 45°) at 12.3 s".
+    pub what: String,
+    pub axes: [Vec<f64>; 3],
+    pub raw: Option<[Vec<f64>; 3]>,
+    pub sample_rate_hz: f64,
 }
 
 /// Where a move's command began and ended on the traces.
@@ -95,6 +108,7 @@ impl ImuPane {
             window_s: 10.0,
             marks: Vec::new(),
             whole_scale: false,
+            recalled: None,
         }
     }
 
@@ -135,6 +149,7 @@ impl ImuPane {
             Action::LongerWindow => self.window_s = (self.window_s * 2.0).min(60.0),
             Action::ShorterWindow => self.window_s = (self.window_s / 2.0).max(1.25),
             Action::WholeScale => self.whole_scale = !self.whole_scale,
+            Action::LiveTraces => self.recalled = None,
             _ => {}
         }
     }
@@ -143,7 +158,94 @@ impl ImuPane {
 /// About this many points per trace are drawn: the chart has a few hundred dots across.
 const MAX_POINTS: usize = 600;
 
+/// A recalled move's residual: its three axes about their means against the time after the
+/// command ended, and its raw move's liveliest axis under them.
+fn draw_recalled(app: &App, frame: &mut Frame, area: Rect, r: &Recalled) {
+    let fs = r.sample_rate_hz.max(1e-9);
+    let about_mean = |v: &[f64]| -> Vec<(f64, f64)> {
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        v.iter()
+            .enumerate()
+            .map(|(i, x)| (i as f64 / fs, x - mean))
+            .collect()
+    };
+    let p2p = |v: &[f64]| {
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                (l.min(x), h.max(x))
+            });
+        hi - lo
+    };
+    let mut series: Vec<(String, Vec<(f64, f64)>, ratatui::style::Color)> = Vec::new();
+    if let Some(raw) = &r.raw {
+        let axis = (0..3)
+            .max_by(|&a, &b| p2p(&raw[a]).total_cmp(&p2p(&raw[b])))
+            .unwrap_or(0);
+        series.push((
+            format!("raw {}", ["x", "y", "z"][axis]),
+            about_mean(&raw[axis]),
+            app.theme.dim,
+        ));
+    }
+    for (i, name) in ["x", "y", "z"].iter().enumerate() {
+        series.push((
+            (*name).to_string(),
+            about_mean(&r.axes[i]),
+            app.theme.trace[i % app.theme.trace.len()],
+        ));
+    }
+    let end = series
+        .iter()
+        .filter_map(|s| s.1.last().map(|p| p.0))
+        .fold(0.1, f64::max);
+    let top = series
+        .iter()
+        .flat_map(|s| s.1.iter().map(|p| p.1.abs()))
+        .filter(|v| v.is_finite())
+        .fold(1e-6, f64::max)
+        * 1.05;
+    let datasets: Vec<Dataset> = series
+        .iter()
+        .enumerate()
+        .map(|(i, (name, data, colour))| {
+            Dataset::default()
+                .name(name.as_str())
+                .marker(trace_marker(app.theme.mono, i))
+                .graph_type(GraphType::Line)
+                .style(Style::default().fg(*colour))
+                .data(data)
+        })
+        .collect();
+    let label = |v: f64| Span::styled(format!("{v:.1}"), Style::default().fg(app.theme.dim));
+    let title = format!(
+        "IMU: {} again (m/s² about each axis's mean; {} live)",
+        r.what,
+        keys::hint(Action::LiveTraces)
+    );
+    let chart = Chart::new(datasets)
+        .block(block(app, Pane::Imu, title))
+        .hidden_legend_constraints((Constraint::Ratio(1, 3), Constraint::Ratio(2, 3)))
+        .x_axis(
+            Axis::default()
+                .bounds([0.0, end])
+                .labels([label(0.0), label(end)])
+                .style(Style::default().fg(app.theme.dim)),
+        )
+        .y_axis(
+            Axis::default()
+                .bounds([-top, top])
+                .labels([label(-top), label(top)])
+                .style(Style::default().fg(app.theme.dim)),
+        );
+    frame.render_widget(chart, area);
+}
+
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
+    if let Some(r) = &app.traces.recalled {
+        draw_recalled(app, frame, area, r);
+        return;
+    }
     let pane = &app.traces;
     let since = app.now - pane.window_s;
     let traces: Vec<(&str, &[(f64, f64)])> = if pane.show_joints {
