@@ -177,7 +177,9 @@ fn draw_recalled(app: &App, frame: &mut Frame, area: Rect, r: &Recalled) {
             });
         hi - lo
     };
-    let mut series: Vec<(String, Vec<(f64, f64)>, ratatui::style::Color)> = Vec::new();
+    /// A curve: its legend, its points, its colour.
+    type Series = (String, Vec<(f64, f64)>, ratatui::style::Color);
+    let mut series: Vec<Series> = Vec::new();
     if let Some(raw) = &r.raw {
         let axis = (0..3)
             .max_by(|&a, &b| p2p(&raw[a]).total_cmp(&p2p(&raw[b])))
