@@ -68,8 +68,6 @@ pub mod profile;
 #[cfg(feature = "app")]
 pub mod recording;
 #[cfg(feature = "app")]
-pub mod report;
-#[cfg(feature = "app")]
 pub mod rig;
 pub mod schedule;
 pub mod shaping;

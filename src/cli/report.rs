@@ -12,7 +12,7 @@ use super::terminal::shown;
 use super::{Failure, bad_input, recorded_profile};
 use quell::profile::Profile;
 use quell::recording::Recording;
-use quell::report::{Session, build, figures::HeatScale};
+use quell::workbench::report::{Session, build, figures::HeatScale};
 use quell::workbench::theme::{Palette, Theme};
 use quell::workbench::tui::app::App;
 
@@ -153,7 +153,7 @@ fn read_experiment(path: &Path) -> Result<serde_json::Value, Failure> {
     Ok(value)
 }
 
-fn write_figures(dir: &Path, figures: &[quell::report::figures::Figure]) -> Result<(), Failure> {
+fn write_figures(dir: &Path, figures: &[quell::workbench::report::figures::Figure]) -> Result<(), Failure> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("cannot create {}", shown(&dir.display().to_string())))
         .map_err(bad_input)?;

@@ -3,6 +3,7 @@
 //! terminal UI (`tui`) and its colours (`theme`).
 
 pub mod replay;
+pub mod report;
 pub mod theme;
 pub mod tui;
 pub mod worker;

@@ -155,11 +155,11 @@ impl App {
             (None, Some(p)) => format!("workbench session recorded to {p}"),
             (None, None) => format!("workbench session on {}", self.rig_name),
         };
-        let session = crate::report::Session::of_app(self, source);
-        let scale = crate::report::figures::HeatScale::of_theme(&self.theme);
-        let report = crate::report::build(&session, &scale).map_err(|e| e.to_string())?;
+        let session = crate::workbench::report::Session::of_app(self, source);
+        let scale = crate::workbench::report::figures::HeatScale::of_theme(&self.theme);
+        let report = crate::workbench::report::build(&session, &scale).map_err(|e| e.to_string())?;
         let shown = path.display().to_string();
-        crate::report::write(&path, &report.html)
+        crate::workbench::report::write(&path, &report.html)
             .map_err(|e| format!("cannot write the report {shown}: {e}"))?;
         Ok(shown)
     }
