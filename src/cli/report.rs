@@ -153,7 +153,10 @@ fn read_experiment(path: &Path) -> Result<serde_json::Value, Failure> {
     Ok(value)
 }
 
-fn write_figures(dir: &Path, figures: &[quell::workbench::report::figures::Figure]) -> Result<(), Failure> {
+fn write_figures(
+    dir: &Path,
+    figures: &[quell::workbench::report::figures::Figure],
+) -> Result<(), Failure> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("cannot create {}", shown(&dir.display().to_string())))
         .map_err(bad_input)?;

@@ -188,6 +188,8 @@ pub fn heatmap(
             .disable_mesh()
             .x_desc(format!("{} (°)", joints[0]))
             .y_desc(format!("{} (°)", joints[1]))
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .label_style((FONT, 12))
             .draw()
             .map_err(err)?;

@@ -511,7 +511,6 @@ fn short(action: Action) -> &'static str {
         Action::ShowJoints => "joints",
         Action::LongerWindow | Action::ShorterWindow => "time span",
         Action::WholeScale => "scale",
-        Action::LiveTraces => "live",
         Action::HistorySelect => "select",
         Action::HistoryOpen => "show again",
         Action::HistoryLog => "messages",
@@ -523,7 +522,8 @@ fn short(action: Action) -> &'static str {
 /// `←/→ joint  ↑/↓ target  Enter move`.
 pub(crate) fn pane_hints(pane: Pane) -> String {
     let mut parts: Vec<(String, &str)> = Vec::new();
-    for b in bindings().filter(|b| b.scope == Scope::Pane(pane)) {
+    // A key without a short name (Esc back to the live traces) is named where it acts.
+    for b in bindings().filter(|b| b.scope == Scope::Pane(pane) && !short(b.action).is_empty()) {
         let what = short(b.action);
         let keys = b
             .codes

@@ -1222,6 +1222,7 @@ fn the_history_lists_raw_and_shaped_moves_with_the_reduction_and_shows_them_agai
     );
     assert!(text.contains("│raw y") || text.contains("│raw x"), "{text}");
     insta::assert_snapshot!("imu_recalled_160x48", text);
+    insta::assert_snapshot!("imu_recalled_80x24", screen(&app, 80, 24));
     key(&mut app, KeyCode::Esc);
     assert!(app.traces.recalled.is_none());
     // Every message kept: the moves' results are still there after others replaced them.
@@ -1558,7 +1559,7 @@ fn the_overlay_the_marked_traces_and_the_history_at_80x24_and_in_every_theme() {
     insta::assert_snapshot!("imu_marks_80x24", text);
     // Every theme in 16 and 256 colours, and mono: each view full screen, with its styles.
     type Show = fn(&mut App);
-    let views: [(&str, Show); 3] = [
+    let views: [(&str, Show); 4] = [
         ("spectrum", |a| {
             a.focus = Pane::Spectrum;
             key(a, KeyCode::Char('z'));
@@ -1568,6 +1569,7 @@ fn the_overlay_the_marked_traces_and_the_history_at_80x24_and_in_every_theme() {
             key(a, KeyCode::Char('z'));
         }),
         ("history", |a| key(a, KeyCode::Char('L'))),
+        ("help", |a| key(a, KeyCode::Char('?'))),
     ];
     let mut themes: Vec<(&str, Palette, &str)> = Vec::new();
     for theme in ["dark", "light", "high-contrast"] {

@@ -157,7 +157,8 @@ impl App {
         };
         let session = crate::workbench::report::Session::of_app(self, source);
         let scale = crate::workbench::report::figures::HeatScale::of_theme(&self.theme);
-        let report = crate::workbench::report::build(&session, &scale).map_err(|e| e.to_string())?;
+        let report =
+            crate::workbench::report::build(&session, &scale).map_err(|e| e.to_string())?;
         let shown = path.display().to_string();
         crate::workbench::report::write(&path, &report.html)
             .map_err(|e| format!("cannot write the report {shown}: {e}"))?;
