@@ -185,6 +185,55 @@ fn an_experiments_recording_reports_the_reductions_the_experiment_measured() {
 }
 
 #[test]
+fn a_random_experiments_moves_are_a_table_of_every_variant() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    ok(quell(&[
+        "survey",
+        "--grid",
+        "0,45,90;0,45,90",
+        "--out",
+        &path("map.toml"),
+        "--quiet",
+    ]));
+    let out = ok(quell(&[
+        "experiment",
+        "--map",
+        &path("map.toml"),
+        "--random",
+        "1",
+        "--json",
+        "--quiet",
+    ]));
+    std::fs::write(path("random.json"), &out.stdout).unwrap();
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    ok(quell(&[
+        "report",
+        "--experiment",
+        &path("random.json"),
+        "--map",
+        &path("map.toml"),
+        "--out",
+        &path("random.html"),
+    ]));
+    let html = std::fs::read_to_string(path("random.html")).unwrap();
+    self_contained(&html);
+    // One row, a column per variant, each with the reduction the document's figures give.
+    let table = &html[html.find("<h3>moves (IMU residual").unwrap()..];
+    let table = &table[..table.find("</table>").unwrap()];
+    assert!(table.contains("<th>path zvd</th>") && table.contains("end-pose zv (steps)"));
+    let m = &doc["moves"][0];
+    let raw = m["raw"]["imu_tip_p2p_mm"].as_f64().unwrap();
+    for v in m["shaped"].as_array().unwrap() {
+        let s = v["residual"]["imu_tip_p2p_mm"].as_f64().unwrap();
+        let cell = format!("<td>{s:.1} ({:.1} %)</td>", 100.0 * (1.0 - s / raw));
+        assert!(table.contains(&cell), "{cell} in {table}");
+    }
+    // And the summary, as the document has it.
+    assert!(html.contains("<h3>summary</h3>") && html.contains("mean_reduction_pct"));
+}
+
+#[test]
 fn a_report_refuses_bad_input_and_names_it() {
     let dir = tempfile::tempdir().unwrap();
     let page = dir.path().join("r.html");

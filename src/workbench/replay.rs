@@ -437,8 +437,10 @@ impl Player {
                 }
             }
             let status = self.status();
-            if last_status.as_ref() != Some(&status) {
-                let _ = self.events.try_send(Event::Replay(status.clone()));
+            // A status the full channel refused is sent again at the next tick.
+            if last_status.as_ref() != Some(&status)
+                && self.events.try_send(Event::Replay(status.clone())).is_ok()
+            {
                 last_status = Some(status);
             }
         }
@@ -747,13 +749,26 @@ mod tests {
             Worker::spawn_replay(Recording::read(&path).unwrap(), profile.clone()).unwrap();
         let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
         let mut app = App::new(profile, theme, "replay".into(), None);
-        // Each command, then every event until the playback has been quiet for a while.
-        let ask = |app: &mut App, p: Playback| {
+        // Each command, then every event until the player says where it paused: a status
+        // paused at a new time comes once the command's events are all sent.
+        let mut paused_at: Option<f64> = None;
+        let mut ask = |app: &mut App, p: Playback| {
             worker.commands.send(Command::Playback(p)).unwrap();
-            while let Ok(e) = worker.events.recv_timeout(Duration::from_millis(700)) {
+            let deadline = Instant::now() + Duration::from_secs(120);
+            loop {
+                assert!(Instant::now() < deadline, "no pause after {p:?}");
+                let Ok(e) = worker.events.recv_timeout(Duration::from_secs(5)) else {
+                    continue;
+                };
+                let done = matches!(&e, Event::Replay(s) if s.paused && paused_at != Some(s.t));
+                if let (Event::Replay(s), true) = (&e, done) {
+                    paused_at = Some(s.t);
+                }
                 app.event(e);
+                if done {
+                    return app.history.moves().count();
+                }
             }
-            app.history.moves().count()
         };
         assert_eq!(ask(&mut app, Playback::Step), 1, "the raw move");
         assert_eq!(ask(&mut app, Playback::Step), 2, "and the shaped one");

@@ -434,6 +434,9 @@ fn experiment(h: &mut String, doc: Option<&Value>, sweep: Option<&Figure>) {
         let Some(rows) = value.as_array() else {
             continue;
         };
+        if random_moves(h, key, rows) {
+            continue;
+        }
         let records: Vec<&serde_json::Map<String, Value>> =
             rows.iter().filter_map(Value::as_object).collect();
         if records.is_empty() {
@@ -465,6 +468,76 @@ fn experiment(h: &mut String, doc: Option<&Value>, sweep: Option<&Figure>) {
         }
         h.push_str("</table></div>\n");
     }
+}
+
+/// A variant of `experiment --random`'s moves as a column head: `path zvd`, `end-pose zv
+/// (steps)`.
+fn variant(v: &Value) -> String {
+    let text = |k: &str| v.get(k).and_then(Value::as_str).unwrap_or("");
+    let steps = v.get("goal_steps").and_then(Value::as_bool) == Some(true);
+    format!(
+        "{} {}{}",
+        text("schedule"),
+        text("shaper"),
+        if steps { " (steps)" } else { "" }
+    )
+}
+
+/// `experiment --random`'s moves (each raw, then shaped by every variant): one row per move,
+/// its IMU residual raw and each variant's, with the reduction. False for any other list.
+fn random_moves(h: &mut String, key: &str, rows: &[Value]) -> bool {
+    let shaped = |r: &Value| r.get("shaped").and_then(Value::as_array).cloned();
+    let Some(first) = rows.first().and_then(shaped) else {
+        return false;
+    };
+    let imu = |r: Option<&Value>| {
+        r.and_then(|r| r.get("imu_tip_p2p_mm"))
+            .and_then(Value::as_f64)
+    };
+    let _ = write!(
+        h,
+        "<h3>{} (IMU residual, mm, and reduction)</h3>\n<div class=\"wide\"><table><tr>\
+         <th>#</th><th>from</th><th>to</th><th>raw</th>",
+        escape(key)
+    );
+    for v in &first {
+        let _ = write!(
+            h,
+            "<th>{}</th>",
+            escape(&v.get("variant").map(variant).unwrap_or_default())
+        );
+    }
+    h.push_str("</tr>\n");
+    let degrees = |r: &Value, k: &str| -> String {
+        let deg: Vec<f64> = r
+            .get(k)
+            .and_then(Value::as_array)
+            .map(|a| a.iter().filter_map(Value::as_f64).collect())
+            .unwrap_or_default();
+        pose(&deg)
+    };
+    for (i, r) in rows.iter().enumerate() {
+        let raw = imu(r.get("raw"));
+        let _ = write!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td>",
+            i + 1,
+            degrees(r, "from_deg"),
+            degrees(r, "to_deg"),
+            mm(raw)
+        );
+        for v in shaped(r).unwrap_or_default() {
+            let s = imu(v.get("residual"));
+            let reduction = match (raw, s) {
+                (Some(r), Some(s)) if r > 0.0 => Some(100.0 * (1.0 - s / r)),
+                _ => None,
+            };
+            let _ = write!(h, "<td>{} ({})</td>", mm(s), pct(reduction));
+        }
+        h.push_str("</tr>\n");
+    }
+    h.push_str("</table></div>\n");
+    true
 }
 
 #[cfg(test)]

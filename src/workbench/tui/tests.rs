@@ -1546,7 +1546,7 @@ fn themed(theme: &str, palette: Palette) -> App {
 }
 
 #[test]
-fn the_overlay_the_marked_traces_and_the_history_at_80x24_and_in_every_theme() {
+fn the_overlay_the_marked_traces_the_history_the_help_and_the_jog_pane_in_every_theme() {
     // 80 × 24: one pane at a time, each drawn whole.
     let mut app = after(app_with_map());
     app.focus = Pane::Spectrum;
@@ -1559,7 +1559,7 @@ fn the_overlay_the_marked_traces_and_the_history_at_80x24_and_in_every_theme() {
     insta::assert_snapshot!("imu_marks_80x24", text);
     // Every theme in 16 and 256 colours, and mono: each view full screen, with its styles.
     type Show = fn(&mut App);
-    let views: [(&str, Show); 4] = [
+    let views: [(&str, Show); 5] = [
         ("spectrum", |a| {
             a.focus = Pane::Spectrum;
             key(a, KeyCode::Char('z'));
@@ -1570,6 +1570,10 @@ fn the_overlay_the_marked_traces_and_the_history_at_80x24_and_in_every_theme() {
         }),
         ("history", |a| key(a, KeyCode::Char('L'))),
         ("help", |a| key(a, KeyCode::Char('?'))),
+        ("jog", |a| {
+            a.focus = Pane::Jog;
+            key(a, KeyCode::Char('z'));
+        }),
     ];
     let mut themes: Vec<(&str, Palette, &str)> = Vec::new();
     for theme in ["dark", "light", "high-contrast"] {
