@@ -785,6 +785,43 @@ mod tests {
     }
 
     #[test]
+    fn a_replayed_surveys_nodes_show_their_spectra_as_they_are_reached() {
+        use crate::workbench::theme::{Palette, Theme};
+        use crate::workbench::tui::app::App;
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("recordings/survey-3x3.mcap");
+        let recording = Recording::read(&path).unwrap();
+        let (name, toml) = recording.profile().unwrap();
+        let profile = Profile::parse(toml, name).unwrap();
+        let mut worker = Worker::spawn_replay(recording, profile.clone()).unwrap();
+        let theme = Theme::resolve(Some("dark"), Palette::Indexed256).unwrap();
+        let mut app = App::new(profile, theme, "replay".into(), None);
+        let mut shown = Vec::new();
+        for _ in 0..2 {
+            worker
+                .commands
+                .send(Command::Playback(Playback::Step))
+                .unwrap();
+            let deadline = Instant::now() + Duration::from_secs(120);
+            loop {
+                assert!(Instant::now() < deadline, "no node");
+                let Ok(e) = worker.events.recv_timeout(Duration::from_secs(5)) else {
+                    continue;
+                };
+                let node = matches!(e, Event::SurveyNode(_));
+                app.event(e);
+                if node {
+                    break;
+                }
+            }
+            shown.push(app.spectrum.view.as_ref().and_then(|v| v.pose_deg.clone()));
+        }
+        // Its first two nodes, each one's window in the spectrum pane as it is reached.
+        assert_eq!(shown, [Some(vec![0.0, 0.0]), Some(vec![0.0, 45.0])]);
+        worker.shutdown().unwrap();
+    }
+
+    #[test]
     fn moves_after_a_stopped_survey_still_replay() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("s.mcap");
