@@ -788,8 +788,8 @@ mod tests {
     fn a_replayed_surveys_nodes_show_their_spectra_as_they_are_reached() {
         use crate::workbench::theme::{Palette, Theme};
         use crate::workbench::tui::app::App;
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("recordings/survey-3x3.mcap");
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/survey-3x3.mcap");
         let recording = Recording::read(&path).unwrap();
         let (name, toml) = recording.profile().unwrap();
         let profile = Profile::parse(toml, name).unwrap();
