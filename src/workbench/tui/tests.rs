@@ -1596,3 +1596,29 @@ fn the_overlay_the_marked_traces_the_history_the_help_and_the_jog_pane_in_every_
         }
     }
 }
+
+#[test]
+fn going_back_in_a_replay_with_unsaved_map_edits_asks_to_save_them_first() {
+    use crate::workbench::worker::{Command, Playback, ReplayStatus, Speed};
+    let mut app = app_with_map();
+    app.replaying(ReplayStatus {
+        t: 5.0,
+        end_s: 60.0,
+        speed: Speed::Times(1.0),
+        paused: true,
+        finished: false,
+    });
+    app.unsaved = true;
+    for code in [KeyCode::Char(','), KeyCode::Char('0')] {
+        key(&mut app, code);
+        assert!(app.outbox.is_empty(), "nothing sent: {:?}", app.outbox);
+        assert!(app.message.contains("unsaved edits"), "{}", app.message);
+    }
+    // Saved (or none), the playback goes back.
+    app.unsaved = false;
+    key(&mut app, KeyCode::Char('0'));
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [Command::Playback(Playback::Restart)]
+    ));
+}

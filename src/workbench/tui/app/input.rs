@@ -113,6 +113,19 @@ impl App {
                 }
                 .min(last);
             }
+            // Going back forgets what the replay showed, the map included: edits are saved
+            // (or undone) first, not lost.
+            Action::Playback(
+                crate::workbench::worker::Playback::Back
+                | crate::workbench::worker::Playback::Restart,
+            ) if self.unsaved => {
+                self.message = format!(
+                    "the map has unsaved edits, which going back would lose: {} saves them, {} \
+                     undoes them",
+                    keys::hint(Action::Save),
+                    keys::hint(Action::Undo)
+                );
+            }
             Action::Playback(playback) => self.outbox.push(Command::Playback(playback)),
             Action::Quit => self.ask_quit(),
             Action::Undo => self.undo(),
