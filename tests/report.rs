@@ -43,6 +43,18 @@ fn table_one_row(html: &str, name: &str) -> Vec<f64> {
         .collect()
 }
 
+/// A 3 × 3 survey of the simulated arm, its map written to `map`.
+fn survey_3x3(map: &str) {
+    ok(quell(&[
+        "survey",
+        "--grid",
+        "0,45,90;0,45,90",
+        "--out",
+        map,
+        "--quiet",
+    ]));
+}
+
 /// Every `<svg …>` closed, no address outside the file, no script.
 fn self_contained(html: &str) {
     assert_eq!(html.matches("<svg").count(), html.matches("</svg>").count());
@@ -127,14 +139,7 @@ fn the_bundled_survey_makes_a_page_with_the_maps_heatmaps() {
 fn an_experiments_recording_reports_the_reductions_the_experiment_measured() {
     let dir = tempfile::tempdir().unwrap();
     let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
-    ok(quell(&[
-        "survey",
-        "--grid",
-        "0,45,90;0,45,90",
-        "--out",
-        &path("map.toml"),
-        "--quiet",
-    ]));
+    survey_3x3(&path("map.toml"));
     let out = ok(quell(&[
         "experiment",
         "--map",
@@ -188,14 +193,7 @@ fn an_experiments_recording_reports_the_reductions_the_experiment_measured() {
 fn a_random_experiments_moves_are_a_table_of_every_variant() {
     let dir = tempfile::tempdir().unwrap();
     let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
-    ok(quell(&[
-        "survey",
-        "--grid",
-        "0,45,90;0,45,90",
-        "--out",
-        &path("map.toml"),
-        "--quiet",
-    ]));
+    survey_3x3(&path("map.toml"));
     let out = ok(quell(&[
         "experiment",
         "--map",

@@ -379,6 +379,16 @@ fn p2p(values: impl Iterator<Item = f64>) -> f64 {
     if hi >= lo { hi - lo } else { 0.0 }
 }
 
+/// The axis of a window of IMU axes that moves most, peak to peak (0 for empty ones).
+pub fn liveliest_axis(axes: &[Vec<f64>; 3]) -> usize {
+    (0..3)
+        .max_by(|&a, &b| {
+            let [x, y] = [a, b].map(|k| axes.get(k).map_or(0.0, |v| p2p(v.iter().copied())));
+            x.total_cmp(&y)
+        })
+        .unwrap_or(0)
+}
+
 /// Peak-to-peak of the true tip position over samples (the larger in-plane component), mm;
 /// `None` without a truth channel (or without samples).
 pub fn tip_p2p_mm(window: &[Sample]) -> Option<f64> {

@@ -195,7 +195,8 @@ fn survey_markers(s: &episodes::Survey, out: &mut Vec<(f64, Marker)>) {
     }
 }
 
-fn pose(deg: &[f64]) -> String {
+/// A pose as the replay's messages and the report write it: `(45°, 45°)`.
+pub(crate) fn pose(deg: &[f64]) -> String {
     let parts: Vec<String> = deg.iter().map(|d| format!("{d:.0}°")).collect();
     format!("({})", parts.join(", "))
 }

@@ -7,6 +7,7 @@
 )]
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::analysis::WindowAnalysis;
@@ -287,21 +288,6 @@ fn colour_bar(area: &Area<'_>, lo: f64, hi: f64, layer: Layer, scale: &HeatScale
 /// At most this many points per trace (a 4 s window at 200 Hz has 800).
 const TRACE_POINTS: usize = 500;
 
-/// The axis of a window that moves most (peak to peak).
-fn liveliest(window: &[Vec<f64>; 3]) -> usize {
-    let p2p = |v: &Vec<f64>| {
-        let (lo, hi) = v
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
-                (lo.min(x), hi.max(x))
-            });
-        if hi >= lo { hi - lo } else { 0.0 }
-    };
-    (0..3)
-        .max_by(|&a, &b| p2p(&window[a]).total_cmp(&p2p(&window[b])))
-        .unwrap_or(0)
-}
-
 /// One axis of a window about its mean, as (s after the command ended, m/s²), thinned.
 fn trace(v: &[f64], fs: f64) -> Vec<(f64, f64)> {
     let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
@@ -325,7 +311,9 @@ pub struct Window<'a> {
 /// The residual after the command ended, on the axis the first window moves most on, each
 /// window about its own mean: the raw move's against the shaped one's.
 pub fn traces(name: &str, caption: String, windows: &[Window<'_>]) -> Result<Figure, FigureError> {
-    let axis = windows.first().map_or(0, |w| liveliest(w.axes));
+    let axis = windows
+        .first()
+        .map_or(0, |w| crate::method::moves::liveliest_axis(w.axes));
     let series: Vec<Curve<'_>> = windows
         .iter()
         .enumerate()
@@ -367,19 +355,29 @@ pub fn traces(name: &str, caption: String, windows: &[Window<'_>]) -> Result<Fig
             .draw()
             .map_err(err)?;
         for (label, colour, points) in &series {
-            chart
-                .draw_series(LineSeries::new(
-                    points.iter().copied(),
-                    colour.stroke_width(1),
-                ))
-                .map_err(err)?
-                .label(label.to_string())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                });
+            line(&mut chart, points.iter().copied(), *colour, (1, 2), label)?;
         }
         legend(&mut chart, SeriesLabelPosition::UpperRight)
     })
+}
+
+/// A line through `points`, named in the legend by a short stroke of its colour; `widths`:
+/// the line's and the legend stroke's, px.
+fn line<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    points: impl IntoIterator<Item = (f64, f64)>,
+    colour: RGBColor,
+    widths: (u32, u32),
+    label: &str,
+) -> Drawn {
+    chart
+        .draw_series(LineSeries::new(points, colour.stroke_width(widths.0)))
+        .map_err(err)?
+        .label(label)
+        .legend(move |(x, y)| {
+            PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(widths.1))
+        });
+    Ok(())
 }
 
 fn legend<'a, DB: DrawingBackend + 'a, X: Ranged, Y: Ranged>(
@@ -464,16 +462,7 @@ pub fn spectra(
             .draw()
             .map_err(err)?;
         for (label, colour, points) in &curves {
-            chart
-                .draw_series(LineSeries::new(
-                    points.iter().copied(),
-                    colour.stroke_width(2),
-                ))
-                .map_err(err)?
-                .label(label.to_string())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                });
+            line(&mut chart, points.iter().copied(), *colour, (2, 2), label)?;
         }
         if let Some(chain) = chain {
             let n = 200;
@@ -484,13 +473,7 @@ pub fn spectra(
                     (20.0 * chain.response(f).norm().max(1e-12).log10()).max(-DB_RANGE),
                 )
             });
-            chart
-                .draw_series(LineSeries::new(points, RESPONSE.stroke_width(1)))
-                .map_err(err)?
-                .label("|H(f)| of the chain")
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], RESPONSE.stroke_width(1))
-                });
+            line(&mut chart, points, RESPONSE, (1, 1), "|H(f)| of the chain")?;
         }
         for (s, (_, colour, _)) in spectra.iter().zip(&curves) {
             let peaks = s
@@ -565,16 +548,13 @@ pub fn robustness(sweeps: &[Sweep]) -> Result<Figure, FigureError> {
                 .map_err(err)?;
             for (i, s) in sweeps.iter().enumerate() {
                 let colour = colours[i % colours.len()];
-                chart
-                    .draw_series(LineSeries::new(
-                        s.points.iter().copied(),
-                        colour.stroke_width(2),
-                    ))
-                    .map_err(err)?
-                    .label(s.label.clone())
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                    });
+                line(
+                    &mut chart,
+                    s.points.iter().copied(),
+                    colour,
+                    (2, 2),
+                    &s.label,
+                )?;
                 chart
                     .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
                     .map_err(err)?;

@@ -82,20 +82,13 @@ pub struct Report {
     pub figures: Vec<Figure>,
 }
 
-/// Writes `html` to `path` whole or not at all (a temporary file beside it, then a rename),
-/// making its directory if need be.
+/// Writes `html` to `path` whole or not at all ([`crate::map::store::replace`]), making its
+/// directory if need be.
 pub fn write(path: &std::path::Path, html: &str) -> std::io::Result<()> {
-    use std::io::Write as _;
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => std::path::Path::new("."),
-    };
-    std::fs::create_dir_all(dir)?;
-    let mut file = tempfile::NamedTempFile::new_in(dir)?;
-    file.write_all(html.as_bytes())?;
-    file.as_file().sync_all()?;
-    file.persist(path).map_err(|e| e.error)?;
-    Ok(())
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    crate::map::store::replace(path, html.as_bytes())
 }
 
 /// The paper's poses, marked on the heatmaps.
@@ -123,12 +116,7 @@ pub struct MoveFigures {
 pub fn raw_for(moves: &[MoveEntry], i: usize) -> Option<usize> {
     let m = &moves[i];
     m.chain.as_ref()?;
-    (0..i).rev().find(|&j| {
-        let r = &moves[j];
-        r.chain.is_none()
-            && crate::workbench::tui::panes::history::same_pose(&r.from_deg, &m.from_deg)
-            && crate::workbench::tui::panes::history::same_pose(&r.to_deg, &m.to_deg)
-    })
+    (0..i).rev().find(|&j| moves[j].is_raw_of(m))
 }
 
 /// Makes the report of `session`, its heatmaps in `scale`.
@@ -232,8 +220,8 @@ fn move_figures(session: &Session) -> Result<Vec<MoveFigures>, FigureError> {
             "Move {}: {} from {} to {}",
             i + 1,
             m.shaper,
-            page::pose(&m.from_deg),
-            page::pose(&m.to_deg)
+            crate::workbench::replay::pose(&m.from_deg),
+            crate::workbench::replay::pose(&m.to_deg)
         );
         let traces = figures::traces(
             &format!("move-{}-traces", i + 1),

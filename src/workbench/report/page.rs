@@ -8,6 +8,7 @@ use serde_json::Value;
 use super::figures::Figure;
 use super::{MoveFigures, Session, raw_for};
 use crate::method::experiment::{PAPER, START_DEG};
+use crate::workbench::replay::pose;
 use crate::workbench::tui::panes::history::{MoveEntry, same_pose};
 
 /// Text for HTML: `<`, `>`, `&` and quotes escaped.
@@ -24,12 +25,6 @@ pub fn escape(text: &str) -> String {
         }
     }
     out
-}
-
-/// A pose as `(45°, 45°)`.
-pub(super) fn pose(deg: &[f64]) -> String {
-    let parts: Vec<String> = deg.iter().map(|d| format!("{d:.0}°")).collect();
-    format!("({})", parts.join(", "))
 }
 
 fn mm(v: Option<f64>) -> String {

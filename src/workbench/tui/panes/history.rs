@@ -45,6 +45,16 @@ pub struct MoveEntry {
     pub chain: Option<crate::shaping::Shaper>,
 }
 
+impl MoveEntry {
+    /// Whether this is a raw move from `m`'s start to its target: the move a shaped `m` is
+    /// set against.
+    pub fn is_raw_of(&self, m: &MoveEntry) -> bool {
+        self.shaper == "raw"
+            && same_pose(&self.from_deg, &m.from_deg)
+            && same_pose(&self.to_deg, &m.to_deg)
+    }
+}
+
 /// One line of the history.
 #[derive(Debug, Clone)]
 pub enum Entry {
@@ -134,11 +144,7 @@ impl HistoryPane {
 
     /// The latest raw move from `m`'s start to its target.
     pub fn raw_before(&self, m: &MoveEntry) -> Option<&MoveEntry> {
-        self.moves().rev().find(|r| {
-            r.shaper == "raw"
-                && same_pose(&r.from_deg, &m.from_deg)
-                && same_pose(&r.to_deg, &m.to_deg)
-        })
+        self.moves().rev().find(|r| r.is_raw_of(m))
     }
 
     /// The last shaped move to `to_deg` with a reduction: (raw mm, shaped mm, %).

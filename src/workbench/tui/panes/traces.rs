@@ -169,21 +169,11 @@ fn draw_recalled(app: &App, frame: &mut Frame, area: Rect, r: &Recalled) {
             .map(|(i, x)| (i as f64 / fs, x - mean))
             .collect()
     };
-    let p2p = |v: &[f64]| {
-        let (lo, hi) = v
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
-                (l.min(x), h.max(x))
-            });
-        hi - lo
-    };
     /// A curve: its legend, its points, its colour.
     type Series = (String, Vec<(f64, f64)>, ratatui::style::Color);
     let mut series: Vec<Series> = Vec::new();
     if let Some(raw) = &r.raw {
-        let axis = (0..3)
-            .max_by(|&a, &b| p2p(&raw[a]).total_cmp(&p2p(&raw[b])))
-            .unwrap_or(0);
+        let axis = crate::method::moves::liveliest_axis(raw);
         series.push((
             format!("raw {}", ["x", "y", "z"][axis]),
             about_mean(&raw[axis]),
