@@ -15,6 +15,7 @@ mod progress;
 mod random;
 mod refine;
 mod report;
+mod serve;
 mod session;
 mod shaper;
 mod sim;
@@ -78,6 +79,9 @@ enum Command {
     Report(report::ReportArgs),
     /// The simulated arm itself: its true modes at a pose.
     Sim(sim::SimArgs),
+    /// A shaping service other software drives: JSON lines on stdin/stdout (and a Unix
+    /// socket); every move and trajectory it is sent is shaped from the map, within limits.
+    Serve(serve::ServeArgs),
     /// The profiles `--profile NAME` finds: name, rig kind and where, in lookup order.
     Profiles(profiles::ProfilesArgs),
     /// A virtual Dynamixel bus on a pseudo-terminal: the profile's servos, for trying the
@@ -228,6 +232,7 @@ pub fn main() -> ExitCode {
         Some(Command::Experiment(args)) => experiment::run(&args, cli.profile.as_deref()),
         Some(Command::Refine(args)) => refine::run(&args, cli.profile.as_deref()),
         Some(Command::Sim(args)) => sim::run(&args, cli.profile.as_deref()),
+        Some(Command::Serve(args)) => serve::run(&args, cli.profile.as_deref()),
         Some(Command::Profiles(args)) => profiles::run(&args),
         Some(Command::Emulate(args)) => emulate::run(&args, cli.profile.as_deref()),
     };
@@ -249,13 +254,6 @@ pub(crate) fn refuse_without_imu(profile: &quell::profile::Profile) -> Result<()
         return Err(bad_input(quell::method::moves::MoveError::NoImu));
     }
     Ok(())
-}
-
-/// The rig a profile describes, running as fast as it can (headless commands).
-pub(crate) fn open_rig(
-    profile: &quell::profile::Profile,
-) -> Result<Box<dyn quell::rig::Rig + Send>, Failure> {
-    open_rig_paced(profile, quell::rig::Pace::AsFastAsPossible)
 }
 
 /// The rig a profile describes (`quell::rig::open`), with the global `--port` and
@@ -297,8 +295,9 @@ pub(crate) fn recording_path(record: Option<&std::path::Path>) -> Option<std::pa
 pub(crate) fn open_recorded_rig(
     profile: &quell::profile::Profile,
     record: Option<&std::path::Path>,
+    pace: quell::rig::Pace,
 ) -> Result<quell::rig::recorded::Recorded<Box<dyn quell::rig::Rig + Send>>, Failure> {
-    let rig = open_rig(profile)?;
+    let rig = open_rig_paced(profile, pace)?;
     let recorder = match recording_path(record) {
         None => None,
         Some(path) => {

@@ -81,7 +81,7 @@ pub struct MoveArgs {
 
 /// What a `--learn` move taught.
 #[derive(Debug, Serialize)]
-struct LearnReport {
+pub(crate) struct LearnReport {
     /// Learning moves the map has now.
     moves: usize,
     /// Per mode of the chain: the frequency factor it was shaped with (learned and probe).
@@ -484,29 +484,48 @@ fn learn_from(
     map: &mut FrequencyMap,
     scheduled: &quell::schedule::Scheduled,
     policy: &Policy,
+    poses: (&[f64], &[f64]),
+    window: (&[Vec<f64>; 3], f64),
+    path: &std::path::Path,
+) -> Result<LearnReport, Failure> {
+    let report = learn(map, scheduled, policy, poses, window, path);
+    save_learned(map, path)?;
+    Ok(report)
+}
+
+/// Learns from the move just made into `map` (not saved: see [`save_learned`]); the report
+/// names `path` as the map's file.
+pub(crate) fn learn(
+    map: &mut FrequencyMap,
+    scheduled: &quell::schedule::Scheduled,
+    policy: &Policy,
     (from_deg, to_deg): (&[f64], &[f64]),
     (window, sample_rate_hz): (&[Vec<f64>; 3], f64),
     path: &std::path::Path,
-) -> Result<LearnReport, Failure> {
+) -> LearnReport {
     let observation =
         quell::method::learn::observe(map, from_deg, to_deg, scheduled, window, sample_rate_hz);
     let score_mm = observation.score_mm.clone();
     map.learned.learn(observation);
-    map.save(path).map_err(|e| {
-        Failure::Runtime(anyhow!(
-            "cannot save what the move taught into {}: {e}",
-            shown(&path.display().to_string())
-        ))
-    })?;
     let now = chain_for(map, from_deg, to_deg, policy)
         .map(|s| s.learned_factors)
         .unwrap_or_default();
-    Ok(LearnReport {
+    LearnReport {
         moves: map.learned.moves,
         shaped_factor: scheduled.learned_factors.clone(),
         score_mm,
         learned_factor: now,
         map: path.display().to_string(),
+    }
+}
+
+/// Saves what moves taught `map` (atomically) to `path`.
+pub(crate) fn save_learned(map: &FrequencyMap, path: &std::path::Path) -> Result<(), Failure> {
+    map.save(path).map_err(|e| {
+        Failure::Runtime(anyhow!(
+            "cannot save what the move taught into {}: {e}",
+            shown(&path.display().to_string())
+        ))
     })
 }
 

@@ -86,6 +86,8 @@ pub(crate) struct Session {
     stop: Option<Stop>,
     /// The joints last measured: where the arm holds on a signal.
     last_joints: Option<Vec<f64>>,
+    /// When the first goal after a mark was sent (`Some(None)`: marked, none sent yet).
+    first_goal: Option<Option<std::time::Instant>>,
 }
 
 /// How a session ended: why it stopped early, and its recording's failure.
@@ -101,15 +103,48 @@ impl Session {
     /// Opens the profile's rig, recording to `record` (a path already resolved by
     /// [`super::recording_path`] and checked).
     pub fn open(profile: &quell::profile::Profile, record: Option<&Path>) -> Result<Self, Failure> {
+        Self::open_paced(profile, record, quell::rig::Pace::AsFastAsPossible)
+    }
+
+    /// [`Session::open`] at `pace` (the simulator's; hardware runs in real time).
+    pub fn open_paced(
+        profile: &quell::profile::Profile,
+        record: Option<&Path>,
+        pace: quell::rig::Pace,
+    ) -> Result<Self, Failure> {
         let signals = Signals::catch();
-        let rig = open_recorded_rig(profile, record)?;
+        let rig = open_recorded_rig(profile, record, pace)?;
         Ok(Self {
             rig,
             recording: record.map(Path::to_owned),
             signals,
             stop: None,
             last_joints: None,
+            first_goal: None,
         })
+    }
+
+    /// The signal that stopped the session, if one came (the arm then holds).
+    pub fn interrupted(&mut self) -> Option<&'static str> {
+        match self.stopped() {
+            Some(Stop::Signal(name, _)) => Some(name),
+            _ => None,
+        }
+    }
+
+    /// Whether the recording asked for has failed (a full disk).
+    pub fn recording_failed(&mut self) -> bool {
+        matches!(self.stopped(), Some(Stop::Recording))
+    }
+
+    /// Starts timing the next goal sent: [`Session::first_goal`] then says when it left.
+    pub fn time_next_goal(&mut self) {
+        self.first_goal = Some(None);
+    }
+
+    /// When the first goal after [`Session::time_next_goal`] was sent.
+    pub fn first_goal(&self) -> Option<std::time::Instant> {
+        self.first_goal.flatten()
     }
 
     /// Why the session stopped early, as soon as it knows.
@@ -181,6 +216,22 @@ impl Ending {
         }
     }
 
+    /// A service's outcome: a signal is how a service is told to end, not a failure; only
+    /// the recording's failure is one.
+    pub fn conclude_service(self, work: Result<(), Failure>) -> Result<(), Failure> {
+        let Ending {
+            recording,
+            _signals,
+            ..
+        } = self;
+        let recorded = Ending {
+            stop: None,
+            recording,
+            _signals,
+        };
+        recorded.conclude(work, "the service's events are above")
+    }
+
     /// The failure to exit with, if any: the signal, else the recording's failure; `kept` says
     /// what was kept of the results ("the report above").
     pub fn failure(self, kept: &str) -> Option<Failure> {
@@ -235,7 +286,13 @@ impl Rig for Session {
     fn command(&mut self, goal: &[f64]) -> Result<(), RigError> {
         match self.stopped() {
             Some(s @ Stop::Signal(..)) => Err(Self::refused(s)),
-            _ => self.rig.command(goal),
+            _ => {
+                let sent = self.rig.command(goal);
+                if sent.is_ok() && self.first_goal == Some(None) {
+                    self.first_goal = Some(Some(std::time::Instant::now()));
+                }
+                sent
+            }
         }
     }
     fn advance(&mut self, until_s: f64, out: &mut Vec<Sample>) -> Result<(), RigError> {

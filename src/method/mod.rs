@@ -9,3 +9,4 @@ pub mod motion;
 pub mod moves;
 pub mod refine;
 pub mod survey;
+pub mod trajectory;

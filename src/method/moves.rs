@@ -20,7 +20,7 @@ pub use crate::analysis::MAX_WINDOW_S;
 
 /// Samples recorded at the start pose before the step: the step starts this long after the
 /// move's `MoveStart` event.
-pub(crate) const LEAD_IN_S: f64 = 0.2;
+pub const LEAD_IN_S: f64 = 0.2;
 /// The servos have arrived when every measured joint is this close to its goal (rad): a bit
 /// over two encoder counts.
 const ARRIVAL_TOLERANCE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
@@ -220,118 +220,211 @@ pub(crate) fn execute_phased(
     check_goal(rig.joints(), &spec.from).map_err(MoveError::BadStart)?;
     check_goal(rig.joints(), &spec.to).map_err(MoveError::BadTarget)?;
     spec.check()?;
+    let stream = Stream::of_move(spec, rig.joints())?;
     phase(Phase::Settling);
     rig.settle_at(&spec.from, observer).map_err(|e| match e {
         RigError::Stopped => MoveError::Stopped,
         e => MoveError::Rig(e),
     })?;
     let mut samples = Vec::new();
-    let mut step =
-        |rig: &mut dyn Rig, until: f64, samples: &mut Vec<Sample>| -> Result<(), MoveError> {
-            let seen = samples.len();
-            rig.advance(until, samples)?;
-            if observer(&samples[seen..]) {
-                Ok(())
-            } else {
-                let hold: Vec<f64> = samples.last().map_or_else(Vec::new, |s| s.joints.clone());
-                if !hold.is_empty() {
-                    rig.command(&hold)?;
-                }
-                Err(MoveError::Stopped)
-            }
-        };
     rig.command(&spec.from)?;
-    // Poses as the user gave them: degrees to a micro-degree (60° → rad → deg is 59.99…).
-    let degrees = |v: &[f64]| {
-        v.iter()
-            .map(|r| (r.to_degrees() * 1e6).round() / 1e6)
-            .collect::<Vec<_>>()
-    };
+    note_start(rig, &stream);
+    let start_s = rig.now() + LEAD_IN_S;
+    step(rig, start_s, &mut samples, observer)?;
+    run_stream(rig, &stream, start_s, samples, observer, phase)
+}
+
+/// The goals of a move's command, one per control tick from its step, the last of them the
+/// target: a shaped step or profile ([`Stream::of_move`]), or a trajectory shaped along its
+/// path ([`crate::method::trajectory`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stream {
+    pub from: Vec<f64>,
+    pub to: Vec<f64>,
+    /// Rad, one per joint, a tick apart.
+    pub goals: Vec<Vec<f64>>,
+    /// The tick, s.
+    pub dt: f64,
+    /// The chain the command went through, for the recording (`None`: raw; for a trajectory,
+    /// the chain at its end).
+    pub shaper: Option<Shaper>,
+    /// Length of the residual window after the command ends, s (0: not measured).
+    pub window_s: f64,
+}
+
+impl Stream {
+    /// The shaped step (or profile) of `spec`, streamed until every impulse has arrived.
+    pub fn of_move(spec: &MoveSpec, joints: &[crate::rig::JointInfo]) -> Result<Self, MoveError> {
+        // The window is the caller's to check (0: not measured); the rate is checked here.
+        check_control_rate(spec.control_rate_hz)?;
+        let dt = 1.0 / spec.control_rate_hz;
+        let shaper = spec.shaper.clone().unwrap_or_else(Shaper::identity);
+        let mut filters: Vec<StreamingShaper> = spec
+            .from
+            .iter()
+            .map(|&x| {
+                let mut f = StreamingShaper::new(&shaper, dt)
+                    .map_err(|e| MoveError::BadSpec(format!("shaper: {e}")))?;
+                f.reset(x);
+                Ok(f)
+            })
+            .collect::<Result<_, MoveError>>()?;
+        let motion = crate::method::motion::Motion::of_move(
+            &spec.from,
+            &spec.to,
+            spec.limits,
+            shaper.impulses().len() > 1,
+            joints,
+        );
+        let latency = filters.first().map_or(0, StreamingShaper::latency_samples);
+        let ticks = latency + (motion.duration_s() / dt).ceil() as usize + 1;
+        let goals = (0..ticks)
+            .map(|k| {
+                let along = motion.fraction(k as f64 * dt);
+                filters
+                    .iter_mut()
+                    .zip(spec.from.iter().zip(&spec.to))
+                    .map(|(f, (&from, &to))| f.push(from + along * (to - from)))
+                    .collect()
+            })
+            .collect();
+        Ok(Self {
+            from: spec.from.clone(),
+            to: spec.to.clone(),
+            goals,
+            dt,
+            shaper: spec.shaper.clone(),
+            window_s: spec.window_s,
+        })
+    }
+
+    /// How long the goals run, s.
+    pub fn duration_s(&self) -> f64 {
+        self.goals.len() as f64 * self.dt
+    }
+
+    /// Checks every goal (and the target) against the joints before anything is sent.
+    pub fn check(&self, joints: &[crate::rig::JointInfo]) -> Result<(), MoveError> {
+        check_goal(joints, &self.from).map_err(MoveError::BadStart)?;
+        check_goal(joints, &self.to).map_err(MoveError::BadTarget)?;
+        self.goals
+            .iter()
+            .try_for_each(|g| check_goal(joints, g))
+            .map_err(MoveError::BadTarget)
+    }
+}
+
+/// Lets rig time run to `until`, shows the observer the new samples, and holds where the arm
+/// is when it says stop.
+fn step(
+    rig: &mut dyn Rig,
+    until: f64,
+    samples: &mut Vec<Sample>,
+    observer: &mut dyn FnMut(&[Sample]) -> bool,
+) -> Result<(), MoveError> {
+    let seen = samples.len();
+    rig.advance(until, samples)?;
+    if observer(&samples[seen..]) {
+        Ok(())
+    } else {
+        let hold: Vec<f64> = samples.last().map_or_else(Vec::new, |s| s.joints.clone());
+        if !hold.is_empty() {
+            rig.command(&hold)?;
+        }
+        Err(MoveError::Stopped)
+    }
+}
+
+/// Tells a recording the move starts now.
+fn note_start(rig: &mut dyn Rig, stream: &Stream) {
     rig.note(&RecordEvent::MoveStart {
         t: rig.now(),
-        from_deg: degrees(&spec.from),
-        to_deg: degrees(&spec.to),
-        shaper: spec.shaper.as_ref().map(|s| s.impulses().to_vec()),
+        from_deg: degrees(&stream.from),
+        to_deg: degrees(&stream.to),
+        shaper: stream.shaper.as_ref().map(|s| s.impulses().to_vec()),
     });
-    let start_s = rig.now() + LEAD_IN_S;
-    step(rig, start_s, &mut samples)?;
+}
 
-    let dt = 1.0 / spec.control_rate_hz;
-    let shaper = spec.shaper.clone().unwrap_or_else(Shaper::identity);
-    let mut filters: Vec<StreamingShaper> = spec
-        .from
-        .iter()
-        .map(|&x| {
-            // Checked above (`spec.check`): the delay fits at this rate.
-            let mut f = StreamingShaper::new(&shaper, dt)
-                .map_err(|e| MoveError::BadSpec(format!("shaper: {e}")))?;
-            f.reset(x);
-            Ok(f)
-        })
-        .collect::<Result<_, MoveError>>()?;
-    // Stream the shaped step (or profile) until every impulse has arrived, then hold the
-    // target exactly.
-    let motion = crate::method::motion::Motion::of_move(
-        &spec.from,
-        &spec.to,
-        spec.limits,
-        shaper.impulses().len() > 1,
-        rig.joints(),
-    );
-    let ticks = filters[0].latency_samples() + (motion.duration_s() / dt).ceil() as usize + 1;
+/// Poses as the user gave them: degrees to a micro-degree (60° → rad → deg is 59.99…).
+fn degrees(v: &[f64]) -> Vec<f64> {
+    v.iter()
+        .map(|r| (r.to_degrees() * 1e6).round() / 1e6)
+        .collect()
+}
+
+/// Streams `stream`'s goals from `start_s`, one a tick, then holds the target, waits for the
+/// servos to arrive and records the residual window.
+fn run_stream(
+    rig: &mut dyn Rig,
+    stream: &Stream,
+    start_s: f64,
+    mut samples: Vec<Sample>,
+    observer: &mut dyn FnMut(&[Sample]) -> bool,
+    phase: &mut dyn FnMut(Phase),
+) -> Result<MoveRecord, MoveError> {
+    let dt = stream.dt;
     phase(Phase::Streaming {
-        duration_s: ticks as f64 * dt,
+        duration_s: stream.duration_s(),
     });
-    let mut goal = vec![0.0; spec.to.len()];
-    for k in 0..ticks {
-        let along = motion.fraction(k as f64 * dt);
-        for (g, (f, (&from, &to))) in goal
-            .iter_mut()
-            .zip(filters.iter_mut().zip(spec.from.iter().zip(&spec.to)))
-        {
-            *g = f.push(from + along * (to - from));
-        }
-        rig.command(&goal)?;
-        step(rig, start_s + (k + 1) as f64 * dt, &mut samples)?;
+    for (k, goal) in stream.goals.iter().enumerate() {
+        rig.command(goal)?;
+        step(rig, start_s + (k + 1) as f64 * dt, &mut samples, observer)?;
     }
-    rig.command(&spec.to)?;
+    rig.command(&stream.to)?;
     phase(Phase::Arriving);
-    let mut t = start_s + ticks as f64 * dt;
+    let mut t = start_s + stream.duration_s();
     let arrived = |s: &Sample| {
         s.joints
             .iter()
-            .zip(&spec.to)
+            .zip(&stream.to)
             .all(|(j, g)| (j - g).abs() <= ARRIVAL_TOLERANCE_RAD)
     };
     while !samples.last().is_some_and(arrived) {
-        if t - start_s > ARRIVAL_TIMEOUT_S {
+        if t - start_s - stream.duration_s() > ARRIVAL_TIMEOUT_S {
             return Err(MoveError::NoArrival(ARRIVAL_TIMEOUT_S));
         }
         t += dt;
-        step(rig, t, &mut samples)?;
+        step(rig, t, &mut samples, observer)?;
     }
     let command_end_s = samples.last().map_or(t, |s| s.t);
-    // The residual window, a tenth of a second at a time so that a stop is heard.
-    let end = command_end_s + spec.window_s;
-    phase(Phase::Measuring {
-        window_s: spec.window_s,
-    });
+    // The residual window, a tick at a time so that a stop is heard at the next tick.
+    let end = command_end_s + stream.window_s;
+    if stream.window_s > 0.0 {
+        phase(Phase::Measuring {
+            window_s: stream.window_s,
+        });
+    }
     let mut t = command_end_s;
     while t < end {
-        t = (t + 0.1).min(end);
-        step(rig, t, &mut samples)?;
+        t = (t + dt).min(end);
+        step(rig, t, &mut samples, observer)?;
     }
     rig.note(&RecordEvent::MoveEnd {
         t: command_end_s,
-        to_deg: degrees(&spec.to),
+        to_deg: degrees(&stream.to),
         command_end_s,
-        window_s: spec.window_s,
+        window_s: stream.window_s,
     });
     Ok(MoveRecord {
         start_s,
         command_end_s,
         samples,
     })
+}
+
+/// Streams `stream` from where the rig holds now, at once: no settling first and no lead-in
+/// (the service's moves, whose arm stands where its last goal left it). Every goal is checked
+/// before the first is sent.
+pub fn execute_stream(
+    rig: &mut dyn Rig,
+    stream: &Stream,
+    observer: &mut dyn FnMut(&[Sample]) -> bool,
+    phase: &mut dyn FnMut(Phase),
+) -> Result<MoveRecord, MoveError> {
+    stream.check(rig.joints())?;
+    note_start(rig, stream);
+    let start_s = rig.now();
+    run_stream(rig, stream, start_s, Vec::new(), observer, phase)
 }
 
 /// Residual amplitude as DESIGN.md defines it, how soon the tip settles, and the modes in the
@@ -494,13 +587,26 @@ pub fn execute_measured(
     phase: &mut dyn FnMut(Phase),
 ) -> Result<Measured, MoveError> {
     let record = execute_phased(rig, spec, observer, phase)?;
+    measure_made(rig, record, spec.window_s, analysis, observer, phase)
+}
+
+/// A move's residual once it is made ([`execute_measured`] after [`execute_phased`], and the
+/// service after [`execute_stream`]): its window measured, watched past it where needed.
+pub fn measure_made(
+    rig: &mut dyn Rig,
+    record: MoveRecord,
+    window_s: f64,
+    analysis: &AnalysisConfig,
+    observer: &mut dyn FnMut(&[Sample]) -> bool,
+    phase: &mut dyn FnMut(Phase),
+) -> Result<Measured, MoveError> {
     let fs = rig.sample_rate_hz();
     let (mut residual, analysed) = measure_analysed(&record, 0.0, fs, analysis);
     residual.quality = window_quality(rig, &record);
     if residual.settle_s.is_none() && !residual.modes.is_empty() {
         phase(Phase::Watching { max_s: MAX_WATCH_S });
         let mut samples = record.samples.clone();
-        let window_end = record.command_end_s + spec.window_s;
+        let window_end = record.command_end_s + window_s;
         let mut watched = 0.0;
         'watch: while watched < MAX_WATCH_S {
             let next = window_end + watched + WATCH_STEP_S;
@@ -514,8 +620,7 @@ pub fn execute_measured(
                 }
             }
             watched += WATCH_STEP_S;
-            if let Some(found) =
-                settle_in_watch(&samples, &record, spec.window_s, watched, fs, analysis)
+            if let Some(found) = settle_in_watch(&samples, &record, window_s, watched, fs, analysis)
             {
                 found.apply(&mut residual, watched);
                 break;

@@ -37,6 +37,44 @@ impl StreamingShaper {
     /// A filter for `shaper` at a sample period of `dt` seconds. The delay in samples is
     /// checked before the history is allocated, so that no index can wrap.
     pub fn new(shaper: &Shaper, dt: f64) -> Result<Self, ShaperError> {
+        let taps = Self::taps(shaper, dt)?;
+        let longest = taps.iter().map(|t| t.whole + 2).max().unwrap_or(2);
+        let size = longest.next_power_of_two();
+        Ok(Self {
+            taps,
+            history: vec![0.0; size],
+            mask: size - 1,
+            head: 0,
+            primed: false,
+        })
+    }
+
+    /// Shapes from the next sample on with `shaper` instead, keeping the past inputs: a
+    /// time-varying shaper (a trajectory's chain follows the map along its path). The history
+    /// grows where the new chain reaches further back, its oldest input standing for what came
+    /// before it.
+    pub fn retune(&mut self, shaper: &Shaper, dt: f64) -> Result<(), ShaperError> {
+        let taps = Self::taps(shaper, dt)?;
+        let longest = taps.iter().map(|t| t.whole + 2).max().unwrap_or(2);
+        if longest > self.history.len() {
+            let size = longest.next_power_of_two();
+            let old = self.history.len();
+            let oldest = self.history[self.head.wrapping_sub(old - 1) & self.mask];
+            let mut history = vec![oldest; size];
+            for back in 0..old {
+                history[(old - 1 - back) & (size - 1)] =
+                    self.history[self.head.wrapping_sub(back) & self.mask];
+            }
+            self.history = history;
+            self.mask = size - 1;
+            self.head = old - 1;
+        }
+        self.taps = taps;
+        Ok(())
+    }
+
+    /// The taps of `shaper` at a sample period of `dt`, its delay checked first.
+    fn taps(shaper: &Shaper, dt: f64) -> Result<Vec<Tap>, ShaperError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(ShaperError::BadSamplePeriod(dt));
         }
@@ -67,15 +105,7 @@ impl StreamingShaper {
                 }
             })
             .collect();
-        let longest = taps.iter().map(|t| t.whole + 2).max().unwrap_or(2);
-        let size = longest.next_power_of_two();
-        Ok(Self {
-            taps,
-            history: vec![0.0; size],
-            mask: size - 1,
-            head: 0,
-            primed: false,
-        })
+        Ok(taps)
     }
 
     /// The number of samples by which the output lags: the shaper's duration, rounded up.

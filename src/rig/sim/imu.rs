@@ -24,6 +24,7 @@ pub(crate) struct ImuModel {
     sigma: f64,
     bias: [f64; 3],
     rng: Xoshiro256PlusPlus,
+    seed: u64,
 }
 
 impl ImuModel {
@@ -41,7 +42,22 @@ impl ImuModel {
             sigma: density * bandwidth.sqrt(),
             bias: config.bias_mps2,
             rng: Xoshiro256PlusPlus::seed_from_u64(config.seed),
+            seed: config.seed,
         }
+    }
+
+    /// Forgets the filter's state and starts the noise afresh for an arm put at rest at `q`:
+    /// the same rest pose gives the same noise from there on, so that a move made from rest
+    /// reads the same whatever came before it (a served move after a home, and `quell move`
+    /// in a process of its own, measure alike).
+    pub fn rest_at(&mut self, q: &[f64]) {
+        self.reset();
+        // FNV-1a over the pose's bits, folded into the profile's seed.
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in q.iter().flat_map(|x| x.to_bits().to_le_bytes()) {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+        self.rng = Xoshiro256PlusPlus::seed_from_u64(self.seed ^ h);
     }
 
     /// Feeds the true specific force (sensor frame) of one physics step through the DLPF.

@@ -116,6 +116,7 @@ impl SimRig {
                 omega: [0.0; 2],
             },
         });
+        self.imu.rest_at(&q);
     }
 
     /// Why the state is no longer physical (not finite, or a link wound half a turn from its

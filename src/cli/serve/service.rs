@@ -1,0 +1,1185 @@
+//! The service's loop: it owns the rig (through the headless [`Session`], which catches the
+//! signals and records), takes requests from every client, runs the motions one at a time in
+//! the order they came, and answers each client on its own connection.
+//!
+//! While a motion runs, the loop still hears every client at each control tick: `stop` holds
+//! the arm at the tick it is heard, `status` is answered at once, a motion from the client
+//! that owns the arm is queued behind its own, one from any other client is refused as busy.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{Receiver, RecvTimeoutError};
+use serde_json::{Value, json};
+
+use super::clients::{Inbound, Outbox};
+use super::protocol::{self, Ask, MoveRequest, TrajectoryRequest};
+use crate::cli::moves::{learn, save_learned};
+use crate::cli::session::Session;
+use quell::map::FrequencyMap;
+use quell::method::moves::{MoveError, MoveSpec, Phase, Stream, execute_stream, measure_made};
+use quell::method::trajectory::{Point, Trajectory, TrajectoryError};
+use quell::profile::Profile;
+use quell::rig::{JointInfo, Pace, Rig, RigError, Sample, check_goal};
+use quell::schedule::{Policy, Schedule, ShaperType, chain_at, chain_for};
+
+/// Rig time run per idle step in real time, s: a request waits at most this long for the
+/// loop on the simulator (on hardware, one control tick).
+const IDLE_TICK_S: f64 = 0.01;
+/// How long the loop waits for a request at a time when rig time does not flow (`--pace
+/// fast`), so that a signal is heard.
+const FAST_IDLE: Duration = Duration::from_millis(50);
+/// A `progress` event every this much rig time of a motion, s.
+const PROGRESS_S: f64 = 1.0;
+/// Motions one client may have waiting behind the one running.
+const MAX_QUEUE: usize = 64;
+
+/// What the service is set up with.
+pub struct Config {
+    pub profile: Profile,
+    pub map: Option<FrequencyMap>,
+    pub map_path: Option<PathBuf>,
+    /// With `--learn`: save the map every this many learning moves (and at the end).
+    pub learn_every: Option<usize>,
+    pub pace: Pace,
+    /// Whether stdin's end ends the service (no socket: stdin is the only client).
+    pub stdin_ends: bool,
+    pub socket: Option<PathBuf>,
+}
+
+/// Why the service ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum End {
+    /// Stdin closed.
+    Input,
+    /// SIGINT, SIGTERM or SIGHUP.
+    Signal(&'static str),
+    /// The recording failed: the motion in progress ran to its end, no new one starts.
+    Recording,
+}
+
+impl End {
+    fn reason(&self) -> String {
+        match self {
+            End::Input => "end of input".into(),
+            End::Signal(name) => (*name).to_string(),
+            End::Recording => "the recording failed".into(),
+        }
+    }
+}
+
+/// A motion waiting its turn.
+struct Job {
+    client: usize,
+    id: Option<Value>,
+    ask: Ask,
+    /// When its line was read.
+    at: Instant,
+}
+
+/// A stop request: who asked, when its line was read, and when (wall clock and rig time)
+/// the motion heard it and held.
+struct StopAsked {
+    client: usize,
+    id: Option<Value>,
+    at: Instant,
+    heard: Option<(Instant, f64)>,
+}
+
+impl StopAsked {
+    /// The `stopped` event's fields beside `interrupted` and `held_deg`.
+    fn timing(&self, now_s: f64) -> Value {
+        match self.heard {
+            Some((when, t_s)) => json!({
+                "t_s": t_s,
+                "latency_ms": 1e3 * when.saturating_duration_since(self.at).as_secs_f64(),
+            }),
+            None => json!({"t_s": now_s, "latency_ms": 1e3 * self.at.elapsed().as_secs_f64()}),
+        }
+    }
+}
+
+/// The motion running.
+struct Running {
+    client: usize,
+    id: Option<Value>,
+    start_s: f64,
+    next_progress_s: f64,
+    phase: &'static str,
+}
+
+/// Everything but the rig: the clients, the queue and the service's state; it hears clients
+/// while the rig is busy in a motion.
+struct Desk {
+    cfg: Config,
+    joints: Vec<JointInfo>,
+    inbox: Receiver<Inbound>,
+    clients: BTreeMap<usize, Outbox>,
+    queue: VecDeque<Job>,
+    /// The client whose motions run or wait; others are busy until it is done.
+    owner: Option<usize>,
+    running: Option<Running>,
+    /// The goal the servos hold, rad (`None` until a motion when the arm stood outside its
+    /// limits at start-up).
+    goal: Option<Vec<f64>>,
+    last: Option<Sample>,
+    shaping: bool,
+    /// A stop asked, not yet answered.
+    stop: Option<StopAsked>,
+    /// Whether the owner of the motion running has gone.
+    owner_gone: bool,
+    end: Option<End>,
+    /// Why the rig cannot move (a fault), once one happened.
+    fault: Option<String>,
+    rig_name: String,
+    imu_rate_hz: f64,
+    has_imu: bool,
+    /// Request-to-first-goal latencies of the motions so far, ms.
+    latencies_ms: Vec<f64>,
+    /// Learning moves not yet saved into the map file.
+    unsaved: usize,
+    /// The last motion's samples and rig start time, and its residual window's IMU axes
+    /// where no sample of it was lost (what a learning move learns from).
+    record: Option<Vec<Sample>>,
+    started_s: f64,
+    window: Option<[Vec<f64>; 3]>,
+    /// The clients' writer threads, waited for at the end.
+    writers: Vec<std::thread::JoinHandle<()>>,
+}
+
+pub struct Service {
+    rig: Session,
+    desk: Desk,
+}
+
+/// How the service ended, for the exit status.
+pub struct Outcome {
+    pub rig: Session,
+    pub end: End,
+    /// A failure to tell (the map's save).
+    pub failure: Option<anyhow::Error>,
+}
+
+impl Service {
+    pub fn new(rig: Session, cfg: Config, inbox: Receiver<Inbound>) -> Self {
+        let desk = Desk {
+            joints: rig.joints().to_vec(),
+            rig_name: rig.describe(),
+            imu_rate_hz: rig.sample_rate_hz(),
+            has_imu: rig.has_imu(),
+            shaping: cfg.map.is_some(),
+            cfg,
+            inbox,
+            clients: BTreeMap::new(),
+            queue: VecDeque::new(),
+            owner: None,
+            running: None,
+            goal: None,
+            last: None,
+            stop: None,
+            owner_gone: false,
+            end: None,
+            fault: None,
+            latencies_ms: Vec::new(),
+            unsaved: 0,
+            record: None,
+            started_s: 0.0,
+            window: None,
+            writers: Vec::new(),
+        };
+        Self { rig, desk }
+    }
+
+    /// Serves until stdin ends (without a socket) or a signal comes; then holds the arm,
+    /// tells every client and saves what was learned.
+    pub fn run(mut self) -> Outcome {
+        self.desk.goal = self.start_pose();
+        // On hardware the rig streams a goal every tick: idling is one tick at a time.
+        let streams = self.rig.control_stats().is_some()
+            || self.desk.cfg.profile.rig.kind != quell::profile::RigKind::Sim;
+        let mut next_idle = Instant::now();
+        loop {
+            if let Some(name) = self.rig.interrupted() {
+                self.desk.end = Some(End::Signal(name));
+            } else if self.rig.recording_failed() {
+                self.desk.end.get_or_insert(End::Recording);
+            }
+            if self.desk.end.is_some() {
+                break;
+            }
+            if self.desk.stop.is_some() {
+                self.hold_idle();
+                continue;
+            }
+            if let Some(job) = self.desk.queue.pop_front() {
+                self.run_job(job);
+                continue;
+            }
+            self.desk.owner = None;
+            match (self.desk.cfg.pace, streams) {
+                (Pace::AsFastAsPossible, _) => self.desk.wait(FAST_IDLE),
+                (Pace::RealTime, false) => {
+                    self.desk
+                        .wait(next_idle.saturating_duration_since(Instant::now()));
+                    if Instant::now() >= next_idle {
+                        self.idle_step();
+                        next_idle = Instant::now() + Duration::from_secs_f64(IDLE_TICK_S);
+                    }
+                }
+                (Pace::RealTime, true) => {
+                    self.idle_step();
+                    self.desk.wait(Duration::ZERO);
+                }
+            }
+        }
+        self.shut_down()
+    }
+
+    /// Where the arm stands at start-up: what a stop holds, unless it stands outside its
+    /// limits (then nothing is held until a motion).
+    fn start_pose(&mut self) -> Option<Vec<f64>> {
+        let mut samples = Vec::new();
+        let until = self.rig.now() + 1.0 / self.rig.sample_rate_hz();
+        if let Err(e) = self.rig.advance(until, &mut samples) {
+            self.desk.fault(&e.to_string());
+            return None;
+        }
+        let last = samples.pop()?;
+        let inside = last
+            .joints
+            .iter()
+            .zip(&self.desk.joints)
+            .all(|(q, j)| j.contains(*q));
+        let pose = inside.then(|| last.joints.clone());
+        self.desk.last = Some(last);
+        pose
+    }
+
+    /// Rig time flows while nothing runs (the IMU, the recording, the servos' watchdog).
+    fn idle_step(&mut self) {
+        if self.desk.fault.is_some() {
+            std::thread::sleep(Duration::from_secs_f64(IDLE_TICK_S));
+            return;
+        }
+        let mut samples = Vec::new();
+        let dt = if self.rig.control_stats().is_some() {
+            1.0 / self.desk.cfg.profile.control.rate_hz
+        } else {
+            IDLE_TICK_S
+        };
+        let until = self.rig.now() + dt;
+        match self.rig.advance(until, &mut samples) {
+            Ok(()) => {
+                if let Some(s) = samples.pop() {
+                    self.desk.last = Some(s);
+                }
+            }
+            Err(RigError::Interrupted { .. }) => {}
+            Err(e) => self.desk.fault(&e.to_string()),
+        }
+    }
+
+    /// A stop with nothing running: the arm holds its goal, every queued motion is dropped.
+    fn hold_idle(&mut self) {
+        let Some(stop) = self.desk.stop.take() else {
+            return;
+        };
+        if let Some(goal) = self.desk.goal.clone() {
+            let _ = self.rig.command(&goal);
+        }
+        self.desk.cancel_queue("cancelled by a stop");
+        let held = self.desk.goal.as_deref().map(degrees);
+        let mut fields = stop.timing(self.rig.now());
+        set(&mut fields, "interrupted", Value::Null);
+        set(&mut fields, "held_deg", json!(held));
+        self.desk.tell(
+            stop.client,
+            protocol::event("stopped", stop.id.as_ref(), fields),
+        );
+    }
+
+    fn run_job(&mut self, job: Job) {
+        if let Some(why) = self.desk.fault.clone() {
+            let id = job.id.as_ref();
+            return self
+                .desk
+                .tell(job.client, protocol::error(id, "fault", &why));
+        }
+        self.desk.running = Some(Running {
+            client: job.client,
+            id: job.id.clone(),
+            start_s: self.rig.now(),
+            next_progress_s: self.rig.now() + PROGRESS_S,
+            phase: "starting",
+        });
+        self.desk.owner_gone = false;
+        let from = self.motion_start();
+        let result = match &job.ask {
+            Ask::Move(m) => self.run_move(&job, m, &from),
+            Ask::Trajectory(t) => self.run_trajectory(&job, t, &from),
+            Ask::Home => self.run_home(),
+            _ => Ok(json!({})),
+        };
+        let running = self.desk.running.take();
+        let client = job.client;
+        let id = job.id.as_ref();
+        match result {
+            Ok(mut fields) => {
+                if let Value::Object(f) = &mut fields {
+                    let mut head = serde_json::Map::new();
+                    head.insert("kind".into(), json!(job.ask.kind()));
+                    head.extend(std::mem::take(f));
+                    *f = head;
+                }
+                self.desk.tell(client, protocol::event("done", id, fields));
+            }
+            Err(Failed::Refused(code, why)) => {
+                self.desk.tell(client, protocol::error(id, code, &why));
+            }
+            Err(Failed::Stopped) => {
+                let held = self.hold_measured();
+                let signal = self.rig.interrupted();
+                let reason = if self.desk.owner_gone {
+                    "its client went away".to_string()
+                } else if let Some(name) = signal {
+                    format!("stopped by {name}")
+                } else {
+                    "stopped by a stop request".to_string()
+                };
+                self.desk
+                    .tell(client, protocol::error(id, "stopped", &reason));
+                let interrupted = running.and_then(|r| r.id);
+                if let Some(stop) = self.desk.stop.take() {
+                    self.desk.cancel_queue("cancelled by a stop");
+                    let mut fields = stop.timing(self.rig.now());
+                    set(&mut fields, "interrupted", json!(interrupted));
+                    set(&mut fields, "held_deg", json!(held.as_deref().map(degrees)));
+                    self.desk.tell(
+                        stop.client,
+                        protocol::event("stopped", stop.id.as_ref(), fields),
+                    );
+                }
+            }
+            Err(Failed::Fault(why)) => {
+                self.hold_measured();
+                self.desk.tell(client, protocol::error(id, "fault", &why));
+                self.desk.fault(&why);
+                self.desk.cancel_queue("cancelled: the rig failed");
+            }
+        }
+        if self.desk.owner_gone {
+            self.desk.cancel_queue("cancelled: its client went away");
+        }
+    }
+
+    /// Where a motion starts: the goal held, or where the arm stands when none is.
+    fn motion_start(&self) -> Vec<f64> {
+        self.desk
+            .goal
+            .clone()
+            .or_else(|| self.desk.last.as_ref().map(|s| s.joints.clone()))
+            .unwrap_or_else(|| {
+                self.desk
+                    .cfg
+                    .profile
+                    .home_deg()
+                    .iter()
+                    .map(|d| d.to_radians())
+                    .collect::<Vec<f64>>()
+            })
+    }
+
+    /// After a stopped motion: the goal is where the arm was at the stop (the move commanded
+    /// that hold itself).
+    fn hold_measured(&mut self) -> Option<Vec<f64>> {
+        let held = self.desk.last.as_ref().map(|s| s.joints.clone());
+        if let Some(h) = &held
+            && check_goal(&self.desk.joints, h).is_ok()
+        {
+            let _ = self.rig.command(h);
+            self.desk.goal = Some(h.clone());
+        }
+        held
+    }
+
+    fn run_home(&mut self) -> Result<Value, Failed> {
+        let home = self
+            .desk
+            .cfg
+            .profile
+            .home_deg()
+            .iter()
+            .map(|d| d.to_radians())
+            .collect::<Vec<f64>>();
+        let desk = &mut self.desk;
+        let rig = &mut self.rig;
+        rig.time_next_goal();
+        // At rest there, then as long at rest as a move's lead-in (what `quell move` records
+        // before its step): a move after a home starts as `quell move` starts its own.
+        let mut observer = |new: &[Sample]| desk.during(new);
+        let settled = rig.settle_at(&home, &mut observer).and_then(|()| {
+            let mut samples = Vec::new();
+            rig.command(&home)?;
+            rig.advance(rig.now() + quell::method::moves::LEAD_IN_S, &mut samples)?;
+            if observer(&samples) {
+                Ok(())
+            } else {
+                Err(RigError::Stopped)
+            }
+        });
+        match settled {
+            Ok(()) => {
+                self.desk.goal = Some(home.clone());
+                Ok(json!({"pose_deg": degrees(&home), "t_s": self.rig.now()}))
+            }
+            Err(RigError::Stopped | RigError::Interrupted { .. }) => Err(Failed::Stopped),
+            Err(e) => Err(Failed::Fault(e.to_string())),
+        }
+    }
+
+    fn run_move(&mut self, job: &Job, m: &MoveRequest, from: &[f64]) -> Result<Value, Failed> {
+        let profile = self.desk.cfg.profile.clone();
+        check_target(&self.desk.joints, &m.to_deg)?;
+        let to: Vec<f64> = m.to_deg.iter().map(|d| d.to_radians()).collect();
+        let from_deg = degrees(from);
+        let kind = self.desk.shaper_kind(m.shaper.as_deref())?;
+        let learning = self.desk.cfg.learn_every.is_some() && self.desk.has_imu;
+        let (scheduled, policy) = match kind {
+            None => (None, None),
+            Some(kind) => {
+                let map = self.desk.cfg.map.as_ref().ok_or_else(no_map)?;
+                let policy = Policy::from_profile(&profile.shaping)
+                    .with_kind(Some(kind))
+                    .with_schedule(m.schedule);
+                let s = if learning {
+                    quell::method::learn::chain(map, &from_deg, &m.to_deg, &policy)
+                } else {
+                    chain_for(map, &from_deg, &m.to_deg, &policy)
+                }
+                .map_err(|e| Failed::Refused("shaping", format!("the map: {e}")))?;
+                (Some(s), Some(policy))
+            }
+        };
+        let limits = match (m.vmax_dps, m.amax_dps2) {
+            (None, None) => None,
+            (Some(v), Some(a)) => {
+                let fastest = self
+                    .desk
+                    .joints
+                    .iter()
+                    .map(|j| j.speed_rad_s.to_degrees())
+                    .fold(f64::INFINITY, f64::min);
+                if v > fastest {
+                    return Err(Failed::Refused(
+                        "limits",
+                        format!("vmax_dps {v} is over the joints' speed, {fastest:.1} °/s"),
+                    ));
+                }
+                Some(
+                    quell::method::motion::Limits::from_deg(v, a)
+                        .map_err(|e| Failed::Refused("bad_request", e.to_string()))?,
+                )
+            }
+            _ => {
+                return Err(Failed::Refused(
+                    "bad_request",
+                    "vmax_dps and amax_dps2 go together".into(),
+                ));
+            }
+        };
+        let measure = m.measure.unwrap_or(true);
+        let spec = MoveSpec {
+            from: from.to_vec(),
+            to: to.clone(),
+            shaper: scheduled.as_ref().map(|s| s.shaper.clone()),
+            window_s: if measure {
+                profile.analysis.window_s
+            } else {
+                0.0
+            },
+            control_rate_hz: profile.control.rate_hz,
+            limits,
+        };
+        let stream = Stream::of_move(&spec, &self.desk.joints).map_err(refused)?;
+        let mut fields = self.stream(job, &stream, measure)?;
+        if let (Some(s), Value::Object(f)) = (&scheduled, &mut fields) {
+            f.insert(
+                "shaper".into(),
+                chain_report(s, kind, m.schedule.unwrap_or(profile.shaping.schedule)),
+            );
+        }
+        // What the move taught: from its IMU residual, a window with no sample lost.
+        if let (true, Some(s), Some(policy), Some(window)) =
+            (learning, &scheduled, &policy, self.desk.window.take())
+        {
+            let path = self.desk.cfg.map_path.clone().unwrap_or_default();
+            let fs = self.desk.imu_rate_hz;
+            if let Some(map) = self.desk.cfg.map.as_mut() {
+                let report = learn(map, s, policy, (&from_deg, &m.to_deg), (&window, fs), &path);
+                self.desk.unsaved += 1;
+                let every = self.desk.cfg.learn_every.unwrap_or(1);
+                let saved = self.desk.unsaved >= every && self.desk.save_map().is_ok();
+                if let Value::Object(f) = &mut fields {
+                    let mut l = serde_json::to_value(&report).unwrap_or_default();
+                    set(&mut l, "saved", json!(saved));
+                    f.insert("learning".into(), l);
+                }
+            }
+        }
+        Ok(fields)
+    }
+
+    fn run_trajectory(
+        &mut self,
+        job: &Job,
+        t: &TrajectoryRequest,
+        from: &[f64],
+    ) -> Result<Value, Failed> {
+        let profile = self.desk.cfg.profile.clone();
+        let dt = 1.0 / profile.control.rate_hz;
+        let (trajectory, scale) = self.desk.trajectory(t, from)?;
+        let kind = self.desk.shaper_kind(t.shaper.as_deref())?;
+        let measure = t.measure.unwrap_or(true);
+        let window_s = if measure {
+            profile.analysis.window_s
+        } else {
+            0.0
+        };
+        let stream = match kind {
+            None => trajectory.stream(dt, window_s, &self.desk.joints, None),
+            Some(kind) => {
+                let map = self.desk.cfg.map.as_ref().ok_or_else(no_map)?;
+                let policy = Policy::from_profile(&profile.shaping)
+                    .with_kind(Some(kind))
+                    .with_schedule(Some(Schedule::EndPose));
+                let mut chain = |pose: &[f64]| {
+                    let deg = degrees(pose);
+                    chain_at(map, &deg, &policy)
+                        .map(|s| s.shaper)
+                        .map_err(|e| e.to_string())
+                };
+                trajectory.stream(dt, window_s, &self.desk.joints, Some(&mut chain))
+            }
+        }
+        .map_err(trajectory_refused)?;
+        let mut fields = self.stream(job, &stream, measure)?;
+        let record = self.desk.record.take().unwrap_or_default();
+        let waypoints: Vec<Value> = trajectory
+            .points()
+            .iter()
+            .skip(1)
+            .map(|p| {
+                let (err, at) = record
+                    .iter()
+                    .map(|s| {
+                        let e = s
+                            .joints
+                            .iter()
+                            .zip(&p.pos)
+                            .map(|(q, g)| (q - g).abs())
+                            .fold(0.0, f64::max);
+                        (e, s.t)
+                    })
+                    .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+                json!({
+                    "t_s": p.t_s,
+                    "pos_deg": degrees(&p.pos),
+                    "closest_deg": err.to_degrees(),
+                    "closest_at_s": at - self.desk.started_s,
+                })
+            })
+            .collect();
+        if let Value::Object(f) = &mut fields {
+            f.insert("time_scale".into(), json!(scale));
+            f.insert("trajectory_s".into(), json!(trajectory.duration_s()));
+            f.insert("waypoints".into(), json!(waypoints));
+            if let Some(s) = &stream.shaper {
+                f.insert(
+                    "shaper".into(),
+                    json!({"type": kind.map(|k| k.to_string()), "schedule": "along the path", "end_impulses": s.impulses(), "end_duration_s": s.duration()}),
+                );
+            }
+        }
+        Ok(fields)
+    }
+
+    /// Streams a motion's goals and measures its residual: the fields of its `done`.
+    fn stream(&mut self, job: &Job, stream: &Stream, measure: bool) -> Result<Value, Failed> {
+        let desk = &mut self.desk;
+        let rig = &mut self.rig;
+        rig.time_next_goal();
+        desk.started_s = rig.now();
+        let phases = std::cell::Cell::new("streaming");
+        let mut told = |p: Phase| phases.set(desk_phase(p));
+        let made = execute_stream(
+            rig,
+            stream,
+            &mut |new| desk.during_phase(new, phases.get()),
+            &mut told,
+        );
+        let record = made.map_err(|e| self.failed(e))?;
+        let latency_ms = self
+            .rig
+            .first_goal()
+            .map(|t| 1e3 * t.duration_since(job.at).as_secs_f64());
+        if let Some(l) = latency_ms {
+            self.desk.latencies_ms.push(l);
+        }
+        self.desk.goal = Some(stream.to.clone());
+        let mut fields = json!({
+            "from_deg": degrees(&stream.from),
+            "to_deg": degrees(&stream.to),
+            "latency_ms": latency_ms,
+            "command_s": record.command_end_s - record.start_s,
+        });
+        self.desk.record = Some(record.samples.clone());
+        if measure && self.desk.has_imu {
+            let analysis = self.desk.cfg.profile.analysis_config();
+            let desk = &mut self.desk;
+            let window_s = stream.window_s;
+            let measured = measure_made(
+                &mut self.rig,
+                record,
+                window_s,
+                &analysis,
+                &mut |new| desk.during_phase(new, "watching"),
+                &mut |_| {},
+            )
+            .map_err(|e| self.failed(e))?;
+            let lossy = measured
+                .residual
+                .quality
+                .as_deref()
+                .is_some_and(quell::rig::imu::is_lossy);
+            self.desk.window = (!lossy).then(|| measured.record.residual_axes());
+            set(
+                &mut fields,
+                "residual",
+                serde_json::to_value(&measured.residual).unwrap_or_default(),
+            );
+        } else {
+            self.desk.window = None;
+        }
+        Ok(fields)
+    }
+
+    fn failed(&mut self, e: MoveError) -> Failed {
+        match e {
+            MoveError::Stopped => Failed::Stopped,
+            MoveError::Rig(RigError::Interrupted { .. } | RigError::Stopped) => Failed::Stopped,
+            MoveError::Rig(RigError::StoppedBy { .. }) => Failed::Stopped,
+            e if e.is_bad_input() => refused(e),
+            e => Failed::Fault(e.to_string()),
+        }
+    }
+
+    /// Holds the arm, cancels what waits, tells every client and saves what was learned.
+    fn shut_down(mut self) -> Outcome {
+        let end = self.desk.end.clone().unwrap_or(End::Input);
+        if let Some(goal) = self.desk.goal.clone() {
+            let _ = self.rig.command(&goal);
+        }
+        self.desk.cancel_queue(&format!(
+            "cancelled: the service is ending ({})",
+            end.reason()
+        ));
+        let failure = if self.desk.unsaved > 0 {
+            self.desk.save_map().err()
+        } else {
+            None
+        };
+        let held = self.desk.goal.as_deref().map(degrees);
+        let line = protocol::event(
+            "shutdown",
+            None,
+            json!({"reason": end.reason(), "held_deg": held, "moves": self.desk.latencies_ms.len(), "latency_ms_p50": median(&self.desk.latencies_ms)}),
+        );
+        self.desk.broadcast(&line);
+        self.desk.close_clients();
+        Outcome {
+            rig: self.rig,
+            end,
+            failure,
+        }
+    }
+}
+
+/// Why a motion did not finish.
+enum Failed {
+    /// Refused before anything moved: the `error` event's code and message.
+    Refused(&'static str, String),
+    /// Stopped (a stop request, its client gone, a signal): the arm holds where it was.
+    Stopped,
+    /// The rig failed under it.
+    Fault(String),
+}
+
+fn refused(e: MoveError) -> Failed {
+    let code = match &e {
+        MoveError::BadStart(RigError::OutOfLimits { .. })
+        | MoveError::BadTarget(RigError::OutOfLimits { .. }) => "limits",
+        _ => "bad_request",
+    };
+    Failed::Refused(code, e.to_string())
+}
+
+fn trajectory_refused(e: TrajectoryError) -> Failed {
+    let code = match &e {
+        TrajectoryError::Goal {
+            source: RigError::OutOfLimits { .. },
+            ..
+        }
+        | TrajectoryError::PathOutside { .. }
+        | TrajectoryError::TooFast { .. } => "limits",
+        TrajectoryError::Shaping { .. } => "shaping",
+        _ => "bad_request",
+    };
+    Failed::Refused(code, e.to_string())
+}
+
+fn no_map() -> Failed {
+    Failed::Refused(
+        "no_map",
+        "shaping needs a map: start the service with --map MAP.toml, or ask for \"shaper\": \"none\"".into(),
+    )
+}
+
+/// A target's joint count, finiteness and limits, as a refusal.
+fn check_target(joints: &[JointInfo], to_deg: &[f64]) -> Result<(), Failed> {
+    let to: Vec<f64> = to_deg.iter().map(|d| d.to_radians()).collect();
+    check_goal(joints, &to).map_err(|e| refused(MoveError::BadTarget(e)))
+}
+
+/// What the phase callback makes of a phase: its name for `progress`.
+fn desk_phase(p: Phase) -> &'static str {
+    match p {
+        Phase::Settling => "settling",
+        Phase::Streaming { .. } => "streaming",
+        Phase::Arriving => "arriving",
+        Phase::Measuring { .. } => "measuring",
+        Phase::Watching { .. } => "watching",
+    }
+}
+
+fn chain_report(
+    s: &quell::schedule::Scheduled,
+    kind: Option<ShaperType>,
+    schedule: Schedule,
+) -> Value {
+    json!({
+        "type": kind.map(|k| k.to_string()),
+        "schedule": schedule.to_string(),
+        "impulses": s.shaper.impulses(),
+        "duration_s": s.shaper.duration(),
+        "modes": s.modes,
+        "learned_factors": s.learned_factors,
+    })
+}
+
+/// Sets `key` of an event's fields (an object).
+fn set(fields: &mut Value, key: &str, value: Value) {
+    if let Value::Object(f) = fields {
+        f.insert(key.into(), value);
+    }
+}
+
+/// Rad to degrees, to a micro-degree.
+fn degrees(v: &[f64]) -> Vec<f64> {
+    v.iter()
+        .map(|r| (r.to_degrees() * 1e6).round() / 1e6)
+        .collect()
+}
+
+fn median(v: &[f64]) -> Option<f64> {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied()
+}
+
+impl Desk {
+    /// Waits up to `limit` for what clients send, and handles all of it.
+    fn wait(&mut self, limit: Duration) {
+        match self.inbox.recv_timeout(limit) {
+            Ok(first) => {
+                self.handle(first);
+                self.pump();
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => {
+                self.end.get_or_insert(End::Input);
+            }
+        }
+    }
+
+    /// Handles everything clients have sent so far.
+    fn pump(&mut self) {
+        while let Ok(inbound) = self.inbox.try_recv() {
+            self.handle(inbound);
+        }
+    }
+
+    /// The observer of a motion: each tick's samples; false stops it.
+    fn during(&mut self, new: &[Sample]) -> bool {
+        self.during_phase(new, "")
+    }
+
+    fn during_phase(&mut self, new: &[Sample], phase: &'static str) -> bool {
+        if let Some(s) = new.last() {
+            self.last = Some(s.clone());
+        }
+        if let Some(r) = &mut self.running {
+            if !phase.is_empty() {
+                r.phase = phase;
+            }
+            if let Some(s) = new.last()
+                && s.t >= r.next_progress_s
+            {
+                r.next_progress_s = s.t + PROGRESS_S;
+                let line = protocol::event(
+                    "progress",
+                    r.id.as_ref(),
+                    json!({"t_s": s.t - r.start_s, "phase": r.phase, "pose_deg": degrees(&s.joints)}),
+                );
+                let client = r.client;
+                self.tell(client, line);
+            }
+        }
+        self.pump();
+        if let Some(stop) = &mut self.stop {
+            // The move holds the arm as soon as this returns.
+            stop.heard = Some((Instant::now(), self.last.as_ref().map_or(0.0, |s| s.t)));
+            return false;
+        }
+        !(self.owner_gone || matches!(self.end, Some(End::Signal(_))))
+    }
+
+    fn handle(&mut self, inbound: Inbound) {
+        match inbound {
+            Inbound::Connected {
+                client,
+                outbox,
+                writer,
+            } => {
+                self.clients.insert(client, outbox);
+                self.writers.push(writer);
+                let ready = self.ready(client).to_string();
+                self.tell(client, ready);
+            }
+            Inbound::Closed { client } => {
+                // Stdin's end leaves stdout open: it still hears how the service ends.
+                if client != 0 {
+                    self.clients.remove(&client);
+                } else if self.cfg.stdin_ends {
+                    self.end.get_or_insert(End::Input);
+                }
+                if self.owner == Some(client) {
+                    self.owner_gone = self.running.as_ref().is_some_and(|r| r.client == client);
+                    self.queue.retain(|j| j.client != client);
+                    self.owner = None;
+                }
+            }
+            Inbound::Line { client, line, at } => {
+                let parsed = line
+                    .map_err(|message| protocol::Refusal {
+                        id: None,
+                        code: "bad_json",
+                        message,
+                    })
+                    .and_then(|l| protocol::parse(&l));
+                match parsed {
+                    Err(r) => self.tell(client, protocol::error(r.id.as_ref(), r.code, &r.message)),
+                    Ok((id, ask)) => self.request(client, id, ask, at),
+                }
+            }
+        }
+    }
+
+    fn request(&mut self, client: usize, id: Option<Value>, ask: Ask, at: Instant) {
+        match ask {
+            Ask::Stop => {
+                self.stop = Some(StopAsked {
+                    client,
+                    id,
+                    at,
+                    heard: None,
+                });
+            }
+            Ask::Status => {
+                let status = self.status();
+                self.tell(client, protocol::event("status", id.as_ref(), status));
+            }
+            Ask::Shaping(on) => {
+                let answer = if on && self.cfg.map.is_none() {
+                    protocol::error(
+                        id.as_ref(),
+                        "no_map",
+                        "shaping needs a map: start the service with --map MAP.toml",
+                    )
+                } else {
+                    self.shaping = on;
+                    protocol::event(
+                        "done",
+                        id.as_ref(),
+                        json!({"kind": "shaping", "shaping": if on {"on"} else {"off"}}),
+                    )
+                };
+                self.tell(client, answer);
+            }
+            ask => {
+                if let Err((code, why)) = self.admit(client, &ask) {
+                    return self.tell(client, protocol::error(id.as_ref(), code, &why));
+                }
+                let ahead = self.queue.len() + usize::from(self.running.is_some());
+                self.tell(
+                    client,
+                    protocol::event(
+                        "accepted",
+                        id.as_ref(),
+                        json!({"kind": ask.kind(), "ahead": ahead}),
+                    ),
+                );
+                self.owner = Some(client);
+                self.queue.push_back(Job {
+                    client,
+                    id,
+                    ask,
+                    at,
+                });
+            }
+        }
+    }
+
+    /// Whether a motion may wait its turn: nothing else owns the arm, the rig works, and it
+    /// is within the limits from where the motions before it leave the arm.
+    fn admit(&self, client: usize, ask: &Ask) -> Result<(), (&'static str, String)> {
+        if let Some(owner) = self.owner.filter(|&o| o != client) {
+            let what = self
+                .running
+                .as_ref()
+                .and_then(|r| r.id.as_ref())
+                .map_or(String::new(), |id| format!(" ({id})"));
+            return Err((
+                "busy",
+                format!(
+                    "the arm is moving for client {owner}{what}: wait for its done, or stop it"
+                ),
+            ));
+        }
+        if self.queue.len() >= MAX_QUEUE {
+            return Err(("busy", format!("{MAX_QUEUE} motions are waiting already")));
+        }
+        if let Some(why) = &self.fault {
+            return Err(("fault", why.clone()));
+        }
+        if let Some(end) = &self.end {
+            return Err(("busy", format!("the service is ending ({})", end.reason())));
+        }
+        let fail = |f: Failed| match f {
+            Failed::Refused(code, why) => (code, why),
+            Failed::Stopped | Failed::Fault(_) => ("bad_request", "refused".into()),
+        };
+        match ask {
+            Ask::Move(m) => {
+                check_target(&self.joints, &m.to_deg).map_err(fail)?;
+                self.shaper_kind(m.shaper.as_deref()).map_err(fail)?;
+            }
+            Ask::Trajectory(t) => {
+                self.trajectory(t, &self.expected_start()).map_err(fail)?;
+                self.shaper_kind(t.shaper.as_deref()).map_err(fail)?;
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Where the motions waiting leave the arm: where the next one starts.
+    fn expected_start(&self) -> Vec<f64> {
+        let end_of = |ask: &Ask| match ask {
+            Ask::Move(m) => Some(m.to_deg.iter().map(|d| d.to_radians()).collect()),
+            Ask::Trajectory(t) => t
+                .points
+                .last()
+                .map(|p| p.pos_deg.iter().map(|d| d.to_radians()).collect()),
+            Ask::Home => Some(
+                self.cfg
+                    .profile
+                    .home_deg()
+                    .iter()
+                    .map(|d| d.to_radians())
+                    .collect::<Vec<f64>>(),
+            ),
+            _ => None,
+        };
+        self.queue
+            .iter()
+            .rev()
+            .find_map(|j| end_of(&j.ask))
+            .or_else(|| self.goal.clone())
+            .or_else(|| self.last.as_ref().map(|s| s.joints.clone()))
+            .unwrap_or_else(|| {
+                self.cfg
+                    .profile
+                    .home_deg()
+                    .iter()
+                    .map(|d| d.to_radians())
+                    .collect::<Vec<f64>>()
+            })
+    }
+
+    /// A trajectory request as a checked trajectory from `from`, stretched where it asks to
+    /// be; and the stretch.
+    fn trajectory(&self, t: &TrajectoryRequest, from: &[f64]) -> Result<(Trajectory, f64), Failed> {
+        let dt = 1.0 / self.cfg.profile.control.rate_hz;
+        let rad = |v: &[f64]| v.iter().map(|d| d.to_radians()).collect::<Vec<_>>();
+        let points = t
+            .points
+            .iter()
+            .map(|p| Point {
+                t_s: p.t_s,
+                pos: rad(&p.pos_deg),
+                vel: p.vel_dps.as_deref().map(rad),
+            })
+            .collect();
+        let trajectory = Trajectory::new(from, points, &self.joints).map_err(trajectory_refused)?;
+        let ratio = trajectory.speed_ratio(&self.joints, dt);
+        if t.scale_time == Some(true) && ratio > 1.0 {
+            // A hair over the ratio: the stretched one passes the check it failed.
+            let scale = ratio * (1.0 + 1e-3);
+            return Ok((trajectory.scaled(scale), scale));
+        }
+        trajectory
+            .check_speed(&self.joints, dt)
+            .map_err(trajectory_refused)?;
+        Ok((trajectory, 1.0))
+    }
+
+    /// The shaper a motion asks for (`None`: raw): its own, else the profile's where shaping
+    /// is on.
+    fn shaper_kind(&self, asked: Option<&str>) -> Result<Option<ShaperType>, Failed> {
+        match asked.map(str::trim) {
+            Some("none") => Ok(None),
+            Some(name) => {
+                let kind = name
+                    .parse::<ShaperType>()
+                    .map_err(|e| Failed::Refused("bad_request", format!("shaper: {e}")))?;
+                if self.cfg.map.is_none() {
+                    return Err(no_map());
+                }
+                Ok(Some(kind))
+            }
+            None => Ok(self.shaping.then_some(self.cfg.profile.shaping.kind)),
+        }
+    }
+
+    fn ready(&self, client: usize) -> Value {
+        let joints: Vec<Value> = self
+            .joints
+            .iter()
+            .map(|j| {
+                json!({"name": j.name, "min_deg": j.min_rad.to_degrees(), "max_deg": j.max_rad.to_degrees(),
+                       "home_deg": j.home_rad.to_degrees(), "speed_dps": j.speed_rad_s.to_degrees()})
+            })
+            .collect();
+        json!({
+            "event": "ready",
+            "client": client,
+            "version": env!("CARGO_PKG_VERSION"),
+            "rig": self.rig_name,
+            "profile": self.cfg.profile.name,
+            "pace": match self.cfg.pace { Pace::RealTime => "real", Pace::AsFastAsPossible => "fast" },
+            "joints": joints,
+            "control_rate_hz": self.cfg.profile.control.rate_hz,
+            "imu_rate_hz": self.imu_rate_hz,
+            "map": self.cfg.map_path.as_ref().map(|p| p.display().to_string()),
+            "shaping": if self.shaping { "on" } else { "off" },
+            "shaper": self.cfg.profile.shaping.kind.to_string(),
+            "learning": self.cfg.learn_every.is_some(),
+            "socket": self.cfg.socket.as_ref().map(|p| p.display().to_string()),
+        })
+    }
+
+    fn status(&self) -> Value {
+        json!({
+            "t_s": self.last.as_ref().map(|s| s.t),
+            "pose_deg": self.last.as_ref().map(|s| degrees(&s.joints)),
+            "goal_deg": self.goal.as_deref().map(degrees),
+            "busy": self.running.is_some(),
+            "running": self.running.as_ref().map(|r| json!({"client": r.client, "id": r.id, "phase": r.phase})),
+            "queued": self.queue.len(),
+            "owner": self.owner,
+            "map": self.cfg.map_path.as_ref().map(|p| p.display().to_string()),
+            "shaping": if self.shaping { "on" } else { "off" },
+            "learning": self.cfg.learn_every.map(|every| json!({
+                "moves": self.cfg.map.as_ref().map_or(0, |m| m.learned.moves),
+                "unsaved": self.unsaved,
+                "save_every": every,
+            })),
+            "fault": self.fault,
+            "motions": self.latencies_ms.len(),
+            "latency_ms_p50": median(&self.latencies_ms),
+        })
+    }
+
+    fn tell(&mut self, client: usize, line: String) {
+        let alive = self.clients.get(&client).is_none_or(|c| c.send(line));
+        if !alive {
+            // Too far behind, or gone: it hears no more.
+            self.clients.remove(&client);
+        }
+    }
+
+    fn broadcast(&mut self, line: &str) {
+        let clients: Vec<usize> = self.clients.keys().copied().collect();
+        for c in clients {
+            self.tell(c, line.to_string());
+        }
+    }
+
+    /// A rig fault: told to every client, and no motion is taken after it.
+    fn fault(&mut self, why: &str) {
+        if self.fault.is_none() {
+            self.broadcast(&protocol::error(None, "fault", why));
+        }
+        self.fault = Some(why.to_string());
+    }
+
+    fn cancel_queue(&mut self, why: &str) {
+        for job in std::mem::take(&mut self.queue) {
+            self.tell(
+                job.client,
+                protocol::error(job.id.as_ref(), "cancelled", why),
+            );
+        }
+        self.owner = None;
+    }
+
+    fn save_map(&mut self) -> Result<(), anyhow::Error> {
+        let (Some(map), Some(path)) = (&self.cfg.map, &self.cfg.map_path) else {
+            return Ok(());
+        };
+        match save_learned(map, path) {
+            Ok(()) => {
+                self.unsaved = 0;
+                Ok(())
+            }
+            Err(e) => {
+                let e = e.into_error();
+                self.broadcast(&protocol::error(None, "save", &crate::cli::chained(&e)));
+                Err(e)
+            }
+        }
+    }
+
+    /// Closes every client's events: their threads write what is left (for a second at
+    /// most: a client that stopped reading is left behind).
+    fn close_clients(&mut self) {
+        self.clients.clear();
+        let deadline = Instant::now() + Duration::from_secs(1);
+        for w in std::mem::take(&mut self.writers) {
+            while !w.is_finished() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+    }
+}

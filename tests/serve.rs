@@ -1,0 +1,415 @@
+//! `quell serve` driven as the mission software would: JSON lines over stdin and over its
+//! socket, on the simulator (fast and in real time) and on the whole hardware path.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
+
+mod hardware_support;
+mod serve_support;
+
+use std::path::Path;
+use std::time::Duration;
+
+use serde_json::{Value, json};
+use serve_support::{Client, Conn, Served, quell_move, survey};
+
+/// The paper's poses, as `experiment` names them.
+const POSES: [(&str, [f64; 2]); 3] = [
+    ("A", [45.0, 45.0]),
+    ("B", [15.0, 15.0]),
+    ("C", [75.0, 60.0]),
+];
+
+fn map_in(dir: &Path) -> String {
+    let map = dir.join("map.toml");
+    survey(&[], &map);
+    map.to_string_lossy().into_owned()
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("a number: {v}"))
+}
+
+/// Relative difference of two residuals.
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / a.abs().max(b.abs()).max(1e-12)
+}
+
+/// A home, then a move, to each of A, B, C, all sent at once (they run in order): each
+/// move's `done`.
+fn homed_moves(conn: &mut dyn Conn) -> Vec<Value> {
+    for (name, [j1, j2]) in POSES {
+        conn.send(&format!(r#"{{"id": "home {name}", "home": true}}"#));
+        conn.send(&format!(
+            r#"{{"id": "{name}", "move": {{"to_deg": [{j1}, {j2}]}}}}"#
+        ));
+    }
+    POSES
+        .iter()
+        .map(|(name, _)| {
+            let home = conn.events().outcome(&format!("home {name}"));
+            assert_eq!(home["event"], "done", "{home}");
+            let done = conn.events().outcome(name);
+            assert_eq!(done["event"], "done", "{done}");
+            done
+        })
+        .collect()
+}
+
+#[test]
+fn served_moves_to_a_b_c_after_a_home_are_the_moves_quell_move_makes() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = map_in(dir.path());
+    let cli: Vec<Value> = POSES
+        .iter()
+        .map(|(_, [j1, j2])| quell_move(&[], &["--to", &format!("{j1},{j2}"), "--map", &map]))
+        .collect();
+
+    let mut over_stdin = Served::start(&[], &["--pace", "fast", "--map", &map]);
+    let by_stdin = homed_moves(&mut over_stdin);
+    over_stdin.close_stdin();
+    let shutdown = over_stdin.events.until(|v| v["event"] == "shutdown");
+    assert_eq!(shutdown["reason"], "end of input", "{shutdown}");
+    assert_eq!(over_stdin.wait(), Some(0));
+
+    let socket = dir.path().join("quell.sock");
+    let socket_arg = socket.to_string_lossy().into_owned();
+    let _service = Served::start(
+        &[],
+        &["--pace", "fast", "--map", &map, "--socket", &socket_arg],
+    );
+    let mut client = Client::connect(&socket);
+    assert_eq!(client.ready["client"], 1, "{}", client.ready);
+    let by_socket = homed_moves(&mut client);
+
+    for (((name, _), c), (s, k)) in POSES.iter().zip(&cli).zip(by_stdin.iter().zip(&by_socket)) {
+        for (how, served) in [("stdin", s), ("socket", k)] {
+            assert_eq!(served["from_deg"], json!([0.0, 0.0]), "{served}");
+            // The same chain, impulse for impulse, and the same motion.
+            assert_eq!(
+                served["shaper"]["impulses"], c["shaper"]["impulses"],
+                "{name} over {how}"
+            );
+            let (sr, cr) = (&served["residual"], &c["residual"]);
+            println!(
+                "pose {name} over {how}: IMU {} / {} mm, settles {} / {} s; truth {} / {} mm \
+                 (served / quell move)",
+                sr["imu_tip_p2p_mm"],
+                cr["imu_tip_p2p_mm"],
+                sr["settle_s"],
+                cr["settle_s"],
+                sr["tip_p2p_mm"],
+                cr["tip_p2p_mm"]
+            );
+            // Measured by the IMU alone, and by the simulator's truth.
+            for key in ["imu_tip_p2p_mm", "settle_s", "tip_p2p_mm", "settle_truth_s"] {
+                match (sr[key].as_f64(), cr[key].as_f64()) {
+                    (Some(a), Some(b)) => {
+                        let apart = rel(a, b);
+                        assert!(
+                            apart < 0.01,
+                            "pose {name} over {how}: {key} {:.2} % apart: {sr} / {cr}",
+                            100.0 * apart
+                        );
+                    }
+                    (a, b) => assert_eq!(a, b, "pose {name} over {how}: {key}: {sr} / {cr}"),
+                }
+            }
+            assert_eq!(
+                sr["modes"].as_array().map(Vec::len),
+                cr["modes"].as_array().map(Vec::len)
+            );
+            assert!(sr["imu_p2p_mps2"].as_f64().is_some(), "{sr}");
+            assert!(f(&served["latency_ms"]) >= 0.0, "{served}");
+        }
+    }
+}
+
+#[test]
+fn a_timed_trajectory_through_three_poses_is_followed_and_its_residual_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = map_in(dir.path());
+    let mut s = Served::start(&[], &["--pace", "fast", "--map", &map]);
+    // Through (30°, 20°), (60°, 50°) and on to C, pausing at each as a pick-and-place would.
+    let points = r#"[{"t_s": 2, "pos_deg": [30, 20]}, {"t_s": 3, "pos_deg": [30, 20]},
+        {"t_s": 5, "pos_deg": [60, 50]}, {"t_s": 6, "pos_deg": [60, 50]},
+        {"t_s": 7.5, "pos_deg": [75, 60]}]"#
+        .replace('\n', " ");
+    let mut run = |id: &str, shaper: &str| {
+        s.send(&format!(r#"{{"id": "home {id}", "home": true}}"#));
+        s.send(&format!(
+            r#"{{"id": "{id}", "trajectory": {{"points": {points}{shaper}}}}}"#
+        ));
+        s.events.outcome(id)
+    };
+    let shaped = run("shaped", "");
+    let raw = run("raw", r#", "shaper": "none""#);
+    for done in [&shaped, &raw] {
+        assert_eq!(done["event"], "done", "{done}");
+        assert_eq!(done["kind"], "trajectory", "{done}");
+        assert_eq!(done["to_deg"], json!([75.0, 60.0]), "{done}");
+        let waypoints = done["waypoints"].as_array().unwrap();
+        assert_eq!(waypoints.len(), 5, "{done}");
+        for w in waypoints {
+            assert!(f(&w["closest_deg"]) < 0.5, "the arm passes {w}");
+        }
+        assert!(f(&done["residual"]["imu_tip_p2p_mm"]) > 0.0, "{done}");
+    }
+    let (shaped_mm, raw_mm) = (
+        f(&shaped["residual"]["imu_tip_p2p_mm"]),
+        f(&raw["residual"]["imu_tip_p2p_mm"]),
+    );
+    println!(
+        "trajectory to C: IMU residual {shaped_mm:.2} mm shaped along its path, {raw_mm:.2} mm \
+         raw ({:.1} % less); truth {:.2} / {:.2} mm",
+        100.0 * (1.0 - shaped_mm / raw_mm),
+        f(&shaped["residual"]["tip_p2p_mm"]),
+        f(&raw["residual"]["tip_p2p_mm"]),
+    );
+    assert!(shaped_mm < 0.5 * raw_mm, "{shaped} / {raw}");
+    assert!(
+        shaped["shaper"]["end_impulses"].as_array().unwrap().len() > 1,
+        "{shaped}"
+    );
+    // Too fast for the servos: refused, or stretched where asked.
+    s.send(r#"{"id": "fast", "trajectory": {"points": [{"t_s": 0.1, "pos_deg": [10, 10]}]}}"#);
+    let fast = s.events.outcome("fast");
+    assert_eq!(
+        (&fast["event"], &fast["code"]),
+        (&json!("error"), &json!("limits")),
+        "{fast}"
+    );
+    assert!(
+        fast["message"].as_str().unwrap().contains("scale_time"),
+        "{fast}"
+    );
+    s.send(
+        r#"{"id": "scaled", "trajectory": {"points": [{"t_s": 0.1, "pos_deg": [10, 10]}], "scale_time": true, "measure": false}}"#,
+    );
+    let scaled = s.events.outcome("scaled");
+    assert_eq!(scaled["event"], "done", "{scaled}");
+    assert!(f(&scaled["time_scale"]) > 2.0, "{scaled}");
+    assert!(scaled.get("residual").is_none(), "{scaled}");
+}
+
+#[test]
+fn refused_requests_move_nothing_and_the_service_answers_the_next() {
+    let dir = tempfile::tempdir().unwrap();
+    let socket = dir.path().join("quell.sock");
+    let socket_arg = socket.to_string_lossy().into_owned();
+    let mut s = Served::start(&[], &["--socket", &socket_arg]);
+    let mut other = Client::connect(&socket);
+    let refusals = [
+        (
+            r#"{"id": "m", "move": {"to_deg": [10, "#,
+            "bad_json",
+            Value::Null,
+            "not JSON",
+        ),
+        (
+            r#"{"id": "u", "move": {"to_deg": [10, 10], "sped": 3}}"#,
+            "bad_request",
+            json!("u"),
+            "unknown field `sped`",
+        ),
+        (
+            r#"{"id": "w", "wave": true}"#,
+            "bad_request",
+            json!("w"),
+            "unknown field `wave`",
+        ),
+        (
+            r#"{"id": "o", "move": {"to_deg": [120, 10]}}"#,
+            "limits",
+            json!("o"),
+            "outside",
+        ),
+        (
+            r#"{"id": "n", "move": {"to_deg": [10]}}"#,
+            "bad_request",
+            json!("n"),
+            "joint",
+        ),
+        (
+            r#"{"id": "z", "move": {"to_deg": [10, 10], "shaper": "zv"}}"#,
+            "no_map",
+            json!("z"),
+            "map",
+        ),
+    ];
+    for (line, code, id, says) in refusals {
+        s.send(line);
+        let e = s.events.until(|v| v["event"] == "error");
+        assert_eq!((&e["code"], &e["id"]), (&json!(code), &id), "{line}: {e}");
+        assert!(e["message"].as_str().unwrap().contains(says), "{line}: {e}");
+    }
+    s.send(r#"{"id": "s1", "status": true}"#);
+    let status = s.events.about("status", "s1");
+    assert_eq!(status["motions"], 0, "nothing moved: {status}");
+    assert_eq!(status["goal_deg"], json!([0.0, 0.0]), "{status}");
+    assert_eq!(status["busy"], false, "{status}");
+
+    // A move, and another client's while it runs: busy, and nothing of it moves.
+    s.send(r#"{"id": "m1", "move": {"to_deg": [20, 20], "measure": false}}"#);
+    s.events.about("accepted", "m1");
+    other.send(r#"{"id": "theirs", "move": {"to_deg": [5, 5]}}"#);
+    let busy = other.events.outcome("theirs");
+    assert_eq!(
+        (&busy["event"], &busy["code"]),
+        (&json!("error"), &json!("busy")),
+        "{busy}"
+    );
+    other.send(r#"{"id": "s2", "status": true}"#);
+    let status = other.events.about("status", "s2");
+    assert_eq!(status["owner"], 0, "{status}");
+    let done = s.events.outcome("m1");
+    assert_eq!(done["event"], "done", "{done}");
+    // Once it is done, the other client's move is taken.
+    other.send(r#"{"id": "theirs again", "move": {"to_deg": [5, 5], "measure": false}}"#);
+    let done = other.events.outcome("theirs again");
+    assert_eq!(done["event"], "done", "{done}");
+    assert_eq!(done["from_deg"], json!([20.0, 20.0]), "{done}");
+}
+
+#[test]
+fn a_stop_mid_move_holds_at_the_tick_it_is_heard() {
+    let dir = tempfile::tempdir().unwrap();
+    let record = dir.path().join("stop.mcap");
+    let record_arg = record.to_string_lossy().into_owned();
+    let mut s = Served::start(&[], &["--record", &record_arg]);
+    // A slow move: 60° at 20 °/s.
+    s.send(r#"{"id": "slow", "move": {"to_deg": [60, 60], "vmax_dps": 20, "amax_dps2": 100}}"#);
+    s.events.about("accepted", "slow");
+    std::thread::sleep(Duration::from_millis(800));
+    s.send(r#"{"id": "halt", "stop": true}"#);
+    let stopped = s.events.outcome("halt");
+    assert_eq!(stopped["event"], "stopped", "{stopped}");
+    assert_eq!(stopped["interrupted"], "slow", "{stopped}");
+    let moved = s.events.outcome("slow");
+    assert_eq!(
+        (&moved["event"], &moved["code"]),
+        (&json!("error"), &json!("stopped")),
+        "{moved}"
+    );
+    let held: Vec<f64> = stopped["held_deg"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(f)
+        .collect();
+    assert!(
+        held[0] > 1.0 && held[0] < 59.0,
+        "stopped mid-move: {stopped}"
+    );
+    println!(
+        "stop heard {:.3} ms after its line was read",
+        f(&stopped["latency_ms"])
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    s.send(r#"{"id": "after", "status": true}"#);
+    let status = s.events.about("status", "after");
+    let goal: Vec<f64> = status["goal_deg"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(f)
+        .collect();
+    assert_eq!(goal, held, "{status}");
+    s.close_stdin();
+    assert_eq!(s.wait(), Some(0));
+
+    // In the recording: the goal changes up to the tick the stop was heard, never after.
+    let csv = dir.path().join("csv");
+    let out = std::process::Command::new(serve_support::QUELL)
+        .args(["export", &record_arg, "--csv"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let heard = f(&stopped["t_s"]);
+    let text = std::fs::read_to_string(csv.join("command.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let before: Vec<&Vec<f64>> = rows.iter().filter(|r| r[0] < heard - 0.1).collect();
+    let after: Vec<&Vec<f64>> = rows
+        .iter()
+        .filter(|r| r[0] > heard + 0.005 + 1e-9)
+        .collect();
+    assert!(
+        before.len() > 50 && after.len() > 50,
+        "{} / {}",
+        before.len(),
+        after.len()
+    );
+    let last = &before[before.len() - 1];
+    assert!(
+        last[1] > before[0][1],
+        "the goal was moving before the stop"
+    );
+    for r in &after {
+        for j in 1..3 {
+            assert!(
+                (r[j] - held[j - 1]).abs() < 1e-3,
+                "held after the stop: {r:?}, {held:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn sigterm_mid_move_stops_holds_and_tells_every_client() {
+    let dir = tempfile::tempdir().unwrap();
+    let socket = dir.path().join("quell.sock");
+    let socket_arg = socket.to_string_lossy().into_owned();
+    let mut s = Served::start(&[], &["--socket", &socket_arg]);
+    let mut watcher = Client::connect(&socket);
+    s.send(r#"{"id": "long", "move": {"to_deg": [60, 60], "vmax_dps": 20, "amax_dps2": 100}}"#);
+    s.events.about("accepted", "long");
+    std::thread::sleep(Duration::from_millis(600));
+    s.signal(libc::SIGTERM);
+    let moved = s.events.outcome("long");
+    assert_eq!(
+        (&moved["event"], &moved["code"]),
+        (&json!("error"), &json!("stopped")),
+        "{moved}"
+    );
+    assert!(
+        moved["message"].as_str().unwrap().contains("SIGTERM"),
+        "{moved}"
+    );
+    for events in [&mut s.events, &mut watcher.events] {
+        let down = events.until(|v| v["event"] == "shutdown");
+        assert_eq!(down["reason"], "SIGTERM", "{down}");
+        let held = f(&down["held_deg"][0]);
+        assert!(held > 1.0 && held < 59.0, "held mid-move: {down}");
+    }
+    assert_eq!(s.wait(), Some(0));
+    assert!(!socket.exists(), "the socket is removed");
+}
+
+#[test]
+fn a_second_service_on_the_same_socket_is_refused_and_nothing_moves() {
+    let dir = tempfile::tempdir().unwrap();
+    let socket = dir.path().join("quell.sock");
+    let socket_arg = socket.to_string_lossy().into_owned();
+    let _first = Served::start(&[], &["--pace", "fast", "--socket", &socket_arg]);
+    let _client = Client::connect(&socket);
+    let out = std::process::Command::new(serve_support::QUELL)
+        .args(["serve", "--pace", "fast", "--socket", &socket_arg])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("another service is listening"), "{stderr}");
+    // Neither a file that is no socket.
+    let file = dir.path().join("notes.txt");
+    std::fs::write(&file, "keep me").unwrap();
+    let out = std::process::Command::new(serve_support::QUELL)
+        .args(["serve", "--pace", "fast", "--socket"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep me");
+}
