@@ -413,3 +413,213 @@ fn a_second_service_on_the_same_socket_is_refused_and_nothing_moves() {
     assert_eq!(out.status.code(), Some(2), "{out:?}");
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep me");
 }
+
+/// Whether a tool the test needs is there; under CI it must be (`.ci/run` installs it).
+fn have(what: &str, check: &mut std::process::Command) -> bool {
+    let there = check.output().is_ok_and(|o| o.status.success());
+    if !there {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "{what} is missing under CI"
+        );
+        eprintln!("skipped: {what} is not installed");
+    }
+    there
+}
+
+#[test]
+fn the_python_client_runs_a_b_c_and_a_trajectory_with_every_event_as_readme_says() {
+    let mut check = std::process::Command::new("python3");
+    check.args(["-c", "import jsonschema"]);
+    if !have("python3 with jsonschema", &mut check) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let map = map_in(dir.path());
+    let out = std::process::Command::new("python3")
+        .args([
+            "tests/serve_client.py",
+            "--quell",
+            serve_support::QUELL,
+            "--map",
+            &map,
+        ])
+        .args(["--schemas", "README.md"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{out:?}");
+    let lines: Vec<Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    println!("{stdout}");
+    for (line, pose) in lines.iter().zip(["A", "B", "C"]) {
+        assert_eq!(line["pose"], pose, "{line}");
+        assert!(line["impulses"].as_u64().unwrap() > 1, "shaped: {line}");
+    }
+    assert!(
+        lines[3]["closest_deg"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|d| f(d) < 1.0),
+        "{}",
+        lines[3]
+    );
+    assert_eq!(lines[4]["goal_deg"], json!([75.0, 60.0]), "{}", lines[4]);
+    assert!(
+        lines[5]["refused"].as_str().unwrap().starts_with("limits:"),
+        "{}",
+        lines[5]
+    );
+    let checked = lines[6]["schemas"].as_array().unwrap();
+    for event in [
+        "ready", "accepted", "progress", "done", "status", "error", "shutdown",
+    ] {
+        assert!(
+            checked.contains(&json!(event)),
+            "README has a schema for {event}"
+        );
+    }
+}
+
+#[test]
+fn the_shell_example_moves_the_arm_through_socat() {
+    let mut check = std::process::Command::new("socat");
+    check.arg("-V");
+    if !have("socat", &mut check) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let socket = dir.path().join("quell.sock");
+    let socket_arg = socket.to_string_lossy().into_owned();
+    let _service = Served::start(&[], &["--pace", "fast", "--socket", &socket_arg]);
+    let mut socat = std::process::Command::new("socat")
+        .args(["-t", "30", "-", &format!("UNIX-CONNECT:{socket_arg}")])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::{BufRead, Write};
+    let mut stdin = socat.stdin.take().unwrap();
+    stdin
+        .write_all(b"{\"id\": \"a\", \"move\": {\"to_deg\": [45, 45]}}\n")
+        .unwrap();
+    let reader = std::io::BufReader::new(socat.stdout.take().unwrap());
+    let mut events = Vec::new();
+    for line in reader.lines() {
+        let v: Value = serde_json::from_str(&line.unwrap()).unwrap();
+        let done = v["event"] == "done";
+        events.push(v);
+        if done {
+            break;
+        }
+    }
+    drop(stdin);
+    let _ = socat.wait();
+    let names: Vec<&str> = events
+        .iter()
+        .map(|e| e["event"].as_str().unwrap())
+        .collect();
+    assert_eq!(names.first(), Some(&"ready"), "{names:?}");
+    assert_eq!(names.get(1), Some(&"accepted"), "{names:?}");
+    assert!(names.contains(&"progress"), "{names:?}");
+    assert_eq!(events.last().unwrap()["to_deg"], json!([45.0, 45.0]));
+}
+
+/// Raw Goal Position counts of bench-sim's joints (zero 2048, direction +1) to degrees.
+fn counts_deg(raw: i64) -> f64 {
+    (raw - 2048) as f64 * 360.0 / 4096.0
+}
+
+#[test]
+fn on_the_hardware_path_served_goals_stay_in_the_limits_and_sigterm_holds() {
+    use hardware_support::{Emulator, goal_stream, lock};
+    let _bus = lock();
+    let dir = tempfile::tempdir().unwrap();
+    let map = map_in(dir.path());
+    let run = tempfile::tempdir().unwrap();
+    let imu = run.path().join("imu").to_string_lossy().into_owned();
+    let emu = Emulator::start_in(run, &["--sim".into(), "--imu-link".into(), imu]);
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while !emu.path("imu").exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the emulator made no IMU link"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let text = std::fs::read_to_string("profiles/bench-sim.toml")
+        .unwrap()
+        .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
+        .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")))
+        .replacen(
+            "baud = 1000000\n",
+            "baud = 1000000\ntimeout_ms = 250\nwatchdog_ms = 500\n",
+            1,
+        );
+    let profile = emu.path("bench-sim.toml");
+    std::fs::write(&profile, text).unwrap();
+    let profile_arg = profile.to_string_lossy().into_owned();
+
+    let mut s = Served::start(&["--profile", &profile_arg], &["--map", &map]);
+    // A shaped move to A (the servos' limits are 0–90°), a trajectory, then a long move that
+    // SIGTERM interrupts.
+    s.send(r#"{"id": "a", "move": {"to_deg": [45, 45], "measure": false}}"#);
+    let a = s.events.outcome("a");
+    assert_eq!(a["event"], "done", "{a}");
+    assert!(a["shaper"]["impulses"].as_array().unwrap().len() > 1, "{a}");
+    assert!(a["control"]["rate_hz"].as_f64().unwrap() > 100.0, "{a}");
+    s.send(r#"{"id": "t", "trajectory": {"points": [{"t_s": 1.0, "pos_deg": [60, 30]}, {"t_s": 2.0, "pos_deg": [89, 5]}], "measure": false}}"#);
+    let t = s.events.outcome("t");
+    assert_eq!(t["event"], "done", "{t}");
+    s.send(r#"{"id": "long", "move": {"to_deg": [5, 85], "vmax_dps": 15, "amax_dps2": 100}}"#);
+    s.events.about("accepted", "long");
+    std::thread::sleep(Duration::from_millis(1500));
+    s.signal(libc::SIGTERM);
+    let long = s.events.outcome("long");
+    assert_eq!(
+        (&long["event"], &long["code"]),
+        (&json!("error"), &json!("stopped")),
+        "{long}"
+    );
+    let down = s.events.until(|v| v["event"] == "shutdown");
+    assert_eq!(down["reason"], "SIGTERM", "{down}");
+    assert_eq!(s.wait(), Some(0));
+
+    let goals = goal_stream(&emu);
+    assert!(goals.len() > 400, "{} goals", goals.len());
+    let (lo, hi) = goals
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), g| {
+            let (a, b) = (counts_deg(g.1), counts_deg(g.2));
+            (lo.min(a).min(b), hi.max(a).max(b))
+        });
+    println!("{} goals on the bus, {lo:.2}°–{hi:.2}°", goals.len());
+    assert!(lo >= 0.0 && hi <= 90.0, "goals within 0–90°: {lo}–{hi}");
+    assert!(hi > 88.0, "the trajectory reached 89°: {hi}");
+    // Held mid-move: the last goal sent lies between the start and the target, and the
+    // watchdog was disarmed with the torque left on.
+    let last = goals.last().unwrap();
+    let (j1, j2) = (counts_deg(last.1), counts_deg(last.2));
+    assert!(
+        j1 > 6.0 && j1 < 88.0 && j2 > 6.0 && j2 < 84.0,
+        "held mid-move at ({j1}, {j2})"
+    );
+    let writes = emu.events("write");
+    let armed = writes
+        .iter()
+        .filter(|w| w["address"] == 98 && w["value"].as_i64() > Some(0));
+    assert!(
+        armed.count() >= 2,
+        "the Bus Watchdog was armed on both servos"
+    );
+    let w = writes.last().unwrap();
+    assert_eq!(
+        (w["address"].as_i64(), w["value"].as_i64()),
+        (Some(98), Some(0)),
+        "{w}"
+    );
+    assert!(!writes.iter().rev().take(2).any(|w| w["address"] == 64));
+}

@@ -139,6 +139,9 @@ struct Desk {
     latencies_ms: Vec<f64>,
     /// Learning moves not yet saved into the map file.
     unsaved: usize,
+    /// What the live IMU stream has put up with, and how the goals streamed (hardware).
+    imu: Option<quell::rig::imu::ImuHealth>,
+    control: Option<quell::rig::ControlStats>,
     /// The last motion's samples and rig start time, and its residual window's IMU axes
     /// where no sample of it was lost (what a learning move learns from).
     record: Option<Vec<Sample>>,
@@ -183,6 +186,8 @@ impl Service {
             fault: None,
             latencies_ms: Vec::new(),
             unsaved: 0,
+            imu: None,
+            control: None,
             record: None,
             started_s: 0.0,
             window: None,
@@ -208,6 +213,8 @@ impl Service {
             if self.desk.end.is_some() {
                 break;
             }
+            self.desk.imu = self.rig.imu_health();
+            self.desk.control = self.rig.control_stats();
             if self.desk.stop.is_some() {
                 self.hold_idle();
                 continue;
@@ -633,6 +640,9 @@ impl Service {
             "latency_ms": latency_ms,
             "command_s": record.command_end_s - record.start_s,
         });
+        if let Some(c) = self.rig.control_stats() {
+            set(&mut fields, "control", json!(c));
+        }
         self.desk.record = Some(record.samples.clone());
         if measure && self.desk.has_imu {
             let analysis = self.desk.cfg.profile.analysis_config();
@@ -1116,6 +1126,8 @@ impl Desk {
                 "save_every": every,
             })),
             "fault": self.fault,
+            "imu": self.imu,
+            "control": self.control,
             "motions": self.latencies_ms.len(),
             "latency_ms_p50": median(&self.latencies_ms),
         })
