@@ -661,9 +661,9 @@ mod tests {
         let Ok(r) = Recording::parse(damaged, Path::new("damaged.mcap")) else {
             return Ok(None);
         };
-        // Where the damage took the record naming the truth channel (the first chunk's), the
-        // samples after it come without their tip, and the warning says those messages were
-        // skipped: a loss, told, not an alteration.
+        // Where the damage took the records naming the truth and command channels (the first
+        // chunk's), the samples after it come without their tip or their goals, and the
+        // warning says those messages were skipped: a loss, told, not an alteration.
         let truth_unnamed = r
             .warning
             .as_deref()
@@ -672,9 +672,11 @@ mod tests {
             x == w
                 || (truth_unnamed
                     && x.tip.is_none()
+                    && (x.commanded.is_empty() || x.commanded == w.commanded)
                     && *x
                         == Sample {
                             tip: None,
+                            commanded: x.commanded.clone(),
                             ..w.clone()
                         })
         };
