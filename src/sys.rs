@@ -1,6 +1,6 @@
 //! The calls into the operating system that Rust cannot check, each wrapped once into a safe
 //! function with its SAFETY note: terminal modes, pseudo-terminals, the i2c and termios
-//! ioctls, scheduling, signals, free space. Everywhere else quell denies `unsafe`
+//! ioctls, scheduling, signals, free space, CPU time. Everywhere else quell denies `unsafe`
 //! (`[lints]` in Cargo.toml).
 #![allow(unsafe_code)]
 
@@ -227,4 +227,16 @@ pub fn signal(pid: u32, signal: libc::c_int) -> io::Result<()> {
         libc::pid_t::try_from(pid).map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
     // SAFETY: kill(2) takes any pid and signal number; it fails cleanly on a bad one.
     check(unsafe { libc::kill(pid, signal) }).map(|_| ())
+}
+
+/// The CPU time this process has used, user and system, s.
+pub fn cpu_time_s() -> io::Result<f64> {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: getrusage fills the whole rusage it is given on success; it is read only then.
+    let usage = unsafe {
+        check(libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()))?;
+        usage.assume_init()
+    };
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    Ok(s(usage.ru_utime) + s(usage.ru_stime))
 }

@@ -623,3 +623,99 @@ fn on_the_hardware_path_served_goals_stay_in_the_limits_and_sigterm_holds() {
     );
     assert!(!writes.iter().rev().take(2).any(|w| w["address"] == 64));
 }
+
+/// The `[learned]` table's move count in a map file (none before the first save).
+fn learned_moves(map: &str) -> i64 {
+    let text = std::fs::read_to_string(map).unwrap();
+    let table: toml::Table = text.parse().unwrap();
+    table.get("learned").map_or(0, |l| l["moves"].as_integer().unwrap())
+}
+
+#[test]
+fn learning_in_operation_saves_every_n_moves_and_at_the_end_and_the_session_is_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = map_in(dir.path());
+    let record = dir
+        .path()
+        .join("served.mcap")
+        .to_string_lossy()
+        .into_owned();
+    let mut s = Served::start(
+        &[],
+        &[
+            "--pace",
+            "fast",
+            "--map",
+            &map,
+            "--learn",
+            "--save-every",
+            "2",
+            "--record",
+            &record,
+        ],
+    );
+    let mut saved = Vec::new();
+    for (i, to) in ["[45, 45]", "[20, 70]", "[70, 20]"].iter().enumerate() {
+        s.send(&format!(r#"{{"id": "{i}", "move": {{"to_deg": {to}}}}}"#));
+        let done = s.events.outcome(&i.to_string());
+        assert_eq!(done["event"], "done", "{done}");
+        assert_eq!(done["learning"]["moves"], json!(i + 1), "{done}");
+        saved.push(done["learning"]["saved"].as_bool().unwrap());
+        // Saved after the second learning move, not before.
+        assert_eq!(
+            learned_moves(&map),
+            if i == 0 { 0 } else { 2 },
+            "after move {i}"
+        );
+    }
+    assert_eq!(saved, [false, true, false]);
+    s.close_stdin();
+    let down = s.events.until(|v| v["event"] == "shutdown");
+    assert_eq!(down["moves"], 3, "{down}");
+    assert_eq!(s.wait(), Some(0));
+    assert_eq!(learned_moves(&map), 3, "the last move saved at the end");
+
+    // The recording reads back as the session's three moves, each with its window.
+    let out = std::process::Command::new(serve_support::QUELL)
+        .args(["analyze", &record, "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    println!("{v}");
+    let poses: Vec<&Value> = v["windows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| &w["pose_deg"])
+        .collect();
+    assert_eq!(
+        poses,
+        [
+            &json!([45.0, 45.0]),
+            &json!([20.0, 70.0]),
+            &json!([70.0, 20.0])
+        ],
+        "{v}"
+    );
+}
+
+#[test]
+fn end_of_input_cancels_what_waits_and_says_so() {
+    let mut s = Served::start(&[], &["--pace", "fast"]);
+    s.send(r#"{"id": 1, "move": {"to_deg": [45, 45], "shaper": "none"}}"#);
+    s.send(r#"{"id": 2, "move": {"to_deg": [20, 70], "shaper": "none"}}"#);
+    s.close_stdin();
+    let events = s.events.drain(Duration::from_secs(5));
+    assert_eq!(s.wait(), Some(0));
+    let about = |id: i64| -> Vec<&Value> { events.iter().filter(|e| e["id"] == id).collect() };
+    for id in [1, 2] {
+        let last = *about(id).last().unwrap();
+        assert_eq!(last["event"], "error", "{last}");
+        assert!(
+            ["stopped", "cancelled"].contains(&last["code"].as_str().unwrap()),
+            "{last}"
+        );
+    }
+    assert_eq!(events.last().unwrap()["event"], "shutdown");
+}

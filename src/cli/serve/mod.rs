@@ -68,14 +68,14 @@ pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> 
     // Everything that can be refused is refused before the rig is opened (on hardware,
     // opening it switches the torque on).
     let record = recording_path(args.record.as_deref());
-    let mut files = Files::new()
-        .profile(profile_spec)
-        .input("--map", args.map.as_deref())
-        .recording("--record", record.as_deref());
-    if args.learn {
-        files = files.output("--map", args.map.as_deref());
-    }
-    files.check()?;
+    // With --learn the map is written back (as refine's is): it must be writable.
+    let files = Files::new().profile(profile_spec);
+    let files = if args.learn {
+        files.output("--map", args.map.as_deref())
+    } else {
+        files.input("--map", args.map.as_deref())
+    };
+    files.recording("--record", record.as_deref()).check()?;
     let map = args
         .map
         .as_deref()

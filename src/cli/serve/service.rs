@@ -149,6 +149,8 @@ struct Desk {
     window: Option<[Vec<f64>; 3]>,
     /// The clients' writer threads, waited for at the end.
     writers: Vec<std::thread::JoinHandle<()>>,
+    /// When the service began: with the process's CPU time, how busy it is.
+    began: Instant,
 }
 
 pub struct Service {
@@ -192,6 +194,7 @@ impl Service {
             started_s: 0.0,
             window: None,
             writers: Vec::new(),
+            began: Instant::now(),
         };
         Self { rig, desk }
     }
@@ -203,7 +206,15 @@ impl Service {
         // On hardware the rig streams a goal every tick: idling is one tick at a time.
         let streams = self.rig.control_stats().is_some()
             || self.desk.cfg.profile.rig.kind != quell::profile::RigKind::Sim;
-        let mut next_idle = Instant::now();
+        let idle_dt = if streams {
+            1.0 / self.desk.cfg.profile.control.rate_hz
+        } else {
+            IDLE_TICK_S
+        };
+        // In real time, rig time t is due at `epoch + t` (the simulator paces itself so, and
+        // hardware's clock is the wall clock). The loop hears clients until the next idle tick
+        // is due and only then advances, which does not sleep: a request waits for nothing.
+        let epoch = Instant::now() - Duration::from_secs_f64(self.rig.now());
         loop {
             if let Some(name) = self.rig.interrupted() {
                 self.desk.end = Some(End::Signal(name));
@@ -224,19 +235,19 @@ impl Service {
                 continue;
             }
             self.desk.owner = None;
-            match (self.desk.cfg.pace, streams) {
-                (Pace::AsFastAsPossible, _) => self.desk.wait(FAST_IDLE),
-                (Pace::RealTime, false) => {
+            match self.desk.cfg.pace {
+                Pace::AsFastAsPossible => self.desk.wait(FAST_IDLE),
+                Pace::RealTime => {
+                    // The next tick of the grid k·dt (hardware's own), a hair past now so
+                    // that a tick just reached is not due again.
+                    let k = (self.rig.now() / idle_dt + 1e-6).floor() + 1.0;
+                    let due_s = k * idle_dt;
+                    let due = epoch + Duration::from_secs_f64(due_s);
                     self.desk
-                        .wait(next_idle.saturating_duration_since(Instant::now()));
-                    if Instant::now() >= next_idle {
-                        self.idle_step();
-                        next_idle = Instant::now() + Duration::from_secs_f64(IDLE_TICK_S);
+                        .wait(due.saturating_duration_since(Instant::now()));
+                    if Instant::now() >= due {
+                        self.idle_step(due_s);
                     }
-                }
-                (Pace::RealTime, true) => {
-                    self.idle_step();
-                    self.desk.wait(Duration::ZERO);
                 }
             }
         }
@@ -263,20 +274,15 @@ impl Service {
         pose
     }
 
-    /// Rig time flows while nothing runs (the IMU, the recording, the servos' watchdog).
-    fn idle_step(&mut self) {
+    /// Rig time flows to `until_s` while nothing runs (the IMU, the recording, the servos'
+    /// watchdog).
+    fn idle_step(&mut self, until_s: f64) {
         if self.desk.fault.is_some() {
-            std::thread::sleep(Duration::from_secs_f64(IDLE_TICK_S));
-            return;
+            // The rig is not advanced after a fault: clients are still heard.
+            return self.desk.wait(Duration::from_secs_f64(IDLE_TICK_S));
         }
         let mut samples = Vec::new();
-        let dt = if self.rig.control_stats().is_some() {
-            1.0 / self.desk.cfg.profile.control.rate_hz
-        } else {
-            IDLE_TICK_S
-        };
-        let until = self.rig.now() + dt;
-        match self.rig.advance(until, &mut samples) {
+        match self.rig.advance(until_s, &mut samples) {
             Ok(()) => {
                 if let Some(s) = samples.pop() {
                     self.desk.last = Some(s);
@@ -382,19 +388,7 @@ impl Service {
 
     /// Where a motion starts: the goal held, or where the arm stands when none is.
     fn motion_start(&self) -> Vec<f64> {
-        self.desk
-            .goal
-            .clone()
-            .or_else(|| self.desk.last.as_ref().map(|s| s.joints.clone()))
-            .unwrap_or_else(|| {
-                self.desk
-                    .cfg
-                    .profile
-                    .home_deg()
-                    .iter()
-                    .map(|d| d.to_radians())
-                    .collect::<Vec<f64>>()
-            })
+        self.desk.standing()
     }
 
     /// After a stopped motion: the goal is where the arm was at the stop (the move commanded
@@ -411,14 +405,7 @@ impl Service {
     }
 
     fn run_home(&mut self) -> Result<Value, Failed> {
-        let home = self
-            .desk
-            .cfg
-            .profile
-            .home_deg()
-            .iter()
-            .map(|d| d.to_radians())
-            .collect::<Vec<f64>>();
+        let home = self.desk.home();
         let desk = &mut self.desk;
         let rig = &mut self.rig;
         rig.time_next_goal();
@@ -703,7 +690,9 @@ impl Service {
         let line = protocol::event(
             "shutdown",
             None,
-            json!({"reason": end.reason(), "held_deg": held, "moves": self.desk.latencies_ms.len(), "latency_ms_p50": median(&self.desk.latencies_ms)}),
+            json!({"reason": end.reason(), "held_deg": held, "moves": self.desk.latencies_ms.len(),
+                   "latency_ms_p50": median(&self.desk.latencies_ms),
+                   "uptime_s": self.desk.began.elapsed().as_secs_f64(), "cpu_s": quell::sys::cpu_time_s().ok()}),
         );
         self.desk.broadcast(&line);
         self.desk.close_clients();
@@ -885,7 +874,15 @@ impl Desk {
                 }
                 if self.owner == Some(client) {
                     self.owner_gone = self.running.as_ref().is_some_and(|r| r.client == client);
-                    self.queue.retain(|j| j.client != client);
+                    // Stdin's client still hears it; a socket's is gone (telling it is a no-op).
+                    let (theirs, others) = std::mem::take(&mut self.queue)
+                        .into_iter()
+                        .partition::<VecDeque<Job>, _>(|j| j.client == client);
+                    self.queue = others;
+                    for job in theirs {
+                        let why = "cancelled: its client's input ended";
+                        self.tell(client, protocol::error(job.id.as_ref(), "cancelled", why));
+                    }
                     self.owner = None;
                 }
             }
@@ -1011,30 +1008,28 @@ impl Desk {
                 .points
                 .last()
                 .map(|p| p.pos_deg.iter().map(|d| d.to_radians()).collect()),
-            Ask::Home => Some(
-                self.cfg
-                    .profile
-                    .home_deg()
-                    .iter()
-                    .map(|d| d.to_radians())
-                    .collect::<Vec<f64>>(),
-            ),
+            Ask::Home => Some(self.home()),
             _ => None,
         };
         self.queue
             .iter()
             .rev()
             .find_map(|j| end_of(&j.ask))
-            .or_else(|| self.goal.clone())
+            .unwrap_or_else(|| self.standing())
+    }
+
+    /// The goal held, or where the arm stands when none is (or home, before any sample).
+    fn standing(&self) -> Vec<f64> {
+        self.goal
+            .clone()
             .or_else(|| self.last.as_ref().map(|s| s.joints.clone()))
-            .unwrap_or_else(|| {
-                self.cfg
-                    .profile
-                    .home_deg()
-                    .iter()
-                    .map(|d| d.to_radians())
-                    .collect::<Vec<f64>>()
-            })
+            .unwrap_or_else(|| self.home())
+    }
+
+    /// The profile's home pose, rad.
+    fn home(&self) -> Vec<f64> {
+        let deg = self.cfg.profile.home_deg();
+        deg.iter().map(|d| d.to_radians()).collect()
     }
 
     /// A trajectory request as a checked trajectory from `from`, stretched where it asks to
@@ -1130,6 +1125,8 @@ impl Desk {
             "control": self.control,
             "motions": self.latencies_ms.len(),
             "latency_ms_p50": median(&self.latencies_ms),
+            "uptime_s": self.began.elapsed().as_secs_f64(),
+            "cpu_s": quell::sys::cpu_time_s().ok(),
         })
     }
 
