@@ -628,7 +628,9 @@ fn on_the_hardware_path_served_goals_stay_in_the_limits_and_sigterm_holds() {
 fn learned_moves(map: &str) -> i64 {
     let text = std::fs::read_to_string(map).unwrap();
     let table: toml::Table = text.parse().unwrap();
-    table.get("learned").map_or(0, |l| l["moves"].as_integer().unwrap())
+    table
+        .get("learned")
+        .map_or(0, |l| l["moves"].as_integer().unwrap())
 }
 
 #[test]

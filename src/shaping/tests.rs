@@ -316,6 +316,39 @@ fn streaming_integer_delays_are_exact() {
 }
 
 proptest! {
+    #![proptest_config(crate::testing::proptest_cases(100))]
+
+    /// Retuned mid-stream, to a longer chain or a shorter one, the filter goes on as a fresh
+    /// filter of the new chain fed the whole input would: the past it needs is kept.
+    #[test]
+    fn a_retuned_stream_shapes_on_as_the_new_chain_would_from_the_start(
+        f1 in 0.5f64..20.0, f2 in 0.5f64..20.0, zeta in 0.0f64..0.2,
+        inputs in proptest::collection::vec(-1.0f64..1.0, 1..200),
+        later in proptest::collection::vec(-1.0f64..1.0, 1..2000),
+    ) {
+        let dt = 1e-3;
+        let (first, second) = (zv(f1, zeta).unwrap(), zvd(f2, zeta).unwrap());
+        let mut retuned = StreamingShaper::new(&first, dt).unwrap();
+        let mut fresh = StreamingShaper::new(&second, dt).unwrap();
+        for &x in &inputs {
+            retuned.push(x);
+            fresh.push(x);
+        }
+        // The retuned filter's history may be shorter than the inputs: what it forgot stands
+        // at its oldest input, which only matches the fresh filter's past while it kept all.
+        let kept = inputs.len() < (0.5 / f1 / dt) as usize + 2;
+        retuned.retune(&second, dt).unwrap();
+        for (n, &x) in later.iter().enumerate() {
+            let (a, b) = (retuned.push(x), fresh.push(x));
+            // Once the new chain reaches back no further than the retune, always.
+            if kept || n > fresh.latency_samples() {
+                proptest::prop_assert!((a - b).abs() < 1e-12, "sample {n}: {a} vs {b}");
+            }
+        }
+    }
+}
+
+proptest! {
     #![proptest_config(crate::testing::proptest_cases(200))]
 
     #[test]
