@@ -83,17 +83,6 @@ fn goal_writes(emu: &Emulator) -> Vec<Value> {
 }
 
 /// The emulator's IMU link, once it is there (it follows the bus link).
-fn wait_for_imu(emu: &Emulator) {
-    let deadline = std::time::Instant::now() + Duration::from_secs(5);
-    while !emu.path("imu").exists() {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the emulator made no IMU link"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
 fn assert_untouched(emu: &Emulator, what: &str) {
     let log = emu.log();
     assert!(
@@ -270,7 +259,7 @@ fn a_user_bench_sim_runs_the_whole_hardware_path_from_any_directory() {
             imu,
         ],
     );
-    wait_for_imu(&emu);
+    emu.wait_for_imu();
     // The name finds the user's file (with the emulator's ports), not the built-in one.
     let out = at
         .quell(&["--profile", "bench-sim", "move", "--to", "30,30", "--json"])
@@ -434,7 +423,7 @@ fn an_experiment_whose_poses_the_limits_refuse_is_refused_before_the_rig_opens()
             imu,
         ],
     );
-    wait_for_imu(&emu);
+    emu.wait_for_imu();
     let at = Elsewhere::new();
     for args in [
         vec!["experiment", "--map", &fixture("bench-filled.toml")],

@@ -3,6 +3,8 @@
 //! may not take over a link that one serves.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
+mod hardware_support;
+
 use std::io::{Read, Write};
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
@@ -43,15 +45,7 @@ impl Emulator {
 
     /// SIGTERM, and its exit within 3 s.
     fn stop(&mut self) -> bool {
-        let _ = quell::sys::signal(self.child.id(), libc::SIGTERM);
-        let deadline = Instant::now() + Duration::from_secs(3);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return true;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        false
+        hardware_support::terminate(&mut self.child, Duration::from_secs(3))
     }
 }
 

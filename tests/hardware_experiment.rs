@@ -6,11 +6,10 @@
 
 mod hardware_support;
 
-use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use assert_cmd::Command;
-use hardware_support::{Emulator, QUELL, lock};
+use hardware_support::{Emulator, QUELL, lock, patient};
 use serde_json::Value;
 
 /// How far, in points, the IMU's reduction may lie from the simulator's truth.
@@ -65,30 +64,14 @@ fn imu_reductions_on_the_hardware_path_match_the_simulators_truth() {
     );
 
     // The hardware path, in real time.
-    let run = tempfile::tempdir().unwrap();
-    let imu = run.path().join("imu").to_string_lossy().into_owned();
-    let emu = Emulator::start_in(run, &["--sim".into(), "--imu-link".into(), imu]);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while !emu.path("imu").exists() {
-        assert!(Instant::now() < deadline, "the emulator made no IMU link");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    let emu = Emulator::coupled(&[]);
     // bench-sim as shipped (its arm's link lengths included), on this run's ports, with a
-    // patient status timeout and Bus Watchdog: a loaded machine answering late, or a test
-    // process descheduled for 166 ms (it happened on CI), is no measuring error. The watchdog
-    // itself is tested in hardware_pty and hardware_safety.
-    let text = std::fs::read_to_string(Path::new("profiles/bench-sim.toml")).unwrap();
-    assert!(text.contains("link_lengths_m"), "bench-sim states its arm");
-    let text = text
-        .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
-        .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")))
-        .replacen(
-            "baud = 1000000\n",
-            "baud = 1000000\ntimeout_ms = 250\nwatchdog_ms = 500\n",
-            1,
-        );
-    let profile = emu.path("bench-sim.toml");
-    std::fs::write(&profile, text).unwrap();
+    // patient status timeout and Bus Watchdog (a late answer is no measuring error). The
+    // watchdog itself is tested in hardware_pty and hardware_safety.
+    let profile = emu.bench_sim(|text| {
+        assert!(text.contains("link_lengths_m"), "bench-sim states its arm");
+        patient(text)
+    });
     let hardware = emu
         .quell(
             &profile.to_string_lossy(),

@@ -7,7 +7,6 @@
 
 mod hardware_support;
 
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 use assert_cmd::Command;
@@ -446,29 +445,11 @@ fn a_survey_without_an_imu_is_refused() {
     assert!(stderr.contains("no IMU"), "{stderr}");
 }
 
-/// The bench-sim profile with its bus and IMU ports in the emulator's directory.
-fn bench_sim_in(emu: &Emulator) -> String {
-    let text = std::fs::read_to_string(Path::new("profiles/bench-sim.toml")).unwrap();
-    let text = text
-        .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
-        .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")));
-    let path = emu.path("bench-sim.toml");
-    std::fs::write(&path, text).unwrap();
-    path.to_string_lossy().into_owned()
-}
-
 #[test]
 fn a_raw_step_on_the_coupled_simulator_shows_the_sim_arms_modes() {
     let _serial = lock();
-    let dir = tempfile::tempdir().unwrap();
-    let imu = dir.path().join("imu").to_string_lossy().into_owned();
-    let emu = Emulator::start_in(dir, &["--sim".into(), "--imu-link".into(), imu]);
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while !emu.path("imu").exists() {
-        assert!(Instant::now() < deadline, "the emulator made no IMU link");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let profile = bench_sim_in(&emu);
+    let emu = Emulator::coupled(&[]);
+    let profile = emu.bench_sim(|t| t).to_string_lossy().into_owned();
     let started = Instant::now();
     let out = emu
         .quell(&profile, &["move", "--to", "30,30", "--json"])

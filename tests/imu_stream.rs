@@ -6,7 +6,6 @@
 mod hardware_support;
 
 use std::path::Path;
-use std::time::{Duration, Instant};
 
 use hardware_support::{Emulator, lock};
 use serde_json::Value;
@@ -31,17 +30,8 @@ fn raw_move_recorded(extra: &[&str], record: Option<&Path>) -> Value {
 }
 
 fn try_raw_move(extra: &[&str], record: Option<&Path>) -> Result<Value, String> {
-    let dir = tempfile::tempdir().unwrap();
-    let imu = dir.path().join("imu").to_string_lossy().into_owned();
-    let mut args = vec!["--sim".to_string(), "--imu-link".into(), imu];
-    args.extend(extra.iter().map(|a| a.to_string()));
-    let emu = Emulator::start_in(dir, &args);
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while !emu.path("imu").exists() {
-        assert!(Instant::now() < deadline, "the emulator made no IMU link");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let profile = bench_sim(&emu, "");
+    let emu = Emulator::coupled(extra);
+    let profile = emu.bench_sim(|t| t);
     let mut move_args = vec!["move", "--to", "30,30", "--window", "4", "--json"];
     let record = record.map(|p| p.to_string_lossy().into_owned());
     if let Some(path) = &record {
@@ -59,19 +49,6 @@ fn try_raw_move(extra: &[&str], record: Option<&Path>) -> Result<Value, String> 
         ));
     }
     Ok(serde_json::from_slice(&out.stdout).unwrap())
-}
-
-/// The emulator's bench-sim profile in its directory, pointing at its links, with `extra`
-/// appended (whole tables).
-fn bench_sim(emu: &Emulator, extra: &str) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(Path::new("profiles/bench-sim.toml")).unwrap();
-    let text = text
-        .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
-        .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")))
-        + extra;
-    let profile = emu.path("bench-sim.toml");
-    std::fs::write(&profile, text).unwrap();
-    profile
 }
 
 fn freqs(report: &Value) -> Vec<f64> {

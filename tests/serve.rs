@@ -535,33 +535,12 @@ fn counts_deg(raw: i64) -> f64 {
 
 #[test]
 fn on_the_hardware_path_served_goals_stay_in_the_limits_and_sigterm_holds() {
-    use hardware_support::{Emulator, goal_stream, lock};
+    use hardware_support::{Emulator, goal_stream, lock, patient};
     let _bus = lock();
     let dir = tempfile::tempdir().unwrap();
     let map = map_in(dir.path());
-    let run = tempfile::tempdir().unwrap();
-    let imu = run.path().join("imu").to_string_lossy().into_owned();
-    let emu = Emulator::start_in(run, &["--sim".into(), "--imu-link".into(), imu]);
-    let deadline = std::time::Instant::now() + Duration::from_secs(10);
-    while !emu.path("imu").exists() {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the emulator made no IMU link"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let text = std::fs::read_to_string("profiles/bench-sim.toml")
-        .unwrap()
-        .replace("\"/tmp/quell-bus\"", &format!("{:?}", emu.link()))
-        .replace("\"/tmp/quell-imu\"", &format!("{:?}", emu.path("imu")))
-        .replacen(
-            "baud = 1000000\n",
-            "baud = 1000000\ntimeout_ms = 250\nwatchdog_ms = 500\n",
-            1,
-        );
-    let profile = emu.path("bench-sim.toml");
-    std::fs::write(&profile, text).unwrap();
-    let profile_arg = profile.to_string_lossy().into_owned();
+    let emu = Emulator::coupled(&[]);
+    let profile_arg = emu.bench_sim(patient).to_string_lossy().into_owned();
 
     let mut s = Served::start(&["--profile", &profile_arg], &["--map", &map]);
     // A shaped move to A (the servos' limits are 0–90°), a trajectory, then a long move that

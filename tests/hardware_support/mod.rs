@@ -64,6 +64,41 @@ impl Emulator {
         emulator
     }
 
+    /// `quell emulate --sim --imu-link` with `extra`: the servos moved by the simulated arm,
+    /// its MPU6050 streaming bridge lines on a second virtual port (`imu` in its directory),
+    /// once both links are there.
+    pub fn coupled(extra: &[&str]) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let imu = dir.path().join("imu").to_string_lossy().into_owned();
+        let mut args = vec!["--sim".to_string(), "--imu-link".into(), imu];
+        args.extend(extra.iter().map(|a| a.to_string()));
+        let emulator = Self::start_in(dir, &args);
+        emulator.wait_for_imu();
+        emulator
+    }
+
+    /// Waits (5 s at most) for the IMU link of an emulator started with `--imu-link` to `imu`
+    /// in its directory.
+    pub fn wait_for_imu(&self) {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while !self.path("imu").exists() {
+            assert!(Instant::now() < deadline, "the emulator made no IMU link");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The bench-sim profile as shipped, on this emulator's bus and IMU links, `edit`ed, and
+    /// written into its directory.
+    pub fn bench_sim(&self, edit: impl FnOnce(String) -> String) -> PathBuf {
+        let text = std::fs::read_to_string(Path::new("profiles/bench-sim.toml"))
+            .unwrap()
+            .replace("\"/tmp/quell-bus\"", &format!("{:?}", self.link()))
+            .replace("\"/tmp/quell-imu\"", &format!("{:?}", self.path("imu")));
+        let path = self.path("bench-sim.toml");
+        std::fs::write(&path, edit(text)).unwrap();
+        path
+    }
+
     pub fn link(&self) -> String {
         self.dir.path().join("bus").to_string_lossy().into_owned()
     }
@@ -112,17 +147,34 @@ impl Emulator {
 
 impl Drop for Emulator {
     fn drop(&mut self) {
-        let _ = quell::sys::signal(self.child.id(), libc::SIGTERM);
-        let deadline = Instant::now() + Duration::from_secs(3);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(10));
+        if !terminate(&mut self.child, Duration::from_secs(3)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
         }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
     }
+}
+
+/// SIGTERM to `child`; whether it ended within `grace`.
+pub fn terminate(child: &mut Child, grace: Duration) -> bool {
+    let _ = quell::sys::signal(child.id(), libc::SIGTERM);
+    let deadline = Instant::now() + grace;
+    while Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    false
+}
+
+/// A profile's text with a patient status timeout and Bus Watchdog: a loaded machine
+/// answering late, or a test process descheduled for 166 ms (it happened on CI), is no fault.
+pub fn patient(text: String) -> String {
+    text.replacen(
+        "baud = 1000000\n",
+        "baud = 1000000\ntimeout_ms = 250\nwatchdog_ms = 500\n",
+        1,
+    )
 }
 
 pub fn lock() -> std::sync::MutexGuard<'static, ()> {
