@@ -618,6 +618,23 @@ fn survey_writes_a_map_that_moves_use() {
         "--shaper is none",
     );
     fails_with(&["move", "--to", "45,45", "--learn"], "--map");
+    // The bench has no IMU: refused before its servo port is tried (exit 2, not the missing
+    // port's 1).
+    fails_with(
+        &[
+            "--profile",
+            "bench",
+            "--port",
+            "/nonexistent/tty",
+            "move",
+            "--to",
+            "45,45",
+            "--map",
+            map,
+            "--learn",
+        ],
+        "--learn scores the move from the IMU, and this rig has none (profile 'bench')",
+    );
     let learnt = json_of(&[
         "experiment",
         "--map",

@@ -700,3 +700,32 @@ fn end_of_input_cancels_what_waits_and_says_so() {
     }
     assert_eq!(events.last().unwrap()["event"], "shutdown");
 }
+
+#[test]
+fn learning_without_an_imu_is_refused_before_the_rig_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = map_in(dir.path());
+    // The paper's bench as shipped: servos on /dev/ttyUSB0, no IMU. The refusal comes before
+    // the port is tried (on a real bench, before the torque is switched on).
+    let bench = std::fs::read_to_string("profiles/bench.toml").unwrap();
+    assert!(
+        bench.contains("[imu]\nkind = \"none\"\n"),
+        "bench has no IMU"
+    );
+    let record = dir.path().join("never.mcap");
+    let out = std::process::Command::new(serve_support::QUELL)
+        .args(["--profile", "bench", "--port", "/nonexistent/tty"])
+        .args(["serve", "--learn", "--map", &map, "--record"])
+        .arg(&record)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--learn learns from the IMU, and this rig has none"),
+        "{stderr}"
+    );
+    assert!(out.stdout.is_empty(), "no ready: nothing was opened");
+    assert!(!record.exists(), "no recording was started");
+}

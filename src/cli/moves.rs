@@ -251,6 +251,12 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         .input("--map", args.map.as_deref())
         .recording("--record", record.as_deref())
         .check()?;
+    if args.learn && !profile.has_imu() {
+        return Err(bad_input(anyhow!(
+            "--learn scores the move from the IMU, and this rig has none (profile '{}')",
+            profile.name
+        )));
+    }
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
     let mut schedule = None;
     let mut map_uncertainty_pct = None;
@@ -345,14 +351,6 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     // A refused chain or rate fails here, before the rig is opened (torque on), not on it.
     spec.check().map_err(move_failure)?;
     let mut rig = Session::open(&profile, record.as_deref())?;
-    if args.learn && !rig.has_imu() {
-        let ending = rig.end();
-        let refused = Err(bad_input(anyhow!(
-            "--learn scores the move from the IMU, and this rig has none (profile '{}')",
-            profile.name
-        )));
-        return ending.conclude(refused, "nothing was moved");
-    }
     let wall = Instant::now();
     let rig_start = rig.now();
     let progress = super::progress::Progress::new("move");

@@ -17,7 +17,7 @@ use super::output::Files;
 use super::session::Session;
 use super::{Failure, bad_input, recording_path};
 use quell::profile::{Profile, RigKind};
-use quell::rig::{Pace, Rig};
+use quell::rig::Pace;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum PaceArg {
@@ -76,6 +76,12 @@ pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> 
         files.input("--map", args.map.as_deref())
     };
     files.recording("--record", record.as_deref()).check()?;
+    if args.learn && !profile.has_imu() {
+        return Err(bad_input(anyhow!(
+            "--learn learns from the IMU, and this rig has none (profile '{}')",
+            profile.name
+        )));
+    }
     let map = args
         .map
         .as_deref()
@@ -89,14 +95,6 @@ pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> 
         .transpose()
         .map_err(bad_input)?;
     let rig = Session::open_paced(&profile, record.as_deref(), pace)?;
-    if args.learn && !rig.has_imu() {
-        let ending = rig.end();
-        let refused = Err(bad_input(anyhow!(
-            "--learn learns from the IMU, and this rig has none (profile '{}')",
-            profile.name
-        )));
-        return ending.conclude(refused, "nothing was moved");
-    }
     clients::stdio(&inbox_tx).map_err(|e| Failure::Runtime(e.into()))?;
     drop(inbox_tx);
     let cfg = service::Config {
