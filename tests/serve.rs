@@ -729,3 +729,31 @@ fn learning_without_an_imu_is_refused_before_the_rig_opens() {
     assert!(out.stdout.is_empty(), "no ready: nothing was opened");
     assert!(!record.exists(), "no recording was started");
 }
+
+/// The peak resident memory of a process, KiB.
+fn peak_kib(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let line = status.lines().find(|l| l.starts_with("VmHWM:")).unwrap();
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+#[test]
+fn an_overlong_line_is_refused_without_being_kept_and_the_next_is_answered() {
+    let mut s = Served::start(&[], &["--pace", "fast"]);
+    // 100 MiB on one line: over the 16 MiB cap, and skipped a buffer at a time.
+    let line = format!("{{\"id\": \"big\", \"x\": \"{}\"}}", "a".repeat(100 << 20));
+    s.send(&line);
+    drop(line);
+    let refused = s.events.until(|v| v["event"] == "error");
+    assert_eq!(refused["code"], "bad_json", "{refused}");
+    assert!(
+        refused["message"].as_str().unwrap().contains("at most"),
+        "{refused}"
+    );
+    s.send(r#"{"id": "next", "status": true}"#);
+    let status = s.events.about("status", "next");
+    assert_eq!(status["busy"], false, "{status}");
+    let peak = peak_kib(s.child.id());
+    println!("peak resident memory {peak} KiB after a 100 MiB line");
+    assert!(peak < 64 << 10, "the line was not kept whole: {peak} KiB");
+}

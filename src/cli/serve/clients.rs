@@ -91,9 +91,9 @@ fn reader(
                 Ok(_) => {}
             }
             let line = if buf.last() != Some(&b'\n') && buf.len() > MAX_LINE {
-                // Skip to the end of the overlong line.
-                let mut rest = Vec::new();
-                let _ = input.read_until(b'\n', &mut rest);
+                if skip_line(&mut input).is_err() {
+                    break;
+                }
                 Err(format!("a request line is at most {MAX_LINE} bytes"))
             } else {
                 while buf.last().is_some_and(|b| *b == b'\n' || *b == b'\r') {
@@ -112,6 +112,26 @@ fn reader(
         let _ = inbox.send(Inbound::Closed { client });
     })?;
     Ok(())
+}
+
+/// Skips to the end of the line, a buffer at a time (an overlong line is not kept).
+fn skip_line(input: &mut impl BufRead) -> std::io::Result<()> {
+    loop {
+        let buf = input.fill_buf()?;
+        if buf.is_empty() {
+            return Ok(());
+        }
+        match buf.iter().position(|&b| b == b'\n') {
+            Some(end) => {
+                input.consume(end + 1);
+                return Ok(());
+            }
+            None => {
+                let all = buf.len();
+                input.consume(all);
+            }
+        }
+    }
 }
 
 /// Client 0: stdin and stdout.
