@@ -683,21 +683,27 @@ fn learning_in_operation_saves_every_n_moves_and_at_the_end_and_the_session_is_r
 
 #[test]
 fn end_of_input_cancels_what_waits_and_says_so() {
-    let mut s = Served::start(&[], &["--pace", "fast"]);
-    s.send(r#"{"id": 1, "move": {"to_deg": [45, 45], "shaper": "none"}}"#);
-    s.send(r#"{"id": 2, "move": {"to_deg": [20, 70], "shaper": "none"}}"#);
+    // In real time, a slow first move is still running when the end of input is heard.
+    let mut s = Served::start(&[], &[]);
+    s.send(r#"{"id": "1", "move": {"to_deg": [45, 45], "vmax_dps": 20, "amax_dps2": 100, "shaper": "none"}}"#);
+    s.send(r#"{"id": "2", "move": {"to_deg": [20, 70], "shaper": "none"}}"#);
+    s.events.about("accepted", "2");
     s.close_stdin();
     let events = s.events.drain(Duration::from_secs(5));
     assert_eq!(s.wait(), Some(0));
-    let about = |id: i64| -> Vec<&Value> { events.iter().filter(|e| e["id"] == id).collect() };
-    for id in [1, 2] {
-        let last = *about(id).last().unwrap();
-        assert_eq!(last["event"], "error", "{last}");
-        assert!(
-            ["stopped", "cancelled"].contains(&last["code"].as_str().unwrap()),
-            "{last}"
-        );
-    }
+    let last = |id: &str| events.iter().rfind(|e| e["id"] == id).unwrap();
+    assert_eq!(
+        (&last("1")["event"], &last("1")["code"]),
+        (&json!("error"), &json!("stopped")),
+        "{}",
+        last("1")
+    );
+    assert_eq!(
+        (&last("2")["event"], &last("2")["code"]),
+        (&json!("error"), &json!("cancelled")),
+        "{}",
+        last("2")
+    );
     assert_eq!(events.last().unwrap()["event"], "shutdown");
 }
 
@@ -756,4 +762,39 @@ fn an_overlong_line_is_refused_without_being_kept_and_the_next_is_answered() {
     let peak = peak_kib(s.child.id());
     println!("peak resident memory {peak} KiB after a 100 MiB line");
     assert!(peak < 64 << 10, "the line was not kept whole: {peak} KiB");
+}
+
+#[test]
+fn a_dense_trajectory_reports_how_closely_the_arm_passed_each_of_its_points() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = map_in(dir.path());
+    let mut s = Served::start(&[], &["--pace", "fast", "--map", &map]);
+    s.send(r#"{"id": "start", "move": {"to_deg": [45, 45], "measure": false}}"#);
+    assert_eq!(s.events.outcome("start")["event"], "done");
+    // A slow sine on both joints, a point every 5 ms for 20 s (as a ROS planner sends them).
+    let n = 4000;
+    let points: Vec<Value> = (1..=n)
+        .map(|i| {
+            let phase = std::f64::consts::TAU * f64::from(i) / f64::from(n);
+            json!({"t_s": 20.0 * f64::from(i) / f64::from(n),
+                   "pos_deg": [45.0 + 20.0 * phase.sin(), 45.0 - 20.0 * phase.sin()]})
+        })
+        .collect();
+    let request = json!({"id": "dense", "trajectory": {"points": points, "measure": false}});
+    s.send(&request.to_string());
+    let done = s.events.outcome("dense");
+    assert_eq!(done["event"], "done", "{}", done["message"]);
+    let waypoints = done["waypoints"].as_array().unwrap();
+    assert_eq!(waypoints.len(), n as usize);
+    let worst = waypoints
+        .iter()
+        .map(|w| f(&w["closest_deg"]))
+        .fold(0.0, f64::max);
+    println!("{n} points: the arm passed each within {worst:.3}°");
+    assert!(worst < 0.5, "{worst}°");
+    for w in waypoints {
+        // Each near its own time: after it (the shaper's delay), not at another pass.
+        let late = f(&w["closest_at_s"]) - f(&w["t_s"]);
+        assert!((-0.1..2.0).contains(&late), "{w}");
+    }
 }

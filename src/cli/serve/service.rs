@@ -559,31 +559,9 @@ impl Service {
         .map_err(trajectory_refused)?;
         let mut fields = self.stream(job, &stream, measure)?;
         let record = self.desk.record.take().unwrap_or_default();
-        let waypoints: Vec<Value> = trajectory
-            .points()
-            .iter()
-            .skip(1)
-            .map(|p| {
-                let (err, at) = record
-                    .iter()
-                    .map(|s| {
-                        let e = s
-                            .joints
-                            .iter()
-                            .zip(&p.pos)
-                            .map(|(q, g)| (q - g).abs())
-                            .fold(0.0, f64::max);
-                        (e, s.t)
-                    })
-                    .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
-                json!({
-                    "t_s": p.t_s,
-                    "pos_deg": degrees(&p.pos),
-                    "closest_deg": err.to_degrees(),
-                    "closest_at_s": at - self.desk.started_s,
-                })
-            })
-            .collect();
+        // Past the reference's end the goals run on for the end chain's delay.
+        let lag_s = stream.duration_s() - trajectory.duration_s();
+        let waypoints = waypoints(&trajectory, &record, self.desk.started_s, lag_s);
         if let Value::Object(f) = &mut fields {
             f.insert("time_scale".into(), json!(scale));
             f.insert("trajectory_s".into(), json!(trajectory.duration_s()));
@@ -630,8 +608,7 @@ impl Service {
         if let Some(c) = self.rig.control_stats() {
             set(&mut fields, "control", json!(c));
         }
-        self.desk.record = Some(record.samples.clone());
-        if measure && self.desk.has_imu {
+        let samples = if measure && self.desk.has_imu {
             let analysis = self.desk.cfg.profile.analysis_config();
             let desk = &mut self.desk;
             let window_s = stream.window_s;
@@ -655,9 +632,12 @@ impl Service {
                 "residual",
                 serde_json::to_value(&measured.residual).unwrap_or_default(),
             );
+            measured.record.samples
         } else {
             self.desk.window = None;
-        }
+            record.samples
+        };
+        self.desk.record = Some(samples);
         Ok(fields)
     }
 
@@ -774,6 +754,48 @@ fn chain_report(
         "modes": s.modes,
         "learned_factors": s.learned_factors,
     })
+}
+
+/// How long after the reference the servos may still be on their way to a pose, s.
+const TRACKING_S: f64 = 0.5;
+
+/// How closely the arm passed each point of `trajectory` (the start left out): the least
+/// joint error over the samples of `record` (started at rig time `started_s`) from the point
+/// before's time to the point after's, the goals' `lag_s` behind the reference and the servos'
+/// tracking after them. Each point looks at its own stretch of time only, so the report is
+/// linear in the samples, however many points there are.
+fn waypoints(trajectory: &Trajectory, record: &[Sample], started_s: f64, lag_s: f64) -> Vec<Value> {
+    let points = trajectory.points();
+    let at = |t_s: f64| record.partition_point(|s| s.t - started_s < t_s);
+    points
+        .iter()
+        .zip(points.iter().skip(1))
+        .enumerate()
+        .map(|(i, (before, p))| {
+            let after = points.get(i + 2).map_or(f64::INFINITY, |n| n.t_s);
+            let window = record
+                .get(at(before.t_s)..at(after + lag_s + TRACKING_S))
+                .unwrap_or_default();
+            let (err, at_s) = window
+                .iter()
+                .map(|s| {
+                    let e = s
+                        .joints
+                        .iter()
+                        .zip(&p.pos)
+                        .map(|(q, g)| (q - g).abs())
+                        .fold(0.0, f64::max);
+                    (e, s.t - started_s)
+                })
+                .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+            json!({
+                "t_s": p.t_s,
+                "pos_deg": degrees(&p.pos),
+                "closest_deg": err.to_degrees(),
+                "closest_at_s": at_s,
+            })
+        })
+        .collect()
 }
 
 /// Sets `key` of an event's fields (an object).
@@ -1047,8 +1069,11 @@ impl Desk {
             })
             .collect();
         let trajectory = Trajectory::new(from, points, &self.joints).map_err(trajectory_refused)?;
-        let ratio = trajectory.speed_ratio(&self.joints, dt);
-        if t.scale_time == Some(true) && ratio > 1.0 {
+        if t.scale_time == Some(true) {
+            let ratio = trajectory.speed_ratio(&self.joints, dt);
+            if ratio <= 1.0 {
+                return Ok((trajectory, 1.0));
+            }
             // A hair over the ratio: the stretched one passes the check it failed.
             let scale = ratio * (1.0 + 1e-3);
             return Ok((trajectory.scaled(scale), scale));
