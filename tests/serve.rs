@@ -28,6 +28,15 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("a number: {v}"))
 }
 
+/// Asserts that `v` is an `error` event with `code`.
+fn assert_error(v: &Value, code: &str) {
+    assert_eq!(
+        (&v["event"], &v["code"]),
+        (&json!("error"), &json!(code)),
+        "{v}"
+    );
+}
+
 /// Relative difference of two residuals.
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / a.abs().max(b.abs()).max(1e-12)
@@ -172,11 +181,7 @@ fn a_timed_trajectory_through_three_poses_is_followed_and_its_residual_reported(
     // Too fast for the servos: refused, or stretched where asked.
     s.send(r#"{"id": "fast", "trajectory": {"points": [{"t_s": 0.1, "pos_deg": [10, 10]}]}}"#);
     let fast = s.events.outcome("fast");
-    assert_eq!(
-        (&fast["event"], &fast["code"]),
-        (&json!("error"), &json!("limits")),
-        "{fast}"
-    );
+    assert_error(&fast, "limits");
     assert!(
         fast["message"].as_str().unwrap().contains("scale_time"),
         "{fast}"
@@ -252,11 +257,7 @@ fn refused_requests_move_nothing_and_the_service_answers_the_next() {
     s.events.about("accepted", "m1");
     other.send(r#"{"id": "theirs", "move": {"to_deg": [5, 5]}}"#);
     let busy = other.events.outcome("theirs");
-    assert_eq!(
-        (&busy["event"], &busy["code"]),
-        (&json!("error"), &json!("busy")),
-        "{busy}"
-    );
+    assert_error(&busy, "busy");
     other.send(r#"{"id": "s2", "status": true}"#);
     let status = other.events.about("status", "s2");
     assert_eq!(status["owner"], 0, "{status}");
@@ -284,11 +285,7 @@ fn a_stop_mid_move_holds_at_the_tick_it_is_heard() {
     assert_eq!(stopped["event"], "stopped", "{stopped}");
     assert_eq!(stopped["interrupted"], "slow", "{stopped}");
     let moved = s.events.outcome("slow");
-    assert_eq!(
-        (&moved["event"], &moved["code"]),
-        (&json!("error"), &json!("stopped")),
-        "{moved}"
-    );
+    assert_error(&moved, "stopped");
     let held: Vec<f64> = stopped["held_deg"]
         .as_array()
         .unwrap()
@@ -369,11 +366,7 @@ fn sigterm_mid_move_stops_holds_and_tells_every_client() {
     std::thread::sleep(Duration::from_millis(600));
     s.signal(libc::SIGTERM);
     let moved = s.events.outcome("long");
-    assert_eq!(
-        (&moved["event"], &moved["code"]),
-        (&json!("error"), &json!("stopped")),
-        "{moved}"
-    );
+    assert_error(&moved, "stopped");
     assert!(
         moved["message"].as_str().unwrap().contains("SIGTERM"),
         "{moved}"
@@ -558,11 +551,7 @@ fn on_the_hardware_path_served_goals_stay_in_the_limits_and_sigterm_holds() {
     std::thread::sleep(Duration::from_millis(1500));
     s.signal(libc::SIGTERM);
     let long = s.events.outcome("long");
-    assert_eq!(
-        (&long["event"], &long["code"]),
-        (&json!("error"), &json!("stopped")),
-        "{long}"
-    );
+    assert_error(&long, "stopped");
     let down = s.events.until(|v| v["event"] == "shutdown");
     assert_eq!(down["reason"], "SIGTERM", "{down}");
     assert_eq!(s.wait(), Some(0));
@@ -692,18 +681,8 @@ fn end_of_input_cancels_what_waits_and_says_so() {
     let events = s.events.drain(Duration::from_secs(5));
     assert_eq!(s.wait(), Some(0));
     let last = |id: &str| events.iter().rfind(|e| e["id"] == id).unwrap();
-    assert_eq!(
-        (&last("1")["event"], &last("1")["code"]),
-        (&json!("error"), &json!("stopped")),
-        "{}",
-        last("1")
-    );
-    assert_eq!(
-        (&last("2")["event"], &last("2")["code"]),
-        (&json!("error"), &json!("cancelled")),
-        "{}",
-        last("2")
-    );
+    assert_error(last("1"), "stopped");
+    assert_error(last("2"), "cancelled");
     assert_eq!(events.last().unwrap()["event"], "shutdown");
 }
 
