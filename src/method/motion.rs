@@ -25,6 +25,12 @@ use crate::shaping::{Reference, Trapezoid};
 /// (an XH540 turns at about 300 °/s unloaded).
 pub(crate) const MAX_VMAX_DEG_S: f64 = 3600.0;
 pub(crate) const MAX_AMAX_DEG_S2: f64 = 1.0e6;
+/// The smallest limits accepted, deg/s and deg/s²: a tenth of a degree a second is slower than
+/// a servo's own slowest profile (0.229 rpm, 1.37 °/s, on the X series) and still crosses a
+/// joint's range within a move's longest time ([`crate::method::trajectory::MAX_DURATION_S`]).
+/// Below them a profile's time overflows what a goal stream can hold.
+pub(crate) const MIN_VMAX_DEG_S: f64 = 0.1;
+pub(crate) const MIN_AMAX_DEG_S2: f64 = 0.1;
 
 /// Velocity and acceleration limits of a move, per joint, rad/s and rad/s².
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -34,15 +40,27 @@ pub struct Limits {
 }
 
 impl Limits {
-    /// From degrees, checked: both positive and finite, within the bounds.
+    /// From degrees, checked: both finite and within the bounds; errors name the command
+    /// line's flags.
     pub fn from_deg(vmax_deg_s: f64, amax_deg_s2: f64) -> Result<Self, String> {
-        for (name, v, max, unit) in [
-            ("--vmax", vmax_deg_s, MAX_VMAX_DEG_S, "°/s"),
-            ("--amax", amax_deg_s2, MAX_AMAX_DEG_S2, "°/s²"),
+        Self::from_deg_named(vmax_deg_s, amax_deg_s2, ["--vmax", "--amax"])
+    }
+
+    /// [`Limits::from_deg`], errors naming the two quantities as `names` say (a request's
+    /// fields, say).
+    pub fn from_deg_named(
+        vmax_deg_s: f64,
+        amax_deg_s2: f64,
+        names: [&str; 2],
+    ) -> Result<Self, String> {
+        let [vname, aname] = names;
+        for (name, v, min, max, unit) in [
+            (vname, vmax_deg_s, MIN_VMAX_DEG_S, MAX_VMAX_DEG_S, "°/s"),
+            (aname, amax_deg_s2, MIN_AMAX_DEG_S2, MAX_AMAX_DEG_S2, "°/s²"),
         ] {
-            if !(v > 0.0 && v <= max) {
+            if !(v >= min && v <= max) {
                 return Err(format!(
-                    "{name} must be above 0 and at most {max} {unit}, got {}",
+                    "{name} must be within {min}–{max} {unit}, got {}",
                     crate::shaping::show(v)
                 ));
             }
@@ -230,8 +248,20 @@ mod tests {
 
     #[test]
     fn limits_out_of_bounds_are_refused() {
-        for (v, a) in [(0.0, 10.0), (10.0, -1.0), (f64::NAN, 1.0), (1e9, 1.0)] {
+        for (v, a) in [
+            (0.0, 10.0),
+            (10.0, -1.0),
+            (f64::NAN, 1.0),
+            (1e9, 1.0),
+            (1e-300, 1e-300),
+            (1e-5, 1e-5),
+            (0.099, 10.0),
+            (10.0, 0.099),
+        ] {
             assert!(Limits::from_deg(v, a).is_err(), "{v} {a}");
         }
+        assert!(Limits::from_deg(0.1, 0.1).is_ok());
+        let e = Limits::from_deg_named(1e-300, 1.0, ["vmax_dps", "amax_dps2"]).unwrap_err();
+        assert!(e.starts_with("vmax_dps must be within 0.1"), "{e}");
     }
 }

@@ -30,6 +30,11 @@ const ARRIVAL_TIMEOUT_S: f64 = 20.0;
 /// step is not streamed at all.
 pub(crate) const MIN_CONTROL_RATE_HZ: f64 = 1.0;
 pub(crate) const MAX_CONTROL_RATE_HZ: f64 = 10_000.0;
+/// Longest command a goal stream holds, s (a move's profile, a trajectory, stretched or not).
+pub const MAX_STREAM_S: f64 = 600.0;
+/// Most goals a stream holds: 600 s at 2 kHz (about 70 MB for two joints). A stream is built
+/// whole before its first goal is sent, so that every goal is checked first; this bounds it.
+pub const MAX_STREAM_TICKS: usize = 1_200_000;
 /// Longest watch past the residual window for a settling time the window could not tell, s:
 /// a raw full-speed step's slowest band crossing on the simulated arm is under 30 s.
 pub const MAX_WATCH_S: f64 = 30.0;
@@ -277,7 +282,7 @@ impl Stream {
             joints,
         );
         let latency = filters.first().map_or(0, StreamingShaper::latency_samples);
-        let ticks = latency + (motion.duration_s() / dt).ceil() as usize + 1;
+        let ticks = latency + stream_ticks(motion.duration_s(), dt)? + 1;
         let goals = (0..ticks)
             .map(|k| {
                 let along = motion.fraction(k as f64 * dt);
@@ -312,6 +317,26 @@ impl Stream {
             .try_for_each(|g| check_goal(joints, g))
             .map_err(MoveError::BadTarget)
     }
+}
+
+/// How many ticks of `dt` a command of `duration_s` streams, refused past [`MAX_STREAM_S`] or
+/// [`MAX_STREAM_TICKS`] (a profile so slow it would never end, or one whose time overflows).
+pub fn stream_ticks(duration_s: f64, dt: f64) -> Result<usize, MoveError> {
+    if !(duration_s.is_finite() && duration_s >= 0.0 && duration_s <= MAX_STREAM_S) {
+        return Err(MoveError::BadSpec(format!(
+            "the command would last {} s: at most {MAX_STREAM_S} s (raise the speed limits)",
+            crate::shaping::show(duration_s)
+        )));
+    }
+    let ticks = (duration_s / dt).ceil();
+    if ticks > MAX_STREAM_TICKS as f64 {
+        return Err(MoveError::BadSpec(format!(
+            "the command would stream {ticks} goals ({} s at {} Hz): at most {MAX_STREAM_TICKS}",
+            crate::shaping::show(duration_s),
+            crate::shaping::show(1.0 / dt)
+        )));
+    }
+    Ok(ticks as usize)
 }
 
 /// Lets rig time run to `until`, shows the observer the new samples, and holds where the arm

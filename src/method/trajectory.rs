@@ -50,6 +50,9 @@ pub enum TrajectoryError {
     BadTime { index: usize, t_s: f64 },
     #[error("it lasts {duration_s:.1} s: at most {MAX_DURATION_S} s")]
     TooLong { duration_s: f64 },
+    /// Its goal stream would be longer than a stream holds (a long one at a high rate).
+    #[error("{0}")]
+    Stream(String),
     #[error("point {index}: {source}")]
     Goal { index: usize, source: RigError },
     #[error("point {index}: {what} has {got} joints, the arm {expected}")]
@@ -228,10 +231,11 @@ impl Trajectory {
         }
     }
 
-    /// The reference sampled every `dt` from 0 to its end (both included).
-    fn sampled(&self, dt: f64) -> Vec<Vec<f64>> {
-        let ticks = (self.duration_s() / dt).ceil() as usize;
-        (0..=ticks).map(|k| self.at(k as f64 * dt)).collect()
+    /// The reference sampled every `dt` from 0 to its end (both included), made as it is
+    /// read: [`crate::method::moves::stream_ticks`] bounds its length.
+    fn sampled(&self, dt: f64) -> impl Iterator<Item = Vec<f64>> + '_ {
+        let ticks = crate::method::moves::stream_ticks(self.duration_s(), dt).unwrap_or(0);
+        (0..=ticks).map(move |k| self.at(k as f64 * dt))
     }
 
     /// How far over the joints' speed the trajectory goes, sampled at `dt`: the factor its
@@ -241,9 +245,11 @@ impl Trajectory {
     }
 
     fn fastest(&self, joints: &[JointInfo], dt: f64) -> Option<Fastest> {
-        let samples = self.sampled(dt);
+        let mut samples = self.sampled(dt);
+        let mut before = samples.next()?;
         let mut fastest: Option<Fastest> = None;
-        for (k, pair) in samples.windows(2).enumerate() {
+        for (k, pose) in samples.enumerate() {
+            let pair = [std::mem::replace(&mut before, pose), before.clone()];
             for (j, joint) in joints.iter().enumerate() {
                 let speed = (pair[1][j] - pair[0][j]).abs() / dt;
                 let ratio = speed / joint.speed_rad_s;
@@ -273,9 +279,14 @@ impl Trajectory {
         }
     }
 
-    /// The same path with every time (and so every speed) stretched by `factor`.
-    pub fn scaled(&self, factor: f64) -> Self {
-        Self {
+    /// The same path with every time (and so every speed) stretched by `factor`; refused when
+    /// that makes it longer than [`MAX_DURATION_S`].
+    pub fn scaled(&self, factor: f64) -> Result<Self, TrajectoryError> {
+        let duration_s = self.duration_s() * factor;
+        if !(duration_s <= MAX_DURATION_S) {
+            return Err(TrajectoryError::TooLong { duration_s });
+        }
+        Ok(Self {
             points: self
                 .points
                 .iter()
@@ -288,7 +299,7 @@ impl Trajectory {
                         .map(|v| v.iter().map(|x| x / factor).collect()),
                 })
                 .collect(),
-        }
+        })
     }
 
     /// The goals to stream every `dt`, shaped along the path: `chain_at` gives the chain at a
@@ -302,7 +313,8 @@ impl Trajectory {
         joints: &[JointInfo],
         mut chain_at: Option<&mut ChainAt<'_>>,
     ) -> Result<Stream, TrajectoryError> {
-        let reference = self.sampled(dt);
+        let ticks = crate::method::moves::stream_ticks(self.duration_s(), dt)
+            .map_err(|e| TrajectoryError::Stream(e.to_string()))?;
         let start = &self.points[0].pos;
         let shaping = |t_s: f64| move |why: String| TrajectoryError::Shaping { t_s, why };
         let mut chain = match chain_at.as_mut() {
@@ -324,7 +336,7 @@ impl Trajectory {
             })
             .collect::<Result<_, TrajectoryError>>()?;
         let mut tuned_at = start.clone();
-        let mut goals = Vec::with_capacity(reference.len() + filters[0].latency_samples() + 1);
+        let mut goals = Vec::with_capacity(ticks + filters[0].latency_samples() + 2);
         let mut push = |pose: &[f64], filters: &mut Vec<StreamingShaper>, t_s: f64| {
             let goal: Vec<f64> = filters
                 .iter_mut()
@@ -336,7 +348,8 @@ impl Trajectory {
             goals.push(goal);
             Ok::<(), TrajectoryError>(())
         };
-        for (k, pose) in reference.iter().enumerate() {
+        for (k, pose) in self.sampled(dt).enumerate() {
+            let pose = &pose;
             let t_s = k as f64 * dt;
             check_goal(joints, pose)
                 .map_err(|source| TrajectoryError::PathOutside { t_s, source })?;
@@ -454,7 +467,48 @@ mod tests {
         );
         let ratio = fast.speed_ratio(&j, 0.005);
         assert!((ratio - 3.0).abs() < 1e-6);
-        assert!(fast.scaled(ratio).check_speed(&j, 0.005).is_ok());
+        assert!(fast.scaled(ratio).unwrap().check_speed(&j, 0.005).is_ok());
+        // Stretched past the longest trajectory: refused, not streamed for hours.
+        assert!(matches!(
+            fast.scaled(1e4),
+            Err(TrajectoryError::TooLong { duration_s }) if duration_s == 5000.0
+        ));
+    }
+
+    #[test]
+    fn no_goal_stream_outgrows_its_bound() {
+        let j = joints();
+        let hold = [0.0, 0.0];
+        // 600 s at 10 kHz would be 6 M goals: refused before any is made.
+        let long = Trajectory::new(&hold, vec![point(600.0, [10.0, 0.0])], &j).unwrap();
+        let e = long.stream(1e-4, 0.0, &j, None).unwrap_err();
+        assert!(matches!(e, TrajectoryError::Stream(_)), "{e}");
+        assert!(long.stream(1.0 / 200.0, 0.0, &j, None).is_ok());
+        // The slowest limits a move takes: 0.1 °/s over 90° is 900 s, refused; over 10°, 100 s.
+        let slow = crate::method::motion::Limits::from_deg(0.1, 0.1).unwrap();
+        let spec = |to_deg: f64| crate::method::moves::MoveSpec {
+            from: vec![0.0, 0.0],
+            to: vec![to_deg.to_radians(), 0.0],
+            shaper: None,
+            window_s: 0.0,
+            control_rate_hz: 200.0,
+            limits: Some(slow),
+        };
+        let e = Stream::of_move(&spec(90.0), &j).unwrap_err();
+        assert!(e.to_string().contains("at most 600 s"), "{e}");
+        let s = Stream::of_move(&spec(10.0), &j).unwrap();
+        assert!(
+            s.duration_s() > 100.0 && s.duration_s() < 102.0,
+            "{}",
+            s.duration_s()
+        );
+        let steps = s.goals.windows(2).map(|w| (w[1][0] - w[0][0]).abs());
+        let fastest = steps.fold(0.0, f64::max) * 200.0;
+        assert!(
+            fastest.to_degrees() <= 0.1 + 1e-9,
+            "{}",
+            fastest.to_degrees()
+        );
     }
 
     #[test]

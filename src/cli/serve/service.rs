@@ -471,7 +471,7 @@ impl Service {
                     ));
                 }
                 Some(
-                    quell::method::motion::Limits::from_deg(v, a)
+                    quell::method::motion::Limits::from_deg_named(v, a, ["vmax_dps", "amax_dps2"])
                         .map_err(|e| Failed::Refused("bad_request", e.to_string()))?,
                 )
             }
@@ -1076,7 +1076,8 @@ impl Desk {
             }
             // A hair over the ratio: the stretched one passes the check it failed.
             let scale = ratio * (1.0 + 1e-3);
-            return Ok((trajectory.scaled(scale), scale));
+            let scaled = trajectory.scaled(scale).map_err(trajectory_refused)?;
+            return Ok((scaled, scale));
         }
         trajectory
             .check_speed(&self.joints, dt)
