@@ -64,6 +64,76 @@ pub(crate) fn restore_terminal_on_abort(
     }
 }
 
+/// What stderr is told when a second signal arrives during an orderly stop, and when one
+/// ends it.
+const SECOND_SIGNAL: &[u8] = b"quell: another signal: still stopping in order, saving what is \
+finished (a third signal, a second or more after the first, ends quell at once)\n";
+const THIRD_SIGNAL: &[u8] = b"quell: a third signal: ending at once; what was not yet saved is \
+lost\n";
+/// Signals this close after the first are one request, however many (`timeout` signals its
+/// child and then the child's group; a key held down repeats), ns.
+const SIGNAL_BURST_NS: u64 = 1_000_000_000;
+
+/// CLOCK_MONOTONIC in ns (async-signal-safe).
+fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime(2) is async-signal-safe and writes the timespec we own.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    (ts.tv_sec as u64)
+        .saturating_mul(1_000_000_000)
+        .saturating_add(ts.tv_nsec as u64)
+}
+
+/// The signals a command has had, shared by its handlers.
+#[derive(Debug, Default)]
+pub struct SignalCount {
+    /// How many arrived.
+    pub count: std::sync::atomic::AtomicUsize,
+    /// The number of the last one (0: none).
+    pub last: std::sync::atomic::AtomicUsize,
+    /// When the first came, CLOCK_MONOTONIC ns.
+    first_ns: std::sync::atomic::AtomicU64,
+}
+
+/// Catches `sig` into `counted`: the first asks for an orderly stop (the command polls
+/// `last`); a second says on stderr that the stop goes on; a third or later, once a second
+/// has passed since the first, says so and ends the process at once (exit 1). A burst of
+/// signals within that second is one request.
+pub fn count_signal(
+    sig: libc::c_int,
+    counted: std::sync::Arc<SignalCount>,
+) -> io::Result<signal_hook::SigId> {
+    let action = move || {
+        let now = monotonic_ns();
+        let _ = counted
+            .first_ns
+            .compare_exchange(0, now, Ordering::SeqCst, Ordering::SeqCst);
+        counted.last.store(sig as usize, Ordering::SeqCst);
+        let n = counted.count.fetch_add(1, Ordering::SeqCst) + 1;
+        let say = |text: &[u8]| {
+            // SAFETY: write(2) is async-signal-safe; the buffer is valid for its length.
+            unsafe {
+                libc::write(libc::STDERR_FILENO, text.as_ptr().cast(), text.len());
+            }
+        };
+        let since_first = now.saturating_sub(counted.first_ns.load(Ordering::SeqCst));
+        if n == 2 {
+            say(SECOND_SIGNAL);
+        } else if n >= 3 && since_first >= SIGNAL_BURST_NS {
+            say(THIRD_SIGNAL);
+            signal_hook::low_level::exit(1);
+        }
+    };
+    // SAFETY: the action only uses atomics, clock_gettime(2), write(2) and _exit(2), all
+    // async-signal-safe, and allocates nothing.
+    unsafe { signal_hook::low_level::register(sig, action) }
+}
+
 /// SCHED_FIFO at `priority` and a 1 ns timer slack for the calling thread. Needs CAP_SYS_NICE
 /// or an rtprio limit.
 #[cfg(target_os = "linux")]

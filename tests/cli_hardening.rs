@@ -535,8 +535,19 @@ impl Running {
     }
 
     /// Signals it, waits for it (30 s at most): its exit code, stdout and stderr.
-    fn signal(mut self, sig: i32) -> (Option<i32>, String, String) {
-        let _ = quell::sys::signal(self.child.id(), sig);
+    fn signal(self, sig: i32) -> (Option<i32>, String, String) {
+        self.signals(&[sig], Duration::ZERO)
+    }
+
+    /// Sends it `sigs`, `gap` apart, then waits as [`Running::signal`] does.
+    fn signals(mut self, sigs: &[i32], gap: Duration) -> (Option<i32>, String, String) {
+        let sig = sigs.first().copied().unwrap_or(libc::SIGTERM);
+        for (k, &s) in sigs.iter().enumerate() {
+            if k > 0 {
+                std::thread::sleep(gap);
+            }
+            let _ = quell::sys::signal(self.child.id(), s);
+        }
         let mut stdout = String::new();
         // Read while it finishes (its report may not fit in the pipe).
         let mut pipe = self.child.stdout.take().unwrap();
@@ -604,6 +615,50 @@ fn a_signal_stops_the_arm_and_keeps_the_finished_nodes() {
             .filter(|n| n["modes"].as_array().unwrap().iter().any(|m| !m.is_null()))
             .count();
         assert_eq!(replayed, done, "{name}");
+    }
+}
+
+#[test]
+fn two_or_three_signals_at_once_still_save_the_finished_nodes() {
+    // `kill -TERM $P; kill -TERM $P`, and `timeout`, which signals the child and its group:
+    // signals 1 ms apart are one request to stop, not a kill. On the simulator the orderly
+    // stop can end before the second arrives; the recording's close makes it longer, and a
+    // run counts once the second was heard during it (quell says so).
+    for n in [2, 3] {
+        let mut heard = false;
+        for _ in 0..5 {
+            let dir = tempfile::tempdir().unwrap();
+            let args = [
+                "survey", "--grid", BIG_GRID, "--out", "map.toml", "--record", "s.mcap", "--json",
+            ];
+            let sigs = vec![libc::SIGTERM; n];
+            let (code, stdout, stderr) = Running::until(dir.path(), &args, "survey: node 2/100")
+                .signals(&sigs, Duration::from_millis(1));
+            assert_eq!(code, Some(1), "{n} signals: {stderr}");
+            assert!(!stderr.contains("ending at once"), "{n} signals: {stderr}");
+            let last = stderr.lines().last().unwrap();
+            assert!(
+                last.starts_with("error: interrupted by SIGTERM (the arm was stopped)")
+                    && last.contains("the map of the finished nodes is in map.toml"),
+                "{n} signals: {stderr}"
+            );
+            let done = stderr.matches("survey: node").count();
+            let (measured, missing) = nodes_of(&dir.path().join("map.toml"));
+            assert!(
+                done >= 2 && measured == done && missing == 100 - done,
+                "{n} signals: {stderr}"
+            );
+            let report: Value = serde_json::from_str(&stdout).unwrap();
+            assert_eq!(report["complete"], false, "{n} signals");
+            if stderr.contains("quell: another signal: still stopping in order") {
+                heard = true;
+                break;
+            }
+        }
+        assert!(
+            heard,
+            "in five runs, no second signal came during the orderly stop"
+        );
     }
 }
 

@@ -2,7 +2,9 @@
 //! without losing what is finished.
 //!
 //! - SIGINT, SIGTERM or SIGHUP (the user asked): the arm holds where it is at once and no
-//!   further goal or move is accepted; a second signal ends the process at once (exit 1).
+//!   further goal or move is accepted. More signals within a second of the first do not cut
+//!   that short (`timeout` signals the child and then its group: two at once); a third that
+//!   comes later ends the process at once (exit 1), saying so.
 //! - The recording fails (a full disk): the move in progress runs to its end (stopping a shaped
 //!   move half way would make the very vibration it avoids), then no new move starts: the
 //!   results would have no recording, and the user asked for one.
@@ -12,7 +14,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::Ordering;
 
 use anyhow::anyhow;
 
@@ -31,29 +33,22 @@ const SIGNALS: [i32; 3] = [
 
 /// The signals, caught while a session lives (the default action comes back after).
 struct Signals {
-    received: Arc<AtomicUsize>,
+    counted: Arc<quell::sys::SignalCount>,
     ids: Vec<signal_hook::SigId>,
 }
 
 impl Signals {
     fn catch() -> Self {
-        let received = Arc::new(AtomicUsize::new(0));
-        let once = Arc::new(AtomicBool::new(false));
-        let mut ids = Vec::new();
-        for sig in SIGNALS {
-            // The first signal only sets the flags; the second (flag already set) exits.
-            let registered = [
-                signal_hook::flag::register_conditional_shutdown(sig, 1, once.clone()),
-                signal_hook::flag::register(sig, once.clone()),
-                signal_hook::flag::register_usize(sig, received.clone(), sig as usize),
-            ];
-            ids.extend(registered.into_iter().flatten());
-        }
-        Self { received, ids }
+        let counted = Arc::new(quell::sys::SignalCount::default());
+        let ids = SIGNALS
+            .into_iter()
+            .filter_map(|sig| quell::sys::count_signal(sig, counted.clone()).ok())
+            .collect();
+        Self { counted, ids }
     }
 
     fn received(&self) -> Option<&'static str> {
-        match self.received.load(Ordering::Relaxed) {
+        match self.counted.last.load(Ordering::Relaxed) {
             0 => None,
             sig => Some(signal_hook::low_level::signal_name(sig as i32).unwrap_or("a signal")),
         }
