@@ -770,10 +770,12 @@ fn refine_stores_a_correction_in_the_map() {
     );
     let shaped = json_of(&["move", "--to", "45,45", "--map", out]);
     assert!(shaped["shaper"]["modes"][0]["corrected"].as_bool().unwrap());
-    fails_with(
-        &["refine", "--to", "45,45", "--map", map, "--trials", "1"],
-        "--trials must be at least 3",
-    );
+    for trials in ["1", "501", "1000000"] {
+        fails_with(
+            &["refine", "--to", "45,45", "--map", map, "--trials", trials],
+            "--trials must be within 3–500",
+        );
+    }
 }
 
 #[test]

@@ -129,7 +129,7 @@ fn outputs_that_cannot_be_written_are_refused_before_anything_runs() {
             "the directory no-such-dir does not exist",
         ),
         ("a-dir", "is a directory"),
-        ("dangling.toml", "a symbolic link to a missing file"),
+        ("dangling.toml", "it is a symbolic link to"),
     ];
     for (path, why) in bad {
         let commands: [Vec<&str>; 5] = [
@@ -186,6 +186,114 @@ fn a_full_filesystem_is_refused_before_anything_runs() {
         .arg(fs.path().join("m.mcap"))
         .assert();
     refused(&out, &["the filesystem is full"]);
+}
+
+#[test]
+fn an_unwritable_default_map_place_is_refused_before_the_survey_runs() {
+    // No --out: the map goes to $XDG_DATA_HOME/quell/maps, made at the end. Where that cannot
+    // be made, the survey would have lost its map: refused first.
+    let Some(fs) = Tmpfs::mount("1m") else {
+        return;
+    };
+    let ro = StdCommand::new("mount")
+        .args(["-o", "remount,ro"])
+        .arg(fs.path())
+        .status()
+        .unwrap();
+    assert!(ro.success());
+    let dir = tempfile::tempdir().unwrap();
+    let out = quell(dir.path())
+        .env("XDG_DATA_HOME", fs.path().join("data"))
+        .args(["survey", "--grid", "0,10;0"])
+        .assert();
+    refused(
+        &out,
+        &["the map's default file", "Read-only file system", "--out"],
+    );
+    assert_eq!(listing(dir.path()), Vec::<String>::new());
+}
+
+#[test]
+fn a_full_stdout_is_told_and_the_map_is_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = || {
+        Stdio::from(
+            std::fs::OpenOptions::new()
+                .write(true)
+                .open("/dev/full")
+                .unwrap(),
+        )
+    };
+    let survey = StdCommand::new(QUELL)
+        .current_dir(dir.path())
+        .args(["survey", "--grid", "0,10;0", "--out", "map.toml", "--json"])
+        .stdout(full())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&survey.stderr);
+    assert_eq!(survey.status.code(), Some(1), "{stderr}");
+    let last = stderr.lines().last().unwrap();
+    assert!(
+        last.contains("cannot write to stdout: No space left on device")
+            && last.contains("the map is in map.toml")
+            && !last.contains("report above"),
+        "{stderr}"
+    );
+    assert_eq!(nodes_of(&dir.path().join("map.toml")), (2, 0));
+    let moved = StdCommand::new(QUELL)
+        .current_dir(dir.path())
+        .args(["move", "--to", "10,10", "--window", "1", "--json"])
+        .stdout(full())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&moved.stderr);
+    assert_eq!(moved.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("the move was made, but its report could not be written"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn no_output_is_written_through_a_symbolic_link() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("victim.txt"), "precious\n").unwrap();
+    std::fs::copy(fixture("map.toml"), d.join("map.toml")).unwrap();
+    for name in ["out.html", "out.toml", "out.mcap", "out.csv"] {
+        std::os::unix::fs::symlink("victim.txt", d.join(name)).unwrap();
+    }
+    let cases: &[&[&str]] = &[
+        &["report", "map.toml", "--out", "out.html"],
+        &["report", "--map", "map.toml", "--out", "out.html"],
+        &["survey", "--grid", "0,10;0", "--out", "out.toml"],
+        &[
+            "survey", "--grid", "0,10;0", "--out", "m.toml", "--record", "out.mcap",
+        ],
+        &[
+            "refine", "--to", "45,45", "--map", "map.toml", "--out", "out.toml",
+        ],
+        &["experiment", "--map", "map.toml", "--save-map", "out.toml"],
+        &["move", "--to", "10,10", "--record", "out.mcap"],
+    ];
+    for args in cases {
+        let out = quell(d).args(*args).assert();
+        let stderr = stderr_of(&out);
+        assert_eq!(
+            out.get_output().status.code(),
+            Some(2),
+            "{args:?}: {stderr}"
+        );
+        assert!(
+            stderr.contains("is a symbolic link to victim.txt"),
+            "{args:?}: {stderr}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(d.join("victim.txt")).unwrap(),
+            "precious\n",
+            "{args:?}"
+        );
+    }
 }
 
 #[test]
@@ -271,7 +379,7 @@ fn an_output_that_is_an_input_is_refused_by_identity_not_by_name() {
                 "--record",
                 "link.toml",
             ],
-            "the same file as --map",
+            "--record link.toml: it is a symbolic link to map.toml",
         ),
         (
             &[
@@ -305,7 +413,7 @@ fn an_output_that_is_an_input_is_refused_by_identity_not_by_name() {
         ),
         (
             &["experiment", "--map", "map.toml", "--save-map", "link.toml"],
-            "--save-map link.toml: the same file as --map",
+            "--save-map link.toml: it is a symbolic link to map.toml",
         ),
         (
             &["experiment", "--save-map", "x.toml", "--record", "./x.toml"],

@@ -429,3 +429,66 @@ fn the_imu_port_is_opened_exclusively_too() {
         "closing frees it"
     );
 }
+
+#[test]
+fn two_or_three_sigterms_during_a_hardware_survey_keep_its_nodes_and_hold_the_arm() {
+    let _serial = lock();
+    // `timeout` signals quell and then its process group: two (or more) SIGTERMs 1 ms apart.
+    for n in [2, 3] {
+        let emu = Emulator::coupled(&[]);
+        let profile = emu.bench_sim(hardware_support::patient);
+        let profile = profile.to_string_lossy().into_owned();
+        let map = emu.path("map.toml");
+        let mut child = std::process::Command::new(QUELL)
+            .args(["--profile", &profile, "--port", &emu.link()])
+            .args(["survey", "--grid", "20,30,40;20", "--json", "--out"])
+            .arg(&map)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+        let mut seen = String::new();
+        let started = Instant::now();
+        while !seen.contains("survey: node 1/3") {
+            let read = std::io::BufRead::read_line(&mut stderr, &mut seen).unwrap();
+            assert!(read > 0, "it ended first: {seen}");
+            assert!(started.elapsed() < Duration::from_secs(300), "{seen}");
+        }
+        for k in 0..n {
+            if k > 0 {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            let _ = quell::sys::signal(child.id(), libc::SIGTERM);
+        }
+        let rest = std::thread::spawn(move || {
+            let mut rest = String::new();
+            let _ = std::io::Read::read_to_string(&mut stderr, &mut rest);
+            rest
+        });
+        let out = wait_with_timeout(child, Duration::from_secs(30));
+        let stderr = seen + &rest.join().unwrap();
+        assert_eq!(out.status.code(), Some(1), "{n} signals: {stderr}");
+        assert!(
+            stderr.contains("quell: another signal: still stopping in order"),
+            "{n} signals: {stderr}"
+        );
+        assert!(
+            error_line(&stderr).contains("interrupted by SIGTERM")
+                && error_line(&stderr).contains("the map of the finished nodes is in"),
+            "{n} signals: {stderr}"
+        );
+        // The finished node is in the map, the others missing.
+        let map = quell::map::FrequencyMap::load(&map).expect("a whole, valid map");
+        let measured = map.nodes().iter().filter(|m| m.iter().any(Option::is_some));
+        assert_eq!((measured.count(), map.nodes().len()), (1, 3), "{n} signals");
+        let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(report["complete"], false, "{n} signals");
+        // The arm was held and let go in order: the watchdog never tripped, and no goal
+        // after the stop went anywhere new (the last goals equal each other).
+        assert!(emu.events("watchdog_trip").is_empty(), "{:?}", emu.log());
+        let goals = goal_stream(&emu);
+        let tail: Vec<_> = goals.iter().rev().take(3).map(|g| (g.1, g.2)).collect();
+        assert!(tail.windows(2).all(|w| w[0] == w[1]), "{tail:?}");
+    }
+}

@@ -254,6 +254,52 @@ fn a_report_refuses_bad_input_and_names_it() {
         stderr.contains("e.json") && stderr.contains("experiment"),
         "{stderr}"
     );
+    // JSON of the wrong shape: an object that is no experiment's, its tables not tables.
+    for (text, why) in [
+        (r#"{"a": 1}"#, "no settle_band_mm"),
+        (r#"{"settle_band_mm": 1}"#, "none of its tables"),
+        (
+            r#"{"settle_band_mm": 1, "rows": 3}"#,
+            "rows is not an array",
+        ),
+        (
+            r#"{"settle_band_mm": 1, "moves": [1]}"#,
+            "moves[0] is not an object",
+        ),
+        ("[1, 2]", "expected a JSON object"),
+    ] {
+        std::fs::write(&junk, text).unwrap();
+        let out = quell(&[
+            "report",
+            "--experiment",
+            junk.to_str().unwrap(),
+            "--out",
+            page,
+        ]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{text}: {stderr}");
+        assert!(
+            stderr.contains(why) && stderr.contains("not quell experiment --json's output"),
+            "{text}: {stderr}"
+        );
+    }
+    // --svg names a directory: a file there is refused before any work.
+    let file = dir.path().join("figures");
+    std::fs::write(&file, "x").unwrap();
+    let map = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/cli/map.toml");
+    let out = quell(&[
+        "report",
+        "--map",
+        map,
+        "--svg",
+        file.to_str().unwrap(),
+        "--out",
+        page,
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--svg names a directory"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
     let out = quell(&["report", "/nonexistent/r.mcap", "--out", page]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/r.mcap"));

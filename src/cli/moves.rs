@@ -246,11 +246,14 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     // Everything that can be refused is refused before the rig is opened (on hardware,
     // opening it switches the torque on) or the recording is created.
     let record = recording_path(args.record.as_deref());
-    Files::new()
-        .profile(profile_spec)
-        .input("--map", args.map.as_deref())
-        .recording("--record", record.as_deref())
-        .check()?;
+    // With --learn the map is written back: it must be writable before the arm moves.
+    let files = Files::new().profile(profile_spec);
+    let files = if args.learn {
+        files.read_back("--map", args.map.as_deref())
+    } else {
+        files.input("--map", args.map.as_deref())
+    };
+    files.recording("--record", record.as_deref()).check()?;
     if args.learn && !profile.has_imu() {
         return Err(bad_input(anyhow!(
             "--learn scores the move from the IMU, and this rig has none (profile '{}')",
@@ -461,6 +464,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     );
     let ending = rig.end();
     // The move finished: its report is kept whatever happened to the recording.
+    let made = report.is_ok();
     let work = match report {
         Ok(report) => emit(&if args.json {
             json(&report)?
@@ -469,10 +473,10 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         }),
         Err(e) => Err(move_failure(e)),
     };
-    let kept = if work.is_ok() {
-        "the move's report is above"
-    } else {
-        "the move was not finished"
+    let kept = match (made, work.is_ok()) {
+        (true, true) => "the move's report is above",
+        (true, false) => "the move was made, but its report could not be written",
+        (false, _) => "the move was not finished",
     };
     ending.conclude(work, kept)
 }
@@ -519,7 +523,7 @@ pub(crate) fn learn(
 
 /// Saves what moves taught `map` (atomically) to `path`.
 pub(crate) fn save_learned(map: &FrequencyMap, path: &std::path::Path) -> Result<(), Failure> {
-    map.save(path).map_err(|e| {
+    map.save_read_back(path).map_err(|e| {
         Failure::Runtime(anyhow!(
             "cannot save what the move taught into {}: {e}",
             shown(&path.display().to_string())

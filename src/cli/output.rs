@@ -21,6 +21,12 @@ enum Writing {
     Replaced,
     /// Written in place as the command runs (a recording); missing directories are made.
     Streamed,
+    /// Replaced whole in a directory that is made first where missing (the data directory
+    /// a survey keeps its map in): the nearest existing directory must take it.
+    ReplacedMakingDirs,
+    /// Read, then replaced whole by what the command made of it (refine's map, a learning
+    /// map): a symbolic link is followed to the file it names, the one that was read.
+    ReadBack,
 }
 
 /// The inputs and outputs of one command, checked together by [`Files::check`].
@@ -57,6 +63,24 @@ impl Files {
         if let Some(p) = path {
             self.outputs
                 .push((flag.into(), p.to_owned(), Writing::Replaced));
+        }
+        self
+    }
+
+    /// A file the command writes whole at the end into a directory it makes where missing.
+    pub fn output_making_dirs(mut self, flag: &str, path: Option<&Path>) -> Self {
+        if let Some(p) = path {
+            self.outputs
+                .push((flag.into(), p.to_owned(), Writing::ReplacedMakingDirs));
+        }
+        self
+    }
+
+    /// A file the command reads and writes back whole (see [`Writing::ReadBack`]).
+    pub fn read_back(mut self, flag: &str, path: Option<&Path>) -> Self {
+        if let Some(p) = path {
+            self.outputs
+                .push((flag.into(), p.to_owned(), Writing::ReadBack));
         }
         self
     }
@@ -117,6 +141,11 @@ impl Files {
 
 /// Whether `path` can be written the way `writing` says: why not, or its identity.
 fn writable(path: &Path, writing: Writing) -> Result<Identity, String> {
+    if writing != Writing::ReadBack
+        && let Some(why) = quell::map::store::link_refusal(path)
+    {
+        return Err(why);
+    }
     match std::fs::metadata(path) {
         Ok(m) => {
             let kind = m.file_type();
@@ -136,7 +165,9 @@ fn writable(path: &Path, writing: Writing) -> Result<Identity, String> {
             let target = std::fs::canonicalize(path).map_err(|e| e.to_string())?;
             let dir = parent(&target);
             match writing {
-                Writing::Replaced => can_create_in(&dir)?,
+                Writing::Replaced | Writing::ReplacedMakingDirs | Writing::ReadBack => {
+                    can_create_in(&dir)?
+                }
                 Writing::Streamed => {
                     // Opening for writing without truncating changes nothing.
                     std::fs::OpenOptions::new()
@@ -157,9 +188,9 @@ fn writable(path: &Path, writing: Writing) -> Result<Identity, String> {
             }
             let dir = parent(path);
             let existing = match writing {
-                Writing::Replaced => dir.clone(),
+                Writing::Replaced | Writing::ReadBack => dir.clone(),
                 // The recorder makes the missing directories: the nearest existing one counts.
-                Writing::Streamed => dir
+                Writing::Streamed | Writing::ReplacedMakingDirs => dir
                     .ancestors()
                     .find(|a| a.as_os_str().is_empty() || a.exists())
                     .map_or_else(|| PathBuf::from("."), dir_or_here),
@@ -240,6 +271,21 @@ fn has_room(dir: &Path) -> Result<(), String> {
 
 pub(crate) use quell::map::store::replace;
 
+/// Writes back a map (refine's) the command read from `path` ([`Writing::ReadBack`]), naming
+/// the file and the OS cause on failure.
+pub(crate) fn write_map_back(
+    flag: &str,
+    path: &Path,
+    map: &quell::map::FrequencyMap,
+) -> Result<(), Failure> {
+    map.save_read_back(path).map_err(|e| {
+        Failure::Runtime(anyhow::Error::new(e).context(format!(
+            "{flag} {}: cannot write the map (the file was left as it was)",
+            shown(&path.display().to_string())
+        )))
+    })
+}
+
 /// Writes a map (or a report) to `path` for `flag`, naming the file and the OS cause on failure.
 pub(crate) fn write_map(
     flag: &str,
@@ -286,14 +332,31 @@ mod tests {
     }
 
     #[test]
+    fn an_output_that_is_a_link_is_refused_unless_read_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim.txt");
+        std::fs::write(&victim, "x").unwrap();
+        let link = dir.path().join("out.html");
+        std::os::unix::fs::symlink(&victim, &link).unwrap();
+        for files in [
+            Files::new().output("--out", Some(&link)),
+            Files::new().recording("--record", Some(&link)),
+        ] {
+            let e = check(files).unwrap_err();
+            assert!(e.contains("is a symbolic link to"), "{e}");
+        }
+        check(Files::new().read_back("--map", Some(&link))).unwrap();
+    }
+
+    #[test]
     fn the_same_file_under_another_name_is_refused() {
         let dir = tempfile::tempdir().unwrap();
         let map = dir.path().join("map.toml");
         std::fs::write(&map, "x").unwrap();
-        let link = dir.path().join("link.toml");
-        std::os::unix::fs::symlink(&map, &link).unwrap();
         let dotted = dir.path().join(".").join("map.toml");
-        for other in [&map, &link, &dotted] {
+        let hard = dir.path().join("hard.toml");
+        std::fs::hard_link(&map, &hard).unwrap();
+        for other in [&map, &hard, &dotted] {
             let e = check(
                 Files::new()
                     .input("--map", Some(&map))

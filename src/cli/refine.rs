@@ -11,7 +11,7 @@ use clap::Args;
 use serde::Serialize;
 
 use super::moves::{load_map, refuse_outside_limits};
-use super::output::{Files, write_map};
+use super::output::{Files, write_map, write_map_back};
 use super::session::Session;
 use super::terminal::shown;
 use super::{Failure, Pose, bad_input, emit, first_failure, json};
@@ -73,16 +73,22 @@ struct Report {
 
 pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
-    if args.trials < 3 {
-        return Err(bad_input(anyhow!("--trials must be at least 3")));
+    let most = quell::method::refine::MAX_TRIALS;
+    if !(3..=most).contains(&args.trials) {
+        return Err(bad_input(anyhow!(
+            "--trials must be within 3–{most} (each is a shaped move on the arm), got {}",
+            args.trials
+        )));
     }
     // The corrected map goes back into --map unless --out says where: that one input may be
     // the output (it is read whole first, and replaced only by a complete map).
     let out = args.out.clone().unwrap_or_else(|| args.map.clone());
-    Files::new()
-        .profile(profile_spec)
-        .output("--out", Some(&out))
-        .check()?;
+    let files = Files::new().profile(profile_spec);
+    match &args.out {
+        Some(out) => files.output("--out", Some(out)),
+        None => files.read_back("--map", Some(&args.map)),
+    }
+    .check()?;
     super::refuse_without_imu(&profile)?;
     let mut map = load_map(&args.map, &profile)?;
     let policy = Policy::from_profile(&profile.shaping).with_kind(args.shaper.map(Into::into));
@@ -130,7 +136,10 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
     };
     let c = refined.correction.clone();
     map.set_correction(refined.correction);
-    let written = write_map("--out", &out, &map);
+    let written = match &args.out {
+        Some(out) => write_map("--out", out, &map),
+        None => write_map_back("--map", &out, &map),
+    };
     let report = Report {
         from_deg,
         to_deg: args.to.0.clone(),

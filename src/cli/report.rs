@@ -54,6 +54,9 @@ pub fn run(
         .profile(profile_spec)
         .output("--out", Some(&args.out))
         .check()?;
+    if let Some(dir) = &args.svg {
+        check_svg_dir(dir)?;
+    }
     let recording = match &args.recording {
         Some(path) => Some((path, Recording::read(path).map_err(bad_input)?)),
         None => None,
@@ -144,13 +147,85 @@ fn read_experiment(path: &Path) -> Result<serde_json::Value, Failure> {
             )
         })
         .map_err(bad_input)?;
-    if !value.is_object() {
-        return Err(bad_input(anyhow!(
-            "{}: expected a JSON object (quell experiment --json's output)",
+    experiment_shape(&value).map_err(|why| {
+        bad_input(anyhow!(
+            "{}: {why}: not quell experiment --json's output",
             shown(&path.display().to_string())
-        )));
-    }
+        ))
+    })?;
     Ok(value)
+}
+
+/// Tables an experiment's JSON holds: `rows` (Table I), `moves` and `summary` (`--random`),
+/// `robustness` (the sweep).
+const EXPERIMENT_TABLES: [&str; 4] = ["rows", "moves", "summary", "robustness"];
+
+/// Whether `value` has the shape of `quell experiment --json`'s output: an object with its
+/// settling band and at least one of its tables, each an array of objects.
+fn experiment_shape(value: &serde_json::Value) -> Result<(), String> {
+    let Some(doc) = value.as_object() else {
+        return Err("expected a JSON object".into());
+    };
+    if !doc
+        .get("settle_band_mm")
+        .is_some_and(serde_json::Value::is_number)
+    {
+        return Err("no settle_band_mm number".into());
+    }
+    let mut tables = 0;
+    for key in EXPERIMENT_TABLES {
+        let Some(table) = doc.get(key) else { continue };
+        let rows = table
+            .as_array()
+            .ok_or_else(|| format!("{key} is not an array"))?;
+        if let Some(i) = rows.iter().position(|r| !r.is_object()) {
+            return Err(format!("{key}[{i}] is not an object"));
+        }
+        tables += 1;
+    }
+    if tables == 0 {
+        return Err(format!(
+            "none of its tables ({})",
+            EXPERIMENT_TABLES.join(", ")
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses an --svg that cannot be the directory the figures go into, before any work.
+fn check_svg_dir(dir: &Path) -> Result<(), Failure> {
+    let refuse = |why: String| {
+        bad_input(anyhow!(
+            "--svg {}: {why}; nothing was written",
+            shown(&dir.display().to_string())
+        ))
+    };
+    if let Some(why) = quell::map::store::link_refusal(dir) {
+        return Err(refuse(why));
+    }
+    match std::fs::metadata(dir) {
+        Ok(m) if m.is_dir() => Ok(()),
+        Ok(_) => Err(refuse(
+            "is a file: --svg names a directory, the figures are written into it".into(),
+        )),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            let existing = dir
+                .ancestors()
+                .skip(1)
+                .find(|a| a.as_os_str().is_empty() || a.exists())
+                .filter(|a| !a.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
+            if existing.is_dir() {
+                Ok(())
+            } else {
+                Err(refuse(format!(
+                    "{} is not a directory",
+                    shown(&existing.display().to_string())
+                )))
+            }
+        }
+        Err(e) => Err(refuse(format!("cannot check it: {e}"))),
+    }
 }
 
 fn write_figures(

@@ -4,7 +4,7 @@
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
 )]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::anyhow;
 use clap::Args;
@@ -235,15 +235,19 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
         (None, None) => None,
     };
     // The data directory is made only when there is a map to write (nothing for a refused
-    // command); until it exists there is nothing there to check.
-    let checked = out
-        .as_deref()
-        .filter(|p| args.out.is_some() || p.parent().is_some_and(Path::exists));
+    // command), but where it would be made is checked now: a survey whose map could not be
+    // kept is not run.
     let files = Files::new()
         .profile(profile_spec)
-        .input("--from-recording", args.from_recording.as_deref())
-        .output("--out", checked)
-        .recording("--record", record.as_deref());
+        .input("--from-recording", args.from_recording.as_deref());
+    let files = match &args.out {
+        Some(path) => files.output("--out", Some(path)),
+        None => files.output_making_dirs(
+            "the map's default file (give --out for another)",
+            out.as_deref(),
+        ),
+    }
+    .recording("--record", record.as_deref());
     let (surveyed, ending) = match &args.from_recording {
         Some(file) => {
             files.check()?;
@@ -327,16 +331,19 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
                     .filter(|_| written.is_ok())
                     .map(|p| p.display().to_string()),
             };
-            kept.push(format!(
-                "the finished nodes ({} of {}) are in the report above",
-                surveyed.nodes_done,
-                map.nodes().len()
-            ));
-            emit(&if args.json {
+            let emitted = emit(&if args.json {
                 json(&report)?
             } else {
                 render(&report)
-            })
+            });
+            if emitted.is_ok() {
+                kept.push(format!(
+                    "the finished nodes ({} of {}) are in the report above",
+                    surveyed.nodes_done,
+                    map.nodes().len()
+                ));
+            }
+            emitted
         }
         None => Ok(()),
     };

@@ -14,15 +14,48 @@ fn parent(path: &Path) -> PathBuf {
 }
 
 /// Replaces `path` with `contents` atomically: written to a temporary file beside it, synced,
-/// then renamed over it. A failure leaves the old file (or none) as it was. A symlink's target
-/// is replaced, and an existing file keeps its permissions.
+/// then renamed over it. A failure leaves the old file (or none) as it was, and an existing
+/// file keeps its permissions. A symbolic link is refused: an output is never written through
+/// a link to somewhere else (`ln -s victim out.html` would make quell overwrite the victim).
 pub fn replace(path: &Path, contents: &[u8]) -> std::io::Result<()> {
+    refuse_link(path)?;
+    replace_file(path, contents)
+}
+
+/// [`replace`] for a file the command read from `path` and writes back (a map that refine or
+/// learning corrects): a symbolic link is followed to the file it names, the one that was read.
+pub fn replace_read_back(path: &Path, contents: &[u8]) -> std::io::Result<()> {
     let target = match std::fs::symlink_metadata(path) {
         Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(path)?,
         _ => path.to_owned(),
     };
-    let dir = parent(&target);
-    let existing = std::fs::metadata(&target).ok().map(|m| m.permissions());
+    replace_file(&target, contents)
+}
+
+/// Why `path` may not be written as an output: it is a symbolic link (`None`: it is not).
+pub fn link_refusal(path: &Path) -> Option<String> {
+    let meta = std::fs::symlink_metadata(path).ok()?;
+    if !meta.file_type().is_symlink() {
+        return None;
+    }
+    let to = std::fs::read_link(path)
+        .map(|t| format!(" to {}", t.display()))
+        .unwrap_or_default();
+    Some(format!(
+        "it is a symbolic link{to}: quell writes no output through a link (name the file itself)"
+    ))
+}
+
+fn refuse_link(path: &Path) -> std::io::Result<()> {
+    match link_refusal(path) {
+        Some(why) => Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, why)),
+        None => Ok(()),
+    }
+}
+
+fn replace_file(target: &Path, contents: &[u8]) -> std::io::Result<()> {
+    let dir = parent(target);
+    let existing = std::fs::metadata(target).ok().map(|m| m.permissions());
     let mut temporary = tempfile::Builder::new()
         .prefix(".quell-")
         .suffix(".tmp")
@@ -34,7 +67,7 @@ pub fn replace(path: &Path, contents: &[u8]) -> std::io::Result<()> {
     }
     temporary.write_all(contents)?;
     temporary.as_file().sync_all()?;
-    temporary.persist(&target).map_err(|e| e.error)?;
+    temporary.persist(target).map_err(|e| e.error)?;
     // The rename itself reaches the disk with the directory.
     if let Ok(d) = std::fs::File::open(&dir) {
         let _ = d.sync_all();
@@ -78,13 +111,19 @@ pub fn profile_map_path(profile_name: &str) -> Option<PathBuf> {
 }
 
 impl super::FrequencyMap {
-    /// Writes the map to `path` atomically (see [`replace`]), making the data directory first
-    /// when `path` is in it.
+    /// Writes the map to `path` atomically (see [`replace`]: never through a symbolic link),
+    /// making the data directory first when `path` is in it.
     pub fn save(&self, path: &Path) -> std::io::Result<()> {
         if let Some(dir) = maps_dir().filter(|d| path.starts_with(d)) {
             std::fs::create_dir_all(dir)?;
         }
         replace(path, self.to_toml().as_bytes())
+    }
+
+    /// Writes the map back to the file it was read from at `path` ([`replace_read_back`]: a
+    /// symbolic link there is followed to that file).
+    pub fn save_read_back(&self, path: &Path) -> std::io::Result<()> {
+        replace_read_back(path, self.to_toml().as_bytes())
     }
 }
 
@@ -104,6 +143,23 @@ mod tests {
             let path = profile_map_path(name);
             assert_eq!(path, dir.as_ref().map(|d| d.join(file)), "{name}");
         }
+    }
+
+    #[test]
+    fn an_output_is_never_written_through_a_link() {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim.txt");
+        std::fs::write(&victim, b"precious").unwrap();
+        let link = dir.path().join("out.html");
+        std::os::unix::fs::symlink(&victim, &link).unwrap();
+        let e = replace(&link, b"page").unwrap_err();
+        assert!(e.to_string().contains("is a symbolic link to"), "{e}");
+        assert_eq!(std::fs::read(&victim).unwrap(), b"precious");
+        assert!(std::fs::symlink_metadata(&link).unwrap().is_symlink());
+        // A map read through a link and written back goes to the file it was read from.
+        replace_read_back(&link, b"map").unwrap();
+        assert_eq!(std::fs::read(&victim).unwrap(), b"map");
+        assert!(std::fs::symlink_metadata(&link).unwrap().is_symlink());
     }
 
     #[test]

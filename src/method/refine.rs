@@ -16,6 +16,11 @@ use crate::rig::{Rig, Sample};
 use crate::schedule::{ChainMode, Policy, chain_at, design_for};
 use crate::shaping::zeta_from_k0;
 
+/// Most trials a refinement makes: each is a shaped move and its residual window (about 5 s
+/// on the simulator, more on hardware), and a Nelder–Mead search over two or three factors
+/// settles in a few dozen; 500 is well over an hour on the arm.
+pub const MAX_TRIALS: usize = 500;
+
 /// What refinement needs to know about the moves.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RefineSetup {
