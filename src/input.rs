@@ -28,6 +28,11 @@ pub(crate) const MAP_MAX_BYTES: u64 = 16 << 20;
 /// Reads `path` as UTF-8 text of at most `limit` bytes. Works on pipes and devices too
 /// (`/dev/stdin`): it never reads more than `limit + 1` bytes. A NUL byte means a binary file.
 pub fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
+    // A FIFO or a device would block the open or never end: only regular files are read.
+    let kind = std::fs::metadata(path)?.file_type();
+    if !kind.is_file() {
+        return Err(invalid(format!("not a regular file ({})", file_kind(kind))));
+    }
     let file = std::fs::File::open(path)?;
     let mut bytes = Vec::new();
     file.take(limit + 1).read_to_end(&mut bytes)?;
@@ -53,6 +58,22 @@ pub fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
              saved as Latin-1?)"
         ))
     })
+}
+
+/// What a file that is not a regular one is, for errors.
+fn file_kind(kind: std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    if kind.is_dir() {
+        "a directory"
+    } else if kind.is_fifo() {
+        "a FIFO"
+    } else if kind.is_char_device() || kind.is_block_device() {
+        "a device"
+    } else if kind.is_socket() {
+        "a socket"
+    } else {
+        "not a file"
+    }
 }
 
 /// Whether `c` must not reach a terminal raw: C0 and C1 controls, DEL, and the bidirectional
@@ -104,9 +125,22 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_endless_device_is_refused_after_the_limit() {
+    fn a_device_a_fifo_or_a_directory_is_refused_before_it_is_opened() {
         let e = read_text(Path::new("/dev/zero"), 1024).unwrap_err();
-        assert!(e.to_string().contains("larger than 1 KiB"), "{e}");
+        assert!(
+            e.to_string().contains("not a regular file (a device)"),
+            "{e}"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let e = read_text(dir.path(), 1024).unwrap_err();
+        assert!(e.to_string().contains("(a directory)"), "{e}");
+        let fifo = dir.path().join("fifo");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if made.is_ok_and(|s| s.success()) {
+            // Opened, it would wait for a writer for ever.
+            let e = read_text(&fifo, 1024).unwrap_err();
+            assert!(e.to_string().contains("(a FIFO)"), "{e}");
+        }
     }
 
     #[test]

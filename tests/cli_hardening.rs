@@ -214,6 +214,36 @@ fn an_unwritable_default_map_place_is_refused_before_the_survey_runs() {
 }
 
 #[test]
+fn a_fifo_profile_is_named_not_waited_on_and_huge_angles_are_told() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("rig.toml");
+    let made = StdCommand::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    // Opening a FIFO for reading waits for a writer: it must be refused before that.
+    let out = quell(dir.path())
+        .timeout(Duration::from_secs(10))
+        .args(["--profile", "rig.toml", "move", "--to", "1,1"])
+        .assert();
+    let stderr = stderr_of(&out);
+    assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("rig.toml") && stderr.contains("not a regular file (a FIFO)"),
+        "{stderr}"
+    );
+    // 309 digits: a number, beyond any angle; said so, and not echoed in full.
+    let huge = "9".repeat(309);
+    let out = quell(dir.path())
+        .args(["move", "--to", &format!("{huge},0")])
+        .assert();
+    let stderr = stderr_of(&out);
+    assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("(309 characters)' is too large to be an angle in degrees"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn a_full_stdout_is_told_and_the_map_is_kept() {
     let dir = tempfile::tempdir().unwrap();
     let full = || {

@@ -517,3 +517,51 @@ fn a_raw_step_on_the_coupled_simulator_shows_the_sim_arms_modes() {
     );
     assert!(took < 15.0, "the move took {took:.1} s");
 }
+
+#[test]
+fn the_imu_port_can_be_given_on_the_command_line() {
+    let _serial = lock();
+    let emu = Emulator::coupled(&[]);
+    let imu = emu.path("imu").to_string_lossy().into_owned();
+    // The profile's bridge is elsewhere (another machine's port): --imu-port names this one.
+    let profile = emu.bench_sim(|t| t.replace(&format!("{imu:?}"), "\"/nonexistent/imu\""));
+    let profile = profile.to_string_lossy().into_owned();
+    let out = emu
+        .quell(&profile, &["move", "--to", "10,10", "--window", "1"])
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(stderr.contains("/nonexistent/imu"), "{stderr}");
+    let out = emu
+        .quell(
+            &profile,
+            &[
+                "--imu-port",
+                &imu,
+                "move",
+                "--to",
+                "10,10",
+                "--window",
+                "1",
+                "--json",
+            ],
+        )
+        .assert()
+        .success();
+    let report: Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    assert!(
+        report["imu"]["received"].as_u64().unwrap() > 100,
+        "{report}"
+    );
+    // On a rig without a serial bridge it is refused, naming the profile.
+    let out = Command::new(QUELL)
+        .args(["--imu-port", &imu, "move", "--to", "10,10"])
+        .timeout(Duration::from_secs(30))
+        .assert()
+        .code(2);
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(
+        stderr.contains("--imu-port") && stderr.contains("'sim'"),
+        "{stderr}"
+    );
+}

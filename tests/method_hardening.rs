@@ -255,7 +255,7 @@ fn a_map_extrapolated_below_zero_hertz_is_an_error_not_a_step() {
 fn endless_devices_are_refused_at_once() {
     refused(
         &["move", "--to", "45,45", "--map", "/dev/zero"],
-        &["/dev/zero", "larger than 16 MiB"],
+        &["/dev/zero", "not a regular file (a device)"],
     );
     refused(&["analyze", "/dev/zero"], &["/dev/zero:1: a NUL byte"]);
 }

@@ -163,7 +163,7 @@ fn a_device_a_binary_file_or_a_huge_file_is_refused_at_once() {
     std::fs::write(&nul, vec![0u8; 4 << 20]).unwrap();
     let nul = nul.display().to_string();
     for (path, message) in [
-        ("/dev/zero", "larger than 1 MiB (is it the right file?)"),
+        ("/dev/zero", "not a regular file (a device)"),
         (nul.as_str(), "larger than 1 MiB (is it the right file?)"),
     ] {
         let out = quell(&["--profile", path, "move", "--to", "10,10"]);
@@ -312,6 +312,6 @@ fn every_bad_theme_is_refused_before_the_workbench_starts() {
     let out = in_a_terminal("--theme /dev/zero");
     if let Some(out) = out {
         assert_eq!(out.status.code(), Some(2));
-        assert!(String::from_utf8_lossy(&out.stdout).contains("larger than 1 MiB"));
+        assert!(String::from_utf8_lossy(&out.stdout).contains("not a regular file (a device)"));
     }
 }

@@ -43,6 +43,9 @@ pub struct Cli {
     /// Serial port of the servo bus, instead of the profile's `[rig] port`.
     #[arg(long, global = true, value_name = "PATH")]
     port: Option<String>,
+    /// Serial port of the IMU bridge, instead of the profile's `[imu] port`.
+    #[arg(long, global = true, value_name = "PATH")]
+    imu_port: Option<String>,
     /// Hardware: drive a joint that stands outside its limits slowly back inside at start-up
     /// (without it, quell refuses and leaves torque off).
     #[arg(long, global = true)]
@@ -91,6 +94,9 @@ enum Command {
 
 /// `--port`, set once at start: every command that opens a rig reads it.
 static PORT_OVERRIDE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// `--imu-port`, set once at start, read where the rig is opened.
+static IMU_PORT_OVERRIDE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
 
 /// `--recover`, set once at start: how the hardware rig treats a joint outside its limits.
 static RECOVER: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
@@ -213,6 +219,9 @@ Add --json to any command for a machine-readable report; quell help <command> fo
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     notes::install();
+    if let Some(port) = &cli.imu_port {
+        let _ = IMU_PORT_OVERRIDE.set(port.clone());
+    }
     if let Some(port) = &cli.port {
         let _ = PORT_OVERRIDE.set(port.clone());
     }
@@ -265,6 +274,25 @@ pub(crate) fn open_rig_paced(
     pace: quell::rig::Pace,
 ) -> Result<Box<dyn quell::rig::Rig + Send>, Failure> {
     use quell::rig::dynamixel::servos::OutsideLimits;
+    let with_imu_port;
+    let profile = match IMU_PORT_OVERRIDE.get() {
+        None => profile,
+        Some(port) => {
+            if profile.rig.kind != quell::profile::RigKind::Dynamixel
+                || profile.imu.kind != quell::profile::ImuKind::Serial
+            {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--imu-port names a serial IMU bridge, and profile '{}' has none (its \
+                     [imu] kind is not \"serial\" on a dynamixel rig)",
+                    profile.name,
+                )));
+            }
+            let mut changed = profile.clone();
+            changed.imu.port = Some(port.clone());
+            with_imu_port = changed;
+            &with_imu_port
+        }
+    };
     let options = quell::rig::open::Options {
         pace,
         port: PORT_OVERRIDE.get().map(String::as_str),
@@ -381,15 +409,31 @@ impl std::str::FromStr for Pose {
     }
 }
 
+/// A value from the command line as an error shows it: at most 40 characters, the length
+/// told when it is cut.
+fn cut_value(v: &str) -> String {
+    let n = v.chars().count();
+    if n <= 40 {
+        v.to_string()
+    } else {
+        let head: String = v.chars().take(24).collect();
+        format!("{head}… ({n} characters)")
+    }
+}
+
 /// A comma-separated list of angles in degrees.
 pub(crate) fn parse_angles(s: &str) -> Result<Vec<f64>, String> {
     s.split(',')
         .map(|v| {
-            v.trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| format!("'{v}' is not an angle in degrees"))
+            match v.trim().parse::<f64>() {
+                Ok(x) if x.is_finite() => Ok(x),
+                // 1e309, or 309 digits: a number, but beyond any angle.
+                Ok(x) if x.is_infinite() => Err(format!(
+                    "'{}' is too large to be an angle in degrees",
+                    cut_value(v.trim())
+                )),
+                _ => Err(format!("'{}' is not an angle in degrees", cut_value(v))),
+            }
         })
         .collect()
 }

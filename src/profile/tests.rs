@@ -520,7 +520,7 @@ fn a_device_or_binary_file_is_refused_at_once() {
     let e = Profile::load(std::path::Path::new("/dev/zero")).unwrap_err();
     assert_eq!(
         format!("{:#}", anyhow::Error::from(e)),
-        "cannot read profile /dev/zero: larger than 1 MiB (is it the right file?)"
+        "cannot read profile /dev/zero: not a regular file (a device)"
     );
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("nul.toml");

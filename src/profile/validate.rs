@@ -11,6 +11,9 @@ use super::{ImuKind, Profile, RigKind, Sim};
 use crate::analysis::synth::G;
 use crate::tomlfile::quote;
 
+/// The fewest frequency bins of the residual window an analysis band may span.
+const MIN_BAND_BINS: f64 = 4.0;
+
 /// (table, key, message): the table as written in the file, `[[joints]]` entries as `joints.N`.
 pub(super) type Invalid = (String, String, String);
 
@@ -411,6 +414,23 @@ impl Profile {
             "mm",
             "the band the tip settles in",
         )?;
+        // A band narrower than a few of the window's frequency bins holds no peak to find:
+        // every move would read "no mode found" and every survey node "missing".
+        let bins = MIN_BAND_BINS / self.analysis.window_s;
+        if hi - lo < bins {
+            return fail(
+                "analysis",
+                "band_hz",
+                format!(
+                    "the band [{}, {}] Hz is narrower than {} Hz, {MIN_BAND_BINS} bins of the {} s \
+                     residual window (1 / window_s apart): no peak could be found in it",
+                    num(lo),
+                    num(hi),
+                    num(bins),
+                    num(self.analysis.window_s)
+                ),
+            );
+        }
         for v in self.analysis.link_lengths_m.into_iter().flatten() {
             within(
                 "analysis",
