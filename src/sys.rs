@@ -310,3 +310,15 @@ pub fn cpu_time_s() -> io::Result<f64> {
     let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     Ok(s(usage.ru_utime) + s(usage.ru_stime))
 }
+
+/// The most memory this process has held resident so far (its high-water mark), bytes.
+pub fn peak_rss_bytes() -> io::Result<u64> {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: getrusage fills the whole rusage it is given on success; it is read only then.
+    let usage = unsafe {
+        check(libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()))?;
+        usage.assume_init()
+    };
+    // ru_maxrss is in KiB on Linux.
+    Ok((usage.ru_maxrss.max(0) as u64).saturating_mul(1024))
+}

@@ -99,6 +99,14 @@ impl Drop for Tmpfs {
 }
 
 /// Exit 2, `error: FLAG PATH: …` naming why, and no sign that anything ran.
+/// Exit 2 with `why` in the error, nothing run.
+fn refused_with(out: &assert_cmd::assert::Assert, why: &str) {
+    let stderr = stderr_of(out);
+    assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains(why), "expected '{why}' in: {stderr}");
+    assert!(!stderr.contains("move: settling"), "it ran: {stderr}");
+}
+
 fn refused(out: &assert_cmd::assert::Assert, needles: &[&str]) {
     let stderr = stderr_of(out);
     assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
@@ -241,6 +249,50 @@ fn a_fifo_profile_is_named_not_waited_on_and_huge_angles_are_told() {
         stderr.contains("(309 characters)' is too large to be an angle in degrees"),
         "{stderr}"
     );
+}
+
+#[test]
+fn the_slowest_limits_move_slowly_and_slower_ones_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for (v, why) in [
+        ("1e-300", "--vmax must be within 0.1–3600 °/s, got 1e-300"),
+        ("1e-5", "--vmax must be within 0.1–3600 °/s, got 1e-5"),
+    ] {
+        let out = quell(d)
+            .args(["move", "--to", "10,10", "--vmax", v, "--amax", v])
+            .assert();
+        refused_with(&out, why);
+    }
+    // Accepted limits whose move would outlast a goal stream: refused, not streamed.
+    let out = quell(d)
+        .args(["move", "--to", "90,90", "--vmax", "0.1", "--amax", "0.1"])
+        .assert();
+    refused_with(&out, "the command would last 901 s: at most 600 s");
+    // The longest stream at 2 kHz (1.17 M goals, 587 s) stays far below 256 MiB.
+    let fast = std::fs::read_to_string("profiles/sim.toml")
+        .unwrap()
+        .replacen("rate_hz = 200 ", "rate_hz = 2000 ", 1);
+    std::fs::write(d.join("fast.toml"), fast).unwrap();
+    let out = quell(d)
+        .args([
+            "--profile",
+            "fast.toml",
+            "move",
+            "--to",
+            "88,0",
+            "--vmax",
+            "0.15",
+        ])
+        .args(["--amax", "1", "--window", "1", "--json"])
+        .assert()
+        .success();
+    let report = stdout_json(&out);
+    let lasts = report["motion"]["duration_s"].as_f64().unwrap();
+    assert!((580.0..600.0).contains(&lasts), "{report}");
+    let peak = report["peak_rss_mib"].as_f64().unwrap();
+    assert!(peak < 256.0, "{peak} MiB");
+    println!("a {lasts:.0} s move streamed at 2 kHz: peak {peak} MiB");
 }
 
 #[test]

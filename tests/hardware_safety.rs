@@ -492,3 +492,52 @@ fn two_or_three_sigterms_during_a_hardware_survey_keep_its_nodes_and_hold_the_ar
         assert!(tail.windows(2).all(|w| w[0] == w[1]), "{tail:?}");
     }
 }
+
+#[test]
+fn the_slowest_limits_move_slowly_on_the_hardware_path_and_slower_ones_are_refused() {
+    let _serial = lock();
+    let emu = Emulator::coupled(&[]);
+    let profile = emu.bench_sim(hardware_support::patient);
+    let profile = profile.to_string_lossy().into_owned();
+    // 1e-300 °/s ran as a full-speed step (one Sync Write 90° away): refused before the bus.
+    for v in ["1e-300", "1e-5", "0.099"] {
+        let out = emu
+            .quell(
+                &profile,
+                &["move", "--to", "80,80", "--vmax", v, "--amax", v],
+            )
+            .assert()
+            .code(2);
+        let stderr = stderr_of(&out);
+        assert!(
+            stderr.contains("--vmax must be within 0.1–3600 °/s"),
+            "{v}: {stderr}"
+        );
+    }
+    assert!(goal_stream(&emu).is_empty(), "nothing was streamed");
+    // The slowest accepted: 1° at 0.1 °/s, about 11 s; every tick's goal is within a count
+    // (0.088°) of the one before.
+    let out = emu
+        .quell(
+            &profile,
+            &[
+                "move", "--from", "10,10", "--to", "11,10", "--vmax", "0.1", "--amax", "0.1",
+                "--window", "1", "--json",
+            ],
+        )
+        .timeout(Duration::from_secs(120))
+        .assert()
+        .success();
+    let report: Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let took = report["command_end_s"].as_f64().unwrap();
+    assert!((10.0..13.0).contains(&took), "{report}");
+    let raw_10 = 2048 + 10 * 4096 / 360;
+    let slow: Vec<i64> = goal_stream(&emu)
+        .iter()
+        .map(|g| g.1)
+        .filter(|&raw| raw > raw_10)
+        .collect();
+    assert!(slow.len() > 1000, "{} goals past 10°", slow.len());
+    let biggest = slow.windows(2).map(|w| (w[1] - w[0]).abs()).max().unwrap();
+    assert!(biggest <= 1, "a goal jumped {biggest} counts");
+}

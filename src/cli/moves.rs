@@ -149,6 +149,9 @@ struct Report {
     /// With --learn.
     #[serde(skip_serializing_if = "Option::is_none")]
     learning: Option<LearnReport>,
+    /// The process's peak resident memory, MiB (the move's samples and goals held whole).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    peak_rss_mib: Option<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -460,6 +463,9 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             // Hardware runs in real time: its speed says nothing.
             sim_speed_x: rig.control_stats().is_none().then_some(speed),
             learning,
+            peak_rss_mib: quell::sys::peak_rss_bytes()
+                .ok()
+                .map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
         },
     );
     let ending = rig.end();
