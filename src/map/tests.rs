@@ -179,6 +179,14 @@ fn a_map_survives_a_round_trip_exactly() {
     let path = dir.path().join("map.toml");
     map.save(&path).unwrap();
     assert_eq!(FrequencyMap::load(&path).unwrap(), map);
+    // The workbench's autosave and a survey's map go through `save`: never through a link.
+    let victim = dir.path().join("victim.txt");
+    std::fs::write(&victim, "precious").unwrap();
+    let link = dir.path().join("linked.toml");
+    std::os::unix::fs::symlink(&victim, &link).unwrap();
+    let e = map.save(&link).unwrap_err();
+    assert!(e.to_string().contains("symbolic link"), "{e}");
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");
 }
 
 #[test]

@@ -322,7 +322,7 @@ impl Stream {
 /// How many ticks of `dt` a command of `duration_s` streams, refused past [`MAX_STREAM_S`] or
 /// [`MAX_STREAM_TICKS`] (a profile so slow it would never end, or one whose time overflows).
 pub fn stream_ticks(duration_s: f64, dt: f64) -> Result<usize, MoveError> {
-    if !(duration_s.is_finite() && duration_s >= 0.0 && duration_s <= MAX_STREAM_S) {
+    if !(0.0..=MAX_STREAM_S).contains(&duration_s) {
         return Err(MoveError::BadSpec(format!(
             "the command would last {} s: at most {MAX_STREAM_S} s (raise the speed limits)",
             crate::shaping::show(duration_s)

@@ -283,7 +283,8 @@ impl Trajectory {
     /// that makes it longer than [`MAX_DURATION_S`].
     pub fn scaled(&self, factor: f64) -> Result<Self, TrajectoryError> {
         let duration_s = self.duration_s() * factor;
-        if !(duration_s <= MAX_DURATION_S) {
+        // NaN (a NaN factor) is refused too.
+        if !(0.0..=MAX_DURATION_S).contains(&duration_s) {
             return Err(TrajectoryError::TooLong { duration_s });
         }
         Ok(Self {
