@@ -2,7 +2,11 @@
 //! `trajectory`, `home`, `stop`, `status`, `shaping`, with an optional `id` (a string or a
 //! number) echoed in every event about it; unknown fields are refused, naming them.
 
+use std::borrow::Cow;
+use std::cell::RefCell;
+
 use serde::Deserialize;
+use serde::de::{DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
 use serde_json::{Map, Value, json};
 
 use quell::schedule::Schedule;
@@ -55,8 +59,9 @@ pub enum OnOff {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Wire {
-    #[serde(default)]
-    id: Option<Value>,
+    /// Read by [`id_of`] from the object itself; here so that it is no unknown field.
+    #[serde(default, rename = "id")]
+    _id: Option<serde::de::IgnoredAny>,
     #[serde(rename = "move")]
     motion: Option<MoveRequest>,
     trajectory: Option<TrajectoryRequest>,
@@ -103,11 +108,38 @@ pub struct Refusal {
 /// Longest request line, bytes (a trajectory of 100 000 points fits).
 pub const MAX_LINE: usize = 16 << 20;
 
+/// Longest string id, bytes: it is echoed in every event about its request.
+pub const MAX_ID: usize = 256;
+
+/// Longest `message` of an `error` event, bytes (a refusal that quotes what it was sent quotes
+/// this much of it at most).
+pub const MAX_MESSAGE: usize = 1024;
+
+/// Every `error` code there is (README's table and schema list the same).
+#[cfg(test)]
+pub const CODES: &[&str] = &[
+    "bad_json",
+    "bad_request",
+    "limits",
+    "busy",
+    "no_map",
+    "shaping",
+    "stopped",
+    "cancelled",
+    "fault",
+    "save",
+    "slow_client",
+];
+
+/// The byte order mark some editors and Windows tools put before a line; a line may start with
+/// one (it is left out).
+const BOM: char = '\u{feff}';
+
 /// Parses one request line.
 pub fn parse(line: &str) -> Result<(Option<Value>, Ask), Refusal> {
     let refuse = |id: Option<Value>, code, message: String| Refusal { id, code, message };
-    let value: Value = serde_json::from_str(line)
-        .map_err(|e| refuse(None, "bad_json", format!("not JSON: {e}")))?;
+    let line = line.strip_prefix(BOM).unwrap_or(line);
+    let value = strict(line)?;
     let Value::Object(object) = &value else {
         return Err(refuse(
             None,
@@ -115,14 +147,7 @@ pub fn parse(line: &str) -> Result<(Option<Value>, Ask), Refusal> {
             "a request is a JSON object, such as {\"move\": {\"to_deg\": [45, 45]}}".into(),
         ));
     };
-    let id = object.get("id").cloned();
-    if let Some(bad) = id.as_ref().filter(|v| !(v.is_string() || v.is_number())) {
-        return Err(refuse(
-            None,
-            "bad_request",
-            format!("an id is a string or a number, not {bad}"),
-        ));
-    }
+    let id = id_of(object)?;
     let wire: Wire = serde_json::from_value(value)
         .map_err(|e| refuse(id.clone(), "bad_request", e.to_string()))?;
     let mut asks = Vec::new();
@@ -153,7 +178,7 @@ pub fn parse(line: &str) -> Result<(Option<Value>, Ask), Refusal> {
         asks.push(Ask::Shaping(s == OnOff::On));
     }
     match asks.len() {
-        1 => Ok((wire.id, asks.remove(0))),
+        1 => Ok((id, asks.remove(0))),
         0 => Err(refuse(
             id,
             "bad_request",
@@ -170,6 +195,233 @@ pub fn parse(line: &str) -> Result<(Option<Value>, Ask), Refusal> {
     }
 }
 
+/// A request's id, checked: a string of at most [`MAX_ID`] bytes, or a number. A refusal of
+/// the id carries none (a long one is not echoed).
+fn id_of(object: &Map<String, Value>) -> Result<Option<Value>, Refusal> {
+    let refuse = |message: String| Refusal {
+        id: None,
+        code: "bad_request",
+        message,
+    };
+    match object.get("id") {
+        None => Ok(None),
+        Some(Value::String(s)) if s.len() > MAX_ID => Err(refuse(format!(
+            "an id is at most {MAX_ID} bytes, this one is {}",
+            s.len()
+        ))),
+        Some(id @ (Value::String(_) | Value::Number(_))) => Ok(Some(id.clone())),
+        Some(bad) => Err(refuse(format!(
+            "an id is a string or a number, not {}",
+            kind_of(bad)
+        ))),
+    }
+}
+
+/// What a JSON value is, in a word.
+fn kind_of(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+/// A key given twice, and the path to its object (innermost last once reversed).
+#[derive(Debug, Default)]
+struct Duplicate {
+    key: String,
+    /// The keys and indices leading to the object, innermost first.
+    path: Vec<String>,
+}
+
+impl Duplicate {
+    /// `move.to_deg`, `trajectory.points[2].t_s`.
+    fn shown(&self) -> String {
+        let mut out = String::new();
+        for step in self.path.iter().rev().chain(std::iter::once(&self.key)) {
+            if !(out.is_empty() || step.starts_with('[')) {
+                out.push('.');
+            }
+            out.push_str(&shorten(step, 64));
+        }
+        out
+    }
+}
+
+/// A line as JSON, every object's keys checked to be distinct (serde_json would keep the last
+/// of two, silently: `{"to_deg": [10, 10], "to_deg": [90, 90]}` went to 90°).
+fn strict(line: &str) -> Result<Value, Refusal> {
+    let duplicate = RefCell::new(None);
+    let mut de = serde_json::Deserializer::from_str(line);
+    let parsed = Strict {
+        duplicate: &duplicate,
+    }
+    .deserialize(&mut de)
+    .and_then(|v| de.end().map(|()| v));
+    let e = match parsed {
+        Ok(v) => return Ok(v),
+        Err(e) => e,
+    };
+    if let Some(d) = duplicate.into_inner() {
+        // The id, where it is not the key given twice (serde_json's own reading keeps the
+        // last of two).
+        let id = if d.path.is_empty() && d.key == "id" {
+            None
+        } else {
+            serde_json::from_str::<Value>(line)
+                .ok()
+                .and_then(|v| v.as_object().and_then(|o| id_of(o).ok().flatten()))
+        };
+        return Err(Refusal {
+            id,
+            code: "bad_request",
+            message: format!(
+                "duplicate key `{}` (column {}): a key is given once",
+                d.shown(),
+                e.column()
+            ),
+        });
+    }
+    if e.to_string().starts_with("number out of range") {
+        return Err(Refusal {
+            id: None,
+            code: "bad_request",
+            message: format!(
+                "a number is out of range at column {}: a request's numbers are finite, within \
+                 ±1.8e308",
+                e.column()
+            ),
+        });
+    }
+    Err(Refusal {
+        id: None,
+        code: "bad_json",
+        message: format!("not JSON: {e}"),
+    })
+}
+
+/// `s`, cut to at most `max` bytes (at a character's boundary) with "…" where it was cut.
+fn shorten(s: &str, max: usize) -> Cow<'_, str> {
+    if s.len() <= max {
+        return Cow::Borrowed(s);
+    }
+    let end = (0..=max)
+        .rev()
+        .find(|&i| s.is_char_boundary(i))
+        .unwrap_or(0);
+    Cow::Owned(format!("{}…", s.get(..end).unwrap_or_default()))
+}
+
+/// serde_json's own reading of a value, but a key given twice in an object is an error (kept
+/// in `duplicate`, with the path to its object).
+#[derive(Clone, Copy)]
+struct Strict<'a> {
+    duplicate: &'a RefCell<Option<Duplicate>>,
+}
+
+impl Strict<'_> {
+    /// On the way out of a nested value's error: where it lay, for a duplicate key's path.
+    fn through(&self, step: impl FnOnce() -> String) {
+        if let Some(d) = self.duplicate.borrow_mut().as_mut() {
+            d.path.push(step());
+        }
+    }
+}
+
+impl<'de> DeserializeSeed<'de> for Strict<'_> {
+    type Value = Value;
+
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<Value, D::Error> {
+        deserializer.deserialize_any(self)
+    }
+}
+
+impl<'de> Visitor<'de> for Strict<'_> {
+    type Value = Value;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+
+    fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
+        Ok(Value::Bool(v))
+    }
+
+    fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
+        Ok(Value::Number(v.into()))
+    }
+
+    fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
+        Ok(Value::Number(v.into()))
+    }
+
+    fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
+        Ok(serde_json::Number::from_f64(v).map_or(Value::Null, Value::Number))
+    }
+
+    fn visit_str<E>(self, v: &str) -> Result<Value, E> {
+        Ok(Value::String(v.to_owned()))
+    }
+
+    fn visit_string<E>(self, v: String) -> Result<Value, E> {
+        Ok(Value::String(v))
+    }
+
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+
+    fn visit_none<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+
+    fn visit_some<D: Deserializer<'de>>(self, deserializer: D) -> Result<Value, D::Error> {
+        self.deserialize(deserializer)
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+        let mut out = Vec::new();
+        loop {
+            match seq.next_element_seed(self) {
+                Ok(Some(v)) => out.push(v),
+                Ok(None) => return Ok(Value::Array(out)),
+                Err(e) => {
+                    let i = out.len();
+                    self.through(|| format!("[{i}]"));
+                    return Err(e);
+                }
+            }
+        }
+    }
+
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Value, A::Error> {
+        let mut out = Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            if out.contains_key(&key) {
+                let shown = format!("duplicate key `{}`", shorten(&key, 64));
+                *self.duplicate.borrow_mut() = Some(Duplicate {
+                    key,
+                    path: Vec::new(),
+                });
+                return Err(serde::de::Error::custom(shown));
+            }
+            match map.next_value_seed(self) {
+                Ok(v) => {
+                    out.insert(key, v);
+                }
+                Err(e) => {
+                    self.through(|| key);
+                    return Err(e);
+                }
+            }
+        }
+        Ok(Value::Object(out))
+    }
+}
+
 /// An event line: `{"event": name, "id": id, …fields}` (no id where there is none).
 pub fn event(name: &str, id: Option<&Value>, fields: Value) -> String {
     let mut out = Map::new();
@@ -183,14 +435,20 @@ pub fn event(name: &str, id: Option<&Value>, fields: Value) -> String {
     Value::Object(out).to_string()
 }
 
-/// An `error` event.
+/// An `error` event; its message is cut to [`MAX_MESSAGE`] bytes.
 pub fn error(id: Option<&Value>, code: &str, message: &str) -> String {
-    event("error", id, json!({"code": code, "message": message}))
+    event(
+        "error",
+        id,
+        json!({"code": code, "message": shorten(message, MAX_MESSAGE)}),
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::TestCaseError;
 
     #[test]
     fn requests_parse_with_their_ids() {
@@ -258,5 +516,267 @@ mod tests {
             error(None, "bad_json", "x"),
             r#"{"event":"error","code":"bad_json","message":"x"}"#
         );
+    }
+
+    #[test]
+    fn a_key_given_twice_is_refused_at_any_depth_naming_it() {
+        for (line, key, id) in [
+            (
+                r#"{"id": "m", "move": {"to_deg": [10, 10], "to_deg": [90, 90]}}"#,
+                "move.to_deg",
+                json!("m"),
+            ),
+            (
+                r#"{"id": 3, "move": {"to_deg": [10, 10]}, "move": {"to_deg": [90, 90]}}"#,
+                "move",
+                json!(3),
+            ),
+            (
+                r#"{"id": "a", "id": "b", "status": true}"#,
+                "id",
+                Value::Null,
+            ),
+            (
+                r#"{"id": "t", "trajectory": {"points": [{"t_s": 1, "pos_deg": [1, 2]}, {"t_s": 2, "t_s": 3, "pos_deg": [1, 2]}]}}"#,
+                "trajectory.points[1].t_s",
+                json!("t"),
+            ),
+            (r#"{"stop": true, "stop": true}"#, "stop", Value::Null),
+        ] {
+            // serde_json alone takes each, the last of the two winning.
+            assert!(serde_json::from_str::<Value>(line).is_ok(), "{line}");
+            let e = parse(line).unwrap_err();
+            assert_eq!(e.code, "bad_request", "{line}");
+            assert_eq!(e.id.unwrap_or(Value::Null), id, "{line}");
+            assert!(
+                e.message.contains(&format!("duplicate key `{key}`")),
+                "{line}: {}",
+                e.message
+            );
+        }
+        // Equal keys in different objects are no duplicates.
+        let (_, ask) = parse(
+            r#"{"trajectory": {"points": [{"t_s": 1, "pos_deg": [1, 2]}, {"t_s": 2, "pos_deg": [3, 4]}]}}"#,
+        )
+        .unwrap();
+        assert!(matches!(ask, Ask::Trajectory(t) if t.points.len() == 2));
+    }
+
+    #[test]
+    fn a_string_id_is_at_most_256_bytes_and_its_refusal_does_not_echo_it() {
+        let at = |n: usize| format!(r#"{{"id": "{}", "status": true}}"#, "i".repeat(n));
+        let (id, _) = parse(&at(MAX_ID)).unwrap();
+        assert_eq!(id, Some(json!("i".repeat(MAX_ID))));
+        for n in [MAX_ID + 1, 16 << 20] {
+            let e = parse(&at(n)).unwrap_err();
+            assert_eq!((e.code, &e.id), ("bad_request", &None), "{n}");
+            assert!(e.message.contains("at most 256 bytes"), "{}", e.message);
+            let line = error(e.id.as_ref(), e.code, &e.message);
+            assert!(line.len() < 200, "{line}");
+        }
+        // Nor is an id of the wrong kind echoed.
+        let huge = format!(r#"{{"id": [{}1], "stop": true}}"#, "1,".repeat(1 << 20));
+        let e = parse(&huge).unwrap_err();
+        assert!(e.message.contains("not an array"), "{}", e.message);
+        assert!(e.message.len() < 100);
+    }
+
+    #[test]
+    fn an_out_of_range_number_is_a_clear_bad_request() {
+        let digits = "9".repeat(309);
+        for line in [
+            r#"{"id": "r", "move": {"to_deg": [1e309, 0]}}"#.to_string(),
+            r#"{"move": {"to_deg": [-1e400, 0]}}"#.to_string(),
+            format!(r#"{{"move": {{"to_deg": [{digits}, 0]}}}}"#),
+        ] {
+            let e = parse(&line).unwrap_err();
+            assert_eq!(e.code, "bad_request", "{line}: {}", e.message);
+            assert!(
+                e.message.contains("out of range") && e.message.contains("1.8e308"),
+                "{}",
+                e.message
+            );
+        }
+        // 308 digits are a number (a target far outside the joints: the service says so).
+        let (_, ask) = parse(&format!(
+            r#"{{"move": {{"to_deg": [{}, 0]}}}}"#,
+            "9".repeat(308)
+        ))
+        .unwrap();
+        assert!(matches!(ask, Ask::Move(m) if m.to_deg[0] > 9e307));
+    }
+
+    #[test]
+    fn a_byte_order_mark_before_a_line_is_left_out() {
+        assert_eq!(
+            parse("\u{feff}{\"id\": 1, \"stop\": true}").unwrap(),
+            (Some(json!(1)), Ask::Stop)
+        );
+        // Only at the start: within a line it is a character like another.
+        assert_eq!(
+            parse("{\"stop\": true}\u{feff}").unwrap_err().code,
+            "bad_json"
+        );
+    }
+
+    #[test]
+    fn an_error_message_is_bounded_whatever_it_quotes() {
+        let field = "é".repeat(1 << 20);
+        let e = parse(&format!(
+            r#"{{"move": {{"to_deg": [1, 2], "{field}": 1}}}}"#
+        ))
+        .unwrap_err();
+        assert_eq!(e.code, "bad_request");
+        let line = error(None, e.code, &e.message);
+        let v: Value = serde_json::from_str(&line).unwrap();
+        let message = v["message"].as_str().unwrap();
+        assert!(
+            message.len() <= MAX_MESSAGE + '…'.len_utf8(),
+            "{}",
+            message.len()
+        );
+        assert!(message.starts_with("unknown field `éé") && message.ends_with('…'));
+    }
+
+    /// A JSON value built of the protocol's own words, so that a good part of the cases come
+    /// near a request.
+    fn value() -> impl Strategy<Value = Value> {
+        let key = prop_oneof![
+            4 => prop::sample::select(vec![
+                "id", "move", "to_deg", "vmax_dps", "amax_dps2", "shaper", "schedule", "measure",
+                "trajectory", "points", "t_s", "pos_deg", "vel_dps", "scale_time", "home", "stop",
+                "status", "shaping",
+            ])
+            .prop_map(String::from),
+            1 => ".{0,8}",
+        ];
+        let leaf = prop_oneof![
+            Just(Value::Null),
+            any::<bool>().prop_map(Value::from),
+            any::<i64>().prop_map(Value::from),
+            any::<f64>()
+                .prop_map(|f| serde_json::Number::from_f64(f).map_or(Value::Null, Value::Number)),
+            (-200.0..200.0f64).prop_map(Value::from),
+            prop::sample::select(vec!["on", "off", "zv", "none", "auto", "path", "end-pose"])
+                .prop_map(Value::from),
+            ".{0,300}".prop_map(Value::from),
+        ];
+        leaf.prop_recursive(5, 64, 6, move |inner| {
+            prop_oneof![
+                prop::collection::vec(inner.clone(), 0..6).prop_map(Value::Array),
+                prop::collection::vec((key.clone(), inner), 0..6)
+                    .prop_map(|kv| Value::Object(kv.into_iter().collect())),
+            ]
+        })
+    }
+
+    /// A request to mutate: a real one, or anything.
+    fn request() -> impl Strategy<Value = Value> {
+        prop_oneof![
+            (value(), prop::collection::vec(-20.0..120.0f64, 0..4)).prop_map(|(id, to)| {
+                json!({"id": id, "move": {"to_deg": to, "vmax_dps": 30, "amax_dps2": 100}})
+            }),
+            prop::collection::vec((0.0..10.0f64, -20.0..120.0f64), 0..5).prop_map(|pts| {
+                let points: Vec<Value> = pts
+                    .iter()
+                    .map(|(t, q)| json!({"t_s": t, "pos_deg": [q, q]}))
+                    .collect();
+                json!({"id": "t", "trajectory": {"points": points}})
+            }),
+            value(),
+        ]
+    }
+
+    /// What a client is told about a line: its refusal, or that it was understood.
+    fn told(line: &str) -> Result<String, String> {
+        match parse(line) {
+            Ok((id, ask)) => {
+                if let Some(Value::String(s)) = &id {
+                    prop_assert_len(s.len() <= MAX_ID, "a long id was taken")?;
+                }
+                Ok(event(
+                    "accepted",
+                    id.as_ref(),
+                    json!({"kind": ask.kind(), "ahead": 0}),
+                ))
+            }
+            Err(r) => {
+                prop_assert_len(CODES.contains(&r.code), r.code)?;
+                Ok(error(r.id.as_ref(), r.code, &r.message))
+            }
+        }
+    }
+
+    fn prop_assert_len(ok: bool, what: &str) -> Result<(), String> {
+        if ok { Ok(()) } else { Err(what.to_string()) }
+    }
+
+    /// An event is JSON, one line, and short (an id of 256 bytes, a message of 1 KiB, each
+    /// escaped at most 6 bytes a byte).
+    fn check_event(line: &str) -> Result<(), TestCaseError> {
+        prop_assert!(
+            line.len() <= 6 * (MAX_ID + MAX_MESSAGE) + 256,
+            "{} bytes",
+            line.len()
+        );
+        prop_assert!(!line.contains('\n'));
+        let v: Value =
+            serde_json::from_str(line).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert!(v["event"].is_string(), "{line}");
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(crate::testing::proptest_cases(512))]
+
+        #[test]
+        fn any_text_is_parsed_or_refused_with_a_known_code(text in ".{0,200}") {
+            let line = told(&text).map_err(TestCaseError::fail)?;
+            check_event(&line)?;
+        }
+
+        #[test]
+        fn any_bytes_are_parsed_or_refused_with_a_known_code(
+            bytes in prop::collection::vec(any::<u8>(), 0..200),
+        ) {
+            let text = String::from_utf8_lossy(&bytes);
+            let line = told(&text).map_err(TestCaseError::fail)?;
+            check_event(&line)?;
+        }
+
+        #[test]
+        fn a_mutated_request_is_parsed_or_refused_with_a_known_code(
+            request in request(),
+            cut in any::<prop::sample::Index>(),
+            at in any::<prop::sample::Index>(),
+            insert in prop::sample::select(vec![
+                "", "\"", "{", "}", "[", "]", ",", ":", "1e309", "-", "\u{feff}", "\\u0000",
+                "\"id\": 1, ", "\"move\": {}, ", "null", "\u{0}", "\"to_deg\": [1, 1], ",
+            ]),
+            how in 0..4u8,
+        ) {
+            let text = request.to_string();
+            let spot = |i: prop::sample::Index| {
+                let i = i.index(text.len() + 1);
+                (0..=i).rev().find(|&i| text.is_char_boundary(i)).unwrap_or(0)
+            };
+            let mutated = match how {
+                0 => text.clone(),
+                1 => text[..spot(cut)].to_string(),
+                2 => format!("{}{insert}{}", &text[..spot(at)], &text[spot(at)..]),
+                _ => {
+                    // The text of one key and value given twice, next to itself.
+                    let start = text.find('"').unwrap_or(0);
+                    let end = text[start..].find(',').map_or(text.len(), |e| start + e);
+                    format!("{}{},{}", &text[..end], &text[start..end], &text[end..])
+                }
+            };
+            let line = told(&mutated).map_err(TestCaseError::fail)?;
+            check_event(&line)?;
+            if how == 0 {
+                // Unmutated, the strict reading is serde_json's own.
+                prop_assert_eq!(strict(&text).map_err(|r| TestCaseError::fail(r.message))?, request);
+            }
+        }
     }
 }
