@@ -777,3 +777,424 @@ fn a_dense_trajectory_reports_how_closely_the_arm_passed_each_of_its_points() {
         assert!((-0.1..2.0).contains(&late), "{w}");
     }
 }
+
+/// The first event about request `id`.
+fn first_about(events: &mut serve_support::Events, id: &str) -> Value {
+    events.until(|v| v["id"] == id)
+}
+
+/// The goal the service holds, after a status.
+fn goal_held(s: &mut Served, probe: &str) -> Value {
+    s.send(&format!(r#"{{"id": "{probe}", "status": true}}"#));
+    let status = s.events.about("status", probe);
+    assert_eq!(status["busy"], false, "{status}");
+    status["goal_deg"].clone()
+}
+
+#[test]
+fn a_request_with_a_key_given_twice_is_refused_and_moves_nothing() {
+    let mut s = Served::start(&[], &["--pace", "fast"]);
+    for (id, line, key) in [
+        (
+            "twice",
+            r#"{"id": "twice", "move": {"to_deg": [10, 10], "to_deg": [90, 90], "measure": false}}"#,
+            "move.to_deg",
+        ),
+        (
+            "two moves",
+            r#"{"id": "two moves", "move": {"to_deg": [10, 10], "measure": false}, "move": {"to_deg": [90, 90], "measure": false}}"#,
+            "move",
+        ),
+    ] {
+        s.send(line);
+        let e = first_about(&mut s.events, id);
+        assert_error(&e, "bad_request");
+        assert!(
+            e["message"]
+                .as_str()
+                .unwrap()
+                .contains(&format!("duplicate key `{key}`")),
+            "{e}"
+        );
+    }
+    assert_eq!(
+        goal_held(&mut s, "after"),
+        json!([0.0, 0.0]),
+        "nothing moved"
+    );
+}
+
+#[test]
+fn a_huge_id_a_number_out_of_range_and_a_byte_order_mark_are_answered_clearly() {
+    let mut s = Served::start(&[], &["--pace", "fast"]);
+    // An id of 15 MiB: refused, without being echoed.
+    s.send(&format!(
+        r#"{{"id": "{}", "status": true}}"#,
+        "i".repeat(15 << 20)
+    ));
+    let e = s.events.until(|v| v["event"] == "error");
+    assert_error(&e, "bad_request");
+    assert!(e.get("id").is_none(), "the id is not echoed");
+    assert!(e.to_string().len() < 200, "{e}");
+    assert!(
+        e["message"].as_str().unwrap().contains("at most 256 bytes"),
+        "{e}"
+    );
+    for line in [
+        r#"{"id": "inf", "move": {"to_deg": [1e309, 0]}}"#.to_string(),
+        format!(
+            r#"{{"id": "digits", "move": {{"to_deg": [{}, 0]}}}}"#,
+            "9".repeat(309)
+        ),
+    ] {
+        s.send(&line);
+        let e = s.events.until(|v| v["event"] == "error");
+        assert_error(&e, "bad_request");
+        let message = e["message"].as_str().unwrap();
+        assert!(
+            message.contains("out of range") && message.contains("1.8e308"),
+            "{e}"
+        );
+    }
+    // A line that starts with a byte order mark is read as if it had none.
+    s.send("\u{feff}{\"id\": \"bom\", \"status\": true}");
+    let status = first_about(&mut s.events, "bom");
+    assert_eq!(status["event"], "status", "{status}");
+    assert_eq!(status["motions"], 0, "{status}");
+}
+
+#[test]
+fn a_motion_that_cannot_run_is_refused_in_place_of_accepted() {
+    // In real time, so that a motion is certainly running while the next are refused.
+    let mut s = Served::start(&[], &[]);
+    let pid = s.child.id();
+    let refusals = [
+        (
+            r#"{"id": "crawl", "move": {"to_deg": [10, 10], "vmax_dps": 1e-5, "amax_dps2": 100}}"#,
+            "vmax_dps must be within 0.1",
+        ),
+        (
+            r#"{"id": "tiny", "move": {"to_deg": [10, 10], "vmax_dps": 1e-5, "amax_dps2": 1e-5}}"#,
+            "vmax_dps must be within 0.1",
+        ),
+        (
+            r#"{"id": "long", "move": {"to_deg": [90, 90], "vmax_dps": 0.1, "amax_dps2": 100}}"#,
+            "at most 600 s (raise vmax_dps or amax_dps2)",
+        ),
+        (
+            r#"{"id": "alone", "move": {"to_deg": [90, 90], "vmax_dps": 10}}"#,
+            "vmax_dps and amax_dps2 go together",
+        ),
+    ];
+    for (line, says) in refusals {
+        s.send(line);
+        let id = line.split('"').nth(3).unwrap();
+        let e = first_about(&mut s.events, id);
+        assert_error(&e, "bad_request");
+        assert!(e["message"].as_str().unwrap().contains(says), "{e}");
+    }
+    assert_eq!(
+        goal_held(&mut s, "idle"),
+        json!([0.0, 0.0]),
+        "nothing moved"
+    );
+    // Behind a running move, the same: refused at once, before the running move is done.
+    s.send(r#"{"id": "m1", "move": {"to_deg": [60, 60], "vmax_dps": 60, "amax_dps2": 200, "measure": false, "shaper": "none"}}"#);
+    s.events.about("accepted", "m1");
+    s.send(
+        r#"{"id": "queued long", "move": {"to_deg": [0, 0], "vmax_dps": 0.1, "amax_dps2": 100}}"#,
+    );
+    let e = first_about(&mut s.events, "queued long");
+    assert_error(&e, "bad_request");
+    assert!(e["message"].as_str().unwrap().contains("600 s"), "{e}");
+    // A trajectory queued behind it starts where the move leaves the arm.
+    s.send(r#"{"id": "then", "trajectory": {"points": [{"t_s": 0, "pos_deg": [60, 60]}, {"t_s": 1, "pos_deg": [50, 50]}], "measure": false, "shaper": "none"}}"#);
+    let then = first_about(&mut s.events, "then");
+    assert_eq!(then["event"], "accepted", "{then}");
+    assert_eq!(then["ahead"], 1, "{then}");
+    let done = s.events.outcome("m1");
+    assert_eq!(done["event"], "done", "{done}");
+    let seen_before: Vec<&Value> = s
+        .events
+        .seen
+        .iter()
+        .take_while(|v| v["id"] != "m1" || v["event"] != "done")
+        .collect();
+    assert!(
+        seen_before.iter().any(|v| v["id"] == "queued long"),
+        "refused while m1 ran"
+    );
+    let then = s.events.outcome("then");
+    assert_eq!(then["event"], "done", "{then}");
+    assert_eq!(then["from_deg"], json!([60.0, 60.0]), "{then}");
+    let peak = peak_kib(pid);
+    println!("peak resident memory {peak} KiB");
+    assert!(peak < 64 << 10, "no huge stream was made: {peak} KiB");
+}
+
+/// A process's resident memory now and at its peak, KiB (`None` once it is gone).
+fn rss_kib(pid: u32) -> Option<(u64, u64)> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let field = |name: &str| -> Option<u64> {
+        let line = status.lines().find(|l| l.starts_with(name))?;
+        line.split_whitespace().nth(1)?.parse().ok()
+    };
+    Some((field("VmRSS:")?, field("VmHWM:")?))
+}
+
+#[test]
+fn a_client_that_never_reads_is_dropped_and_the_service_stays_small() {
+    use std::io::{Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let socket = dir.path().join("quell.sock");
+    let socket_arg = socket.to_string_lossy().into_owned();
+    let mut s = Served::start(&[], &["--pace", "fast", "--socket", &socket_arg]);
+    let pid = s.child.id();
+    // It asks and asks, and reads nothing: first 300 statuses with an id of 1 MiB (which an
+    // answer would echo: 300 MiB of answers, were they taken), then statuses with the longest
+    // id (about 900 bytes an answer).
+    let mut silent = std::os::unix::net::UnixStream::connect(&socket).unwrap();
+    let flood = {
+        let mut silent = silent.try_clone().unwrap();
+        std::thread::spawn(move || {
+            let small = format!(r#"{{"id": "{}", "status": true}}"#, "s".repeat(256)) + "\n";
+            let big = format!(r#"{{"id": "{}", "status": true}}"#, "b".repeat(1 << 20)) + "\n";
+            let mut sent = 0usize;
+            for i in 0..30_000 {
+                let line = if i < 300 { &big } else { &small };
+                if silent.write_all(line.as_bytes()).is_err() {
+                    break;
+                }
+                sent += 1;
+            }
+            sent
+        })
+    };
+    let started = std::time::Instant::now();
+    let mut peak_rss = 0;
+    while !flood.is_finished() {
+        if let Some((rss, _)) = rss_kib(pid) {
+            peak_rss = peak_rss.max(rss);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let sent = flood.join().unwrap();
+    let (_, hwm) = rss_kib(pid).expect("the service is alive");
+    println!(
+        "a client that never reads: {sent} requests in {:.1} s, service RSS at most {peak_rss} \
+         KiB (peak {hwm} KiB)",
+        started.elapsed().as_secs_f64()
+    );
+    assert!(hwm < 256 << 10, "the service stays small: {hwm} KiB");
+    assert!(sent < 30_000, "its requests stopped being heard: {sent}");
+    // It is told why, after what it had not read, and its connection ends.
+    silent
+        .set_read_timeout(Some(Duration::from_secs(30)))
+        .unwrap();
+    let mut got = Vec::new();
+    silent.read_to_end(&mut got).unwrap();
+    let text = String::from_utf8_lossy(&got);
+    let last: Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_error(&last, "slow_client");
+    assert!(
+        s.stderr().contains("client 1 does not read its events"),
+        "{}",
+        s.stderr()
+    );
+    // The others are answered as before.
+    let mut other = Client::connect(&socket);
+    other.send(r#"{"id": "still", "status": true}"#);
+    let status = other.events.about("status", "still");
+    assert_eq!(status["busy"], false, "{status}");
+    s.send(r#"{"id": "m", "move": {"to_deg": [20, 20], "measure": false}}"#);
+    assert_eq!(s.events.outcome("m")["event"], "done");
+}
+
+#[test]
+fn a_stdout_nobody_reads_ends_the_service_instead_of_growing() {
+    use std::io::Write;
+    let mut child = std::process::Command::new(serve_support::QUELL)
+        .args(["serve", "--pace", "fast"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let _unread = child.stdout.take();
+    let stderr = serve_support::keep_stderr(child.stderr.take().unwrap());
+    let mut stdin = child.stdin.take().unwrap();
+    std::thread::spawn(move || {
+        let line = format!(r#"{{"id": "{}", "status": true}}"#, "s".repeat(256)) + "\n";
+        for _ in 0..100_000 {
+            if stdin.write_all(line.as_bytes()).is_err() {
+                return;
+            }
+        }
+        // Stdin stays open: the end of input is not what ends it.
+        std::thread::sleep(Duration::from_secs(120));
+    });
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let mut hwm = 0;
+    let code = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status.code();
+        }
+        if let Some((_, h)) = rss_kib(pid) {
+            hwm = hwm.max(h);
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the service went on with its stdout unread (peak {hwm} KiB)");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    println!("stdout unread: the service ended, its peak resident memory {hwm} KiB");
+    assert_eq!(code, Some(1), "{}", stderr.lock().unwrap());
+    assert!(
+        stderr.lock().unwrap().contains("stdout is not read"),
+        "{}",
+        stderr.lock().unwrap()
+    );
+    assert!(hwm < 256 << 10, "{hwm} KiB");
+}
+
+/// Whether this process runs as root (it then can try a connection as another user).
+fn root() -> bool {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    status
+        .lines()
+        .find(|l| l.starts_with("Uid:"))
+        .is_some_and(|l| l.split_whitespace().nth(1) == Some("0"))
+}
+
+/// Connects to `path` as user nobody: "connected", or the error's name (EACCES, …).
+fn connect_as_nobody(path: &Path) -> String {
+    let script = "import socket, sys, errno\n\
+                  s = socket.socket(socket.AF_UNIX)\n\
+                  try:\n    s.connect(sys.argv[1]); print('connected')\n\
+                  except OSError as e:\n    print(errno.errorcode.get(e.errno, e))\n";
+    let out = std::process::Command::new("setpriv")
+        .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+        .args(["/usr/bin/python3", "-c", script])
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+#[test]
+fn the_socket_is_its_owners_alone_whatever_the_umask() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    // Others may reach the directory: only the socket's own mode keeps them out.
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let socket = dir.path().join("quell.sock");
+    let mut command = std::process::Command::new("sh");
+    command
+        .arg("-c")
+        .arg("umask 000; exec \"$0\" serve --pace fast --socket \"$1\"")
+        .arg(serve_support::QUELL)
+        .arg(&socket);
+    let _service = Served::spawn(command);
+    let mode = std::fs::metadata(&socket).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600, "{mode:o}");
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        left,
+        [std::ffi::OsString::from("quell.sock")],
+        "nothing else is left"
+    );
+    let mut check = std::process::Command::new("setpriv");
+    check.arg("--version");
+    if !root() || !have("setpriv", &mut check) {
+        eprintln!("skipped the connection as another user: not root, or no setpriv");
+        return;
+    }
+    // As another user: a socket anyone may write to is reached, this one is not.
+    let open = dir.path().join("open.sock");
+    let _listener = std::os::unix::net::UnixListener::bind(&open).unwrap();
+    std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o666)).unwrap();
+    assert_eq!(connect_as_nobody(&open), "connected");
+    assert_eq!(connect_as_nobody(&socket), "EACCES");
+}
+
+#[test]
+fn a_listener_that_takes_no_connection_is_refused_within_seconds() {
+    use std::io::{BufRead, BufReader};
+    let dir = tempfile::tempdir().unwrap();
+    let socket = dir.path().join("full.sock");
+    // A listener with a backlog of 0, its queue filled, that accepts nothing.
+    let script = "import socket, sys\n\
+                  l = socket.socket(socket.AF_UNIX); l.bind(sys.argv[1]); l.listen(0)\n\
+                  held = []\n\
+                  while True:\n    c = socket.socket(socket.AF_UNIX); c.setblocking(False)\n    \
+                  try:\n        c.connect(sys.argv[1]); held.append(c)\n    \
+                  except BlockingIOError:\n        break\n\
+                  print('full', len(held), flush=True)\n\
+                  sys.stdin.read()\n";
+    let mut listener = std::process::Command::new("python3")
+        .args(["-c", script])
+        .arg(&socket)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut said = String::new();
+    BufReader::new(listener.stdout.take().unwrap())
+        .read_line(&mut said)
+        .unwrap();
+    assert!(said.starts_with("full"), "{said}");
+    let started = std::time::Instant::now();
+    let mut serve = std::process::Command::new(serve_support::QUELL)
+        .args(["serve", "--pace", "fast", "--socket"])
+        .arg(&socket)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let code = loop {
+        if let Some(status) = serve.try_wait().unwrap() {
+            break status.code();
+        }
+        if started.elapsed() > Duration::from_secs(20) {
+            let _ = serve.kill();
+            let _ = serve.wait();
+            let _ = listener.kill();
+            panic!("quell serve hung on a listener that takes no connection");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let took = started.elapsed();
+    let out = serve.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!(
+        "refused a full listener's path in {:.0} ms: {stderr}",
+        took.as_secs_f64() * 1e3
+    );
+    drop(listener.stdin.take());
+    let _ = listener.wait();
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(stderr.contains("does not take a connection"), "{stderr}");
+    assert!(stderr.contains("full.sock"), "{stderr}");
+    assert!(out.stdout.is_empty(), "nothing was opened: {out:?}");
+    assert!(took < Duration::from_secs(5), "{took:?}");
+}
+
+#[test]
+fn two_stops_sent_together_are_each_answered() {
+    let mut s = Served::start(&[], &["--pace", "fast"]);
+    s.send(r#"{"id": "s1", "stop": true}"#);
+    s.send(r#"{"id": "s2", "stop": true}"#);
+    for id in ["s1", "s2"] {
+        let stopped = s.events.outcome(id);
+        assert_eq!(stopped["event"], "stopped", "{stopped}");
+        assert_eq!(stopped["held_deg"], json!([0.0, 0.0]), "{stopped}");
+    }
+}

@@ -8,6 +8,7 @@ use std::os::unix::net::UnixStream;
 use std::path::Path;
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{Receiver, channel};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
@@ -25,7 +26,7 @@ pub struct Events {
 }
 
 impl Events {
-    fn of(input: impl std::io::Read + Send + 'static) -> Self {
+    pub fn of(input: impl std::io::Read + Send + 'static) -> Self {
         let (tx, rx) = channel();
         std::thread::spawn(move || {
             for line in BufReader::new(input).lines() {
@@ -93,26 +94,51 @@ pub struct Served {
     pub child: Child,
     stdin: Option<ChildStdin>,
     pub events: Events,
+    /// What it wrote on stderr so far (also passed on to the test's own stderr).
+    stderr: Arc<Mutex<String>>,
+}
+
+/// A thread that keeps what `input` says, passing it on to the test's stderr.
+pub fn keep_stderr(input: impl std::io::Read + Send + 'static) -> Arc<Mutex<String>> {
+    let kept = Arc::new(Mutex::new(String::new()));
+    let into = kept.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(input).lines() {
+            let Ok(line) = line else { return };
+            eprintln!("{line}");
+            let mut kept = into.lock().unwrap();
+            kept.push_str(&line);
+            kept.push('\n');
+        }
+    });
+    kept
 }
 
 impl Served {
-    /// `quell [GLOBAL…] serve ARGS…`, its stderr inherited, once it is ready.
+    /// `quell [GLOBAL…] serve ARGS…`, once it is ready.
     pub fn start(global: &[&str], args: &[&str]) -> Self {
-        let mut child = Command::new(QUELL)
-            .args(global)
-            .arg("serve")
-            .args(args)
+        let mut command = Command::new(QUELL);
+        command.args(global).arg("serve").args(args);
+        Self::spawn(command)
+    }
+
+    /// `command` (a `quell serve`, however it is started) with its stdin, stdout and stderr
+    /// piped, once it is ready.
+    pub fn spawn(mut command: Command) -> Self {
+        let mut child = command
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
+            .stderr(Stdio::piped())
             .spawn()
             .unwrap();
         let stdin = child.stdin.take();
         let events = Events::of(child.stdout.take().unwrap());
+        let stderr = keep_stderr(child.stderr.take().unwrap());
         let mut served = Self {
             child,
             stdin,
             events,
+            stderr,
         };
         let ready = served.events.until(|v| v["event"] == "ready");
         assert_eq!(ready["client"], 0, "{ready}");
@@ -124,6 +150,11 @@ impl Served {
         stdin.write_all(line.as_bytes()).unwrap();
         stdin.write_all(b"\n").unwrap();
         stdin.flush().unwrap();
+    }
+
+    /// What it has written on stderr so far.
+    pub fn stderr(&self) -> String {
+        self.stderr.lock().unwrap().clone()
     }
 
     /// Closes stdin: the end of input.

@@ -114,6 +114,10 @@ pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> 
         (None, service::End::Recording) => Err(Failure::Runtime(anyhow!(
             "the recording failed; the arm stopped after the motion in progress"
         ))),
+        (None, service::End::Output) => Err(Failure::Runtime(anyhow!(
+            "stdout is not read: its events would have grown without bound; the arm holds \
+             where the motion in progress stopped"
+        ))),
         (None, _) => Ok(()),
     };
     ending.conclude_service(work)

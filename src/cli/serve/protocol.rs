@@ -1,6 +1,7 @@
 //! The service's protocol: one JSON object a line each way. A request is one of `move`,
 //! `trajectory`, `home`, `stop`, `status`, `shaping`, with an optional `id` (a string or a
-//! number) echoed in every event about it; unknown fields are refused, naming them.
+//! number) echoed in every event about it; unknown fields are refused, naming them, and so is
+//! a key given twice.
 
 use std::borrow::Cow;
 use std::cell::RefCell;
@@ -636,6 +637,29 @@ mod tests {
             message.len()
         );
         assert!(message.starts_with("unknown field `éé") && message.ends_with('…'));
+    }
+
+    #[test]
+    fn readme_lists_every_error_code() {
+        let readme = include_str!("../../../README.md");
+        let section = readme
+            .split("## Operation: `quell serve`")
+            .nth(1)
+            .and_then(|s| s.split("\n## ").next())
+            .unwrap();
+        for code in CODES {
+            assert!(
+                section.contains(&format!("\"{code}\"")),
+                "the error schema lists {code}"
+            );
+            let row = format!("`{code}`");
+            assert!(
+                section
+                    .lines()
+                    .any(|l| l.starts_with("| `") && l.contains(&row)),
+                "the code table lists {code}"
+            );
+        }
     }
 
     /// A JSON value built of the protocol's own words, so that a good part of the cases come

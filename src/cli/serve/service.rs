@@ -13,16 +13,19 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Receiver, RecvTimeoutError};
 use serde_json::{Value, json};
 
-use super::clients::{Inbound, Outbox};
+use super::clients::{Inbound, Outbox, Sent};
 use super::protocol::{self, Ask, MoveRequest, TrajectoryRequest};
 use crate::cli::moves::{learn, save_learned};
 use crate::cli::session::Session;
 use quell::map::FrequencyMap;
-use quell::method::moves::{MoveError, MoveSpec, Phase, Stream, execute_stream, measure_made};
+use quell::method::motion::{Limits, Motion};
+use quell::method::moves::{
+    MAX_STREAM_S, MoveError, MoveSpec, Phase, Stream, execute_stream, measure_made,
+};
 use quell::method::trajectory::{Point, Trajectory, TrajectoryError};
 use quell::profile::Profile;
 use quell::rig::{JointInfo, Pace, Rig, RigError, Sample, check_goal};
-use quell::schedule::{Policy, Schedule, ShaperType, chain_at, chain_for};
+use quell::schedule::{Policy, Schedule, Scheduled, ShaperType, chain_at, chain_for};
 
 /// Rig time run per idle step in real time, s: a request waits at most this long for the
 /// loop on the simulator (on hardware, one control tick).
@@ -57,6 +60,9 @@ pub enum End {
     Signal(&'static str),
     /// The recording failed: the motion in progress ran to its end, no new one starts.
     Recording,
+    /// Stdout was not read: its events would have grown without bound. The motion in
+    /// progress is stopped and the arm held.
+    Output,
 }
 
 impl End {
@@ -65,6 +71,7 @@ impl End {
             End::Input => "end of input".into(),
             End::Signal(name) => (*name).to_string(),
             End::Recording => "the recording failed".into(),
+            End::Output => "stdout is not read".into(),
         }
     }
 }
@@ -76,6 +83,38 @@ struct Job {
     ask: Ask,
     /// When its line was read.
     at: Instant,
+    /// Its goals, made when it was accepted, where nothing was ahead of it (and nothing has
+    /// changed since that would make them otherwise: a `shaping` request drops them). A
+    /// motion that waited is made again when its turn comes, from where it then starts and
+    /// with what the map has learned meanwhile.
+    plan: Option<Plan>,
+}
+
+/// A motion's goals and what its `done` reports of how they were made: everything that can
+/// refuse it has been checked.
+enum Plan {
+    Move {
+        stream: Stream,
+        kind: Option<ShaperType>,
+        /// The chain and its policy, shaped.
+        chain: Option<(Scheduled, Policy)>,
+    },
+    Trajectory {
+        stream: Stream,
+        trajectory: Trajectory,
+        /// How much its times were stretched.
+        scale: f64,
+        kind: Option<ShaperType>,
+    },
+}
+
+impl Plan {
+    /// Where its goals start, rad.
+    fn from(&self) -> &[f64] {
+        match self {
+            Plan::Move { stream, .. } | Plan::Trajectory { stream, .. } => &stream.from,
+        }
+    }
 }
 
 /// A stop request: who asked, when its line was read, and when (wall clock and rig time)
@@ -107,6 +146,9 @@ struct Running {
     start_s: f64,
     next_progress_s: f64,
     phase: &'static str,
+    /// Where it leaves the arm (rad), where that is known: where a motion queued behind it
+    /// starts.
+    ends: Option<Vec<f64>>,
 }
 
 /// Everything but the rig: the clients, the queue and the service's state; it hears clients
@@ -125,8 +167,8 @@ struct Desk {
     goal: Option<Vec<f64>>,
     last: Option<Sample>,
     shaping: bool,
-    /// A stop asked, not yet answered.
-    stop: Option<StopAsked>,
+    /// The stops asked and not yet answered (each is answered when the arm holds).
+    stops: Vec<StopAsked>,
     /// Whether the owner of the motion running has gone.
     owner_gone: bool,
     end: Option<End>,
@@ -182,7 +224,7 @@ impl Service {
             running: None,
             goal: None,
             last: None,
-            stop: None,
+            stops: Vec::new(),
             owner_gone: false,
             end: None,
             fault: None,
@@ -226,7 +268,7 @@ impl Service {
             }
             self.desk.imu = self.rig.imu_health();
             self.desk.control = self.rig.control_stats();
-            if self.desk.stop.is_some() {
+            if !self.desk.stops.is_empty() {
                 self.hold_idle();
                 continue;
             }
@@ -295,43 +337,67 @@ impl Service {
 
     /// A stop with nothing running: the arm holds its goal, every queued motion is dropped.
     fn hold_idle(&mut self) {
-        let Some(stop) = self.desk.stop.take() else {
+        if self.desk.stops.is_empty() {
             return;
-        };
+        }
         if let Some(goal) = self.desk.goal.clone() {
             let _ = self.rig.command(&goal);
         }
         self.desk.cancel_queue("cancelled by a stop");
-        let held = self.desk.goal.as_deref().map(degrees);
-        let mut fields = stop.timing(self.rig.now());
-        set(&mut fields, "interrupted", Value::Null);
-        set(&mut fields, "held_deg", json!(held));
-        self.desk.tell(
-            stop.client,
-            protocol::event("stopped", stop.id.as_ref(), fields),
-        );
+        let held = self.desk.goal.clone();
+        self.desk
+            .answer_stops(None, held.as_deref(), self.rig.now());
     }
 
-    fn run_job(&mut self, job: Job) {
+    fn run_job(&mut self, mut job: Job) {
         if let Some(why) = self.desk.fault.clone() {
             let id = job.id.as_ref();
             return self
                 .desk
                 .tell(job.client, protocol::error(id, "fault", &why));
         }
+        let from = self.motion_start();
+        // Made when it was accepted, where it starts from the same goal; else made now.
+        let plan = match job.plan.take().filter(|p| p.from() == from.as_slice()) {
+            Some(plan) => Ok(Some(plan)),
+            None => self.desk.plan(&job.ask, &from),
+        };
+        let ends = match (&plan, &job.ask) {
+            (Ok(Some(Plan::Move { stream, .. } | Plan::Trajectory { stream, .. })), _) => {
+                Some(stream.to.clone())
+            }
+            (_, Ask::Home) => Some(self.desk.home()),
+            _ => None,
+        };
         self.desk.running = Some(Running {
             client: job.client,
             id: job.id.clone(),
             start_s: self.rig.now(),
             next_progress_s: self.rig.now() + PROGRESS_S,
             phase: "starting",
+            ends,
         });
         self.desk.owner_gone = false;
-        let from = self.motion_start();
-        let result = match &job.ask {
-            Ask::Move(m) => self.run_move(&job, m, &from),
-            Ask::Trajectory(t) => self.run_trajectory(&job, t, &from),
-            Ask::Home => self.run_home(),
+        let result = match (plan, &job.ask) {
+            (Err(refused), _) => Err(refused),
+            (
+                Ok(Some(Plan::Move {
+                    stream,
+                    kind,
+                    chain,
+                })),
+                Ask::Move(m),
+            ) => self.run_move(&job, m, &stream, kind, chain),
+            (
+                Ok(Some(Plan::Trajectory {
+                    stream,
+                    trajectory,
+                    scale,
+                    kind,
+                })),
+                Ask::Trajectory(t),
+            ) => self.run_trajectory(&job, t, &stream, &trajectory, (scale, kind)),
+            (_, Ask::Home) => self.run_home(),
             _ => Ok(json!({})),
         };
         let running = self.desk.running.take();
@@ -357,21 +423,18 @@ impl Service {
                     "its client went away".to_string()
                 } else if let Some(name) = signal {
                     format!("stopped by {name}")
+                } else if self.desk.end == Some(End::Output) {
+                    "stopped: the service is ending (stdout is not read)".to_string()
                 } else {
                     "stopped by a stop request".to_string()
                 };
                 self.desk
                     .tell(client, protocol::error(id, "stopped", &reason));
-                let interrupted = running.and_then(|r| r.id);
-                if let Some(stop) = self.desk.stop.take() {
+                if !self.desk.stops.is_empty() {
                     self.desk.cancel_queue("cancelled by a stop");
-                    let mut fields = stop.timing(self.rig.now());
-                    set(&mut fields, "interrupted", json!(interrupted));
-                    set(&mut fields, "held_deg", json!(held.as_deref().map(degrees)));
-                    self.desk.tell(
-                        stop.client,
-                        protocol::event("stopped", stop.id.as_ref(), fields),
-                    );
+                    let interrupted = running.and_then(|r| r.id);
+                    self.desk
+                        .answer_stops(interrupted, held.as_deref(), self.rig.now());
                 }
             }
             Err(Failed::Fault(why)) => {
@@ -432,76 +495,25 @@ impl Service {
         }
     }
 
-    fn run_move(&mut self, job: &Job, m: &MoveRequest, from: &[f64]) -> Result<Value, Failed> {
-        let profile = self.desk.cfg.profile.clone();
-        check_target(&self.desk.joints, &m.to_deg)?;
-        let to: Vec<f64> = m.to_deg.iter().map(|d| d.to_radians()).collect();
-        let from_deg = degrees(from);
-        let kind = self.desk.shaper_kind(m.shaper.as_deref())?;
+    fn run_move(
+        &mut self,
+        job: &Job,
+        m: &MoveRequest,
+        stream: &Stream,
+        kind: Option<ShaperType>,
+        chain: Option<(Scheduled, Policy)>,
+    ) -> Result<Value, Failed> {
+        let schedule = m.schedule.unwrap_or(self.desk.cfg.profile.shaping.schedule);
         let learning = self.desk.cfg.learn_every.is_some() && self.desk.has_imu;
-        let (scheduled, policy) = match kind {
-            None => (None, None),
-            Some(kind) => {
-                let map = self.desk.cfg.map.as_ref().ok_or_else(no_map)?;
-                let policy = Policy::from_profile(&profile.shaping)
-                    .with_kind(Some(kind))
-                    .with_schedule(m.schedule);
-                let s = if learning {
-                    quell::method::learn::chain(map, &from_deg, &m.to_deg, &policy)
-                } else {
-                    chain_for(map, &from_deg, &m.to_deg, &policy)
-                }
-                .map_err(|e| Failed::Refused("shaping", format!("the map: {e}")))?;
-                (Some(s), Some(policy))
-            }
-        };
-        let limits = match (m.vmax_dps, m.amax_dps2) {
-            (None, None) => None,
-            (Some(v), Some(a)) => {
-                let fastest = self
-                    .desk
-                    .joints
-                    .iter()
-                    .map(|j| j.speed_rad_s.to_degrees())
-                    .fold(f64::INFINITY, f64::min);
-                if v > fastest {
-                    return Err(Failed::Refused(
-                        "limits",
-                        format!("vmax_dps {v} is over the joints' speed, {fastest:.1} °/s"),
-                    ));
-                }
-                Some(
-                    quell::method::motion::Limits::from_deg_named(v, a, ["vmax_dps", "amax_dps2"])
-                        .map_err(|e| Failed::Refused("bad_request", e.to_string()))?,
-                )
-            }
-            _ => {
-                return Err(Failed::Refused(
-                    "bad_request",
-                    "vmax_dps and amax_dps2 go together".into(),
-                ));
-            }
-        };
         let measure = m.measure.unwrap_or(true);
-        let spec = MoveSpec {
-            from: from.to_vec(),
-            to: to.clone(),
-            shaper: scheduled.as_ref().map(|s| s.shaper.clone()),
-            window_s: if measure {
-                profile.analysis.window_s
-            } else {
-                0.0
-            },
-            control_rate_hz: profile.control.rate_hz,
-            limits,
+        let from_deg = degrees(&stream.from);
+        let (scheduled, policy) = match chain {
+            Some((s, p)) => (Some(s), Some(p)),
+            None => (None, None),
         };
-        let stream = Stream::of_move(&spec, &self.desk.joints).map_err(refused)?;
-        let mut fields = self.stream(job, &stream, measure)?;
+        let mut fields = self.stream(job, stream, measure)?;
         if let (Some(s), Value::Object(f)) = (&scheduled, &mut fields) {
-            f.insert(
-                "shaper".into(),
-                chain_report(s, kind, m.schedule.unwrap_or(profile.shaping.schedule)),
-            );
+            f.insert("shaper".into(), chain_report(s, kind, schedule));
         }
         // What the move taught: from its IMU residual, a window with no sample lost.
         if let (true, Some(s), Some(policy), Some(window)) =
@@ -528,40 +540,16 @@ impl Service {
         &mut self,
         job: &Job,
         t: &TrajectoryRequest,
-        from: &[f64],
+        stream: &Stream,
+        trajectory: &Trajectory,
+        (scale, kind): (f64, Option<ShaperType>),
     ) -> Result<Value, Failed> {
-        let profile = self.desk.cfg.profile.clone();
-        let dt = 1.0 / profile.control.rate_hz;
-        let (trajectory, scale) = self.desk.trajectory(t, from)?;
-        let kind = self.desk.shaper_kind(t.shaper.as_deref())?;
         let measure = t.measure.unwrap_or(true);
-        let window_s = if measure {
-            profile.analysis.window_s
-        } else {
-            0.0
-        };
-        let stream = match kind {
-            None => trajectory.stream(dt, window_s, &self.desk.joints, None),
-            Some(kind) => {
-                let map = self.desk.cfg.map.as_ref().ok_or_else(no_map)?;
-                let policy = Policy::from_profile(&profile.shaping)
-                    .with_kind(Some(kind))
-                    .with_schedule(Some(Schedule::EndPose));
-                let mut chain = |pose: &[f64]| {
-                    let deg = degrees(pose);
-                    chain_at(map, &deg, &policy)
-                        .map(|s| s.shaper)
-                        .map_err(|e| e.to_string())
-                };
-                trajectory.stream(dt, window_s, &self.desk.joints, Some(&mut chain))
-            }
-        }
-        .map_err(trajectory_refused)?;
-        let mut fields = self.stream(job, &stream, measure)?;
+        let mut fields = self.stream(job, stream, measure)?;
         let record = self.desk.record.take().unwrap_or_default();
         // Past the reference's end the goals run on for the end chain's delay.
         let lag_s = stream.duration_s() - trajectory.duration_s();
-        let waypoints = waypoints(&trajectory, &record, self.desk.started_s, lag_s);
+        let waypoints = waypoints(trajectory, &record, self.desk.started_s, lag_s);
         if let Value::Object(f) = &mut fields {
             f.insert("time_scale".into(), json!(scale));
             f.insert("trajectory_s".into(), json!(trajectory.duration_s()));
@@ -661,6 +649,10 @@ impl Service {
             "cancelled: the service is ending ({})",
             end.reason()
         ));
+        // A stop heard as the service ends: the arm holds, as it asked.
+        let held = self.desk.goal.clone();
+        self.desk
+            .answer_stops(None, held.as_deref(), self.rig.now());
         let failure = if self.desk.unsaved > 0 {
             self.desk.save_map().err()
         } else {
@@ -867,12 +859,15 @@ impl Desk {
             }
         }
         self.pump();
-        if let Some(stop) = &mut self.stop {
+        if !self.stops.is_empty() {
             // The move holds the arm as soon as this returns.
-            stop.heard = Some((Instant::now(), self.last.as_ref().map_or(0.0, |s| s.t)));
+            let heard = (Instant::now(), self.last.as_ref().map_or(0.0, |s| s.t));
+            for stop in &mut self.stops {
+                stop.heard.get_or_insert(heard);
+            }
             return false;
         }
-        !(self.owner_gone || matches!(self.end, Some(End::Signal(_))))
+        !(self.owner_gone || matches!(self.end, Some(End::Signal(_) | End::Output)))
     }
 
     fn handle(&mut self, inbound: Inbound) {
@@ -927,7 +922,7 @@ impl Desk {
     fn request(&mut self, client: usize, id: Option<Value>, ask: Ask, at: Instant) {
         match ask {
             Ask::Stop => {
-                self.stop = Some(StopAsked {
+                self.stops.push(StopAsked {
                     client,
                     id,
                     at,
@@ -947,6 +942,10 @@ impl Desk {
                     )
                 } else {
                     self.shaping = on;
+                    // The motions waiting are made again when their turn comes, as it says.
+                    for job in &mut self.queue {
+                        job.plan = None;
+                    }
                     protocol::event(
                         "done",
                         id.as_ref(),
@@ -956,9 +955,14 @@ impl Desk {
                 self.tell(client, answer);
             }
             ask => {
-                if let Err((code, why)) = self.admit(client, &ask) {
-                    return self.tell(client, protocol::error(id.as_ref(), code, &why));
-                }
+                // Everything that can refuse it is checked before it is accepted: its goals
+                // are made from where the motions before it leave the arm.
+                let plan = match self.admit(client, &ask) {
+                    Ok(plan) => plan,
+                    Err((code, why)) => {
+                        return self.tell(client, protocol::error(id.as_ref(), code, &why));
+                    }
+                };
                 let ahead = self.queue.len() + usize::from(self.running.is_some());
                 self.tell(
                     client,
@@ -974,14 +978,16 @@ impl Desk {
                     id,
                     ask,
                     at,
+                    plan: plan.filter(|_| ahead == 0),
                 });
             }
         }
     }
 
-    /// Whether a motion may wait its turn: nothing else owns the arm, the rig works, and it
-    /// is within the limits from where the motions before it leave the arm.
-    fn admit(&self, client: usize, ask: &Ask) -> Result<(), (&'static str, String)> {
+    /// Whether a motion may wait its turn: nothing else owns the arm, the rig works, and its
+    /// goals can be made from where the motions before it leave the arm (within the limits,
+    /// the speeds, the map's margin and a stream's length): they are its plan.
+    fn admit(&self, client: usize, ask: &Ask) -> Result<Option<Plan>, (&'static str, String)> {
         if let Some(owner) = self.owner.filter(|&o| o != client) {
             let what = self
                 .running
@@ -1004,22 +1010,140 @@ impl Desk {
         if let Some(end) = &self.end {
             return Err(("busy", format!("the service is ending ({})", end.reason())));
         }
-        let fail = |f: Failed| match f {
+        self.plan(ask, &self.expected_start()).map_err(|f| match f {
             Failed::Refused(code, why) => (code, why),
             Failed::Stopped | Failed::Fault(_) => ("bad_request", "refused".into()),
-        };
+        })
+    }
+
+    /// A motion's goals from `from` (rad); `None` for a home (the rig's own approach).
+    fn plan(&self, ask: &Ask, from: &[f64]) -> Result<Option<Plan>, Failed> {
         match ask {
-            Ask::Move(m) => {
-                check_target(&self.joints, &m.to_deg).map_err(fail)?;
-                self.shaper_kind(m.shaper.as_deref()).map_err(fail)?;
-            }
-            Ask::Trajectory(t) => {
-                self.trajectory(t, &self.expected_start()).map_err(fail)?;
-                self.shaper_kind(t.shaper.as_deref()).map_err(fail)?;
-            }
-            _ => {}
+            Ask::Move(m) => self.plan_move(m, from).map(Some),
+            Ask::Trajectory(t) => self.plan_trajectory(t, from).map(Some),
+            _ => Ok(None),
         }
-        Ok(())
+    }
+
+    fn plan_move(&self, m: &MoveRequest, from: &[f64]) -> Result<Plan, Failed> {
+        let profile = &self.cfg.profile;
+        check_target(&self.joints, &m.to_deg)?;
+        let to: Vec<f64> = m.to_deg.iter().map(|d| d.to_radians()).collect();
+        let kind = self.shaper_kind(m.shaper.as_deref())?;
+        let limits = self.limits(m)?;
+        if let Some(l) = limits {
+            let duration_s = Motion::new(from, &to, Some(l)).duration_s();
+            if !(duration_s <= MAX_STREAM_S) {
+                return Err(Failed::Refused(
+                    "bad_request",
+                    format!(
+                        "at vmax_dps {} and amax_dps2 {} the move would last {duration_s:.1} s: \
+                         at most {MAX_STREAM_S} s (raise vmax_dps or amax_dps2)",
+                        m.vmax_dps.unwrap_or_default(),
+                        m.amax_dps2.unwrap_or_default()
+                    ),
+                ));
+            }
+        }
+        let learning = self.cfg.learn_every.is_some() && self.has_imu;
+        let chain = match kind {
+            None => None,
+            Some(kind) => {
+                let map = self.cfg.map.as_ref().ok_or_else(no_map)?;
+                let from_deg = degrees(from);
+                let policy = Policy::from_profile(&profile.shaping)
+                    .with_kind(Some(kind))
+                    .with_schedule(m.schedule);
+                let s = if learning {
+                    quell::method::learn::chain(map, &from_deg, &m.to_deg, &policy)
+                } else {
+                    chain_for(map, &from_deg, &m.to_deg, &policy)
+                }
+                .map_err(|e| Failed::Refused("shaping", format!("the map: {e}")))?;
+                Some((s, policy))
+            }
+        };
+        let spec = MoveSpec {
+            from: from.to_vec(),
+            to,
+            shaper: chain.as_ref().map(|(s, _)| s.shaper.clone()),
+            window_s: if m.measure.unwrap_or(true) {
+                profile.analysis.window_s
+            } else {
+                0.0
+            },
+            control_rate_hz: profile.control.rate_hz,
+            limits,
+        };
+        let stream = Stream::of_move(&spec, &self.joints).map_err(refused)?;
+        stream.check(&self.joints).map_err(refused)?;
+        Ok(Plan::Move {
+            stream,
+            kind,
+            chain,
+        })
+    }
+
+    /// A move's `vmax_dps` and `amax_dps2`, checked.
+    fn limits(&self, m: &MoveRequest) -> Result<Option<Limits>, Failed> {
+        match (m.vmax_dps, m.amax_dps2) {
+            (None, None) => Ok(None),
+            (Some(v), Some(a)) => {
+                let limits = Limits::from_deg_named(v, a, ["vmax_dps", "amax_dps2"])
+                    .map_err(|e| Failed::Refused("bad_request", e))?;
+                let fastest = self
+                    .joints
+                    .iter()
+                    .map(|j| j.speed_rad_s.to_degrees())
+                    .fold(f64::INFINITY, f64::min);
+                if v > fastest {
+                    return Err(Failed::Refused(
+                        "limits",
+                        format!("vmax_dps {v} is over the joints' speed, {fastest:.1} °/s"),
+                    ));
+                }
+                Ok(Some(limits))
+            }
+            _ => Err(Failed::Refused(
+                "bad_request",
+                "vmax_dps and amax_dps2 go together".into(),
+            )),
+        }
+    }
+
+    fn plan_trajectory(&self, t: &TrajectoryRequest, from: &[f64]) -> Result<Plan, Failed> {
+        let profile = &self.cfg.profile;
+        let dt = 1.0 / profile.control.rate_hz;
+        let (trajectory, scale) = self.trajectory(t, from)?;
+        let kind = self.shaper_kind(t.shaper.as_deref())?;
+        let window_s = if t.measure.unwrap_or(true) {
+            profile.analysis.window_s
+        } else {
+            0.0
+        };
+        let stream = match kind {
+            None => trajectory.stream(dt, window_s, &self.joints, None),
+            Some(kind) => {
+                let map = self.cfg.map.as_ref().ok_or_else(no_map)?;
+                let policy = Policy::from_profile(&profile.shaping)
+                    .with_kind(Some(kind))
+                    .with_schedule(Some(Schedule::EndPose));
+                let mut chain = |pose: &[f64]| {
+                    let deg = degrees(pose);
+                    chain_at(map, &deg, &policy)
+                        .map(|s| s.shaper)
+                        .map_err(|e| e.to_string())
+                };
+                trajectory.stream(dt, window_s, &self.joints, Some(&mut chain))
+            }
+        }
+        .map_err(trajectory_refused)?;
+        Ok(Plan::Trajectory {
+            stream,
+            trajectory,
+            scale,
+            kind,
+        })
     }
 
     /// Where the motions waiting leave the arm: where the next one starts.
@@ -1037,6 +1161,7 @@ impl Desk {
             .iter()
             .rev()
             .find_map(|j| end_of(&j.ask))
+            .or_else(|| self.running.as_ref().and_then(|r| r.ends.clone()))
             .unwrap_or_else(|| self.standing())
     }
 
@@ -1157,11 +1282,46 @@ impl Desk {
     }
 
     fn tell(&mut self, client: usize, line: String) {
-        let alive = self.clients.get(&client).is_none_or(|c| c.send(line));
-        if !alive {
-            // Too far behind, or gone: it hears no more.
-            self.clients.remove(&client);
+        let Some(outbox) = self.clients.get(&client) else {
+            return;
+        };
+        match outbox.send(line) {
+            Sent::Queued => {}
+            Sent::Gone => {
+                self.clients.remove(&client);
+            }
+            Sent::Overflow { queued } => self.overflowed(client, queued),
         }
+    }
+
+    /// A client that does not read what it is told: dropped (told why, if it can still be),
+    /// its requests no longer heard; stdout ends the service, which holds the arm.
+    fn overflowed(&mut self, client: usize, queued: usize) {
+        let Some(outbox) = self.clients.remove(&client) else {
+            return;
+        };
+        let mib = queued as f64 / f64::from(1u32 << 20);
+        if client == 0 {
+            eprintln!(
+                "quell serve: stdout is not read ({mib:.1} MiB of events wait): the service \
+                 stops and holds the arm"
+            );
+            self.end.get_or_insert(End::Output);
+            return;
+        }
+        eprintln!(
+            "quell serve: client {client} does not read its events ({mib:.1} MiB wait): \
+             dropped"
+        );
+        outbox.drop_with(protocol::error(
+            None,
+            "slow_client",
+            &format!(
+                "{mib:.1} MiB of events waited for this connection to read them (at most {} \
+                 MiB): the service closed it",
+                super::clients::OUTBOX_BYTES >> 20
+            ),
+        ));
     }
 
     fn broadcast(&mut self, line: &str) {
@@ -1177,6 +1337,20 @@ impl Desk {
             self.broadcast(&protocol::error(None, "fault", why));
         }
         self.fault = Some(why.to_string());
+    }
+
+    /// Tells every stop asked that the arm holds `held` (rad), the motion `interrupted`
+    /// stopped (`None`: nothing ran).
+    fn answer_stops(&mut self, interrupted: Option<Value>, held: Option<&[f64]>, now_s: f64) {
+        for stop in std::mem::take(&mut self.stops) {
+            let mut fields = stop.timing(now_s);
+            set(&mut fields, "interrupted", json!(interrupted));
+            set(&mut fields, "held_deg", json!(held.map(degrees)));
+            self.tell(
+                stop.client,
+                protocol::event("stopped", stop.id.as_ref(), fields),
+            );
+        }
     }
 
     fn cancel_queue(&mut self, why: &str) {
