@@ -132,7 +132,7 @@ fn line() -> impl Strategy<Value = Vec<u8>> {
                 .find(|&i| text.is_char_boundary(i))
                 .unwrap_or(0);
             match how {
-                0 | 1 | 2 => text,
+                0..=2 => text,
                 3 => text[..i].to_string(),
                 4 => format!("{}{token}{}", &text[..i], &text[i..]),
                 _ => format!("\u{feff}{text}"),
@@ -187,17 +187,30 @@ fn goals(record: &std::path::Path, dir: &std::path::Path) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// A child process killed and waited for on drop, however the case ends.
+struct Reaped(std::process::Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 fn serve_lines(lines: &[Vec<u8>]) -> Result<(), TestCaseError> {
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("fuzz.mcap");
-    let mut child = Command::new(QUELL)
-        .args(["serve", "--pace", "fast", "--record"])
-        .arg(&record)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
+    let mut served = Reaped(
+        Command::new(QUELL)
+            .args(["serve", "--pace", "fast", "--record"])
+            .arg(&record)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap(),
+    );
+    let child = &mut served.0;
     let mut events = Events::of(child.stdout.take().unwrap());
     let mut stdin = child.stdin.take().unwrap();
     let ready = events.until(|v| v["event"] == "ready");
@@ -231,8 +244,6 @@ fn serve_lines(lines: &[Vec<u8>]) -> Result<(), TestCaseError> {
             break status.code();
         }
         if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
             return Err(TestCaseError::fail("the service did not end"));
         }
         std::thread::sleep(Duration::from_millis(10));

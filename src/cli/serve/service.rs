@@ -1033,7 +1033,7 @@ impl Desk {
         let limits = self.limits(m)?;
         if let Some(l) = limits {
             let duration_s = Motion::new(from, &to, Some(l)).duration_s();
-            if !(duration_s <= MAX_STREAM_S) {
+            if duration_s.is_nan() || duration_s > MAX_STREAM_S {
                 return Err(Failed::Refused(
                     "bad_request",
                     format!(
