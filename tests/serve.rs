@@ -1198,3 +1198,24 @@ fn two_stops_sent_together_are_each_answered() {
         assert_eq!(stopped["held_deg"], json!([0.0, 0.0]), "{stopped}");
     }
 }
+
+#[test]
+fn a_stop_cancels_what_waited_before_it_not_what_came_after() {
+    let mut s = Served::start(&[], &["--pace", "fast"]);
+    // One write: a move, a stop, a move. The stop cancels the first, the second runs.
+    s.send(concat!(
+        r#"{"id": "m1", "move": {"to_deg": [30, 30], "measure": false}}"#,
+        "\n",
+        r#"{"id": "s", "stop": true}"#,
+        "\n",
+        r#"{"id": "m2", "move": {"to_deg": [10, 20], "measure": false}}"#,
+    ));
+    let first = s.events.outcome("m1");
+    assert!(
+        first["code"] == "cancelled" || first["code"] == "stopped",
+        "{first}"
+    );
+    assert_eq!(s.events.outcome("s")["event"], "stopped");
+    let second = s.events.outcome("m2");
+    assert_eq!(second["event"], "done", "{second}");
+}

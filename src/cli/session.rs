@@ -212,8 +212,8 @@ impl Ending {
     }
 
     /// A service's outcome: a signal is how a service is told to end, not a failure; only
-    /// the recording's failure is one.
-    pub fn conclude_service(self, work: Result<(), Failure>) -> Result<(), Failure> {
+    /// the recording's failure is one. `kept` says where its events went.
+    pub fn conclude_service(self, work: Result<(), Failure>, kept: &str) -> Result<(), Failure> {
         let Ending {
             recording,
             _signals,
@@ -224,7 +224,7 @@ impl Ending {
             recording,
             _signals,
         };
-        recorded.conclude(work, "the service's events are above")
+        recorded.conclude(work, kept)
     }
 
     /// The failure to exit with, if any: the signal, else the recording's failure; `kept` says

@@ -71,7 +71,7 @@ pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> 
     // With --learn the map is written back (as refine's is): it must be writable.
     let files = Files::new().profile(profile_spec);
     let files = if args.learn {
-        files.output("--map", args.map.as_deref())
+        files.read_back("--map", args.map.as_deref())
     } else {
         files.input("--map", args.map.as_deref())
     };
@@ -109,6 +109,10 @@ pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> 
     let outcome = service::Service::new(rig, cfg, inbox).run();
     drop(socket);
     let ending = outcome.rig.end();
+    let kept = match outcome.end {
+        service::End::Output => "the events since stdout stalled were not delivered",
+        _ => "the service's events are above",
+    };
     let work = match (outcome.failure, &outcome.end) {
         (Some(e), _) => Err(Failure::Runtime(e)),
         (None, service::End::Recording) => Err(Failure::Runtime(anyhow!(
@@ -120,5 +124,5 @@ pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> 
         ))),
         (None, _) => Ok(()),
     };
-    ending.conclude_service(work)
+    ending.conclude_service(work, kept)
 }

@@ -124,6 +124,9 @@ struct StopAsked {
     id: Option<Value>,
     at: Instant,
     heard: Option<(Instant, f64)>,
+    /// How many motions were waiting when it was read: it cancels those, not what came after
+    /// it ("stop, then move" in one write moves).
+    waiting: usize,
 }
 
 impl StopAsked {
@@ -343,7 +346,7 @@ impl Service {
         if let Some(goal) = self.desk.goal.clone() {
             let _ = self.rig.command(&goal);
         }
-        self.desk.cancel_queue("cancelled by a stop");
+        self.desk.cancel_stopped();
         let held = self.desk.goal.clone();
         self.desk
             .answer_stops(None, held.as_deref(), self.rig.now());
@@ -431,7 +434,7 @@ impl Service {
                 self.desk
                     .tell(client, protocol::error(id, "stopped", &reason));
                 if !self.desk.stops.is_empty() {
-                    self.desk.cancel_queue("cancelled by a stop");
+                    self.desk.cancel_stopped();
                     let interrupted = running.and_then(|r| r.id);
                     self.desk
                         .answer_stops(interrupted, held.as_deref(), self.rig.now());
@@ -927,6 +930,7 @@ impl Desk {
                     id,
                     at,
                     heard: None,
+                    waiting: self.queue.len(),
                 });
             }
             Ask::Status => {
@@ -1350,6 +1354,22 @@ impl Desk {
                 stop.client,
                 protocol::event("stopped", stop.id.as_ref(), fields),
             );
+        }
+    }
+
+    /// Cancels the motions that waited when the stops were read (those sent after a stop
+    /// still run).
+    fn cancel_stopped(&mut self) {
+        let waiting = self.stops.iter().map(|s| s.waiting).max().unwrap_or(0);
+        let cancelled: Vec<Job> = self.queue.drain(..waiting.min(self.queue.len())).collect();
+        for job in cancelled {
+            self.tell(
+                job.client,
+                protocol::error(job.id.as_ref(), "cancelled", "cancelled by a stop"),
+            );
+        }
+        if self.queue.is_empty() {
+            self.owner = None;
         }
     }
 
