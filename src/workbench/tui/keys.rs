@@ -40,6 +40,7 @@ pub enum Action {
     Playback(Playback),
     Quit,
     Undo,
+    Redo,
     Help,
     NextPane,
     PreviousPane,
@@ -242,9 +243,12 @@ pub(crate) const TABLE: &[Entry] = &[
         &[bind(Global, &[Char('R')], Action::Report)],
     ),
     line(
-        "u",
-        "undo the last map edit (pick, re-measure, survey)",
-        &[bind(Global, &[Char('u')], Action::Undo)],
+        "u  U",
+        "undo / redo a map edit (pick, re-measure, survey: undoing a survey asks first)",
+        &[
+            bind(Global, &[Char('u')], Action::Undo),
+            bind(Global, &[Char('U')], Action::Redo),
+        ],
     ),
     line(
         "y  n",

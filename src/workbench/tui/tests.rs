@@ -689,7 +689,10 @@ fn a_survey_stopped_part_way_keeps_its_finished_nodes_and_u_undoes_that() {
     let map = app.map.as_ref().unwrap();
     assert!((map.node(1)[0].unwrap().freq_hz - 1.9).abs() < 1e-9);
     assert!(map.node(0)[0].is_some() && map.node(5)[0].is_some());
+    // Undoing a survey's nodes asks first.
     key(&mut app, KeyCode::Char('u'));
+    assert!(app.ask.is_some(), "{}", app.message);
+    key(&mut app, KeyCode::Char('y'));
     assert!(app.map.as_ref().unwrap().node(1)[0].is_none());
     // A stop with no survey running changes nothing.
     let before = app.map.clone();
@@ -1245,11 +1248,12 @@ fn the_status_bar_keeps_state_an_error_and_the_help_key_at_80_columns() {
     let text = screen(&app, 80, 24);
     let bar = text.lines().last().unwrap();
     assert!(bar.starts_with("\" idle error: busy"), "{bar}");
-    assert!(bar.ends_with("? help  q quit \""), "{bar}");
+    assert!(bar.ends_with("? help \""), "{bar}");
     let wide = screen(&app, 120, 40);
     let bar = wide.lines().last().unwrap();
+    assert!(bar.ends_with("? help  q quit \""), "{bar}");
     assert!(
-        bar.contains("dynamixel on /dev/serial/by-id/usb-FTDI_USB__-__Serial_Conv…  t"),
+        bar.contains("t 0.0 s  dynamixel on /dev/serial/by-id/usb-FTDI_USB__-__Seria…"),
         "the rig's name shortened: {bar}"
     );
 }
@@ -1621,4 +1625,290 @@ fn going_back_in_a_replay_with_unsaved_map_edits_asks_to_save_them_first() {
         app.outbox.as_slice(),
         [Command::Playback(Playback::Restart)]
     ));
+}
+
+#[test]
+fn on_hardware_a_raw_jog_step_asks_first_and_only_y_sends_it() {
+    use crate::workbench::worker::Command;
+    let mut app = hardware_app();
+    assert_eq!(app.focus, Pane::Jog);
+    key(&mut app, KeyCode::Char('a'));
+    key(&mut app, KeyCode::Char('s'));
+    assert!(!app.jog.shaped);
+    key(&mut app, KeyCode::Enter);
+    assert!(app.outbox.is_empty(), "a raw step went out unasked");
+    let ask = app.ask.as_ref().expect("a question");
+    assert!(
+        ask.question
+            .contains("raw step: the arm jumps at full speed from (0°, 0°) to (45°, 45°)"),
+        "{}",
+        ask.question
+    );
+    assert!(screen(&app, 80, 24).contains("raw step: the arm jumps"));
+    key(&mut app, KeyCode::Char('n'));
+    assert!(app.outbox.is_empty() && app.ask.is_none());
+    assert!(app.message.contains("cancelled"), "{}", app.message);
+    key(&mut app, KeyCode::Enter);
+    key(&mut app, KeyCode::Char('y'));
+    assert!(
+        matches!(app.outbox.as_slice(), [Command::Move { shaper: None, to }] if to.len() == 2),
+        "{:?}",
+        app.outbox
+    );
+    app.outbox.clear();
+    // A shaped move goes out at once, as before.
+    key(&mut app, KeyCode::Char('s'));
+    key(&mut app, KeyCode::Enter);
+    assert!(app.ask.is_none());
+    assert!(matches!(
+        app.outbox.as_slice(),
+        [Command::Move {
+            shaper: Some(_),
+            ..
+        }]
+    ));
+    // On the simulator a raw step goes out at once.
+    let mut sim = self::app();
+    key(&mut sim, KeyCode::Char('s'));
+    key(&mut sim, KeyCode::Enter);
+    assert!(sim.ask.is_none());
+    assert!(matches!(
+        sim.outbox.as_slice(),
+        [Command::Move { shaper: None, .. }]
+    ));
+}
+
+#[test]
+fn undoing_a_survey_asks_first_and_redo_brings_it_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("kept.toml");
+    let mut app = app();
+    app.map_path = Some(path.clone());
+    let surveyed = map();
+    app.event(Event::SurveyDone(Box::new(surveyed.clone())));
+    // A pick on top of the survey.
+    after_moves(&mut app);
+    app.focus = Pane::Spectrum;
+    let view = app.spectrum.view.as_mut().unwrap();
+    view.cursor = view.points.partition_point(|p| p.0 < 1.7);
+    key(&mut app, KeyCode::Enter);
+    assert!(app.message.contains("set to"), "{}", app.message);
+    let picked = app.map.clone().unwrap();
+    // u undoes the pick at once.
+    key(&mut app, KeyCode::Char('u'));
+    assert!(app.ask.is_none(), "{}", app.message);
+    assert_eq!(app.map.as_ref().unwrap().nodes(), surveyed.nodes());
+    // The next u would drop the survey: it asks, and n keeps it.
+    key(&mut app, KeyCode::Char('u'));
+    let ask = app.ask.as_ref().expect("undoing the survey asks");
+    assert!(
+        ask.question.contains("undo the survey (9 measured nodes)")
+            && ask.question.contains("no map at all")
+            && ask.question.contains("U redoes"),
+        "{}",
+        ask.question
+    );
+    key(&mut app, KeyCode::Char('n'));
+    assert!(app.ask.is_none());
+    assert!(app.message.contains("kept"), "{}", app.message);
+    assert_eq!(app.map.as_ref().unwrap().nodes(), surveyed.nodes());
+    // Any other key keeps it too; y drops it.
+    key(&mut app, KeyCode::Char('u'));
+    key(&mut app, KeyCode::Esc);
+    assert!(app.map.is_some());
+    key(&mut app, KeyCode::Char('u'));
+    key(&mut app, KeyCode::Char('y'));
+    assert!(app.map.is_none(), "{}", app.message);
+    assert!(app.message.contains("U redoes"), "{}", app.message);
+    // U brings the survey back, saved, then the pick.
+    key(&mut app, KeyCode::Char('U'));
+    assert_eq!(app.map.as_ref().unwrap().nodes(), surveyed.nodes());
+    assert!(app.message.contains("redid the survey"), "{}", app.message);
+    assert_eq!(FrequencyMap::load(&path).unwrap().nodes(), surveyed.nodes());
+    key(&mut app, KeyCode::Char('U'));
+    assert_eq!(app.map.as_ref().unwrap().nodes(), picked.nodes());
+    assert_eq!(FrequencyMap::load(&path).unwrap().nodes(), picked.nodes());
+    key(&mut app, KeyCode::Char('U'));
+    assert!(app.message.contains("nothing to redo"), "{}", app.message);
+    // A new edit after an undo leaves nothing to redo.
+    key(&mut app, KeyCode::Char('u'));
+    app.focus = Pane::Spectrum;
+    key(&mut app, KeyCode::Enter);
+    key(&mut app, KeyCode::Char('U'));
+    assert!(app.message.contains("nothing to redo"), "{}", app.message);
+}
+
+#[test]
+fn a_pick_on_the_noise_asks_first_and_a_real_peak_goes_in_at_once() {
+    let mut app = app();
+    app.event(Event::SurveyDone(Box::new(map())));
+    after_moves(&mut app);
+    app.focus = Pane::Spectrum;
+    let surveyed = app.map.clone().unwrap();
+    let at = |app: &mut App, f: f64| {
+        let view = app.spectrum.view.as_mut().unwrap();
+        view.cursor = view.points.partition_point(|p| p.0 < f);
+    };
+    // 9.5 Hz: nothing but the noise of the residual window.
+    at(&mut app, 9.5);
+    key(&mut app, KeyCode::Enter);
+    let ask = app.ask.as_ref().expect("a pick on the noise asks");
+    assert!(
+        ask.question.contains("dB above the noise floor")
+            && ask.question.contains("below 10 dB")
+            && ask.question.contains("m/s²"),
+        "{}",
+        ask.question
+    );
+    assert_eq!(app.map.as_ref().unwrap(), &surveyed, "nothing set yet");
+    key(&mut app, KeyCode::Char('n'));
+    assert!(app.message.contains("pick cancelled"), "{}", app.message);
+    assert_eq!(app.map.as_ref().unwrap(), &surveyed);
+    // y sets it all the same.
+    key(&mut app, KeyCode::Enter);
+    key(&mut app, KeyCode::Char('y'));
+    let noise = app.map.as_ref().unwrap().node(4)[0].unwrap();
+    assert!(noise.snr_db < 10.0 && noise.freq_hz > 8.0, "{noise:?}");
+    key(&mut app, KeyCode::Char('u'));
+    // The mode's peak at 1.78 Hz goes in at once.
+    at(&mut app, 1.7);
+    key(&mut app, KeyCode::Enter);
+    assert!(app.ask.is_none(), "{}", app.message);
+    assert!(
+        app.message.contains("mode 1 of node (45°, 45°) set to"),
+        "{}",
+        app.message
+    );
+    let picked = app.map.as_ref().unwrap().node(4)[0].unwrap();
+    assert!(picked.snr_db > 20.0 && (picked.freq_hz - 1.78).abs() < 0.05);
+}
+
+#[test]
+fn the_status_bar_gives_a_move_result_room_before_a_long_rig_name() {
+    let mut app = app();
+    app.rig_name = "Dynamixel bus on /dev/serial/by-id/usb-FTDI_USB__-__Serial_Converter_FT4TFJ8K-\
+                    if00-port0 (2 servos), serial IMU bridge on /dev/ttyACM0 at 115200 baud"
+        .into();
+    app.event(Event::SurveyDone(Box::new(map())));
+    after_moves(&mut app);
+    let shaped = app.history.moves().last().unwrap().clone();
+    let residual = format!("residual {:.1} mm", shaped.residual_mm.unwrap());
+    let reduction = format!("{:.1} % reduction", shaped.reduction_pct.unwrap());
+    for (w, h) in [(160, 48), (80, 24)] {
+        let text = screen(&app, w, h);
+        let bar = text.lines().last().unwrap();
+        assert!(
+            bar.contains(&format!(
+                "shaped move to (45°, 45°): {residual}, {reduction}"
+            )),
+            "{w}×{h}: {bar}"
+        );
+        assert!(bar.contains("? help"), "{bar}");
+    }
+    // At 160 columns the whole result shows, and the rig's name what is left, cut.
+    let wide = screen(&app, 160, 48);
+    let bar = wide.lines().last().unwrap();
+    assert!(bar.contains(&app.message), "{bar}");
+    assert!(
+        bar.contains(" Dynamixel bus on /dev/") && bar.contains('…'),
+        "{bar}"
+    );
+    // A survey's progress and a fault's hint are not cut either.
+    app.event(Event::Busy("survey".into()));
+    app.message = "survey node 12/16 at (60°, 90°): 1.845 Hz (ζ 0.017), 5.595 Hz (ζ 0.043)".into();
+    let bar = screen(&app, 80, 24).lines().last().unwrap().to_string();
+    assert!(bar.contains("survey node 12/16 at (60°, 90°)"), "{bar}");
+    app.event(Event::Idle);
+    app.event(Event::Fault(
+        crate::method::moves::MoveError::NoArrival(10.0).into(),
+    ));
+    let bar = screen(&app, 80, 24).lines().last().unwrap().to_string();
+    assert!(bar.contains("the rig failed (q quits)"), "{bar}");
+}
+
+#[test]
+fn after_a_rig_fault_the_state_reads_fault_not_idle() {
+    let state = |app: &App| {
+        screen(app, 160, 48)
+            .lines()
+            .last()
+            .unwrap()
+            .trim_start_matches('"')
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .to_string()
+    };
+    let mut app = app();
+    assert_eq!(state(&app), "idle");
+    app.event(Event::Busy("move".into()));
+    app.event(Event::Fault(
+        crate::method::moves::MoveError::NoArrival(10.0).into(),
+    ));
+    // The worker says idle after a fault: the workbench does not.
+    app.event(Event::Idle);
+    assert_eq!(state(&app), "fault");
+    // A message or a stop meanwhile does not clear it; a job shows while it runs.
+    key(&mut app, KeyCode::Char('a'));
+    app.event(Event::Stopped);
+    assert_eq!(state(&app), "fault");
+    app.event(Event::Busy("home".into()));
+    assert_eq!(state(&app), "home");
+    app.event(Event::Idle);
+    assert_eq!(state(&app), "fault");
+}
+
+#[test]
+fn a_map_from_a_survey_cut_short_shapes_with_a_caution() {
+    let mut app = app();
+    let grid = app.profile.survey.grid_deg.clone();
+    let total: usize = grid.iter().map(Vec::len).product();
+    let points = crate::map::grid_points(&grid);
+    for (done, index) in [0, 1].into_iter().enumerate() {
+        app.event(Event::SurveyNode(crate::method::survey::NodeDone {
+            done,
+            total,
+            index,
+            pose_deg: points[index].clone(),
+            from_deg: vec![0.0, 0.0],
+            found: vec![
+                crate::analysis::Mode {
+                    freq_hz: 1.8,
+                    damping: Some(0.02),
+                    amplitude: 1.0,
+                    snr_db: 30.0,
+                },
+                crate::analysis::Mode {
+                    freq_hz: 5.6,
+                    damping: Some(0.04),
+                    amplitude: 0.5,
+                    snr_db: 25.0,
+                },
+            ],
+            window_s: [0.0, 0.0],
+            lossy: None,
+        }));
+    }
+    app.event(Event::Stopped);
+    assert!(app.map.is_some(), "{}", app.message);
+    app.focus = Pane::Jog;
+    let caution = "map partial: 2/16 nodes — shaping from extrapolation";
+    for (w, h) in [(160, 48), (80, 24)] {
+        let text = screen(&app, w, h);
+        assert!(text.contains(caution), "{w}×{h}: {text}");
+    }
+    // Pose A lies outside the two nodes measured, (0°, 0°) and (0°, 30°).
+    assert!(
+        app.map_caution()
+            .unwrap()
+            .contains("(the target lies outside the measured nodes)")
+    );
+    // Raw moves use no map: no caution.
+    key(&mut app, KeyCode::Char('s'));
+    assert!(!screen(&app, 160, 48).contains(caution));
+    // A whole map, a target among its nodes: none either.
+    let mut whole = self::app();
+    whole.map = Some(map());
+    assert_eq!(whole.map_caution(), None);
+    assert!(!screen(&whole, 160, 48).contains("caution"));
 }

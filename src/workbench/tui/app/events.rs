@@ -74,7 +74,7 @@ impl App {
                             Some(updated) => {
                                 *map = updated;
                                 self.message = "node re-measured".into();
-                                self.edited(before);
+                                self.edited(before, Edit::Remeasure);
                             }
                             None => {
                                 self.message =
@@ -84,9 +84,10 @@ impl App {
                     }
                     _ => {
                         self.heatmap.cursor = vec![0; new.meta.axes_deg.len()];
+                        let nodes = new.nodes().len();
                         self.map = Some(*new);
                         self.message = "survey done: the map is ready".into();
-                        self.edited(before);
+                        self.edited(before, Edit::Survey { nodes });
                     }
                 }
             }
@@ -121,7 +122,7 @@ impl App {
             Event::Error(e) => self.message = format!("error: {e}"),
             Event::Fault(e) => {
                 self.message = format!(
-                    "error: the rig failed: {e} ({} quits)",
+                    "error: the rig failed ({} quits): {e}",
                     keys::hint(Action::Quit)
                 );
                 self.fault.get_or_insert(e.to_string());
@@ -171,20 +172,15 @@ impl App {
                 self.profile.analysis.band_hz[1],
             );
         }
-        self.message = match outcome.residual.imu_tip_p2p_mm {
+        // The figures first (the status bar cuts at its end): the residual, then the
+        // reduction (appended below, once the history pairs the move), what measured them
+        // and the truth last.
+        let imu_mm = outcome.residual.imu_tip_p2p_mm;
+        self.message = match imu_mm {
             Some(mm) => format!(
-                "{} move to ({}): residual {mm:.1} mm peak-to-peak (IMU){}",
+                "{} move to ({}): residual {mm:.1} mm",
                 if outcome.shaped { "shaped" } else { "raw" },
-                outcome
-                    .to_deg
-                    .iter()
-                    .map(|d| format!("{d:.0}°"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                outcome
-                    .residual
-                    .tip_p2p_mm
-                    .map_or(String::new(), |t| format!(", truth {t:.1} mm"))
+                degrees(&outcome.to_deg),
             ),
             None if !self.profile.has_imu() => "move done (no IMU: nothing measured)".into(),
             None => format!(
@@ -192,7 +188,6 @@ impl App {
                 outcome.residual.imu_p2p_mps2
             ),
         };
-        self.learn_from(&outcome);
         self.traces
             .mark(crate::workbench::tui::panes::traces::MoveMark {
                 start_s: outcome.start_s,
@@ -200,7 +195,8 @@ impl App {
                 shaped: outcome.shaped,
             });
         let r = &outcome.residual;
-        self.history
+        let reduction = self
+            .history
             .moved(crate::workbench::tui::panes::history::MoveEntry {
                 t_s: outcome.start_s,
                 from_deg: outcome.from_deg.clone(),
@@ -218,6 +214,23 @@ impl App {
                 analysis: outcome.analysis.clone(),
                 chain: outcome.shaper.clone(),
             });
+        if imu_mm.is_some() {
+            match reduction {
+                Some(pct) if outcome.shaped => {
+                    self.message += &format!(", {pct:.1} % reduction");
+                }
+                // A raw move made after the shaped one gives it its reduction.
+                Some(pct) => {
+                    self.message += &format!(", the earlier shaped move's reduction {pct:.1} %")
+                }
+                None => {}
+            }
+            self.message += &match outcome.residual.tip_p2p_mm {
+                Some(t) => format!(" (IMU; truth {t:.1} mm)"),
+                None => " (IMU)".into(),
+            };
+        }
+        self.learn_from(&outcome);
         if let Some(m) = self.history.moves().last().cloned() {
             self.overlay_raw(&m);
         }

@@ -129,6 +129,7 @@ impl App {
             Action::Playback(playback) => self.outbox.push(Command::Playback(playback)),
             Action::Quit => self.ask_quit(),
             Action::Undo => self.undo(),
+            Action::Redo => self.redo(),
             Action::Help => {
                 self.help = true;
                 self.help_scroll = 0;
@@ -297,7 +298,14 @@ impl App {
         self.learning_move = None;
         let to: Vec<f64> = self.jog.target_deg.iter().map(|d| d.to_radians()).collect();
         if !self.jog.shaped {
-            self.outbox.push(Command::Move { to, shaper: None });
+            // A raw step goes out at the servos' full speed: on hardware it is asked first,
+            // as `h`, `m` and `S` are (a shaped move is sent at once, as before).
+            let question = format!(
+                "raw step: the arm jumps at full speed from ({}) to ({}), unshaped",
+                degrees(&self.pose_deg),
+                degrees(&self.jog.target_deg)
+            );
+            self.motion(question, vec![Command::Move { to, shaper: None }], None);
             return;
         }
         let chain = match (self.learning, &self.map) {

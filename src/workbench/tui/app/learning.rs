@@ -62,6 +62,8 @@ impl App {
             crate::method::learn::observe(map, &from, &to, &scheduled, &outcome.window, rate);
         map.learned.learn(observation);
         let moves = map.learned.moves;
+        // A redo would bring back a map without what was just learned.
+        self.redo.clear();
         self.unsaved = true;
         self.message += &format!("; learned ({moves} learning moves)");
         self.autosave();

@@ -1,5 +1,5 @@
 //! The map as the session keeps it: the node selected, a survey cut short, every edit onto the
-//! undo stack and saved, undo.
+//! undo stack and saved, undo (asked first when it would drop a survey) and redo.
 #![allow(
     clippy::indexing_slicing,
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
@@ -74,7 +74,7 @@ impl App {
             }
         };
         self.message = format!("{}; {kept}", self.message);
-        self.edited(before);
+        self.edited(before, Edit::Survey { nodes: done });
     }
 
     /// The pose of the selected map node, degrees.
@@ -99,13 +99,12 @@ impl App {
         })
     }
 
-    /// After a map edit: `before` goes on the undo stack, and the map is saved (not in a
-    /// replay, whose maps must not overwrite the kept one unasked: Ctrl-S saves there).
-    pub(super) fn edited(&mut self, before: Option<FrequencyMap>) {
-        if self.undo.len() == UNDO_DEPTH {
-            self.undo.remove(0);
-        }
-        self.undo.push(before);
+    /// After a map edit: `before` goes on the undo stack (and what was undone before can no
+    /// longer be redone), and the map is saved (not in a replay, whose maps must not
+    /// overwrite the kept one unasked: Ctrl-S saves there).
+    pub(super) fn edited(&mut self, before: Option<FrequencyMap>, edit: Edit) {
+        push_bounded(&mut self.undo, Step { map: before, edit });
+        self.redo.clear();
         self.unsaved = true;
         if self.replay.is_none() {
             self.autosave();
@@ -165,24 +164,142 @@ impl App {
         Ok(shown)
     }
 
-    /// `u`: back to the map before the last edit.
+    /// `u`: back to the map before the last edit. An undo that would drop a survey's nodes
+    /// (minutes to hours of arm time) or the whole map asks first (y / n).
     pub(super) fn undo(&mut self) {
-        let Some(before) = self.undo.pop() else {
+        let Some(step) = self.undo.last() else {
             self.message = "nothing to undo".into();
             return;
         };
-        self.message = match &before {
-            Some(_) => "undid the last map edit".into(),
-            None => "undid the survey: no map now (the saved file keeps the last map)".into(),
+        let drops_survey = matches!(step.edit, Edit::Survey { .. });
+        if !(drops_survey || step.map.is_none()) {
+            self.undo_now();
+            return;
+        }
+        let back_to = match &step.map {
+            Some(_) => "the map before it",
+            None => "no map at all",
         };
-        if let Some(m) = &before {
+        self.message = format!(
+            "undo {}? the map goes back to {back_to} ({} redoes it): y: undo, any other key: \
+             keep it",
+            step.edit.what(),
+            keys::hint(Action::Redo)
+        );
+        self.ask = Some(Ask {
+            question: self.message.clone(),
+            then: Then::Undo,
+        });
+    }
+
+    /// The undo itself: the map before the last edit, the map now kept for `U`.
+    pub(super) fn undo_now(&mut self) {
+        let Some(step) = self.undo.pop() else {
+            self.message = "nothing to undo".into();
+            return;
+        };
+        let now = std::mem::replace(&mut self.map, step.map);
+        push_bounded(
+            &mut self.redo,
+            Step {
+                map: now,
+                edit: step.edit,
+            },
+        );
+        let redo = keys::hint(Action::Redo);
+        self.message = match (&self.map, step.edit) {
+            (Some(_), Edit::Survey { .. }) => {
+                format!(
+                    "undid {}: the map before it is back ({redo} redoes)",
+                    step.edit.what()
+                )
+            }
+            (Some(_), _) => format!(
+                "undid the last map edit ({}; {redo} redoes)",
+                step.edit.what()
+            ),
+            (None, _) => format!(
+                "undid {}: no map now (the saved file keeps the last map; {redo} redoes)",
+                step.edit.what()
+            ),
+        };
+        self.after_undo_or_redo();
+    }
+
+    /// `U`: the map an undo went back from, again.
+    pub(super) fn redo(&mut self) {
+        let Some(step) = self.redo.pop() else {
+            self.message = "nothing to redo".into();
+            return;
+        };
+        let now = std::mem::replace(&mut self.map, step.map);
+        push_bounded(
+            &mut self.undo,
+            Step {
+                map: now,
+                edit: step.edit,
+            },
+        );
+        self.message = format!("redid {}", step.edit.what());
+        self.after_undo_or_redo();
+    }
+
+    /// The map changed by an undo or redo: the cursor fits its grid, and it is saved (a map
+    /// gone is not: the saved file keeps the last one).
+    fn after_undo_or_redo(&mut self) {
+        if let Some(m) = &self.map {
             self.heatmap.cursor.resize(m.meta.axes_deg.len(), 0);
         }
-        let had_map = before.is_some();
-        self.map = before;
-        self.unsaved = had_map;
-        if had_map && self.replay.is_none() {
+        let has_map = self.map.is_some();
+        self.unsaved = has_map;
+        if has_map && self.replay.is_none() {
             self.autosave();
+        }
+    }
+
+    /// Why a move shaped from the map now, to the jog target, stands on little: a map with
+    /// nodes no survey measured (one stopped part way: the rest are filled in from the few
+    /// measured), or a target outside the measured nodes, where the map extrapolates. `None`
+    /// when the target lies among measured nodes of a whole map, or there is no map.
+    pub(crate) fn map_caution(&self) -> Option<String> {
+        let map = self.map.as_ref()?;
+        let points = crate::map::grid_points(&map.meta.axes_deg);
+        let measured: Vec<&Vec<f64>> = points
+            .iter()
+            .zip(map.nodes())
+            .filter(|(_, modes)| modes.iter().any(Option::is_some))
+            .map(|(p, _)| p)
+            .collect();
+        let target = &self.jog.target_deg;
+        let outside = target.len() != map.meta.axes_deg.len()
+            || target.iter().enumerate().any(|(j, &v)| {
+                let (lo, hi) = measured
+                    .iter()
+                    .filter_map(|p| p.get(j))
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+                        (lo.min(x), hi.max(x))
+                    });
+                !(lo - 0.01..=hi + 0.01).contains(&v)
+            });
+        let beyond = if outside {
+            " (the target lies outside the measured nodes)"
+        } else {
+            ""
+        };
+        if measured.len() < points.len() {
+            Some(format!(
+                "caution: map partial: {}/{} nodes — shaping from extrapolation{beyond}",
+                measured.len(),
+                points.len()
+            ))
+        } else if outside {
+            Some(
+                "caution: the target lies outside the map's nodes — shaping from \
+                  extrapolation"
+                    .into(),
+            )
+        } else {
+            None
         }
     }
 
@@ -206,4 +323,12 @@ impl App {
 /// pane can change its cursor while it borrows the grid).
 pub(super) fn axes_of<'a>(map: Option<&'a FrequencyMap>, profile: &'a Profile) -> &'a [Vec<f64>] {
     map.map_or(&profile.survey.grid_deg, |m| &m.meta.axes_deg)
+}
+
+/// Pushes onto an undo or redo stack, dropping its oldest step beyond [`UNDO_DEPTH`].
+fn push_bounded(stack: &mut Vec<Step>, step: Step) {
+    if stack.len() == UNDO_DEPTH {
+        stack.remove(0);
+    }
+    stack.push(step);
 }

@@ -100,10 +100,57 @@ enum Then {
     },
     /// Quit with unsaved map changes: y saves first, n drops them.
     Quit,
+    /// An undo that would drop a survey's nodes (or the whole map): y undoes it.
+    Undo,
+    /// A pick below [`PICK_MIN_SNR_DB`]: y puts it into the map all the same.
+    Pick {
+        mode: usize,
+        found: Mode,
+        pose_deg: Vec<f64>,
+    },
 }
 
-/// How many map edits `u` can undo.
+/// How many map edits `u` can undo (and `U` redo).
 const UNDO_DEPTH: usize = 32;
+
+/// A manual pick whose peak stands less than this above the window's noise floor (the median
+/// amplitude over the analysis band, as the analysis measures SNR) is asked about first: a
+/// pick on the noise would move the chain for nothing. The noise's own local maxima reach
+/// 6–7 dB in a simulated residual window (the highest within the pick's ±0.5 Hz reach); the
+/// analysis finds modes from 15 dB up.
+pub(crate) const PICK_MIN_SNR_DB: f64 = 10.0;
+
+/// What a map edit was, for the undo's question and messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Edit {
+    /// A survey's nodes (`nodes` of them), whole or cut short.
+    Survey { nodes: usize },
+    /// One node re-measured.
+    Remeasure,
+    /// A peak picked in the spectrum pane.
+    Pick,
+}
+
+impl Edit {
+    fn what(self) -> String {
+        match self {
+            Edit::Survey { nodes } => format!(
+                "the survey ({})",
+                crate::input::counted(nodes, "measured node")
+            ),
+            Edit::Remeasure => "the node re-measure".into(),
+            Edit::Pick => "the pick".into(),
+        }
+    }
+}
+
+/// One step of the undo (or redo) stack: the map to go back (or forward) to, and the edit
+/// between it and the map it replaces.
+#[derive(Debug, Clone)]
+struct Step {
+    map: Option<FrequencyMap>,
+    edit: Edit,
+}
 
 #[derive(Debug)]
 pub struct App {
@@ -154,7 +201,9 @@ pub struct App {
     /// The map has changes not written to `map_path`.
     pub unsaved: bool,
     /// The maps before each edit, newest last, for `u`.
-    undo: Vec<Option<FrequencyMap>>,
+    undo: Vec<Step>,
+    /// The maps each undo went back from, newest last, for `U` (emptied by a new edit).
+    redo: Vec<Step>,
     /// The question shown, waiting for y / n.
     pub ask: Option<Ask>,
     /// Arm motion asks first (a hardware rig).
@@ -243,6 +292,7 @@ impl App {
             map_path: None,
             unsaved: false,
             undo: Vec::new(),
+            redo: Vec::new(),
             ask: None,
             confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
             learning: false,
@@ -353,6 +403,24 @@ impl App {
                 }
                 _ => self.message = "quit cancelled".into(),
             },
+            Then::Undo => {
+                if code == KeyCode::Char('y') {
+                    self.undo_now();
+                } else {
+                    self.message = "kept: nothing undone".into();
+                }
+            }
+            Then::Pick {
+                mode,
+                found,
+                pose_deg,
+            } => {
+                if code == KeyCode::Char('y') {
+                    self.set_pick(mode, found, &pose_deg);
+                } else {
+                    self.message = "pick cancelled: the map is unchanged".into();
+                }
+            }
         }
     }
 

@@ -119,7 +119,8 @@ impl App {
     }
 
     /// A refined pick (`found`, near `f_hz`), stored as mode `mode` of the map node its window
-    /// was measured at (`pose_deg`).
+    /// was measured at (`pose_deg`); one that stands less than [`PICK_MIN_SNR_DB`] above the
+    /// window's noise floor is asked about first (y / n).
     pub(super) fn picked(
         &mut self,
         mode: usize,
@@ -140,26 +141,62 @@ impl App {
             );
             return;
         };
-        if self.map.is_none() {
-            self.message = format!(
-                "picked {:.3} Hz, but there is no map to put it in",
-                found.freq_hz
-            );
+        let Some(index) = self.pick_node(found.freq_hz, &pose) else {
+            return;
+        };
+        let modes = self.map.as_ref().map_or(0, |m| m.meta.modes);
+        if mode >= modes || index >= self.map.as_ref().map_or(0, |m| m.nodes().len()) {
             return;
         }
-        let Some(index) = self.node_at(&pose) else {
+        // The SNR is the analysis' own: the peak over the median amplitude of the band.
+        if found.snr_db.is_nan() || found.snr_db < PICK_MIN_SNR_DB {
             self.message = format!(
-                "this window was measured at ({}), which is not a node of the map: nothing set",
+                "the peak at {:.3} Hz is {:.1} dB above the noise floor (amplitude {:.3} m/s²), \
+                 below {PICK_MIN_SNR_DB:.0} dB: likely noise. Set it as mode {} of node ({}) \
+                 anyway? y: set it, any other key: cancel",
+                found.freq_hz,
+                found.snr_db,
+                found.amplitude,
+                mode + 1,
                 degrees(&pose)
             );
+            self.ask = Some(Ask {
+                question: self.message.clone(),
+                then: Then::Pick {
+                    mode,
+                    found,
+                    pose_deg: pose,
+                },
+            });
+            return;
+        }
+        self.set_pick(mode, found, &pose);
+    }
+
+    /// The map node a pick of `freq_hz` measured at `pose` goes to (row-major), or why none
+    /// (said).
+    fn pick_node(&mut self, freq_hz: f64, pose: &[f64]) -> Option<usize> {
+        if self.map.is_none() {
+            self.message = format!("picked {freq_hz:.3} Hz, but there is no map to put it in");
+            return None;
+        }
+        let index = self.node_at(pose);
+        if index.is_none() {
+            self.message = format!(
+                "this window was measured at ({}), which is not a node of the map: nothing set",
+                degrees(pose)
+            );
+        }
+        index
+    }
+
+    /// Sets mode `mode` of the node at `pose` to the pick `found` (an edit: saved, undoable).
+    pub(super) fn set_pick(&mut self, mode: usize, found: Mode, pose: &[f64]) {
+        let Some(index) = self.pick_node(found.freq_hz, pose) else {
             return;
         };
         let before = self.map.clone();
         let Some(map) = &mut self.map else {
-            self.message = format!(
-                "picked {:.3} Hz, but there is no map to put it in",
-                found.freq_hz
-            );
             return;
         };
         if mode >= map.meta.modes {
@@ -174,12 +211,13 @@ impl App {
             *map = updated;
             self.heatmap.picked.push((index, mode, found.freq_hz));
             self.message = format!(
-                "mode {} of node ({}) set to {:.3} Hz (picked)",
+                "mode {} of node ({}) set to {:.3} Hz (picked, {:.0} dB above the noise)",
                 mode + 1,
-                degrees(&pose),
-                found.freq_hz
+                degrees(pose),
+                found.freq_hz,
+                found.snr_db
             );
-            self.edited(before);
+            self.edited(before, Edit::Pick);
         }
     }
 
@@ -231,7 +269,7 @@ impl App {
                 self.traces.recalled = Some(crate::workbench::tui::panes::traces::Recalled {
                     what: what.clone(),
                     axes: m.window.clone(),
-                    raw: self.history.raw_before(&m).map(|r| r.window.clone()),
+                    raw: self.history.raw_for(&m).map(|r| r.window.clone()),
                     sample_rate_hz: analysis.sample_rate_hz,
                 });
                 self.message = format!(
@@ -270,7 +308,7 @@ impl App {
         let band_hi = self.profile.analysis.band_hz[1];
         let raw = self
             .history
-            .raw_before(m)
+            .raw_for(m)
             .and_then(|r| r.analysis.as_ref())
             .map(|a| crate::workbench::tui::panes::spectrum::points_of(a, band_hi));
         self.spectrum.compare_with(raw, chain);

@@ -36,7 +36,7 @@ pub struct MoveEntry {
     /// The same by the simulator's truth, mm, where there is one.
     pub truth_mm: Option<f64>,
     pub settle_s: Option<f64>,
-    /// Against the last raw move with the same start and target, %.
+    /// Against the raw move with the same start and target ([`HistoryPane::raw_for`]), %.
     pub reduction_pct: Option<f64>,
     /// The residual window and its analysis, to show again.
     pub window: [Vec<f64>; 3],
@@ -103,17 +103,37 @@ pub fn same_pose(a: &[f64], b: &[f64]) -> bool {
 }
 
 impl HistoryPane {
-    /// A move done: kept with its reduction against the last raw move from the same start to
-    /// the same target (a raw move has none).
-    pub fn moved(&mut self, mut entry: MoveEntry) {
-        if entry.shaper != "raw" {
-            entry.reduction_pct = self.raw_before(&entry).and_then(|raw| {
-                let (raw, shaped) = (raw.residual_mm?, entry.residual_mm?);
-                (raw > 0.0).then(|| 100.0 * (1.0 - shaped / raw))
-            });
-        }
+    /// A move done: kept with its reduction against its raw partner (see
+    /// [`HistoryPane::raw_for`]; a raw move has none). A raw move made after shaped moves with
+    /// its start and target that had no raw partner yet gives them their reduction. The
+    /// reduction given (to this move, or by a raw move to the latest shaped move it pairs
+    /// with), if any.
+    pub fn moved(&mut self, entry: MoveEntry) -> Option<f64> {
         self.entries.push(Entry::Move(Box::new(entry)));
         self.selected = 0;
+        let reductions: Vec<(usize, Option<f64>)> = self
+            .entries
+            .iter()
+            .enumerate()
+            .filter_map(|(i, e)| match e {
+                Entry::Move(m) if m.shaper != "raw" && m.reduction_pct.is_none() => {
+                    let pct = self.raw_at(i, m).and_then(|raw| {
+                        let (raw, shaped) = (raw.residual_mm?, m.residual_mm?);
+                        (raw > 0.0).then(|| 100.0 * (1.0 - shaped / raw))
+                    });
+                    Some((i, pct))
+                }
+                _ => None,
+            })
+            .collect();
+        let mut given = None;
+        for (i, pct) in reductions {
+            if let Some(Entry::Move(m)) = self.entries.get_mut(i) {
+                m.reduction_pct = pct;
+                given = pct.or(given);
+            }
+        }
+        given
     }
 
     pub fn node(&mut self, pose_deg: Vec<f64>, summary: String) {
@@ -142,9 +162,40 @@ impl HistoryPane {
         })
     }
 
-    /// The latest raw move from `m`'s start to its target.
-    pub fn raw_before(&self, m: &MoveEntry) -> Option<&MoveEntry> {
-        self.moves().rev().find(|r| r.is_raw_of(m))
+    /// The raw move a shaped `m` is set against: of the raw moves from its start to its
+    /// target, the latest made before it, else the first made after it (a shaped move made
+    /// first gets its reduction when its raw partner comes). `m` is found in the history by
+    /// its start time and shaper; one not in it counts as the newest.
+    pub fn raw_for(&self, m: &MoveEntry) -> Option<&MoveEntry> {
+        let at = self
+            .entries
+            .iter()
+            .position(|e| match e {
+                Entry::Move(e) => {
+                    e.t_s.to_bits() == m.t_s.to_bits()
+                        && e.shaper == m.shaper
+                        && same_pose(&e.to_deg, &m.to_deg)
+                }
+                Entry::Node { .. } => false,
+            })
+            .unwrap_or(self.entries.len());
+        self.raw_at(at, m)
+    }
+
+    /// [`HistoryPane::raw_for`] for the move at `at` in [`HistoryPane::entries`].
+    fn raw_at(&self, at: usize, m: &MoveEntry) -> Option<&MoveEntry> {
+        fn raw<'a>(e: &'a Entry, m: &MoveEntry) -> Option<&'a MoveEntry> {
+            match e {
+                Entry::Move(r) if r.is_raw_of(m) => Some(r.as_ref()),
+                _ => None,
+            }
+        }
+        let (before, after) = self.entries.split_at(at.min(self.entries.len()));
+        before
+            .iter()
+            .rev()
+            .find_map(|e| raw(e, m))
+            .or_else(|| after.iter().find_map(|e| raw(e, m)))
     }
 
     /// The last shaped move to `to_deg` with a reduction: (raw mm, shaped mm, %).
@@ -154,7 +205,7 @@ impl HistoryPane {
             .rev()
             .find(|m| m.shaper != "raw" && same_pose(&m.to_deg, to_deg))?;
         let pct = shaped.reduction_pct?;
-        let raw = self.raw_before(shaped)?;
+        let raw = self.raw_for(shaped)?;
         Some((raw.residual_mm?, shaped.residual_mm?, pct))
     }
 
@@ -330,6 +381,34 @@ mod tests {
         assert!((pct - 95.0).abs() < 1e-9, "{pct}");
         assert_eq!(h.reduction_to(&[45.0, 45.0]), Some((20.0, 1.0, pct)));
         assert_eq!(h.reduction_to(&[60.0, 60.0]), None);
+    }
+
+    #[test]
+    fn a_raw_move_made_after_its_shaped_partner_gives_it_its_reduction() {
+        let mut h = HistoryPane::default();
+        let at = |t: f64, mut e: MoveEntry| {
+            e.t_s = t;
+            e
+        };
+        // Shaped first, from home: no raw partner yet.
+        assert_eq!(h.moved(at(1.0, entry(0.0, 45.0, "zvd", 1.0))), None);
+        assert_eq!(h.moves().last().unwrap().reduction_pct, None);
+        // A raw move from elsewhere is no partner.
+        assert_eq!(h.moved(at(2.0, entry(10.0, 45.0, "raw", 40.0))), None);
+        // The raw move from home, made after it, gives it its reduction.
+        let given = h.moved(at(3.0, entry(0.0, 45.0, "raw", 20.0))).unwrap();
+        assert!((given - 95.0).abs() < 1e-9, "{given}");
+        let shaped = h.moves().next().unwrap().clone();
+        assert_eq!(shaped.reduction_pct, Some(given));
+        assert_eq!(h.raw_for(&shaped).unwrap().t_s, 3.0);
+        assert_eq!(h.reduction_to(&[45.0, 45.0]), Some((20.0, 1.0, given)));
+        // A later raw move does not change it: the first after stays its partner.
+        h.moved(at(4.0, entry(0.0, 45.0, "raw", 10.0)));
+        assert_eq!(h.moves().next().unwrap().reduction_pct, Some(given));
+        assert_eq!(h.raw_for(&shaped).unwrap().t_s, 3.0);
+        // A shaped move made after raw ones is set against the latest before it.
+        let pct = h.moved(at(5.0, entry(0.0, 45.0, "ei", 2.0))).unwrap();
+        assert!((pct - 80.0).abs() < 1e-9, "{pct}");
     }
 
     #[test]

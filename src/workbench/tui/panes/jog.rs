@@ -264,6 +264,18 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         ]),
         Line::from(Span::styled(from_and_step(app), dim)),
     ]);
+    // Shaped from a map with few measured nodes, or beyond them: said before the chain.
+    if let Some(caution) = app
+        .map_caution()
+        .filter(|_| jog.shaped && app.replay.is_none())
+    {
+        lines.push(Line::from(Span::styled(
+            caution,
+            Style::default()
+                .fg(app.theme.warn)
+                .add_modifier(Modifier::BOLD),
+        )));
+    }
     // A raw step has no chain to list.
     match app.chain() {
         _ if !jog.shaped => {}

@@ -1,5 +1,6 @@
-//! The status bar: state, an error, rig, rig time, recording, learning, the IMU's losses, a
-//! replay's place, the last message; the help key at the right end.
+//! The status bar: a question asked, the state, the last message (a move's result, a job's
+//! progress, an error), recording, learning, a replay's place, the IMU's losses, the rig time
+//! and the rig's name in what room is left; the help key at the right end.
 
 use std::sync::LazyLock;
 
@@ -21,9 +22,20 @@ static KEYS_HINT: LazyLock<String> = LazyLock::new(|| {
     )
 });
 
+/// The same below [`FULL_HINT_WIDTH`] columns: the help key alone, which lists `q` too.
+static SHORT_KEYS_HINT: LazyLock<String> =
+    LazyLock::new(|| format!(" {} help ", keys::hint(Action::Help)));
+
+/// From this width on the bar ends with the help and the quit key, below it the help key alone.
+const FULL_HINT_WIDTH: u16 = 120;
+
+/// The rig's name is drawn only with at least this many columns for it (`ab…` and a space
+/// either side): less says nothing.
+const MIN_RIG_NAME: usize = 5;
+
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
-    let state = match (&app.busy, app.stopped) {
-        (Some(what), _) => Span::styled(
+    let state = match (&app.busy, &app.fault, app.stopped) {
+        (Some(what), _, _) => Span::styled(
             match app.phase_text() {
                 Some(phase) => format!(" {what} · {phase} "),
                 None => format!(" {what} "),
@@ -32,42 +44,103 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                 .fg(app.theme.warn)
                 .add_modifier(Modifier::BOLD),
         ),
-        (None, true) => Span::styled(
+        // A rig fault stays said: the workbench's way out of it is to quit (the session then
+        // ends in error), so the arm is not idle whatever the worker does meanwhile.
+        (None, Some(_), _) => Span::styled(
+            " fault ",
+            Style::default()
+                .fg(app.theme.error)
+                .add_modifier(Modifier::BOLD | Modifier::REVERSED),
+        ),
+        (None, None, true) => Span::styled(
             " stopped ",
             Style::default()
                 .fg(app.theme.error)
                 .add_modifier(Modifier::BOLD),
         ),
-        (None, false) => Span::styled(" idle ", Style::default().fg(app.theme.ok)),
+        (None, None, false) => Span::styled(" idle ", Style::default().fg(app.theme.ok)),
     };
-    // State, an error and the help key first: on a narrow terminal or with a long rig name
-    // (a serial IMU bridge's, cut to half the bar) the rest is what gets cut.
-    let error = app.message.starts_with("error");
-    let message = Span::styled(
-        app.message.clone(),
-        Style::default().fg(if error {
-            app.theme.error
-        } else {
-            app.theme.text
-        }),
+    // The help key keeps its place at the right end.
+    let hint = if area.width >= FULL_HINT_WIDTH {
+        KEYS_HINT.as_str()
+    } else {
+        SHORT_KEYS_HINT.as_str()
+    };
+    let hint_width = (width(hint) as u16).min(area.width / 3);
+    let left = Rect {
+        width: area.width - hint_width,
+        ..area
+    };
+    let right = Rect {
+        x: area.x + left.width,
+        width: hint_width,
+        ..area
+    };
+    frame.render_widget(
+        Paragraph::new(Line::from(spans(app, state, left.width))),
+        left,
     );
-    let mut spans = vec![state];
-    if error && app.ask.is_none() {
-        spans.push(message.clone());
-        spans.push(Span::raw(" "));
+    frame.render_widget(
+        Paragraph::new(Span::styled(hint, Style::default().fg(app.theme.dim)))
+            .alignment(ratatui::layout::Alignment::Right),
+        right,
+    );
+}
+
+/// The bar left of the help key, `columns` wide, by priority: a question waiting for y / n,
+/// the state (a job's progress), the message (a move's result, a survey's progress, an
+/// error), then recording, learning, a replay's place and the IMU's losses as they fit, and
+/// at the right end the rig time and the rig's name in what is left (cut with …: a serial
+/// port's by-id path is long, and says the least).
+fn spans<'a>(app: &App, state: Span<'a>, columns: u16) -> Vec<Span<'a>> {
+    let mut room = usize::from(columns);
+    let mut out: Vec<Span> = Vec::new();
+    let take = |span: Span<'a>, out: &mut Vec<Span<'a>>, room: &mut usize, cut: bool| {
+        let w = span.width();
+        if w <= *room {
+            *room -= w;
+            out.push(span);
+        } else if cut && *room > 0 {
+            let text = shortened(&span.content, *room);
+            *room -= width(&text);
+            out.push(Span::styled(text, span.style));
+        }
+    };
+    let error = app.message.starts_with("error");
+    let text_style = Style::default().fg(if error {
+        app.theme.error
+    } else {
+        app.theme.text
+    });
+    // A question comes first, whatever else is said meanwhile.
+    match &app.ask {
+        Some(ask) => {
+            take(
+                Span::styled(
+                    format!("{} ", ask.question),
+                    Style::default()
+                        .fg(app.theme.warn)
+                        .add_modifier(Modifier::BOLD),
+                ),
+                &mut out,
+                &mut room,
+                true,
+            );
+            take(state, &mut out, &mut room, true);
+        }
+        None => {
+            take(state, &mut out, &mut room, true);
+            take(
+                Span::styled(app.message.clone(), text_style),
+                &mut out,
+                &mut room,
+                true,
+            );
+        }
     }
-    spans.extend([
-        Span::styled(
-            format!(
-                " {} ",
-                shortened(&app.rig_name, usize::from(area.width / RIG_NAME_SHARE))
-            ),
-            Style::default().add_modifier(Modifier::REVERSED),
-        ),
-        Span::styled(
-            format!(" t {:.1} s ", app.now),
-            Style::default().fg(app.theme.dim),
-        ),
+    // Each after a space.
+    let indicators = [
+        Span::raw(" "),
         Span::styled(
             if app.recording { "● rec " } else { "" },
             Style::default().fg(app.theme.error),
@@ -76,7 +149,6 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             if app.learning { "learning " } else { "" },
             Style::default().fg(app.theme.ok),
         ),
-        imu_span(app),
         Span::styled(
             app.replay.as_ref().map_or(String::new(), |r| {
                 let state = match (r.finished, r.paused) {
@@ -88,54 +160,59 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             }),
             Style::default().fg(app.theme.warn),
         ),
-    ]);
-    // A question waiting for y / n comes first, whatever else is said meanwhile.
-    match &app.ask {
-        Some(ask) => spans.insert(
-            0,
-            Span::styled(
-                format!("{} ", ask.question),
-                Style::default()
-                    .fg(app.theme.warn)
-                    .add_modifier(Modifier::BOLD),
-            ),
-        ),
-        None if !error => spans.push(message),
-        None => {}
+        imu_span(app),
+    ];
+    for span in indicators {
+        take(span, &mut out, &mut room, false);
     }
-    // The help key keeps its place at the right end.
-    let hint_width = (KEYS_HINT.chars().count() as u16).min(area.width / 3);
-    let left = Rect {
-        width: area.width - hint_width,
-        ..area
-    };
-    let right = Rect {
-        x: area.x + left.width,
-        width: hint_width,
-        ..area
-    };
-    frame.render_widget(Paragraph::new(Line::from(spans)), left);
-    frame.render_widget(
-        Paragraph::new(Span::styled(
-            KEYS_HINT.as_str(),
+    // Right-aligned: the rig time, then the rig's name in what is left.
+    let mut tail: Vec<Span> = Vec::new();
+    take(
+        Span::styled(
+            format!(" t {:.1} s ", app.now),
             Style::default().fg(app.theme.dim),
-        ))
-        .alignment(ratatui::layout::Alignment::Right),
-        right,
+        ),
+        &mut tail,
+        &mut room,
+        false,
     );
+    if room >= MIN_RIG_NAME {
+        let name = shortened(&app.rig_name, room - 2);
+        tail.push(Span::styled(
+            format!(" {name} "),
+            Style::default().add_modifier(Modifier::REVERSED),
+        ));
+        room -= width(&name) + 2;
+    }
+    out.push(Span::raw(" ".repeat(room)));
+    out.extend(tail);
+    out
 }
 
-/// The rig's name takes at most this fraction of the bar (1/2): a serial port's by-id path
-/// would leave no room for the message.
-const RIG_NAME_SHARE: u16 = 2;
+/// How many columns `text` takes.
+fn width(text: &str) -> usize {
+    Span::raw(text).width()
+}
 
-/// `text`, cut to `max` characters with an ellipsis.
+/// `text`, cut to `max` columns with an ellipsis.
 fn shortened(text: &str, max: usize) -> String {
-    if text.chars().count() <= max {
+    if width(text) <= max {
         return text.to_string();
     }
-    let mut out: String = text.chars().take(max.saturating_sub(1)).collect();
-    out.push('…');
+    let mut out = String::new();
+    let mut used = 0;
+    let mut buf = [0u8; 4];
+    for c in text.chars() {
+        let w = width(c.encode_utf8(&mut buf));
+        if used + w + 1 > max {
+            break;
+        }
+        used += w;
+        out.push(c);
+    }
+    if max > 0 {
+        out.push('…');
+    }
     out
 }
 
