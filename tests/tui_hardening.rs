@@ -498,6 +498,9 @@ fn a_rig_fault_is_shown_and_the_session_ends_with_exit_1_naming_the_servo() {
     s.wait_for("Jog", 15);
     let shown = s.wait_for("the rig failed", 15);
     assert!(shown.contains("servo 2"), "{shown}");
+    // The state says so, not `idle`, until the session ends.
+    let bar = shown.lines().rev().find(|l| !l.trim().is_empty()).unwrap();
+    assert!(bar.trim_start().starts_with("fault "), "{bar}");
     s.keys(&["q"]);
     assert_eq!(s.exit_status(15), "1");
     let err = s.stderr();

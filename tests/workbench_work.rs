@@ -102,7 +102,7 @@ fn survey_to(data: &Path, out: Option<&Path>) -> String {
 }
 
 #[test]
-fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
+fn on_servos_h_s_m_and_a_raw_step_ask_first_and_a_no_moves_nothing() {
     if !have_tmux() {
         return;
     }
@@ -139,6 +139,17 @@ fn on_servos_h_s_and_m_ask_first_and_a_no_moves_nothing() {
     pane.wait_for("raw move to (45°, 45°)", 5);
     pane.keys(&["Escape"]);
     pane.wait_for("cancelled: nothing moved", 5);
+    // A raw jog step (full speed) asks too; a shaped one would not.
+    pane.keys(&["a"]);
+    pane.wait_for("pose A", 5);
+    pane.keys(&["s", "Enter"]);
+    pane.wait_for(
+        "raw step: the arm jumps at full speed from (31°, 31°) to (45°, 45°)",
+        5,
+    );
+    pane.keys(&["n"]);
+    pane.wait_for("cancelled: nothing moved", 5);
+    pane.keys(&["s"]);
     assert!(before.len() <= 1, "{before:?}");
     assert_eq!(goals(&emu), before, "a cancelled question moved the arm");
     // Homing hears a stop: space mid-ramp holds the arm short of home.
