@@ -519,7 +519,7 @@ mod tests {
         assert!(matches!(e, ThemeError::Read { .. }), "{e}");
         assert_eq!(
             e.to_string(),
-            "cannot read theme /dev/zero: larger than 1 MiB (is it the right file?)"
+            "cannot read theme /dev/zero: not a regular file (a device)"
         );
     }
 
