@@ -520,9 +520,10 @@ fn survey_writes_a_map_that_moves_use() {
             assert!(m.get("snr_db").is_some() && m.get("amplitude").is_some());
         }
     }
-    // 9 nodes, each a 20° step and a 3° probe with 0.2 s lead-in and a 4 s window. (Speed is
-    // measured in release builds, not asserted here.)
-    assert!(v["sim_time_s"].as_f64().unwrap() > 9.0 * 2.0 * 4.2);
+    // 9 nodes, each a 3° probe (that finds both modes: no 20° step) with 0.2 s lead-in and a
+    // 4 s window, then its ringing stopped and a shaped move on. (Speed is measured in release
+    // builds, not asserted here.)
+    assert!(v["sim_time_s"].as_f64().unwrap() > 9.0 * 4.2);
     assert!(v["wall_time_s"].as_f64().unwrap() > 0.0);
 
     let shaped = json_of(&["move", "--to", "45,45", "--map", map]);

@@ -40,6 +40,11 @@ pub struct EmulateArgs {
     /// With --imu-link: lose each IMU line with probability P (0 to 1, seeded: runs repeat).
     #[arg(long, value_name = "P", requires = "imu_link", default_value_t = 0.0)]
     imu_drop: f64,
+    /// With --imu-link: from S seconds after start, the sensor is stuck: every line repeats the
+    /// reading it had then (timestamps still advance), as a frozen sensor or a bridge that
+    /// repeats its last value.
+    #[arg(long, value_name = "S", requires = "imu_link")]
+    imu_stuck: Option<f64>,
     /// Start servo ID standing at raw position RAW instead of its home (e.g. outside its joint
     /// limits, as an arm left bent by hand). Repeatable.
     #[arg(long, value_name = "ID:RAW", conflicts_with = "sim")]
@@ -167,7 +172,13 @@ fn coupling(args: &EmulateArgs, profile: &Profile) -> Result<SimCoupling, Failur
     let faults = ImuFaults {
         backlog_s: args.imu_backlog_s,
         drop: args.imu_drop,
+        stuck_from_s: args.imu_stuck,
     };
+    if let Some(s) = args.imu_stuck
+        && !(s.is_finite() && s >= 0.0)
+    {
+        return Err(bad_input(anyhow!("--imu-stuck: {s} must be 0 s or more")));
+    }
     for (name, value, ok) in [
         (
             "--imu-backlog-s",

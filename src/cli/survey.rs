@@ -20,7 +20,7 @@ use super::{
 use quell::analysis::Mode;
 use quell::map::store::profile_map_path;
 use quell::map::{FrequencyMap, grid_points};
-use quell::method::survey::{NodeDone, SurveyPlan, map_of, run};
+use quell::method::survey::{NodeDone, SurveyPlan, map_of, run_phased};
 use quell::profile::Profile;
 use quell::recording::Recording;
 use quell::rig::Rig;
@@ -72,6 +72,12 @@ struct Report {
     nodes: Vec<NodeReport>,
     sim_time_s: f64,
     wall_time_s: f64,
+    /// Rig time each node took, in visiting order, s: from the end of one node's residual
+    /// window to the end of the next (the first from the survey's start), and their mean.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    node_s: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    s_per_node: Option<f64>,
     /// False when the survey was cut short: the nodes not reached are missing.
     complete: bool,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -127,6 +133,8 @@ pub(crate) struct Surveyed {
     lossy: Vec<Option<String>>,
     rig_time_s: f64,
     wall_time_s: f64,
+    /// Rig time each node took, in visiting order, s.
+    node_s: Vec<f64>,
     pub cut_short: Option<Failure>,
 }
 
@@ -139,12 +147,39 @@ pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) ->
     let mut lossy: Vec<Option<String>> = vec![None; points.len()];
     let mut nodes_done = 0;
     let progress = super::progress::Progress::new("survey");
-    let result = run(rig, plan, |n| {
-        progress_line(&progress, n);
-        found[n.index] = n.found.clone();
-        lossy[n.index] = n.lossy.clone();
-        nodes_done += 1;
-    });
+    // On hardware every step waits for the arm to be still: say how long the survey will
+    // take, and what each node waits for, as it does.
+    let physical = profile.rig.kind == quell::profile::RigKind::Dynamixel;
+    if physical {
+        let estimate = quell::method::survey::estimate(plan, rig.joints(), true);
+        for (i, line) in estimate.describe().lines().enumerate() {
+            if i == 0 {
+                progress.line(&format!("expected: {line}"));
+            } else {
+                progress.line(line.trim_start());
+            }
+        }
+    }
+    let mut node_s = Vec::new();
+    let mut last_end = rig_start;
+    let result = run_phased(
+        rig,
+        plan,
+        |n| {
+            progress_line(&progress, n);
+            found[n.index] = n.found.clone();
+            lossy[n.index] = n.lossy.clone();
+            nodes_done += 1;
+            node_s.push(n.window_s[1] - last_end);
+            last_end = n.window_s[1];
+        },
+        &mut |_| true,
+        &mut |p| {
+            if physical {
+                progress.line(&p.line());
+            }
+        },
+    );
     let lossy_count = lossy.iter().flatten().count();
     if lossy_count > 0 {
         eprintln!(
@@ -160,6 +195,7 @@ pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) ->
             lossy,
             rig_time_s: s.rig_time_s,
             wall_time_s: s.wall_time_s,
+            node_s,
             cut_short: None,
         },
         Err(e) => {
@@ -185,6 +221,7 @@ pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) ->
                 lossy,
                 rig_time_s,
                 wall_time_s,
+                node_s,
                 cut_short: Some(move_failure(e)),
             }
         }
@@ -254,6 +291,7 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
                 map: Some(map),
                 rig_time_s,
                 wall_time_s,
+                node_s: Vec::new(),
                 cut_short: None,
             };
             (surveyed, None)
@@ -322,6 +360,9 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
                     .collect(),
                 sim_time_s: surveyed.rig_time_s,
                 wall_time_s: surveyed.wall_time_s,
+                s_per_node: (!surveyed.node_s.is_empty())
+                    .then(|| surveyed.node_s.iter().sum::<f64>() / surveyed.node_s.len() as f64),
+                node_s: surveyed.node_s.clone(),
                 complete: complete && surveyed.nodes_done == map.nodes().len(),
                 map: out
                     .filter(|_| written.is_ok())

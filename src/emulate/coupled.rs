@@ -54,6 +54,10 @@ pub struct ImuFaults {
     pub backlog_s: f64,
     /// Chance that a line is lost (0 to 1), drawn from a fixed seed so that a run repeats.
     pub drop: f64,
+    /// From this many seconds after start, the sensor is stuck: every line carries the reading
+    /// it had then (its timestamps still advance), as a frozen MPU6050 or a bridge that repeats
+    /// its last value. `None`: never.
+    pub stuck_from_s: Option<f64>,
 }
 
 /// The seed of `--imu-drop`'s losses.
@@ -76,6 +80,9 @@ pub struct SimCoupling {
     rng: Xoshiro256PlusPlus,
     /// Lines lost on purpose (`--imu-drop`).
     lost: u64,
+    /// `--imu-stuck`: from when, and the reading it stuck at.
+    stuck_from_s: Option<f64>,
+    stuck_at: Option<[f64; 3]>,
 }
 
 impl SimCoupling {
@@ -143,6 +150,8 @@ impl SimCoupling {
             drop: faults.drop,
             rng: Xoshiro256PlusPlus::seed_from_u64(DROP_SEED),
             lost: 0,
+            stuck_from_s: faults.stuck_from_s,
+            stuck_at: None,
         };
         if coupling.imu.is_some() && faults.backlog_s > 0.0 {
             // The arm rests at home while the bridge streams its backlog.
@@ -170,7 +179,11 @@ impl SimCoupling {
                 self.lost += 1;
                 continue;
             }
-            imu.send(s.t, bridge_line(s.t, s.accel, self.lsb).as_bytes());
+            let accel = match self.stuck_from_s {
+                Some(from) if s.t - self.lead_s >= from => *self.stuck_at.get_or_insert(s.accel),
+                _ => s.accel,
+            };
+            imu.send(s.t, bridge_line(s.t, accel, self.lsb).as_bytes());
         }
     }
 

@@ -10,7 +10,7 @@ use std::time::Instant;
 use crate::analysis::{AnalysisConfig, Mode};
 use crate::map::{BuildError, FrequencyMap, Meta, grid_points};
 use crate::method::moves::{
-    MoveError, MoveRecord, MoveSpec, execute_observed, measure, measure_window, window_quality,
+    MoveError, MoveRecord, MoveSpec, execute_phased, measure, measure_window, window_quality,
 };
 use crate::recording::RecordEvent;
 use crate::recording::episodes::{Episode, episodes};
@@ -215,11 +215,23 @@ pub(crate) fn run_observed(
     progress: impl FnMut(&NodeDone),
     observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
 ) -> Result<Survey, MoveError> {
+    run_phased(rig, plan, progress, observer, &mut |_| {})
+}
+
+/// [`run_observed`], telling `phase` what each node is doing as it begins (and, while the arm
+/// is left to stop ringing, how far the IMU still has to go, about every second).
+pub fn run_phased(
+    rig: &mut dyn Rig,
+    plan: &SurveyPlan,
+    progress: impl FnMut(&NodeDone),
+    observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
+    phase: &mut dyn FnMut(&NodePhase),
+) -> Result<Survey, MoveError> {
     if !rig.has_imu() {
         return Err(MoveError::NoImu);
     }
     plan.check(rig.joints().len())?;
-    let survey = visit_nodes(rig, plan, progress, observer);
+    let survey = visit_nodes(rig, plan, progress, observer, phase);
     // Whether it finished or not: a replay knows where the survey's steps end.
     rig.note(&RecordEvent::SurveyEnd {
         t: rig.now(),
@@ -228,13 +240,390 @@ pub(crate) fn run_observed(
     survey
 }
 
+/// What a node is doing, told as it begins.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodePhase {
+    /// Position in the visiting order (0-based) and the number of nodes.
+    pub done: usize,
+    pub total: usize,
+    pub pose_deg: Vec<f64>,
+    pub step: NodeStep,
+}
+
+/// A node's phases.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NodeStep {
+    /// Bringing the arm to the start of a step of `step_deg` into the node.
+    Settling {
+        step_deg: f64,
+    },
+    /// Waiting for the arm to stop ringing before the step: the IMU's ringing now and the level
+    /// it must come down to (a couple of its noise floors), m/s².
+    Ringing {
+        ringing_mps2: f64,
+        target_mps2: f64,
+    },
+    /// The step into the node, then its residual window.
+    Stepping {
+        step_deg: f64,
+    },
+    Measuring {
+        window_s: f64,
+    },
+    /// Stopping the step's ringing (at `freq_hz`) with a shaped counter-step, then a shaped
+    /// move to the next node's start.
+    Damping {
+        freq_hz: f64,
+    },
+}
+
+impl NodePhase {
+    /// One short line (60 characters or so, so that a progress line fits 80 columns): the
+    /// node, its pose and what it is doing.
+    pub fn line(&self) -> String {
+        let what = match self.step {
+            NodeStep::Settling { step_deg } => format!("to the start of a {step_deg:.0}° step"),
+            NodeStep::Ringing {
+                ringing_mps2,
+                target_mps2,
+            } => format!("arm ringing, IMU {ringing_mps2:.2} → {target_mps2:.2} m/s²"),
+            NodeStep::Stepping { step_deg } => format!("{step_deg:.0}° step in"),
+            NodeStep::Measuring { window_s } => format!("measuring {window_s:.1} s of residual"),
+            NodeStep::Damping { freq_hz } => format!("stopping its {freq_hz:.2} Hz ringing"),
+        };
+        format!(
+            "at node {}/{} ({}): {what}",
+            self.done + 1,
+            self.total,
+            pose_text(&self.pose_deg)
+        )
+    }
+}
+
+/// `30°, 45°`.
+fn pose_text(pose_deg: &[f64]) -> String {
+    pose_deg
+        .iter()
+        .map(|d| format!("{d:.0}°"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// How long a survey is expected to take, per node and in all (rig time, s).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SurveyEstimate {
+    pub nodes: usize,
+    /// Bringing the arm to the first node's start, from wherever it stands (gently, on
+    /// hardware), and letting it come to rest there.
+    pub first_settle_s: f64,
+    pub per_node: NodeEstimate,
+    pub total_s: f64,
+}
+
+/// One node's share of a survey's time, s.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct NodeEstimate {
+    /// The shaped move from the node before to this node's start (ZVDD for every mode).
+    pub travel_s: f64,
+    /// The IMU's look for stillness before the step (hardware only: the simulator starts every
+    /// step from rest).
+    pub quiet_s: f64,
+    /// The lead-in and the step itself, until the servos arrive.
+    pub step_s: f64,
+    /// The residual window.
+    pub window_s: f64,
+    /// Waiting for the moment of the counter-step that stops the step's ringing (up to one
+    /// period of the lowest mode).
+    pub damping_s: f64,
+    /// A survey does not watch past the window (moves do, up to
+    /// [`crate::method::moves::MAX_WATCH_S`], for a settling time).
+    pub watch_s: f64,
+    pub total_s: f64,
+}
+
+/// The lowest mode's period assumed before any is measured, s (the simulated arm's base mode
+/// is 1.6–2.5 Hz over its range).
+const ASSUMED_PERIOD_S: f64 = 0.55;
+
+/// The expected duration of `plan` on a rig with `joints`; `physical` for hardware (every
+/// step waits for the IMU to read quiet, and the first settles gently from where the arm
+/// stands), not for the simulator (which starts each step at rest). The workbench can show it
+/// before a survey starts, as `quell survey` does on hardware. Nodes whose probe finds fewer
+/// modes than the analysis looks for take a second, bigger step, which this does not count.
+pub fn estimate(
+    plan: &SurveyPlan,
+    joints: &[crate::rig::JointInfo],
+    physical: bool,
+) -> SurveyEstimate {
+    let nodes = grid_points(&plan.grid_deg).len();
+    let speed = joints
+        .iter()
+        .map(|j| j.speed_rad_s)
+        .fold(f64::INFINITY, f64::min)
+        .to_degrees();
+    let speed = if speed.is_finite() && speed > 0.0 {
+        speed
+    } else {
+        100.0
+    };
+    let step_deg = if plan.probe_deg > 0.0 {
+        plan.probe_deg
+    } else {
+        plan.approach_deg
+    };
+    // The widest spacing of the grid, the longest travel between neighbouring nodes.
+    let spacing = plan
+        .grid_deg
+        .iter()
+        .flat_map(|axis| axis.windows(2).map(|w| w[1] - w[0]))
+        .fold(0.0, f64::max);
+    let travel_s = (spacing + step_deg) / speed + 3.0 * ASSUMED_PERIOD_S;
+    let quiet_s = if physical {
+        crate::rig::hardware::STILL_WINDOW_S + 0.1
+    } else {
+        0.0
+    };
+    let step_s = crate::method::moves::LEAD_IN_S + step_deg / speed + 0.1;
+    let damping_s = ASSUMED_PERIOD_S;
+    let per_node = NodeEstimate {
+        travel_s,
+        quiet_s,
+        step_s,
+        window_s: plan.window_s,
+        damping_s,
+        watch_s: 0.0,
+        total_s: travel_s + quiet_s + step_s + plan.window_s + damping_s,
+    };
+    let first_settle_s = if physical {
+        // The gentle approach (30°/s, at least a second) over half the range, and the ringing
+        // it leaves to die down.
+        90.0 / 2.0 / 30.0 + 1.0 + 3.0
+    } else {
+        0.0
+    };
+    SurveyEstimate {
+        nodes,
+        first_settle_s,
+        per_node,
+        total_s: first_settle_s + nodes as f64 * per_node.total_s
+            - per_node
+                .travel_s
+                .min(if nodes > 0 { per_node.travel_s } else { 0.0 }),
+    }
+}
+
+impl SurveyEstimate {
+    /// Two lines for a person: the total, and what each node waits for.
+    pub fn describe(&self) -> String {
+        let n = &self.per_node;
+        let quiet = if n.quiet_s > 0.0 {
+            format!(", {:.1} s for the IMU to read quiet", n.quiet_s)
+        } else {
+            String::new()
+        };
+        format!(
+            "{} nodes, about {:.0} s ({:.1} s a node)\n  a node: {:.1} s shaped move to its \
+             start{quiet}, a {:.1} s step, the {:.1} s residual window, up to {:.1} s to \
+             stop its ringing; no settle watch",
+            self.nodes, self.total_s, n.total_s, n.travel_s, n.step_s, n.window_s, n.damping_s
+        )
+    }
+}
+
+/// The counter-step that stops a step's ringing: a step back toward the step's start by
+/// `fraction` of it, at `at_s` (rig time), shaped as a ZV for the other mode where there is one
+/// (`second`: its delay, s, and the share of the counter-step taken first), so that it rings
+/// that one no more than it was.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CounterStep {
+    at_s: f64,
+    fraction: f64,
+    second: Option<(f64, f64)>,
+    freq_hz: f64,
+}
+
+/// The damped angular frequency and decay rate of a mode, 1/s.
+fn decay(m: &Mode) -> (f64, f64) {
+    let z = m.damping.unwrap_or(0.0).clamp(0.0, 0.5);
+    let wd = std::f64::consts::TAU * m.freq_hz;
+    (wd, z * wd / (1.0 - z * z).sqrt())
+}
+
+/// The counter-step for a step made at `step_s` whose residual (with `modes`) is still ringing
+/// at `now_s`. A raw step of size s at t₀ rings each mode as s·g(t − t₀); a second step of −s·k at
+/// t₀ + n periods of the mode adds −s·k·g(t − t₀ − nT), which is in phase with the first, so
+/// k = e^(−σ·nT) cancels that mode: input shaping's zero-vibration condition, applied late. The
+/// mode that rings most by now is cancelled; the counter-step goes through a ZV for the other
+/// (the strongest other), and its timing and size are corrected for the ZV's delay.
+fn counter_step(step_s: f64, now_s: f64, modes: &[Mode]) -> Option<CounterStep> {
+    let left = |m: &Mode| m.amplitude * (-decay(m).1 * (now_s - step_s)).exp();
+    let main = modes
+        .iter()
+        .filter(|m| m.freq_hz.is_finite() && m.freq_hz > 0.0)
+        .max_by(|a, b| left(a).total_cmp(&left(b)))?;
+    let (wd, sigma) = decay(main);
+    let other = modes
+        .iter()
+        .filter(|m| {
+            m.freq_hz.is_finite() && m.freq_hz > 0.0 && (m.freq_hz - main.freq_hz).abs() > 1e-6
+        })
+        .max_by(|a, b| a.amplitude.total_cmp(&b.amplitude));
+    // The ZV for the other mode: impulses (1 − b) at 0 and b at half its period.
+    let (half, b) = other.map_or((0.0, 0.0), |o| {
+        let z = o.damping.unwrap_or(0.0).clamp(0.0, 0.5);
+        let k = (-z * std::f64::consts::PI / (1.0 - z * z).sqrt()).exp();
+        (0.5 / o.freq_hz, k / (1.0 + k))
+    });
+    let a = 1.0 - b;
+    // What the ZV does to the main mode: c = a + b·e^((σ − iω)·half) = |c|·e^(−iψ), as one step
+    // ψ/ω later, |c|·e^(−σψ/ω) as large.
+    let grow = (sigma * half).exp();
+    let (cr, ci) = (
+        a + b * grow * (wd * half).cos(),
+        -b * grow * (wd * half).sin(),
+    );
+    let mag = cr.hypot(ci);
+    let shift = -ci.atan2(cr) / wd;
+    let period = std::f64::consts::TAU / wd;
+    let n = ((now_s + shift - step_s) / period).ceil().max(1.0);
+    let effective = step_s + n * period;
+    let fraction = (-sigma * (effective - step_s)).exp() / (mag * (-sigma * shift).exp());
+    (fraction.is_finite() && fraction > 0.0 && fraction < 1.0 && mag > 0.1).then_some(CounterStep {
+        at_s: effective - shift,
+        fraction,
+        second: (half > 0.0).then_some((half, a)),
+        freq_hz: main.freq_hz,
+    })
+}
+
+/// Lets rig time run to `until`, shows the observer the new samples, and holds where the arm
+/// is when it says stop.
+fn run_to(
+    rig: &mut dyn Rig,
+    until: f64,
+    buf: &mut Vec<crate::rig::Sample>,
+    observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
+) -> Result<(), MoveError> {
+    buf.clear();
+    rig.advance(until, buf)?;
+    if observer(buf) {
+        return Ok(());
+    }
+    if let Some(s) = buf.last() {
+        let hold = s.joints.clone();
+        rig.command(&hold)?;
+    }
+    Err(MoveError::Stopped)
+}
+
+/// After a node's last step (from `from` into `node`, rad, made at `record.start_s`): stops its
+/// ringing with a counter-step, then moves, shaped by the node's `modes`, to `next` (the next
+/// node's first start, rad), so that the next step starts from an arm at rest instead of
+/// waiting tens of seconds for a lightly damped arm to ring down. Nothing is measured here;
+/// the next step's settling still checks with the IMU that the arm is quiet.
+#[allow(clippy::too_many_arguments, reason = "one node's state, passed once")]
+fn damp_and_travel(
+    rig: &mut dyn Rig,
+    plan: &SurveyPlan,
+    record: &MoveRecord,
+    from: &[f64],
+    node: &[f64],
+    modes: &[Mode],
+    next: Option<&[f64]>,
+    observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
+    tell: &mut dyn FnMut(NodeStep),
+) -> Result<(), MoveError> {
+    let dt = 1.0 / plan.control_rate_hz;
+    let mut buf = Vec::new();
+    let pose = |k: f64| -> Vec<f64> {
+        node.iter()
+            .zip(from)
+            .map(|(n, f)| n - k * (n - f))
+            .collect()
+    };
+    let mut here = node.to_vec();
+    if let Some(c) = counter_step(record.start_s, rig.now(), modes) {
+        tell(NodeStep::Damping { freq_hz: c.freq_hz });
+        // On the control grid: a goal takes effect at the tick it is sent on.
+        let at = (c.at_s / dt).round() * dt;
+        // A tenth of a second at a time (a stop is heard), on a clock of its own: a rig's
+        // `now` may stop a hair short of where it was asked to go.
+        let mut t = rig.now();
+        while t < at {
+            t = (t + 0.1).min(at);
+            run_to(rig, t, &mut buf, observer)?;
+        }
+        match c.second {
+            Some((half, first)) => {
+                rig.command(&pose(first * c.fraction))?;
+                let at = at + (half / dt).round() * dt;
+                run_to(rig, at, &mut buf, observer)?;
+                here = pose(c.fraction);
+                rig.command(&here)?;
+            }
+            None => {
+                here = pose(c.fraction);
+                rig.command(&here)?;
+            }
+        }
+    }
+    let Some(next) = next else {
+        return Ok(());
+    };
+    // The move on, shaped for every mode the node has (ZVD: robust to the modes' drift on the
+    // way); without modes the next step's own settling moves the arm.
+    // ZVD through a ZV (ZVDD): the modes shift by up to a quarter between nodes 30° apart
+    // (the simulated elbow's from 5.3 to 3.9 Hz), where a ZVD alone leaves a tenth of a step's
+    // ringing and this a few hundredths.
+    let shapers: Vec<crate::shaping::Shaper> = modes
+        .iter()
+        .flat_map(|m| {
+            let z = m.damping.unwrap_or(0.0);
+            [
+                crate::shaping::design::zvd(m.freq_hz, z).ok(),
+                crate::shaping::design::zv(m.freq_hz, z).ok(),
+            ]
+        })
+        .flatten()
+        .collect();
+    if shapers.is_empty() {
+        return Ok(());
+    }
+    let Ok(chain) = crate::shaping::Shaper::chain(&shapers) else {
+        return Ok(());
+    };
+    let spec = MoveSpec {
+        from: here,
+        to: next.to_vec(),
+        shaper: Some(chain),
+        window_s: 0.0,
+        control_rate_hz: plan.control_rate_hz,
+        limits: None,
+    };
+    let Ok(stream) = crate::method::moves::Stream::of_move(&spec, rig.joints()) else {
+        return Ok(());
+    };
+    if stream.check(rig.joints()).is_err() {
+        return Ok(());
+    }
+    let t0 = rig.now();
+    for (k, goal) in stream.goals.iter().enumerate() {
+        rig.command(goal)?;
+        run_to(rig, t0 + (k + 1) as f64 * dt, &mut buf, observer)?;
+    }
+    rig.command(next)?;
+    Ok(())
+}
+
 /// The survey proper: every node in visiting order, then the map.
 fn visit_nodes(
     rig: &mut dyn Rig,
     plan: &SurveyPlan,
     mut progress: impl FnMut(&NodeDone),
     observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
+    phase: &mut dyn FnMut(&NodePhase),
 ) -> Result<Survey, MoveError> {
+    use std::cell::RefCell;
     let wall = Instant::now();
     let rig_start = rig.now();
     let limits: Vec<(f64, f64)> = rig
@@ -244,21 +633,87 @@ fn visit_nodes(
         .collect();
     let points = grid_points(&plan.grid_deg);
     let order = visiting_order(&plan.grid_deg);
-    let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
-    let mut records: Vec<Option<MoveRecord>> = vec![None; points.len()];
+    let total = points.len();
+    let mut found: Vec<Vec<Mode>> = vec![Vec::new(); total];
+    let mut records: Vec<Option<MoveRecord>> = vec![None; total];
+    let fs = rig.sample_rate_hz();
     rig.note(&RecordEvent::SurveyStart {
         t: rig.now(),
         grid_deg: plan.grid_deg.clone(),
     });
+    // The first step into a node: the small probe where it has room, else the big step.
+    let first_start = |node: &[f64]| -> Option<Vec<f64>> {
+        (plan.probe_deg > 0.0)
+            .then(|| approach(node, &limits, plan.probe_deg))
+            .flatten()
+            .or_else(|| approach(node, &limits, plan.approach_deg))
+    };
+    // Phases told, and the IMU's ringing while a step's settling waits for quiet.
+    struct Told<'p> {
+        phase: &'p mut dyn FnMut(&NodePhase),
+        node: Option<(usize, Vec<f64>)>,
+        total: usize,
+        settling: bool,
+        seen: Vec<crate::rig::Sample>,
+        told_at: f64,
+    }
+    impl Told<'_> {
+        fn tell(&mut self, step: NodeStep) {
+            if let Some((done, pose)) = &self.node {
+                (self.phase)(&NodePhase {
+                    done: *done,
+                    total: self.total,
+                    pose_deg: pose.clone(),
+                    step,
+                });
+            }
+        }
+        fn samples(&mut self, samples: &[crate::rig::Sample]) {
+            if !self.settling || samples.is_empty() {
+                return;
+            }
+            self.seen.extend_from_slice(samples);
+            let now = samples.last().map_or(0.0, |s| s.t);
+            let w = crate::rig::hardware::STILL_WINDOW_S;
+            let first = self.seen.first().map_or(now, |s| s.t);
+            if now - first >= w && now - self.told_at >= 1.0 {
+                self.told_at = now;
+                let (ringing_mps2, target_mps2) =
+                    crate::rig::imu::quiet::ringing_and_target(&self.seen, now, w);
+                if ringing_mps2.is_finite() && ringing_mps2 > target_mps2 {
+                    self.tell(NodeStep::Ringing {
+                        ringing_mps2,
+                        target_mps2,
+                    });
+                }
+                let old = self.seen.partition_point(|s| s.t < now - w);
+                self.seen.drain(..old);
+            }
+        }
+    }
+    let told = RefCell::new(Told {
+        phase,
+        node: None,
+        total,
+        settling: false,
+        seen: Vec::new(),
+        told_at: f64::NEG_INFINITY,
+    });
+    let mut watched = |samples: &[crate::rig::Sample]| -> bool {
+        told.borrow_mut().samples(samples);
+        observer(samples)
+    };
     for (done, &index) in order.iter().enumerate() {
         let node = &points[index];
+        told.borrow_mut().node = Some((done, node.clone()));
         let from = approach(node, &limits, plan.approach_deg).ok_or_else(|| MoveError::NoRoom {
             approach_deg: plan.approach_deg,
             node_deg: node.clone(),
         })?;
+        let rad = |v: &[f64]| -> Vec<f64> { v.iter().map(|d| d.to_radians()).collect() };
         let step = |from: &[f64]| MoveSpec {
-            from: from.iter().map(|d| d.to_radians()).collect(),
-            to: node.iter().map(|d| d.to_radians()).collect(),
+            from: rad(from),
+            to: rad(node),
             shaper: None,
             window_s: plan.window_s,
             control_rate_hz: plan.control_rate_hz,
@@ -266,33 +721,90 @@ fn visit_nodes(
         };
         // A window that lost IMU samples is measured once more; if it loses them again, the
         // node is kept and marked.
-        let mut measured =
-            |rig: &mut dyn Rig, from: &[f64]| -> Result<(MoveRecord, Option<String>), MoveError> {
-                let mut record = execute_observed(rig, &step(from), observer)?;
-                let mut quality = window_quality(rig, &record);
-                if quality.as_deref().is_some_and(is_lossy) {
-                    record = execute_observed(rig, &step(from), observer)?;
-                    quality = window_quality(rig, &record);
-                }
-                Ok((record, quality))
+        let measured = |rig: &mut dyn Rig,
+                        from: &[f64],
+                        watched: &mut dyn FnMut(&[crate::rig::Sample]) -> bool|
+         -> Result<(MoveRecord, Option<String>, Vec<Mode>), MoveError> {
+            let size = from
+                .iter()
+                .zip(node)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let mut once = |rig: &mut dyn Rig| {
+                let mut on_phase = |p: crate::method::moves::Phase| {
+                    use crate::method::moves::Phase;
+                    let mut t = told.borrow_mut();
+                    t.settling = matches!(p, Phase::Settling);
+                    t.seen.clear();
+                    t.told_at = f64::NEG_INFINITY;
+                    match p {
+                        Phase::Settling => t.tell(NodeStep::Settling { step_deg: size }),
+                        Phase::Streaming { .. } => t.tell(NodeStep::Stepping { step_deg: size }),
+                        Phase::Measuring { window_s } => t.tell(NodeStep::Measuring { window_s }),
+                        Phase::Arriving | Phase::Watching { .. } => {}
+                    }
+                };
+                let r = execute_phased(rig, &step(from), watched, &mut on_phase);
+                told.borrow_mut().settling = false;
+                r
             };
-        let (record, mut quality) = measured(rig, &from)?;
-        let mut modes = measure(&record, 0.0, rig.sample_rate_hz(), &plan.analysis).modes;
-        let mut window_s = [record.command_end_s, record.command_end_s + plan.window_s];
-        if plan.probe_deg > 0.0
-            && let Some(probe_from) = approach(node, &limits, plan.probe_deg)
-        {
-            let (probe, probe_quality) = measured(rig, &probe_from)?;
-            let probed = measure(&probe, 0.0, rig.sample_rate_hz(), &plan.analysis).modes;
-            // The small step's modes, unless it found fewer than the big one.
-            if probed.len() >= modes.len() {
-                modes = probed;
-                window_s = [probe.command_end_s, probe.command_end_s + plan.window_s];
-                quality = probe_quality;
+            let mut record = once(rig)?;
+            let mut quality = window_quality(rig, &record);
+            if quality.as_deref().is_some_and(is_lossy) {
+                record = once(rig)?;
+                quality = window_quality(rig, &record);
             }
-        }
+            let modes = measure(&record, 0.0, fs, &plan.analysis).modes;
+            Ok((record, quality, modes))
+        };
+        let window_of = |r: &MoveRecord| [r.command_end_s, r.command_end_s + plan.window_s];
+        // The probe first: where it finds every mode the analysis looks for, the big step could
+        // not add one (its modes would be set aside), and is not made. Otherwise the big step
+        // too, and the small step's modes are taken unless it found fewer, as ever.
+        let probe_from = (plan.probe_deg > 0.0)
+            .then(|| approach(node, &limits, plan.probe_deg))
+            .flatten();
+        let (record, last_from, last_modes, modes, window_s, quality) = match probe_from {
+            Some(pf) => {
+                let (probe, probe_quality, probed) = measured(rig, &pf, &mut watched)?;
+                if probed.len() >= plan.analysis.max_modes {
+                    let w = window_of(&probe);
+                    (probe, pf, probed.clone(), probed, w, probe_quality)
+                } else {
+                    damp_and_travel(
+                        rig,
+                        plan,
+                        &probe,
+                        &rad(&pf),
+                        &rad(node),
+                        &probed,
+                        Some(&rad(&from)),
+                        &mut watched,
+                        &mut |s| told.borrow_mut().tell(s),
+                    )?;
+                    let (big, big_quality, big_modes) = measured(rig, &from, &mut watched)?;
+                    let chosen = if probed.len() >= big_modes.len() {
+                        (probed, window_of(&probe), probe_quality)
+                    } else {
+                        (big_modes.clone(), window_of(&big), big_quality)
+                    };
+                    (big, from.clone(), big_modes, chosen.0, chosen.1, chosen.2)
+                }
+            }
+            None => {
+                let (big, big_quality, big_modes) = measured(rig, &from, &mut watched)?;
+                let w = window_of(&big);
+                (
+                    big,
+                    from.clone(),
+                    big_modes.clone(),
+                    big_modes,
+                    w,
+                    big_quality,
+                )
+            }
+        };
         found[index] = modes;
-        records[index] = Some(record);
         rig.note(&RecordEvent::SurveyNode {
             t: window_s[1],
             pose_deg: node.clone(),
@@ -301,7 +813,7 @@ fn visit_nodes(
         });
         progress(&NodeDone {
             done,
-            total: points.len(),
+            total,
             index,
             pose_deg: node.clone(),
             from_deg: from,
@@ -309,6 +821,22 @@ fn visit_nodes(
             window_s,
             lossy: quality.filter(|q| is_lossy(q)),
         });
+        let next = order
+            .get(done + 1)
+            .and_then(|&j| first_start(&points[j]))
+            .map(|p| rad(&p));
+        damp_and_travel(
+            rig,
+            plan,
+            &record,
+            &rad(&last_from),
+            &rad(node),
+            &last_modes,
+            next.as_deref(),
+            &mut watched,
+            &mut |s| told.borrow_mut().tell(s),
+        )?;
+        records[index] = Some(record);
     }
     let meta = Meta::now(
         &plan.profile_name,

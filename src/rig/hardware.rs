@@ -19,33 +19,38 @@ use super::dynamixel::ServoBus;
 use super::dynamixel::control::WATCHDOG_UNIT_MS;
 use super::dynamixel::port::{Dxl2Bus, latency_warning};
 use super::dynamixel::servos::{OutsideLimits, Servos, watchdog_register};
+use super::imu::quiet::{StuckWatch, ringing_and_target, ringing_mps2};
 use super::imu::{self, ImuError, ImuReading, ImuSource};
 use super::{ControlStats, JointInfo, Rig, RigError, Sample, ServoProblem, check_goal};
 use crate::profile::{Profile, TorqueOnExit};
 
 /// The slow approach of `settle_at`, rad/s.
 const SETTLE_SPEED_RAD_S: f64 = 30.0 * std::f64::consts::PI / 180.0;
+/// The gentle approach takes at least this long, s.
+const SETTLE_MIN_RAMP_S: f64 = 1.0;
 /// How close the servos must come to the settle pose, rad (two encoder counts or so).
 const SETTLE_TOLERANCE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
 /// Longest wait for the servos to reach the settle pose, s.
 const SETTLE_TIMEOUT_S: f64 = 10.0;
-/// Quiet time after arriving, so that what little ringing a slow approach leaves can decay
-/// before the lead-in is recorded (with an IMU); without one there is nothing to measure.
-const SETTLE_QUIET_S: f64 = 1.5;
+/// Quiet time after arriving before the first look at the IMU (with one; without one there is
+/// nothing to measure, and a short pause lets the servos' own settling pass).
 const SETTLE_QUIET_NO_IMU_S: f64 = 0.3;
 /// With an IMU, the wait goes on until the arm is still: a lightly damped arm left ringing by
 /// the move before (a raw step's residual takes tens of seconds to decay) would otherwise
 /// start the next move vibrating, and its window would measure both. Still: the IMU's RMS
-/// deviation from its mean over the last [`STILL_WINDOW_S`] is below this, m/s² (an
-/// MPU6050's noise is about 0.03; 0.06 is a tip ringing ~0.5 mm at 2 Hz).
-const STILL_RMS_MPS2: f64 = 0.06;
-const STILL_WINDOW_S: f64 = 1.0;
+/// deviation from its mean over the last [`STILL_WINDOW_S`] is within a couple of noise floors
+/// of the sensor, measured in the same window ([`imu::quiet`]). The first look is one window
+/// after arriving, then every [`STILL_STEP_S`].
+pub const STILL_WINDOW_S: f64 = 0.6;
+const STILL_STEP_S: f64 = 0.2;
 /// Longest wait for stillness, s.
 pub const STILL_TIMEOUT_S: f64 = 60.0;
-/// A vibration whose RMS over the last window is above this fraction of the window's two
-/// seconds before is not dying away (a fan, a hunting servo): waiting would not end it, and the
-/// arm is measured as it is. A residual decays faster (the simulated arm's to 0.7 in 2 s).
+/// A vibration whose RMS over the last window is above this fraction of a window
+/// [`STILL_DECAY_LOOKBACK_S`] before is not dying away (a fan, a hunting servo): waiting would
+/// not end it, and the arm is measured as it is. A residual decays faster (the simulated arm's
+/// to 0.7 in 2 s).
 const STILL_DECAY_RATIO: f64 = 0.9;
+const STILL_DECAY_LOOKBACK_S: f64 = 2.0;
 /// The Bus Watchdog must outlast this many control periods, or it trips between two goals.
 const WATCHDOG_MIN_PERIODS: f64 = 3.0;
 /// A live IMU must deliver its first reading this soon after the rig opens, s (a bridge that
@@ -89,6 +94,8 @@ pub struct HardwareRig {
     imu_heard: Option<f64>,
     /// The goal of the last Sync Write.
     sent_goal: Vec<f64>,
+    /// Watches the readings for a stuck sensor (every axis the same, reading after reading).
+    stuck: StuckWatch,
     /// The thread last given real-time priority (the one that streams).
     realtime_thread: Option<std::thread::ThreadId>,
     closed: bool,
@@ -185,6 +192,7 @@ impl HardwareRig {
             ) / 1e3,
             signal,
             signal_ids,
+            stuck: StuckWatch::default(),
             realtime_thread: None,
             closed: false,
         })
@@ -292,6 +300,19 @@ impl HardwareRig {
                 self.imu_buf.clear();
                 if let Err(e) = imu.poll(&mut self.imu_buf) {
                     return Err(self.faulted(e.into()));
+                }
+                for r in self.imu_buf.iter().filter(|r| !r.filled) {
+                    if let Some((a, n, span)) = self.stuck.reading(r.t, r.accel) {
+                        log::warn!(
+                            "{}: every axis has read exactly ({:.3}, {:.3}, {:.3}) m/s² for \
+                             {span:.1} s ({n} readings in a row): a stuck sensor, or a bridge \
+                             repeating one line; no vibration can be measured until it changes",
+                            imu.describe(),
+                            a[0],
+                            a[1],
+                            a[2]
+                        );
+                    }
                 }
                 if let Err(e) = self.check_imu_alive() {
                     return Err(self.faulted(e));
@@ -519,11 +540,20 @@ impl Rig for HardwareRig {
             .zip(pose)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        let ramp_s = distance / SETTLE_SPEED_RAD_S;
+        // A cycloid (speed 1 − cos, from rest to rest) at the same mean speed as a ramp, but
+        // never shorter than a second: a ramp's jumps in speed ring the arm, at 30°/s over 50°
+        // by about 3 m/s² on the simulated arm, which then took 15 s to die away.
+        let ramp_s = if distance > SETTLE_TOLERANCE_RAD {
+            (distance / SETTLE_SPEED_RAD_S).max(SETTLE_MIN_RAMP_S)
+        } else {
+            0.0
+        };
         let t0 = self.now();
         let mut scratch = Vec::new();
         loop {
-            let f = ((self.now() - t0) / ramp_s.max(1e-9)).min(1.0);
+            let u = ((self.now() - t0) / ramp_s.max(1e-9)).min(1.0);
+            let f = u - (std::f64::consts::TAU * u).sin() / std::f64::consts::TAU;
+            let f = if u >= 1.0 { 1.0 } else { f };
             let goal: Vec<f64> = from
                 .iter()
                 .zip(pose)
@@ -533,7 +563,7 @@ impl Rig for HardwareRig {
             scratch.clear();
             self.advance(self.next_tick as f64 * self.dt, &mut scratch)?;
             self.heard(&scratch, observer)?;
-            if f >= 1.0 {
+            if u >= 1.0 {
                 break;
             }
         }
@@ -554,7 +584,7 @@ impl Rig for HardwareRig {
             self.heard(&scratch, observer)?;
         }
         let quiet = if self.imu.is_some() {
-            SETTLE_QUIET_S
+            STILL_WINDOW_S
         } else {
             SETTLE_QUIET_NO_IMU_S
         };
@@ -572,19 +602,19 @@ impl Rig for HardwareRig {
                 return Ok(());
             }
             let w = STILL_WINDOW_S;
-            let now = ringing_mps2(&scratch, until - w, until);
-            if now <= STILL_RMS_MPS2 {
+            let (now, target) = ringing_and_target(&scratch, until, w);
+            if now <= target {
                 return Ok(());
             }
-            if until - quiet_from >= 3.0 * w
-                && now
-                    > STILL_DECAY_RATIO * ringing_mps2(&scratch, until - 3.0 * w, until - 2.0 * w)
+            let back = STILL_DECAY_LOOKBACK_S;
+            if until - quiet_from >= back + w
+                && now > STILL_DECAY_RATIO * ringing_mps2(&scratch, until - back - w, until - back)
             {
                 return Ok(());
             }
-            let old = scratch.partition_point(|s| s.t < until - 3.0 * w);
+            let old = scratch.partition_point(|s| s.t < until - back - w);
             scratch.drain(..old);
-            until += 0.5;
+            until += STILL_STEP_S;
         }
     }
 
@@ -602,59 +632,5 @@ impl Rig for HardwareRig {
             jitter_p99_ms: pct(0.99),
             bus_retries: self.servos.bus_retries(),
         })
-    }
-}
-
-/// The IMU's RMS deviation from its mean over the samples timed `from_s..=to_s`, all three
-/// axes together, m/s²; infinite with fewer than two samples there (nothing shows it still).
-fn ringing_mps2(samples: &[Sample], from_s: f64, to_s: f64) -> f64 {
-    let tail = &samples[samples.partition_point(|s| s.t < from_s)..];
-    let tail = &tail[..tail.partition_point(|s| s.t <= to_s)];
-    if tail.len() < 2 {
-        return f64::INFINITY;
-    }
-    let n = tail.len() as f64;
-    (0..3)
-        .map(|axis| {
-            let mean = tail.iter().map(|s| s.accel[axis]).sum::<f64>() / n;
-            tail.iter()
-                .map(|s| (s.accel[axis] - mean).powi(2))
-                .sum::<f64>()
-                / n
-        })
-        .sum::<f64>()
-        .sqrt()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use std::f64::consts::TAU;
-
-    fn at(t: f64, accel: [f64; 3]) -> Sample {
-        Sample {
-            t,
-            accel,
-            joints: vec![0.0, 0.0],
-            commanded: vec![0.0, 0.0],
-            tip: None,
-        }
-    }
-
-    #[test]
-    fn ringing_is_the_deviation_within_the_window_only() {
-        // Ringing at 2 Hz, ±1 m/s² on x, for 2 s, then still (gravity on y) for 1.5 s.
-        let samples: Vec<Sample> = (0..700)
-            .map(|i| {
-                let t = i as f64 / 200.0;
-                let x = if t < 2.0 { (TAU * 2.0 * t).sin() } else { 0.0 };
-                at(t, [x, 9.81, 0.0])
-            })
-            .collect();
-        let ringing = ringing_mps2(&samples, 1.0, 2.0);
-        assert!((ringing - 0.5f64.sqrt()).abs() < 0.01, "{ringing}");
-        assert!(ringing_mps2(&samples, 2.0, 3.5) < 1e-12);
-        assert_eq!(ringing_mps2(&samples, 1.0, 1.004), f64::INFINITY);
-        assert_eq!(ringing_mps2(&[], 0.0, 1.0), f64::INFINITY);
     }
 }

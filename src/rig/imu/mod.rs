@@ -8,6 +8,7 @@ mod error;
 pub mod i2c;
 pub mod line;
 pub mod mpu6050;
+pub mod quiet;
 pub mod serial;
 
 use std::time::Instant;
