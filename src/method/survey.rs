@@ -405,10 +405,9 @@ pub fn estimate(
         nodes,
         first_settle_s,
         per_node,
+        // The first node is reached by the gentle settle, not a shaped move.
         total_s: first_settle_s + nodes as f64 * per_node.total_s
-            - per_node
-                .travel_s
-                .min(if nodes > 0 { per_node.travel_s } else { 0.0 }),
+            - if nodes > 0 { per_node.travel_s } else { 0.0 },
     }
 }
 
@@ -1165,6 +1164,58 @@ mod tests {
             Some(vec![25.0, 65.0])
         );
         assert_eq!(approach(&[0.0], &[(0.0, 10.0)], 20.0), None);
+    }
+
+    #[test]
+    fn the_estimate_counts_every_part_of_a_node_and_the_first_settle_on_hardware() {
+        let profile = crate::profile::Profile::resolve(Some("sim")).unwrap();
+        let plan = SurveyPlan::from_profile(&profile, None);
+        let joints = crate::rig::JointInfo::of_profile(&profile);
+        let hw = estimate(&plan, &joints, true);
+        let sim = estimate(&plan, &joints, false);
+        assert_eq!(hw.nodes, 16);
+        let n = hw.per_node;
+        let parts = n.travel_s + n.quiet_s + n.step_s + n.window_s + n.damping_s + n.watch_s;
+        assert!((n.total_s - parts).abs() < 1e-9);
+        assert_eq!(n.window_s, plan.window_s);
+        assert!(n.quiet_s > 0.0 && sim.per_node.quiet_s == 0.0);
+        assert!(hw.first_settle_s > 0.0 && sim.first_settle_s == 0.0);
+        let total = hw.first_settle_s + 16.0 * n.total_s - n.travel_s;
+        assert!((hw.total_s - total).abs() < 1e-9);
+        // The default survey on the simulator measures 5.2 s a node; the estimate is near.
+        assert!((4.5..7.5).contains(&sim.per_node.total_s), "{sim:?}");
+        assert!(
+            hw.describe().starts_with("16 nodes, about "),
+            "{}",
+            hw.describe()
+        );
+    }
+
+    #[test]
+    fn the_counter_step_comes_a_whole_number_of_periods_after_the_step() {
+        // One mode: no ZV; the step back is e^(−σ·nT) of the step.
+        let m = Mode {
+            freq_hz: 2.0,
+            damping: Some(0.02),
+            amplitude: 1.0,
+            snr_db: 30.0,
+        };
+        let c = counter_step(1.0, 5.1, &[m]).unwrap();
+        let (wd, sigma) = decay(&m);
+        let period = std::f64::consts::TAU / wd;
+        let n = (c.at_s - 1.0) / period;
+        assert!((n - n.round()).abs() < 1e-9 && c.at_s >= 5.1, "{c:?}");
+        assert!((c.fraction - (-sigma * (c.at_s - 1.0)).exp()).abs() < 1e-12);
+        assert_eq!(c.second, None);
+        // Two modes: the ringing one is cancelled, through a ZV for the other.
+        let c = counter_step(1.0, 5.1, &[m, mode(5.0)]).unwrap();
+        assert_eq!(c.freq_hz, 2.0);
+        let (half, first) = c.second.unwrap();
+        assert!(
+            (half - 0.1).abs() < 1e-9 && (0.5..0.6).contains(&first),
+            "{c:?}"
+        );
+        assert!(counter_step(1.0, 5.1, &[]).is_none());
     }
 
     #[test]
