@@ -1912,3 +1912,30 @@ fn a_map_from_a_survey_cut_short_shapes_with_a_caution() {
     assert_eq!(whole.map_caution(), None);
     assert!(!screen(&whole, 160, 48).contains("caution"));
 }
+
+#[test]
+fn on_hardware_a_survey_says_how_long_it_takes_before_it_starts() {
+    let mut app = hardware_app();
+    key(&mut app, KeyCode::Char('S'));
+    assert!(app.outbox.is_empty(), "the survey started unasked");
+    let question = &app.ask.as_ref().expect("a question").question;
+    assert!(
+        question.contains("about ") && question.contains("each waits for the arm to stop ringing"),
+        "{question}"
+    );
+    // The figure is the library's estimate for this profile's grid.
+    let plan = crate::method::survey::SurveyPlan::from_profile(&app.profile, None);
+    let est = crate::method::survey::estimate(
+        &plan,
+        &crate::rig::JointInfo::of_profile(&app.profile),
+        true,
+    );
+    assert!(
+        question.contains(&format!("({:.0} s a node", est.per_node.total_s)),
+        "{question}"
+    );
+    // The simulator's survey takes no wall time worth telling.
+    let mut sim = app_with_map();
+    key(&mut sim, KeyCode::Char('S'));
+    assert!(!sim.message.contains("stop ringing"), "{}", sim.message);
+}

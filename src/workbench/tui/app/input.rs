@@ -194,8 +194,26 @@ impl App {
                 self.remeasuring = None;
                 let plan = self.survey_plan(None);
                 let grid = &self.profile.survey.grid_deg;
+                // On hardware a node waits for the arm to stop ringing: the time, said first.
+                let physical = self.profile.rig.kind != crate::profile::RigKind::Sim;
+                let estimate = crate::method::survey::estimate(
+                    &plan,
+                    &crate::rig::JointInfo::of_profile(&self.profile),
+                    physical,
+                );
+                let took = if physical {
+                    format!(
+                        ", about {} ({:.0} s a node: each waits for the arm to stop ringing)",
+                        humantime::format_duration(std::time::Duration::from_secs(
+                            estimate.total_s.max(0.0).round() as u64
+                        )),
+                        estimate.per_node.total_s
+                    )
+                } else {
+                    String::new()
+                };
                 let question = format!(
-                    "survey: the arm visits {} nodes over {} (a raw step into each)",
+                    "survey: the arm visits {} nodes over {} (a raw step into each){took}",
                     grid.iter().map(Vec::len).product::<usize>(),
                     grid.iter()
                         .map(|a| {
