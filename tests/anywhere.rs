@@ -684,10 +684,15 @@ fn the_workbench_drives_a_one_joint_arm_with_its_map() {
     let port = emu.link();
     let args = ["--profile", &profile, "--port", &port, "--map", &map];
     in_workbench(&at, "one", &args, |session| {
-        let screen = wait_for_screen(session, "(1 servos)", 20);
+        // The status bar gives the warning its room first; the rig's name gets the rest.
+        let screen = wait_for_screen(session, "Dynamixel bus on", 20);
         assert!(
             screen.contains("warning: mode 1 is missing at 1 of 4 nodes"),
             "{screen}"
+        );
+        assert!(
+            screen.contains("target shoulder") && !screen.contains("elbow"),
+            "one joint: {screen}"
         );
         // Every pane, the map's cursor and the paper's poses (clamped to the one joint).
         for key in [
