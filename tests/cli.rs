@@ -430,7 +430,7 @@ fn a_move_with_velocity_and_acceleration_limits_is_a_shaped_trapezoid() {
     );
     fails_with(
         &["move", "--to", "5,5", "--vmax", "0", "--amax", "10"],
-        "--vmax must be above 0",
+        "--vmax must be within 0.1–3600 °/s, got 0",
     );
     let out = quell()
         .args(["move", "--to", "5,5", "--vmax", "10"])

@@ -35,6 +35,9 @@ pub const MAX_STREAM_S: f64 = 600.0;
 /// Most goals a stream holds: 600 s at 2 kHz (about 70 MB for two joints). A stream is built
 /// whole before its first goal is sent, so that every goal is checked first; this bounds it.
 pub const MAX_STREAM_TICKS: usize = 1_200_000;
+/// Longest wait past the residual window's end for a live IMU's last samples, s: longer than
+/// the hardware rig's silence limit (1 s), which fails a bridge that stopped first.
+const LATE_SAMPLES_S: f64 = 2.0;
 /// Longest watch past the residual window for a settling time the window could not tell, s:
 /// a raw full-speed step's slowest band crossing on the simulated arm is under 30 s.
 pub const MAX_WATCH_S: f64 = 30.0;
@@ -141,6 +144,12 @@ pub enum MoveError {
     NoArrival(f64),
     #[error("stopped")]
     Stopped,
+    /// The IMU's samples stopped short of the residual window's end (a live stream).
+    #[error(
+        "the IMU's samples stopped {short_s:.2} s before the residual window's end and did not \
+         come within {waited_s} s: the window was not measured"
+    )]
+    ImuShort { short_s: f64, waited_s: f64 },
     #[error("this rig has no IMU ([imu] kind = \"none\"): surveys and refinement measure with it")]
     NoImu,
     /// A quantity of the move or survey outside its bounds.
@@ -423,6 +432,23 @@ fn run_stream(
     while t < end {
         t = (t + dt).min(end);
         step(rig, t, &mut samples, observer)?;
+    }
+    // A live IMU's samples arrive after their time (the bridge's transport): the window is
+    // whole once they have reached its end. One that stopped fails the rig (no reading for a
+    // second); a window never measures short without a word.
+    if stream.window_s > 0.0 && rig.has_imu() {
+        let late_until = end + LATE_SAMPLES_S;
+        while samples.last().is_some_and(|s| s.t < end - 2.0 * dt) {
+            if t >= late_until {
+                let last = samples.last().map_or(command_end_s, |s| s.t);
+                return Err(MoveError::ImuShort {
+                    short_s: end - last,
+                    waited_s: LATE_SAMPLES_S,
+                });
+            }
+            t += dt;
+            step(rig, t, &mut samples, observer)?;
+        }
     }
     rig.note(&RecordEvent::MoveEnd {
         t: command_end_s,
