@@ -1014,7 +1014,13 @@ impl Desk {
         if let Some(end) = &self.end {
             return Err(("busy", format!("the service is ending ({})", end.reason())));
         }
-        self.plan(ask, &self.expected_start()).map_err(|f| match f {
+        let from = self.expected_start();
+        let checked = match ask {
+            // Behind a running motion: checked without its goals (see `check_move`).
+            Ask::Move(m) if self.running.is_some() => self.check_move(m, &from).map(|()| None),
+            ask => self.plan(ask, &from),
+        };
+        checked.map_err(|f| match f {
             Failed::Refused(code, why) => (code, why),
             Failed::Stopped | Failed::Fault(_) => ("bad_request", "refused".into()),
         })
@@ -1030,6 +1036,49 @@ impl Desk {
     }
 
     fn plan_move(&self, m: &MoveRequest, from: &[f64]) -> Result<Plan, Failed> {
+        let (spec, kind, chain) = self.move_spec(m, from)?;
+        let stream = Stream::of_move(&spec, &self.joints).map_err(refused)?;
+        stream.check(&self.joints).map_err(refused)?;
+        Ok(Plan::Move {
+            stream,
+            kind,
+            chain,
+        })
+    }
+
+    /// What [`Desk::plan_move`] checks, without making the goals where that is sure to pass:
+    /// a move queued behind a running one is checked as the control loop runs, and its goals
+    /// (up to 1.2 M) would stall it. A chain of positive impulses keeps every goal between
+    /// the start and the target, both checked, so only the stream's length is left to check;
+    /// other chains are made whole.
+    fn check_move(&self, m: &MoveRequest, from: &[f64]) -> Result<(), Failed> {
+        let (spec, _, _) = self.move_spec(m, from)?;
+        let positive = spec
+            .shaper
+            .as_ref()
+            .is_none_or(|s| s.impulses().iter().all(|i| i.a >= 0.0));
+        if !positive {
+            return self.plan_move(m, from).map(drop);
+        }
+        spec.check().map_err(refused)?;
+        check_goal(&self.joints, &spec.from)
+            .map_err(MoveError::BadStart)
+            .map_err(refused)?;
+        let shaped = spec.shaper.as_ref().is_some_and(|s| s.impulses().len() > 1);
+        let motion = Motion::of_move(&spec.from, &spec.to, spec.limits, shaped, &self.joints);
+        let dt = 1.0 / spec.control_rate_hz;
+        quell::method::moves::stream_ticks(motion.duration_s(), dt).map_err(refused)?;
+        Ok(())
+    }
+
+    /// A move request as the move to make from `from`: its spec, the shaper type asked and
+    /// the chain (with its policy), every quantity checked but the goals.
+    #[allow(clippy::type_complexity)]
+    fn move_spec(
+        &self,
+        m: &MoveRequest,
+        from: &[f64],
+    ) -> Result<(MoveSpec, Option<ShaperType>, Option<(Scheduled, Policy)>), Failed> {
         let profile = &self.cfg.profile;
         check_target(&self.joints, &m.to_deg)?;
         let to: Vec<f64> = m.to_deg.iter().map(|d| d.to_radians()).collect();
@@ -1079,13 +1128,7 @@ impl Desk {
             control_rate_hz: profile.control.rate_hz,
             limits,
         };
-        let stream = Stream::of_move(&spec, &self.joints).map_err(refused)?;
-        stream.check(&self.joints).map_err(refused)?;
-        Ok(Plan::Move {
-            stream,
-            kind,
-            chain,
-        })
+        Ok((spec, kind, chain))
     }
 
     /// A move's `vmax_dps` and `amax_dps2`, checked.
