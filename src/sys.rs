@@ -299,26 +299,25 @@ pub fn signal(pid: u32, signal: libc::c_int) -> io::Result<()> {
     check(unsafe { libc::kill(pid, signal) }).map(|_| ())
 }
 
-/// The CPU time this process has used, user and system, s.
-pub fn cpu_time_s() -> io::Result<f64> {
+/// This process's resource usage so far.
+fn usage() -> io::Result<libc::rusage> {
     let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
     // SAFETY: getrusage fills the whole rusage it is given on success; it is read only then.
-    let usage = unsafe {
+    unsafe {
         check(libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()))?;
-        usage.assume_init()
-    };
+        Ok(usage.assume_init())
+    }
+}
+
+/// The CPU time this process has used, user and system, s.
+pub fn cpu_time_s() -> io::Result<f64> {
+    let usage = usage()?;
     let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     Ok(s(usage.ru_utime) + s(usage.ru_stime))
 }
 
 /// The most memory this process has held resident so far (its high-water mark), bytes.
 pub fn peak_rss_bytes() -> io::Result<u64> {
-    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
-    // SAFETY: getrusage fills the whole rusage it is given on success; it is read only then.
-    let usage = unsafe {
-        check(libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()))?;
-        usage.assume_init()
-    };
     // ru_maxrss is in KiB on Linux.
-    Ok((usage.ru_maxrss.max(0) as u64).saturating_mul(1024))
+    Ok((usage()?.ru_maxrss.max(0) as u64).saturating_mul(1024))
 }
