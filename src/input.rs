@@ -61,7 +61,7 @@ pub fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
 }
 
 /// What a file that is not a regular one is, for errors.
-fn file_kind(kind: std::fs::FileType) -> &'static str {
+pub fn file_kind(kind: std::fs::FileType) -> &'static str {
     use std::os::unix::fs::FileTypeExt;
     if kind.is_dir() {
         "a directory"

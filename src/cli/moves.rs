@@ -249,14 +249,11 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     // Everything that can be refused is refused before the rig is opened (on hardware,
     // opening it switches the torque on) or the recording is created.
     let record = recording_path(args.record.as_deref());
-    // With --learn the map is written back: it must be writable before the arm moves.
-    let files = Files::new().profile(profile_spec);
-    let files = if args.learn {
-        files.read_back("--map", args.map.as_deref())
-    } else {
-        files.input("--map", args.map.as_deref())
-    };
-    files.recording("--record", record.as_deref()).check()?;
+    Files::new()
+        .profile(profile_spec)
+        .map("--map", args.map.as_deref(), args.learn)
+        .recording("--record", record.as_deref())
+        .check()?;
     if args.learn && !profile.has_imu() {
         return Err(bad_input(anyhow!(
             "--learn scores the move from the IMU, and this rig has none (profile '{}')",

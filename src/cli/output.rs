@@ -3,7 +3,7 @@
 //! atomically (so a failed write never leaves a truncated map behind).
 
 use std::os::unix::ffi::OsStrExt;
-use std::os::unix::fs::{FileTypeExt, MetadataExt};
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
@@ -59,37 +59,38 @@ impl Files {
     }
 
     /// A file the command writes whole at the end (a map, a report).
-    pub fn output(mut self, flag: &str, path: Option<&Path>) -> Self {
-        if let Some(p) = path {
-            self.outputs
-                .push((flag.into(), p.to_owned(), Writing::Replaced));
-        }
-        self
+    pub fn output(self, flag: &str, path: Option<&Path>) -> Self {
+        self.written(flag, path, Writing::Replaced)
     }
 
     /// A file the command writes whole at the end into a directory it makes where missing.
-    pub fn output_making_dirs(mut self, flag: &str, path: Option<&Path>) -> Self {
-        if let Some(p) = path {
-            self.outputs
-                .push((flag.into(), p.to_owned(), Writing::ReplacedMakingDirs));
-        }
-        self
+    pub fn output_making_dirs(self, flag: &str, path: Option<&Path>) -> Self {
+        self.written(flag, path, Writing::ReplacedMakingDirs)
     }
 
     /// A file the command reads and writes back whole (see [`Writing::ReadBack`]).
-    pub fn read_back(mut self, flag: &str, path: Option<&Path>) -> Self {
-        if let Some(p) = path {
-            self.outputs
-                .push((flag.into(), p.to_owned(), Writing::ReadBack));
+    pub fn read_back(self, flag: &str, path: Option<&Path>) -> Self {
+        self.written(flag, path, Writing::ReadBack)
+    }
+
+    /// A map the command reads, and with `learn` also writes back (`--learn`): then it must be
+    /// writable before the arm moves.
+    pub fn map(self, flag: &str, path: Option<&Path>, learn: bool) -> Self {
+        if learn {
+            self.read_back(flag, path)
+        } else {
+            self.input(flag, path)
         }
-        self
     }
 
     /// A recording, written as the command runs.
-    pub fn recording(mut self, flag: &str, path: Option<&Path>) -> Self {
+    pub fn recording(self, flag: &str, path: Option<&Path>) -> Self {
+        self.written(flag, path, Writing::Streamed)
+    }
+
+    fn written(mut self, flag: &str, path: Option<&Path>, writing: Writing) -> Self {
         if let Some(p) = path {
-            self.outputs
-                .push((flag.into(), p.to_owned(), Writing::Streamed));
+            self.outputs.push((flag.into(), p.to_owned(), writing));
         }
         self
     }
@@ -153,14 +154,10 @@ fn writable(path: &Path, writing: Writing) -> Result<Identity, String> {
                 return Err("is a directory".into());
             }
             if !kind.is_file() {
-                let what = if kind.is_char_device() || kind.is_block_device() {
-                    "a device"
-                } else if kind.is_fifo() {
-                    "a FIFO"
-                } else {
-                    "a socket"
-                };
-                return Err(format!("not a regular file ({what})"));
+                return Err(format!(
+                    "not a regular file ({})",
+                    quell::input::file_kind(kind)
+                ));
             }
             let target = std::fs::canonicalize(path).map_err(|e| e.to_string())?;
             let dir = parent(&target);
@@ -190,10 +187,7 @@ fn writable(path: &Path, writing: Writing) -> Result<Identity, String> {
             let existing = match writing {
                 Writing::Replaced | Writing::ReadBack => dir.clone(),
                 // The recorder makes the missing directories: the nearest existing one counts.
-                Writing::Streamed | Writing::ReplacedMakingDirs => dir
-                    .ancestors()
-                    .find(|a| a.as_os_str().is_empty() || a.exists())
-                    .map_or_else(|| PathBuf::from("."), dir_or_here),
+                Writing::Streamed | Writing::ReplacedMakingDirs => nearest_existing(&dir),
             };
             match std::fs::metadata(&existing) {
                 Ok(m) if m.is_dir() => {}
@@ -224,6 +218,14 @@ fn writable(path: &Path, writing: Writing) -> Result<Identity, String> {
         }
         Err(e) => Err(format!("cannot check it: {e}")),
     }
+}
+
+/// The nearest of `dir` and its ancestors that exists (`.` for a relative path none of
+/// whose directories exist): where missing directories would be made.
+pub(crate) fn nearest_existing(dir: &Path) -> PathBuf {
+    dir.ancestors()
+        .find(|a| a.as_os_str().is_empty() || a.exists())
+        .map_or_else(|| PathBuf::from("."), dir_or_here)
 }
 
 /// Whether `path` can only be a directory: `x/`, `x/.`, `..`.

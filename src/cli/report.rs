@@ -209,12 +209,7 @@ fn check_svg_dir(dir: &Path) -> Result<(), Failure> {
             "is a file: --svg names a directory, the figures are written into it".into(),
         )),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            let existing = dir
-                .ancestors()
-                .skip(1)
-                .find(|a| a.as_os_str().is_empty() || a.exists())
-                .filter(|a| !a.as_os_str().is_empty())
-                .unwrap_or(Path::new("."));
+            let existing = super::output::nearest_existing(dir);
             if existing.is_dir() {
                 Ok(())
             } else {
