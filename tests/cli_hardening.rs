@@ -246,7 +246,7 @@ fn a_fifo_profile_is_named_not_waited_on_and_huge_angles_are_told() {
     let stderr = stderr_of(&out);
     assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
     assert!(
-        stderr.contains("(309 characters)' is too large to be an angle in degrees"),
+        stderr.contains("… (269 bytes more)' is too large to be an angle in degrees"),
         "{stderr}"
     );
 }

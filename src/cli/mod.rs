@@ -409,17 +409,8 @@ impl std::str::FromStr for Pose {
     }
 }
 
-/// A value from the command line as an error shows it: at most 40 characters, the length
-/// told when it is cut.
-fn cut_value(v: &str) -> String {
-    let n = v.chars().count();
-    if n <= 40 {
-        v.to_string()
-    } else {
-        let head: String = v.chars().take(24).collect();
-        format!("{head}… ({n} characters)")
-    }
-}
+/// Characters of a command-line value an error quotes (the rest is counted).
+const SHOWN_VALUE_CHARS: usize = 40;
 
 /// A comma-separated list of angles in degrees.
 pub(crate) fn parse_angles(s: &str) -> Result<Vec<f64>, String> {
@@ -430,9 +421,12 @@ pub(crate) fn parse_angles(s: &str) -> Result<Vec<f64>, String> {
                 // 1e309, or 309 digits: a number, but beyond any angle.
                 Ok(x) if x.is_infinite() => Err(format!(
                     "'{}' is too large to be an angle in degrees",
-                    cut_value(v.trim())
+                    quell::input::escaped(v.trim(), SHOWN_VALUE_CHARS)
                 )),
-                _ => Err(format!("'{}' is not an angle in degrees", cut_value(v))),
+                _ => Err(format!(
+                    "'{}' is not an angle in degrees",
+                    quell::input::escaped(v, SHOWN_VALUE_CHARS)
+                )),
             }
         })
         .collect()
