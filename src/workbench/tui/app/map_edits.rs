@@ -194,33 +194,22 @@ impl App {
 
     /// The undo itself: the map before the last edit, the map now kept for `U`.
     pub(super) fn undo_now(&mut self) {
-        let Some(step) = self.undo.pop() else {
+        let Some(edit) = step_across(&mut self.undo, &mut self.redo, &mut self.map) else {
             self.message = "nothing to undo".into();
             return;
         };
-        let now = std::mem::replace(&mut self.map, step.map);
-        push_bounded(
-            &mut self.redo,
-            Step {
-                map: now,
-                edit: step.edit,
-            },
-        );
         let redo = keys::hint(Action::Redo);
-        self.message = match (&self.map, step.edit) {
+        self.message = match (&self.map, edit) {
             (Some(_), Edit::Survey { .. }) => {
                 format!(
                     "undid {}: the map before it is back ({redo} redoes)",
-                    step.edit.what()
+                    edit.what()
                 )
             }
-            (Some(_), _) => format!(
-                "undid the last map edit ({}; {redo} redoes)",
-                step.edit.what()
-            ),
+            (Some(_), _) => format!("undid the last map edit ({}; {redo} redoes)", edit.what()),
             (None, _) => format!(
                 "undid {}: no map now (the saved file keeps the last map; {redo} redoes)",
-                step.edit.what()
+                edit.what()
             ),
         };
         self.after_undo_or_redo();
@@ -228,19 +217,11 @@ impl App {
 
     /// `U`: the map an undo went back from, again.
     pub(super) fn redo(&mut self) {
-        let Some(step) = self.redo.pop() else {
+        let Some(edit) = step_across(&mut self.redo, &mut self.undo, &mut self.map) else {
             self.message = "nothing to redo".into();
             return;
         };
-        let now = std::mem::replace(&mut self.map, step.map);
-        push_bounded(
-            &mut self.undo,
-            Step {
-                map: now,
-                edit: step.edit,
-            },
-        );
-        self.message = format!("redid {}", step.edit.what());
+        self.message = format!("redid {}", edit.what());
         self.after_undo_or_redo();
     }
 
@@ -326,6 +307,25 @@ pub(super) fn axes_of<'a>(map: Option<&'a FrequencyMap>, profile: &'a Profile) -
 }
 
 /// Pushes onto an undo or redo stack, dropping its oldest step beyond [`UNDO_DEPTH`].
+/// Takes the last step off `from`, puts its map in place and the map it replaced on `to`
+/// (an undo, or a redo): the edit it was, or `None` when `from` is empty.
+fn step_across(
+    from: &mut Vec<Step>,
+    to: &mut Vec<Step>,
+    map: &mut Option<FrequencyMap>,
+) -> Option<Edit> {
+    let step = from.pop()?;
+    let before = std::mem::replace(map, step.map);
+    push_bounded(
+        to,
+        Step {
+            map: before,
+            edit: step.edit,
+        },
+    );
+    Some(step.edit)
+}
+
 fn push_bounded(stack: &mut Vec<Step>, step: Step) {
     if stack.len() == UNDO_DEPTH {
         stack.remove(0);
