@@ -99,14 +99,6 @@ impl Drop for Tmpfs {
 }
 
 /// Exit 2, `error: FLAG PATH: …` naming why, and no sign that anything ran.
-/// Exit 2 with `why` in the error, nothing run.
-fn refused_with(out: &assert_cmd::assert::Assert, why: &str) {
-    let stderr = stderr_of(out);
-    assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains(why), "expected '{why}' in: {stderr}");
-    assert!(!stderr.contains("move: settling"), "it ran: {stderr}");
-}
-
 fn refused(out: &assert_cmd::assert::Assert, needles: &[&str]) {
     let stderr = stderr_of(out);
     assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
@@ -115,7 +107,9 @@ fn refused(out: &assert_cmd::assert::Assert, needles: &[&str]) {
         assert!(stderr.contains(n), "expected '{n}' in: {stderr}");
     }
     assert!(
-        !stderr.contains("survey: node") && !stderr.contains("recording to"),
+        !stderr.contains("survey: node")
+            && !stderr.contains("recording to")
+            && !stderr.contains("move: settling"),
         "it ran: {stderr}"
     );
     assert!(out.get_output().stdout.is_empty());
@@ -232,22 +226,15 @@ fn a_fifo_profile_is_named_not_waited_on_and_huge_angles_are_told() {
         .timeout(Duration::from_secs(10))
         .args(["--profile", "rig.toml", "move", "--to", "1,1"])
         .assert();
-    let stderr = stderr_of(&out);
-    assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
-    assert!(
-        stderr.contains("rig.toml") && stderr.contains("not a regular file (a FIFO)"),
-        "{stderr}"
-    );
+    refused(&out, &["rig.toml", "not a regular file (a FIFO)"]);
     // 309 digits: a number, beyond any angle; said so, and not echoed in full.
     let huge = "9".repeat(309);
     let out = quell(dir.path())
         .args(["move", "--to", &format!("{huge},0")])
         .assert();
-    let stderr = stderr_of(&out);
-    assert_eq!(out.get_output().status.code(), Some(2), "{stderr}");
-    assert!(
-        stderr.contains("… (269 bytes more)' is too large to be an angle in degrees"),
-        "{stderr}"
+    refused(
+        &out,
+        &["… (269 bytes more)' is too large to be an angle in degrees"],
     );
 }
 
@@ -262,13 +249,13 @@ fn the_slowest_limits_move_slowly_and_slower_ones_are_refused() {
         let out = quell(d)
             .args(["move", "--to", "10,10", "--vmax", v, "--amax", v])
             .assert();
-        refused_with(&out, why);
+        refused(&out, &[why]);
     }
     // Accepted limits whose move would outlast a goal stream: refused, not streamed.
     let out = quell(d)
         .args(["move", "--to", "90,90", "--vmax", "0.1", "--amax", "0.1"])
         .assert();
-    refused_with(&out, "the command would last 901 s: at most 600 s");
+    refused(&out, &["the command would last 901 s: at most 600 s"]);
     // The longest stream at 2 kHz (1.17 M goals, 587 s) stays far below 256 MiB.
     let fast = std::fs::read_to_string("profiles/sim.toml")
         .unwrap()
@@ -360,16 +347,7 @@ fn no_output_is_written_through_a_symbolic_link() {
     ];
     for args in cases {
         let out = quell(d).args(*args).assert();
-        let stderr = stderr_of(&out);
-        assert_eq!(
-            out.get_output().status.code(),
-            Some(2),
-            "{args:?}: {stderr}"
-        );
-        assert!(
-            stderr.contains("is a symbolic link to victim.txt"),
-            "{args:?}: {stderr}"
-        );
+        refused(&out, &["is a symbolic link to victim.txt"]);
         assert_eq!(
             std::fs::read_to_string(d.join("victim.txt")).unwrap(),
             "precious\n",

@@ -6,28 +6,19 @@
 
 mod hardware_support;
 
+use std::path::Path;
 use std::time::Duration;
 
 use assert_cmd::Command;
 use hardware_support::{Emulator, QUELL, lock, patient};
 use serde_json::Value;
 
-fn survey_on(emu: &Emulator, grid: &str) -> (Value, String) {
-    let profile = emu.bench_sim(patient);
-    let out = emu.path("map.toml");
-    let run = emu
-        .quell(
-            profile.to_str().unwrap(),
-            &[
-                "survey",
-                "--grid",
-                grid,
-                "--json",
-                "--out",
-                out.to_str().unwrap(),
-            ],
-        )
-        .timeout(Duration::from_secs(180))
+/// `survey --grid GRID --json --out OUT` run by `command`: its report and its stderr.
+fn survey(mut command: Command, grid: &str, out: &Path, limit: Duration) -> (Value, String) {
+    let run = command
+        .args(["survey", "--grid", grid, "--json", "--out"])
+        .arg(out)
+        .timeout(limit)
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
@@ -35,23 +26,21 @@ fn survey_on(emu: &Emulator, grid: &str) -> (Value, String) {
     (serde_json::from_slice(&run.stdout).unwrap(), stderr)
 }
 
+fn survey_on(emu: &Emulator, grid: &str) -> (Value, String) {
+    let profile = emu.bench_sim(patient);
+    let command = emu.quell(profile.to_str().unwrap(), &[]);
+    survey(
+        command,
+        grid,
+        &emu.path("map.toml"),
+        Duration::from_secs(180),
+    )
+}
+
 fn sim_survey(grid: &str) -> Value {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("map.toml");
-    let run = Command::new(QUELL)
-        .args([
-            "survey",
-            "--grid",
-            grid,
-            "--json",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .timeout(Duration::from_secs(60))
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{run:?}");
-    serde_json::from_slice(&run.stdout).unwrap()
+    survey(Command::new(QUELL), grid, &out, Duration::from_secs(60)).0
 }
 
 #[test]

@@ -18,6 +18,15 @@ fn quell(args: &[&str]) -> Output {
     Command::new(QUELL).args(args).output().unwrap()
 }
 
+/// Exit 2, every one of `needles` in the error.
+fn refused(out: &Output, needles: &[&str]) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    for n in needles {
+        assert!(stderr.contains(n), "expected '{n}' in: {stderr}");
+    }
+}
+
 fn ok(out: Output) -> Output {
     assert!(
         out.status.success(),
@@ -276,12 +285,7 @@ fn a_report_refuses_bad_input_and_names_it() {
             "--out",
             page,
         ]);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{text}: {stderr}");
-        assert!(
-            stderr.contains(why) && stderr.contains("not quell experiment --json's output"),
-            "{text}: {stderr}"
-        );
+        refused(&out, &[why, "not quell experiment --json's output"]);
     }
     // --svg names a directory: a file there is refused before any work.
     let file = dir.path().join("figures");
@@ -296,9 +300,7 @@ fn a_report_refuses_bad_input_and_names_it() {
         "--out",
         page,
     ]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("--svg names a directory"), "{stderr}");
+    refused(&out, &["--svg names a directory"]);
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
     let out = quell(&["report", "/nonexistent/r.mcap", "--out", page]);
     assert_eq!(out.status.code(), Some(2));
