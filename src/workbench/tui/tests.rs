@@ -1934,6 +1934,9 @@ fn on_hardware_a_survey_says_how_long_it_takes_before_it_starts() {
         question.contains(&format!("({:.0} s a node", est.per_node.total_s)),
         "{question}"
     );
+    // The whole question fits a 160-column bar, its keys included (the help key gives way).
+    let shown = screen(&app, 160, 48);
+    assert!(shown.contains(question.as_str()), "{shown}");
     // The simulator's survey takes no wall time worth telling.
     let mut sim = app_with_map();
     key(&mut sim, KeyCode::Char('S'));

@@ -203,7 +203,7 @@ impl App {
                 );
                 let took = if physical {
                     format!(
-                        ", about {} ({:.0} s a node: each waits for the arm to stop ringing)",
+                        ", about {} ({:.0} s a node, each waits for the arm to stop ringing)",
                         humantime::format_duration(std::time::Duration::from_secs(
                             estimate.total_s.max(0.0).round() as u64
                         )),
@@ -213,7 +213,7 @@ impl App {
                     String::new()
                 };
                 let question = format!(
-                    "survey: the arm visits {} nodes over {} (a raw step into each){took}",
+                    "survey: the arm visits {} nodes over {}{took}",
                     grid.iter().map(Vec::len).product::<usize>(),
                     grid.iter()
                         .map(|a| {

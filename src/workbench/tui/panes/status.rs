@@ -60,8 +60,11 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         ),
         (None, None, false) => Span::styled(" idle ", Style::default().fg(app.theme.ok)),
     };
-    // The help key keeps its place at the right end.
-    let hint = if area.width >= FULL_HINT_WIDTH {
+    // The help key keeps its place at the right end, but for a question: that says its own
+    // keys, and needs the room (a survey's, on hardware, with its time).
+    let hint = if app.ask.is_some() {
+        ""
+    } else if area.width >= FULL_HINT_WIDTH {
         KEYS_HINT.as_str()
     } else {
         SHORT_KEYS_HINT.as_str()
