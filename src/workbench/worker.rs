@@ -16,7 +16,7 @@ use crossbeam_channel::{Receiver, SendTimeoutError, Sender, TryRecvError, TrySen
 use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
 use crate::method::moves::{MoveError, MoveSpec, Residual, execute_measured, measure_analysed};
-use crate::method::survey::{NodeDone, SurveyPlan, run_observed};
+use crate::method::survey::{NodeDone, NodePhase, SurveyPlan, run_phased};
 use crate::profile::Profile;
 use crate::recording::Recorder;
 use crate::rig::recorded::Recorded;
@@ -97,6 +97,8 @@ pub enum Event {
     },
     /// A whole-grid survey began on this grid (a recording's own in a replay).
     SurveyStarted(Vec<Vec<f64>>),
+    /// What a survey's node is doing as it begins, and while it waits for the ringing.
+    SurveyPhase(NodePhase),
     SurveyNode(NodeDone),
     SurveyDone(Box<FrequencyMap>),
     /// The arm is at rest at home.
@@ -533,11 +535,13 @@ impl Job {
                 self.send(Event::SurveyStarted(plan.grid_deg.clone()));
                 self.send(Event::Busy("survey".into()));
                 let (progress, stop) = (self.events.clone(), self.stop.clone());
-                run_observed(
+                let (phases, stopped) = (self.events.clone(), self.stop.clone());
+                run_phased(
                     &mut self.rig,
                     &plan,
                     |n| send_event(&progress, &stop, Event::SurveyNode(n.clone())),
                     &mut observer,
+                    &mut |p| send_event(&phases, &stopped, Event::SurveyPhase(p.clone())),
                 )
                 .map(|s| Event::SurveyDone(Box::new(s.map)))
             }

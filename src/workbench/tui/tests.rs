@@ -1942,3 +1942,23 @@ fn on_hardware_a_survey_says_how_long_it_takes_before_it_starts() {
     key(&mut sim, KeyCode::Char('S'));
     assert!(!sim.message.contains("stop ringing"), "{}", sim.message);
 }
+
+#[test]
+fn a_survey_nodes_wait_is_told_on_the_status_bar() {
+    use crate::method::survey::{NodePhase, NodeStep};
+    let mut app = hardware_app();
+    app.event(Event::SurveyPhase(NodePhase {
+        done: 1,
+        total: 16,
+        pose_deg: vec![0.0, 30.0],
+        step: NodeStep::Ringing {
+            ringing_mps2: 0.27,
+            target_mps2: 0.12,
+        },
+    }));
+    let shown = screen(&app, 80, 24);
+    assert!(
+        shown.contains("survey at node 2/16 (0°, 30°): arm ringing, IMU 0.27 → 0.12"),
+        "{shown}"
+    );
+}

@@ -37,6 +37,8 @@ impl App {
                 self.move_done(*shaped);
             }
             Event::SurveyStarted(grid) => self.survey_grid = Some(grid),
+            // Each node's wait said as it comes (on hardware the arm is left to stop ringing).
+            Event::SurveyPhase(p) => self.message = format!("survey {}", p.line()),
             Event::SurveyNode(n) => {
                 self.survey = Some((n.done + 1, n.total));
                 self.message = format!("survey {}", n.summary());
