@@ -37,8 +37,11 @@ impl Session {
     fn quell(tag: &str, args: &str) -> Self {
         let dir = tempfile::tempdir().unwrap();
         let d = dir.path().display();
+        // quell's pid is written by the shell that becomes it (`exec`): the test signals the
+        // process it started, found by that pid alone.
         let script = format!(
-            "cd {d} && XDG_DATA_HOME={d}/data {QUELL} {args} 2> {d}/err; echo $? > {d}/exit.tmp; \
+            "cd {d} && XDG_DATA_HOME={d}/data sh -c 'echo $$ > {d}/pid; exec \"$0\" \"$@\"' \
+             {QUELL} {args} 2> {d}/err; echo $? > {d}/exit.tmp; \
              stty -a > {d}/stty; mv {d}/exit.tmp {d}/exit; sleep 60"
         );
         Self::start(tag, dir, &script)
@@ -81,17 +84,13 @@ impl Session {
         String::from_utf8_lossy(&out.stdout).into_owned()
     }
 
-    /// The pid of the quell the pane's shell started.
+    /// The pid of the quell the pane's shell started (written as it began).
     fn quell_pid(&self) -> i32 {
-        let shell = tmux(&["display", "-p", "-t", &self.name, "#{pane_pid}"]);
+        let file = self.path("pid");
         let start = Instant::now();
         loop {
-            let out = Command::new("pgrep")
-                .args(["-P", shell.trim(), "-x", "quell"])
-                .output()
-                .unwrap();
-            let text = String::from_utf8_lossy(&out.stdout);
-            if let Some(pid) = text.lines().next().and_then(|l| l.trim().parse().ok()) {
+            let text = std::fs::read_to_string(&file).unwrap_or_default();
+            if let Ok(pid) = text.trim().parse() {
                 return pid;
             }
             assert!(
