@@ -1947,6 +1947,7 @@ fn on_hardware_a_survey_says_how_long_it_takes_before_it_starts() {
 fn a_survey_nodes_wait_is_told_on_the_status_bar() {
     use crate::method::survey::{NodePhase, NodeStep};
     let mut app = hardware_app();
+    app.event(Event::Busy("survey".into()));
     app.event(Event::SurveyPhase(NodePhase {
         done: 1,
         total: 16,
@@ -1958,7 +1959,9 @@ fn a_survey_nodes_wait_is_told_on_the_status_bar() {
     }));
     let shown = screen(&app, 80, 24);
     assert!(
-        shown.contains("survey at node 2/16 (0°, 30°): arm ringing, IMU 0.27 → 0.12"),
+        shown.contains("survey · at node 2/16 (0°, 30°): arm ringing, IMU 0.27 → 0.12"),
         "{shown}"
     );
+    app.event(Event::Idle);
+    assert!(app.phase_text().is_none());
 }

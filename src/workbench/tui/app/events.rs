@@ -38,7 +38,7 @@ impl App {
             }
             Event::SurveyStarted(grid) => self.survey_grid = Some(grid),
             // Each node's wait said as it comes (on hardware the arm is left to stop ringing).
-            Event::SurveyPhase(p) => self.message = format!("survey {}", p.line()),
+            Event::SurveyPhase(p) => self.survey_phase = Some(p),
             Event::SurveyNode(n) => {
                 self.survey = Some((n.done + 1, n.total));
                 self.message = format!("survey {}", n.summary());
@@ -96,10 +96,12 @@ impl App {
             Event::Idle => {
                 self.busy = None;
                 self.phase = None;
+                self.survey_phase = None;
             }
             Event::Stopped => {
                 self.busy = None;
                 self.phase = None;
+                self.survey_phase = None;
                 self.survey = None;
                 self.remeasuring = None;
                 self.stopped = true;

@@ -183,6 +183,8 @@ pub struct App {
     pub busy: Option<String>,
     /// The running move's phase (raw or shaped), and the rig time it began at.
     pub phase: Option<(bool, crate::method::moves::Phase, f64)>,
+    /// What the running survey's node is doing (a survey's own moves tell no move phase).
+    pub survey_phase: Option<crate::method::survey::NodePhase>,
     pub message: String,
     pub stopped: bool,
     pub recording: bool,
@@ -275,6 +277,7 @@ impl App {
             remeasuring: None,
             busy: None,
             phase: None,
+            survey_phase: None,
             message: format!(
                 "ready: {} pick a target, {} moves, {} surveys, {} help",
                 keys::hints(&[Action::Pose(0), Action::Pose(1), Action::Pose(2)], "/"),

@@ -243,6 +243,9 @@ impl App {
     /// the time it has taken so far.
     pub(crate) fn phase_text(&self) -> Option<String> {
         use crate::method::moves::Phase;
+        if let Some(node) = &self.survey_phase {
+            return Some(node.line());
+        }
         let (shaped, phase, since) = self.phase?;
         let which = if shaped { "shaped" } else { "raw" };
         let elapsed = (self.now - since).max(0.0);
