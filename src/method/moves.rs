@@ -350,7 +350,7 @@ pub fn stream_ticks(duration_s: f64, dt: f64) -> Result<usize, MoveError> {
 
 /// Lets rig time run to `until`, shows the observer the new samples, and holds where the arm
 /// is when it says stop.
-fn step(
+pub(crate) fn step(
     rig: &mut dyn Rig,
     until: f64,
     samples: &mut Vec<Sample>,

@@ -495,8 +495,7 @@ fn counter_step(step_s: f64, now_s: f64, modes: &[Mode]) -> Option<CounterStep> 
     })
 }
 
-/// Lets rig time run to `until`, shows the observer the new samples, and holds where the arm
-/// is when it says stop.
+/// [`crate::method::moves::step`] on an emptied `buf`: only this stretch's samples are kept.
 fn run_to(
     rig: &mut dyn Rig,
     until: f64,
@@ -504,15 +503,7 @@ fn run_to(
     observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
 ) -> Result<(), MoveError> {
     buf.clear();
-    rig.advance(until, buf)?;
-    if observer(buf) {
-        return Ok(());
-    }
-    if let Some(s) = buf.last() {
-        let hold = s.joints.clone();
-        rig.command(&hold)?;
-    }
-    Err(MoveError::Stopped)
+    crate::method::moves::step(rig, until, buf, observer)
 }
 
 /// After a node's last step (from `from` into `node`, rad, made at `record.start_s`): stops its
