@@ -740,6 +740,27 @@ impl Running {
     }
 }
 
+/// A survey of [`BIG_GRID`] into `map.toml` in `dir`, cut short: its last line starts with
+/// `interrupted` and names the map, which holds every node finished (at least two) and only
+/// those, and its report says it is not complete. The nodes finished.
+fn kept_the_finished_nodes(dir: &Path, stdout: &str, stderr: &str, interrupted: &str) -> usize {
+    let last = stderr.lines().last().unwrap();
+    assert!(
+        last.starts_with(interrupted)
+            && last.contains("the map of the finished nodes is in map.toml"),
+        "{stderr}"
+    );
+    let done = stderr.matches("survey: node").count();
+    let (measured, missing) = nodes_of(&dir.join("map.toml"));
+    assert!(
+        done >= 2 && measured == done && missing == 100 - done,
+        "{stderr}"
+    );
+    let report: Value = serde_json::from_str(stdout).unwrap();
+    assert_eq!(report["complete"], false, "{stderr}");
+    done
+}
+
 /// A survey long enough to be interrupted: 100 nodes.
 const BIG_GRID: &str = "0,10,20,30,40,50,60,70,80,90;0,10,20,30,40,50,60,70,80,90";
 
@@ -757,20 +778,8 @@ fn a_signal_stops_the_arm_and_keeps_the_finished_nodes() {
         let (code, stdout, stderr) =
             Running::until(dir.path(), &args, "survey: node 2/100").signal(sig);
         assert_eq!(code, Some(1), "{name}: {stderr}");
-        let last = stderr.lines().last().unwrap();
-        assert!(
-            last.starts_with(&format!("error: interrupted by {name}"))
-                && last.contains("the map of the finished nodes is in map.toml"),
-            "{stderr}"
-        );
-        let done = stderr.matches("survey: node").count();
-        let (measured, missing) = nodes_of(&dir.path().join("map.toml"));
-        assert!(
-            done >= 2 && measured == done && missing == 100 - done,
-            "{stderr}"
-        );
-        let report: Value = serde_json::from_str(&stdout).unwrap();
-        assert_eq!(report["complete"], false);
+        let interrupted = format!("error: interrupted by {name}");
+        let done = kept_the_finished_nodes(dir.path(), &stdout, &stderr, &interrupted);
         // The recording is closed properly and holds the same nodes.
         let replay = quell(dir.path())
             .args(["survey", "--from-recording", "s.mcap", "--json"])
@@ -804,20 +813,8 @@ fn two_or_three_signals_at_once_still_save_the_finished_nodes() {
                 .signals(&sigs, Duration::from_millis(1));
             assert_eq!(code, Some(1), "{n} signals: {stderr}");
             assert!(!stderr.contains("ending at once"), "{n} signals: {stderr}");
-            let last = stderr.lines().last().unwrap();
-            assert!(
-                last.starts_with("error: interrupted by SIGTERM (the arm was stopped)")
-                    && last.contains("the map of the finished nodes is in map.toml"),
-                "{n} signals: {stderr}"
-            );
-            let done = stderr.matches("survey: node").count();
-            let (measured, missing) = nodes_of(&dir.path().join("map.toml"));
-            assert!(
-                done >= 2 && measured == done && missing == 100 - done,
-                "{n} signals: {stderr}"
-            );
-            let report: Value = serde_json::from_str(&stdout).unwrap();
-            assert_eq!(report["complete"], false, "{n} signals");
+            let interrupted = "error: interrupted by SIGTERM (the arm was stopped)";
+            kept_the_finished_nodes(dir.path(), &stdout, &stderr, interrupted);
             if stderr.contains("quell: another signal: still stopping in order") {
                 heard = true;
                 break;

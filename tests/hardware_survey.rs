@@ -129,10 +129,8 @@ fn a_hardware_survey_tells_its_duration_first_and_each_nodes_wait_and_is_near_th
     }
 }
 
-#[test]
-fn a_stuck_imu_is_warned_about() {
-    let _bus = lock();
-    let emu = Emulator::coupled(&["--imu-stuck", "0.5"]);
+/// A 1 s move on the emulator's bench-sim: whether it succeeded, and its stderr.
+fn small_move(emu: &Emulator) -> (bool, String) {
     let profile = emu.bench_sim(patient);
     let run = emu
         .quell(
@@ -141,7 +139,15 @@ fn a_stuck_imu_is_warned_about() {
         )
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&run.stderr);
+    let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
+    (run.status.success(), stderr)
+}
+
+#[test]
+fn a_stuck_imu_is_warned_about() {
+    let _bus = lock();
+    let emu = Emulator::coupled(&["--imu-stuck", "0.5"]);
+    let (_, stderr) = small_move(&emu);
     let warning = stderr
         .lines()
         .find(|l| l.starts_with("warning: ") && l.contains("stuck sensor"))
@@ -151,15 +157,7 @@ fn a_stuck_imu_is_warned_about() {
     assert_eq!(stderr.matches("stuck sensor").count(), 1, "{stderr}");
     // A healthy bridge is not suspected.
     let emu = Emulator::coupled(&[]);
-    let profile = emu.bench_sim(patient);
-    let run = emu
-        .quell(
-            profile.to_str().unwrap(),
-            &["move", "--to", "10,10", "--window", "1", "--json"],
-        )
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "{stderr}");
+    let (ok, stderr) = small_move(&emu);
+    assert!(ok, "{stderr}");
     assert!(!stderr.contains("stuck"), "{stderr}");
 }

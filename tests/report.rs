@@ -257,12 +257,7 @@ fn a_report_refuses_bad_input_and_names_it() {
         "--out",
         page,
     ]);
-    assert_eq!(out.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains("e.json") && stderr.contains("experiment"),
-        "{stderr}"
-    );
+    refused(&out, &["e.json", "experiment"]);
     // JSON of the wrong shape: an object that is no experiment's, its tables not tables.
     for (text, why) in [
         (r#"{"a": 1}"#, "no settle_band_mm"),
