@@ -1201,20 +1201,27 @@ fn two_stops_sent_together_are_each_answered() {
 
 #[test]
 fn a_stop_cancels_what_waited_before_it_not_what_came_after() {
-    let mut s = Served::start(&[], &["--pace", "fast"]);
-    // One write: a move, a stop, a move. The stop cancels the first, the second runs.
+    // Real pace: the slow first move (60° at 20 °/s, over 3 s) is still running or waiting when
+    // the stop is read, whatever the machine's load, so m1 is always waiting behind it. (At
+    // `--pace fast` a short move could finish before the stop was read, and `done` was right.)
+    let mut s = Served::start(&[], &[]);
+    // One write: a slow move, a move, a stop, a move. The stop ends the first two; the last runs.
     s.send(concat!(
+        r#"{"id": "m0", "move": {"to_deg": [60, 60], "vmax_dps": 20, "amax_dps2": 100, "measure": false}}"#,
+        "\n",
         r#"{"id": "m1", "move": {"to_deg": [30, 30], "measure": false}}"#,
         "\n",
         r#"{"id": "s", "stop": true}"#,
         "\n",
         r#"{"id": "m2", "move": {"to_deg": [10, 20], "measure": false}}"#,
     ));
-    let first = s.events.outcome("m1");
+    let running = s.events.outcome("m0");
     assert!(
-        first["code"] == "cancelled" || first["code"] == "stopped",
-        "{first}"
+        running["code"] == "cancelled" || running["code"] == "stopped",
+        "{running}"
     );
+    let waiting = s.events.outcome("m1");
+    assert_eq!(waiting["code"], "cancelled", "{waiting}");
     assert_eq!(s.events.outcome("s")["event"], "stopped");
     let second = s.events.outcome("m2");
     assert_eq!(second["event"], "done", "{second}");
