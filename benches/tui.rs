@@ -48,7 +48,7 @@ fn workbench() -> (App, Vec<quell::rig::Sample>) {
     app.event(Event::MoveDone(Box::new(outcome(
         &record,
         &to,
-        None,
+        (None, None),
         &profile,
         rig.sample_rate_hz(),
     ))));
@@ -76,7 +76,7 @@ fn workbench() -> (App, Vec<quell::rig::Sample>) {
     app.event(Event::MoveDone(Box::new(outcome(
         &record,
         &to,
-        Some(&chain),
+        (Some(profile.shaping.kind), Some(&chain)),
         &profile,
         back.sample_rate_hz(),
     ))));

@@ -321,7 +321,8 @@ fn the_workbench_reduction_comes_from_the_imu_without_truth() {
             limits: None,
         };
         let record = execute(&mut rig, &spec).unwrap();
-        let o = outcome(&record, &to, shaper.as_ref(), &p, rig.sample_rate_hz());
+        let kind = shaper.as_ref().map(|_| p.shaping.kind);
+        let o = outcome(&record, &to, (kind, shaper.as_ref()), &p, rig.sample_rate_hz());
         assert!(o.residual.tip_p2p_mm.is_none());
         app.event(Event::MoveDone(Box::new(o)));
     }

@@ -434,6 +434,7 @@ fn record_intact(path: &Path, nan: bool) {
         from_deg: vec![0.0, 0.0],
         to_deg: vec![11.4592, 11.4592],
         shaper: None,
+        shaper_type: None,
     };
     r.event(&start, record.start_s).unwrap();
     for chunk in record.samples.chunks(25) {

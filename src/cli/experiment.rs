@@ -212,7 +212,7 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         .with_schedule(args.schedule);
     if let (MapSource::Given(map), Some(path)) = (&source, &args.map) {
         for p in &PAPER {
-            quell::schedule::chain_for(map, &START_DEG, &p.to_deg, &policy).map_err(|e| {
+            quell::method::plan::chain(map, &START_DEG, &p.to_deg, &policy, false).map_err(|e| {
                 bad_input(anyhow::anyhow!(
                     "{}: pose {}: {e}",
                     shown(&path.display().to_string()),
@@ -347,8 +347,7 @@ fn render(r: &Report) -> String {
             [("raw", &row.raw_quality), ("shaped", &row.shaped_quality)]
                 .into_iter()
                 .filter_map(move |(which, q)| {
-                    q.as_ref()
-                        .filter(|q| quell::rig::imu::is_lossy(q))
+                    q.filter(|q| q.is_lossy())
                         .map(|q| format!("{which} {}: {q}", row.name))
                 })
         })

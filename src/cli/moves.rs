@@ -8,19 +8,21 @@ use serde::Serialize;
 
 use super::output::Files;
 use super::session::Session;
-use super::shaper::{ModeArgs, design_chain};
+use super::shaper::{ModeArgs, freq_failure, mode_dampings};
 use super::terminal::shown;
 use super::{Failure, Pose, bad_input, emit, json, move_failure, recording_path};
 use quell::map::FrequencyMap;
-use quell::method::moves::{Measured, MoveError, MoveSpec, Phase, Residual, execute_measured};
+use quell::method::learn::Lesson;
+use quell::method::moves::{MoveError, Phase, Residual};
+use quell::method::plan::{MoveRequest, Plan, PlanError, Shaping, StartPose, plan};
+use quell::method::rig_loop::{Outcome, Phased, RigLoop, Start};
 
 /// How often a long settling wait says it is still waiting, s.
 const HEARTBEAT_S: f64 = 5.0;
 use quell::profile::Profile;
 use quell::rig::{ControlStats, JointInfo, Rig, check_goal};
 use quell::schedule::auto::Choice;
-use quell::schedule::{ChainMode, Policy, Schedule, ShaperType, chain_for};
-use quell::shaping::design::EI_DEFAULT_TOLERANCE;
+use quell::schedule::{ChainMode, Schedule, ShaperType};
 use quell::shaping::{Impulse, ShaperKind};
 
 #[derive(Debug, Args)]
@@ -79,19 +81,13 @@ pub struct MoveArgs {
     json: bool,
 }
 
-/// What a `--learn` move taught.
+/// What a `--learn` move taught, and where it was saved.
 #[derive(Debug, Serialize)]
 pub(crate) struct LearnReport {
-    /// Learning moves the map has now.
-    moves: usize,
-    /// Per mode of the chain: the frequency factor it was shaped with (learned and probe).
-    shaped_factor: Vec<f64>,
-    /// Per mode of the map: the IMU residual in its band, mm (0: not in the chain).
-    score_mm: Vec<f64>,
-    /// Per mode of the chain: the learned factor for this move now, without a probe.
-    learned_factor: Vec<f64>,
+    #[serde(flatten)]
+    pub lesson: Lesson,
     /// The map file it was saved to.
-    map: String,
+    pub map: String,
 }
 
 #[derive(Debug, Serialize)]
@@ -261,101 +257,48 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         )));
     }
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
-    let mut schedule = None;
-    let mut map_uncertainty_pct = None;
-    let mut choices = Vec::new();
-    // With --learn: the map, and the chain as scheduled, to learn into after the move.
-    let mut learning = None;
-    let (chain, chain_modes) = match (kind, &args.map) {
-        (None, _) => (None, None),
-        (Some(kind), Some(path)) => {
-            let map = load_map(path, &profile)?;
-            let mut policy = Policy::from_profile(&profile.shaping)
-                .with_kind(Some(kind))
-                .with_schedule(args.schedule);
-            if args.allow_outside_map {
-                policy.margin_deg = None;
-            }
-            schedule = Some(policy.schedule);
-            map_uncertainty_pct = Some(
-                map.uncertainty_at(&args.to.0)
-                    .into_iter()
-                    .map(|u| u.map(|u| 100.0 * u))
-                    .collect(),
-            );
-            let scheduled = if args.learn {
-                quell::method::learn::chain(&map, &from_deg, &args.to.0, &policy)
-            } else {
-                chain_for(&map, &from_deg, &args.to.0, &policy)
-            }
-            .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&path.display().to_string()))))?;
-            choices = scheduled.choices.clone();
-            let chain = (
-                Some(scheduled.shaper.clone()),
-                Some(scheduled.modes.clone()),
-            );
-            if args.learn {
-                learning = Some((map, scheduled, policy, path.clone()));
-            }
-            chain
-        }
-        (Some(ShaperType::Fixed(kind)), None) => (
-            Some(design_chain(kind, &args.modes, EI_DEFAULT_TOLERANCE)?.0),
-            None,
-        ),
-        // Refused above: auto needs a map.
-        (Some(ShaperType::Auto), None) => (None, None),
-    };
+    let map = args.map.as_deref().map(|p| load_map(p, &profile)).transpose()?;
     let limits = match args.vmax.zip(args.amax) {
         Some((v, a)) => {
             Some(quell::method::motion::Limits::from_deg(v, a).map_err(|e| bad_input(anyhow!(e)))?)
         }
         None => None,
     };
-    let spec = MoveSpec {
-        from: from_deg.iter().map(|d| d.to_radians()).collect(),
-        to: args.to.radians(),
-        shaper: chain.clone(),
+    let request = MoveRequest {
+        to_deg: args.to.0.clone(),
+        shaping: match (kind, &map) {
+            (None, _) => Shaping::Raw,
+            (Some(kind), Some(_)) => Shaping::Map {
+                kind,
+                schedule: args.schedule,
+                outside_map: args.allow_outside_map,
+            },
+            (Some(ShaperType::Fixed(kind)), None) => Shaping::Modes {
+                kind,
+                modes: mode_dampings(&args.modes)?,
+            },
+            // Refused above: auto needs a map.
+            (Some(ShaperType::Auto), None) => Shaping::Raw,
+        },
+        limits,
         window_s,
-        control_rate_hz: profile.control.rate_hz,
-        limits,
+        learn: args.learn,
     };
-    let m = quell::method::motion::Motion::of_move(
-        &spec.from,
-        &spec.to,
-        limits,
-        chain.as_ref().is_some_and(|c| c.impulses().len() > 1),
-        &JointInfo::of_profile(&profile),
-    );
-    let motion_kind = match m {
-        quell::method::motion::Motion::Step => None,
-        quell::method::motion::Motion::Limited(_) => Some("trapezoid"),
-        quell::method::motion::Motion::Ramp { .. } => Some("ramp"),
-    };
-    let motion = motion_kind.map(|kind| {
-        let freqs: Vec<f64> = match &chain_modes {
-            Some(modes) => modes.iter().map(|m| m.freq_hz).collect(),
-            None => args.modes.freq.clone(),
-        };
-        MotionReport {
-            kind,
-            vmax_dps: limits.map(|l| l.vmax_rad_s.to_degrees()),
-            amax_dps2: limits.map(|l| l.amax_rad_s2.to_degrees()),
-            duration_s: m.duration_s(),
-            profile_vibration: freqs
-                .into_iter()
-                .map(|f| ProfileVibration {
-                    freq_hz: f,
-                    ratio: m.vibration_ratio(f),
-                })
-                .collect(),
-        }
-    });
+    let joints = JointInfo::of_profile(&profile);
     // A refused chain or rate fails here, before the rig is opened (torque on), not on it.
-    spec.check().map_err(move_failure)?;
-    let mut rig = Session::open(&profile, record.as_deref())?;
+    let planned = plan(&profile, &joints, map.as_ref(), &StartPose::from_deg(&from_deg), &request)
+        .map_err(|e| plan_failure(e, args.map.as_deref()))?;
+    let chain_modes = planned.scheduled.as_ref().map(|(s, _)| s.modes.clone());
+    let map_uncertainty_pct: Option<Vec<Option<f64>>> = map.as_ref().map(|map| {
+        map.uncertainty_at(&args.to.0)
+            .into_iter()
+            .map(|u| u.map(|u| 100.0 * u))
+            .collect()
+    });
+    let motion = motion_report(&planned, &args.modes.freq);
+    let mut rig = RigLoop::new(Session::open(&profile, record.as_deref())?, profile.analysis_config());
     let wall = Instant::now();
-    let rig_start = rig.now();
+    let rig_start = rig.rig().now();
     let progress = super::progress::Progress::new("move");
     for (k, v) in motion
         .iter()
@@ -371,11 +314,10 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             ));
         }
     }
-    let analysis = profile.analysis_config();
     // Settling on hardware waits for stillness, up to a minute: a line every few seconds
     // says it is still waiting, and for how long at most.
     let waiting_since = std::cell::Cell::new(None::<(Instant, Instant)>);
-    let mut heartbeat = |_: &[quell::rig::Sample]| {
+    let heartbeat = |_: &[quell::rig::Sample]| {
         if let Some((since, told)) = waiting_since.get()
             && told.elapsed().as_secs_f64() >= HEARTBEAT_S
         {
@@ -388,38 +330,42 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         }
         true
     };
-    let moved = execute_measured(&mut rig, &spec, &analysis, &mut heartbeat, &mut |phase| {
+    let told = |phase: Phase| {
         let now = Instant::now();
         waiting_since.set(matches!(phase, Phase::Settling).then_some((now, now)));
         progress.line(&phase.to_string())
-    });
+    };
+    let moved = rig.run(&planned, Start::Settled, &mut Phased(heartbeat, told));
     if moved.is_ok() {
         progress.line("done");
     }
-    let speed = (rig.now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
+    let speed = (rig.rig().now() - rig_start) / wall.elapsed().as_secs_f64().max(1e-9);
+    let rig = rig.into_rig();
     // What the move taught, saved before anything else can fail. A window that lost IMU
     // samples scores what was filled in: it teaches nothing.
-    let lossy = moved.as_ref().is_ok_and(|m| {
-        m.residual
-            .quality
-            .as_deref()
-            .is_some_and(quell::rig::imu::is_lossy)
-    });
-    if lossy && learning.is_some() {
+    let lossy = moved.as_ref().is_ok_and(Outcome::lossy);
+    if lossy && args.learn {
         progress.line("the IMU lost samples in the window: nothing learned from this move");
     }
-    let learned = match (&moved, learning.filter(|_| !lossy)) {
-        (Ok(m), Some((mut map, scheduled, policy, path))) => Some(learn_from(
-            &mut map,
-            &scheduled,
-            &policy,
-            (&from_deg, &args.to.0),
-            (&m.record.residual_axes(), rig.sample_rate_hz()),
-            &path,
-        )),
-        _ => None,
-    }
-    .transpose();
+    let learned = match (&moved, map, &planned.scheduled, &args.map) {
+        (Ok(m), Some(mut map), Some(scheduled), Some(path)) if args.learn && !lossy => {
+            let lesson = quell::method::learn::learn(
+                &mut map,
+                (&scheduled.0, &scheduled.1),
+                (&from_deg, &args.to.0),
+                (&m.record.residual_axes(), rig.sample_rate_hz()),
+            );
+            quell::method::learn::save(&map, path)
+                .map_err(|e| Failure::Runtime(e.into()))
+                .map(|()| {
+                Some(LearnReport {
+                    lesson,
+                    map: path.display().to_string(),
+                })
+            })
+        }
+        _ => Ok(None),
+    };
     let moved = match learned {
         Ok(l) => moved.map(|m| (m, l)),
         Err(e) => {
@@ -427,44 +373,45 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             return ending.conclude(Err(e), "the move was made, but what it taught is not saved");
         }
     };
-    let report = moved.map(
-        |(
-            Measured {
-                record, residual, ..
-            },
-            learning,
-        )| Report {
-            rig: rig.describe(),
-            from_deg,
-            to_deg: args.to.0.clone(),
-            shaper: kind.zip(chain).map(|(kind, c)| ShaperReport {
+    let report = moved.map(|(outcome, learning)| Report {
+        rig: rig.describe(),
+        from_deg,
+        to_deg: args.to.0.clone(),
+        shaper: outcome
+            .kind
+            .zip(outcome.shaper.as_ref())
+            .map(|(kind, c)| ShaperReport {
                 kind,
                 impulses: c.impulses().to_vec(),
                 duration_s: c.duration(),
                 modes: chain_modes,
-                schedule,
+                schedule: outcome.schedule,
                 map_uncertainty_pct,
-                auto: choices
-                    .into_iter()
+                auto: planned
+                    .scheduled
+                    .iter()
+                    .flat_map(|(s, _)| s.choices.iter().cloned())
                     .map(|choice| AutoReport {
                         reason: choice.reason(),
                         choice,
                     })
                     .collect(),
             }),
-            motion,
-            command_end_s: record.command_end_s - record.start_s,
-            residual: rig.has_imu().then_some(residual),
-            control: rig.control_stats(),
-            imu: rig.imu_health(),
-            // Hardware runs in real time: its speed says nothing.
-            sim_speed_x: rig.control_stats().is_none().then_some(speed),
-            learning,
-            peak_rss_mib: quell::sys::peak_rss_bytes()
-                .ok()
-                .map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
-        },
-    );
+        motion,
+        command_end_s: outcome.record.command_end_s - outcome.record.start_s,
+        residual: rig
+            .has_imu()
+            .then(|| outcome.measured.map(|(r, _)| r))
+            .flatten(),
+        control: rig.control_stats(),
+        imu: rig.imu_health(),
+        // Hardware runs in real time: its speed says nothing.
+        sim_speed_x: rig.control_stats().is_none().then_some(speed),
+        learning,
+        peak_rss_mib: quell::sys::peak_rss_bytes()
+            .ok()
+            .map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
+    });
     let ending = rig.end();
     // The move finished: its report is kept whatever happened to the recording.
     let made = report.is_ok();
@@ -484,53 +431,46 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     ending.conclude(work, kept)
 }
 
-/// Learns from the move just made into `map` and saves it (atomically) to `path`.
-fn learn_from(
-    map: &mut FrequencyMap,
-    scheduled: &quell::schedule::Scheduled,
-    policy: &Policy,
-    poses: (&[f64], &[f64]),
-    window: (&[Vec<f64>; 3], f64),
-    path: &std::path::Path,
-) -> Result<LearnReport, Failure> {
-    let report = learn(map, scheduled, policy, poses, window, path);
-    save_learned(map, path)?;
-    Ok(report)
-}
-
-/// Learns from the move just made into `map` (not saved: see [`save_learned`]); the report
-/// names `path` as the map's file.
-pub(crate) fn learn(
-    map: &mut FrequencyMap,
-    scheduled: &quell::schedule::Scheduled,
-    policy: &Policy,
-    (from_deg, to_deg): (&[f64], &[f64]),
-    (window, sample_rate_hz): (&[Vec<f64>; 3], f64),
-    path: &std::path::Path,
-) -> LearnReport {
-    let observation =
-        quell::method::learn::observe(map, from_deg, to_deg, scheduled, window, sample_rate_hz);
-    let score_mm = observation.score_mm.clone();
-    map.learned.learn(observation);
-    let now = chain_for(map, from_deg, to_deg, policy)
-        .map(|s| s.learned_factors)
-        .unwrap_or_default();
-    LearnReport {
-        moves: map.learned.moves,
-        shaped_factor: scheduled.learned_factors.clone(),
-        score_mm,
-        learned_factor: now,
-        map: path.display().to_string(),
+/// A plan refused, as the command says it: a map's chain names the map's file, the given
+/// modes name `--freq`.
+fn plan_failure(e: PlanError, map: Option<&std::path::Path>) -> Failure {
+    match e {
+        PlanError::Move(e) => move_failure(e),
+        PlanError::Map(e) => {
+            let path = map.map_or(String::new(), |p| p.display().to_string());
+            bad_input(anyhow!("{}: {e}", shown(&path)))
+        }
+        PlanError::Modes(e) => freq_failure(e),
+        e @ PlanError::NoMap => bad_input(anyhow!(e)),
     }
 }
 
-/// Saves what moves taught `map` (atomically) to `path`.
-pub(crate) fn save_learned(map: &FrequencyMap, path: &std::path::Path) -> Result<(), Failure> {
-    map.save_read_back(path).map_err(|e| {
-        Failure::Runtime(anyhow!(
-            "cannot save what the move taught into {}: {e}",
-            shown(&path.display().to_string())
-        ))
+/// How a shaped move (or one with limits) travels, and what its profile alone leaves of each
+/// mode's vibration; `None` for a full-speed step.
+fn motion_report(planned: &Plan, freqs: &[f64]) -> Option<MotionReport> {
+    let m = &planned.motion;
+    let kind = match m {
+        quell::method::motion::Motion::Step => return None,
+        quell::method::motion::Motion::Limited(_) => "trapezoid",
+        quell::method::motion::Motion::Ramp { .. } => "ramp",
+    };
+    let freqs: Vec<f64> = match &planned.scheduled {
+        Some((s, _)) => s.modes.iter().map(|m| m.freq_hz).collect(),
+        None => freqs.to_vec(),
+    };
+    let limits = planned.spec.limits;
+    Some(MotionReport {
+        kind,
+        vmax_dps: limits.map(|l| l.vmax_rad_s.to_degrees()),
+        amax_dps2: limits.map(|l| l.amax_rad_s2.to_degrees()),
+        duration_s: m.duration_s(),
+        profile_vibration: freqs
+            .into_iter()
+            .map(|f| ProfileVibration {
+                freq_hz: f,
+                ratio: m.vibration_ratio(f),
+            })
+            .collect(),
     })
 }
 
@@ -612,9 +552,9 @@ fn render(r: &Report) -> String {
         out += &format!(
             "learned: shaped at {} (learned + probe); now {} for this move; {} learning moves \
              in {}\n",
-            pct(&l.shaped_factor),
-            pct(&l.learned_factor),
-            l.moves,
+            pct(&l.lesson.shaped_factor),
+            pct(&l.lesson.learned_factor),
+            l.lesson.moves,
             l.map
         );
     }

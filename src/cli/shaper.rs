@@ -153,6 +153,38 @@ fn per_mode(values: &[f64], count: usize, what: &str) -> Result<Vec<Option<f64>>
     }
 }
 
+/// The modes `--freq` gives, each with its damping (`--damping` ζ or `--k0`), checked.
+pub fn mode_dampings(args: &ModeArgs) -> Result<Vec<(f64, Damping)>, Failure> {
+    let count = args.freq.len();
+    if count > MAX_CHAIN_MODES {
+        return Err(bad_input(anyhow!(
+            "--freq has {count} frequencies: a chain has at most {MAX_CHAIN_MODES} modes"
+        )));
+    }
+    let zetas = per_mode(&args.damping, count, "damping")?;
+    let k0s = per_mode(&args.k0, count, "k0")?;
+    Ok(args
+        .freq
+        .iter()
+        .enumerate()
+        .map(|(i, &f)| match (zetas[i], k0s[i]) {
+            (_, Some(k0)) => (f, Damping::K0(k0)),
+            (zeta, None) => (f, Damping::Zeta(zeta.unwrap_or(0.0))),
+        })
+        .collect())
+}
+
+/// A chain the given modes cannot make, as `--freq`'s error.
+pub fn freq_failure(e: ScheduleError) -> Failure {
+    match e {
+        ScheduleError::Shaper { mode, source } => {
+            bad_input(anyhow!("--freq: mode {mode}: {source}"))
+        }
+        ScheduleError::Chain(e) => bad_input(anyhow!("--freq: {e}")),
+        other => bad_input(anyhow!("--freq: {other}")),
+    }
+}
+
 /// Designs one shaper of `kind` per mode and chains them; also returns each mode as natural
 /// frequency and damping ratio.
 pub fn design_chain(
@@ -165,30 +197,8 @@ pub fn design_chain(
             "--tolerance must be in (0, 1), got {tolerance}"
         )));
     }
-    let count = args.freq.len();
-    if count > MAX_CHAIN_MODES {
-        return Err(bad_input(anyhow!(
-            "--freq has {count} frequencies: a chain has at most {MAX_CHAIN_MODES} modes"
-        )));
-    }
-    let zetas = per_mode(&args.damping, count, "damping")?;
-    let k0s = per_mode(&args.k0, count, "k0")?;
-    let dampings: Vec<(f64, Damping)> = args
-        .freq
-        .iter()
-        .enumerate()
-        .map(|(i, &f)| match (zetas[i], k0s[i]) {
-            (_, Some(k0)) => (f, Damping::K0(k0)),
-            (zeta, None) => (f, Damping::Zeta(zeta.unwrap_or(0.0))),
-        })
-        .collect();
-    let chain = chain_of_dampings(kind, &dampings, tolerance).map_err(|e| match e {
-        ScheduleError::Shaper { mode, source } => {
-            bad_input(anyhow!("--freq: mode {mode}: {source}"))
-        }
-        ScheduleError::Chain(e) => bad_input(anyhow!("--freq: {e}")),
-        other => bad_input(anyhow!("--freq: {other}")),
-    })?;
+    let dampings = mode_dampings(args)?;
+    let chain = chain_of_dampings(kind, &dampings, tolerance).map_err(freq_failure)?;
     let modes = dampings
         .iter()
         .map(|&(f, damping)| {

@@ -17,6 +17,7 @@ use super::terminal::shown;
 use super::{
     Failure, bad_input, emit, first_failure, json, move_failure, parse_angles, recording_path,
 };
+use quell::rig::imu::WindowQuality;
 use quell::analysis::Mode;
 use quell::map::store::profile_map_path;
 use quell::map::{FrequencyMap, grid_points};
@@ -64,7 +65,7 @@ struct NodeReport {
     modes: Vec<Option<Mode>>,
     /// `"lossy: …"` when the node's window lost IMU samples even when measured twice.
     #[serde(skip_serializing_if = "Option::is_none")]
-    quality: Option<String>,
+    quality: Option<WindowQuality>,
 }
 
 #[derive(Debug, Serialize)]
@@ -130,7 +131,7 @@ pub(crate) struct Surveyed {
     pub map: Option<FrequencyMap>,
     nodes_done: usize,
     /// Per node (row-major), the quality of a window that stayed lossy.
-    lossy: Vec<Option<String>>,
+    lossy: Vec<Option<WindowQuality>>,
     rig_time_s: f64,
     wall_time_s: f64,
     /// Rig time each node took, in visiting order, s.
@@ -144,7 +145,7 @@ pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) ->
     let rig_start = rig.now();
     let points = grid_points(&plan.grid_deg);
     let mut found: Vec<Vec<Mode>> = vec![Vec::new(); points.len()];
-    let mut lossy: Vec<Option<String>> = vec![None; points.len()];
+    let mut lossy: Vec<Option<WindowQuality>> = vec![None; points.len()];
     let mut nodes_done = 0;
     let progress = super::progress::Progress::new("survey");
     // On hardware every step waits for the arm to be still: say how long the survey will
@@ -168,7 +169,7 @@ pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) ->
         |n| {
             progress_line(&progress, n);
             found[n.index] = n.found.clone();
-            lossy[n.index] = n.lossy.clone();
+            lossy[n.index] = n.lossy;
             nodes_done += 1;
             node_s.push(n.window_s[1] - last_end);
             last_end = n.window_s[1];
@@ -359,7 +360,7 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
                     .map(|(i, (pose_deg, modes))| NodeReport {
                         pose_deg,
                         modes: modes.clone(),
-                        quality: surveyed.lossy.get(i).cloned().flatten(),
+                        quality: surveyed.lossy.get(i).copied().flatten(),
                     })
                     .collect(),
                 sim_time_s: surveyed.rig_time_s,

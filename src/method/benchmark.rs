@@ -12,7 +12,8 @@ use crate::map::FrequencyMap;
 use crate::method::experiment::{ExperimentError, Setup};
 use crate::method::moves::{MoveSpec, Residual, execute_measured};
 use crate::rig::{JointInfo, Rig};
-use crate::schedule::{Policy, Schedule, ShaperType, chain_for};
+use crate::method::plan::chain;
+use crate::schedule::{Policy, Schedule, ShaperType};
 
 /// The box random moves are drawn in, degrees (the paper's poses lie in it), within each
 /// joint's limits.
@@ -195,7 +196,7 @@ pub fn learn_first(
     let mut curve = vec![before_pct];
     let mut last: Vec<MoveResult> = Vec::new();
     for (i, m) in learning.iter().enumerate() {
-        let scheduled = crate::method::learn::chain(map, &m.from_deg, &m.to_deg, policy)?;
+        let scheduled = chain(map, &m.from_deg, &m.to_deg, policy, true)?;
         let spec = spec_of(m, Some(scheduled.shaper.clone()), false, setup);
         let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
         let observation = crate::method::learn::observe(
@@ -226,7 +227,7 @@ pub fn learn_first(
     let factors = held_out
         .iter()
         .map(|h| {
-            crate::schedule::chain_for(map, &h.motion.from_deg, &h.motion.to_deg, policy)
+            chain(map, &h.motion.from_deg, &h.motion.to_deg, policy, false)
                 .map(|s| s.learned_factors)
         })
         .collect::<Result<_, _>>()?;
@@ -254,7 +255,7 @@ fn shaped_move(
         schedule: variant.schedule,
         ..*policy
     };
-    let scheduled = chain_for(map, &m.from_deg, &m.to_deg, &policy)?;
+    let scheduled = chain(map, &m.from_deg, &m.to_deg, &policy, false)?;
     let lowest_hz = scheduled
         .modes
         .iter()

@@ -9,8 +9,10 @@ use crate::analysis::AnalysisConfig;
 use crate::map::FrequencyMap;
 use crate::method::moves::{MoveError, MoveSpec, Residual, execute, execute_measured, tip_p2p_mm};
 use crate::rig::Rig;
+use crate::method::plan;
+use crate::rig::imu::WindowQuality;
 use crate::schedule::{
-    ChainMode, Policy, ScheduleError, ShaperType, chain_at, chain_for, design_for,
+    ChainMode, Policy, ScheduleError, ShaperType, chain_at, design_for,
 };
 use crate::shaping::{Shaper, ShaperKind};
 
@@ -83,9 +85,9 @@ pub struct Row {
     pub shaped_settle_extrapolated: bool,
     /// The IMU windows' quality (`"ok"`, `"lossy: …"`), where the rig's IMU can lose samples.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub raw_quality: Option<String>,
+    pub raw_quality: Option<WindowQuality>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub shaped_quality: Option<String>,
+    pub shaped_quality: Option<WindowQuality>,
     pub time_penalty_s: f64,
     /// With refinement: the refined chain's residual (truth and IMU), their reductions, and
     /// the trials it took.
@@ -236,7 +238,7 @@ pub fn table_into(
     on_step: &mut dyn FnMut(Step),
 ) -> Result<(), ExperimentError> {
     for p in &PAPER {
-        let chain = chain_for(map, &START_DEG, &p.to_deg, policy)?.shaper;
+        let chain = plan::chain(map, &START_DEG, &p.to_deg, policy, false)?.shaper;
         let mv = |shaper| Step::Move {
             pose: p.name,
             shaper,
@@ -260,8 +262,8 @@ pub fn table_into(
             shaped_settle_s: shaped.settle_s,
             raw_settle_extrapolated: raw.settle_extrapolated,
             shaped_settle_extrapolated: shaped.settle_extrapolated,
-            raw_quality: raw.quality.clone(),
-            shaped_quality: shaped.quality.clone(),
+            raw_quality: raw.quality,
+            shaped_quality: shaped.quality,
             time_penalty_s,
             refined_mm: None,
             refined_reduction_pct: None,
@@ -433,7 +435,7 @@ pub fn refine_rows_told(
         map.set_correction(refined.correction);
     }
     for row in rows.iter_mut() {
-        let chain = chain_for(map, &START_DEG, &row.to_deg, policy)?.shaper;
+        let chain = plan::chain(map, &START_DEG, &row.to_deg, policy, false)?.shaper;
         on_step(Step::Refined { pose: &row.name });
         let refined = residual(rig, &row.to_deg, Some(chain), setup)?;
         row.refined_mm = refined.tip_p2p_mm;

@@ -7,6 +7,8 @@ pub mod experiment;
 pub mod learn;
 pub mod motion;
 pub mod moves;
+pub mod plan;
 pub mod refine;
+pub mod rig_loop;
 pub mod survey;
 pub mod trajectory;

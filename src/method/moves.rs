@@ -13,6 +13,7 @@ use thiserror::Error;
 
 use crate::analysis::{AnalysisConfig, Analyzer, AxisChoice, Mode, WindowAnalysis};
 use crate::recording::RecordEvent;
+use crate::rig::imu::WindowQuality;
 use crate::rig::{Rig, RigError, Sample, check_goal};
 use crate::shaping::{Shaper, StreamingShaper};
 
@@ -264,9 +265,17 @@ pub struct Stream {
     pub shaper: Option<Shaper>,
     /// Length of the residual window after the command ends, s (0: not measured).
     pub window_s: f64,
+    /// The shaper type the chain was designed as, for the recording (`None`: raw, or not
+    /// told).
+    pub kind: Option<crate::schedule::ShaperType>,
 }
 
 impl Stream {
+    /// This stream, its chain told as designed by `kind`.
+    pub fn typed(self, kind: Option<crate::schedule::ShaperType>) -> Self {
+        Self { kind, ..self }
+    }
+
     /// The shaped step (or profile) of `spec`, streamed until every impulse has arrived.
     pub fn of_move(spec: &MoveSpec, joints: &[crate::rig::JointInfo]) -> Result<Self, MoveError> {
         // The window is the caller's to check (0: not measured); the rate is checked here.
@@ -309,6 +318,7 @@ impl Stream {
             dt,
             shaper: spec.shaper.clone(),
             window_s: spec.window_s,
+            kind: None,
         })
     }
 
@@ -370,12 +380,13 @@ pub(crate) fn step(
 }
 
 /// Tells a recording the move starts now.
-fn note_start(rig: &mut dyn Rig, stream: &Stream) {
+pub(crate) fn note_start(rig: &mut dyn Rig, stream: &Stream) {
     rig.note(&RecordEvent::MoveStart {
         t: rig.now(),
         from_deg: degrees(&stream.from),
         to_deg: degrees(&stream.to),
         shaper: stream.shaper.as_ref().map(|s| s.impulses().to_vec()),
+        shaper_type: stream.kind.map(|k| k.to_string()),
     });
 }
 
@@ -388,7 +399,7 @@ fn degrees(v: &[f64]) -> Vec<f64> {
 
 /// Streams `stream`'s goals from `start_s`, one a tick, then holds the target, waits for the
 /// servos to arrive and records the residual window.
-fn run_stream(
+pub(crate) fn run_stream(
     rig: &mut dyn Rig,
     stream: &Stream,
     start_s: f64,
@@ -466,7 +477,7 @@ fn run_stream(
 /// Streams `stream` from where the rig holds now, at once: no settling first and no lead-in
 /// (the service's moves, whose arm stands where its last goal left it). Every goal is checked
 /// before the first is sent.
-pub fn execute_stream(
+pub fn run_from_here(
     rig: &mut dyn Rig,
     stream: &Stream,
     observer: &mut dyn FnMut(&[Sample]) -> bool,
@@ -512,7 +523,7 @@ pub struct Residual {
     /// `"ok"`, or `"lossy: 2.5 % dropped"` when more than 1 % of the window's IMU samples
     /// never arrived (filled in); `None` where the rig cannot lose samples.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub quality: Option<String>,
+    pub quality: Option<WindowQuality>,
 }
 
 /// Peak-to-peak of one coordinate over samples.
@@ -690,13 +701,12 @@ pub fn measure_made(
     })
 }
 
-/// `"ok"` or `"lossy: …"` for the move's residual window, where the rig's IMU can lose
-/// samples (see [`crate::rig::imu::window_quality`]).
-pub(crate) fn window_quality(rig: &dyn Rig, record: &MoveRecord) -> Option<String> {
+/// How whole the move's residual window is, where the rig's IMU can lose samples.
+pub(crate) fn window_quality(rig: &dyn Rig, record: &MoveRecord) -> Option<WindowQuality> {
     let window = record.residual();
     let (first, last) = window.first().zip(window.last())?;
     let filled = rig.imu_filled_between(first.t, last.t)?;
-    Some(crate::rig::imu::window_quality(filled, window.len()))
+    Some(WindowQuality::of(filled, window.len()))
 }
 
 /// What one step of a settling watch found.

@@ -183,7 +183,7 @@ pub fn refine(
         // again once, and counted.
         let mut record = execute(rig, &spec)?;
         let mut quality = window_quality(rig, &record);
-        if quality.as_deref().is_some_and(crate::rig::imu::is_lossy) {
+        if quality.is_some_and(|q| q.is_lossy()) {
             lossy_trials += 1;
             record = execute(rig, &spec)?;
             quality = window_quality(rig, &record);

@@ -15,7 +15,6 @@ use crate::method::moves::{
 use crate::recording::RecordEvent;
 use crate::recording::episodes::{Episode, episodes};
 use crate::rig::Rig;
-use crate::rig::imu::is_lossy;
 
 pub use crate::map::{MAX_NODES, MAX_NODES_PER_AXIS};
 
@@ -114,8 +113,8 @@ pub struct NodeDone {
     pub found: Vec<Mode>,
     /// Rig time of the residual window they were found in, s.
     pub window_s: [f64; 2],
-    /// `"lossy: …"` when that window lost IMU samples even when measured again.
-    pub lossy: Option<String>,
+    /// Set when that window lost IMU samples even when measured again.
+    pub lossy: Option<crate::rig::imu::WindowQuality>,
 }
 
 impl NodeDone {
@@ -145,7 +144,6 @@ impl NodeDone {
             }
         ) + &self
             .lossy
-            .as_ref()
             .map_or(String::new(), |q| format!(" [{q}, measured twice]"))
     }
 }
@@ -714,7 +712,7 @@ fn visit_nodes(
         let measured = |rig: &mut dyn Rig,
                         from: &[f64],
                         watched: &mut dyn FnMut(&[crate::rig::Sample]) -> bool|
-         -> Result<(MoveRecord, Option<String>, Vec<Mode>), MoveError> {
+         -> Result<(MoveRecord, Option<crate::rig::imu::WindowQuality>, Vec<Mode>), MoveError> {
             let size = from
                 .iter()
                 .zip(node)
@@ -740,7 +738,7 @@ fn visit_nodes(
             };
             let mut record = once(rig)?;
             let mut quality = window_quality(rig, &record);
-            if quality.as_deref().is_some_and(is_lossy) {
+            if quality.is_some_and(|q| q.is_lossy()) {
                 record = once(rig)?;
                 quality = window_quality(rig, &record);
             }
@@ -809,7 +807,7 @@ fn visit_nodes(
             from_deg: from,
             found: found[index].clone(),
             window_s,
-            lossy: quality.filter(|q| is_lossy(q)),
+            lossy: quality.filter(|q| q.is_lossy()),
         });
         let next = order
             .get(done + 1)
@@ -1112,16 +1110,16 @@ mod tests {
     #[test]
     fn a_lossy_node_window_is_measured_again_and_marked_if_lossy_again() {
         let (clean, moves) = lossy_survey(0);
-        assert_eq!((clean[0].lossy.clone(), moves), (None, 1));
+        assert_eq!((clean[0].lossy, moves), (None, 1));
         // Lossy once: measured again, and the second window is clean.
         let (again, moves) = lossy_survey(1);
-        assert_eq!((again[0].lossy.clone(), moves), (None, 2));
+        assert_eq!((again[0].lossy, moves), (None, 2));
         assert!(!again[0].found.is_empty());
         // Lossy twice: kept, and marked.
         let (marked, moves) = lossy_survey(2);
         assert_eq!(moves, 2);
-        let q = marked[0].lossy.clone().unwrap();
-        assert!(q.starts_with("lossy: 5.0 %"), "{q}");
+        let q = marked[0].lossy.unwrap();
+        assert!(q.to_string().starts_with("lossy: 5.0 %"), "{q}");
         assert!(
             marked[0]
                 .summary()

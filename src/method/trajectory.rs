@@ -386,6 +386,7 @@ impl Trajectory {
             dt,
             shaper: chain_at.is_some().then_some(chain),
             window_s,
+            kind: None,
         })
     }
 }

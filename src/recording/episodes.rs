@@ -30,6 +30,8 @@ pub struct MoveStarted<'a> {
     pub to_deg: &'a [f64],
     /// The chain's impulses; `None`: a raw step.
     pub shaper: Option<&'a [Impulse]>,
+    /// The type the chain was designed as, where the recording tells it.
+    pub shaper_type: Option<&'a str>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -120,6 +122,7 @@ impl<'a> Reading<'a> {
                 from_deg,
                 to_deg,
                 shaper,
+                shaper_type,
             } => {
                 self.from_deg = from_deg;
                 if self.survey.is_none() {
@@ -129,6 +132,7 @@ impl<'a> Reading<'a> {
                         from_deg,
                         to_deg,
                         shaper: shaper.as_deref(),
+                        shaper_type: shaper_type.as_deref(),
                     });
                 }
             }
@@ -234,6 +238,7 @@ mod tests {
             from_deg: vec![0.0, 0.0],
             to_deg: vec![to, to],
             shaper: None,
+            shaper_type: None,
         }
     }
 

@@ -68,6 +68,11 @@ pub enum RecordEvent {
         to_deg: Vec<f64>,
         /// The chain's impulses, or `None` for a raw step.
         shaper: Option<Vec<Impulse>>,
+        /// The shaper type the chain was designed as (`zvd`, `auto`, …), so that a replay
+        /// under another profile names it right; missing in recordings made before it was
+        /// told, and for a raw step.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        shaper_type: Option<String>,
     },
     /// The command ended at `command_end_s`; the residual window follows for `window_s`.
     MoveEnd {
@@ -409,6 +414,7 @@ mod tests {
                 from_deg: vec![0.0, 0.0],
                 to_deg: vec![28.6, 28.6],
                 shaper: None,
+                shaper_type: None,
             },
             record.start_s,
         )

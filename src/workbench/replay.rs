@@ -45,6 +45,8 @@ enum Marker {
         from_deg: Option<Vec<f64>>,
         to_deg: Vec<f64>,
         shaper: Option<Shaper>,
+        /// The type the chain was designed as, where the recording tells it.
+        kind: Option<crate::schedule::ShaperType>,
         window: [f64; 2],
         window_s: f64,
         /// How long the arm was watched past the window for its settling time, s.
@@ -135,6 +137,11 @@ fn move_markers(m: &episodes::Move, out: &mut Vec<(f64, Marker)>) {
                 .as_ref()
                 .and_then(|s| s.shaper)
                 .and_then(|i| Shaper::new(i.to_vec()).ok()),
+            kind: m
+                .start
+                .as_ref()
+                .and_then(|s| s.shaper_type)
+                .and_then(|k| k.parse().ok()),
             window,
             window_s: end.window_s,
             watched_s,
@@ -232,6 +239,7 @@ impl Rebuild {
                 from_deg,
                 to_deg,
                 shaper,
+                kind,
                 window,
                 window_s,
                 watched_s,
@@ -246,7 +254,7 @@ impl Rebuild {
                 let mut done = outcome(
                     &record,
                     &to,
-                    shaper.as_ref(),
+                    (kind, shaper.as_ref()),
                     &self.profile,
                     self.sample_rate_hz,
                 );
@@ -589,7 +597,7 @@ mod tests {
             };
             let record = crate::method::moves::execute(&mut rig, &spec).unwrap();
             let fs = rig.sample_rate_hz();
-            live.push(outcome(&record, &spec.to, shaper.as_ref(), &profile, fs));
+            live.push(outcome(&record, &spec.to, (None, shaper.as_ref()), &profile, fs));
         }
         // Raw to pose C: its settling time is watched past the window.
         let spec = MoveSpec {
@@ -611,7 +619,7 @@ mod tests {
         .unwrap();
         assert!(m.residual.settle_watched_s.is_some());
         let fs = rig.sample_rate_hz();
-        let mut watched = outcome(&m.record, &spec.to, None, &profile, fs);
+        let mut watched = outcome(&m.record, &spec.to, (None, None), &profile, fs);
         watched.residual = m.residual;
         live.push(watched);
         let grid = vec![vec![30.0, 60.0], vec![30.0, 60.0]];
@@ -628,7 +636,7 @@ mod tests {
         let (profile, live) = session(&path);
         let recording = Recording::read(&path).unwrap();
         let samples = recording.samples.len();
-        let mut worker = Worker::spawn_replay(recording, profile).unwrap();
+        let mut worker = Worker::spawn_replay(recording, profile.clone()).unwrap();
         worker
             .commands
             .send(Command::Playback(Playback::Faster))
@@ -641,10 +649,10 @@ mod tests {
         }
         worker
             .commands
-            .send(Command::Move {
-                to: vec![0.1, 0.1],
-                shaper: None,
-            })
+            .send(Command::Move(Box::new(crate::method::plan::raw_to(
+                &profile,
+                &[0.1f64.to_degrees(), 0.1f64.to_degrees()],
+            ))))
             .unwrap();
         let (mut moves, mut nodes, mut map, mut seen, mut refused) = (vec![], 0, None, 0, false);
         let deadline = Instant::now() + Duration::from_secs(60);
@@ -901,6 +909,7 @@ mod proptests {
                     from_deg,
                     to_deg,
                     shaper,
+                    shaper_type: None,
                 }
             ),
             (time(), pose(), time(), time()).prop_map(|(t, to_deg, command_end_s, window_s)| {
@@ -1020,6 +1029,7 @@ mod proptests {
                 from_deg: vec![],
                 to_deg: vec![],
                 shaper: None,
+                shaper_type: None,
             },
             RecordEvent::MoveEnd {
                 t: 1.0,
@@ -1033,6 +1043,7 @@ mod proptests {
                 from_deg: vec![0.0; 5],
                 to_deg: vec![1e300, -1e300],
                 shaper: Some(vec![Impulse { t: -1.0, a: 7.0 }]),
+                shaper_type: None,
             },
             RecordEvent::MoveEnd {
                 t: 3.5,

@@ -15,12 +15,15 @@ use crossbeam_channel::{Receiver, SendTimeoutError, Sender, TryRecvError, TrySen
 
 use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
-use crate::method::moves::{MoveError, MoveSpec, Residual, execute_measured, measure_analysed};
+use crate::method::moves::{MoveError, Residual, measure_analysed};
+use crate::method::plan::Plan;
+use crate::method::rig_loop::{Observer, RigLoop, Standing, Start};
 use crate::method::survey::{NodeDone, NodePhase, SurveyPlan, run_phased};
 use crate::profile::Profile;
 use crate::recording::Recorder;
 use crate::rig::recorded::Recorded;
-use crate::rig::{Rig, RigError, Sample};
+use crate::rig::{Rig, Sample};
+use crate::schedule::ShaperType;
 use crate::shaping::Shaper;
 
 mod error;
@@ -29,21 +32,16 @@ pub use error::WorkerError;
 /// What the UI asks for.
 #[derive(Debug, Clone)]
 pub enum Command {
-    /// One move from where the arm is to `to` (rad), raw or through `shaper`.
-    Move {
-        to: Vec<f64>,
-        shaper: Option<Shaper>,
-    },
+    /// One move, planned from the pose the UI saw; made from the goal the worker holds.
+    Move(Box<Plan>),
     /// Home (`to`, rad) through the rig's gentle approach (`Rig::settle_at`: hardware ramps
     /// slowly and waits for the ringing to die), never a full-speed step.
     Home {
         to: Vec<f64>,
     },
-    /// The paper's measurement at `to`: home, raw move, home, shaped move; the reduction.
-    Measure {
-        to: Vec<f64>,
-        shaper: Shaper,
-    },
+    /// The paper's measurement: home, the raw move, home, the shaped move (both planned from
+    /// home to one target); the reduction.
+    Measure { raw: Box<Plan>, shaped: Box<Plan> },
     /// A survey, or (with one node in the plan's grid) a re-measurement of one node.
     Survey(SurveyPlan),
     /// Halt whatever runs and hold the arm where it is.
@@ -68,6 +66,9 @@ pub struct MoveOutcome {
     pub start_s: f64,
     pub command_end_s: f64,
     pub shaped: bool,
+    /// The shaper type the move was planned with (`None`: raw, or a recording that does not
+    /// tell it).
+    pub kind: Option<ShaperType>,
     /// The shaper's delay, s (0 raw).
     pub time_penalty_s: f64,
     /// The chain the move was shaped with (`None`: raw).
@@ -194,10 +195,10 @@ impl Worker {
         let handle = std::thread::Builder::new()
             .name("quell-worker".into())
             .spawn(move || {
+                let analysis = profile.analysis_config();
                 Job {
-                    rig: Recorded::new(rig, None),
+                    arm: RigLoop::new(Recorded::new(rig, None), analysis),
                     profile,
-                    pose: None,
                     commands: command_rx,
                     events: event_tx,
                     stop: stop_flag,
@@ -284,12 +285,11 @@ pub(crate) fn send_event(events: &Sender<Event>, stop: &AtomicBool, event: Event
 const IDLE_TICK_S: f64 = 0.02;
 
 struct Job {
-    /// The rig, recording the session while a recording runs.
-    rig: Recorded<Box<dyn Rig + Send>>,
+    /// The rig (recording the session while a recording runs) and the goal its servos hold:
+    /// what a stop keeps; none until a move when the arm stood outside its limits at
+    /// start-up (nothing is then held or commanded unasked).
+    arm: RigLoop<Recorded<Box<dyn Rig + Send>>>,
     profile: Profile,
-    /// The goal the servos hold, rad: what a stop keeps. `None` until a move when the arm stood
-    /// outside its limits at start-up (nothing is then held or commanded unasked).
-    pose: Option<Vec<f64>>,
     commands: Receiver<Command>,
     events: Sender<Event>,
     stop: Arc<AtomicBool>,
@@ -300,7 +300,7 @@ struct Job {
 impl Job {
     fn run(mut self) {
         let mut samples = Vec::new();
-        self.pose = self.start_pose(&mut samples);
+        self.stand();
         loop {
             if self.stop.load(Ordering::SeqCst) {
                 return self.record(None);
@@ -317,8 +317,8 @@ impl Job {
                 }
                 Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
                     // Idle: rig time keeps flowing (the live traces), paced by the rig.
-                    let until = self.rig.now() + IDLE_TICK_S;
-                    if let Err(e) = self.rig.advance(until, &mut samples) {
+                    let until = self.arm.rig().now() + IDLE_TICK_S;
+                    if let Err(e) = self.arm.idle(until, &mut samples) {
                         self.send(Event::Fault(e.into()));
                         std::thread::sleep(Duration::from_millis(100));
                     }
@@ -329,29 +329,31 @@ impl Job {
         }
     }
 
-    /// Where the arm stands at start-up, which is what a stop holds; `None` (and a fault shown)
-    /// when a joint stands outside its limits: holding there would command an illegal goal,
-    /// and driving it back in is the user's call, not the workbench's.
-    fn start_pose(&mut self, samples: &mut Vec<Sample>) -> Option<Vec<f64>> {
-        let until = self.rig.now() + 1.0 / self.rig.sample_rate_hz();
-        if let Err(e) = self.rig.advance(until, samples) {
-            self.send(Event::Fault(e.into()));
-            return None;
-        }
-        let measured = samples.last()?.joints.clone();
-        for (i, (q, j)) in measured.iter().zip(self.rig.joints()).enumerate() {
-            if !j.contains(*q) {
+    /// Where the arm stands at start-up, which is what a stop holds; nothing is held (and a
+    /// fault shown) when a joint stands outside its limits: holding there would command an
+    /// illegal goal, and driving it back in is the user's call, not the workbench's.
+    fn stand(&mut self) {
+        match self.arm.stand() {
+            Err(e) => self.send(Event::Fault(e.into())),
+            Ok(Standing::Outside {
+                joint,
+                name,
+                at_rad,
+            }) => {
+                let j = self.arm.joints().get(joint - 1).cloned();
+                let (min_deg, max_deg) = j.map_or((f64::NAN, f64::NAN), |j| {
+                    (j.min_rad.to_degrees(), j.max_rad.to_degrees())
+                });
                 self.send(Event::Error(WorkerError::StandsOutside {
-                    joint: i + 1,
-                    name: j.name.clone(),
-                    at_deg: q.to_degrees(),
-                    min_deg: j.min_rad.to_degrees(),
-                    max_deg: j.max_rad.to_degrees(),
+                    joint,
+                    name,
+                    at_deg: at_rad.to_degrees(),
+                    min_deg,
+                    max_deg,
                 }));
-                return None;
             }
+            Ok(Standing::Inside(_) | Standing::Unknown) => {}
         }
-        Some(measured)
     }
 
     fn send(&self, event: Event) {
@@ -360,17 +362,17 @@ impl Job {
 
     /// Ends the recording in progress, and starts one at `to` if given.
     fn record(&mut self, to: Option<std::path::PathBuf>) {
-        if let Some(done) = self.rig.finish() {
+        if let Some(done) = self.arm.rig_mut().finish() {
             self.send(match done {
                 Ok(()) => Event::Recording(None),
                 Err(e) => Event::Error(WorkerError::RecordingEnd(e)),
             });
         }
         if let Some(path) = to {
-            let rate = self.rig.sample_rate_hz();
+            let rate = self.arm.rig().sample_rate_hz();
             match Recorder::create(&path, &self.profile.name, &self.profile.source, rate) {
                 Ok(r) => {
-                    self.rig.start(r);
+                    self.arm.rig_mut().start(r);
                     let _ = self
                         .events
                         .send(Event::Recording(Some(path.display().to_string())));
@@ -387,14 +389,14 @@ impl Job {
     fn record_new(&mut self) {
         let path = crate::recording::default_path();
         self.record(Some(path.clone()));
-        if !self.rig.is_recording() {
+        if !self.arm.rig().is_recording() {
             let _ = std::fs::remove_file(&path);
         }
     }
 
     /// Reports a write failure that ended the recording.
     fn check_recording(&mut self) {
-        if let Some(e) = self.rig.take_error() {
+        if let Some(e) = self.arm.rig_mut().take_error() {
             self.send(Event::Error(WorkerError::RecordingStopped(e)));
             self.send(Event::Recording(None));
         }
@@ -418,7 +420,7 @@ impl Job {
 
     /// Tells the UI the IMU's counts when they changed.
     fn tell_imu(&mut self) {
-        let health = self.rig.imu_health();
+        let health = self.arm.rig().imu_health();
         if let Some(h) = health.filter(|h| Some(*h) != self.imu_told)
             && self.events.try_send(Event::Imu(h)).is_ok()
         {
@@ -426,124 +428,64 @@ impl Job {
         }
     }
 
-    /// Halts and holds the last goal (nothing, when there is none yet: see `pose`).
+    /// Halts and holds the last goal (nothing, when there is none yet: see `arm`).
     fn stop(&mut self) {
-        if let Some(pose) = &self.pose {
-            let _ = self.rig.command(pose);
-        }
+        self.arm.hold();
         self.send(Event::Stopped);
-    }
-
-    /// Where the arm stands now, from the next sample.
-    fn measured(&mut self) -> Option<Vec<f64>> {
-        let mut s = Vec::new();
-        let now = self.rig.now();
-        self.rig
-            .advance(now + 1.0 / self.rig.sample_rate_hz(), &mut s)
-            .ok()?;
-        s.last().map(|s| s.joints.clone())
-    }
-
-    /// The goal the rig holds now, from the next sample.
-    fn held(&mut self) -> Option<Vec<f64>> {
-        let mut s = Vec::new();
-        let now = self.rig.now();
-        self.rig
-            .advance(now + 1.0 / self.rig.sample_rate_hz(), &mut s)
-            .ok()?;
-        s.last().map(|s| s.commanded.clone())
     }
 
     /// Runs one job; false when the UI asked to quit meanwhile.
     fn job(&mut self, command: Command) -> bool {
-        let mut quit = false;
-        let events = self.events.clone();
-        let commands = self.commands.clone();
-        let stop = self.stop.clone();
-        // Live samples during a job, and an ear for Stop / Quit (and the shutdown flag).
-        let mut observer = |new: &[Sample]| -> bool {
-            if !new.is_empty() {
-                let _ = events.try_send(Event::Samples(new.to_vec()));
-            }
-            if stop.load(Ordering::SeqCst) {
-                quit = true;
-                return false;
-            }
-            match commands.try_recv() {
-                Ok(Command::Stop) => false,
-                Ok(Command::Quit) => {
-                    quit = true;
-                    false
-                }
-                Ok(_) => {
-                    let _ = events.try_send(Event::Error(WorkerError::Busy));
-                    true
-                }
-                Err(TryRecvError::Empty) => true,
-                Err(TryRecvError::Disconnected) => {
-                    quit = true;
-                    false
-                }
-            }
+        let mut ear = Ear {
+            events: self.events.clone(),
+            commands: self.commands.clone(),
+            stop: self.stop.clone(),
+            quit: false,
+            shaped: false,
         };
         let result = match command {
-            Command::Move { to, shaper } => {
-                self.send(Event::Busy(if shaper.is_some() {
+            Command::Move(plan) => {
+                self.send(Event::Busy(if plan.spec.shaper.is_some() {
                     "shaped move".into()
                 } else {
                     "raw move".into()
                 }));
                 // From the goal held, or (none held yet) from where the arm stands.
-                let from = match self.pose.clone() {
-                    Some(pose) => pose,
-                    None => self.measured().unwrap_or_default(),
-                };
-                self.one_move(from, to, shaper, &mut observer)
+                let from = self.arm.standing().unwrap_or_default();
+                self.one_move(&plan.starting_at(&from), &mut ear)
                     .map(|o| Event::MoveDone(Box::new(o)))
             }
             Command::Home { to } => {
                 self.send(Event::Busy("homing (gentle approach)".into()));
-                match self.rig.settle_at(&to, &mut observer) {
-                    Ok(()) => {
-                        self.pose = Some(to);
-                        Ok(Event::Homed)
-                    }
-                    Err(e) => {
-                        if let Some(hold) = self.held() {
-                            self.pose = Some(hold);
-                        }
-                        Err(match e {
-                            RigError::Stopped => MoveError::Stopped,
-                            e => MoveError::Rig(e),
-                        })
-                    }
-                }
+                self.arm.home(&to, 0.0, &mut ear).map(|()| Event::Homed)
             }
-            Command::Measure { to, shaper } => {
+            Command::Measure { raw, shaped } => {
                 self.send(Event::Busy("measuring: raw, then shaped".into()));
-                let home = self.profile.home_rad();
-                self.one_move(home.clone(), to.clone(), None, &mut observer)
-                    .and_then(|raw| {
-                        let shaped = self.one_move(home, to, Some(shaper), &mut observer)?;
-                        Ok(Event::MeasureDone {
-                            raw: Box::new(raw),
-                            shaped: Box::new(shaped),
-                        })
+                self.one_move(&raw, &mut ear).and_then(|raw| {
+                    let shaped = self.one_move(&shaped, &mut ear)?;
+                    Ok(Event::MeasureDone {
+                        raw: Box::new(raw),
+                        shaped: Box::new(shaped),
                     })
+                })
             }
             Command::Survey(plan) => {
                 self.send(Event::SurveyStarted(plan.grid_deg.clone()));
                 self.send(Event::Busy("survey".into()));
                 let (progress, stop) = (self.events.clone(), self.stop.clone());
                 let (phases, stopped) = (self.events.clone(), self.stop.clone());
-                run_phased(
-                    &mut self.rig,
+                let surveyed = run_phased(
+                    self.arm.rig_mut(),
                     &plan,
                     |n| send_event(&progress, &stop, Event::SurveyNode(n.clone())),
-                    &mut observer,
+                    &mut |new| ear.samples(new),
                     &mut |p| send_event(&phases, &stopped, Event::SurveyPhase(p.clone())),
                 )
-                .map(|s| Event::SurveyDone(Box::new(s.map)))
+                .map(|s| Event::SurveyDone(Box::new(s.map)));
+                // The survey moved the arm: it holds the goal it commanded last.
+                let held = self.held();
+                self.arm.set_held(held.or_else(|| self.arm.held().map(<[f64]>::to_vec)));
+                surveyed
             }
             Command::Playback(_) => Ok(Event::Error(WorkerError::NotAReplay)),
             // `run` takes these itself and never passes them here.
@@ -566,47 +508,84 @@ impl Job {
                 self.send(Event::Idle);
             }
         }
-        !quit
+        !ear.quit
     }
 
-    fn one_move(
-        &mut self,
-        from: Vec<f64>,
-        to: Vec<f64>,
-        shaper: Option<Shaper>,
-        observer: &mut dyn FnMut(&[Sample]) -> bool,
-    ) -> Result<MoveOutcome, MoveError> {
-        let spec = MoveSpec {
-            from,
-            to: to.clone(),
-            shaper: shaper.clone(),
-            window_s: self.profile.analysis.window_s,
-            control_rate_hz: self.profile.control.rate_hz,
-            limits: None,
+    /// The goal the rig holds now, from the next sample.
+    fn held(&mut self) -> Option<Vec<f64>> {
+        let mut s = Vec::new();
+        let rig = self.arm.rig_mut();
+        let now = rig.now();
+        rig.advance(now + 1.0 / rig.sample_rate_hz(), &mut s).ok()?;
+        s.last().map(|s| s.commanded.clone())
+    }
+
+    fn one_move(&mut self, plan: &Plan, ear: &mut Ear) -> Result<MoveOutcome, MoveError> {
+        ear.shaped = plan.spec.shaper.is_some();
+        let made = self.arm.run(plan, Start::Settled, ear)?;
+        let to = plan.spec.to.clone();
+        let (residual, analysis) = match made.measured {
+            Some(measured) => measured,
+            // No window (or no IMU) to measure: the residual of what was recorded.
+            None => measure_analysed(
+                &made.record,
+                0.0,
+                self.arm.rig().sample_rate_hz(),
+                &self.profile.analysis_config(),
+            ),
         };
-        let (events, stop) = (self.events.clone(), self.stop.clone());
-        let shaped = spec.shaper.is_some();
-        let mut told = |phase| send_event(&events, &stop, Event::Phase { shaped, phase });
-        let analysis = self.profile.analysis_config();
-        let measured = match execute_measured(&mut self.rig, &spec, &analysis, observer, &mut told)
-        {
-            Ok(m) => m,
-            Err(e) => {
-                // A stopped move holds where the servos were (execute commanded that).
-                if let Some(hold) = self.held() {
-                    self.pose = Some(hold);
-                }
-                return Err(e);
-            }
-        };
-        self.pose = Some(to.clone());
         Ok(outcome_of(
-            &measured.record,
-            measured.residual,
-            measured.analysis,
+            &made.record,
+            residual,
+            analysis,
             &to,
-            shaper.as_ref(),
+            (made.kind, made.shaper.as_ref()),
         ))
+    }
+}
+
+/// Live samples during a job, and an ear for Stop / Quit (and the shutdown flag); the phases
+/// of the move running, for the UI.
+struct Ear {
+    events: Sender<Event>,
+    commands: Receiver<Command>,
+    stop: Arc<AtomicBool>,
+    /// The UI asked to quit (or went away) meanwhile.
+    quit: bool,
+    /// Whether the move running is shaped, for its phases.
+    shaped: bool,
+}
+
+impl Observer for Ear {
+    fn samples(&mut self, new: &[Sample]) -> bool {
+        if !new.is_empty() {
+            let _ = self.events.try_send(Event::Samples(new.to_vec()));
+        }
+        if self.stop.load(Ordering::SeqCst) {
+            self.quit = true;
+            return false;
+        }
+        match self.commands.try_recv() {
+            Ok(Command::Stop) => false,
+            Ok(Command::Quit) => {
+                self.quit = true;
+                false
+            }
+            Ok(_) => {
+                let _ = self.events.try_send(Event::Error(WorkerError::Busy));
+                true
+            }
+            Err(TryRecvError::Empty) => true,
+            Err(TryRecvError::Disconnected) => {
+                self.quit = true;
+                false
+            }
+        }
+    }
+
+    fn phase(&mut self, phase: crate::method::moves::Phase) {
+        let shaped = self.shaped;
+        send_event(&self.events, &self.stop, Event::Phase { shaped, phase });
     }
 }
 
@@ -614,13 +593,13 @@ impl Job {
 pub fn outcome(
     record: &crate::method::moves::MoveRecord,
     to: &[f64],
-    shaper: Option<&Shaper>,
+    (kind, shaper): (Option<ShaperType>, Option<&Shaper>),
     profile: &Profile,
     sample_rate_hz: f64,
 ) -> MoveOutcome {
     let (residual, analysis) =
         measure_analysed(record, 0.0, sample_rate_hz, &profile.analysis_config());
-    outcome_of(record, residual, analysis, to, shaper)
+    outcome_of(record, residual, analysis, to, (kind, shaper))
 }
 
 fn outcome_of(
@@ -628,7 +607,7 @@ fn outcome_of(
     residual: Residual,
     analysis: Option<crate::analysis::WindowAnalysis>,
     to: &[f64],
-    shaper: Option<&Shaper>,
+    (kind, shaper): (Option<ShaperType>, Option<&Shaper>),
 ) -> MoveOutcome {
     let window = record.residual_axes();
     let from_deg = record
@@ -646,6 +625,7 @@ fn outcome_of(
         start_s: record.start_s,
         command_end_s: record.command_end_s,
         shaped: shaper.is_some(),
+        kind: shaper.and(kind),
         time_penalty_s: shaper.map_or(0.0, |s| s.duration()),
         shaper: shaper.cloned(),
         residual,
@@ -657,6 +637,7 @@ fn outcome_of(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use crate::rig::RigError;
     use crate::rig::Pace;
     use crate::rig::sim::SimRig;
 
@@ -793,7 +774,7 @@ pub(crate) mod tests {
         let mut rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
         let standing = vec![0.4, 0.2];
         rig.settle_at(&standing, &mut |_| true).unwrap();
-        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile.clone()).unwrap();
         // A stop right away holds where the arm stands, not home.
         worker.commands.send(Command::Stop).unwrap();
         wait_for(&worker, |e| matches!(e, Event::Stopped));
@@ -809,18 +790,23 @@ pub(crate) mod tests {
         worker.shutdown().unwrap();
     }
 
+    /// A raw step to `to` (rad, exactly as given).
+    fn raw_to_exactly(profile: &Profile, to: &[f64]) -> Plan {
+        let deg: Vec<f64> = to.iter().map(|r| r.to_degrees()).collect();
+        let mut plan = crate::method::plan::raw_to(profile, &deg);
+        plan.spec.to = to.to_vec();
+        plan
+    }
+
     #[test]
     fn a_move_then_a_stop_holds_the_target_not_home() {
         let profile = Profile::resolve(Some("sim")).unwrap();
         let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
-        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile.clone()).unwrap();
         let to = vec![0.5, 0.3];
         worker
             .commands
-            .send(Command::Move {
-                to: to.clone(),
-                shaper: None,
-            })
+            .send(Command::Move(Box::new(raw_to_exactly(&profile, &to))))
             .unwrap();
         let Event::MoveDone(done) = wait_for(&worker, |e| matches!(e, Event::MoveDone(_))) else {
             unreachable!()
@@ -841,12 +827,9 @@ pub(crate) mod tests {
     fn home_settles_there_and_a_stop_then_holds_home() {
         let profile = Profile::resolve(Some("sim")).unwrap();
         let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
-        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile.clone()).unwrap();
         let send = |c| worker.commands.send(c).unwrap();
-        send(Command::Move {
-            to: vec![0.5, 0.3],
-            shaper: None,
-        });
+        send(Command::Move(Box::new(raw_to_exactly(&profile, &[0.5, 0.3]))));
         wait_for(&worker, |e| matches!(e, Event::MoveDone(_)));
         send(Command::Home { to: vec![0.0, 0.0] });
         let Event::Busy(what) = wait_for(&worker, |e| matches!(e, Event::Busy(_))) else {
@@ -878,7 +861,7 @@ pub(crate) mod tests {
         let path = dir.path().join("session.mcap");
         let profile = Profile::resolve(Some("sim")).unwrap();
         let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
-        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile.clone()).unwrap();
         worker
             .commands
             .send(Command::Record(Some(path.clone())))
@@ -886,10 +869,7 @@ pub(crate) mod tests {
         wait_for(&worker, |e| matches!(e, Event::Recording(Some(_))));
         worker
             .commands
-            .send(Command::Move {
-                to: vec![0.4, 0.4],
-                shaper: None,
-            })
+            .send(Command::Move(Box::new(raw_to_exactly(&profile, &[0.4, 0.4]))))
             .unwrap();
         wait_for(&worker, |e| matches!(e, Event::MoveDone(_)));
         worker.commands.send(Command::Record(None)).unwrap();

@@ -15,17 +15,16 @@ use serde_json::{Value, json};
 
 use super::clients::{Inbound, Outbox, Sent};
 use super::protocol::{self, Ask, MoveRequest, TrajectoryRequest};
-use crate::cli::moves::{learn, save_learned};
 use crate::cli::session::Session;
 use quell::map::FrequencyMap;
 use quell::method::motion::{Limits, Motion};
-use quell::method::moves::{
-    MAX_STREAM_S, MoveError, MoveSpec, Phase, Stream, execute_stream, measure_made,
-};
+use quell::method::moves::{MAX_STREAM_S, MoveError, Phase, Stream};
+use quell::method::plan::{self, PlanError, Shaping, StartPose};
+use quell::method::rig_loop::{Observer, RigLoop, Standing, Start};
 use quell::method::trajectory::{Point, Trajectory, TrajectoryError};
 use quell::profile::Profile;
 use quell::rig::{JointInfo, Pace, Rig, RigError, Sample, check_goal};
-use quell::schedule::{Policy, Schedule, Scheduled, ShaperType, chain_at, chain_for};
+use quell::schedule::{Schedule, ShaperType};
 
 /// Rig time run per idle step in real time, s: a request waits at most this long for the
 /// loop on the simulator (on hardware, one control tick).
@@ -93,12 +92,8 @@ struct Job {
 /// A motion's goals and what its `done` reports of how they were made: everything that can
 /// refuse it has been checked.
 enum Plan {
-    Move {
-        stream: Stream,
-        kind: Option<ShaperType>,
-        /// The chain and its policy, shaped.
-        chain: Option<(Scheduled, Policy)>,
-    },
+    /// A move, planned by the library ([`plan::plan`]); its goals are made as it runs.
+    Move(Box<plan::Plan>),
     Trajectory {
         stream: Stream,
         trajectory: Trajectory,
@@ -112,7 +107,8 @@ impl Plan {
     /// Where its goals start, rad.
     fn from(&self) -> &[f64] {
         match self {
-            Plan::Move { stream, .. } | Plan::Trajectory { stream, .. } => &stream.from,
+            Plan::Move(p) => &p.spec.from,
+            Plan::Trajectory { stream, .. } => &stream.from,
         }
     }
 }
@@ -199,7 +195,8 @@ struct Desk {
 }
 
 pub struct Service {
-    rig: Session,
+    /// The rig and the goal it holds (mirrored in `desk.goal` for the desk's answers).
+    arm: RigLoop<Session>,
     desk: Desk,
 }
 
@@ -241,7 +238,8 @@ impl Service {
             writers: Vec::new(),
             began: Instant::now(),
         };
-        Self { rig, desk }
+        let arm = RigLoop::new(rig, desk.cfg.profile.analysis_config());
+        Self { arm, desk }
     }
 
     /// Serves until stdin ends (without a socket) or a signal comes; then holds the arm,
@@ -249,7 +247,7 @@ impl Service {
     pub fn run(mut self) -> Outcome {
         self.desk.goal = self.start_pose();
         // On hardware the rig streams a goal every tick: idling is one tick at a time.
-        let streams = self.rig.control_stats().is_some()
+        let streams = self.arm.rig_mut().control_stats().is_some()
             || self.desk.cfg.profile.rig.kind != quell::profile::RigKind::Sim;
         let idle_dt = if streams {
             1.0 / self.desk.cfg.profile.control.rate_hz
@@ -259,18 +257,18 @@ impl Service {
         // In real time, rig time t is due at `epoch + t` (the simulator paces itself so, and
         // hardware's clock is the wall clock). The loop hears clients until the next idle tick
         // is due and only then advances, which does not sleep: a request waits for nothing.
-        let epoch = Instant::now() - Duration::from_secs_f64(self.rig.now());
+        let epoch = Instant::now() - Duration::from_secs_f64(self.arm.rig_mut().now());
         loop {
-            if let Some(name) = self.rig.interrupted() {
+            if let Some(name) = self.arm.rig_mut().interrupted() {
                 self.desk.end = Some(End::Signal(name));
-            } else if self.rig.recording_failed() {
+            } else if self.arm.rig_mut().recording_failed() {
                 self.desk.end.get_or_insert(End::Recording);
             }
             if self.desk.end.is_some() {
                 break;
             }
-            self.desk.imu = self.rig.imu_health();
-            self.desk.control = self.rig.control_stats();
+            self.desk.imu = self.arm.rig_mut().imu_health();
+            self.desk.control = self.arm.rig_mut().control_stats();
             if !self.desk.stops.is_empty() {
                 self.hold_idle();
                 continue;
@@ -285,7 +283,7 @@ impl Service {
                 Pace::RealTime => {
                     // The next tick of the grid k·dt (hardware's own), a hair past now so
                     // that a tick just reached is not due again.
-                    let k = (self.rig.now() / idle_dt + 1e-6).floor() + 1.0;
+                    let k = (self.arm.rig_mut().now() / idle_dt + 1e-6).floor() + 1.0;
                     let due_s = k * idle_dt;
                     let due = epoch + Duration::from_secs_f64(due_s);
                     self.desk
@@ -302,21 +300,16 @@ impl Service {
     /// Where the arm stands at start-up: what a stop holds, unless it stands outside its
     /// limits (then nothing is held until a motion).
     fn start_pose(&mut self) -> Option<Vec<f64>> {
-        let mut samples = Vec::new();
-        let until = self.rig.now() + 1.0 / self.rig.sample_rate_hz();
-        if let Err(e) = self.rig.advance(until, &mut samples) {
-            self.desk.fault(&e.to_string());
-            return None;
+        let standing = self.arm.stand();
+        self.desk.last = self.arm.last().cloned();
+        match standing {
+            Ok(Standing::Inside(pose)) => Some(pose),
+            Ok(Standing::Outside { .. } | Standing::Unknown) => None,
+            Err(e) => {
+                self.desk.fault(&e.to_string());
+                None
+            }
         }
-        let last = samples.pop()?;
-        let inside = last
-            .joints
-            .iter()
-            .zip(&self.desk.joints)
-            .all(|(q, j)| j.contains(*q));
-        let pose = inside.then(|| last.joints.clone());
-        self.desk.last = Some(last);
-        pose
     }
 
     /// Rig time flows to `until_s` while nothing runs (the IMU, the recording, the servos'
@@ -327,10 +320,10 @@ impl Service {
             return self.desk.wait(Duration::from_secs_f64(IDLE_TICK_S));
         }
         let mut samples = Vec::new();
-        match self.rig.advance(until_s, &mut samples) {
+        match self.arm.idle(until_s, &mut samples) {
             Ok(()) => {
-                if let Some(s) = samples.pop() {
-                    self.desk.last = Some(s);
+                if let Some(s) = self.arm.last() {
+                    self.desk.last = Some(s.clone());
                 }
             }
             Err(RigError::Interrupted { .. }) => {}
@@ -343,13 +336,10 @@ impl Service {
         if self.desk.stops.is_empty() {
             return;
         }
-        if let Some(goal) = self.desk.goal.clone() {
-            let _ = self.rig.command(&goal);
-        }
+        let held = self.arm.hold();
         self.desk.cancel_stopped();
-        let held = self.desk.goal.clone();
         self.desk
-            .answer_stops(None, held.as_deref(), self.rig.now());
+            .answer_stops(None, held.as_deref(), self.arm.rig_mut().now());
     }
 
     fn run_job(&mut self, mut job: Job) {
@@ -366,31 +356,23 @@ impl Service {
             None => self.desk.plan(&job.ask, &from),
         };
         let ends = match (&plan, &job.ask) {
-            (Ok(Some(Plan::Move { stream, .. } | Plan::Trajectory { stream, .. })), _) => {
-                Some(stream.to.clone())
-            }
+            (Ok(Some(Plan::Move(p))), _) => Some(p.spec.to.clone()),
+            (Ok(Some(Plan::Trajectory { stream, .. })), _) => Some(stream.to.clone()),
             (_, Ask::Home) => Some(self.desk.home()),
             _ => None,
         };
         self.desk.running = Some(Running {
             client: job.client,
             id: job.id.clone(),
-            start_s: self.rig.now(),
-            next_progress_s: self.rig.now() + PROGRESS_S,
+            start_s: self.arm.rig_mut().now(),
+            next_progress_s: self.arm.rig_mut().now() + PROGRESS_S,
             phase: "starting",
             ends,
         });
         self.desk.owner_gone = false;
         let result = match (plan, &job.ask) {
             (Err(refused), _) => Err(refused),
-            (
-                Ok(Some(Plan::Move {
-                    stream,
-                    kind,
-                    chain,
-                })),
-                Ask::Move(m),
-            ) => self.run_move(&job, m, &stream, kind, chain),
+            (Ok(Some(Plan::Move(planned))), Ask::Move(_)) => self.run_move(&job, &planned),
             (
                 Ok(Some(Plan::Trajectory {
                     stream,
@@ -398,8 +380,8 @@ impl Service {
                     scale,
                     kind,
                 })),
-                Ask::Trajectory(t),
-            ) => self.run_trajectory(&job, t, &stream, &trajectory, (scale, kind)),
+                Ask::Trajectory(_),
+            ) => self.run_trajectory(&job, &stream.typed(kind), &trajectory, scale),
             (_, Ask::Home) => self.run_home(),
             _ => Ok(json!({})),
         };
@@ -421,7 +403,7 @@ impl Service {
             }
             Err(Failed::Stopped) => {
                 let held = self.hold_measured();
-                let signal = self.rig.interrupted();
+                let signal = self.arm.rig_mut().interrupted();
                 let reason = if self.desk.owner_gone {
                     "its client went away".to_string()
                 } else if let Some(name) = signal {
@@ -437,7 +419,7 @@ impl Service {
                     self.desk.cancel_stopped();
                     let interrupted = running.and_then(|r| r.id);
                     self.desk
-                        .answer_stops(interrupted, held.as_deref(), self.rig.now());
+                        .answer_stops(interrupted, held.as_deref(), self.arm.rig_mut().now());
                 }
             }
             Err(Failed::Fault(why)) => {
@@ -457,80 +439,61 @@ impl Service {
         self.desk.standing()
     }
 
-    /// After a stopped motion: the goal is where the arm was at the stop (the move commanded
-    /// that hold itself).
+    /// After a motion that did not finish: the goal is where the arm was last seen (the loop
+    /// held it there); where that was, for the stop's answer.
     fn hold_measured(&mut self) -> Option<Vec<f64>> {
-        let held = self.desk.last.as_ref().map(|s| s.joints.clone());
-        if let Some(h) = &held
-            && check_goal(&self.desk.joints, h).is_ok()
-        {
-            let _ = self.rig.command(h);
-            self.desk.goal = Some(h.clone());
-        }
-        held
+        self.desk.goal = self.arm.held().map(<[f64]>::to_vec);
+        self.arm.last().map(|s| s.joints.clone())
     }
 
     fn run_home(&mut self) -> Result<Value, Failed> {
         let home = self.desk.home();
-        let desk = &mut self.desk;
-        let rig = &mut self.rig;
-        rig.time_next_goal();
+        self.arm.rig_mut().time_next_goal();
         // At rest there, then as long at rest as a move's lead-in (what `quell move` records
         // before its step): a move after a home starts as `quell move` starts its own.
-        let mut observer = |new: &[Sample]| desk.during(new);
-        let settled = rig.settle_at(&home, &mut observer).and_then(|()| {
-            let mut samples = Vec::new();
-            rig.command(&home)?;
-            rig.advance(rig.now() + quell::method::moves::LEAD_IN_S, &mut samples)?;
-            if observer(&samples) {
-                Ok(())
-            } else {
-                Err(RigError::Stopped)
-            }
-        });
-        match settled {
+        let mut heard = Heard {
+            desk: &mut self.desk,
+            phase: "",
+        };
+        match self.arm.home(&home, quell::method::moves::LEAD_IN_S, &mut heard) {
             Ok(()) => {
                 self.desk.goal = Some(home.clone());
-                Ok(json!({"pose_deg": degrees(&home), "t_s": self.rig.now()}))
+                Ok(json!({"pose_deg": degrees(&home), "t_s": self.arm.rig().now()}))
             }
-            Err(RigError::Stopped | RigError::Interrupted { .. }) => Err(Failed::Stopped),
+            Err(MoveError::Stopped | MoveError::Rig(RigError::Interrupted { .. })) => {
+                Err(Failed::Stopped)
+            }
             Err(e) => Err(Failed::Fault(e.to_string())),
         }
     }
 
-    fn run_move(
-        &mut self,
-        job: &Job,
-        m: &MoveRequest,
-        stream: &Stream,
-        kind: Option<ShaperType>,
-        chain: Option<(Scheduled, Policy)>,
-    ) -> Result<Value, Failed> {
-        let schedule = m.schedule.unwrap_or(self.desk.cfg.profile.shaping.schedule);
-        let learning = self.desk.cfg.learn_every.is_some() && self.desk.has_imu;
-        let measure = m.measure.unwrap_or(true);
-        let from_deg = degrees(&stream.from);
-        let (scheduled, policy) = match chain {
-            Some((s, p)) => (Some(s), Some(p)),
-            None => (None, None),
-        };
-        let mut fields = self.stream(job, stream, measure)?;
-        if let (Some(s), Value::Object(f)) = (&scheduled, &mut fields) {
-            f.insert("shaper".into(), chain_report(s, kind, schedule));
+    fn run_move(&mut self, job: &Job, planned: &plan::Plan) -> Result<Value, Failed> {
+        let stream = planned.stream(&self.desk.joints).map_err(refused)?;
+        let mut fields = self.stream(job, &stream)?;
+        if let (Some((s, policy)), Value::Object(f)) = (&planned.scheduled, &mut fields) {
+            f.insert("shaper".into(), chain_report(s, planned.kind, policy.schedule));
         }
         // What the move taught: from its IMU residual, a window with no sample lost.
-        if let (true, Some(s), Some(policy), Some(window)) =
-            (learning, &scheduled, &policy, self.desk.window.take())
+        let learning = self.desk.cfg.learn_every.is_some() && self.desk.has_imu;
+        if let (true, Some(scheduled), Some(window)) =
+            (learning, &planned.scheduled, self.desk.window.take())
         {
             let path = self.desk.cfg.map_path.clone().unwrap_or_default();
             let fs = self.desk.imu_rate_hz;
+            let from_deg = degrees(&stream.from);
             if let Some(map) = self.desk.cfg.map.as_mut() {
-                let report = learn(map, s, policy, (&from_deg, &m.to_deg), (&window, fs), &path);
+                let lesson = quell::method::learn::learn(
+                    map,
+                    (&scheduled.0, &scheduled.1),
+                    (&from_deg, &planned.request.to_deg),
+                    (&window, fs),
+                );
                 self.desk.unsaved += 1;
                 let every = self.desk.cfg.learn_every.unwrap_or(1);
                 let saved = self.desk.unsaved >= every && self.desk.save_map().is_ok();
                 if let Value::Object(f) = &mut fields {
-                    let mut l = serde_json::to_value(&report).unwrap_or_default();
+                    let mut l = serde_json::to_value(&lesson).unwrap_or_default();
+                    set(&mut l, "map", json!(path.display().to_string()));
                     set(&mut l, "saved", json!(saved));
                     f.insert("learning".into(), l);
                 }
@@ -542,13 +505,11 @@ impl Service {
     fn run_trajectory(
         &mut self,
         job: &Job,
-        t: &TrajectoryRequest,
         stream: &Stream,
         trajectory: &Trajectory,
-        (scale, kind): (f64, Option<ShaperType>),
+        scale: f64,
     ) -> Result<Value, Failed> {
-        let measure = t.measure.unwrap_or(true);
-        let mut fields = self.stream(job, stream, measure)?;
+        let mut fields = self.stream(job, stream)?;
         let record = self.desk.record.take().unwrap_or_default();
         // Past the reference's end the goals run on for the end chain's delay.
         let lag_s = stream.duration_s() - trajectory.duration_s();
@@ -560,75 +521,54 @@ impl Service {
             if let Some(s) = &stream.shaper {
                 f.insert(
                     "shaper".into(),
-                    json!({"type": kind.map(|k| k.to_string()), "schedule": "along the path", "end_impulses": s.impulses(), "end_duration_s": s.duration()}),
+                    json!({"type": stream.kind.map(|k| k.to_string()), "schedule": "along the path", "end_impulses": s.impulses(), "end_duration_s": s.duration()}),
                 );
             }
         }
         Ok(fields)
     }
 
-    /// Streams a motion's goals and measures its residual: the fields of its `done`.
-    fn stream(&mut self, job: &Job, stream: &Stream, measure: bool) -> Result<Value, Failed> {
-        let desk = &mut self.desk;
-        let rig = &mut self.rig;
-        rig.time_next_goal();
-        desk.started_s = rig.now();
-        let phases = std::cell::Cell::new("streaming");
-        let mut told = |p: Phase| phases.set(desk_phase(p));
-        let made = execute_stream(
-            rig,
-            stream,
-            &mut |new| desk.during_phase(new, phases.get()),
-            &mut told,
-        );
-        let record = made.map_err(|e| self.failed(e))?;
+    /// Streams a motion's goals from the goal held and measures its residual (where its
+    /// window is not 0 and the rig has an IMU): the fields of its `done`.
+    fn stream(&mut self, job: &Job, stream: &Stream) -> Result<Value, Failed> {
+        self.arm.rig_mut().time_next_goal();
+        self.desk.started_s = self.arm.rig().now();
+        let mut heard = Heard {
+            desk: &mut self.desk,
+            phase: "streaming",
+        };
+        let made = self.arm.run_stream(stream, Start::Held, &mut heard);
+        let made = made.map_err(|e| self.failed(e))?;
         let latency_ms = self
-            .rig
+            .arm
+            .rig()
             .first_goal()
             .map(|t| 1e3 * t.duration_since(job.at).as_secs_f64());
         if let Some(l) = latency_ms {
             self.desk.latencies_ms.push(l);
         }
         self.desk.goal = Some(stream.to.clone());
+        let record = &made.record;
         let mut fields = json!({
             "from_deg": degrees(&stream.from),
             "to_deg": degrees(&stream.to),
             "latency_ms": latency_ms,
             "command_s": record.command_end_s - record.start_s,
         });
-        if let Some(c) = self.rig.control_stats() {
+        if let Some(c) = self.arm.rig().control_stats() {
             set(&mut fields, "control", json!(c));
         }
-        let samples = if measure && self.desk.has_imu {
-            let analysis = self.desk.cfg.profile.analysis_config();
-            let desk = &mut self.desk;
-            let window_s = stream.window_s;
-            let measured = measure_made(
-                &mut self.rig,
-                record,
-                window_s,
-                &analysis,
-                &mut |new| desk.during_phase(new, "watching"),
-                &mut |_| {},
-            )
-            .map_err(|e| self.failed(e))?;
-            let lossy = measured
-                .residual
-                .quality
-                .as_deref()
-                .is_some_and(quell::rig::imu::is_lossy);
-            self.desk.window = (!lossy).then(|| measured.record.residual_axes());
+        self.desk.window = None;
+        if let Some((residual, _)) = &made.measured {
+            let lossy = made.lossy();
+            self.desk.window = (!lossy).then(|| made.record.residual_axes());
             set(
                 &mut fields,
                 "residual",
-                serde_json::to_value(&measured.residual).unwrap_or_default(),
+                serde_json::to_value(residual).unwrap_or_default(),
             );
-            measured.record.samples
-        } else {
-            self.desk.window = None;
-            record.samples
-        };
-        self.desk.record = Some(samples);
+        }
+        self.desk.record = Some(made.record.samples);
         Ok(fields)
     }
 
@@ -646,7 +586,7 @@ impl Service {
     fn shut_down(mut self) -> Outcome {
         let end = self.desk.end.clone().unwrap_or(End::Input);
         if let Some(goal) = self.desk.goal.clone() {
-            let _ = self.rig.command(&goal);
+            let _ = self.arm.rig_mut().command(&goal);
         }
         self.desk.cancel_queue(&format!(
             "cancelled: the service is ending ({})",
@@ -655,7 +595,7 @@ impl Service {
         // A stop heard as the service ends: the arm holds, as it asked.
         let held = self.desk.goal.clone();
         self.desk
-            .answer_stops(None, held.as_deref(), self.rig.now());
+            .answer_stops(None, held.as_deref(), self.arm.rig_mut().now());
         let failure = if self.desk.unsaved > 0 {
             self.desk.save_map().err()
         } else {
@@ -672,7 +612,7 @@ impl Service {
         self.desk.broadcast(&line);
         self.desk.close_clients();
         Outcome {
-            rig: self.rig,
+            rig: self.arm.into_rig(),
             end,
             failure,
         }
@@ -710,6 +650,32 @@ fn trajectory_refused(e: TrajectoryError) -> Failed {
         _ => "bad_request",
     };
     Failed::Refused(code, e.to_string())
+}
+
+/// A plan refused, as the service codes it.
+fn plan_refused(e: PlanError) -> Failed {
+    match e {
+        PlanError::Move(e) => refused(e),
+        PlanError::NoMap => no_map(),
+        PlanError::Map(e) | PlanError::Modes(e) => {
+            Failed::Refused("shaping", format!("the map: {e}"))
+        }
+    }
+}
+
+/// The desk hears a motion's samples (clients, stops, progress) and its phases.
+struct Heard<'a> {
+    desk: &'a mut Desk,
+    phase: &'static str,
+}
+
+impl Observer for Heard<'_> {
+    fn samples(&mut self, new: &[Sample]) -> bool {
+        self.desk.during_phase(new, self.phase)
+    }
+    fn phase(&mut self, phase: Phase) {
+        self.phase = desk_phase(phase);
+    }
 }
 
 fn no_map() -> Failed {
@@ -836,10 +802,6 @@ impl Desk {
     }
 
     /// The observer of a motion: each tick's samples; false stops it.
-    fn during(&mut self, new: &[Sample]) -> bool {
-        self.during_phase(new, "")
-    }
-
     fn during_phase(&mut self, new: &[Sample], phase: &'static str) -> bool {
         if let Some(s) = new.last() {
             self.last = Some(s.clone());
@@ -1015,12 +977,8 @@ impl Desk {
             return Err(("busy", format!("the service is ending ({})", end.reason())));
         }
         let from = self.expected_start();
-        let checked = match ask {
-            // Behind a running motion: checked without its goals (see `check_move`).
-            Ask::Move(m) if self.running.is_some() => self.check_move(m, &from).map(|()| None),
-            ask => self.plan(ask, &from),
-        };
-        checked.map_err(|f| match f {
+        // Behind a running motion too, checked without its goals (see `plan_move`).
+        self.plan(ask, &from).map_err(|f| match f {
             Failed::Refused(code, why) => (code, why),
             Failed::Stopped | Failed::Fault(_) => ("bad_request", "refused".into()),
         })
@@ -1035,56 +993,17 @@ impl Desk {
         }
     }
 
+    /// A move request as the move to make from `from` (rad), every quantity checked. Its
+    /// goals are made as it runs: a move queued behind a running one is checked as the
+    /// control loop runs, and its goals (up to 1.2 M) would stall it. A chain of positive
+    /// impulses keeps every goal between the start and the target, both checked, so only the
+    /// stream's length is left to check; the goals of other chains are made and checked here.
     fn plan_move(&self, m: &MoveRequest, from: &[f64]) -> Result<Plan, Failed> {
-        let (spec, kind, chain) = self.move_spec(m, from)?;
-        let stream = Stream::of_move(&spec, &self.joints).map_err(refused)?;
-        stream.check(&self.joints).map_err(refused)?;
-        Ok(Plan::Move {
-            stream,
-            kind,
-            chain,
-        })
-    }
-
-    /// What [`Desk::plan_move`] checks, without making the goals where that is sure to pass:
-    /// a move queued behind a running one is checked as the control loop runs, and its goals
-    /// (up to 1.2 M) would stall it. A chain of positive impulses keeps every goal between
-    /// the start and the target, both checked, so only the stream's length is left to check;
-    /// other chains are made whole.
-    fn check_move(&self, m: &MoveRequest, from: &[f64]) -> Result<(), Failed> {
-        let (spec, _, _) = self.move_spec(m, from)?;
-        let positive = spec
-            .shaper
-            .as_ref()
-            .is_none_or(|s| s.impulses().iter().all(|i| i.a >= 0.0));
-        if !positive {
-            return self.plan_move(m, from).map(drop);
-        }
-        spec.check().map_err(refused)?;
-        check_goal(&self.joints, &spec.from)
-            .map_err(MoveError::BadStart)
-            .map_err(refused)?;
-        let shaped = spec.shaper.as_ref().is_some_and(|s| s.impulses().len() > 1);
-        let motion = Motion::of_move(&spec.from, &spec.to, spec.limits, shaped, &self.joints);
-        let dt = 1.0 / spec.control_rate_hz;
-        quell::method::moves::stream_ticks(motion.duration_s(), dt).map_err(refused)?;
-        Ok(())
-    }
-
-    /// A move request as the move to make from `from`: its spec, the shaper type asked and
-    /// the chain (with its policy), every quantity checked but the goals.
-    #[allow(clippy::type_complexity)]
-    fn move_spec(
-        &self,
-        m: &MoveRequest,
-        from: &[f64],
-    ) -> Result<(MoveSpec, Option<ShaperType>, Option<(Scheduled, Policy)>), Failed> {
-        let profile = &self.cfg.profile;
         check_target(&self.joints, &m.to_deg)?;
-        let to: Vec<f64> = m.to_deg.iter().map(|d| d.to_radians()).collect();
         let kind = self.shaper_kind(m.shaper.as_deref())?;
         let limits = self.limits(m)?;
         if let Some(l) = limits {
+            let to: Vec<f64> = m.to_deg.iter().map(|d| d.to_radians()).collect();
             let duration_s = Motion::new(from, &to, Some(l)).duration_s();
             if duration_s.is_nan() || duration_s > MAX_STREAM_S {
                 return Err(Failed::Refused(
@@ -1098,37 +1017,37 @@ impl Desk {
                 ));
             }
         }
-        let learning = self.cfg.learn_every.is_some() && self.has_imu;
-        let chain = match kind {
-            None => None,
-            Some(kind) => {
-                let map = self.cfg.map.as_ref().ok_or_else(no_map)?;
-                let from_deg = degrees(from);
-                let policy = Policy::from_profile(&profile.shaping)
-                    .with_kind(Some(kind))
-                    .with_schedule(m.schedule);
-                let s = if learning {
-                    quell::method::learn::chain(map, &from_deg, &m.to_deg, &policy)
-                } else {
-                    chain_for(map, &from_deg, &m.to_deg, &policy)
-                }
-                .map_err(|e| Failed::Refused("shaping", format!("the map: {e}")))?;
-                Some((s, policy))
-            }
-        };
-        let spec = MoveSpec {
-            from: from.to_vec(),
-            to,
-            shaper: chain.as_ref().map(|(s, _)| s.shaper.clone()),
+        let request = plan::MoveRequest {
+            to_deg: m.to_deg.clone(),
+            shaping: match kind {
+                None => Shaping::Raw,
+                Some(kind) => Shaping::Map {
+                    kind,
+                    schedule: m.schedule,
+                    outside_map: false,
+                },
+            },
+            limits,
             window_s: if m.measure.unwrap_or(true) {
-                profile.analysis.window_s
+                self.cfg.profile.analysis.window_s
             } else {
                 0.0
             },
-            control_rate_hz: profile.control.rate_hz,
-            limits,
+            learn: self.cfg.learn_every.is_some() && self.has_imu,
         };
-        Ok((spec, kind, chain))
+        let from = StartPose::from_rad(from);
+        let planned = plan::plan(
+            &self.cfg.profile,
+            &self.joints,
+            self.cfg.map.as_ref(),
+            &from,
+            &request,
+        )
+        .map_err(plan_refused)?;
+        if !planned.stays_between() {
+            planned.stream(&self.joints).map_err(refused)?;
+        }
+        Ok(Plan::Move(Box::new(planned)))
     }
 
     /// A move's `vmax_dps` and `amax_dps2`, checked.
@@ -1172,12 +1091,10 @@ impl Desk {
             None => trajectory.stream(dt, window_s, &self.joints, None),
             Some(kind) => {
                 let map = self.cfg.map.as_ref().ok_or_else(no_map)?;
-                let policy = Policy::from_profile(&profile.shaping)
-                    .with_kind(Some(kind))
-                    .with_schedule(Some(Schedule::EndPose));
+                let policy = plan::policy(profile, kind, Some(Schedule::EndPose), false);
                 let mut chain = |pose: &[f64]| {
                     let deg = degrees(pose);
-                    chain_at(map, &deg, &policy)
+                    plan::chain(map, &deg, &deg, &policy, false)
                         .map(|s| s.shaper)
                         .map_err(|e| e.to_string())
                 };
@@ -1430,13 +1347,13 @@ impl Desk {
         let (Some(map), Some(path)) = (&self.cfg.map, &self.cfg.map_path) else {
             return Ok(());
         };
-        match save_learned(map, path) {
+        match quell::method::learn::save(map, path) {
             Ok(()) => {
                 self.unsaved = 0;
                 Ok(())
             }
             Err(e) => {
-                let e = e.into_error();
+                let e = anyhow::Error::from(e);
                 self.broadcast(&protocol::error(None, "save", &crate::cli::chained(&e)));
                 Err(e)
             }

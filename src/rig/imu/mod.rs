@@ -33,24 +33,51 @@ pub use crate::vocabulary::ImuHealth;
 /// Share of a window's samples that are filled in above which the window is flagged, %.
 pub(crate) const LOSSY_PCT: f64 = 1.0;
 
-/// `"ok"`, or `"lossy: 2.5 % dropped"` when more than [`LOSSY_PCT`] of a window's `total`
-/// samples were filled in for ones that never arrived.
-pub(crate) fn window_quality(filled: usize, total: usize) -> String {
-    let pct = if total == 0 {
-        0.0
-    } else {
-        100.0 * filled as f64 / total as f64
-    };
-    if pct > LOSSY_PCT {
-        format!("lossy: {pct:.1} % dropped")
-    } else {
-        "ok".into()
+/// How whole a residual window's IMU samples are, where the rig's IMU can lose them: shown
+/// and serialized as `"ok"` or `"lossy: 2.5 % dropped"`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WindowQuality {
+    /// At most [`LOSSY_PCT`] of the window's samples were filled in.
+    Ok,
+    /// More were: this share of them, %, never arrived (filled in).
+    Lossy { dropped_pct: f64 },
+}
+
+impl WindowQuality {
+    /// The quality of a window of `total` samples of which `filled` were filled in for ones
+    /// that never arrived.
+    pub fn of(filled: usize, total: usize) -> Self {
+        let pct = if total == 0 {
+            0.0
+        } else {
+            100.0 * filled as f64 / total as f64
+        };
+        if pct > LOSSY_PCT {
+            WindowQuality::Lossy { dropped_pct: pct }
+        } else {
+            WindowQuality::Ok
+        }
+    }
+
+    /// Whether the window lost samples: it then teaches nothing.
+    pub fn is_lossy(self) -> bool {
+        matches!(self, WindowQuality::Lossy { .. })
     }
 }
 
-/// Whether a window's quality (as [`window_quality`] gives it) says it lost samples.
-pub fn is_lossy(quality: &str) -> bool {
-    quality != "ok"
+impl std::fmt::Display for WindowQuality {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            WindowQuality::Ok => f.write_str("ok"),
+            WindowQuality::Lossy { dropped_pct } => write!(f, "lossy: {dropped_pct:.1} % dropped"),
+        }
+    }
+}
+
+impl serde::Serialize for WindowQuality {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
 }
 
 /// A live IMU.

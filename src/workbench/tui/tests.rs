@@ -66,7 +66,8 @@ fn after_moves(app: &mut App) {
         };
         let record = execute(&mut rig, &spec).unwrap();
         app.event(Event::Samples(record.samples.clone()));
-        let o = outcome(&record, &to, shaper.as_ref(), &p, rig.sample_rate_hz());
+        let kind = shaper.as_ref().map(|_| p.shaping.kind);
+        let o = outcome(&record, &to, (kind, shaper.as_ref()), &p, rig.sample_rate_hz());
         app.event(Event::MoveDone(Box::new(o)));
         if shaper.is_none() && app.map.is_none() {
             break;
@@ -229,7 +230,7 @@ fn keys_do_what_the_help_says() {
     key(&mut app, KeyCode::Enter);
     assert!(matches!(
         app.outbox.pop(),
-        Some(crate::workbench::worker::Command::Move { shaper: None, .. })
+        Some(crate::workbench::worker::Command::Move(p)) if p.spec.shaper.is_none()
     ));
     key(&mut app, KeyCode::Char('s'));
     key(&mut app, KeyCode::Enter);
@@ -792,9 +793,8 @@ mod key_proptests {
                 app.key(*k);
                 for command in app.outbox.drain(..) {
                     let to = match command {
-                        Command::Move { to, .. }
-                        | Command::Measure { to, .. }
-                        | Command::Home { to } => Some(to),
+                        Command::Move(p) | Command::Measure { shaped: p, .. } => Some(p.spec.to),
+                        Command::Home { to } => Some(to),
                         Command::Survey(_) => None,
                         _ => continue,
                     };
@@ -969,9 +969,9 @@ fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
     key(&mut app, KeyCode::Char('a'));
     key(&mut app, KeyCode::Enter);
     let shaper = match app.outbox.pop() {
-        Some(crate::workbench::worker::Command::Move {
-            shaper: Some(s), ..
-        }) => s,
+        Some(crate::workbench::worker::Command::Move(p)) if p.spec.shaper.is_some() => {
+            p.spec.shaper.unwrap()
+        }
         other => panic!("{other:?}"),
     };
     assert_ne!(Some(&shaper), app.chain().ok().map(|c| c.shaper).as_ref());
@@ -988,7 +988,7 @@ fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
         limits: None,
     };
     let record = execute(&mut rig, &spec).unwrap();
-    let o = outcome(&record, &to, Some(&shaper), &p, rig.sample_rate_hz());
+    let o = outcome(&record, &to, (Some(p.shaping.kind), Some(&shaper)), &p, rig.sample_rate_hz());
     app.event(Event::MoveDone(Box::new(o)));
     assert!(
         app.message.contains("learned (1 learning moves)"),
@@ -1008,7 +1008,7 @@ fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
     key(&mut app, KeyCode::Char('l'));
     assert!(!app.learning);
     key(&mut app, KeyCode::Enter);
-    let o = outcome(&record, &to, Some(&shaper), &p, rig.sample_rate_hz());
+    let o = outcome(&record, &to, (Some(p.shaping.kind), Some(&shaper)), &p, rig.sample_rate_hz());
     app.event(Event::MoveDone(Box::new(o)));
     assert_eq!(app.map.as_ref().unwrap().learned.moves, 1);
 }
@@ -1651,7 +1651,7 @@ fn on_hardware_a_raw_jog_step_asks_first_and_only_y_sends_it() {
     key(&mut app, KeyCode::Enter);
     key(&mut app, KeyCode::Char('y'));
     assert!(
-        matches!(app.outbox.as_slice(), [Command::Move { shaper: None, to }] if to.len() == 2),
+        matches!(app.outbox.as_slice(), [Command::Move(p)] if p.spec.shaper.is_none() && p.spec.to.len() == 2),
         "{:?}",
         app.outbox
     );
@@ -1662,10 +1662,7 @@ fn on_hardware_a_raw_jog_step_asks_first_and_only_y_sends_it() {
     assert!(app.ask.is_none());
     assert!(matches!(
         app.outbox.as_slice(),
-        [Command::Move {
-            shaper: Some(_),
-            ..
-        }]
+        [Command::Move(p)] if p.spec.shaper.is_some()
     ));
     // On the simulator a raw step goes out at once.
     let mut sim = self::app();
@@ -1674,7 +1671,7 @@ fn on_hardware_a_raw_jog_step_asks_first_and_only_y_sends_it() {
     assert!(sim.ask.is_none());
     assert!(matches!(
         sim.outbox.as_slice(),
-        [Command::Move { shaper: None, .. }]
+        [Command::Move(p)] if p.spec.shaper.is_none()
     ));
 }
 

@@ -205,10 +205,13 @@ impl App {
                 t_s: outcome.start_s,
                 from_deg: outcome.from_deg.clone(),
                 to_deg: outcome.to_deg.clone(),
-                shaper: if outcome.shaped {
-                    self.jog.kind.to_string()
-                } else {
-                    "raw".into()
+                // The type the move was planned with, not the jog pane's now (`t` may have been
+                // pressed since, a replay's profile may default to another); a recording that
+                // does not tell it says only that the move was shaped.
+                shaper: match (outcome.shaped, outcome.kind) {
+                    (false, _) => "raw".into(),
+                    (true, Some(kind)) => kind.to_string(),
+                    (true, None) => "shaped".into(),
                 },
                 residual_mm: r.imu_tip_p2p_mm,
                 truth_mm: r.tip_p2p_mm,

@@ -6,6 +6,7 @@
 )]
 
 use super::*;
+use crate::method::plan::{MoveRequest, Plan, PlanError, Shaping, StartPose, plan};
 
 impl App {
     /// What `key` does now, looked up in [`keys::TABLE`] by precedence: the Ctrl keys that act
@@ -175,11 +176,11 @@ impl App {
                 self.jog.kind = all[(i + 1) % all.len()];
             }
             // The measurement's moves start at home.
-            Action::Measure => match self.chain_from(&self.profile.home_deg()) {
-                Ok(c) => {
+            Action::Measure => match self.measure_plans() {
+                Ok((raw, shaped)) => {
                     let command = Command::Measure {
-                        to: self.jog.target_deg.iter().map(|d| d.to_radians()).collect(),
-                        shaper: c.shaper,
+                        raw: Box::new(raw),
+                        shaped: Box::new(shaped),
                     };
                     let question = format!(
                         "measure: the arm goes home, makes a raw move to ({}), home again, \
@@ -314,7 +315,9 @@ impl App {
     /// `Enter` in the jog pane: the move to the target, raw or shaped by the map's chain.
     pub(super) fn send_move(&mut self) {
         self.learning_move = None;
-        let to: Vec<f64> = self.jog.target_deg.iter().map(|d| d.to_radians()).collect();
+        let learn = self.learning && self.map.is_some();
+        let request = self.jog.request(&self.profile, learn);
+        let planned = self.plan(&self.pose_deg, &request);
         if !self.jog.shaped {
             // A raw step goes out at the servos' full speed: on hardware it is asked first,
             // as `h`, `m` and `S` are (a shaped move is sent at once, as before).
@@ -323,29 +326,54 @@ impl App {
                 degrees(&self.pose_deg),
                 degrees(&self.jog.target_deg)
             );
-            self.motion(question, vec![Command::Move { to, shaper: None }], None);
+            match planned {
+                Ok(p) => self.motion(question, vec![Command::Move(Box::new(p))], None),
+                Err(e) => self.message = format!("cannot move: {e}"),
+            }
             return;
         }
-        let chain = match (self.learning, &self.map) {
-            (true, Some(map)) => crate::method::learn::chain(
-                map,
-                &self.pose_deg,
-                &self.jog.target_deg,
-                &self.jog.policy(&self.profile),
-            )
-            .map_err(|e| e.to_string()),
-            _ => self.chain(),
-        };
-        match chain {
-            Ok(c) => {
-                let shaper = Some(c.shaper.clone());
-                if self.learning {
-                    self.start_learning(c);
+        match planned {
+            Ok(p) => {
+                if learn && let Some(scheduled) = p.scheduled.clone() {
+                    self.start_learning(scheduled);
                 }
-                self.outbox.push(Command::Move { to, shaper });
+                self.outbox.push(Command::Move(Box::new(p)));
             }
             Err(e) => self.message = format!("cannot shape: {e}"),
         }
+    }
+
+    /// The move `request` asks for from `from_deg`, planned on the profile's joints and the
+    /// map; why not, as the jog pane says it.
+    pub(super) fn plan(&self, from_deg: &[f64], request: &MoveRequest) -> Result<Plan, String> {
+        let joints = crate::rig::JointInfo::of_profile(&self.profile);
+        let from = StartPose::from_deg(from_deg);
+        plan(&self.profile, &joints, self.map.as_ref(), &from, request).map_err(|e| match e {
+            PlanError::NoMap => format!(
+                "no map yet: survey ({}) or start with --map",
+                keys::hint(Action::Survey)
+            ),
+            e => e.to_string(),
+        })
+    }
+
+    /// The paper's measurement at the jog target: its raw and its shaped move, both from home.
+    fn measure_plans(&self) -> Result<(Plan, Plan), String> {
+        let home = self.profile.home_deg();
+        let shaped = self.jog.request(&self.profile, false);
+        let raw = MoveRequest {
+            shaping: Shaping::Raw,
+            ..shaped.clone()
+        };
+        let shaped = MoveRequest {
+            shaping: Shaping::Map {
+                kind: self.jog.kind,
+                schedule: None,
+                outside_map: false,
+            },
+            ..shaped
+        };
+        Ok((self.plan(&home, &raw)?, self.plan(&home, &shaped)?))
     }
 
     pub(super) fn survey_plan(&self, grid: Option<Vec<Vec<f64>>>) -> SurveyPlan {

@@ -31,7 +31,7 @@ impl App {
     }
 
     /// A learning move is sent: kept until it is done.
-    pub(super) fn start_learning(&mut self, scheduled: Scheduled) {
+    pub(super) fn start_learning(&mut self, scheduled: (Scheduled, crate::schedule::Policy)) {
         self.learning_move = Some((
             self.pose_deg.clone(),
             self.jog.target_deg.clone(),
@@ -41,7 +41,7 @@ impl App {
 
     /// A move is done: if it was a learning move, the map learns from its IMU window.
     pub(super) fn learn_from(&mut self, outcome: &MoveOutcome) {
-        let Some((from, to, scheduled)) = self.learning_move.take() else {
+        let Some((from, to, (scheduled, policy))) = self.learning_move.take() else {
             return;
         };
         if !outcome.shaped || outcome.to_deg.len() != to.len() {
@@ -50,18 +50,20 @@ impl App {
         if outcome
             .residual
             .quality
-            .as_deref()
-            .is_some_and(crate::rig::imu::is_lossy)
+            .is_some_and(|q| q.is_lossy())
         {
             self.message += "; the IMU lost samples: nothing learned";
             return;
         }
         let Some(map) = self.map.as_mut() else { return };
         let rate = self.profile.imu.rate_hz;
-        let observation =
-            crate::method::learn::observe(map, &from, &to, &scheduled, &outcome.window, rate);
-        map.learned.learn(observation);
-        let moves = map.learned.moves;
+        let lesson = crate::method::learn::learn(
+            map,
+            (&scheduled, &policy),
+            (&from, &to),
+            (&outcome.window, rate),
+        );
+        let moves = lesson.moves;
         // A redo would bring back a map without what was just learned.
         self.redo.clear();
         self.unsaved = true;

@@ -152,6 +152,9 @@ struct Step {
     edit: Edit,
 }
 
+/// A learning move sent: from, to (degrees), and the chain it was shaped by with its policy.
+type LearningMove = (Vec<f64>, Vec<f64>, (Scheduled, crate::schedule::Policy));
+
 #[derive(Debug)]
 pub struct App {
     pub profile: Profile,
@@ -215,7 +218,7 @@ pub struct App {
     /// The help overlay's first line shown (clamped when drawn).
     pub help_scroll: usize,
     /// The learning move under way: its start, target and chain as scheduled.
-    learning_move: Option<(Vec<f64>, Vec<f64>, Scheduled)>,
+    learning_move: Option<LearningMove>,
     /// The terminal's size (columns, rows), as the event loop last saw it.
     pub screen: (u16, u16),
     /// The map the replay began with, for a replay that goes back to its start.

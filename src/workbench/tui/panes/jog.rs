@@ -15,7 +15,8 @@ use super::block;
 use crate::map::FrequencyMap;
 use crate::method::experiment::PAPER;
 use crate::profile::Profile;
-use crate::schedule::{Policy, Scheduled, chain_for};
+use crate::method::plan::{self, MoveRequest, Shaping};
+use crate::schedule::{Policy, Scheduled};
 use crate::workbench::tui::app::{App, Pane};
 use crate::workbench::tui::keys::{self, Action};
 use crate::workbench::worker::MoveOutcome;
@@ -119,7 +120,27 @@ impl JogPane {
 
     /// The profile's shaping policy with the shaper type chosen here.
     pub fn policy(&self, profile: &Profile) -> Policy {
-        Policy::from_profile(&profile.shaping).with_kind(Some(self.kind))
+        plan::policy(profile, self.kind, None, false)
+    }
+
+    /// The move to the target as the pane sets it: raw, or shaped by the map with the type
+    /// chosen here; `learn` shapes it to teach the map.
+    pub fn request(&self, profile: &Profile, learn: bool) -> MoveRequest {
+        MoveRequest {
+            to_deg: self.target_deg.clone(),
+            shaping: if self.shaped {
+                Shaping::Map {
+                    kind: self.kind,
+                    schedule: None,
+                    outside_map: false,
+                }
+            } else {
+                Shaping::Raw
+            },
+            limits: None,
+            window_s: profile.analysis.window_s,
+            learn,
+        }
     }
 
     /// The chain `map` gives for the move from `from_deg` to the target, or why there is
@@ -145,7 +166,8 @@ impl JogPane {
         }
         let chain = match map {
             Some(map) => {
-                chain_for(map, from_deg, &self.target_deg, &policy).map_err(|e| e.to_string())
+                plan::chain(map, from_deg, &self.target_deg, &policy, false)
+                    .map_err(|e| e.to_string())
             }
             None => Err(format!(
                 "no map yet: survey ({}) or start with --map",
@@ -337,8 +359,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         });
         let quality = r
             .quality
-            .as_ref()
-            .filter(|q| crate::rig::imu::is_lossy(q))
+            .filter(|q| q.is_lossy())
             .map_or(String::new(), |q| format!(" [{q}]"));
         lines.push(Line::from(vec![
             Span::styled("last   ", dim),
