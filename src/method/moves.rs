@@ -74,10 +74,13 @@ pub struct MoveRecord {
 }
 
 impl MoveSpec {
-    /// Checks the move's quantities against their bounds (the window, the control rate, the
-    /// chain's delay at that rate); [`execute`] does so before the rig moves.
+    /// Checks the move's quantities against their bounds (the window, 0 where it is not
+    /// measured; the control rate; the chain's delay at that rate); [`execute`] does so
+    /// before the rig moves.
     pub fn check(&self) -> Result<(), MoveError> {
-        check_window(self.window_s)?;
+        if self.window_s != 0.0 {
+            check_window(self.window_s)?;
+        }
         check_control_rate(self.control_rate_hz)?;
         if let Some(shaper) = &self.shaper {
             StreamingShaper::new(shaper, 1.0 / self.control_rate_hz)
