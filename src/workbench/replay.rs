@@ -697,18 +697,14 @@ mod tests {
     }
 
     #[test]
-    fn a_shutdown_ends_a_fast_replay_blocked_on_a_full_event_channel() {
-        // The bundled survey at 16×: hundreds of small batches, more than the channel holds.
+    fn a_shutdown_ends_a_replay_blocked_on_a_full_event_channel() {
+        // The bundled survey at its own pace: a batch and a status every tick, thousands over
+        // its length, more than the channel holds however loaded the machine (at 16× a loaded
+        // machine's fewer, longer ticks could end the replay in fewer events than that).
         let file = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/survey-3x3.mcap");
         let recording = Recording::read(std::path::Path::new(file)).unwrap();
         let profile = Profile::resolve(Some("sim")).unwrap();
         let worker = Worker::spawn_replay(recording, profile).unwrap();
-        for _ in 0..4 {
-            worker
-                .commands
-                .send(Command::Playback(Playback::Faster))
-                .unwrap();
-        }
         crate::workbench::worker::tests::until_full(&worker);
         let drained =
             crate::workbench::worker::tests::shut_down_or_hang(worker).expect("a clean shutdown");
