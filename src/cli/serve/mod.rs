@@ -48,9 +48,18 @@ pub struct ServeArgs {
     /// Record the whole session (MCAP), replayable in the workbench.
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
+    /// Print the requests' JSON Schemas, one a line, and exit.
+    #[arg(long)]
+    schemas: bool,
 }
 
 pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+    if args.schemas {
+        for schema in protocol::request_schemas() {
+            println!("{schema}");
+        }
+        return Ok(());
+    }
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let pace = match (args.pace, profile.rig.kind) {
         (PaceArg::Real, _) => Pace::RealTime,

@@ -1,75 +1,222 @@
 //! The service's protocol: one JSON object a line each way. A request is one of `move`,
 //! `trajectory`, `home`, `stop`, `status`, `shaping`, with an optional `id` (a string or a
 //! number) echoed in every event about it; unknown fields are refused, naming them, and so is
-//! a key given twice.
+//! a key given twice. The requests' JSON Schemas, README's, are derived from these types
+//! ([`request_schemas`]); each field's doc comment is its description there.
 
 use std::borrow::Cow;
 use std::cell::RefCell;
 
+use schemars::generate::{SchemaGenerator, SchemaSettings};
+use schemars::transform::RecursiveTransform;
+use schemars::{JsonSchema, Schema, json_schema};
 use serde::Deserialize;
 use serde::de::{DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
 use serde_json::{Map, Value, json};
 
-use quell::schedule::Schedule;
+use quell::schedule::{Schedule, ShaperType};
 
 /// A point-to-point move from the goal the arm holds.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MoveRequest {
+    /// The target, one angle a joint, °.
     pub to_deg: Vec<f64>,
-    /// A trapezoidal profile (both or neither), °/s and °/s².
+    /// A trapezoidal profile's top speed, °/s (with amax_dps2: both or neither).
     pub vmax_dps: Option<f64>,
+    /// The trapezoidal profile's acceleration, °/s².
     pub amax_dps2: Option<f64>,
-    /// none, zv, zvd, ei, mzv or auto (default: the profile's, or none without a map).
+    /// Default: the profile's [shaping] type while shaping is on, else none.
+    #[schemars(default, schema_with = "shaper_schema")]
     pub shaper: Option<String>,
+    /// Where the map is read (default: the profile's).
+    #[schemars(default, schema_with = "schedule_schema")]
     pub schedule: Option<Schedule>,
     /// Measure the residual window after it (default true); false: done at arrival.
     pub measure: Option<bool>,
 }
 
-/// One point of a trajectory: joint angles (°) and optionally velocities (°/s), `t_s` after
-/// its start.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+/// One point of a trajectory.
+#[derive(Debug, Clone, PartialEq, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PointRequest {
+    /// From the trajectory's start, s, increasing.
+    #[schemars(range(min = 0))]
     pub t_s: f64,
+    /// One angle a joint, °.
     pub pos_deg: Vec<f64>,
+    /// °/s, one a joint; at every point: a cubic (Hermite) path, else linear.
     pub vel_dps: Option<Vec<f64>>,
 }
 
 /// A timed trajectory from the goal the arm holds.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TrajectoryRequest {
+    #[schemars(length(min = 1))]
     pub points: Vec<PointRequest>,
-    /// none, zv, zvd, ei or mzv (default: the profile's, or none without a map).
+    /// Default: the profile's [shaping] type while shaping is on, else none.
+    #[schemars(default, schema_with = "shaper_schema")]
     pub shaper: Option<String>,
-    /// Stretch its times to keep within the joints' speed, instead of refusing it.
+    /// Stretch the times to keep within the joints' speed, instead of refusing.
     pub scale_time: Option<bool>,
+    /// Measure the residual window after it (default true); false: done at arrival.
     pub measure: Option<bool>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum OnOff {
     On,
     Off,
 }
 
-/// A request line as it is written, every kind a field.
-#[derive(Debug, Deserialize)]
+/// A request line as it is written, every kind a field ([`parse`] takes exactly one).
+#[derive(Debug, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct Wire {
-    /// Read by [`id_of`] from the object itself; here so that it is no unknown field.
+    // Read by `id_of` from the object itself; here so that it is no unknown field.
+    /// Echoed in every event about the request: a string of at most 256 bytes, or a number.
     #[serde(default, rename = "id")]
+    #[schemars(schema_with = "id_schema")]
     _id: Option<serde::de::IgnoredAny>,
     #[serde(rename = "move")]
     motion: Option<MoveRequest>,
     trajectory: Option<TrajectoryRequest>,
+    // `false` asks for nothing, and is refused.
+    /// To the profile's home, by the rig's gentle approach; done once at rest there.
+    #[schemars(schema_with = "only_true")]
     home: Option<bool>,
+    /// Halt what runs and hold the arm there; drop the motions waiting.
+    #[schemars(schema_with = "only_true")]
     stop: Option<bool>,
+    /// Answered at once, even mid-motion.
+    #[schemars(schema_with = "only_true")]
     status: Option<bool>,
+    /// Shaping on or off, for the motions that start after it.
     shaping: Option<OnOff>,
+}
+
+/// The schemas of a request line, as README shows them under **Requests**: a `move`, a
+/// `trajectory`, and the four without a body (`home`, `stop`, `status`, `shaping`). Each kind's
+/// schema is [`Wire`]'s field; the rule that a line asks exactly one thing is [`parse`]'s,
+/// written out here.
+pub fn request_schemas() -> [Value; 3] {
+    let wire = generator().into_root_schema_for::<Wire>();
+    let field = |name: &str| {
+        wire.get("properties")
+            .and_then(|p| p.get(name))
+            .cloned()
+            .unwrap_or(Value::Null)
+    };
+    let line = |kinds: &[&str]| {
+        let mut properties = Map::new();
+        for name in std::iter::once(&"id").chain(kinds) {
+            properties.insert((*name).into(), field(name));
+        }
+        let mut schema = json!({
+            "title": kinds.join(", "),
+            "type": "object",
+            "additionalProperties": false,
+            "properties": properties,
+        });
+        let required: Vec<Value> = kinds.iter().map(|k| json!({"required": [k]})).collect();
+        if let Some(o) = schema.as_object_mut() {
+            match required.as_slice() {
+                [one] => o.extend(one.as_object().cloned().unwrap_or_default()),
+                _ => {
+                    o.insert("oneOf".into(), required.into());
+                }
+            }
+        }
+        schema
+    };
+    [
+        line(&["move"]),
+        line(&["trajectory"]),
+        line(&["home", "stop", "status", "shaping"]),
+    ]
+}
+
+/// A generator of README's form: subschemas inline, no meta-schema, and [`tidy`].
+fn generator() -> SchemaGenerator {
+    SchemaSettings::draft2020_12()
+        .with(|s| {
+            s.meta_schema = None;
+            s.inline_subschemas = true;
+        })
+        .with_transform(RecursiveTransform(tidy as fn(&mut Schema)))
+        .into_generator()
+}
+
+/// Leaves out of a schema what only clutters it for a client: the `null` an `Option` adds
+/// (serde reads a null as an absent field, but nothing asks a client to send one) and its
+/// `"default": null`, f64's `format`, and the line breaks of a doc comment.
+fn tidy(schema: &mut Schema) {
+    let Some(o) = schema.as_object_mut() else {
+        return;
+    };
+    // `shift_remove`, not `remove`, which would move the last member into the gap.
+    o.shift_remove("format");
+    if o.get("default").is_some_and(Value::is_null) {
+        o.shift_remove("default");
+    }
+    if let Some(Value::Array(names)) = o.get_mut("enum") {
+        names.retain(|n| !n.is_null());
+    }
+    if let Some(Value::Array(types)) = o.get_mut("type") {
+        types.retain(|t| t != "null");
+        if let [only] = types.as_slice() {
+            let only = only.clone();
+            o.insert("type".into(), only);
+        }
+    }
+    if let Some(Value::Array(any)) = o.get("anyOf") {
+        let not_null: Vec<&Value> = any
+            .iter()
+            .filter(|s| s.get("type") != Some(&json!("null")))
+            .collect();
+        if let [only] = not_null.as_slice()
+            && let Some(inner) = only.as_object().cloned()
+        {
+            o.shift_remove("anyOf");
+            o.extend(inner);
+        }
+    }
+    // Last, after what it describes (derived fields have it first or last).
+    if let Some(Value::String(d)) = o.shift_remove("description") {
+        o.insert("description".into(), d.replace('\n', " ").into());
+    }
+}
+
+/// A request's id (checked by [`id_of`]).
+fn id_schema(_: &mut SchemaGenerator) -> Schema {
+    json_schema!({"type": ["string", "number"]})
+}
+
+/// A request without a body: `true`, the only value that asks it.
+fn only_true(_: &mut SchemaGenerator) -> Schema {
+    json_schema!({"const": true})
+}
+
+/// A motion's `shaper`: none, or a type the service designs ([`ShaperType::ALL`]).
+fn shaper_schema(_: &mut SchemaGenerator) -> Schema {
+    let names: Vec<String> = std::iter::once("none".to_string())
+        .chain(ShaperType::ALL.iter().map(ToString::to_string))
+        .collect();
+    json_schema!({"enum": names})
+}
+
+/// Every [`Schedule`] by the name serde reads (the match stops the build where one is added
+/// and not listed).
+fn schedule_schema(_: &mut SchemaGenerator) -> Schema {
+    let names: Vec<String> = [Schedule::Path, Schedule::EndPose]
+        .into_iter()
+        .map(|s| match s {
+            Schedule::Path | Schedule::EndPose => s.to_string(),
+        })
+        .collect();
+    json_schema!({"enum": names})
 }
 
 /// What a request asks.
@@ -637,6 +784,69 @@ mod tests {
             message.len()
         );
         assert!(message.starts_with("unknown field `éé") && message.ends_with('…'));
+    }
+
+    /// `value` laid out as README shows a schema: what fits in 120 columns on one line (from
+    /// `column`), else one member a line.
+    fn laid_out(value: &Value, column: usize, indent: usize) -> String {
+        let flat = one_line(value);
+        let Value::Object(members) = value else {
+            return flat;
+        };
+        if column + flat.chars().count() <= 120 {
+            return flat;
+        }
+        let pad = " ".repeat(indent + 1);
+        let lines: Vec<String> = members
+            .iter()
+            .map(|(k, v)| {
+                let key = format!("{}: ", json!(k));
+                let at = pad.len() + key.chars().count();
+                format!("{pad}{key}{}", laid_out(v, at, indent + 1))
+            })
+            .collect();
+        format!("{{\n{}}}", lines.join(",\n"))
+    }
+
+    /// `value` on one line, spaced as README writes JSON.
+    fn one_line(value: &Value) -> String {
+        match value {
+            Value::Array(items) => {
+                let items: Vec<String> = items.iter().map(one_line).collect();
+                format!("[{}]", items.join(", "))
+            }
+            Value::Object(members) => {
+                let members: Vec<String> = members
+                    .iter()
+                    .map(|(k, v)| format!("{}: {}", json!(k), one_line(v)))
+                    .collect();
+                format!("{{{}}}", members.join(", "))
+            }
+            other => other.to_string(),
+        }
+    }
+
+    #[test]
+    fn readme_shows_the_request_schemas_the_types_give() {
+        let readme = include_str!("../../../README.md");
+        let section = readme
+            .split("\n**Requests**")
+            .nth(1)
+            .and_then(|s| s.split("\n**Trajectories.**").next())
+            .unwrap();
+        let shown: Vec<Value> = section
+            .split("```json\n")
+            .skip(1)
+            .map(|block| serde_json::from_str(block.split("```").next().unwrap()).unwrap())
+            .collect();
+        let generated = request_schemas();
+        let laid: Vec<String> = generated.iter().map(|s| laid_out(s, 0, 0)).collect();
+        // As values: README's layout is its own, and its members may come in any order.
+        assert!(
+            shown == generated,
+            "README's **Requests** blocks are not what the types give; these are:\n\n{}",
+            laid.join("\n\n")
+        );
     }
 
     #[test]
