@@ -1,6 +1,8 @@
-//! The Rig: where samples come from and where joint goals go. The simulator, the hardware and
-//! the replay implement one interface, so everything above them (moves, surveys, the TUI) works
-//! on any of them.
+//! The Rig: where samples come from and where joint goals go. The simulator and the hardware
+//! implement one interface (and [`recorded::Recorded`] wraps either to record its session), so
+//! everything above them (moves, surveys, the service, the TUI) works on any of them. A
+//! recording's replay is no rig: the workbench plays it back as the worker's events
+//! (`workbench::replay`), and nothing is sent to an arm.
 
 pub mod dynamixel;
 mod error;
@@ -58,7 +60,7 @@ pub enum Pace {
     RealTime,
 }
 
-/// The one interface to a simulator, the hardware or a replay.
+/// The one interface to the simulator or the hardware (or either, recorded).
 pub trait Rig {
     /// A short description ("simulated arm", a port name, a file).
     fn describe(&self) -> String;
