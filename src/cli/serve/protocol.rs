@@ -103,39 +103,35 @@ struct Wire {
 /// written out here.
 pub fn request_schemas() -> [Value; 3] {
     let wire = generator().into_root_schema_for::<Wire>();
-    let field = |name: &str| {
-        wire.get("properties")
-            .and_then(|p| p.get(name))
-            .cloned()
-            .unwrap_or(Value::Null)
-    };
-    let line = |kinds: &[&str]| {
-        let mut properties = Map::new();
-        for name in std::iter::once(&"id").chain(kinds) {
-            properties.insert((*name).into(), field(name));
-        }
-        let mut schema = json!({
-            "title": kinds.join(", "),
-            "type": "object",
-            "additionalProperties": false,
-            "properties": properties,
-        });
-        let required: Vec<Value> = kinds.iter().map(|k| json!({"required": [k]})).collect();
-        if let Some(o) = schema.as_object_mut() {
-            match required.as_slice() {
-                [one] => o.extend(one.as_object().cloned().unwrap_or_default()),
-                _ => {
-                    o.insert("oneOf".into(), required.into());
-                }
-            }
-        }
-        schema
-    };
     [
-        line(&["move"]),
-        line(&["trajectory"]),
-        line(&["home", "stop", "status", "shaping"]),
+        line_schema(&wire, &["move"]),
+        line_schema(&wire, &["trajectory"]),
+        line_schema(&wire, &["home", "stop", "status", "shaping"]),
     ]
+}
+
+/// A line that asks one of `kinds` (with its optional id): their fields of `wire`, one of them
+/// required.
+fn line_schema(wire: &Schema, kinds: &[&str]) -> Value {
+    let field = |name: &str| wire.get("properties").and_then(|p| p.get(name)).cloned();
+    let properties: Map<String, Value> = std::iter::once("id")
+        .chain(kinds.iter().copied())
+        .map(|name| (name.to_string(), field(name).unwrap_or_default()))
+        .collect();
+    let mut schema = json!({
+        "title": kinds.join(", "),
+        "type": "object",
+        "additionalProperties": false,
+        "properties": properties,
+    });
+    let rule = match kinds {
+        [one] => json!({"required": [one]}),
+        _ => json!({"oneOf": kinds.iter().map(|k| json!({"required": [k]})).collect::<Vec<_>>()}),
+    };
+    if let (Some(schema), Value::Object(rule)) = (schema.as_object_mut(), rule) {
+        schema.extend(rule);
+    }
+    schema
 }
 
 /// A generator of README's form: subschemas inline, no meta-schema, and [`tidy`].
@@ -823,6 +819,44 @@ mod tests {
                 format!("{{{}}}", members.join(", "))
             }
             other => other.to_string(),
+        }
+    }
+
+    #[test]
+    fn the_schemas_name_what_the_service_takes() {
+        let [motion, trajectory, flags] = request_schemas();
+        let names = |v: &Value| -> Vec<String> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .map(|n| n.as_str().unwrap().to_string())
+                .collect()
+        };
+        let body = &motion["properties"]["move"]["properties"];
+        for shaper in names(&body["shaper"]["enum"]) {
+            assert!(
+                shaper == "none" || shaper.parse::<ShaperType>().is_ok(),
+                "{shaper}"
+            );
+        }
+        for schedule in names(&body["schedule"]["enum"]) {
+            assert!(serde_json::from_value::<Schedule>(json!(schedule)).is_ok());
+        }
+        assert_eq!(
+            trajectory["properties"]["trajectory"]["properties"]["shaper"],
+            body["shaper"]
+        );
+        // Each kind `parse` reads is a property of its line's schema, by the name `Ask` gives.
+        for (line, ask) in [
+            (r#"{"move": {"to_deg": [1, 2]}}"#, &motion),
+            (r#"{"trajectory": {"points": []}}"#, &trajectory),
+            (r#"{"home": true}"#, &flags),
+            (r#"{"stop": true}"#, &flags),
+            (r#"{"status": true}"#, &flags),
+            (r#"{"shaping": "on"}"#, &flags),
+        ] {
+            let (_, parsed) = parse(line).unwrap();
+            assert!(ask["properties"].get(parsed.kind()).is_some(), "{line}");
         }
     }
 
