@@ -78,6 +78,7 @@ pub mod tomlfile;
 pub mod vocabulary;
 #[cfg(feature = "app")]
 pub mod workbench;
+mod xdg;
 
 /// What the unit tests share (the binary's too).
 #[cfg(test)]

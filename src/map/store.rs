@@ -78,15 +78,7 @@ fn replace_file(target: &Path, contents: &[u8]) -> std::io::Result<()> {
 /// `$XDG_DATA_HOME/quell/maps`, or `~/.local/share/quell/maps` (the XDG default) when that is
 /// unset, empty or relative (the spec says to ignore a relative one). `None` without a home.
 pub(crate) fn maps_dir() -> Option<PathBuf> {
-    let absolute = |v: std::ffi::OsString| Some(PathBuf::from(v)).filter(|p| p.is_absolute());
-    let data = std::env::var_os("XDG_DATA_HOME")
-        .and_then(absolute)
-        .or_else(|| {
-            std::env::var_os("HOME")
-                .and_then(absolute)
-                .map(|h| h.join(".local/share"))
-        })?;
-    Some(data.join("quell").join("maps"))
+    Some(crate::xdg::data_home()?.join("quell").join("maps"))
 }
 
 /// The file a profile's last map is kept in: `PROFILE.toml` in [`maps_dir`]. A profile name

@@ -513,14 +513,7 @@ pub(crate) fn is_path(spec: &str) -> bool {
 /// The user's profile directory: `$XDG_CONFIG_HOME/quell/profiles`, by default
 /// `~/.config/quell/profiles` (a relative XDG_CONFIG_HOME is ignored, as the spec says).
 pub(crate) fn user_dir() -> Option<PathBuf> {
-    let absolute = |var: &str| {
-        std::env::var_os(var)
-            .map(PathBuf::from)
-            .filter(|p| p.is_absolute())
-    };
-    let config =
-        absolute("XDG_CONFIG_HOME").or_else(|| absolute("HOME").map(|h| h.join(".config")))?;
-    Some(config.join("quell").join("profiles"))
+    Some(crate::xdg::config_home()?.join("quell").join("profiles"))
 }
 
 /// The directories searched for `NAME.toml`, in order: `./profiles`, then [`user_dir`].
