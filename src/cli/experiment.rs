@@ -180,7 +180,11 @@ fn measure(
     Ok(())
 }
 
-pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    args: &ExperimentArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     // The paper's poses A, B, C set two joints: refused before anything opens.
     if profile.joints.len() != 2 {
@@ -222,7 +226,7 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         }
     }
     // One rig (and one recording) for the survey and every move.
-    let mut rig = Session::open(&profile, record.as_deref())?;
+    let mut rig = Session::open(&profile, record.as_deref(), flags)?;
     let mut done = Finished::default();
     let work = measure(args, &profile, source, &policy, &mut rig, &mut done);
     let ending = rig.end();

@@ -92,15 +92,6 @@ enum Command {
     Emulate(emulate::EmulateArgs),
 }
 
-/// `--port`, set once at start: every command that opens a rig reads it.
-static PORT_OVERRIDE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-
-/// `--imu-port`, set once at start, read where the rig is opened.
-static IMU_PORT_OVERRIDE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-
-/// `--recover`, set once at start: how the hardware rig treats a joint outside its limits.
-static RECOVER: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-
 /// A failed command, classified by whose fault it is.
 #[derive(Debug)]
 pub enum Failure {
@@ -219,29 +210,34 @@ Add --json to any command for a machine-readable report; quell help <command> fo
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     notes::install();
-    if let Some(port) = &cli.imu_port {
-        let _ = IMU_PORT_OVERRIDE.set(port.clone());
-    }
-    if let Some(port) = &cli.port {
-        let _ = PORT_OVERRIDE.set(port.clone());
-    }
-    let _ = RECOVER.set(cli.recover);
+    let rig = RigFlags {
+        port: cli.port.clone(),
+        imu_port: cli.imu_port.clone(),
+        recover: cli.recover,
+    };
     progress::set_quiet(cli.quiet);
     let outcome = match cli.command {
-        None => tui::run(&cli.workbench, cli.profile.as_deref(), cli.theme.as_deref()),
-        Some(Command::Tui(args)) => tui::run(&args, cli.profile.as_deref(), cli.theme.as_deref()),
+        None => tui::run(
+            &cli.workbench,
+            cli.profile.as_deref(),
+            cli.theme.as_deref(),
+            &rig,
+        ),
+        Some(Command::Tui(args)) => {
+            tui::run(&args, cli.profile.as_deref(), cli.theme.as_deref(), &rig)
+        }
         Some(Command::Shaper(args)) => shaper::run(&args),
         Some(Command::Analyze(args)) => analyze::run(&args),
         Some(Command::Export(args)) => export::run(&args),
         Some(Command::Report(args)) => {
             report::run(&args, cli.profile.as_deref(), cli.theme.as_deref())
         }
-        Some(Command::Move(args)) => moves::run(&args, cli.profile.as_deref()),
-        Some(Command::Survey(args)) => survey::run_cli(&args, cli.profile.as_deref()),
-        Some(Command::Experiment(args)) => experiment::run(&args, cli.profile.as_deref()),
-        Some(Command::Refine(args)) => refine::run(&args, cli.profile.as_deref()),
+        Some(Command::Move(args)) => moves::run(&args, cli.profile.as_deref(), &rig),
+        Some(Command::Survey(args)) => survey::run_cli(&args, cli.profile.as_deref(), &rig),
+        Some(Command::Experiment(args)) => experiment::run(&args, cli.profile.as_deref(), &rig),
+        Some(Command::Refine(args)) => refine::run(&args, cli.profile.as_deref(), &rig),
         Some(Command::Sim(args)) => sim::run(&args, cli.profile.as_deref()),
-        Some(Command::Serve(args)) => serve::run(&args, cli.profile.as_deref()),
+        Some(Command::Serve(args)) => serve::run(&args, cli.profile.as_deref(), &rig),
         Some(Command::Profiles(args)) => profiles::run(&args),
         Some(Command::Emulate(args)) => emulate::run(&args, cli.profile.as_deref()),
     };
@@ -265,46 +261,71 @@ pub(crate) fn refuse_without_imu(profile: &quell::profile::Profile) -> Result<()
     Ok(())
 }
 
-/// The rig a profile describes (`quell::rig::open`), with the global `--port` and
-/// `--recover`; `pace` applies to the simulator (hardware runs in real time). A profile the
-/// rig cannot run safely is bad input (exit 2); a device missing, silent or wrong is a runtime
-/// failure (exit 1).
-pub(crate) fn open_rig_paced(
-    profile: &quell::profile::Profile,
-    pace: quell::rig::Pace,
-) -> Result<Box<dyn quell::rig::Rig + Send>, Failure> {
-    use quell::rig::dynamixel::servos::OutsideLimits;
-    let with_imu_port;
-    let profile = match IMU_PORT_OVERRIDE.get() {
-        None => profile,
-        Some(port) => {
-            if profile.rig.kind != quell::profile::RigKind::Dynamixel
-                || profile.imu.kind != quell::profile::ImuKind::Serial
-            {
-                return Err(bad_input(anyhow::anyhow!(
-                    "--imu-port names a serial IMU bridge, and profile '{}' has none (its \
-                     [imu] kind is not \"serial\" on a dynamixel rig)",
-                    profile.name,
-                )));
-            }
-            let mut changed = profile.clone();
-            changed.imu.port = Some(port.clone());
-            with_imu_port = changed;
-            &with_imu_port
+/// The global flags that decide how a command opens its rig (`--port`, `--imu-port`,
+/// `--recover`), read once from the command line and passed to every command that opens one.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct RigFlags {
+    /// The servo bus, instead of the profile's `[rig] port`.
+    port: Option<String>,
+    /// The serial IMU bridge, instead of the profile's `[imu] port`.
+    imu_port: Option<String>,
+    /// A joint found outside its limits is driven back inside rather than refused.
+    recover: bool,
+}
+
+impl RigFlags {
+    /// The rig a profile describes (`quell::rig::open`), with these flags; `pace` applies to
+    /// the simulator (hardware runs in real time). A profile the rig cannot run safely is bad
+    /// input (exit 2); a device missing, silent or wrong is a runtime failure (exit 1).
+    pub(crate) fn open(
+        &self,
+        profile: &quell::profile::Profile,
+        pace: quell::rig::Pace,
+    ) -> Result<Box<dyn quell::rig::Rig + Send>, Failure> {
+        let with_imu_port = self.with_imu_port(profile)?;
+        let profile = with_imu_port.as_ref().unwrap_or(profile);
+        quell::rig::open::open(profile, self.options(pace)).map_err(|e| match e {
+            quell::rig::RigError::Profile(_) => bad_input(e),
+            e => Failure::Runtime(e.into()),
+        })
+    }
+
+    /// The library's options for opening a rig at `pace`.
+    fn options(&self, pace: quell::rig::Pace) -> quell::rig::open::Options<'_> {
+        use quell::rig::dynamixel::servos::OutsideLimits;
+        quell::rig::open::Options {
+            pace,
+            port: self.port.as_deref(),
+            outside_limits: if self.recover {
+                OutsideLimits::Recover
+            } else {
+                OutsideLimits::Refuse
+            },
         }
-    };
-    let options = quell::rig::open::Options {
-        pace,
-        port: PORT_OVERRIDE.get().map(String::as_str),
-        outside_limits: match RECOVER.get() {
-            Some(true) => OutsideLimits::Recover,
-            _ => OutsideLimits::Refuse,
-        },
-    };
-    quell::rig::open::open(profile, options).map_err(|e| match e {
-        quell::rig::RigError::Profile(_) => bad_input(e),
-        e => Failure::Runtime(e.into()),
-    })
+    }
+
+    /// The profile with `--imu-port` in place of its IMU port (`None`: no `--imu-port`, the
+    /// profile as it is); refused where the profile has no serial IMU bridge to move.
+    fn with_imu_port(
+        &self,
+        profile: &quell::profile::Profile,
+    ) -> Result<Option<quell::profile::Profile>, Failure> {
+        let Some(port) = &self.imu_port else {
+            return Ok(None);
+        };
+        if profile.rig.kind != quell::profile::RigKind::Dynamixel
+            || profile.imu.kind != quell::profile::ImuKind::Serial
+        {
+            return Err(bad_input(anyhow::anyhow!(
+                "--imu-port names a serial IMU bridge, and profile '{}' has none (its \
+                 [imu] kind is not \"serial\" on a dynamixel rig)",
+                profile.name,
+            )));
+        }
+        let mut changed = profile.clone();
+        changed.imu.port = Some(port.clone());
+        Ok(Some(changed))
+    }
 }
 
 /// The file `--record` names (`-` or an empty value: the default name under `recordings/`).
@@ -318,14 +339,15 @@ pub(crate) fn recording_path(record: Option<&std::path::Path>) -> Option<std::pa
     })
 }
 
-/// The rig a profile describes, recording to `record` where `--record` asks for it (see
-/// [`recording_path`]).
+/// The rig a profile describes, opened with `flags`, recording to `record` where `--record`
+/// asks for it (see [`recording_path`]).
 pub(crate) fn open_recorded_rig(
     profile: &quell::profile::Profile,
     record: Option<&std::path::Path>,
+    flags: &RigFlags,
     pace: quell::rig::Pace,
 ) -> Result<quell::rig::recorded::Recorded<Box<dyn quell::rig::Rig + Send>>, Failure> {
-    let rig = open_rig_paced(profile, pace)?;
+    let rig = flags.open(profile, pace)?;
     let recorder = match recording_path(record) {
         None => None,
         Some(path) => {

@@ -236,7 +236,11 @@ pub(crate) fn refuse_outside_limits(
         .map_err(move_failure)
 }
 
-pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    args: &MoveArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let kind = shaper_kind(args, &profile)?;
     let window_s = args.window.unwrap_or(profile.analysis.window_s);
@@ -353,7 +357,7 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     });
     // A refused chain or rate fails here, before the rig is opened (torque on), not on it.
     spec.check().map_err(move_failure)?;
-    let mut rig = Session::open(&profile, record.as_deref())?;
+    let mut rig = Session::open(&profile, record.as_deref(), flags)?;
     let wall = Instant::now();
     let rig_start = rig.now();
     let progress = super::progress::Progress::new("move");

@@ -71,7 +71,11 @@ struct Report {
     map: Option<String>,
 }
 
-pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    args: &RefineArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let most = quell::method::refine::MAX_TRIALS;
     if !(3..=most).contains(&args.trials) {
@@ -100,7 +104,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
     chain_at(&map, &args.to.0, &policy)
         .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&args.map.display().to_string()))))?;
-    let mut rig = Session::open(&profile, None)?;
+    let mut rig = Session::open(&profile, None, flags)?;
     let setup = RefineSetup {
         window_s: profile.analysis.window_s,
         control_rate_hz: profile.control.rate_hz,

@@ -19,7 +19,7 @@ use std::sync::atomic::Ordering;
 use anyhow::anyhow;
 
 use super::terminal::shown;
-use super::{Failure, finish_recording, open_recorded_rig};
+use super::{Failure, RigFlags, finish_recording, open_recorded_rig};
 use quell::recording::RecordEvent;
 use quell::rig::recorded::Recorded;
 use quell::rig::{ControlStats, JointInfo, Rig, RigError, Sample};
@@ -95,20 +95,25 @@ pub(crate) struct Ending {
 }
 
 impl Session {
-    /// Opens the profile's rig, recording to `record` (a path already resolved by
-    /// [`super::recording_path`] and checked).
-    pub fn open(profile: &quell::profile::Profile, record: Option<&Path>) -> Result<Self, Failure> {
-        Self::open_paced(profile, record, quell::rig::Pace::AsFastAsPossible)
+    /// Opens the profile's rig with the global `flags`, recording to `record` (a path already
+    /// resolved by [`super::recording_path`] and checked).
+    pub fn open(
+        profile: &quell::profile::Profile,
+        record: Option<&Path>,
+        flags: &RigFlags,
+    ) -> Result<Self, Failure> {
+        Self::open_paced(profile, record, flags, quell::rig::Pace::AsFastAsPossible)
     }
 
     /// [`Session::open`] at `pace` (the simulator's; hardware runs in real time).
     pub fn open_paced(
         profile: &quell::profile::Profile,
         record: Option<&Path>,
+        flags: &RigFlags,
         pace: quell::rig::Pace,
     ) -> Result<Self, Failure> {
         let signals = Signals::catch();
-        let rig = open_recorded_rig(profile, record, pace)?;
+        let rig = open_recorded_rig(profile, record, flags, pace)?;
         Ok(Self {
             rig,
             recording: record.map(Path::to_owned),

@@ -259,7 +259,11 @@ fn replayed(
     ))
 }
 
-pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run_cli(
+    args: &SurveyArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     let record = recording_path(args.record.as_deref());
     // A survey on the rig without --out keeps its map where the workbench finds it.
     let profile = match &args.from_recording {
@@ -305,7 +309,7 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
             let plan = plan(&profile, args.grid.as_ref())?;
             files.check()?;
             super::refuse_without_imu(&profile)?;
-            let mut rig = Session::open(&profile, record.as_deref())?;
+            let mut rig = Session::open(&profile, record.as_deref(), flags)?;
             let surveyed = survey(&profile, &plan, &mut rig);
             (surveyed, Some(rig.end()))
         }

@@ -37,7 +37,12 @@ pub struct TuiArgs {
     learn: bool,
 }
 
-pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    args: &TuiArgs,
+    profile: Option<&str>,
+    theme: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     if !std::io::stdout().is_terminal() {
         eprint!("{USAGE}");
         return Err(bad_input(anyhow!(
@@ -57,7 +62,7 @@ pub fn run(args: &TuiArgs, profile: Option<&str>, theme: Option<&str>) -> Result
     let (map, map_path) = start_map(args, &profile, recording.is_some())?;
     // From the rig's opening on, its notes go to the status bar, not over the screen.
     super::notes::hold();
-    let ran = workbench(profile, theme, recording, map, map_path, args.learn);
+    let ran = workbench(profile, theme, recording, map, map_path, args.learn, flags);
     super::notes::release();
     ran
 }
@@ -70,6 +75,7 @@ fn workbench(
     map: Option<FrequencyMap>,
     map_path: Option<PathBuf>,
     learn: bool,
+    flags: &super::RigFlags,
 ) -> Result<(), Failure> {
     let map_warnings: Vec<String> = map
         .as_ref()
@@ -78,7 +84,7 @@ fn workbench(
     let spawned = |e: std::io::Error| Failure::Runtime(e.into());
     let (app, worker) = match recording {
         None => {
-            let rig = super::open_rig_paced(&profile, Pace::RealTime)?;
+            let rig = flags.open(&profile, Pace::RealTime)?;
             let name = rig.describe();
             let worker = Worker::spawn(rig, profile.clone()).map_err(spawned)?;
             let mut app = App::new(profile, theme, name, map);

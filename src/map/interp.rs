@@ -245,4 +245,3 @@ pub(crate) fn correction_at(
         total.min(1.0),
     ))
 }
-

@@ -50,7 +50,11 @@ pub struct ServeArgs {
     record: Option<PathBuf>,
 }
 
-pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    args: &ServeArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let pace = match (args.pace, profile.rig.kind) {
         (PaceArg::Real, _) => Pace::RealTime,
@@ -91,7 +95,7 @@ pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> 
         .map(|p| clients::Socket::listen(p, &inbox_tx))
         .transpose()
         .map_err(bad_input)?;
-    let rig = Session::open_paced(&profile, record.as_deref(), pace)?;
+    let rig = Session::open_paced(&profile, record.as_deref(), flags, pace)?;
     clients::stdio(&inbox_tx).map_err(|e| Failure::Runtime(e.into()))?;
     drop(inbox_tx);
     let cfg = service::Config {
