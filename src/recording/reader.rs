@@ -1,6 +1,15 @@
-//! The reader: every record framed by hand (the mcap crate's readers trust declared sizes and
-//! copy every record), each chunk's CRC checked before its messages are used, the data
-//! section's and the summary's CRCs checked when the file has them.
+//! The reader: every record framed here, its body parsed by the mcap crate where that is safe
+//! on damaged bytes, each chunk's CRC checked before its messages are used, the data section's
+//! and the summary's CRCs checked when the file has them.
+//!
+//! Why the framing is ours: the crate's readers (`read::LinearReader`, `sans_io::LinearReader`,
+//! which has the CRC and record-length options) yield a record without its offset in the file
+//! and copy each into a buffer of their own, and after a damaged length they cannot go on: a
+//! bad length or data-section CRC is returned again on every call. Going on at the next intact
+//! chunk needs the offsets, and the messages here stay borrowed from the file's bytes. A chunk's
+//! header is parsed here too: the crate's (binrw) reserves the compression name's declared
+//! length before reading it, up to 4 GiB for a damaged one, and resyncing tries it at every
+//! candidate offset.
 //!
 //! What it does with damage: a chunk that fails its checks is skipped whole, and the reader
 //! finds the next intact chunk (a record that frames, parses and passes its CRC) and goes on.
@@ -11,30 +20,17 @@
 //! Everything skipped, lost, missing or odd goes into one warning.
 #![allow(
     clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+    reason = "record parsing: each offset follows a frame() or length check on the same bytes (summary and CRC ranges lie before the footer found in them); property tests feed it arbitrary bytes and it never panics"
 )]
 
 use std::fmt::Write as _;
 use std::path::Path;
 
+use mcap::records::{Record, op};
 use serde::Deserialize;
 
 use super::{MAGIC, RecordEvent, Recording, RecordingError, on_every_core};
 use crate::vocabulary::Sample;
-
-/// MCAP opcodes (the spec's record types).
-mod op {
-    pub(crate) const HEADER: u8 = 0x01;
-    pub(crate) const FOOTER: u8 = 0x02;
-    pub(crate) const SCHEMA: u8 = 0x03;
-    pub(crate) const CHANNEL: u8 = 0x04;
-    pub(crate) const MESSAGE: u8 = 0x05;
-    pub const CHUNK: u8 = 0x06;
-    pub(crate) const MESSAGE_INDEX: u8 = 0x07;
-    pub(crate) const ATTACHMENT: u8 = 0x09;
-    pub(crate) const METADATA: u8 = 0x0C;
-    pub const DATA_END: u8 = 0x0F;
-}
 
 /// Bytes of a record's opcode and length.
 const RECORD_HEAD: usize = 9;
@@ -110,14 +106,14 @@ fn verified_data_end(bytes: &[u8]) -> Option<usize> {
     if opcode != op::FOOTER || !bytes.ends_with(MAGIC) {
         return None;
     }
-    let summary_start = usize::try_from(u64_at(body, 0)?).ok()?;
+    let summary_start = usize::try_from(footer(body)?.summary_start).ok()?;
     let data_end_at = match summary_start {
         0 => footer_at,
         s => s,
     }
     .checked_sub(DATA_END_RECORD)?;
     let (opcode, body, _) = frame(bytes, data_end_at)?;
-    let crc = u32_at(body, 0)?;
+    let crc = data_section_crc(body)?;
     (opcode == op::DATA_END && crc != 0 && crc32fast::hash(&bytes[..data_end_at]) == crc)
         .then_some(data_end_at)
 }
@@ -195,12 +191,31 @@ struct Scan<'a> {
     repeated: usize,
 }
 
-/// A message record's header fields: channel, sequence, log time; and its data.
+/// A message record's header fields: channel, sequence, log time; and its data. Read here,
+/// not by `mcap::parse_record`: its binrw parse takes some 70 ns a message (measured with the
+/// dependencies optimised), against a few for these three reads, on a serial scan of up to
+/// millions of messages.
 fn message(body: &[u8]) -> Option<(u16, u32, u64, &[u8])> {
     let channel = u16::from_le_bytes(body.get(0..2)?.try_into().ok()?);
     let sequence = u32_at(body, 2)?;
     let log_ns = u64_at(body, 6)?;
     Some((channel, sequence, log_ns, body.get(22..)?))
+}
+
+/// A footer record's fields.
+fn footer(body: &[u8]) -> Option<mcap::records::Footer> {
+    match mcap::parse_record(op::FOOTER, body).ok()? {
+        Record::Footer(footer) => Some(footer),
+        _ => None,
+    }
+}
+
+/// A data end record's CRC of the data section (0: none).
+fn data_section_crc(body: &[u8]) -> Option<u32> {
+    match mcap::parse_record(op::DATA_END, body).ok()? {
+        Record::DataEnd(end) => Some(end.data_section_crc),
+        _ => None,
+    }
 }
 
 impl<'a> Scan<'a> {
@@ -236,7 +251,7 @@ impl<'a> Scan<'a> {
     }
 
     fn channel(&mut self, body: &[u8], replace: bool) {
-        if let Ok(mcap::records::Record::Channel(c)) = mcap::read::parse_record(op::CHANNEL, body) {
+        if let Ok(Record::Channel(c)) = mcap::parse_record(op::CHANNEL, body) {
             let id = usize::from(c.id);
             if self.topics.len() <= id {
                 self.topics.resize(id + 1, None);
@@ -382,7 +397,7 @@ impl<'a> Scan<'a> {
                 }
                 (op::MESSAGE_INDEX | op::ATTACHMENT | op::METADATA, Section::Data) => {}
                 (op::DATA_END, Section::Data) => {
-                    let expected = u32_at(body, 0).unwrap_or(0);
+                    let expected = data_section_crc(body).unwrap_or(0);
                     let verified = at == self.verified_to;
                     if !verified && expected != 0 && crc32fast::hash(&bytes[..at]) != expected {
                         self.notes.push("its data section fails its CRC".into());
@@ -407,7 +422,12 @@ impl<'a> Scan<'a> {
         if !after_data_end {
             self.notes.push("it has no data end record".into());
         }
-        let (Some(start), Some(crc)) = (u64_at(body, 0), u32_at(body, 16)) else {
+        let Some(mcap::records::Footer {
+            summary_start: start,
+            summary_crc: crc,
+            ..
+        }) = footer(body)
+        else {
             self.notes.push("its footer is damaged".into());
             return;
         };
@@ -446,7 +466,7 @@ pub(super) fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingErr
     }
     let header = frame(bytes, MAGIC.len())
         .filter(|(opcode, _, _)| *opcode == op::HEADER)
-        .filter(|(_, body, _)| mcap::read::parse_record(op::HEADER, body).is_ok());
+        .filter(|(_, body, _)| mcap::parse_record(op::HEADER, body).is_ok());
     let Some((_, _, after_header)) = header else {
         return Err(refuse("no header record after the magic"));
     };
