@@ -3,10 +3,6 @@
 //! error at once instead of exhausting memory or printing a gigabyte of error line; and text
 //! from outside made safe to print (a name with an escape sequence cannot restyle or clear the
 //! user's terminal).
-#![allow(
-    clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
-)]
 
 use std::io::Read;
 use std::path::Path;
@@ -50,7 +46,8 @@ pub fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
     String::from_utf8(bytes).map_err(|e| {
         // Where an editor shows it: the line, and the column in characters.
         let at = e.utf8_error().valid_up_to();
-        let before = String::from_utf8_lossy(&e.as_bytes()[..at]).into_owned();
+        let before =
+            String::from_utf8_lossy(e.as_bytes().get(..at).unwrap_or_default()).into_owned();
         let line = before.matches('\n').count() + 1;
         let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
         invalid(format!(

@@ -21,7 +21,7 @@
 //! horizontal reads high by that fraction.
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "three accelerometer axes and per-bin spectra built here to the length of the window"
 )]
 
 use realfft::num_complex::Complex64;

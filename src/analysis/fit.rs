@@ -7,7 +7,7 @@
 //! thousands. Amplitudes are then solved on the full-rate record.
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "numeric kernel: parameter vectors hold 4 values per mode (2 for the linear part) by construction"
 )]
 
 use nalgebra::{DMatrix, DVector};

@@ -5,7 +5,7 @@
 //! by those peaks, which gives each mode's natural frequency, damping ratio and amplitude.
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "per mode and spectrum bin: bin ranges come from the spectrum's own bins_in, modes from the fit over them, axes are 0..3"
 )]
 
 pub mod displacement;

@@ -1,7 +1,7 @@
 //! Automatic peak picking on an amplitude spectrum, with sub-bin refinement.
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "peak search over a spectrum: neighbours k-1, k, k+1 of a bin strictly inside the band"
 )]
 
 use std::f64::consts::PI;

@@ -1,8 +1,4 @@
 //! Detrending, windowing and the single-sided amplitude spectrum.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
-)]
 
 use std::f64::consts::TAU;
 use std::sync::Arc;
@@ -98,8 +94,8 @@ impl SpectrumEngine {
             n as f64
         };
         self.input.fill(0.0);
-        for (i, (dst, &v)) in self.input.iter_mut().zip(x).enumerate() {
-            *dst = if hann { v * self.window[i] } else { v };
+        for ((dst, &v), &w) in self.input.iter_mut().zip(x).zip(&self.window) {
+            *dst = if hann { v * w } else { v };
         }
         // Lengths come from the plan itself, so the FFT cannot fail.
         fft.process(&mut self.input, &mut self.output)

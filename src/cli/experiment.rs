@@ -1,8 +1,4 @@
 //! `quell experiment`: the paper's Table I on the rig, with ours beside it.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::path::PathBuf;
 
@@ -315,7 +311,11 @@ fn render(r: &Report) -> String {
     for (row, paper) in r.rows.iter().zip(PAPER) {
         let mut cells = vec![
             row.name.clone(),
-            format!("{:.0}, {:.0}", row.to_deg[0], row.to_deg[1]),
+            row.to_deg
+                .iter()
+                .map(|d| format!("{d:.0}"))
+                .collect::<Vec<_>>()
+                .join(", "),
             format!("{:.0} mm", paper.raw_mm),
             format!("{:.1} mm", paper.shaped_mm),
             format!("{:.1} %", paper.reduction_pct),

@@ -1,8 +1,4 @@
 //! `quell refine`: tune one move's chain from IMU data and store it in the map.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::path::PathBuf;
 
@@ -181,6 +177,10 @@ pub(crate) fn trial_line(t: &quell::method::refine::Trial) -> String {
     )
 }
 
+#[allow(
+    clippy::indexing_slicing,
+    reason = "freq_factor holds one factor per mode of the result, the modes listed"
+)]
 fn render(r: &Report) -> String {
     let mut out = format!(
         "refined ({}) → ({}) in {} shaped moves: IMU score {:.2} → {:.2} mm",

@@ -1,8 +1,4 @@
 //! `quell shaper`: design a shaper or chain and report it.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use anyhow::anyhow;
 use clap::Args;
@@ -143,11 +139,11 @@ const WITHIN_DEFAULT_PCT: f64 = 5.0;
 
 /// One value per frequency, or one for all.
 fn per_mode(values: &[f64], count: usize, what: &str) -> Result<Vec<Option<f64>>, Failure> {
-    match values.len() {
-        0 => Ok(vec![None; count]),
-        1 => Ok(vec![Some(values[0]); count]),
-        n if n == count => Ok(values.iter().copied().map(Some).collect()),
-        n => Err(bad_input(anyhow!(
+    match (values, values.len()) {
+        ([], _) => Ok(vec![None; count]),
+        (&[v], _) => Ok(vec![Some(v); count]),
+        (_, n) if n == count => Ok(values.iter().copied().map(Some).collect()),
+        (_, n) => Err(bad_input(anyhow!(
             "--{what} has {n} values for {count} frequencies (give one, or one per frequency)"
         ))),
     }
@@ -176,9 +172,9 @@ pub fn design_chain(
     let dampings: Vec<(f64, Damping)> = args
         .freq
         .iter()
-        .enumerate()
-        .map(|(i, &f)| match (zetas[i], k0s[i]) {
-            (_, Some(k0)) => (f, Damping::K0(k0)),
+        .zip(zetas.iter().zip(&k0s))
+        .map(|(&f, damping)| match damping {
+            (_, &Some(k0)) => (f, Damping::K0(k0)),
             (zeta, None) => (f, Damping::Zeta(zeta.unwrap_or(0.0))),
         })
         .collect();

@@ -1,8 +1,4 @@
 //! `quell sim`: the simulated arm's own view of itself (the oracle).
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use anyhow::anyhow;
 use clap::{Args, Subcommand};
@@ -46,6 +42,10 @@ struct ModesReport {
     modes: Vec<LinearMode>,
 }
 
+#[allow(
+    clippy::indexing_slicing,
+    reason = "the simulated arm has two joints, and check_goal has checked the pose gives one angle per joint"
+)]
 pub fn run(args: &SimArgs, profile: Option<&str>) -> Result<(), Failure> {
     let profile = Profile::resolve(profile).map_err(bad_input)?;
     let rig = SimRig::new(&profile, Pace::AsFastAsPossible).ok_or_else(|| {
@@ -78,6 +78,10 @@ pub fn run(args: &SimArgs, profile: Option<&str>) -> Result<(), Failure> {
     }
 }
 
+#[allow(
+    clippy::indexing_slicing,
+    reason = "a report of the two-joint simulated arm: two pose and two sag angles"
+)]
 fn render(r: &ModesReport) -> String {
     let out = format!(
         "modes at ({:.1}°, {:.1}°); the links sag to ({:.2}°, {:.2}°)\n",

@@ -1,8 +1,4 @@
 //! `quell survey`: a raw step into every node of a grid, the modes at each, and the map.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::path::PathBuf;
 
@@ -95,7 +91,7 @@ pub(crate) fn plan(profile: &Profile, grid: Option<&Grid>) -> Result<SurveyPlan,
         )));
     }
     for (axis, joint) in grid_deg.iter().zip(&profile.joints) {
-        if axis.windows(2).any(|w| w[1] <= w[0]) {
+        if axis.array_windows().any(|[a, b]| b <= a) {
             return Err(bad_input(anyhow!(
                 "--grid: the angles for '{}' must increase",
                 joint.name
@@ -139,6 +135,10 @@ pub(crate) struct Surveyed {
 }
 
 /// Runs the survey of `plan` with progress on stderr, keeping every node it finishes.
+#[allow(
+    clippy::indexing_slicing,
+    reason = "found and lossy hold one entry per node of the plan, and the survey reports nodes of the plan"
+)]
 pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) -> Surveyed {
     let wall = std::time::Instant::now();
     let rig_start = rig.now();

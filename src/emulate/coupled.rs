@@ -4,10 +4,6 @@
 //!
 //! Torque off: the arm holds its last goal (the sim has no model of a limp servo under
 //! gravity), so switching torque off and on again does not move it.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::collections::VecDeque;
 use std::io;
@@ -287,7 +283,9 @@ impl ImuStream {
                     break;
                 }
                 // Only part went in: the rest goes first next time, so the line stays whole.
-                Ok(n) => self.pending.extend_from_slice(&line[n..]),
+                Ok(n) => self
+                    .pending
+                    .extend_from_slice(line.get(n..).unwrap_or_default()),
             }
         }
         while self

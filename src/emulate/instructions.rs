@@ -2,7 +2,7 @@
 //! who answers (Status Return Level, broadcast, Secondary ID), and what each one does.
 #![allow(
     clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+    reason = "servo indices come from searching the bus's own servo list; parameters are indexed after their length is checked per instruction"
 )]
 
 use dynamixel2::instructions::{instruction_id, packet_id};

@@ -3,10 +3,6 @@
 //! path runs, and is tested, without hardware. Replies come after the bytes' wire time at the
 //! bus's baud and each servo's Return Delay Time. Faults can be injected; every write can be
 //! logged as a JSON line (refused ones as refused, with the error).
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 pub mod coupled;
 mod error;
@@ -195,6 +191,10 @@ impl Emulator {
     }
 
     /// A write's log line: "write", or "write_refused" with the error.
+    #[allow(
+        clippy::indexing_slicing,
+        reason = "indexing a JSON object by key inserts the key"
+    )]
     fn log_write(&mut self, now: f64, id: u8, address: u16, data: &[u8], outcome: WriteOutcome) {
         let mut line = serde_json::json!({
             "t": now, "event": "write", "id": id, "address": address, "value": log_value(data)
@@ -227,6 +227,10 @@ impl Emulator {
     }
 
     /// Moves the servos on to now: faults that come due, motion.
+    #[allow(
+        clippy::indexing_slicing,
+        reason = "i runs over the fault table's own indices"
+    )]
     fn advance(&mut self) {
         let now = self.now();
         let dt = now - self.last_step;
@@ -281,6 +285,10 @@ impl Emulator {
     }
 
     /// Serves the bus on `pty` until `stop` is set.
+    #[allow(
+        clippy::indexing_slicing,
+        reason = "the read buffer is cut at the count read into it"
+    )]
     pub fn serve(&mut self, pty: &pty::Pty, stop: &AtomicBool) -> std::io::Result<()> {
         realtime();
         let mut parser = Parser::default();

@@ -6,7 +6,7 @@
 //! FF FF FD FD so a header never appears in a body.
 #![allow(
     clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+    reason = "packet parser: each index follows the check that the header and declared length have arrived; property tests feed it arbitrary bytes"
 )]
 
 use crate::rig::dynamixel::status::{HEADER, STATUS, encode_status, find_header, unstuff};

@@ -1,9 +1,5 @@
 //! A pseudo-terminal whose slave side stands in for a USB serial adapter, reached through a
 //! symlink (like socat's `link=`).
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::io;
 use std::os::fd::OwnedFd;
@@ -65,7 +61,7 @@ impl Pty {
             if n == 0 {
                 return Ok(());
             }
-            bytes = &bytes[n..];
+            bytes = bytes.get(n..).unwrap_or_default();
         }
         Ok(())
     }

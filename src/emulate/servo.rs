@@ -5,7 +5,7 @@
 //! Factory Reset.
 #![allow(
     clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+    reason = "the servo's control table: addresses are the model's and a write is checked to fit the table before it is copied"
 )]
 
 use super::table::{

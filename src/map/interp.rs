@@ -2,7 +2,7 @@
 //! cubic spline (or multilinear) along each axis inside the grid and linear outside it.
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "numeric kernel: grids, strides and spline nodes are built here to the lengths they are indexed by"
 )]
 
 use nalgebra::{DMatrix, DVector};

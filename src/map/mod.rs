@@ -3,7 +3,7 @@
 //! interpolated at the end pose of every shaped move.
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "per node and axis of a grid whose build checked each axis has at least one strictly increasing angle and every node one value per mode"
 )]
 
 mod interp;

@@ -6,7 +6,7 @@
 //! peak) scores high, and so do the poses around it.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per node and mode: lengths the map's check fixed on build"
+    reason = "per node and mode of a map whose build checked every node's length; corners of the grid cell around a point"
 )]
 
 use super::{FrequencyMap, grid_points};

@@ -5,7 +5,7 @@
 //! search adjusts each mode's effective frequency and k0 until the score stops improving.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+    reason = "the simplex search's vertices and parameter vectors are built here, 2 parameters per mode, to the length indexed"
 )]
 
 use realfft::RealFftPlanner;

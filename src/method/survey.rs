@@ -2,7 +2,7 @@
 //! each analysed, and the modes associated across the grid into a frequency map.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+    reason = "per node of the survey's grid and per mode the profile names: node lists and results are built to the grid's size"
 )]
 
 use std::time::Instant;

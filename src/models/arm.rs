@@ -15,7 +15,7 @@
 //! (uniform rods for the links, a point mass m_t at the tip).
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "2-joint model: fixed-size nalgebra matrices and [f64; 2] arrays indexed by joint"
 )]
 
 use nalgebra::{Matrix2, Matrix4, Vector2};

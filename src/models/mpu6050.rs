@@ -3,10 +3,6 @@
 //! checks its `[imu]` table against it, and the i2c driver (`rig::imu`) writes it.
 //!
 //! Register facts from the MPU-6000/MPU-6050 Register Map and Descriptions, rev. 4.2.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
-)]
 
 use crate::vocabulary::STANDARD_GRAVITY;
 
@@ -154,8 +150,13 @@ pub(crate) fn sample_rate_divider(rate_hz: f64, dlpf_cfg: u8) -> Result<u8, Stri
 
 /// One FIFO frame as m/s².
 pub(crate) fn decode_frame(frame: &[u8], scale: f64) -> [f64; 3] {
-    let axis = |i: usize| f64::from(i16::from_be_bytes([frame[2 * i], frame[2 * i + 1]])) * scale;
-    [axis(0), axis(1), axis(2)]
+    // Big-endian pairs; a frame cut short (never: FIFO frames are read whole) reads NaN.
+    let (pairs, _) = frame.as_chunks::<2>();
+    std::array::from_fn(|i| {
+        pairs
+            .get(i)
+            .map_or(f64::NAN, |&p| f64::from(i16::from_be_bytes(p)) * scale)
+    })
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 //! error says the key, the value, the bound and its unit.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+    reason = "the sim table's per-joint lists are indexed by joint after their lengths are checked against the joints above; the 2-joint pose sweep runs only once two joints are known"
 )]
 
 use super::{ImuKind, Profile, RigKind, Sim};

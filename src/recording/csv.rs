@@ -6,7 +6,7 @@
 //! other orders are fine. Inside quell everything is m/s².
 #![allow(
     clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+    reason = "CSV columns found by header name, lines by the index of the line that failed, times of a non-empty table"
 )]
 
 use std::fmt;

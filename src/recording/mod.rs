@@ -13,10 +13,6 @@
 //! written as `null` and read back as NaN, and the reader's warning counts the samples that
 //! hold one. Refusing them would end the recording at the moment something odd happened, when
 //! it matters most.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
-)]
 
 pub mod csv;
 pub mod episodes;
@@ -217,8 +213,8 @@ impl Recording {
         }
         let mut dt: Vec<f64> = self
             .samples
-            .windows(2)
-            .map(|w| w[1].t - w[0].t)
+            .array_windows()
+            .map(|[a, b]| b.t - a.t)
             .filter(|d| *d > 0.0)
             .collect();
         if dt.is_empty() {
@@ -232,11 +228,15 @@ impl Recording {
     pub fn window(&self, start_s: f64, end_s: f64) -> &[Sample] {
         let first = self.samples.partition_point(|s| s.t < start_s);
         let last = self.samples.partition_point(|s| s.t <= end_s + 1e-9);
-        &self.samples[first..last.max(first)]
+        self.samples.get(first..last.max(first)).unwrap_or_default()
     }
 
     /// Every window of [`Recording::windows`] analysed, on every core: (pose, start, end,
     /// the samples it holds, its analysis). The same analysis as live, bit for bit.
+    #[allow(
+        clippy::indexing_slicing,
+        reason = "accel is [f64; 3], indexed by the three axes"
+    )]
     pub fn analyze_windows(
         &self,
         config: crate::analysis::AnalysisConfig,

@@ -1,10 +1,6 @@
 //! The recorder: a session written as it goes, in uncompressed MCAP chunks that each carry the
 //! CRC of their records, closed every 250 ms (and every [`CHUNK_BYTES`]), with message indexes,
 //! a summary and the data section's CRC when the recording finishes.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
-)]
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
@@ -155,7 +151,8 @@ impl Recorder {
 
     /// The schemas, channels and profile, in a chunk of their own that reaches the disk at once.
     fn start(&mut self, name: &str, toml: &str, sample_rate_hz: f64) -> Result<(), RecordingError> {
-        for (slot, (topic, schema)) in (0..self.channels.len()).zip(TOPICS) {
+        let mut channels = self.channels;
+        for (slot, (topic, schema)) in channels.iter_mut().zip(TOPICS) {
             let name = topic.trim_start_matches('/');
             let schema_id = self
                 .writer
@@ -164,8 +161,9 @@ impl Recorder {
             let channel = self
                 .writer
                 .add_channel(schema_id, topic, "json", &BTreeMap::new());
-            self.channels[slot] = self.check(channel)?;
+            *slot = self.check(channel)?;
         }
+        self.channels = channels;
         let profile = RecordEvent::Profile {
             name: name.into(),
             toml: toml.into(),
@@ -189,6 +187,10 @@ impl Recorder {
         })
     }
 
+    #[allow(
+        clippy::indexing_slicing,
+        reason = "topic is an index into TOPICS, which `channels` matches one to one; this file's callers pass 0..=4"
+    )]
     fn put(&mut self, topic: usize, t: f64, value: &impl Serialize) -> Result<(), RecordingError> {
         if let Some(e) = &self.failed {
             return Err(e.clone());

@@ -5,10 +5,6 @@
 //! commanded goal, so the Bus Watchdog is fed even while the arm holds) and one Sync Read of
 //! Present Position. The lateness of every write behind its tick is kept for
 //! [`Rig::control_stats`].
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::path::Path;
 use std::sync::Arc;
@@ -596,7 +592,7 @@ impl Rig for HardwareRig {
             while self.now() < until {
                 let seen = scratch.len();
                 self.advance((self.now() + 0.1).min(until), &mut scratch)?;
-                self.heard(&scratch[seen..], observer)?;
+                self.heard(scratch.get(seen..).unwrap_or_default(), observer)?;
             }
             if self.imu.is_none() || until - quiet_from >= STILL_TIMEOUT_S {
                 return Ok(());
@@ -625,7 +621,10 @@ impl Rig for HardwareRig {
         }
         let mut late = self.lateness.clone();
         late.sort_by(f64::total_cmp);
-        let pct = |p: f64| 1e3 * late[((late.len() - 1) as f64 * p).round() as usize];
+        let pct = |p: f64| {
+            let at = ((late.len() - 1) as f64 * p).round() as usize;
+            late.get(at).map_or(f64::NAN, |s| 1e3 * s)
+        };
         Some(ControlStats {
             rate_hz: (late.len() - 1) as f64 / (last - first),
             jitter_p50_ms: pct(0.5),

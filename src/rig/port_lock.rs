@@ -2,10 +2,6 @@
 //! bus (and the IMU port) before it configures or sends anything, so a second quell is refused
 //! before it can switch torque off under the first. (`TIOCEXCL` alone does not stop root.)
 //! A refusal names who holds the lock, from /proc/locks and /proc/PID/cmdline.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::fs::{File, TryLockError};
 use std::path::Path;
@@ -79,7 +75,7 @@ pub(crate) fn parse_locks(text: &str) -> Vec<(u32, (u32, u32, u64))> {
             }
             let at = fields.iter().position(|f| f.matches(':').count() == 2)?;
             let pid = fields.get(at.checked_sub(1)?)?.parse().ok()?;
-            let mut parts = fields[at].split(':');
+            let mut parts = fields.get(at)?.split(':');
             let major = u32::from_str_radix(parts.next()?, 16).ok()?;
             let minor = u32::from_str_radix(parts.next()?, 16).ok()?;
             let inode = parts.next()?.parse().ok()?;

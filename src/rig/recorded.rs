@@ -1,10 +1,6 @@
 //! A rig that records the session as it passes through: every sample `advance` returns and
 //! every event the layers above [`note`](super::Rig::note) go to an MCAP recording. Moves,
 //! surveys, the experiment and the workbench record the same way, whatever runs them.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use super::{JointInfo, Rig, RigError, Sample};
 use crate::recording::{RecordEvent, Recorder, RecordingError};
@@ -91,7 +87,7 @@ impl<R: Rig> Rig for Recorded<R> {
     fn advance(&mut self, until_s: f64, out: &mut Vec<Sample>) -> Result<(), RigError> {
         let seen = out.len();
         let result = self.inner.advance(until_s, out);
-        self.write(|r| r.samples(&out[seen..]));
+        self.write(|r| r.samples(out.get(seen..).unwrap_or_default()));
         result
     }
     fn settle_at(

@@ -1,7 +1,7 @@
 //! Exact application of a shaper to a continuous reference: `v(t) = Σ aᵢ r(t − tᵢ)`.
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "interpolation on a sampled signal: the index is clamped to the samples' range first"
 )]
 
 use super::Shaper;

@@ -1,7 +1,7 @@
 //! A streaming shaper for commands sampled at a fixed rate, as the worker sends them.
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "a ring buffer: every index is masked by its power-of-two length"
 )]
 
 use super::{Shaper, ShaperError};

@@ -2,10 +2,6 @@
 //! file, the line and the key, for syntax, type and semantic errors alike. Whatever of the
 //! file an error quotes is shortened and has its control characters escaped, so a huge value or
 //! an escape sequence in a file never reaches the terminal raw.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
-)]
 
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
@@ -191,11 +187,7 @@ fn header_name(line: &str) -> String {
 /// if any.
 fn locate(text: &str, offset: usize) -> (usize, Option<String>, Option<String>) {
     let offset = offset.min(text.len());
-    let line = text.as_bytes()[..offset]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1;
+    let line = text.bytes().take(offset).filter(|&b| b == b'\n').count() + 1;
     let mut table: Option<String> = None;
     // Entries seen of each array of tables, keyed by its resolved path: `[[nodes.modes]]`
     // counts afresh under each `[[nodes]]`, so its path reads `nodes.3.modes.0`.

@@ -4,7 +4,7 @@
 //! what the live analysis saw. Nothing is sent to any arm.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+    reason = "the speed index stays within SPEEDS, markers and samples are cut at cursors that only move within them"
 )]
 
 use std::sync::Arc;

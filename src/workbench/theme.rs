@@ -3,7 +3,7 @@
 //! says it has it, and monochrome under `NO_COLOR`.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+    reason = "RGB triples indexed 0..3, the 16 ANSI and 6x6x6 cube colours indexed by a colour number reduced to their range first, the heat ramp by an index clamped to it"
 )]
 
 use std::path::Path;

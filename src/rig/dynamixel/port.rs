@@ -4,7 +4,7 @@
 //! latency check.
 #![allow(
     clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+    reason = "a ping's reply is received with its 3 data bytes (receive checks the length); a read fills at most the buffer it reads into"
 )]
 
 use std::os::fd::OwnedFd;

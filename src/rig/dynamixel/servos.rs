@@ -2,7 +2,7 @@
 //! conversion, goal streaming and position reads, faults named by servo, the exit policy.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+    reason = "per servo: indices run over the servos the profile lists, and the hardware state vectors are built to that length"
 )]
 
 use super::control::{self, COUNTS_PER_REV};

@@ -5,7 +5,7 @@
 //! panic.
 #![allow(
     clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+    reason = "status packet parser: each byte index follows the check that the packet's declared length has arrived"
 )]
 
 use dynamixel2::checksum::calculate_checksum;

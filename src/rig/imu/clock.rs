@@ -6,10 +6,6 @@
 //! called). A least-squares fit through all arrivals would be biased by the mean delay and
 //! shaken by its jitter; instead the fit runs through the *earliest* arrival of each one-second
 //! block of device time (the lower envelope), which sits within a few µs of the minimum delay.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
-)]
 
 use std::collections::VecDeque;
 
@@ -344,8 +340,10 @@ pub(crate) fn fill_gap(
     (1..=missing)
         .map(|k| {
             let frac = k as f64 / (missing + 1) as f64;
-            let value =
-                std::array::from_fn(|c| crate::recording::csv::lerp(last.1[c], next.1[c], frac));
+            let mut value = last.1;
+            for (v, to) in value.iter_mut().zip(next.1) {
+                *v = crate::recording::csv::lerp(*v, to, frac);
+            }
             (last.0 + k as f64 * step, value)
         })
         .collect()

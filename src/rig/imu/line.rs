@@ -2,7 +2,7 @@
 //! arbitrary byte stream (any chunking, any garbage) into readings with bounded memory.
 #![allow(
     clippy::indexing_slicing,
-    reason = "parser: each index follows a length check on the same bytes; property tests feed it arbitrary bytes and it never panics"
+    reason = "a line's fields and byte offsets come from position() and split on the same line, so every index is inside it"
 )]
 
 use crate::profile::ImuUnits;

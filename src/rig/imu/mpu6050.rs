@@ -3,10 +3,6 @@
 //! i2c-dev, in `i2c.rs`) is tested here against a simulated chip.
 //!
 //! Register facts from the MPU-6000/MPU-6050 Register Map and Descriptions, rev. 4.2.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::io;
 use std::time::Instant;
@@ -156,10 +152,12 @@ impl<R: Registers> Mpu6050<R> {
         while frames > 0 {
             let n = frames.min(FRAMES_PER_READ);
             let mut buf = std::mem::take(&mut self.buf);
-            let read = self.read(reg::FIFO_R_W, &mut buf[..n * FRAME_BYTES], "FIFO_R_W");
+            let batch = buf.get_mut(..n * FRAME_BYTES).unwrap_or_default();
+            let read = self.read(reg::FIFO_R_W, batch, "FIFO_R_W");
             self.buf = buf;
             read?;
-            for frame in self.buf[..n * FRAME_BYTES].chunks_exact(FRAME_BYTES) {
+            let batch = self.buf.get(..n * FRAME_BYTES).unwrap_or_default();
+            for frame in batch.chunks_exact(FRAME_BYTES) {
                 let device_s = self.index as f64 * period;
                 self.index += 1;
                 self.received += 1;

@@ -3,7 +3,7 @@
 //! sensor, or a bridge repeating one line, reads the very same value on every axis).
 #![allow(
     clippy::indexing_slicing,
-    reason = "three axes, indexed 0..3 over [f64; 3]"
+    reason = "three accelerometer axes (axis < 3), windows(2) pairs, and windows cut by partition_point on the same samples"
 )]
 
 use crate::vocabulary::Sample;

@@ -2,10 +2,6 @@
 //!
 //! A reader thread blocks on the port and stamps every chunk the moment it arrives, so the
 //! arrival times the clock fit runs on do not depend on how often the rig calls `poll`.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::io::{ErrorKind, Read};
 use std::path::Path;
@@ -219,7 +215,7 @@ fn read_port(mut port: Box<dyn serialport::SerialPort>, tx: &Sender<Chunk>, stop
     while !stop.load(Ordering::Relaxed) {
         let chunk = match port.read(&mut buf) {
             Ok(0) => Chunk::Failed(SerialProblem::Closed),
-            Ok(n) => Chunk::Bytes(Instant::now(), buf[..n].to_vec()),
+            Ok(n) => Chunk::Bytes(Instant::now(), buf.get(..n).unwrap_or_default().to_vec()),
             Err(e)
                 if matches!(
                     e.kind(),

@@ -2,7 +2,7 @@
 //! filter, plus bias and white noise, clipped to the range and quantised to 16 bits.
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "the three accelerometer axes: [f64; 3] arrays indexed 0..3"
 )]
 
 use rand::rngs::Xoshiro256PlusPlus;

@@ -4,7 +4,7 @@
 //! samples the tip; the exact tip position is the truth channel (the paper's laser tracker).
 #![allow(
     clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
+    reason = "the simulated arm's 2-joint state: fixed [f64; 2] arrays indexed by joint"
 )]
 
 pub mod imu;

@@ -2,10 +2,6 @@
 //! terminal events, worker events and finished spectra (from its analysis thread), and redraws
 //! at most 30 times a second, only when something changed. Rendering is a pure function of the
 //! state.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 pub mod analysis;
 pub mod app;
@@ -107,6 +103,10 @@ pub(crate) struct Screen {
     pub panes: Vec<(Pane, Rect)>,
 }
 
+#[allow(
+    clippy::indexing_slicing,
+    reason = "ratatui's Layout::split returns exactly as many areas as constraints given, and these index those"
+)]
 pub(crate) fn layout(app: &App, area: Rect) -> Screen {
     let body = Rect {
         height: area.height.saturating_sub(1),

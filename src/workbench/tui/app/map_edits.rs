@@ -1,9 +1,5 @@
 //! The map as the session keeps it: the node selected, a survey cut short, every edit onto the
 //! undo stack and saved, undo (asked first when it would drop a survey) and redo.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use super::*;
 
@@ -48,9 +44,9 @@ impl App {
             }
             Some(map) if map.meta.axes_deg == grid => {
                 let mut nodes = map.nodes().to_vec();
-                for (i, f) in found.iter().enumerate() {
+                for (i, (node, f)) in nodes.iter_mut().zip(&found).enumerate() {
                     if f.is_some() {
-                        nodes[i] = partial.node(i).to_vec();
+                        *node = partial.node(i).to_vec();
                     }
                 }
                 match map.with_nodes(nodes) {

@@ -7,10 +7,6 @@
 //! `events` what the worker's events do, in `spectra` the spectra asked of the analysis and
 //! what comes back, in `map_edits` the map's selection, edits, undo and saving. Each of those
 //! `use super::*`: this module's types and imports.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 mod events;
 mod input;

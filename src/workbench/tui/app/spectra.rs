@@ -1,10 +1,6 @@
 //! The spectra the spectrum pane shows and picks from: asked of the analysis (inline or on its
 //! thread, see [`crate::workbench::tui::analysis`]) and shown, said or put into the map when
 //! they come back.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use super::*;
 
@@ -105,13 +101,15 @@ impl App {
         let Some(view) = &self.spectrum.view else {
             return;
         };
-        let Some(&(f_hz, _)) = view.points.get(view.cursor) else {
+        let (Some(&(f_hz, _)), Some(axis)) =
+            (view.points.get(view.cursor), view.window.get(view.axis))
+        else {
             return;
         };
         let job = Job::Pick {
             mode,
             f_hz,
-            axis: view.window[view.axis].clone(),
+            axis: axis.clone(),
             fs: view.sample_rate_hz,
             pose_deg: view.pose_deg.clone(),
         };

@@ -211,8 +211,7 @@ impl HistoryPane {
 
     /// The entry selected, if any.
     pub fn selected_entry(&self) -> Option<&Entry> {
-        let n = self.entries.len();
-        (self.selected < n).then(|| &self.entries[n - 1 - self.selected])
+        self.entries.iter().rev().nth(self.selected)
     }
 
     /// The pane's own keys.

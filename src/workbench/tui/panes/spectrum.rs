@@ -450,8 +450,8 @@ fn draw_afresh(app: &App, frame: &mut Frame, area: Rect) {
     let mono = app.theme.mono;
     let accent = app.theme.accent;
     let curve = |pts: &[(f64, f64)]| -> Vec<(f64, f64, f64, f64)> {
-        pts.windows(2)
-            .map(|w| (w[0].0, scale.y(w[0].1), w[1].0, scale.y(w[1].1)))
+        pts.array_windows()
+            .map(|[(x0, y0), (x1, y1)]| (*x0, scale.y(*y0), *x1, scale.y(*y1)))
             .collect()
     };
     let shaped = curve(&points);

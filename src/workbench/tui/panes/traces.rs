@@ -4,7 +4,7 @@
 //! the whole window; the state they scroll from, and the pane's keys.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+    reason = "per trace axis (three accelerometer axes, the profile's joints) and a palette indexed modulo its length"
 )]
 
 use ratatui::Frame;

@@ -7,7 +7,7 @@
 //! everywhere); in [`raster`] the values sampled on the cells.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+    reason = "a 2-joint heatmap: the cursor and axes are per joint of a map checked to have two, cells per row and column counted here"
 )]
 
 pub mod raster;

@@ -3,10 +3,6 @@
 //! SNR (the map does not interpolate it), and while a survey runs the nodes it has measured.
 //! Two samples per character cell, one above the other (drawn as `▀`). Pure and cached by the
 //! pane: it only changes with the map, the layer, the mode and the pane's size.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per node and mode: lengths the map's check fixed on build; rows and columns are counted here"
-)]
 
 use crate::analysis::Mode;
 use crate::map::FrequencyMap;
@@ -31,7 +27,7 @@ impl Layer {
     /// The next layer (`v`), skipping uncertainty where the map cannot tell one.
     pub fn next(self, has_uncertainty: bool) -> Layer {
         let at = Self::ALL.iter().position(|&l| l == self).unwrap_or(0);
-        let next = Self::ALL[(at + 1) % Self::ALL.len()];
+        let next = Self::ALL.get(at + 1).copied().unwrap_or(Self::ALL[0]);
         if next == Layer::Uncertainty && !has_uncertainty {
             next.next(has_uncertainty)
         } else {
