@@ -322,7 +322,13 @@ fn the_workbench_reduction_comes_from_the_imu_without_truth() {
         };
         let record = execute(&mut rig, &spec).unwrap();
         let kind = shaper.as_ref().map(|_| p.shaping.kind);
-        let o = outcome(&record, &to, (kind, shaper.as_ref()), &p, rig.sample_rate_hz());
+        let o = outcome(
+            &record,
+            &to,
+            (kind, shaper.as_ref()),
+            &p,
+            rig.sample_rate_hz(),
+        );
         assert!(o.residual.tip_p2p_mm.is_none());
         app.event(Event::MoveDone(Box::new(o)));
     }

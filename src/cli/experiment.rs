@@ -1,8 +1,4 @@
 //! `quell experiment`: the paper's Table I on the rig, with ours beside it.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::path::PathBuf;
 
@@ -180,7 +176,11 @@ fn measure(
     Ok(())
 }
 
-pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    args: &ExperimentArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     // The paper's poses A, B, C set two joints: refused before anything opens.
     if profile.joints.len() != 2 {
@@ -212,17 +212,19 @@ pub fn run(args: &ExperimentArgs, profile_spec: Option<&str>) -> Result<(), Fail
         .with_schedule(args.schedule);
     if let (MapSource::Given(map), Some(path)) = (&source, &args.map) {
         for p in &PAPER {
-            quell::method::plan::chain(map, &START_DEG, &p.to_deg, &policy, false).map_err(|e| {
-                bad_input(anyhow::anyhow!(
-                    "{}: pose {}: {e}",
-                    shown(&path.display().to_string()),
-                    p.name
-                ))
-            })?;
+            quell::method::plan::chain(map, &START_DEG, &p.to_deg, &policy, false).map_err(
+                |e| {
+                    bad_input(anyhow::anyhow!(
+                        "{}: pose {}: {e}",
+                        shown(&path.display().to_string()),
+                        p.name
+                    ))
+                },
+            )?;
         }
     }
     // One rig (and one recording) for the survey and every move.
-    let mut rig = Session::open(&profile, record.as_deref())?;
+    let mut rig = Session::open(&profile, record.as_deref(), flags)?;
     let mut done = Finished::default();
     let work = measure(args, &profile, source, &policy, &mut rig, &mut done);
     let ending = rig.end();
@@ -311,7 +313,11 @@ fn render(r: &Report) -> String {
     for (row, paper) in r.rows.iter().zip(PAPER) {
         let mut cells = vec![
             row.name.clone(),
-            format!("{:.0}, {:.0}", row.to_deg[0], row.to_deg[1]),
+            row.to_deg
+                .iter()
+                .map(|d| format!("{d:.0}"))
+                .collect::<Vec<_>>()
+                .join(", "),
             format!("{:.0} mm", paper.raw_mm),
             format!("{:.1} mm", paper.shaped_mm),
             format!("{:.1} %", paper.reduction_pct),

@@ -232,7 +232,11 @@ pub(crate) fn refuse_outside_limits(
         .map_err(move_failure)
 }
 
-pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    args: &MoveArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let kind = shaper_kind(args, &profile)?;
     let window_s = args.window.unwrap_or(profile.analysis.window_s);
@@ -257,7 +261,11 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
         )));
     }
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
-    let map = args.map.as_deref().map(|p| load_map(p, &profile)).transpose()?;
+    let map = args
+        .map
+        .as_deref()
+        .map(|p| load_map(p, &profile))
+        .transpose()?;
     let limits = match args.vmax.zip(args.amax) {
         Some((v, a)) => {
             Some(quell::method::motion::Limits::from_deg(v, a).map_err(|e| bad_input(anyhow!(e)))?)
@@ -286,8 +294,14 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
     };
     let joints = JointInfo::of_profile(&profile);
     // A refused chain or rate fails here, before the rig is opened (torque on), not on it.
-    let planned = plan(&profile, &joints, map.as_ref(), &StartPose::from_deg(&from_deg), &request)
-        .map_err(|e| plan_failure(e, args.map.as_deref()))?;
+    let planned = plan(
+        &profile,
+        &joints,
+        map.as_ref(),
+        &StartPose::from_deg(&from_deg),
+        &request,
+    )
+    .map_err(|e| plan_failure(e, args.map.as_deref()))?;
     let chain_modes = planned.scheduled.as_ref().map(|(s, _)| s.modes.clone());
     let map_uncertainty_pct: Option<Vec<Option<f64>>> = map.as_ref().map(|map| {
         map.uncertainty_at(&args.to.0)
@@ -296,7 +310,10 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             .collect()
     });
     let motion = motion_report(&planned, &args.modes.freq);
-    let mut rig = RigLoop::new(Session::open(&profile, record.as_deref())?, profile.analysis_config());
+    let mut rig = RigLoop::new(
+        Session::open(&profile, record.as_deref(), flags)?,
+        profile.analysis_config(),
+    );
     let wall = Instant::now();
     let rig_start = rig.rig().now();
     let progress = super::progress::Progress::new("move");
@@ -358,11 +375,11 @@ pub fn run(args: &MoveArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
             quell::method::learn::save(&map, path)
                 .map_err(|e| Failure::Runtime(e.into()))
                 .map(|()| {
-                Some(LearnReport {
-                    lesson,
-                    map: path.display().to_string(),
+                    Some(LearnReport {
+                        lesson,
+                        map: path.display().to_string(),
+                    })
                 })
-            })
         }
         _ => Ok(None),
     };

@@ -1,8 +1,4 @@
 //! `quell refine`: tune one move's chain from IMU data and store it in the map.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::path::PathBuf;
 
@@ -71,7 +67,11 @@ struct Report {
     map: Option<String>,
 }
 
-pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    args: &RefineArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     let profile = Profile::resolve(profile_spec).map_err(bad_input)?;
     let most = quell::method::refine::MAX_TRIALS;
     if !(3..=most).contains(&args.trials) {
@@ -100,7 +100,7 @@ pub fn run(args: &RefineArgs, profile_spec: Option<&str>) -> Result<(), Failure>
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
     chain_at(&map, &args.to.0, &policy)
         .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&args.map.display().to_string()))))?;
-    let mut rig = Session::open(&profile, None)?;
+    let mut rig = Session::open(&profile, None, flags)?;
     let setup = RefineSetup {
         window_s: profile.analysis.window_s,
         control_rate_hz: profile.control.rate_hz,
@@ -177,6 +177,10 @@ pub(crate) fn trial_line(t: &quell::method::refine::Trial) -> String {
     )
 }
 
+#[allow(
+    clippy::indexing_slicing,
+    reason = "freq_factor holds one factor per mode of the result, the modes listed"
+)]
 fn render(r: &Report) -> String {
     let mut out = format!(
         "refined ({}) → ({}) in {} shaped moves: IMU score {:.2} → {:.2} mm",

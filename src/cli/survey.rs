@@ -1,8 +1,4 @@
 //! `quell survey`: a raw step into every node of a grid, the modes at each, and the map.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::path::PathBuf;
 
@@ -17,7 +13,6 @@ use super::terminal::shown;
 use super::{
     Failure, bad_input, emit, first_failure, json, move_failure, parse_angles, recording_path,
 };
-use quell::rig::imu::WindowQuality;
 use quell::analysis::Mode;
 use quell::map::store::profile_map_path;
 use quell::map::{FrequencyMap, grid_points};
@@ -25,6 +20,7 @@ use quell::method::survey::{NodeDone, SurveyPlan, map_of, run_phased};
 use quell::profile::Profile;
 use quell::recording::Recording;
 use quell::rig::Rig;
+use quell::rig::imu::WindowQuality;
 
 #[derive(Debug, Args)]
 pub struct SurveyArgs {
@@ -96,7 +92,7 @@ pub(crate) fn plan(profile: &Profile, grid: Option<&Grid>) -> Result<SurveyPlan,
         )));
     }
     for (axis, joint) in grid_deg.iter().zip(&profile.joints) {
-        if axis.windows(2).any(|w| w[1] <= w[0]) {
+        if axis.array_windows().any(|[a, b]| b <= a) {
             return Err(bad_input(anyhow!(
                 "--grid: the angles for '{}' must increase",
                 joint.name
@@ -140,6 +136,10 @@ pub(crate) struct Surveyed {
 }
 
 /// Runs the survey of `plan` with progress on stderr, keeping every node it finishes.
+#[allow(
+    clippy::indexing_slicing,
+    reason = "found and lossy hold one entry per node of the plan, and the survey reports nodes of the plan"
+)]
 pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) -> Surveyed {
     let wall = std::time::Instant::now();
     let rig_start = rig.now();
@@ -260,7 +260,11 @@ fn replayed(
     ))
 }
 
-pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run_cli(
+    args: &SurveyArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     let record = recording_path(args.record.as_deref());
     // A survey on the rig without --out keeps its map where the workbench finds it.
     let profile = match &args.from_recording {
@@ -306,7 +310,7 @@ pub fn run_cli(args: &SurveyArgs, profile_spec: Option<&str>) -> Result<(), Fail
             let plan = plan(&profile, args.grid.as_ref())?;
             files.check()?;
             super::refuse_without_imu(&profile)?;
-            let mut rig = Session::open(&profile, record.as_deref())?;
+            let mut rig = Session::open(&profile, record.as_deref(), flags)?;
             let surveyed = survey(&profile, &plan, &mut rig);
             (surveyed, Some(rig.end()))
         }

@@ -11,8 +11,8 @@ use serde::Serialize;
 use crate::map::FrequencyMap;
 use crate::method::experiment::{ExperimentError, Setup};
 use crate::method::moves::{MoveSpec, Residual, execute_measured};
-use crate::rig::{JointInfo, Rig};
 use crate::method::plan::chain;
+use crate::rig::{JointInfo, Rig};
 use crate::schedule::{Policy, Schedule, ShaperType};
 
 /// The box random moves are drawn in, degrees (the paper's poses lie in it), within each

@@ -8,12 +8,10 @@ use serde::Serialize;
 use crate::analysis::AnalysisConfig;
 use crate::map::FrequencyMap;
 use crate::method::moves::{MoveError, MoveSpec, Residual, execute, execute_measured, tip_p2p_mm};
-use crate::rig::Rig;
 use crate::method::plan;
+use crate::rig::Rig;
 use crate::rig::imu::WindowQuality;
-use crate::schedule::{
-    ChainMode, Policy, ScheduleError, ShaperType, chain_at, design_for,
-};
+use crate::schedule::{ChainMode, Policy, ScheduleError, ShaperType, chain_at, design_for};
 use crate::shaping::{Shaper, ShaperKind};
 
 /// One of the paper's poses and its Table I row.

@@ -173,8 +173,8 @@ pub fn plan(
             (Some(*kind), Some((scheduled, policy)), Some(shaper))
         }
         Shaping::Modes { kind, modes } => {
-            let shaper = chain_of_dampings(*kind, modes, EI_DEFAULT_TOLERANCE)
-                .map_err(PlanError::Modes)?;
+            let shaper =
+                chain_of_dampings(*kind, modes, EI_DEFAULT_TOLERANCE).map_err(PlanError::Modes)?;
             (Some((*kind).into()), None, Some(shaper))
         }
     };
@@ -285,7 +285,12 @@ mod tests {
         };
         let shaped = plan(&profile, &joints, Some(&map), &from, &request).expect("a shaped plan");
         assert_eq!(shaped.kind, Some(ShaperKind::Zvd.into()));
-        let policy = policy(&profile, ShaperKind::Zvd.into(), Some(Schedule::EndPose), false);
+        let policy = policy(
+            &profile,
+            ShaperKind::Zvd.into(),
+            Some(Schedule::EndPose),
+            false,
+        );
         let expected = chain(&map, &[0.0, 0.0], &[45.0, 45.0], &policy, false).expect("a chain");
         assert_eq!(shaped.spec.shaper.as_ref(), Some(&expected.shaper));
         assert_eq!(shaped.schedule(), Some(Schedule::EndPose));
@@ -306,7 +311,13 @@ mod tests {
             window_s: 4.0,
             learn: false,
         };
-        let refused = plan(&profile, &joints, None, &StartPose::from_deg(&[0.0, 0.0]), &request);
+        let refused = plan(
+            &profile,
+            &joints,
+            None,
+            &StartPose::from_deg(&[0.0, 0.0]),
+            &request,
+        );
         assert!(
             matches!(refused, Err(PlanError::Move(MoveError::BadTarget(_)))),
             "{refused:?}"

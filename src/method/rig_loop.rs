@@ -256,7 +256,10 @@ impl<R: Rig> RigLoop<R> {
                     &mut |new| seen(last, new) && observer.borrow_mut().samples(new),
                     &mut |p| observer.borrow_mut().phase(p),
                 )?;
-                Ok((measured.record, Some((measured.residual, measured.analysis))))
+                Ok((
+                    measured.record,
+                    Some((measured.residual, measured.analysis)),
+                ))
             } else {
                 Ok((record, None))
             }
@@ -295,10 +298,11 @@ impl<R: Rig> RigLoop<R> {
             Start::Settled => {
                 stream.check(rig.joints())?;
                 phase(Phase::Settling);
-                rig.settle_at(&stream.from, &mut heard).map_err(|e| match e {
-                    RigError::Stopped => MoveError::Stopped,
-                    e => MoveError::Rig(e),
-                })?;
+                rig.settle_at(&stream.from, &mut heard)
+                    .map_err(|e| match e {
+                        RigError::Stopped => MoveError::Stopped,
+                        e => MoveError::Rig(e),
+                    })?;
                 let mut samples = Vec::new();
                 rig.command(&stream.from)?;
                 moves::note_start(rig, stream);

@@ -4,7 +4,7 @@
 //! what the live analysis saw. Nothing is sent to any arm.
 #![allow(
     clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
+    reason = "the speed index stays within SPEEDS, markers and samples are cut at cursors that only move within them"
 )]
 
 use std::sync::Arc;
@@ -597,7 +597,13 @@ mod tests {
             };
             let record = crate::method::moves::execute(&mut rig, &spec).unwrap();
             let fs = rig.sample_rate_hz();
-            live.push(outcome(&record, &spec.to, (None, shaper.as_ref()), &profile, fs));
+            live.push(outcome(
+                &record,
+                &spec.to,
+                (None, shaper.as_ref()),
+                &profile,
+                fs,
+            ));
         }
         // Raw to pose C: its settling time is watched past the window.
         let spec = MoveSpec {

@@ -41,7 +41,10 @@ pub enum Command {
     },
     /// The paper's measurement: home, the raw move, home, the shaped move (both planned from
     /// home to one target); the reduction.
-    Measure { raw: Box<Plan>, shaped: Box<Plan> },
+    Measure {
+        raw: Box<Plan>,
+        shaped: Box<Plan>,
+    },
     /// A survey, or (with one node in the plan's grid) a re-measurement of one node.
     Survey(SurveyPlan),
     /// Halt whatever runs and hold the arm where it is.
@@ -484,7 +487,8 @@ impl Job {
                 .map(|s| Event::SurveyDone(Box::new(s.map)));
                 // The survey moved the arm: it holds the goal it commanded last.
                 let held = self.held();
-                self.arm.set_held(held.or_else(|| self.arm.held().map(<[f64]>::to_vec)));
+                self.arm
+                    .set_held(held.or_else(|| self.arm.held().map(<[f64]>::to_vec)));
                 surveyed
             }
             Command::Playback(_) => Ok(Event::Error(WorkerError::NotAReplay)),
@@ -637,8 +641,8 @@ fn outcome_of(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::rig::RigError;
     use crate::rig::Pace;
+    use crate::rig::RigError;
     use crate::rig::sim::SimRig;
 
     fn wait_for(worker: &Worker, want: impl Fn(&Event) -> bool) -> Event {
@@ -829,7 +833,10 @@ pub(crate) mod tests {
         let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
         let mut worker = Worker::spawn(Box::new(rig), profile.clone()).unwrap();
         let send = |c| worker.commands.send(c).unwrap();
-        send(Command::Move(Box::new(raw_to_exactly(&profile, &[0.5, 0.3]))));
+        send(Command::Move(Box::new(raw_to_exactly(
+            &profile,
+            &[0.5, 0.3],
+        ))));
         wait_for(&worker, |e| matches!(e, Event::MoveDone(_)));
         send(Command::Home { to: vec![0.0, 0.0] });
         let Event::Busy(what) = wait_for(&worker, |e| matches!(e, Event::Busy(_))) else {
@@ -869,7 +876,10 @@ pub(crate) mod tests {
         wait_for(&worker, |e| matches!(e, Event::Recording(Some(_))));
         worker
             .commands
-            .send(Command::Move(Box::new(raw_to_exactly(&profile, &[0.4, 0.4]))))
+            .send(Command::Move(Box::new(raw_to_exactly(
+                &profile,
+                &[0.4, 0.4],
+            ))))
             .unwrap();
         wait_for(&worker, |e| matches!(e, Event::MoveDone(_)));
         worker.commands.send(Command::Record(None)).unwrap();

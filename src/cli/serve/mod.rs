@@ -53,7 +53,11 @@ pub struct ServeArgs {
     schemas: bool,
 }
 
-pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    args: &ServeArgs,
+    profile_spec: Option<&str>,
+    flags: &super::RigFlags,
+) -> Result<(), Failure> {
     if args.schemas {
         for schema in protocol::request_schemas() {
             println!("{schema}");
@@ -100,7 +104,7 @@ pub fn run(args: &ServeArgs, profile_spec: Option<&str>) -> Result<(), Failure> 
         .map(|p| clients::Socket::listen(p, &inbox_tx))
         .transpose()
         .map_err(bad_input)?;
-    let rig = Session::open_paced(&profile, record.as_deref(), pace)?;
+    let rig = Session::open_paced(&profile, record.as_deref(), flags, pace)?;
     clients::stdio(&inbox_tx).map_err(|e| Failure::Runtime(e.into()))?;
     drop(inbox_tx);
     let cfg = service::Config {

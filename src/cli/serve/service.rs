@@ -455,7 +455,10 @@ impl Service {
             desk: &mut self.desk,
             phase: "",
         };
-        match self.arm.home(&home, quell::method::moves::LEAD_IN_S, &mut heard) {
+        match self
+            .arm
+            .home(&home, quell::method::moves::LEAD_IN_S, &mut heard)
+        {
             Ok(()) => {
                 self.desk.goal = Some(home.clone());
                 Ok(json!({"pose_deg": degrees(&home), "t_s": self.arm.rig().now()}))
@@ -471,7 +474,10 @@ impl Service {
         let stream = planned.stream(&self.desk.joints).map_err(refused)?;
         let mut fields = self.stream(job, &stream)?;
         if let (Some((s, policy)), Value::Object(f)) = (&planned.scheduled, &mut fields) {
-            f.insert("shaper".into(), chain_report(s, planned.kind, policy.schedule));
+            f.insert(
+                "shaper".into(),
+                chain_report(s, planned.kind, policy.schedule),
+            );
         }
         // What the move taught: from its IMU residual, a window with no sample lost.
         let learning = self.desk.cfg.learn_every.is_some() && self.desk.has_imu;

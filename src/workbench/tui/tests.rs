@@ -67,7 +67,13 @@ fn after_moves(app: &mut App) {
         let record = execute(&mut rig, &spec).unwrap();
         app.event(Event::Samples(record.samples.clone()));
         let kind = shaper.as_ref().map(|_| p.shaping.kind);
-        let o = outcome(&record, &to, (kind, shaper.as_ref()), &p, rig.sample_rate_hz());
+        let o = outcome(
+            &record,
+            &to,
+            (kind, shaper.as_ref()),
+            &p,
+            rig.sample_rate_hz(),
+        );
         app.event(Event::MoveDone(Box::new(o)));
         if shaper.is_none() && app.map.is_none() {
             break;
@@ -988,7 +994,13 @@ fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
         limits: None,
     };
     let record = execute(&mut rig, &spec).unwrap();
-    let o = outcome(&record, &to, (Some(p.shaping.kind), Some(&shaper)), &p, rig.sample_rate_hz());
+    let o = outcome(
+        &record,
+        &to,
+        (Some(p.shaping.kind), Some(&shaper)),
+        &p,
+        rig.sample_rate_hz(),
+    );
     app.event(Event::MoveDone(Box::new(o)));
     assert!(
         app.message.contains("learned (1 learning moves)"),
@@ -1008,7 +1020,13 @@ fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
     key(&mut app, KeyCode::Char('l'));
     assert!(!app.learning);
     key(&mut app, KeyCode::Enter);
-    let o = outcome(&record, &to, (Some(p.shaping.kind), Some(&shaper)), &p, rig.sample_rate_hz());
+    let o = outcome(
+        &record,
+        &to,
+        (Some(p.shaping.kind), Some(&shaper)),
+        &p,
+        rig.sample_rate_hz(),
+    );
     app.event(Event::MoveDone(Box::new(o)));
     assert_eq!(app.map.as_ref().unwrap().learned.moves, 1);
 }

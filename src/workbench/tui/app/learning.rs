@@ -47,11 +47,7 @@ impl App {
         if !outcome.shaped || outcome.to_deg.len() != to.len() {
             return;
         }
-        if outcome
-            .residual
-            .quality
-            .is_some_and(|q| q.is_lossy())
-        {
+        if outcome.residual.quality.is_some_and(|q| q.is_lossy()) {
             self.message += "; the IMU lost samples: nothing learned";
             return;
         }

@@ -14,8 +14,8 @@ use ratatui::widgets::Paragraph;
 use super::block;
 use crate::map::FrequencyMap;
 use crate::method::experiment::PAPER;
-use crate::profile::Profile;
 use crate::method::plan::{self, MoveRequest, Shaping};
+use crate::profile::Profile;
 use crate::schedule::{Policy, Scheduled};
 use crate::workbench::tui::app::{App, Pane};
 use crate::workbench::tui::keys::{self, Action};
@@ -165,10 +165,8 @@ impl JogPane {
             return m.chain.clone();
         }
         let chain = match map {
-            Some(map) => {
-                plan::chain(map, from_deg, &self.target_deg, &policy, false)
-                    .map_err(|e| e.to_string())
-            }
+            Some(map) => plan::chain(map, from_deg, &self.target_deg, &policy, false)
+                .map_err(|e| e.to_string()),
             None => Err(format!(
                 "no map yet: survey ({}) or start with --map",
                 keys::hint(Action::Survey)
