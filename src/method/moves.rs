@@ -180,7 +180,7 @@ impl MoveError {
 
 /// Runs one move on `rig`.
 pub fn execute(rig: &mut dyn Rig, spec: &MoveSpec) -> Result<MoveRecord, MoveError> {
-    execute_observed(rig, spec, &mut |_| true)
+    execute_phased(rig, spec, &mut |_| true, &mut |_| {})
 }
 
 /// A phase of a move, told as it begins (for progress: the library never prints).
@@ -218,17 +218,9 @@ impl std::fmt::Display for Phase {
     }
 }
 
-/// Runs one move, showing `observer` the new samples after every step of rig time; the move
-/// stops (holding where the arm is) as soon as the observer returns false.
-pub(crate) fn execute_observed(
-    rig: &mut dyn Rig,
-    spec: &MoveSpec,
-    observer: &mut dyn FnMut(&[Sample]) -> bool,
-) -> Result<MoveRecord, MoveError> {
-    execute_phased(rig, spec, observer, &mut |_| {})
-}
-
-/// [`execute_observed`], telling `phase` each phase of the move as it begins.
+/// Runs one move, showing `observer` the new samples after every step of rig time (the move
+/// stops, holding where the arm is, as soon as it returns false) and telling `phase` each phase
+/// of the move as it begins.
 pub(crate) fn execute_phased(
     rig: &mut dyn Rig,
     spec: &MoveSpec,
@@ -480,7 +472,7 @@ pub(crate) fn run_stream(
 /// Streams `stream` from where the rig holds now, at once: no settling first and no lead-in
 /// (the service's moves, whose arm stands where its last goal left it). Every goal is checked
 /// before the first is sent.
-pub fn run_from_here(
+pub(crate) fn run_from_here(
     rig: &mut dyn Rig,
     stream: &Stream,
     observer: &mut dyn FnMut(&[Sample]) -> bool,
@@ -492,8 +484,9 @@ pub fn run_from_here(
     run_stream(rig, stream, start_s, Vec::new(), observer, phase)
 }
 
-/// Residual amplitude as DESIGN.md defines it, how soon the tip settles, and the modes in the
-/// window.
+/// What a move leaves ringing in its residual window (README, `quell move`): the tip's
+/// peak-to-peak amplitude (the larger in-plane component), how soon the tip settles, and the
+/// modes in the window.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Residual {
     pub window_s: f64,
@@ -652,12 +645,13 @@ pub fn execute_measured(
     phase: &mut dyn FnMut(Phase),
 ) -> Result<Measured, MoveError> {
     let record = execute_phased(rig, spec, observer, phase)?;
-    measure_made(rig, record, spec.window_s, analysis, observer, phase)
+    measure_watched(rig, record, spec.window_s, analysis, observer, phase)
 }
 
 /// A move's residual once it is made ([`execute_measured`] after [`execute_phased`], and the
-/// service after [`execute_stream`]): its window measured, watched past it where needed.
-pub fn measure_made(
+/// [`crate::method::rig_loop::RigLoop`] after either start): its window measured, watched past
+/// it where needed.
+pub(crate) fn measure_watched(
     rig: &mut dyn Rig,
     record: MoveRecord,
     window_s: f64,

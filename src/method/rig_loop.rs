@@ -8,7 +8,7 @@ use std::cell::RefCell;
 
 use crate::analysis::{AnalysisConfig, WindowAnalysis};
 use crate::method::moves::{
-    self, LEAD_IN_S, MoveError, MoveRecord, Phase, Residual, Stream, measure_made, step,
+    self, LEAD_IN_S, MoveError, MoveRecord, Phase, Residual, Stream, measure_watched, step,
 };
 use crate::method::plan::Plan;
 use crate::rig::{JointInfo, Rig, RigError, Sample};
@@ -248,7 +248,7 @@ impl<R: Rig> RigLoop<R> {
             if window_s > 0.0 && self.rig.has_imu() {
                 let analysis = self.analysis;
                 let last = &mut self.last;
-                let measured = measure_made(
+                let measured = measure_watched(
                     &mut self.rig,
                     record,
                     window_s,

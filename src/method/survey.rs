@@ -206,7 +206,7 @@ pub fn run(
     run_observed(rig, plan, progress, &mut |_| true)
 }
 
-/// [`run`], showing `observer` every new sample (see [`crate::method::moves::execute_observed`]).
+/// [`run`], showing `observer` every new sample (see [`crate::method::moves::execute_phased`]).
 pub(crate) fn run_observed(
     rig: &mut dyn Rig,
     plan: &SurveyPlan,
