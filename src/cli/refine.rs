@@ -15,7 +15,7 @@ use quell::method::refine::RefineError;
 use quell::method::refine::{RefineSetup, refine};
 use quell::profile::Profile;
 use quell::rig::Rig;
-use quell::schedule::{ChainMode, Policy, chain_at};
+use quell::schedule::{ChainMode, Policy};
 use quell::shaping::ShaperKind;
 
 #[derive(Debug, Args)]
@@ -98,7 +98,7 @@ pub fn run(
         .map_or_else(|| profile.home_deg(), |p| p.0.clone());
     // What the search would refuse, refused before the rig is opened.
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
-    chain_at(&map, &args.to.0, &policy)
+    quell::method::plan::chain(&map, &args.to.0, &args.to.0, &policy, false)
         .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&args.map.display().to_string()))))?;
     let mut rig = Session::open(&profile, None, flags)?;
     let setup = RefineSetup {

@@ -11,7 +11,7 @@ use crate::method::moves::{MoveError, MoveSpec, Residual, execute, execute_measu
 use crate::method::plan;
 use crate::rig::Rig;
 use crate::rig::imu::WindowQuality;
-use crate::schedule::{ChainMode, Policy, ScheduleError, ShaperType, chain_at, design_for};
+use crate::schedule::{ChainMode, Policy, ScheduleError, ShaperType, design_for};
 use crate::shaping::{Shaper, ShaperKind};
 
 /// One of the paper's poses and its Table I row.
@@ -339,7 +339,7 @@ pub fn robustness_into(
             let mut reductions = Vec::new();
             let mut truth = Vec::new();
             for (p, raw) in PAPER.iter().zip(&raw) {
-                let modes: Vec<ChainMode> = chain_at(map, &p.to_deg, policy)?
+                let modes: Vec<ChainMode> = plan::chain(map, &p.to_deg, &p.to_deg, policy, false)?
                     .modes
                     .iter()
                     .map(|m| ChainMode {

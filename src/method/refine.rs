@@ -13,7 +13,7 @@ use realfft::RealFftPlanner;
 use crate::map::{Correction, FrequencyMap};
 use crate::method::moves::{MoveSpec, Residual, execute, measure, window_quality};
 use crate::rig::{Rig, Sample};
-use crate::schedule::{ChainMode, Policy, chain_at, design_for};
+use crate::schedule::{ChainMode, Policy, design_for};
 use crate::shaping::zeta_from_k0;
 
 /// Most trials a refinement makes: each is a shaped move and its residual window (about 5 s
@@ -161,7 +161,7 @@ pub fn refine(
         corrections: false,
         ..*policy
     };
-    let base = chain_at(map, to_deg, &fresh)?.modes;
+    let base = crate::method::plan::chain(map, to_deg, to_deg, &fresh, false)?.modes;
     let mut trials = 0;
     let mut lossy_trials = 0;
     let mut best_mm = f64::INFINITY;
