@@ -421,7 +421,7 @@ pub fn run(
             .then(|| outcome.measured.map(|(r, _)| r))
             .flatten(),
         control: rig.control_stats(),
-        imu: rig.imu_health(),
+        imu: outcome.imu,
         // Hardware runs in real time: its speed says nothing.
         sim_speed_x: rig.control_stats().is_none().then_some(speed),
         learning,

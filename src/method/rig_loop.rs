@@ -66,9 +66,12 @@ pub struct Outcome {
     /// The chain the move went through (`None`: raw).
     pub shaper: Option<Shaper>,
     pub record: MoveRecord,
-    /// The residual window's measures and its analysis (its spectrum); `None` when there was
-    /// no window or no IMU to measure it with.
+    /// The residual window's measures (its quality typed among them) and its analysis (its
+    /// spectrum); `None` when there was no window or no IMU to measure it with.
     pub measured: Option<(Residual, Option<WindowAnalysis>)>,
+    /// What the live IMU stream had put up with by the move's end (rigs whose IMU can lose
+    /// samples).
+    pub imu: Option<crate::rig::imu::ImuHealth>,
 }
 
 impl Outcome {
@@ -273,6 +276,7 @@ impl<R: Rig> RigLoop<R> {
                     shaper: stream.shaper.clone(),
                     record,
                     measured,
+                    imu: self.rig.imu_health(),
                 })
             }
             Err(e) => {

@@ -199,7 +199,7 @@ impl Worker {
             .name("quell-worker".into())
             .spawn(move || {
                 let analysis = profile.analysis_config();
-                Job {
+                Thread {
                     arm: RigLoop::new(Recorded::new(rig, None), analysis),
                     profile,
                     commands: command_rx,
@@ -287,7 +287,8 @@ pub(crate) fn send_event(events: &Sender<Event>, stop: &AtomicBool, event: Event
 /// Rig time advanced per idle tick, s.
 const IDLE_TICK_S: f64 = 0.02;
 
-struct Job {
+/// The worker thread's own state: its rig loop, and its ends of the channels.
+struct Thread {
     /// The rig (recording the session while a recording runs) and the goal its servos hold:
     /// what a stop keeps; none until a move when the arm stood outside its limits at
     /// start-up (nothing is then held or commanded unasked).
@@ -300,7 +301,7 @@ struct Job {
     imu_told: Option<crate::rig::imu::ImuHealth>,
 }
 
-impl Job {
+impl Thread {
     fn run(mut self) {
         let mut samples = Vec::new();
         self.stand();

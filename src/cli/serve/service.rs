@@ -76,7 +76,7 @@ impl End {
 }
 
 /// A motion waiting its turn.
-struct Job {
+struct Queued {
     client: usize,
     id: Option<Value>,
     ask: Ask,
@@ -157,7 +157,7 @@ struct Desk {
     joints: Vec<JointInfo>,
     inbox: Receiver<Inbound>,
     clients: BTreeMap<usize, Outbox>,
-    queue: VecDeque<Job>,
+    queue: VecDeque<Queued>,
     /// The client whose motions run or wait; others are busy until it is done.
     owner: Option<usize>,
     running: Option<Running>,
@@ -274,7 +274,7 @@ impl Service {
                 continue;
             }
             if let Some(job) = self.desk.queue.pop_front() {
-                self.run_job(job);
+                self.run_queued(job);
                 continue;
             }
             self.desk.owner = None;
@@ -342,7 +342,7 @@ impl Service {
             .answer_stops(None, held.as_deref(), self.arm.rig_mut().now());
     }
 
-    fn run_job(&mut self, mut job: Job) {
+    fn run_queued(&mut self, mut job: Queued) {
         if let Some(why) = self.desk.fault.clone() {
             let id = job.id.as_ref();
             return self
@@ -470,7 +470,7 @@ impl Service {
         }
     }
 
-    fn run_move(&mut self, job: &Job, planned: &plan::Plan) -> Result<Value, Failed> {
+    fn run_move(&mut self, job: &Queued, planned: &plan::Plan) -> Result<Value, Failed> {
         let stream = planned.stream(&self.desk.joints).map_err(refused)?;
         let mut fields = self.stream(job, &stream)?;
         if let (Some((s, policy)), Value::Object(f)) = (&planned.scheduled, &mut fields) {
@@ -510,7 +510,7 @@ impl Service {
 
     fn run_trajectory(
         &mut self,
-        job: &Job,
+        job: &Queued,
         stream: &Stream,
         trajectory: &Trajectory,
         scale: f64,
@@ -536,7 +536,7 @@ impl Service {
 
     /// Streams a motion's goals from the goal held and measures its residual (where its
     /// window is not 0 and the rig has an IMU): the fields of its `done`.
-    fn stream(&mut self, job: &Job, stream: &Stream) -> Result<Value, Failed> {
+    fn stream(&mut self, job: &Queued, stream: &Stream) -> Result<Value, Failed> {
         self.arm.rig_mut().time_next_goal();
         self.desk.started_s = self.arm.rig().now();
         let mut heard = Heard {
@@ -865,7 +865,7 @@ impl Desk {
                     // Stdin's client still hears it; a socket's is gone (telling it is a no-op).
                     let (theirs, others) = std::mem::take(&mut self.queue)
                         .into_iter()
-                        .partition::<VecDeque<Job>, _>(|j| j.client == client);
+                        .partition::<VecDeque<Queued>, _>(|j| j.client == client);
                     self.queue = others;
                     for job in theirs {
                         let why = "cancelled: its client's input ended";
@@ -945,7 +945,7 @@ impl Desk {
                     ),
                 );
                 self.owner = Some(client);
-                self.queue.push_back(Job {
+                self.queue.push_back(Queued {
                     client,
                     id,
                     ask,
@@ -1327,7 +1327,7 @@ impl Desk {
     /// still run).
     fn cancel_stopped(&mut self) {
         let waiting = self.stops.iter().map(|s| s.waiting).max().unwrap_or(0);
-        let cancelled: Vec<Job> = self.queue.drain(..waiting.min(self.queue.len())).collect();
+        let cancelled: Vec<Queued> = self.queue.drain(..waiting.min(self.queue.len())).collect();
         for job in cancelled {
             self.tell(
                 job.client,
