@@ -274,6 +274,7 @@ impl Scan {
 fn graphs(src: &Path) -> BTreeMap<ModPath, Graph> {
     let mut files = Vec::new();
     rust_files(src, &mut files);
+    files.sort(); // the first site of an edge, the same on every file system
     let mut scans = Vec::new();
     let mut test_only = Vec::new();
     let mut modules = BTreeSet::new();

@@ -14,7 +14,6 @@ use quell::profile::Profile;
 use quell::recording::Recording;
 use quell::workbench::report::{Session, build, figures::HeatScale};
 use quell::workbench::theme::{Palette, Theme};
-use quell::workbench::tui::app::App;
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
@@ -77,11 +76,8 @@ pub fn run(
         .transpose()?;
     let theme = Theme::resolve(theme, Palette::TrueColor).map_err(bad_input)?;
     let mut session = match &recording {
-        Some((path, r)) => of_recording(path, r, &profile, &theme, map),
-        None => {
-            let app = App::new(profile.clone(), theme.clone(), String::new(), map);
-            Session::of_app(&app, "a map".into())
-        }
+        Some((path, r)) => Session::of_recording(path.display().to_string(), r, &profile, map),
+        None => Session::new("a map".into(), &profile, map),
     };
     session.experiment = experiment;
     let report =
@@ -100,39 +96,6 @@ pub fn run(
         session.moves.len()
     );
     Ok(())
-}
-
-/// The recording's session as the workbench replays it: every result fed to a workbench that
-/// is never drawn, so that the report and the replay read the recording one way.
-fn of_recording(
-    path: &Path,
-    recording: &Recording,
-    profile: &Profile,
-    theme: &Theme,
-    map: Option<quell::map::FrequencyMap>,
-) -> Session {
-    let given = map.is_some();
-    let mut app = App::new(profile.clone(), theme.clone(), String::new(), map.clone());
-    let mut warnings: Vec<String> = recording.warning.iter().cloned().collect();
-    for event in quell::workbench::replay::results(recording, profile.clone()) {
-        if let quell::workbench::worker::Event::Error(e) = &event {
-            warnings.push(e.to_string());
-        }
-        app.event(event);
-    }
-    // A recording does not say which type a chain was designed as: only that it was shaped.
-    let mut session = Session::of_app(&app, path.display().to_string());
-    for m in &mut session.moves {
-        if m.chain.is_some() {
-            m.shaper = "shaped".into();
-        }
-    }
-    if given {
-        session.map = map;
-    }
-    session.sample_rate_hz = recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz);
-    session.warnings = warnings;
-    session
 }
 
 fn read_experiment(path: &Path) -> Result<serde_json::Value, Failure> {

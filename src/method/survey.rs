@@ -945,6 +945,69 @@ pub fn map_of(
     map_of_nodes(meta, found)
 }
 
+/// What a survey stopped part way keeps ([`keep_finished`]).
+#[derive(Debug, Clone)]
+pub enum Kept {
+    /// There was no map: the finished nodes make one (the others missing).
+    New(FrequencyMap),
+    /// The map has the survey's grid: the finished nodes replace theirs in it.
+    Replaced(FrequencyMap),
+}
+
+/// Why a survey stopped part way keeps none of its finished nodes ([`keep_finished`]).
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum KeepError {
+    #[error("the finished nodes do not make a map: {0}")]
+    NoMap(BuildError),
+    #[error("the finished nodes do not fit: {0}")]
+    Misfit(BuildError),
+    #[error("the {done} finished nodes are not kept: the map has another grid")]
+    OtherGrid { done: usize },
+}
+
+/// What a survey stopped or failed part way keeps, the one rule for the workbench and a
+/// recording's report: the modes `found` at its finished nodes (row-major over `grid`; `None`:
+/// not reached) make the map when there is none, or replace those nodes of `map` when it has
+/// the survey's grid. The map made says it is `what`, cut short after so many nodes. `None`:
+/// nothing to keep (no node finished, or `found` is not over `grid`).
+pub fn keep_finished(
+    profile: &crate::profile::Profile,
+    map: Option<&FrequencyMap>,
+    grid: &[Vec<f64>],
+    found: &[Option<Vec<Mode>>],
+    sample_rate_hz: f64,
+    what: &str,
+) -> Option<Result<Kept, KeepError>> {
+    let done = found.iter().filter(|f| f.is_some()).count();
+    if done == 0 || found.len() != grid.iter().map(Vec::len).product::<usize>() {
+        return None;
+    }
+    let source = format!("{what}, cut short after {done} of {} nodes", found.len());
+    let modes: Vec<Vec<Mode>> = found
+        .iter()
+        .map(|f| f.clone().unwrap_or_default())
+        .collect();
+    let partial = match map_of(profile, grid, &modes, sample_rate_hz, source) {
+        Ok(m) => m,
+        Err(e) => return Some(Err(KeepError::NoMap(e))),
+    };
+    Some(match map {
+        None => Ok(Kept::New(partial)),
+        Some(map) if map.meta.axes_deg == grid => {
+            let mut nodes = map.nodes().to_vec();
+            for (i, f) in found.iter().enumerate() {
+                if f.is_some() {
+                    nodes[i] = partial.node(i).to_vec();
+                }
+            }
+            map.with_nodes(nodes)
+                .map(Kept::Replaced)
+                .map_err(KeepError::Misfit)
+        }
+        Some(_) => Err(KeepError::OtherGrid { done }),
+    })
+}
+
 /// The one way a survey's map is made: the modes `found` at each node of the grid in `meta`
 /// (row-major), associated across the grid.
 fn map_of_nodes(meta: Meta, found: &[Vec<Mode>]) -> Result<FrequencyMap, crate::map::BuildError> {

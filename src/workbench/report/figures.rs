@@ -13,7 +13,7 @@ use plotters::prelude::*;
 use crate::analysis::WindowAnalysis;
 use crate::map::FrequencyMap;
 use crate::shaping::Shaper;
-use crate::workbench::tui::panes::heatmap::raster::{self, Frame, Layer, Source};
+use crate::workbench::raster::{self, Frame, Layer, Source};
 
 /// A figure drawn: its file stem (for `--svg DIR`), its caption and its SVG text.
 #[derive(Debug, Clone)]

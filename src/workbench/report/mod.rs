@@ -14,13 +14,14 @@
 
 pub mod figures;
 mod page;
+mod recorded;
 
 use serde_json::Value;
 
 use crate::map::FrequencyMap;
-use crate::workbench::tui::app::App;
-use crate::workbench::tui::panes::heatmap::raster::Layer;
-use crate::workbench::tui::panes::history::MoveEntry;
+use crate::profile::Profile;
+use crate::workbench::history::MoveEntry;
+use crate::workbench::raster::Layer;
 use figures::{Figure, FigureError, HeatScale, Mark, Spectrum, Sweep, Window};
 
 pub use page::escape;
@@ -51,23 +52,20 @@ pub struct Session {
 }
 
 impl Session {
-    /// The workbench's session as it stands: its moves, its map, its profile.
-    pub fn of_app(app: &App, source: String) -> Session {
+    /// A session of `profile` with `map` and nothing done yet: no move, no survey node, no
+    /// warning. The workbench ([`crate::workbench::tui`]) and a recording
+    /// ([`Session::of_recording`]) fill in what theirs did.
+    pub fn new(source: String, profile: &Profile, map: Option<FrequencyMap>) -> Session {
         Session {
             source,
-            profile_name: app.profile.name.clone(),
-            profile_toml: app.profile.source.clone(),
-            joints: app.profile.joints.iter().map(|j| j.name.clone()).collect(),
-            map: app.map.clone(),
-            moves: app.history.moves().cloned().collect(),
-            nodes: app
-                .history
-                .entries
-                .iter()
-                .filter(|e| matches!(e, crate::workbench::tui::panes::history::Entry::Node { .. }))
-                .count(),
-            band_hi_hz: app.profile.analysis.band_hz[1],
-            sample_rate_hz: app.profile.imu.rate_hz,
+            profile_name: profile.name.clone(),
+            profile_toml: profile.source.clone(),
+            joints: profile.joints.iter().map(|j| j.name.clone()).collect(),
+            map,
+            moves: Vec::new(),
+            nodes: 0,
+            band_hi_hz: profile.analysis.band_hz[1],
+            sample_rate_hz: profile.imu.rate_hz,
             warnings: Vec::new(),
             experiment: None,
             created: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),

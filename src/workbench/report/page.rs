@@ -8,8 +8,8 @@ use serde_json::Value;
 use super::figures::Figure;
 use super::{MoveFigures, Session, raw_for};
 use crate::method::experiment::{PAPER, START_DEG};
+use crate::workbench::history::{MoveEntry, same_pose};
 use crate::workbench::replay::pose;
-use crate::workbench::tui::panes::history::{MoveEntry, same_pose};
 
 /// Text for HTML: `<`, `>`, `&` and quotes escaped.
 pub fn escape(text: &str) -> String {
@@ -291,13 +291,25 @@ fn figure(h: &mut String, f: &Figure) {
     );
 }
 
+/// Why the page shows no map, and how to give it one. Shaped moves without a survey were
+/// designed from a map given to the run (`quell experiment --map`, `quell move --map`, or
+/// `--freq`), which a recording does not keep: the page says so rather than that the session
+/// had no map.
+fn no_map(session: &Session) -> &'static str {
+    if session.nodes == 0 && session.moves.iter().any(|m| m.chain.is_some()) {
+        "<p>No map: the session made no survey; its shaped moves were designed from a map (or \
+         frequencies) given to the run, which a recording does not keep: give that map with \
+         <code>--map</code>.</p>\n"
+    } else {
+        "<p>No map: the session made no survey and none was given (<code>--map</code>).</p>\n"
+    }
+}
+
 /// The map's heatmaps and its nodes.
 fn map_section(h: &mut String, session: &Session, maps: &[Figure]) {
     h.push_str("<h2 id=\"map\">Frequency map</h2>\n");
     let Some(map) = &session.map else {
-        h.push_str(
-            "<p>No map: the session made no survey and none was given (<code>--map</code>).</p>\n",
-        );
+        h.push_str(no_map(session));
         return;
     };
     let _ = writeln!(

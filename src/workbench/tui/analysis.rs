@@ -26,7 +26,7 @@ pub enum Purpose {
 #[derive(Debug, Clone)]
 pub enum Job {
     /// The spectrum of a window of IMU axes measured at `pose_deg` (`None`: the live one), with
-    /// its ticket (see [`super::panes::spectrum::SpectrumPane::ticket`]).
+    /// its ticket (see [`super::app::panes::spectrum::SpectrumPane::ticket`]).
     Window {
         ticket: u64,
         purpose: Purpose,

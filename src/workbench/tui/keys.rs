@@ -4,7 +4,7 @@
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
-use super::app::Pane;
+use super::Pane;
 use crate::workbench::worker::Playback;
 
 /// Where a binding acts. [`super::app::App::key`] tries them in this order: `Always`, then a

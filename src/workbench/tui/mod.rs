@@ -2,6 +2,10 @@
 //! terminal events, worker events and finished spectra (from its analysis thread), and redraws
 //! at most 30 times a second, only when something changed. Rendering is a pure function of the
 //! state.
+//!
+//! The state is the session in [`app`], with its panes ([`app::panes`]); [`keys`] binds keys
+//! to what they do, in the pane that has the focus ([`Pane`], here, as the layout, the keys and
+//! the session all name it).
 #![allow(
     clippy::indexing_slicing,
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
@@ -10,7 +14,6 @@
 pub mod analysis;
 pub mod app;
 pub mod keys;
-pub mod panes;
 pub mod terminal;
 
 use std::sync::Arc;
@@ -25,9 +28,38 @@ use ratatui::style::Style;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
-use app::{App, Pane};
+use app::{App, panes};
 
 use crate::workbench::worker::{Command, Event, Worker};
+
+/// The panes, in focus order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Pane {
+    Imu,
+    Spectrum,
+    Map,
+    Jog,
+    History,
+}
+
+impl Pane {
+    pub(crate) const ALL: [Pane; 5] = [
+        Pane::Imu,
+        Pane::Spectrum,
+        Pane::Map,
+        Pane::Jog,
+        Pane::History,
+    ];
+    pub(crate) fn title(self) -> &'static str {
+        match self {
+            Pane::Imu => "IMU",
+            Pane::Spectrum => "Spectrum",
+            Pane::Map => "Map",
+            Pane::Jog => "Jog",
+            Pane::History => "History",
+        }
+    }
+}
 
 /// Below this the panes do not fit.
 pub(crate) const MIN_SIZE: (u16, u16) = (80, 24);

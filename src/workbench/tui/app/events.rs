@@ -139,7 +139,7 @@ impl App {
     pub fn replaying(&mut self, status: crate::workbench::worker::ReplayStatus) {
         self.replay = Some(status);
         self.replay_map = self.map.clone();
-        self.message = crate::workbench::tui::panes::jog::REPLAY_HINT.clone();
+        self.message = crate::workbench::tui::app::panes::jog::REPLAY_HINT.clone();
     }
 
     /// The replay went back to its start: the session is as it was when the replay began (its
@@ -193,7 +193,7 @@ impl App {
             ),
         };
         self.traces
-            .mark(crate::workbench::tui::panes::traces::MoveMark {
+            .mark(crate::workbench::tui::app::panes::traces::MoveMark {
                 start_s: outcome.start_s,
                 end_s: outcome.command_end_s,
                 shaped: outcome.shaped,
@@ -201,7 +201,7 @@ impl App {
         let r = &outcome.residual;
         let reduction = self
             .history
-            .moved(crate::workbench::tui::panes::history::MoveEntry {
+            .moved(crate::workbench::tui::app::panes::history::MoveEntry {
                 t_s: outcome.start_s,
                 from_deg: outcome.from_deg.clone(),
                 to_deg: outcome.to_deg.clone(),

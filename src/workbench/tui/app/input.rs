@@ -95,7 +95,7 @@ impl App {
             }
             Action::CloseHelp => self.help = false,
             Action::HelpScroll => {
-                use crate::workbench::tui::panes::help;
+                use crate::workbench::tui::app::panes::help;
                 let (w, h) = self.screen;
                 let r = help::overlay(ratatui::layout::Rect::new(0, 0, w, h));
                 let rows = r.height.saturating_sub(2);

@@ -6,6 +6,7 @@
 )]
 
 use super::*;
+use crate::method::survey::Kept;
 
 impl App {
     /// A survey stopped or failed part way: its finished nodes become the map when there is
@@ -13,66 +14,35 @@ impl App {
     /// `u` undoes); nothing is ever dropped silently.
     pub(super) fn keep_finished_nodes(&mut self) {
         let found = std::mem::take(&mut self.survey_found);
-        let done = found.iter().filter(|f| f.is_some()).count();
         let grid = self.survey_grid().to_vec();
-        if done == 0 || found.len() != grid.iter().map(Vec::len).product::<usize>() {
-            return;
-        }
-        let source = format!(
-            "workbench survey on the {}, cut short after {done} of {} nodes",
-            self.rig_name,
-            found.len()
-        );
-        let modes: Vec<Vec<Mode>> = found
-            .iter()
-            .map(|f| f.clone().unwrap_or_default())
-            .collect();
+        let what = format!("workbench survey on the {}", self.rig_name);
         let rate = self.profile.imu.rate_hz;
-        let partial =
-            match crate::method::survey::map_of(&self.profile, &grid, &modes, rate, source) {
-                Ok(m) => m,
-                Err(e) => {
-                    self.message = format!(
-                        "{}; the finished nodes do not make a map: {e}",
-                        self.message
-                    );
-                    return;
-                }
-            };
-        let before = self.map.clone();
-        let kept = match &mut self.map {
-            None => {
-                self.heatmap.cursor = vec![0; grid.len()];
-                self.map = Some(partial);
-                format!("the {done} finished nodes make the map (the others missing)")
-            }
-            Some(map) if map.meta.axes_deg == grid => {
-                let mut nodes = map.nodes().to_vec();
-                for (i, f) in found.iter().enumerate() {
-                    if f.is_some() {
-                        nodes[i] = partial.node(i).to_vec();
-                    }
-                }
-                match map.with_nodes(nodes) {
-                    Ok(updated) => {
-                        *map = updated;
-                        format!("the {done} finished nodes replace theirs in the map")
-                    }
-                    Err(e) => {
-                        self.message =
-                            format!("{}; the finished nodes do not fit: {e}", self.message);
-                        return;
-                    }
-                }
-            }
-            Some(_) => {
-                self.message = format!(
-                    "{}; the {done} finished nodes are not kept: the map has another grid",
-                    self.message
-                );
+        let kept = crate::method::survey::keep_finished(
+            &self.profile,
+            self.map.as_ref(),
+            &grid,
+            &found,
+            rate,
+            &what,
+        );
+        let done = found.iter().filter(|f| f.is_some()).count();
+        let (map, kept) = match kept {
+            None => return,
+            Some(Err(e)) => {
+                self.message = format!("{}; {e}", self.message);
                 return;
             }
+            Some(Ok(Kept::New(map))) => {
+                self.heatmap.cursor = vec![0; grid.len()];
+                let kept = format!("the {done} finished nodes make the map (the others missing)");
+                (map, kept)
+            }
+            Some(Ok(Kept::Replaced(map))) => (
+                map,
+                format!("the {done} finished nodes replace theirs in the map"),
+            ),
         };
+        let before = self.map.replace(map);
         self.message = format!("{}; {kept}", self.message);
         self.edited(before, Edit::Survey { nodes: done });
     }
@@ -142,6 +112,21 @@ impl App {
         Ok(shown)
     }
 
+    /// The session as it stands, for its report: its moves, its survey nodes, its map, its
+    /// profile.
+    pub fn session(&self, source: String) -> crate::workbench::report::Session {
+        let mut session =
+            crate::workbench::report::Session::new(source, &self.profile, self.map.clone());
+        session.moves = self.history.moves().cloned().collect();
+        session.nodes = self
+            .history
+            .entries
+            .iter()
+            .filter(|e| matches!(e, crate::workbench::history::Entry::Node { .. }))
+            .count();
+        session
+    }
+
     /// `R`: the session's report, beside the recording running (its name with `.html`) or as a
     /// fresh name in [`App::reports_dir`]; where it was written.
     pub fn write_report(&mut self) -> Result<String, String> {
@@ -154,7 +139,7 @@ impl App {
             (None, Some(p)) => format!("workbench session recorded to {p}"),
             (None, None) => format!("workbench session on {}", self.rig_name),
         };
-        let session = crate::workbench::report::Session::of_app(self, source);
+        let session = self.session(source);
         let scale = crate::workbench::report::figures::HeatScale::of_theme(&self.theme);
         let report =
             crate::workbench::report::build(&session, &scale).map_err(|e| e.to_string())?;

@@ -1,12 +1,13 @@
 //! The workbench's session: what the panes share (the profile, the map, the running job, the
 //! message line, the question asked, the commands for the worker), the panes themselves (each
-//! owns its state, its keys and its drawing: see [`super::panes`]), and what keys and worker
-//! events do to them. Rendering reads it and nothing else (see [`super::render`]).
+//! owns its state, its keys and its drawing: see [`panes`]), and what keys and worker events do
+//! to them. Rendering reads it and nothing else (see [`super::render`]).
 //!
 //! Here the state and the questions asked before arm motion; in `input` what keys do, in
 //! `events` what the worker's events do, in `spectra` the spectra asked of the analysis and
 //! what comes back, in `map_edits` the map's selection, edits, undo and saving. Each of those
-//! `use super::*`: this module's types and imports.
+//! `use super::*`: this module's types and imports. The panes are the session's parts: they
+//! draw from it (the `App`), and it holds their state and calls on them.
 #![allow(
     clippy::indexing_slicing,
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
@@ -17,21 +18,17 @@ mod input;
 mod learning;
 mod map_edits;
 mod mouse;
+pub mod panes;
 mod spectra;
 
 use std::path::PathBuf;
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
 
+/// The focus's type, beside the session that holds it.
+pub use super::Pane;
 use super::analysis::{Analysis, Analyst, Done, Job, Purpose};
 use super::keys::{self, Action, Scope};
-use super::panes::heatmap::MapPane;
-pub use super::panes::heatmap::NodeWindow;
-use super::panes::history::HistoryPane;
-use super::panes::jog::{JogPane, target_for};
-pub use super::panes::spectrum::{SpectrumPane, SpectrumView};
-use super::panes::traces::ImuPane;
-pub use super::panes::traces::Trace;
 use crate::analysis::Mode;
 use crate::map::FrequencyMap;
 use crate::method::experiment::PAPER;
@@ -41,35 +38,13 @@ use crate::rig::Sample;
 use crate::schedule::{Policy, Scheduled};
 use crate::workbench::theme::Theme;
 use crate::workbench::worker::{Command, Event, MoveOutcome};
-
-/// The panes, in focus order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Pane {
-    Imu,
-    Spectrum,
-    Map,
-    Jog,
-    History,
-}
-
-impl Pane {
-    pub(crate) const ALL: [Pane; 5] = [
-        Pane::Imu,
-        Pane::Spectrum,
-        Pane::Map,
-        Pane::Jog,
-        Pane::History,
-    ];
-    pub(crate) fn title(self) -> &'static str {
-        match self {
-            Pane::Imu => "IMU",
-            Pane::Spectrum => "Spectrum",
-            Pane::Map => "Map",
-            Pane::Jog => "Jog",
-            Pane::History => "History",
-        }
-    }
-}
+use panes::heatmap::MapPane;
+pub use panes::heatmap::NodeWindow;
+use panes::history::HistoryPane;
+use panes::jog::{JogPane, target_for};
+pub use panes::spectrum::{SpectrumPane, SpectrumView};
+use panes::traces::ImuPane;
+pub use panes::traces::Trace;
 
 /// Where a key goes, as [`App::route`] finds it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -7,7 +7,7 @@ use ratatui::crossterm::event::{KeyCode, KeyEvent, MouseButton, MouseEvent, Mous
 use ratatui::layout::{Position, Rect};
 
 use super::*;
-use crate::workbench::tui::panes::{heatmap, spectrum};
+use crate::workbench::tui::app::panes::{heatmap, spectrum};
 
 impl App {
     pub fn mouse(&mut self, m: MouseEvent) {

@@ -242,7 +242,7 @@ impl App {
     /// Enter in the history pane: the selected move's residual spectrum (or node's survey
     /// window) in the spectrum pane again.
     pub(super) fn open_history_entry(&mut self) {
-        use crate::workbench::tui::panes::history::Entry;
+        use crate::workbench::tui::app::panes::history::Entry;
         match self.history.selected_entry().cloned() {
             Some(Entry::Move(m)) => {
                 let Some(analysis) = &m.analysis else {
@@ -266,7 +266,7 @@ impl App {
                     degrees(&m.to_deg),
                     m.t_s
                 );
-                self.traces.recalled = Some(crate::workbench::tui::panes::traces::Recalled {
+                self.traces.recalled = Some(crate::workbench::tui::app::panes::traces::Recalled {
                     what: what.clone(),
                     axes: m.window.clone(),
                     raw: self.history.raw_for(&m).map(|r| r.window.clone()),
@@ -295,7 +295,10 @@ impl App {
 
     /// A shaped move's spectrum shown: the raw move with its start and target beneath it and
     /// its chain's |H(f)| over both.
-    pub(super) fn overlay_raw(&mut self, m: &crate::workbench::tui::panes::history::MoveEntry) {
+    pub(super) fn overlay_raw(
+        &mut self,
+        m: &crate::workbench::tui::app::panes::history::MoveEntry,
+    ) {
         let Some(chain) = &m.chain else { return };
         let shows_it = self
             .spectrum
@@ -310,7 +313,7 @@ impl App {
             .history
             .raw_for(m)
             .and_then(|r| r.analysis.as_ref())
-            .map(|a| crate::workbench::tui::panes::spectrum::points_of(a, band_hi));
+            .map(|a| crate::workbench::tui::app::panes::spectrum::points_of(a, band_hi));
         self.spectrum.compare_with(raw, chain);
     }
 }

@@ -16,7 +16,7 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders};
 
-use super::app::{App, Pane};
+use super::{App, Pane};
 
 /// A pane's frame: its title, highlighted when focused.
 pub fn block<'a>(app: &App, pane: Pane, title: String) -> Block<'a> {
@@ -58,6 +58,6 @@ pub fn block<'a>(app: &App, pane: Pane, title: String) -> Block<'a> {
 static PANE_HINTS: std::sync::LazyLock<Vec<(Pane, String)>> = std::sync::LazyLock::new(|| {
     Pane::ALL
         .iter()
-        .map(|&p| (p, super::keys::pane_hints(p)))
+        .map(|&p| (p, crate::workbench::tui::keys::pane_hints(p)))
         .collect()
 });

@@ -1,8 +1,10 @@
-//! What the heatmap colours, sampled on the pane's cells: the interpolated map (the reading
+//! What a heatmap colours, sampled on a grid of cells: the interpolated map (the reading
 //! moves are shaped from) for frequency, damping and uncertainty, each node's own value for
 //! SNR (the map does not interpolate it), and while a survey runs the nodes it has measured.
-//! Two samples per character cell, one above the other (drawn as `▀`). Pure and cached by the
-//! pane: it only changes with the map, the layer, the mode and the pane's size.
+//! The workbench's map pane samples two per character cell, one above the other (drawn as
+//! `▀`), and caches them: they only change with the map, the layer, the mode and the pane's
+//! size. The report's heatmaps sample the same values on their pixels, so that both show one
+//! reading of the map.
 #![allow(
     clippy::indexing_slicing,
     reason = "per node and mode: lengths the map's check fixed on build; rows and columns are counted here"

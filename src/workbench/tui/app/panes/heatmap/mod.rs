@@ -10,8 +10,6 @@
     reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
 )]
 
-pub mod raster;
-
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::sync::LazyLock;
@@ -27,10 +25,10 @@ use ratatui::widgets::Paragraph;
 use super::block;
 use crate::analysis::Mode;
 use crate::method::experiment::PAPER;
+use crate::workbench::raster::{self, Layer, Source};
 use crate::workbench::theme::{Theme, text_on};
 use crate::workbench::tui::app::{App, Pane};
 use crate::workbench::tui::keys::{self, Action};
-use raster::{Layer, Source};
 
 /// The keys the title names, from the binding table (once: the frame shows them every time).
 static MODE_KEY: LazyLock<String> = LazyLock::new(|| keys::hint(Action::MapMode));

@@ -12,59 +12,13 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
 use super::block;
-use crate::analysis::WindowAnalysis;
+use crate::workbench::history;
+pub use crate::workbench::history::{Entry, MoveEntry, same_pose};
 use crate::workbench::tui::app::{App, Pane};
 use crate::workbench::tui::keys::{self, Action};
 
-/// Starts and targets match to this, degrees (an arm at rest reads within an encoder count or
-/// two of its goal).
-const SAME_POSE_DEG: f64 = 0.5;
 /// The most messages kept (a long session's oldest go first).
 const MAX_LOG: usize = 1000;
-
-/// A move the session made.
-#[derive(Debug, Clone)]
-pub struct MoveEntry {
-    /// Rig time the move's command began, s.
-    pub t_s: f64,
-    pub from_deg: Vec<f64>,
-    pub to_deg: Vec<f64>,
-    /// `raw`, or the shaper type.
-    pub shaper: String,
-    /// Residual peak-to-peak by the IMU, mm.
-    pub residual_mm: Option<f64>,
-    /// The same by the simulator's truth, mm, where there is one.
-    pub truth_mm: Option<f64>,
-    pub settle_s: Option<f64>,
-    /// Against the raw move with the same start and target ([`HistoryPane::raw_for`]), %.
-    pub reduction_pct: Option<f64>,
-    /// The residual window and its analysis, to show again.
-    pub window: [Vec<f64>; 3],
-    pub analysis: Option<WindowAnalysis>,
-    /// The chain the move was shaped with (`None`: raw).
-    pub chain: Option<crate::shaping::Shaper>,
-}
-
-impl MoveEntry {
-    /// Whether this is a raw move from `m`'s start to its target: the move a shaped `m` is
-    /// set against.
-    pub fn is_raw_of(&self, m: &MoveEntry) -> bool {
-        self.shaper == "raw"
-            && same_pose(&self.from_deg, &m.from_deg)
-            && same_pose(&self.to_deg, &m.to_deg)
-    }
-}
-
-/// One line of the history.
-#[derive(Debug, Clone)]
-pub enum Entry {
-    Move(Box<MoveEntry>),
-    /// A survey node measured: its pose and what was found.
-    Node {
-        pose_deg: Vec<f64>,
-        summary: String,
-    },
-}
 
 /// A message the status line showed.
 #[derive(Debug, Clone, PartialEq)]
@@ -97,43 +51,12 @@ pub struct HistoryPane {
     pub log: Vec<Logged>,
 }
 
-/// Whether two poses are one, to [`SAME_POSE_DEG`].
-pub fn same_pose(a: &[f64], b: &[f64]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= SAME_POSE_DEG)
-}
-
 impl HistoryPane {
-    /// A move done: kept with its reduction against its raw partner (see
-    /// [`HistoryPane::raw_for`]; a raw move has none). A raw move made after shaped moves with
-    /// its start and target that had no raw partner yet gives them their reduction. The
-    /// reduction given (to this move, or by a raw move to the latest shaped move it pairs
-    /// with), if any.
+    /// A move done: kept with its reduction against its raw partner
+    /// ([`history::push_move`]); the reduction given, if any.
     pub fn moved(&mut self, entry: MoveEntry) -> Option<f64> {
-        self.entries.push(Entry::Move(Box::new(entry)));
         self.selected = 0;
-        let reductions: Vec<(usize, Option<f64>)> = self
-            .entries
-            .iter()
-            .enumerate()
-            .filter_map(|(i, e)| match e {
-                Entry::Move(m) if m.shaper != "raw" && m.reduction_pct.is_none() => {
-                    let pct = self.raw_at(i, m).and_then(|raw| {
-                        let (raw, shaped) = (raw.residual_mm?, m.residual_mm?);
-                        (raw > 0.0).then(|| 100.0 * (1.0 - shaped / raw))
-                    });
-                    Some((i, pct))
-                }
-                _ => None,
-            })
-            .collect();
-        let mut given = None;
-        for (i, pct) in reductions {
-            if let Some(Entry::Move(m)) = self.entries.get_mut(i) {
-                m.reduction_pct = pct;
-                given = pct.or(given);
-            }
-        }
-        given
+        history::push_move(&mut self.entries, entry)
     }
 
     pub fn node(&mut self, pose_deg: Vec<f64>, summary: String) {
@@ -156,16 +79,11 @@ impl HistoryPane {
     }
 
     pub fn moves(&self) -> impl DoubleEndedIterator<Item = &MoveEntry> {
-        self.entries.iter().filter_map(|e| match e {
-            Entry::Move(m) => Some(m.as_ref()),
-            Entry::Node { .. } => None,
-        })
+        history::moves(&self.entries)
     }
 
-    /// The raw move a shaped `m` is set against: of the raw moves from its start to its
-    /// target, the latest made before it, else the first made after it (a shaped move made
-    /// first gets its reduction when its raw partner comes). `m` is found in the history by
-    /// its start time and shaper; one not in it counts as the newest.
+    /// The raw move a shaped `m` is set against ([`history::raw_at`]). `m` is found in the
+    /// history by its start time and shaper; one not in it counts as the newest.
     pub fn raw_for(&self, m: &MoveEntry) -> Option<&MoveEntry> {
         let at = self
             .entries
@@ -179,23 +97,7 @@ impl HistoryPane {
                 Entry::Node { .. } => false,
             })
             .unwrap_or(self.entries.len());
-        self.raw_at(at, m)
-    }
-
-    /// [`HistoryPane::raw_for`] for the move at `at` in [`HistoryPane::entries`].
-    fn raw_at(&self, at: usize, m: &MoveEntry) -> Option<&MoveEntry> {
-        fn raw<'a>(e: &'a Entry, m: &MoveEntry) -> Option<&'a MoveEntry> {
-            match e {
-                Entry::Move(r) if r.is_raw_of(m) => Some(r.as_ref()),
-                _ => None,
-            }
-        }
-        let (before, after) = self.entries.split_at(at.min(self.entries.len()));
-        before
-            .iter()
-            .rev()
-            .find_map(|e| raw(e, m))
-            .or_else(|| after.iter().find_map(|e| raw(e, m)))
+        history::raw_at(&self.entries, at, m)
     }
 
     /// The last shaped move to `to_deg` with a reduction: (raw mm, shaped mm, %).
