@@ -49,8 +49,9 @@ struct Scan {
 }
 
 /// The words a path can start from the crate root with: `crate` (also `$crate` in a macro) and
-/// the library's name, which is how the binary (`main.rs`, `cli/`) names the library's modules.
-const ROOTS: [&str; 2] = ["crate", env!("CARGO_CRATE_NAME")];
+/// the library's name (the package's, which has no `-`), how the binary (`main.rs`, `cli/`)
+/// names the library's modules.
+const ROOTS: [&str; 2] = ["crate", env!("CARGO_PKG_NAME")];
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {
@@ -462,6 +463,10 @@ fn a_top_level_cycle_is_found() {
         ),
     ];
     assert_eq!(found(&files), cycle("", &["a", "b"]));
+    // The binary names the library by its name.
+    let mut by_name = files;
+    by_name[1] = ("a.rs", "use quell::b::B;\n");
+    assert_eq!(found(&by_name), cycle("", &["a", "b"]));
 }
 
 /// Two modules of one folder naming each other by `crate::` paths; the report names the folder,
