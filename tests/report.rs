@@ -409,3 +409,68 @@ fn the_pages_render_in_a_real_browser() {
     eprintln!("survey page: blue {blue} px, red {red} px");
     assert!(blue > 5000 && red > 1000, "blue {blue} px, red {red} px");
 }
+
+/// The shaper cell of the moves table's row `n` (1-based).
+fn moves_shaper(html: &str, n: usize) -> String {
+    let table = &html[html.find("id=\"moves\"").unwrap()..html.find("id=\"map\"").unwrap()];
+    let row = table
+        .split("<tr>")
+        .find(|r| r.contains(&format!("href=\"#move-{n}\"")))
+        .unwrap_or_else(|| panic!("no row {n}: {table}"));
+    let cell = row.split("<td class=\"l\">").nth(1).unwrap();
+    cell.split('<').next().unwrap().to_string()
+}
+
+#[test]
+fn a_zvd_move_reported_under_a_zv_profile_is_listed_as_zvd() {
+    let dir = tempfile::tempdir().unwrap();
+    let at = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
+    survey_3x3(&at("map.toml"));
+    // Recorded under the built-in sim profile, whose default shaper is ZVD; one raw move too.
+    ok(quell(&[
+        "move",
+        "--to",
+        "45,45",
+        "--map",
+        &at("map.toml"),
+        "--record",
+        &at("zvd.mcap"),
+    ]));
+    // Reported under a profile whose default is ZV: the move is still the ZVD move it was.
+    let sim =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/sim.toml"))
+            .unwrap();
+    assert!(sim.contains("type = \"zvd\""));
+    std::fs::write(
+        at("zv.toml"),
+        sim.replace("type = \"zvd\"", "type = \"zv\""),
+    )
+    .unwrap();
+    ok(quell(&[
+        "report",
+        &at("zvd.mcap"),
+        "--profile",
+        &at("zv.toml"),
+        "--out",
+        &at("zvd.html"),
+        "--quiet",
+    ]));
+    let html = std::fs::read_to_string(at("zvd.html")).unwrap();
+    assert_eq!(moves_shaper(&html, 1), "zvd");
+    // A recording made before recordings told the type says only that it was shaped.
+    let old = bundled("moves-abc.mcap");
+    ok(quell(&[
+        "report",
+        &old.to_string_lossy(),
+        "--out",
+        &at("old.html"),
+        "--quiet",
+    ]));
+    let html = std::fs::read_to_string(at("old.html")).unwrap();
+    let labels: Vec<String> = (1..=6).map(|n| moves_shaper(&html, n)).collect();
+    assert!(
+        labels.iter().all(|l| l == "raw" || l == "shaped"),
+        "{labels:?}"
+    );
+    assert!(labels.iter().any(|l| l == "shaped"), "{labels:?}");
+}

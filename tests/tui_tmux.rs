@@ -238,3 +238,71 @@ fn a_survey_fills_the_map_a_measure_fills_the_history_and_help_and_the_mouse_wor
         std::panic::resume_unwind(e);
     }
 }
+
+#[test]
+fn a_zvd_move_replayed_under_a_zv_profile_is_zvd_in_the_history() {
+    if Command::new("tmux").arg("-V").output().is_err() {
+        assert!(std::env::var_os("CI").is_none(), "tmux is missing on CI");
+        eprintln!("skipped: tmux is not installed");
+        return;
+    }
+    let quell = env!("CARGO_BIN_EXE_quell");
+    let dir = tempfile::tempdir().unwrap();
+    let at = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
+    let run = |args: &[&str]| {
+        let out = Command::new(quell).args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run(&[
+        "survey",
+        "--grid",
+        "0,45,90;0,45,90",
+        "--out",
+        &at("map.toml"),
+        "--quiet",
+    ]);
+    // The built-in sim profile shapes with ZVD; the replay's profile says ZV.
+    run(&[
+        "move",
+        "--to",
+        "45,45",
+        "--map",
+        &at("map.toml"),
+        "--record",
+        &at("zvd.mcap"),
+    ]);
+    let sim =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/sim.toml"))
+            .unwrap();
+    std::fs::write(
+        at("zv.toml"),
+        sim.replace("type = \"zvd\"", "type = \"zv\""),
+    )
+    .unwrap();
+    let session = format!("quell-zvd-{}", std::process::id());
+    let script = format!(
+        "XDG_DATA_HOME={} {quell} --profile {} --replay {}; sleep 30",
+        at("data"),
+        at("zv.toml"),
+        at("zvd.mcap")
+    );
+    start_session(&session, &script);
+    let result = std::panic::catch_unwind(|| {
+        let done = wait_for(&session, "■ replay", 30);
+        // The jog pane shapes with the profile's ZV; the history names the move as it was made.
+        assert!(done.contains("shaped (zv)"), "{done}");
+        let row = done
+            .lines()
+            .find(|l| l.contains("45° 45°") && l.contains(" mm "))
+            .unwrap_or_else(|| panic!("no history row: {done}"));
+        assert!(row.contains(" zvd "), "{row}");
+    });
+    tmux(&["kill-session", "-t", &session]);
+    if let Err(e) = result {
+        std::panic::resume_unwind(e);
+    }
+}

@@ -33,16 +33,27 @@ pub struct MoveEntry {
     pub chain: Option<crate::shaping::Shaper>,
 }
 
+/// How a move is named: `raw`, or the shaper type it was planned with — not the jog pane's
+/// type when its result arrives (`t` may have been pressed since), nor a replaying profile's
+/// default; `shaped` for a recording made before recordings told the type.
+pub fn label(outcome: &MoveOutcome) -> String {
+    match (outcome.shaped, outcome.kind) {
+        (false, _) => "raw".into(),
+        (true, Some(kind)) => kind.to_string(),
+        (true, None) => "shaped".into(),
+    }
+}
+
 impl MoveEntry {
-    /// A move's outcome as the history keeps it, `shaper` naming it (`raw`, or the type it
-    /// was shaped as); its reduction is the history's to give ([`push_move`]).
-    pub fn of_outcome(outcome: &MoveOutcome, shaper: String) -> MoveEntry {
+    /// A move's outcome as the history keeps it, named by the type it was planned with (see
+    /// [`label`]); its reduction is the history's to give ([`push_move`]).
+    pub fn of_outcome(outcome: &MoveOutcome) -> MoveEntry {
         let r = &outcome.residual;
         MoveEntry {
             t_s: outcome.start_s,
             from_deg: outcome.from_deg.clone(),
             to_deg: outcome.to_deg.clone(),
-            shaper,
+            shaper: label(outcome),
             residual_mm: r.imu_tip_p2p_mm,
             truth_mm: r.tip_p2p_mm,
             settle_s: r.settle_s,

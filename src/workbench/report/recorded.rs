@@ -37,14 +37,6 @@ impl Session {
     }
 }
 
-/// How a recorded move is named in the report: `raw`, or `shaped`.
-///
-/// A recording does not say which type a chain was designed as (ZV, ZVD, EI…), only its
-/// impulses: every shaped move is `shaped` until the recording says more.
-fn shaper_label(outcome: &MoveOutcome) -> String {
-    if outcome.shaped { "shaped" } else { "raw" }.into()
-}
-
 /// What the results have made so far.
 struct Reading<'a> {
     profile: &'a Profile,
@@ -102,7 +94,7 @@ impl<'a> Reading<'a> {
     }
 
     fn moved(&mut self, outcome: &MoveOutcome) {
-        let entry = MoveEntry::of_outcome(outcome, shaper_label(outcome));
+        let entry = MoveEntry::of_outcome(outcome);
         history::push_move(&mut self.entries, entry);
     }
 

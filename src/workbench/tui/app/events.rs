@@ -198,29 +198,9 @@ impl App {
                 end_s: outcome.command_end_s,
                 shaped: outcome.shaped,
             });
-        let r = &outcome.residual;
         let reduction = self
             .history
-            .moved(crate::workbench::tui::app::panes::history::MoveEntry {
-                t_s: outcome.start_s,
-                from_deg: outcome.from_deg.clone(),
-                to_deg: outcome.to_deg.clone(),
-                // The type the move was planned with, not the jog pane's now (`t` may have been
-                // pressed since, a replay's profile may default to another); a recording that
-                // does not tell it says only that the move was shaped.
-                shaper: match (outcome.shaped, outcome.kind) {
-                    (false, _) => "raw".into(),
-                    (true, Some(kind)) => kind.to_string(),
-                    (true, None) => "shaped".into(),
-                },
-                residual_mm: r.imu_tip_p2p_mm,
-                truth_mm: r.tip_p2p_mm,
-                settle_s: r.settle_s,
-                reduction_pct: None,
-                window: outcome.window.clone(),
-                analysis: outcome.analysis.clone(),
-                chain: outcome.shaper.clone(),
-            });
+            .moved(crate::workbench::history::MoveEntry::of_outcome(&outcome));
         if imu_mm.is_some() {
             match reduction {
                 Some(pct) if outcome.shaped => {
