@@ -196,6 +196,9 @@ fn an_experiments_recording_reports_the_reductions_the_experiment_measured() {
     // The experiment's rows are its own table on the page.
     assert!(with.contains("<h3>rows</h3>") && with.contains("imu_reduction_pct"));
     assert!(alone.contains("No experiment given") && alone.contains("map-mode1-frequency"));
+    // Without --map, the map the experiment was given is the recording's own: not "No map".
+    assert!(!with.contains("No map"), "the recorded map");
+    assert!(with.contains("map-mode1-frequency"));
 }
 
 #[test]

@@ -225,6 +225,9 @@ pub fn run(
     }
     // One rig (and one recording) for the survey and every move.
     let mut rig = Session::open(&profile, record.as_deref(), flags)?;
+    if let MapSource::Given(map) = &source {
+        rig.note_map(Some(map));
+    }
     let mut done = Finished::default();
     let work = measure(args, &profile, source, &policy, &mut rig, &mut done);
     let ending = rig.end();

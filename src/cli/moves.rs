@@ -310,10 +310,9 @@ pub fn run(
             .collect()
     });
     let motion = motion_report(&planned, &args.modes.freq);
-    let mut rig = RigLoop::new(
-        Session::open(&profile, record.as_deref(), flags)?,
-        profile.analysis_config(),
-    );
+    let mut session = Session::open(&profile, record.as_deref(), flags)?;
+    session.note_map(map.as_ref());
+    let mut rig = RigLoop::new(session, profile.analysis_config());
     let wall = Instant::now();
     let rig_start = rig.rig().now();
     let progress = super::progress::Progress::new("move");

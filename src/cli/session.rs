@@ -95,6 +95,18 @@ pub(crate) struct Ending {
 }
 
 impl Session {
+    /// Tells the recording (if any) the map the run was given, so that its report and replay
+    /// know what the shaped moves were designed from.
+    pub fn note_map(&mut self, map: Option<&quell::map::FrequencyMap>) {
+        if let Some(map) = map {
+            let t = self.now();
+            self.note(&RecordEvent::Map {
+                t,
+                toml: map.to_toml(),
+            });
+        }
+    }
+
     /// Opens the profile's rig with the global `flags`, recording to `record` (a path already
     /// resolved by [`super::recording_path`] and checked).
     pub fn open(

@@ -116,7 +116,7 @@ struct Reading<'a> {
 impl<'a> Reading<'a> {
     fn take(&mut self, e: &'a RecordEvent, out: &mut Vec<Episode<'a>>) {
         match e {
-            RecordEvent::Profile { .. } | RecordEvent::Imu { .. } => {}
+            RecordEvent::Profile { .. } | RecordEvent::Imu { .. } | RecordEvent::Map { .. } => {}
             RecordEvent::MoveStart {
                 t,
                 from_deg,

@@ -100,6 +100,9 @@ pub enum RecordEvent {
         t: f64,
         health: crate::vocabulary::ImuHealth,
     },
+    /// The frequency map the session's shaped moves were designed from, given to the run
+    /// (`--map`; a survey's map is made again from its nodes), as its file's TOML.
+    Map { t: f64, toml: String },
 }
 
 impl RecordEvent {
@@ -113,7 +116,8 @@ impl RecordEvent {
             | RecordEvent::SurveyEnd { t, .. }
             | RecordEvent::SurveyNode { t, .. }
             | RecordEvent::SettleWatch { t, .. }
-            | RecordEvent::Imu { t, .. } => *t,
+            | RecordEvent::Imu { t, .. }
+            | RecordEvent::Map { t, .. } => *t,
         }
     }
 }
@@ -273,6 +277,17 @@ impl Recording {
                 }
             },
         )
+    }
+
+    /// The map the run was given, as the last `Map` event holds it; `None` without one, or
+    /// when it does not parse (a damaged file: the report then says no map was kept).
+    pub fn map(&self) -> Option<crate::map::FrequencyMap> {
+        self.events.iter().rev().find_map(|e| match e {
+            RecordEvent::Map { toml, .. } => {
+                crate::map::FrequencyMap::parse(toml, "the recording's map").ok()
+            }
+            _ => None,
+        })
     }
 
     /// The recorded profile (name, TOML text).

@@ -104,7 +104,8 @@ pub fn run(
         .map(|p| clients::Socket::listen(p, &inbox_tx))
         .transpose()
         .map_err(bad_input)?;
-    let rig = Session::open_paced(&profile, record.as_deref(), flags, pace)?;
+    let mut rig = Session::open_paced(&profile, record.as_deref(), flags, pace)?;
+    rig.note_map(map.as_ref());
     clients::stdio(&inbox_tx).map_err(|e| Failure::Runtime(e.into()))?;
     drop(inbox_tx);
     let cfg = service::Config {

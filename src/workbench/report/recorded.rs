@@ -27,7 +27,9 @@ impl Session {
         for event in crate::workbench::replay::results(recording, profile.clone()) {
             read.event(event);
         }
-        let mut session = Session::new(source, profile, given.or(read.map));
+        // The map asked for, else the survey's, else the one the run was given and recorded.
+        let map = given.or(read.map).or_else(|| recording.map());
+        let mut session = Session::new(source, profile, map);
         session.moves = history::moves(&read.entries).cloned().collect();
         session.nodes = read.entries.len() - session.moves.len();
         session.sample_rate_hz = recording.sample_rate_hz().unwrap_or(profile.imu.rate_hz);
