@@ -55,7 +55,7 @@ fn workbench() -> (App, Vec<quell::rig::Sample>) {
     // The same move shaped: the spectrum pane draws it over the raw one with |H(f)|.
     let to_deg: Vec<f64> = to.iter().map(|r: &f64| r.to_degrees()).collect();
     let chain = chain_for(
-        app.map.as_ref().unwrap(),
+        app.doc.map.as_ref().unwrap(),
         &[0.0, 0.0],
         &to_deg,
         &app.policy(),
@@ -106,7 +106,7 @@ fn frame(c: &mut Criterion) {
         },
     );
     // The map pane's plot at 160 × 48 (72 × 15 cells), sampled afresh as after a map edit.
-    let map = app.map.clone().unwrap();
+    let map = app.doc.map.clone().unwrap();
     let axes: [&[f64]; 2] = [&map.meta.axes_deg[0], &map.meta.axes_deg[1]];
     let grid = raster::Frame::of(axes, 72, 15);
     for layer in [Layer::Frequency, Layer::Uncertainty] {

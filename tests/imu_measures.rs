@@ -305,7 +305,7 @@ fn the_workbench_reduction_comes_from_the_imu_without_truth() {
     app.jog.target_deg = vec![45.0, 45.0];
     let to: Vec<f64> = app.jog.target_deg.iter().map(|d| d.to_radians()).collect();
     let chain = quell::schedule::chain_at(
-        app.map.as_ref().unwrap(),
+        app.doc.map.as_ref().unwrap(),
         &app.jog.target_deg,
         &app.policy(),
     )

@@ -90,7 +90,7 @@ fn workbench(
             let mut app = App::new(profile, theme, name, map);
             if let Some(path) = &map_path {
                 let shown = path.display();
-                app.message = match &app.map {
+                app.message = match &app.doc.map {
                     Some(_) => format!("map: {shown} (saved there after every change)"),
                     None => format!("no map yet: S surveys, and the map is kept in {shown}"),
                 };
@@ -98,7 +98,7 @@ fn workbench(
             if !map_warnings.is_empty() {
                 app.message = format!("warning: {}", map_warnings.join("; "));
             }
-            app.map_path = map_path;
+            app.doc.path = map_path;
             if learn {
                 app.toggle_learning();
             }
@@ -116,7 +116,7 @@ fn workbench(
             let worker = Worker::spawn_replay(recording, profile.clone()).map_err(spawned)?;
             let name = format!("replay of {}", file.display());
             let mut app = App::new(profile, theme, name, map);
-            app.map_path = map_path;
+            app.doc.path = map_path;
             app.replaying(status);
             if let Some(w) = warning {
                 app.message = format!("warning: {w}");

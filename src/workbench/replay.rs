@@ -788,7 +788,12 @@ mod tests {
         assert_eq!(ask(&mut app, Playback::Back), 1, "back to the raw move");
         assert!(app.history.moves().all(|m| m.chain.is_none()));
         assert_eq!(ask(&mut app, Playback::Restart), 0, "back to the start");
-        assert!(app.replay.as_ref().is_some_and(|r| r.paused && r.t < 1.0));
+        assert!(
+            app.rec
+                .replay
+                .as_ref()
+                .is_some_and(|r| r.paused && r.t < 1.0)
+        );
         assert_eq!(ask(&mut app, Playback::Step), 1);
         assert_eq!(ask(&mut app, Playback::Step), 2, "played again, the same");
         assert_eq!(app.history.moves().last().unwrap().reduction_pct, reduction);

@@ -192,7 +192,7 @@ mod tests {
             assert_eq!(format!("{:?}", session.moves), format!("{moves:?}"));
             assert_eq!(session.nodes, app.session(String::new()).nodes);
             let nodes = |m: &Option<FrequencyMap>| m.as_ref().map(|m| m.nodes().to_vec());
-            assert_eq!(nodes(&session.map), nodes(&app.map));
+            assert_eq!(nodes(&session.map), nodes(&app.doc.map));
         }
         let (moves, survey, _, stopped) = (&cases[0], &cases[1], &cases[2], &cases[3]);
         let of = |(r, p): &(Recording, Profile)| Session::of_recording("r".into(), r, p, None);

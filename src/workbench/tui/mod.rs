@@ -100,7 +100,7 @@ pub fn render(app: &App, frame: &mut Frame) {
         let tabs: Vec<Span> = Pane::ALL
             .iter()
             .flat_map(|p| {
-                let style = if *p == app.focus {
+                let style = if *p == app.view.focus {
                     Style::default().fg(app.theme.focus).add_modifier(
                         ratatui::style::Modifier::BOLD | ratatui::style::Modifier::REVERSED,
                     )
@@ -123,7 +123,7 @@ pub fn render(app: &App, frame: &mut Frame) {
         draw_pane(app, frame, pane, rect);
     }
     panes::status::draw(app, frame, status);
-    if app.help {
+    if app.view.help {
         panes::help::draw(app, frame, area);
     }
 }
@@ -144,7 +144,7 @@ pub(crate) fn layout(app: &App, area: Rect) -> Screen {
         height: area.height.saturating_sub(1),
         ..area
     };
-    if app.maximized || area.width < GRID_SIZE.0 || area.height < GRID_SIZE.1 {
+    if app.view.maximized || area.width < GRID_SIZE.0 || area.height < GRID_SIZE.1 {
         // One pane at a time, with a strip naming them all.
         let parts = Layout::default()
             .direction(Direction::Vertical)
@@ -152,7 +152,7 @@ pub(crate) fn layout(app: &App, area: Rect) -> Screen {
             .split(body);
         return Screen {
             tabs: Some(parts[0]),
-            panes: vec![(app.focus, parts[1])],
+            panes: vec![(app.view.focus, parts[1])],
         };
     }
     let halves = Layout::default()
@@ -341,7 +341,7 @@ pub fn run(
     let mut events = worker.events.clone();
     let mut worker_gone = false;
     if let Ok(size) = terminal.size() {
-        app.screen = (size.width, size.height);
+        app.view.screen = (size.width, size.height);
     }
     let mut analysed = app.analysis_results();
     let result = (|| -> std::io::Result<()> {
@@ -354,8 +354,8 @@ pub fn run(
                     }
                     Ok(TermEvent::Mouse(m)) => app.mouse(m),
                     Ok(TermEvent::Resize(w, h)) => {
-                        app.screen = (w, h);
-                        app.dirty = true;
+                        app.view.screen = (w, h);
+                        app.view.dirty = true;
                     }
                     Ok(_) => {}
                     Err(_) => app.quit = true,
@@ -384,7 +384,7 @@ pub fn run(
             // The rig's warnings and notes, where stderr would garble the screen.
             for note in notes() {
                 app.message = note;
-                app.dirty = true;
+                app.view.dirty = true;
             }
             for command in app.outbox.drain(..) {
                 if worker.commands.try_send(command).is_err() {
@@ -402,14 +402,14 @@ pub fn run(
                 terminal::suspend(&mut terminal)?;
                 signals.resumed.store(false, Ordering::SeqCst);
                 app.message = "resumed (the arm was stopped before the suspend)".into();
-                app.dirty = true;
+                app.view.dirty = true;
                 last_draw = Instant::now() - Duration::from_secs(1);
             }
             if signals.resumed.swap(false, Ordering::SeqCst) {
                 // Continued after a stop we did not ask for (SIGSTOP): the shell may have reset
                 // the terminal.
                 terminal::resume(&mut terminal)?;
-                app.dirty = true;
+                app.view.dirty = true;
                 last_draw = Instant::now() - Duration::from_secs(1);
             }
             // 30 frames a second while a job runs or the user types; the live traces alone
@@ -417,9 +417,9 @@ pub fn run(
             // column), which keeps an idle workbench cheap on CPU and on the SSH link.
             let active = app.busy.is_some() || last_key.elapsed() < Duration::from_secs(2);
             let interval = Duration::from_millis(if active { 33 } else { 100 });
-            if app.dirty && last_draw.elapsed() >= interval {
+            if app.view.dirty && last_draw.elapsed() >= interval {
                 terminal.draw(|f| render(&app, f))?;
-                app.dirty = false;
+                app.view.dirty = false;
                 last_draw = Instant::now();
             }
         }
@@ -429,7 +429,7 @@ pub fn run(
         app.message = "stopping the arm…".into();
         let _ = terminal.draw(|f| render(&app, f));
     }
-    let recording = app.recording_to.clone();
+    let recording = app.rec.to.clone();
     let shutdown = worker.shutdown();
     stop_input.store(true, Ordering::SeqCst);
     terminal::leave();

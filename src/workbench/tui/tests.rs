@@ -50,7 +50,7 @@ fn after_moves(app: &mut App) {
     let p = profile();
     let mut rig = SimRig::new(&p, Pace::AsFastAsPossible).unwrap();
     let to: Vec<f64> = app.jog.target_deg.iter().map(|d| d.to_radians()).collect();
-    let chain = app.map.as_ref().map(|m| {
+    let chain = app.doc.map.as_ref().map(|m| {
         chain_for(m, &[0.0, 0.0], &app.jog.target_deg, &app.policy())
             .unwrap()
             .shaper
@@ -75,7 +75,7 @@ fn after_moves(app: &mut App) {
             rig.sample_rate_hz(),
         );
         app.event(Event::MoveDone(Box::new(o)));
-        if shaper.is_none() && app.map.is_none() {
+        if shaper.is_none() && app.doc.map.is_none() {
             break;
         }
     }
@@ -130,13 +130,13 @@ fn the_help_overlay_lists_every_key() {
     );
     insta::assert_snapshot!("help_160x48", text);
     key(&mut app, KeyCode::Esc);
-    assert!(!app.help);
+    assert!(!app.view.help);
 }
 
 #[test]
 fn the_help_fits_80x24_and_scrolls_to_its_end() {
     let mut app = app();
-    app.screen = (80, 24);
+    app.view.screen = (80, 24);
     key(&mut app, KeyCode::Char('?'));
     let top = screen(&app, 80, 24);
     assert!(top.contains("scroll: lines 1–20 of"), "{top}");
@@ -183,7 +183,7 @@ fn a_survey_in_progress() {
         n.total = 16;
         app.event(Event::SurveyNode(n));
     }
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     insta::assert_snapshot!("survey_160x48", screen(&app, 160, 48));
 }
 
@@ -195,13 +195,13 @@ fn a_finished_map_and_a_jog_result() {
     let text = screen(&app, 160, 48);
     assert!(text.contains("reduction at this target"), "{text}");
     insta::assert_snapshot!("jog_result_160x48", text);
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     insta::assert_snapshot!("map_80x24", screen(&app, 80, 24));
-    app.focus = Pane::Spectrum;
+    app.view.focus = Pane::Spectrum;
     insta::assert_snapshot!("spectrum_80x24", screen(&app, 80, 24));
-    app.focus = Pane::Imu;
+    app.view.focus = Pane::Imu;
     insta::assert_snapshot!("imu_80x24", screen(&app, 80, 24));
-    app.focus = Pane::Jog;
+    app.view.focus = Pane::Jog;
     insta::assert_snapshot!("jog_80x24", screen(&app, 80, 24));
 }
 
@@ -209,7 +209,7 @@ fn a_finished_map_and_a_jog_result() {
 fn auto_shows_each_modes_choice_in_the_jog_pane() {
     let mut app = app();
     app.event(Event::SurveyDone(Box::new(map())));
-    app.focus = Pane::Jog;
+    app.view.focus = Pane::Jog;
     // From ZVD (the default) through EI and MZV to auto.
     for _ in 0..3 {
         key(&mut app, KeyCode::Char('t'));
@@ -226,7 +226,7 @@ fn keys_do_what_the_help_says() {
     let mut app = app();
     key(&mut app, KeyCode::Char('c'));
     assert_eq!(app.jog.target_deg, vec![75.0, 60.0]);
-    assert_eq!(app.focus, Pane::Jog);
+    assert_eq!(app.view.focus, Pane::Jog);
     key(&mut app, KeyCode::Up);
     assert_eq!(app.jog.target_deg, vec![76.0, 60.0]);
     app.key(KeyEvent::new(KeyCode::Down, KeyModifiers::SHIFT));
@@ -248,9 +248,9 @@ fn keys_do_what_the_help_says() {
         crate::schedule::ShaperType::Fixed(crate::shaping::ShaperKind::Ei)
     );
     key(&mut app, KeyCode::Tab);
-    assert_eq!(app.focus, Pane::History);
+    assert_eq!(app.view.focus, Pane::History);
     key(&mut app, KeyCode::Tab);
-    assert_eq!(app.focus, Pane::Imu);
+    assert_eq!(app.view.focus, Pane::Imu);
     key(&mut app, KeyCode::Char('S'));
     assert!(matches!(
         app.outbox.pop(),
@@ -273,7 +273,7 @@ fn keys_do_what_the_help_says() {
         before
     );
     app.event(Event::Recording(Some("recordings/x.mcap".into())));
-    assert!(app.recording && screen(&app, 160, 48).contains("● rec"));
+    assert!(app.rec.active && screen(&app, 160, 48).contains("● rec"));
     key(&mut app, KeyCode::Char('r'));
     assert!(matches!(
         app.outbox.pop(),
@@ -293,7 +293,7 @@ fn app_in(scope: Scope) -> App {
             key(&mut app, KeyCode::Char('h'));
             assert!(app.ask.is_some(), "h asks first on hardware");
         }
-        Scope::Help => app.help = true,
+        Scope::Help => app.view.help = true,
         Scope::Replay => app.replaying(crate::workbench::worker::ReplayStatus {
             t: 0.0,
             end_s: 10.0,
@@ -301,7 +301,7 @@ fn app_in(scope: Scope) -> App {
             paused: false,
             finished: false,
         }),
-        Scope::Pane(pane) => app.focus = pane,
+        Scope::Pane(pane) => app.view.focus = pane,
         Scope::Always | Scope::Global => {}
     }
     app
@@ -324,7 +324,7 @@ fn every_binding_dispatches_to_its_action() {
                         assert_eq!(app_in(scope).route(event), expected, "{code:?} {scope:?}");
                     }
                     let mut small = app();
-                    small.screen = (40, 10);
+                    small.view.screen = (40, 10);
                     assert_eq!(small.route(event), expected, "{code:?} too small");
                 }
                 // In every pane.
@@ -341,8 +341,8 @@ fn every_binding_dispatches_to_its_action() {
             app.key(event);
             match b.action {
                 Action::Answer => assert!(app.ask.is_none()),
-                Action::CloseHelp => assert!(!app.help),
-                Action::Help => assert!(app.help),
+                Action::CloseHelp => assert!(!app.view.help),
+                Action::Help => assert!(app.view.help),
                 _ => {}
             }
         }
@@ -372,7 +372,7 @@ fn only_the_table_routes_keys() {
     }
     // A too-small terminal: only q and space act (the global Quit and Stop).
     let mut small = app();
-    small.screen = (40, 10);
+    small.view.screen = (40, 10);
     for b in super::keys::bindings().filter(|b| b.scope == Scope::Global) {
         let route = small.route(KeyEvent::new(b.codes[0], b.needs));
         match b.action {
@@ -404,7 +404,7 @@ fn remeasuring_a_node_updates_only_that_node_and_picks_refine() {
     let mut app = app();
     let survey_map = map();
     app.event(Event::SurveyDone(Box::new(survey_map.clone())));
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     key(&mut app, KeyCode::Right);
     key(&mut app, KeyCode::Up);
     assert_eq!(app.selected_node(), 4);
@@ -416,24 +416,24 @@ fn remeasuring_a_node_updates_only_that_node_and_picks_refine() {
     let mut rig = SimRig::new(&profile(), Pace::AsFastAsPossible).unwrap();
     let one = run(&mut rig, &plan, |_| {}).unwrap().map;
     app.event(Event::SurveyDone(Box::new(one.clone())));
-    let now = app.map.as_ref().unwrap();
+    let now = app.doc.map.as_ref().unwrap();
     assert_eq!(now.nodes().len(), 9);
     assert_eq!(now.node(4), one.node(0));
     assert_eq!(now.node(0), survey_map.node(0));
 
     // A pick: the cursor's frequency, refined, into mode 1 of the selected node.
     after_moves(&mut app);
-    app.focus = Pane::Spectrum;
+    app.view.focus = Pane::Spectrum;
     key(&mut app, KeyCode::Enter);
     assert!(app.message.contains("set to"), "{}", app.message);
-    let picked = app.map.as_ref().unwrap().node(4)[0].unwrap();
+    let picked = app.doc.map.as_ref().unwrap().node(4)[0].unwrap();
     assert!((picked.freq_hz - 1.78).abs() < 0.05, "{picked:?}");
 }
 
 #[test]
 fn the_rolling_spectrum_follows_the_live_samples() {
     let mut app = app();
-    app.focus = Pane::Spectrum;
+    app.view.focus = Pane::Spectrum;
     key(&mut app, KeyCode::Char('w'));
     assert!(app.spectrum.rolling);
     let p = profile();
@@ -452,14 +452,14 @@ fn the_rolling_spectrum_follows_the_live_samples() {
 fn ctrl_z_suspends_from_anywhere_and_z_still_maximises() {
     let mut a = app();
     a.key(KeyEvent::new(KeyCode::Char('z'), KeyModifiers::CONTROL));
-    assert!(a.suspend && !a.maximized && a.outbox.is_empty());
+    assert!(a.suspend && !a.view.maximized && a.outbox.is_empty());
     a.suspend = false;
     key(&mut a, KeyCode::Char('?'));
     a.key(KeyEvent::new(KeyCode::Char('z'), KeyModifiers::CONTROL));
     assert!(a.suspend, "the help overlay does not swallow Ctrl-Z");
     key(&mut a, KeyCode::Esc);
     key(&mut a, KeyCode::Char('z'));
-    assert!(a.maximized);
+    assert!(a.view.maximized);
 }
 
 #[test]
@@ -515,17 +515,17 @@ fn on_hardware_h_s_m_and_a_node_measure_ask_first_and_only_y_goes() {
         [crate::workbench::worker::Command::Home { to }] if to == &vec![0.0, 0.0]
     ));
     app.outbox.clear();
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     key(&mut app, KeyCode::Right);
     key(&mut app, KeyCode::Enter);
-    assert!(app.outbox.is_empty() && app.remeasuring.is_none());
+    assert!(app.outbox.is_empty() && app.survey.remeasuring.is_none());
     assert!(
         app.message.contains("measure node (45°, 0°)"),
         "{}",
         app.message
     );
     key(&mut app, KeyCode::Char('y'));
-    assert_eq!(app.remeasuring, Some(3));
+    assert_eq!(app.survey.remeasuring, Some(3));
     assert!(matches!(
         app.outbox.as_slice(),
         [crate::workbench::worker::Command::Survey(_)]
@@ -545,8 +545,8 @@ fn h_on_the_simulator_homes_through_the_gentle_approach_not_a_step() {
 #[test]
 fn keys_do_nothing_while_the_screen_is_too_small_to_draw() {
     let mut app = app();
-    app.map = Some(map());
-    app.screen = (40, 10);
+    app.doc.map = Some(map());
+    app.view.screen = (40, 10);
     for k in ['m', 'S', 'h', 'a'] {
         key(&mut app, KeyCode::Char(k));
     }
@@ -559,7 +559,7 @@ fn keys_do_nothing_while_the_screen_is_too_small_to_draw() {
         app.outbox.as_slice(),
         [crate::workbench::worker::Command::Stop]
     ));
-    app.screen = (160, 48);
+    app.view.screen = (160, 48);
     key(&mut app, KeyCode::Char('m'));
     assert!(matches!(
         app.outbox.last(),
@@ -572,24 +572,24 @@ fn a_pick_lands_on_the_measured_node_is_saved_and_u_undoes_it() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("kept.toml");
     let mut app = app();
-    app.map_path = Some(path.clone());
+    app.doc.path = Some(path.clone());
     app.event(Event::SurveyDone(Box::new(map())));
-    assert!(!app.unsaved, "{}", app.message);
+    assert!(!app.doc.unsaved, "{}", app.message);
     let surveyed = FrequencyMap::load(&path).unwrap();
     // The move to pose A (45°, 45°: node 4) while node 0 stays selected.
     after_moves(&mut app);
     assert_eq!(app.selected_node(), 0);
-    app.focus = Pane::Spectrum;
+    app.view.focus = Pane::Spectrum;
     let view = app.spectrum.view.as_mut().unwrap();
     view.cursor = view.points.partition_point(|p| p.0 < 1.7);
     key(&mut app, KeyCode::Enter);
     assert!(app.message.contains("node (45°, 45°)"), "{}", app.message);
-    let picked = app.map.as_ref().unwrap().node(4)[0].unwrap();
-    assert_eq!(app.map.as_ref().unwrap().node(0), surveyed.node(0));
+    let picked = app.doc.map.as_ref().unwrap().node(4)[0].unwrap();
+    assert_eq!(app.doc.map.as_ref().unwrap().node(0), surveyed.node(0));
     assert_ne!(Some(picked), surveyed.node(4)[0]);
     assert_eq!(FrequencyMap::load(&path).unwrap().node(4)[0], Some(picked));
     key(&mut app, KeyCode::Char('u'));
-    assert_eq!(app.map.as_ref().unwrap().node(4), surveyed.node(4));
+    assert_eq!(app.doc.map.as_ref().unwrap().node(4), surveyed.node(4));
     assert_eq!(FrequencyMap::load(&path).unwrap().node(4), surveyed.node(4));
 }
 
@@ -617,13 +617,13 @@ fn any_survey_node_window_opens_from_the_map_and_a_pick_there_lands_on_that_node
     }
     app.event(Event::SurveyDone(Box::new(survey.map.clone())));
     assert_eq!(app.heatmap.node_windows.len(), 9);
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     key(&mut app, KeyCode::Right);
     key(&mut app, KeyCode::Right);
     key(&mut app, KeyCode::Up);
     key(&mut app, KeyCode::Char('o'));
     assert!(app.message.contains("node (90°, 45°)"), "{}", app.message);
-    assert_eq!(app.focus, Pane::Spectrum);
+    assert_eq!(app.view.focus, Pane::Spectrum);
     let view = app.spectrum.view.as_ref().unwrap();
     assert_eq!(view.pose_deg, Some(vec![90.0, 45.0]));
     // With node (0°, 0°) selected the pick still goes to the window's node, (90°, 45°):
@@ -635,14 +635,14 @@ fn any_survey_node_window_opens_from_the_map_and_a_pick_there_lands_on_that_node
         "{}",
         app.message
     );
-    let map = app.map.as_ref().unwrap();
+    let map = app.doc.map.as_ref().unwrap();
     assert_eq!(app.node_at(&[90.0, 45.0]), Some(7));
     assert_eq!(map.node(0), survey.map.node(0));
     assert!(map.node(7)[0].is_some());
     // A node with no window in this session says so.
     let mut fresh = self::app();
-    fresh.map = Some(survey.map);
-    fresh.focus = Pane::Map;
+    fresh.doc.map = Some(survey.map);
+    fresh.view.focus = Pane::Map;
     key(&mut fresh, KeyCode::Char('o'));
     assert!(
         fresh.message.contains("no window of node (0°, 0°)"),
@@ -656,7 +656,7 @@ fn a_survey_stopped_part_way_keeps_its_finished_nodes_and_u_undoes_that() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("kept.toml");
     let mut app = app();
-    app.map_path = Some(path.clone());
+    app.doc.path = Some(path.clone());
     let grid = app.profile.survey.grid_deg.clone();
     let total: usize = grid.iter().map(Vec::len).product();
     let found = |index: usize, done: usize| crate::method::survey::NodeDone {
@@ -683,28 +683,28 @@ fn a_survey_stopped_part_way_keeps_its_finished_nodes_and_u_undoes_that() {
         "{}",
         app.message
     );
-    let map = app.map.as_ref().unwrap();
+    let map = app.doc.map.as_ref().unwrap();
     assert!(map.node(0)[0].is_some() && map.node(5)[0].is_some());
     assert!(map.node(1)[0].is_none());
-    assert!(!app.unsaved);
+    assert!(!app.doc.unsaved);
     assert_eq!(FrequencyMap::load(&path).unwrap().nodes(), map.nodes());
     // Another survey stopped after one node: that node is replaced, the rest kept.
     let mut again = found(1, 0);
     again.found[0].freq_hz = 1.9;
     app.event(Event::SurveyNode(again));
     app.event(Event::Stopped);
-    let map = app.map.as_ref().unwrap();
+    let map = app.doc.map.as_ref().unwrap();
     assert!((map.node(1)[0].unwrap().freq_hz - 1.9).abs() < 1e-9);
     assert!(map.node(0)[0].is_some() && map.node(5)[0].is_some());
     // Undoing a survey's nodes asks first.
     key(&mut app, KeyCode::Char('u'));
     assert!(app.ask.is_some(), "{}", app.message);
     key(&mut app, KeyCode::Char('y'));
-    assert!(app.map.as_ref().unwrap().node(1)[0].is_none());
+    assert!(app.doc.map.as_ref().unwrap().node(1)[0].is_none());
     // A stop with no survey running changes nothing.
-    let before = app.map.clone();
+    let before = app.doc.map.clone();
     app.event(Event::Stopped);
-    assert_eq!(app.map, before);
+    assert_eq!(app.doc.map, before);
 }
 
 #[test]
@@ -713,21 +713,21 @@ fn q_with_an_unsaved_map_asks_and_y_saves_first() {
     let mut app = app();
     // Nowhere to save yet: the survey's map stays unsaved.
     app.event(Event::SurveyDone(Box::new(map())));
-    assert!(app.unsaved);
+    assert!(app.doc.unsaved);
     key(&mut app, KeyCode::Char('q'));
     assert!(!app.quit);
     assert!(app.message.contains("unsaved changes"), "{}", app.message);
     key(&mut app, KeyCode::Esc);
     assert!(!app.quit && app.message.contains("cancelled"));
     let path = dir.path().join("map.toml");
-    app.map_path = Some(path.clone());
+    app.doc.path = Some(path.clone());
     key(&mut app, KeyCode::Char('q'));
     key(&mut app, KeyCode::Char('y'));
-    assert!(app.quit && !app.unsaved);
+    assert!(app.quit && !app.doc.unsaved);
     assert!(FrequencyMap::load(&path).is_ok());
     // Saved: q quits at once.
     let mut saved = self::app();
-    saved.map = Some(map());
+    saved.doc.map = Some(map());
     key(&mut saved, KeyCode::Char('q'));
     assert!(saved.quit);
 }
@@ -789,7 +789,7 @@ mod key_proptests {
         ) {
             let mut app = app();
             if with_map {
-                app.map = Some(map_once().clone());
+                app.doc.map = Some(map_once().clone());
             }
             let profile = profile();
             let mut asked = 0;
@@ -908,7 +908,7 @@ fn spectra_worked_out_off_the_ui_thread_are_those_worked_out_inline() {
         if threaded {
             app.analyse_off_thread().unwrap();
         }
-        app.focus = Pane::Spectrum;
+        app.view.focus = Pane::Spectrum;
         key(&mut app, KeyCode::Char('w'));
         app.event(Event::Samples(samples.clone()));
         app
@@ -938,7 +938,8 @@ fn spectra_worked_out_off_the_ui_thread_are_those_worked_out_inline() {
 #[test]
 fn the_jog_panes_chain_follows_the_map_the_target_and_the_shaper_type() {
     let fresh = |app: &App| {
-        app.map
+        app.doc
+            .map
             .as_ref()
             .ok_or(())
             .map(|m| chain_for(m, &app.pose_deg, &app.jog.target_deg, &app.policy()).unwrap())
@@ -946,7 +947,7 @@ fn the_jog_panes_chain_follows_the_map_the_target_and_the_shaper_type() {
     let mut app = app();
     assert!(app.chain().is_err());
     // The map set from outside (as the tests and a replay do) is seen too.
-    app.map = Some(map());
+    app.doc.map = Some(map());
     assert_eq!(app.chain().ok(), fresh(&app).ok());
     key(&mut app, KeyCode::Up);
     assert_eq!(app.chain().ok(), fresh(&app).ok());
@@ -955,7 +956,7 @@ fn the_jog_panes_chain_follows_the_map_the_target_and_the_shaper_type() {
     assert_eq!(Some(&typed), fresh(&app).ok().as_ref());
     key(&mut app, KeyCode::Char('s'));
     assert_eq!(app.chain().unwrap(), typed, "raw or shaped, the same chain");
-    app.map = None;
+    app.doc.map = None;
     assert!(app.chain().is_err());
 }
 
@@ -964,14 +965,14 @@ fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("kept.toml");
     let mut app = app();
-    app.map_path = Some(path.clone());
+    app.doc.path = Some(path.clone());
     app.event(Event::SurveyDone(Box::new(map())));
     key(&mut app, KeyCode::Char('l'));
     assert!(app.learning, "{}", app.message);
     assert!(screen(&app, 160, 48).contains("learning"));
     // Enter in the jog pane sends the move to pose A through the learning chain: each mode's
     // frequency probed by ±3 %.
-    app.focus = Pane::Jog;
+    app.view.focus = Pane::Jog;
     key(&mut app, KeyCode::Char('a'));
     key(&mut app, KeyCode::Enter);
     let shaper = match app.outbox.pop() {
@@ -1007,7 +1008,7 @@ fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
         "{}",
         app.message
     );
-    assert_eq!(app.map.as_ref().unwrap().learned.moves, 1);
+    assert_eq!(app.doc.map.as_ref().unwrap().learned.moves, 1);
     let kept = FrequencyMap::load(&path).unwrap();
     assert_eq!(kept.learned.observations.len(), 1);
     assert!(
@@ -1028,14 +1029,14 @@ fn l_makes_each_shaped_jog_move_a_learning_move_saved_into_the_map() {
         rig.sample_rate_hz(),
     );
     app.event(Event::MoveDone(Box::new(o)));
-    assert_eq!(app.map.as_ref().unwrap().learned.moves, 1);
+    assert_eq!(app.doc.map.as_ref().unwrap().learned.moves, 1);
 }
 
 #[test]
 fn without_colour_the_axes_and_the_cursor_are_drawn_apart() {
     let theme = Theme::resolve(Some("mono"), Palette::Indexed256).unwrap();
     let mut app = App::new(profile(), theme, "simulated flexible arm".into(), None);
-    app.map = Some(map());
+    app.doc.map = Some(map());
     after_moves(&mut app);
     let s = screen(&app, 160, 48);
     // x in Braille, y in dots, z in half blocks; the spectrum's cursor a bar.
@@ -1051,7 +1052,7 @@ fn without_colour_the_axes_and_the_cursor_are_drawn_apart() {
 
 fn app_with_map() -> App {
     let mut app = app();
-    app.map = Some(map());
+    app.doc.map = Some(map());
     app
 }
 
@@ -1114,10 +1115,10 @@ fn heatmap_app(theme: &str, palette: Palette) -> App {
         "simulated flexible arm".into(),
         Some(map_4x4()),
     );
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     app.heatmap.cursor = vec![1, 2];
     key(&mut app, KeyCode::Char('c'));
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     app
 }
 
@@ -1189,7 +1190,7 @@ fn a_survey_fills_the_heatmap_node_by_node() {
     short.grid_deg = vec![vec![0.0], vec![0.0, 30.0, 60.0, 90.0]];
     let mut events = Vec::new();
     run(&mut rig, &short, |n| events.push(n.clone())).unwrap();
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     let mut blocks = Vec::new();
     for mut n in events {
         n.total = 16;
@@ -1207,7 +1208,7 @@ fn the_history_lists_raw_and_shaped_moves_with_the_reduction_and_shows_them_agai
     let mut app = app_with_map();
     after_moves(&mut app);
     key(&mut app, KeyCode::Char('L'));
-    assert_eq!((app.focus, app.maximized), (Pane::History, true));
+    assert_eq!((app.view.focus, app.view.maximized), (Pane::History, true));
     let small = screen(&app, 80, 24);
     insta::assert_snapshot!("history_80x24", small);
     let rows: Vec<&str> = small.lines().collect();
@@ -1218,7 +1219,7 @@ fn the_history_lists_raw_and_shaped_moves_with_the_reduction_and_shows_them_agai
     // The raw move (one down from the newest) shown again in the spectrum pane.
     key(&mut app, KeyCode::Down);
     key(&mut app, KeyCode::Enter);
-    assert_eq!(app.focus, Pane::Spectrum);
+    assert_eq!(app.view.focus, Pane::Spectrum);
     assert!(
         app.message
             .starts_with("raw move from (0°, 0°) to (45°, 45°)"),
@@ -1235,7 +1236,7 @@ fn the_history_lists_raw_and_shaped_moves_with_the_reduction_and_shows_them_agai
         .as_ref()
         .expect("the traces shown again");
     assert!(recalled.raw.is_some() && recalled.what.starts_with("zvd move"));
-    app.focus = Pane::Imu;
+    app.view.focus = Pane::Imu;
     let text = screen(&app, 160, 48);
     assert!(
         text.contains("IMU: zvd move from (0°, 0°) to (45°, 45°)"),
@@ -1248,13 +1249,13 @@ fn the_history_lists_raw_and_shaped_moves_with_the_reduction_and_shows_them_agai
     assert!(app.traces.recalled.is_none());
     // Every message kept: the moves' results are still there after others replaced them.
     key(&mut app, KeyCode::Char('L'));
-    assert_eq!(app.focus, Pane::History);
+    assert_eq!(app.view.focus, Pane::History);
     key(&mut app, KeyCode::Char('e'));
     let log = screen(&app, 80, 24);
     assert!(log.contains("raw move to (45°, 45°): residual"), "{log}");
     assert!(log.contains("shaped move to (45°, 45°): residual"), "{log}");
     key(&mut app, KeyCode::Char('L'));
-    assert!(!app.maximized);
+    assert!(!app.view.maximized);
 }
 
 #[test]
@@ -1304,7 +1305,7 @@ fn a_shaped_moves_spectrum_lies_over_the_raw_ones_with_the_chains_response() {
     assert!((h[0].1 - 1.0).abs() < 1e-9);
     assert!(at(h, f1) < 0.1, "|H({f1:.2})| = {}", at(h, f1));
     let mut app = app;
-    app.focus = Pane::Spectrum;
+    app.view.focus = Pane::Spectrum;
     let text = screen(&app, 160, 48);
     assert!(
         text.contains("Spectrum (shaped over raw, |H|, dB)"),
@@ -1324,7 +1325,7 @@ fn a_shaped_moves_spectrum_lies_over_the_raw_ones_with_the_chains_response() {
 #[test]
 fn the_traces_mark_each_move_and_scale_to_the_residual() {
     let mut app = after(app_with_map());
-    app.focus = Pane::Imu;
+    app.view.focus = Pane::Imu;
     let text = screen(&app, 160, 48);
     let title = text.lines().next().unwrap();
     // The move's ±30 m/s² transient is clipped: the scale is the residual's.
@@ -1349,7 +1350,7 @@ fn the_traces_mark_each_move_and_scale_to_the_residual() {
 #[test]
 fn the_focused_pane_names_its_own_keys_on_its_bottom_line() {
     let mut app = app_with_map();
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     let text = screen(&app, 160, 48);
     let map_bottom = text
         .lines()
@@ -1379,8 +1380,8 @@ fn click(app: &mut App, column: u16, row: u16) {
 #[test]
 fn a_click_focuses_a_pane_selects_a_node_and_places_the_cursor() {
     let mut app = after(heatmap_app("dark", Palette::Indexed256));
-    app.screen = (160, 48);
-    app.focus = Pane::Jog;
+    app.view.screen = (160, 48);
+    app.view.focus = Pane::Jog;
     let text = screen(&app, 160, 48);
     // The node (60°, 30°): the third `+` on the map's 30° row.
     let lines: Vec<&str> = text.lines().collect();
@@ -1398,7 +1399,7 @@ fn a_click_focuses_a_pane_selects_a_node_and_places_the_cursor() {
         .unwrap()
         .0;
     click(&mut app, col as u16, row as u16);
-    assert_eq!(app.focus, Pane::Map);
+    assert_eq!(app.view.focus, Pane::Map);
     assert_eq!(app.heatmap.cursor, vec![2, 1]);
     assert!(screen(&app, 160, 48).contains("node (60°, 30°): "));
     // The spectrum pane: a click half-way across its plot puts the cursor near 5 Hz (0–10).
@@ -1411,16 +1412,16 @@ fn a_click_focuses_a_pane_selects_a_node_and_places_the_cursor() {
     let plot_x0 = spectrum.x + 1 + 7;
     let plot_w = spectrum.width - 2 - 7;
     click(&mut app, plot_x0 + (plot_w - 1) / 2, spectrum.y + 5);
-    assert_eq!(app.focus, Pane::Spectrum);
+    assert_eq!(app.view.focus, Pane::Spectrum);
     let view = app.spectrum.view.as_ref().unwrap();
     let f = view.points[view.cursor].0;
     assert!((f - 5.0).abs() < 0.3, "{f} Hz");
     // At 80 × 24 the tabs: a click on "History" shows it.
-    app.screen = (80, 24);
+    app.view.screen = (80, 24);
     let strip = screen(&app, 80, 24);
     let x = strip.lines().next().unwrap().find("History").unwrap() - 1;
     click(&mut app, x as u16, 0);
-    assert_eq!(app.focus, Pane::History);
+    assert_eq!(app.view.focus, Pane::History);
 }
 
 #[test]
@@ -1437,7 +1438,7 @@ fn a_survey_on_another_grid_is_drawn_on_its_own_grid() {
     for n in events.into_iter().take(4) {
         app.event(Event::SurveyNode(n));
     }
-    app.focus = Pane::Map;
+    app.view.focus = Pane::Map;
     let text = screen(&app, 80, 24);
     // The 3 × 3 grid's angles, not the profile's 4 × 4.
     assert!(text.contains("45°") && !text.contains("30°"), "{text}");
@@ -1447,7 +1448,7 @@ fn a_survey_on_another_grid_is_drawn_on_its_own_grid() {
 #[test]
 fn w_twice_gives_the_last_moves_spectrum_back() {
     let mut app = after(app_with_map());
-    app.focus = Pane::Spectrum;
+    app.view.focus = Pane::Spectrum;
     let before = app.spectrum.view.as_ref().unwrap().points.clone();
     key(&mut app, KeyCode::Char('w'));
     let p = profile();
@@ -1482,9 +1483,9 @@ fn every_pane_draws_at_every_size_without_panicking() {
     {
         for maximized in [false, true] {
             for pane in Pane::ALL {
-                app.maximized = maximized;
-                app.focus = pane;
-                app.help = pane == Pane::History;
+                app.view.maximized = maximized;
+                app.view.focus = pane;
+                app.view.help = pane == Pane::History;
                 let _ = screen(&app, w, h);
             }
         }
@@ -1498,7 +1499,7 @@ fn shift_r_writes_the_sessions_report_beside_its_recording() {
     app.jog.target_deg = vec![45.0, 45.0];
     after_moves(&mut app);
     let recording = dir.path().join("session.mcap");
-    app.recording_to = Some(recording.display().to_string());
+    app.rec.to = Some(recording.display().to_string());
     key(&mut app, KeyCode::Char('R'));
     let page = dir.path().join("session.html");
     assert!(app.message.contains("report written to"), "{}", app.message);
@@ -1513,7 +1514,7 @@ fn shift_r_writes_the_sessions_report_beside_its_recording() {
     // Unwritable (its directory would be under a file): said, not panicked.
     let file = dir.path().join("a-file");
     std::fs::write(&file, "").unwrap();
-    app.recording_to = Some(file.join("x.mcap").display().to_string());
+    app.rec.to = Some(file.join("x.mcap").display().to_string());
     key(&mut app, KeyCode::Char('R'));
     assert!(
         app.message.starts_with("error: cannot write the report"),
@@ -1536,7 +1537,7 @@ fn the_kept_spectrum_drawing_is_what_a_fresh_drawing_shows_after_every_key() {
     check(&app, "the move");
     // Focus on the spectrum, the cursor moved, the band switched, the rolling window and back,
     // the focus gone.
-    while app.focus != Pane::Spectrum {
+    while app.view.focus != Pane::Spectrum {
         key(&mut app, KeyCode::Tab);
         check(&app, "Tab");
     }
@@ -1571,11 +1572,11 @@ fn themed(theme: &str, palette: Palette) -> App {
 fn the_overlay_the_marked_traces_the_history_the_help_and_the_jog_pane_in_every_theme() {
     // 80 × 24: one pane at a time, each drawn whole.
     let mut app = after(app_with_map());
-    app.focus = Pane::Spectrum;
+    app.view.focus = Pane::Spectrum;
     let text = screen(&app, 80, 24);
     assert!(text.contains("shaped over raw"), "{text}");
     insta::assert_snapshot!("spectrum_overlay_80x24", text);
-    app.focus = Pane::Imu;
+    app.view.focus = Pane::Imu;
     let text = screen(&app, 80, 24);
     assert!(text.contains("│raw") && text.contains("│shaped"), "{text}");
     insta::assert_snapshot!("imu_marks_80x24", text);
@@ -1583,17 +1584,17 @@ fn the_overlay_the_marked_traces_the_history_the_help_and_the_jog_pane_in_every_
     type Show = fn(&mut App);
     let views: [(&str, Show); 5] = [
         ("spectrum", |a| {
-            a.focus = Pane::Spectrum;
+            a.view.focus = Pane::Spectrum;
             key(a, KeyCode::Char('z'));
         }),
         ("imu", |a| {
-            a.focus = Pane::Imu;
+            a.view.focus = Pane::Imu;
             key(a, KeyCode::Char('z'));
         }),
         ("history", |a| key(a, KeyCode::Char('L'))),
         ("help", |a| key(a, KeyCode::Char('?'))),
         ("jog", |a| {
-            a.focus = Pane::Jog;
+            a.view.focus = Pane::Jog;
             key(a, KeyCode::Char('z'));
         }),
     ];
@@ -1630,14 +1631,14 @@ fn going_back_in_a_replay_with_unsaved_map_edits_asks_to_save_them_first() {
         paused: true,
         finished: false,
     });
-    app.unsaved = true;
+    app.doc.unsaved = true;
     for code in [KeyCode::Char(','), KeyCode::Char('0')] {
         key(&mut app, code);
         assert!(app.outbox.is_empty(), "nothing sent: {:?}", app.outbox);
         assert!(app.message.contains("unsaved edits"), "{}", app.message);
     }
     // Saved (or none), the playback goes back.
-    app.unsaved = false;
+    app.doc.unsaved = false;
     key(&mut app, KeyCode::Char('0'));
     assert!(matches!(
         app.outbox.as_slice(),
@@ -1649,7 +1650,7 @@ fn going_back_in_a_replay_with_unsaved_map_edits_asks_to_save_them_first() {
 fn on_hardware_a_raw_jog_step_asks_first_and_only_y_sends_it() {
     use crate::workbench::worker::Command;
     let mut app = hardware_app();
-    assert_eq!(app.focus, Pane::Jog);
+    assert_eq!(app.view.focus, Pane::Jog);
     key(&mut app, KeyCode::Char('a'));
     key(&mut app, KeyCode::Char('s'));
     assert!(!app.jog.shaped);
@@ -1698,21 +1699,21 @@ fn undoing_a_survey_asks_first_and_redo_brings_it_back() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("kept.toml");
     let mut app = app();
-    app.map_path = Some(path.clone());
+    app.doc.path = Some(path.clone());
     let surveyed = map();
     app.event(Event::SurveyDone(Box::new(surveyed.clone())));
     // A pick on top of the survey.
     after_moves(&mut app);
-    app.focus = Pane::Spectrum;
+    app.view.focus = Pane::Spectrum;
     let view = app.spectrum.view.as_mut().unwrap();
     view.cursor = view.points.partition_point(|p| p.0 < 1.7);
     key(&mut app, KeyCode::Enter);
     assert!(app.message.contains("set to"), "{}", app.message);
-    let picked = app.map.clone().unwrap();
+    let picked = app.doc.map.clone().unwrap();
     // u undoes the pick at once.
     key(&mut app, KeyCode::Char('u'));
     assert!(app.ask.is_none(), "{}", app.message);
-    assert_eq!(app.map.as_ref().unwrap().nodes(), surveyed.nodes());
+    assert_eq!(app.doc.map.as_ref().unwrap().nodes(), surveyed.nodes());
     // The next u would drop the survey: it asks, and n keeps it.
     key(&mut app, KeyCode::Char('u'));
     let ask = app.ask.as_ref().expect("undoing the survey asks");
@@ -1726,28 +1727,28 @@ fn undoing_a_survey_asks_first_and_redo_brings_it_back() {
     key(&mut app, KeyCode::Char('n'));
     assert!(app.ask.is_none());
     assert!(app.message.contains("kept"), "{}", app.message);
-    assert_eq!(app.map.as_ref().unwrap().nodes(), surveyed.nodes());
+    assert_eq!(app.doc.map.as_ref().unwrap().nodes(), surveyed.nodes());
     // Any other key keeps it too; y drops it.
     key(&mut app, KeyCode::Char('u'));
     key(&mut app, KeyCode::Esc);
-    assert!(app.map.is_some());
+    assert!(app.doc.map.is_some());
     key(&mut app, KeyCode::Char('u'));
     key(&mut app, KeyCode::Char('y'));
-    assert!(app.map.is_none(), "{}", app.message);
+    assert!(app.doc.map.is_none(), "{}", app.message);
     assert!(app.message.contains("U redoes"), "{}", app.message);
     // U brings the survey back, saved, then the pick.
     key(&mut app, KeyCode::Char('U'));
-    assert_eq!(app.map.as_ref().unwrap().nodes(), surveyed.nodes());
+    assert_eq!(app.doc.map.as_ref().unwrap().nodes(), surveyed.nodes());
     assert!(app.message.contains("redid the survey"), "{}", app.message);
     assert_eq!(FrequencyMap::load(&path).unwrap().nodes(), surveyed.nodes());
     key(&mut app, KeyCode::Char('U'));
-    assert_eq!(app.map.as_ref().unwrap().nodes(), picked.nodes());
+    assert_eq!(app.doc.map.as_ref().unwrap().nodes(), picked.nodes());
     assert_eq!(FrequencyMap::load(&path).unwrap().nodes(), picked.nodes());
     key(&mut app, KeyCode::Char('U'));
     assert!(app.message.contains("nothing to redo"), "{}", app.message);
     // A new edit after an undo leaves nothing to redo.
     key(&mut app, KeyCode::Char('u'));
-    app.focus = Pane::Spectrum;
+    app.view.focus = Pane::Spectrum;
     key(&mut app, KeyCode::Enter);
     key(&mut app, KeyCode::Char('U'));
     assert!(app.message.contains("nothing to redo"), "{}", app.message);
@@ -1758,8 +1759,8 @@ fn a_pick_on_the_noise_asks_first_and_a_real_peak_goes_in_at_once() {
     let mut app = app();
     app.event(Event::SurveyDone(Box::new(map())));
     after_moves(&mut app);
-    app.focus = Pane::Spectrum;
-    let surveyed = app.map.clone().unwrap();
+    app.view.focus = Pane::Spectrum;
+    let surveyed = app.doc.map.clone().unwrap();
     let at = |app: &mut App, f: f64| {
         let view = app.spectrum.view.as_mut().unwrap();
         view.cursor = view.points.partition_point(|p| p.0 < f);
@@ -1775,14 +1776,14 @@ fn a_pick_on_the_noise_asks_first_and_a_real_peak_goes_in_at_once() {
         "{}",
         ask.question
     );
-    assert_eq!(app.map.as_ref().unwrap(), &surveyed, "nothing set yet");
+    assert_eq!(app.doc.map.as_ref().unwrap(), &surveyed, "nothing set yet");
     key(&mut app, KeyCode::Char('n'));
     assert!(app.message.contains("pick cancelled"), "{}", app.message);
-    assert_eq!(app.map.as_ref().unwrap(), &surveyed);
+    assert_eq!(app.doc.map.as_ref().unwrap(), &surveyed);
     // y sets it all the same.
     key(&mut app, KeyCode::Enter);
     key(&mut app, KeyCode::Char('y'));
-    let noise = app.map.as_ref().unwrap().node(4)[0].unwrap();
+    let noise = app.doc.map.as_ref().unwrap().node(4)[0].unwrap();
     assert!(noise.snr_db < 10.0 && noise.freq_hz > 8.0, "{noise:?}");
     key(&mut app, KeyCode::Char('u'));
     // The mode's peak at 1.78 Hz goes in at once.
@@ -1794,7 +1795,7 @@ fn a_pick_on_the_noise_asks_first_and_a_real_peak_goes_in_at_once() {
         "{}",
         app.message
     );
-    let picked = app.map.as_ref().unwrap().node(4)[0].unwrap();
+    let picked = app.doc.map.as_ref().unwrap().node(4)[0].unwrap();
     assert!(picked.snr_db > 20.0 && (picked.freq_hz - 1.78).abs() < 0.05);
 }
 
@@ -1905,8 +1906,8 @@ fn a_map_from_a_survey_cut_short_shapes_with_a_caution() {
         }));
     }
     app.event(Event::Stopped);
-    assert!(app.map.is_some(), "{}", app.message);
-    app.focus = Pane::Jog;
+    assert!(app.doc.map.is_some(), "{}", app.message);
+    app.view.focus = Pane::Jog;
     let caution = "map partial: 2/16 nodes — shaping from extrapolation";
     for (w, h) in [(160, 48), (80, 24)] {
         let text = screen(&app, w, h);
@@ -1923,7 +1924,7 @@ fn a_map_from_a_survey_cut_short_shapes_with_a_caution() {
     assert!(!screen(&app, 160, 48).contains(caution));
     // A whole map, a target among its nodes: none either.
     let mut whole = self::app();
-    whole.map = Some(map());
+    whole.doc.map = Some(map());
     assert_eq!(whole.map_caution(), None);
     assert!(!screen(&whole, 160, 48).contains("caution"));
 }

@@ -15,7 +15,7 @@ impl App {
     }
 
     fn handle(&mut self, event: Event) {
-        self.dirty = true;
+        self.view.dirty = true;
         match event {
             Event::Samples(samples) => {
                 samples.iter().for_each(|s| self.sample(s));
@@ -36,20 +36,20 @@ impl App {
                 self.move_done(*raw);
                 self.move_done(*shaped);
             }
-            Event::SurveyStarted(grid) => self.survey_grid = Some(grid),
+            Event::SurveyStarted(grid) => self.survey.grid = Some(grid),
             // Each node's wait said as it comes (on hardware the arm is left to stop ringing).
-            Event::SurveyPhase(p) => self.survey_phase = Some(p),
+            Event::SurveyPhase(p) => self.survey.phase = Some(p),
             Event::SurveyNode(n) => {
-                self.survey = Some((n.done + 1, n.total));
+                self.survey.progress = Some((n.done + 1, n.total));
                 self.message = format!("survey {}", n.summary());
                 self.history.node(n.pose_deg.clone(), n.summary());
                 self.keep_node_window(&n);
-                if self.remeasuring.is_none() {
+                if self.survey.remeasuring.is_none() {
                     if n.done == 0 {
-                        self.survey_found.clear();
+                        self.survey.found.clear();
                     }
-                    self.survey_found.resize(n.total, None);
-                    if let Some(slot) = self.survey_found.get_mut(n.index) {
+                    self.survey.found.resize(n.total, None);
+                    if let Some(slot) = self.survey.found.get_mut(n.index) {
                         *slot = Some(n.found.clone());
                     }
                 }
@@ -58,10 +58,10 @@ impl App {
                 self.message = "home: the arm is at rest there".into();
             }
             Event::SurveyDone(new) => {
-                self.survey = None;
-                self.survey_found.clear();
-                let before = self.map.clone();
-                match (self.remeasuring.take(), &mut self.map) {
+                self.survey.progress = None;
+                self.survey.found.clear();
+                let before = self.doc.map.clone();
+                match (self.survey.remeasuring.take(), &mut self.doc.map) {
                     (Some(index), Some(map)) => {
                         let mut nodes = map.nodes().to_vec();
                         let replaced = match (nodes.get_mut(index), new.nodes().first()) {
@@ -87,7 +87,7 @@ impl App {
                     _ => {
                         self.heatmap.cursor = vec![0; new.meta.axes_deg.len()];
                         let nodes = new.nodes().len();
-                        self.map = Some(*new);
+                        self.doc.map = Some(*new);
                         self.message = "survey done: the map is ready".into();
                         self.edited(before, Edit::Survey { nodes });
                     }
@@ -96,21 +96,21 @@ impl App {
             Event::Idle => {
                 self.busy = None;
                 self.phase = None;
-                self.survey_phase = None;
+                self.survey.phase = None;
             }
             Event::Stopped => {
                 self.busy = None;
                 self.phase = None;
-                self.survey_phase = None;
-                self.survey = None;
-                self.remeasuring = None;
+                self.survey.phase = None;
+                self.survey.progress = None;
+                self.survey.remeasuring = None;
                 self.stopped = true;
                 self.message = "stopped: the arm holds where it is".into();
                 self.keep_finished_nodes();
             }
             Event::Recording(path) => {
-                self.recording = path.is_some();
-                self.recording_to = path.clone();
+                self.rec.active = path.is_some();
+                self.rec.to = path.clone();
                 self.message = match path {
                     Some(p) => format!("recording to {p}"),
                     None => "recording stopped".into(),
@@ -118,10 +118,10 @@ impl App {
             }
             Event::ReplayRestart => self.restart_replay(),
             Event::Replay(status) => {
-                if status.finished && !self.replay.as_ref().is_some_and(|r| r.finished) {
+                if status.finished && !self.rec.replay.as_ref().is_some_and(|r| r.finished) {
                     self.message = "replay: end of the recording".into();
                 }
-                self.replay = Some(status);
+                self.rec.replay = Some(status);
             }
             Event::Error(e) => self.message = format!("error: {e}"),
             Event::Fault(e) => {
@@ -137,8 +137,8 @@ impl App {
 
     /// Plays a recording back: the status bar shows where, and the keys drive the playback.
     pub fn replaying(&mut self, status: crate::workbench::worker::ReplayStatus) {
-        self.replay = Some(status);
-        self.replay_map = self.map.clone();
+        self.rec.replay = Some(status);
+        self.doc.replay_start = self.doc.map.clone();
         self.message = crate::workbench::tui::app::panes::jog::REPLAY_HINT.clone();
     }
 
@@ -149,15 +149,15 @@ impl App {
             self.profile.clone(),
             self.theme.clone(),
             self.rig_name.clone(),
-            self.replay_map.clone(),
+            self.doc.replay_start.clone(),
         );
-        fresh.focus = self.focus;
-        fresh.maximized = self.maximized;
-        fresh.screen = self.screen;
-        fresh.map_path = self.map_path.take();
-        fresh.reports_dir = std::mem::take(&mut self.reports_dir);
-        fresh.replay = self.replay.take();
-        fresh.replay_map = self.replay_map.take();
+        fresh.view.focus = self.view.focus;
+        fresh.view.maximized = self.view.maximized;
+        fresh.view.screen = self.view.screen;
+        fresh.doc.path = self.doc.path.take();
+        fresh.rec.reports_dir = std::mem::take(&mut self.rec.reports_dir);
+        fresh.rec.replay = self.rec.replay.take();
+        fresh.doc.replay_start = self.doc.replay_start.take();
         fresh.history.log = std::mem::take(&mut self.history.log);
         fresh.history.log_view = self.history.log_view;
         std::mem::swap(&mut fresh.analysis, &mut self.analysis);

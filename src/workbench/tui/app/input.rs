@@ -24,17 +24,17 @@ impl App {
         if self.too_small() && !matches!(global, Some(Action::Quit | Action::Stop)) {
             return Route::TooSmall;
         }
-        if self.help {
+        if self.view.help {
             return keys::lookup(Scope::Help, key).map_or(Route::Nothing, Route::Act);
         }
-        if self.replay.is_some()
+        if self.rec.replay.is_some()
             && let Some(action) = keys::lookup(Scope::Replay, key)
         {
             return Route::Act(action);
         }
         match global {
             Some(action) => Route::Act(action),
-            None => Route::Pane(keys::lookup(Scope::Pane(self.focus), key)),
+            None => Route::Pane(keys::lookup(Scope::Pane(self.view.focus), key)),
         }
     }
 
@@ -44,11 +44,11 @@ impl App {
     }
 
     fn press(&mut self, key: KeyEvent) {
-        self.dirty = true;
+        self.view.dirty = true;
         match self.route(key) {
             Route::Act(action) => self.act(action, key),
             Route::Pane(action) => {
-                if self.focus == Pane::Map {
+                if self.view.focus == Pane::Map {
                     // The cursor has one index per axis of the grid shown (a map read from a
                     // file or replayed may have another number than the profile's survey).
                     let axes = self.axes().len();
@@ -94,17 +94,17 @@ impl App {
                     self.answer(ask, key.code);
                 }
             }
-            Action::CloseHelp => self.help = false,
+            Action::CloseHelp => self.view.help = false,
             Action::HelpScroll => {
                 use crate::workbench::tui::app::panes::help;
-                let (w, h) = self.screen;
+                let (w, h) = self.view.screen;
                 let r = help::overlay(ratatui::layout::Rect::new(0, 0, w, h));
                 let rows = r.height.saturating_sub(2);
                 let last =
                     help::last_scroll(help::content(self, r.width.saturating_sub(2)).len(), rows);
                 let page = usize::from(rows).max(1);
-                let at = self.help_scroll.min(last);
-                self.help_scroll = match key.code {
+                let at = self.view.help_scroll.min(last);
+                self.view.help_scroll = match key.code {
                     KeyCode::Up => at.saturating_sub(1),
                     KeyCode::Down => at + 1,
                     KeyCode::PageUp => at.saturating_sub(page),
@@ -119,7 +119,7 @@ impl App {
             Action::Playback(
                 crate::workbench::worker::Playback::Back
                 | crate::workbench::worker::Playback::Restart,
-            ) if self.unsaved => {
+            ) if self.doc.unsaved => {
                 self.message = format!(
                     "the map has unsaved edits, which going back would lose: {} saves them, {} \
                      undoes them",
@@ -132,25 +132,25 @@ impl App {
             Action::Undo => self.undo(),
             Action::Redo => self.redo(),
             Action::Help => {
-                self.help = true;
-                self.help_scroll = 0;
+                self.view.help = true;
+                self.view.help_scroll = 0;
             }
             Action::NextPane => self.cycle(1),
             Action::PreviousPane => self.cycle(-1),
-            Action::Maximize => self.maximized = !self.maximized,
+            Action::Maximize => self.view.maximized = !self.view.maximized,
             Action::History => {
-                if self.focus == Pane::History && self.maximized {
-                    self.maximized = false;
+                if self.view.focus == Pane::History && self.view.maximized {
+                    self.view.maximized = false;
                 } else {
-                    self.focus = Pane::History;
-                    self.maximized = true;
+                    self.view.focus = Pane::History;
+                    self.view.maximized = true;
                 }
             }
             Action::Stop => self.outbox.push(Command::Stop),
             Action::Pose(i) => {
                 let Some(pose) = PAPER.get(i) else { return };
                 self.jog.target_deg = target_for(&self.profile, &pose.to_deg);
-                self.focus = Pane::Jog;
+                self.view.focus = Pane::Jog;
                 self.message = format!(
                     "jog target: pose {} ({:.0}°, {:.0}°)",
                     pose.name, pose.to_deg[0], pose.to_deg[1]
@@ -192,7 +192,7 @@ impl App {
                 Err(e) => self.message = format!("cannot measure: {e}"),
             },
             Action::Survey => {
-                self.remeasuring = None;
+                self.survey.remeasuring = None;
                 let plan = self.survey_plan(None);
                 let grid = &self.profile.survey.grid_deg;
                 // On hardware a node waits for the arm to stop ringing: the time, said first.
@@ -228,7 +228,7 @@ impl App {
                 self.motion(question, vec![Command::Survey(plan)], None);
             }
             Action::Record => {
-                self.outbox.push(if self.recording {
+                self.outbox.push(if self.rec.active {
                     Command::Record(None)
                 } else {
                     Command::RecordNew
@@ -250,7 +250,7 @@ impl App {
             Action::MapMeasure => self.measure_node(),
             Action::OpenNodeWindow => self.open_node_window(),
             Action::HistoryOpen => self.open_history_entry(),
-            _ => match self.focus {
+            _ => match self.view.focus {
                 Pane::Imu => self.traces.act(action),
                 Pane::Spectrum => {
                     if let Some(said) = self.spectrum.act(action, key) {
@@ -259,7 +259,7 @@ impl App {
                 }
                 Pane::Map => {
                     let modes = self.profile.analysis.modes;
-                    let axes = map_edits::axes_of(self.map.as_ref(), &self.profile);
+                    let axes = map_edits::axes_of(self.doc.map.as_ref(), &self.profile);
                     self.heatmap.act(action, key, axes, modes);
                 }
                 Pane::Jog => self.jog.act(action, key, &self.profile),
@@ -274,7 +274,7 @@ impl App {
             self.message = format!("busy: stop ({}) first", keys::hint(Action::Stop));
             return;
         }
-        if self.replay.is_some() {
+        if self.rec.replay.is_some() {
             self.message = "replay: moves are not sent anywhere".into();
             return;
         }
@@ -294,7 +294,7 @@ impl App {
         let plan = self.survey_plan(Some(grid));
         // With a map, the node's new modes replace its old ones; without one,
         // the one-node survey becomes the map.
-        let remeasuring = self.map.as_ref().map(|_| self.selected_node());
+        let remeasuring = self.doc.map.as_ref().map(|_| self.selected_node());
         self.message = "measuring the selected node".into();
         self.motion(
             format!(
@@ -307,15 +307,18 @@ impl App {
     }
 
     pub(super) fn cycle(&mut self, step: isize) {
-        let i = Pane::ALL.iter().position(|p| *p == self.focus).unwrap_or(0) as isize;
+        let i = Pane::ALL
+            .iter()
+            .position(|p| *p == self.view.focus)
+            .unwrap_or(0) as isize;
         let n = Pane::ALL.len() as isize;
-        self.focus = Pane::ALL[((i + step).rem_euclid(n)) as usize];
+        self.view.focus = Pane::ALL[((i + step).rem_euclid(n)) as usize];
     }
 
     /// `Enter` in the jog pane: the move to the target, raw or shaped by the map's chain.
     pub(super) fn send_move(&mut self) {
         self.learning_move = None;
-        let learn = self.learning && self.map.is_some();
+        let learn = self.learning && self.doc.map.is_some();
         let request = self.jog.request(&self.profile, learn);
         let planned = self.plan(&self.pose_deg, &request);
         if !self.jog.shaped {
@@ -348,7 +351,14 @@ impl App {
     pub(super) fn plan(&self, from_deg: &[f64], request: &MoveRequest) -> Result<Plan, String> {
         let joints = crate::rig::JointInfo::of_profile(&self.profile);
         let from = StartPose::from_deg(from_deg);
-        plan(&self.profile, &joints, self.map.as_ref(), &from, request).map_err(|e| match e {
+        plan(
+            &self.profile,
+            &joints,
+            self.doc.map.as_ref(),
+            &from,
+            request,
+        )
+        .map_err(|e| match e {
             PlanError::NoMap => format!(
                 "no map yet: survey ({}) or start with --map",
                 keys::hint(Action::Survey)

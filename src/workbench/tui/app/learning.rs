@@ -9,7 +9,7 @@ use crate::workbench::worker::MoveOutcome;
 impl App {
     /// `l` (and `--learn` at the start).
     pub fn toggle_learning(&mut self) {
-        if self.replay.is_some() {
+        if self.rec.replay.is_some() {
             self.message = "a replay makes no moves: nothing to learn from".into();
             return;
         }
@@ -20,7 +20,7 @@ impl App {
                 "learning needs the IMU: this rig has none".into()
             }
             (true, true) => {
-                let moves = self.map.as_ref().map_or(0, |m| m.learned.moves);
+                let moves = self.doc.map.as_ref().map_or(0, |m| m.learned.moves);
                 format!(
                     "learning: each shaped move probes the modes and teaches the map ({moves} \
                      learning moves so far)"
@@ -51,7 +51,9 @@ impl App {
             self.message += "; the IMU lost samples: nothing learned";
             return;
         }
-        let Some(map) = self.map.as_mut() else { return };
+        let Some(map) = self.doc.map.as_mut() else {
+            return;
+        };
         let rate = self.profile.imu.rate_hz;
         let lesson = crate::method::learn::learn(
             map,
@@ -61,8 +63,8 @@ impl App {
         );
         let moves = lesson.moves;
         // A redo would bring back a map without what was just learned.
-        self.redo.clear();
-        self.unsaved = true;
+        self.doc.redo.clear();
+        self.doc.unsaved = true;
         self.message += &format!("; learned ({moves} learning moves)");
         self.autosave();
     }

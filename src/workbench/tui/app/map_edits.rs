@@ -9,13 +9,13 @@ impl App {
     /// none, or replace those nodes of the map when it has the survey's grid (an edit, which
     /// `u` undoes); nothing is ever dropped silently.
     pub(super) fn keep_finished_nodes(&mut self) {
-        let found = std::mem::take(&mut self.survey_found);
+        let found = std::mem::take(&mut self.survey.found);
         let grid = self.survey_grid().to_vec();
         let what = format!("workbench survey on the {}", self.rig_name);
         let rate = self.profile.imu.rate_hz;
         let kept = crate::method::survey::keep_finished(
             &self.profile,
-            self.map.as_ref(),
+            self.doc.map.as_ref(),
             &grid,
             &found,
             rate,
@@ -38,7 +38,7 @@ impl App {
                 format!("the {done} finished nodes replace theirs in the map"),
             ),
         };
-        let before = self.map.replace(map);
+        let before = self.doc.map.replace(map);
         self.message = format!("{}; {kept}", self.message);
         self.edited(before, Edit::Survey { nodes: done });
     }
@@ -55,7 +55,7 @@ impl App {
 
     /// Row-major index of the map node at `pose_deg` (to a hundredth of a degree), if any.
     pub(crate) fn node_at(&self, pose_deg: &[f64]) -> Option<usize> {
-        let axes = &self.map.as_ref()?.meta.axes_deg;
+        let axes = &self.doc.map.as_ref()?.meta.axes_deg;
         if axes.len() != pose_deg.len() {
             return None;
         }
@@ -69,10 +69,10 @@ impl App {
     /// longer be redone), and the map is saved (not in a replay, whose maps must not
     /// overwrite the kept one unasked: Ctrl-S saves there).
     pub(super) fn edited(&mut self, before: Option<FrequencyMap>, edit: Edit) {
-        push_bounded(&mut self.undo, Step { map: before, edit });
-        self.redo.clear();
-        self.unsaved = true;
-        if self.replay.is_none() {
+        push_bounded(&mut self.doc.undo, Step { map: before, edit });
+        self.doc.redo.clear();
+        self.doc.unsaved = true;
+        if self.rec.replay.is_none() {
             self.autosave();
         }
     }
@@ -87,10 +87,10 @@ impl App {
 
     /// Writes the map to `map_path` (atomically); the path written, or why not.
     pub fn save(&mut self) -> Result<String, String> {
-        let Some(map) = &self.map else {
+        let Some(map) = &self.doc.map else {
             return Err("no map to save yet".into());
         };
-        let Some(path) = &self.map_path else {
+        let Some(path) = &self.doc.path else {
             return Err(
                 "nowhere to save the map (no data directory: set XDG_DATA_HOME or \
                  HOME, or start with --map FILE)"
@@ -104,7 +104,7 @@ impl App {
                 keys::hint(Action::Save)
             )
         })?;
-        self.unsaved = false;
+        self.doc.unsaved = false;
         Ok(shown)
     }
 
@@ -112,7 +112,7 @@ impl App {
     /// profile.
     pub fn session(&self, source: String) -> crate::workbench::report::Session {
         let mut session =
-            crate::workbench::report::Session::new(source, &self.profile, self.map.clone());
+            crate::workbench::report::Session::new(source, &self.profile, self.doc.map.clone());
         session.moves = self.history.moves().cloned().collect();
         session.nodes = self
             .history
@@ -126,11 +126,11 @@ impl App {
     /// `R`: the session's report, beside the recording running (its name with `.html`) or as a
     /// fresh name in [`App::reports_dir`]; where it was written.
     pub fn write_report(&mut self) -> Result<String, String> {
-        let path = match &self.recording_to {
+        let path = match &self.rec.to {
             Some(p) => std::path::PathBuf::from(p).with_extension("html"),
-            None => crate::recording::fresh_path(&self.reports_dir, "html"),
+            None => crate::recording::fresh_path(&self.rec.reports_dir, "html"),
         };
-        let source = match (&self.replay, &self.recording_to) {
+        let source = match (&self.rec.replay, &self.rec.to) {
             (Some(_), _) => self.rig_name.clone(),
             (None, Some(p)) => format!("workbench session recorded to {p}"),
             (None, None) => format!("workbench session on {}", self.rig_name),
@@ -148,7 +148,7 @@ impl App {
     /// `u`: back to the map before the last edit. An undo that would drop a survey's nodes
     /// (minutes to hours of arm time) or the whole map asks first (y / n).
     pub(super) fn undo(&mut self) {
-        let Some(step) = self.undo.last() else {
+        let Some(step) = self.doc.undo.last() else {
             self.message = "nothing to undo".into();
             return;
         };
@@ -175,12 +175,13 @@ impl App {
 
     /// The undo itself: the map before the last edit, the map now kept for `U`.
     pub(super) fn undo_now(&mut self) {
-        let Some(edit) = step_across(&mut self.undo, &mut self.redo, &mut self.map) else {
+        let Some(edit) = step_across(&mut self.doc.undo, &mut self.doc.redo, &mut self.doc.map)
+        else {
             self.message = "nothing to undo".into();
             return;
         };
         let redo = keys::hint(Action::Redo);
-        self.message = match (&self.map, edit) {
+        self.message = match (&self.doc.map, edit) {
             (Some(_), Edit::Survey { .. }) => {
                 format!(
                     "undid {}: the map before it is back ({redo} redoes)",
@@ -198,7 +199,8 @@ impl App {
 
     /// `U`: the map an undo went back from, again.
     pub(super) fn redo(&mut self) {
-        let Some(edit) = step_across(&mut self.redo, &mut self.undo, &mut self.map) else {
+        let Some(edit) = step_across(&mut self.doc.redo, &mut self.doc.undo, &mut self.doc.map)
+        else {
             self.message = "nothing to redo".into();
             return;
         };
@@ -209,12 +211,12 @@ impl App {
     /// The map changed by an undo or redo: the cursor fits its grid, and it is saved (a map
     /// gone is not: the saved file keeps the last one).
     fn after_undo_or_redo(&mut self) {
-        if let Some(m) = &self.map {
+        if let Some(m) = &self.doc.map {
             self.heatmap.cursor.resize(m.meta.axes_deg.len(), 0);
         }
-        let has_map = self.map.is_some();
-        self.unsaved = has_map;
-        if has_map && self.replay.is_none() {
+        let has_map = self.doc.map.is_some();
+        self.doc.unsaved = has_map;
+        if has_map && self.rec.replay.is_none() {
             self.autosave();
         }
     }
@@ -224,7 +226,7 @@ impl App {
     /// measured), or a target outside the measured nodes, where the map extrapolates. `None`
     /// when the target lies among measured nodes of a whole map, or there is no map.
     pub(crate) fn map_caution(&self) -> Option<String> {
-        let map = self.map.as_ref()?;
+        let map = self.doc.map.as_ref()?;
         let points = crate::map::grid_points(&map.meta.axes_deg);
         let measured: Vec<&Vec<f64>> = points
             .iter()
@@ -277,7 +279,7 @@ impl App {
 
     /// The grid of the map shown (or of the profile's survey when there is no map yet).
     pub fn axes(&self) -> &[Vec<f64>] {
-        axes_of(self.map.as_ref(), &self.profile)
+        axes_of(self.doc.map.as_ref(), &self.profile)
     }
 }
 

@@ -126,14 +126,74 @@ struct Step {
 /// A learning move sent: from, to (degrees), and the chain it was shaped by with its policy.
 type LearningMove = (Vec<f64>, Vec<f64>, (Scheduled, crate::schedule::Policy));
 
+/// The survey running or last run, as the workbench follows it.
+#[derive(Debug, Default)]
+pub struct SurveyState {
+    /// Nodes done of the survey running (done, total).
+    pub progress: Option<(usize, usize)>,
+    /// The map node being re-measured (row-major index), if that is what the survey is.
+    pub remeasuring: Option<usize>,
+    /// What the running survey's node is doing (a survey's own moves tell no move phase).
+    pub phase: Option<crate::method::survey::NodePhase>,
+    /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
+    /// reached yet), so that a survey cut short keeps what it finished.
+    pub(super) found: Vec<Option<Vec<Mode>>>,
+    /// The grid of the survey running or last run (a recording's own in a replay); `None`
+    /// before any: the profile's.
+    pub(super) grid: Option<Vec<Vec<f64>>>,
+}
+
+/// The map as a document: the map itself, where it is kept, whether it is saved, its edits.
+#[derive(Debug, Default)]
+pub struct MapDoc {
+    /// The session's map, not the map pane's: surveys, picks in the spectrum pane, the jog
+    /// pane's chain and undo all use it.
+    pub map: Option<FrequencyMap>,
+    /// Where the map is kept (Ctrl-S, and after every survey and edit); `None`: nowhere.
+    pub path: Option<PathBuf>,
+    /// The map has changes not written to `path`.
+    pub unsaved: bool,
+    /// The maps before each edit, newest last, for `u`.
+    undo: Vec<Step>,
+    /// The maps each undo went back from, newest last, for `U` (emptied by a new edit).
+    redo: Vec<Step>,
+    /// The map the replay began with, for a replay that goes back to its start.
+    pub replay_start: Option<FrequencyMap>,
+}
+
+/// Where the session's samples go and come from: a recording running, a replay playing.
+#[derive(Debug)]
+pub struct RecordingState {
+    /// A recording runs.
+    pub active: bool,
+    /// The file being recorded to, while a recording runs.
+    pub to: Option<String>,
+    /// Where the replay is, when the workbench plays a recording back (`quell --replay`).
+    pub replay: Option<crate::workbench::worker::ReplayStatus>,
+    /// Where `R` writes a report when no recording runs (`recordings/`, beside recordings).
+    pub reports_dir: PathBuf,
+}
+
+/// How the screen is laid out and what it shows on top.
+#[derive(Debug)]
+pub struct View {
+    pub focus: Pane,
+    pub maximized: bool,
+    pub help: bool,
+    /// The help overlay's first line shown (clamped when drawn).
+    pub help_scroll: usize,
+    /// The terminal's size (columns, rows), as the event loop last saw it.
+    pub screen: (u16, u16),
+    /// Set when something visible changed.
+    pub dirty: bool,
+}
+
 #[derive(Debug)]
 pub struct App {
     pub profile: Profile,
     pub theme: Theme,
     pub rig_name: String,
-    pub focus: Pane,
-    pub maximized: bool,
-    pub help: bool,
+    pub view: View,
     pub quit: bool,
     /// Ctrl-Z: the event loop gives the terminal back and suspends.
     pub suspend: bool,
@@ -148,62 +208,28 @@ pub struct App {
     pub jog: JogPane,
     /// Every move and node of the session, and every message shown.
     pub history: HistoryPane,
-    /// The map: the session's, not the map pane's, as surveys, picks in the spectrum pane,
-    /// the jog pane's chain and undo all use it.
-    pub map: Option<FrequencyMap>,
-    pub survey: Option<(usize, usize)>,
-    /// The map node being re-measured (row-major index), if that is what the survey is.
-    pub remeasuring: Option<usize>,
+    pub doc: MapDoc,
+    pub survey: SurveyState,
+    pub rec: RecordingState,
     pub busy: Option<String>,
     /// The running move's phase (raw or shaped), and the rig time it began at.
     pub phase: Option<(bool, crate::method::moves::Phase, f64)>,
-    /// What the running survey's node is doing (a survey's own moves tell no move phase).
-    pub survey_phase: Option<crate::method::survey::NodePhase>,
     pub message: String,
     pub stopped: bool,
-    pub recording: bool,
     /// The live IMU stream's counts, on rigs whose IMU can lose samples.
     pub imu: Option<crate::rig::imu::ImuHealth>,
-    /// The file being recorded to, while a recording runs.
-    pub recording_to: Option<String>,
-    /// Where the replay is, when the workbench plays a recording back (`quell --replay`).
-    pub replay: Option<crate::workbench::worker::ReplayStatus>,
     /// Commands for the worker, taken by the event loop.
     pub outbox: Vec<Command>,
-    /// Set when something visible changed.
-    pub dirty: bool,
-    /// Where the map is kept (Ctrl-S, and after every survey and edit); `None`: nowhere.
-    pub map_path: Option<PathBuf>,
-    /// The map has changes not written to `map_path`.
-    pub unsaved: bool,
-    /// The maps before each edit, newest last, for `u`.
-    undo: Vec<Step>,
-    /// The maps each undo went back from, newest last, for `U` (emptied by a new edit).
-    redo: Vec<Step>,
     /// The question shown, waiting for y / n.
     pub ask: Option<Ask>,
     /// Arm motion asks first (a hardware rig).
     pub confirm_motion: bool,
     /// `l` / `--learn`: each shaped jog move is a learning move ([`crate::map::learned`]).
     pub learning: bool,
-    /// The help overlay's first line shown (clamped when drawn).
-    pub help_scroll: usize,
     /// The learning move under way: its start, target and chain as scheduled.
     learning_move: Option<LearningMove>,
-    /// The terminal's size (columns, rows), as the event loop last saw it.
-    pub screen: (u16, u16),
-    /// The map the replay began with, for a replay that goes back to its start.
-    pub replay_map: Option<FrequencyMap>,
-    /// Where `R` writes a report when no recording runs (`recordings/`, beside recordings).
-    pub reports_dir: PathBuf,
     /// Where spectra are worked out (see [`super::analysis`]).
     analysis: Analysis,
-    /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
-    /// reached yet), so that a survey cut short keeps what it finished.
-    survey_found: Vec<Option<Vec<Mode>>>,
-    /// The grid of the survey running or last run (a recording's own in a replay); `None`
-    /// before any: the profile's.
-    survey_grid: Option<Vec<Vec<f64>>>,
 }
 
 /// Angles for a message: `45°, 30°`.
@@ -233,9 +259,14 @@ impl App {
         Self {
             theme,
             rig_name,
-            focus: Pane::Jog,
-            maximized: false,
-            help: false,
+            view: View {
+                focus: Pane::Jog,
+                maximized: false,
+                help: false,
+                help_scroll: 0,
+                screen: (u16::MAX, u16::MAX),
+                dirty: true,
+            },
             quit: false,
             suspend: false,
             fault: None,
@@ -246,12 +277,25 @@ impl App {
             heatmap: MapPane::new(axes),
             jog: JogPane::new(&profile),
             history: HistoryPane::default(),
-            map,
-            survey: None,
-            remeasuring: None,
+            doc: MapDoc {
+                map,
+                ..MapDoc::default()
+            },
+            survey: SurveyState::default(),
+            rec: RecordingState {
+                active: false,
+                to: None,
+                replay: None,
+                // Unit tests press every key: theirs go to the temporary directory, not the
+                // repo.
+                reports_dir: if cfg!(test) {
+                    std::env::temp_dir()
+                } else {
+                    PathBuf::from("recordings")
+                },
+            },
             busy: None,
             phase: None,
-            survey_phase: None,
             message: format!(
                 "ready: {} pick a target, {} moves, {} surveys, {} help",
                 keys::hints(&[Action::Pose(0), Action::Pose(1), Action::Pose(2)], "/"),
@@ -260,32 +304,13 @@ impl App {
                 keys::hint(Action::Help),
             ),
             stopped: false,
-            recording: false,
             imu: None,
-            recording_to: None,
-            replay: None,
             outbox: Vec::new(),
-            dirty: true,
-            map_path: None,
-            unsaved: false,
-            undo: Vec::new(),
-            redo: Vec::new(),
             ask: None,
             confirm_motion: profile.rig.kind != crate::profile::RigKind::Sim,
             learning: false,
-            help_scroll: 0,
             learning_move: None,
-            screen: (u16::MAX, u16::MAX),
             analysis: Analysis::Inline(Analyst::of(&profile)),
-            survey_found: Vec::new(),
-            survey_grid: None,
-            replay_map: None,
-            // Unit tests press every key: theirs go to the temporary directory, not the repo.
-            reports_dir: if cfg!(test) {
-                std::env::temp_dir()
-            } else {
-                PathBuf::from("recordings")
-            },
             profile,
         }
     }
@@ -293,12 +318,13 @@ impl App {
     /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
     /// reached yet; empty when none runs).
     pub fn survey_found(&self) -> &[Option<Vec<Mode>>] {
-        &self.survey_found
+        &self.survey.found
     }
 
     /// The grid of the survey running or last run, else the profile's.
     pub fn survey_grid(&self) -> &[Vec<f64>] {
-        self.survey_grid
+        self.survey
+            .grid
             .as_deref()
             .unwrap_or(&self.profile.survey.grid_deg)
     }
@@ -310,7 +336,7 @@ impl App {
             *p = v.to_degrees();
         }
         self.now = s.t;
-        self.dirty = true;
+        self.view.dirty = true;
     }
 
     pub fn policy(&self) -> Policy {
@@ -325,12 +351,13 @@ impl App {
 
     /// [`App::chain`] for a move that starts at `from_deg`.
     pub(crate) fn chain_from(&self, from_deg: &[f64]) -> Result<Scheduled, String> {
-        self.jog.chain(self.map.as_ref(), &self.profile, from_deg)
+        self.jog
+            .chain(self.doc.map.as_ref(), &self.profile, from_deg)
     }
 
     /// Arm motion: sent at once on the simulator; on hardware asked first (y / n).
     fn motion(&mut self, question: String, commands: Vec<Command>, remeasuring: Option<usize>) {
-        if self.confirm_motion && self.replay.is_none() {
+        if self.confirm_motion && self.rec.replay.is_none() {
             // y and n are what `answer` reads; the table's `Answer` binding routes them.
             self.message = format!("{question}? y: go, any other key: cancel");
             self.ask = Some(Ask {
@@ -342,7 +369,7 @@ impl App {
             });
         } else {
             if remeasuring.is_some() {
-                self.remeasuring = remeasuring;
+                self.survey.remeasuring = remeasuring;
             }
             self.outbox.extend(commands);
         }
@@ -357,7 +384,7 @@ impl App {
             } => {
                 if code == KeyCode::Char('y') && !self.too_small() {
                     if remeasuring.is_some() {
-                        self.remeasuring = remeasuring;
+                        self.survey.remeasuring = remeasuring;
                     }
                     self.outbox.extend(commands);
                     self.message = "going".into();
@@ -403,17 +430,17 @@ impl App {
 
     /// Below the size the panes need nothing is drawn, so no key may start anything unseen.
     pub(crate) fn too_small(&self) -> bool {
-        self.screen.0 < super::MIN_SIZE.0 || self.screen.1 < super::MIN_SIZE.1
+        self.view.screen.0 < super::MIN_SIZE.0 || self.view.screen.1 < super::MIN_SIZE.1
     }
 
     /// `q`: quits, asking first when the map has unsaved changes.
     fn ask_quit(&mut self) {
-        if !(self.unsaved && self.map.is_some()) {
+        if !(self.doc.unsaved && self.doc.map.is_some()) {
             self.outbox.push(Command::Stop);
             self.quit = true;
             return;
         }
-        let save = match &self.map_path {
+        let save = match &self.doc.path {
             Some(p) => format!("y: save to {} and quit", p.display()),
             None => "(nowhere to save it)".into(),
         };

@@ -14,19 +14,19 @@ impl App {
         if self.ask.is_some() || self.too_small() {
             return;
         }
-        self.dirty = true;
+        self.view.dirty = true;
         let wheel = match m.kind {
             MouseEventKind::ScrollUp => Some(KeyCode::Up),
             MouseEventKind::ScrollDown => Some(KeyCode::Down),
             _ => None,
         };
-        if self.help {
+        if self.view.help {
             if let Some(code) = wheel {
                 self.act(Action::HelpScroll, KeyEvent::from(code));
             }
             return;
         }
-        let (w, h) = self.screen;
+        let (w, h) = self.view.screen;
         let screen = crate::workbench::tui::layout(self, Rect::new(0, 0, w, h));
         let at = Position {
             x: m.column,
@@ -36,7 +36,7 @@ impl App {
             && strip.contains(at)
         {
             if let Some(p) = crate::workbench::tui::tab_at(m.column, strip) {
-                self.focus = p;
+                self.view.focus = p;
             }
             return;
         }
@@ -45,7 +45,7 @@ impl App {
         };
         match (m.kind, wheel) {
             (MouseEventKind::Down(MouseButton::Left), _) => {
-                self.focus = pane;
+                self.view.focus = pane;
                 self.click(pane, area, at);
             }
             (_, Some(code)) => match pane {

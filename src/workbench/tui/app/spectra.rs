@@ -48,7 +48,7 @@ impl App {
 
     /// Finished spectrum work: shown (or said) if still wanted.
     pub fn analysed(&mut self, done: Done) {
-        self.dirty = true;
+        self.view.dirty = true;
         match done {
             Done::Window {
                 ticket,
@@ -142,8 +142,8 @@ impl App {
         let Some(index) = self.pick_node(found.freq_hz, &pose) else {
             return;
         };
-        let modes = self.map.as_ref().map_or(0, |m| m.meta.modes);
-        if mode >= modes || index >= self.map.as_ref().map_or(0, |m| m.nodes().len()) {
+        let modes = self.doc.map.as_ref().map_or(0, |m| m.meta.modes);
+        if mode >= modes || index >= self.doc.map.as_ref().map_or(0, |m| m.nodes().len()) {
             return;
         }
         // The SNR is the analysis' own: the peak over the median amplitude of the band.
@@ -174,7 +174,7 @@ impl App {
     /// The map node a pick of `freq_hz` measured at `pose` goes to (row-major), or why none
     /// (said).
     fn pick_node(&mut self, freq_hz: f64, pose: &[f64]) -> Option<usize> {
-        if self.map.is_none() {
+        if self.doc.map.is_none() {
             self.message = format!("picked {freq_hz:.3} Hz, but there is no map to put it in");
             return None;
         }
@@ -193,8 +193,8 @@ impl App {
         let Some(index) = self.pick_node(found.freq_hz, pose) else {
             return;
         };
-        let before = self.map.clone();
-        let Some(map) = &mut self.map else {
+        let before = self.doc.map.clone();
+        let Some(map) = &mut self.doc.map else {
             return;
         };
         if mode >= map.meta.modes {
@@ -234,7 +234,7 @@ impl App {
         };
         self.spectrum.rolling = false;
         self.ask_spectrum(Purpose::Open, window, Some(pose));
-        self.focus = Pane::Spectrum;
+        self.view.focus = Pane::Spectrum;
     }
 
     /// Enter in the history pane: the selected move's residual spectrum (or node's survey
@@ -274,7 +274,7 @@ impl App {
                     "{what}: its spectrum and traces again ({} in the IMU pane: live traces)",
                     keys::hint(Action::LiveTraces)
                 );
-                self.focus = Pane::Spectrum;
+                self.view.focus = Pane::Spectrum;
             }
             Some(Entry::Node { pose_deg, .. }) => {
                 let Some((pose, window)) =
@@ -285,7 +285,7 @@ impl App {
                 };
                 self.spectrum.rolling = false;
                 self.ask_spectrum(Purpose::Open, window, Some(pose));
-                self.focus = Pane::Spectrum;
+                self.view.focus = Pane::Spectrum;
             }
             None => {}
         }

@@ -182,7 +182,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let inner_rows = r.height.saturating_sub(2);
     let lines = content(app, r.width.saturating_sub(2));
     let total = lines.len();
-    let first = app.help_scroll.min(last_scroll(total, inner_rows));
+    let first = app.view.help_scroll.min(last_scroll(total, inner_rows));
     let shown = usize::from(inner_rows).min(total - first);
     let title = if total > usize::from(inner_rows) {
         format!(

@@ -233,7 +233,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                 Entry::Node { .. } => app.theme.dim,
             };
             let mut style = Style::default().fg(colour);
-            if k == h.selected && app.focus == Pane::History {
+            if k == h.selected && app.view.focus == Pane::History {
                 style = style.add_modifier(Modifier::REVERSED);
             }
             lines.push(Line::from(Span::styled(text, style)));

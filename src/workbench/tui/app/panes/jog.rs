@@ -267,7 +267,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
         "raw".into()
     };
     let mut lines = vec![];
-    if app.replay.is_some() {
+    if app.rec.replay.is_some() {
         lines.push(Line::from(Span::styled(
             "replay: moves are not sent anywhere (no arm is connected)",
             Style::default()
@@ -287,7 +287,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     // Shaped from a map with few measured nodes, or beyond them: said before the chain.
     if let Some(caution) = app
         .map_caution()
-        .filter(|_| jog.shaped && app.replay.is_none())
+        .filter(|_| jog.shaped && app.rec.replay.is_none())
     {
         lines.push(Line::from(Span::styled(
             caution,
@@ -383,7 +383,7 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
                 .add_modifier(Modifier::BOLD),
         )));
     }
-    let hint = if app.replay.is_some() {
+    let hint = if app.rec.replay.is_some() {
         REPLAY_HINT.as_str()
     } else {
         KEYS_HINT.as_str()

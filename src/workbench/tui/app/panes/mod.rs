@@ -20,7 +20,7 @@ use super::{App, Pane};
 
 /// A pane's frame: its title, highlighted when focused.
 pub fn block<'a>(app: &App, pane: Pane, title: String) -> Block<'a> {
-    let focused = app.focus == pane;
+    let focused = app.view.focus == pane;
     let mut style = Style::default().fg(if focused {
         app.theme.focus
     } else {

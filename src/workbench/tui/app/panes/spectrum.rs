@@ -339,7 +339,7 @@ fn key_of(app: &App) -> u64 {
     let k = super::painted::Key::default()
         .s(&app.theme.name)
         .b(app.theme.mono)
-        .b(app.focus == Pane::Spectrum)
+        .b(app.view.focus == Pane::Spectrum)
         .b(pane.rolling)
         .b(pane.full_band);
     let Some(view) = &pane.view else {

@@ -145,7 +145,7 @@ fn spans<'a>(app: &App, state: Span<'a>, columns: u16) -> Vec<Span<'a>> {
     let indicators = [
         Span::raw(" "),
         Span::styled(
-            if app.recording { "● rec " } else { "" },
+            if app.rec.active { "● rec " } else { "" },
             Style::default().fg(app.theme.error),
         ),
         Span::styled(
@@ -153,7 +153,7 @@ fn spans<'a>(app: &App, state: Span<'a>, columns: u16) -> Vec<Span<'a>> {
             Style::default().fg(app.theme.ok),
         ),
         Span::styled(
-            app.replay.as_ref().map_or(String::new(), |r| {
+            app.rec.replay.as_ref().map_or(String::new(), |r| {
                 let state = match (r.finished, r.paused) {
                     (true, _) => "■",
                     (false, true) => "⏸",
@@ -243,7 +243,7 @@ impl App {
     /// the time it has taken so far.
     pub(crate) fn phase_text(&self) -> Option<String> {
         use crate::method::moves::Phase;
-        if let Some(node) = &self.survey_phase {
+        if let Some(node) = &self.survey.phase {
             return Some(node.line());
         }
         let (shaped, phase, since) = self.phase?;

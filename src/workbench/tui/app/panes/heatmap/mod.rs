@@ -158,10 +158,14 @@ impl MapPane {
 
 /// What the pane draws from: the survey running (its own grid) or the map.
 fn source_of(app: &App) -> Option<(Source<'_>, &[Vec<f64>])> {
-    if app.survey.is_some() && app.remeasuring.is_none() && !app.survey_found().is_empty() {
+    if app.survey.progress.is_some()
+        && app.survey.remeasuring.is_none()
+        && !app.survey_found().is_empty()
+    {
         return Some((Source::Survey(app.survey_found()), app.survey_grid()));
     }
-    app.map
+    app.doc
+        .map
         .as_ref()
         .map(|m| (Source::Map(m), &m.meta.axes_deg[..]))
 }
@@ -180,7 +184,7 @@ enum Footer {
 pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let pane = &app.heatmap;
     let shown = pane.layer.title(pane.mode);
-    let title = match (&app.map, app.survey) {
+    let title = match (&app.doc.map, app.survey.progress) {
         (_, Some((done, total))) => format!("Map: survey {done}/{total}… {shown}"),
         (Some(_), None) => format!("Map: {shown}  {} mode  {} layer", *MODE_KEY, *LAYER_KEY),
         (None, None) => format!("Map: no map yet ({} surveys)", *SURVEY_KEY),
@@ -660,7 +664,7 @@ fn readout(app: &App, axes: [&[f64]; 2]) -> Line<'static> {
             text.push_str(&parts.join(" · "));
         }
     }
-    let corrected = app.map.as_ref().is_some_and(|m| {
+    let corrected = app.doc.map.as_ref().is_some_and(|m| {
         m.corrections
             .iter()
             .any(|c| (c.pose_deg[0] - q1).abs() < 0.01 && (c.pose_deg[1] - q2).abs() < 0.01)
