@@ -14,7 +14,7 @@ use quell::profile::Profile;
 use quell::recording::Recording;
 use quell::rig::Pace;
 use quell::workbench::theme::{Palette, Theme};
-use quell::workbench::tui::app::App;
+use quell::workbench::tui::app::{App, Message};
 use quell::workbench::worker::Worker;
 
 #[derive(Debug, Args)]
@@ -91,12 +91,16 @@ fn workbench(
             if let Some(path) = &map_path {
                 let shown = path.display();
                 app.message = match &app.doc.map {
-                    Some(_) => format!("map: {shown} (saved there after every change)"),
-                    None => format!("no map yet: S surveys, and the map is kept in {shown}"),
+                    Some(_) => {
+                        Message::info(format!("map: {shown} (saved there after every change)"))
+                    }
+                    None => Message::info(format!(
+                        "no map yet: S surveys, and the map is kept in {shown}"
+                    )),
                 };
             }
             if !map_warnings.is_empty() {
-                app.message = format!("warning: {}", map_warnings.join("; "));
+                app.message = Message::warning(format!("warning: {}", map_warnings.join("; ")));
             }
             app.doc.path = map_path;
             if learn {
@@ -119,7 +123,7 @@ fn workbench(
             app.doc.path = map_path;
             app.replaying(status);
             if let Some(w) = warning {
-                app.message = format!("warning: {w}");
+                app.message = Message::warning(format!("warning: {w}"));
             }
             (app, worker)
         }

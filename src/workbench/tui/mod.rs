@@ -24,7 +24,7 @@ use ratatui::style::Style;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
-use app::{App, panes};
+use app::{App, Message, panes};
 
 use crate::workbench::worker::{Command, Event, Worker};
 
@@ -383,12 +383,12 @@ pub fn run(
             }
             // The rig's warnings and notes, where stderr would garble the screen.
             for note in notes() {
-                app.message = note;
+                app.message = Message::warning(note);
                 app.view.dirty = true;
             }
             for command in app.outbox.drain(..) {
                 if worker.commands.try_send(command).is_err() {
-                    app.message = "busy: the worker is not taking commands".into();
+                    app.message = Message::warning("busy: the worker is not taking commands");
                 }
             }
             if signals.ending().is_some() {
@@ -401,7 +401,7 @@ pub fn run(
                 stop_for_suspend(&mut app, &worker);
                 terminal::suspend(&mut terminal)?;
                 signals.resumed.store(false, Ordering::SeqCst);
-                app.message = "resumed (the arm was stopped before the suspend)".into();
+                app.message = Message::info("resumed (the arm was stopped before the suspend)");
                 app.view.dirty = true;
                 last_draw = Instant::now() - Duration::from_secs(1);
             }
@@ -426,7 +426,7 @@ pub fn run(
     })();
     // Say what is happening while the arm stops (a hardware move takes a tick or two).
     if result.is_ok() && !worker_gone {
-        app.message = "stopping the arm…".into();
+        app.message = Message::info("stopping the arm…");
         let _ = terminal.draw(|f| render(&app, f));
     }
     let recording = app.rec.to.clone();

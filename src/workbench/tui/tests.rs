@@ -1824,14 +1824,16 @@ fn the_status_bar_gives_a_move_result_room_before_a_long_rig_name() {
     // At 160 columns the whole result shows, and the rig's name what is left, cut.
     let wide = screen(&app, 160, 48);
     let bar = wide.lines().last().unwrap();
-    assert!(bar.contains(&app.message), "{bar}");
+    assert!(bar.contains(app.message.text()), "{bar}");
     assert!(
         bar.contains(" Dynamixel bus on /dev/") && bar.contains('…'),
         "{bar}"
     );
     // A survey's progress and a fault's hint are not cut either.
     app.event(Event::Busy("survey".into()));
-    app.message = "survey node 12/16 at (60°, 90°): 1.845 Hz (ζ 0.017), 5.595 Hz (ζ 0.043)".into();
+    app.message = crate::workbench::tui::app::Message::info(
+        "survey node 12/16 at (60°, 90°): 1.845 Hz (ζ 0.017), 5.595 Hz (ζ 0.043)",
+    );
     let bar = screen(&app, 80, 24).lines().last().unwrap().to_string();
     assert!(bar.contains("survey node 12/16 at (60°, 90°)"), "{bar}");
     app.event(Event::Idle);

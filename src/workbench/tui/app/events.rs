@@ -27,7 +27,7 @@ impl App {
                 self.traces.recalled = None;
                 self.busy = Some(what.clone());
                 self.stopped = false;
-                self.message = format!("{what}…");
+                self.message = Message::info(format!("{what}…"));
             }
             Event::Phase { shaped, phase } => self.phase = Some((shaped, phase, self.now)),
             Event::Imu(health) => self.imu = Some(health),
@@ -41,7 +41,7 @@ impl App {
             Event::SurveyPhase(p) => self.survey.phase = Some(p),
             Event::SurveyNode(n) => {
                 self.survey.progress = Some((n.done + 1, n.total));
-                self.message = format!("survey {}", n.summary());
+                self.message = Message::info(format!("survey {}", n.summary()));
                 self.history.node(n.pose_deg.clone(), n.summary());
                 self.keep_node_window(&n);
                 if self.survey.remeasuring.is_none() {
@@ -55,7 +55,7 @@ impl App {
                 }
             }
             Event::Homed => {
-                self.message = "home: the arm is at rest there".into();
+                self.message = Message::info("home: the arm is at rest there");
             }
             Event::SurveyDone(new) => {
                 self.survey.progress = None;
@@ -75,12 +75,13 @@ impl App {
                         match updated {
                             Some(updated) => {
                                 *map = updated;
-                                self.message = "node re-measured".into();
+                                self.message = Message::info("node re-measured");
                                 self.edited(before, Edit::Remeasure);
                             }
                             None => {
-                                self.message =
-                                    "the re-measured node does not fit the map; kept it".into()
+                                self.message = Message::warning(
+                                    "the re-measured node does not fit the map; kept it",
+                                )
                             }
                         }
                     }
@@ -88,7 +89,7 @@ impl App {
                         self.heatmap.cursor = vec![0; new.meta.axes_deg.len()];
                         let nodes = new.nodes().len();
                         self.doc.map = Some(*new);
-                        self.message = "survey done: the map is ready".into();
+                        self.message = Message::info("survey done: the map is ready");
                         self.edited(before, Edit::Survey { nodes });
                     }
                 }
@@ -105,30 +106,30 @@ impl App {
                 self.survey.progress = None;
                 self.survey.remeasuring = None;
                 self.stopped = true;
-                self.message = "stopped: the arm holds where it is".into();
+                self.message = Message::info("stopped: the arm holds where it is");
                 self.keep_finished_nodes();
             }
             Event::Recording(path) => {
                 self.rec.active = path.is_some();
                 self.rec.to = path.clone();
-                self.message = match path {
+                self.message = Message::info(match path {
                     Some(p) => format!("recording to {p}"),
                     None => "recording stopped".into(),
-                };
+                });
             }
             Event::ReplayRestart => self.restart_replay(),
             Event::Replay(status) => {
                 if status.finished && !self.rec.replay.as_ref().is_some_and(|r| r.finished) {
-                    self.message = "replay: end of the recording".into();
+                    self.message = Message::info("replay: end of the recording");
                 }
                 self.rec.replay = Some(status);
             }
-            Event::Error(e) => self.message = format!("error: {e}"),
+            Event::Error(e) => self.message = Message::error(format!("error: {e}")),
             Event::Fault(e) => {
-                self.message = format!(
+                self.message = Message::error(format!(
                     "error: the rig failed ({} quits): {e}",
                     keys::hint(Action::Quit)
-                );
+                ));
                 self.fault.get_or_insert(e.to_string());
                 self.keep_finished_nodes();
             }
@@ -139,7 +140,7 @@ impl App {
     pub fn replaying(&mut self, status: crate::workbench::worker::ReplayStatus) {
         self.rec.replay = Some(status);
         self.doc.replay_start = self.doc.map.clone();
-        self.message = crate::workbench::tui::app::panes::jog::REPLAY_HINT.clone();
+        self.message = Message::info(crate::workbench::tui::app::panes::jog::REPLAY_HINT.clone());
     }
 
     /// The replay went back to its start: the session is as it was when the replay began (its
@@ -162,7 +163,7 @@ impl App {
         fresh.history.log_view = self.history.log_view;
         std::mem::swap(&mut fresh.analysis, &mut self.analysis);
         *self = fresh;
-        self.message = "replay: back to the start".into();
+        self.message = Message::info("replay: back to the start");
     }
 
     pub(super) fn move_done(&mut self, outcome: MoveOutcome) {
@@ -180,7 +181,7 @@ impl App {
         // reduction (appended below, once the history pairs the move), what measured them
         // and the truth last.
         let imu_mm = outcome.residual.imu_tip_p2p_mm;
-        self.message = match imu_mm {
+        self.message = Message::info(match imu_mm {
             Some(mm) => format!(
                 "{} move to ({}): residual {mm:.1} mm",
                 if outcome.shaped { "shaped" } else { "raw" },
@@ -191,7 +192,7 @@ impl App {
                 "move done: IMU {:.2} m/s² peak-to-peak",
                 outcome.residual.imu_p2p_mps2
             ),
-        };
+        });
         self.traces
             .mark(crate::workbench::tui::app::panes::traces::MoveMark {
                 start_s: outcome.start_s,

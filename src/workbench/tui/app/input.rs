@@ -59,11 +59,11 @@ impl App {
                 }
             }
             Route::TooSmall => {
-                self.message = format!(
+                self.message = Message::info(format!(
                     "the terminal is too small to draw: only {} and {} act",
                     keys::hint(Action::Quit),
                     keys::hint(Action::Stop)
-                );
+                ));
             }
             Route::Nothing => {}
         }
@@ -79,14 +79,16 @@ impl App {
             }
             Action::Report => {
                 self.message = match self.write_report() {
-                    Ok(path) => format!("report written to {path} (open it in a browser)"),
-                    Err(e) => format!("error: {e}"),
+                    Ok(path) => {
+                        Message::info(format!("report written to {path} (open it in a browser)"))
+                    }
+                    Err(e) => Message::error(format!("error: {e}")),
                 };
             }
             Action::Save => {
                 self.message = match self.save() {
-                    Ok(path) => format!("map saved to {path}"),
-                    Err(e) => format!("error: {e}"),
+                    Ok(path) => Message::info(format!("map saved to {path}")),
+                    Err(e) => Message::error(format!("error: {e}")),
                 };
             }
             Action::Answer => {
@@ -120,12 +122,12 @@ impl App {
                 crate::workbench::worker::Playback::Back
                 | crate::workbench::worker::Playback::Restart,
             ) if self.doc.unsaved => {
-                self.message = format!(
+                self.message = Message::info(format!(
                     "the map has unsaved edits, which going back would lose: {} saves them, {} \
                      undoes them",
                     keys::hint(Action::Save),
                     keys::hint(Action::Undo)
-                );
+                ));
             }
             Action::Playback(playback) => self.outbox.push(Command::Playback(playback)),
             Action::Quit => self.ask_quit(),
@@ -151,10 +153,10 @@ impl App {
                 let Some(pose) = PAPER.get(i) else { return };
                 self.jog.target_deg = target_for(&self.profile, &pose.to_deg);
                 self.view.focus = Pane::Jog;
-                self.message = format!(
+                self.message = Message::info(format!(
                     "jog target: pose {} ({:.0}°, {:.0}°)",
                     pose.name, pose.to_deg[0], pose.to_deg[1]
-                );
+                ));
             }
             Action::Home => {
                 let home = self.profile.home_deg();
@@ -189,7 +191,7 @@ impl App {
                     );
                     self.motion(question, vec![command], None);
                 }
-                Err(e) => self.message = format!("cannot measure: {e}"),
+                Err(e) => self.message = Message::warning(format!("cannot measure: {e}")),
             },
             Action::Survey => {
                 self.survey.remeasuring = None;
@@ -254,7 +256,7 @@ impl App {
                 Pane::Imu => self.traces.act(action),
                 Pane::Spectrum => {
                     if let Some(said) = self.spectrum.act(action, key) {
-                        self.message = said;
+                        self.message = Message::info(said);
                     }
                 }
                 Pane::Map => {
@@ -271,11 +273,12 @@ impl App {
     /// `Enter` in the map pane: (re)measure the selected node.
     pub(super) fn measure_node(&mut self) {
         if self.busy.is_some() {
-            self.message = format!("busy: stop ({}) first", keys::hint(Action::Stop));
+            self.message =
+                Message::warning(format!("busy: stop ({}) first", keys::hint(Action::Stop)));
             return;
         }
         if self.rec.replay.is_some() {
-            self.message = "replay: moves are not sent anywhere".into();
+            self.message = Message::warning("replay: moves are not sent anywhere");
             return;
         }
         let axes = self.axes();
@@ -287,7 +290,7 @@ impl App {
             .map(|(&i, a)| a.get(i).map(|v| vec![*v]))
             .collect();
         let Some(grid) = grid.filter(|g| g.len() == self.profile.joints.len()) else {
-            self.message = "this map's grid does not fit the profile's joints".into();
+            self.message = Message::warning("this map's grid does not fit the profile's joints");
             return;
         };
         let pose: Vec<f64> = grid.iter().map(|g| g[0]).collect();
@@ -295,7 +298,7 @@ impl App {
         // With a map, the node's new modes replace its old ones; without one,
         // the one-node survey becomes the map.
         let remeasuring = self.doc.map.as_ref().map(|_| self.selected_node());
-        self.message = "measuring the selected node".into();
+        self.message = Message::info("measuring the selected node");
         self.motion(
             format!(
                 "measure node ({}): the arm approaches it slowly and steps in",
@@ -331,7 +334,7 @@ impl App {
             );
             match planned {
                 Ok(p) => self.motion(question, vec![Command::Move(Box::new(p))], None),
-                Err(e) => self.message = format!("cannot move: {e}"),
+                Err(e) => self.message = Message::warning(format!("cannot move: {e}")),
             }
             return;
         }
@@ -342,7 +345,7 @@ impl App {
                 }
                 self.outbox.push(Command::Move(Box::new(p)));
             }
-            Err(e) => self.message = format!("cannot shape: {e}"),
+            Err(e) => self.message = Message::warning(format!("cannot shape: {e}")),
         }
     }
 

@@ -2,7 +2,7 @@
 //! with the map's learned factors and a probe; when it is done, its IMU residual teaches the
 //! map, which is saved where the session keeps it.
 
-use super::App;
+use super::{App, Message, Severity};
 use crate::schedule::Scheduled;
 use crate::workbench::worker::MoveOutcome;
 
@@ -10,23 +10,23 @@ impl App {
     /// `l` (and `--learn` at the start).
     pub fn toggle_learning(&mut self) {
         if self.rec.replay.is_some() {
-            self.message = "a replay makes no moves: nothing to learn from".into();
+            self.message = Message::info("a replay makes no moves: nothing to learn from");
             return;
         }
         self.learning = !self.learning;
         self.message = match (self.learning, self.profile.has_imu()) {
             (true, false) => {
                 self.learning = false;
-                "learning needs the IMU: this rig has none".into()
+                Message::warning("learning needs the IMU: this rig has none")
             }
             (true, true) => {
                 let moves = self.doc.map.as_ref().map_or(0, |m| m.learned.moves);
-                format!(
+                Message::info(format!(
                     "learning: each shaped move probes the modes and teaches the map ({moves} \
                      learning moves so far)"
-                )
+                ))
             }
-            (false, _) => "learning off".into(),
+            (false, _) => Message::info("learning off"),
         };
     }
 
@@ -48,7 +48,8 @@ impl App {
             return;
         }
         if outcome.residual.quality.is_some_and(|q| q.is_lossy()) {
-            self.message += "; the IMU lost samples: nothing learned";
+            self.message
+                .push(Severity::Warning, "; the IMU lost samples: nothing learned");
             return;
         }
         let Some(map) = self.doc.map.as_mut() else {

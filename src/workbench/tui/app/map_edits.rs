@@ -25,7 +25,7 @@ impl App {
         let (map, kept) = match kept {
             None => return,
             Some(Err(e)) => {
-                self.message = format!("{}; {e}", self.message);
+                self.message = Message::warning(format!("{}; {e}", self.message));
                 return;
             }
             Some(Ok(Kept::New(map))) => {
@@ -39,7 +39,7 @@ impl App {
             ),
         };
         let before = self.doc.map.replace(map);
-        self.message = format!("{}; {kept}", self.message);
+        self.message = Message::info(format!("{}; {kept}", self.message));
         self.edited(before, Edit::Survey { nodes: done });
     }
 
@@ -80,8 +80,8 @@ impl App {
     /// Saves and says so after the current message (or why not).
     pub(super) fn autosave(&mut self) {
         match self.save() {
-            Ok(path) => self.message = format!("{}; saved to {path}", self.message),
-            Err(e) => self.message = format!("{}; error: {e}", self.message),
+            Ok(path) => self.message = Message::info(format!("{}; saved to {path}", self.message)),
+            Err(e) => self.message = Message::error(format!("{}; error: {e}", self.message)),
         }
     }
 
@@ -149,7 +149,7 @@ impl App {
     /// (minutes to hours of arm time) or the whole map asks first (y / n).
     pub(super) fn undo(&mut self) {
         let Some(step) = self.doc.undo.last() else {
-            self.message = "nothing to undo".into();
+            self.message = Message::info("nothing to undo");
             return;
         };
         let drops_survey = matches!(step.edit, Edit::Survey { .. });
@@ -161,14 +161,14 @@ impl App {
             Some(_) => "the map before it",
             None => "no map at all",
         };
-        self.message = format!(
+        self.message = Message::info(format!(
             "undo {}? the map goes back to {back_to} ({} redoes it): y: undo, any other key: \
              keep it",
             step.edit.what(),
             keys::hint(Action::Redo)
-        );
+        ));
         self.ask = Some(Ask {
-            question: self.message.clone(),
+            question: self.message.to_string(),
             then: Then::Undo,
         });
     }
@@ -177,11 +177,11 @@ impl App {
     pub(super) fn undo_now(&mut self) {
         let Some(edit) = step_across(&mut self.doc.undo, &mut self.doc.redo, &mut self.doc.map)
         else {
-            self.message = "nothing to undo".into();
+            self.message = Message::info("nothing to undo");
             return;
         };
         let redo = keys::hint(Action::Redo);
-        self.message = match (&self.doc.map, edit) {
+        self.message = Message::info(match (&self.doc.map, edit) {
             (Some(_), Edit::Survey { .. }) => {
                 format!(
                     "undid {}: the map before it is back ({redo} redoes)",
@@ -193,7 +193,7 @@ impl App {
                 "undid {}: no map now (the saved file keeps the last map; {redo} redoes)",
                 edit.what()
             ),
-        };
+        });
         self.after_undo_or_redo();
     }
 
@@ -201,10 +201,10 @@ impl App {
     pub(super) fn redo(&mut self) {
         let Some(edit) = step_across(&mut self.doc.redo, &mut self.doc.undo, &mut self.doc.map)
         else {
-            self.message = "nothing to redo".into();
+            self.message = Message::info("nothing to redo");
             return;
         };
-        self.message = format!("redid {}", edit.what());
+        self.message = Message::info(format!("redid {}", edit.what()));
         self.after_undo_or_redo();
     }
 

@@ -13,6 +13,7 @@ mod events;
 mod input;
 mod learning;
 mod map_edits;
+pub mod message;
 mod mouse;
 pub mod panes;
 mod spectra;
@@ -34,6 +35,7 @@ use crate::rig::Sample;
 use crate::schedule::{Policy, Scheduled};
 use crate::workbench::theme::Theme;
 use crate::workbench::worker::{Command, Event, MoveOutcome};
+pub use message::{Message, Severity};
 use panes::heatmap::MapPane;
 pub use panes::heatmap::NodeWindow;
 use panes::history::HistoryPane;
@@ -214,7 +216,8 @@ pub struct App {
     pub busy: Option<String>,
     /// The running move's phase (raw or shaped), and the rig time it began at.
     pub phase: Option<(bool, crate::method::moves::Phase, f64)>,
-    pub message: String,
+    /// The status line's message, with its severity.
+    pub message: Message,
     pub stopped: bool,
     /// The live IMU stream's counts, on rigs whose IMU can lose samples.
     pub imu: Option<crate::rig::imu::ImuHealth>,
@@ -296,13 +299,13 @@ impl App {
             },
             busy: None,
             phase: None,
-            message: format!(
+            message: Message::info(format!(
                 "ready: {} pick a target, {} moves, {} surveys, {} help",
                 keys::hints(&[Action::Pose(0), Action::Pose(1), Action::Pose(2)], "/"),
                 keys::hint(Action::SendMove),
                 keys::hint(Action::Survey),
                 keys::hint(Action::Help),
-            ),
+            )),
             stopped: false,
             imu: None,
             outbox: Vec::new(),
@@ -359,9 +362,9 @@ impl App {
     fn motion(&mut self, question: String, commands: Vec<Command>, remeasuring: Option<usize>) {
         if self.confirm_motion && self.rec.replay.is_none() {
             // y and n are what `answer` reads; the table's `Answer` binding routes them.
-            self.message = format!("{question}? y: go, any other key: cancel");
+            self.message = Message::info(format!("{question}? y: go, any other key: cancel"));
             self.ask = Some(Ask {
-                question: self.message.clone(),
+                question: self.message.to_string(),
                 then: Then::Motion {
                     commands,
                     remeasuring,
@@ -387,31 +390,31 @@ impl App {
                         self.survey.remeasuring = remeasuring;
                     }
                     self.outbox.extend(commands);
-                    self.message = "going".into();
+                    self.message = Message::info("going");
                 } else {
-                    self.message = "cancelled: nothing moved".into();
+                    self.message = Message::info("cancelled: nothing moved");
                 }
             }
             Then::Quit => match code {
                 KeyCode::Char('y') => match self.save() {
                     Ok(path) => {
-                        self.message = format!("map saved to {path}; quitting");
+                        self.message = Message::info(format!("map saved to {path}; quitting"));
                         self.outbox.push(Command::Stop);
                         self.quit = true;
                     }
-                    Err(e) => self.message = format!("error: {e}; not quitting"),
+                    Err(e) => self.message = Message::error(format!("error: {e}; not quitting")),
                 },
                 KeyCode::Char('n') => {
                     self.outbox.push(Command::Stop);
                     self.quit = true;
                 }
-                _ => self.message = "quit cancelled".into(),
+                _ => self.message = Message::info("quit cancelled"),
             },
             Then::Undo => {
                 if code == KeyCode::Char('y') {
                     self.undo_now();
                 } else {
-                    self.message = "kept: nothing undone".into();
+                    self.message = Message::info("kept: nothing undone");
                 }
             }
             Then::Pick {
@@ -422,7 +425,7 @@ impl App {
                 if code == KeyCode::Char('y') {
                     self.set_pick(mode, found, &pose_deg);
                 } else {
-                    self.message = "pick cancelled: the map is unchanged".into();
+                    self.message = Message::info("pick cancelled: the map is unchanged");
                 }
             }
         }
@@ -444,10 +447,11 @@ impl App {
             Some(p) => format!("y: save to {} and quit", p.display()),
             None => "(nowhere to save it)".into(),
         };
-        self.message =
-            format!("the map has unsaved changes: {save}, n: quit without saving, Esc: stay");
+        self.message = Message::info(format!(
+            "the map has unsaved changes: {save}, n: quit without saving, Esc: stay"
+        ));
         self.ask = Some(Ask {
-            question: self.message.clone(),
+            question: self.message.to_string(),
             then: Then::Quit,
         });
     }

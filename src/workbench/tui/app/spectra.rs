@@ -76,12 +76,17 @@ impl App {
                     Ok(a) => {
                         let shown = self.spectrum.show(ticket, &a, window, pose_deg, band_hi);
                         if shown && purpose == Purpose::Open {
-                            self.message = format!("spectrum: the window of node ({node})");
+                            self.message =
+                                Message::info(format!("spectrum: the window of node ({node})"));
                         }
                     }
                     Err(e) => match purpose {
-                        Purpose::Rolling => self.message = format!("rolling spectrum: {e}"),
-                        Purpose::Open => self.message = format!("node ({node}): {e}"),
+                        Purpose::Rolling => {
+                            self.message = Message::warning(format!("rolling spectrum: {e}"))
+                        }
+                        Purpose::Open => {
+                            self.message = Message::warning(format!("node ({node}): {e}"))
+                        }
                         Purpose::Node => {}
                     },
                 }
@@ -127,16 +132,16 @@ impl App {
         pose_deg: Option<Vec<f64>>,
     ) {
         let Some(found) = found else {
-            self.message = format!("no peak near {f_hz:.2} Hz");
+            self.message = Message::info(format!("no peak near {f_hz:.2} Hz"));
             return;
         };
         let Some(pose) = pose_deg else {
-            self.message = format!(
+            self.message = Message::info(format!(
                 "the rolling window belongs to no map node: pick from a move's or a node's \
                  window ({}, or Map: {})",
                 keys::hint(Action::RollingWindow),
                 keys::hint(Action::OpenNodeWindow)
-            );
+            ));
             return;
         };
         let Some(index) = self.pick_node(found.freq_hz, &pose) else {
@@ -148,7 +153,7 @@ impl App {
         }
         // The SNR is the analysis' own: the peak over the median amplitude of the band.
         if found.snr_db.is_nan() || found.snr_db < PICK_MIN_SNR_DB {
-            self.message = format!(
+            self.message = Message::info(format!(
                 "the peak at {:.3} Hz is {:.1} dB above the noise floor (amplitude {:.3} m/s²), \
                  below {PICK_MIN_SNR_DB:.0} dB: likely noise. Set it as mode {} of node ({}) \
                  anyway? y: set it, any other key: cancel",
@@ -157,9 +162,9 @@ impl App {
                 found.amplitude,
                 mode + 1,
                 degrees(&pose)
-            );
+            ));
             self.ask = Some(Ask {
-                question: self.message.clone(),
+                question: self.message.to_string(),
                 then: Then::Pick {
                     mode,
                     found,
@@ -175,15 +180,17 @@ impl App {
     /// (said).
     fn pick_node(&mut self, freq_hz: f64, pose: &[f64]) -> Option<usize> {
         if self.doc.map.is_none() {
-            self.message = format!("picked {freq_hz:.3} Hz, but there is no map to put it in");
+            self.message = Message::warning(format!(
+                "picked {freq_hz:.3} Hz, but there is no map to put it in"
+            ));
             return None;
         }
         let index = self.node_at(pose);
         if index.is_none() {
-            self.message = format!(
+            self.message = Message::warning(format!(
                 "this window was measured at ({}), which is not a node of the map: nothing set",
                 degrees(pose)
-            );
+            ));
         }
         index
     }
@@ -208,13 +215,13 @@ impl App {
         if let Ok(updated) = map.with_nodes(nodes) {
             *map = updated;
             self.heatmap.picked.push((index, mode, found.freq_hz));
-            self.message = format!(
+            self.message = Message::info(format!(
                 "mode {} of node ({}) set to {:.3} Hz (picked, {:.0} dB above the noise)",
                 mode + 1,
                 degrees(pose),
                 found.freq_hz,
                 found.snr_db
-            );
+            ));
             self.edited(before, Edit::Pick);
         }
     }
@@ -225,11 +232,11 @@ impl App {
             return;
         };
         let Some((pose, window)) = self.heatmap.node_windows.get(&pose_key(&pose)).cloned() else {
-            self.message = format!(
+            self.message = Message::info(format!(
                 "no window of node ({}) in this session: measure it ({})",
                 degrees(&pose),
                 keys::hint(Action::MapMeasure)
-            );
+            ));
             return;
         };
         self.spectrum.rolling = false;
@@ -244,7 +251,7 @@ impl App {
         match self.history.selected_entry().cloned() {
             Some(Entry::Move(m)) => {
                 let Some(analysis) = &m.analysis else {
-                    self.message = "that move's window had nothing to analyse".into();
+                    self.message = Message::info("that move's window had nothing to analyse");
                     return;
                 };
                 self.spectrum.rolling = false;
@@ -270,17 +277,18 @@ impl App {
                     raw: self.history.raw_for(&m).map(|r| r.window.clone()),
                     sample_rate_hz: analysis.sample_rate_hz,
                 });
-                self.message = format!(
+                self.message = Message::info(format!(
                     "{what}: its spectrum and traces again ({} in the IMU pane: live traces)",
                     keys::hint(Action::LiveTraces)
-                );
+                ));
                 self.view.focus = Pane::Spectrum;
             }
             Some(Entry::Node { pose_deg, .. }) => {
                 let Some((pose, window)) =
                     self.heatmap.node_windows.get(&pose_key(&pose_deg)).cloned()
                 else {
-                    self.message = format!("no window of node ({}) kept", degrees(&pose_deg));
+                    self.message =
+                        Message::info(format!("no window of node ({}) kept", degrees(&pose_deg)));
                     return;
                 };
                 self.spectrum.rolling = false;

@@ -14,7 +14,7 @@ use ratatui::widgets::Paragraph;
 use super::block;
 use crate::workbench::history;
 pub use crate::workbench::history::{Entry, MoveEntry, same_pose};
-use crate::workbench::tui::app::{App, Pane};
+use crate::workbench::tui::app::{App, Message, Pane, Severity};
 use crate::workbench::tui::keys::{self, Action};
 
 /// The most messages kept (a long session's oldest go first).
@@ -25,18 +25,9 @@ const MAX_LOG: usize = 1000;
 pub struct Logged {
     pub t_s: f64,
     pub text: String,
-}
-
-impl Logged {
-    fn is_error(&self) -> bool {
-        self.text.starts_with("error") || self.text.contains("failed")
-    }
-
-    fn is_warning(&self) -> bool {
-        ["warning", "refused", "cannot", "lost", "does not"]
-            .iter()
-            .any(|w| self.text.contains(w))
-    }
+    /// As the message was made (an error event, a refusal, a warning), never read from its
+    /// words.
+    pub severity: Severity,
 }
 
 /// The history pane's state.
@@ -65,7 +56,8 @@ impl HistoryPane {
     }
 
     /// Keeps a message the status line shows, once.
-    pub fn note(&mut self, t_s: f64, text: &str) {
+    pub fn note(&mut self, t_s: f64, message: &Message) {
+        let text = message.text();
         if text.is_empty() || self.log.last().is_some_and(|l| l.text == text) {
             return;
         }
@@ -75,6 +67,7 @@ impl HistoryPane {
         self.log.push(Logged {
             t_s,
             text: text.to_string(),
+            severity: message.severity(),
         });
     }
 
@@ -178,12 +171,10 @@ pub fn draw(app: &App, frame: &mut Frame, area: Rect) {
             .skip(h.selected.saturating_sub(rows.saturating_sub(1)))
             .take(rows)
         {
-            let colour = if l.is_error() {
-                app.theme.error
-            } else if l.is_warning() {
-                app.theme.warn
-            } else {
-                app.theme.text
+            let colour = match l.severity {
+                Severity::Error => app.theme.error,
+                Severity::Warning => app.theme.warn,
+                Severity::Info => app.theme.text,
             };
             let mut style = Style::default().fg(colour);
             if k == h.selected {
@@ -315,13 +306,16 @@ mod tests {
     #[test]
     fn messages_are_kept_once_each_and_bounded() {
         let mut h = HistoryPane::default();
-        h.note(0.0, "a");
-        h.note(0.1, "a");
-        h.note(0.2, "error: b");
-        assert_eq!(h.log.len(), 2);
-        assert!(h.log[1].is_error());
+        h.note(0.0, &Message::info("a"));
+        h.note(0.1, &Message::info("a"));
+        // Kept as it was made: an error however it reads, a warning that says "failed".
+        h.note(0.2, &Message::error("b"));
+        h.note(0.3, &Message::warning("the rolling spectrum failed"));
+        assert_eq!(h.log.len(), 3);
+        assert_eq!(h.log[1].severity, Severity::Error);
+        assert_eq!(h.log[2].severity, Severity::Warning);
         for k in 0..2 * MAX_LOG {
-            h.note(k as f64, &format!("m{k}"));
+            h.note(k as f64, &Message::info(format!("m{k}")));
         }
         assert_eq!(h.log.len(), MAX_LOG);
     }

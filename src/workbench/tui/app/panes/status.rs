@@ -10,7 +10,7 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
 
-use crate::workbench::tui::app::App;
+use crate::workbench::tui::app::{App, Severity};
 use crate::workbench::tui::keys::{self, Action};
 
 /// The keys the bar ends with, from the binding table (once: every frame shows them).
@@ -109,7 +109,7 @@ fn spans<'a>(app: &App, state: Span<'a>, columns: u16) -> Vec<Span<'a>> {
             out.push(Span::styled(text, span.style));
         }
     };
-    let error = app.message.starts_with("error");
+    let error = app.message.severity() == Severity::Error;
     let text_style = Style::default().fg(if error {
         app.theme.error
     } else {
@@ -134,7 +134,7 @@ fn spans<'a>(app: &App, state: Span<'a>, columns: u16) -> Vec<Span<'a>> {
         None => {
             take(state, &mut out, &mut room, true);
             take(
-                Span::styled(app.message.clone(), text_style),
+                Span::styled(app.message.to_string(), text_style),
                 &mut out,
                 &mut room,
                 true,
