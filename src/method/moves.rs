@@ -4,10 +4,6 @@
 //! The command ends when the shaped goal has reached the target (the shaper's delay) *and* the
 //! servos have arrived there: a full-speed step still travels for a while after its goal jumps,
 //! and that travel is motion, not residual vibration. The residual window starts then.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use thiserror::Error;
 
@@ -116,7 +112,7 @@ impl MoveRecord {
 
     /// The residual window's IMU x, y and z accelerations.
     pub fn residual_axes(&self) -> [Vec<f64>; 3] {
-        [0, 1, 2].map(|c| self.residual().iter().map(|s| s.accel[c]).collect())
+        accel_axes(self.residual())
     }
 
     /// The residual window's samples from `skip_s` after the command ended.
@@ -124,7 +120,7 @@ impl MoveRecord {
         let first = self
             .samples
             .partition_point(|s| s.t < self.command_end_s + skip_s);
-        &self.samples[first..]
+        self.samples.get(first..).unwrap_or_default()
     }
 }
 
@@ -363,7 +359,7 @@ pub(crate) fn step(
 ) -> Result<(), MoveError> {
     let seen = samples.len();
     rig.advance(until, samples)?;
-    if observer(&samples[seen..]) {
+    if observer(samples.get(seen..).unwrap_or_default()) {
         Ok(())
     } else {
         let hold: Vec<f64> = samples.last().map_or_else(Vec::new, |s| s.joints.clone());
@@ -522,6 +518,17 @@ pub struct Residual {
     pub quality: Option<WindowQuality>,
 }
 
+/// The IMU's x, y and z accelerations of `samples`, an axis each.
+pub(crate) fn accel_axes(samples: &[Sample]) -> [Vec<f64>; 3] {
+    let mut axes: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(samples.len()));
+    for s in samples {
+        for (axis, a) in axes.iter_mut().zip(s.accel) {
+            axis.push(a);
+        }
+    }
+    axes
+}
+
 /// Peak-to-peak of one coordinate over samples.
 fn p2p(values: impl Iterator<Item = f64>) -> f64 {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
@@ -546,8 +553,9 @@ pub fn tip_p2p_mm(window: &[Sample]) -> Option<f64> {
     if window.is_empty() || window.iter().any(|s| s.tip.is_none()) {
         return None;
     }
-    let component = |c: usize| p2p(window.iter().filter_map(|s| s.tip.map(|p| p[c])));
-    Some(1e3 * component(0).max(component(1)))
+    let component =
+        |c: fn(&[f64; 2]) -> f64| p2p(window.iter().filter_map(|s| s.tip.as_ref().map(c)));
+    Some(1e3 * component(|p| p[0]).max(component(|p| p[1])))
 }
 
 /// The tip's rest is taken as its mean over this last stretch of the window, s ...
@@ -569,12 +577,19 @@ pub(crate) fn truth_settle_s(samples: &[Sample], start_s: f64, band_mm: f64) -> 
         .filter(|(t, _)| *t >= end - TRUTH_REST_S)
         .map(|(_, p)| *p)
         .collect();
-    let rest = [0, 1].map(|c| tail.iter().map(|p| p[c]).sum::<f64>() / tail.len() as f64);
+    let mean = |c: fn(&[f64; 2]) -> f64| tail.iter().map(c).sum::<f64>() / tail.len() as f64;
+    let rest = [mean(|p| p[0]), mean(|p| p[1])];
     let band = band_mm / 1e3;
-    let outside = |p: &[f64; 2]| (0..2).any(|c| (p[c] - rest[c]).abs() > band);
+    let outside = |p: &[f64; 2]| (p[0] - rest[0]).abs() > band || (p[1] - rest[1]).abs() > band;
     match tips.iter().rposition(|(_, p)| outside(p)) {
         None => Some(0.0),
-        Some(i) if tips[i].0 > end - TRUTH_UNSETTLED_S => None,
+        Some(i)
+            if tips
+                .get(i)
+                .is_some_and(|(t, _)| *t > end - TRUTH_UNSETTLED_S) =>
+        {
+            None
+        }
         Some(i) => Some(tips.get(i + 1).map_or(end, |(t, _)| *t) - start_s),
     }
 }
@@ -602,7 +617,7 @@ pub(crate) fn measure_analysed(
     let lead_s = window.first().map_or(0.0, |s| s.t - record.start_s);
     let (mut residual, analysed) = measure_window_after(window, lead_s, sample_rate_hz, analysis);
     residual.settle_truth_s = truth_settle_s(
-        &record.samples[first..],
+        record.samples.get(first..).unwrap_or_default(),
         record.start_s,
         analysis.settle_band_mm,
     );
@@ -674,7 +689,7 @@ pub(crate) fn measure_watched(
                 t = (t + 0.1).min(next);
                 let seen = samples.len();
                 rig.advance(t, &mut samples)?;
-                if !observer(&samples[seen..]) {
+                if !observer(samples.get(seen..).unwrap_or_default()) {
                     break 'watch;
                 }
             }
@@ -765,7 +780,7 @@ fn measure_window_after(
     sample_rate_hz: f64,
     analysis: &AnalysisConfig,
 ) -> (Residual, Option<WindowAnalysis>) {
-    let axes: [Vec<f64>; 3] = [0, 1, 2].map(|c| window.iter().map(|s| s.accel[c]).collect());
+    let axes = accel_axes(window);
     let imu_p2p_mps2 = axes
         .iter()
         .map(|a| p2p(a.iter().copied()))

@@ -1,10 +1,6 @@
 //! Pose-scheduled shaping (the paper's step 6): the chain for a move is built from the map at
 //! the move's end pose, one shaper per mode, with any refinement correction found near there;
 //! along the path by default ([`Schedule::Path`]), its type per mode by [`auto`] where asked.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "numeric kernel: every index runs over arrays, grids and windows built here to the length it is indexed by"
-)]
 
 use thiserror::Error;
 
@@ -290,6 +286,10 @@ pub fn chain_at(
 /// The map's modes at `pose_deg` with any correction, each with its index among the map's
 /// modes (those it has no estimate of are skipped), typed by a fixed policy's type (auto's are
 /// chosen after).
+#[allow(
+    clippy::indexing_slicing,
+    reason = "a correction's factors and k0s have one entry per mode of the map, as its check on load fixed"
+)]
 fn modes_at(
     map: &FrequencyMap,
     pose_deg: &[f64],
@@ -461,7 +461,11 @@ fn design_along(
     // held pose's, so a correction found at the end pose carries along the path. chain_at
     // keeps the map's order and skips the modes it has no estimate of.
     let at_end = map.at(to_deg, policy.margin_deg)?;
-    let estimated: Vec<usize> = (0..at_end.len()).filter(|&k| at_end[k].is_some()).collect();
+    let estimated: Vec<usize> = at_end
+        .iter()
+        .enumerate()
+        .filter_map(|(k, e)| e.is_some().then_some(k))
+        .collect();
     let path = Path {
         map,
         from_deg,

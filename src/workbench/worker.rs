@@ -1,10 +1,6 @@
 //! The worker thread: it owns the rig, runs jobs (a move, a measurement, a survey) and streams
 //! samples and results to the UI over bounded channels. It never waits on the UI (a full
 //! channel drops live samples, never results); the UI never waits on the rig.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -1,10 +1,6 @@
 //! What the worker's events do to the session: samples into the traces, a job's progress and
 //! end, a move's result, survey nodes and the map a survey makes, recordings, a replay's
 //! position, errors and faults.
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use super::*;
 

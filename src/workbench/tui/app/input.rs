@@ -1,9 +1,5 @@
 //! What keys do: routed by the binding table's precedence, the global actions here, the
 //! focused pane's to the pane (see [`App::pane_act`]).
-#![allow(
-    clippy::indexing_slicing,
-    reason = "per joint, mode and table: lengths the profile check fixed on load or that were built alongside"
-)]
 
 use super::*;
 use crate::method::plan::{MoveRequest, Plan, PlanError, Shaping, StartPose, plan};
@@ -175,7 +171,12 @@ impl App {
             Action::NextShaper => {
                 let all = crate::schedule::ShaperType::ALL;
                 let i = all.iter().position(|k| *k == self.jog.kind).unwrap_or(0);
-                self.jog.kind = all[(i + 1) % all.len()];
+                self.jog.kind = all
+                    .iter()
+                    .cycle()
+                    .nth(i + 1)
+                    .copied()
+                    .unwrap_or(self.jog.kind);
             }
             // The measurement's moves start at home.
             Action::Measure => match self.measure_plans() {
@@ -293,7 +294,7 @@ impl App {
             self.message = Message::warning("this map's grid does not fit the profile's joints");
             return;
         };
-        let pose: Vec<f64> = grid.iter().map(|g| g[0]).collect();
+        let pose: Vec<f64> = grid.iter().filter_map(|g| g.first().copied()).collect();
         let plan = self.survey_plan(Some(grid));
         // With a map, the node's new modes replace its old ones; without one,
         // the one-node survey becomes the map.
@@ -315,7 +316,10 @@ impl App {
             .position(|p| *p == self.view.focus)
             .unwrap_or(0) as isize;
         let n = Pane::ALL.len() as isize;
-        self.view.focus = Pane::ALL[((i + step).rem_euclid(n)) as usize];
+        self.view.focus = Pane::ALL
+            .get((i + step).rem_euclid(n) as usize)
+            .copied()
+            .unwrap_or(self.view.focus);
     }
 
     /// `Enter` in the jog pane: the move to the target, raw or shaped by the map's chain.
