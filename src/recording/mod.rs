@@ -682,9 +682,10 @@ mod tests {
         let Ok(r) = Recording::parse(damaged, Path::new("damaged.mcap")) else {
             return Ok(None);
         };
-        // Where the damage took the records naming the truth and command channels (the first
-        // chunk's), the samples after it come without their tip or their goals, and the
-        // warning says those messages were skipped: a loss, told, not an alteration.
+        // Where the damage took the records naming the truth, joint and command channels (the
+        // first chunk's), the samples after it come without their tip, their joints or their
+        // goals, and the warning says those messages were skipped: a loss, told, not an
+        // alteration.
         let truth_unnamed = r
             .warning
             .as_deref()
@@ -694,10 +695,12 @@ mod tests {
                 || (truth_unnamed
                     && x.tip.is_none()
                     && (x.commanded.is_empty() || x.commanded == w.commanded)
+                    && (x.joints.is_empty() || x.joints == w.joints)
                     && *x
                         == Sample {
                             tip: None,
                             commanded: x.commanded.clone(),
+                            joints: x.joints.clone(),
                             ..w.clone()
                         })
         };
@@ -733,6 +736,23 @@ mod tests {
             }
         }
         assert!(reported_loss > flips / 2, "{reported_loss} of {flips}");
+    }
+
+    #[test]
+    fn a_broken_channel_chunk_loses_the_joints_too_and_says_so() {
+        let (bytes, intact) = recorded();
+        // The case the property test found next: the first chunk broken in a cut file, so the
+        // joints' channel goes unnamed as well as the truth's and the goals'.
+        let mut damaged = bytes[..(0.984_884_951_966_171_1 * bytes.len() as f64) as usize].to_vec();
+        let at = (0.024_306_011_853_669_183 * damaged.len() as f64) as usize;
+        damaged[at] ^= 1;
+        let r = check_damaged(&damaged).unwrap().unwrap();
+        let warning = r.warning.clone().unwrap();
+        assert!(
+            warning.contains("on channels the file does not name"),
+            "{warning}"
+        );
+        assert!(r.samples.len() <= intact.samples.len());
     }
 
     #[test]
