@@ -177,8 +177,7 @@ fn a_settling_the_window_cannot_tell_is_watched_for() {
             &mut rig,
             &spec,
             &profile.analysis_config(),
-            &mut |_| true,
-            &mut |p| phases.push(p),
+            &mut quell::method::moves::Phased(|_: &[quell::rig::Sample]| true, |p| phases.push(p)),
         )
         .unwrap();
         (m.residual, phases)

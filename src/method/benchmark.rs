@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use crate::map::FrequencyMap;
 use crate::method::experiment::{ExperimentError, Setup};
-use crate::method::moves::{MoveSpec, Residual, execute_measured};
+use crate::method::moves::{MoveSpec, Residual, Unwatched, execute_measured};
 use crate::method::plan::chain;
 use crate::rig::{JointInfo, Rig};
 use crate::schedule::{Policy, Schedule, ShaperType};
@@ -198,7 +198,7 @@ pub fn learn_first(
     for (i, m) in learning.iter().enumerate() {
         let scheduled = chain(map, &m.from_deg, &m.to_deg, policy, true)?;
         let spec = spec_of(m, Some(scheduled.shaper.clone()), false, setup);
-        let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
+        let measured = execute_measured(rig, &spec, &setup.analysis, &mut Unwatched)?;
         let observation = crate::method::learn::observe(
             map,
             &m.from_deg,
@@ -309,7 +309,7 @@ fn measure(
     setup: &Setup,
 ) -> Result<Residual, ExperimentError> {
     let spec = spec_of(m, shaper, goal_steps, setup);
-    let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
+    let measured = execute_measured(rig, &spec, &setup.analysis, &mut Unwatched)?;
     Ok(measured.residual)
 }
 

@@ -7,7 +7,9 @@ use serde::Serialize;
 
 use crate::analysis::AnalysisConfig;
 use crate::map::FrequencyMap;
-use crate::method::moves::{MoveError, MoveSpec, Residual, execute, execute_measured, tip_p2p_mm};
+use crate::method::moves::{
+    MoveError, MoveSpec, Residual, Unwatched, execute, execute_measured, tip_p2p_mm,
+};
 use crate::method::plan;
 use crate::rig::Rig;
 use crate::rig::imu::WindowQuality;
@@ -150,7 +152,7 @@ pub fn residual(
         return Err(MoveError::NoImu.into());
     }
     let spec = spec(to_deg, shaper, setup);
-    let measured = execute_measured(rig, &spec, &setup.analysis, &mut |_| true, &mut |_| {})?;
+    let measured = execute_measured(rig, &spec, &setup.analysis, &mut Unwatched)?;
     Ok(measured.residual)
 }
 

@@ -176,7 +176,7 @@ impl MoveError {
 
 /// Runs one move on `rig`.
 pub fn execute(rig: &mut dyn Rig, spec: &MoveSpec) -> Result<MoveRecord, MoveError> {
-    execute_phased(rig, spec, &mut |_| true, &mut |_| {})
+    execute_phased(rig, spec, &mut Unwatched)
 }
 
 /// A phase of a move, told as it begins (for progress: the library never prints).
@@ -214,30 +214,69 @@ impl std::fmt::Display for Phase {
     }
 }
 
+/// What a move tells whoever runs it (a front end, a survey): the samples as they come, which
+/// can stop it, and each phase as it begins.
+pub trait Observer {
+    /// The samples new since the last call; `false` stops the move, the arm holding where it
+    /// is (a stop request, a client gone, a signal).
+    fn samples(&mut self, new: &[Sample]) -> bool;
+    /// A phase of the move begins.
+    fn phase(&mut self, _phase: Phase) {}
+}
+
+/// An observer of samples alone, from a closure.
+pub struct Samples<F>(pub F);
+
+impl<F: FnMut(&[Sample]) -> bool> Observer for Samples<F> {
+    fn samples(&mut self, new: &[Sample]) -> bool {
+        (self.0)(new)
+    }
+}
+
+/// An observer from two closures: of samples, and of phases.
+pub struct Phased<F, P>(pub F, pub P);
+
+impl<F: FnMut(&[Sample]) -> bool, P: FnMut(Phase)> Observer for Phased<F, P> {
+    fn samples(&mut self, new: &[Sample]) -> bool {
+        (self.0)(new)
+    }
+    fn phase(&mut self, phase: Phase) {
+        (self.1)(phase)
+    }
+}
+
+/// No one watching: the move runs to its end.
+pub struct Unwatched;
+
+impl Observer for Unwatched {
+    fn samples(&mut self, _new: &[Sample]) -> bool {
+        true
+    }
+}
+
 /// Runs one move, showing `observer` the new samples after every step of rig time (the move
-/// stops, holding where the arm is, as soon as it returns false) and telling `phase` each phase
-/// of the move as it begins.
+/// stops, holding where the arm is, as soon as it says so) and each phase as it begins.
 pub(crate) fn execute_phased(
     rig: &mut dyn Rig,
     spec: &MoveSpec,
-    observer: &mut dyn FnMut(&[Sample]) -> bool,
-    phase: &mut dyn FnMut(Phase),
+    observer: &mut dyn Observer,
 ) -> Result<MoveRecord, MoveError> {
     check_goal(rig.joints(), &spec.from).map_err(MoveError::BadStart)?;
     check_goal(rig.joints(), &spec.to).map_err(MoveError::BadTarget)?;
     spec.check()?;
     let stream = Stream::of_move(spec, rig.joints())?;
-    phase(Phase::Settling);
-    rig.settle_at(&spec.from, observer).map_err(|e| match e {
-        RigError::Stopped => MoveError::Stopped,
-        e => MoveError::Rig(e),
-    })?;
+    observer.phase(Phase::Settling);
+    rig.settle_at(&spec.from, &mut |new| observer.samples(new))
+        .map_err(|e| match e {
+            RigError::Stopped => MoveError::Stopped,
+            e => MoveError::Rig(e),
+        })?;
     let mut samples = Vec::new();
     rig.command(&spec.from)?;
     note_start(rig, &stream);
     let start_s = rig.now() + LEAD_IN_S;
     step(rig, start_s, &mut samples, observer)?;
-    run_stream(rig, &stream, start_s, samples, observer, phase)
+    run_stream(rig, &stream, start_s, samples, observer)
 }
 
 /// The goals of a move's command, one per control tick from its step, the last of them the
@@ -355,11 +394,11 @@ pub(crate) fn step(
     rig: &mut dyn Rig,
     until: f64,
     samples: &mut Vec<Sample>,
-    observer: &mut dyn FnMut(&[Sample]) -> bool,
+    observer: &mut dyn Observer,
 ) -> Result<(), MoveError> {
     let seen = samples.len();
     rig.advance(until, samples)?;
-    if observer(samples.get(seen..).unwrap_or_default()) {
+    if observer.samples(samples.get(seen..).unwrap_or_default()) {
         Ok(())
     } else {
         let hold: Vec<f64> = samples.last().map_or_else(Vec::new, |s| s.joints.clone());
@@ -395,11 +434,10 @@ pub(crate) fn run_stream(
     stream: &Stream,
     start_s: f64,
     mut samples: Vec<Sample>,
-    observer: &mut dyn FnMut(&[Sample]) -> bool,
-    phase: &mut dyn FnMut(Phase),
+    observer: &mut dyn Observer,
 ) -> Result<MoveRecord, MoveError> {
     let dt = stream.dt;
-    phase(Phase::Streaming {
+    observer.phase(Phase::Streaming {
         duration_s: stream.duration_s(),
     });
     for (k, goal) in stream.goals.iter().enumerate() {
@@ -407,7 +445,7 @@ pub(crate) fn run_stream(
         step(rig, start_s + (k + 1) as f64 * dt, &mut samples, observer)?;
     }
     rig.command(&stream.to)?;
-    phase(Phase::Arriving);
+    observer.phase(Phase::Arriving);
     let mut t = start_s + stream.duration_s();
     let arrived = |s: &Sample| {
         s.joints
@@ -426,7 +464,7 @@ pub(crate) fn run_stream(
     // The residual window, a tick at a time so that a stop is heard at the next tick.
     let end = command_end_s + stream.window_s;
     if stream.window_s > 0.0 {
-        phase(Phase::Measuring {
+        observer.phase(Phase::Measuring {
             window_s: stream.window_s,
         });
     }
@@ -471,13 +509,12 @@ pub(crate) fn run_stream(
 pub(crate) fn run_from_here(
     rig: &mut dyn Rig,
     stream: &Stream,
-    observer: &mut dyn FnMut(&[Sample]) -> bool,
-    phase: &mut dyn FnMut(Phase),
+    observer: &mut dyn Observer,
 ) -> Result<MoveRecord, MoveError> {
     stream.check(rig.joints())?;
     note_start(rig, stream);
     let start_s = rig.now();
-    run_stream(rig, stream, start_s, Vec::new(), observer, phase)
+    run_stream(rig, stream, start_s, Vec::new(), observer)
 }
 
 /// What a move leaves ringing in its residual window (README, `quell move`): the tip's
@@ -656,11 +693,10 @@ pub fn execute_measured(
     rig: &mut dyn Rig,
     spec: &MoveSpec,
     analysis: &AnalysisConfig,
-    observer: &mut dyn FnMut(&[Sample]) -> bool,
-    phase: &mut dyn FnMut(Phase),
+    observer: &mut dyn Observer,
 ) -> Result<Measured, MoveError> {
-    let record = execute_phased(rig, spec, observer, phase)?;
-    measure_watched(rig, record, spec.window_s, analysis, observer, phase)
+    let record = execute_phased(rig, spec, observer)?;
+    measure_watched(rig, record, spec.window_s, analysis, observer)
 }
 
 /// A move's residual once it is made ([`execute_measured`] after [`execute_phased`], and the
@@ -671,14 +707,13 @@ pub(crate) fn measure_watched(
     record: MoveRecord,
     window_s: f64,
     analysis: &AnalysisConfig,
-    observer: &mut dyn FnMut(&[Sample]) -> bool,
-    phase: &mut dyn FnMut(Phase),
+    observer: &mut dyn Observer,
 ) -> Result<Measured, MoveError> {
     let fs = rig.sample_rate_hz();
     let (mut residual, analysed) = measure_analysed(&record, 0.0, fs, analysis);
     residual.quality = window_quality(rig, &record);
     if residual.settle_s.is_none() && !residual.modes.is_empty() {
-        phase(Phase::Watching { max_s: MAX_WATCH_S });
+        observer.phase(Phase::Watching { max_s: MAX_WATCH_S });
         let mut samples = record.samples.clone();
         let window_end = record.command_end_s + window_s;
         let mut watched = 0.0;
@@ -689,7 +724,7 @@ pub(crate) fn measure_watched(
                 t = (t + 0.1).min(next);
                 let seen = samples.len();
                 rig.advance(t, &mut samples)?;
-                if !observer(samples.get(seen..).unwrap_or_default()) {
+                if !observer.samples(samples.get(seen..).unwrap_or_default()) {
                     break 'watch;
                 }
             }

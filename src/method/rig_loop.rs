@@ -4,8 +4,6 @@
 //! tick (the residual window too), measures the window from the IMU, and on any end — done,
 //! stopped or failed — leaves the arm holding a goal it knows.
 
-use std::cell::RefCell;
-
 use crate::analysis::{AnalysisConfig, WindowAnalysis};
 use crate::method::moves::{
     self, LEAD_IN_S, MoveError, MoveRecord, Phase, Residual, Stream, measure_watched, step,
@@ -15,35 +13,7 @@ use crate::rig::{JointInfo, Rig, RigError, Sample};
 use crate::schedule::{Schedule, ShaperType};
 use crate::shaping::Shaper;
 
-/// What a loop tells its front end while a move runs.
-pub trait Observer {
-    /// The samples new since the last call; `false` stops the move, the arm holding where it
-    /// is (a stop request, a client gone, a signal).
-    fn samples(&mut self, new: &[Sample]) -> bool;
-    /// A phase of the move begins.
-    fn phase(&mut self, _phase: Phase) {}
-}
-
-/// An observer of samples alone, from a closure.
-pub struct Samples<F>(pub F);
-
-impl<F: FnMut(&[Sample]) -> bool> Observer for Samples<F> {
-    fn samples(&mut self, new: &[Sample]) -> bool {
-        (self.0)(new)
-    }
-}
-
-/// An observer from two closures: of samples, and of phases.
-pub struct Phased<F, P>(pub F, pub P);
-
-impl<F: FnMut(&[Sample]) -> bool, P: FnMut(Phase)> Observer for Phased<F, P> {
-    fn samples(&mut self, new: &[Sample]) -> bool {
-        (self.0)(new)
-    }
-    fn phase(&mut self, phase: Phase) {
-        (self.1)(phase)
-    }
-}
+pub use crate::method::moves::{Observer, Phased, Samples, Unwatched};
 
 /// How a move begins.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -245,20 +215,16 @@ impl<R: Rig> RigLoop<R> {
         start: Start,
         observer: &mut dyn Observer,
     ) -> Result<Outcome, MoveError> {
-        let observer = RefCell::new(observer);
-        let made = self.stream(stream, start, &observer).and_then(|record| {
+        let made = self.stream(stream, start, observer).and_then(|record| {
             let window_s = stream.window_s;
             if window_s > 0.0 && self.rig.has_imu() {
                 let analysis = self.analysis;
-                let last = &mut self.last;
-                let measured = measure_watched(
-                    &mut self.rig,
-                    record,
-                    window_s,
-                    &analysis,
-                    &mut |new| seen(last, new) && observer.borrow_mut().samples(new),
-                    &mut |p| observer.borrow_mut().phase(p),
-                )?;
+                let mut seeing = Seeing {
+                    last: &mut self.last,
+                    inner: observer,
+                };
+                let measured =
+                    measure_watched(&mut self.rig, record, window_s, &analysis, &mut seeing)?;
                 Ok((
                     measured.record,
                     Some((measured.residual, measured.analysis)),
@@ -291,18 +257,19 @@ impl<R: Rig> RigLoop<R> {
         &mut self,
         stream: &Stream,
         start: Start,
-        observer: &RefCell<&mut dyn Observer>,
+        observer: &mut dyn Observer,
     ) -> Result<MoveRecord, MoveError> {
-        let last = &mut self.last;
-        let mut heard = |new: &[Sample]| seen(last, new) && observer.borrow_mut().samples(new);
-        let mut phase = |p: Phase| observer.borrow_mut().phase(p);
+        let mut seeing = Seeing {
+            last: &mut self.last,
+            inner: observer,
+        };
         let rig = &mut self.rig;
         match start {
-            Start::Held => moves::run_from_here(rig, stream, &mut heard, &mut phase),
+            Start::Held => moves::run_from_here(rig, stream, &mut seeing),
             Start::Settled => {
                 stream.check(rig.joints())?;
-                phase(Phase::Settling);
-                rig.settle_at(&stream.from, &mut heard)
+                seeing.phase(Phase::Settling);
+                rig.settle_at(&stream.from, &mut |new| seeing.samples(new))
                     .map_err(|e| match e {
                         RigError::Stopped => MoveError::Stopped,
                         e => MoveError::Rig(e),
@@ -311,8 +278,8 @@ impl<R: Rig> RigLoop<R> {
                 rig.command(&stream.from)?;
                 moves::note_start(rig, stream);
                 let start_s = rig.now() + LEAD_IN_S;
-                step(rig, start_s, &mut samples, &mut heard)?;
-                moves::run_stream(rig, stream, start_s, samples, &mut heard, &mut phase)
+                step(rig, start_s, &mut samples, &mut seeing)?;
+                moves::run_stream(rig, stream, start_s, samples, &mut seeing)
             }
         }
     }
@@ -325,8 +292,11 @@ impl<R: Rig> RigLoop<R> {
         rest_s: f64,
         observer: &mut dyn Observer,
     ) -> Result<(), MoveError> {
-        let last = &mut self.last;
-        let mut heard = |new: &[Sample]| seen(last, new) && observer.samples(new);
+        let mut seeing = Seeing {
+            last: &mut self.last,
+            inner: observer,
+        };
+        let mut heard = |new: &[Sample]| seeing.samples(new);
         let settled = self.rig.settle_at(to, &mut heard).and_then(|()| {
             if rest_s <= 0.0 {
                 return Ok(());
@@ -362,10 +332,20 @@ impl<R: Rig> RigLoop<R> {
     }
 }
 
-/// Keeps the newest of `new` as the last sample seen; always true (it only listens).
-fn seen(last: &mut Option<Sample>, new: &[Sample]) -> bool {
-    if let Some(s) = new.last() {
-        *last = Some(s.clone());
+/// The front end's observer, the loop keeping the last sample it was shown.
+struct Seeing<'a> {
+    last: &'a mut Option<Sample>,
+    inner: &'a mut dyn Observer,
+}
+
+impl Observer for Seeing<'_> {
+    fn samples(&mut self, new: &[Sample]) -> bool {
+        if let Some(s) = new.last() {
+            *self.last = Some(s.clone());
+        }
+        self.inner.samples(new)
     }
-    true
+    fn phase(&mut self, phase: Phase) {
+        self.inner.phase(phase)
+    }
 }

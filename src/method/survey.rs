@@ -501,7 +501,12 @@ fn run_to(
     observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
 ) -> Result<(), MoveError> {
     buf.clear();
-    crate::method::moves::step(rig, until, buf, observer)
+    crate::method::moves::step(
+        rig,
+        until,
+        buf,
+        &mut crate::method::moves::Samples(observer),
+    )
 }
 
 /// After a node's last step (from `from` into `node`, rad, made at `record.start_s`): stops its
@@ -726,7 +731,7 @@ fn visit_nodes(
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
             let mut once = |rig: &mut dyn Rig| {
-                let mut on_phase = |p: crate::method::moves::Phase| {
+                let on_phase = |p: crate::method::moves::Phase| {
                     use crate::method::moves::Phase;
                     let mut t = told.borrow_mut();
                     t.settling = matches!(p, Phase::Settling);
@@ -739,7 +744,8 @@ fn visit_nodes(
                         Phase::Arriving | Phase::Watching { .. } => {}
                     }
                 };
-                let r = execute_phased(rig, &step(from), watched, &mut on_phase);
+                let mut heard = crate::method::moves::Phased(&mut *watched, on_phase);
+                let r = execute_phased(rig, &step(from), &mut heard);
                 told.borrow_mut().settling = false;
                 r
             };

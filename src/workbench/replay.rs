@@ -619,8 +619,7 @@ mod tests {
             &mut rig,
             &spec,
             &analysis,
-            &mut |_| true,
-            &mut |_| {},
+            &mut crate::method::moves::Unwatched,
         )
         .unwrap();
         assert!(m.residual.settle_watched_s.is_some());
