@@ -5,8 +5,6 @@
     reason = "numeric kernel: grids, strides and spline nodes are built here to the lengths they are indexed by"
 )]
 
-use nalgebra::{DMatrix, DVector};
-
 use crate::analysis::Mode;
 
 use super::Correction;
@@ -174,27 +172,53 @@ fn along(how: Interpolation, xs: &[f64], ys: &[f64], x: f64) -> f64 {
 fn spline_curvatures(xs: &[f64], ys: &[f64]) -> Vec<f64> {
     let n = xs.len();
     let h: Vec<f64> = xs.windows(2).map(|w| w[1] - w[0]).collect();
-    let mut a = DMatrix::zeros(n, n);
-    let mut b = DVector::zeros(n);
+    let mut a = vec![vec![0.0; n + 1]; n]; // augmented rows: coefficients, then the right side
     for i in 1..n - 1 {
-        a[(i, i - 1)] = h[i - 1];
-        a[(i, i)] = 2.0 * (h[i - 1] + h[i]);
-        a[(i, i + 1)] = h[i];
-        b[i] = 6.0 * ((ys[i + 1] - ys[i]) / h[i] - (ys[i] - ys[i - 1]) / h[i - 1]);
+        a[i][i - 1] = h[i - 1];
+        a[i][i] = 2.0 * (h[i - 1] + h[i]);
+        a[i][i + 1] = h[i];
+        a[i][n] = 6.0 * ((ys[i + 1] - ys[i]) / h[i] - (ys[i] - ys[i - 1]) / h[i - 1]);
     }
     if n == 3 {
-        (a[(0, 0)], a[(0, 1)]) = (1.0, -1.0);
-        (a[(2, 1)], a[(2, 2)]) = (1.0, -1.0);
+        (a[0][0], a[0][1]) = (1.0, -1.0);
+        (a[2][1], a[2][2]) = (1.0, -1.0);
     } else {
-        (a[(0, 0)], a[(0, 1)], a[(0, 2)]) = (h[1], -(h[0] + h[1]), h[0]);
+        (a[0][0], a[0][1], a[0][2]) = (h[1], -(h[0] + h[1]), h[0]);
         let (p, q) = (h[n - 3], h[n - 2]);
-        (a[(n - 1, n - 3)], a[(n - 1, n - 2)], a[(n - 1, n - 1)]) = (q, -(p + q), p);
+        (a[n - 1][n - 3], a[n - 1][n - 2], a[n - 1][n - 1]) = (q, -(p + q), p);
     }
-    // LU with partial pivoting; the system is regular for strictly increasing nodes (which the
-    // map's axes are checked to be), so the linear fallback is never taken.
-    a.lu()
-        .solve(&b)
-        .map_or_else(|| vec![0.0; n], |x| x.iter().copied().collect())
+    solve(a)
+}
+
+/// Gaussian elimination with partial pivoting on an augmented n × (n + 1) system (small and
+/// well conditioned here: the spline's rows are diagonally dominant but for the two ends).
+///
+/// Why not nalgebra's LU (tried): it multiplies by the pivot's reciprocal and breaks ties
+/// between equal pivots the other way (an even grid has them), which moves the interpolated
+/// frequencies in their last bit and every shaped move's residual after the 14th digit; the
+/// maps of surveys already made must give the chains they gave, to the digit.
+fn solve(mut a: Vec<Vec<f64>>) -> Vec<f64> {
+    let n = a.len();
+    for col in 0..n {
+        let pivot = (col..n)
+            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
+            .unwrap_or(col);
+        a.swap(col, pivot);
+        let (upper, lower) = a.split_at_mut(col + 1);
+        let pivot_row = &upper[col];
+        for row in lower.iter_mut() {
+            let factor = row[col] / pivot_row[col];
+            for (v, p) in row[col..].iter_mut().zip(&pivot_row[col..]) {
+                *v -= factor * p;
+            }
+        }
+    }
+    let mut x = vec![0.0; n];
+    for row in (0..n).rev() {
+        let tail: f64 = (row + 1..n).map(|k| a[row][k] * x[k]).sum();
+        x[row] = (a[row][n] - tail) / a[row][row];
+    }
+    x
 }
 
 /// Blends the corrections within one mean grid spacing of `pose`: weight 1 at a correction's
