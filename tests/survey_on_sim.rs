@@ -2,7 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 use quell::map::FrequencyMap;
-use quell::method::experiment::{PAPER, Setup, residual_mm, robustness, table};
+use quell::method::experiment::{Bench, PAPER, Row, Setup, residual_mm, robustness, table};
 use quell::method::survey::{SurveyPlan, run};
 use quell::profile::Profile;
 use quell::rig::sim::SimRig;
@@ -82,12 +82,25 @@ fn the_map_matches_the_true_modes_at_random_poses() {
     }
 }
 
+/// Table I on `rig`.
+fn table_of(rig: &mut SimRig, map: &FrequencyMap, policy: &Policy) -> Vec<Row> {
+    let setup = setup();
+    let mut bench = Bench {
+        rig,
+        policy,
+        setup: &setup,
+    };
+    let mut rows = Vec::new();
+    table(&mut bench, map, &mut rows, &mut |_| {}).unwrap();
+    rows
+}
+
 #[test]
 fn the_survey_costs_almost_nothing_against_the_oracle() {
     let map = surveyed();
     let policy = Policy::from_profile(&profile().shaping);
     let mut rig = rig();
-    let rows = table(&mut rig, map, &policy, &setup()).unwrap();
+    let rows = table_of(&mut rig, map, &policy);
     for (row, paper) in rows.iter().zip(PAPER) {
         let oracle = rig.arm().modes(paper.to_deg.map(f64::to_radians));
         let pairs: Vec<(f64, f64)> = oracle.iter().map(|m| (m.freq_hz, m.damping)).collect();
@@ -108,15 +121,15 @@ fn robust_shapers_lose_fewer_points_to_a_wrong_frequency() {
     let map = surveyed();
     let policy = Policy::from_profile(&profile().shaping);
     let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
-    let sweep = robustness(
-        &mut rig(),
-        map,
-        &policy,
-        &setup(),
-        &kinds,
-        &[-15.0, 0.0, 15.0],
-    )
-    .unwrap();
+    let (mut rig, setup) = (rig(), setup());
+    let mut bench = Bench {
+        rig: &mut rig,
+        policy: &policy,
+        setup: &setup,
+    };
+    let mut sweep = Vec::new();
+    let errors = [-15.0, 0.0, 15.0];
+    robustness(&mut bench, map, (&kinds, &errors), &mut sweep, &mut |_| {}).unwrap();
     let at = |k: ShaperKind, e: f64| {
         sweep
             .iter()
@@ -159,16 +172,20 @@ fn refinement_beats_the_paper_at_every_pose_within_30_trials() {
     let p = profile();
     let policy = Policy::from_profile(&p.shaping);
     let mut rig = rig();
-    let mut rows = table(&mut rig, &map, &policy, &setup()).unwrap();
+    let mut rows = table_of(&mut rig, &map, &policy);
     let band = (p.analysis.band_hz[0], p.analysis.band_hz[1]);
+    let setup = setup();
+    let mut bench = Bench {
+        rig: &mut rig,
+        policy: &policy,
+        setup: &setup,
+    };
     quell::method::experiment::refine_rows(
-        &mut rig,
+        &mut bench,
         &mut map,
-        &policy,
-        &setup(),
-        band,
-        30,
+        (band, 30),
         &mut rows,
+        &mut |_| {},
     )
     .unwrap();
     let mut sum = 0.0;

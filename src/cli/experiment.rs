@@ -14,8 +14,8 @@ use super::terminal::shown;
 use super::{Failure, bad_input, emit, first_failure, json, move_failure, recording_path};
 use quell::map::FrequencyMap;
 use quell::method::experiment::{
-    ExperimentError, PAPER, Robustness, Row, START_DEG, Setup, refine_rows_told, robustness_into,
-    table_into,
+    Bench, ExperimentError, PAPER, Robustness, Row, START_DEG, Setup, refine_rows, robustness,
+    table,
 };
 use quell::method::refine::RefineError;
 use quell::method::survey::SurveyPlan;
@@ -149,29 +149,23 @@ fn measure(
     }
     let progress = super::progress::Progress::new("experiment");
     let mut told = |step: quell::method::experiment::Step| progress.line(&step.to_string());
-    table_into(rig, map, policy, &setup, &mut done.rows, &mut told).map_err(failure)?;
+    let mut bench = Bench {
+        rig,
+        policy,
+        setup: &setup,
+    };
+    table(&mut bench, map, &mut done.rows, &mut told).map_err(failure)?;
     // The sweep reads the map as given: after this run's refinement its corrections would
     // hide the very frequency error the sweep puts in.
     if args.robustness {
         let kinds = [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei];
         let sweep = &mut done.sweep;
-        robustness_into(
-            rig,
-            map,
-            policy,
-            &setup,
-            &kinds,
-            &ERRORS_PCT,
-            sweep,
-            &mut told,
-        )
-        .map_err(failure)?;
+        robustness(&mut bench, map, (&kinds, &ERRORS_PCT), sweep, &mut told).map_err(failure)?;
     }
     if args.refine {
         let band = (profile.analysis.band_hz[0], profile.analysis.band_hz[1]);
         let rows = &mut done.rows;
-        refine_rows_told(rig, map, policy, &setup, band, args.trials, rows, &mut told)
-            .map_err(failure)?;
+        refine_rows(&mut bench, map, (band, args.trials), rows, &mut told).map_err(failure)?;
     }
     Ok(())
 }

@@ -8,10 +8,9 @@ use super::table::Table;
 use super::{Failure, emit, json, move_failure};
 use quell::map::FrequencyMap;
 use quell::method::benchmark::{
-    Learning, MoveResult, RandomMove, Summary, Variant, learn_first, random_moves, run_into,
-    summarise,
+    self, Learning, MoveResult, RandomMove, Summary, Variant, learn_first, random_moves, summarise,
 };
-use quell::method::experiment::{ExperimentError, Setup};
+use quell::method::experiment::{Bench, ExperimentError, Setup};
 use quell::profile::Profile;
 use quell::rig::Rig;
 use quell::schedule::{Policy, Schedule, ShaperType};
@@ -89,13 +88,15 @@ pub(crate) fn run(
     let variants = all_variants();
     let progress = super::progress::Progress::new("experiment");
     let mut results = Vec::new();
-    let work = run_into(
+    let mut bench = Bench {
         rig,
-        map,
         policy,
-        &setup,
-        &moves,
-        &variants,
+        setup: &setup,
+    };
+    let work = benchmark::run(
+        &mut bench,
+        map,
+        (&moves, &variants),
         &mut results,
         &mut |i, r| {
             progress.line(&format!(
@@ -124,12 +125,9 @@ pub(crate) fn run(
             let learning_moves = moves_for(profile, m, learning_seed(seed));
             let mut learned = map.clone();
             learn_first(
-                rig,
+                &mut bench,
                 &mut learned,
-                policy,
-                &setup,
-                &learning_moves,
-                &results,
+                (&learning_moves, &results),
                 before,
                 &mut |i| progress.line(&format!("learning move {}/{m}", i + 1)),
             )

@@ -9,7 +9,7 @@ use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
 use crate::map::FrequencyMap;
-use crate::method::experiment::{ExperimentError, Setup};
+use crate::method::experiment::{Bench, ExperimentError, Setup};
 use crate::method::moves::{MoveSpec, Residual, Unwatched, execute_measured};
 use crate::method::plan::chain;
 use crate::rig::{JointInfo, Rig};
@@ -123,20 +123,14 @@ pub struct Summary {
 
 /// Makes every move raw and with every variant, telling `on_move` each result as it is
 /// measured (a failure keeps what was finished in `out`).
-#[allow(
-    clippy::too_many_arguments,
-    reason = "the experiment's inputs, each its own"
-)]
-pub fn run_into(
-    rig: &mut dyn Rig,
+pub fn run(
+    bench: &mut Bench<'_>,
     map: &FrequencyMap,
-    policy: &Policy,
-    setup: &Setup,
-    moves: &[RandomMove],
-    variants: &[Variant],
+    (moves, variants): (&[RandomMove], &[Variant]),
     out: &mut Vec<MoveResult>,
     on_move: &mut dyn FnMut(usize, &MoveResult),
 ) -> Result<(), ExperimentError> {
+    let (rig, policy, setup) = (&mut *bench.rig, bench.policy, bench.setup);
     for (i, m) in moves.iter().enumerate() {
         let mut result = MoveResult {
             motion: m.clone(),
@@ -174,20 +168,14 @@ pub struct Learning {
 
 /// Makes `learning` moves with `--learn` on `map` (probes, IMU scores), and after each one the
 /// held-out `moves` again with the default `policy`, against their `raw` residuals.
-#[allow(
-    clippy::too_many_arguments,
-    reason = "the experiment's inputs, each its own"
-)]
 pub fn learn_first(
-    rig: &mut dyn Rig,
+    bench: &mut Bench<'_>,
     map: &mut FrequencyMap,
-    policy: &Policy,
-    setup: &Setup,
-    learning: &[RandomMove],
-    held_out: &[MoveResult],
+    (learning, held_out): (&[RandomMove], &[MoveResult]),
     before_pct: f64,
     on_move: &mut dyn FnMut(usize),
 ) -> Result<Learning, ExperimentError> {
+    let (rig, policy, setup) = (&mut *bench.rig, bench.policy, bench.setup);
     let variant = Variant {
         schedule: policy.schedule,
         shaper: policy.kind,

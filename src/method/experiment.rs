@@ -215,28 +215,23 @@ impl std::fmt::Display for Step<'_> {
     }
 }
 
-/// Table I: a raw and a map-shaped move to each of the paper's poses.
-pub fn table(
-    rig: &mut dyn Rig,
-    map: &FrequencyMap,
-    policy: &Policy,
-    setup: &Setup,
-) -> Result<Vec<Row>, ExperimentError> {
-    let mut rows = Vec::new();
-    table_into(rig, map, policy, setup, &mut rows, &mut |_| {})?;
-    Ok(rows)
+/// What every study of the experiment shares: the rig it moves, the policy the map is read
+/// by, and how a move is measured.
+pub struct Bench<'a> {
+    pub rig: &'a mut dyn Rig,
+    pub policy: &'a Policy,
+    pub setup: &'a Setup,
 }
 
-/// [`table`], each row pushed to `rows` as soon as it is measured: a failure keeps the rows
-/// before it.
-pub fn table_into(
-    rig: &mut dyn Rig,
+/// Table I: a raw and a map-shaped move to each of the paper's poses, each row pushed to `rows`
+/// as soon as it is measured (a failure keeps the rows before it) and each step told.
+pub fn table(
+    bench: &mut Bench<'_>,
     map: &FrequencyMap,
-    policy: &Policy,
-    setup: &Setup,
     rows: &mut Vec<Row>,
     on_step: &mut dyn FnMut(Step),
 ) -> Result<(), ExperimentError> {
+    let (rig, policy, setup) = (&mut *bench.rig, bench.policy, bench.setup);
     for p in &PAPER {
         let chain = plan::chain(map, &START_DEG, &p.to_deg, policy, false)?.shaper;
         let mv = |shaper| Step::Move {
@@ -289,42 +284,16 @@ pub struct Robustness {
     pub truth_reduction_pct: Option<Vec<f64>>,
 }
 
-/// Sweeps a deliberate frequency error over the map's modes for each shaper kind.
+/// Sweeps a deliberate frequency error over the map's modes for each shaper kind, each line
+/// pushed to `out` as soon as it is measured (a failure keeps the lines before it).
 pub fn robustness(
-    rig: &mut dyn Rig,
+    bench: &mut Bench<'_>,
     map: &FrequencyMap,
-    policy: &Policy,
-    setup: &Setup,
-    kinds: &[ShaperKind],
-    errors_pct: &[f64],
-) -> Result<Vec<Robustness>, ExperimentError> {
-    let mut out = Vec::new();
-    robustness_into(
-        rig,
-        map,
-        policy,
-        setup,
-        kinds,
-        errors_pct,
-        &mut out,
-        &mut |_| {},
-    )?;
-    Ok(out)
-}
-
-/// [`robustness`], each line pushed to `out` as soon as it is measured: a failure keeps the
-/// lines before it.
-#[allow(clippy::too_many_arguments)]
-pub fn robustness_into(
-    rig: &mut dyn Rig,
-    map: &FrequencyMap,
-    policy: &Policy,
-    setup: &Setup,
-    kinds: &[ShaperKind],
-    errors_pct: &[f64],
+    (kinds, errors_pct): (&[ShaperKind], &[f64]),
     out: &mut Vec<Robustness>,
     on_step: &mut dyn FnMut(Step),
 ) -> Result<(), ExperimentError> {
+    let (rig, policy, setup) = (&mut *bench.rig, bench.policy, bench.setup);
     let raw: Vec<Residual> = PAPER
         .iter()
         .map(|p| {
@@ -384,30 +353,15 @@ pub fn robustness_into(
 /// Refines the chain of each of the paper's moves (`quell experiment --refine`), stores the
 /// corrections in `map`, and measures the move again with the map's corrected chain. A failure
 /// keeps what was finished: the corrections stored, the rows measured again.
+/// Each trial and move is told to `on_step` as it goes.
 pub fn refine_rows(
-    rig: &mut dyn Rig,
+    bench: &mut Bench<'_>,
     map: &mut FrequencyMap,
-    policy: &Policy,
-    setup: &Setup,
-    band: (f64, f64),
-    max_trials: usize,
-    rows: &mut [Row],
-) -> Result<(), ExperimentError> {
-    refine_rows_told(rig, map, policy, setup, band, max_trials, rows, &mut |_| {})
-}
-
-/// [`refine_rows`], telling `on_step` each trial and move as it goes.
-#[allow(clippy::too_many_arguments)]
-pub fn refine_rows_told(
-    rig: &mut dyn Rig,
-    map: &mut FrequencyMap,
-    policy: &Policy,
-    setup: &Setup,
-    band: (f64, f64),
-    max_trials: usize,
+    (band, max_trials): ((f64, f64), usize),
     rows: &mut [Row],
     on_step: &mut dyn FnMut(Step),
 ) -> Result<(), ExperimentError> {
+    let (rig, policy, setup) = (&mut *bench.rig, bench.policy, bench.setup);
     let refine_setup = crate::method::refine::RefineSetup {
         window_s: setup.window_s,
         control_rate_hz: setup.control_rate_hz,
