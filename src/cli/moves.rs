@@ -15,7 +15,7 @@ use quell::map::FrequencyMap;
 use quell::method::learn::Lesson;
 use quell::method::moves::{MoveError, Phase, Residual};
 use quell::method::plan::{MoveRequest, Plan, PlanError, Shaping, StartPose, plan};
-use quell::method::rig_loop::{Outcome, Phased, RigLoop, Start};
+use quell::method::rig_loop::{Observer, Outcome, RigLoop, Start};
 
 /// How often a long settling wait says it is still waiting, s.
 const HEARTBEAT_S: f64 = 5.0;
@@ -266,32 +266,7 @@ pub fn run(
         .as_deref()
         .map(|p| load_map(p, &profile))
         .transpose()?;
-    let limits = match args.vmax.zip(args.amax) {
-        Some((v, a)) => {
-            Some(quell::method::motion::Limits::from_deg(v, a).map_err(|e| bad_input(anyhow!(e)))?)
-        }
-        None => None,
-    };
-    let request = MoveRequest {
-        to_deg: args.to.0.clone(),
-        shaping: match (kind, &map) {
-            (None, _) => Shaping::Raw,
-            (Some(kind), Some(_)) => Shaping::Map {
-                kind,
-                schedule: args.schedule,
-                outside_map: args.allow_outside_map,
-            },
-            (Some(ShaperType::Fixed(kind)), None) => Shaping::Modes {
-                kind,
-                modes: mode_dampings(&args.modes)?,
-            },
-            // Refused above: auto needs a map.
-            (Some(ShaperType::Auto), None) => Shaping::Raw,
-        },
-        limits,
-        window_s,
-        learn: args.learn,
-    };
+    let request = request_of(args, kind, map.as_ref(), window_s)?;
     let joints = JointInfo::of_profile(&profile);
     // A refused chain or rate fails here, before the rig is opened (torque on), not on it.
     let planned = plan(
@@ -316,42 +291,8 @@ pub fn run(
     let wall = Instant::now();
     let rig_start = rig.rig().now();
     let progress = super::progress::Progress::new("move");
-    for (k, v) in motion
-        .iter()
-        .flat_map(|m| m.profile_vibration.iter().enumerate())
-    {
-        if v.ratio < PROFILE_ZERO {
-            progress.line(&format!(
-                "the profile's own timing places a zero near mode {} ({:.2} Hz): alone it \
-                 leaves {:.1} % of a step's vibration there",
-                k + 1,
-                v.freq_hz,
-                100.0 * v.ratio
-            ));
-        }
-    }
-    // Settling on hardware waits for stillness, up to a minute: a line every few seconds
-    // says it is still waiting, and for how long at most.
-    let waiting_since = std::cell::Cell::new(None::<(Instant, Instant)>);
-    let heartbeat = |_: &[quell::rig::Sample]| {
-        if let Some((since, told)) = waiting_since.get()
-            && told.elapsed().as_secs_f64() >= HEARTBEAT_S
-        {
-            let left = quell::rig::hardware::STILL_TIMEOUT_S - since.elapsed().as_secs_f64();
-            progress.line(&format!(
-                "still settling: waiting for the arm to be still, at most {:.0} s more",
-                left.max(0.0)
-            ));
-            waiting_since.set(Some((since, Instant::now())));
-        }
-        true
-    };
-    let told = |phase: Phase| {
-        let now = Instant::now();
-        waiting_since.set(matches!(phase, Phase::Settling).then_some((now, now)));
-        progress.line(&phase.to_string())
-    };
-    let moved = rig.run(&planned, Start::Settled, &mut Phased(heartbeat, told));
+    tell_profile_zeros(&progress, motion.as_ref());
+    let moved = rig.run(&planned, Start::Settled, &mut Heartbeat::new(&progress));
     if moved.is_ok() {
         progress.line("done");
     }
@@ -389,45 +330,15 @@ pub fn run(
             return ending.conclude(Err(e), "the move was made, but what it taught is not saved");
         }
     };
-    let report = moved.map(|(outcome, learning)| Report {
-        rig: rig.describe(),
+    let shown = Shown {
         from_deg,
-        to_deg: args.to.0.clone(),
-        shaper: outcome
-            .kind
-            .zip(outcome.shaper.as_ref())
-            .map(|(kind, c)| ShaperReport {
-                kind,
-                impulses: c.impulses().to_vec(),
-                duration_s: c.duration(),
-                modes: chain_modes,
-                schedule: outcome.schedule,
-                map_uncertainty_pct,
-                auto: planned
-                    .scheduled
-                    .iter()
-                    .flat_map(|(s, _)| s.choices.iter().cloned())
-                    .map(|choice| AutoReport {
-                        reason: choice.reason(),
-                        choice,
-                    })
-                    .collect(),
-            }),
+        chain_modes,
+        map_uncertainty_pct,
         motion,
-        command_end_s: outcome.record.command_end_s - outcome.record.start_s,
-        residual: rig
-            .has_imu()
-            .then(|| outcome.measured.map(|(r, _)| r))
-            .flatten(),
-        control: rig.control_stats(),
-        imu: outcome.imu,
-        // Hardware runs in real time: its speed says nothing.
-        sim_speed_x: rig.control_stats().is_none().then_some(speed),
-        learning,
-        peak_rss_mib: quell::sys::peak_rss_bytes()
-            .ok()
-            .map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
-    });
+        speed,
+    };
+    let report =
+        moved.map(|(outcome, learning)| report_of(args, &rig, &planned, outcome, learning, shown));
     let ending = rig.end();
     // The move finished: its report is kept whatever happened to the recording.
     let made = report.is_ok();
@@ -445,6 +356,158 @@ pub fn run(
         (false, _) => "the move was not finished",
     };
     ending.conclude(work, kept)
+}
+
+/// The move `args` asks for, shaped as `kind` says: by the map, or by the modes given.
+fn request_of(
+    args: &MoveArgs,
+    kind: Option<ShaperType>,
+    map: Option<&FrequencyMap>,
+    window_s: f64,
+) -> Result<MoveRequest, Failure> {
+    let limits = match args.vmax.zip(args.amax) {
+        Some((v, a)) => {
+            Some(quell::method::motion::Limits::from_deg(v, a).map_err(|e| bad_input(anyhow!(e)))?)
+        }
+        None => None,
+    };
+    Ok(MoveRequest {
+        to_deg: args.to.0.clone(),
+        shaping: match (kind, map) {
+            (None, _) => Shaping::Raw,
+            (Some(kind), Some(_)) => Shaping::Map {
+                kind,
+                schedule: args.schedule,
+                outside_map: args.allow_outside_map,
+            },
+            (Some(ShaperType::Fixed(kind)), None) => Shaping::Modes {
+                kind,
+                modes: mode_dampings(&args.modes)?,
+            },
+            // Refused before: auto needs a map.
+            (Some(ShaperType::Auto), None) => Shaping::Raw,
+        },
+        limits,
+        window_s,
+        learn: args.learn,
+    })
+}
+
+/// Where the profile's own timing already places a zero on a mode of the chain, said.
+fn tell_profile_zeros(progress: &super::progress::Progress, motion: Option<&MotionReport>) {
+    for (k, v) in motion
+        .iter()
+        .flat_map(|m| m.profile_vibration.iter().enumerate())
+    {
+        if v.ratio < PROFILE_ZERO {
+            progress.line(&format!(
+                "the profile's own timing places a zero near mode {} ({:.2} Hz): alone it \
+                 leaves {:.1} % of a step's vibration there",
+                k + 1,
+                v.freq_hz,
+                100.0 * v.ratio
+            ));
+        }
+    }
+}
+
+/// The move's phases on stderr; settling on hardware waits for stillness, up to a minute, and
+/// a line every few seconds says it is still waiting, and for how long at most.
+struct Heartbeat<'a> {
+    progress: &'a super::progress::Progress,
+    /// Since when it settles, and when it last said so.
+    waiting_since: Option<(Instant, Instant)>,
+}
+
+impl<'a> Heartbeat<'a> {
+    fn new(progress: &'a super::progress::Progress) -> Self {
+        Self {
+            progress,
+            waiting_since: None,
+        }
+    }
+}
+
+impl Observer for Heartbeat<'_> {
+    fn samples(&mut self, _new: &[quell::rig::Sample]) -> bool {
+        if let Some((since, told)) = self.waiting_since
+            && told.elapsed().as_secs_f64() >= HEARTBEAT_S
+        {
+            let left = quell::rig::hardware::STILL_TIMEOUT_S - since.elapsed().as_secs_f64();
+            self.progress.line(&format!(
+                "still settling: waiting for the arm to be still, at most {:.0} s more",
+                left.max(0.0)
+            ));
+            self.waiting_since = Some((since, Instant::now()));
+        }
+        true
+    }
+
+    fn phase(&mut self, phase: Phase) {
+        let now = Instant::now();
+        self.waiting_since = matches!(phase, Phase::Settling).then_some((now, now));
+        self.progress.line(&phase.to_string())
+    }
+}
+
+/// What the report shows that was worked out before the move.
+struct Shown {
+    from_deg: Vec<f64>,
+    chain_modes: Option<Vec<ChainMode>>,
+    map_uncertainty_pct: Option<Vec<Option<f64>>>,
+    motion: Option<MotionReport>,
+    /// Rig time simulated per second of wall time.
+    speed: f64,
+}
+
+/// The report of a move made.
+fn report_of(
+    args: &MoveArgs,
+    rig: &Session,
+    planned: &Plan,
+    outcome: Outcome,
+    learning: Option<LearnReport>,
+    shown: Shown,
+) -> Report {
+    Report {
+        rig: rig.describe(),
+        from_deg: shown.from_deg,
+        to_deg: args.to.0.clone(),
+        shaper: outcome
+            .kind
+            .zip(outcome.shaper.as_ref())
+            .map(|(kind, c)| ShaperReport {
+                kind,
+                impulses: c.impulses().to_vec(),
+                duration_s: c.duration(),
+                modes: shown.chain_modes,
+                schedule: outcome.schedule,
+                map_uncertainty_pct: shown.map_uncertainty_pct,
+                auto: planned
+                    .scheduled
+                    .iter()
+                    .flat_map(|(s, _)| s.choices.iter().cloned())
+                    .map(|choice| AutoReport {
+                        reason: choice.reason(),
+                        choice,
+                    })
+                    .collect(),
+            }),
+        motion: shown.motion,
+        command_end_s: outcome.record.command_end_s - outcome.record.start_s,
+        residual: rig
+            .has_imu()
+            .then(|| outcome.measured.map(|(r, _)| r))
+            .flatten(),
+        control: rig.control_stats(),
+        imu: outcome.imu,
+        // Hardware runs in real time: its speed says nothing.
+        sim_speed_x: rig.control_stats().is_none().then_some(shown.speed),
+        learning,
+        peak_rss_mib: quell::sys::peak_rss_bytes()
+            .ok()
+            .map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
+    }
 }
 
 /// A plan refused, as the command says it: a map's chain names the map's file, the given
