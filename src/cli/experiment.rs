@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use super::moves::load_map;
 use super::output::{Files, write_map};
-use super::session::Session;
+use super::session::HeadlessRig;
 use super::survey::{plan, survey};
 use super::table::Table;
 use super::terminal::shown;
@@ -103,7 +103,7 @@ fn measure(
     profile: &Profile,
     source: MapSource,
     policy: &Policy,
-    rig: &mut Session,
+    rig: &mut HeadlessRig,
     done: &mut Finished,
 ) -> Result<(), Failure> {
     let map = match source {
@@ -218,7 +218,7 @@ pub fn run(
         }
     }
     // One rig (and one recording) for the survey and every move.
-    let mut rig = Session::open(&profile, record.as_deref(), flags)?;
+    let mut rig = HeadlessRig::open(&profile, record.as_deref(), flags)?;
     if let MapSource::Given(map) = &source {
         rig.note_map(Some(map));
     }

@@ -7,7 +7,7 @@ use clap::Args;
 use serde::Serialize;
 
 use super::output::Files;
-use super::session::Session;
+use super::session::HeadlessRig;
 use super::shaper::{ModeArgs, freq_failure, mode_dampings};
 use super::terminal::shown;
 use super::{Failure, Pose, bad_input, emit, json, move_failure, recording_path};
@@ -285,7 +285,7 @@ pub fn run(
             .collect()
     });
     let motion = motion_report(&planned, &args.modes.freq);
-    let mut session = Session::open(&profile, record.as_deref(), flags)?;
+    let mut session = HeadlessRig::open(&profile, record.as_deref(), flags)?;
     session.note_map(map.as_ref());
     let mut rig = RigLoop::new(session, profile.analysis_config());
     let wall = Instant::now();
@@ -463,7 +463,7 @@ struct Shown {
 /// The report of a move made.
 fn report_of(
     args: &MoveArgs,
-    rig: &Session,
+    rig: &HeadlessRig,
     planned: &Plan,
     outcome: Outcome,
     learning: Option<LearnReport>,

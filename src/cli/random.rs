@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use super::session::Session;
+use super::session::HeadlessRig;
 use super::table::Table;
 use super::{Failure, emit, json, move_failure};
 use quell::map::FrequencyMap;
@@ -74,7 +74,7 @@ pub(crate) fn run(
     profile: &Profile,
     map: &FrequencyMap,
     policy: &Policy,
-    rig: &mut Session,
+    rig: &mut HeadlessRig,
     (n, seed, learn): (usize, u64, Option<usize>),
     as_json: bool,
 ) -> Result<(), Failure> {

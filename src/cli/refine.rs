@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use super::moves::{load_map, refuse_outside_limits};
 use super::output::{Files, write_map, write_map_back};
-use super::session::Session;
+use super::session::HeadlessRig;
 use super::terminal::shown;
 use super::{Failure, Pose, bad_input, emit, first_failure, json};
 use quell::method::refine::RefineError;
@@ -100,7 +100,7 @@ pub fn run(
     refuse_outside_limits(&profile, &from_deg, &args.to.0)?;
     quell::method::plan::chain(&map, &args.to.0, &args.to.0, &policy, false)
         .map_err(|e| bad_input(anyhow!("{}: {e}", shown(&args.map.display().to_string()))))?;
-    let mut rig = Session::open(&profile, None, flags)?;
+    let mut rig = HeadlessRig::open(&profile, None, flags)?;
     let setup = RefineSetup {
         window_s: profile.analysis.window_s,
         control_rate_hz: profile.control.rate_hz,

@@ -74,7 +74,7 @@ pub(crate) enum Stop {
 }
 
 /// The rig of a headless command, recorded where asked, stopping as the module says.
-pub(crate) struct Session {
+pub(crate) struct HeadlessRig {
     rig: Recorded<Box<dyn Rig + Send>>,
     recording: Option<PathBuf>,
     signals: Signals,
@@ -94,7 +94,7 @@ pub(crate) struct Ending {
     _signals: Signals,
 }
 
-impl Session {
+impl HeadlessRig {
     /// Tells the recording (if any) the map the run was given, so that its report and replay
     /// know what the shaped moves were designed from.
     pub fn note_map(&mut self, map: Option<&quell::map::FrequencyMap>) {
@@ -117,7 +117,7 @@ impl Session {
         Self::open_paced(profile, record, flags, quell::rig::Pace::AsFastAsPossible)
     }
 
-    /// [`Session::open`] at `pace` (the simulator's; hardware runs in real time).
+    /// [`HeadlessRig::open`] at `pace` (the simulator's; hardware runs in real time).
     pub fn open_paced(
         profile: &quell::profile::Profile,
         record: Option<&Path>,
@@ -149,12 +149,12 @@ impl Session {
         matches!(self.stopped(), Some(Stop::Recording))
     }
 
-    /// Starts timing the next goal sent: [`Session::first_goal`] then says when it left.
+    /// Starts timing the next goal sent: [`HeadlessRig::first_goal`] then says when it left.
     pub fn time_next_goal(&mut self) {
         self.first_goal = Some(None);
     }
 
-    /// When the first goal after [`Session::time_next_goal`] was sent.
+    /// When the first goal after [`HeadlessRig::time_next_goal`] was sent.
     pub fn first_goal(&self) -> Option<std::time::Instant> {
         self.first_goal.flatten()
     }
@@ -194,7 +194,7 @@ impl Session {
         self.stopped();
         let path = self.recording.clone().unwrap_or_default();
         let failed = finish_recording(&mut self.rig).err().map(|e| (path, e));
-        let Session {
+        let HeadlessRig {
             rig, stop, signals, ..
         } = self;
         drop(rig);
@@ -279,7 +279,7 @@ impl Ending {
     }
 }
 
-impl Rig for Session {
+impl Rig for HeadlessRig {
     fn describe(&self) -> String {
         self.rig.describe()
     }

@@ -7,7 +7,7 @@ use clap::Args;
 use serde::Serialize;
 
 use super::output::{Files, write_map};
-use super::session::Session;
+use super::session::HeadlessRig;
 use super::table::Table;
 use super::terminal::shown;
 use super::{
@@ -140,7 +140,7 @@ pub(crate) struct Surveyed {
     clippy::indexing_slicing,
     reason = "found and lossy hold one entry per node of the plan, and the survey reports nodes of the plan"
 )]
-pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut Session) -> Surveyed {
+pub(crate) fn survey(profile: &Profile, plan: &SurveyPlan, rig: &mut HeadlessRig) -> Surveyed {
     let wall = std::time::Instant::now();
     let rig_start = rig.now();
     let points = grid_points(&plan.grid_deg);
@@ -310,7 +310,7 @@ pub fn run_cli(
             let plan = plan(&profile, args.grid.as_ref())?;
             files.check()?;
             super::refuse_without_imu(&profile)?;
-            let mut rig = Session::open(&profile, record.as_deref(), flags)?;
+            let mut rig = HeadlessRig::open(&profile, record.as_deref(), flags)?;
             let surveyed = survey(&profile, &plan, &mut rig);
             (surveyed, Some(rig.end()))
         }

@@ -148,9 +148,9 @@ impl NodeDone {
     }
 }
 
-/// The survey's outcome.
+/// A survey made: its map, its nodes' moves and what it took.
 #[derive(Debug, Clone)]
-pub struct Survey {
+pub struct Surveyed {
     pub map: FrequencyMap,
     /// Every node's move, in row-major grid order.
     pub records: Vec<MoveRecord>,
@@ -202,7 +202,7 @@ pub fn run(
     rig: &mut dyn Rig,
     plan: &SurveyPlan,
     progress: impl FnMut(&NodeDone),
-) -> Result<Survey, MoveError> {
+) -> Result<Surveyed, MoveError> {
     run_observed(rig, plan, progress, &mut |_| true)
 }
 
@@ -212,7 +212,7 @@ pub(crate) fn run_observed(
     plan: &SurveyPlan,
     progress: impl FnMut(&NodeDone),
     observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
-) -> Result<Survey, MoveError> {
+) -> Result<Surveyed, MoveError> {
     run_phased(rig, plan, progress, observer, &mut |_| {})
 }
 
@@ -224,7 +224,7 @@ pub fn run_phased(
     progress: impl FnMut(&NodeDone),
     observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
     phase: &mut dyn FnMut(&NodePhase),
-) -> Result<Survey, MoveError> {
+) -> Result<Surveyed, MoveError> {
     if !rig.has_imu() {
         return Err(MoveError::NoImu);
     }
@@ -615,7 +615,7 @@ fn visit_nodes(
     mut progress: impl FnMut(&NodeDone),
     observer: &mut dyn FnMut(&[crate::rig::Sample]) -> bool,
     phase: &mut dyn FnMut(&NodePhase),
-) -> Result<Survey, MoveError> {
+) -> Result<Surveyed, MoveError> {
     use std::cell::RefCell;
     let wall = Instant::now();
     let rig_start = rig.now();
@@ -849,7 +849,7 @@ fn visit_nodes(
         plan.grid_deg.clone(),
     );
     let map = map_of_nodes(meta, &found).map_err(MoveError::Map)?;
-    Ok(Survey {
+    Ok(Surveyed {
         map,
         records: records.into_iter().flatten().collect(),
         rig_time_s: rig.now() - rig_start,

@@ -14,7 +14,7 @@ use clap::{Args, ValueEnum};
 
 use super::moves::load_map;
 use super::output::Files;
-use super::session::Session;
+use super::session::HeadlessRig;
 use super::{Failure, bad_input, recording_path};
 use quell::profile::{Profile, RigKind};
 use quell::rig::Pace;
@@ -104,7 +104,7 @@ pub fn run(
         .map(|p| clients::Socket::listen(p, &inbox_tx))
         .transpose()
         .map_err(bad_input)?;
-    let mut rig = Session::open_paced(&profile, record.as_deref(), flags, pace)?;
+    let mut rig = HeadlessRig::open_paced(&profile, record.as_deref(), flags, pace)?;
     rig.note_map(map.as_ref());
     clients::stdio(&inbox_tx).map_err(|e| Failure::Runtime(e.into()))?;
     drop(inbox_tx);

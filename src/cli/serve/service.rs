@@ -1,4 +1,4 @@
-//! The service's loop: it owns the rig (through the headless [`Session`], which catches the
+//! The service's loop: it owns the rig (through the [`HeadlessRig`], which catches the
 //! signals and records), takes requests from every client, runs the motions one at a time in
 //! the order they came, and answers each client on its own connection.
 //!
@@ -17,7 +17,7 @@ mod admit;
 
 use super::clients::{Inbound, Outbox, Sent};
 use super::protocol::{self, Ask, MoveRequest, TrajectoryRequest};
-use crate::cli::session::Session;
+use crate::cli::session::HeadlessRig;
 use quell::map::FrequencyMap;
 use quell::method::motion::{Limits, Motion};
 use quell::method::moves::{MAX_STREAM_S, MoveError, Phase, Stream};
@@ -198,20 +198,20 @@ struct Desk {
 
 pub struct Service {
     /// The rig and the goal it holds (mirrored in `desk.goal` for the desk's answers).
-    arm: RigLoop<Session>,
+    arm: RigLoop<HeadlessRig>,
     desk: Desk,
 }
 
 /// How the service ended, for the exit status.
 pub struct Outcome {
-    pub rig: Session,
+    pub rig: HeadlessRig,
     pub end: End,
     /// A failure to tell (the map's save).
     pub failure: Option<anyhow::Error>,
 }
 
 impl Service {
-    pub fn new(rig: Session, cfg: Config, inbox: Receiver<Inbound>) -> Self {
+    pub fn new(rig: HeadlessRig, cfg: Config, inbox: Receiver<Inbound>) -> Self {
         let desk = Desk {
             joints: rig.joints().to_vec(),
             rig_name: rig.describe(),

@@ -24,7 +24,7 @@ pub enum Purpose {
 
 /// A piece of analysis asked for.
 #[derive(Debug, Clone)]
-pub enum Job {
+pub enum SpectrumJob {
     /// The spectrum of a window of IMU axes measured at `pose_deg` (`None`: the live one), with
     /// its ticket (see [`super::app::panes::spectrum::SpectrumPane::ticket`]).
     Window {
@@ -80,9 +80,9 @@ impl Analyst {
         }
     }
 
-    pub fn run(&self, job: Job) -> Done {
+    pub fn run(&self, job: SpectrumJob) -> Done {
         match job {
-            Job::Window {
+            SpectrumJob::Window {
                 ticket,
                 purpose,
                 window,
@@ -106,7 +106,7 @@ impl Analyst {
                     analysis,
                 }
             }
-            Job::Pick {
+            SpectrumJob::Pick {
                 mode,
                 f_hz,
                 axis,
@@ -133,7 +133,7 @@ pub enum Analysis {
     /// On a thread of its own; the results come back on `results`.
     Thread {
         analyst: Analyst,
-        requests: Sender<Job>,
+        requests: Sender<SpectrumJob>,
         results: Receiver<Done>,
     },
 }
@@ -141,7 +141,7 @@ pub enum Analysis {
 impl Analysis {
     /// A thread doing `analyst`'s jobs, in order; it ends when this is dropped.
     pub fn spawn(analyst: Analyst) -> std::io::Result<Self> {
-        let (requests, jobs) = unbounded::<Job>();
+        let (requests, jobs) = unbounded::<SpectrumJob>();
         let (done, results) = unbounded();
         std::thread::Builder::new()
             .name("quell-analysis".into())
@@ -161,7 +161,7 @@ impl Analysis {
 
     /// Asks for a job: its result at once when inline, else `None` (it comes on
     /// [`Analysis::results`]). A thread that is gone leaves the work to this one.
-    pub fn ask(&self, job: Job) -> Option<Done> {
+    pub fn ask(&self, job: SpectrumJob) -> Option<Done> {
         match self {
             Self::Inline(analyst) => Some(analyst.run(job)),
             Self::Thread {

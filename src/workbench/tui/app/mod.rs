@@ -24,7 +24,7 @@ use ratatui::crossterm::event::{KeyCode, KeyEvent};
 
 /// The focus's type, beside the session that holds it.
 pub use super::Pane;
-use super::analysis::{Analysis, Analyst, Done, Job, Purpose};
+use super::analysis::{Analysis, Analyst, Done, Purpose, SpectrumJob};
 use super::keys::{self, Action, Scope};
 use crate::analysis::Mode;
 use crate::map::FrequencyMap;

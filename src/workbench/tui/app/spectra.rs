@@ -20,7 +20,7 @@ impl App {
         pose_deg: Option<Vec<f64>>,
     ) {
         let ticket = self.spectrum.ticket();
-        self.ask_analysis(Job::Window {
+        self.ask_analysis(SpectrumJob::Window {
             ticket,
             purpose,
             window,
@@ -28,7 +28,7 @@ impl App {
         });
     }
 
-    pub(super) fn ask_analysis(&mut self, job: Job) {
+    pub(super) fn ask_analysis(&mut self, job: SpectrumJob) {
         if let Some(done) = self.analysis.ask(job) {
             self.analysed(done);
         }
@@ -111,7 +111,7 @@ impl App {
         else {
             return;
         };
-        let job = Job::Pick {
+        let job = SpectrumJob::Pick {
             mode,
             f_hz,
             axis: axis.clone(),
