@@ -1,5 +1,5 @@
-//! The service's loop: it owns the rig (through the [`HeadlessRig`], which catches the
-//! signals and records), takes requests from every client, runs the motions one at a time in
+//! The service's loop: it owns the rig (the library's rig loop over a [`HeadlessRig`], which
+//! catches the signals and records), takes requests from every client, runs the motions one at a time in
 //! the order they came, and answers each client on its own connection.
 //!
 //! While a motion runs, the loop still hears every client at each control tick: `stop` holds

@@ -9,8 +9,8 @@
 //! `use super::*`: this module's types and imports. The panes are the session's parts: they
 //! draw from it (the `App`), and it holds their state and calls on them.
 
+mod actions;
 mod events;
-mod input;
 mod learning;
 mod map_edits;
 pub mod message;
