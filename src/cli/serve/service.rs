@@ -1,6 +1,6 @@
 //! The service's loop: it owns the rig (the library's rig loop over a [`HeadlessRig`], which
-//! catches the signals and records), takes requests from every client, runs the motions one at a time in
-//! the order they came, and answers each client on its own connection.
+//! catches the signals and records), takes requests from every client, runs the motions one at
+//! a time in the order they came, and answers each client on its own connection.
 //!
 //! While a motion runs, the loop still hears every client at each control tick: `stop` holds
 //! the arm at the tick it is heard, `status` is answered at once, a motion from the client
