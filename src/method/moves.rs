@@ -265,18 +265,28 @@ pub(crate) fn execute_phased(
     check_goal(rig.joints(), &spec.to).map_err(MoveError::BadTarget)?;
     spec.check()?;
     let stream = Stream::of_move(spec, rig.joints())?;
+    run_settled(rig, &stream, observer)
+}
+
+/// Settles at the stream's start by the rig's gentle approach, rests there for [`LEAD_IN_S`]
+/// (a move that stands alone: `quell move`, the workbench, the survey's steps), then streams it.
+pub(crate) fn run_settled(
+    rig: &mut dyn Rig,
+    stream: &Stream,
+    observer: &mut dyn Observer,
+) -> Result<MoveRecord, MoveError> {
     observer.phase(Phase::Settling);
-    rig.settle_at(&spec.from, &mut |new| observer.samples(new))
+    rig.settle_at(&stream.from, &mut |new| observer.samples(new))
         .map_err(|e| match e {
             RigError::Stopped => MoveError::Stopped,
             e => MoveError::Rig(e),
         })?;
     let mut samples = Vec::new();
-    rig.command(&spec.from)?;
-    note_start(rig, &stream);
+    rig.command(&stream.from)?;
+    note_start(rig, stream);
     let start_s = rig.now() + LEAD_IN_S;
     step(rig, start_s, &mut samples, observer)?;
-    run_stream(rig, &stream, start_s, samples, observer)
+    run_stream(rig, stream, start_s, samples, observer)
 }
 
 /// The goals of a move's command, one per control tick from its step, the last of them the

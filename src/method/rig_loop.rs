@@ -5,9 +5,7 @@
 //! stopped or failed — leaves the arm holding a goal it knows.
 
 use crate::analysis::{AnalysisConfig, WindowAnalysis};
-use crate::method::moves::{
-    self, LEAD_IN_S, MoveError, MoveRecord, Phase, Residual, Stream, measure_watched, step,
-};
+use crate::method::moves::{self, MoveError, MoveRecord, Phase, Residual, Stream, measure_watched};
 use crate::method::plan::Plan;
 use crate::rig::{JointInfo, Rig, RigError, Sample};
 use crate::schedule::{Schedule, ShaperType};
@@ -19,7 +17,7 @@ pub use crate::method::moves::{Observer, Phased, Samples, Unwatched};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Start {
     /// Settled at the plan's start first (the rig's gentle approach), then at rest there for
-    /// [`LEAD_IN_S`]: `quell move` and the workbench, whose moves each stand alone.
+    /// [`moves::LEAD_IN_S`]: `quell move` and the workbench, whose moves each stand alone.
     Settled,
     /// At once from the goal held, no settling and no lead-in: the service's motions, each
     /// beginning where the last one left the arm.
@@ -268,18 +266,7 @@ impl<R: Rig> RigLoop<R> {
             Start::Held => moves::run_from_here(rig, stream, &mut seeing),
             Start::Settled => {
                 stream.check(rig.joints())?;
-                seeing.phase(Phase::Settling);
-                rig.settle_at(&stream.from, &mut |new| seeing.samples(new))
-                    .map_err(|e| match e {
-                        RigError::Stopped => MoveError::Stopped,
-                        e => MoveError::Rig(e),
-                    })?;
-                let mut samples = Vec::new();
-                rig.command(&stream.from)?;
-                moves::note_start(rig, stream);
-                let start_s = rig.now() + LEAD_IN_S;
-                step(rig, start_s, &mut samples, &mut seeing)?;
-                moves::run_stream(rig, stream, start_s, samples, &mut seeing)
+                moves::run_settled(rig, stream, &mut seeing)
             }
         }
     }
