@@ -422,6 +422,8 @@ impl Player {
                 Ok(Command::Quit) | Err(RecvTimeoutError::Disconnected) => return,
                 Ok(Command::Playback(p)) => self.playback(p),
                 Ok(Command::Stop) => self.paused = true,
+                // A replay records nothing: it has no map of its own to note.
+                Ok(Command::NoteMap(_)) => {}
                 Ok(Command::Record(_) | Command::RecordNew) => {
                     self.send(Event::Error(WorkerError::AlreadyRecording))
                 }

@@ -52,6 +52,9 @@ pub enum Command {
     RecordNew,
     /// Pause, step, speed (a replay).
     Playback(Playback),
+    /// Tell the recording running the map the session shapes from (it was given, or changed
+    /// by an edit), so that its report and replay know it.
+    NoteMap(Box<FrequencyMap>),
     Quit,
 }
 
@@ -309,6 +312,7 @@ impl Thread {
                 Ok(Command::Quit) => return self.record(None),
                 Ok(Command::Stop) => self.stop(),
                 Ok(Command::Record(to)) => self.record(to),
+                Ok(Command::NoteMap(map)) => self.note_map(&map),
                 Ok(Command::RecordNew) => self.record_new(),
                 Ok(command) => {
                     if !self.job(command) {
@@ -391,6 +395,19 @@ impl Thread {
         self.record(Some(path.clone()));
         if !self.arm.rig().is_recording() {
             let _ = std::fs::remove_file(&path);
+        }
+    }
+
+    /// Notes `map` in the recording running, if one is.
+    fn note_map(&mut self, map: &FrequencyMap) {
+        if self.arm.rig().is_recording() {
+            let t = self.arm.rig().now();
+            self.arm
+                .rig_mut()
+                .note(&crate::recording::RecordEvent::Map {
+                    t,
+                    toml: map.to_toml(),
+                });
         }
     }
 
@@ -490,7 +507,11 @@ impl Thread {
             }
             Command::Playback(_) => Ok(Event::Error(WorkerError::NotAReplay)),
             // `run` takes these itself and never passes them here.
-            Command::Stop | Command::Record(_) | Command::RecordNew | Command::Quit => return true,
+            Command::Stop
+            | Command::Record(_)
+            | Command::RecordNew
+            | Command::NoteMap(_)
+            | Command::Quit => return true,
         };
         self.check_recording();
         match result {
@@ -886,5 +907,31 @@ pub(crate) mod tests {
         assert_eq!(recording.warning, None);
         assert_eq!(recording.windows().len(), 1);
         assert!(recording.samples.len() > 800);
+        assert!(recording.map().is_none(), "no map was noted");
+    }
+
+    #[test]
+    fn a_recording_keeps_the_map_the_workbench_shapes_from() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("session.mcap");
+        let profile = Profile::resolve(Some("sim")).unwrap();
+        let good = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/maps/good.toml");
+        let map = FrequencyMap::load(std::path::Path::new(good)).unwrap();
+        let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
+        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
+        worker
+            .commands
+            .send(Command::Record(Some(path.clone())))
+            .unwrap();
+        wait_for(&worker, |e| matches!(e, Event::Recording(Some(_))));
+        worker
+            .commands
+            .send(Command::NoteMap(Box::new(map.clone())))
+            .unwrap();
+        worker.commands.send(Command::Record(None)).unwrap();
+        wait_for(&worker, |e| matches!(e, Event::Recording(None)));
+        worker.shutdown().unwrap();
+        let recording = crate::recording::Recording::read(&path).unwrap();
+        assert_eq!(recording.map().map(|m| m.to_toml()), Some(map.to_toml()));
     }
 }

@@ -1983,3 +1983,19 @@ fn a_survey_nodes_wait_is_told_on_the_status_bar() {
     app.event(Event::Idle);
     assert!(app.phase_text().is_none());
 }
+
+#[test]
+fn a_recording_that_starts_is_told_the_map_the_moves_are_shaped_from() {
+    let mut app = app_with_map();
+    app.outbox.clear();
+    app.event(Event::Recording(Some("recordings/x.mcap".into())));
+    assert!(
+        matches!(app.outbox.as_slice(), [crate::workbench::worker::Command::NoteMap(m)] if Some(&**m) == app.doc.map.as_ref()),
+        "{:?}",
+        app.outbox
+    );
+    // Without a map there is nothing to tell.
+    let mut bare = self::app();
+    bare.event(Event::Recording(Some("recordings/x.mcap".into())));
+    assert!(bare.outbox.is_empty(), "{:?}", bare.outbox);
+}
