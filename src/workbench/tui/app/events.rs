@@ -109,9 +109,7 @@ impl App {
                 self.rec.active = path.is_some();
                 self.rec.to = path.clone();
                 // The recording keeps the map the moves are shaped from.
-                if let (Some(_), Some(map)) = (&path, &self.doc.map) {
-                    self.outbox.push(Command::NoteMap(Box::new(map.clone())));
-                }
+                self.note_map();
                 self.message = Message::info(match path {
                     Some(p) => format!("recording to {p}"),
                     None => "recording stopped".into(),

@@ -75,6 +75,15 @@ impl App {
         if self.rec.replay.is_none() {
             self.autosave();
         }
+        self.note_map();
+    }
+
+    /// Tells the recording running (if any) the map as it now is: its report and replay then
+    /// know what the moves after the edit were shaped from.
+    pub(super) fn note_map(&mut self) {
+        if let (true, Some(map)) = (self.rec.active, &self.doc.map) {
+            self.outbox.push(Command::NoteMap(Box::new(map.clone())));
+        }
     }
 
     /// Saves and says so after the current message (or why not).
@@ -211,6 +220,7 @@ impl App {
     /// The map changed by an undo or redo: the cursor fits its grid, and it is saved (a map
     /// gone is not: the saved file keeps the last one).
     fn after_undo_or_redo(&mut self) {
+        self.note_map();
         if let Some(m) = &self.doc.map {
             self.heatmap.cursor.resize(m.meta.axes_deg.len(), 0);
         }
