@@ -161,6 +161,15 @@ pub enum MoveError {
 }
 
 impl MoveError {
+    /// A rig's gentle approach that did not arrive: stopped (by its observer), or the rig's
+    /// failure.
+    pub(crate) fn of_settling(e: RigError) -> Self {
+        match e {
+            RigError::Stopped => MoveError::Stopped,
+            e => MoveError::Rig(e),
+        }
+    }
+
     /// Whether the request itself was wrong (as opposed to the rig failing).
     pub fn is_bad_input(&self) -> bool {
         matches!(
@@ -277,10 +286,7 @@ pub(crate) fn run_settled(
 ) -> Result<MoveRecord, MoveError> {
     observer.phase(Phase::Settling);
     rig.settle_at(&stream.from, &mut |new| observer.samples(new))
-        .map_err(|e| match e {
-            RigError::Stopped => MoveError::Stopped,
-            e => MoveError::Rig(e),
-        })?;
+        .map_err(MoveError::of_settling)?;
     let mut samples = Vec::new();
     rig.command(&stream.from)?;
     note_start(rig, stream);

@@ -200,11 +200,16 @@ pub fn plan(
 }
 
 impl Plan {
-    /// The goals of the command, one a control tick, each checked against `joints`.
+    /// The goals of the command, one a control tick; the rig loop checks each against the
+    /// joints before the first is sent.
     pub fn stream(&self, joints: &[JointInfo]) -> Result<Stream, MoveError> {
-        let stream = Stream::of_move(&self.spec, joints)?.typed(self.kind);
-        stream.check(joints)?;
-        Ok(stream)
+        Ok(Stream::of_move(&self.spec, joints)?.typed(self.kind))
+    }
+
+    /// Whether every goal of the command lies within `joints`' limits (made and dropped: for a
+    /// move checked before its turn whose chain may overshoot, see [`Plan::stays_between`]).
+    pub fn check_goals(&self, joints: &[JointInfo]) -> Result<(), MoveError> {
+        self.stream(joints)?.check(joints)
     }
 
     /// The same move from another start (the pose the rig holds, where the plan was made

@@ -304,10 +304,7 @@ impl<R: Rig> RigLoop<R> {
             }
             Err(e) => {
                 self.hold_seen();
-                Err(match e {
-                    RigError::Stopped => MoveError::Stopped,
-                    e => MoveError::Rig(e),
-                })
+                Err(MoveError::of_settling(e))
             }
         }
     }

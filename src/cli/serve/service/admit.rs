@@ -104,7 +104,7 @@ impl Desk {
         )
         .map_err(plan_refused)?;
         if !planned.stays_between() {
-            planned.stream(&self.joints).map_err(refused)?;
+            planned.check_goals(&self.joints).map_err(refused)?;
         }
         Ok(Plan::Move(Box::new(planned)))
     }
