@@ -956,6 +956,37 @@ pub fn map_of(
     map_of_nodes(meta, found)
 }
 
+/// The nodes a survey under way has finished, as its [`NodeDone`]s tell them, and its grid:
+/// what a stop keeps ([`keep_finished`]). The workbench and a recording's report follow a
+/// survey with it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FinishedNodes {
+    /// The grid of the survey under way or last run (a recording's own in a replay); `None`
+    /// before any.
+    pub grid: Option<Vec<Vec<f64>>>,
+    /// The modes found at each node (row-major; `None`: not reached yet; empty when no whole
+    /// survey runs).
+    pub found: Vec<Option<Vec<Mode>>>,
+}
+
+impl FinishedNodes {
+    /// A node measured (the first of a survey starts it afresh).
+    pub fn node(&mut self, n: &NodeDone) {
+        if n.done == 0 {
+            self.found.clear();
+        }
+        self.found.resize(n.total, None);
+        if let Some(slot) = self.found.get_mut(n.index) {
+            *slot = Some(n.found.clone());
+        }
+    }
+
+    /// The grid, or `default` (the profile's) before any survey.
+    pub fn grid_or<'a>(&'a self, default: &'a [Vec<f64>]) -> &'a [Vec<f64>] {
+        self.grid.as_deref().unwrap_or(default)
+    }
+}
+
 /// What a survey stopped part way keeps ([`keep_finished`]).
 #[derive(Debug, Clone)]
 pub enum Kept {

@@ -6,9 +6,8 @@
 //! [`crate::method::survey::keep_finished`]).
 
 use super::Session;
-use crate::analysis::Mode;
 use crate::map::FrequencyMap;
-use crate::method::survey::{Kept, keep_finished};
+use crate::method::survey::{FinishedNodes, Kept, keep_finished};
 use crate::profile::Profile;
 use crate::recording::Recording;
 use crate::workbench::history::{self, Entry, MoveEntry};
@@ -45,10 +44,8 @@ struct Reading<'a> {
     /// Every move and survey node, oldest first.
     entries: Vec<Entry>,
     map: Option<FrequencyMap>,
-    /// The modes found at each node of the survey under way (row-major; `None`: not reached).
-    survey_found: Vec<Option<Vec<Mode>>>,
-    /// The grid of the survey under way or last run; `None` before any: the profile's.
-    survey_grid: Option<Vec<Vec<f64>>>,
+    /// The nodes the survey under way has finished, and its grid.
+    nodes: FinishedNodes,
     warnings: Vec<String>,
 }
 
@@ -58,8 +55,7 @@ impl<'a> Reading<'a> {
             profile,
             entries: Vec::new(),
             map: None,
-            survey_found: Vec::new(),
-            survey_grid: None,
+            nodes: FinishedNodes::default(),
             warnings: Vec::new(),
         }
     }
@@ -71,22 +67,16 @@ impl<'a> Reading<'a> {
                 self.moved(&raw);
                 self.moved(&shaped);
             }
-            Event::SurveyStarted(grid) => self.survey_grid = Some(grid),
+            Event::SurveyStarted(grid) => self.nodes.grid = Some(grid),
             Event::SurveyNode(n) => {
                 self.entries.push(Entry::Node {
                     pose_deg: n.pose_deg.clone(),
                     summary: n.summary(),
                 });
-                if n.done == 0 {
-                    self.survey_found.clear();
-                }
-                self.survey_found.resize(n.total, None);
-                if let Some(slot) = self.survey_found.get_mut(n.index) {
-                    *slot = Some(n.found);
-                }
+                self.nodes.node(&n);
             }
             Event::SurveyDone(map) => {
-                self.survey_found.clear();
+                self.nodes.found.clear();
                 self.map = Some(*map);
             }
             Event::Stopped | Event::Fault(_) => self.keep_finished_nodes(),
@@ -102,11 +92,8 @@ impl<'a> Reading<'a> {
 
     /// A survey stopped part way: its finished nodes kept as the workbench keeps them.
     fn keep_finished_nodes(&mut self) {
-        let found = std::mem::take(&mut self.survey_found);
-        let grid = self
-            .survey_grid
-            .as_deref()
-            .unwrap_or(&self.profile.survey.grid_deg);
+        let found = std::mem::take(&mut self.nodes.found);
+        let grid = self.nodes.grid_or(&self.profile.survey.grid_deg);
         let kept = keep_finished(
             self.profile,
             self.map.as_ref(),

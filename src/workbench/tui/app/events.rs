@@ -32,7 +32,7 @@ impl App {
                 self.move_done(*raw);
                 self.move_done(*shaped);
             }
-            Event::SurveyStarted(grid) => self.survey.grid = Some(grid),
+            Event::SurveyStarted(grid) => self.survey.nodes.grid = Some(grid),
             // Each node's wait said as it comes (on hardware the arm is left to stop ringing).
             Event::SurveyPhase(p) => self.survey.phase = Some(p),
             Event::SurveyNode(n) => {
@@ -41,13 +41,7 @@ impl App {
                 self.history.node(n.pose_deg.clone(), n.summary());
                 self.keep_node_window(&n);
                 if self.survey.remeasuring.is_none() {
-                    if n.done == 0 {
-                        self.survey.found.clear();
-                    }
-                    self.survey.found.resize(n.total, None);
-                    if let Some(slot) = self.survey.found.get_mut(n.index) {
-                        *slot = Some(n.found.clone());
-                    }
+                    self.survey.nodes.node(&n);
                 }
             }
             Event::Homed => {
@@ -55,7 +49,7 @@ impl App {
             }
             Event::SurveyDone(new) => {
                 self.survey.progress = None;
-                self.survey.found.clear();
+                self.survey.nodes.found.clear();
                 let before = self.doc.map.clone();
                 match (self.survey.remeasuring.take(), &mut self.doc.map) {
                     (Some(index), Some(map)) => {

@@ -9,7 +9,7 @@ impl App {
     /// none, or replace those nodes of the map when it has the survey's grid (an edit, which
     /// `u` undoes); nothing is ever dropped silently.
     pub(super) fn keep_finished_nodes(&mut self) {
-        let found = std::mem::take(&mut self.survey.found);
+        let found = std::mem::take(&mut self.survey.nodes.found);
         let grid = self.survey_grid().to_vec();
         let what = format!("workbench survey on the {}", self.rig_name);
         let rate = self.profile.imu.rate_hz;

@@ -137,12 +137,9 @@ pub struct SurveyState {
     pub remeasuring: Option<usize>,
     /// What the running survey's node is doing (a survey's own moves tell no move phase).
     pub phase: Option<crate::method::survey::NodePhase>,
-    /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
-    /// reached yet), so that a survey cut short keeps what it finished.
-    pub(super) found: Vec<Option<Vec<Mode>>>,
-    /// The grid of the survey running or last run (a recording's own in a replay); `None`
-    /// before any: the profile's.
-    pub(super) grid: Option<Vec<Vec<f64>>>,
+    /// The nodes the whole-grid survey running has finished, and its grid, so that a survey
+    /// cut short keeps what it finished.
+    pub(super) nodes: crate::method::survey::FinishedNodes,
 }
 
 /// The map as a document: the map itself, where it is kept, whether it is saved, its edits.
@@ -321,15 +318,12 @@ impl App {
     /// The modes found at each node of the whole-grid survey running (row-major; `None`: not
     /// reached yet; empty when none runs).
     pub fn survey_found(&self) -> &[Option<Vec<Mode>>] {
-        &self.survey.found
+        &self.survey.nodes.found
     }
 
     /// The grid of the survey running or last run, else the profile's.
     pub fn survey_grid(&self) -> &[Vec<f64>] {
-        self.survey
-            .grid
-            .as_deref()
-            .unwrap_or(&self.profile.survey.grid_deg)
+        self.survey.nodes.grid_or(&self.profile.survey.grid_deg)
     }
 
     /// Takes one sample into the traces (allocation-free).
