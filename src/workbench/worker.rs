@@ -880,8 +880,8 @@ pub(crate) mod tests {
         worker.shutdown().unwrap();
     }
 
-    #[test]
-    fn a_recorded_session_holds_its_moves() {
+    /// A recording of what `during` has the worker do on the simulated arm, read back.
+    fn recorded(during: impl FnOnce(&Worker, &Profile)) -> crate::recording::Recording {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("session.mcap");
         let profile = Profile::resolve(Some("sim")).unwrap();
@@ -892,18 +892,20 @@ pub(crate) mod tests {
             .send(Command::Record(Some(path.clone())))
             .unwrap();
         wait_for(&worker, |e| matches!(e, Event::Recording(Some(_))));
-        worker
-            .commands
-            .send(Command::Move(Box::new(raw_to_exactly(
-                &profile,
-                &[0.4, 0.4],
-            ))))
-            .unwrap();
-        wait_for(&worker, |e| matches!(e, Event::MoveDone(_)));
+        during(&worker, &profile);
         worker.commands.send(Command::Record(None)).unwrap();
         wait_for(&worker, |e| matches!(e, Event::Recording(None)));
         worker.shutdown().unwrap();
-        let recording = crate::recording::Recording::read(&path).unwrap();
+        crate::recording::Recording::read(&path).unwrap()
+    }
+
+    #[test]
+    fn a_recorded_session_holds_its_moves() {
+        let recording = recorded(|worker, profile| {
+            let raw = raw_to_exactly(profile, &[0.4, 0.4]);
+            worker.commands.send(Command::Move(Box::new(raw))).unwrap();
+            wait_for(worker, |e| matches!(e, Event::MoveDone(_)));
+        });
         assert_eq!(recording.warning, None);
         assert_eq!(recording.windows().len(), 1);
         assert!(recording.samples.len() > 800);
@@ -912,26 +914,12 @@ pub(crate) mod tests {
 
     #[test]
     fn a_recording_keeps_the_map_the_workbench_shapes_from() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("session.mcap");
-        let profile = Profile::resolve(Some("sim")).unwrap();
         let good = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/maps/good.toml");
         let map = FrequencyMap::load(std::path::Path::new(good)).unwrap();
-        let rig = SimRig::new(&profile, Pace::AsFastAsPossible).unwrap();
-        let mut worker = Worker::spawn(Box::new(rig), profile).unwrap();
-        worker
-            .commands
-            .send(Command::Record(Some(path.clone())))
-            .unwrap();
-        wait_for(&worker, |e| matches!(e, Event::Recording(Some(_))));
-        worker
-            .commands
-            .send(Command::NoteMap(Box::new(map.clone())))
-            .unwrap();
-        worker.commands.send(Command::Record(None)).unwrap();
-        wait_for(&worker, |e| matches!(e, Event::Recording(None)));
-        worker.shutdown().unwrap();
-        let recording = crate::recording::Recording::read(&path).unwrap();
+        let recording = recorded(|worker, _| {
+            let noted = Command::NoteMap(Box::new(map.clone()));
+            worker.commands.send(noted).unwrap();
+        });
         assert_eq!(recording.map().map(|m| m.to_toml()), Some(map.to_toml()));
     }
 }
