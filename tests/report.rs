@@ -3,6 +3,8 @@
 //! browser (headless Chromium) and its screenshot read back.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
+mod zvd_support;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -428,32 +430,13 @@ fn moves_shaper(html: &str, n: usize) -> String {
 fn a_zvd_move_reported_under_a_zv_profile_is_listed_as_zvd() {
     let dir = tempfile::tempdir().unwrap();
     let at = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
-    survey_3x3(&at("map.toml"));
-    // Recorded under the built-in sim profile, whose default shaper is ZVD; one raw move too.
-    ok(quell(&[
-        "move",
-        "--to",
-        "45,45",
-        "--map",
-        &at("map.toml"),
-        "--record",
-        &at("zvd.mcap"),
-    ]));
     // Reported under a profile whose default is ZV: the move is still the ZVD move it was.
-    let sim =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/sim.toml"))
-            .unwrap();
-    assert!(sim.contains("type = \"zvd\""));
-    std::fs::write(
-        at("zv.toml"),
-        sim.replace("type = \"zvd\"", "type = \"zv\""),
-    )
-    .unwrap();
+    let (recording, zv) = zvd_support::zvd_recording_and_zv_profile(dir.path());
     ok(quell(&[
         "report",
-        &at("zvd.mcap"),
+        &recording,
         "--profile",
-        &at("zv.toml"),
+        &zv,
         "--out",
         &at("zvd.html"),
         "--quiet",

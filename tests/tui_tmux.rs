@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::indexing_slicing)] // a test that panics fails, as it should
 
 mod tmux_support;
+mod zvd_support;
 
 use std::path::Path;
 use std::process::Command;
@@ -248,47 +249,12 @@ fn a_zvd_move_replayed_under_a_zv_profile_is_zvd_in_the_history() {
     }
     let quell = env!("CARGO_BIN_EXE_quell");
     let dir = tempfile::tempdir().unwrap();
-    let at = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
-    let run = |args: &[&str]| {
-        let out = Command::new(quell).args(args).output().unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
-    run(&[
-        "survey",
-        "--grid",
-        "0,45,90;0,45,90",
-        "--out",
-        &at("map.toml"),
-        "--quiet",
-    ]);
     // The built-in sim profile shapes with ZVD; the replay's profile says ZV.
-    run(&[
-        "move",
-        "--to",
-        "45,45",
-        "--map",
-        &at("map.toml"),
-        "--record",
-        &at("zvd.mcap"),
-    ]);
-    let sim =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/sim.toml"))
-            .unwrap();
-    std::fs::write(
-        at("zv.toml"),
-        sim.replace("type = \"zvd\"", "type = \"zv\""),
-    )
-    .unwrap();
+    let (recording, zv) = zvd_support::zvd_recording_and_zv_profile(dir.path());
     let session = format!("quell-zvd-{}", std::process::id());
     let script = format!(
-        "XDG_DATA_HOME={} {quell} --profile {} --replay {}; sleep 30",
-        at("data"),
-        at("zv.toml"),
-        at("zvd.mcap")
+        "XDG_DATA_HOME={} {quell} --profile {zv} --replay {recording}; sleep 30",
+        dir.path().join("data").display()
     );
     start_session(&session, &script);
     let result = std::panic::catch_unwind(|| {
